@@ -1,0 +1,48 @@
+//! Exit codes and error printing.
+
+use std::process::ExitCode;
+
+pub const OK: u8 = 0;
+/// A policy failure (`audit --fail-on ...`).
+#[expect(dead_code, reason = "used by audit, which comes next")]
+pub const POLICY: u8 = 1;
+/// A usage error, or an input that cannot be read.
+pub const USAGE: u8 = 2;
+/// A bug.
+pub const INTERNAL: u8 = 3;
+
+/// A command's failure with the exit code it maps to.
+#[derive(Debug)]
+pub struct Failure {
+    pub code: u8,
+    pub error: anyhow::Error,
+}
+
+impl Failure {
+    pub fn input(error: impl Into<anyhow::Error>) -> Self {
+        Failure { code: USAGE, error: error.into() }
+    }
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(error: anyhow::Error) -> Self {
+        let code = if is_broken_pipe(&error) { OK } else { INTERNAL };
+        Failure { code, error }
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
+}
+
+/// Prints the error (one line, with its causes) and converts to an exit code.
+pub fn finish(result: Result<u8, Failure>) -> ExitCode {
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(f) if f.code == OK => ExitCode::from(OK),
+        Err(f) => {
+            eprintln!("error: {:#}", f.error);
+            ExitCode::from(f.code)
+        }
+    }
+}

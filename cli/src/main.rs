@@ -1,0 +1,29 @@
+//! `alc-forensics`: the command-line front end. Argument parsing, validated configuration and
+//! output formatting only; every analysis lives in the library crates.
+//!
+//! Exit codes: 0 success; 1 a policy failure (`audit`); 2 a usage error or an input that cannot
+//! be read; 3 an internal error. A closed stdout (broken pipe) exits 0.
+
+mod args;
+mod exit;
+mod inspect_cmd;
+
+use args::{Cli, Command};
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { exit::USAGE } else { exit::OK };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Inspect(a) => inspect_cmd::run(&a),
+        Command::Completions(a) => args::completions(a.shell),
+    };
+    exit::finish(result)
+}

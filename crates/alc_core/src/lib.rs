@@ -1,0 +1,29 @@
+//! Shared vocabulary of alc-forensics: time, the canonical ALC records, stream kinds and the
+//! diagnostics collector.
+//!
+//! Every other crate speaks these types. Conventions (DESIGN.md §3): ego frame REP-103 (x forward,
+//! y **left**, z up), SI units and radians, time in nanoseconds in the [`TimeNs`] newtype,
+//! polynomials highest power first.
+//!
+//! ```
+//! use alc_core::{Diagnostics, DiagnosticKind, TimeNs};
+//!
+//! let mut diags = Diagnostics::default();
+//! diags.push(DiagnosticKind::Gap, Some("/alc/perception"), Some(TimeNs(1_000)), "gap of 0.6 s");
+//! diags.push(DiagnosticKind::Gap, Some("/alc/perception"), Some(TimeNs(9_000)), "gap of 0.7 s");
+//! assert_eq!(diags.entries().len(), 1);
+//! assert_eq!(diags.entries()[0].count, 2);
+//! ```
+
+mod diagnostics;
+mod records;
+mod stream;
+mod time;
+
+pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
+pub use records::{
+    CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,
+    LateralControl, Pose, StreamRecord, VehicleState,
+};
+pub use stream::StreamKind;
+pub use time::TimeNs;

@@ -1,0 +1,188 @@
+//! Per-channel decoding: picks the decoder from the channel's message encoding and schema, and
+//! falls back to the built-in catalogue when the file's schema is missing, unparsable or does
+//! not match the bytes.
+
+use crate::catalog;
+use crate::msgdef::{Dialect, Registry, StructLayout};
+use crate::source::ChannelInfo;
+use crate::value::Value;
+use crate::wire::{decode_cdr, decode_ros1, Decoded, WireError};
+use alc_core::DiagnosticKind;
+use std::sync::Arc;
+
+/// CDR serializers pad a message to a multiple of 4 bytes.
+const CDR_MAX_PADDING: usize = 3;
+
+#[derive(Debug, Clone)]
+enum Codec {
+    Json,
+    Cdr(Arc<StructLayout>),
+    Ros1(Arc<StructLayout>),
+}
+
+/// A decoded message, and a note when the file's own schema had to be replaced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecodeOutcome {
+    pub value: Value,
+    /// Set when the built-in definition decoded a message the file's schema could not.
+    pub fallback_note: Option<String>,
+}
+
+/// Why a message could not be decoded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what}")]
+pub struct DecodeError {
+    pub kind: DiagnosticKind,
+    pub what: String,
+}
+
+/// The decoder of one channel, built once and used for each of its messages.
+#[derive(Debug, Clone)]
+pub struct ChannelDecoder {
+    primary: Result<Codec, DecodeError>,
+    fallback: Option<Codec>,
+}
+
+impl ChannelDecoder {
+    pub fn new(channel: &ChannelInfo) -> ChannelDecoder {
+        let fallback = builtin_codec(channel);
+        let primary = primary_codec(channel);
+        ChannelDecoder { primary, fallback }
+    }
+
+    /// Why the channel's own schema is unusable, if it is (reported once per channel).
+    pub fn schema_problem(&self) -> Option<&DecodeError> {
+        self.primary.as_ref().err()
+    }
+
+    /// Whether any decoder is available.
+    pub fn usable(&self) -> bool {
+        self.primary.is_ok() || self.fallback.is_some()
+    }
+
+    pub fn decode(&self, data: &[u8]) -> Result<DecodeOutcome, DecodeError> {
+        let first = match &self.primary {
+            Ok(codec) => run(codec, data),
+            Err(e) => Err(e.clone()),
+        };
+        match (first, &self.fallback) {
+            (Ok(value), _) => Ok(DecodeOutcome { value, fallback_note: None }),
+            (Err(e), Some(fb)) => match run(fb, data) {
+                Ok(value) => Ok(DecodeOutcome { value, fallback_note: Some(format!("{}; decoded with the built-in definition instead", e.what)) }),
+                Err(_) => Err(e),
+            },
+            (Err(e), None) => Err(e),
+        }
+    }
+}
+
+fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
+    let undecodable = |e: WireError| DecodeError { kind: DiagnosticKind::Undecodable, what: e.to_string() };
+    let (decoded, max_trailing): (Decoded, usize) = match codec {
+        Codec::Json => {
+            let json: serde_json::Value = serde_json::from_slice(data)
+                .map_err(|e| DecodeError { kind: DiagnosticKind::Undecodable, what: format!("invalid JSON: {e}") })?;
+            return Ok(Value::from_json(json));
+        }
+        Codec::Cdr(layout) => (decode_cdr(layout, data).map_err(undecodable)?, CDR_MAX_PADDING),
+        Codec::Ros1(layout) => (decode_ros1(layout, data).map_err(undecodable)?, 0),
+    };
+    if decoded.trailing > max_trailing {
+        return Err(DecodeError {
+            kind: DiagnosticKind::SchemaMismatch,
+            what: format!("schema does not match the data: {} of {} bytes left after the last field", decoded.trailing, data.len()),
+        });
+    }
+    Ok(decoded.value)
+}
+
+fn primary_codec(channel: &ChannelInfo) -> Result<Codec, DecodeError> {
+    let schema_err = |what: String| DecodeError { kind: DiagnosticKind::UnknownSchema, what };
+    match channel.message_encoding.as_str() {
+        "json" => Ok(Codec::Json),
+        enc @ ("cdr" | "ros1") => {
+            let dialect = if enc == "cdr" { Dialect::Ros2 } else { Dialect::Ros1 };
+            let expected = if enc == "cdr" { "ros2msg" } else { "ros1msg" };
+            if channel.schema.is_empty() {
+                return Err(schema_err(format!("`{enc}` channel has no schema")));
+            }
+            if channel.schema_encoding != expected {
+                return Err(schema_err(format!("schema encoding `{}` is not supported for `{enc}` (expected `{expected}`)", channel.schema_encoding)));
+            }
+            let text = std::str::from_utf8(&channel.schema).map_err(|_| schema_err("schema text is not UTF-8".into()))?;
+            let reg = Registry::parse(&channel.type_name, text, dialect).map_err(|e| schema_err(format!("schema does not parse: {e}")))?;
+            let std = match dialect {
+                Dialect::Ros2 => catalog::ros2_registry(),
+                Dialect::Ros1 => catalog::ros1_registry(),
+            };
+            let layout = reg.compile(&channel.type_name, Some(std)).map_err(|e| schema_err(format!("schema does not resolve: {e}")))?;
+            Ok(match dialect {
+                Dialect::Ros2 => Codec::Cdr(layout),
+                Dialect::Ros1 => Codec::Ros1(layout),
+            })
+        }
+        other => Err(DecodeError { kind: DiagnosticKind::UnknownEncoding, what: format!("message encoding `{other}` is not supported (json, cdr, ros1)") }),
+    }
+}
+
+/// The built-in definition of a well-known type, for CDR channels.
+fn builtin_codec(channel: &ChannelInfo) -> Option<Codec> {
+    if channel.message_encoding != "cdr" {
+        return None;
+    }
+    let reg = catalog::ros2_registry();
+    if !reg.contains(&channel.type_name) {
+        return None;
+    }
+    reg.compile(&channel.type_name, None).ok().map(Codec::Cdr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    fn channel(encoding: &str, schema_encoding: &str, type_name: &str, schema: &str) -> ChannelInfo {
+        ChannelInfo {
+            id: 1,
+            topic: "/t".into(),
+            type_name: type_name.into(),
+            message_encoding: encoding.into(),
+            schema_encoding: schema_encoding.into(),
+            schema: schema.as_bytes().to_vec(),
+            metadata: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn wrong_schema_falls_back_to_catalogue() {
+        // The talker bag's db3 stores "uint8 level" as the definition of rcl_interfaces/Log.
+        let ch = channel("cdr", "ros2msg", "std_msgs/msg/String", "uint8 level");
+        let d = ChannelDecoder::new(&ch);
+        let mut data = vec![0, 1, 0, 0];
+        data.extend(6u32.to_le_bytes());
+        data.extend(b"hello\0");
+        let out = d.decode(&data).expect("fallback decodes");
+        assert_eq!(out.value.get("data"), Some(&Value::String("hello".into())));
+        assert!(out.fallback_note.as_deref().is_some_and(|n| n.contains("schema does not match")));
+    }
+
+    #[test]
+    fn mismatch_without_fallback_is_an_error() {
+        let ch = channel("cdr", "ros2msg", "x/msg/Y", "uint8 a");
+        let err = ChannelDecoder::new(&ch).decode(&[0, 1, 0, 0, 1, 2, 3, 4, 5, 6]).expect_err("mismatch");
+        assert_eq!(err.kind, DiagnosticKind::SchemaMismatch);
+    }
+
+    #[test]
+    fn unknown_encoding_and_missing_schema() {
+        let d = ChannelDecoder::new(&channel("protobuf", "protobuf", "a.B", ""));
+        assert_eq!(d.schema_problem().map(|e| e.kind), Some(DiagnosticKind::UnknownEncoding));
+        assert!(!d.usable());
+        let d = ChannelDecoder::new(&channel("cdr", "", "x/msg/Y", ""));
+        assert_eq!(d.schema_problem().map(|e| e.kind), Some(DiagnosticKind::UnknownSchema));
+        let json = ChannelDecoder::new(&channel("json", "jsonschema", "x", "{}"));
+        assert!(json.decode(b"{\"a\": 1}").is_ok());
+        assert!(json.decode(b"{\"a\": ").is_err());
+    }
+}

@@ -1,0 +1,52 @@
+//! Log ingest for alc-forensics: MCAP, ROS 1 bags and ROS 2 bags in, typed canonical ALC
+//! streams out. This is the only crate that knows container formats and wire encodings.
+//!
+//! Layers, bottom up: container readers ([`Log`], push-style, bounded memory, integrity facts),
+//! schema-driven decoders (`json`, `cdr` from the `ros2msg` text in the file, `ros1` from the
+//! bag's connection definition) into a dynamic [`Value`], the canonical profile mapping values
+//! onto [`alc_core`] records ([`TopicMap`], [`map_record`]), and two consumers: [`inspect`] (read
+//! everything, summarise) and [`read_streams`] (typed events in log-time order). Damage never
+//! aborts a read: it is counted in [`alc_core::Diagnostics`].
+//!
+//! ```no_run
+//! use alc_ingest::{read_streams, Log, StreamOptions};
+//! use alc_core::{Diagnostics, StreamRecord};
+//! use std::ops::ControlFlow;
+//!
+//! let mut log = Log::open("drive.mcap".as_ref())?;
+//! let mut diags = Diagnostics::default();
+//! let mut frames = 0;
+//! read_streams(&mut log, &StreamOptions::default(), &mut diags, |ev| {
+//!     if let StreamRecord::Perception(_) = ev.record {
+//!         frames += 1;
+//!     }
+//!     ControlFlow::Continue(())
+//! })?;
+//! # Ok::<(), alc_ingest::IngestError>(())
+//! ```
+
+mod catalog;
+mod decode;
+mod error;
+mod inspect;
+mod log;
+mod mcap_source;
+pub mod msgdef;
+mod pipeline;
+mod profile;
+mod ros1_source;
+mod ros2_source;
+mod source;
+mod streams;
+mod value;
+pub mod wire;
+
+pub use catalog::{ros2_message_text, ros2msg_definition, ROS2_MESSAGES};
+pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
+pub use error::IngestError;
+pub use inspect::{inspect, InspectReport, StreamInfo, TopicSummary};
+pub use log::Log;
+pub use profile::{accepts, map_record, MapError, MatchedBy, TopicMap};
+pub use source::{ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent};
+pub use streams::{read_streams, StreamAssignment, StreamEvent, StreamOptions, StreamSummary};
+pub use value::{Name, Value};

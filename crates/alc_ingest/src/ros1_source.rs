@@ -1,0 +1,358 @@
+//! ROS 1 bag reader (format 2.0) on the `rosbag` crate: uncompressed, bz2 and lz4 chunks.
+//!
+//! With an intact index the chunks are visited through their chunk-info records, so a damaged
+//! chunk costs only its own messages (counted from the index) and chunks without a selected
+//! connection are skipped undecompressed. A bag whose index is missing or cut off (recording
+//! interrupted, file truncated) is read sequentially from a repaired temporary copy until the
+//! damage. The bag format has no checksums.
+
+use crate::source::{ChannelInfo, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
+use crate::IngestError;
+use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
+use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// The bag format 2.0 magic line.
+pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+
+#[derive(Debug, Clone)]
+struct ChunkInfo {
+    pos: u64,
+    counts: BTreeMap<u32, u32>,
+}
+
+pub(crate) struct Ros1Source {
+    path: PathBuf,
+    /// Keeps a repaired copy alive while it is mapped.
+    repaired: Option<tempfile::NamedTempFile>,
+    repair_note: Option<String>,
+    connections: BTreeMap<u32, ChannelInfo>,
+    chunk_infos: Vec<ChunkInfo>,
+    chunk_count: u32,
+    index_problem: Option<String>,
+}
+
+/// The fields of the bag header record that locate the index.
+struct BagHeader {
+    index_pos: u64,
+    chunk_count: u32,
+    /// Byte offset of the `index_pos` value inside the file.
+    index_pos_at: u64,
+}
+
+impl Ros1Source {
+    pub fn open(path: &Path) -> Result<Ros1Source, IngestError> {
+        let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
+        let size = file.metadata().map_err(|e| IngestError::io(path, e))?.len();
+        let header = read_bag_header(&mut file).map_err(|why| IngestError::Unreadable { path: path.to_owned(), why })?;
+        let mut src = Ros1Source {
+            path: path.to_owned(),
+            repaired: None,
+            repair_note: None,
+            connections: BTreeMap::new(),
+            chunk_infos: Vec::new(),
+            chunk_count: header.chunk_count,
+            index_problem: None,
+        };
+        let start = MAGIC.len() as u64 + 4096;
+        if header.index_pos == 0 || header.index_pos > size || header.index_pos < start.min(size) {
+            let why = if header.index_pos == 0 {
+                "the bag has no index (recording was not closed)".to_owned()
+            } else {
+                format!("the index position {} is beyond the end of the file ({size} bytes): the bag is truncated", header.index_pos)
+            };
+            src.repaired = Some(repaired_copy(&mut file, size, &header).map_err(|e| IngestError::io(path, e))?);
+            src.repair_note = Some(why);
+        }
+        src.load_index()?;
+        Ok(src)
+    }
+
+    fn bag_path(&self) -> &Path {
+        self.repaired.as_ref().map_or(self.path.as_path(), |t| t.path())
+    }
+
+    fn open_bag(&self) -> Result<RosBag, IngestError> {
+        RosBag::new(self.bag_path()).map_err(|e| IngestError::Unreadable { path: self.path.clone(), why: e.to_string() })
+    }
+
+    fn load_index(&mut self) -> Result<(), IngestError> {
+        if self.repaired.is_some() {
+            return Ok(());
+        }
+        let bag = self.open_bag()?;
+        let mut problem = None;
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let mut conns = BTreeMap::new();
+            let mut infos = Vec::new();
+            for rec in bag.index_records() {
+                match rec {
+                    Ok(IndexRecord::Connection(c)) => {
+                        conns.insert(c.id, connection_info(&c));
+                    }
+                    Ok(IndexRecord::ChunkInfo(ci)) => {
+                        let counts = ci.entries().map(|e| (e.conn_id, e.count)).collect();
+                        infos.push(ChunkInfo { pos: ci.chunk_pos, counts });
+                    }
+                    Ok(IndexRecord::IndexData(_)) => {}
+                    Err(e) => {
+                        problem = Some(format!("bag index is damaged ({e}); chunks are read in sequence"));
+                        break;
+                    }
+                }
+            }
+            (conns, infos)
+        }));
+        match result {
+            Ok((conns, infos)) => {
+                self.connections = conns;
+                self.chunk_infos = infos;
+                self.chunk_infos.sort_by_key(|c| c.pos);
+                if problem.is_none() && self.chunk_infos.len() != self.chunk_count as usize {
+                    problem = Some(format!("bag header announces {} chunks, the index lists {}", self.chunk_count, self.chunk_infos.len()));
+                }
+            }
+            Err(_) => problem = Some("bag index could not be parsed; chunks are read in sequence".into()),
+        }
+        self.index_problem = problem;
+        Ok(())
+    }
+}
+
+fn connection_info(c: &rosbag::record_types::Connection<'_>) -> ChannelInfo {
+    let mut metadata = BTreeMap::new();
+    metadata.insert("md5sum".into(), c.md5sum.iter().map(|b| format!("{b:02x}")).collect());
+    metadata.insert("callerid".into(), c.caller_id.to_owned());
+    metadata.insert("latching".into(), if c.latching { "1" } else { "0" }.into());
+    ChannelInfo {
+        id: c.id,
+        topic: c.topic.to_owned(),
+        type_name: c.tp.to_owned(),
+        message_encoding: "ros1".into(),
+        schema_encoding: "ros1msg".into(),
+        schema: c.message_definition.as_bytes().to_vec(),
+        metadata,
+    }
+}
+
+/// Parses the bag header record (after the magic line).
+fn read_bag_header(file: &mut File) -> Result<BagHeader, String> {
+    let mut magic = [0u8; 13];
+    let n = file.read(&mut magic).map_err(|e| e.to_string())?;
+    if &magic[..n] != MAGIC {
+        if magic[..n].starts_with(b"#ROSBAG V") {
+            return Err(format!("unsupported bag format `{}` (only 2.0)", String::from_utf8_lossy(&magic[..n]).trim()));
+        }
+        return Err("no ROS bag magic".into());
+    }
+    let mut len = [0u8; 4];
+    file.read_exact(&mut len).map_err(|_| "file ends inside the bag header".to_string())?;
+    let len = u32::from_le_bytes(len) as usize;
+    if len > 4096 {
+        return Err(format!("bag header record is {len} bytes, more than the format allows"));
+    }
+    let mut buf = vec![0u8; len];
+    file.read_exact(&mut buf).map_err(|_| "file ends inside the bag header".to_string())?;
+    let mut fields = BTreeMap::new();
+    let mut pos = 0usize;
+    while pos + 4 <= buf.len() {
+        let flen = u32::from_le_bytes(buf[pos..pos + 4].try_into().expect("4 bytes")) as usize;
+        let field_start = pos + 4;
+        let Some(field) = buf.get(field_start..field_start + flen) else {
+            return Err("bag header field runs past the record".into());
+        };
+        if let Some(eq) = field.iter().position(|&b| b == b'=') {
+            fields.insert(String::from_utf8_lossy(&field[..eq]).into_owned(), (field_start + eq + 1, field[eq + 1..].to_vec()));
+        }
+        pos = field_start + flen;
+    }
+    if fields.get("op").map(|(_, v)| v.as_slice()) != Some(&[0x03]) {
+        return Err("first record is not a bag header".into());
+    }
+    let (at, index_pos) = fields.get("index_pos").filter(|(_, v)| v.len() == 8).ok_or("bag header has no index_pos")?;
+    let chunk_count = fields
+        .get("chunk_count")
+        .filter(|(_, v)| v.len() == 4)
+        .map(|(_, v)| u32::from_le_bytes(v[..4].try_into().expect("4 bytes")))
+        .ok_or("bag header has no chunk_count")?;
+    Ok(BagHeader {
+        index_pos: u64::from_le_bytes(index_pos[..8].try_into().expect("8 bytes")),
+        chunk_count,
+        index_pos_at: (MAGIC.len() + 4 + at) as u64,
+    })
+}
+
+/// Copies the bag with `index_pos` pointing at its end, so the chunk section can be scanned.
+fn repaired_copy(file: &mut File, size: u64, header: &BagHeader) -> std::io::Result<tempfile::NamedTempFile> {
+    let mut tmp = tempfile::Builder::new().prefix("alc-forensics-bag-").suffix(".bag").tempfile()?;
+    file.seek(SeekFrom::Start(0))?;
+    std::io::copy(file, tmp.as_file_mut())?;
+    let f = tmp.as_file_mut();
+    f.seek(SeekFrom::Start(header.index_pos_at))?;
+    f.write_all(&size.to_le_bytes())?;
+    f.flush()?;
+    Ok(tmp)
+}
+
+impl Source for Ros1Source {
+    fn known_channels(&self) -> Vec<ChannelInfo> {
+        self.connections.values().cloned().collect()
+    }
+
+    fn read(&mut self, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> Result<(), IngestError> {
+        ctx.integrity.format_has_checksums = false;
+        ctx.writer = Some("ROS 1 bag 2.0".into());
+        if let Some(note) = &self.repair_note {
+            diags.push(DiagnosticKind::Truncated, None, None, format!("{note}; chunks are read in sequence up to the damage"));
+        }
+        if let Some(p) = &self.index_problem {
+            diags.push(DiagnosticKind::Corrupt, None, None, p.clone());
+        }
+        let bag = self.open_bag()?;
+        let use_index = self.repaired.is_none() && self.index_problem.is_none();
+        let mut reader = BagRead { selection, announced: BTreeMap::new(), known: &self.connections, ctx, diags, stop: false };
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            if use_index {
+                reader.ctx.integrity.index_used = true;
+                reader.by_index(&bag, &self.chunk_infos, sink);
+            } else {
+                reader.sequential(&bag, sink);
+            }
+        }));
+        if outcome.is_err() {
+            diags.push(DiagnosticKind::Corrupt, None, None, "the bag reader failed on damaged data; messages after the damage are not read");
+        }
+        Ok(())
+    }
+}
+
+struct BagRead<'a> {
+    selection: &'a Selection,
+    announced: BTreeMap<u32, ChannelInfo>,
+    known: &'a BTreeMap<u32, ChannelInfo>,
+    ctx: &'a mut ReadContext,
+    diags: &'a mut Diagnostics,
+    stop: bool,
+}
+
+impl BagRead<'_> {
+    fn by_index(&mut self, bag: &RosBag, infos: &[ChunkInfo], sink: &mut Sink<'_>) {
+        for info in infos {
+            self.ctx.integrity.chunks += 1;
+            let wanted = info.counts.keys().any(|c| self.known.get(c).is_none_or(|ch| self.selection.wants(&ch.topic)));
+            if !wanted {
+                self.ctx.integrity.chunks_skipped_by_index += 1;
+                for (conn, n) in &info.counts {
+                    if let Some(ch) = self.known.get(conn) {
+                        if let Some(count) = self.ctx.skipped.entry(ch.topic.clone()).or_insert(Some(0)) {
+                            *count += u64::from(*n);
+                        }
+                    }
+                }
+                continue;
+            }
+            let mut it = bag.chunk_records();
+            let delivered = match it.seek(info.pos) {
+                Err(e) => Err((format!("chunk at offset {}: {e}", info.pos), BTreeMap::new())),
+                Ok(()) => match it.next() {
+                    Some(Ok(ChunkRecord::Chunk(chunk))) => self.chunk(&chunk, info.pos, sink),
+                    Some(Ok(ChunkRecord::IndexData(_))) => Err((format!("index points to index data, not a chunk, at offset {}", info.pos), BTreeMap::new())),
+                    Some(Err(e)) => Err((format!("chunk at offset {} is damaged: {e}", info.pos), BTreeMap::new())),
+                    None => Err((format!("chunk at offset {} is missing", info.pos), BTreeMap::new())),
+                },
+            };
+            if let Err((why, got)) = delivered {
+                self.ctx.integrity.chunks_unreadable += 1;
+                self.diags.push(DiagnosticKind::Corrupt, None, None, why.clone());
+                for (conn, n) in &info.counts {
+                    let lost = u64::from(*n).saturating_sub(got.get(conn).copied().unwrap_or(0));
+                    if lost > 0 {
+                        let topic = self.known.get(conn).map(|c| c.topic.clone());
+                        self.diags.push_n(DiagnosticKind::Lost, topic.as_deref(), None, format!("messages lost: {why}"), lost);
+                    }
+                }
+            }
+            if self.stop {
+                return;
+            }
+        }
+        self.ctx.integrity.complete = true;
+    }
+
+    fn sequential(&mut self, bag: &RosBag, sink: &mut Sink<'_>) {
+        for rec in bag.chunk_records() {
+            match rec {
+                Ok(ChunkRecord::Chunk(chunk)) => {
+                    self.ctx.integrity.chunks += 1;
+                    if let Err((why, _)) = self.chunk(&chunk, 0, sink) {
+                        self.ctx.integrity.chunks_unreadable += 1;
+                        self.diags.push(DiagnosticKind::Corrupt, None, None, why);
+                    }
+                }
+                Ok(ChunkRecord::IndexData(_)) => {}
+                Err(e) => {
+                    self.diags.push(DiagnosticKind::Truncated, None, None, format!("chunk section ends in a damaged record ({e}); everything before was read"));
+                    return;
+                }
+            }
+            if self.stop {
+                return;
+            }
+        }
+        self.ctx.integrity.complete = true;
+    }
+
+    /// Delivers one chunk's messages; on damage returns why and what was delivered per connection.
+    fn chunk(&mut self, chunk: &rosbag::record_types::Chunk<'_>, pos: u64, sink: &mut Sink<'_>) -> Result<(), (String, BTreeMap<u32, u64>)> {
+        let mut got: BTreeMap<u32, u64> = BTreeMap::new();
+        for rec in chunk.messages() {
+            match rec {
+                Ok(MessageRecord::Connection(c)) => {
+                    if !self.announced.contains_key(&c.id) {
+                        let info = self.known.get(&c.id).cloned().unwrap_or_else(|| connection_info(&c));
+                        let wanted = self.selection.wants(&info.topic);
+                        self.announced.insert(c.id, info);
+                        if wanted {
+                            if let Some(info) = self.announced.get(&c.id) {
+                                if sink(SourceEvent::Channel(info)).is_break() {
+                                    self.stop = true;
+                                    return Ok(());
+                                }
+                            }
+                        }
+                    }
+                }
+                Ok(MessageRecord::MessageData(m)) => {
+                    *got.entry(m.conn_id).or_default() += 1;
+                    if !self.announced.contains_key(&m.conn_id) {
+                        if let Some(info) = self.known.get(&m.conn_id) {
+                            self.announced.insert(m.conn_id, info.clone());
+                            if self.selection.wants(&info.topic) && sink(SourceEvent::Channel(info)).is_break() {
+                                self.stop = true;
+                                return Ok(());
+                            }
+                        }
+                    }
+                    let Some(info) = self.announced.get(&m.conn_id) else {
+                        self.diags.push(DiagnosticKind::Corrupt, None, TimeNs::from_u64(m.time), format!("message on undefined connection {}", m.conn_id));
+                        continue;
+                    };
+                    if !self.selection.wants(&info.topic) {
+                        continue;
+                    }
+                    let Some(log_time) = TimeNs::from_u64(m.time) else { continue };
+                    let msg = RawMessage { channel_id: m.conn_id, log_time, publish_time: None, data: m.data };
+                    if sink(SourceEvent::Message(msg)).is_break() {
+                        self.stop = true;
+                        return Ok(());
+                    }
+                }
+                Err(e) => return Err((format!("chunk at offset {pos}: damaged record inside ({e})"), got)),
+            }
+        }
+        Ok(())
+    }
+}

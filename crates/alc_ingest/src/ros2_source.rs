@@ -1,0 +1,528 @@
+//! ROS 2 bag reader (rosbag2): a directory with `metadata.yaml` and storage files in `sqlite3`
+//! (`.db3`, read with `rusqlite`) or `mcap` format, optionally zstd-compressed per file or per
+//! message. A lone `.db3` file can be read too: its `topics` table says everything needed.
+//!
+//! Channel ids are assigned per topic across all storage files. Message counts are checked
+//! against `metadata.yaml`; a shortfall is reported as lost messages.
+
+use crate::mcap_source::McapSource;
+use crate::source::{ChannelInfo, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
+use crate::IngestError;
+use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
+use rusqlite::{Connection, OpenFlags};
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+/// The SQLite file magic.
+pub const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
+const PAGE: i64 = 4096;
+
+#[derive(Debug, Clone, Default)]
+struct TopicMeta {
+    name: String,
+    type_name: String,
+    serialization_format: String,
+    message_count: Option<u64>,
+    qos: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Compression {
+    None,
+    ZstdMessage,
+    ZstdFile,
+}
+
+pub(crate) struct Ros2Source {
+    files: Vec<PathBuf>,
+    topics: BTreeMap<String, TopicMeta>,
+    compression: Compression,
+    metadata: Vec<MetadataRecord>,
+    /// Channel per topic, with the best schema found at open.
+    channels: BTreeMap<String, ChannelInfo>,
+    problems: Vec<String>,
+}
+
+impl Ros2Source {
+    /// Opens a bag directory (or its `metadata.yaml`).
+    pub fn open_dir(dir: &Path) -> Result<Ros2Source, IngestError> {
+        let meta_path = dir.join("metadata.yaml");
+        if !meta_path.is_file() {
+            let storage: Vec<String> = std::fs::read_dir(dir)
+                .map(|rd| {
+                    rd.filter_map(Result::ok)
+                        .map(|e| e.file_name().to_string_lossy().into_owned())
+                        .filter(|n| n.ends_with(".db3") || n.ends_with(".mcap"))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let hint = if storage.is_empty() {
+                "it holds no .db3 or .mcap storage file either".to_owned()
+            } else {
+                format!("pass a storage file directly (found {})", storage.join(", "))
+            };
+            return Err(IngestError::Unreadable {
+                path: dir.to_owned(),
+                why: format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}"),
+            });
+        }
+        let text = std::fs::read_to_string(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?;
+        let yaml: serde_norway::Value = serde_norway::from_str(&text)
+            .map_err(|e| IngestError::Unreadable { path: meta_path.clone(), why: format!("metadata.yaml is not valid YAML: {e}") })?;
+        let info = yaml
+            .get("rosbag2_bagfile_information")
+            .ok_or_else(|| IngestError::Unreadable { path: meta_path.clone(), why: "metadata.yaml has no `rosbag2_bagfile_information`".into() })?;
+        let str_of = |v: Option<&serde_norway::Value>| v.and_then(|v| v.as_str()).unwrap_or_default().to_owned();
+        let compression = match (str_of(info.get("compression_format")).as_str(), str_of(info.get("compression_mode")).to_ascii_uppercase().as_str()) {
+            ("", _) => Compression::None,
+            ("zstd", "MESSAGE") => Compression::ZstdMessage,
+            ("zstd", _) => Compression::ZstdFile,
+            (other, _) => {
+                return Err(IngestError::Unreadable { path: meta_path, why: format!("unsupported bag compression `{other}`") });
+            }
+        };
+        let mut topics = BTreeMap::new();
+        for t in info.get("topics_with_message_count").and_then(|v| v.as_sequence()).into_iter().flatten() {
+            let Some(tm) = t.get("topic_metadata") else { continue };
+            let meta = TopicMeta {
+                name: str_of(tm.get("name")),
+                type_name: str_of(tm.get("type")),
+                serialization_format: str_of(tm.get("serialization_format")),
+                message_count: t.get("message_count").and_then(serde_norway::Value::as_u64),
+                qos: str_of(tm.get("offered_qos_profiles")),
+            };
+            topics.insert(meta.name.clone(), meta);
+        }
+        let files: Vec<PathBuf> = info
+            .get("relative_file_paths")
+            .and_then(|v| v.as_sequence())
+            .into_iter()
+            .flatten()
+            .filter_map(|v| v.as_str())
+            .map(|f| dir.join(f))
+            .collect();
+        if files.is_empty() {
+            return Err(IngestError::Unreadable { path: meta_path, why: "metadata.yaml lists no storage files".into() });
+        }
+        let mut entries = BTreeMap::new();
+        for key in ["version", "storage_identifier", "message_count", "compression_format", "compression_mode"] {
+            if let Some(v) = info.get(key) {
+                let s = match v {
+                    serde_norway::Value::String(s) => s.clone(),
+                    other => serde_norway::to_string(other).unwrap_or_default().trim().to_owned(),
+                };
+                entries.insert(key.to_owned(), s);
+            }
+        }
+        let mut src = Ros2Source {
+            files,
+            topics,
+            compression,
+            metadata: vec![MetadataRecord { name: "rosbag2_bagfile_information".into(), entries }],
+            channels: BTreeMap::new(),
+            problems: Vec::new(),
+        };
+        src.build_channels();
+        Ok(src)
+    }
+
+    /// Opens one `.db3` file without a `metadata.yaml`.
+    pub fn open_db3(path: &Path) -> Result<Ros2Source, IngestError> {
+        let conn = open_sqlite(path).map_err(|why| IngestError::Unreadable { path: path.to_owned(), why })?;
+        let topics = db3_topics(&conn).map_err(|why| IngestError::Unreadable { path: path.to_owned(), why })?;
+        let mut src = Ros2Source {
+            files: vec![path.to_owned()],
+            topics: topics.into_values().map(|(meta, _)| (meta.name.clone(), meta)).collect(),
+            compression: Compression::None,
+            metadata: Vec::new(),
+            channels: BTreeMap::new(),
+            problems: Vec::new(),
+        };
+        src.build_channels();
+        Ok(src)
+    }
+
+    /// Assigns channel ids by topic and picks up schemas from the storage files.
+    fn build_channels(&mut self) {
+        let mut schemas: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
+        for file in &self.files {
+            if self.compression == Compression::ZstdFile {
+                continue; // schemas come with the decompressed file at read time
+            }
+            if is_mcap(file) {
+                match McapSource::open(file) {
+                    Ok(m) => {
+                        for c in m.known_channels() {
+                            if !c.schema.is_empty() {
+                                schemas.entry(c.topic.clone()).or_insert((c.schema_encoding.clone(), c.schema.clone()));
+                            }
+                        }
+                    }
+                    Err(e) => self.problems.push(format!("{e:#}")),
+                }
+            } else if let Ok(conn) = open_sqlite(file) {
+                if let Ok(topics) = db3_topics(&conn) {
+                    for (_, (meta, def)) in topics {
+                        if let Some(def) = def {
+                            schemas.entry(meta.name.clone()).or_insert(def);
+                        }
+                    }
+                }
+            }
+        }
+        for (i, (name, meta)) in self.topics.iter().enumerate() {
+            let (schema_encoding, schema) = schemas.remove(name).unwrap_or_default();
+            let mut metadata = BTreeMap::new();
+            if !meta.qos.is_empty() {
+                metadata.insert("offered_qos_profiles".into(), meta.qos.clone());
+            }
+            self.channels.insert(
+                name.clone(),
+                ChannelInfo {
+                    id: i as u32 + 1,
+                    topic: name.clone(),
+                    type_name: meta.type_name.clone(),
+                    message_encoding: meta.serialization_format.clone(),
+                    schema_encoding,
+                    schema,
+                    metadata,
+                },
+            );
+        }
+    }
+}
+
+fn is_mcap(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "mcap")
+}
+
+fn open_sqlite(path: &Path) -> Result<Connection, String> {
+    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+        .map_err(|e| format!("cannot open SQLite storage: {e}"))?;
+    conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0))
+        .map_err(|e| format!("not a valid SQLite database: {e}"))?;
+    Ok(conn)
+}
+
+type TopicRow = (TopicMeta, Option<(String, Vec<u8>)>);
+
+/// The `topics` table (and `message_definitions` when present), keyed by db3 topic id.
+fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, String> {
+    let mut defs: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
+    if let Ok(mut stmt) = conn.prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions") {
+        let rows = stmt
+            .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?)))
+            .map_err(|e| e.to_string())?;
+        for (ty, enc, text) in rows.flatten() {
+            if !text.is_empty() {
+                defs.insert(ty, (enc, text.into_bytes()));
+            }
+        }
+    }
+    let mut stmt = conn
+        .prepare("SELECT id, name, type, serialization_format FROM topics")
+        .map_err(|e| format!("storage has no usable `topics` table: {e}"))?;
+    let rows = stmt
+        .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?)))
+        .map_err(|e| e.to_string())?;
+    let mut out = BTreeMap::new();
+    for row in rows {
+        let (id, name, ty, fmt) = row.map_err(|e| e.to_string())?;
+        let def = defs.get(&ty).cloned();
+        out.insert(id, (TopicMeta { name, type_name: ty, serialization_format: fmt, message_count: None, qos: String::new() }, def));
+    }
+    Ok(out)
+}
+
+impl Source for Ros2Source {
+    fn known_channels(&self) -> Vec<ChannelInfo> {
+        self.channels.values().cloned().collect()
+    }
+
+    fn read(&mut self, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> Result<(), IngestError> {
+        ctx.writer = Some("rosbag2".into());
+        ctx.metadata.extend(self.metadata.iter().cloned());
+        for p in &self.problems {
+            diags.push(DiagnosticKind::Corrupt, None, None, p.clone());
+        }
+        let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+        let mut announced: BTreeMap<String, bool> = BTreeMap::new();
+        let mut all_complete = true;
+        let mut stop = false;
+        let files = self.files.clone();
+        for file in &files {
+            if stop {
+                break;
+            }
+            if !file.is_file() {
+                diags.push(DiagnosticKind::Lost, None, None, format!("storage file `{}` listed in metadata.yaml is missing", file.display()));
+                all_complete = false;
+                continue;
+            }
+            let decompressed;
+            let path: &Path = if self.compression == Compression::ZstdFile {
+                match decompress_file(file) {
+                    Ok(t) => {
+                        decompressed = t;
+                        decompressed.path()
+                    }
+                    Err(e) => {
+                        diags.push(DiagnosticKind::Corrupt, None, None, format!("storage file `{}` does not decompress: {e}", file.display()));
+                        all_complete = false;
+                        continue;
+                    }
+                }
+            } else {
+                file
+            };
+            let storage_is_mcap = is_mcap(file) || file.to_string_lossy().ends_with(".mcap.zstd");
+            let mut forward = ForwardSink {
+                channels: &mut self.channels,
+                announced: &mut announced,
+                counts: &mut counts,
+                message_zstd: self.compression == Compression::ZstdMessage,
+                diags_buf: Vec::new(),
+                stop: &mut stop,
+                scratch: Vec::new(),
+            };
+            let complete = if storage_is_mcap {
+                read_mcap_storage(path, selection, ctx, diags, &mut forward, sink)?
+            } else {
+                read_db3(path, selection, diags, &mut forward, sink)
+            };
+            for (kind, topic, msg) in std::mem::take(&mut forward.diags_buf) {
+                diags.push(kind, topic.as_deref(), None, msg);
+            }
+            all_complete &= complete;
+        }
+        for (name, meta) in &self.topics {
+            let Some(expected) = meta.message_count else { continue };
+            if !selection.wants(name) {
+                ctx.skipped.insert(name.clone(), Some(expected));
+                continue;
+            }
+            let got = counts.get(name).copied().unwrap_or(0);
+            if got < expected && !stop {
+                diags.push_n(DiagnosticKind::Lost, Some(name), None, format!("metadata.yaml lists {expected} messages, the storage holds {got}"), expected - got);
+            } else if got > expected {
+                diags.push(DiagnosticKind::Note, Some(name), None, format!("storage holds {got} messages, metadata.yaml lists only {expected}"));
+            }
+        }
+        ctx.integrity.complete = all_complete;
+        Ok(())
+    }
+}
+
+/// Maps storage-file channels onto the bag's per-topic channels and counts messages.
+struct ForwardSink<'a> {
+    channels: &'a mut BTreeMap<String, ChannelInfo>,
+    announced: &'a mut BTreeMap<String, bool>,
+    counts: &'a mut BTreeMap<String, u64>,
+    message_zstd: bool,
+    diags_buf: Vec<(DiagnosticKind, Option<String>, String)>,
+    stop: &'a mut bool,
+    scratch: Vec<u8>,
+}
+
+impl ForwardSink<'_> {
+    /// Announces the topic's channel (once), filling in a schema the storage carries.
+    fn channel(&mut self, topic: &str, type_name: &str, encoding: &str, schema: Option<(&str, &[u8])>, sink: &mut Sink<'_>) -> Option<u32> {
+        let next_id = self.channels.len() as u32 + 1;
+        let ch = self.channels.entry(topic.to_owned()).or_insert_with(|| ChannelInfo {
+            id: next_id,
+            topic: topic.to_owned(),
+            type_name: type_name.to_owned(),
+            message_encoding: encoding.to_owned(),
+            schema_encoding: String::new(),
+            schema: Vec::new(),
+            metadata: BTreeMap::new(),
+        });
+        if ch.schema.is_empty() {
+            if let Some((enc, data)) = schema {
+                ch.schema_encoding = enc.to_owned();
+                ch.schema = data.to_vec();
+            }
+        }
+        let id = ch.id;
+        if !self.announced.get(topic).copied().unwrap_or(false) {
+            self.announced.insert(topic.to_owned(), true);
+            if sink(SourceEvent::Channel(ch)).is_break() {
+                *self.stop = true;
+                return None;
+            }
+        }
+        Some(id)
+    }
+
+    fn message(&mut self, topic: &str, id: u32, log_time: TimeNs, publish_time: Option<TimeNs>, data: &[u8], sink: &mut Sink<'_>) -> ControlFlow<()> {
+        *self.counts.entry(topic.to_owned()).or_default() += 1;
+        let data = if self.message_zstd {
+            match zstd::stream::decode_all(data) {
+                Ok(d) => {
+                    self.scratch = d;
+                    self.scratch.as_slice()
+                }
+                Err(e) => {
+                    self.diags_buf.push((DiagnosticKind::Undecodable, Some(topic.to_owned()), format!("message does not zstd-decompress: {e}")));
+                    return ControlFlow::Continue(());
+                }
+            }
+        } else {
+            data
+        };
+        let flow = sink(SourceEvent::Message(RawMessage { channel_id: id, log_time, publish_time, data }));
+        if flow.is_break() {
+            *self.stop = true;
+        }
+        flow
+    }
+}
+
+fn decompress_file(file: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+    let ext = if file.to_string_lossy().contains(".mcap") { ".mcap" } else { ".db3" };
+    let mut tmp = tempfile::Builder::new().prefix("alc-forensics-").suffix(ext).tempfile()?;
+    let input = std::fs::File::open(file)?;
+    zstd::stream::copy_decode(input, tmp.as_file_mut())?;
+    Ok(tmp)
+}
+
+fn read_mcap_storage(path: &Path, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, fwd: &mut ForwardSink<'_>, sink: &mut Sink<'_>) -> Result<bool, IngestError> {
+    let mut inner = match McapSource::open(path) {
+        Ok(m) => m,
+        Err(e) => {
+            diags.push(DiagnosticKind::Corrupt, None, None, format!("{e:#}"));
+            return Ok(false);
+        }
+    };
+    let mut remap: BTreeMap<u32, (String, u32)> = BTreeMap::new();
+    let mut inner_ctx = ReadContext::default();
+    let mut inner_sink = |ev: SourceEvent<'_>| -> ControlFlow<()> {
+        match ev {
+            SourceEvent::Channel(c) => {
+                let schema = (!c.schema.is_empty()).then_some((c.schema_encoding.as_str(), c.schema.as_slice()));
+                match fwd.channel(&c.topic, &c.type_name, &c.message_encoding, schema, sink) {
+                    Some(id) => {
+                        remap.insert(c.id, (c.topic.clone(), id));
+                        ControlFlow::Continue(())
+                    }
+                    None => ControlFlow::Break(()),
+                }
+            }
+            SourceEvent::Message(m) => match remap.get(&m.channel_id) {
+                Some((topic, id)) => {
+                    let (topic, id) = (topic.clone(), *id);
+                    fwd.message(&topic, id, m.log_time, m.publish_time, m.data, sink)
+                }
+                None => ControlFlow::Continue(()),
+            },
+        }
+    };
+    inner.read(selection, &mut inner_ctx, diags, &mut inner_sink)?;
+    let i = &inner_ctx.integrity;
+    let o = &mut ctx.integrity;
+    o.format_has_checksums = true;
+    o.chunks += i.chunks;
+    o.chunk_crc_verified += i.chunk_crc_verified;
+    o.chunk_crc_absent += i.chunk_crc_absent;
+    o.chunk_crc_mismatched += i.chunk_crc_mismatched;
+    o.chunks_unreadable += i.chunks_unreadable;
+    o.chunks_skipped_by_index += i.chunks_skipped_by_index;
+    o.bytes_skipped_by_index += i.bytes_skipped_by_index;
+    o.data_section_crc = i.data_section_crc;
+    o.summary_crc = i.summary_crc;
+    o.index_used |= i.index_used;
+    ctx.metadata.extend(inner_ctx.metadata);
+    Ok(i.complete)
+}
+
+/// Reads a `.db3` storage file in (timestamp, id) order, a page at a time.
+fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &mut ForwardSink<'_>, sink: &mut Sink<'_>) -> bool {
+    let conn = match open_sqlite(path) {
+        Ok(c) => c,
+        Err(why) => {
+            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {why}", path.display()));
+            return false;
+        }
+    };
+    let topics = match db3_topics(&conn) {
+        Ok(t) => t,
+        Err(why) => {
+            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {why}", path.display()));
+            return false;
+        }
+    };
+    let mut ids: BTreeMap<i64, (String, u32)> = BTreeMap::new();
+    for (tid, (meta, def)) in &topics {
+        if !selection.wants(&meta.name) {
+            continue;
+        }
+        let schema = def.as_ref().map(|(e, d)| (e.as_str(), d.as_slice()));
+        match fwd.channel(&meta.name, &meta.type_name, &meta.serialization_format, schema, sink) {
+            Some(id) => {
+                ids.insert(*tid, (meta.name.clone(), id));
+            }
+            None => return true,
+        }
+    }
+    let mut stmt = match conn.prepare(
+        "SELECT id, topic_id, timestamp, data FROM messages WHERE timestamp > ?1 OR (timestamp = ?1 AND id > ?2) ORDER BY timestamp, id LIMIT ?3",
+    ) {
+        Ok(s) => s,
+        Err(e) => {
+            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}` has no usable `messages` table: {e}", path.display()));
+            return false;
+        }
+    };
+    let (mut last_ts, mut last_id) = (i64::MIN, i64::MIN);
+    loop {
+        let mut rows = match stmt.query(rusqlite::params![last_ts, last_id, PAGE]) {
+            Ok(r) => r,
+            Err(e) => {
+                diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: query failed: {e}", path.display()));
+                return false;
+            }
+        };
+        let mut n = 0;
+        loop {
+            let row = match rows.next() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) => {
+                    diags.push(DiagnosticKind::Corrupt, None, TimeNs::from_u64(last_ts.max(0) as u64), format!("storage `{}`: damaged after this time: {e}", path.display()));
+                    return false;
+                }
+            };
+            n += 1;
+            let (id, tid, ts): (i64, i64, i64) = match (row.get(0), row.get(1), row.get(2)) {
+                (Ok(a), Ok(b), Ok(c)) => (a, b, c),
+                _ => {
+                    diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: row with bad types", path.display()));
+                    continue;
+                }
+            };
+            last_ts = ts;
+            last_id = id;
+            let Some((topic, cid)) = ids.get(&tid) else {
+                if !topics.contains_key(&tid) {
+                    diags.push(DiagnosticKind::Corrupt, None, Some(TimeNs(ts)), format!("message {id} references unknown topic id {tid}"));
+                }
+                continue;
+            };
+            let data: &[u8] = match row.get_ref(3).map(|v| v.as_bytes_or_null()) {
+                Ok(Ok(Some(d))) => d,
+                _ => {
+                    diags.push(DiagnosticKind::Undecodable, Some(topic), Some(TimeNs(ts)), "message data is not a blob");
+                    continue;
+                }
+            };
+            let (topic, cid) = (topic.clone(), *cid);
+            if fwd.message(&topic, cid, TimeNs(ts), None, data, sink).is_break() {
+                return true;
+            }
+        }
+        if n < PAGE {
+            return true;
+        }
+    }
+}

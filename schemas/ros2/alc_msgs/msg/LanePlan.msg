@@ -1,0 +1,16 @@
+# A logged planner output, like OpenPilot's PathPlan.
+# Polynomials are cubic in x (m), highest power first: [c3, c2, c1, c0]; y in m, +left.
+std_msgs/Header header
+# Desired path.
+float64[4] d_poly
+# Left and right lane polynomials (camera offset applied) and the predicted path.
+float64[4] l_poly
+float64[4] r_poly
+float64[4] p_poly
+# Lane line probabilities after OpenPilot's modifiers.
+float64 l_prob
+float64 r_prob
+float64 lane_width_m
+# lr_prob = l + r - l*r: the frame's perception confidence.
+float64 confidence
+float64 steering_wheel_angle_cmd_rad

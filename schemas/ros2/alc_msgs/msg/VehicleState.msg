@@ -1,0 +1,7 @@
+# Ego vehicle state. SI units, angles in radians (+left).
+std_msgs/Header header
+float64 speed_mps
+float64 accel_mps2
+float64 yaw_rate_rps
+float64 steering_wheel_angle_rad
+bool alc_engaged
