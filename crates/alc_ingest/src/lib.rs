@@ -29,6 +29,7 @@ mod catalog;
 mod decode;
 mod error;
 mod inspect;
+pub mod jsonschema;
 mod log;
 mod mcap_source;
 pub mod msgdef;

@@ -1,0 +1,87 @@
+//! Shared helpers of the end-to-end tests: the binary, the Python interop writers, JSON
+//! comparison.
+
+#![allow(dead_code, reason = "each test binary uses a different subset")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `../shared/data` next to the repository.
+pub fn shared_data() -> PathBuf {
+    repo_root().join("../shared/data")
+}
+
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_alc-forensics"))
+}
+
+/// The Python of the project venv (scripts/setup.sh), or `$ALC_PYTHON`.
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("ALC_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = repo_root().join(".venv/bin/python");
+    assert!(venv.exists(), "the interop tests need the Python venv with the pinned writers; run `bash scripts/setup.sh` first (or set ALC_PYTHON)");
+    venv
+}
+
+/// Runs a Python script of the repository; panics with its stderr on failure.
+pub fn run_python(script: &str, args: &[&Path]) {
+    let out = Command::new(python()).arg(repo_root().join(script)).args(args).output().expect("python runs");
+    assert!(out.status.success(), "{script} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// A scratch directory under the target dir, fresh per test binary run.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// The interop logs, generated once per test binary with the third-party writers.
+pub fn interop_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("interop");
+        run_python("tests/interop/generate.py", &[&dir]);
+        dir
+    })
+}
+
+/// Compares two JSON trees exactly; numbers compare as f64. The error names the first path
+/// that differs.
+pub fn json_eq(got: &serde_json::Value, want: &serde_json::Value, path: &str) -> Result<(), String> {
+    use serde_json::Value as J;
+    match (got, want) {
+        (J::Number(a), J::Number(b)) => {
+            let int = |n: &serde_json::Number| n.as_i64().map(i128::from).or_else(|| n.as_u64().map(i128::from));
+            let same = match (int(a), int(b)) {
+                (Some(x), Some(y)) => x == y,
+                _ => a.as_f64() == b.as_f64(),
+            };
+            if same { Ok(()) } else { Err(format!("{path}: {a} != {b}")) }
+        }
+        (J::Array(a), J::Array(b)) => {
+            if a.len() != b.len() {
+                return Err(format!("{path}: {} elements, expected {}", a.len(), b.len()));
+            }
+            a.iter().zip(b).enumerate().try_for_each(|(i, (x, y))| json_eq(x, y, &format!("{path}[{i}]")))
+        }
+        (J::Object(a), J::Object(b)) => {
+            let ka: Vec<_> = a.keys().collect();
+            let kb: Vec<_> = b.keys().collect();
+            if ka != kb {
+                return Err(format!("{path}: fields {ka:?}, expected {kb:?}"));
+            }
+            a.iter().try_for_each(|(k, v)| json_eq(v, &b[k], &format!("{path}.{k}")))
+        }
+        (a, b) if a == b => Ok(()),
+        (a, b) => Err(format!("{path}: {a} != {b}")),
+    }
+}
