@@ -47,6 +47,8 @@ pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
 pub use error::IngestError;
 pub use inspect::{inspect, InspectReport, StreamInfo, TopicSummary};
 pub use log::Log;
+pub use mcap::records as mcap_records;
+pub use mcap_source::walk_mcap_records;
 pub use profile::{accepts, map_record, MapError, MatchedBy, TopicMap};
 pub use source::{ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent};
 pub use streams::{read_streams, StreamAssignment, StreamEvent, StreamOptions, StreamSummary};

@@ -101,7 +101,11 @@ impl McapSource {
     fn indexed_plan(&self, selection: &Selection) -> Option<&Summary> {
         let Selection::Topics(_) = selection else { return None };
         let summary = self.summary.as_ref()?;
-        if summary.chunk_indexes.is_empty() {
+        if summary.chunk_indexes.is_empty() || summary.channels.is_empty() {
+            return None; // without channel records in the summary, topics cannot be planned
+        }
+        let all_known = summary.chunk_indexes.iter().flat_map(|c| c.message_index_offsets.keys()).all(|id| summary.channels.contains_key(id));
+        if !all_known {
             return None;
         }
         if let Some(stats) = &summary.statistics {
@@ -151,6 +155,20 @@ impl Source for McapSource {
         let mut state = LinearState::new(selection, self.size);
         state.run(&mut file, ctx, diags, sink).map_err(|e| IngestError::io(&self.path, e))
     }
+}
+
+/// Walks every record of an MCAP file in file order with chunks flattened: the records inside a
+/// chunk are visited in its place, as the MCAP conformance suite's streamed reader does. This is
+/// the same reader `inspect` and the stream reader use. Damage ends the walk with a diagnostic.
+pub fn walk_mcap_records(path: &Path, diags: &mut Diagnostics, visit: &mut dyn FnMut(&Record<'_>)) -> Result<ReadContext, IngestError> {
+    let src = McapSource::open(path)?;
+    let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
+    let selection = Selection::All;
+    let mut state = LinearState::new(&selection, src.size);
+    state.observer = Some(visit);
+    let mut ctx = ReadContext::default();
+    state.run(&mut file, &mut ctx, diags, &mut |_| ControlFlow::Continue(())).map_err(|e| IngestError::io(path, e))?;
+    Ok(ctx)
 }
 
 fn read_up_to(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
@@ -279,6 +297,8 @@ struct LinearState<'s> {
     after_data_end: bool,
     pending_loss: Option<PendingLoss>,
     stop: bool,
+    /// Sees every record in file order, chunks flattened (the conformance view).
+    observer: Option<&'s mut dyn FnMut(&Record<'_>)>,
 }
 
 impl<'s> LinearState<'s> {
@@ -293,6 +313,7 @@ impl<'s> LinearState<'s> {
             after_data_end: false,
             pending_loss: None,
             stop: false,
+            observer: None,
         }
     }
 
@@ -393,7 +414,7 @@ impl<'s> LinearState<'s> {
     }
 
     fn record(&mut self, opcode: u8, body: &[u8], offset: u64, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) {
-        if self.after_data_end {
+        if self.after_data_end && self.observer.is_none() {
             return; // the summary repeats what the data section held
         }
         let record = match mcap::parse_record(opcode, body) {
@@ -408,6 +429,14 @@ impl<'s> LinearState<'s> {
                 return;
             }
         };
+        if let Some(observe) = self.observer.as_mut() {
+            if !matches!(record, Record::Chunk { .. }) {
+                observe(&record);
+            }
+            if self.after_data_end {
+                return;
+            }
+        }
         match record {
             Record::Chunk { header, data } => self.chunk(&header, &data, offset, ctx, diags, sink),
             Record::MessageIndex(idx) => self.message_index(&idx, diags),
@@ -479,6 +508,9 @@ impl<'s> LinearState<'s> {
         ctx.integrity.chunks += 1;
         let mut delivered = BTreeMap::new();
         let outcome = for_each_chunk_record(header, compressed, |rec| {
+            if let Some(observe) = self.observer.as_mut() {
+                observe(&rec);
+            }
             self.inner_record(rec, offset, diags, sink, Some(&mut delivered));
             if self.stop { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
         });
