@@ -101,7 +101,13 @@ pub struct Diagnostic {
     pub count: u64,
     /// Log time of the last occurrence, if known.
     pub last_time_ns: Option<TimeNs>,
+    /// Other distinct messages of later occurrences (a few, for the record).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub examples: Vec<String>,
 }
+
+/// How many distinct later messages a diagnostic keeps besides the first.
+const MAX_EXAMPLES: usize = 4;
 
 impl fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -115,6 +121,9 @@ impl fmt::Display for Diagnostic {
         write!(f, ": {}", self.message)?;
         if self.count > 1 {
             write!(f, " (x{})", self.count)?;
+        }
+        for example in &self.examples {
+            write!(f, "; also: {example}")?;
         }
         Ok(())
     }
@@ -153,6 +162,12 @@ impl Diagnostics {
             if time.is_some() {
                 entry.last_time_ns = time;
             }
+            if entry.examples.len() < MAX_EXAMPLES {
+                let message = message.into();
+                if message != entry.message && !entry.examples.contains(&message) {
+                    entry.examples.push(message);
+                }
+            }
             return;
         }
         self.entries.insert(
@@ -164,6 +179,7 @@ impl Diagnostics {
                 message: message.into(),
                 count,
                 last_time_ns: time,
+                examples: Vec::new(),
             },
         );
     }
@@ -172,6 +188,9 @@ impl Diagnostics {
     pub fn extend(&mut self, other: Diagnostics) {
         for (key, d) in other.entries {
             self.push_n(d.kind, d.topic.as_deref(), d.time_ns, d.message, d.count);
+            for example in d.examples {
+                self.push_n(d.kind, d.topic.as_deref(), None, example, 0);
+            }
             if let (Some(entry), Some(last)) = (self.entries.get_mut(&key), d.last_time_ns) {
                 entry.last_time_ns = Some(last);
             }
@@ -214,6 +233,7 @@ mod tests {
         assert_eq!(e[0].topic.as_deref(), Some("/a"));
         assert_eq!(e[1].message, "first b");
         assert_eq!(e[1].count, 2);
+        assert_eq!(e[1].examples, ["second b"]);
         assert_eq!(e[1].last_time_ns, Some(TimeNs(9)));
         assert_eq!(d.count(DiagnosticKind::Lost), 12);
         assert!(d.has_damage());

@@ -376,6 +376,12 @@ impl<'s> LinearState<'s> {
                 None,
                 format!("file ends inside a record after byte {at} (file size {}); everything before was read", self.size),
             ),
+            McapError::RecordTooLarge { opcode, len } => diags.push(
+                DiagnosticKind::Truncated,
+                None,
+                None,
+                format!("record with opcode {opcode:#04x} at byte {at} claims {len} bytes but the file ends first ({} bytes): truncated, or the length is corrupt; everything before was read", self.size),
+            ),
             McapError::BadMagic if at == 0 => diags.push(DiagnosticKind::Corrupt, None, None, "bad start magic"),
             McapError::BadMagic => diags.push(DiagnosticKind::Corrupt, None, None, format!("bad end magic after byte {at}")),
             other => diags.push(DiagnosticKind::Corrupt, None, None, format!("unreadable record at byte {at}: {other}; reading stopped there")),
@@ -538,7 +544,7 @@ enum ChunkOutcome {
     Ok,
     Stopped,
     CrcMismatch { saved: u32, calculated: u32 },
-    Failed(McapError),
+    Failed(String),
 }
 
 enum ChunkFate {
@@ -546,34 +552,83 @@ enum ChunkFate {
     Damaged,
 }
 
-/// Decompresses a chunk and hands every record inside to `f`.
+/// No chunk may claim more uncompressed bytes than this (a corrupt size must not allocate).
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// Decompresses a chunk's records, checking the claimed size before allocating.
+fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, String> {
+    let size = header.uncompressed_size;
+    if size > MAX_CHUNK_BYTES {
+        return Err(format!("claims {size} uncompressed bytes, more than the {MAX_CHUNK_BYTES} a chunk may hold"));
+    }
+    let size = size as usize;
+    let out = match header.compression.as_str() {
+        "" => {
+            if compressed.len() != size {
+                return Err(format!("uncompressed chunk holds {} bytes but claims {size}", compressed.len()));
+            }
+            return Ok(std::borrow::Cow::Borrowed(compressed));
+        }
+        "zstd" => zstd::bulk::decompress(compressed, size).map_err(|e| format!("zstd: {e}"))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            let decoder = lz4::Decoder::new(compressed).map_err(|e| format!("lz4: {e}"))?;
+            decoder.take(size as u64 + 1).read_to_end(&mut out).map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("unsupported chunk compression `{other}`")),
+    };
+    if out.len() != size {
+        return Err(format!("decompresses to {} bytes but claims {size}", out.len()));
+    }
+    Ok(std::borrow::Cow::Owned(out))
+}
+
+/// Decompresses a chunk, verifies its CRC and hands every record inside to `f`.
 fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl FnMut(Record<'_>) -> ControlFlow<()>) -> ChunkOutcome {
-    let reader = match mcap::read::ChunkReader::new(header.clone(), compressed) {
+    let records = match decompress_chunk(header, compressed) {
         Ok(r) => r,
         Err(e) => return ChunkOutcome::Failed(e),
     };
-    for rec in reader {
-        match rec {
-            Ok(record) => {
-                if f(record).is_break() {
-                    return ChunkOutcome::Stopped;
-                }
-            }
-            Err(McapError::BadChunkCrc { saved, calculated }) => return ChunkOutcome::CrcMismatch { saved, calculated },
-            Err(e) => return ChunkOutcome::Failed(e),
+    let crc = match header.uncompressed_crc {
+        0 => None,
+        saved => Some((saved, crc32fast::hash(&records))),
+    };
+    let mut pos = 0usize;
+    while pos < records.len() {
+        let Some(head) = records.get(pos..pos + 9) else {
+            return ChunkOutcome::Failed(format!("record header cut off at byte {pos} of the chunk"));
+        };
+        let opcode = head[0];
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        let end = (pos as u64 + 9).checked_add(len).filter(|&e| e <= records.len() as u64);
+        let Some(end) = end else {
+            return ChunkOutcome::Failed(format!("record at byte {pos} claims {len} bytes, past the end of the chunk"));
+        };
+        let record = match mcap::parse_record(opcode, &records[pos + 9..end as usize]) {
+            Ok(r) => r,
+            Err(e) => return ChunkOutcome::Failed(format!("record at byte {pos} (opcode {opcode:#04x}) does not parse: {e}")),
+        };
+        if f(record).is_break() {
+            return ChunkOutcome::Stopped;
         }
+        pos = end as usize;
     }
-    ChunkOutcome::Ok
+    match crc {
+        Some((saved, calculated)) if saved != calculated => ChunkOutcome::CrcMismatch { saved, calculated },
+        _ => ChunkOutcome::Ok,
+    }
 }
 
 fn account_chunk(header: &ChunkHeader, outcome: ChunkOutcome, offset: u64, t: Option<TimeNs>, ctx: &mut ReadContext, diags: &mut Diagnostics) -> ChunkFate {
     let compression = if header.compression.is_empty() { "uncompressed" } else { header.compression.as_str() };
+    if header.uncompressed_crc == 0 {
+        ctx.integrity.chunk_crc_absent += 1;
+        diags.push(DiagnosticKind::CrcAbsent, None, t, format!("chunk at offset {offset} ({compression}) stores CRC 0: its content cannot be verified"));
+    }
     match outcome {
         ChunkOutcome::Ok | ChunkOutcome::Stopped => {
-            if header.uncompressed_crc == 0 {
-                ctx.integrity.chunk_crc_absent += 1;
-                diags.push(DiagnosticKind::CrcAbsent, None, t, format!("chunk at offset {offset} ({compression}) stores CRC 0: its content cannot be verified"));
-            } else {
+            if header.uncompressed_crc != 0 {
                 ctx.integrity.chunk_crc_verified += 1;
             }
             ChunkFate::Intact

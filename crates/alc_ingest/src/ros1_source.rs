@@ -32,8 +32,13 @@ pub(crate) struct Ros1Source {
     connections: BTreeMap<u32, ChannelInfo>,
     chunk_infos: Vec<ChunkInfo>,
     chunk_count: u32,
-    index_problem: Option<String>,
+    index_problem: Option<(DiagnosticKind, String)>,
+    /// The file ends inside the 4 KiB bag header area: nothing after the header exists.
+    cut_in_header: Option<u64>,
 }
+
+/// The bag header record and its padding fill this many bytes after the magic line.
+const HEADER_AREA: u64 = 4096;
 
 /// The fields of the bag header record that locate the index.
 struct BagHeader {
@@ -56,8 +61,13 @@ impl Ros1Source {
             chunk_infos: Vec::new(),
             chunk_count: header.chunk_count,
             index_problem: None,
+            cut_in_header: None,
         };
-        let start = MAGIC.len() as u64 + 4096;
+        let start = MAGIC.len() as u64 + HEADER_AREA;
+        if size < start {
+            src.cut_in_header = Some(size);
+            return Ok(src);
+        }
         if header.index_pos == 0 || header.index_pos > size || header.index_pos < start.min(size) {
             let why = if header.index_pos == 0 {
                 "the bag has no index (recording was not closed)".to_owned()
@@ -98,8 +108,12 @@ impl Ros1Source {
                         infos.push(ChunkInfo { pos: ci.chunk_pos, counts });
                     }
                     Ok(IndexRecord::IndexData(_)) => {}
+                    Err(rosbag::Error::OutOfBounds) => {
+                        problem = Some((DiagnosticKind::Truncated, "the bag index is cut off (the file ends inside it); chunks are read in sequence".to_owned()));
+                        break;
+                    }
                     Err(e) => {
-                        problem = Some(format!("bag index is damaged ({e}); chunks are read in sequence"));
+                        problem = Some((DiagnosticKind::Corrupt, format!("bag index is damaged ({e}); chunks are read in sequence")));
                         break;
                     }
                 }
@@ -112,10 +126,10 @@ impl Ros1Source {
                 self.chunk_infos = infos;
                 self.chunk_infos.sort_by_key(|c| c.pos);
                 if problem.is_none() && self.chunk_infos.len() != self.chunk_count as usize {
-                    problem = Some(format!("bag header announces {} chunks, the index lists {}", self.chunk_count, self.chunk_infos.len()));
+                    problem = Some((DiagnosticKind::Corrupt, format!("bag header announces {} chunks, the index lists {}; chunks are read in sequence", self.chunk_count, self.chunk_infos.len())));
                 }
             }
-            Err(_) => problem = Some("bag index could not be parsed; chunks are read in sequence".into()),
+            Err(_) => problem = Some((DiagnosticKind::Corrupt, "bag index could not be parsed; chunks are read in sequence".into())),
         }
         self.index_problem = problem;
         Ok(())
@@ -208,8 +222,13 @@ impl Source for Ros1Source {
         if let Some(note) = &self.repair_note {
             diags.push(DiagnosticKind::Truncated, None, None, format!("{note}; chunks are read in sequence up to the damage"));
         }
-        if let Some(p) = &self.index_problem {
-            diags.push(DiagnosticKind::Corrupt, None, None, p.clone());
+        if let Some((kind, p)) = &self.index_problem {
+            diags.push(*kind, None, None, p.clone());
+        }
+        if let Some(size) = self.cut_in_header {
+            let area = MAGIC.len() as u64 + HEADER_AREA;
+            diags.push(DiagnosticKind::Truncated, None, None, format!("the file ends inside the bag header area ({size} of {area} bytes): it holds no chunk"));
+            return Ok(());
         }
         let bag = self.open_bag()?;
         let use_index = self.repaired.is_none() && self.index_problem.is_none();
@@ -224,6 +243,9 @@ impl Source for Ros1Source {
         }));
         if outcome.is_err() {
             diags.push(DiagnosticKind::Corrupt, None, None, "the bag reader failed on damaged data; messages after the damage are not read");
+        }
+        if self.repaired.is_some() || self.index_problem.is_some() {
+            ctx.integrity.complete = false;
         }
         Ok(())
     }
