@@ -240,7 +240,7 @@ def write_json_mcap(path, messages):
 def write_cdr_mcap(path, messages):
     with open(path, "wb") as f:
         w = Ros2McapWriter(f, chunk_size=8192, compression=CompressionType.LZ4)
-        schemas = {t: w.register_msgdef(t, ros2msg_definition(t)) for t in set(TOPICS.values())}
+        schemas = {t: w.register_msgdef(t, ros2msg_definition(t)) for t in sorted(set(TOPICS.values()))}
         for topic, log, value in messages:
             w.write_message(topic, schemas[TOPICS[topic]], value, log_time=log, publish_time=log - 100)
         w.finish()

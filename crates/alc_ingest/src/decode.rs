@@ -80,9 +80,8 @@ fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
     let undecodable = |e: WireError| DecodeError { kind: DiagnosticKind::Undecodable, what: e.to_string() };
     let (decoded, max_trailing): (Decoded, usize) = match codec {
         Codec::Json => {
-            let json: serde_json::Value = serde_json::from_slice(data)
-                .map_err(|e| DecodeError { kind: DiagnosticKind::Undecodable, what: format!("invalid JSON: {e}") })?;
-            return Ok(Value::from_json(json));
+            return serde_json::from_slice::<Value>(data)
+                .map_err(|e| DecodeError { kind: DiagnosticKind::Undecodable, what: format!("invalid JSON: {e}") });
         }
         Codec::Cdr(layout) => (decode_cdr(layout, data).map_err(undecodable)?, CDR_MAX_PADDING),
         Codec::Ros1(layout) => (decode_ros1(layout, data).map_err(undecodable)?, 0),

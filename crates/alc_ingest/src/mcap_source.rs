@@ -738,6 +738,16 @@ impl IndexedRead<'_> {
     }
 
     fn load_chunk(&mut self, idx: &ChunkIndex, wanted: &BTreeMap<u16, ChannelInfo>, slab: &mut Vec<Option<Pending>>, heap: &mut BinaryHeap<Reverse<(u64, usize)>>) {
+        let mixed = idx.message_index_offsets.keys().any(|k| !wanted.contains_key(k));
+        if idx.compression.is_empty() && mixed {
+            if let Some(found) = self.read_through_message_index(idx, wanted) {
+                for p in found {
+                    heap.push(Reverse((p.log_time, slab.len())));
+                    slab.push(Some(p));
+                }
+                return;
+            }
+        }
         let offset = idx.chunk_start_offset;
         let t = TimeNs::from_u64(idx.message_start_time);
         let body = match read_record_at(self.file, self.size, offset, Some(idx.chunk_length)) {
@@ -772,6 +782,54 @@ impl IndexedRead<'_> {
         if let ChunkFate::Damaged = account_chunk(&header, outcome, offset, t, self.ctx, self.diags) {
             self.count_lost(idx, &delivered);
         }
+    }
+
+    /// Reads only the selected channels' messages of an uncompressed chunk, at the offsets its
+    /// message index gives, skipping the other channels' bytes (e.g. camera frames) on disk.
+    /// `None` when the index does not lead to valid messages; the caller then reads the whole
+    /// chunk. The chunk's CRC cannot be checked this way.
+    fn read_through_message_index(&mut self, idx: &ChunkIndex, wanted: &BTreeMap<u16, ChannelInfo>) -> Option<Vec<Pending>> {
+        let data_start = idx.compressed_data_offset().ok()?;
+        let data_len = idx.compressed_size;
+        let mut head = [0u8; 9 + 8 + 8 + 8 + 4];
+        self.file.seek(SeekFrom::Start(idx.chunk_start_offset)).ok()?;
+        self.file.read_exact(&mut head).ok()?;
+        if head[0] != op::CHUNK {
+            return None;
+        }
+        let crc = u32::from_le_bytes(head[33..37].try_into().ok()?);
+        let mut found = Vec::new();
+        let mut bytes_read = 0u64;
+        for (&channel, &mi_offset) in idx.message_index_offsets.iter().filter(|(c, _)| wanted.contains_key(c)) {
+            let (opcode, body) = read_record_at(self.file, self.size, mi_offset, None).ok()?;
+            let Ok(Record::MessageIndex(mi)) = mcap::parse_record(opcode, &body) else { return None };
+            if mi.channel_id != channel {
+                return None;
+            }
+            for entry in &mi.records {
+                let at = data_start.checked_add(entry.offset)?;
+                let (opcode, body) = read_record_at(self.file, self.size, at, None).ok()?;
+                if entry.offset + 9 + body.len() as u64 > data_len {
+                    return None;
+                }
+                let Ok(Record::Message { header, data }) = mcap::parse_record(opcode, &body) else { return None };
+                if header.channel_id != channel || header.log_time != entry.log_time {
+                    return None;
+                }
+                bytes_read += 9 + body.len() as u64;
+                found.push(Pending { channel_id: channel, log_time: header.log_time, publish_time: header.publish_time, data: data.into_owned() });
+            }
+        }
+        let integrity = &mut self.ctx.integrity;
+        integrity.chunks_read_via_message_index += 1;
+        integrity.bytes_skipped_by_index += idx.chunk_length.saturating_sub(bytes_read);
+        if crc == 0 {
+            integrity.chunk_crc_absent += 1;
+            self.diags.push(DiagnosticKind::CrcAbsent, None, TimeNs::from_u64(idx.message_start_time), format!("chunk at offset {} (uncompressed) stores CRC 0: its content cannot be verified", idx.chunk_start_offset));
+        } else {
+            integrity.chunk_crc_not_checked += 1;
+        }
+        Some(found)
     }
 
     fn chunk_lost(&mut self, idx: &ChunkIndex, delivered: &BTreeMap<u16, u64>, why: String) {

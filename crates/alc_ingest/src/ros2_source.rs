@@ -428,6 +428,8 @@ fn read_mcap_storage(path: &Path, selection: &Selection, ctx: &mut ReadContext, 
     o.chunk_crc_mismatched += i.chunk_crc_mismatched;
     o.chunks_unreadable += i.chunks_unreadable;
     o.chunks_skipped_by_index += i.chunks_skipped_by_index;
+    o.chunks_read_via_message_index += i.chunks_read_via_message_index;
+    o.chunk_crc_not_checked += i.chunk_crc_not_checked;
     o.bytes_skipped_by_index += i.bytes_skipped_by_index;
     o.data_section_crc = i.data_section_crc;
     o.summary_crc = i.summary_crc;

@@ -107,6 +107,12 @@ pub struct Integrity {
     pub chunks_unreadable: u64,
     /// Chunks not read because the index showed they hold no selected channel.
     pub chunks_skipped_by_index: u64,
+    /// Uncompressed chunks of which only the selected channels' messages were read, at the
+    /// offsets of their message index (their CRC cannot be checked that way).
+    pub chunks_read_via_message_index: u64,
+    /// CRCs present but not checked because the chunk was read through its message index.
+    pub chunk_crc_not_checked: u64,
+    /// Bytes of chunks not read thanks to the index.
     pub bytes_skipped_by_index: u64,
     pub data_section_crc: CrcStatus,
     pub summary_crc: CrcStatus,
