@@ -352,3 +352,45 @@ mod tests {
         assert_eq!(out.value.get("s"), Some(&Value::String("ok".into())));
     }
 }
+
+#[cfg(test)]
+mod fuzz {
+    //! Arbitrary bytes against real layouts: the decoders return errors, never panic or
+    //! allocate beyond the input.
+    use super::*;
+    use crate::catalog::ros2_registry;
+    use crate::msgdef::{Dialect, Registry};
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #[test]
+        fn cdr_never_panics(data in proptest::collection::vec(any::<u8>(), 0..600), which in 0usize..4) {
+            let ty = ["alc_msgs/msg/LanePerception", "sensor_msgs/msg/CameraInfo", "nav_msgs/msg/Odometry", "alc_msgs/msg/LanePlan"][which];
+            let layout = ros2_registry().compile(ty, None).expect("catalogue");
+            let mut framed = vec![0, 1, 0, 0];
+            framed.extend(&data);
+            let _ = decode_cdr(&layout, &framed);
+            let _ = decode_cdr(&layout, &data);
+        }
+
+        #[test]
+        fn ros1_never_panics(data in proptest::collection::vec(any::<u8>(), 0..400)) {
+            let text = "Header header\nstring name\nfloat64[] xs\nuint8[4] b\ntime t\nInner[] inner\n===\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n===\nMSG: p/Inner\nint16 a\nstring[] s\n";
+            let layout = Registry::parse("p/T", text, Dialect::Ros1).expect("parse").compile("p/T", None).expect("compile");
+            let _ = decode_ros1(&layout, &data);
+        }
+
+        #[test]
+        fn msgdef_parser_never_panics(text in "[a-z0-9_/\\[\\]<=# \n=:-]{0,200}") {
+            if let Ok(reg) = Registry::parse("a/B", &text, Dialect::Ros2) {
+                let _ = reg.compile("a/B", None);
+            }
+        }
+
+        #[test]
+        fn json_never_panics(data in proptest::collection::vec(any::<u8>(), 0..300)) {
+            let _ = serde_json::from_slice::<Value>(&data);
+        }
+    }
+}
