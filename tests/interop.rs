@@ -5,7 +5,7 @@
 mod common;
 
 use alc_core::{Diagnostics, StreamKind, StreamRecord, TimeNs};
-use alc_ingest::{read_streams, ChannelDecoder, ChannelInfo, Log, Selection, SourceEvent, StreamOptions};
+use alc_ingest::{read_streams, Log, StreamOptions};
 use common::{bin, interop_dir, json_eq};
 use serde_json::Value as J;
 use std::collections::BTreeMap;
@@ -20,29 +20,9 @@ fn files(exp: &J) -> Vec<(String, &J)> {
     exp["files"].as_object().expect("files").iter().map(|(k, v)| (k.clone(), v)).collect()
 }
 
-/// Every message of `name`, decoded, as `(log_time, topic, json)` sorted by time then topic.
 fn decode_all(name: &str) -> Vec<(i64, String, J, Option<i64>)> {
-    let mut log = Log::open(&interop_dir().join(name)).expect("opens");
-    let mut diags = Diagnostics::default();
-    let mut channels: BTreeMap<u32, (ChannelInfo, ChannelDecoder)> = BTreeMap::new();
-    let mut out = Vec::new();
-    log.read_raw(&Selection::All, &mut diags, &mut |ev| {
-        match ev {
-            SourceEvent::Channel(c) => {
-                channels.insert(c.id, (c.clone(), ChannelDecoder::new(c)));
-            }
-            SourceEvent::Message(m) => {
-                let (info, dec) = &channels[&m.channel_id];
-                let outcome = dec.decode(m.data).unwrap_or_else(|e| panic!("{name} {}: {e}", info.topic));
-                assert_eq!(outcome.fallback_note, None, "{name} {} needed the fallback schema", info.topic);
-                out.push((m.log_time.0, info.topic.clone(), outcome.value.to_json(), m.publish_time.map(|t| t.0)));
-            }
-        }
-        ControlFlow::Continue(())
-    })
-    .expect("reads");
-    assert!(!diags.has_damage(), "{name}: {:?}", diags.entries());
-    out.sort_by(|a, b| (a.0, &a.1).cmp(&(b.0, &b.1)));
+    let (out, diags) = common::decode_all(&interop_dir().join(name));
+    assert!(diags.is_empty() || diags.entries().iter().all(|d| d.kind == alc_core::DiagnosticKind::CrcAbsent), "{name}: {:?}", diags.entries());
     out
 }
 

@@ -5,40 +5,14 @@
 mod common;
 
 use alc_core::{DiagnosticKind, Diagnostics};
-use alc_ingest::{ChannelDecoder, ChannelInfo, Log, Selection, SourceEvent};
 use common::{bin, json_eq, run_python, scratch, shared_data};
 use serde_json::Value as J;
 use std::collections::BTreeMap;
-use std::ops::ControlFlow;
 use std::path::Path;
 
-/// `(log_time, topic, value)` sorted by time and topic (stable), with the diagnostics.
 fn decode(path: &Path) -> (Vec<(i64, String, J)>, Diagnostics) {
-    let mut log = Log::open(path).expect("opens");
-    let mut diags = Diagnostics::default();
-    let mut chans: BTreeMap<u32, (ChannelInfo, ChannelDecoder)> = BTreeMap::new();
-    let mut out = Vec::new();
-    let mut notes = Diagnostics::default();
-    log.read_raw(&Selection::All, &mut diags, &mut |ev| {
-        match ev {
-            SourceEvent::Channel(c) => {
-                chans.insert(c.id, (c.clone(), ChannelDecoder::new(c)));
-            }
-            SourceEvent::Message(m) => {
-                let (info, dec) = &chans[&m.channel_id];
-                let outcome = dec.decode(m.data).unwrap_or_else(|e| panic!("{} {}: {e}", path.display(), info.topic));
-                if let Some(note) = outcome.fallback_note {
-                    notes.push(DiagnosticKind::SchemaMismatch, Some(&info.topic), Some(m.log_time), note);
-                }
-                out.push((m.log_time.0, info.topic.clone(), outcome.value.to_json()));
-            }
-        }
-        ControlFlow::Continue(())
-    })
-    .expect("reads");
-    diags.extend(notes);
-    out.sort_by(|a, b| (a.0, &a.1).cmp(&(b.0, &b.1)));
-    (out, diags)
+    let (out, diags) = common::decode_all(path);
+    (out.into_iter().map(|(t, topic, v, _)| (t, topic, v)).collect(), diags)
 }
 
 fn reference(args: &[&Path], name: &str) -> J {

@@ -85,3 +85,36 @@ pub fn json_eq(got: &serde_json::Value, want: &serde_json::Value, path: &str) ->
         (a, b) => Err(format!("{path}: {a} != {b}")),
     }
 }
+
+/// Every message of a log decoded with its channel's decoder, as `(log_time, topic, json,
+/// publish_time)` sorted by time and topic (stable); messages the built-in definition had to
+/// decode are recorded as `schema_mismatch` diagnostics.
+pub fn decode_all(path: &Path) -> (Vec<(i64, String, serde_json::Value, Option<i64>)>, alc_core::Diagnostics) {
+    use alc_ingest::{ChannelDecoder, ChannelInfo, Log, Selection, SourceEvent};
+    use std::collections::BTreeMap;
+    let mut log = Log::open(path).expect("opens");
+    let mut diags = alc_core::Diagnostics::default();
+    let mut notes = alc_core::Diagnostics::default();
+    let mut channels: BTreeMap<u32, (ChannelInfo, ChannelDecoder)> = BTreeMap::new();
+    let mut out = Vec::new();
+    log.read_raw(&Selection::All, &mut diags, &mut |ev| {
+        match ev {
+            SourceEvent::Channel(c) => {
+                channels.insert(c.id, (c.clone(), ChannelDecoder::new(c)));
+            }
+            SourceEvent::Message(m) => {
+                let (info, dec) = &channels[&m.channel_id];
+                let outcome = dec.decode(m.data).unwrap_or_else(|e| panic!("{} {}: {e}", path.display(), info.topic));
+                if let Some(note) = outcome.fallback_note {
+                    notes.push(alc_core::DiagnosticKind::SchemaMismatch, Some(&info.topic), Some(m.log_time), note);
+                }
+                out.push((m.log_time.0, info.topic.clone(), outcome.value.to_json(), m.publish_time.map(|t| t.0)));
+            }
+        }
+        std::ops::ControlFlow::Continue(())
+    })
+    .expect("reads");
+    diags.extend(notes);
+    out.sort_by(|a, b| (a.0, &a.1).cmp(&(b.0, &b.1)));
+    (out, diags)
+}

@@ -153,34 +153,8 @@ impl<'a> Wire<'a> {
     fn read_array(&mut self, element: &Layout, n: usize) -> Result<Value, WireError> {
         match element {
             Layout::Primitive(Primitive::UInt8) => Ok(Value::Bytes(self.take(n)?.to_vec())),
-            Layout::Primitive(Primitive::Float32) => {
-                self.align(4)?;
-                let bytes = self.take(n.checked_mul(4).ok_or_else(|| self.err("array too long"))?)?;
-                let le = self.le;
-                Ok(Value::F32s(
-                    bytes
-                        .chunks_exact(4)
-                        .map(|c| {
-                            let b = [c[0], c[1], c[2], c[3]];
-                            if le { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) }
-                        })
-                        .collect(),
-                ))
-            }
-            Layout::Primitive(Primitive::Float64) => {
-                self.align(8)?;
-                let bytes = self.take(n.checked_mul(8).ok_or_else(|| self.err("array too long"))?)?;
-                let le = self.le;
-                Ok(Value::F64s(
-                    bytes
-                        .chunks_exact(8)
-                        .map(|c| {
-                            let b: [u8; 8] = c.try_into().expect("chunks of 8");
-                            if le { f64::from_le_bytes(b) } else { f64::from_be_bytes(b) }
-                        })
-                        .collect(),
-                ))
-            }
+            Layout::Primitive(Primitive::Float32) => Ok(Value::F32s(self.read_floats(n, f32::from_le_bytes, f32::from_be_bytes)?)),
+            Layout::Primitive(Primitive::Float64) => Ok(Value::F64s(self.read_floats(n, f64::from_le_bytes, f64::from_be_bytes)?)),
             other => {
                 let min = min_size(other, 0).max(1);
                 if n.saturating_mul(min) > self.remaining() {
@@ -193,6 +167,14 @@ impl<'a> Wire<'a> {
                 Ok(Value::Array(items))
             }
         }
+    }
+
+    /// `n` floats of `N` bytes in one aligned block.
+    fn read_floats<T, const N: usize>(&mut self, n: usize, le: fn([u8; N]) -> T, be: fn([u8; N]) -> T) -> Result<Vec<T>, WireError> {
+        self.align(N)?;
+        let bytes = self.take(n.checked_mul(N).ok_or_else(|| self.err("array too long"))?)?;
+        let from = if self.le { le } else { be };
+        Ok(bytes.chunks_exact(N).map(|c| from(c.try_into().expect("chunks of N bytes"))).collect())
     }
 
     fn read_element(&mut self, element: &Layout) -> Result<Value, WireError> {
