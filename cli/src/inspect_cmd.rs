@@ -68,7 +68,7 @@ fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
         writeln!(out, "    none recognised (hint: map topics with --topic STREAM=TOPIC or a [topics] config)")?;
     }
     for s in &r.streams {
-        writeln!(out, "    {:14} {} ({:?}): {} valid of {}", s.stream.key(), s.topic, s.matched_by, s.valid, s.count)?;
+        writeln!(out, "    {:14} {} ({}): {} valid of {}", s.stream.key(), s.topic, s.matched_by, s.valid, s.count)?;
     }
     let i = &r.integrity;
     writeln!(out)?;

@@ -28,6 +28,16 @@ pub enum MatchedBy {
     MessageType,
 }
 
+impl std::fmt::Display for MatchedBy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            MatchedBy::Config => "configured",
+            MatchedBy::DefaultTopic => "default topic",
+            MatchedBy::MessageType => "by message type",
+        })
+    }
+}
+
 /// Which topic feeds which stream. Starts from the defaults; a TOML file and `stream=topic`
 /// command-line specs override them.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
