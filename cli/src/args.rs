@@ -18,6 +18,8 @@ pub struct Cli {
 pub enum Command {
     /// Show what a drive log (MCAP, ROS 1 bag, ROS 2 bag directory) contains.
     Inspect(InspectArgs),
+    /// Simulate a drive with OpenPilot's lane centering in the loop and write it as a log.
+    Simulate(SimulateArgs),
     /// Print a shell completion script.
     Completions(CompletionsArgs),
 }
@@ -73,4 +75,110 @@ pub fn completions(shell: clap_complete::Shell) -> Result<u8, Failure> {
     use std::io::Write;
     std::io::stdout().write_all(&out).context("writing completions")?;
     Ok(crate::exit::OK)
+}
+
+/// Which road to drive.
+#[derive(Debug, Clone)]
+pub enum RoadArg {
+    Straight,
+    Curved,
+    Comma2k19(PathBuf),
+}
+
+impl std::str::FromStr for RoadArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "straight" => Ok(RoadArg::Straight),
+            "curved" => Ok(RoadArg::Curved),
+            _ => match s.strip_prefix("comma2k19:") {
+                Some(p) if !p.is_empty() => Ok(RoadArg::Comma2k19(PathBuf::from(p))),
+                _ => Err("expected straight, curved or comma2k19:PATH".into()),
+            },
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum AttackArg {
+    None,
+    Drp,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum SideArg {
+    Left,
+    Right,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum EncodingArg {
+    Json,
+    Cdr,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum PlantArg {
+    /// OpenPilot's dynamic single-track model (plant and MPC agree).
+    DynamicBicycle,
+    /// The DRP evaluation's kinematic bicycle.
+    KinematicBicycle,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum MpcArg {
+    /// One Gauss-Newton iteration per step, as OpenPilot.
+    Rti,
+    /// Iterate each step to convergence.
+    Converge,
+}
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Road: straight, curved, or comma2k19:PATH (a comma2k19 segment directory).
+    #[arg(long, default_value = "straight", value_name = "ROAD")]
+    pub road: RoadArg,
+    /// Curvature of the `curved` road, 1/m (+left).
+    #[arg(long, default_value_t = 1.0 / 2000.0, allow_negative_numbers = true)]
+    pub curvature_per_m: f64,
+    /// Speed, m/s. On a recorded trace the recorded CAN speed is followed unless this is given.
+    #[arg(long)]
+    pub speed_mps: Option<f64>,
+    #[arg(long, default_value_t = 20.0)]
+    pub duration_s: f64,
+    #[arg(long, default_value_t = 3.6)]
+    pub lane_width_m: f64,
+    /// Initial offset from the lane centre, m (+left).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub start_offset_m: f64,
+    #[arg(long, value_enum, default_value = "none")]
+    pub attack: AttackArg,
+    #[arg(long, value_enum, default_value = "left")]
+    pub attack_side: SideArg,
+    /// Road distance from the start position to the patch's near edge, m.
+    #[arg(long, default_value_t = 40.0)]
+    pub patch_start_m: f64,
+    #[arg(long, default_value_t = 38.0)]
+    pub patch_length_m: f64,
+    /// Attack strength 0..1.
+    #[arg(long, default_value_t = 1.0)]
+    pub attack_strength: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Spacing of the perception grid (0..191 m), m; OpenPilot: 1.
+    #[arg(long, default_value_t = 1.0)]
+    pub grid_step_m: f32,
+    #[arg(long, value_enum, default_value = "dynamic-bicycle")]
+    pub plant: PlantArg,
+    #[arg(long, value_enum, default_value = "rti")]
+    pub mpc: MpcArg,
+    /// Message encoding of the log.
+    #[arg(long, value_enum, default_value = "json")]
+    pub encoding: EncodingArg,
+    /// Output log (MCAP).
+    #[arg(short = 'o', long = "output", value_name = "LOG.mcap")]
+    pub output: PathBuf,
+    /// Print the drive's summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
 }

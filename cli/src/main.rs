@@ -7,6 +7,7 @@
 mod args;
 mod exit;
 mod inspect_cmd;
+mod simulate_cmd;
 
 use args::{Cli, Command};
 use clap::Parser;
@@ -23,6 +24,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Inspect(a) => inspect_cmd::run(&a),
+        Command::Simulate(a) => simulate_cmd::run(&a),
         Command::Completions(a) => args::completions(a.shell),
     };
     exit::finish(result)

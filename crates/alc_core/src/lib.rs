@@ -16,11 +16,13 @@
 //! ```
 
 mod diagnostics;
+mod poly;
 mod records;
 mod stream;
 mod time;
 
 pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
+pub use poly::{interp, Cubic};
 pub use records::{
     CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,
     LateralControl, Pose, StreamRecord, VehicleState,

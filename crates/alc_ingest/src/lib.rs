@@ -27,6 +27,7 @@
 
 mod catalog;
 mod decode;
+pub mod encode;
 mod error;
 mod inspect;
 pub mod jsonschema;
@@ -41,6 +42,7 @@ mod source;
 mod streams;
 mod value;
 pub mod wire;
+mod writer;
 
 pub use catalog::{ros2_message_text, ros2msg_definition, ROS2_MESSAGES};
 pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
@@ -53,3 +55,4 @@ pub use profile::{accepts, map_record, MapError, MatchedBy, TopicMap};
 pub use source::{ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent};
 pub use streams::{read_streams, StreamAssignment, StreamEvent, StreamOptions, StreamSummary};
 pub use value::{Name, Value};
+pub use writer::{LogWriter, WireEncoding};

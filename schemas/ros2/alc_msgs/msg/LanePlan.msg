@@ -7,7 +7,7 @@ float64[4] d_poly
 float64[4] l_poly
 float64[4] r_poly
 float64[4] p_poly
-# Lane line probabilities after OpenPilot's modifiers.
+# Lane line probabilities as the perception gave them (OpenPilot PathPlan lProb, rProb).
 float64 l_prob
 float64 r_prob
 float64 lane_width_m

@@ -1,0 +1,664 @@
+//! OpenPilot's lateral MPC (v0.6.6–v0.8.1 formulation), solved with clarabel by Gauss-Newton
+//! SQP.
+//!
+//! States `z = [x, y, ψ, δ]` in the ego frame of the planning frame (x forward, y left, m; ψ
+//! heading, δ road-wheel angle, rad); control `u = δ̇` (rad/s). Dynamics: `ẋ = v cos ψ`,
+//! `ẏ = v sin ψ`, `ψ̇ = v·δ·cf(v)`, `δ̇ = u`, with `v = max(speed, 5 m/s)` and `cf` the vehicle
+//! model's curvature factor. Horizon N = 20: 5 intervals of 0.05 s then 15 of 0.15 s (2.5 s),
+//! integrated with RK4 in 0.05 s steps.
+//!
+//! Running residuals (nodes 0..N−1), with `l, r` the line probs, `lr = l + r − l·r`, `w` the
+//! lane width, `p_l' = l·p_l + (1−l)·(p_d + w/2)`, `p_r' = r·p_r + (1−r)·(p_d − w/2)`:
+//! `p_d(x) − y`, `lr·exp(−(p_l'(x) − y))`, `lr·exp(p_r'(x) − y)`, `(v+1)·(atan(p_d'(x)) − ψ)`,
+//! `(v+1)·u`. Terminal: `p_d − y`, `l·exp(−(p_l' − y))`, `r·exp(p_r' − y)`,
+//! `(2v+1)·(atan(p_d') − ψ)`. Weights path, lane, lane, heading, steer rate, ×3 on the 0.15 s
+//! intervals and at the terminal. Bounds `|ψ| ≤ 90°`, `|δ| ≤ 50°` on nodes 1..N.
+//!
+//! Solve: linearise around a nominal control sequence (the previous solution, warm start),
+//! simulate it from the initial state (single shooting), condense the states away (`dz = G·du`)
+//! and solve the QP `min ½ duᵀ P du + qᵀ du` subject to the linearised bounds with clarabel.
+//! The QP's sparsity never changes, so the solver is built once and its data updated in place.
+//! RTI mode takes one Gauss-Newton step per call (as OpenPilot's ACADO setup does); converge
+//! mode iterates until the step is small. Solver outcomes are data ([`MpcStatus`]).
+
+use alc_core::Cubic;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use serde::{Deserialize, Serialize};
+
+/// Number of intervals.
+pub const N: usize = 20;
+const NX: usize = 4;
+/// RK4 step inside an interval, s.
+const RK_STEP_S: f64 = 0.05;
+/// OpenPilot's `STEP_MULTIPLIER` on the long intervals and the terminal.
+const STEP_MULTIPLIER: f64 = 3.0;
+const PSI_MAX: f64 = std::f64::consts::FRAC_PI_2;
+const DELTA_MAX: f64 = 50.0 * std::f64::consts::PI / 180.0;
+
+/// Interval lengths of the horizon, s.
+pub fn interval_s(k: usize) -> f64 {
+    if k < 5 { 0.05 } else { 0.15 }
+}
+
+/// Node times of the horizon, s (N + 1 values, 0 to 2.5).
+pub fn node_times() -> [f64; N + 1] {
+    let mut t = [0.0; N + 1];
+    for k in 0..N {
+        t[k + 1] = t[k] + interval_s(k);
+    }
+    t
+}
+
+/// Cost weights (OpenPilot `MPC_COST_LAT`: path 1, lane 3, heading 1; steer rate per car).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MpcWeights {
+    pub path: f64,
+    pub lane: f64,
+    pub heading: f64,
+    pub steer_rate: f64,
+}
+
+impl Default for MpcWeights {
+    fn default() -> Self {
+        MpcWeights { path: 1.0, lane: 3.0, heading: 1.0, steer_rate: 1.0 }
+    }
+}
+
+/// How many Gauss-Newton iterations a call makes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "mode")]
+pub enum MpcMode {
+    /// Real-time iteration: one step per call (OpenPilot).
+    Rti,
+    /// Iterate until the largest control change is below `tol` (rad/s) or `max_iter`.
+    Converge { max_iter: u32, tol: f64 },
+}
+
+/// One MPC state.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MpcState {
+    pub x: f64,
+    pub y: f64,
+    pub psi: f64,
+    pub delta: f64,
+}
+
+impl MpcState {
+    fn arr(&self) -> [f64; NX] {
+        [self.x, self.y, self.psi, self.delta]
+    }
+    fn from_arr(a: [f64; NX]) -> Self {
+        MpcState { x: a[0], y: a[1], psi: a[2], delta: a[3] }
+    }
+}
+
+/// The online data of one solve: the plan in the current ego frame and the vehicle's state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MpcInput {
+    pub d_poly: Cubic,
+    pub l_poly: Cubic,
+    pub r_poly: Cubic,
+    pub l_prob: f64,
+    pub r_prob: f64,
+    pub lane_width_m: f64,
+    /// Ego speed, m/s (the MPC uses max(speed, 5)).
+    pub speed_mps: f64,
+    pub curvature_factor: f64,
+    pub x0: MpcState,
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MpcStatus {
+    Solved,
+    /// clarabel reached reduced accuracy.
+    AlmostSolved,
+    /// The linearised bounds cannot be met.
+    Infeasible,
+    /// clarabel stopped on iterations, time, numerical trouble or lack of progress.
+    SolverFailed,
+    /// Inputs or the solution hold NaN/inf.
+    NonFinite,
+}
+
+impl MpcStatus {
+    pub fn is_ok(self) -> bool {
+        matches!(self, MpcStatus::Solved | MpcStatus::AlmostSolved)
+    }
+}
+
+/// The result of one call.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MpcSolution {
+    pub status: MpcStatus,
+    pub states: Vec<MpcState>,
+    /// Steering rates `u_k`, rad/s.
+    pub rates: Vec<f64>,
+    /// The nonlinear cost of the returned trajectory.
+    pub cost: f64,
+    pub gauss_newton_iterations: u32,
+    pub qp_iterations: u32,
+}
+
+impl MpcSolution {
+    /// Road-wheel angle at node 1 (0.05 s ahead): what OpenPilot commands.
+    pub fn delta_cmd(&self) -> f64 {
+        self.states.get(1).map_or(f64::NAN, |s| s.delta)
+    }
+}
+
+/// The lateral MPC with its warm start and its clarabel solver, built once.
+pub struct LateralMpc {
+    pub weights: MpcWeights,
+    pub mode: MpcMode,
+    /// The previous solution's controls, the next call's linearisation point.
+    warm_u: [f64; N],
+    solver: Option<DefaultSolver<f64>>,
+    p_pattern: (Vec<usize>, Vec<usize>),
+    a_pattern: (Vec<usize>, Vec<usize>),
+}
+
+impl std::fmt::Debug for LateralMpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LateralMpc").field("weights", &self.weights).field("mode", &self.mode).field("warm_u", &self.warm_u).finish_non_exhaustive()
+    }
+}
+
+impl Clone for LateralMpc {
+    fn clone(&self) -> Self {
+        LateralMpc { weights: self.weights, mode: self.mode, warm_u: self.warm_u, solver: None, p_pattern: self.p_pattern.clone(), a_pattern: self.a_pattern.clone() }
+    }
+}
+
+/// Sparsity of P: the dense upper triangle, column by column.
+fn p_pattern() -> (Vec<usize>, Vec<usize>) {
+    let mut colptr = vec![0];
+    let mut rowval = Vec::new();
+    for j in 0..N {
+        rowval.extend(0..=j);
+        colptr.push(rowval.len());
+    }
+    (colptr, rowval)
+}
+
+/// Rows of the bound constraints: for node k = 1..N, ψ upper/lower and δ upper/lower
+/// (4 rows per node); control j affects nodes k > j.
+fn a_pattern() -> (Vec<usize>, Vec<usize>) {
+    let mut colptr = vec![0];
+    let mut rowval = Vec::new();
+    for j in 0..N {
+        for k in (j + 1)..=N {
+            let base = 4 * (k - 1);
+            rowval.extend([base, base + 1, base + 2, base + 3]);
+        }
+        colptr.push(rowval.len());
+    }
+    (colptr, rowval)
+}
+
+fn settings() -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .max_iter(100)
+        .build()
+        .expect("static clarabel settings are valid")
+}
+
+impl Default for LateralMpc {
+    fn default() -> Self {
+        LateralMpc::new(MpcWeights::default(), MpcMode::Rti)
+    }
+}
+
+impl LateralMpc {
+    pub fn new(weights: MpcWeights, mode: MpcMode) -> Self {
+        LateralMpc { weights, mode, warm_u: [0.0; N], solver: None, p_pattern: p_pattern(), a_pattern: a_pattern() }
+    }
+
+    /// Forgets the warm start (OpenPilot resets after a failed solve).
+    pub fn reset(&mut self) {
+        self.warm_u = [0.0; N];
+    }
+
+    /// Solves one step. Never panics: failures are a status.
+    pub fn solve(&mut self, input: &MpcInput) -> MpcSolution {
+        let inputs_finite = [input.l_prob, input.r_prob, input.lane_width_m, input.speed_mps, input.curvature_factor]
+            .iter()
+            .chain(&input.x0.arr())
+            .all(|v| v.is_finite())
+            && input.d_poly.is_finite()
+            && input.l_poly.is_finite()
+            && input.r_poly.is_finite();
+        if !inputs_finite {
+            self.reset();
+            return self.failed(input, MpcStatus::NonFinite, 0, 0);
+        }
+        let problem = Problem::new(input, &self.weights);
+
+        let mut u = self.warm_u;
+        let (max_iter, tol) = match self.mode {
+            MpcMode::Rti => (1, f64::INFINITY),
+            MpcMode::Converge { max_iter, tol } => (max_iter.max(1), tol),
+        };
+        let mut qp_iterations = 0;
+        let mut status = MpcStatus::Solved;
+        let mut iterations = 0;
+        for _ in 0..max_iter {
+            iterations += 1;
+            let (mut du, mut st, it) = self.qp_step(&problem, &u);
+            qp_iterations += it;
+            if !st.is_ok() && iterations == 1 && u.iter().any(|&x| x != 0.0) {
+                // A warm start far from this frame's optimum can make the linearised problem
+                // badly scaled: retry once from rest (a cold start).
+                u = [0.0; N];
+                let (du2, st2, it2) = self.qp_step(&problem, &u);
+                (du, st) = (du2, st2);
+                qp_iterations += it2;
+            }
+            status = st;
+            if !status.is_ok() {
+                break;
+            }
+            let mut step = 0.0f64;
+            for k in 0..N {
+                u[k] += du[k];
+                step = step.max(du[k].abs());
+            }
+            if step < tol {
+                break;
+            }
+        }
+        if !status.is_ok() {
+            self.reset();
+            return self.failed(input, status, iterations, qp_iterations);
+        }
+        let states = problem.simulate(&u);
+        let cost = problem.cost(&states, &u);
+        if !cost.is_finite() || states.iter().any(|s| !s.iter().all(|v| v.is_finite())) {
+            self.reset();
+            return self.failed(input, MpcStatus::NonFinite, iterations, qp_iterations);
+        }
+        self.warm_u = u;
+        MpcSolution {
+            status,
+            states: states.into_iter().map(MpcState::from_arr).collect(),
+            rates: u.to_vec(),
+            cost,
+            gauss_newton_iterations: iterations,
+            qp_iterations,
+        }
+    }
+
+    fn failed(&self, input: &MpcInput, status: MpcStatus, gn: u32, qp: u32) -> MpcSolution {
+        // Hold the current road-wheel angle, as OpenPilot does after a failed solve.
+        let hold = MpcState { delta: input.x0.delta, ..input.x0 };
+        MpcSolution { status, states: vec![hold; N + 1], rates: vec![0.0; N], cost: f64::NAN, gauss_newton_iterations: gn, qp_iterations: qp }
+    }
+
+    /// One Gauss-Newton step around `u`: the control change, the status, QP iterations.
+    fn qp_step(&mut self, problem: &Problem, u: &[f64; N]) -> ([f64; N], MpcStatus, u32) {
+        let lin = problem.linearise(u);
+        let (p_vals, q) = lin.hessian_gradient(&self.p_pattern);
+        let (a_vals, b) = lin.bounds(&self.a_pattern);
+        if !p_vals.iter().chain(&q).chain(&a_vals).chain(&b).all(|v| v.is_finite()) {
+            return ([0.0; N], MpcStatus::NonFinite, 0);
+        }
+        let updated = match self.solver.as_mut() {
+            Some(solver) => solver.update_P(&p_vals).and_then(|_| solver.update_q(&q)).and_then(|_| solver.update_A(&a_vals)).and_then(|_| solver.update_b(&b)).is_ok(),
+            None => false,
+        };
+        if updated {
+            let (du, status, it) = self.run_solver();
+            if status.is_ok() {
+                return (du, status, it);
+            }
+            // The in-place update keeps the first problem's equilibration; a problem scaled very
+            // differently can fail with it. Rebuild (fresh equilibration) and try again.
+        }
+        let p = CscMatrix::new(N, N, self.p_pattern.0.clone(), self.p_pattern.1.clone(), p_vals);
+        let a = CscMatrix::new(4 * N, N, self.a_pattern.0.clone(), self.a_pattern.1.clone(), a_vals);
+        let cones = [SupportedConeT::NonnegativeConeT(4 * N)];
+        match DefaultSolver::new(&p, &q, &a, &b, &cones, settings()) {
+            Ok(s) => self.solver = Some(s),
+            Err(_) => return ([0.0; N], MpcStatus::SolverFailed, 0),
+        }
+        self.run_solver()
+    }
+
+    fn run_solver(&mut self) -> ([f64; N], MpcStatus, u32) {
+        let Some(solver) = self.solver.as_mut() else { return ([0.0; N], MpcStatus::SolverFailed, 0) };
+        solver.solve();
+        let sol = &solver.solution;
+        let status = match sol.status {
+            SolverStatus::Solved => MpcStatus::Solved,
+            SolverStatus::AlmostSolved => MpcStatus::AlmostSolved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => MpcStatus::Infeasible,
+            _ => MpcStatus::SolverFailed,
+        };
+        let mut du = [0.0; N];
+        du.copy_from_slice(&sol.x[..N]);
+        if status.is_ok() && !du.iter().all(|v| v.is_finite()) {
+            return (du, MpcStatus::NonFinite, sol.iterations);
+        }
+        (du, status, sol.iterations)
+    }
+}
+
+/// The nonlinear problem of one solve.
+struct Problem {
+    input: MpcInput,
+    v: f64,
+    w: MpcWeights,
+}
+
+/// Linearisation around a nominal control sequence.
+struct Linearisation {
+    /// Nominal states, nodes 0..N.
+    states: Vec<[f64; NX]>,
+    /// Residual values and their Jacobians with respect to du, per node.
+    residuals: Vec<(Vec<f64>, Vec<[f64; N]>, Vec<f64>)>,
+    /// State sensitivities G_k (NX × N), per node.
+    sens: Vec<[[f64; N]; NX]>,
+}
+
+impl Problem {
+    fn new(input: &MpcInput, w: &MpcWeights) -> Self {
+        Problem { input: *input, v: input.speed_mps.max(5.0), w: *w }
+    }
+
+    fn f(&self, z: &[f64; NX], u: f64) -> [f64; NX] {
+        let [_, _, psi, delta] = *z;
+        [self.v * psi.cos(), self.v * psi.sin(), self.v * delta * self.input.curvature_factor, u]
+    }
+
+    /// One interval of RK4 steps.
+    fn step(&self, z: &[f64; NX], u: f64, k: usize) -> [f64; NX] {
+        let h = interval_s(k);
+        let steps = (h / RK_STEP_S).round() as usize;
+        let dt = h / steps as f64;
+        let mut z = *z;
+        for _ in 0..steps {
+            let add = |a: &[f64; NX], b: &[f64; NX], s: f64| std::array::from_fn::<f64, NX, _>(|i| a[i] + s * b[i]);
+            let k1 = self.f(&z, u);
+            let k2 = self.f(&add(&z, &k1, dt / 2.0), u);
+            let k3 = self.f(&add(&z, &k2, dt / 2.0), u);
+            let k4 = self.f(&add(&z, &k3, dt), u);
+            z = std::array::from_fn(|i| z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+        }
+        z
+    }
+
+    fn simulate(&self, u: &[f64; N]) -> Vec<[f64; NX]> {
+        let mut states = Vec::with_capacity(N + 1);
+        states.push(self.input.x0.arr());
+        for k in 0..N {
+            let next = self.step(&states[k], u[k], k);
+            states.push(next);
+        }
+        states
+    }
+
+    /// Residuals at a node and their Jacobian with respect to the state (rows) and control.
+    fn residual(&self, z: &[f64; NX], u: Option<f64>) -> (Vec<f64>, Vec<[f64; NX]>, Vec<f64>) {
+        let i = &self.input;
+        let [x, y, psi, _] = *z;
+        let (l, r) = (i.l_prob, i.r_prob);
+        let lr = l + r - l * r;
+        let w2 = i.lane_width_m / 2.0;
+        let pd = i.d_poly.eval(x);
+        let dpd = i.d_poly.slope(x);
+        let ddpd = i.d_poly.curvature_term(x);
+        let pl = l * i.l_poly.eval(x) + (1.0 - l) * (pd + w2);
+        let dpl = l * i.l_poly.slope(x) + (1.0 - l) * dpd;
+        let pr = r * i.r_poly.eval(x) + (1.0 - r) * (pd - w2);
+        let dpr = r * i.r_poly.slope(x) + (1.0 - r) * dpd;
+        let el = (-(pl - y)).exp();
+        let er = (pr - y).exp();
+        let (kl, kr, kh) = match u {
+            Some(_) => (lr, lr, self.v + 1.0),
+            None => (l, r, 2.0 * self.v + 1.0),
+        };
+        let heading = dpd.atan() - psi;
+        let mut h = vec![pd - y, kl * el, kr * er, kh * heading];
+        let mut jz = vec![
+            [dpd, -1.0, 0.0, 0.0],
+            [-kl * el * dpl, kl * el, 0.0, 0.0],
+            [kr * er * dpr, -kr * er, 0.0, 0.0],
+            [kh * ddpd / (1.0 + dpd * dpd), 0.0, -kh, 0.0],
+        ];
+        let mut ju = vec![0.0; 4];
+        if let Some(u) = u {
+            h.push((self.v + 1.0) * u);
+            jz.push([0.0; NX]);
+            ju.push(self.v + 1.0);
+        }
+        (h, jz, ju)
+    }
+
+    fn weights(&self, k: usize) -> Vec<f64> {
+        let w = &self.w;
+        if k == N {
+            return [w.path, w.lane, w.lane, w.heading].map(|x| x * STEP_MULTIPLIER).to_vec();
+        }
+        let f = if k > 4 { STEP_MULTIPLIER } else { 1.0 };
+        [w.path, w.lane, w.lane, w.heading, w.steer_rate].map(|x| x * f).to_vec()
+    }
+
+    fn cost(&self, states: &[[f64; NX]], u: &[f64; N]) -> f64 {
+        let mut c = 0.0;
+        for k in 0..=N {
+            let (h, _, _) = self.residual(&states[k], (k < N).then(|| u[k]));
+            c += h.iter().zip(self.weights(k)).map(|(hi, wi)| wi * hi * hi).sum::<f64>();
+        }
+        c
+    }
+
+    fn linearise(&self, u: &[f64; N]) -> Linearisation {
+        let states = self.simulate(u);
+        let mut sens = vec![[[0.0; N]; NX]; N + 1];
+        for k in 0..N {
+            let (a, b) = self.jacobian(&states[k], u[k], k);
+            let mut next = [[0.0; N]; NX];
+            for (r, next_row) in next.iter_mut().enumerate() {
+                for (c, a_rc) in a[r].iter().enumerate() {
+                    if *a_rc != 0.0 {
+                        for j in 0..k {
+                            next_row[j] += a_rc * sens[k][c][j];
+                        }
+                    }
+                }
+                next_row[k] += b[r];
+            }
+            sens[k + 1] = next;
+        }
+        let mut residuals = Vec::with_capacity(N + 1);
+        for k in 0..=N {
+            let (h, jz, ju) = self.residual(&states[k], (k < N).then(|| u[k]));
+            let mut m = vec![[0.0; N]; h.len()];
+            for (row, jzr) in m.iter_mut().zip(&jz) {
+                for (c, jzc) in jzr.iter().enumerate() {
+                    if *jzc != 0.0 {
+                        for j in 0..k {
+                            row[j] += jzc * sens[k][c][j];
+                        }
+                    }
+                }
+            }
+            if k < N {
+                for (row, juk) in m.iter_mut().zip(&ju) {
+                    row[k] += juk;
+                }
+            }
+            residuals.push((h, m, self.weights(k)));
+        }
+        Linearisation { states, residuals, sens }
+    }
+
+    /// Discrete Jacobians of one interval by central differences.
+    fn jacobian(&self, z: &[f64; NX], u: f64, k: usize) -> ([[f64; NX]; NX], [f64; NX]) {
+        let mut a = [[0.0; NX]; NX];
+        for c in 0..NX {
+            let e = 1e-6 * (1.0 + z[c].abs());
+            let mut zp = *z;
+            let mut zm = *z;
+            zp[c] += e;
+            zm[c] -= e;
+            let (fp, fm) = (self.step(&zp, u, k), self.step(&zm, u, k));
+            for r in 0..NX {
+                a[r][c] = (fp[r] - fm[r]) / (2.0 * e);
+            }
+        }
+        let e = 1e-6 * (1.0 + u.abs());
+        let (fp, fm) = (self.step(z, u + e, k), self.step(z, u - e, k));
+        let b = std::array::from_fn(|r| (fp[r] - fm[r]) / (2.0 * e));
+        (a, b)
+    }
+}
+
+impl Linearisation {
+    /// `P = 2 Σ Mᵀ W M` (upper triangle, CSC order of `pattern`) and `q = 2 Σ Mᵀ W h`.
+    fn hessian_gradient(&self, pattern: &(Vec<usize>, Vec<usize>)) -> (Vec<f64>, Vec<f64>) {
+        let mut h = [[0.0; N]; N];
+        let mut q = vec![0.0; N];
+        for (res, m, w) in &self.residuals {
+            for ((ri, row), wi) in res.iter().zip(m).zip(w) {
+                for i in 0..N {
+                    if row[i] == 0.0 {
+                        continue;
+                    }
+                    q[i] += 2.0 * wi * row[i] * ri;
+                    for j in i..N {
+                        h[i][j] += 2.0 * wi * row[i] * row[j];
+                    }
+                }
+            }
+        }
+        let (colptr, rowval) = pattern;
+        let mut vals = Vec::with_capacity(rowval.len());
+        for j in 0..N {
+            for &i in &rowval[colptr[j]..colptr[j + 1]] {
+                vals.push(h[i][j]);
+            }
+        }
+        (vals, q)
+    }
+
+    /// Bound rows `A du ≤ b` for |ψ_k| ≤ 90°, |δ_k| ≤ 50°, nodes 1..N (CSC order of `pattern`).
+    fn bounds(&self, pattern: &(Vec<usize>, Vec<usize>)) -> (Vec<f64>, Vec<f64>) {
+        let (colptr, rowval) = pattern;
+        let mut vals = Vec::with_capacity(rowval.len());
+        for j in 0..N {
+            for &row in &rowval[colptr[j]..colptr[j + 1]] {
+                let k = row / 4 + 1;
+                let g = &self.sens[k];
+                vals.push(match row % 4 {
+                    0 => g[2][j],
+                    1 => -g[2][j],
+                    2 => g[3][j],
+                    _ => -g[3][j],
+                });
+            }
+        }
+        let mut b = Vec::with_capacity(4 * N);
+        for k in 1..=N {
+            let z = &self.states[k];
+            b.extend([PSI_MAX - z[2], PSI_MAX + z[2], DELTA_MAX - z[3], DELTA_MAX + z[3]]);
+        }
+        (vals, b)
+    }
+}
+
+/// OpenPilot's delay compensation (`calc_states_after_delay`): the state the car will be in
+/// when a command now takes effect, in the current ego frame. `steer_angle_rad` is the measured
+/// steering-wheel angle, `delta_prev` the previous road-wheel command.
+pub fn state_after_delay(speed_mps: f64, steer_angle_rad: f64, curvature_factor: f64, steer_ratio: f64, delay_s: f64, delta_prev: f64) -> MpcState {
+    MpcState { x: speed_mps * delay_s, y: 0.0, psi: speed_mps * curvature_factor * steer_angle_rad / steer_ratio * delay_s, delta: delta_prev }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::VehicleParams;
+
+    fn straight_input(offset: f64, v: f64) -> MpcInput {
+        // The car is `offset` left of the centre: in its frame the path is at -offset.
+        let p = VehicleParams::rav4();
+        MpcInput {
+            d_poly: Cubic::constant(-offset),
+            l_poly: Cubic::constant(1.8 - offset),
+            r_poly: Cubic::constant(-1.8 - offset),
+            l_prob: 0.9,
+            r_prob: 0.9,
+            lane_width_m: 3.6,
+            speed_mps: v,
+            curvature_factor: p.curvature_factor(v),
+            x0: MpcState::default(),
+        }
+    }
+
+    #[test]
+    fn horizon_grid() {
+        let t = node_times();
+        assert!((t[5] - 0.25).abs() < 1e-12 && (t[N] - 2.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn steers_towards_the_path() {
+        let mut mpc = LateralMpc::default();
+        let sol = mpc.solve(&straight_input(0.5, 25.0));
+        assert_eq!(sol.status, MpcStatus::Solved);
+        assert!(sol.delta_cmd() < 0.0, "path to the right: steer right, got {}", sol.delta_cmd());
+        let sol = mpc.solve(&straight_input(-0.5, 25.0));
+        assert!(sol.delta_cmd() > 0.0);
+    }
+
+    #[test]
+    fn converge_mode_lowers_the_cost_and_gauss_newton_matches_a_finer_solve() {
+        let input = straight_input(0.8, 30.0);
+        let rti = LateralMpc::new(MpcWeights::default(), MpcMode::Rti).solve(&input);
+        let conv = LateralMpc::new(MpcWeights::default(), MpcMode::Converge { max_iter: 20, tol: 1e-9 }).solve(&input);
+        assert_eq!(conv.status, MpcStatus::Solved);
+        assert!(conv.cost <= rti.cost + 1e-9, "{} vs {}", conv.cost, rti.cost);
+        assert!(conv.gauss_newton_iterations > 1);
+        // A converged solution is a fixed point: solving again from it changes nothing.
+        let mut again = LateralMpc::new(MpcWeights::default(), MpcMode::Converge { max_iter: 20, tol: 1e-9 });
+        let first = again.solve(&input);
+        let second = again.solve(&input);
+        assert!((first.delta_cmd() - second.delta_cmd()).abs() < 1e-6);
+        assert!(second.gauss_newton_iterations <= 2, "{}", second.gauss_newton_iterations);
+    }
+
+    #[test]
+    fn bounds_hold() {
+        // At 5 m/s, already steering near the 50° bound, with the path 8 m to the left: the
+        // unconstrained optimum would steer further than the bound allows.
+        let mut input = straight_input(-8.0, 5.0);
+        input.x0.delta = 0.85;
+        let sol = LateralMpc::new(MpcWeights::default(), MpcMode::Converge { max_iter: 30, tol: 1e-9 }).solve(&input);
+        assert!(sol.status.is_ok(), "{:?}", sol.status);
+        for s in &sol.states[1..] {
+            assert!(s.delta.abs() <= DELTA_MAX + 1e-4, "delta {}", s.delta);
+            assert!(s.psi.abs() <= PSI_MAX + 1e-4, "psi {}", s.psi);
+        }
+        let max_delta = sol.states.iter().map(|s| s.delta).fold(f64::MIN, f64::max);
+        assert!(max_delta > DELTA_MAX - 1e-3, "the bound is active: {max_delta}");
+    }
+
+    #[test]
+    fn infeasible_and_non_finite_steps_report_their_status() {
+        let mut mpc = LateralMpc::default();
+        let mut nan = straight_input(0.0, 20.0);
+        nan.d_poly = Cubic([f64::NAN, 0.0, 0.0, 0.0]);
+        let sol = mpc.solve(&nan);
+        assert_eq!(sol.status, MpcStatus::NonFinite);
+        assert!(sol.delta_cmd().is_finite(), "a failed solve holds the current angle");
+        let mut wild = straight_input(0.0, 20.0);
+        wild.x0.psi = 3.0; // heading far outside ±90°: the linearised bound at node 1 cannot be met
+        wild.curvature_factor = 0.0; // and steering cannot change the heading
+        let sol = mpc.solve(&wild);
+        assert_eq!(sol.status, MpcStatus::Infeasible, "{:?}", sol.status);
+    }
+}

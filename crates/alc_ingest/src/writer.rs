@@ -1,0 +1,128 @@
+//! Writing canonical MCAP logs: one channel per topic, `json` (with the generated JSON Schema)
+//! or `cdr` (with the concatenated `ros2msg` definition), zstd chunks, metadata records for
+//! provenance. Output is deterministic: the same records give the same bytes.
+
+use crate::catalog::{ros2_registry, ros2msg_definition};
+use crate::encode::{encode_cdr, encode_json, record_value, type_name};
+use crate::jsonschema::json_schema;
+use crate::msgdef::StructLayout;
+use crate::IngestError;
+use alc_core::{StreamRecord, TimeNs};
+use mcap::records::{MessageHeader, Metadata};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The message encoding of a written log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WireEncoding {
+    #[default]
+    Json,
+    Cdr,
+}
+
+impl WireEncoding {
+    pub fn name(self) -> &'static str {
+        match self {
+            WireEncoding::Json => "json",
+            WireEncoding::Cdr => "cdr",
+        }
+    }
+}
+
+struct Channel {
+    id: u16,
+    layout: Arc<StructLayout>,
+    sequence: u32,
+}
+
+/// An MCAP log being written.
+pub struct LogWriter {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    encoding: WireEncoding,
+    channels: BTreeMap<String, Channel>,
+    schemas: BTreeMap<&'static str, u16>,
+}
+
+impl std::fmt::Debug for LogWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogWriter").field("path", &self.path).field("encoding", &self.encoding).finish_non_exhaustive()
+    }
+}
+
+fn write_err(path: &Path, e: impl std::fmt::Display) -> IngestError {
+    IngestError::Unreadable { path: path.to_owned(), why: format!("cannot write: {e}") }
+}
+
+impl LogWriter {
+    pub fn create(path: &Path, encoding: WireEncoding) -> Result<LogWriter, IngestError> {
+        let file = File::create(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
+        let profile = if encoding == WireEncoding::Cdr { "ros2" } else { "" };
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile(profile)
+            .library(concat!("alc-forensics/", env!("CARGO_PKG_VERSION")))
+            .chunk_size(Some(1 << 20))
+            .create(BufWriter::new(file))
+            .map_err(|e| write_err(path, e))?;
+        Ok(LogWriter { path: path.to_owned(), writer, encoding, channels: BTreeMap::new(), schemas: BTreeMap::new() })
+    }
+
+    fn channel(&mut self, topic: &str, ty: &'static str) -> Result<&mut Channel, IngestError> {
+        if !self.channels.contains_key(topic) {
+            let layout = ros2_registry().compile(ty, None).map_err(|e| write_err(&self.path, e))?;
+            let schema_id = match self.schemas.get(ty) {
+                Some(&id) => id,
+                None => {
+                    let (encoding, data) = match self.encoding {
+                        WireEncoding::Json => ("jsonschema", serde_json::to_vec_pretty(&json_schema(ty).unwrap_or_default()).map_err(|e| write_err(&self.path, e))?),
+                        WireEncoding::Cdr => ("ros2msg", ros2msg_definition(ty).unwrap_or_default().into_bytes()),
+                    };
+                    let id = self.writer.add_schema(ty, encoding, &data).map_err(|e| write_err(&self.path, e))?;
+                    self.schemas.insert(ty, id);
+                    id
+                }
+            };
+            let id = self.writer.add_channel(schema_id, topic, self.encoding.name(), &BTreeMap::new()).map_err(|e| write_err(&self.path, e))?;
+            self.channels.insert(topic.to_owned(), Channel { id, layout, sequence: 0 });
+        }
+        Ok(self.channels.get_mut(topic).expect("inserted above"))
+    }
+
+    /// Writes one record on `topic` at `log_time` (publish time = the record's header stamp).
+    pub fn write(&mut self, topic: &str, log_time: TimeNs, record: &StreamRecord) -> Result<(), IngestError> {
+        let ty = type_name(record);
+        let value = record_value(record).ok_or_else(|| write_err(&self.path, format!("{ty} records cannot be written yet")))?;
+        let encoding = self.encoding;
+        let path = self.path.clone();
+        let publish = record.header().stamp;
+        let ch = self.channel(topic, ty)?;
+        let data = match encoding {
+            WireEncoding::Json => encode_json(&value),
+            WireEncoding::Cdr => encode_cdr(&ch.layout, &value),
+        }
+        .map_err(|e| write_err(&path, format!("{topic}: {e}")))?;
+        let header = MessageHeader {
+            channel_id: ch.id,
+            sequence: ch.sequence,
+            log_time: u64::try_from(log_time.0).map_err(|_| write_err(&path, "negative log time"))?,
+            publish_time: u64::try_from(publish.0).unwrap_or(0),
+        };
+        ch.sequence += 1;
+        self.writer.write_to_known_channel(&header, &data).map_err(|e| write_err(&path, e))
+    }
+
+    /// Writes a metadata record (e.g. provenance).
+    pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), IngestError> {
+        self.writer.write_metadata(&Metadata { name: name.to_owned(), metadata: entries }).map_err(|e| write_err(&self.path, e))
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<(), IngestError> {
+        self.writer.finish().map_err(|e| write_err(&self.path, e))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,24 @@
+//! Lane planners: OpenPilot v0.6.6's lane planner (the baseline the paper attacks) and, from
+//! issue #4 on, the paper's uncertainty-aware planner.
+//!
+//! Frames and units: every polynomial is in the ego frame of its perception frame (x forward,
+//! y left, m), cubic, highest power first ([`alc_core::Cubic`]).
+//!
+//! ```
+//! use alc_core::{LaneLine, LanePerception};
+//! use alc_plan::OpenPilotPlanner;
+//!
+//! let line = |y: f32| LaneLine { y_m: vec![y; 50], std_m: vec![0.1; 50], prob: 0.9, model_std_m: vec![] };
+//! let frame = LanePerception { x_m: (0..50).map(|i| i as f32).collect(), left: line(1.8), right: line(-1.8), path: line(0.0), ..Default::default() };
+//! let mut planner = OpenPilotPlanner::default();
+//! let plan = planner.plan(&frame, 29.0).expect("plans");
+//! assert!(plan.d_poly.c0().abs() < 0.1);
+//! ```
+
+mod fit;
+mod lane_width;
+mod openpilot;
+
+pub use fit::{fit_pinned_cubic, FitError};
+pub use lane_width::LaneWidthEstimator;
+pub use openpilot::{calc_d_poly, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, CAMERA_OFFSET_M};

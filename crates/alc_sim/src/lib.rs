@@ -1,0 +1,28 @@
+//! Simulation: closed-loop highway drives with the original OpenPilot lane centering in the
+//! loop, benign or under a DRP-style attack, on synthetic roads or a recorded comma2k19 trace,
+//! written as canonical MCAP logs.
+//!
+//! ```no_run
+//! use alc_sim::{simulate_to_log, AttackSide, DrpAttack, SimConfig};
+//! use alc_ingest::WireEncoding;
+//!
+//! let cfg = SimConfig { attack: Some(DrpAttack::new(AttackSide::Left, 40.0, 38.0, 1.0)), seed: 7, ..Default::default() };
+//! let summary = simulate_to_log(&cfg, "attacked.mcap".as_ref(), WireEncoding::Json)?;
+//! assert!(summary.first_departure.is_some());
+//! # Ok::<(), alc_sim::SimError>(())
+//! ```
+
+mod attack;
+pub mod comma2k19;
+mod error;
+mod perception;
+mod rng;
+mod road;
+mod sim;
+
+pub use attack::{smoothstep, AttackSide, DrpAttack, DrpEffect};
+pub use error::SimError;
+pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
+pub use rng::Rng;
+pub use road::{Projection, Road, RoadSample, DS_M};
+pub use sim::{provenance, run, simulate_to_log, topics, RoadSpec, CAMERA_LEFT_M, SimConfig, SimFrame, SimSummary, FRAME_S, HIGHWAY_DEPARTURE_M, PERCEPTION_LATENCY_S, PLANT_S, T0};

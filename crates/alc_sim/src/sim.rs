@@ -1,0 +1,380 @@
+//! Closed-loop drives with the original OpenPilot lateral stack in the loop.
+//!
+//! The plant (vehicle model, RK4) runs at 100 Hz; perception, planner and MPC at 20 Hz. Each
+//! command reaches the wheel through the actuator (0.12 s delay, 0.25°/10 ms rate limit), and
+//! the MPC compensates the same delay. Speed is constant or follows a recorded profile.
+
+use crate::attack::DrpAttack;
+use crate::comma2k19::{self, RecordedTrace};
+use crate::error::SimError;
+use crate::perception::{CameraPose, PerceptionParams, SyntheticPerception};
+use crate::road::Road;
+use alc_control::{Actuator, AlcStep, LateralMpc, MpcMode, MpcWeights, OpenPilotAlc, Plant, PlantModel, PlantState, VehicleParams};
+use alc_core::{GroundTruth, Header, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
+use alc_ingest::{LogWriter, WireEncoding};
+use alc_plan::{OpenPilotPlanner, PlannerOptions};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The simulated log's clock starts here (a fixed epoch keeps logs reproducible).
+pub const T0: TimeNs = TimeNs(1_700_000_000_000_000_000);
+/// Planner period, s (20 Hz).
+pub const FRAME_S: f64 = 0.05;
+/// Plant period, s (100 Hz).
+pub const PLANT_S: f64 = 0.01;
+/// The camera's mounting offset to the left of the car's centre line, m: what OpenPilot's
+/// `CAMERA_OFFSET` (+0.06 m on the lines) corrects for.
+pub const CAMERA_LEFT_M: f64 = alc_plan::CAMERA_OFFSET_M;
+/// Perception latency between capture (header stamp) and logging, s.
+pub const PERCEPTION_LATENCY_S: f64 = 0.02;
+
+/// Which road to drive.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RoadSpec {
+    Straight,
+    /// A straight lead-in, a 60 m clothoid, then a constant curve (+left, 1/m).
+    Curved { curvature_per_m: f64 },
+    /// A comma2k19 segment directory.
+    Comma2k19 { dir: PathBuf },
+}
+
+/// Everything a drive depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    pub road: RoadSpec,
+    pub lane_width_m: f64,
+    /// Constant speed; on a recorded trace `None` follows the recorded CAN speed.
+    pub speed_mps: Option<f64>,
+    pub duration_s: f64,
+    pub attack: Option<DrpAttack>,
+    pub seed: u64,
+    pub perception: PerceptionParams,
+    pub plant: PlantModel,
+    pub vehicle: VehicleParams,
+    pub mpc_mode: MpcMode,
+    /// Initial lateral offset from the lane centre, m (+left).
+    pub start_offset_m: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            road: RoadSpec::Straight,
+            lane_width_m: 3.6,
+            speed_mps: Some(29.0),
+            duration_s: 20.0,
+            attack: None,
+            seed: 0,
+            perception: PerceptionParams::default(),
+            plant: PlantModel::DynamicBicycle,
+            vehicle: VehicleParams::rav4(),
+            mpc_mode: MpcMode::Rti,
+            start_offset_m: 0.0,
+        }
+    }
+}
+
+/// One 20 Hz frame of a drive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimFrame {
+    /// Capture time (header stamps).
+    pub t: TimeNs,
+    pub perception: LanePerception,
+    pub step: AlcStep,
+    pub vehicle_state: VehicleState,
+    pub pose: Pose,
+    pub ground_truth: GroundTruth,
+    /// The attack's intensity at this frame (0..strength).
+    pub attack_intensity: f64,
+}
+
+impl SimFrame {
+    /// The planner output as logged on `/alc/plan`.
+    pub fn plan_record(&self) -> Option<LanePlan> {
+        let p = self.step.plan.as_ref()?;
+        Some(LanePlan {
+            header: Header { stamp: self.t, frame_id: "base_link".into() },
+            d_poly: p.d_poly.0,
+            l_poly: p.l_poly.0,
+            r_poly: p.r_poly.0,
+            p_poly: p.p_poly.0,
+            l_prob: p.l_prob,
+            r_prob: p.r_prob,
+            lane_width_m: p.lane_width_m,
+            confidence: p.lr_prob,
+            steering_wheel_angle_cmd_rad: self.step.steer_cmd_rad,
+        })
+    }
+}
+
+/// What a whole drive did, for summaries and tests.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSummary {
+    pub frames: usize,
+    pub max_abs_offset_m: f64,
+    /// Signed offset at the maximum.
+    pub offset_at_max_m: f64,
+    pub time_of_max: TimeNs,
+    /// First time |offset| > the departure threshold.
+    pub first_departure: Option<TimeNs>,
+    /// First frame with the attack acting.
+    pub attack_onset: Option<TimeNs>,
+    pub mpc_failures: usize,
+    /// Provenance entries for the log's metadata.
+    pub provenance: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// Highway lane departure: |offset| > (3.6 m lane − 2.13 m car)/2.
+pub const HIGHWAY_DEPARTURE_M: f64 = 0.735;
+
+enum Speed {
+    Constant(f64),
+    Recorded(RecordedTrace),
+}
+
+fn build_road(cfg: &SimConfig, min_length_m: f64) -> Result<(Road, Speed), SimError> {
+    let length = min_length_m + 600.0;
+    Ok(match &cfg.road {
+        RoadSpec::Straight => (Road::straight(length, cfg.lane_width_m), Speed::Constant(cfg.speed_mps.unwrap_or(29.0))),
+        RoadSpec::Curved { curvature_per_m } => {
+            if curvature_per_m.abs() > 0.02 {
+                return Err(SimError::Config(format!("curvature {curvature_per_m} 1/m is not a highway curve (radius under 50 m)")));
+            }
+            (Road::curved(length, cfg.lane_width_m, 100.0, 60.0, *curvature_per_m), Speed::Constant(cfg.speed_mps.unwrap_or(29.0)))
+        }
+        RoadSpec::Comma2k19 { dir } => {
+            let trace = comma2k19::load(dir, cfg.lane_width_m)?;
+            let road = trace.road.clone();
+            let speed = match cfg.speed_mps {
+                Some(v) => Speed::Constant(v),
+                None => Speed::Recorded(trace),
+            };
+            (road, speed)
+        }
+    })
+}
+
+fn validate(cfg: &SimConfig) -> Result<(), SimError> {
+    let bad = |what: String| Err(SimError::Config(what));
+    if !(cfg.duration_s > 0.0 && cfg.duration_s <= 3600.0) {
+        return bad(format!("duration {} s is not in (0, 3600]", cfg.duration_s));
+    }
+    if let Some(v) = cfg.speed_mps {
+        if !(1.0..=60.0).contains(&v) {
+            return bad(format!("speed {v} m/s is not in [1, 60]"));
+        }
+    }
+    if !(2.5..=5.0).contains(&cfg.lane_width_m) {
+        return bad(format!("lane width {} m is not in [2.5, 5]", cfg.lane_width_m));
+    }
+    if cfg.perception.grid_m.len() < 4 {
+        return bad("the perception grid needs at least 4 points".into());
+    }
+    if let Some(a) = &cfg.attack {
+        if !(0.0..=1.0).contains(&a.strength) {
+            return bad(format!("attack strength {} is not in 0..1", a.strength));
+        }
+        if !(a.patch_length_m > 0.0 && a.patch_start_m >= 0.0) {
+            return bad("the patch needs a positive length and a start at or after the start position".into());
+        }
+    }
+    Ok(())
+}
+
+fn quaternion_z(yaw: f64) -> [f64; 4] {
+    [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()]
+}
+
+/// Drives the scenario, handing every frame to `on_frame`.
+pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), SimError>) -> Result<SimSummary, SimError> {
+    validate(cfg)?;
+    let v_max = cfg.speed_mps.unwrap_or(40.0).max(40.0);
+    let (road, speed) = build_road(cfg, cfg.duration_s * v_max)?;
+    if let Speed::Recorded(trace) = &speed {
+        if cfg.duration_s > trace.duration_s + 1e-6 {
+            return Err(SimError::Config(format!("the recorded trace lasts {:.1} s, less than the {} s asked", trace.duration_s, cfg.duration_s)));
+        }
+    }
+    let speed_at = |t: f64| match &speed {
+        Speed::Constant(v) => *v,
+        Speed::Recorded(trace) => trace.speed_at(t),
+    };
+    let vp = cfg.vehicle;
+    let start = road.at(0.0);
+    let (x0, y0) = road.point(0.0, cfg.start_offset_m);
+    let u0 = speed_at(0.0);
+    let mut plant = Plant::new(vp, cfg.plant, PlantState { x_m: x0, y_m: y0, yaw_rad: start.heading_rad, v_lat_mps: 0.0, yaw_rate_rps: u0 * start.curvature_per_m });
+    let sa0 = vp.steady_steer(start.curvature_per_m, u0);
+    let mut actuator = Actuator::new(vp.actuator_delay_s, vp.steer_rate_limit_rps, sa0);
+    let mut alc = OpenPilotAlc::new(vp, OpenPilotPlanner::new(PlannerOptions::default()), LateralMpc::new(MpcWeights { steer_rate: vp.steer_rate_cost, ..MpcWeights::default() }, cfg.mpc_mode));
+    let mut perception = SyntheticPerception::new(cfg.perception.clone(), cfg.seed);
+    let frames = (cfg.duration_s / FRAME_S).round() as usize;
+    let ticks_per_frame = (FRAME_S / PLANT_S).round() as usize;
+    let mut hint = None;
+    let mut summary = SimSummary { frames, max_abs_offset_m: 0.0, offset_at_max_m: 0.0, time_of_max: T0, first_departure: None, attack_onset: None, mpc_failures: 0, provenance: provenance(cfg) };
+    let mut prev_speed = u0;
+    for k in 0..frames {
+        let t_s = k as f64 * FRAME_S;
+        let t = TimeNs(T0.0 + TimeNs::from_secs_f64(t_s).0);
+        let s = plant.state;
+        let proj = road.project(s.x_m, s.y_m, hint);
+        hint = Some(proj.index);
+        if proj.s_m > road.length_m() - 250.0 {
+            return Err(SimError::Config(format!("the road ends at {:.0} m; shorten the drive", road.length_m())));
+        }
+        let u = speed_at(t_s);
+        // The camera sits CAMERA_LEFT_M to the left of the car's centre line: OpenPilot adds
+        // that much to the lines' offsets to refer them to the car.
+        let (sin, cos) = s.yaw_rad.sin_cos();
+        let (cx, cy) = (s.x_m - CAMERA_LEFT_M * sin, s.y_m + CAMERA_LEFT_M * cos);
+        let cam_proj = road.project(cx, cy, hint);
+        let cam = CameraPose { x_m: cx, y_m: cy, yaw_rad: s.yaw_rad, s_m: cam_proj.s_m, lateral_m: cam_proj.lateral_m };
+        let (frame, truth) = perception.perceive(&road, &cam, t, FRAME_S, cfg.attack.as_ref());
+        let step = alc.step(&frame, u, actuator.angle_rad);
+        if !step.mpc_status.is_ok() {
+            summary.mpc_failures += 1;
+        }
+        actuator.command(t, step.steer_cmd_rad);
+        let mut heading_error = s.yaw_rad - proj.heading_rad;
+        heading_error -= (heading_error / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+        let header = |frame_id: &str| Header { stamp: t, frame_id: frame_id.into() };
+        let accel = (u - prev_speed) / FRAME_S;
+        prev_speed = u;
+        let sim_frame = SimFrame {
+            t,
+            vehicle_state: VehicleState { header: header("base_link"), speed_mps: u, accel_mps2: if k == 0 { 0.0 } else { accel }, yaw_rate_rps: s.yaw_rate_rps, steering_wheel_angle_rad: actuator.angle_rad, alc_engaged: true },
+            pose: Pose { header: header("map"), position_m: [s.x_m, s.y_m, 0.0], orientation_xyzw: quaternion_z(s.yaw_rad) },
+            ground_truth: GroundTruth { header: header("base_link"), lateral_offset_from_center_m: proj.lateral_m, heading_error_rad: heading_error, lane_width_m: road.lane_width_m, attack_active: truth.attack_intensity > 0.0 },
+            perception: frame,
+            step,
+            attack_intensity: truth.attack_intensity,
+        };
+        if truth.attack_intensity > 0.0 && summary.attack_onset.is_none() {
+            summary.attack_onset = Some(t);
+        }
+        if proj.lateral_m.abs() > summary.max_abs_offset_m {
+            summary.max_abs_offset_m = proj.lateral_m.abs();
+            summary.offset_at_max_m = proj.lateral_m;
+            summary.time_of_max = t;
+        }
+        if proj.lateral_m.abs() > HIGHWAY_DEPARTURE_M && summary.first_departure.is_none() {
+            summary.first_departure = Some(t);
+        }
+        on_frame(&sim_frame)?;
+        for i in 0..ticks_per_frame {
+            let tick_t = TimeNs(t.0 + TimeNs::from_secs_f64((i + 1) as f64 * PLANT_S).0);
+            let angle = actuator.step(tick_t, PLANT_S);
+            plant.step(angle, speed_at(t_s + i as f64 * PLANT_S), PLANT_S);
+        }
+    }
+    Ok(summary)
+}
+
+fn kv(pairs: &[(&str, String)]) -> BTreeMap<String, String> {
+    pairs.iter().map(|(k, v)| ((*k).to_owned(), v.clone())).collect()
+}
+
+/// The provenance metadata records of a drive.
+pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>> {
+    let road = match &cfg.road {
+        RoadSpec::Straight => "straight".to_owned(),
+        RoadSpec::Curved { curvature_per_m } => format!("curved:{curvature_per_m}"),
+        RoadSpec::Comma2k19 { dir } => format!("comma2k19:{}", dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned())),
+    };
+    let mut out = BTreeMap::new();
+    out.insert(
+        "alc_forensics.provenance".to_owned(),
+        kv(&[
+            ("generator", format!("alc-forensics simulate {}", env!("CARGO_PKG_VERSION"))),
+            ("seed", cfg.seed.to_string()),
+            ("road", road),
+            ("lane_width_m", cfg.lane_width_m.to_string()),
+            ("speed", cfg.speed_mps.map_or_else(|| "recorded CAN speed".to_owned(), |v| format!("{v} m/s constant"))),
+            ("duration_s", cfg.duration_s.to_string()),
+            ("start_offset_m", cfg.start_offset_m.to_string()),
+            ("plant", cfg.plant.name().to_owned()),
+            ("vehicle", cfg.vehicle.name.to_owned()),
+            ("alc", "openpilot-v0.6.6 lane planner + lateral MPC (clarabel)".to_owned()),
+            ("mpc_mode", match cfg.mpc_mode { MpcMode::Rti => "rti".to_owned(), MpcMode::Converge { max_iter, tol } => format!("converge(max_iter={max_iter}, tol={tol})") }),
+            ("planner_hz", "20".to_owned()),
+            ("plant_hz", "100".to_owned()),
+            ("perception_latency_s", PERCEPTION_LATENCY_S.to_string()),
+            ("camera_left_of_centre_m", CAMERA_LEFT_M.to_string()),
+        ]),
+    );
+    let p = &cfg.perception;
+    out.insert(
+        "alc_forensics.perception".to_owned(),
+        kv(&[
+            ("model", "synthetic: road geometry + correlated errors".to_owned()),
+            ("grid", format!("{} points, {}..{} m", p.grid_m.len(), p.grid_m.first().copied().unwrap_or(0.0), p.grid_m.last().copied().unwrap_or(0.0))),
+            ("std_m", format!("{} + {}·x + {}·x²", p.std_base_m, p.std_linear, p.std_quadratic_per_m)),
+            ("error_scale", p.error_scale.to_string()),
+            ("correlation_time_s", p.correlation_time_s.to_string()),
+            ("shared_fraction", p.shared_fraction.to_string()),
+            ("line_prob", p.line_prob.to_string()),
+            ("model_std_fraction", p.model_std_fraction.to_string()),
+        ]),
+    );
+    let attack = match &cfg.attack {
+        None => kv(&[("kind", "none".to_owned())]),
+        Some(a) => {
+            let e = &a.effect;
+            kv(&[
+                ("kind", "drp".to_owned()),
+                ("model", "world-anchored model of the DRP attack's observed effect (not an optimised patch)".to_owned()),
+                ("side", a.side.name().to_owned()),
+                ("patch_start_m", a.patch_start_m.to_string()),
+                ("patch_length_m", a.patch_length_m.to_string()),
+                ("patch_width_m", a.patch_width_m.to_string()),
+                ("patch_lateral_m", a.patch_lateral_m.to_string()),
+                ("strength", a.strength.to_string()),
+                ("onset_distance_m", e.onset_distance_m.to_string()),
+                ("full_distance_m", e.full_distance_m.to_string()),
+                ("blind_distance_m", e.blind_distance_m.to_string()),
+                ("fade_m", e.fade_m.to_string()),
+                ("bend_m", e.bend_m.to_string()),
+                ("bend_ramp_m", e.bend_ramp_m.to_string()),
+                ("prob_drop", e.prob_drop.to_string()),
+                ("std_gain", e.std_gain.to_string()),
+                ("model_std_gain_m", e.model_std_gain_m.to_string()),
+                ("lateral_falloff_m", e.lateral_falloff_m.to_string()),
+            ])
+        }
+    };
+    out.insert("alc_forensics.attack".to_owned(), attack);
+    out
+}
+
+/// Canonical topics of a simulated log.
+pub mod topics {
+    pub const PERCEPTION: &str = "/alc/perception";
+    pub const VEHICLE_STATE: &str = "/alc/vehicle_state";
+    pub const POSE: &str = "/alc/pose";
+    pub const CONTROL: &str = "/alc/control";
+    pub const PLAN: &str = "/alc/plan";
+    pub const GROUND_TRUTH: &str = "/alc/ground_truth";
+}
+
+/// Drives the scenario and writes the canonical MCAP log.
+pub fn simulate_to_log(cfg: &SimConfig, path: &Path, encoding: WireEncoding) -> Result<SimSummary, SimError> {
+    let mut writer = LogWriter::create(path, encoding)?;
+    for (name, entries) in provenance(cfg) {
+        writer.metadata(&name, entries)?;
+    }
+    let latency = TimeNs::from_secs_f64(PERCEPTION_LATENCY_S);
+    let summary = run(cfg, |f| {
+        writer.write(topics::PERCEPTION, TimeNs(f.t.0 + latency.0), &StreamRecord::Perception(f.perception.clone()))?;
+        writer.write(topics::VEHICLE_STATE, f.t, &StreamRecord::VehicleState(f.vehicle_state.clone()))?;
+        writer.write(topics::POSE, f.t, &StreamRecord::Pose(f.pose.clone()))?;
+        writer.write(topics::GROUND_TRUTH, f.t, &StreamRecord::GroundTruth(f.ground_truth.clone()))?;
+        let control = LateralControl { header: Header { stamp: f.t, frame_id: "base_link".into() }, steering_wheel_angle_cmd_rad: f.step.steer_cmd_rad, accel_cmd_mps2: f.vehicle_state.accel_mps2, engaged: true };
+        writer.write(topics::CONTROL, TimeNs(f.t.0 + latency.0), &StreamRecord::Control(control))?;
+        if let Some(plan) = f.plan_record() {
+            writer.write(topics::PLAN, TimeNs(f.t.0 + latency.0), &StreamRecord::Plan(plan))?;
+        }
+        Ok(())
+    })?;
+    writer.finish()?;
+    Ok(summary)
+}
