@@ -18,10 +18,12 @@
 
 mod actuator;
 mod mpc;
+mod pid;
 mod stack;
 mod vehicle;
 
 pub use actuator::Actuator;
 pub use mpc::{interval_s, node_times, state_after_delay, LateralMpc, MpcInput, MpcMode, MpcSolution, MpcState, MpcStatus, MpcWeights, N as MPC_N};
+pub use pid::LongitudinalPid;
 pub use stack::{AlcStep, OpenPilotAlc};
 pub use vehicle::{Plant, PlantModel, PlantState, VehicleParams};

@@ -51,7 +51,7 @@ pub fn node_times() -> [f64; N + 1] {
 }
 
 /// Cost weights (OpenPilot `MPC_COST_LAT`: path 1, lane 3, heading 1; steer rate per car).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct MpcWeights {
     pub path: f64,
     pub lane: f64,
@@ -66,7 +66,7 @@ impl Default for MpcWeights {
 }
 
 /// How many Gauss-Newton iterations a call makes.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "mode")]
 pub enum MpcMode {
     /// Real-time iteration: one step per call (OpenPilot).
@@ -109,7 +109,7 @@ pub struct MpcInput {
 }
 
 /// How a solve ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MpcStatus {
     Solved,
@@ -457,10 +457,12 @@ impl Problem {
     }
 
     fn linearise(&self, u: &[f64; N]) -> Linearisation {
-        let states = self.simulate(u);
+        let mut states = Vec::with_capacity(N + 1);
+        states.push(self.input.x0.arr());
         let mut sens = vec![[[0.0; N]; NX]; N + 1];
         for k in 0..N {
-            let (a, b) = self.jacobian(&states[k], u[k], k);
+            let (next, a, b) = self.step_with_jacobian(&states[k], u[k], k);
+            states.push(next);
             let mut next = [[0.0; N]; NX];
             for (r, next_row) in next.iter_mut().enumerate() {
                 for (c, a_rc) in a[r].iter().enumerate() {
@@ -497,24 +499,49 @@ impl Problem {
         Linearisation { states, residuals, sens }
     }
 
-    /// Discrete Jacobians of one interval by central differences.
-    fn jacobian(&self, z: &[f64; NX], u: f64, k: usize) -> ([[f64; NX]; NX], [f64; NX]) {
-        let mut a = [[0.0; NX]; NX];
-        for c in 0..NX {
-            let e = 1e-6 * (1.0 + z[c].abs());
-            let mut zp = *z;
-            let mut zm = *z;
-            zp[c] += e;
-            zm[c] -= e;
-            let (fp, fm) = (self.step(&zp, u, k), self.step(&zm, u, k));
-            for r in 0..NX {
-                a[r][c] = (fp[r] - fm[r]) / (2.0 * e);
-            }
+    /// One interval of RK4 with its exact discrete Jacobians `∂z⁺/∂z` and `∂z⁺/∂u`, by
+    /// propagating the tangent through every RK4 stage (forward-mode differentiation).
+    fn step_with_jacobian(&self, z: &[f64; NX], u: f64, k: usize) -> ([f64; NX], [[f64; NX]; NX], [f64; NX]) {
+        let h = interval_s(k);
+        let steps = (h / RK_STEP_S).round() as usize;
+        let dt = h / steps as f64;
+        let (v, cf) = (self.v, self.input.curvature_factor);
+        // T = ∂z/∂(z0, u): NX rows, NX + 1 columns (the last is u).
+        type Tan = [[f64; NX + 1]; NX];
+        let mut t: Tan = [[0.0; NX + 1]; NX];
+        for (i, row) in t.iter_mut().enumerate() {
+            row[i] = 1.0;
         }
-        let e = 1e-6 * (1.0 + u.abs());
-        let (fp, fm) = (self.step(z, u + e, k), self.step(z, u - e, k));
-        let b = std::array::from_fn(|r| (fp[r] - fm[r]) / (2.0 * e));
-        (a, b)
+        let deriv = |z: &[f64; NX], t: &Tan| -> ([f64; NX], Tan) {
+            let (sin, cos) = z[2].sin_cos();
+            let f = [v * cos, v * sin, v * z[3] * cf, u];
+            let mut d = [[0.0; NX + 1]; NX];
+            for c in 0..=NX {
+                d[0][c] = -v * sin * t[2][c];
+                d[1][c] = v * cos * t[2][c];
+                d[2][c] = v * cf * t[3][c];
+            }
+            d[3][NX] = 1.0;
+            (f, d)
+        };
+        let mut z = *z;
+        for _ in 0..steps {
+            let (k1, d1) = deriv(&z, &t);
+            let z2: [f64; NX] = std::array::from_fn(|i| z[i] + dt / 2.0 * k1[i]);
+            let t2: Tan = std::array::from_fn(|i| std::array::from_fn(|c| t[i][c] + dt / 2.0 * d1[i][c]));
+            let (k2, d2) = deriv(&z2, &t2);
+            let z3: [f64; NX] = std::array::from_fn(|i| z[i] + dt / 2.0 * k2[i]);
+            let t3: Tan = std::array::from_fn(|i| std::array::from_fn(|c| t[i][c] + dt / 2.0 * d2[i][c]));
+            let (k3, d3) = deriv(&z3, &t3);
+            let z4: [f64; NX] = std::array::from_fn(|i| z[i] + dt * k3[i]);
+            let t4: Tan = std::array::from_fn(|i| std::array::from_fn(|c| t[i][c] + dt * d3[i][c]));
+            let (k4, d4) = deriv(&z4, &t4);
+            z = std::array::from_fn(|i| z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+            t = std::array::from_fn(|i| std::array::from_fn(|c| t[i][c] + dt / 6.0 * (d1[i][c] + 2.0 * d2[i][c] + 2.0 * d3[i][c] + d4[i][c])));
+        }
+        let a = std::array::from_fn(|r| std::array::from_fn(|c| t[r][c]));
+        let b = std::array::from_fn(|r| t[r][NX]);
+        (z, a, b)
     }
 }
 
@@ -660,5 +687,46 @@ mod tests {
         wild.curvature_factor = 0.0; // and steering cannot change the heading
         let sol = mpc.solve(&wild);
         assert_eq!(sol.status, MpcStatus::Infeasible, "{:?}", sol.status);
+    }
+}
+
+#[cfg(test)]
+mod jacobian_tests {
+    use super::*;
+
+    /// The forward-mode Jacobian equals central differences of the same RK4 step.
+    #[test]
+    fn analytic_jacobian_matches_finite_differences() {
+        let input = MpcInput {
+            d_poly: Cubic::ZERO,
+            l_poly: Cubic::ZERO,
+            r_poly: Cubic::ZERO,
+            l_prob: 0.5,
+            r_prob: 0.5,
+            lane_width_m: 3.6,
+            speed_mps: 27.0,
+            curvature_factor: 0.21,
+            x0: MpcState::default(),
+        };
+        let p = Problem::new(&input, &MpcWeights::default());
+        let z = [3.0, 0.4, 0.07, -0.02];
+        for k in [0, 7] {
+            let (zn, a, b) = p.step_with_jacobian(&z, 0.03, k);
+            assert_eq!(zn, p.step(&z, 0.03, k));
+            for c in 0..NX {
+                let e = 1e-6;
+                let (mut zp, mut zm) = (z, z);
+                zp[c] += e;
+                zm[c] -= e;
+                let (fp, fm) = (p.step(&zp, 0.03, k), p.step(&zm, 0.03, k));
+                for r in 0..NX {
+                    assert!((a[r][c] - (fp[r] - fm[r]) / (2.0 * e)).abs() < 1e-6, "A[{r}][{c}]");
+                }
+            }
+            let (fp, fm) = (p.step(&z, 0.03 + 1e-6, k), p.step(&z, 0.03 - 1e-6, k));
+            for r in 0..NX {
+                assert!((b[r] - (fp[r] - fm[r]) / 2e-6).abs() < 1e-6, "B[{r}]");
+            }
+        }
     }
 }

@@ -88,7 +88,7 @@ impl VehicleParams {
 }
 
 /// Which plant the closed loop integrates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantModel {
     /// OpenPilot's dynamic single-track model (default): plant and MPC agree.

@@ -5,12 +5,13 @@
 //! memory while every occurrence is still counted.
 
 use crate::TimeNs;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
 
 /// What kind of problem a diagnostic reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum DiagnosticKind {
     /// The container is damaged (bad record, bad chunk, failed decompression, bad summary).
@@ -88,7 +89,7 @@ impl fmt::Display for DiagnosticKind {
 
 /// One aggregated diagnostic: the first occurrence of a `(kind, topic)` pair and how often it
 /// happened.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct Diagnostic {
     pub kind: DiagnosticKind,
     /// The topic concerned, if any.

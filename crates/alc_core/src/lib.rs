@@ -16,12 +16,14 @@
 //! ```
 
 mod diagnostics;
+mod geometry;
 mod poly;
 mod records;
 mod stream;
 mod time;
 
 pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
+pub use geometry::{reproject, Pose2};
 pub use poly::{interp, Cubic};
 pub use records::{
     CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,

@@ -1,9 +1,10 @@
 //! Cubic polynomials in x (m), stored highest power first `[c3, c2, c1, c0]` as OpenPilot does.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// `y(x) = c3·x³ + c2·x² + c1·x + c0`; coefficients highest power first.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(transparent)]
 pub struct Cubic(pub [f64; 4]);
 

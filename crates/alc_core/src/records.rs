@@ -150,6 +150,11 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// The planar pose (x, y, yaw).
+    pub fn pose2(&self) -> crate::Pose2 {
+        crate::Pose2::new(self.position_m[0], self.position_m[1], self.yaw_rad())
+    }
+
     /// Heading about world z, rad, counter-clockwise positive.
     pub fn yaw_rad(&self) -> f64 {
         let [x, y, z, w] = self.orientation_xyzw;

@@ -1,12 +1,13 @@
 //! Time in nanoseconds.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// A point in time or a duration in nanoseconds. Which clock it is on (MCAP `log_time`,
 /// `publish_time`, a header stamp) is said by the field that holds it, never mixed.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize, JsonSchema,
 )]
 #[serde(transparent)]
 pub struct TimeNs(pub i64);

@@ -2,12 +2,13 @@
 
 use crate::IngestError;
 use alc_core::{Diagnostics, TimeNs};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::ControlFlow;
 
 /// The container format of a log.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub enum LogFormat {
     #[serde(rename = "mcap")]
     Mcap,
@@ -80,7 +81,7 @@ impl Selection {
 }
 
 /// The state of one checksum.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CrcStatus {
     Verified,
@@ -95,7 +96,7 @@ pub enum CrcStatus {
 }
 
 /// Integrity facts gathered while reading.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Integrity {
     /// Whether the format carries checksums at all (MCAP does; ROS bags do not).
     pub format_has_checksums: bool,
@@ -123,7 +124,7 @@ pub struct Integrity {
 }
 
 /// A name/value metadata record (MCAP Metadata; bag metadata).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct MetadataRecord {
     pub name: String,
     pub entries: BTreeMap<String, String>,

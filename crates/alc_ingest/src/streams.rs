@@ -49,7 +49,7 @@ pub struct StreamEvent {
 }
 
 /// Which topic fed a stream, and how much it delivered.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct StreamAssignment {
     pub stream: StreamKind,
     pub topic: String,

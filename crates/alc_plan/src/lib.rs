@@ -1,5 +1,5 @@
-//! Lane planners: OpenPilot v0.6.6's lane planner (the baseline the paper attacks) and, from
-//! issue #4 on, the paper's uncertainty-aware planner.
+//! Lane planners: OpenPilot v0.6.6's lane planner (the baseline the paper attacks) and the
+//! paper's uncertainty-aware planner with its variants.
 //!
 //! Frames and units: every polynomial is in the ego frame of its perception frame (x forward,
 //! y left, m), cubic, highest power first ([`alc_core::Cubic`]).
@@ -15,10 +15,14 @@
 //! assert!(plan.d_poly.c0().abs() < 0.1);
 //! ```
 
+mod bounds;
 mod fit;
 mod lane_width;
+mod mitigated;
 mod openpilot;
 
-pub use fit::{fit_pinned_cubic, FitError};
+pub use bounds::{bound_points, fit_bound, total_std, BoundFit};
+pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64, FitError};
+pub use mitigated::{DesiredPathMode, FrameSource, FrameSourceMode, MitigatedPlan, MitigatedPlanner, MitigationConfig, SpeedAdaptation};
 pub use lane_width::LaneWidthEstimator;
 pub use openpilot::{calc_d_poly, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, CAMERA_OFFSET_M};

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 pub const CAMERA_OFFSET_M: f64 = 0.06;
 
 /// Planner switches. The defaults are OpenPilot v0.6.6.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PlannerOptions {
     pub camera_offset_m: f64,
     /// Later OpenPilot: scale the line probs by `interp(w_t, [4, 5], [1, 0])` where `w_t` is the

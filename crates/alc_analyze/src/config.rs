@@ -1,0 +1,140 @@
+//! The configuration of an analysis, recorded in the report.
+
+use alc_detect::DetectorConfig;
+use alc_plan::{DesiredPathMode, FrameSourceMode, MitigationConfig};
+use alc_replay::{PipelineKind, PipelineSpec, ReplayConfig};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The pipelines besides OpenPilot and the paper's method that can be replayed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// Ablation: the paper's method without the state cache.
+    NoCache,
+    /// Ablation: without speed adaptation.
+    NoSpeedAdaptation,
+    /// Ablation: without the uncertainty bounds (OpenPilot's own lane fits).
+    NoBounds,
+    /// Algorithm 2 exactly as printed (its branch inverted).
+    LiteralAlg2,
+    /// Beyond the paper: hold the last confident lanes (≤ 2 s, re-projected) blended 0.9/0.1
+    /// with the current frame, instead of the 7-frame cache.
+    HoldBlend,
+    /// Beyond the paper: hold-blend with each bound shifted half a lane towards the centre
+    /// before Algorithm 2's weighting.
+    HoldBlendCentred,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 6] = [Variant::NoCache, Variant::NoSpeedAdaptation, Variant::NoBounds, Variant::LiteralAlg2, Variant::HoldBlend, Variant::HoldBlendCentred];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::NoCache => "no-cache",
+            Variant::NoSpeedAdaptation => "no-speed-adaptation",
+            Variant::NoBounds => "no-bounds",
+            Variant::LiteralAlg2 => "literal-alg2",
+            Variant::HoldBlend => "hold-blend",
+            Variant::HoldBlendCentred => "hold-blend-centred",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Variant> {
+        Variant::ALL.into_iter().find(|v| v.name() == s)
+    }
+
+    /// Whether this variant goes beyond the paper (an improvement rather than an ablation).
+    pub fn is_improvement(self) -> bool {
+        matches!(self, Variant::HoldBlend | Variant::HoldBlendCentred)
+    }
+
+    /// The variant's mitigation configuration, derived from the paper's.
+    pub fn config(self, paper: &MitigationConfig) -> MitigationConfig {
+        let hold = FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 };
+        match self {
+            Variant::NoCache => MitigationConfig { source: FrameSourceMode::Current, ..*paper },
+            Variant::NoSpeedAdaptation => MitigationConfig { speed_adaptation: None, ..*paper },
+            Variant::NoBounds => MitigationConfig { bounds: None, ..*paper },
+            Variant::LiteralAlg2 => MitigationConfig { desired_path: DesiredPathMode::Literal, ..*paper },
+            Variant::HoldBlend => MitigationConfig { source: hold, ..*paper },
+            Variant::HoldBlendCentred => MitigationConfig { source: hold, desired_path: DesiredPathMode::CentredBounds, ..*paper },
+        }
+    }
+}
+
+/// Everything an analysis depends on (recorded verbatim in `report.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct AnalyzeConfig {
+    /// Explicit stream → topic mappings (defaults and type matching apply to the rest).
+    pub topics: BTreeMap<String, String>,
+    pub detector: DetectorConfig,
+    pub replay: ReplayConfig,
+    /// The paper's method (`mitigated_replay`).
+    pub mitigation: MitigationConfig,
+    /// Extra pipelines, reported under `variants`.
+    pub variants: Vec<Variant>,
+    /// |deviation| beyond this is a lane departure, m (highway: (3.6 − 2.13)/2).
+    pub departure_threshold_m: f64,
+    /// Lane width assumed for the reconstructed centre, m.
+    pub lane_width_m: f64,
+    /// Bin width of the uncertainty-vs-distance profiles, m.
+    pub profile_bin_m: f64,
+    /// Seed for anything random (recorded for reproducibility; the geometric replay uses none).
+    pub seed: u64,
+}
+
+impl Default for AnalyzeConfig {
+    fn default() -> Self {
+        AnalyzeConfig {
+            topics: BTreeMap::new(),
+            detector: DetectorConfig::default(),
+            replay: ReplayConfig::default(),
+            mitigation: MitigationConfig::paper(),
+            variants: Variant::ALL.to_vec(),
+            departure_threshold_m: 0.735,
+            lane_width_m: 3.6,
+            profile_bin_m: 10.0,
+            seed: 0,
+        }
+    }
+}
+
+impl AnalyzeConfig {
+    /// The pipelines to replay: OpenPilot, the paper's method, then the variants.
+    pub fn pipelines(&self) -> Vec<PipelineSpec> {
+        let mut v = vec![
+            PipelineSpec { name: "openpilot".into(), kind: PipelineKind::OpenPilot },
+            PipelineSpec { name: "mitigated".into(), kind: PipelineKind::Mitigated { config: self.mitigation } },
+        ];
+        for var in &self.variants {
+            v.push(PipelineSpec { name: var.name().into(), kind: PipelineKind::Mitigated { config: var.config(&self.mitigation) } });
+        }
+        v
+    }
+
+    /// Validates values a user may set.
+    pub fn validate(&self) -> Result<(), String> {
+        let m = &self.mitigation;
+        if !(0.0..=1.0).contains(&m.conf_threshold) {
+            return Err(format!("conf_threshold {} is not in 0..1", m.conf_threshold));
+        }
+        if let Some(s) = m.speed_adaptation {
+            if !(s.alpha_max_mps2 > 0.0 && s.alpha_max_mps2 <= 10.0) {
+                return Err(format!("alpha_max {} m/s² is not in (0, 10]", s.alpha_max_mps2));
+            }
+            if !(s.v_min_mps >= 0.0) {
+                return Err(format!("v_min {} m/s is negative", s.v_min_mps));
+            }
+        }
+        let d = &self.detector;
+        if d.exit_confidence < d.enter_confidence {
+            return Err(format!("exit confidence {} is below the enter confidence {}", d.exit_confidence, d.enter_confidence));
+        }
+        if !(self.departure_threshold_m > 0.0) {
+            return Err("the departure threshold must be positive".into());
+        }
+        Ok(())
+    }
+}

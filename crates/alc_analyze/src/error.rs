@@ -1,0 +1,21 @@
+//! Why an analysis cannot run at all. Damage in a readable log is not an error: it is in the
+//! report's diagnostics.
+
+use alc_core::StreamKind;
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum AnalyzeError {
+    #[error(transparent)]
+    Input(#[from] alc_ingest::IngestError),
+    #[error("invalid analysis setting: {0}")]
+    Config(String),
+    #[error("I/O error reading `{}`", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("`{}` has no lane perception stream (alc_msgs/msg/LanePerception): nothing to analyse (streams found: {}); hint: map a topic with --topic perception=TOPIC", path.display(), if found.is_empty() { "none".to_owned() } else { found.iter().map(|k| k.key()).collect::<Vec<_>>().join(", ") })]
+    NoPerception { path: PathBuf, found: Vec<StreamKind> },
+}

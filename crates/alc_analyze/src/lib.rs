@@ -1,0 +1,23 @@
+//! The `analyze` pipeline: read a drive log, analyse every perception frame (confidence,
+//! data/model/total uncertainty), flag attack windows, replay the drive counterfactually with
+//! the original OpenPilot stack, the paper's mitigated stack and its variants on the vehicle
+//! model, and measure every pipeline's deviation from the lane centre.
+//!
+//! ```no_run
+//! use alc_analyze::{analyze, AnalyzeConfig};
+//!
+//! let analysis = analyze("drive.mcap".as_ref(), &AnalyzeConfig::default(), &mut |_| {})?;
+//! let r = &analysis.report;
+//! println!("{} windows, reduction {:?} %", r.attack_windows.len(), r.deviation_reduction_pct);
+//! # Ok::<(), alc_analyze::AnalyzeError>(())
+//! ```
+
+mod config;
+mod error;
+mod report;
+mod run;
+
+pub use config::{AnalyzeConfig, Variant};
+pub use error::AnalyzeError;
+pub use report::*;
+pub use run::{analyze, Progress};

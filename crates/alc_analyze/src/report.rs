@@ -1,0 +1,215 @@
+//! The analysis result: `report.json` (versioned, its JSON Schema generated from these types)
+//! and the per-frame rows and tracks the tables and plots are made from.
+
+use crate::config::AnalyzeConfig;
+use alc_core::{Diagnostic, LanePerception, StreamKind, TimeNs};
+use alc_detect::{AttackWindow, DetectionMetrics, FrameAnalysis, ProfileBin};
+use alc_ingest::{Integrity, LogFormat, MetadataRecord, StreamAssignment};
+use alc_replay::CentreSource;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Version of the report format; bumped when a field changes meaning or goes away.
+pub const REPORT_VERSION: &str = "1.0";
+
+/// Where the analysed log came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct InputInfo {
+    pub path: String,
+    pub size_bytes: u64,
+    /// SHA-256 of the file (of every file, in name order, for a bag directory), hex.
+    pub sha256: String,
+    pub format: LogFormat,
+    pub writer: Option<String>,
+    /// First and last perception header stamps.
+    pub start_time_ns: Option<TimeNs>,
+    pub end_time_ns: Option<TimeNs>,
+    /// The clock of every time in the report.
+    pub clock: String,
+    pub metadata: Vec<MetadataRecord>,
+}
+
+/// A stream the analysis needs but the log lacks, and what that costs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct MissingStream {
+    pub stream: StreamKind,
+    pub consequence: String,
+}
+
+/// Summary statistics of one per-frame quantity.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Stats {
+    pub min: f64,
+    pub mean: f64,
+    pub max: f64,
+    /// 5th percentile.
+    pub p5: f64,
+}
+
+impl Stats {
+    pub fn of(values: &[f64]) -> Option<Stats> {
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let p5 = v[((v.len() - 1) as f64 * 0.05).round() as usize];
+        Some(Stats { min: v[0], mean: v.iter().sum::<f64>() / v.len() as f64, max: v[v.len() - 1], p5 })
+    }
+}
+
+/// Perception confidence and uncertainty over the drive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PerceptionSummary {
+    pub frames: u64,
+    pub confidence: Option<Stats>,
+    /// Confidence outside attack windows.
+    pub confidence_benign: Option<Stats>,
+    /// Where σ_model came from: `log_model_std`, or `unavailable`.
+    pub sigma_model_source: String,
+    pub sigma_data_near_m: Option<Stats>,
+    pub sigma_model_near_m: Option<Stats>,
+    pub sigma_total_near_m: Option<Stats>,
+    pub sigma_total_full_m: Option<Stats>,
+    /// Mean uncertainty per look-ahead distance, outside and inside attack windows.
+    pub profile_benign: Vec<ProfileBin>,
+    pub profile_windows: Vec<ProfileBin>,
+}
+
+/// How a pipeline drove (or, for `logged`, how the logged car drove).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PipelineMetrics {
+    pub name: String,
+    pub description: String,
+    pub frames: u64,
+    /// Largest |deviation from the lane centre|, m.
+    pub max_abs_deviation_m: f64,
+    pub time_of_max_ns: Option<TimeNs>,
+    /// The signed deviation there (+left), m.
+    pub deviation_at_max_m: f64,
+    pub lane_departure: bool,
+    pub first_departure_time_ns: Option<TimeNs>,
+    pub mean_abs_deviation_m: f64,
+    /// Largest distance from the logged trajectory, m (replays only).
+    pub max_abs_deviation_from_logged_m: Option<f64>,
+    pub min_speed_mps: Option<f64>,
+    pub mpc_failures: u64,
+    /// Frames the pipeline treated as low-confidence.
+    pub low_confidence_frames: u64,
+    /// Reduction of the max deviation relative to the OpenPilot replay, % (mitigated pipelines).
+    pub deviation_reduction_pct: Option<f64>,
+}
+
+/// Every pipeline's result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Pipelines {
+    pub logged: Option<PipelineMetrics>,
+    pub openpilot_replay: Option<PipelineMetrics>,
+    /// The paper's method, faithfully.
+    pub mitigated_replay: Option<PipelineMetrics>,
+    /// Ablations and improved variants, by name.
+    pub variants: BTreeMap<String, PipelineMetrics>,
+}
+
+/// What the deviations were measured from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ReferenceInfo {
+    pub centre_source: Option<CentreSource>,
+    pub departure_threshold_m: f64,
+}
+
+/// Wall-clock timings: the only part of the report that differs between identical runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Timing {
+    pub wall_s: f64,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Report {
+    pub report_version: String,
+    pub tool: String,
+    pub input: InputInfo,
+    pub config: AnalyzeConfig,
+    pub streams: Vec<StreamAssignment>,
+    pub missing_streams: Vec<MissingStream>,
+    pub integrity: Integrity,
+    pub diagnostics: Vec<Diagnostic>,
+    pub perception: PerceptionSummary,
+    pub attack_windows: Vec<AttackWindow>,
+    /// Windows shorter than the minimum duration, dropped.
+    pub windows_dropped: u64,
+    /// With ground truth in the log.
+    pub detection: Option<DetectionMetrics>,
+    pub reference: ReferenceInfo,
+    pub pipelines: Pipelines,
+    /// The paper's method against the OpenPilot replay: `100·(OP − mitigated)/OP` of the max
+    /// |deviation|.
+    pub deviation_reduction_pct: Option<f64>,
+    pub notes: Vec<String>,
+    pub timing: Timing,
+}
+
+impl Report {
+    /// The report without its timing section: identical across runs of the same input and
+    /// config.
+    pub fn without_timing(&self) -> Report {
+        Report { timing: Timing { wall_s: 0.0 }, ..self.clone() }
+    }
+}
+
+/// One pipeline's values at one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineRow {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub deviation_m: f64,
+    pub steer_cmd_rad: f64,
+    pub speed_mps: f64,
+    pub desired_y_m: [f64; 3],
+    pub confidence: f64,
+    pub low_confidence: bool,
+    pub mpc_ok: bool,
+    pub used_frame: usize,
+}
+
+/// One row of `frames.parquet`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRow {
+    pub index: usize,
+    pub stamp: TimeNs,
+    pub log_time: TimeNs,
+    pub frame_id: u64,
+    pub analysis: Option<FrameAnalysis>,
+    pub suspicious: bool,
+    pub window: Option<usize>,
+    pub attack_active: Option<bool>,
+    pub s_m: f64,
+    pub logged_x_m: Option<f64>,
+    pub logged_y_m: Option<f64>,
+    pub logged_deviation_m: Option<f64>,
+    pub logged_speed_mps: Option<f64>,
+    pub logged_steer_cmd_rad: Option<f64>,
+    /// Per pipeline, in [`Analysis::pipeline_names`] order.
+    pub pipelines: Vec<Option<PipelineRow>>,
+}
+
+/// The least confident frame, kept for the bounded-lanes plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorstFrame {
+    pub frame: LanePerception,
+    pub analysis: FrameAnalysis,
+}
+
+/// An analysis: the report and what the tables and plots need.
+#[derive(Debug, Clone)]
+pub struct Analysis {
+    pub report: Report,
+    pub pipeline_names: Vec<String>,
+    pub rows: Vec<FrameRow>,
+    /// Sampled lane centre (world frame), for the trajectory plot.
+    pub centre: Vec<(f64, f64)>,
+    pub lane_width_m: f64,
+    pub worst: Option<WorstFrame>,
+}

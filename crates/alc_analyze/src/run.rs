@@ -1,0 +1,409 @@
+//! The analyze pipeline, streaming: stream events → frames → per-frame analysis, windows,
+//! replays (one frame behind, for the speed profile) → after the last frame: the centre line,
+//! deviations, metrics, the report.
+//!
+//! Memory: the perception arrays of a frame are kept only while a replay may still re-perceive
+//! it (the same-distance history, 30 s by default); what stays for the whole drive is one small
+//! row per frame and one step per pipeline and frame.
+
+use crate::config::AnalyzeConfig;
+use crate::error::AnalyzeError;
+use crate::report::*;
+use alc_core::{Diagnostics, StreamKind, TimeNs};
+use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
+use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
+use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, PipelineKind, Replay, ReplayStep};
+use alc_sim::Road;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::ops::ControlFlow;
+use std::path::Path;
+use std::time::Instant;
+
+/// Progress of an analysis, for progress bars.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub frames: usize,
+    /// Log time of the newest frame.
+    pub stamp: TimeNs,
+}
+
+fn sha256_of(path: &Path) -> std::io::Result<String> {
+    let mut files: Vec<std::path::PathBuf> = if path.is_dir() {
+        let mut v: Vec<_> = std::fs::read_dir(path)?.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_file()).collect();
+        v.sort();
+        v
+    } else {
+        vec![path.to_owned()]
+    };
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    for f in files.drain(..) {
+        let mut file = std::fs::File::open(&f)?;
+        loop {
+            let n = file.read(&mut buf)?;
+            if n == 0 {
+                break;
+            }
+            h.update(&buf[..n]);
+        }
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+fn consequence(kind: StreamKind) -> Option<&'static str> {
+    Some(match kind {
+        StreamKind::VehicleState => "no speed or steering angle: the counterfactual replays are not computed, and the lane width estimate uses speed 0",
+        StreamKind::Pose => "the ego track is dead-reckoned from speed and yaw rate",
+        StreamKind::GroundTruth => "no detection metrics; the lane centre is reconstructed from frames outside attack windows",
+        StreamKind::Plan => "the logged plan is not reported",
+        StreamKind::Control => "the logged steering command is not reported",
+        StreamKind::Perception | StreamKind::Image | StreamKind::CameraInfo => return None,
+    })
+}
+
+struct Streaming<'a> {
+    cfg: &'a AnalyzeConfig,
+    assembler: FrameAssembler,
+    analyzer: FrameAnalyzer,
+    detector: WindowDetector,
+    profile_benign: DistanceProfile,
+    profile_windows: DistanceProfile,
+    history: FrameHistory,
+    pending: Option<LoggedFrame>,
+    replays: Vec<Replay>,
+    rows: Vec<FrameRow>,
+    centre: Vec<CentrePoint>,
+    worst: Option<WorstFrame>,
+    fit_failures: u64,
+}
+
+impl Streaming<'_> {
+    fn frame(&mut self, f: LoggedFrame, diags: &mut Diagnostics) {
+        let speed = f.vehicle.as_ref().map_or(0.0, |v| v.speed_mps);
+        let analysis = match self.analyzer.analyze(&f.perception, speed) {
+            Ok(a) => Some(a),
+            Err(e) => {
+                self.fit_failures += 1;
+                diags.push(alc_core::DiagnosticKind::InvalidValue, Some("/alc/perception"), Some(f.stamp), format!("frame {} cannot be fitted: {e}", f.perception.frame_id));
+                None
+            }
+        };
+        let suspicious = match &analysis {
+            Some(a) => self.detector.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m),
+            None => false,
+        };
+        if analysis.is_some() {
+            if suspicious {
+                self.profile_windows.add(&f.perception);
+            } else {
+                self.profile_benign.add(&f.perception);
+            }
+        }
+        if let Some(a) = &analysis {
+            if self.worst.as_ref().is_none_or(|w| a.confidence < w.analysis.confidence) {
+                self.worst = Some(WorstFrame { frame: f.perception.clone(), analysis: a.clone() });
+            }
+        }
+        self.centre.extend(CentrePoint::of(&f, suspicious));
+        self.rows.push(FrameRow {
+            index: f.index,
+            stamp: f.stamp,
+            log_time: f.log_time,
+            frame_id: f.perception.frame_id,
+            analysis,
+            suspicious,
+            window: None,
+            attack_active: f.ground_truth.as_ref().map(|g| g.attack_active),
+            s_m: f.s_m,
+            logged_x_m: f.pose.map(|p| p.x_m),
+            logged_y_m: f.pose.map(|p| p.y_m),
+            logged_deviation_m: f.ground_truth.as_ref().map(|g| g.lateral_offset_from_center_m),
+            logged_speed_mps: f.vehicle.as_ref().map(|v| v.speed_mps),
+            logged_steer_cmd_rad: f.control.as_ref().map(|c| c.steering_wheel_angle_cmd_rad),
+            pipelines: Vec::new(),
+        });
+        let next_speed = f.vehicle.as_ref().map(|v| v.speed_mps);
+        self.history.push(f.clone(), self.cfg.replay.history_s);
+        if let Some(prev) = self.pending.take() {
+            for r in &mut self.replays {
+                r.step(&self.history, &prev, next_speed);
+            }
+        }
+        self.pending = Some(f);
+    }
+
+    fn flush(&mut self) {
+        if let Some(prev) = self.pending.take() {
+            for r in &mut self.replays {
+                r.step(&self.history, &prev, None);
+            }
+        }
+    }
+}
+
+/// Analyses one log.
+pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Analysis, AnalyzeError> {
+    let started = Instant::now();
+    cfg.validate().map_err(AnalyzeError::Config)?;
+    let mut topics = TopicMap::default();
+    for (stream, topic) in &cfg.topics {
+        let kind = StreamKind::from_key(stream).ok_or_else(|| AnalyzeError::Config(format!("unknown stream `{stream}` in the topic mapping")))?;
+        topics.set(kind, topic);
+    }
+    let mut log = Log::open(path)?;
+    let sha256 = sha256_of(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
+    let mut diags = Diagnostics::default();
+    let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL.into_iter().filter(|k| !matches!(k, StreamKind::Image | StreamKind::CameraInfo)).collect();
+    let opts = StreamOptions { topics, streams, ..Default::default() };
+    let vehicle = alc_control::VehicleParams::rav4();
+    let mut st = Streaming {
+        cfg,
+        assembler: FrameAssembler::default(),
+        analyzer: FrameAnalyzer::default(),
+        detector: WindowDetector::new(cfg.detector),
+        profile_benign: DistanceProfile::new(cfg.profile_bin_m),
+        profile_windows: DistanceProfile::new(cfg.profile_bin_m),
+        history: FrameHistory::default(),
+        pending: None,
+        replays: cfg.pipelines().into_iter().map(|p| Replay::new(p, cfg.replay, vehicle)).collect(),
+        rows: Vec::new(),
+        centre: Vec::new(),
+        worst: None,
+        fit_failures: 0,
+    };
+    let mut frame_diags = Diagnostics::default();
+    let summary = read_streams(&mut log, &opts, &mut diags, |ev| {
+        st.assembler.push(&ev);
+        while let Some(f) = st.assembler.pop() {
+            let stamp = f.stamp;
+            st.frame(f, &mut frame_diags);
+            progress(Progress { frames: st.rows.len(), stamp });
+        }
+        ControlFlow::Continue(())
+    })?;
+    st.assembler.finish();
+    while let Some(f) = st.assembler.pop() {
+        st.frame(f, &mut frame_diags);
+    }
+    st.flush();
+    diags.extend(frame_diags);
+    if summary.missing.contains(&StreamKind::Perception) || st.rows.is_empty() {
+        return Err(AnalyzeError::NoPerception { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
+    }
+    let missing: Vec<MissingStream> = summary.missing.iter().filter_map(|&k| consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() })).collect();
+    let windows_raw = st.detector.finish();
+    finish(path, cfg, log.format(), log.size_bytes(), sha256, summary, missing, diags, st, windows_raw, started)
+}
+
+#[expect(clippy::too_many_arguments, reason = "the pieces of one streaming run, assembled once")]
+fn finish(
+    path: &Path,
+    cfg: &AnalyzeConfig,
+    format: alc_ingest::LogFormat,
+    size_bytes: u64,
+    sha256: String,
+    summary: alc_ingest::StreamSummary,
+    missing: Vec<MissingStream>,
+    diags: Diagnostics,
+    mut st: Streaming<'_>,
+    mut windows: Vec<alc_detect::AttackWindow>,
+    started: Instant,
+) -> Result<Analysis, AnalyzeError> {
+    let mut notes = Vec::new();
+    st.profile_benign.finish();
+    st.profile_windows.finish();
+    // Windows per row.
+    for row in &mut st.rows {
+        row.window = windows.iter().position(|w| w.contains(row.stamp));
+    }
+    let centre = CentreLine::build(&st.centre, cfg.lane_width_m);
+    if centre.is_none() {
+        notes.push("the lane centre could not be established (too few usable frames): deviations are not computed".into());
+    }
+    // Logged deviation: ground truth, else from the reconstructed centre.
+    let mut hint = None;
+    for row in &mut st.rows {
+        if row.logged_deviation_m.is_none() {
+            if let (Some(c), Some(x), Some(y)) = (&centre, row.logged_x_m, row.logged_y_m) {
+                row.logged_deviation_m = Some(c.deviation(x, y, &mut hint));
+            }
+        }
+    }
+    for w in &mut windows {
+        let in_w = st.rows.iter().filter(|r| w.contains(r.stamp)).filter_map(|r| r.logged_deviation_m.map(f64::abs));
+        w.max_logged_deviation_m = in_w.fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.max(d))));
+    }
+    let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
+    let logged_road = Road::from_trace("logged", &dedup(&logged_track), cfg.lane_width_m, 5.0, 300.0);
+    // Pipeline rows and metrics.
+    let index_of: BTreeMap<TimeNs, usize> = st.rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
+    let names: Vec<String> = st.replays.iter().map(|r| r.spec.name.clone()).collect();
+    for row in &mut st.rows {
+        row.pipelines = vec![None; names.len()];
+    }
+    let mut metrics: Vec<PipelineMetrics> = Vec::new();
+    for (p, replay) in st.replays.iter().enumerate() {
+        let mut hint = None;
+        let mut hint_logged = None;
+        let mut devs = Vec::new();
+        let mut from_logged: Option<f64> = None;
+        for step in &replay.steps {
+            let Some(&i) = index_of.get(&step.t) else { continue };
+            let dev = centre.as_ref().map_or(f64::NAN, |c| c.deviation(step.pose.x_m, step.pose.y_m, &mut hint));
+            if let Some(road) = &logged_road {
+                let d = road.project(step.pose.x_m, step.pose.y_m, hint_logged).lateral_m;
+                hint_logged = Some(road.project(step.pose.x_m, step.pose.y_m, hint_logged).index);
+                from_logged = Some(from_logged.map_or(d.abs(), |m: f64| m.max(d.abs())));
+            }
+            devs.push((step.t, dev));
+            st.rows[i].pipelines[p] = Some(pipeline_row(step, dev));
+        }
+        let description = describe(&replay.spec.kind, &replay.spec.name);
+        let mut m = metrics_of(&replay.spec.name, &description, &devs, cfg.departure_threshold_m);
+        m.max_abs_deviation_from_logged_m = from_logged;
+        m.min_speed_mps = replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min);
+        m.mpc_failures = replay.mpc_failures;
+        m.low_confidence_frames = replay.steps.iter().filter(|s| s.low_confidence).count() as u64;
+        metrics.push(m);
+    }
+    if st.replays.iter().all(|r| r.steps.is_empty()) {
+        notes.push("no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from".into());
+    }
+    let logged_devs: Vec<(TimeNs, f64)> = st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
+    let logged = (!logged_devs.is_empty()).then(|| {
+        let mut m = metrics_of("logged", "the drive as logged", &logged_devs, cfg.departure_threshold_m);
+        m.min_speed_mps = st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min);
+        m
+    });
+    let op_max = metrics.first().filter(|m| !m.max_abs_deviation_m.is_nan() && m.frames > 0).map(|m| m.max_abs_deviation_m);
+    for m in metrics.iter_mut().skip(1) {
+        m.deviation_reduction_pct = op_max.filter(|&o| o > 0.0).map(|o| 100.0 * (o - m.max_abs_deviation_m) / o);
+    }
+    let mut it = metrics.into_iter();
+    let openpilot_replay = it.next().filter(|m| m.frames > 0);
+    let mitigated_replay = it.next().filter(|m| m.frames > 0);
+    let variants: BTreeMap<String, PipelineMetrics> = it.filter(|m| m.frames > 0).map(|m| (m.name.clone(), m)).collect();
+    let deviation_reduction_pct = mitigated_replay.as_ref().and_then(|m| m.deviation_reduction_pct);
+    let truth: Vec<(TimeNs, bool)> = st.rows.iter().filter_map(|r| r.attack_active.map(|a| (r.stamp, a))).collect();
+    let detection = (!truth.is_empty() && truth.len() == st.rows.len()).then(|| score(&windows, &truth));
+    let analyses: Vec<&alc_detect::FrameAnalysis> = st.rows.iter().filter_map(|r| r.analysis.as_ref()).collect();
+    let col = |f: &dyn Fn(&alc_detect::FrameAnalysis) -> Option<f64>| Stats::of(&analyses.iter().filter_map(|a| f(a)).collect::<Vec<_>>());
+    let benign_conf: Vec<f64> = st.rows.iter().filter(|r| r.window.is_none()).filter_map(|r| r.analysis.as_ref().map(|a| a.confidence)).collect();
+    let model_available = analyses.iter().any(|a| a.sigma_model_near_m.is_some());
+    let perception = PerceptionSummary {
+        frames: st.rows.len() as u64,
+        confidence: col(&|a| Some(a.confidence)),
+        confidence_benign: Stats::of(&benign_conf),
+        sigma_model_source: if model_available { "log_model_std".into() } else { "unavailable".into() },
+        sigma_data_near_m: col(&|a| Some(a.sigma_data_near_m)),
+        sigma_model_near_m: col(&|a| a.sigma_model_near_m),
+        sigma_total_near_m: col(&|a| Some(a.sigma_total_near_m)),
+        sigma_total_full_m: col(&|a| Some(a.sigma_total_full_m)),
+        profile_benign: st.profile_benign.bins.clone(),
+        profile_windows: st.profile_windows.bins.clone(),
+    };
+    if !model_available {
+        notes.push("σ_model is unavailable (the log carries no model_std and no model was given): σ_total = σ_data".into());
+    }
+    if st.fit_failures > 0 {
+        notes.push(format!("{} frames could not be fitted and were not analysed", st.fit_failures));
+    }
+    let report = Report {
+        report_version: REPORT_VERSION.into(),
+        tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
+        input: InputInfo {
+            path: path.display().to_string(),
+            size_bytes,
+            sha256,
+            format,
+            writer: summary.read.writer.clone(),
+            start_time_ns: st.rows.first().map(|r| r.stamp),
+            end_time_ns: st.rows.last().map(|r| r.stamp),
+            clock: "perception header stamp (capture time)".into(),
+            metadata: summary.read.metadata.clone(),
+        },
+        config: cfg.clone(),
+        streams: summary.assignments.clone(),
+        missing_streams: missing,
+        integrity: summary.read.integrity.clone(),
+        diagnostics: diags.entries(),
+        perception,
+        attack_windows: windows,
+        windows_dropped: st.detector.dropped,
+        detection,
+        reference: ReferenceInfo { centre_source: centre.as_ref().map(|c| c.source), departure_threshold_m: cfg.departure_threshold_m },
+        pipelines: Pipelines { logged, openpilot_replay, mitigated_replay, variants },
+        deviation_reduction_pct,
+        notes,
+        timing: Timing { wall_s: started.elapsed().as_secs_f64() },
+    };
+    let centre_pts = centre.as_ref().map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect()).unwrap_or_default();
+    Ok(Analysis { report, pipeline_names: names, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst })
+}
+
+fn dedup(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(pts.len());
+    for &p in pts {
+        if out.last().is_none_or(|q: &(f64, f64)| (p.0 - q.0).hypot(p.1 - q.1) > 0.1) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
+    PipelineRow {
+        x_m: s.pose.x_m,
+        y_m: s.pose.y_m,
+        deviation_m: dev,
+        steer_cmd_rad: s.steer_cmd_rad,
+        speed_mps: s.speed_mps,
+        desired_y_m: s.desired_y_m,
+        confidence: s.confidence,
+        low_confidence: s.low_confidence,
+        mpc_ok: s.mpc_status.is_ok(),
+        used_frame: s.used_frame,
+    }
+}
+
+fn describe(kind: &PipelineKind, name: &str) -> String {
+    match (kind, name) {
+        (PipelineKind::OpenPilot, _) => "the original OpenPilot v0.6.6 planner and MPC".into(),
+        (_, "mitigated") => "the paper's method: 7-frame state cache (re-projected), L1-bounded lanes, Algorithm 2 as intended, uncertainty-aware MPC, speed adaptation".into(),
+        (_, other) => crate::config::Variant::from_name(other).map_or_else(|| other.to_owned(), |v| match v {
+            crate::config::Variant::NoCache => "ablation: the paper's method without the state cache".into(),
+            crate::config::Variant::NoSpeedAdaptation => "ablation: without speed adaptation".into(),
+            crate::config::Variant::NoBounds => "ablation: without uncertainty bounds (OpenPilot's lane fits)".into(),
+            crate::config::Variant::LiteralAlg2 => "Algorithm 2 as printed (its branch inverted)".into(),
+            crate::config::Variant::HoldBlend => "beyond the paper: the last confident lanes held ≤ 2 s, re-projected, blended 0.9/0.1 with the current frame, instead of the cache".into(),
+            crate::config::Variant::HoldBlendCentred => "beyond the paper: hold-blend with the bounds centred by half a lane before weighting".into(),
+        }),
+    }
+}
+
+fn metrics_of(name: &str, description: &str, devs: &[(TimeNs, f64)], threshold: f64) -> PipelineMetrics {
+    let finite: Vec<&(TimeNs, f64)> = devs.iter().filter(|(_, d)| d.is_finite()).collect();
+    let max = finite.iter().fold(None::<&(TimeNs, f64)>, |m, d| match m {
+        Some(m) if m.1.abs() >= d.1.abs() => Some(m),
+        _ => Some(d),
+    });
+    let first_departure = finite.iter().find(|(_, d)| d.abs() > threshold).map(|(t, _)| *t);
+    PipelineMetrics {
+        name: name.into(),
+        description: description.into(),
+        frames: devs.len() as u64,
+        max_abs_deviation_m: max.map_or(f64::NAN, |m| m.1.abs()),
+        time_of_max_ns: max.map(|m| m.0),
+        deviation_at_max_m: max.map_or(f64::NAN, |m| m.1),
+        lane_departure: first_departure.is_some(),
+        first_departure_time_ns: first_departure,
+        mean_abs_deviation_m: if finite.is_empty() { f64::NAN } else { finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64 },
+        max_abs_deviation_from_logged_m: None,
+        min_speed_mps: None,
+        mpc_failures: 0,
+        low_confidence_frames: 0,
+        deviation_reduction_pct: None,
+    }
+}

@@ -1,0 +1,382 @@
+//! The paper's uncertainty-aware planner (Algorithms 1 and 2, §III-B/C) and the variants the
+//! toolkit measures next to it.
+//!
+//! Per frame: OpenPilot's planner gives the frame's confidence `conf = lr_prob` (and keeps its
+//! lane-width state). When `conf ≥ conf_threshold` the OpenPilot plan is used unchanged. When
+//! it is lower:
+//!
+//! 1. **Frame source** — the faithful method takes the frame of highest confidence among the
+//!    last `k = 7` (0.35 s at 20 Hz, current included), re-projected for the ego motion since
+//!    it was taken (a switch: the paper does not say). Variants: no cache (the current frame),
+//!    or *hold-blend* (beyond the paper): the last frame above the threshold, re-projected,
+//!    held for at most `max_hold_s` and blended per point with weight `weight` on it.
+//! 2. **Bounds** — left `μ − σ_total`, right `μ + σ_total`, fitted ([`crate::fit_bound`]);
+//!    the ablation without bounds uses the plain OpenPilot fits.
+//! 3. **Desired path** (Algorithm 2 as the text intends): `S_l = Σσ_left`, `S_r = Σσ_right`,
+//!    `ω_l = S_r/(S_l+S_r)`, `ω_r = S_l/(S_l+S_r)`, `p_w = ω_l·p_l + ω_r·p_r` and
+//!    `desired = (1 − conf)·p_w + conf·p_openpilot`. *Literal* reproduces the printed
+//!    listing, whose branch is inverted (it returns `p_openpilot` when conf is low). *Centred
+//!    bounds* shifts each bound by half the lane width towards the centre before weighting, as
+//!    OpenPilot does with `path_from_left/right`.
+//! 4. **Speed adaptation** (Algorithm 1): `v_ref = max(v − α_max·Δt, v_min)`; the paper prints
+//!    `min`, which would snap to `v_min` at once.
+//!
+//! The MPC then runs with the bounded lanes as `p_l`, `p_r` and the desired path as `p_d`.
+
+use crate::bounds::{bound_points, fit_bound, total_std, BoundFit};
+use crate::fit::FitError;
+use crate::openpilot::{calc_d_poly, OpenPilotPlanner, PathPlan};
+use alc_core::{reproject, Cubic, LaneLine, LanePerception, Pose2, TimeNs};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Where the planner takes its lanes from when confidence is low.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum FrameSourceMode {
+    /// The current frame only (no state cache).
+    Current,
+    /// The paper's state cache: the highest-confidence of the last `size` frames.
+    Cache { size: usize, reproject: bool },
+    /// Beyond the paper: the last confident frame, held at most `max_hold_s`, blended per point
+    /// with weight `weight` on it (re-projected for the ego motion).
+    HoldBlend { max_hold_s: f64, weight: f64 },
+    /// Beyond the paper: when confidence falls, the most confident frame of the `lookback_s`
+    /// before, held (re-projected) for at most `max_hold_s` of the low-confidence episode and
+    /// blended with weight `weight` on it. Confidence falls only after the attack has begun to
+    /// bend the lanes; looking back picks a frame from before that.
+    HoldBest { lookback_s: f64, max_hold_s: f64, weight: f64 },
+}
+
+/// How the desired path is formed when confidence is low.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DesiredPathMode {
+    /// Algorithm 2 as the paper's text intends.
+    AsIntended,
+    /// The listing as printed (branch inverted).
+    Literal,
+    /// As intended, with each bound shifted half a lane towards the centre before weighting.
+    CentredBounds,
+}
+
+/// Algorithm 1's speed adaptation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SpeedAdaptation {
+    pub alpha_max_mps2: f64,
+    pub v_min_mps: f64,
+}
+
+/// One pipeline's configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct MitigationConfig {
+    pub conf_threshold: f64,
+    pub source: FrameSourceMode,
+    /// `None`: the ablation without uncertainty bounds.
+    pub bounds: Option<BoundFit>,
+    pub desired_path: DesiredPathMode,
+    /// `None`: the ablation without speed adaptation.
+    pub speed_adaptation: Option<SpeedAdaptation>,
+}
+
+impl MitigationConfig {
+    /// The paper's method, with the toolkit's default thresholds (see docs/mitigation.md).
+    pub fn paper() -> Self {
+        MitigationConfig {
+            conf_threshold: 0.9,
+            source: FrameSourceMode::Cache { size: 7, reproject: true },
+            bounds: Some(BoundFit::L1),
+            desired_path: DesiredPathMode::AsIntended,
+            speed_adaptation: Some(SpeedAdaptation { alpha_max_mps2: 2.5, v_min_mps: 15.0 }),
+        }
+    }
+}
+
+/// Which frame the lanes came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum FrameSource {
+    Current,
+    Cached { age_s: f64 },
+    Held { age_s: f64 },
+}
+
+/// What the mitigated planner decided for one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MitigatedPlan {
+    /// What the MPC gets: bounded lanes as `l_poly`/`r_poly`, the desired path as `d_poly`.
+    pub plan: PathPlan,
+    /// The current frame's confidence.
+    pub confidence: f64,
+    pub low_confidence: bool,
+    pub source: FrameSource,
+    /// The bounded lane fits, when computed.
+    pub bounds: Option<(Cubic, Cubic)>,
+    /// `(ω_l, ω_r)` of Algorithm 2, when computed.
+    pub weights: Option<(f64, f64)>,
+    /// OpenPilot's desired path for the frame used.
+    pub p_openpilot: Cubic,
+    /// Algorithm 1's reference speed, when it applies.
+    pub speed_ref_mps: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+struct Remembered {
+    frame: LanePerception,
+    pose: Pose2,
+    conf: f64,
+    t: TimeNs,
+}
+
+/// The mitigated planner with its state: OpenPilot's lane-width state, the cache or hold.
+#[derive(Debug, Clone)]
+pub struct MitigatedPlanner {
+    pub config: MitigationConfig,
+    op: OpenPilotPlanner,
+    cache: VecDeque<Remembered>,
+    last_confident: Option<Remembered>,
+    /// HoldBest: the frame held through the current low-confidence episode.
+    held: Option<Remembered>,
+    was_low: bool,
+}
+
+impl MitigatedPlanner {
+    pub fn new(config: MitigationConfig) -> Self {
+        MitigatedPlanner { config, op: OpenPilotPlanner::default(), cache: VecDeque::new(), last_confident: None, held: None, was_low: false }
+    }
+
+    /// Plans one frame perceived at world pose `pose` (the replayed ego's), at speed `speed_mps`.
+    pub fn plan(&mut self, frame: &LanePerception, pose: Pose2, t: TimeNs, speed_mps: f64, dt_s: f64) -> Result<MitigatedPlan, FitError> {
+        let cfg = self.config;
+        let current = self.op.plan(frame, speed_mps)?;
+        let conf = current.lr_prob;
+        let remembered = Remembered { frame: frame.clone(), pose, conf, t };
+        let low = conf < cfg.conf_threshold;
+        match cfg.source {
+            FrameSourceMode::Cache { size, .. } => {
+                self.cache.push_back(remembered.clone());
+                while self.cache.len() > size.max(1) {
+                    self.cache.pop_front();
+                }
+            }
+            FrameSourceMode::HoldBest { lookback_s, .. } => {
+                if low && !self.was_low {
+                    // The episode starts: hold the most confident frame of the lookback.
+                    self.held = self.cache.iter().fold(None::<&Remembered>, |b, r| match b {
+                        Some(b) if b.conf > r.conf => Some(b),
+                        _ => Some(r),
+                    }).cloned();
+                }
+                if !low {
+                    self.held = None;
+                }
+                self.cache.push_back(remembered.clone());
+                let keep = TimeNs::from_secs_f64(lookback_s);
+                while self.cache.front().is_some_and(|r| t.saturating_sub(r.t) > keep) {
+                    self.cache.pop_front();
+                }
+            }
+            _ => {}
+        }
+        self.was_low = low;
+        if !low {
+            self.last_confident = Some(remembered);
+        }
+        let speed_ref_mps = match (low, cfg.speed_adaptation) {
+            (true, Some(s)) => Some((speed_mps - s.alpha_max_mps2 * dt_s).max(s.v_min_mps)),
+            _ => None,
+        };
+        let run_weighted = match cfg.desired_path {
+            DesiredPathMode::Literal => !low,
+            _ => low,
+        };
+        if !low && !run_weighted {
+            return Ok(MitigatedPlan { p_openpilot: current.d_poly, plan: current, confidence: conf, low_confidence: false, source: FrameSource::Current, bounds: None, weights: None, speed_ref_mps });
+        }
+        let (used, source) = if low { self.source_frame(frame, pose, t) } else { (frame.clone(), FrameSource::Current) };
+        let (l_fit, r_fit, p_fit) = self.op.fit(&used)?;
+        let (l_prob, r_prob) = (f64::from(used.left.prob), f64::from(used.right.prob));
+        let width = current.lane_width_m;
+        let p_openpilot = calc_d_poly(&l_fit, &r_fit, &p_fit, l_prob, r_prob, width).d_poly;
+        let literal_low = cfg.desired_path == DesiredPathMode::Literal && low;
+        let (p_l, p_r, bounds) = match cfg.bounds {
+            Some(fit) => {
+                let offset = self.op.options.camera_offset_m;
+                let l = fit_bound(&used.x_m, &bound_points(&used.left, 1.0), &used.left.std_m, fit)?.offset(offset);
+                let r = fit_bound(&used.x_m, &bound_points(&used.right, -1.0), &used.right.std_m, fit)?.offset(offset);
+                (l, r, Some((l, r)))
+            }
+            None => (l_fit, r_fit, None),
+        };
+        let (desired, weights) = if literal_low {
+            (p_openpilot, None)
+        } else {
+            let (w_l, w_r) = sigma_weights(&used.left, &used.right);
+            let (pl, pr) = match cfg.desired_path {
+                DesiredPathMode::CentredBounds => (p_l.offset(-width / 2.0), p_r.offset(width / 2.0)),
+                _ => (p_l, p_r),
+            };
+            let p_weighted = pl.scale(w_l).add(&pr.scale(w_r));
+            (p_weighted.scale(1.0 - conf).add(&p_openpilot.scale(conf)), Some((w_l, w_r)))
+        };
+        let plan = PathPlan {
+            l_poly: p_l,
+            r_poly: p_r,
+            p_poly: p_fit,
+            d_poly: desired,
+            l_prob,
+            r_prob,
+            l_prob_used: l_prob,
+            r_prob_used: r_prob,
+            lr_prob: conf,
+            lane_width_m: width,
+        };
+        Ok(MitigatedPlan { plan, confidence: conf, low_confidence: low, source, bounds, weights, p_openpilot, speed_ref_mps })
+    }
+
+    fn source_frame(&self, frame: &LanePerception, pose: Pose2, t: TimeNs) -> (LanePerception, FrameSource) {
+        let age = |then: TimeNs| t.saturating_sub(then).as_secs_f64();
+        match self.config.source {
+            FrameSourceMode::Current => (frame.clone(), FrameSource::Current),
+            FrameSourceMode::Cache { reproject: rp, .. } => {
+                let best = self.cache.iter().fold(None::<&Remembered>, |b, r| match b {
+                    Some(b) if b.conf > r.conf => Some(b), // ties: the newest
+                    _ => Some(r),
+                });
+                match best {
+                    Some(b) if b.t != t => {
+                        let f = if rp { reproject(&b.frame, &b.pose, &pose) } else { b.frame.clone() };
+                        (f, FrameSource::Cached { age_s: age(b.t) })
+                    }
+                    _ => (frame.clone(), FrameSource::Current),
+                }
+            }
+            FrameSourceMode::HoldBlend { max_hold_s, weight } => match &self.last_confident {
+                Some(h) if age(h.t) <= max_hold_s && h.frame.x_m == frame.x_m => {
+                    let held = reproject(&h.frame, &h.pose, &pose);
+                    (blend(&held, frame, weight), FrameSource::Held { age_s: age(h.t) })
+                }
+                _ => (frame.clone(), FrameSource::Current),
+            },
+            FrameSourceMode::HoldBest { max_hold_s, weight, .. } => match &self.held {
+                Some(h) if age(h.t) <= max_hold_s && h.frame.x_m == frame.x_m => {
+                    let held = reproject(&h.frame, &h.pose, &pose);
+                    (blend(&held, frame, weight), FrameSource::Held { age_s: age(h.t) })
+                }
+                _ => (frame.clone(), FrameSource::Current),
+            },
+        }
+    }
+}
+
+/// Algorithm 2's weights from the summed total stds of the two lines.
+fn sigma_weights(left: &LaneLine, right: &LaneLine) -> (f64, f64) {
+    let s_l: f64 = total_std(left).iter().sum();
+    let s_r: f64 = total_std(right).iter().sum();
+    let total = s_l + s_r;
+    if total > 0.0 { (s_r / total, s_l / total) } else { (0.5, 0.5) }
+}
+
+/// `weight·a + (1 − weight)·b`, point by point (same grid).
+fn blend(a: &LanePerception, b: &LanePerception, weight: f64) -> LanePerception {
+    let mix = |x: &[f32], y: &[f32]| -> Vec<f32> { x.iter().zip(y).map(|(&p, &q)| (weight * f64::from(p) + (1.0 - weight) * f64::from(q)) as f32).collect() };
+    let line = |p: &LaneLine, q: &LaneLine| LaneLine {
+        y_m: mix(&p.y_m, &q.y_m),
+        std_m: mix(&p.std_m, &q.std_m),
+        prob: (weight * f64::from(p.prob) + (1.0 - weight) * f64::from(q.prob)) as f32,
+        model_std_m: if p.model_std_m.len() == q.model_std_m.len() { mix(&p.model_std_m, &q.model_std_m) } else { Vec::new() },
+    };
+    LanePerception { header: b.header.clone(), frame_id: b.frame_id, x_m: b.x_m.clone(), left: line(&a.left, &b.left), right: line(&a.right, &b.right), path: line(&a.path, &b.path) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(offset: f32, prob: f32, std: f32, t: i64) -> LanePerception {
+        let n = 96;
+        let line = |o: f32, p: f32| LaneLine { y_m: vec![o + offset; n], std_m: vec![std; n], prob: p, model_std_m: vec![std / 2.0; n] };
+        LanePerception {
+            header: alc_core::Header { stamp: TimeNs(t), frame_id: String::new() },
+            x_m: (0..n).map(|i| 2.0 * i as f32).collect(),
+            left: line(1.8, prob),
+            right: line(-1.8, prob),
+            path: line(0.0, 1.0),
+            ..Default::default()
+        }
+    }
+
+    const DT: i64 = 50_000_000;
+
+    #[test]
+    fn confident_frames_use_openpilot_unchanged() {
+        let mut m = MitigatedPlanner::new(MitigationConfig::paper());
+        let mut op = OpenPilotPlanner::default();
+        let f = frame(0.0, 0.95, 0.1, 0);
+        let got = m.plan(&f, Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        let want = op.plan(&f, 29.0).expect("plans");
+        assert!(!got.low_confidence);
+        assert_eq!(got.plan, want);
+        assert_eq!(got.speed_ref_mps, None);
+    }
+
+    #[test]
+    fn low_confidence_uses_the_best_cached_frame_and_slows_down() {
+        let mut m = MitigatedPlanner::new(MitigationConfig::paper());
+        for k in 0..3 {
+            m.plan(&frame(0.0, 0.95, 0.1, k * DT), Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k * DT), 29.0, 0.05).expect("plans");
+        }
+        // An attacked frame: lines 1 m to the left, low probs, large stds.
+        let got = m.plan(&frame(1.0, 0.2, 0.6, 3 * DT), Pose2::new(4.5, 0.0, 0.0), TimeNs(3 * DT), 29.0, 0.05).expect("plans");
+        assert!(got.low_confidence);
+        assert!(matches!(got.source, FrameSource::Cached { age_s } if (age_s - 0.05).abs() < 1e-9), "{:?}", got.source);
+        // The cached benign frame has the car centred: the desired path stays near the centre.
+        assert!(got.plan.d_poly.c0().abs() < 0.15, "{:?}", got.plan.d_poly);
+        let (l, r) = got.bounds.expect("bounds");
+        assert!(l.c0() < 1.86 && r.c0() > -1.74, "bounds move inward");
+        assert_eq!(got.speed_ref_mps, Some(29.0 - 2.5 * 0.05));
+    }
+
+    #[test]
+    fn cache_of_seven_is_overrun_by_a_sustained_attack() {
+        let mut m = MitigatedPlanner::new(MitigationConfig::paper());
+        m.plan(&frame(0.0, 0.95, 0.1, 0), Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        let mut last = None;
+        for k in 1..=8 {
+            last = Some(m.plan(&frame(1.0, 0.2 + 0.01 * k as f32, 0.6, k * DT), Pose2::default(), TimeNs(k * DT), 29.0, 0.05).expect("plans"));
+        }
+        // After 7 attacked frames the benign one has left the cache.
+        assert!(matches!(last.expect("ran").source, FrameSource::Cached { .. } | FrameSource::Current));
+        assert!(m.cache.iter().all(|r| r.conf < 0.9));
+    }
+
+    #[test]
+    fn weights_favour_the_less_uncertain_line() {
+        let mut f = frame(0.0, 0.3, 0.1, 0);
+        f.left.std_m = vec![0.5; 96];
+        let (wl, wr) = sigma_weights(&f.left, &f.right);
+        assert!(wr > wl && (wl + wr - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn literal_listing_returns_openpilot_when_confidence_is_low() {
+        let cfg = MitigationConfig { desired_path: DesiredPathMode::Literal, source: FrameSourceMode::Current, ..MitigationConfig::paper() };
+        let mut m = MitigatedPlanner::new(cfg);
+        let got = m.plan(&frame(1.0, 0.2, 0.6, 0), Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        assert!(got.low_confidence);
+        assert_eq!(got.plan.d_poly, got.p_openpilot);
+        assert!(got.weights.is_none());
+    }
+
+    #[test]
+    fn hold_blend_keeps_the_last_confident_lanes() {
+        let cfg = MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..MitigationConfig::paper() };
+        let mut m = MitigatedPlanner::new(cfg);
+        m.plan(&frame(0.0, 0.95, 0.1, 0), Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        let got = m.plan(&frame(1.0, 0.2, 0.6, 20 * DT), Pose2::default(), TimeNs(20 * DT), 29.0, 0.05).expect("plans");
+        assert!(matches!(got.source, FrameSource::Held { age_s } if (age_s - 1.0).abs() < 1e-9));
+        let late = m.plan(&frame(1.0, 0.2, 0.6, 50 * DT), Pose2::default(), TimeNs(50 * DT), 29.0, 0.05).expect("plans");
+        assert_eq!(late.source, FrameSource::Current, "held no longer than max_hold_s");
+    }
+}

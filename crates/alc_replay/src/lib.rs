@@ -1,0 +1,15 @@
+//! Closed-loop counterfactual replay: what the original OpenPilot stack and the mitigated
+//! stack would have done on a logged drive, each on the vehicle model, starting from the
+//! logged state, re-perceiving the logged lane outputs from the replayed pose.
+//!
+//! [`FrameAssembler`] turns stream events into [`LoggedFrame`]s (perception with aligned
+//! pose, vehicle state, ground truth, plan, control); [`Replay`] drives one pipeline;
+//! [`CentreLine`] is the reference the deviations are measured from.
+
+mod centre;
+mod frames;
+mod replay;
+
+pub use centre::{CentreLine, CentrePoint, CentreSource};
+pub use frames::{FrameAssembler, LoggedFrame};
+pub use replay::{FrameHistory, FrameMapping, PipelineKind, PipelineSpec, Replay, ReplayConfig, ReplayStep};
