@@ -18,6 +18,11 @@ pub struct Cli {
 pub enum Command {
     /// Show what a drive log (MCAP, ROS 1 bag, ROS 2 bag directory) contains.
     Inspect(InspectArgs),
+    /// Analyse a drive log: per-frame confidence and uncertainty, attack windows, closed-loop
+    /// counterfactual replays (OpenPilot, the paper's mitigation, variants); write the report.
+    Analyze(AnalyzeArgs),
+    /// Analyse many logs in parallel for CI: per-log reports, a summary, JUnit, a pass/fail policy.
+    Audit(AuditArgs),
     /// Simulate a drive with OpenPilot's lane centering in the loop and write it as a log.
     Simulate(SimulateArgs),
     /// Print a shell completion script.
@@ -59,6 +64,140 @@ pub struct InspectArgs {
     pub json: bool,
     #[command(flatten)]
     pub topics: TopicArgs,
+}
+
+/// Analysis settings shared by `analyze` and `audit` (defaults: docs/mitigation.md).
+#[derive(Debug, Args, Clone)]
+pub struct AnalysisArgs {
+    #[command(flatten)]
+    pub topics: TopicArgs,
+    /// Extra pipelines to replay besides OpenPilot and the paper's method: `all`, `none`, or a
+    /// comma-separated list of no-cache, no-speed-adaptation, no-bounds, literal-alg2,
+    /// hold-blend, hold-best.
+    #[arg(long, default_value = "all", value_name = "LIST")]
+    pub variants: String,
+    /// Attack window: opens below this confidence.
+    #[arg(long, default_value_t = 0.9, value_name = "CONF")]
+    pub enter_confidence: f64,
+    /// Attack window: closes above this confidence (hysteresis).
+    #[arg(long, default_value_t = 0.95, value_name = "CONF")]
+    pub exit_confidence: f64,
+    /// Attack window: also opens when the near-range total std exceeds this, m.
+    #[arg(long, value_name = "M")]
+    pub enter_sigma_m: Option<f64>,
+    /// Attack window: windows shorter than this are dropped, s.
+    #[arg(long, default_value_t = 0.1, value_name = "S")]
+    pub min_window_s: f64,
+    /// Attack window: windows closer than this are merged, s.
+    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    pub merge_gap_s: f64,
+    /// Mitigation: confidence below which the mitigation engages (`conf_threshold`).
+    #[arg(long, default_value_t = 0.9, value_name = "CONF")]
+    pub conf_threshold: f64,
+    /// Mitigation: deceleration of the speed adaptation (`α_max`), m/s².
+    #[arg(long, default_value_t = 2.5, value_name = "MPS2")]
+    pub alpha_max: f64,
+    /// Mitigation: lowest speed the adaptation slows to (`v_min`), m/s.
+    #[arg(long, default_value_t = 15.0, value_name = "MPS")]
+    pub v_min: f64,
+    /// Mitigation: frames in the state cache (k).
+    #[arg(long, default_value_t = 7, value_name = "K")]
+    pub cache_size: usize,
+    /// Mitigation: use cached frames as they were, without re-projecting them for the ego motion.
+    #[arg(long)]
+    pub no_reproject: bool,
+    /// Mitigation: how the uncertainty bounds are fitted.
+    #[arg(long, value_enum, default_value = "l1")]
+    pub bound_fit: BoundFitArg,
+    /// |deviation| from the lane centre beyond which the car has left its lane, m.
+    #[arg(long, default_value_t = 0.735, value_name = "M")]
+    pub departure_threshold_m: f64,
+    /// Lane width assumed when the centre is reconstructed from perception, m.
+    #[arg(long, default_value_t = 3.6, value_name = "M")]
+    pub lane_width_m: f64,
+    /// Which logged frame a replay step re-perceives.
+    #[arg(long, value_enum, default_value = "same-distance")]
+    pub frame_mapping: FrameMappingArg,
+    #[arg(long, value_enum, default_value = "dynamic-bicycle")]
+    pub plant: PlantArg,
+    #[arg(long, value_enum, default_value = "rti")]
+    pub mpc: MpcArg,
+    /// Do not render the PNG plots (the reports then have none).
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Do not write frames.parquet.
+    #[arg(long)]
+    pub no_parquet: bool,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum BoundFitArg {
+    /// Weighted L1 (the paper's), an LP solved by clarabel.
+    L1,
+    /// Weighted least squares.
+    Wls,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FrameMappingArg {
+    /// The logged frame at the same travelled distance (speed adaptation then sees the patch later).
+    SameDistance,
+    /// The logged frame at the same time.
+    SameTime,
+}
+
+#[derive(Debug, Args)]
+pub struct AnalyzeArgs {
+    /// The log: an .mcap file, a ROS 1 .bag, a ROS 2 bag directory (or a .db3 file).
+    pub log: PathBuf,
+    /// Output directory (report.json, frames.parquet, report.md, report.html, plots/).
+    #[arg(short = 'o', long = "output", value_name = "DIR")]
+    pub output: PathBuf,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub analysis: AnalysisArgs,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FailOnArg {
+    /// An attack window was flagged.
+    Attack,
+    /// The logged drive left its lane.
+    Departure,
+    /// Even the mitigated counterfactual leaves the lane.
+    MitigatedDeparture,
+}
+
+#[derive(Debug, Args)]
+pub struct AuditArgs {
+    /// Logs: files, directories (searched for .mcap, .bag, .db3 and ROS 2 bag directories), globs.
+    #[arg(required = true, value_name = "PATH")]
+    pub inputs: Vec<String>,
+    /// Output directory: one folder per log, summary.parquet, summary.md, summary.json.
+    #[arg(short = 'o', long = "output", value_name = "DIR")]
+    pub output: PathBuf,
+    /// Logs analysed in parallel (default: the number of CPUs).
+    #[arg(short, long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Write JUnit XML here (one test case per log).
+    #[arg(long, value_name = "FILE")]
+    pub junit: Option<PathBuf>,
+    /// Fail a log when this happens (repeatable).
+    #[arg(long, value_enum, value_name = "RULE")]
+    pub fail_on: Vec<FailOnArg>,
+    /// The pipeline `--fail-on mitigated-departure` judges: `mitigated` (the paper's method) or a variant.
+    #[arg(long, default_value = "mitigated", value_name = "PIPELINE")]
+    pub policy_pipeline: String,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub analysis: AnalysisArgs,
 }
 
 #[derive(Debug, Args)]

@@ -3,8 +3,7 @@
 use std::process::ExitCode;
 
 pub const OK: u8 = 0;
-/// A policy failure (`audit --fail-on ...`).
-#[expect(dead_code, reason = "used by audit, which comes next")]
+/// `audit`: a log failed the policy (`--fail-on`) or could not be read.
 pub const POLICY: u8 = 1;
 /// A usage error, or an input that cannot be read.
 pub const USAGE: u8 = 2;

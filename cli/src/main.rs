@@ -4,6 +4,7 @@
 //! Exit codes: 0 success; 1 a policy failure (`audit`); 2 a usage error or an input that cannot
 //! be read; 3 an internal error. A closed stdout (broken pipe) exits 0.
 
+mod analyze_cmd;
 mod args;
 mod exit;
 mod inspect_cmd;
@@ -24,6 +25,8 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Inspect(a) => inspect_cmd::run(&a),
+        Command::Analyze(a) => analyze_cmd::run_analyze(&a),
+        Command::Audit(a) => analyze_cmd::run_audit_cmd(&a),
         Command::Simulate(a) => simulate_cmd::run(&a),
         Command::Completions(a) => args::completions(a.shell),
     };

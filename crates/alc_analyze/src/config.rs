@@ -22,13 +22,13 @@ pub enum Variant {
     /// Beyond the paper: hold the last confident lanes (≤ 2 s, re-projected) blended 0.9/0.1
     /// with the current frame, instead of the 7-frame cache.
     HoldBlend,
-    /// Beyond the paper: hold-blend with each bound shifted half a lane towards the centre
-    /// before Algorithm 2's weighting.
-    HoldBlendCentred,
+    /// Beyond the paper: when confidence falls, hold the most confident frame of the second
+    /// before (≤ 3 s, re-projected), blended 0.9/0.1 with the current frame.
+    HoldBest,
 }
 
 impl Variant {
-    pub const ALL: [Variant; 6] = [Variant::NoCache, Variant::NoSpeedAdaptation, Variant::NoBounds, Variant::LiteralAlg2, Variant::HoldBlend, Variant::HoldBlendCentred];
+    pub const ALL: [Variant; 6] = [Variant::NoCache, Variant::NoSpeedAdaptation, Variant::NoBounds, Variant::LiteralAlg2, Variant::HoldBlend, Variant::HoldBest];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -37,7 +37,7 @@ impl Variant {
             Variant::NoBounds => "no-bounds",
             Variant::LiteralAlg2 => "literal-alg2",
             Variant::HoldBlend => "hold-blend",
-            Variant::HoldBlendCentred => "hold-blend-centred",
+            Variant::HoldBest => "hold-best",
         }
     }
 
@@ -47,19 +47,18 @@ impl Variant {
 
     /// Whether this variant goes beyond the paper (an improvement rather than an ablation).
     pub fn is_improvement(self) -> bool {
-        matches!(self, Variant::HoldBlend | Variant::HoldBlendCentred)
+        matches!(self, Variant::HoldBlend | Variant::HoldBest)
     }
 
     /// The variant's mitigation configuration, derived from the paper's.
     pub fn config(self, paper: &MitigationConfig) -> MitigationConfig {
-        let hold = FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 };
         match self {
             Variant::NoCache => MitigationConfig { source: FrameSourceMode::Current, ..*paper },
             Variant::NoSpeedAdaptation => MitigationConfig { speed_adaptation: None, ..*paper },
             Variant::NoBounds => MitigationConfig { bounds: None, ..*paper },
             Variant::LiteralAlg2 => MitigationConfig { desired_path: DesiredPathMode::Literal, ..*paper },
-            Variant::HoldBlend => MitigationConfig { source: hold, ..*paper },
-            Variant::HoldBlendCentred => MitigationConfig { source: hold, desired_path: DesiredPathMode::CentredBounds, ..*paper },
+            Variant::HoldBlend => MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*paper },
+            Variant::HoldBest => MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..*paper },
         }
     }
 }

@@ -83,14 +83,14 @@ pub struct PipelineMetrics {
     pub name: String,
     pub description: String,
     pub frames: u64,
-    /// Largest |deviation from the lane centre|, m.
-    pub max_abs_deviation_m: f64,
+    /// Largest |deviation from the lane centre|, m (`null` when no centre could be established).
+    pub max_abs_deviation_m: Option<f64>,
     pub time_of_max_ns: Option<TimeNs>,
     /// The signed deviation there (+left), m.
-    pub deviation_at_max_m: f64,
+    pub deviation_at_max_m: Option<f64>,
     pub lane_departure: bool,
     pub first_departure_time_ns: Option<TimeNs>,
-    pub mean_abs_deviation_m: f64,
+    pub mean_abs_deviation_m: Option<f64>,
     /// Largest distance from the logged trajectory, m (replays only).
     pub max_abs_deviation_from_logged_m: Option<f64>,
     pub min_speed_mps: Option<f64>,
@@ -99,6 +99,15 @@ pub struct PipelineMetrics {
     pub low_confidence_frames: u64,
     /// Reduction of the max deviation relative to the OpenPilot replay, % (mitigated pipelines).
     pub deviation_reduction_pct: Option<f64>,
+}
+
+/// The best mitigating pipeline of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct BestPipeline {
+    pub name: String,
+    pub max_abs_deviation_m: f64,
+    pub deviation_reduction_pct: Option<f64>,
+    pub lane_departure: bool,
 }
 
 /// Every pipeline's result.
@@ -119,13 +128,8 @@ pub struct ReferenceInfo {
     pub departure_threshold_m: f64,
 }
 
-/// Wall-clock timings: the only part of the report that differs between identical runs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-pub struct Timing {
-    pub wall_s: f64,
-}
-
-/// `report.json`.
+/// `report.json`. Deterministic: the same input and config give the same report, byte for
+/// byte (wall-clock timings are not part of it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Report {
     pub report_version: String,
@@ -147,16 +151,10 @@ pub struct Report {
     /// The paper's method against the OpenPilot replay: `100·(OP − mitigated)/OP` of the max
     /// |deviation|.
     pub deviation_reduction_pct: Option<f64>,
+    /// The mitigating pipeline (the paper's method or an improved variant; ablations excluded)
+    /// with the smallest max |deviation|.
+    pub best_mitigation: Option<BestPipeline>,
     pub notes: Vec<String>,
-    pub timing: Timing,
-}
-
-impl Report {
-    /// The report without its timing section: identical across runs of the same input and
-    /// config.
-    pub fn without_timing(&self) -> Report {
-        Report { timing: Timing { wall_s: 0.0 }, ..self.clone() }
-    }
 }
 
 /// One pipeline's values at one frame.

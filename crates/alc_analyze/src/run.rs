@@ -19,7 +19,6 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::ops::ControlFlow;
 use std::path::Path;
-use std::time::Instant;
 
 /// Progress of an analysis, for progress bars.
 #[derive(Debug, Clone, Copy)]
@@ -145,7 +144,6 @@ impl Streaming<'_> {
 
 /// Analyses one log.
 pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Analysis, AnalyzeError> {
-    let started = Instant::now();
     cfg.validate().map_err(AnalyzeError::Config)?;
     let mut topics = TopicMap::default();
     for (stream, topic) in &cfg.topics {
@@ -194,7 +192,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     }
     let missing: Vec<MissingStream> = summary.missing.iter().filter_map(|&k| consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() })).collect();
     let windows_raw = st.detector.finish();
-    finish(path, cfg, log.format(), log.size_bytes(), sha256, summary, missing, diags, st, windows_raw, started)
+    finish(path, cfg, log.format(), log.size_bytes(), sha256, summary, missing, diags, st, windows_raw)
 }
 
 #[expect(clippy::too_many_arguments, reason = "the pieces of one streaming run, assembled once")]
@@ -209,7 +207,6 @@ fn finish(
     diags: Diagnostics,
     mut st: Streaming<'_>,
     mut windows: Vec<alc_detect::AttackWindow>,
-    started: Instant,
 ) -> Result<Analysis, AnalyzeError> {
     let mut notes = Vec::new();
     st.profile_benign.finish();
@@ -277,15 +274,21 @@ fn finish(
         m.min_speed_mps = st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min);
         m
     });
-    let op_max = metrics.first().filter(|m| !m.max_abs_deviation_m.is_nan() && m.frames > 0).map(|m| m.max_abs_deviation_m);
+    let op_max = metrics.first().filter(|m| m.frames > 0).and_then(|m| m.max_abs_deviation_m);
     for m in metrics.iter_mut().skip(1) {
-        m.deviation_reduction_pct = op_max.filter(|&o| o > 0.0).map(|o| 100.0 * (o - m.max_abs_deviation_m) / o);
+        m.deviation_reduction_pct = op_max.filter(|&o| o > 0.0).zip(m.max_abs_deviation_m).map(|(o, d)| 100.0 * (o - d) / o);
     }
     let mut it = metrics.into_iter();
     let openpilot_replay = it.next().filter(|m| m.frames > 0);
     let mitigated_replay = it.next().filter(|m| m.frames > 0);
     let variants: BTreeMap<String, PipelineMetrics> = it.filter(|m| m.frames > 0).map(|m| (m.name.clone(), m)).collect();
     let deviation_reduction_pct = mitigated_replay.as_ref().and_then(|m| m.deviation_reduction_pct);
+    let best_mitigation = mitigated_replay
+        .iter()
+        .chain(variants.values().filter(|m| crate::config::Variant::from_name(&m.name).is_some_and(crate::config::Variant::is_improvement)))
+        .filter_map(|m| m.max_abs_deviation_m.map(|d| (d, m)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(d, m)| BestPipeline { name: m.name.clone(), max_abs_deviation_m: d, deviation_reduction_pct: m.deviation_reduction_pct, lane_departure: m.lane_departure });
     let truth: Vec<(TimeNs, bool)> = st.rows.iter().filter_map(|r| r.attack_active.map(|a| (r.stamp, a))).collect();
     let detection = (!truth.is_empty() && truth.len() == st.rows.len()).then(|| score(&windows, &truth));
     let analyses: Vec<&alc_detect::FrameAnalysis> = st.rows.iter().filter_map(|r| r.analysis.as_ref()).collect();
@@ -336,8 +339,8 @@ fn finish(
         reference: ReferenceInfo { centre_source: centre.as_ref().map(|c| c.source), departure_threshold_m: cfg.departure_threshold_m },
         pipelines: Pipelines { logged, openpilot_replay, mitigated_replay, variants },
         deviation_reduction_pct,
+        best_mitigation,
         notes,
-        timing: Timing { wall_s: started.elapsed().as_secs_f64() },
     };
     let centre_pts = centre.as_ref().map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect()).unwrap_or_default();
     Ok(Analysis { report, pipeline_names: names, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst })
@@ -378,7 +381,7 @@ fn describe(kind: &PipelineKind, name: &str) -> String {
             crate::config::Variant::NoBounds => "ablation: without uncertainty bounds (OpenPilot's lane fits)".into(),
             crate::config::Variant::LiteralAlg2 => "Algorithm 2 as printed (its branch inverted)".into(),
             crate::config::Variant::HoldBlend => "beyond the paper: the last confident lanes held ≤ 2 s, re-projected, blended 0.9/0.1 with the current frame, instead of the cache".into(),
-            crate::config::Variant::HoldBlendCentred => "beyond the paper: hold-blend with the bounds centred by half a lane before weighting".into(),
+            crate::config::Variant::HoldBest => "beyond the paper: when confidence falls, the most confident frame of the second before held ≤ 3 s, re-projected, blended 0.9/0.1 with the current frame".into(),
         }),
     }
 }
@@ -394,12 +397,12 @@ fn metrics_of(name: &str, description: &str, devs: &[(TimeNs, f64)], threshold: 
         name: name.into(),
         description: description.into(),
         frames: devs.len() as u64,
-        max_abs_deviation_m: max.map_or(f64::NAN, |m| m.1.abs()),
+        max_abs_deviation_m: max.map(|m| m.1.abs()),
         time_of_max_ns: max.map(|m| m.0),
-        deviation_at_max_m: max.map_or(f64::NAN, |m| m.1),
+        deviation_at_max_m: max.map(|m| m.1),
         lane_departure: first_departure.is_some(),
         first_departure_time_ns: first_departure,
-        mean_abs_deviation_m: if finite.is_empty() { f64::NAN } else { finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64 },
+        mean_abs_deviation_m: (!finite.is_empty()).then(|| finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64),
         max_abs_deviation_from_logged_m: None,
         min_speed_mps: None,
         mpc_failures: 0,

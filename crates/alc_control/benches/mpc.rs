@@ -10,6 +10,7 @@ fn main() {
     for (name, mode) in [("rti", MpcMode::Rti), ("converge", MpcMode::Converge { max_iter: 10, tol: 1e-6 })] {
         let mut mpc = LateralMpc::new(MpcWeights::default(), mode);
         let mut times = Vec::new();
+        let mut qp_its = 0u64;
         for i in 0..4000 {
             let offset = 0.5 * (i as f64 * 0.01).sin();
             let input = MpcInput {
@@ -27,9 +28,10 @@ fn main() {
             let sol = mpc.solve(&input);
             times.push(t.elapsed().as_secs_f64() * 1e6);
             assert!(sol.status.is_ok());
+            qp_its += u64::from(sol.qp_iterations);
         }
         times.sort_by(f64::total_cmp);
         let pct = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
-        println!("mpc {name:8}: median {:7.1} us  p99 {:7.1} us  max {:7.1} us per step ({} steps)", pct(0.5), pct(0.99), times[times.len() - 1], times.len());
+        println!("mpc {name:8}: median {:7.1} us  p99 {:7.1} us  max {:7.1} us per step ({} steps, {:.1} interior-point iterations per step)", pct(0.5), pct(0.99), times[times.len() - 1], times.len(), qp_its as f64 / times.len() as f64);
     }
 }

@@ -156,6 +156,10 @@ pub struct LateralMpc {
     /// The previous solution's controls, the next call's linearisation point.
     warm_u: [f64; N],
     solver: Option<DefaultSolver<f64>>,
+    /// The same QP without the bound rows: when its minimiser satisfies the bounds it is the
+    /// bounded QP's minimiser too (the cost is strictly convex), and it solves in a fraction of
+    /// the time. Otherwise the bounded QP is solved.
+    free_solver: Option<DefaultSolver<f64>>,
     p_pattern: (Vec<usize>, Vec<usize>),
     a_pattern: (Vec<usize>, Vec<usize>),
 }
@@ -168,7 +172,7 @@ impl std::fmt::Debug for LateralMpc {
 
 impl Clone for LateralMpc {
     fn clone(&self) -> Self {
-        LateralMpc { weights: self.weights, mode: self.mode, warm_u: self.warm_u, solver: None, p_pattern: self.p_pattern.clone(), a_pattern: self.a_pattern.clone() }
+        LateralMpc { weights: self.weights, mode: self.mode, warm_u: self.warm_u, solver: None, free_solver: None, p_pattern: self.p_pattern.clone(), a_pattern: self.a_pattern.clone() }
     }
 }
 
@@ -215,7 +219,7 @@ impl Default for LateralMpc {
 
 impl LateralMpc {
     pub fn new(weights: MpcWeights, mode: MpcMode) -> Self {
-        LateralMpc { weights, mode, warm_u: [0.0; N], solver: None, p_pattern: p_pattern(), a_pattern: a_pattern() }
+        LateralMpc { weights, mode, warm_u: [0.0; N], solver: None, free_solver: None, p_pattern: p_pattern(), a_pattern: a_pattern() }
     }
 
     /// Forgets the warm start (OpenPilot resets after a failed solve).
@@ -306,6 +310,14 @@ impl LateralMpc {
         if !p_vals.iter().chain(&q).chain(&a_vals).chain(&b).all(|v| v.is_finite()) {
             return ([0.0; N], MpcStatus::NonFinite, 0);
         }
+        if let Some(du) = self.free_step(&p_vals, &q, &a_vals, &b) {
+            return du;
+        }
+        self.bounded_step(p_vals, q, a_vals, b)
+    }
+
+    /// The QP with its bound rows.
+    fn bounded_step(&mut self, p_vals: Vec<f64>, q: Vec<f64>, a_vals: Vec<f64>, b: Vec<f64>) -> ([f64; N], MpcStatus, u32) {
         let updated = match self.solver.as_mut() {
             Some(solver) => solver.update_P(&p_vals).and_then(|_| solver.update_q(&q)).and_then(|_| solver.update_A(&a_vals)).and_then(|_| solver.update_b(&b)).is_ok(),
             None => false,
@@ -326,6 +338,34 @@ impl LateralMpc {
             Err(_) => return ([0.0; N], MpcStatus::SolverFailed, 0),
         }
         self.run_solver()
+    }
+
+    /// The QP without its bound rows; `Some` when that minimiser satisfies every bound.
+    #[expect(clippy::ptr_arg, reason = "clarabel's in-place updates take `&Vec<f64>`")]
+    fn free_step(&mut self, p_vals: &Vec<f64>, q: &Vec<f64>, a_vals: &[f64], b: &[f64]) -> Option<([f64; N], MpcStatus, u32)> {
+        let updated = self.free_solver.as_mut().is_some_and(|s| s.update_P(p_vals).and_then(|_| s.update_q(q)).is_ok());
+        if !updated {
+            let p = CscMatrix::new(N, N, self.p_pattern.0.clone(), self.p_pattern.1.clone(), p_vals.clone());
+            let a = CscMatrix::<f64>::zeros((0, N));
+            self.free_solver = Some(DefaultSolver::new(&p, q, &a, &[] as &[f64], &[], settings()).ok()?);
+        }
+        let solver = self.free_solver.as_mut()?;
+        solver.solve();
+        let sol = &solver.solution;
+        if !matches!(sol.status, SolverStatus::Solved) || !sol.x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let mut du = [0.0; N];
+        du.copy_from_slice(&sol.x[..N]);
+        // A du ≤ b, row by row (A in CSC).
+        let mut lhs = vec![0.0; b.len()];
+        let (colptr, rowval) = &self.a_pattern;
+        for j in 0..N {
+            for k in colptr[j]..colptr[j + 1] {
+                lhs[rowval[k]] += a_vals[k] * du[j];
+            }
+        }
+        lhs.iter().zip(b).all(|(l, r)| *l <= *r).then_some((du, MpcStatus::Solved, sol.iterations))
     }
 
     fn run_solver(&mut self) -> ([f64; N], MpcStatus, u32) {
@@ -656,6 +696,25 @@ mod tests {
         let second = again.solve(&input);
         assert!((first.delta_cmd() - second.delta_cmd()).abs() < 1e-6);
         assert!(second.gauss_newton_iterations <= 2, "{}", second.gauss_newton_iterations);
+    }
+
+    #[test]
+    fn the_unbounded_shortcut_gives_the_bounded_qp_minimiser() {
+        for (offset, v) in [(0.5, 29.0), (-1.2, 15.0), (0.05, 35.0)] {
+            let input = straight_input(offset, v);
+            let mut mpc = LateralMpc::default();
+            let problem = Problem::new(&input, &mpc.weights);
+            let lin = problem.linearise(&[0.01; N]);
+            let (p_vals, q) = lin.hessian_gradient(&mpc.p_pattern);
+            let (a_vals, b) = lin.bounds(&mpc.a_pattern);
+            let (free, status, _) = mpc.free_step(&p_vals, &q, &a_vals, &b).expect("bounds inactive on a straight road");
+            assert_eq!(status, MpcStatus::Solved);
+            let (bounded, status, iterations) = mpc.bounded_step(p_vals, q, a_vals, b);
+            assert!(status.is_ok() && iterations > 0);
+            for k in 0..N {
+                assert!((free[k] - bounded[k]).abs() < 1e-6 * (1.0 + bounded[k].abs()), "{k}: {} vs {}", free[k], bounded[k]);
+            }
+        }
     }
 
     #[test]

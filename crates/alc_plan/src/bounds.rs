@@ -43,48 +43,97 @@ pub fn bound_points(line: &LaneLine, side: f64) -> Vec<f64> {
     line.y_m.iter().zip(total_std(line)).map(|(&y, s)| f64::from(y) - side * s).collect()
 }
 
-/// Fits one bound.
+/// Fits one bound (builds a fresh solver; [`BoundFitter`] keeps one across frames).
 pub fn fit_bound(x: &[f32], bound: &[f64], data_std: &[f32], how: BoundFit) -> Result<Cubic, FitError> {
-    if x.len() != bound.len() || x.len() != data_std.len() {
-        return Err(FitError::LengthMismatch { x: x.len(), y: bound.len(), std: data_std.len() });
-    }
-    if x.len() < 4 {
-        return Err(FitError::TooFewPoints(x.len()));
-    }
-    match how {
-        BoundFit::Wls => fit_pinned_cubic_f64(
-            x.iter().map(|&v| f64::from(v)),
-            bound.iter().copied(),
-            data_std.iter().map(|&v| f64::from(v)),
-            (x.len(), bound.len(), data_std.len()),
-        ),
-        BoundFit::L1 => fit_l1(x, bound, data_std),
+    BoundFitter::default().fit(x, bound, data_std, how)
+}
+
+/// Fits bounds frame after frame. The L1 programme's constraint matrix depends only on the x
+/// grid, so its clarabel solver is built once per grid and updated in place (`q`, `b`).
+#[derive(Default)]
+pub struct BoundFitter {
+    l1: Option<(Vec<f32>, DefaultSolver<f64>)>,
+}
+
+impl std::fmt::Debug for BoundFitter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BoundFitter").field("grid_points", &self.l1.as_ref().map(|(x, _)| x.len())).finish()
     }
 }
 
-/// The weighted-L1 pinned fit as an LP: variables `[a', b', c', t_1..t_n]` (coefficients in
-/// x scaled to 0..1 for conditioning), minimise `Σ ω_i t_i` s.t. `|p(x_i) − (b_i − b_0)| ≤ t_i`.
-fn fit_l1(x: &[f32], bound: &[f64], data_std: &[f32]) -> Result<Cubic, FitError> {
-    let n = x.len();
-    for i in 0..n {
-        if !(x[i].is_finite() && bound[i].is_finite() && data_std[i].is_finite() && data_std[i] > 0.0) {
-            return Err(FitError::BadPoint(i));
+impl Clone for BoundFitter {
+    fn clone(&self) -> Self {
+        BoundFitter::default()
+    }
+}
+
+impl BoundFitter {
+    /// Fits one bound.
+    pub fn fit(&mut self, x: &[f32], bound: &[f64], data_std: &[f32], how: BoundFit) -> Result<Cubic, FitError> {
+        if x.len() != bound.len() || x.len() != data_std.len() {
+            return Err(FitError::LengthMismatch { x: x.len(), y: bound.len(), std: data_std.len() });
+        }
+        if x.len() < 4 {
+            return Err(FitError::TooFewPoints(x.len()));
+        }
+        match how {
+            BoundFit::Wls => fit_pinned_cubic_f64(
+                x.iter().map(|&v| f64::from(v)),
+                bound.iter().copied(),
+                data_std.iter().map(|&v| f64::from(v)),
+                (x.len(), bound.len(), data_std.len()),
+            ),
+            BoundFit::L1 => self.fit_l1(x, bound, data_std),
         }
     }
-    let b0 = bound[0];
-    let scale = f64::from(x[n - 1]).abs().max(1.0);
-    let nv = 3 + n;
-    let mut q = vec![0.0; nv];
-    for i in 0..n {
-        q[3 + i] = 1.0 / f64::from(data_std[i]).max(1e-4);
-    }
-    // A in CSC: columns a', b', c' touch every row; column t_i touches rows 2i, 2i+1.
-    let mut colptr = vec![0];
-    let mut rowval = Vec::with_capacity(6 * n + 2 * n);
-    let mut nzval = Vec::with_capacity(rowval.capacity());
-    for p in (1..=3).rev() {
+
+    /// The weighted-L1 pinned fit as an LP: variables `[a', b', c', t_1..t_n]` (coefficients in
+    /// x scaled to 0..1 for conditioning), minimise `Σ ω_i t_i` s.t. `|p(x_i) − (b_i − b_0)| ≤ t_i`.
+    fn fit_l1(&mut self, x: &[f32], bound: &[f64], data_std: &[f32]) -> Result<Cubic, FitError> {
+        let n = x.len();
         for i in 0..n {
-            let u = (f64::from(x[i]) / scale).powi(p);
+            if !(x[i].is_finite() && bound[i].is_finite() && data_std[i].is_finite() && data_std[i] > 0.0) {
+                return Err(FitError::BadPoint(i));
+            }
+        }
+        let b0 = bound[0];
+        let scale = f64::from(x[n - 1]).abs().max(1.0);
+        let mut q = vec![0.0; 3 + n];
+        for i in 0..n {
+            q[3 + i] = 1.0 / f64::from(data_std[i]).max(1e-4);
+        }
+        let mut b = Vec::with_capacity(2 * n);
+        for &bi in bound {
+            b.extend([bi - b0, -(bi - b0)]);
+        }
+        let reuse = self.l1.as_mut().filter(|(grid, _)| grid.as_slice() == x).is_some_and(|(_, s)| s.update_q(&q).and_then(|_| s.update_b(&b)).is_ok());
+        if !reuse {
+            let solver = l1_solver(x, scale, &q, &b)?;
+            self.l1 = Some((x.to_vec(), solver));
+        }
+        let Some((_, solver)) = self.l1.as_mut() else { return Err(FitError::Singular) };
+        solver.solve();
+        if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            self.l1 = None;
+            return Err(FitError::Singular);
+        }
+        let s = &solver.solution.x;
+        let poly = Cubic([s[0] / scale.powi(3), s[1] / scale.powi(2), s[2] / scale, b0]);
+        if poly.is_finite() { Ok(poly) } else { Err(FitError::Singular) }
+    }
+}
+
+/// The L1 programme for grid `x`: A in CSC, columns a', b', c' touch every row, column t_i
+/// touches rows 2i, 2i+1.
+fn l1_solver(x: &[f32], scale: f64, q: &[f64], b: &[f64]) -> Result<DefaultSolver<f64>, FitError> {
+    let n = x.len();
+    let nv = 3 + n;
+    let mut colptr = vec![0];
+    let mut rowval = Vec::with_capacity(8 * n);
+    let mut nzval = Vec::with_capacity(8 * n);
+    for p in (1..=3).rev() {
+        for (i, &xi) in x.iter().enumerate() {
+            let u = (f64::from(xi) / scale).powi(p);
             rowval.extend([2 * i, 2 * i + 1]);
             nzval.extend([u, -u]);
         }
@@ -96,21 +145,10 @@ fn fit_l1(x: &[f32], bound: &[f64], data_std: &[f32]) -> Result<Cubic, FitError>
         colptr.push(rowval.len());
     }
     let a = CscMatrix::new(2 * n, nv, colptr, rowval, nzval);
-    let mut b = Vec::with_capacity(2 * n);
-    for &bi in bound {
-        b.extend([bi - b0, -(bi - b0)]);
-    }
     let p = CscMatrix::zeros((nv, nv));
-    let settings = DefaultSettingsBuilder::default().verbose(false).build().map_err(|_| FitError::Singular)?;
+    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).build().map_err(|_| FitError::Singular)?;
     let cones = [SupportedConeT::NonnegativeConeT(2 * n)];
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|_| FitError::Singular)?;
-    solver.solve();
-    if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-        return Err(FitError::Singular);
-    }
-    let s = &solver.solution.x;
-    let poly = Cubic([s[0] / scale.powi(3), s[1] / scale.powi(2), s[2] / scale, b0]);
-    if poly.is_finite() { Ok(poly) } else { Err(FitError::Singular) }
+    DefaultSolver::new(&p, q, &a, b, &cones, settings).map_err(|_| FitError::Singular)
 }
 
 #[cfg(test)]
@@ -151,6 +189,22 @@ mod tests {
         assert!((l1.eval(150.0) - truth.eval(150.0)).abs() < 0.05, "{}", l1.eval(150.0) - truth.eval(150.0));
         assert!((wls.eval(150.0) - truth.eval(150.0)).abs() > 0.1);
         assert_eq!(l1.c0(), 1.5, "pinned");
+    }
+
+    #[test]
+    fn a_reused_solver_fits_like_a_fresh_one() {
+        let x = grid(96);
+        let mut fitter = BoundFitter::default();
+        for k in 0..5 {
+            let c = Cubic([1e-7 * f64::from(k), -2e-5, 0.003 * f64::from(k), 1.0 + 0.1 * f64::from(k)]);
+            let y: Vec<f64> = x.iter().map(|&v| c.eval(f64::from(v)) + 0.05 * (f64::from(v) * 0.7 + f64::from(k)).sin()).collect();
+            let std: Vec<f32> = (0..96).map(|i| 0.1 + 0.002 * (i + k as usize) as f32).collect();
+            let reused = fitter.fit(&x, &y, &std, BoundFit::L1).expect("fits");
+            let fresh = fit_bound(&x, &y, &std, BoundFit::L1).expect("fits");
+            for xi in [10.0, 60.0, 95.0] {
+                assert!((reused.eval(xi) - fresh.eval(xi)).abs() < 1e-5, "{k} {xi}");
+            }
+        }
     }
 
     #[test]

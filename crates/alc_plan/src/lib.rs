@@ -21,7 +21,7 @@ mod lane_width;
 mod mitigated;
 mod openpilot;
 
-pub use bounds::{bound_points, fit_bound, total_std, BoundFit};
+pub use bounds::{bound_points, fit_bound, total_std, BoundFit, BoundFitter};
 pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64, FitError};
 pub use mitigated::{DesiredPathMode, FrameSource, FrameSourceMode, MitigatedPlan, MitigatedPlanner, MitigationConfig, SpeedAdaptation};
 pub use lane_width::LaneWidthEstimator;

@@ -23,7 +23,7 @@
 //!
 //! The MPC then runs with the bounded lanes as `p_l`, `p_r` and the desired path as `p_d`.
 
-use crate::bounds::{bound_points, fit_bound, total_std, BoundFit};
+use crate::bounds::{bound_points, total_std, BoundFit, BoundFitter};
 use crate::fit::FitError;
 use crate::openpilot::{calc_d_poly, OpenPilotPlanner, PathPlan};
 use alc_core::{reproject, Cubic, LaneLine, LanePerception, Pose2, TimeNs};
@@ -57,8 +57,6 @@ pub enum DesiredPathMode {
     AsIntended,
     /// The listing as printed (branch inverted).
     Literal,
-    /// As intended, with each bound shifted half a lane towards the centre before weighting.
-    CentredBounds,
 }
 
 /// Algorithm 1's speed adaptation.
@@ -139,11 +137,12 @@ pub struct MitigatedPlanner {
     /// HoldBest: the frame held through the current low-confidence episode.
     held: Option<Remembered>,
     was_low: bool,
+    fitter: BoundFitter,
 }
 
 impl MitigatedPlanner {
     pub fn new(config: MitigationConfig) -> Self {
-        MitigatedPlanner { config, op: OpenPilotPlanner::default(), cache: VecDeque::new(), last_confident: None, held: None, was_low: false }
+        MitigatedPlanner { config, op: OpenPilotPlanner::default(), cache: VecDeque::new(), last_confident: None, held: None, was_low: false, fitter: BoundFitter::default() }
     }
 
     /// Plans one frame perceived at world pose `pose` (the replayed ego's), at speed `speed_mps`.
@@ -203,8 +202,8 @@ impl MitigatedPlanner {
         let (p_l, p_r, bounds) = match cfg.bounds {
             Some(fit) => {
                 let offset = self.op.options.camera_offset_m;
-                let l = fit_bound(&used.x_m, &bound_points(&used.left, 1.0), &used.left.std_m, fit)?.offset(offset);
-                let r = fit_bound(&used.x_m, &bound_points(&used.right, -1.0), &used.right.std_m, fit)?.offset(offset);
+                let l = self.fitter.fit(&used.x_m, &bound_points(&used.left, 1.0), &used.left.std_m, fit)?.offset(offset);
+                let r = self.fitter.fit(&used.x_m, &bound_points(&used.right, -1.0), &used.right.std_m, fit)?.offset(offset);
                 (l, r, Some((l, r)))
             }
             None => (l_fit, r_fit, None),
@@ -213,11 +212,7 @@ impl MitigatedPlanner {
             (p_openpilot, None)
         } else {
             let (w_l, w_r) = sigma_weights(&used.left, &used.right);
-            let (pl, pr) = match cfg.desired_path {
-                DesiredPathMode::CentredBounds => (p_l.offset(-width / 2.0), p_r.offset(width / 2.0)),
-                _ => (p_l, p_r),
-            };
-            let p_weighted = pl.scale(w_l).add(&pr.scale(w_r));
+            let p_weighted = p_l.scale(w_l).add(&p_r.scale(w_r));
             (p_weighted.scale(1.0 - conf).add(&p_openpilot.scale(conf)), Some((w_l, w_r)))
         };
         let plan = PathPlan {

@@ -1,0 +1,489 @@
+//! `audit`: many logs analysed in parallel, one output folder each, a summary table (Parquet,
+//! Markdown, JSON), JUnit XML and a pass/fail policy for CI.
+
+use crate::doc::Doc;
+use crate::error::ReportError;
+use crate::{write_outputs, OutputOptions};
+use alc_analyze::{analyze, AnalyzeConfig, Analysis};
+use polars::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// What makes a log fail the audit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FailOn {
+    /// An attack window was flagged.
+    Attack,
+    /// The logged drive left its lane.
+    Departure,
+    /// Even the mitigated counterfactual (the policy pipeline) leaves the lane.
+    MitigatedDeparture,
+}
+
+impl FailOn {
+    pub fn name(self) -> &'static str {
+        match self {
+            FailOn::Attack => "attack",
+            FailOn::Departure => "departure",
+            FailOn::MitigatedDeparture => "mitigated-departure",
+        }
+    }
+}
+
+/// How an audit runs.
+#[derive(Debug, Clone)]
+pub struct AuditOptions {
+    pub config: AnalyzeConfig,
+    pub outputs: OutputOptions,
+    pub jobs: usize,
+    pub fail_on: Vec<FailOn>,
+    /// The pipeline `mitigated-departure` judges: `mitigated` (the paper's method) or a variant.
+    pub policy_pipeline: String,
+}
+
+/// One log's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AuditCase {
+    pub log: String,
+    /// Its output folder (`null` when the log could not be analysed).
+    pub output_dir: Option<String>,
+    /// `ok`, `fail` (policy) or `error` (unreadable / not analysable).
+    pub status: String,
+    pub error: Option<String>,
+    /// Why the policy failed the log.
+    pub failures: Vec<String>,
+    pub frames: Option<u64>,
+    pub attack_windows: Option<u64>,
+    pub first_window_s: Option<f64>,
+    pub min_confidence: Option<f64>,
+    pub diagnostics: Option<u64>,
+    pub logged_max_abs_deviation_m: Option<f64>,
+    pub logged_departure: Option<bool>,
+    pub openpilot_max_abs_deviation_m: Option<f64>,
+    pub openpilot_departure: Option<bool>,
+    pub mitigated_max_abs_deviation_m: Option<f64>,
+    pub mitigated_departure: Option<bool>,
+    pub deviation_reduction_pct: Option<f64>,
+    pub best_mitigation: Option<String>,
+    pub best_max_abs_deviation_m: Option<f64>,
+    pub best_departure: Option<bool>,
+    /// Wall time of this log's analysis and outputs, s (not in the deterministic outputs).
+    #[serde(skip)]
+    pub wall_s: f64,
+}
+
+/// The whole audit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AuditSummary {
+    pub tool: String,
+    pub fail_on: Vec<FailOn>,
+    pub policy_pipeline: String,
+    pub logs: u64,
+    pub ok: u64,
+    pub failed: u64,
+    pub errors: u64,
+    pub cases: Vec<AuditCase>,
+    /// Inputs that were not logs (and why), so nothing is dropped silently.
+    pub skipped: Vec<String>,
+}
+
+impl AuditSummary {
+    /// 0 when every log was read and none failed the policy, else 1.
+    pub fn exit_code(&self) -> u8 {
+        u8::from(self.failed > 0 || self.errors > 0)
+    }
+}
+
+/// The log-like extensions a directory walk picks up.
+const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
+
+/// Expands files, directories (recursively; a directory with `metadata.yaml` is one ROS 2 bag)
+/// and glob patterns into logs, in a stable order. Returns the logs and the skipped entries.
+pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), String> {
+    let mut logs = Vec::new();
+    let mut skipped = Vec::new();
+    for input in inputs {
+        let path = Path::new(input);
+        if path.exists() {
+            collect(path, true, &mut logs, &mut skipped);
+            continue;
+        }
+        if input.contains(['*', '?', '[']) {
+            let paths = glob::glob(input).map_err(|e| format!("bad glob `{input}`: {e}"))?;
+            let mut matched: Vec<PathBuf> = paths.filter_map(Result::ok).collect();
+            matched.sort();
+            if matched.is_empty() {
+                return Err(format!("`{input}` matches no file"));
+            }
+            for m in matched {
+                collect(&m, true, &mut logs, &mut skipped);
+            }
+            continue;
+        }
+        return Err(format!("`{input}` does not exist"));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    logs.retain(|p| seen.insert(p.clone()));
+    Ok((logs, skipped))
+}
+
+fn collect(path: &Path, explicit: bool, logs: &mut Vec<PathBuf>, skipped: &mut Vec<String>) {
+    if path.is_dir() {
+        if path.join("metadata.yaml").is_file() {
+            logs.push(path.to_owned());
+            return;
+        }
+        let mut entries: Vec<PathBuf> = match std::fs::read_dir(path) {
+            Ok(rd) => rd.filter_map(Result::ok).map(|e| e.path()).collect(),
+            Err(e) => {
+                skipped.push(format!("{}: cannot list ({e})", path.display()));
+                return;
+            }
+        };
+        entries.sort();
+        for e in entries {
+            collect(&e, false, logs, skipped);
+        }
+    } else if explicit || path.extension().and_then(|e| e.to_str()).is_some_and(|e| LOG_EXTENSIONS.contains(&e)) {
+        logs.push(path.to_owned());
+    } else {
+        skipped.push(format!("{}: not a log extension ({})", path.display(), LOG_EXTENSIONS.join(", ")));
+    }
+}
+
+/// A unique, readable output folder name per log.
+fn folder_names(logs: &[PathBuf]) -> Vec<String> {
+    let mut used = std::collections::BTreeMap::<String, usize>::new();
+    logs.iter()
+        .map(|p| {
+            let stem = p.file_stem().map_or_else(|| "log".to_owned(), |s| s.to_string_lossy().into_owned());
+            let clean: String = stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect();
+            let n = used.entry(clean.clone()).or_insert(0);
+            *n += 1;
+            if *n == 1 { clean } else { format!("{clean}-{n}") }
+        })
+        .collect()
+}
+
+fn case_of(log: &Path, dir: &Path, a: &Analysis, opts: &AuditOptions) -> AuditCase {
+    let r = &a.report;
+    let p = &r.pipelines;
+    let t0 = r.input.start_time_ns.map_or(0, |t| t.0);
+    let policy = if opts.policy_pipeline == "mitigated" { p.mitigated_replay.as_ref() } else { p.variants.get(&opts.policy_pipeline) };
+    let mut failures = Vec::new();
+    for rule in &opts.fail_on {
+        match rule {
+            FailOn::Attack if !r.attack_windows.is_empty() => {
+                let w = &r.attack_windows[0];
+                failures.push(format!(
+                    "attack: {} attack window(s) flagged, the first at {:.2} s for {:.2} s (min confidence {:.3})",
+                    r.attack_windows.len(),
+                    (w.start_time_ns.0 - t0) as f64 * 1e-9,
+                    w.duration_s,
+                    w.min_confidence
+                ));
+            }
+            FailOn::Departure => {
+                if let Some(m) = p.logged.as_ref().filter(|m| m.lane_departure) {
+                    failures.push(format!(
+                        "departure: the logged drive leaves its lane at {:.2} s (max |deviation| {:.3} m > {:.3} m)",
+                        m.first_departure_time_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9),
+                        m.max_abs_deviation_m.unwrap_or(f64::NAN),
+                        r.reference.departure_threshold_m
+                    ));
+                }
+            }
+            FailOn::MitigatedDeparture => match policy {
+                Some(m) if m.lane_departure => failures.push(format!(
+                    "mitigated-departure: even the mitigated replay (`{}`) leaves the lane at {:.2} s (max |deviation| {:.3} m)",
+                    opts.policy_pipeline,
+                    m.first_departure_time_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9),
+                    m.max_abs_deviation_m.unwrap_or(f64::NAN)
+                )),
+                Some(_) => {}
+                None => failures.push(format!("mitigated-departure: the pipeline `{}` did not run (no replay possible for this log)", opts.policy_pipeline)),
+            },
+            FailOn::Attack => {}
+        }
+    }
+    let best = r.best_mitigation.as_ref();
+    AuditCase {
+        log: log.display().to_string(),
+        output_dir: Some(dir.display().to_string()),
+        status: if failures.is_empty() { "ok".into() } else { "fail".into() },
+        error: None,
+        failures,
+        frames: Some(r.perception.frames),
+        attack_windows: Some(r.attack_windows.len() as u64),
+        first_window_s: r.attack_windows.first().map(|w| (w.start_time_ns.0 - t0) as f64 * 1e-9),
+        min_confidence: r.perception.confidence.map(|s| s.min),
+        diagnostics: Some(r.diagnostics.iter().map(|d| d.count).sum()),
+        logged_max_abs_deviation_m: p.logged.as_ref().and_then(|m| m.max_abs_deviation_m),
+        logged_departure: p.logged.as_ref().map(|m| m.lane_departure),
+        openpilot_max_abs_deviation_m: p.openpilot_replay.as_ref().and_then(|m| m.max_abs_deviation_m),
+        openpilot_departure: p.openpilot_replay.as_ref().map(|m| m.lane_departure),
+        mitigated_max_abs_deviation_m: p.mitigated_replay.as_ref().and_then(|m| m.max_abs_deviation_m),
+        mitigated_departure: p.mitigated_replay.as_ref().map(|m| m.lane_departure),
+        deviation_reduction_pct: r.deviation_reduction_pct,
+        best_mitigation: best.map(|b| b.name.clone()),
+        best_max_abs_deviation_m: best.map(|b| b.max_abs_deviation_m),
+        best_departure: best.map(|b| b.lane_departure),
+        wall_s: 0.0,
+    }
+}
+
+fn error_case(log: &Path, error: String) -> AuditCase {
+    AuditCase {
+        log: log.display().to_string(),
+        output_dir: None,
+        status: "error".into(),
+        error: Some(error),
+        failures: Vec::new(),
+        frames: None,
+        attack_windows: None,
+        first_window_s: None,
+        min_confidence: None,
+        diagnostics: None,
+        logged_max_abs_deviation_m: None,
+        logged_departure: None,
+        openpilot_max_abs_deviation_m: None,
+        openpilot_departure: None,
+        mitigated_max_abs_deviation_m: None,
+        mitigated_departure: None,
+        deviation_reduction_pct: None,
+        best_mitigation: None,
+        best_max_abs_deviation_m: None,
+        best_departure: None,
+        wall_s: 0.0,
+    }
+}
+
+/// The full error chain on one line.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        let _ = write!(s, ": {c}");
+        src = c.source();
+    }
+    s
+}
+
+/// Runs the audit over `logs`, writing each log's outputs under `out/<name>/`. `on_case` is
+/// called as each log finishes (from worker threads, in completion order); the summary lists
+/// the cases in input order. A log that cannot be analysed is an `error` case; the batch goes on.
+pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &AuditOptions, on_case: &(dyn Fn(&AuditCase) + Sync)) -> Result<AuditSummary, ReportError> {
+    std::fs::create_dir_all(out).map_err(|e| ReportError::io(out, e))?;
+    let names = folder_names(logs);
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<AuditCase>>> = Mutex::new(vec![None; logs.len()]);
+    let jobs = opts.jobs.clamp(1, logs.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                if i >= logs.len() {
+                    break;
+                }
+                let started = Instant::now();
+                let log = &logs[i];
+                let dir = out.join(&names[i]);
+                let mut case = match analyze(log, &opts.config, &mut |_| {}) {
+                    Ok(a) => match write_outputs(&a, &dir, opts.outputs) {
+                        Ok(_) => case_of(log, &dir, &a, opts),
+                        Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", chain(&e))),
+                    },
+                    Err(e) => error_case(log, chain(&e)),
+                };
+                case.wall_s = started.elapsed().as_secs_f64();
+                on_case(&case);
+                if let Ok(mut r) = results.lock() {
+                    r[i] = Some(case);
+                }
+            });
+        }
+    });
+    let cases: Vec<AuditCase> = results.into_inner().unwrap_or_default().into_iter().zip(logs).map(|(c, log)| c.unwrap_or_else(|| error_case(log, "the worker analysing it stopped unexpectedly".into()))).collect();
+    let count = |s: &str| cases.iter().filter(|c| c.status == s).count() as u64;
+    Ok(AuditSummary {
+        tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
+        fail_on: opts.fail_on.clone(),
+        policy_pipeline: opts.policy_pipeline.clone(),
+        logs: cases.len() as u64,
+        ok: count("ok"),
+        failed: count("fail"),
+        errors: count("error"),
+        cases,
+        skipped,
+    })
+}
+
+/// The summary as a table (one row per log).
+pub fn summary_dataframe(s: &AuditSummary) -> Result<DataFrame, ReportError> {
+    let c = &s.cases;
+    let fo = |f: fn(&AuditCase) -> Option<f64>| c.iter().map(f).collect::<Vec<Option<f64>>>();
+    let bo = |f: fn(&AuditCase) -> Option<bool>| c.iter().map(f).collect::<Vec<Option<bool>>>();
+    let cols = vec![
+        Column::new("log".into(), c.iter().map(|x| x.log.clone()).collect::<Vec<String>>()),
+        Column::new("status".into(), c.iter().map(|x| x.status.clone()).collect::<Vec<String>>()),
+        Column::new("error".into(), c.iter().map(|x| x.error.clone()).collect::<Vec<Option<String>>>()),
+        Column::new("failures".into(), c.iter().map(|x| (!x.failures.is_empty()).then(|| x.failures.join("; "))).collect::<Vec<Option<String>>>()),
+        Column::new("output_dir".into(), c.iter().map(|x| x.output_dir.clone()).collect::<Vec<Option<String>>>()),
+        Column::new("frames".into(), c.iter().map(|x| x.frames).collect::<Vec<Option<u64>>>()),
+        Column::new("attack_windows".into(), c.iter().map(|x| x.attack_windows).collect::<Vec<Option<u64>>>()),
+        Column::new("first_window_s".into(), fo(|x| x.first_window_s)),
+        Column::new("min_confidence".into(), fo(|x| x.min_confidence)),
+        Column::new("diagnostics".into(), c.iter().map(|x| x.diagnostics).collect::<Vec<Option<u64>>>()),
+        Column::new("logged_max_abs_deviation_m".into(), fo(|x| x.logged_max_abs_deviation_m)),
+        Column::new("logged_departure".into(), bo(|x| x.logged_departure)),
+        Column::new("openpilot_max_abs_deviation_m".into(), fo(|x| x.openpilot_max_abs_deviation_m)),
+        Column::new("openpilot_departure".into(), bo(|x| x.openpilot_departure)),
+        Column::new("mitigated_max_abs_deviation_m".into(), fo(|x| x.mitigated_max_abs_deviation_m)),
+        Column::new("mitigated_departure".into(), bo(|x| x.mitigated_departure)),
+        Column::new("deviation_reduction_pct".into(), fo(|x| x.deviation_reduction_pct)),
+        Column::new("best_mitigation".into(), c.iter().map(|x| x.best_mitigation.clone()).collect::<Vec<Option<String>>>()),
+        Column::new("best_max_abs_deviation_m".into(), fo(|x| x.best_max_abs_deviation_m)),
+        Column::new("best_departure".into(), bo(|x| x.best_departure)),
+    ];
+    Ok(DataFrame::new(c.len(), cols)?)
+}
+
+fn opt(v: Option<f64>, d: usize) -> String {
+    v.map_or_else(|| "–".into(), |x| format!("{x:.d$}"))
+}
+
+fn yn(v: Option<bool>) -> String {
+    match v {
+        Some(true) => "**yes**".into(),
+        Some(false) => "no".into(),
+        None => "–".into(),
+    }
+}
+
+/// The Markdown summary.
+pub fn summary_doc(s: &AuditSummary) -> Doc {
+    let mut d = Doc::new("ALC forensic audit");
+    let policy = if s.fail_on.is_empty() { "none (report only)".to_owned() } else { s.fail_on.iter().map(|f| format!("`{}`", f.name())).collect::<Vec<_>>().join(", ") };
+    d.p(format!(
+        "{} · {} logs: {} ok, {} failed the policy, {} could not be analysed · policy: {policy} · mitigated-departure judged on `{}`.",
+        s.tool, s.logs, s.ok, s.failed, s.errors, s.policy_pipeline
+    ));
+    d.table(
+        &["log", "status", "windows", "first window (s)", "min conf.", "logged max |dev| (m)", "logged departs", "OpenPilot max |dev| (m)", "OpenPilot departs", "mitigated max |dev| (m)", "mitigated departs", "reduction (%)", "best mitigation", "best max |dev| (m)", "why"],
+        s.cases
+            .iter()
+            .map(|c| {
+                vec![
+                    format!("`{}`", c.log),
+                    c.status.clone(),
+                    c.attack_windows.map_or_else(|| "–".into(), |n| n.to_string()),
+                    opt(c.first_window_s, 2),
+                    opt(c.min_confidence, 3),
+                    opt(c.logged_max_abs_deviation_m, 3),
+                    yn(c.logged_departure),
+                    opt(c.openpilot_max_abs_deviation_m, 3),
+                    yn(c.openpilot_departure),
+                    opt(c.mitigated_max_abs_deviation_m, 3),
+                    yn(c.mitigated_departure),
+                    opt(c.deviation_reduction_pct, 1),
+                    c.best_mitigation.clone().unwrap_or_else(|| "–".into()),
+                    opt(c.best_max_abs_deviation_m, 3),
+                    c.error.clone().unwrap_or_else(|| c.failures.join("; ")),
+                ]
+            })
+            .collect(),
+    );
+    if !s.skipped.is_empty() {
+        d.h(2, "Skipped inputs");
+        d.list(s.skipped.clone());
+    }
+    d
+}
+
+fn xml(s: &str) -> String {
+    s.chars()
+        .filter(|&c| c == '\t' || c == '\n' || c == '\r' || c >= ' ')
+        .collect::<String>()
+        .replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+        .replace('\'', "&apos;")
+}
+
+/// JUnit XML: one test case per log; a policy failure is a `<failure>`, an unreadable log an
+/// `<error>`, each with a message that says why.
+pub fn junit_xml(s: &AuditSummary) -> String {
+    let total: f64 = s.cases.iter().map(|c| c.wall_s).sum();
+    let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let _ = writeln!(x, "<testsuites name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
+    let _ = writeln!(x, "  <testsuite name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" skipped=\"0\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
+    let policy = s.fail_on.iter().map(|f| f.name()).collect::<Vec<_>>().join(",");
+    let _ = writeln!(x, "    <properties><property name=\"fail_on\" value=\"{}\"/><property name=\"policy_pipeline\" value=\"{}\"/></properties>", xml(&policy), xml(&s.policy_pipeline));
+    for c in &s.cases {
+        let _ = write!(x, "    <testcase classname=\"alc-forensics.audit\" name=\"{}\" time=\"{:.3}\"", xml(&c.log), c.wall_s);
+        match c.status.as_str() {
+            "error" => {
+                let msg = c.error.clone().unwrap_or_default();
+                let _ = writeln!(x, ">\n      <error type=\"unreadable\" message=\"{}\">{}</error>\n    </testcase>", xml(&msg), xml(&msg));
+            }
+            "fail" => {
+                x.push_str(">\n");
+                for f in &c.failures {
+                    let kind = f.split(':').next().unwrap_or("policy");
+                    let _ = writeln!(x, "      <failure type=\"{}\" message=\"{}\">{}</failure>", xml(kind), xml(f), xml(f));
+                }
+                if let Some(d) = &c.output_dir {
+                    let _ = writeln!(x, "      <system-out>report: {}</system-out>", xml(d));
+                }
+                x.push_str("    </testcase>\n");
+            }
+            _ => {
+                match &c.output_dir {
+                    Some(d) => {
+                        let _ = writeln!(x, ">\n      <system-out>report: {}</system-out>\n    </testcase>", xml(d));
+                    }
+                    None => x.push_str("/>\n"),
+                }
+            }
+        }
+    }
+    x.push_str("  </testsuite>\n</testsuites>\n");
+    x
+}
+
+/// Writes `summary.parquet`, `summary.md`, `summary.json` into `out`.
+pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let mut files = Vec::new();
+    let pq = out.join("summary.parquet");
+    let mut df = summary_dataframe(s)?;
+    crate::table::write_parquet(&mut df, &pq)?;
+    files.push(pq);
+    for (name, text) in [("summary.md", summary_doc(s).markdown()), ("summary.json", serde_json::to_string_pretty(s)? + "\n")] {
+        let p = out.join(name);
+        std::fs::write(&p, text).map_err(|e| ReportError::io(&p, e))?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folder_names_are_unique() {
+        let logs = [PathBuf::from("a/x.mcap"), PathBuf::from("b/x.mcap"), PathBuf::from("c/y z.bag")];
+        assert_eq!(folder_names(&logs), ["x", "x-2", "y_z"]);
+    }
+
+    #[test]
+    fn xml_escapes_and_drops_control_characters() {
+        assert_eq!(xml("a<b & \"c\" \u{1}"), "a&lt;b &amp; &quot;c&quot; ");
+    }
+}

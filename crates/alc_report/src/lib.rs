@@ -1,0 +1,93 @@
+//! The outputs of an analysis, written into one directory:
+//!
+//! | file | what |
+//! |---|---|
+//! | `report.json` | the versioned machine report ([`alc_analyze::Report`]; schema `schemas/report.schema.json`) |
+//! | `frames.parquet` | one row per frame ([`table`]; columns in `schemas/frames.md`) |
+//! | `report.md`, `report.html` | the human report (the HTML is self-contained) |
+//! | `plots/*.png` | the plots ([`plots::ALL`] names them and their sizes) |
+//!
+//! and the batch outputs of `audit` ([`audit`]). This is the only crate that depends on polars
+//! and plotters.
+
+pub mod audit;
+pub mod doc;
+mod error;
+pub mod plots;
+mod summary;
+pub mod table;
+
+pub use error::ReportError;
+pub use summary::{findings, report_doc};
+
+use alc_analyze::{Analysis, Report};
+use std::path::{Path, PathBuf};
+
+/// What to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OutputOptions {
+    pub plots: bool,
+    pub parquet: bool,
+    pub markdown: bool,
+    pub html: bool,
+}
+
+impl Default for OutputOptions {
+    fn default() -> Self {
+        OutputOptions { plots: true, parquet: true, markdown: true, html: true }
+    }
+}
+
+/// The files written, in writing order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Written {
+    pub files: Vec<PathBuf>,
+}
+
+/// `report.json` as written: pretty JSON with a trailing newline.
+pub fn report_json(report: &Report) -> Result<String, ReportError> {
+    Ok(serde_json::to_string_pretty(report)? + "\n")
+}
+
+/// The JSON Schema of `report.json`, generated from the Rust types.
+pub fn report_schema() -> String {
+    let schema = schemars::schema_for!(Report);
+    serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n"
+}
+
+fn write(path: &Path, bytes: &[u8], written: &mut Written) -> Result<(), ReportError> {
+    std::fs::write(path, bytes).map_err(|e| ReportError::io(path, e))?;
+    written.files.push(path.to_owned());
+    Ok(())
+}
+
+/// Writes an analysis's outputs into `dir` (created if needed).
+pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Written, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|e| ReportError::io(dir, e))?;
+    let mut written = Written::default();
+    write(&dir.join("report.json"), report_json(&a.report)?.as_bytes(), &mut written)?;
+    if opts.parquet {
+        let path = dir.join("frames.parquet");
+        let mut df = table::frames_dataframe(a)?;
+        table::write_parquet(&mut df, &path)?;
+        written.files.push(path);
+    }
+    let plots = if opts.plots { plots::render_all(a)? } else { Vec::new() };
+    if !plots.is_empty() {
+        let pdir = dir.join("plots");
+        std::fs::create_dir_all(&pdir).map_err(|e| ReportError::io(&pdir, e))?;
+        for p in &plots {
+            write(&pdir.join(p.spec.file), &p.png, &mut written)?;
+        }
+    }
+    if opts.markdown || opts.html {
+        let doc = report_doc(a, &plots);
+        if opts.markdown {
+            write(&dir.join("report.md"), doc.markdown().as_bytes(), &mut written)?;
+        }
+        if opts.html {
+            write(&dir.join("report.html"), doc.html().as_bytes(), &mut written)?;
+        }
+    }
+    Ok(written)
+}

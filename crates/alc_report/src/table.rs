@@ -1,0 +1,214 @@
+//! `frames.parquet`: one row per perception frame. The columns are declared once here, with
+//! their type, unit and meaning; `schemas/frames.md` is generated from the same declarations
+//! (and checked for drift), so the documentation cannot fall behind the file.
+
+use crate::error::ReportError;
+use alc_analyze::{Analysis, FrameRow, PipelineRow};
+use polars::prelude::*;
+use std::path::Path;
+
+/// The value type of a column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnType {
+    U32,
+    U64,
+    I64,
+    F64,
+    Bool,
+    Str,
+}
+
+impl ColumnType {
+    fn name(self) -> &'static str {
+        match self {
+            ColumnType::U32 => "UInt32",
+            ColumnType::U64 => "UInt64",
+            ColumnType::I64 => "Int64",
+            ColumnType::F64 => "Float64",
+            ColumnType::Bool => "Boolean",
+            ColumnType::Str => "String",
+        }
+    }
+}
+
+/// One documented column: `name` may contain `{pipeline}`, expanded per replayed pipeline.
+#[derive(Debug, Clone, Copy)]
+pub struct ColumnDoc {
+    pub name: &'static str,
+    pub ty: ColumnType,
+    pub unit: &'static str,
+    pub nullable: bool,
+    pub description: &'static str,
+}
+
+const fn col(name: &'static str, ty: ColumnType, unit: &'static str, nullable: bool, description: &'static str) -> ColumnDoc {
+    ColumnDoc { name, ty, unit, nullable, description }
+}
+
+use ColumnType::*;
+
+/// The per-frame columns, in file order.
+pub const FRAME_COLUMNS: &[ColumnDoc] = &[
+    col("frame_index", U32, "", false, "Position of the frame in the analysed sequence (0-based)."),
+    col("stamp_ns", I64, "ns", false, "Perception header stamp (capture time): the clock of every time in the report."),
+    col("log_time_ns", I64, "ns", false, "Log (receive) time of the perception message."),
+    col("t_s", F64, "s", false, "Seconds since the first frame's stamp."),
+    col("frame_id", U64, "", false, "The perception's own frame counter."),
+    col("confidence", F64, "", true, "Recomputed `lr_prob` (OpenPilot's modifiers, lane-width state): the frame's confidence. Null when the frame could not be fitted."),
+    col("l_prob", F64, "", true, "Left line probability as perceived."),
+    col("r_prob", F64, "", true, "Right line probability as perceived."),
+    col("lane_width_m", F64, "m", true, "OpenPilot's lane-width estimate after this frame."),
+    col("sigma_data_near_m", F64, "m", true, "Mean data std of the left and right lines within 50 m."),
+    col("sigma_data_full_m", F64, "m", true, "Mean data std over the whole look-ahead."),
+    col("sigma_model_near_m", F64, "m", true, "Mean model std (MC dropout) within 50 m; null when the log carries none (unavailable, not zero)."),
+    col("sigma_model_full_m", F64, "m", true, "Mean model std over the whole look-ahead; null when unavailable."),
+    col("sigma_total_near_m", F64, "m", true, "Mean total std `sqrt(σ_data² + σ_model²)` within 50 m (σ_data alone when σ_model is unavailable)."),
+    col("sigma_total_full_m", F64, "m", true, "Mean total std over the whole look-ahead."),
+    col("suspicious", Bool, "", false, "The frame is below the window detector's entry threshold."),
+    col("attack_window", U32, "", true, "Index into `report.json` `attack_windows` of the window containing the frame; null outside windows."),
+    col("attack_active", Bool, "", true, "Ground truth: the attack affects this frame's perception (null without ground truth)."),
+    col("logged_s_m", F64, "m", false, "Logged distance travelled since the first frame."),
+    col("logged_x_m", F64, "m", true, "Logged ego position, world frame of the log (east)."),
+    col("logged_y_m", F64, "m", true, "Logged ego position, world frame of the log (north)."),
+    col("logged_deviation_m", F64, "m", true, "Logged signed offset from the lane centre (+left): ground truth, else from the reconstructed centre."),
+    col("logged_speed_mps", F64, "m/s", true, "Logged speed."),
+    col("logged_steer_cmd_rad", F64, "rad", true, "Logged steering-wheel angle command."),
+];
+
+/// The columns repeated for each replayed pipeline (`openpilot`, `mitigated`, variants; `-` in a
+/// name becomes `_`).
+pub const PIPELINE_COLUMNS: &[ColumnDoc] = &[
+    col("{pipeline}_x_m", F64, "m", true, "Replayed ego position (east); null when the replay did not run at this frame."),
+    col("{pipeline}_y_m", F64, "m", true, "Replayed ego position (north)."),
+    col("{pipeline}_deviation_m", F64, "m", true, "Replayed signed offset from the lane centre (+left)."),
+    col("{pipeline}_speed_mps", F64, "m/s", true, "Replayed speed (speed adaptation shows here)."),
+    col("{pipeline}_steer_cmd_rad", F64, "rad", true, "Steering-wheel angle command of the replayed stack."),
+    col("{pipeline}_confidence", F64, "", true, "Confidence of the re-perceived frame as the pipeline's planner saw it."),
+    col("{pipeline}_low_confidence", Bool, "", true, "The pipeline treated the frame as low-confidence (mitigation engaged)."),
+    col("{pipeline}_mpc_ok", Bool, "", true, "The MPC step solved (false: its status was a failure and the angle was held)."),
+    col("{pipeline}_desired_y10_m", F64, "m", true, "The desired path's lateral offset 10 m ahead in the replayed ego frame."),
+    col("{pipeline}_desired_y30_m", F64, "m", true, "The desired path's lateral offset 30 m ahead."),
+    col("{pipeline}_used_frame", U32, "", true, "Index of the logged frame the replay re-perceived at this step."),
+];
+
+/// A pipeline name as a column prefix.
+pub fn column_prefix(pipeline: &str) -> String {
+    pipeline.replace('-', "_")
+}
+
+fn opt_series<T: Copy>(rows: &[FrameRow], f: impl Fn(&FrameRow) -> Option<T>) -> Vec<Option<T>> {
+    rows.iter().map(f).collect()
+}
+
+/// The per-frame table.
+pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
+    let rows = &a.rows;
+    let t0 = rows.first().map_or(0, |r| r.stamp.0);
+    let an = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| -> Vec<Option<f64>> { rows.iter().map(|r| r.analysis.as_ref().and_then(f)).collect() };
+    let mut cols: Vec<Column> = vec![
+        Column::new("frame_index".into(), rows.iter().map(|r| r.index as u32).collect::<Vec<u32>>()),
+        Column::new("stamp_ns".into(), rows.iter().map(|r| r.stamp.0).collect::<Vec<i64>>()),
+        Column::new("log_time_ns".into(), rows.iter().map(|r| r.log_time.0).collect::<Vec<i64>>()),
+        Column::new("t_s".into(), rows.iter().map(|r| (r.stamp.0 - t0) as f64 * 1e-9).collect::<Vec<f64>>()),
+        Column::new("frame_id".into(), rows.iter().map(|r| r.frame_id).collect::<Vec<u64>>()),
+        Column::new("confidence".into(), an(|x| Some(x.confidence))),
+        Column::new("l_prob".into(), an(|x| Some(x.l_prob))),
+        Column::new("r_prob".into(), an(|x| Some(x.r_prob))),
+        Column::new("lane_width_m".into(), an(|x| Some(x.lane_width_m))),
+        Column::new("sigma_data_near_m".into(), an(|x| Some(x.sigma_data_near_m))),
+        Column::new("sigma_data_full_m".into(), an(|x| Some(x.sigma_data_full_m))),
+        Column::new("sigma_model_near_m".into(), an(|x| x.sigma_model_near_m)),
+        Column::new("sigma_model_full_m".into(), an(|x| x.sigma_model_full_m)),
+        Column::new("sigma_total_near_m".into(), an(|x| Some(x.sigma_total_near_m))),
+        Column::new("sigma_total_full_m".into(), an(|x| Some(x.sigma_total_full_m))),
+        Column::new("suspicious".into(), rows.iter().map(|r| r.suspicious).collect::<Vec<bool>>()),
+        Column::new("attack_window".into(), opt_series(rows, |r| r.window.map(|w| w as u32))),
+        Column::new("attack_active".into(), opt_series(rows, |r| r.attack_active)),
+        Column::new("logged_s_m".into(), rows.iter().map(|r| r.s_m).collect::<Vec<f64>>()),
+        Column::new("logged_x_m".into(), opt_series(rows, |r| r.logged_x_m)),
+        Column::new("logged_y_m".into(), opt_series(rows, |r| r.logged_y_m)),
+        Column::new("logged_deviation_m".into(), opt_series(rows, |r| r.logged_deviation_m)),
+        Column::new("logged_speed_mps".into(), opt_series(rows, |r| r.logged_speed_mps)),
+        Column::new("logged_steer_cmd_rad".into(), opt_series(rows, |r| r.logged_steer_cmd_rad)),
+    ];
+    for (p, name) in a.pipeline_names.iter().enumerate() {
+        let prefix = column_prefix(name);
+        let pr = |f: fn(&PipelineRow) -> f64| -> Vec<Option<f64>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f).filter(|v| v.is_finite())).collect() };
+        let pb = |f: fn(&PipelineRow) -> bool| -> Vec<Option<bool>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f)).collect() };
+        let named = |suffix: &str| PlSmallStr::from(format!("{prefix}_{suffix}"));
+        cols.extend([
+            Column::new(named("x_m"), pr(|s| s.x_m)),
+            Column::new(named("y_m"), pr(|s| s.y_m)),
+            Column::new(named("deviation_m"), pr(|s| s.deviation_m)),
+            Column::new(named("speed_mps"), pr(|s| s.speed_mps)),
+            Column::new(named("steer_cmd_rad"), pr(|s| s.steer_cmd_rad)),
+            Column::new(named("confidence"), pr(|s| s.confidence)),
+            Column::new(named("low_confidence"), pb(|s| s.low_confidence)),
+            Column::new(named("mpc_ok"), pb(|s| s.mpc_ok)),
+            Column::new(named("desired_y10_m"), pr(|s| s.desired_y_m[0])),
+            Column::new(named("desired_y30_m"), pr(|s| s.desired_y_m[1])),
+            Column::new(named("used_frame"), rows.iter().map(|r| r.pipelines[p].as_ref().map(|s| s.used_frame as u32)).collect::<Vec<Option<u32>>>()),
+        ]);
+    }
+    Ok(DataFrame::new(rows.len(), cols)?)
+}
+
+/// Writes a frame as Parquet (zstd-compressed, statistics on).
+pub fn write_parquet(df: &mut DataFrame, path: &Path) -> Result<(), ReportError> {
+    let file = std::fs::File::create(path).map_err(|e| ReportError::io(path, e))?;
+    ParquetWriter::new(std::io::BufWriter::new(file)).with_compression(ParquetCompression::Zstd(None)).with_statistics(StatisticsOptions::full()).finish(df)?;
+    Ok(())
+}
+
+/// Reads a Parquet file back (tests and tools).
+pub fn read_parquet(path: &Path) -> Result<DataFrame, ReportError> {
+    let file = std::fs::File::open(path).map_err(|e| ReportError::io(path, e))?;
+    Ok(ParquetReader::new(file).finish()?)
+}
+
+/// `schemas/frames.md`, generated from the column declarations.
+pub fn frames_doc() -> String {
+    let mut s = String::from(
+        "# `frames.parquet` columns\n\n\
+         Generated from `crates/alc_report/src/table.rs` (`ALC_UPDATE_SCHEMAS=1 cargo test -p alc_report` rewrites it; \
+         the tests fail when it drifts). One row per perception frame, in stamp order. Times are perception header \
+         stamps (capture time) in ns; positions are in the world frame of the log (ENU, m); lateral offsets are \
+         positive to the left.\n\n## Per frame\n\n| column | type | unit | nullable | meaning |\n|---|---|---|---|---|\n",
+    );
+    let row = |s: &mut String, c: &ColumnDoc| s.push_str(&format!("| `{}` | {} | {} | {} | {} |\n", c.name, c.ty.name(), if c.unit.is_empty() { "–" } else { c.unit }, if c.nullable { "yes" } else { "no" }, c.description));
+    for c in FRAME_COLUMNS {
+        row(&mut s, c);
+    }
+    s.push_str(
+        "\n## Per replayed pipeline\n\nRepeated for each pipeline in `report.json` order: `openpilot` (the original stack), \
+         `mitigated` (the paper's method) and each enabled variant (`no_cache`, `no_speed_adaptation`, `no_bounds`, \
+         `literal_alg2`, `hold_blend`, `hold_best`: the variant's name with `-` as `_`).\n\n\
+         | column | type | unit | nullable | meaning |\n|---|---|---|---|---|\n",
+    );
+    for c in PIPELINE_COLUMNS {
+        row(&mut s, c);
+    }
+    s
+}
+
+/// The declared type of a column name of a frames table with the given pipelines.
+pub fn declared_columns(pipelines: &[String]) -> Vec<(String, ColumnType)> {
+    let mut v: Vec<(String, ColumnType)> = FRAME_COLUMNS.iter().map(|c| (c.name.to_owned(), c.ty)).collect();
+    for p in pipelines {
+        let prefix = column_prefix(p);
+        v.extend(PIPELINE_COLUMNS.iter().map(|c| (c.name.replace("{pipeline}", &prefix), c.ty)));
+    }
+    v
+}
+
+/// Polars' dtype for a declared column type.
+pub fn dtype_of(ty: ColumnType) -> DataType {
+    match ty {
+        U32 => DataType::UInt32,
+        U64 => DataType::UInt64,
+        I64 => DataType::Int64,
+        F64 => DataType::Float64,
+        Bool => DataType::Boolean,
+        Str => DataType::String,
+    }
+}
