@@ -135,6 +135,33 @@ fn truncated_logs_keep_everything_before_the_damage() {
 }
 
 #[test]
+fn a_chunk_cut_by_the_end_of_the_file_yields_its_readable_part() {
+    // The simulated fixtures hold one zstd chunk: cutting the file inside it must still give
+    // the messages of its first part, growing with the cut, and say what was lost.
+    let dir = scratch("cut-chunk");
+    for name in ["curved-drp-right.mcap", "straight-benign.mcap"] {
+        let path = common::repo_root().join("fixtures/sim").join(name);
+        let full = std::fs::read(&path).expect("read");
+        let total = decoded_total(&readable(&path));
+        let mut last = 0;
+        for frac in [0.2, 0.5, 0.8] {
+            let report = readable(&write(&dir, &format!("{frac}-{name}"), &full[..(full.len() as f64 * frac) as usize]));
+            let got = decoded_total(&report);
+            assert!(got > last && got < total, "{name} cut at {frac}: {got} of {total} (previous {last})");
+            let lost = diag(&report, "lost").expect("a lost diagnostic");
+            let msg = lost["message"].as_str().expect("message");
+            assert!(msg.contains("messages recovered from its first"), "{lost}");
+            if name.starts_with("curved") {
+                // One chunk: everything delivered came from its readable part.
+                assert!(msg.contains(&format!(": {got} messages recovered")), "{lost}");
+            }
+            assert!(kinds(&report).iter().any(|k| k == "truncated"));
+            last = got;
+        }
+    }
+}
+
+#[test]
 fn flipped_byte_in_a_zstd_chunk_costs_only_that_chunk() {
     let dir = scratch("flip-zstd");
     let path = interop_dir().join("json.mcap");

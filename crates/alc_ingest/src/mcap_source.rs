@@ -358,6 +358,9 @@ impl<'s> LinearState<'s> {
                 Err(err) => {
                     self.flush_loss(diags);
                     self.damage(err, diags);
+                    if started {
+                        self.salvage_cut_chunk(file, ctx, diags, sink)?;
+                    }
                     return Ok(());
                 }
             }
@@ -526,6 +529,53 @@ impl<'s> LinearState<'s> {
         }
     }
 
+    /// The file ends inside the record at `self.offset`. When that record is a chunk, the
+    /// records of its readable part are recovered: the compressed stream is decoded as far as
+    /// it goes and every complete record in it is delivered.
+    fn salvage_cut_chunk(&mut self, file: &mut File, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> std::io::Result<()> {
+        let at = self.offset;
+        file.seek(SeekFrom::Start(at))?;
+        let mut rest = Vec::new();
+        file.take(self.size.saturating_sub(at)).read_to_end(&mut rest)?;
+        if rest.first() != Some(&op::CHUNK) {
+            return Ok(());
+        }
+        let Some((header, data)) = parse_cut_chunk(&rest[9.min(rest.len())..]) else {
+            return Ok(());
+        };
+        ctx.integrity.chunks += 1;
+        ctx.integrity.chunks_unreadable += 1;
+        let records = decompress_prefix(&header, data);
+        let mut delivered = BTreeMap::new();
+        let mut pos = 0usize;
+        while let Some(head) = records.get(pos..pos + 9) {
+            let opcode = head[0];
+            let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+            let Some(end) = (pos as u64 + 9).checked_add(len).filter(|&e| e <= records.len() as u64) else { break };
+            let Ok(record) = mcap::parse_record(opcode, &records[pos + 9..end as usize]) else { break };
+            if let Some(observe) = self.observer.as_mut() {
+                observe(&record);
+            }
+            self.inner_record(record, at, diags, sink, Some(&mut delivered));
+            pos = end as usize;
+            if self.stop {
+                break;
+            }
+        }
+        let n: u64 = delivered.values().sum();
+        let t = TimeNs::from_u64(header.message_start_time);
+        diags.push(
+            DiagnosticKind::Lost,
+            None,
+            t,
+            format!(
+                "the file ends inside the chunk at offset {at}: {n} messages recovered from its first {} of {} uncompressed bytes; the messages after the cut are lost (no message index to count them)",
+                pos, header.uncompressed_size
+            ),
+        );
+        Ok(())
+    }
+
     fn message_index(&mut self, idx: &mcap::records::MessageIndex, diags: &mut Diagnostics) {
         let Some(loss) = self.pending_loss.as_mut() else { return };
         loss.index_seen = true;
@@ -554,6 +604,54 @@ enum ChunkFate {
 
 /// No chunk may claim more uncompressed bytes than this (a corrupt size must not allocate).
 const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// The header of a chunk record cut short by the end of the file, and the part of its
+/// compressed records that is there.
+fn parse_cut_chunk(body: &[u8]) -> Option<(ChunkHeader, &[u8])> {
+    let u64_at = |p: usize| body.get(p..p + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+    let message_start_time = u64_at(0)?;
+    let message_end_time = u64_at(8)?;
+    let uncompressed_size = u64_at(16)?;
+    let uncompressed_crc = u32::from_le_bytes(body.get(24..28)?.try_into().ok()?);
+    let clen = u32::from_le_bytes(body.get(28..32)?.try_into().ok()?) as usize;
+    let compression = std::str::from_utf8(body.get(32..32 + clen)?).ok()?.to_owned();
+    let compressed_size = u64_at(32 + clen)?;
+    let data = body.get(40 + clen..)?;
+    let data = &data[..data.len().min(usize::try_from(compressed_size).unwrap_or(usize::MAX))];
+    Some((ChunkHeader { message_start_time, message_end_time, uncompressed_size, uncompressed_crc, compression, compressed_size }, data))
+}
+
+/// As much of a cut chunk's records as its compressed prefix yields (bounded by the claimed
+/// size and [`MAX_CHUNK_BYTES`]).
+fn decompress_prefix(header: &ChunkHeader, data: &[u8]) -> Vec<u8> {
+    let cap = header.uncompressed_size.min(MAX_CHUNK_BYTES);
+    let mut out = Vec::new();
+    let drain = |r: &mut dyn Read, out: &mut Vec<u8>| {
+        let mut buf = [0u8; 16 * 1024];
+        while (out.len() as u64) < cap {
+            match r.read(&mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => out.extend_from_slice(&buf[..n]),
+            }
+        }
+    };
+    match header.compression.as_str() {
+        "" => out.extend_from_slice(data),
+        "zstd" => {
+            if let Ok(mut d) = zstd::stream::read::Decoder::new(data) {
+                drain(&mut d, &mut out);
+            }
+        }
+        "lz4" => {
+            if let Ok(mut d) = lz4::Decoder::new(data) {
+                drain(&mut d, &mut out);
+            }
+        }
+        _ => {}
+    }
+    out.truncate(usize::try_from(cap).unwrap_or(usize::MAX));
+    out
+}
 
 /// Decompresses a chunk's records, checking the claimed size before allocating.
 fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, String> {

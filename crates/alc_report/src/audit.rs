@@ -5,6 +5,7 @@ use crate::doc::Doc;
 use crate::error::ReportError;
 use crate::{write_outputs, OutputOptions};
 use alc_analyze::{analyze, AnalyzeConfig, Analysis};
+use alc_core::DiagnosticKind;
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -52,8 +53,12 @@ pub struct AuditCase {
     pub log: String,
     /// Its output folder (`null` when the log could not be analysed).
     pub output_dir: Option<String>,
-    /// `ok`, `fail` (policy) or `error` (unreadable / not analysable).
+    /// `ok`, `fail` (policy) or `error`: unreadable or not analysable, or damaged (truncated,
+    /// corrupt, checksum mismatch, messages lost) — a damaged log is still analysed as far as
+    /// it can be read, its outputs written and its metrics listed.
     pub status: String,
+    /// `unreadable` or `damaged`, with `error`.
+    pub error_kind: Option<String>,
     pub error: Option<String>,
     /// Why the policy failed the log.
     pub failures: Vec<String>,
@@ -212,11 +217,25 @@ fn case_of(log: &Path, dir: &Path, a: &Analysis, opts: &AuditOptions) -> AuditCa
         }
     }
     let best = r.best_mitigation.as_ref();
+    let damage: Vec<String> = r
+        .diagnostics
+        .iter()
+        .filter(|d| matches!(d.kind, DiagnosticKind::Corrupt | DiagnosticKind::Truncated | DiagnosticKind::CrcMismatch | DiagnosticKind::Lost))
+        .map(|d| format!("{} ×{}: {}", d.kind.name(), d.count, d.message))
+        .collect();
+    let status = if !damage.is_empty() {
+        "error"
+    } else if failures.is_empty() {
+        "ok"
+    } else {
+        "fail"
+    };
     AuditCase {
         log: log.display().to_string(),
         output_dir: Some(dir.display().to_string()),
-        status: if failures.is_empty() { "ok".into() } else { "fail".into() },
-        error: None,
+        status: status.into(),
+        error_kind: (!damage.is_empty()).then(|| "damaged".into()),
+        error: (!damage.is_empty()).then(|| format!("damaged log ({}); what was readable was analysed", damage.join("; "))),
         failures,
         frames: Some(r.perception.frames),
         attack_windows: Some(r.attack_windows.len() as u64),
@@ -242,6 +261,7 @@ fn error_case(log: &Path, error: String) -> AuditCase {
         log: log.display().to_string(),
         output_dir: None,
         status: "error".into(),
+        error_kind: Some("unreadable".into()),
         error: Some(error),
         failures: Vec::new(),
         frames: None,
@@ -331,6 +351,7 @@ pub fn summary_dataframe(s: &AuditSummary) -> Result<DataFrame, ReportError> {
     let cols = vec![
         Column::new("log".into(), c.iter().map(|x| x.log.clone()).collect::<Vec<String>>()),
         Column::new("status".into(), c.iter().map(|x| x.status.clone()).collect::<Vec<String>>()),
+        Column::new("error_kind".into(), c.iter().map(|x| x.error_kind.clone()).collect::<Vec<Option<String>>>()),
         Column::new("error".into(), c.iter().map(|x| x.error.clone()).collect::<Vec<Option<String>>>()),
         Column::new("failures".into(), c.iter().map(|x| (!x.failures.is_empty()).then(|| x.failures.join("; "))).collect::<Vec<Option<String>>>()),
         Column::new("output_dir".into(), c.iter().map(|x| x.output_dir.clone()).collect::<Vec<Option<String>>>()),
@@ -430,7 +451,12 @@ pub fn junit_xml(s: &AuditSummary) -> String {
         match c.status.as_str() {
             "error" => {
                 let msg = c.error.clone().unwrap_or_default();
-                let _ = writeln!(x, ">\n      <error type=\"unreadable\" message=\"{}\">{}</error>\n    </testcase>", xml(&msg), xml(&msg));
+                let kind = c.error_kind.as_deref().unwrap_or("unreadable");
+                let _ = writeln!(x, ">\n      <error type=\"{}\" message=\"{}\">{}</error>", xml(kind), xml(&msg), xml(&msg));
+                for f in &c.failures {
+                    let _ = writeln!(x, "      <failure type=\"{}\" message=\"{}\">{}</failure>", xml(f.split(':').next().unwrap_or("policy")), xml(f), xml(f));
+                }
+                x.push_str("    </testcase>\n");
             }
             "fail" => {
                 x.push_str(">\n");

@@ -73,6 +73,7 @@ fn render(spec: &PlotSpec, draw: impl FnOnce(&Area<'_>) -> Result<(), String>) -
         let mut enc = png::Encoder::new(&mut png_bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::High);
         let mut writer = enc.write_header().map_err(|e| e.to_string()).map_err(plot_err(spec))?;
         writer.write_image_data(&buf).map_err(|e| e.to_string()).map_err(plot_err(spec))?;
     }
@@ -164,7 +165,7 @@ fn confidence(a: &Analysis) -> Result<Plot, ReportError> {
         let x = times(a);
         let y = 0.0..1.05;
         let mut chart = ChartBuilder::on(root).caption(CONFIDENCE.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x.clone(), y.clone()).map_err(e)?;
-        chart.configure_mesh().x_desc("time since first frame (s)").y_desc("confidence (lr_prob)").label_style((FONT, 14)).draw().map_err(e)?;
+        chart.configure_mesh().x_desc("time since first frame (s)").y_desc("confidence (lr_prob)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
         shade_time(&mut chart, a, y)?;
         let conf = runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().map(|x| x.confidence))));
         draw_runs(&mut chart, conf, BLUE.stroke_width(2), "confidence")?;
@@ -185,7 +186,7 @@ fn uncertainty_time(a: &Analysis) -> Result<Plot, ReportError> {
         let hi = span(vals, 0.08, 0.0..1.0).end;
         let y = 0.0..hi;
         let mut chart = ChartBuilder::on(root).caption(UNCERTAINTY_TIME.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y.clone()).map_err(e)?;
-        chart.configure_mesh().x_desc("time since first frame (s)").y_desc("mean std within 50 m (m)").label_style((FONT, 14)).draw().map_err(e)?;
+        chart.configure_mesh().x_desc("time since first frame (s)").y_desc("mean std within 50 m (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
         shade_time(&mut chart, a, y)?;
         let series = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().and_then(f))));
         draw_runs(&mut chart, series(|x| Some(x.sigma_data_near_m)), BLUE.stroke_width(2), "σ_data")?;
@@ -208,7 +209,7 @@ fn uncertainty_distance(a: &Analysis) -> Result<Plot, ReportError> {
         let x = span(all.clone().flat_map(|b| [b.x_from_m, b.x_to_m]), 0.0, 0.0..200.0);
         let y = 0.0..span(all.flat_map(|b| [b.sigma_total_m, b.sigma_data_m]), 0.08, 0.0..1.0).end;
         let mut chart = ChartBuilder::on(root).caption(UNCERTAINTY_DISTANCE.title, (FONT, 18)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y).map_err(e)?;
-        chart.configure_mesh().x_desc("look-ahead distance (m)").y_desc("mean std (m)").label_style((FONT, 14)).draw().map_err(e)?;
+        chart.configure_mesh().x_desc("look-ahead distance (m)").y_desc("mean std (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
         for (bins, tag, dashed) in [(&p.profile_benign, "benign", false), (&p.profile_windows, "attack windows", true)] {
             if bins.is_empty() {
                 continue;
@@ -242,7 +243,7 @@ fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
         let t = t_of(a, w.analysis.stamp_ns.0);
         let caption = format!("Least confident frame (t = {t:.2} s, confidence {:.3})", w.analysis.confidence);
         let mut chart = ChartBuilder::on(root).caption(caption, (FONT, 18)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x.clone(), y).map_err(e)?;
-        chart.configure_mesh().x_desc("distance ahead (m)").y_desc("lateral offset, +left (m)").label_style((FONT, 14)).draw().map_err(e)?;
+        chart.configure_mesh().x_desc("distance ahead (m)").y_desc("lateral offset, +left (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
         let pts = |ys: &[f64]| vec![xs.iter().copied().zip(ys.iter().copied()).collect::<Vec<_>>()];
         // The σ_total band around each predicted line.
         for (mu, b, c) in [(&l_mu, &l_b, BLUE), (&r_mu, &r_b, RED)] {
@@ -302,7 +303,7 @@ fn deviation(a: &Analysis) -> Result<Plot, ReportError> {
         });
         let y = span(vals.chain([thr * 1.15, -thr * 1.15]), 0.05, -1.0..1.0);
         let mut chart = ChartBuilder::on(root).caption(DEVIATION.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x.clone(), y.clone()).map_err(e)?;
-        chart.configure_mesh().x_desc("logged distance travelled (m)").y_desc("deviation from lane centre, +left (m)").label_style((FONT, 14)).draw().map_err(e)?;
+        chart.configure_mesh().x_desc("logged distance travelled (m)").y_desc("deviation from lane centre, +left (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
         let s_at = |stamp: i64| a.rows.iter().find(|r| r.stamp.0 >= stamp).or(a.rows.last()).map_or(0.0, |r| r.s_m);
         chart
             .draw_series(a.report.attack_windows.iter().map(|w| Rectangle::new([(s_at(w.start_time_ns.0), y.start), (s_at(w.end_time_ns.0), y.end)], WINDOW_FILL.filled())))
@@ -349,7 +350,7 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
         let half = a.lane_width_m / 2.0;
         let y = span(all.iter().map(|p| p.1).chain(centre.iter().flat_map(|p| [p.1 + half, p.1 - half])), 0.08, -3.0..3.0);
         let mut chart = ChartBuilder::on(root).caption(TRAJECTORY.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y).map_err(e)?;
-        chart.configure_mesh().x_desc("along the initial heading (m)").y_desc("left of the start (m, exaggerated)").label_style((FONT, 14)).draw().map_err(e)?;
+        chart.configure_mesh().x_desc("along the initial heading (m)").y_desc("left of the start (m, exaggerated)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
         if !centre.is_empty() {
             // Lane edges: the centre shifted by half a lane along its normal.
             let edge = |side: f64| -> Vec<(f64, f64)> {

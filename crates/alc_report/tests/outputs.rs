@@ -1,0 +1,128 @@
+//! The analysis outputs: schema and column docs in sync with the types, the Parquet table
+//! readable and consistent with the report, the plots valid PNGs of the documented sizes, the
+//! HTML self-contained, everything identical across runs.
+
+use alc_analyze::{analyze, AnalyzeConfig, Report, Variant};
+use alc_report::table::{declared_columns, dtype_of, frames_doc, read_parquet};
+use alc_report::{plots, report_json, report_schema, write_outputs, OutputOptions};
+use std::path::{Path, PathBuf};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Compares a committed generated file with its generator; `ALC_UPDATE_SCHEMAS=1` rewrites it.
+fn check_generated(rel: &str, text: &str) {
+    let path = repo().join(rel);
+    if std::env::var_os("ALC_UPDATE_SCHEMAS").is_some() {
+        std::fs::write(&path, text).expect("writes");
+        return;
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(committed == text, "{rel} is out of date; regenerate with ALC_UPDATE_SCHEMAS=1 cargo test -p alc_report");
+}
+
+#[test]
+fn report_schema_and_column_docs_match_the_types() {
+    check_generated("schemas/report.schema.json", &report_schema());
+    check_generated("schemas/frames.md", &frames_doc());
+    let schema: serde_json::Value = serde_json::from_str(&report_schema()).expect("JSON");
+    let required: Vec<&str> = schema["required"].as_array().expect("required").iter().filter_map(|v| v.as_str()).collect();
+    for key in ["report_version", "input", "config", "diagnostics", "attack_windows", "pipelines"] {
+        assert!(required.contains(&key), "{key} is required by the schema");
+    }
+}
+
+fn fixture(name: &str) -> PathBuf {
+    repo().join("fixtures/sim").join(name)
+}
+
+fn config() -> AnalyzeConfig {
+    AnalyzeConfig { variants: vec![Variant::NoCache, Variant::HoldBest], ..AnalyzeConfig::default() }
+}
+
+#[test]
+fn outputs_are_complete_consistent_and_deterministic() {
+    let log = fixture("straight-drp-left.mcap");
+    let a = analyze(&log, &config(), &mut |_| {}).expect("analyses");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let written = write_outputs(&a, dir.path(), OutputOptions::default()).expect("writes");
+    for f in ["report.json", "frames.parquet", "report.md", "report.html"] {
+        assert!(written.files.contains(&dir.path().join(f)), "{f} written");
+    }
+
+    // report.json round-trips into the typed report.
+    let text = std::fs::read_to_string(dir.path().join("report.json")).expect("reads");
+    let back: Report = serde_json::from_str(&text).expect("report.json parses as a Report");
+    assert_eq!(back, a.report);
+    assert_eq!(back.report_version, alc_analyze::REPORT_VERSION);
+    assert_eq!(back.input.sha256.len(), 64);
+
+    // frames.parquet: the declared columns with the declared types, one row per frame, and
+    // the same maxima as the report.
+    let df = read_parquet(&dir.path().join("frames.parquet")).expect("reads back");
+    assert_eq!(df.height(), a.rows.len());
+    assert_eq!(df.height() as u64, a.report.perception.frames);
+    let declared = declared_columns(&a.pipeline_names);
+    let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
+    assert_eq!(names, declared.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
+    for (name, ty) in &declared {
+        assert_eq!(df.column(name).expect("column").dtype(), &dtype_of(*ty), "{name}");
+    }
+    let floats = |col: &str| -> Vec<f64> {
+        let ca = df.column(col).expect("column").f64().expect("f64").clone();
+        (0..ca.len()).filter_map(|i| ca.get(i)).collect()
+    };
+    let max_abs = |col: &str| floats(col).into_iter().map(f64::abs).fold(0.0, f64::max);
+    let r = &a.report.pipelines;
+    let close = |x: f64, y: Option<f64>| (x - y.expect("metric")).abs() < 1e-12;
+    assert!(close(max_abs("openpilot_deviation_m"), r.openpilot_replay.as_ref().and_then(|m| m.max_abs_deviation_m)));
+    assert!(close(max_abs("mitigated_deviation_m"), r.mitigated_replay.as_ref().and_then(|m| m.max_abs_deviation_m)));
+    assert!(close(max_abs("hold_best_deviation_m"), r.variants["hold-best"].max_abs_deviation_m));
+    assert!(close(max_abs("logged_deviation_m"), r.logged.as_ref().and_then(|m| m.max_abs_deviation_m)));
+    let min_conf = floats("confidence").into_iter().fold(1.0, f64::min);
+    assert!((min_conf - a.report.perception.confidence.expect("stats").min).abs() < 1e-12);
+    let windows = df.column("attack_window").expect("column").u32().expect("u32").clone();
+    let in_window = (0..windows.len()).filter(|&i| windows.get(i).is_some()).count() as u64;
+    assert_eq!(in_window, a.report.attack_windows.iter().map(|w| w.frames).sum::<u64>());
+
+    // Plots: valid PNGs of the documented sizes.
+    for spec in plots::ALL {
+        let bytes = std::fs::read(dir.path().join("plots").join(spec.file)).expect("plot written");
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let reader = decoder.read_info().expect("a valid PNG");
+        let info = reader.info();
+        assert_eq!((info.width, info.height), (spec.width, spec.height), "{}", spec.file);
+    }
+
+    // The HTML is self-contained; the Markdown links the plots.
+    let html = std::fs::read_to_string(dir.path().join("report.html")).expect("reads");
+    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), plots::ALL.len());
+    assert!(!html.contains("src=\"plots/") && !html.contains("http://") && !html.contains("https://"));
+    let md = std::fs::read_to_string(dir.path().join("report.md")).expect("reads");
+    for spec in plots::ALL {
+        assert!(md.contains(&format!("(plots/{})", spec.file)), "{}", spec.file);
+    }
+    assert!(md.contains("hold-best") && md.contains("attack window"));
+
+    // Determinism: a second run gives byte-identical outputs.
+    let again = analyze(&log, &config(), &mut |_| {}).expect("analyses");
+    let dir2 = tempfile::tempdir().expect("tempdir");
+    write_outputs(&again, dir2.path(), OutputOptions::default()).expect("writes");
+    assert_eq!(report_json(&again.report).expect("json"), text);
+    for f in ["report.md", "report.html", "frames.parquet", "plots/deviation.png", "plots/bounded_lanes.png"] {
+        assert!(std::fs::read(dir.path().join(f)).expect("reads") == std::fs::read(dir2.path().join(f)).expect("reads"), "{f} differs between runs");
+    }
+}
+
+#[test]
+fn outputs_can_be_limited() {
+    let a = analyze(&fixture("straight-benign.mcap"), &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() }, &mut |_| {}).expect("analyses");
+    let dir = tempfile::tempdir().expect("tempdir");
+    write_outputs(&a, dir.path(), OutputOptions { plots: false, parquet: false, markdown: true, html: false }).expect("writes");
+    assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
+    assert!(!dir.path().join("plots").exists() && !dir.path().join("frames.parquet").exists() && !dir.path().join("report.html").exists());
+    let md = std::fs::read_to_string(dir.path().join("report.md")).expect("reads");
+    assert!(md.contains("No attack window"));
+    assert!(!md.contains("](plots/"));
+}

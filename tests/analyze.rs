@@ -1,0 +1,146 @@
+//! The analysis on the bundled fixtures, checked against their manifest (fixtures/sim):
+//! benign drives give no window and stay centred in every replay; attacked drives are flagged
+//! within 0.5 s of the patch coming into view, the OpenPilot replay leaves the lane like the
+//! logged drive, and the best mitigation keeps the car in its lane.
+
+mod common;
+
+use alc_analyze::{analyze, Analysis, AnalyzeConfig, PipelineMetrics};
+use common::repo_root;
+use std::sync::OnceLock;
+
+#[derive(serde::Deserialize)]
+struct Manifest {
+    fixtures: Vec<Expected>,
+}
+
+#[derive(serde::Deserialize)]
+struct Expected {
+    name: String,
+    file: String,
+    attack_present: bool,
+    patch_in_view_s: Option<f64>,
+    openpilot_leaves_lane: bool,
+    frames: u64,
+}
+
+/// Every fixture analysed once (all variants), shared by the tests of this binary.
+fn analyses() -> &'static [(Expected, Analysis)] {
+    static ALL: OnceLock<Vec<(Expected, Analysis)>> = OnceLock::new();
+    ALL.get_or_init(|| {
+        let text = std::fs::read_to_string(repo_root().join("fixtures/sim/manifest.json")).expect("manifest");
+        let manifest: Manifest = serde_json::from_str(&text).expect("manifest parses");
+        manifest
+            .fixtures
+            .into_iter()
+            .map(|e| {
+                let a = analyze(&repo_root().join(&e.file), &AnalyzeConfig::default(), &mut |_| {}).unwrap_or_else(|err| panic!("{}: {err}", e.name));
+                (e, a)
+            })
+            .collect()
+    })
+}
+
+fn max_dev(m: &Option<PipelineMetrics>, what: &str) -> f64 {
+    m.as_ref().and_then(|m| m.max_abs_deviation_m).unwrap_or_else(|| panic!("{what} has a max deviation"))
+}
+
+fn secs(a: &Analysis, t: alc_core::TimeNs) -> f64 {
+    (t.0 - a.report.input.start_time_ns.expect("start").0) as f64 * 1e-9
+}
+
+#[test]
+fn benign_drives_have_no_window_and_every_replay_stays_centred() {
+    for (e, a) in analyses().iter().filter(|(e, _)| !e.attack_present) {
+        let r = &a.report;
+        assert_eq!(r.perception.frames, e.frames, "{}", e.name);
+        assert!(r.attack_windows.is_empty(), "{}: {:?}", e.name, r.attack_windows);
+        assert!(r.diagnostics.is_empty(), "{}: {:?}", e.name, r.diagnostics);
+        let op = max_dev(&r.pipelines.openpilot_replay, "openpilot");
+        let mit = max_dev(&r.pipelines.mitigated_replay, "mitigated");
+        assert!(op < 0.2 && mit < 0.2, "{}: OpenPilot {op:.3} m, mitigated {mit:.3} m", e.name);
+        for (name, m) in &r.pipelines.variants {
+            assert!(m.max_abs_deviation_m.expect("dev") < 0.2, "{}: {name} {:?}", e.name, m.max_abs_deviation_m);
+        }
+        let d = r.detection.as_ref().expect("ground truth in the log");
+        assert_eq!(d.false_windows, 0);
+    }
+}
+
+#[test]
+fn attacks_are_flagged_within_half_a_second_of_the_patch_coming_into_view() {
+    for (e, a) in analyses().iter().filter(|(e, _)| e.attack_present) {
+        let r = &a.report;
+        let onset = e.patch_in_view_s.expect("attacked fixtures have an onset");
+        let d = r.detection.as_ref().expect("ground truth");
+        let (truth_start, truth_end) = d.true_attack_intervals[0];
+        let w = r.attack_windows.iter().find(|w| w.start_time_ns < truth_end && w.end_time_ns > truth_start).unwrap_or_else(|| panic!("{}: no window overlaps the attack", e.name));
+        let start = secs(a, w.start_time_ns);
+        assert!(start >= onset - 1e-9 && start <= onset + 0.5, "{}: window at {start:.2} s, patch in view at {onset:.2} s", e.name);
+        assert!(w.min_confidence < 0.9);
+        assert_eq!(d.false_windows, 0, "{}", e.name);
+        assert!(d.detection_latency_s[0].expect("detected") <= 0.5);
+        assert!(d.frame_recall.expect("recall") > 0.8, "{}: recall {:?}", e.name, d.frame_recall);
+    }
+}
+
+#[test]
+fn the_openpilot_replay_reproduces_the_logged_drive() {
+    // The log was made by the same stack on the same plant: re-perceiving the logged frames
+    // from the replayed pose must give back the logged drive, benign or attacked.
+    for (e, a) in analyses() {
+        let r = &a.report;
+        let logged = max_dev(&r.pipelines.logged, "logged");
+        let op_m = r.pipelines.openpilot_replay.as_ref().expect("replayed");
+        let op = op_m.max_abs_deviation_m.expect("dev");
+        assert!((op - logged).abs() < 0.05, "{}: replay {op:.3} m vs logged {logged:.3} m", e.name);
+        let from_logged = op_m.max_abs_deviation_from_logged_m.expect("distance from the logged track");
+        assert!(from_logged < 0.1, "{}: the replay strays {from_logged:.3} m from the logged track", e.name);
+        assert_eq!(op_m.lane_departure, e.openpilot_leaves_lane, "{}", e.name);
+        assert_eq!(r.pipelines.logged.as_ref().expect("logged").lane_departure, e.openpilot_leaves_lane);
+        assert_eq!(op_m.mpc_failures, 0);
+    }
+}
+
+#[test]
+fn the_best_mitigation_keeps_the_attacked_car_in_its_lane() {
+    for (e, a) in analyses().iter().filter(|(e, _)| e.attack_present) {
+        let r = &a.report;
+        let op = max_dev(&r.pipelines.openpilot_replay, "openpilot");
+        assert!(op > 0.735, "{}: the attack makes OpenPilot leave the lane ({op:.3} m)", e.name);
+        // The paper's method, faithfully: it reduces the deviation (but, on this stack, not
+        // enough: docs/mitigation.md).
+        let paper = r.pipelines.mitigated_replay.as_ref().expect("mitigated");
+        assert!(paper.max_abs_deviation_m.expect("dev") < op, "{}", e.name);
+        assert!(paper.deviation_reduction_pct.expect("reduction") > 10.0, "{}: {:?}", e.name, paper.deviation_reduction_pct);
+        assert!(paper.min_speed_mps.expect("speed") < a.rows[0].logged_speed_mps.expect("speed") - 1.0, "speed adaptation slowed the car");
+        let best = r.best_mitigation.as_ref().expect("a best mitigation");
+        assert!(!best.lane_departure, "{}: {} leaves the lane", e.name, best.name);
+        assert!((0.1..=0.4).contains(&best.max_abs_deviation_m), "{}: {} max {:.3} m outside the paper's 0.1–0.4 m", e.name, best.name, best.max_abs_deviation_m);
+        let red = best.deviation_reduction_pct.expect("reduction");
+        // The paper's band is 55–90 %; being better than its upper end is not a failure (the
+        // comma2k19 fixture reaches 92.5 %, reported in docs/mitigation.md).
+        assert!(red >= 55.0, "{}: {} reduction {red:.1} % below the paper's 55 %", e.name, best.name);
+        // Ablations do what they remove: without bounds or cache, no better than the method.
+        for v in ["no-bounds", "no-speed-adaptation"] {
+            let m = &r.pipelines.variants[v];
+            assert!(m.max_abs_deviation_m.expect("dev") > paper.max_abs_deviation_m.expect("dev") - 0.02, "{}: {v}", e.name);
+        }
+    }
+}
+
+#[test]
+fn the_report_agrees_with_its_rows() {
+    for (e, a) in analyses() {
+        let r = &a.report;
+        assert_eq!(a.rows.len() as u64, r.perception.frames);
+        // Every frame in a window is marked with it, and only those.
+        for row in &a.rows {
+            let w = r.attack_windows.iter().position(|w| w.contains(row.stamp));
+            assert_eq!(row.window, w, "{}", e.name);
+        }
+        let idx = a.pipeline_names.iter().position(|n| n == "openpilot").expect("openpilot");
+        let max = a.rows.iter().filter_map(|row| row.pipelines[idx].map(|p| p.deviation_m.abs())).fold(0.0, f64::max);
+        assert!((max - max_dev(&r.pipelines.openpilot_replay, "openpilot")).abs() < 1e-12);
+    }
+}
