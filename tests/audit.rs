@@ -223,8 +223,7 @@ fn audit_policies_exit_codes_and_job_counts() {
         let out = root.join(format!("jobs{jobs}"));
         let o = run(&["audit", b.dir.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", jobs, "--no-plots", "--quiet"]);
         assert_eq!(o.status.code(), Some(1), "two broken logs");
-        let text = std::fs::read_to_string(out.join("summary.json")).expect("summary");
-        text.replace(&out.display().to_string(), "OUT")
+        std::fs::read_to_string(out.join("summary.json")).expect("summary")
     };
     assert_eq!(summary("1"), summary("3"));
 }

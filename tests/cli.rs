@@ -19,10 +19,14 @@ fn every_subcommand_has_help() {
         .skip_while(|l| !l.starts_with("Commands:"))
         .skip(1)
         .take_while(|l| l.starts_with("  "))
+        // Wrapped descriptions continue with deeper indentation.
+        .filter(|l| !l.starts_with("   "))
         .filter_map(|l| l.split_whitespace().next().map(str::to_owned))
         .filter(|c| c != "help")
         .collect();
-    assert!(subcommands.contains(&"inspect".to_owned()), "{text}");
+    for want in ["inspect", "analyze", "audit", "simulate", "completions"] {
+        assert!(subcommands.contains(&want.to_owned()), "{want}: {text}");
+    }
     for sub in subcommands {
         let out = bin().args([&sub, "--help"]).output().expect("runs");
         assert!(out.status.success(), "{sub} --help");

@@ -65,7 +65,7 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
 }
 
 fn outputs(a: &AnalysisArgs) -> OutputOptions {
-    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, ..OutputOptions::default() }
+    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, html: !a.no_html, ..OutputOptions::default() }
 }
 
 fn show_progress(quiet: bool) -> bool {
@@ -186,7 +186,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     }
     write_summary(&summary, &a.output).map_err(Failure::input)?;
     if let Some(j) = &a.junit {
-        std::fs::write(j, junit_xml(&summary)).with_context(|| format!("writing {}", j.display())).map_err(Failure::input)?;
+        std::fs::write(j, junit_xml(&summary, &a.output)).with_context(|| format!("writing {}", j.display())).map_err(Failure::input)?;
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();

@@ -73,7 +73,7 @@ pub struct AnalysisArgs {
     pub topics: TopicArgs,
     /// Extra pipelines to replay besides OpenPilot and the paper's method: `all`, `none`, or a
     /// comma-separated list of no-cache, no-speed-adaptation, no-bounds, literal-alg2,
-    /// hold-blend, hold-best.
+    /// centred-bounds, hold-blend, hold-best.
     #[arg(long, default_value = "all", value_name = "LIST")]
     pub variants: String,
     /// Attack window: opens below this confidence.
@@ -128,6 +128,9 @@ pub struct AnalysisArgs {
     /// Do not write frames.parquet.
     #[arg(long)]
     pub no_parquet: bool,
+    /// Do not write report.html.
+    #[arg(long)]
+    pub no_html: bool,
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,

@@ -19,6 +19,9 @@ pub enum Variant {
     NoBounds,
     /// Algorithm 2 exactly as printed (its branch inverted).
     LiteralAlg2,
+    /// The paper's method with each bound shifted half a lane towards the centre before
+    /// Algorithm 2's weighting (DESIGN.md §5.5's suggested variant).
+    CentredBounds,
     /// Beyond the paper: hold the last confident lanes (≤ 2 s, re-projected) blended 0.9/0.1
     /// with the current frame, instead of the 7-frame cache.
     HoldBlend,
@@ -28,7 +31,7 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALL: [Variant; 6] = [Variant::NoCache, Variant::NoSpeedAdaptation, Variant::NoBounds, Variant::LiteralAlg2, Variant::HoldBlend, Variant::HoldBest];
+    pub const ALL: [Variant; 7] = [Variant::NoCache, Variant::NoSpeedAdaptation, Variant::NoBounds, Variant::LiteralAlg2, Variant::CentredBounds, Variant::HoldBlend, Variant::HoldBest];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -36,6 +39,7 @@ impl Variant {
             Variant::NoSpeedAdaptation => "no-speed-adaptation",
             Variant::NoBounds => "no-bounds",
             Variant::LiteralAlg2 => "literal-alg2",
+            Variant::CentredBounds => "centred-bounds",
             Variant::HoldBlend => "hold-blend",
             Variant::HoldBest => "hold-best",
         }
@@ -47,7 +51,7 @@ impl Variant {
 
     /// Whether this variant goes beyond the paper (an improvement rather than an ablation).
     pub fn is_improvement(self) -> bool {
-        matches!(self, Variant::HoldBlend | Variant::HoldBest)
+        matches!(self, Variant::CentredBounds | Variant::HoldBlend | Variant::HoldBest)
     }
 
     /// The variant's mitigation configuration, derived from the paper's.
@@ -57,6 +61,7 @@ impl Variant {
             Variant::NoSpeedAdaptation => MitigationConfig { speed_adaptation: None, ..*paper },
             Variant::NoBounds => MitigationConfig { bounds: None, ..*paper },
             Variant::LiteralAlg2 => MitigationConfig { desired_path: DesiredPathMode::Literal, ..*paper },
+            Variant::CentredBounds => MitigationConfig { desired_path: DesiredPathMode::CentredBounds, ..*paper },
             Variant::HoldBlend => MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*paper },
             Variant::HoldBest => MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..*paper },
         }

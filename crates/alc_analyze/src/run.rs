@@ -380,6 +380,7 @@ fn describe(kind: &PipelineKind, name: &str) -> String {
             crate::config::Variant::NoSpeedAdaptation => "ablation: without speed adaptation".into(),
             crate::config::Variant::NoBounds => "ablation: without uncertainty bounds (OpenPilot's lane fits)".into(),
             crate::config::Variant::LiteralAlg2 => "Algorithm 2 as printed (its branch inverted)".into(),
+            crate::config::Variant::CentredBounds => "beyond the paper: its method with each bound shifted half a lane towards the centre before Algorithm 2's weighting".into(),
             crate::config::Variant::HoldBlend => "beyond the paper: the last confident lanes held ≤ 2 s, re-projected, blended 0.9/0.1 with the current frame, instead of the cache".into(),
             crate::config::Variant::HoldBest => "beyond the paper: when confidence falls, the most confident frame of the second before held ≤ 3 s, re-projected, blended 0.9/0.1 with the current frame".into(),
         }),

@@ -146,7 +146,7 @@ fn l1_solver(x: &[f32], scale: f64, q: &[f64], b: &[f64]) -> Result<DefaultSolve
     }
     let a = CscMatrix::new(2 * n, nv, colptr, rowval, nzval);
     let p = CscMatrix::zeros((nv, nv));
-    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).build().map_err(|_| FitError::Singular)?;
+    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).tol_gap_abs(1e-7).tol_gap_rel(1e-7).tol_feas(1e-7).iterative_refinement_enable(false).build().map_err(|_| FitError::Singular)?;
     let cones = [SupportedConeT::NonnegativeConeT(2 * n)];
     DefaultSolver::new(&p, q, &a, b, &cones, settings).map_err(|_| FitError::Singular)
 }

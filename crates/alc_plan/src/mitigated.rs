@@ -57,6 +57,10 @@ pub enum DesiredPathMode {
     AsIntended,
     /// The listing as printed (branch inverted).
     Literal,
+    /// As intended, with each bound shifted half a lane towards the centre before weighting
+    /// (as OpenPilot's `path_from_left/right`), so unequal weights do not pull the path off
+    /// the centre.
+    CentredBounds,
 }
 
 /// Algorithm 1's speed adaptation.
@@ -212,7 +216,11 @@ impl MitigatedPlanner {
             (p_openpilot, None)
         } else {
             let (w_l, w_r) = sigma_weights(&used.left, &used.right);
-            let p_weighted = p_l.scale(w_l).add(&p_r.scale(w_r));
+            let (pl, pr) = match cfg.desired_path {
+                DesiredPathMode::CentredBounds => (p_l.offset(-width / 2.0), p_r.offset(width / 2.0)),
+                _ => (p_l, p_r),
+            };
+            let p_weighted = pl.scale(w_l).add(&pr.scale(w_r));
             (p_weighted.scale(1.0 - conf).add(&p_openpilot.scale(conf)), Some((w_l, w_r)))
         };
         let plan = PathPlan {

@@ -51,7 +51,8 @@ pub struct AuditOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AuditCase {
     pub log: String,
-    /// Its output folder (`null` when the log could not be analysed).
+    /// Its output folder, relative to the audit's output directory (`null` when the log could
+    /// not be analysed).
     pub output_dir: Option<String>,
     /// `ok`, `fail` (policy) or `error`: unreadable or not analysable, or damaged (truncated,
     /// corrupt, checksum mismatch, messages lost) — a damaged log is still analysed as far as
@@ -175,7 +176,7 @@ fn folder_names(logs: &[PathBuf]) -> Vec<String> {
         .collect()
 }
 
-fn case_of(log: &Path, dir: &Path, a: &Analysis, opts: &AuditOptions) -> AuditCase {
+fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> AuditCase {
     let r = &a.report;
     let p = &r.pipelines;
     let t0 = r.input.start_time_ns.map_or(0, |t| t.0);
@@ -232,7 +233,7 @@ fn case_of(log: &Path, dir: &Path, a: &Analysis, opts: &AuditOptions) -> AuditCa
     };
     AuditCase {
         log: log.display().to_string(),
-        output_dir: Some(dir.display().to_string()),
+        output_dir: Some(folder.to_owned()),
         status: status.into(),
         error_kind: (!damage.is_empty()).then(|| "damaged".into()),
         error: (!damage.is_empty()).then(|| format!("damaged log ({}); what was readable was analysed", damage.join("; "))),
@@ -315,7 +316,7 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
                 let dir = out.join(&names[i]);
                 let mut case = match analyze(log, &opts.config, &mut |_| {}) {
                     Ok(a) => match write_outputs(&a, &dir, opts.outputs) {
-                        Ok(_) => case_of(log, &dir, &a, opts),
+                        Ok(_) => case_of(log, &names[i], &a, opts),
                         Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", chain(&e))),
                     },
                     Err(e) => error_case(log, chain(&e)),
@@ -395,12 +396,13 @@ pub fn summary_doc(s: &AuditSummary) -> Doc {
         s.tool, s.logs, s.ok, s.failed, s.errors, s.policy_pipeline
     ));
     d.table(
-        &["log", "status", "windows", "first window (s)", "min conf.", "logged max |dev| (m)", "logged departs", "OpenPilot max |dev| (m)", "OpenPilot departs", "mitigated max |dev| (m)", "mitigated departs", "reduction (%)", "best mitigation", "best max |dev| (m)", "why"],
+        &["log", "report", "status", "windows", "first window (s)", "min conf.", "logged max |dev| (m)", "logged departs", "OpenPilot max |dev| (m)", "OpenPilot departs", "mitigated max |dev| (m)", "mitigated departs", "reduction (%)", "best mitigation", "best max |dev| (m)", "why"],
         s.cases
             .iter()
             .map(|c| {
                 vec![
                     format!("`{}`", c.log),
+                    c.output_dir.as_ref().map_or_else(|| "–".into(), |d| format!("[{d}]({d}/report.md)")),
                     c.status.clone(),
                     c.attack_windows.map_or_else(|| "–".into(), |n| n.to_string()),
                     opt(c.first_window_s, 2),
@@ -414,7 +416,7 @@ pub fn summary_doc(s: &AuditSummary) -> Doc {
                     opt(c.deviation_reduction_pct, 1),
                     c.best_mitigation.clone().unwrap_or_else(|| "–".into()),
                     opt(c.best_max_abs_deviation_m, 3),
-                    c.error.clone().unwrap_or_else(|| c.failures.join("; ")),
+                    c.error.iter().chain(&c.failures).cloned().collect::<Vec<_>>().join("; "),
                 ]
             })
             .collect(),
@@ -439,7 +441,8 @@ fn xml(s: &str) -> String {
 
 /// JUnit XML: one test case per log; a policy failure is a `<failure>`, an unreadable log an
 /// `<error>`, each with a message that says why.
-pub fn junit_xml(s: &AuditSummary) -> String {
+/// `out` is the audit's output directory (the reports are named under it).
+pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
     let total: f64 = s.cases.iter().map(|c| c.wall_s).sum();
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     let _ = writeln!(x, "<testsuites name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
@@ -465,14 +468,14 @@ pub fn junit_xml(s: &AuditSummary) -> String {
                     let _ = writeln!(x, "      <failure type=\"{}\" message=\"{}\">{}</failure>", xml(kind), xml(f), xml(f));
                 }
                 if let Some(d) = &c.output_dir {
-                    let _ = writeln!(x, "      <system-out>report: {}</system-out>", xml(d));
+                    let _ = writeln!(x, "      <system-out>report: {}</system-out>", xml(&out.join(d).join("report.md").display().to_string()));
                 }
                 x.push_str("    </testcase>\n");
             }
             _ => {
                 match &c.output_dir {
                     Some(d) => {
-                        let _ = writeln!(x, ">\n      <system-out>report: {}</system-out>\n    </testcase>", xml(d));
+                        let _ = writeln!(x, ">\n      <system-out>report: {}</system-out>\n    </testcase>", xml(&out.join(d).join("report.md").display().to_string()));
                     }
                     None => x.push_str("/>\n"),
                 }

@@ -182,7 +182,7 @@ pub fn frames_doc() -> String {
     s.push_str(
         "\n## Per replayed pipeline\n\nRepeated for each pipeline in `report.json` order: `openpilot` (the original stack), \
          `mitigated` (the paper's method) and each enabled variant (`no_cache`, `no_speed_adaptation`, `no_bounds`, \
-         `literal_alg2`, `hold_blend`, `hold_best`: the variant's name with `-` as `_`).\n\n\
+         `literal_alg2`, `centred_bounds`, `hold_blend`, `hold_best`: the variant's name with `-` as `_`).\n\n\
          | column | type | unit | nullable | meaning |\n|---|---|---|---|---|\n",
     );
     for c in PIPELINE_COLUMNS {
