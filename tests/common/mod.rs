@@ -89,7 +89,10 @@ pub fn json_eq(got: &serde_json::Value, want: &serde_json::Value, path: &str) ->
 /// Every message of a log decoded with its channel's decoder, as `(log_time, topic, json,
 /// publish_time)` sorted by time and topic (stable); messages the built-in definition had to
 /// decode are recorded as `schema_mismatch` diagnostics.
-pub fn decode_all(path: &Path) -> (Vec<(i64, String, serde_json::Value, Option<i64>)>, alc_core::Diagnostics) {
+/// One decoded message: log time, topic, field tree, header stamp.
+pub type Decoded = (i64, String, serde_json::Value, Option<i64>);
+
+pub fn decode_all(path: &Path) -> (Vec<Decoded>, alc_core::Diagnostics) {
     use alc_ingest::{ChannelDecoder, ChannelInfo, Log, Selection, SourceEvent};
     use std::collections::BTreeMap;
     let mut log = Log::open(path).expect("opens");

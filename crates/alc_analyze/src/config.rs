@@ -118,7 +118,8 @@ impl AnalyzeConfig {
         v
     }
 
-    /// Validates values a user may set.
+    /// Validates values a user may set (NaN fails every check).
+    #[expect(clippy::neg_cmp_op_on_partial_ord, reason = "a NaN setting must fail the range checks")]
     pub fn validate(&self) -> Result<(), String> {
         let m = &self.mitigation;
         if !(0.0..=1.0).contains(&m.conf_threshold) {

@@ -100,11 +100,10 @@ impl Streaming<'_> {
                 self.profile_benign.add(&f.perception);
             }
         }
-        if let Some(a) = &analysis {
-            if self.worst.as_ref().is_none_or(|w| a.confidence < w.analysis.confidence) {
+        if let Some(a) = &analysis
+            && self.worst.as_ref().is_none_or(|w| a.confidence < w.analysis.confidence) {
                 self.worst = Some(WorstFrame { frame: f.perception.clone(), analysis: a.clone() });
             }
-        }
         self.centre.extend(CentrePoint::of(&f, suspicious));
         self.rows.push(FrameRow {
             index: f.index,
@@ -222,11 +221,10 @@ fn finish(
     // Logged deviation: ground truth, else from the reconstructed centre.
     let mut hint = None;
     for row in &mut st.rows {
-        if row.logged_deviation_m.is_none() {
-            if let (Some(c), Some(x), Some(y)) = (&centre, row.logged_x_m, row.logged_y_m) {
+        if row.logged_deviation_m.is_none()
+            && let (Some(c), Some(x), Some(y)) = (&centre, row.logged_x_m, row.logged_y_m) {
                 row.logged_deviation_m = Some(c.deviation(x, y, &mut hint));
             }
-        }
     }
     for w in &mut windows {
         let in_w = st.rows.iter().filter(|r| w.contains(r.stamp)).filter_map(|r| r.logged_deviation_m.map(f64::abs));

@@ -341,7 +341,6 @@ impl LateralMpc {
     }
 
     /// The QP without its bound rows; `Some` when that minimiser satisfies every bound.
-    #[expect(clippy::ptr_arg, reason = "clarabel's in-place updates take `&Vec<f64>`")]
     fn free_step(&mut self, p_vals: &Vec<f64>, q: &Vec<f64>, a_vals: &[f64], b: &[f64]) -> Option<([f64; N], MpcStatus, u32)> {
         let updated = self.free_solver.as_mut().is_some_and(|s| s.update_P(p_vals).and_then(|_| s.update_q(q)).is_ok());
         if !updated {
@@ -395,11 +394,14 @@ struct Problem {
 }
 
 /// Linearisation around a nominal control sequence.
+/// One node's residual values, their Jacobian rows with respect to du, and their weights.
+type Residuals = (Vec<f64>, Vec<[f64; N]>, Vec<f64>);
+
 struct Linearisation {
     /// Nominal states, nodes 0..N.
     states: Vec<[f64; NX]>,
     /// Residual values and their Jacobians with respect to du, per node.
-    residuals: Vec<(Vec<f64>, Vec<[f64; N]>, Vec<f64>)>,
+    residuals: Vec<Residuals>,
     /// State sensitivities G_k (NX × N), per node.
     sens: Vec<[[f64; N]; NX]>,
 }

@@ -211,7 +211,7 @@ mod tests {
     fn shape_mismatch_is_named() {
         let mut f = frame(10);
         f.right.std_m.pop();
-        let err = f.validate().unwrap_err();
+        let err = f.validate().expect_err("invalid");
         assert!(err.starts_with("right:"), "{err}");
     }
 

@@ -56,7 +56,7 @@ fn vehicle_json(k: u64) -> Vec<u8> {
 /// A `sensor_msgs/msg/CompressedImage` in little-endian CDR.
 fn compressed_image_cdr(t: u64, payload: &[u8]) -> Vec<u8> {
     fn align(buf: &mut Vec<u8>, n: usize) {
-        while (buf.len() - 4) % n != 0 {
+        while !(buf.len() - 4).is_multiple_of(n) {
             buf.push(0);
         }
     }

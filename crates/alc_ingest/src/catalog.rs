@@ -115,7 +115,7 @@ fn referenced_types(text: &str, package: &str) -> Vec<String> {
         let Some(ty) = line.split_whitespace().next() else { continue };
         let base = ty.split('[').next().unwrap_or_default();
         let base = base.split("<=").next().unwrap_or_default();
-        let is_constant = line[ty.len()..].trim_start().split_whitespace().next().is_some_and(|n| n.contains('='));
+        let is_constant = line[ty.len()..].split_whitespace().next().is_some_and(|n| n.contains('='));
         if is_constant || PRIMITIVES.contains(&base) {
             continue;
         }

@@ -194,7 +194,7 @@ struct CdrWriter {
 impl CdrWriter {
     fn align(&mut self, n: usize) {
         let a = n.min(8);
-        while (self.buf.len() - 4) % a != 0 {
+        while !(self.buf.len() - 4).is_multiple_of(a) {
             self.buf.push(0);
         }
     }

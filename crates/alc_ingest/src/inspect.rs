@@ -78,13 +78,11 @@ pub fn inspect(path: &Path, topics: &TopicMap) -> Result<InspectReport, IngestEr
             SourceEvent::Channel(info) => pipeline.on_channel(info),
             SourceEvent::Message(msg) => {
                 total += 1;
-                if pipeline.observe(&msg, &mut decode_diags) {
-                    if let Some(value) = pipeline.decode(&msg, &mut decode_diags) {
-                        if pipeline.stream_of(msg.channel_id).is_some() {
+                if pipeline.observe(&msg, &mut decode_diags)
+                    && let Some(value) = pipeline.decode(&msg, &mut decode_diags)
+                        && pipeline.stream_of(msg.channel_id).is_some() {
                             pipeline.map(msg.channel_id, msg.log_time, &value, &mut decode_diags);
                         }
-                    }
-                }
             }
         }
         ControlFlow::Continue(())

@@ -108,11 +108,10 @@ impl McapSource {
         if !all_known {
             return None;
         }
-        if let Some(stats) = &summary.statistics {
-            if stats.chunk_count as usize != summary.chunk_indexes.len() {
+        if let Some(stats) = &summary.statistics
+            && stats.chunk_count as usize != summary.chunk_indexes.len() {
                 return None;
             }
-        }
         Some(summary)
     }
 
@@ -192,11 +191,10 @@ fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) 
     let mut head = [0u8; 9];
     file.read_exact(&mut head).map_err(|e| e.to_string())?;
     let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
-    if let Some(total) = length {
-        if total != len.saturating_add(9) {
+    if let Some(total) = length
+        && total != len.saturating_add(9) {
             return Err(format!("index says {total} bytes, record says {}", len.saturating_add(9)));
         }
-    }
     if offset + 9 + len > size {
         return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file"));
     }
@@ -410,8 +408,8 @@ impl<'s> LinearState<'s> {
     }
 
     fn flush_loss(&mut self, diags: &mut Diagnostics) {
-        if let Some(loss) = self.pending_loss.take() {
-            if !loss.index_seen {
+        if let Some(loss) = self.pending_loss.take()
+            && !loss.index_seen {
                 diags.push(
                     DiagnosticKind::Lost,
                     None,
@@ -419,7 +417,6 @@ impl<'s> LinearState<'s> {
                     format!("messages of the damaged chunk at offset {} after the first {} were lost (no message index to count them)", loss.chunk_offset, loss.delivered.values().sum::<u64>()),
                 );
             }
-        }
     }
 
     fn record(&mut self, opcode: u8, body: &[u8], offset: u64, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) {
@@ -504,13 +501,11 @@ impl<'s> LinearState<'s> {
         let announce = self.selection.wants(&info.topic);
         let id = c.id;
         self.channels.insert(id, info);
-        if announce {
-            if let Some(info) = self.channels.get(&id) {
-                if sink(SourceEvent::Channel(info)).is_break() {
+        if announce
+            && let Some(info) = self.channels.get(&id)
+                && sink(SourceEvent::Channel(info)).is_break() {
                     self.stop = true;
                 }
-            }
-        }
     }
 
     fn chunk(&mut self, header: &ChunkHeader, compressed: &[u8], offset: u64, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) {
@@ -837,15 +832,14 @@ impl IndexedRead<'_> {
 
     fn load_chunk(&mut self, idx: &ChunkIndex, wanted: &BTreeMap<u16, ChannelInfo>, slab: &mut Vec<Option<Pending>>, heap: &mut BinaryHeap<Reverse<(u64, usize)>>) {
         let mixed = idx.message_index_offsets.keys().any(|k| !wanted.contains_key(k));
-        if idx.compression.is_empty() && mixed {
-            if let Some(found) = self.read_through_message_index(idx, wanted) {
+        if idx.compression.is_empty() && mixed
+            && let Some(found) = self.read_through_message_index(idx, wanted) {
                 for p in found {
                     heap.push(Reverse((p.log_time, slab.len())));
                     slab.push(Some(p));
                 }
                 return;
             }
-        }
         let offset = idx.chunk_start_offset;
         let t = TimeNs::from_u64(idx.message_start_time);
         let body = match read_record_at(self.file, self.size, offset, Some(idx.chunk_length)) {

@@ -346,7 +346,7 @@ mod tests {
     fn toml_and_specs() {
         let mut m = TopicMap::from_toml_str("[topics]\nperception = \"/p\"\n[other]\nx = 1\n").expect("parses");
         assert_eq!(m.explicit().get(&StreamKind::Perception).map(String::as_str), Some("/p"));
-        assert!(TopicMap::from_toml_str("[topics]\nnope = \"/x\"\n").unwrap_err().contains("unknown stream"));
+        assert!(TopicMap::from_toml_str("[topics]\nnope = \"/x\"\n").expect_err("rejected").contains("unknown stream"));
         m.apply_spec("vehicle_state=/car").expect("spec");
         assert!(m.apply_spec("bogus").is_err());
         assert!(m.apply_spec("pose=").is_err());
@@ -384,8 +384,8 @@ mod tests {
         };
         assert_eq!(s.header.stamp, TimeNs(2_000_000_005));
         let bad = Value::from_json(serde_json::json!({"header": {"stamp": {"sec": 1, "nanosec": 2_000_000_000u64}}}));
-        assert!(map_record(StreamKind::VehicleState, "", &bad).unwrap_err().0.contains("outside"));
-        let err = map_record(StreamKind::Control, "", &Value::Struct(vec![])).unwrap_err();
+        assert!(map_record(StreamKind::VehicleState, "", &bad).expect_err("rejected").0.contains("outside"));
+        let err = map_record(StreamKind::Control, "", &Value::Struct(vec![])).expect_err("rejected");
         assert!(err.0.contains("header.stamp"), "{err}");
     }
 }

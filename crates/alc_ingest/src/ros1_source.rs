@@ -268,11 +268,10 @@ impl BagRead<'_> {
             if !wanted {
                 self.ctx.integrity.chunks_skipped_by_index += 1;
                 for (conn, n) in &info.counts {
-                    if let Some(ch) = self.known.get(conn) {
-                        if let Some(count) = self.ctx.skipped.entry(ch.topic.clone()).or_insert(Some(0)) {
+                    if let Some(ch) = self.known.get(conn)
+                        && let Some(count) = self.ctx.skipped.entry(ch.topic.clone()).or_insert(Some(0)) {
                             *count += u64::from(*n);
                         }
-                    }
                 }
                 continue;
             }
@@ -337,27 +336,24 @@ impl BagRead<'_> {
                         let info = self.known.get(&c.id).cloned().unwrap_or_else(|| connection_info(&c));
                         let wanted = self.selection.wants(&info.topic);
                         self.announced.insert(c.id, info);
-                        if wanted {
-                            if let Some(info) = self.announced.get(&c.id) {
-                                if sink(SourceEvent::Channel(info)).is_break() {
+                        if wanted
+                            && let Some(info) = self.announced.get(&c.id)
+                                && sink(SourceEvent::Channel(info)).is_break() {
                                     self.stop = true;
                                     return Ok(());
                                 }
-                            }
-                        }
                     }
                 }
                 Ok(MessageRecord::MessageData(m)) => {
                     *got.entry(m.conn_id).or_default() += 1;
-                    if !self.announced.contains_key(&m.conn_id) {
-                        if let Some(info) = self.known.get(&m.conn_id) {
+                    if !self.announced.contains_key(&m.conn_id)
+                        && let Some(info) = self.known.get(&m.conn_id) {
                             self.announced.insert(m.conn_id, info.clone());
                             if self.selection.wants(&info.topic) && sink(SourceEvent::Channel(info)).is_break() {
                                 self.stop = true;
                                 return Ok(());
                             }
                         }
-                    }
                     let Some(info) = self.announced.get(&m.conn_id) else {
                         self.diags.push(DiagnosticKind::Corrupt, None, TimeNs::from_u64(m.time), format!("message on undefined connection {}", m.conn_id));
                         continue;

@@ -161,15 +161,14 @@ impl Ros2Source {
                     }
                     Err(e) => self.problems.push(format!("{e:#}")),
                 }
-            } else if let Ok(conn) = open_sqlite(file) {
-                if let Ok(topics) = db3_topics(&conn) {
+            } else if let Ok(conn) = open_sqlite(file)
+                && let Ok(topics) = db3_topics(&conn) {
                     for (_, (meta, def)) in topics {
                         if let Some(def) = def {
                             schemas.entry(meta.name.clone()).or_insert(def);
                         }
                     }
                 }
-            }
         }
         for (i, (name, meta)) in self.topics.iter().enumerate() {
             let (schema_encoding, schema) = schemas.remove(name).unwrap_or_default();
@@ -338,12 +337,11 @@ impl ForwardSink<'_> {
             schema: Vec::new(),
             metadata: BTreeMap::new(),
         });
-        if ch.schema.is_empty() {
-            if let Some((enc, data)) = schema {
+        if ch.schema.is_empty()
+            && let Some((enc, data)) = schema {
                 ch.schema_encoding = enc.to_owned();
                 ch.schema = data.to_vec();
             }
-        }
         let id = ch.id;
         if !self.announced.get(topic).copied().unwrap_or(false) {
             self.announced.insert(topic.to_owned(), true);

@@ -167,25 +167,6 @@ impl Value {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn paths_and_conversions() {
-        let v = Value::from_json(serde_json::json!({
-            "header": {"stamp": {"sec": 3, "nanosec": 5}},
-            "x": [0, 1.5, 2],
-            "flag": true
-        }));
-        assert_eq!(v.path("header.stamp.sec").and_then(Value::as_i64), Some(3));
-        assert_eq!(v.get("x").and_then(Value::to_f32_vec), Some(vec![0.0, 1.5, 2.0]));
-        assert_eq!(v.get("flag").and_then(Value::as_bool), Some(true));
-        assert!(v.path("header.nope").is_none());
-        assert_eq!(Value::F64(f64::NAN).to_json(), serde_json::json!("NaN"));
-    }
-}
-
 /// Deserialises any self-describing document (JSON) straight into a [`Value`], without an
 /// intermediate tree. Arrays of numbers with at least one non-integer become `F64s`.
 impl<'de> serde::Deserialize<'de> for Value {
@@ -243,5 +224,24 @@ impl<'de> serde::de::Visitor<'de> for ValueVisitor {
             fields.push((Name::from(k), v));
         }
         Ok(Value::Struct(fields))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_and_conversions() {
+        let v = Value::from_json(serde_json::json!({
+            "header": {"stamp": {"sec": 3, "nanosec": 5}},
+            "x": [0, 1.5, 2],
+            "flag": true
+        }));
+        assert_eq!(v.path("header.stamp.sec").and_then(Value::as_i64), Some(3));
+        assert_eq!(v.get("x").and_then(Value::to_f32_vec), Some(vec![0.0, 1.5, 2.0]));
+        assert_eq!(v.get("flag").and_then(Value::as_bool), Some(true));
+        assert!(v.path("header.nope").is_none());
+        assert_eq!(Value::F64(f64::NAN).to_json(), serde_json::json!("NaN"));
     }
 }

@@ -281,13 +281,11 @@ fn compared(a: &Analysis) -> Vec<(usize, String, RGBColor)> {
     if let Some(i) = idx("mitigated") {
         v.push((i, "mitigated replay (paper's method)".to_owned(), BLUE));
     }
-    if let Some(best) = &a.report.best_mitigation {
-        if best.name != "mitigated" {
-            if let Some(i) = idx(&best.name) {
+    if let Some(best) = &a.report.best_mitigation
+        && best.name != "mitigated"
+            && let Some(i) = idx(&best.name) {
                 v.push((i, format!("{} (best variant)", best.name), GREEN_D));
             }
-        }
-    }
     v
 }
 

@@ -70,8 +70,8 @@ pub fn findings(r: &Report) -> Vec<String> {
     if let Some(m) = &p.mitigated_replay {
         v.push(format!("The **mitigated replay** (the paper's method) {}; reduction {} %.", verdict(r, m), of(m.deviation_reduction_pct, 1)));
     }
-    if let Some(b) = &r.best_mitigation {
-        if b.name != "mitigated" {
+    if let Some(b) = &r.best_mitigation
+        && b.name != "mitigated" {
             v.push(format!(
                 "Best mitigation: **{}** (beyond the paper), max |deviation| {} m, reduction {} %, {}.",
                 b.name,
@@ -80,7 +80,6 @@ pub fn findings(r: &Report) -> Vec<String> {
                 if b.lane_departure { "leaves the lane" } else { "stays in the lane" }
             ));
         }
-    }
     v
 }
 

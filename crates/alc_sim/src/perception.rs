@@ -264,7 +264,7 @@ mod tests {
             near.push(e0.abs());
             far.push((f64::from(f.left.y_m[150]) - 1.8).abs());
             if let Some(p0) = prev {
-                steps.push((e0 - p0 as f64).abs());
+                steps.push(f64::abs(e0 - p0));
             }
             prev = Some(e0);
         }

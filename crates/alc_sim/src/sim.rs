@@ -159,11 +159,10 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
     if !(cfg.duration_s > 0.0 && cfg.duration_s <= 3600.0) {
         return bad(format!("duration {} s is not in (0, 3600]", cfg.duration_s));
     }
-    if let Some(v) = cfg.speed_mps {
-        if !(1.0..=60.0).contains(&v) {
+    if let Some(v) = cfg.speed_mps
+        && !(1.0..=60.0).contains(&v) {
             return bad(format!("speed {v} m/s is not in [1, 60]"));
         }
-    }
     if !(2.5..=5.0).contains(&cfg.lane_width_m) {
         return bad(format!("lane width {} m is not in [2.5, 5]", cfg.lane_width_m));
     }
@@ -190,11 +189,10 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     validate(cfg)?;
     let v_max = cfg.speed_mps.unwrap_or(40.0).max(40.0);
     let (road, speed) = build_road(cfg, cfg.duration_s * v_max)?;
-    if let Speed::Recorded(trace) = &speed {
-        if cfg.duration_s > trace.duration_s + 1e-6 {
+    if let Speed::Recorded(trace) = &speed
+        && cfg.duration_s > trace.duration_s + 1e-6 {
             return Err(SimError::Config(format!("the recorded trace lasts {:.1} s, less than the {} s asked", trace.duration_s, cfg.duration_s)));
         }
-    }
     let speed_at = |t: f64| match &speed {
         Speed::Constant(v) => *v,
         Speed::Recorded(trace) => trace.speed_at(t),
