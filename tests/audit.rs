@@ -227,3 +227,30 @@ fn audit_policies_exit_codes_and_job_counts() {
     };
     assert_eq!(summary("1"), summary("3"));
 }
+
+#[test]
+fn without_ground_truth_the_centre_is_rebuilt_from_benign_frames() {
+    let dir = scratch("no-truth");
+    let src = fixture("curved-drp-right.mcap");
+    let log = dir.join("no-truth.mcap");
+    let keep: Vec<StreamKind> = StreamKind::ALL.into_iter().filter(|k| *k != StreamKind::GroundTruth).collect();
+    with_only(&src, &keep, &log);
+    let cfg = alc_analyze::AnalyzeConfig { variants: vec![alc_analyze::Variant::HoldBest], ..Default::default() };
+    let with = alc_analyze::analyze(&src, &cfg, &mut |_| {}).expect("analyses");
+    let without = alc_analyze::analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+    assert_eq!(with.report.reference.centre_source, Some(alc_replay::CentreSource::GroundTruth));
+    assert_eq!(without.report.reference.centre_source, Some(alc_replay::CentreSource::BenignPerception));
+    assert!(without.report.detection.is_none());
+    let span = |a: &alc_analyze::Analysis| a.report.attack_windows.iter().map(|w| (w.start_time_ns, w.end_time_ns, w.min_confidence)).collect::<Vec<_>>();
+    assert_eq!(span(&without), span(&with), "windows do not depend on the centre");
+    let dev = |a: &alc_analyze::Analysis, f: fn(&alc_analyze::Pipelines) -> Option<&alc_analyze::PipelineMetrics>| f(&a.report.pipelines).and_then(|m| m.max_abs_deviation_m).expect("dev");
+    for (name, f) in [
+        ("logged", (|p| p.logged.as_ref()) as fn(&alc_analyze::Pipelines) -> Option<&alc_analyze::PipelineMetrics>),
+        ("openpilot", |p| p.openpilot_replay.as_ref()),
+        ("mitigated", |p| p.mitigated_replay.as_ref()),
+        ("hold-best", |p| p.variants.get("hold-best")),
+    ] {
+        let (a, b) = (dev(&with, f), dev(&without, f));
+        assert!((a - b).abs() < 0.1, "{name}: {a:.3} m against the true centre, {b:.3} m against the rebuilt one");
+    }
+}
