@@ -26,7 +26,7 @@ pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
 pub use geometry::{reproject, Pose2};
 pub use poly::{interp, Cubic};
 pub use records::{
-    CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,
+    CameraInfo, GrayFrame, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,
     LateralControl, Pose, StreamRecord, VehicleState,
 };
 pub use stream::StreamKind;

@@ -162,7 +162,7 @@ impl Pose {
     }
 }
 
-/// The header of a compressed camera frame (the pixels are not decoded here).
+/// A compressed camera frame (the pixels are not decoded here).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ImageHeader {
     pub header: Header,
@@ -170,6 +170,17 @@ pub struct ImageHeader {
     pub format: String,
     /// Compressed payload size, bytes.
     pub data_len: usize,
+    /// The compressed payload.
+    #[serde(skip)]
+    pub data: Vec<u8>,
+}
+
+/// A decoded grey-scale camera frame, row-major.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct GrayFrame {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<u8>,
 }
 
 /// Camera intrinsics (`sensor_msgs/msg/CameraInfo`).

@@ -3,7 +3,7 @@
 
 use crate::msgdef::{Arity, Layout, Primitive, StructLayout};
 use crate::value::{Name, Value};
-use alc_core::{GroundTruth, Header, LaneLine, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
+use alc_core::{CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
 
 fn n(s: &str) -> Name {
     Name::from(s)
@@ -49,8 +49,7 @@ pub fn type_name(record: &StreamRecord) -> &'static str {
     }
 }
 
-/// The ROS 2 field tree of a record. Camera records carry no pixels here and are not written
-/// by this function (`None`).
+/// The ROS 2 field tree of a record (`None` for a camera frame without its payload).
 pub fn record_value(record: &StreamRecord) -> Option<Value> {
     Some(match record {
         StreamRecord::Perception(LanePerception { header: h, frame_id, x_m, left, right, path }) => st(vec![
@@ -108,7 +107,32 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
                 ),
             ])
         }
-        StreamRecord::Image(_) | StreamRecord::CameraInfo(_) => return None,
+        StreamRecord::Image(ImageHeader { header: h, format, data, .. }) => {
+            if data.is_empty() {
+                return None;
+            }
+            st(vec![("header", header(h)), ("format", Value::String(format.clone())), ("data", Value::Bytes(data.clone()))])
+        }
+        StreamRecord::CameraInfo(CameraInfo { header: h, width_px, height_px, distortion_model, d, k }) => {
+            let mut p = vec![0.0; 12];
+            for r in 0..3 {
+                p[r * 4..r * 4 + 3].copy_from_slice(&k[r * 3..r * 3 + 3]);
+            }
+            let u32v = |v: u32| Value::U64(u64::from(v));
+            st(vec![
+                ("header", header(h)),
+                ("height", u32v(*height_px)),
+                ("width", u32v(*width_px)),
+                ("distortion_model", Value::String(distortion_model.clone())),
+                ("d", Value::F64s(d.clone())),
+                ("k", Value::F64s(k.to_vec())),
+                ("r", Value::F64s(vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])),
+                ("p", Value::F64s(p)),
+                ("binning_x", u32v(0)),
+                ("binning_y", u32v(0)),
+                ("roi", st(vec![("x_offset", u32v(0)), ("y_offset", u32v(0)), ("height", u32v(0)), ("width", u32v(0)), ("do_rectify", Value::Bool(false))])),
+            ])
+        }
     })
 }
 
@@ -299,7 +323,7 @@ mod tests {
             assert_eq!(decoded.trailing, 0);
             assert_eq!(map_record(kind, ty, &decoded.value).expect("maps"), rec, "cdr {ty}");
         }
-        assert!(record_value(&StreamRecord::Image(Default::default())).is_none());
+        assert!(record_value(&StreamRecord::Image(Default::default())).is_none(), "no payload, nothing to write");
         assert_eq!(StreamKind::Perception, samples()[0].kind());
     }
 

@@ -291,15 +291,20 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
             } else {
                 header(v)?
             };
-            let data_len = match field(v, "data")? {
+            let data = match field(v, "data")? {
                 // foxglove JSON carries bytes as base64.
-                Value::String(b64) => b64.trim_end_matches('=').len() * 3 / 4,
-                other => other.array_len().ok_or_else(|| missing("data", "bytes"))?,
+                Value::String(b64) => {
+                    use base64::Engine as _;
+                    base64::engine::general_purpose::STANDARD.decode(b64.trim()).map_err(|e| MapError(format!("field `data`: bad base64: {e}")))?
+                }
+                Value::Bytes(b) => b.clone(),
+                other => other.to_f64_vec().ok_or_else(|| missing("data", "bytes"))?.into_iter().map(|x| x as u8).collect(),
             };
             StreamRecord::Image(ImageHeader {
                 header: hdr,
                 format: v.get("format").and_then(Value::as_str).unwrap_or_default().to_owned(),
-                data_len,
+                data_len: data.len(),
+                data,
             })
         }
         StreamKind::CameraInfo => {

@@ -36,6 +36,7 @@ struct Channel {
     id: u16,
     layout: Arc<StructLayout>,
     sequence: u32,
+    wire: WireEncoding,
 }
 
 /// An MCAP log being written.
@@ -44,7 +45,7 @@ pub struct LogWriter {
     writer: mcap::Writer<BufWriter<File>>,
     encoding: WireEncoding,
     channels: BTreeMap<String, Channel>,
-    schemas: BTreeMap<&'static str, u16>,
+    schemas: BTreeMap<(&'static str, &'static str), u16>,
 }
 
 impl std::fmt::Debug for LogWriter {
@@ -71,36 +72,38 @@ impl LogWriter {
         Ok(LogWriter { path: path.to_owned(), writer, encoding, channels: BTreeMap::new(), schemas: BTreeMap::new() })
     }
 
-    fn channel(&mut self, topic: &str, ty: &'static str) -> Result<&mut Channel, IngestError> {
+    fn channel(&mut self, topic: &str, ty: &'static str, wire: WireEncoding) -> Result<&mut Channel, IngestError> {
         if !self.channels.contains_key(topic) {
             let layout = ros2_registry().compile(ty, None).map_err(|e| write_err(&self.path, e))?;
-            let schema_id = match self.schemas.get(ty) {
+            let schema_id = match self.schemas.get(&(ty, wire.name())) {
                 Some(&id) => id,
                 None => {
-                    let (encoding, data) = match self.encoding {
+                    let (encoding, data) = match wire {
                         WireEncoding::Json => ("jsonschema", serde_json::to_vec_pretty(&json_schema(ty).unwrap_or_default()).map_err(|e| write_err(&self.path, e))?),
                         WireEncoding::Cdr => ("ros2msg", ros2msg_definition(ty).unwrap_or_default().into_bytes()),
                     };
                     let id = self.writer.add_schema(ty, encoding, &data).map_err(|e| write_err(&self.path, e))?;
-                    self.schemas.insert(ty, id);
+                    self.schemas.insert((ty, wire.name()), id);
                     id
                 }
             };
-            let id = self.writer.add_channel(schema_id, topic, self.encoding.name(), &BTreeMap::new()).map_err(|e| write_err(&self.path, e))?;
-            self.channels.insert(topic.to_owned(), Channel { id, layout, sequence: 0 });
+            let id = self.writer.add_channel(schema_id, topic, wire.name(), &BTreeMap::new()).map_err(|e| write_err(&self.path, e))?;
+            self.channels.insert(topic.to_owned(), Channel { id, layout, sequence: 0, wire });
         }
         Ok(self.channels.get_mut(topic).expect("inserted above"))
     }
 
     /// Writes one record on `topic` at `log_time` (publish time = the record's header stamp).
+    /// Camera frames and camera info are always CDR-encoded: JSON would write each JPEG byte as
+    /// a decimal number, about four times the size.
     pub fn write(&mut self, topic: &str, log_time: TimeNs, record: &StreamRecord) -> Result<(), IngestError> {
         let ty = type_name(record);
-        let value = record_value(record).ok_or_else(|| write_err(&self.path, format!("{ty} records cannot be written yet")))?;
-        let encoding = self.encoding;
+        let value = record_value(record).ok_or_else(|| write_err(&self.path, format!("{ty} records cannot be written")))?;
+        let wire = if matches!(record, StreamRecord::Image(_) | StreamRecord::CameraInfo(_)) { WireEncoding::Cdr } else { self.encoding };
         let path = self.path.clone();
         let publish = record.header().stamp;
-        let ch = self.channel(topic, ty)?;
-        let data = match encoding {
+        let ch = self.channel(topic, ty, wire)?;
+        let data = match ch.wire {
             WireEncoding::Json => encode_json(&value),
             WireEncoding::Cdr => encode_cdr(&ch.layout, &value),
         }

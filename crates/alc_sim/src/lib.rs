@@ -16,6 +16,7 @@ mod attack;
 pub mod comma2k19;
 mod error;
 mod perception;
+pub mod render;
 mod rng;
 mod road;
 mod sim;

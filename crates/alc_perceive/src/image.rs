@@ -1,0 +1,179 @@
+//! Camera frames: decoding (JPEG, PNG) to grey, and the road-plane warp of a frame to another
+//! viewpoint (the image-level counterfactual of the DRP evaluation: every pixel below the
+//! horizon is a road point; seen from the new pose it is re-projected into the old frame and
+//! sampled there).
+
+use crate::PerceiveError;
+
+/// A grey-scale frame, row-major.
+pub use alc_core::GrayFrame as GrayImage;
+
+fn at(img: &GrayImage, u: i64, v: i64) -> f64 {
+    let u = u.clamp(0, i64::from(img.width) - 1) as usize;
+    let v = v.clamp(0, i64::from(img.height) - 1) as usize;
+    f64::from(img.pixels[v * img.width as usize + u])
+}
+
+/// Bilinear sample at continuous pixel coordinates (pixel centres at +0.5), edges clamped.
+pub fn sample(img: &GrayImage, u: f64, v: f64) -> f64 {
+    let (x, y) = (u - 0.5, v - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    let a = at(img, x0, y0) * (1.0 - fx) + at(img, x0 + 1, y0) * fx;
+    let b = at(img, x0, y0 + 1) * (1.0 - fx) + at(img, x0 + 1, y0 + 1) * fx;
+    a * (1.0 - fy) + b * fy
+}
+
+fn to_gray(pixels: &[u8], channels: usize) -> Vec<u8> {
+    match channels {
+        1 => pixels.to_vec(),
+        2 => pixels.chunks_exact(2).map(|p| p[0]).collect(),
+        _ => pixels.chunks_exact(channels).map(|p| (0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])).round() as u8).collect(),
+    }
+}
+
+/// Decodes a compressed frame (`format` as in `sensor_msgs/CompressedImage`: contains `jpeg` or
+/// `png`; otherwise the bytes' magic decides).
+pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
+    let f = format.to_ascii_lowercase();
+    let png = f.contains("png") || data.starts_with(b"\x89PNG");
+    let jpeg = f.contains("jpeg") || f.contains("jpg") || data.starts_with(&[0xFF, 0xD8]);
+    if png {
+        let decoder = png::Decoder::new(std::io::Cursor::new(data));
+        let mut reader = decoder.read_info().map_err(|e| PerceiveError::Image(format!("PNG: {e}")))?;
+        let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| PerceiveError::Image("PNG: image too large".into()))?];
+        let info = reader.next_frame(&mut buf).map_err(|e| PerceiveError::Image(format!("PNG: {e}")))?;
+        if info.bit_depth != png::BitDepth::Eight {
+            return Err(PerceiveError::Image(format!("PNG: {:?}-bit frames are not supported (8-bit grey or colour)", info.bit_depth)));
+        }
+        let channels = info.color_type.samples();
+        return Ok(GrayImage { width: info.width, height: info.height, pixels: to_gray(&buf[..info.buffer_size()], channels) });
+    }
+    if jpeg {
+        let mut d = jpeg_decoder::Decoder::new(data);
+        let pixels = d.decode().map_err(|e| PerceiveError::Image(format!("JPEG: {e}")))?;
+        let info = d.info().ok_or_else(|| PerceiveError::Image("JPEG: no header".into()))?;
+        let channels = match info.pixel_format {
+            jpeg_decoder::PixelFormat::L8 => 1,
+            jpeg_decoder::PixelFormat::RGB24 => 3,
+            other => return Err(PerceiveError::Image(format!("JPEG: pixel format {other:?} is not supported"))),
+        };
+        return Ok(GrayImage { width: u32::from(info.width), height: u32::from(info.height), pixels: to_gray(&pixels, channels) });
+    }
+    Err(PerceiveError::Image(format!("unknown image format `{format}` (JPEG and PNG are supported)")))
+}
+
+/// A pinhole camera over a flat road: intrinsics and mounting height (pitch 0).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct PinholeCamera {
+    pub focal_px: f64,
+    pub cx_px: f64,
+    pub cy_px: f64,
+    pub height_m: f64,
+}
+
+impl PinholeCamera {
+    /// The road point (ego frame, x forward, y left) seen at pixel (u, v), if below the horizon.
+    pub fn ground(&self, u: f64, v: f64) -> Option<(f64, f64)> {
+        let yc = (v - self.cy_px) / self.focal_px;
+        if yc <= 1e-6 {
+            return None;
+        }
+        let t = self.height_m / yc;
+        Some((t, -t * (u - self.cx_px) / self.focal_px))
+    }
+
+    /// The pixel of a road point, if in front.
+    pub fn pixel(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        (x > 1e-6).then(|| (self.cx_px - self.focal_px * y / x, self.cy_px + self.focal_px * self.height_m / x))
+    }
+}
+
+/// The frame `img` (seen from the logged camera) as it would look from a camera displaced by
+/// `dx` forward, `dy` left and rotated by `dyaw` (rad, counter-clockwise) in the logged
+/// camera's frame. Road points are re-projected exactly; above the horizon the frame is kept.
+pub fn warp(img: &GrayImage, cam: &PinholeCamera, dx: f64, dy: f64, dyaw: f64) -> GrayImage {
+    let (s, c) = dyaw.sin_cos();
+    let mut out = Vec::with_capacity(img.pixels.len());
+    for v in 0..img.height {
+        for u in 0..img.width {
+            let (uf, vf) = (f64::from(u) + 0.5, f64::from(v) + 0.5);
+            let value = match cam.ground(uf, vf) {
+                Some((x1, y1)) => {
+                    let (x0, y0) = (dx + x1 * c - y1 * s, dy + x1 * s + y1 * c);
+                    match cam.pixel(x0, y0) {
+                        Some((u0, v0)) => sample(img, u0, v0),
+                        None => sample(img, uf, f64::from(img.height) - 0.5),
+                    }
+                }
+                None => sample(img, uf, vf),
+            };
+            out.push(value.round().clamp(0.0, 255.0) as u8);
+        }
+    }
+    GrayImage { width: img.width, height: img.height, pixels: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cam() -> PinholeCamera {
+        PinholeCamera { focal_px: 171.57, cx_px: 80.0, cy_px: 20.0, height_m: 1.22 }
+    }
+
+    #[test]
+    fn ground_and_pixel_are_inverse() {
+        let c = cam();
+        let (x, y) = c.ground(30.0, 50.0).expect("below the horizon");
+        let (u, v) = c.pixel(x, y).expect("in front");
+        assert!((u - 30.0).abs() < 1e-9 && (v - 50.0).abs() < 1e-9);
+        assert!(c.ground(10.0, 19.0).is_none());
+    }
+
+    #[test]
+    fn a_zero_warp_is_the_identity_and_a_lateral_shift_moves_road_marks() {
+        // A bright vertical road stripe along y = -1.8 (the right line), rendered by the camera model.
+        let c = cam();
+        let (w, h) = (160u32, 80u32);
+        let paint = |dy: f64| -> GrayImage {
+            let mut px = Vec::new();
+            for v in 0..h {
+                for u in 0..w {
+                    let g = match c.ground(f64::from(u) + 0.5, f64::from(v) + 0.5) {
+                        Some((_, y)) if (y - (-1.8 - dy)).abs() < 0.15 => 220u8,
+                        Some(_) => 60,
+                        None => 180,
+                    };
+                    px.push(g);
+                }
+            }
+            GrayImage { width: w, height: h, pixels: px }
+        };
+        let img = paint(0.0);
+        assert_eq!(warp(&img, &c, 0.0, 0.0, 0.0), img);
+        // Moving the camera 0.5 m left puts the line 0.5 m further right.
+        let moved = warp(&img, &c, 0.0, 0.5, 0.0);
+        let want = paint(0.5);
+        let differ = moved.pixels.iter().zip(&want.pixels).filter(|(a, b)| (i32::from(**a) - i32::from(**b)).abs() > 80).count();
+        assert!(differ < 60, "{differ} pixels differ");
+    }
+
+    #[test]
+    fn png_and_jpeg_decode_to_grey() {
+        let mut bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut bytes, 4, 2);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut w = enc.write_header().expect("header");
+            w.write_image_data(&[255, 255, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4]).expect("data");
+        }
+        let g = decode("png", &bytes).expect("decodes");
+        assert_eq!((g.width, g.height), (4, 2));
+        assert_eq!(g.pixels[..3], [255, 0, 76]);
+        assert!(matches!(decode("bmp", b"BM...."), Err(PerceiveError::Image(_))));
+        assert!(matches!(decode("jpeg", b"\xFF\xD8garbage"), Err(PerceiveError::Image(_))));
+    }
+}

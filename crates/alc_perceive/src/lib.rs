@@ -1,0 +1,32 @@
+//! Neural lane perception: the lane network (ONNX) through ONNX Runtime, with σ_data from the
+//! network's std head and σ_model by Monte Carlo dropout batched in one inference; decoding of
+//! logged camera frames; the road-plane warp of a frame to a replayed viewpoint.
+//!
+//! ```no_run
+//! use alc_perceive::{decode, LaneModel, McDropout};
+//!
+//! let mut model = LaneModel::load("fixtures/model/lane_mlp.onnx".as_ref())?;
+//! let frame = decode("jpeg", &std::fs::read("frame.jpg").unwrap())?;
+//! let out = model.perceive(&frame, &McDropout::default(), 0)?;
+//! println!("left line 20 m ahead: {} ± {} (model {})", out.mean[0][3], out.std[0][3], out.model_std[0][3]);
+//! # Ok::<(), alc_perceive::PerceiveError>(())
+//! ```
+
+mod image;
+mod model;
+pub mod runtime;
+
+pub use image::{decode, warp, GrayImage, PinholeCamera};
+pub use model::{dropout_masks, LaneModel, McDropout, ModelInfo, NeuralOutput};
+
+/// Why neural perception cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum PerceiveError {
+    /// The ONNX Runtime library is missing or cannot be loaded (the message says how to fix it).
+    #[error("{0}")]
+    Runtime(String),
+    #[error("lane model: {0}")]
+    Model(String),
+    #[error("camera frame: {0}")]
+    Image(String),
+}
