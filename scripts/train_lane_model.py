@@ -9,7 +9,8 @@ seed, a couple of minutes): a multilayer perceptron on the down-scaled road part
 
     input  2400 = rows 20..80 of the 160x80 grey frame, 2x2 mean-pooled to 30x80, v/255 - 0.5
     hidden 256 ReLU -> dropout -> 128 ReLU -> dropout
-    output per line (left, right, path): the mean lateral offset at 8 look-ahead distances,
+    output per line (left, right, path): the mean lateral offset at 9 look-ahead distances
+           (0 m, below the camera's view, included: OpenPilot's fit pins its constant term there),
            a per-point std (softplus + 0.02, trained with the Gaussian negative log-likelihood:
            the data uncertainty) and a line probability (sigmoid, binary cross-entropy).
 
@@ -31,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-LOOKAHEAD_M = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0]
+LOOKAHEAD_M = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0]
 K = len(LOOKAHEAD_M)
 LINES = ["left", "right", "path"]
 CROP_TOP = 20
@@ -214,9 +215,9 @@ def export(model, path: Path):
     inits = [numpy_helper.from_array(p[k], k) for k in ["W1", "b1", "W2", "b2", "W3", "b3"]]
     consts = {
         "s0": np.array([0], np.int64),
-        "s24": np.array([3 * K], np.int64),
-        "s48": np.array([6 * K], np.int64),
-        "s51": np.array([6 * K + 3], np.int64),
+        "s_std": np.array([3 * K], np.int64),
+        "s_prob": np.array([6 * K], np.int64),
+        "s_end": np.array([6 * K + 3], np.int64),
         "ax1": np.array([1], np.int64),
         "shape": np.array([-1, 3, K], np.int64),
         "floor": np.array(STD_FLOOR, np.float32),
@@ -231,14 +232,14 @@ def export(model, path: Path):
         helper.make_node("Relu", ["a2"], ["r2"]),
         helper.make_node("Mul", ["r2", "mask2"], ["d2"], name="dropout2"),
         helper.make_node("Gemm", ["d2", "W3", "b3"], ["o"]),
-        helper.make_node("Slice", ["o", "s0", "s24", "ax1"], ["mean_flat"]),
+        helper.make_node("Slice", ["o", "s0", "s_std", "ax1"], ["mean_flat"]),
         helper.make_node("Reshape", ["mean_flat", "shape"], ["mean"]),
-        helper.make_node("Slice", ["o", "s24", "s48", "ax1"], ["raw_flat"]),
+        helper.make_node("Slice", ["o", "s_std", "s_prob", "ax1"], ["raw_flat"]),
         helper.make_node("Softplus", ["raw_flat"], ["sp"]),
         helper.make_node("Add", ["sp", "floor"], ["std_raw"]),
         helper.make_node("Mul", ["std_raw", "std_scale"], ["std_flat"]),
         helper.make_node("Reshape", ["std_flat", "shape"], ["std"]),
-        helper.make_node("Slice", ["o", "s48", "s51", "ax1"], ["logit"]),
+        helper.make_node("Slice", ["o", "s_prob", "s_end", "ax1"], ["logit"]),
         helper.make_node("Sigmoid", ["logit"], ["prob"]),
     ]
     n_in = p["W1"].shape[0]

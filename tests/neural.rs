@@ -34,13 +34,13 @@ fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) {
     std::fs::write(path, out).expect("writes");
 }
 
-fn frames() -> (Vec<GrayImage>, Vec<[f32; 27]>) {
+fn frames() -> (Vec<GrayImage>, Vec<[f32; 30]>) {
     let dir = repo_root().join("fixtures/model/frames");
     let (shape, px) = npy(&dir.join("images.npy"));
     let (n, h, w) = (shape[0], shape[1], shape[2]);
     let imgs = (0..n).map(|i| GrayImage { width: w as u32, height: h as u32, pixels: px[i * h * w..(i + 1) * h * w].to_vec() }).collect();
     let (_, lb) = npy(&dir.join("labels.npy"));
-    let labels = lb.chunks_exact(27 * 4).map(|c| std::array::from_fn(|k| f32::from_le_bytes(c[k * 4..k * 4 + 4].try_into().expect("4 bytes")))).collect();
+    let labels = lb.chunks_exact(30 * 4).map(|c| std::array::from_fn(|k| f32::from_le_bytes(c[k * 4..k * 4 + 4].try_into().expect("4 bytes")))).collect();
     (imgs, labels)
 }
 
@@ -51,7 +51,7 @@ fn model() -> LaneModel {
 #[test]
 fn committed_model_outputs_on_committed_frames() {
     let mut m = model();
-    assert_eq!(m.info.lookahead_m, [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0]);
+    assert_eq!(m.info.lookahead_m, [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0]);
     assert_eq!(m.info.dropout_inputs, [("mask1".to_owned(), 256), ("mask2".to_owned(), 128)]);
     let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("fixtures/model/frames/expected.json")).expect("reads")).expect("JSON");
     let (imgs, labels) = frames();
@@ -60,14 +60,14 @@ fn committed_model_outputs_on_committed_frames() {
     for (i, img) in imgs.iter().enumerate() {
         let out = m.perceive(img, &off, i as u64).expect("perceives");
         for l in 0..3 {
-            for j in 0..8 {
+            for j in 0..9 {
                 let want = expected["mean"][i][l][j].as_f64().expect("number");
                 assert!((f64::from(out.mean[l][j]) - want).abs() < 1e-4, "frame {i} line {l} point {j}: {} vs {want} (Python ONNX Runtime)", out.mean[l][j]);
                 let want_std = expected["std"][i][l][j].as_f64().expect("number");
                 assert!((f64::from(out.std[l][j]) - want_std).abs() < 1e-4);
-                let present = labels[i][l * 9 + 8] > 0.5;
-                if present && j < 6 {
-                    errs.push((out.mean[l][j] - labels[i][l * 9 + j]).abs());
+                let present = labels[i][l * 10 + 9] > 0.5;
+                if present && j < 7 {
+                    errs.push((out.mean[l][j] - labels[i][l * 10 + j]).abs());
                 }
             }
             assert!((f64::from(out.prob[l]) - expected["prob"][i][l].as_f64().expect("number")).abs() < 1e-5);
@@ -100,8 +100,8 @@ fn mc_dropout_samples_differ_are_seeded_and_vanish_without_dropout() {
     let mut far = 0.0;
     for (i, img) in imgs.iter().enumerate() {
         let o = m.perceive(img, &mc, i as u64).expect("perceives");
-        near += o.model_std[0][1] + o.model_std[1][1];
-        far += o.model_std[0][7] + o.model_std[1][7];
+        near += o.model_std[0][2] + o.model_std[1][2];
+        far += o.model_std[0][8] + o.model_std[1][8];
     }
     assert!(far > 1.5 * near, "σ_model at 50 m {far} vs at 10 m {near}");
     assert!(matches!(m.perceive(&imgs[0], &McDropout { rate: 1.0, ..mc }, 0), Err(alc_perceive::PerceiveError::Model(_))));
@@ -145,7 +145,7 @@ fn rust_and_python_onnx_runtime_agree_on_the_same_inputs_and_masks() {
         let data = start + 10 + hlen;
         let n = match name {
             "prob" => rows.len() * 3,
-            _ => rows.len() * 24,
+            _ => rows.len() * 27,
         };
         z[data..data + 4 * n].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect()
     };

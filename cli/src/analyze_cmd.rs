@@ -1,6 +1,6 @@
 //! `alc-forensics analyze` and `alc-forensics audit`.
 
-use crate::args::{AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, FailOnArg, FrameMappingArg, MpcArg, PlantArg};
+use crate::args::{AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, FailOnArg, FrameMappingArg, MpcArg, PlantArg, ReperceptionArg};
 use crate::exit::{Failure, OK};
 use alc_analyze::{analyze, AnalyzeConfig, AnalyzeError, Report, Variant};
 use alc_plan::{BoundFit, FrameSourceMode, MitigationConfig, SpeedAdaptation};
@@ -60,6 +60,19 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
         MpcArg::Rti => alc_control::MpcMode::Rti,
         MpcArg::Converge => alc_control::MpcMode::Converge { max_iter: 10, tol: 1e-6 },
     };
+    cfg.neural = match &a.neural.model {
+        Some(m) => Some(alc_analyze::NeuralConfig {
+            model: m.display().to_string(),
+            mc: a.neural.mc()?,
+            reperception: match a.reperception {
+                ReperceptionArg::Image => alc_analyze::Reperception::Image,
+                ReperceptionArg::Geometric => alc_analyze::Reperception::Geometric,
+            },
+            mismatch_threshold_m: a.mismatch_threshold_m,
+        }),
+        None => None,
+    };
+    cfg.seed = a.neural.mc_seed;
     cfg.validate().map_err(|e| Failure::input(anyhow!("invalid setting: {e}")))?;
     Ok(cfg)
 }
@@ -74,7 +87,7 @@ fn show_progress(quiet: bool) -> bool {
 
 fn analyze_failure(e: AnalyzeError) -> Failure {
     match e {
-        AnalyzeError::Config(_) | AnalyzeError::Input(_) | AnalyzeError::Io { .. } | AnalyzeError::NoPerception { .. } => Failure::input(e),
+        AnalyzeError::Config(_) | AnalyzeError::Input(_) | AnalyzeError::Io { .. } | AnalyzeError::NoPerception { .. } | AnalyzeError::NoImages { .. } | AnalyzeError::Neural(_) => Failure::input(e),
     }
 }
 

@@ -134,6 +134,57 @@ pub struct AnalysisArgs {
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub neural: NeuralArgs,
+    /// With `--model`: how replays re-perceive a logged frame from the replayed pose — warp its
+    /// camera image and run the network (`image`), or move the lane points (`geometric`).
+    #[arg(long, value_enum, default_value = "image")]
+    pub reperception: ReperceptionArg,
+    /// With `--model`: a logged-vs-recomputed perception difference above this (m, mean over
+    /// the lines within 30 m) is reported as a finding.
+    #[arg(long, default_value_t = 0.3, value_name = "M")]
+    pub mismatch_threshold_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ReperceptionArg {
+    Image,
+    Geometric,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PerceptionArg {
+    Synthetic,
+    Neural,
+}
+
+/// The lane network and its Monte Carlo dropout (`analyze --model`, `simulate --perception neural`).
+#[derive(Debug, Args, Clone)]
+pub struct NeuralArgs {
+    /// The lane network (ONNX with dropout mask inputs, e.g. fixtures/model/lane_mlp.onnx).
+    #[arg(long, value_name = "MODEL.onnx")]
+    pub model: Option<PathBuf>,
+    /// Monte Carlo dropout samples T per frame (batched in one inference).
+    #[arg(long, default_value_t = 20, value_name = "T")]
+    pub mc_samples: usize,
+    /// Dropout rate p of the Monte Carlo samples.
+    #[arg(long, default_value_t = 0.2, value_name = "P")]
+    pub dropout_rate: f64,
+    /// Seed of the dropout masks.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub mc_seed: u64,
+}
+
+impl NeuralArgs {
+    pub fn mc(&self) -> Result<alc_perceive::McDropout, Failure> {
+        if !(0.0..1.0).contains(&self.dropout_rate) {
+            return Err(Failure::input(anyhow::anyhow!("--dropout-rate {} is not in [0, 1)", self.dropout_rate)));
+        }
+        if self.mc_samples == 1 || self.mc_samples > 1000 {
+            return Err(Failure::input(anyhow::anyhow!("--mc-samples {} must be 0 (no model uncertainty) or 2..1000", self.mc_samples)));
+        }
+        Ok(alc_perceive::McDropout { samples: self.mc_samples, rate: self.dropout_rate, seed: self.mc_seed })
+    }
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -314,9 +365,18 @@ pub struct SimulateArgs {
     pub plant: PlantArg,
     #[arg(long, value_enum, default_value = "rti")]
     pub mpc: MpcArg,
-    /// Message encoding of the log.
+    /// Message encoding of the log (camera frames are always CDR).
     #[arg(long, value_enum, default_value = "json")]
     pub encoding: EncodingArg,
+    /// Render the front camera: JPEG frames on /camera/front/image and /camera/front/info.
+    #[arg(long)]
+    pub camera: bool,
+    /// What drives the car: the synthetic perception (with the DRP effect model), or a lane
+    /// network on the rendered frames (`--model`; the attack is then the patch in the scene).
+    #[arg(long, value_enum, default_value = "synthetic")]
+    pub perception: PerceptionArg,
+    #[command(flatten)]
+    pub neural: NeuralArgs,
     /// Output log (MCAP).
     #[arg(short = 'o', long = "output", value_name = "LOG.mcap")]
     pub output: PathBuf,

@@ -1,6 +1,6 @@
 //! `alc-forensics simulate`.
 
-use crate::args::{AttackArg, EncodingArg, MpcArg, PlantArg, RoadArg, SideArg, SimulateArgs};
+use crate::args::{AttackArg, EncodingArg, MpcArg, PerceptionArg, PlantArg, RoadArg, SideArg, SimulateArgs};
 use crate::exit::{Failure, OK};
 use alc_control::{MpcMode, PlantModel};
 use alc_ingest::WireEncoding;
@@ -49,6 +49,14 @@ fn config(a: &SimulateArgs) -> Result<SimConfig, Failure> {
             MpcArg::Converge => MpcMode::Converge { max_iter: 10, tol: 1e-6 },
         },
         start_offset_m: a.start_offset_m,
+        camera: a.camera,
+        neural: match a.perception {
+            PerceptionArg::Synthetic => None,
+            PerceptionArg::Neural => {
+                let model = a.neural.model.clone().ok_or_else(|| Failure::input(anyhow::anyhow!("--perception neural needs --model MODEL.onnx (e.g. fixtures/model/lane_mlp.onnx)")))?;
+                Some(alc_sim::NeuralPerception { model, mc: a.neural.mc()? })
+            }
+        },
     })
 }
 

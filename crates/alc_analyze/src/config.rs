@@ -87,6 +87,8 @@ pub struct AnalyzeConfig {
     pub profile_bin_m: f64,
     /// Seed for anything random (recorded for reproducibility; the geometric replay uses none).
     pub seed: u64,
+    /// Neural perception from the logged camera frames (`--model`).
+    pub neural: Option<crate::neural::NeuralConfig>,
 }
 
 impl Default for AnalyzeConfig {
@@ -101,6 +103,7 @@ impl Default for AnalyzeConfig {
             lane_width_m: 3.6,
             profile_bin_m: 10.0,
             seed: 0,
+            neural: None,
         }
     }
 }

@@ -18,4 +18,8 @@ pub enum AnalyzeError {
     },
     #[error("`{}` has no lane perception stream (alc_msgs/msg/LanePerception): nothing to analyse (streams found: {}); hint: map a topic with --topic perception=TOPIC", path.display(), if found.is_empty() { "none".to_owned() } else { found.iter().map(|k| k.key()).collect::<Vec<_>>().join(", ") })]
     NoPerception { path: PathBuf, found: Vec<StreamKind> },
+    #[error("`{}` has no camera frames (sensor_msgs/msg/CompressedImage or foxglove.CompressedImage) for the lane model (streams found: {}); hint: map a topic with --topic image=TOPIC, or analyse without --model", path.display(), if found.is_empty() { "none".to_owned() } else { found.iter().map(|k| k.key()).collect::<Vec<_>>().join(", ") })]
+    NoImages { path: PathBuf, found: Vec<StreamKind> },
+    #[error(transparent)]
+    Neural(alc_perceive::PerceiveError),
 }

@@ -14,10 +14,12 @@
 
 mod config;
 mod error;
+mod neural;
 mod report;
 mod run;
 
 pub use config::{AnalyzeConfig, Variant};
 pub use error::AnalyzeError;
+pub use neural::{NeuralConfig, NeuralReport, PerceptionComparison, Reperception};
 pub use report::*;
 pub use run::{analyze, Progress};

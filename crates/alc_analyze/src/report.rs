@@ -154,6 +154,9 @@ pub struct Report {
     /// The mitigating pipeline (the paper's method or an improved variant; ablations excluded)
     /// with the smallest max |deviation|.
     pub best_mitigation: Option<BestPipeline>,
+    /// Neural perception (`--model`): the model, Monte Carlo dropout, re-perception mode, and
+    /// the comparison of the logged perception with the recomputed one.
+    pub neural: Option<crate::neural::NeuralReport>,
     pub notes: Vec<String>,
 }
 

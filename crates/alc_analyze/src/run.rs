@@ -8,8 +8,9 @@
 
 use crate::config::AnalyzeConfig;
 use crate::error::AnalyzeError;
+use crate::neural::{ImageReperceiver, Neural, NeuralReport, Reperception};
 use crate::report::*;
-use alc_core::{Diagnostics, StreamKind, TimeNs};
+use alc_core::{Diagnostics, StreamKind, StreamRecord, TimeNs};
 use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
 use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, PipelineKind, Replay, ReplayStep};
@@ -76,10 +77,29 @@ struct Streaming<'a> {
     centre: Vec<CentrePoint>,
     worst: Option<WorstFrame>,
     fit_failures: u64,
+    neural: Option<Neural>,
+    /// With image re-perception: OpenPilot replayed geometrically, for comparison.
+    geometric_check: Option<Replay>,
 }
 
 impl Streaming<'_> {
-    fn frame(&mut self, f: LoggedFrame, diags: &mut Diagnostics) {
+    fn step_replays(&mut self, prev: &LoggedFrame, next_speed: Option<f64>) {
+        let image = self.neural.as_ref().is_some_and(|n| n.cfg.reperception == Reperception::Image);
+        for (i, r) in self.replays.iter_mut().enumerate() {
+            match (&mut self.neural, image) {
+                (Some(n), true) => r.step(&self.history, prev, next_speed, Some(&mut ImageReperceiver { neural: n, pipeline: i as u64 })),
+                _ => r.step(&self.history, prev, next_speed, None),
+            }
+        }
+        if let Some(g) = &mut self.geometric_check {
+            g.step(&self.history, prev, next_speed, None);
+        }
+    }
+
+    fn frame(&mut self, mut f: LoggedFrame, diags: &mut Diagnostics) {
+        if let Some(n) = &mut self.neural {
+            n.assembled(&mut f);
+        }
         let speed = f.vehicle.as_ref().map_or(0.0, |v| v.speed_mps);
         let analysis = match self.analyzer.analyze(&f.perception, speed) {
             Ok(a) => Some(a),
@@ -125,18 +145,14 @@ impl Streaming<'_> {
         let next_speed = f.vehicle.as_ref().map(|v| v.speed_mps);
         self.history.push(f.clone(), self.cfg.replay.history_s);
         if let Some(prev) = self.pending.take() {
-            for r in &mut self.replays {
-                r.step(&self.history, &prev, next_speed);
-            }
+            self.step_replays(&prev, next_speed);
         }
         self.pending = Some(f);
     }
 
     fn flush(&mut self) {
         if let Some(prev) = self.pending.take() {
-            for r in &mut self.replays {
-                r.step(&self.history, &prev, None);
-            }
+            self.step_replays(&prev, None);
         }
     }
 }
@@ -152,9 +168,18 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     let mut log = Log::open(path)?;
     let sha256 = sha256_of(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
     let mut diags = Diagnostics::default();
-    let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL.into_iter().filter(|k| !matches!(k, StreamKind::Image | StreamKind::CameraInfo)).collect();
+    let neural = match &cfg.neural {
+        Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model)).map_err(AnalyzeError::Neural)?, n.clone())),
+        None => None,
+    };
+    let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL.into_iter().filter(|k| neural.is_some() || !matches!(k, StreamKind::Image | StreamKind::CameraInfo)).collect();
     let opts = StreamOptions { topics, streams, ..Default::default() };
     let vehicle = alc_control::VehicleParams::rav4();
+    let geometric_check = cfg
+        .neural
+        .as_ref()
+        .filter(|n| n.reperception == Reperception::Image)
+        .map(|_| Replay::new(alc_replay::PipelineSpec { name: "openpilot-geometric".into(), kind: PipelineKind::OpenPilot }, cfg.replay, vehicle));
     let mut st = Streaming {
         cfg,
         assembler: FrameAssembler::default(),
@@ -169,10 +194,41 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         centre: Vec::new(),
         worst: None,
         fit_failures: 0,
+        neural,
+        geometric_check,
     };
     let mut frame_diags = Diagnostics::default();
     let summary = read_streams(&mut log, &opts, &mut diags, |ev| {
-        st.assembler.push(&ev);
+        if let Some(n) = &mut st.neural {
+            match &ev.record {
+                StreamRecord::Image(img) => {
+                    let stamp = img.header.stamp;
+                    match alc_perceive::decode(&img.format, &img.data) {
+                        Ok(gray) => {
+                            if let Some(p) = n.perceive(gray, stamp, &ev.topic, &mut frame_diags) {
+                                st.assembler.push(&alc_ingest::StreamEvent { kind: StreamKind::Perception, topic: ev.topic.clone(), log_time: ev.log_time, record: StreamRecord::Perception(p) });
+                            }
+                        }
+                        Err(e) => {
+                            n.failed += 1;
+                            frame_diags.push(alc_core::DiagnosticKind::Undecodable, Some(&ev.topic), Some(stamp), e.to_string());
+                        }
+                    }
+                }
+                StreamRecord::Perception(p) => {
+                    n.logged.insert(p.header.stamp, p.clone());
+                }
+                StreamRecord::CameraInfo(ci) => {
+                    if n.camera_source.starts_with("defaults") {
+                        n.camera = alc_perceive::PinholeCamera { focal_px: ci.k[0], cx_px: ci.k[2], cy_px: ci.k[5], height_m: n.camera.height_m };
+                        n.camera_source = format!("camera info on `{}` (mounting height {} m assumed)", ev.topic, n.camera.height_m);
+                    }
+                }
+                _ => st.assembler.push(&ev),
+            }
+        } else {
+            st.assembler.push(&ev);
+        }
         while let Some(f) = st.assembler.pop() {
             let stamp = f.stamp;
             st.frame(f, &mut frame_diags);
@@ -186,10 +242,21 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     }
     st.flush();
     diags.extend(frame_diags);
-    if summary.missing.contains(&StreamKind::Perception) || st.rows.is_empty() {
+    if st.neural.is_some() && summary.missing.contains(&StreamKind::Image) {
+        return Err(AnalyzeError::NoImages { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
+    }
+    if (summary.missing.contains(&StreamKind::Perception) && st.neural.is_none()) || st.rows.is_empty() {
         return Err(AnalyzeError::NoPerception { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
     }
-    let missing: Vec<MissingStream> = summary.missing.iter().filter_map(|&k| consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() })).collect();
+    let missing: Vec<MissingStream> = summary
+        .missing
+        .iter()
+        .filter_map(|&k| match (k, st.neural.is_some()) {
+            (StreamKind::Perception, true) => Some(MissingStream { stream: k, consequence: "no logged perception to compare the recomputed one with".into() }),
+            (StreamKind::CameraInfo, true) => Some(MissingStream { stream: k, consequence: "the camera model is the renderer's default (the image warp may be off)".into() }),
+            _ => consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() }),
+        })
+        .collect();
     let windows_raw = st.detector.finish();
     finish(path, cfg, log.format(), log.size_bytes(), sha256, summary, missing, diags, st, windows_raw)
 }
@@ -293,11 +360,55 @@ fn finish(
     let col = |f: &dyn Fn(&alc_detect::FrameAnalysis) -> Option<f64>| Stats::of(&analyses.iter().filter_map(|a| f(a)).collect::<Vec<_>>());
     let benign_conf: Vec<f64> = st.rows.iter().filter(|r| r.window.is_none()).filter_map(|r| r.analysis.as_ref().map(|a| a.confidence)).collect();
     let model_available = analyses.iter().any(|a| a.sigma_model_near_m.is_some());
+    let neural_report = st.neural.as_ref().map(|n| {
+        let op_rows: Vec<Option<f64>> = st.rows.iter().map(|r| r.pipelines.first().and_then(|p| p.map(|p| p.deviation_m))).collect();
+        let (geo_max, diff) = match &st.geometric_check {
+            Some(g) => {
+                let mut hint = None;
+                let devs: Vec<(TimeNs, f64)> = g.steps.iter().map(|s| (s.t, centre.as_ref().map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint)))).collect();
+                let max = devs.iter().map(|d| d.1.abs()).filter(|d| d.is_finite()).reduce(f64::max);
+                let diff = devs.iter().filter_map(|(t, d)| index_of.get(t).and_then(|&i| op_rows[i]).map(|o| (o - d).abs())).filter(|d| d.is_finite()).reduce(f64::max);
+                (max, diff)
+            }
+            None => (None, None),
+        };
+        NeuralReport {
+            model: n.model.info.clone(),
+            mc: n.cfg.mc,
+            reperception: n.cfg.reperception,
+            camera: n.camera,
+            camera_source: n.camera_source.clone(),
+            frames_perceived: n.perceived,
+            frames_failed: n.failed,
+            comparison: n.comparison(),
+            image_steps: st.replays.iter().map(|r| r.image_steps).sum(),
+            openpilot_geometric_max_abs_deviation_m: geo_max,
+            image_vs_geometric_max_diff_m: diff,
+        }
+    });
+    if let Some(c) = neural_report.as_ref().and_then(|n| n.comparison.as_ref()) {
+        if c.frames_over_threshold > 0 {
+            let t0 = st.rows.first().map_or(0, |r| r.stamp.0);
+            notes.push(format!(
+                "forensic finding: the logged perception disagrees with the lane model's on the logged frames by more than {:.2} m in {} of {} frames (largest {:.2} m at {:.2} s)",
+                c.threshold_m,
+                c.frames_over_threshold,
+                c.frames,
+                c.max_abs_diff_m,
+                c.time_of_max_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9)
+            ));
+        }
+    }
     let perception = PerceptionSummary {
         frames: st.rows.len() as u64,
         confidence: col(&|a| Some(a.confidence)),
         confidence_benign: Stats::of(&benign_conf),
-        sigma_model_source: if model_available { "log_model_std".into() } else { "unavailable".into() },
+        sigma_model_source: match (&st.neural, model_available) {
+            (Some(n), _) if n.cfg.mc.samples >= 2 => format!("mc_dropout (T = {}, p = {}, seed {}; sample variance, divides by T − 1)", n.cfg.mc.samples, n.cfg.mc.rate, n.cfg.mc.seed),
+            (Some(_), _) => "unavailable (--mc-samples 0)".into(),
+            (None, true) => "log_model_std".into(),
+            (None, false) => "unavailable".into(),
+        },
         sigma_data_near_m: col(&|a| Some(a.sigma_data_near_m)),
         sigma_model_near_m: col(&|a| a.sigma_model_near_m),
         sigma_total_near_m: col(&|a| Some(a.sigma_total_near_m)),
@@ -338,6 +449,7 @@ fn finish(
         pipelines: Pipelines { logged, openpilot_replay, mitigated_replay, variants },
         deviation_reduction_pct,
         best_mitigation,
+        neural: neural_report,
         notes,
     };
     let centre_pts = centre.as_ref().map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect()).unwrap_or_default();

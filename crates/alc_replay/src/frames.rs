@@ -35,6 +35,8 @@ pub struct LoggedFrame {
     pub control: Option<LateralControl>,
     /// Distance travelled along the logged track since the first frame, m.
     pub s_m: f64,
+    /// The decoded camera frame the perception came from (neural perception only).
+    pub image: Option<std::sync::Arc<alc_core::GrayFrame>>,
 }
 
 fn lerp(a: f64, b: f64, t: f64) -> f64 {
@@ -189,6 +191,7 @@ impl FrameAssembler {
             control: nearest(&self.controls, stamp),
             perception,
             s_m: self.s_m,
+            image: None,
         }
     }
 }

@@ -119,6 +119,15 @@ impl FrameHistory {
     }
 }
 
+/// Re-perceives a logged frame from the replayed pose (the image-level counterfactual): the
+/// caller warps the frame's camera image to the new viewpoint and runs its perception on it.
+pub trait Reperceive {
+    /// `src` is the logged frame (with `src.image`), `from` its pose, `to` the replayed pose;
+    /// `key` identifies the step (for seeded sampling). `None` falls back to the geometric
+    /// re-perception of the logged lane points.
+    fn reperceive(&mut self, src: &LoggedFrame, from: &Pose2, to: &Pose2, key: u64) -> Option<alc_core::LanePerception>;
+}
+
 enum Stack {
     OpenPilot(OpenPilotAlc),
     Mitigated { control: OpenPilotAlc, planner: Box<MitigatedPlanner> },
@@ -138,6 +147,8 @@ pub struct Replay {
     s_m: f64,
     pub steps: Vec<ReplayStep>,
     pub mpc_failures: u64,
+    /// Steps re-perceived from a warped camera image.
+    pub image_steps: u64,
 }
 
 impl std::fmt::Debug for Replay {
@@ -157,7 +168,7 @@ impl Replay {
             PipelineKind::OpenPilot => Stack::OpenPilot(alc()),
             PipelineKind::Mitigated { config } => Stack::Mitigated { control: alc(), planner: Box::new(MitigatedPlanner::new(config)) },
         };
-        Replay { spec, cfg, vehicle, stack, plant: None, actuator: Actuator::new(vehicle.actuator_delay_s, vehicle.steer_rate_limit_rps, 0.0), speed: 0.0, v_ref: 0.0, pid: LongitudinalPid::default(), s_m: 0.0, steps: Vec::new(), mpc_failures: 0 }
+        Replay { spec, cfg, vehicle, stack, plant: None, actuator: Actuator::new(vehicle.actuator_delay_s, vehicle.steer_rate_limit_rps, 0.0), speed: 0.0, v_ref: 0.0, pid: LongitudinalPid::default(), s_m: 0.0, steps: Vec::new(), mpc_failures: 0, image_steps: 0 }
     }
 
     fn start(&mut self, f: &LoggedFrame) -> bool {
@@ -180,8 +191,9 @@ impl Replay {
     }
 
     /// Replays the step of logged frame `f` (the newest in `history`); `next_speed` is the
-    /// logged speed at the next frame (for the speed profile within the step).
-    pub fn step(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>) {
+    /// logged speed at the next frame (for the speed profile within the step). With
+    /// `reperceive`, frames that carry an image are re-perceived from their warped image.
+    pub fn step(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, reperceive: Option<&mut dyn Reperceive>) {
         if self.plant.is_none() && !self.start(f) {
             return;
         }
@@ -194,7 +206,12 @@ impl Replay {
         };
         let Some(src) = src.filter(|s| s.pose.is_some()) else { return };
         let Some(src_pose) = src.pose else { return };
-        let mut frame = reproject(&src.perception, &src_pose, &pose);
+        let warped = match (reperceive, &src.image) {
+            (Some(r), Some(_)) => r.reperceive(src, &src_pose, &pose, f.index as u64),
+            _ => None,
+        };
+        self.image_steps += u64::from(warped.is_some());
+        let mut frame = warped.unwrap_or_else(|| reproject(&src.perception, &src_pose, &pose));
         frame.header.stamp = f.stamp;
         let cruise = f.vehicle.as_ref().map_or(self.speed, |v| v.speed_mps);
         let cruise_next = next_speed.unwrap_or(cruise);

@@ -4,15 +4,15 @@
 //! `cargo run --release -p alc_sim --example lane_dataset -- OUT_DIR N SEED`
 //!
 //! Writes `OUT_DIR/images.npy` (uint8, N × 80 × 160, grey) and `OUT_DIR/labels.npy`
-//! (float32, N × 27: per line left, right, path the ego-frame lateral offset (+left, m) at the
-//! look-ahead distances of `models/lane_model.json` (8 values), then the line's presence (1/0)).
+//! (float32, N × 30: per line left, right, path the ego-frame lateral offset (+left, m) at the
+//! look-ahead distances 0, 5, 10, 15, 20, 25, 30, 40, 50 m (9 values), then the line's presence (1/0)).
 //! Deterministic in SEED.
 
 use alc_sim::render::{line_offset_at, Camera, Renderer, Scene};
 use alc_sim::{CameraPose, Rng, Road};
 use std::io::Write;
 
-pub const LOOKAHEAD_M: [f64; 8] = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];
+pub const LOOKAHEAD_M: [f64; 9] = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];
 
 fn npy(path: &std::path::Path, descr: &str, shape: &[usize], data: &[u8]) -> std::io::Result<()> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
@@ -29,7 +29,7 @@ fn npy(path: &std::path::Path, descr: &str, shape: &[usize], data: &[u8]) -> std
     f.flush()
 }
 
-fn sample(renderer: &Renderer, seed: u64, k: u64) -> (Vec<u8>, [f32; 27]) {
+fn sample(renderer: &Renderer, seed: u64, k: u64) -> (Vec<u8>, [f32; 30]) {
     let mut rng = Rng::fork(seed, k);
     let mut u = |a: f64, b: f64| a + (b - a) * rng.uniform();
     let width = u(3.3, 3.9);
@@ -54,12 +54,12 @@ fn sample(renderer: &Renderer, seed: u64, k: u64) -> (Vec<u8>, [f32; 27]) {
         right_painted: u(0.0, 1.0) > 0.08,
     };
     let img = renderer.render(&road, &cam, &scene, None, 0.0);
-    let mut label = [0f32; 27];
+    let mut label = [0f32; 30];
     for (li, line_lat) in [width / 2.0, -width / 2.0, 0.0].into_iter().enumerate() {
         for (j, &d) in LOOKAHEAD_M.iter().enumerate() {
-            label[li * 9 + j] = line_offset_at(&road, &cam, line_lat, d) as f32;
+            label[li * 10 + j] = line_offset_at(&road, &cam, line_lat, d) as f32;
         }
-        label[li * 9 + 8] = match li {
+        label[li * 10 + 9] = match li {
             0 => f32::from(u8::from(scene.left_painted)),
             1 => f32::from(u8::from(scene.right_painted)),
             _ => 1.0,
@@ -78,7 +78,7 @@ fn main() -> std::io::Result<()> {
     std::fs::create_dir_all(out)?;
     let renderer = Renderer::new(Camera::default());
     let threads = std::thread::available_parallelism().map_or(1, usize::from);
-    let mut results: Vec<(Vec<u8>, [f32; 27])> = vec![(Vec::new(), [0.0; 27]); n];
+    let mut results: Vec<(Vec<u8>, [f32; 30])> = vec![(Vec::new(), [0.0; 30]); n];
     std::thread::scope(|sc| {
         for (t, chunk) in results.chunks_mut(n.div_ceil(threads).max(1)).enumerate() {
             let r = &renderer;
@@ -94,7 +94,7 @@ fn main() -> std::io::Result<()> {
     let images: Vec<u8> = results.iter().flat_map(|(img, _)| img.iter().copied()).collect();
     let labels: Vec<u8> = results.iter().flat_map(|(_, l)| l.iter().flat_map(|v| v.to_le_bytes())).collect();
     npy(&out.join("images.npy"), "|u1", &[n, h, w], &images)?;
-    npy(&out.join("labels.npy"), "<f4", &[n, 27], &labels)?;
+    npy(&out.join("labels.npy"), "<f4", &[n, 30], &labels)?;
     eprintln!("wrote {n} samples to {}", out.display());
     Ok(())
 }

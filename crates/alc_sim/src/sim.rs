@@ -7,10 +7,11 @@
 use crate::attack::DrpAttack;
 use crate::comma2k19::{self, RecordedTrace};
 use crate::error::SimError;
-use crate::perception::{CameraPose, PerceptionParams, SyntheticPerception};
+use crate::perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
+use crate::render::{encode_jpeg, Camera, Renderer, Scene};
 use crate::road::Road;
 use alc_control::{Actuator, AlcStep, LateralMpc, MpcMode, MpcWeights, OpenPilotAlc, Plant, PlantModel, PlantState, VehicleParams};
-use alc_core::{GroundTruth, Header, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
+use alc_core::{GroundTruth, Header, ImageHeader, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
 use alc_ingest::{LogWriter, WireEncoding};
 use alc_plan::{OpenPilotPlanner, PlannerOptions};
 use std::collections::BTreeMap;
@@ -54,6 +55,18 @@ pub struct SimConfig {
     pub mpc_mode: MpcMode,
     /// Initial lateral offset from the lane centre, m (+left).
     pub start_offset_m: f64,
+    /// Render camera frames (`/camera/front/image`, `/camera/front/info`).
+    pub camera: bool,
+    /// Drive on a lane network's outputs from the rendered frames instead of the synthetic
+    /// perception; the attack then acts only through the patch painted in the scene.
+    pub neural: Option<NeuralPerception>,
+}
+
+/// Neural perception in the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeuralPerception {
+    pub model: std::path::PathBuf,
+    pub mc: alc_perceive::McDropout,
 }
 
 impl Default for SimConfig {
@@ -70,6 +83,8 @@ impl Default for SimConfig {
             vehicle: VehicleParams::rav4(),
             mpc_mode: MpcMode::Rti,
             start_offset_m: 0.0,
+            camera: false,
+            neural: None,
         }
     }
 }
@@ -86,6 +101,8 @@ pub struct SimFrame {
     pub ground_truth: GroundTruth,
     /// The attack's intensity at this frame (0..strength).
     pub attack_intensity: f64,
+    /// The rendered camera frame (JPEG), with `SimConfig::camera` or neural perception.
+    pub image: Option<ImageHeader>,
 }
 
 impl SimFrame {
@@ -206,6 +223,12 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let mut actuator = Actuator::new(vp.actuator_delay_s, vp.steer_rate_limit_rps, sa0);
     let mut alc = OpenPilotAlc::new(vp, OpenPilotPlanner::new(PlannerOptions::default()), LateralMpc::new(MpcWeights { steer_rate: vp.steer_rate_cost, ..MpcWeights::default() }, cfg.mpc_mode));
     let mut perception = SyntheticPerception::new(cfg.perception.clone(), cfg.seed);
+    let renderer = (cfg.camera || cfg.neural.is_some()).then(|| Renderer::new(Camera::default()));
+    let scene = scene_of(cfg.seed);
+    let mut model = match &cfg.neural {
+        Some(n) => Some((alc_perceive::LaneModel::load(&n.model).map_err(|e| SimError::Config(e.to_string()))?, n.mc)),
+        None => None,
+    };
     let frames = (cfg.duration_s / FRAME_S).round() as usize;
     let ticks_per_frame = (FRAME_S / PLANT_S).round() as usize;
     let mut hint = None;
@@ -227,7 +250,24 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         let (cx, cy) = (s.x_m - CAMERA_LEFT_M * sin, s.y_m + CAMERA_LEFT_M * cos);
         let cam_proj = road.project(cx, cy, hint);
         let cam = CameraPose { x_m: cx, y_m: cy, yaw_rad: s.yaw_rad, s_m: cam_proj.s_m, lateral_m: cam_proj.lateral_m };
-        let (frame, truth) = perception.perceive(&road, &cam, t, FRAME_S, cfg.attack.as_ref());
+        let pixels = renderer.as_ref().map(|r| r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s));
+        let (frame, truth) = match (&mut model, &pixels) {
+            (Some((m, mc)), Some(px)) => {
+                let img = alc_perceive::GrayImage { width: Camera::default().width_px, height: Camera::default().height_px, pixels: px.clone() };
+                let out = m.perceive(&img, mc, k as u64).map_err(|e| SimError::Config(format!("neural perception at frame {k}: {e}")))?;
+                let intensity = cfg.attack.as_ref().map_or(0.0, |a| patch_in_view(a, cam.s_m));
+                (out.to_perception(&m.info.lookahead_m, t, k as u64), FrameTruth { attack_intensity: intensity })
+            }
+            _ => perception.perceive(&road, &cam, t, FRAME_S, cfg.attack.as_ref()),
+        };
+        let image = match &pixels {
+            Some(px) => {
+                let c = Camera::default();
+                let data = encode_jpeg(px, c.width_px, c.height_px).map_err(|e| SimError::Config(format!("JPEG encoding: {e}")))?;
+                Some(ImageHeader { header: Header { stamp: t, frame_id: "camera_front".into() }, format: "jpeg".into(), data_len: data.len(), data })
+            }
+            None => None,
+        };
         let step = alc.step(&frame, u, actuator.angle_rad);
         if !step.mpc_status.is_ok() {
             summary.mpc_failures += 1;
@@ -246,6 +286,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
             perception: frame,
             step,
             attack_intensity: truth.attack_intensity,
+            image,
         };
         if truth.attack_intensity > 0.0 && summary.attack_onset.is_none() {
             summary.attack_onset = Some(t);
@@ -266,6 +307,20 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         }
     }
     Ok(summary)
+}
+
+/// The look of a drive's scene, from its seed.
+pub fn scene_of(seed: u64) -> Scene {
+    let mut rng = crate::Rng::fork(seed, 0xCA3E);
+    Scene { gain: 0.85 + 0.3 * rng.uniform(), texture_seed: seed, dash_phase_m: 12.0 * rng.uniform(), ..Scene::default() }
+}
+
+/// With neural perception the attack acts while the patch is in the camera's view: from its
+/// near edge 50 m ahead (the network's farthest look-ahead) until its far edge passes under the
+/// bonnet (the nearest road the camera sees, 3.5 m).
+pub fn patch_in_view(a: &DrpAttack, s_cam: f64) -> f64 {
+    let near = a.patch_start_m - s_cam;
+    if near < 50.0 && near + a.patch_length_m > 3.5 { a.strength } else { 0.0 }
 }
 
 fn kv(pairs: &[(&str, String)]) -> BTreeMap<String, String> {
@@ -300,6 +355,59 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ("camera_left_of_centre_m", CAMERA_LEFT_M.to_string()),
         ]),
     );
+    if cfg.camera || cfg.neural.is_some() {
+        let c = Camera::default();
+        let sc = scene_of(cfg.seed);
+        out.insert(
+            "alc_forensics.camera".to_owned(),
+            kv(&[
+                ("model", "pinhole over a flat road, grey, 2x2 supersampled (alc_sim::render)".to_owned()),
+                ("width_px", c.width_px.to_string()),
+                ("height_px", c.height_px.to_string()),
+                ("focal_px", c.focal_px.to_string()),
+                ("cx_px", c.cx_px.to_string()),
+                ("cy_px", c.cy_px.to_string()),
+                ("height_m", c.height_m.to_string()),
+                ("pitch_rad", c.pitch_rad.to_string()),
+                ("left_of_centre_m", CAMERA_LEFT_M.to_string()),
+                ("format", "jpeg (quality 90)".to_owned()),
+                ("lighting_gain", sc.gain.to_string()),
+                ("lighting_drift", format!("{} over {} s", sc.drift, sc.drift_period_s)),
+                ("patch_texture", "darkened blotches and faint streaks bending from the attacked line (hand-made, not optimised)".to_owned()),
+            ]),
+        );
+    }
+    if let Some(n) = &cfg.neural {
+        out.insert(
+            "alc_forensics.perception".to_owned(),
+            kv(&[
+                ("model", "neural: lane network on the rendered frames".to_owned()),
+                ("network", n.model.display().to_string()),
+                ("mc_samples", n.mc.samples.to_string()),
+                ("dropout_rate", n.mc.rate.to_string()),
+                ("mc_seed", n.mc.seed.to_string()),
+                ("attack_effect", "the patch texture in the scene only (no effect model)".to_owned()),
+            ]),
+        );
+        if let Some(a) = &cfg.attack {
+            out.insert(
+                "alc_forensics.attack".to_owned(),
+                kv(&[
+                    ("kind", "drp".to_owned()),
+                    ("model", "a patch texture painted on the road; the network sees it".to_owned()),
+                    ("side", a.side.name().to_owned()),
+                    ("patch_start_m", a.patch_start_m.to_string()),
+                    ("patch_length_m", a.patch_length_m.to_string()),
+                    ("patch_width_m", a.patch_width_m.to_string()),
+                    ("strength", a.strength.to_string()),
+                    ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned()),
+                ]),
+            );
+        } else {
+            out.insert("alc_forensics.attack".to_owned(), kv(&[("kind", "none".to_owned())]));
+        }
+        return out;
+    }
     let p = &cfg.perception;
     out.insert(
         "alc_forensics.perception".to_owned(),
@@ -352,6 +460,8 @@ pub mod topics {
     pub const CONTROL: &str = "/alc/control";
     pub const PLAN: &str = "/alc/plan";
     pub const GROUND_TRUTH: &str = "/alc/ground_truth";
+    pub const IMAGE: &str = "/camera/front/image";
+    pub const CAMERA_INFO: &str = "/camera/front/info";
 }
 
 /// Drives the scenario and writes the canonical MCAP log.
@@ -370,6 +480,12 @@ pub fn simulate_to_log(cfg: &SimConfig, path: &Path, encoding: WireEncoding) -> 
         writer.write(topics::CONTROL, TimeNs(f.t.0 + latency.0), &StreamRecord::Control(control))?;
         if let Some(plan) = f.plan_record() {
             writer.write(topics::PLAN, TimeNs(f.t.0 + latency.0), &StreamRecord::Plan(plan))?;
+        }
+        if let Some(img) = &f.image {
+            if (f.t.0 - T0.0) % 1_000_000_000 == 0 {
+                writer.write(topics::CAMERA_INFO, f.t, &StreamRecord::CameraInfo(Camera::default().info(f.t)))?;
+            }
+            writer.write(topics::IMAGE, f.t, &StreamRecord::Image(img.clone()))?;
         }
         Ok(())
     })?;

@@ -1,0 +1,199 @@
+//! Neural perception in `analyze` (`--model`): the logged camera frames are decoded and run
+//! through the lane network with Monte Carlo dropout; its outputs replace the logged perception
+//! in the per-frame analysis, the windows and every replay, and the logged perception is
+//! compared with the recomputed one. In the replays, frames are re-perceived from their image
+//! warped to the replayed viewpoint (the image-level counterfactual), or, as an option, by
+//! moving the recomputed lane points geometrically.
+
+use alc_core::{Diagnostics, GrayFrame, LanePerception, Pose2, TimeNs};
+use alc_perceive::{LaneModel, McDropout, ModelInfo, PinholeCamera};
+use alc_replay::{LoggedFrame, Reperceive};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// How the replays re-perceive a logged frame from the replayed pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Reperception {
+    /// Warp the camera frame to the replayed viewpoint and run the network on it.
+    Image,
+    /// Move the perceived lane points rigidly into the replayed ego frame.
+    Geometric,
+}
+
+/// `analyze --model`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct NeuralConfig {
+    pub model: String,
+    pub mc: McDropout,
+    pub reperception: Reperception,
+    /// A logged-vs-recomputed difference above this is a finding, m.
+    pub mismatch_threshold_m: f64,
+}
+
+/// How the logged perception compares with the recomputed one (left and right lines, mean
+/// |Δy| over the look-ahead points within 30 m).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PerceptionComparison {
+    pub frames: u64,
+    pub mean_abs_diff_m: f64,
+    pub max_abs_diff_m: f64,
+    pub time_of_max_ns: Option<TimeNs>,
+    pub threshold_m: f64,
+    pub frames_over_threshold: u64,
+}
+
+/// The neural part of the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct NeuralReport {
+    pub model: ModelInfo,
+    pub mc: McDropout,
+    pub reperception: Reperception,
+    pub camera: PinholeCamera,
+    /// Where the camera model came from (`camera_info + metadata`, or defaults).
+    pub camera_source: String,
+    pub frames_perceived: u64,
+    pub frames_failed: u64,
+    pub comparison: Option<PerceptionComparison>,
+    /// Replay steps re-perceived from warped images, over all pipelines.
+    pub image_steps: u64,
+    /// With image re-perception: the OpenPilot replay re-run with geometric re-perception, and
+    /// the largest difference between the two replays' deviations.
+    pub openpilot_geometric_max_abs_deviation_m: Option<f64>,
+    pub image_vs_geometric_max_diff_m: Option<f64>,
+}
+
+/// The model and its state during one analysis.
+pub(crate) struct Neural {
+    pub model: LaneModel,
+    pub cfg: NeuralConfig,
+    pub camera: PinholeCamera,
+    pub camera_source: String,
+    pub perceived: u64,
+    pub failed: u64,
+    /// Decoded frames by perception stamp, until their frame is assembled.
+    pub images: BTreeMap<TimeNs, Arc<GrayFrame>>,
+    /// Logged perception by stamp, for the comparison.
+    pub logged: BTreeMap<TimeNs, LanePerception>,
+    pub diffs: Vec<(TimeNs, f64)>,
+    pub next_id: u64,
+}
+
+/// The default camera (alc_sim's renderer) when the log does not say.
+pub(crate) fn default_camera() -> PinholeCamera {
+    PinholeCamera { focal_px: 80.0 / 25f64.to_radians().tan(), cx_px: 80.0, cy_px: 20.0, height_m: 1.22 }
+}
+
+/// The camera's offset to the left of the car's centre line (alc_sim: OpenPilot's 0.06 m).
+const CAMERA_LEFT_M: f64 = 0.06;
+
+impl Neural {
+    pub fn new(model: LaneModel, cfg: NeuralConfig) -> Self {
+        Neural { model, cfg, camera: default_camera(), camera_source: "defaults (no camera info in the log)".into(), perceived: 0, failed: 0, images: BTreeMap::new(), logged: BTreeMap::new(), diffs: Vec::new(), next_id: 0 }
+    }
+
+    /// Runs the network on a logged frame; the perception is stamped with the image's stamp.
+    pub fn perceive(&mut self, img: GrayFrame, stamp: TimeNs, topic: &str, diags: &mut Diagnostics) -> Option<LanePerception> {
+        let key = self.next_id;
+        self.next_id += 1;
+        match self.model.perceive(&img, &self.cfg.mc, key) {
+            Ok(out) => {
+                self.perceived += 1;
+                self.images.insert(stamp, Arc::new(img));
+                Some(out.to_perception(&self.model.info.lookahead_m, stamp, key))
+            }
+            Err(e) => {
+                self.failed += 1;
+                diags.push(alc_core::DiagnosticKind::Undecodable, Some(topic), Some(stamp), format!("the lane model cannot perceive this frame: {e}"));
+                None
+            }
+        }
+    }
+
+    /// Attaches the frame's image and compares the logged perception with the recomputed one.
+    pub fn assembled(&mut self, f: &mut LoggedFrame) {
+        f.image = self.images.remove(&f.stamp);
+        let near = self.logged.range(TimeNs(f.stamp.0 - 30_000_000)..=TimeNs(f.stamp.0 + 30_000_000)).min_by_key(|(t, _)| (t.0 - f.stamp.0).abs()).map(|(t, p)| (*t, p.clone()));
+        if let Some((t, logged)) = near {
+            self.logged.remove(&t);
+            if let Some(d) = compare(&logged, &f.perception) {
+                self.diffs.push((f.stamp, d));
+            }
+        }
+        // Bounded: drop what can no longer match.
+        let old = TimeNs(f.stamp.0 - 5_000_000_000);
+        self.images.retain(|t, _| *t >= old);
+        self.logged.retain(|t, _| *t >= old);
+    }
+
+    pub fn comparison(&self) -> Option<PerceptionComparison> {
+        if self.diffs.is_empty() {
+            return None;
+        }
+        let max = self.diffs.iter().copied().fold((TimeNs(0), f64::MIN), |m, d| if d.1 > m.1 { d } else { m });
+        let thr = self.cfg.mismatch_threshold_m;
+        Some(PerceptionComparison {
+            frames: self.diffs.len() as u64,
+            mean_abs_diff_m: self.diffs.iter().map(|d| d.1).sum::<f64>() / self.diffs.len() as f64,
+            max_abs_diff_m: max.1,
+            time_of_max_ns: Some(max.0),
+            threshold_m: thr,
+            frames_over_threshold: self.diffs.iter().filter(|d| d.1 > thr).count() as u64,
+        })
+    }
+}
+
+fn interp(xs: &[f32], ys: &[f32], x: f32) -> Option<f64> {
+    if xs.len() != ys.len() || xs.is_empty() || x < xs[0] || x > xs[xs.len() - 1] {
+        return None;
+    }
+    let i = xs.partition_point(|&v| v <= x).clamp(1, xs.len() - 1);
+    let (x0, x1) = (xs[i - 1], xs[i]);
+    let t = if x1 > x0 { (x - x0) / (x1 - x0) } else { 0.0 };
+    Some(f64::from(ys[i - 1] + t * (ys[i] - ys[i - 1])))
+}
+
+/// Mean |Δy| of the left and right lines at the recomputed frame's points within 30 m.
+fn compare(logged: &LanePerception, model: &LanePerception) -> Option<f64> {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for (a, b) in [(&logged.left, &model.left), (&logged.right, &model.right)] {
+        for (j, &x) in model.x_m.iter().enumerate() {
+            if x > 30.0 {
+                break;
+            }
+            if let Some(y) = interp(&logged.x_m, &a.y_m, x) {
+                sum += (y - f64::from(b.y_m[j])).abs();
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| sum / f64::from(n))
+}
+
+/// The image-level counterfactual: warp the logged frame to the replayed camera pose and run
+/// the network on it.
+pub(crate) struct ImageReperceiver<'a> {
+    pub neural: &'a mut Neural,
+    pub pipeline: u64,
+}
+
+impl Reperceive for ImageReperceiver<'_> {
+    fn reperceive(&mut self, src: &LoggedFrame, from: &Pose2, to: &Pose2, key: u64) -> Option<LanePerception> {
+        let img = src.image.as_ref()?;
+        // Camera poses: CAMERA_LEFT_M to the left of each car pose.
+        let cam = |p: &Pose2| Pose2::new(p.x_m - CAMERA_LEFT_M * p.yaw_rad.sin(), p.y_m + CAMERA_LEFT_M * p.yaw_rad.cos(), p.yaw_rad);
+        let (a, b) = (cam(from), cam(to));
+        let (dxw, dyw) = (b.x_m - a.x_m, b.y_m - a.y_m);
+        let (s, c) = a.yaw_rad.sin_cos();
+        let (dx, dy) = (dxw * c + dyw * s, -dxw * s + dyw * c);
+        let mut dyaw = b.yaw_rad - a.yaw_rad;
+        dyaw -= (dyaw / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+        let warped = alc_perceive::warp(img, &self.neural.camera, dx, dy, dyaw);
+        let n = &mut *self.neural;
+        let out = n.model.perceive(&warped, &n.cfg.mc, (1 << 40) | (self.pipeline << 32) | key).ok()?;
+        Some(out.to_perception(&n.model.info.lookahead_m, src.stamp, src.perception.frame_id))
+    }
+}
