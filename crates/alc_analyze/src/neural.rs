@@ -63,6 +63,11 @@ pub struct NeuralReport {
     /// the largest difference between the two replays' deviations.
     pub openpilot_geometric_max_abs_deviation_m: Option<f64>,
     pub image_vs_geometric_max_diff_m: Option<f64>,
+    /// The same difference over benign frames only (outside windows, not attacked by the
+    /// ground truth): largest, mean, and how many frames.
+    pub image_vs_geometric_benign_max_diff_m: Option<f64>,
+    pub image_vs_geometric_benign_mean_diff_m: Option<f64>,
+    pub image_vs_geometric_benign_frames: u64,
 }
 
 /// The model and its state during one analysis.

@@ -75,6 +75,9 @@ pub struct PerceptionSummary {
     /// Mean uncertainty per look-ahead distance, outside and inside attack windows.
     pub profile_benign: Vec<ProfileBin>,
     pub profile_windows: Vec<ProfileBin>,
+    /// The same over the frames the log's ground truth marks as attacked (empty without it).
+    #[serde(default)]
+    pub profile_attacked: Vec<ProfileBin>,
 }
 
 /// How a pipeline drove (or, for `logged`, how the logged car drove).

@@ -70,6 +70,7 @@ struct Streaming<'a> {
     detector: WindowDetector,
     profile_benign: DistanceProfile,
     profile_windows: DistanceProfile,
+    profile_attacked: DistanceProfile,
     history: FrameHistory,
     pending: Option<LoggedFrame>,
     replays: Vec<Replay>,
@@ -118,6 +119,9 @@ impl Streaming<'_> {
                 self.profile_windows.add(&f.perception);
             } else {
                 self.profile_benign.add(&f.perception);
+            }
+            if f.ground_truth.as_ref().is_some_and(|g| g.attack_active) {
+                self.profile_attacked.add(&f.perception);
             }
         }
         if let Some(a) = &analysis
@@ -187,6 +191,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         detector: WindowDetector::new(cfg.detector),
         profile_benign: DistanceProfile::new(cfg.profile_bin_m),
         profile_windows: DistanceProfile::new(cfg.profile_bin_m),
+        profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
         history: FrameHistory::default(),
         pending: None,
         replays: cfg.pipelines().into_iter().map(|p| Replay::new(p, cfg.replay, vehicle)).collect(),
@@ -277,6 +282,7 @@ fn finish(
     let mut notes = Vec::new();
     st.profile_benign.finish();
     st.profile_windows.finish();
+    st.profile_attacked.finish();
     // Windows per row.
     for row in &mut st.rows {
         row.window = windows.iter().position(|w| w.contains(row.stamp));
@@ -367,10 +373,24 @@ fn finish(
                 let mut hint = None;
                 let devs: Vec<(TimeNs, f64)> = g.steps.iter().map(|s| (s.t, centre.as_ref().map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint)))).collect();
                 let max = devs.iter().map(|d| d.1.abs()).filter(|d| d.is_finite()).reduce(f64::max);
-                let diff = devs.iter().filter_map(|(t, d)| index_of.get(t).and_then(|&i| op_rows[i]).map(|o| (o - d).abs())).filter(|d| d.is_finite()).reduce(f64::max);
-                (max, diff)
+                // |image − geometric| per frame, and whether the frame is benign: outside every
+                // window and not marked attacked by the ground truth.
+                let diffs: Vec<(f64, bool)> = devs
+                    .iter()
+                    .filter_map(|(t, d)| {
+                        let &i = index_of.get(t)?;
+                        let benign = st.rows[i].window.is_none() && st.rows[i].attack_active != Some(true);
+                        op_rows[i].map(|o| ((o - d).abs(), benign))
+                    })
+                    .filter(|d| d.0.is_finite())
+                    .collect();
+                let all = diffs.iter().map(|d| d.0).reduce(f64::max);
+                let benign: Vec<f64> = diffs.iter().filter(|d| d.1).map(|d| d.0).collect();
+                let benign_max = benign.iter().copied().reduce(f64::max);
+                let benign_mean = (!benign.is_empty()).then(|| benign.iter().sum::<f64>() / benign.len() as f64);
+                (max, DiffStats { max: all, benign_max, benign_mean, benign_frames: benign.len() as u64 })
             }
-            None => (None, None),
+            None => (None, DiffStats::default()),
         };
         NeuralReport {
             model: n.model.info.clone(),
@@ -383,7 +403,10 @@ fn finish(
             comparison: n.comparison(),
             image_steps: st.replays.iter().map(|r| r.image_steps).sum(),
             openpilot_geometric_max_abs_deviation_m: geo_max,
-            image_vs_geometric_max_diff_m: diff,
+            image_vs_geometric_max_diff_m: diff.max,
+            image_vs_geometric_benign_max_diff_m: diff.benign_max,
+            image_vs_geometric_benign_mean_diff_m: diff.benign_mean,
+            image_vs_geometric_benign_frames: diff.benign_frames,
         }
     });
     if let Some(c) = neural_report.as_ref().and_then(|n| n.comparison.as_ref()) {
@@ -415,6 +438,7 @@ fn finish(
         sigma_total_full_m: col(&|a| Some(a.sigma_total_full_m)),
         profile_benign: st.profile_benign.bins.clone(),
         profile_windows: st.profile_windows.bins.clone(),
+        profile_attacked: st.profile_attacked.bins.clone(),
     };
     if !model_available {
         notes.push("σ_model is unavailable (the log carries no model_std and no model was given): σ_total = σ_data".into());
@@ -520,4 +544,13 @@ fn metrics_of(name: &str, description: &str, devs: &[(TimeNs, f64)], threshold: 
         low_confidence_frames: 0,
         deviation_reduction_pct: None,
     }
+}
+
+/// How far the image-mode OpenPilot replay drove from the geometric one.
+#[derive(Default)]
+struct DiffStats {
+    max: Option<f64>,
+    benign_max: Option<f64>,
+    benign_mean: Option<f64>,
+    benign_frames: u64,
 }

@@ -165,7 +165,8 @@ impl LaneModel {
             pool: 2,
             frame_width_px: 160,
             frame_height_px: 80,
-            runtime: format!("ONNX Runtime {} via ort 2.0.0-rc.15 (load-dynamic{})", crate::runtime::ORT_VERSION, crate::runtime::library_path().map_or_else(String::new, |p| format!(", {p}"))),
+            // The library's version, not its path: reports stay identical across checkouts.
+            runtime: format!("ONNX Runtime {} via ort 2.0.0-rc.15 (load-dynamic)", crate::runtime::ORT_VERSION),
         };
         let expect = ((info.frame_height_px - info.crop_top_rows) / info.pool * (info.frame_width_px / info.pool)) as usize;
         if input_len != expect {

@@ -20,7 +20,7 @@ pub struct PlotSpec {
 
 pub const CONFIDENCE: PlotSpec = PlotSpec { file: "confidence.png", width: 1200, height: 500, title: "Perception confidence over time, attack windows shaded" };
 pub const UNCERTAINTY_TIME: PlotSpec = PlotSpec { file: "uncertainty_time.png", width: 1200, height: 500, title: "σ_data, σ_model and σ_total (near range) over time" };
-pub const UNCERTAINTY_DISTANCE: PlotSpec = PlotSpec { file: "uncertainty_distance.png", width: 1000, height: 600, title: "Uncertainty vs look-ahead distance, benign frames and attack windows" };
+pub const UNCERTAINTY_DISTANCE: PlotSpec = PlotSpec { file: "uncertainty_distance.png", width: 1000, height: 600, title: "Uncertainty vs look-ahead distance: outside windows, in attack windows, attacked frames (ground truth)" };
 pub const BOUNDED_LANES: PlotSpec = PlotSpec { file: "bounded_lanes.png", width: 1000, height: 700, title: "Uncertainty-bounded lanes vs the original prediction at the least confident frame" };
 pub const DEVIATION: PlotSpec = PlotSpec { file: "deviation.png", width: 1200, height: 600, title: "Lateral deviation from the lane centre vs distance" };
 pub const TRAJECTORY: PlotSpec = PlotSpec { file: "trajectory.png", width: 1200, height: 700, title: "Bird's-eye view of the trajectories" };
@@ -205,17 +205,21 @@ fn uncertainty_distance(a: &Analysis) -> Result<Plot, ReportError> {
     render(&UNCERTAINTY_DISTANCE, |root| {
         let p = &a.report.perception;
         let mid = |b: &alc_detect::ProfileBin| 0.5 * (b.x_from_m + b.x_to_m);
-        let all = p.profile_benign.iter().chain(&p.profile_windows);
+        let all = p.profile_benign.iter().chain(&p.profile_windows).chain(&p.profile_attacked);
         let x = span(all.clone().flat_map(|b| [b.x_from_m, b.x_to_m]), 0.0, 0.0..200.0);
         let y = 0.0..span(all.flat_map(|b| [b.sigma_total_m, b.sigma_data_m]), 0.08, 0.0..1.0).end;
         let mut chart = ChartBuilder::on(root).caption(UNCERTAINTY_DISTANCE.title, (FONT, 18)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y).map_err(e)?;
         chart.configure_mesh().x_desc("look-ahead distance (m)").y_desc("mean std (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
-        for (bins, tag, dashed) in [(&p.profile_benign, "benign", false), (&p.profile_windows, "attack windows", true)] {
+        let sets = [(&p.profile_benign, "outside windows", 0), (&p.profile_windows, "attack windows", 1), (&p.profile_attacked, "attacked (ground truth)", 2)];
+        for (bins, tag, kind) in sets {
             if bins.is_empty() {
                 continue;
             }
-            let w = if dashed { 3 } else { 2 };
-            let style = |c: RGBColor| if dashed { c.mix(0.55).stroke_width(w) } else { c.stroke_width(w) };
+            let style = |c: RGBColor| match kind {
+                0 => c.stroke_width(2),
+                1 => c.mix(0.55).stroke_width(3),
+                _ => c.mix(0.35).stroke_width(5),
+            };
             draw_runs(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_data_m)))), style(BLUE), &format!("σ_data, {tag}"))?;
             let model = runs(bins.iter().map(|b| (mid(b), b.sigma_model_m)));
             if !model.is_empty() {

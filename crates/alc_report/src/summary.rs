@@ -190,6 +190,10 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
     d.table(&["quantity", "min", "p5", "mean", "max"], rows);
     d.p(format!("σ_model source: `{}`.", p.sigma_model_source));
 
+    if let Some(n) = &r.neural {
+        neural_section(&mut d, r, n);
+    }
+
     d.h(2, "Attack windows");
     let c = &r.config.detector;
     d.p(format!(
@@ -214,9 +218,14 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
 
     d.h(2, "Counterfactual replays");
     d.p(format!(
-        "Deviation is measured from the lane centre ({}); a lane departure is |deviation| > {:.3} m. Each replay starts from the logged state and drives the vehicle model closed loop, re-perceiving the logged lanes from the replayed pose.",
+        "Deviation is measured from the lane centre ({}); a lane departure is |deviation| > {:.3} m. Each replay starts from the logged state and drives the vehicle model closed loop, {}.",
         r.reference.centre_source.as_ref().map_or_else(|| "unavailable".to_owned(), wire_name),
-        r.reference.departure_threshold_m
+        r.reference.departure_threshold_m,
+        match r.neural.as_ref().map(|n| n.reperception) {
+            Some(alc_analyze::Reperception::Image) => "re-perceiving each frame by warping its camera image to the replayed pose and running the lane model on it",
+            Some(alc_analyze::Reperception::Geometric) => "re-perceiving the lane model's lanes geometrically from the replayed pose",
+            None => "re-perceiving the logged lanes from the replayed pose",
+        }
     ));
     d.table(&["pipeline", "what", "max |dev| (m)", "at (s)", "departs", "first departure (s)", "mean |dev| (m)", "reduction vs OpenPilot (%)", "min speed (m/s)", "low-confidence frames", "MPC failures"], pipeline_rows(r));
 
@@ -228,4 +237,54 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
     d.h(2, "Configuration");
     d.blocks.push(Block::Code(serde_json::to_string_pretty(&r.config).unwrap_or_default()));
     d
+}
+
+fn neural_section(d: &mut Doc, r: &Report, n: &alc_analyze::NeuralReport) {
+    d.h(2, "Neural perception");
+    d.p(format!(
+        "The logged camera frames were run through the lane model; its outputs replaced the logged perception in the analysis above, the windows and the replays. {} of {} frames perceived, {} failed.",
+        n.frames_perceived,
+        n.frames_perceived + n.frames_failed,
+        n.frames_failed
+    ));
+    let m = &n.model;
+    let look: Vec<String> = m.lookahead_m.iter().map(|x| format!("{x}")).collect();
+    let c = &n.camera;
+    d.table(
+        &["field", "value"],
+        vec![
+            vec!["model".into(), format!("`{}`", m.path)],
+            vec!["sha256".into(), format!("`{}`", m.sha256)],
+            vec!["producer".into(), m.producer.clone().unwrap_or_else(|| "–".into())],
+            vec!["look-ahead (m)".into(), look.join(", ")],
+            vec!["runtime".into(), m.runtime.clone()],
+            vec!["MC dropout".into(), format!("T = {}, p = {}, seed {}", n.mc.samples, n.mc.rate, n.mc.seed)],
+            vec!["replay re-perception".into(), wire_name(&n.reperception)],
+            vec!["camera".into(), format!("f = {:.1} px, c = ({:.1}, {:.1}) px, height {:.2} m ({})", c.focal_px, c.cx_px, c.cy_px, c.height_m, n.camera_source)],
+            vec!["replay steps from warped images".into(), n.image_steps.to_string()],
+        ],
+    );
+    match &n.comparison {
+        Some(cmp) => d.p(format!(
+            "Logged vs recomputed perception (left and right lines within 30 m, {} frames): mean |Δy| {} m, largest {} m at {} s; {} frames over the {:.2} m threshold{}.",
+            cmp.frames,
+            f(cmp.mean_abs_diff_m, 3),
+            f(cmp.max_abs_diff_m, 3),
+            rel(r, cmp.time_of_max_ns),
+            cmp.frames_over_threshold,
+            cmp.threshold_m,
+            if cmp.frames_over_threshold > 0 { " (a forensic finding)" } else { "" }
+        )),
+        None => d.p("The log carries no perception of its own to compare with."),
+    }
+    if n.image_vs_geometric_max_diff_m.is_some() {
+        d.p(format!(
+            "Image vs geometric re-perception, OpenPilot replay: max |deviation| {} m with geometric re-perception; the two replays' deviations differ by at most {} m over the drive, and on the {} benign frames by {} m at most, {} m on average.",
+            of(n.openpilot_geometric_max_abs_deviation_m, 3),
+            of(n.image_vs_geometric_max_diff_m, 3),
+            n.image_vs_geometric_benign_frames,
+            of(n.image_vs_geometric_benign_max_diff_m, 3),
+            of(n.image_vs_geometric_benign_mean_diff_m, 3)
+        ));
+    }
 }
