@@ -204,3 +204,21 @@ fn a_missing_onnx_runtime_says_how_to_install_it() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nope.so"), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn an_uncertainty_threshold_flags_the_patch_and_not_the_benign_drive() {
+    // The hand-made patch barely moves the confidence (one line stays confident), but σ_total
+    // rises: a σ_total entry threshold catches it without flagging the benign drive.
+    let with_sigma = |seed| {
+        let mut cfg = neural_cfg(Reperception::Geometric, seed);
+        cfg.detector.enter_sigma_m = Some(0.16);
+        cfg
+    };
+    let a = analyze(&drives().attacked, &with_sigma(0), &mut |_| {}).expect("analyses");
+    assert_eq!(a.report.attack_windows.len(), 1, "{:?}", a.report.attack_windows);
+    let d = a.report.detection.as_ref().expect("ground truth");
+    assert!(d.frame_precision.expect("precision") > 0.9, "{d:?}");
+    assert_eq!(d.false_windows, 0);
+    let b = analyze(&drives().benign, &with_sigma(0), &mut |_| {}).expect("analyses");
+    assert!(b.report.attack_windows.is_empty(), "{:?}", b.report.attack_windows);
+}

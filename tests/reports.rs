@@ -1,5 +1,6 @@
 //! `reports/` holds the example reports of the bundled fixtures, made by
-//! `scripts/regen-reports.sh` (an `audit` of fixtures/sim). This test makes them again and fails
+//! `scripts/regen-reports.sh` (an `audit` of fixtures/sim, and the neural example analysed from a
+//! generated rendered drive). This test makes them again and fails
 //! when any committed file differs, so the examples always show what the tool produces now.
 
 mod common;
@@ -37,10 +38,27 @@ fn example_reports_match_their_generator() {
     fixtures.sort();
     let o = bin().current_dir(repo_root()).arg("audit").args(&fixtures).args(["-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The neural example (arguments as in scripts/regen-reports.sh); its log is generated.
+    let generated = repo_root().join("fixtures/generated");
+    std::fs::create_dir_all(&generated).expect("fixtures/generated");
+    let log = "fixtures/generated/neural-drp-left.mcap";
+    let o = bin()
+        .current_dir(repo_root())
+        .args(["simulate", "--perception", "neural", "--model", "fixtures/model/lane_mlp.onnx", "--attack", "drp", "--patch-start-m", "150", "--duration-s", "12", "-o", log])
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let neural_out = out.join("neural-drp-left");
+    let o = bin()
+        .current_dir(repo_root())
+        .args(["analyze", log, "--model", "fixtures/model/lane_mlp.onnx", "--enter-sigma-m", "0.16", "--no-html", "--no-parquet", "--quiet", "-o", neural_out.to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let committed = repo_root().join("reports");
     let want = files(&out);
     assert_eq!(files(&committed), want, "the set of files in reports/ differs; run scripts/regen-reports.sh");
-    assert!(want.iter().filter(|f| f.extension().is_some_and(|x| x == "png")).count() >= 6 * 6);
+    assert!(want.iter().filter(|f| f.extension().is_some_and(|x| x == "png")).count() >= 7 * 6);
     for f in &want {
         let a = std::fs::read(committed.join(f)).expect("reads");
         let b = std::fs::read(out.join(f)).expect("reads");
