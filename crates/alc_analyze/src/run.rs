@@ -409,18 +409,18 @@ fn finish(
             image_vs_geometric_benign_frames: diff.benign_frames,
         }
     });
-    if let Some(c) = neural_report.as_ref().and_then(|n| n.comparison.as_ref()) {
-        if c.frames_over_threshold > 0 {
-            let t0 = st.rows.first().map_or(0, |r| r.stamp.0);
-            notes.push(format!(
-                "forensic finding: the logged perception disagrees with the lane model's on the logged frames by more than {:.2} m in {} of {} frames (largest {:.2} m at {:.2} s)",
-                c.threshold_m,
-                c.frames_over_threshold,
-                c.frames,
-                c.max_abs_diff_m,
-                c.time_of_max_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9)
-            ));
-        }
+    if let Some(c) = neural_report.as_ref().and_then(|n| n.comparison.as_ref())
+        && c.frames_over_threshold > 0
+    {
+        let t0 = st.rows.first().map_or(0, |r| r.stamp.0);
+        notes.push(format!(
+            "forensic finding: the logged perception disagrees with the lane model's on the logged frames by more than {:.2} m in {} of {} frames (largest {:.2} m at {:.2} s)",
+            c.threshold_m,
+            c.frames_over_threshold,
+            c.frames,
+            c.max_abs_diff_m,
+            c.time_of_max_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9)
+        ));
     }
     let perception = PerceptionSummary {
         frames: st.rows.len() as u64,

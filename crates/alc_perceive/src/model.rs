@@ -53,6 +53,9 @@ pub struct ModelInfo {
     pub runtime: String,
 }
 
+/// The network's raw outputs for a batch, row-major: means, stds, probabilities.
+pub type RawOutputs = (Vec<f32>, Vec<f32>, Vec<f32>);
+
 /// One frame's neural perception.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NeuralOutput {
@@ -73,7 +76,7 @@ struct Mix(u64);
 
 impl Mix {
     fn new(seed: u64, frame: u64, sample: u64) -> Self {
-        let mut m = Mix(seed ^ 0x5EED_0F_A1C0);
+        let mut m = Mix(seed ^ 0x005E_ED0F_A1C0);
         let a = m.next() ^ frame.wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let mut m = Mix(a);
         let b = m.next() ^ sample.wrapping_mul(0xD1B5_4A32_D192_ED03);
@@ -198,7 +201,7 @@ impl LaneModel {
     }
 
     /// Runs the network on a batch: `inputs` rows and per-row masks (one `Vec` per mask input).
-    pub fn run(&mut self, inputs: &[Vec<f32>], masks: &[Vec<Vec<f32>>]) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>), PerceiveError> {
+    pub fn run(&mut self, inputs: &[Vec<f32>], masks: &[Vec<Vec<f32>>]) -> Result<RawOutputs, PerceiveError> {
         let b = inputs.len();
         let n = self.info.input_len;
         let flat: Vec<f32> = inputs.iter().flat_map(|r| r.iter().copied()).collect();
