@@ -222,3 +222,41 @@ fn an_uncertainty_threshold_flags_the_patch_and_not_the_benign_drive() {
     let b = analyze(&drives().benign, &with_sigma(0), &mut |_| {}).expect("analyses");
     assert!(b.report.attack_windows.is_empty(), "{:?}", b.report.attack_windows);
 }
+
+#[test]
+fn a_corrupt_camera_frame_is_reported_and_the_rest_analysed() {
+    use alc_core::StreamRecord;
+    use alc_sim::topics;
+    // A 4 s camera drive written by hand, with frame 40's JPEG cut to 100 bytes.
+    let log = drives().dir.join("corrupt-frame.mcap");
+    let cfg = alc_sim::SimConfig { duration_s: 4.0, camera: true, ..alc_sim::SimConfig::default() };
+    let mut w = alc_ingest::LogWriter::create(&log, alc_ingest::WireEncoding::Json).expect("creates");
+    let mut k = 0;
+    let mut bad_stamp = None;
+    alc_sim::run(&cfg, |f| {
+        w.write(topics::PERCEPTION, f.t, &StreamRecord::Perception(f.perception.clone()))?;
+        w.write(topics::VEHICLE_STATE, f.t, &StreamRecord::VehicleState(f.vehicle_state.clone()))?;
+        w.write(topics::POSE, f.t, &StreamRecord::Pose(f.pose.clone()))?;
+        w.write(topics::GROUND_TRUTH, f.t, &StreamRecord::GroundTruth(f.ground_truth.clone()))?;
+        let mut img = f.image.clone().expect("camera frame");
+        if k == 40 {
+            img.data.truncate(100);
+            img.data_len = img.data.len();
+            bad_stamp = Some(img.header.stamp);
+        }
+        w.write(topics::IMAGE, f.t, &StreamRecord::Image(img))?;
+        k += 1;
+        Ok(())
+    })
+    .expect("simulates");
+    w.finish().expect("finishes");
+    let a = analyze(&log, &neural_cfg(Reperception::Image, 0), &mut |_| {}).expect("the readable frames are analysed");
+    let n = a.report.neural.as_ref().expect("neural");
+    assert_eq!((n.frames_perceived, n.frames_failed), (79, 1));
+    assert_eq!(a.rows.len(), 79);
+    let d = a.report.diagnostics.iter().find(|d| d.topic.as_deref() == Some(topics::IMAGE) && d.kind == alc_core::DiagnosticKind::Undecodable).unwrap_or_else(|| panic!("{:?}", a.report.diagnostics));
+    assert_eq!(d.time_ns, bad_stamp);
+    assert_eq!(d.count, 1);
+    // The camera model fell back to the defaults (no CameraInfo in this log) and says so.
+    assert!(n.camera_source.starts_with("defaults"), "{}", n.camera_source);
+}
