@@ -50,7 +50,7 @@ fn drives() -> &'static Drives {
 
 fn neural_cfg(reperception: Reperception, seed: u64) -> AnalyzeConfig {
     let mut cfg = AnalyzeConfig { variants: Vec::new(), seed, ..AnalyzeConfig::default() };
-    cfg.neural = Some(NeuralConfig { model: model_path().display().to_string(), mc: McDropout { samples: 20, rate: 0.2, seed }, reperception, mismatch_threshold_m: 0.3 });
+    cfg.neural = Some(NeuralConfig { model: model_path().display().to_string(), mc: McDropout { samples: 20, rate: 0.2, seed }, reperception, mismatch_threshold_m: 0.3, camera_height_m: None });
     cfg
 }
 
@@ -259,4 +259,19 @@ fn a_corrupt_camera_frame_is_reported_and_the_rest_analysed() {
     assert_eq!(d.count, 1);
     // The camera model fell back to the defaults (no CameraInfo in this log) and says so.
     assert!(n.camera_source.starts_with("defaults"), "{}", n.camera_source);
+}
+
+#[test]
+fn the_camera_mounting_height_can_be_given_and_is_checked() {
+    let mut cfg = neural_cfg(Reperception::Image, 0);
+    cfg.neural.as_mut().expect("neural").camera_height_m = Some(1.30);
+    let a = analyze(&drives().benign, &cfg, &mut |_| {}).expect("analyses");
+    let n = a.report.neural.as_ref().expect("neural");
+    assert_eq!(n.camera.height_m, 1.30);
+    assert!(n.camera_source.contains("1.3 m as configured"), "{}", n.camera_source);
+    cfg.neural.as_mut().expect("neural").camera_height_m = Some(12.0);
+    match analyze(&drives().benign, &cfg, &mut |_| {}) {
+        Err(AnalyzeError::Config(msg)) => assert!(msg.contains("camera height 12"), "{msg}"),
+        other => panic!("expected a config error, got {:?}", other.map(|a| a.report.input.path)),
+    }
 }

@@ -69,6 +69,7 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
                 ReperceptionArg::Geometric => alc_analyze::Reperception::Geometric,
             },
             mismatch_threshold_m: a.mismatch_threshold_m,
+            camera_height_m: a.camera_height_m,
         }),
         None => None,
     };

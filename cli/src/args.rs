@@ -144,6 +144,10 @@ pub struct AnalysisArgs {
     /// the lines within 30 m) is reported as a finding.
     #[arg(long, default_value_t = 0.3, value_name = "M")]
     pub mismatch_threshold_m: f64,
+    /// With `--model`: the camera's mounting height above the road, m (CameraInfo does not
+    /// carry it; default: the simulator's 1.22 m).
+    #[arg(long, value_name = "M")]
+    pub camera_height_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]

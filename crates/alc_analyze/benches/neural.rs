@@ -54,7 +54,7 @@ fn main() {
         println!("network per frame (T = {t:2}): {:.2} ms ({:.0} frames/s)", per * 1e3, 1.0 / per);
     }
 
-    let neural = |reperception| Some(NeuralConfig { model: model.display().to_string(), mc, reperception, mismatch_threshold_m: 0.3 });
+    let neural = |reperception| Some(NeuralConfig { model: model.display().to_string(), mc, reperception, mismatch_threshold_m: 0.3, camera_height_m: None });
     for (label, reperception, variants) in [
         ("perception only, geometric replays", Reperception::Geometric, vec![]),
         ("image re-perception, 2 replays + check", Reperception::Image, vec![]),

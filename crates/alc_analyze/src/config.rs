@@ -143,6 +143,16 @@ impl AnalyzeConfig {
         if !(self.departure_threshold_m > 0.0) {
             return Err("the departure threshold must be positive".into());
         }
+        if let Some(n) = &self.neural {
+            if !(n.mismatch_threshold_m > 0.0) {
+                return Err(format!("the mismatch threshold {} m must be positive", n.mismatch_threshold_m));
+            }
+            if let Some(h) = n.camera_height_m
+                && !(0.2..=5.0).contains(&h)
+            {
+                return Err(format!("camera height {h} m is not in 0.2..5 m"));
+            }
+        }
         Ok(())
     }
 }

@@ -31,6 +31,10 @@ pub struct NeuralConfig {
     pub reperception: Reperception,
     /// A logged-vs-recomputed difference above this is a finding, m.
     pub mismatch_threshold_m: f64,
+    /// The camera's mounting height above the road, m (`CameraInfo` does not carry it); `None`:
+    /// the simulator's 1.22 m.
+    #[serde(default)]
+    pub camera_height_m: Option<f64>,
 }
 
 /// How the logged perception compares with the recomputed one (left and right lines, mean
@@ -96,7 +100,11 @@ const CAMERA_LEFT_M: f64 = 0.06;
 
 impl Neural {
     pub fn new(model: LaneModel, cfg: NeuralConfig) -> Self {
-        Neural { model, cfg, camera: default_camera(), camera_source: "defaults (no camera info in the log)".into(), perceived: 0, failed: 0, images: BTreeMap::new(), logged: BTreeMap::new(), diffs: Vec::new(), next_id: 0 }
+        let mut camera = default_camera();
+        if let Some(h) = cfg.camera_height_m {
+            camera.height_m = h;
+        }
+        Neural { model, cfg, camera, camera_source: "defaults (no camera info in the log)".into(), perceived: 0, failed: 0, images: BTreeMap::new(), logged: BTreeMap::new(), diffs: Vec::new(), next_id: 0 }
     }
 
     /// Runs the network on a logged frame; the perception is stamped with the image's stamp.

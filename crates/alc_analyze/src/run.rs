@@ -226,7 +226,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
                 StreamRecord::CameraInfo(ci) => {
                     if n.camera_source.starts_with("defaults") {
                         n.camera = alc_perceive::PinholeCamera { focal_px: ci.k[0], cx_px: ci.k[2], cy_px: ci.k[5], height_m: n.camera.height_m };
-                        n.camera_source = format!("camera info on `{}` (mounting height {} m assumed)", ev.topic, n.camera.height_m);
+                        n.camera_source = format!("camera info on `{}` (mounting height {} m {})", ev.topic, n.camera.height_m, if n.cfg.camera_height_m.is_some() { "as configured" } else { "assumed" });
                     }
                 }
                 _ => st.assembler.push(&ev),
