@@ -5,7 +5,8 @@
 //! warped to the replayed viewpoint (the image-level counterfactual), or, as an option, by
 //! moving the recomputed lane points geometrically.
 
-use alc_core::{Diagnostics, GrayFrame, LanePerception, Pose2, TimeNs};
+use alc_core::{Diagnostics, GrayFrame, ImageHeader, LanePerception, Pose2, StreamKind, StreamRecord, TimeNs};
+use alc_ingest::StreamEvent;
 use alc_perceive::{LaneModel, McDropout, ModelInfo, PinholeCamera};
 use alc_replay::{LoggedFrame, Reperceive};
 use schemars::JsonSchema;
@@ -92,11 +93,12 @@ pub(crate) struct Neural {
 
 /// The default camera (alc_sim's renderer) when the log does not say.
 pub(crate) fn default_camera() -> PinholeCamera {
-    PinholeCamera { focal_px: 80.0 / 25f64.to_radians().tan(), cx_px: 80.0, cy_px: 20.0, height_m: 1.22 }
+    let c = alc_sim::render::Camera::default();
+    PinholeCamera { focal_px: c.focal_px, cx_px: c.cx_px, cy_px: c.cy_px, height_m: c.height_m }
 }
 
-/// The camera's offset to the left of the car's centre line (alc_sim: OpenPilot's 0.06 m).
-const CAMERA_LEFT_M: f64 = 0.06;
+/// The camera's offset to the left of the car's centre line (alc_sim's, OpenPilot's 0.06 m).
+use alc_sim::CAMERA_LEFT_M;
 
 impl Neural {
     pub fn new(model: LaneModel, cfg: NeuralConfig) -> Self {
@@ -107,21 +109,52 @@ impl Neural {
         Neural { model, cfg, camera, camera_source: "defaults (no camera info in the log)".into(), perceived: 0, failed: 0, images: BTreeMap::new(), logged: BTreeMap::new(), diffs: Vec::new(), next_id: 0 }
     }
 
-    /// Runs the network on a logged frame; the perception is stamped with the image's stamp.
-    pub fn perceive(&mut self, img: GrayFrame, stamp: TimeNs, topic: &str, diags: &mut Diagnostics) -> Option<LanePerception> {
-        let key = self.next_id;
-        self.next_id += 1;
-        match self.model.perceive(&img, &self.cfg.mc, key) {
-            Ok(out) => {
-                self.perceived += 1;
-                self.images.insert(stamp, Arc::new(img));
-                Some(out.to_perception(&self.model.info.lookahead_m, stamp, key))
+    /// Takes one stream event: a camera frame becomes the network's perception event (stamped
+    /// with the image's stamp); the logged perception is kept for the comparison; camera info
+    /// sets the camera model. Every other event is handed back for the frame assembler.
+    pub fn on_event(&mut self, ev: StreamEvent, diags: &mut Diagnostics) -> Option<StreamEvent> {
+        match &ev.record {
+            StreamRecord::Image(img) => {
+                let stamp = img.header.stamp;
+                let p = self.perceive(img, stamp, &ev.topic, diags)?;
+                Some(StreamEvent { kind: StreamKind::Perception, record: StreamRecord::Perception(p), ..ev })
             }
-            Err(e) => {
-                self.failed += 1;
-                diags.push(alc_core::DiagnosticKind::Undecodable, Some(topic), Some(stamp), format!("the lane model cannot perceive this frame: {e}"));
+            StreamRecord::Perception(p) => {
+                self.logged.insert(p.header.stamp, p.clone());
                 None
             }
+            StreamRecord::CameraInfo(ci) => {
+                if self.camera_source.starts_with("defaults") {
+                    self.camera = PinholeCamera { focal_px: ci.k[0], cx_px: ci.k[2], cy_px: ci.k[5], height_m: self.camera.height_m };
+                    self.camera_source = format!("camera info on `{}` (mounting height {} m {})", ev.topic, self.camera.height_m, if self.cfg.camera_height_m.is_some() { "as configured" } else { "assumed" });
+                }
+                None
+            }
+            _ => Some(ev),
+        }
+    }
+
+    /// Decodes a logged frame and runs the network on it; a frame that cannot be decoded or
+    /// perceived is counted and reported at its stamp.
+    fn perceive(&mut self, img: &ImageHeader, stamp: TimeNs, topic: &str, diags: &mut Diagnostics) -> Option<LanePerception> {
+        let mut fail = |message: String| {
+            self.failed += 1;
+            diags.push(alc_core::DiagnosticKind::Undecodable, Some(topic), Some(stamp), message);
+            None
+        };
+        let gray = match alc_perceive::decode(&img.format, &img.data) {
+            Ok(g) => g,
+            Err(e) => return fail(e.to_string()),
+        };
+        let key = self.next_id;
+        self.next_id += 1;
+        match self.model.perceive(&gray, &self.cfg.mc, key) {
+            Ok(out) => {
+                self.perceived += 1;
+                self.images.insert(stamp, Arc::new(gray));
+                Some(out.to_perception(&self.model.info.lookahead_m, stamp, key))
+            }
+            Err(e) => fail(format!("the lane model cannot perceive this frame: {e}")),
         }
     }
 

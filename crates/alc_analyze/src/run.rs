@@ -10,7 +10,7 @@ use crate::config::AnalyzeConfig;
 use crate::error::AnalyzeError;
 use crate::neural::{ImageReperceiver, Neural, NeuralReport, Reperception};
 use crate::report::*;
-use alc_core::{Diagnostics, StreamKind, StreamRecord, TimeNs};
+use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
 use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, PipelineKind, Replay, ReplayStep};
@@ -204,34 +204,11 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     };
     let mut frame_diags = Diagnostics::default();
     let summary = read_streams(&mut log, &opts, &mut diags, |ev| {
-        if let Some(n) = &mut st.neural {
-            match &ev.record {
-                StreamRecord::Image(img) => {
-                    let stamp = img.header.stamp;
-                    match alc_perceive::decode(&img.format, &img.data) {
-                        Ok(gray) => {
-                            if let Some(p) = n.perceive(gray, stamp, &ev.topic, &mut frame_diags) {
-                                st.assembler.push(&alc_ingest::StreamEvent { kind: StreamKind::Perception, topic: ev.topic.clone(), log_time: ev.log_time, record: StreamRecord::Perception(p) });
-                            }
-                        }
-                        Err(e) => {
-                            n.failed += 1;
-                            frame_diags.push(alc_core::DiagnosticKind::Undecodable, Some(&ev.topic), Some(stamp), e.to_string());
-                        }
-                    }
-                }
-                StreamRecord::Perception(p) => {
-                    n.logged.insert(p.header.stamp, p.clone());
-                }
-                StreamRecord::CameraInfo(ci) => {
-                    if n.camera_source.starts_with("defaults") {
-                        n.camera = alc_perceive::PinholeCamera { focal_px: ci.k[0], cx_px: ci.k[2], cy_px: ci.k[5], height_m: n.camera.height_m };
-                        n.camera_source = format!("camera info on `{}` (mounting height {} m {})", ev.topic, n.camera.height_m, if n.cfg.camera_height_m.is_some() { "as configured" } else { "assumed" });
-                    }
-                }
-                _ => st.assembler.push(&ev),
-            }
-        } else {
+        let ev = match &mut st.neural {
+            Some(n) => n.on_event(ev, &mut frame_diags),
+            None => Some(ev),
+        };
+        if let Some(ev) = ev {
             st.assembler.push(&ev);
         }
         while let Some(f) = st.assembler.pop() {
@@ -321,9 +298,9 @@ fn finish(
             let Some(&i) = index_of.get(&step.t) else { continue };
             let dev = centre.as_ref().map_or(f64::NAN, |c| c.deviation(step.pose.x_m, step.pose.y_m, &mut hint));
             if let Some(road) = &logged_road {
-                let d = road.project(step.pose.x_m, step.pose.y_m, hint_logged).lateral_m;
-                hint_logged = Some(road.project(step.pose.x_m, step.pose.y_m, hint_logged).index);
-                from_logged = Some(from_logged.map_or(d.abs(), |m: f64| m.max(d.abs())));
+                let proj = road.project(step.pose.x_m, step.pose.y_m, hint_logged);
+                hint_logged = Some(proj.index);
+                from_logged = Some(from_logged.map_or(proj.lateral_m.abs(), |m: f64| m.max(proj.lateral_m.abs())));
             }
             devs.push((step.t, dev));
             st.rows[i].pipelines[p] = Some(pipeline_row(step, dev));

@@ -250,20 +250,18 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         let (cx, cy) = (s.x_m - CAMERA_LEFT_M * sin, s.y_m + CAMERA_LEFT_M * cos);
         let cam_proj = road.project(cx, cy, hint);
         let cam = CameraPose { x_m: cx, y_m: cy, yaw_rad: s.yaw_rad, s_m: cam_proj.s_m, lateral_m: cam_proj.lateral_m };
-        let pixels = renderer.as_ref().map(|r| r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s));
-        let (frame, truth) = match (&mut model, &pixels) {
-            (Some((m, mc)), Some(px)) => {
-                let img = alc_perceive::GrayImage { width: Camera::default().width_px, height: Camera::default().height_px, pixels: px.clone() };
-                let out = m.perceive(&img, mc, k as u64).map_err(|e| SimError::Config(format!("neural perception at frame {k}: {e}")))?;
+        let rendered = renderer.as_ref().map(|r| alc_perceive::GrayImage { width: r.camera.width_px, height: r.camera.height_px, pixels: r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s) });
+        let (frame, truth) = match (&mut model, &rendered) {
+            (Some((m, mc)), Some(img)) => {
+                let out = m.perceive(img, mc, k as u64).map_err(|e| SimError::Config(format!("neural perception at frame {k}: {e}")))?;
                 let intensity = cfg.attack.as_ref().map_or(0.0, |a| patch_in_view(a, cam.s_m));
                 (out.to_perception(&m.info.lookahead_m, t, k as u64), FrameTruth { attack_intensity: intensity })
             }
             _ => perception.perceive(&road, &cam, t, FRAME_S, cfg.attack.as_ref()),
         };
-        let image = match &pixels {
-            Some(px) => {
-                let c = Camera::default();
-                let data = encode_jpeg(px, c.width_px, c.height_px).map_err(|e| SimError::Config(format!("JPEG encoding: {e}")))?;
+        let image = match &rendered {
+            Some(img) => {
+                let data = encode_jpeg(&img.pixels, img.width, img.height).map_err(|e| SimError::Config(format!("JPEG encoding: {e}")))?;
                 Some(ImageHeader { header: Header { stamp: t, frame_id: "camera_front".into() }, format: "jpeg".into(), data_len: data.len(), data })
             }
             None => None,
