@@ -4,14 +4,12 @@
 //!
 //! CPU time is the main thread's from /proc/self/schedstat (the analysis is single-threaded).
 
+mod common;
+
 use alc_analyze::{analyze, AnalyzeConfig, Variant};
 use alc_ingest::WireEncoding;
 use alc_sim::{simulate_to_log, AttackSide, DrpAttack, PerceptionParams, SimConfig};
-use std::time::Instant;
 
-fn cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
-}
 
 fn main() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -28,17 +26,10 @@ fn main() {
     println!("input: 60 s straight drive at 29 m/s, DRP patch at 800 m, 192-point perception, JSON MCAP {:.1} MB", size as f64 / 1e6);
     for (label, variants) in [("openpilot + mitigated", vec![]), ("openpilot + mitigated + 7 variants", Variant::ALL.to_vec())] {
         let cfg = AnalyzeConfig { variants, ..AnalyzeConfig::default() };
-        let mut runs = Vec::new();
-        for _ in 0..5 {
-            let (c0, t0) = (cpu_ns(), Instant::now());
+        let (cpu, wall) = common::median_run(5, || {
             let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
-            let wall = t0.elapsed().as_secs_f64();
-            let cpu = cpu_ns().zip(c0).map_or(wall, |(c1, c0)| (c1 - c0) as f64 * 1e-9);
             assert_eq!(a.rows.len(), 1200);
-            runs.push((cpu, wall));
-        }
-        runs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let (cpu, wall) = runs[runs.len() / 2];
+        });
         println!("analyze ({label:34}): median CPU {cpu:.3} s, wall {wall:.3} s, {:.0} frames/s ({:.0}x real time), {:.0} us/frame", 1200.0 / cpu, 60.0 / cpu, cpu / 1200.0 * 1e6);
     }
 }

@@ -6,6 +6,8 @@
 //! The network and the analysis run on one thread; the figures are per core.
 //! `cargo bench -p alc_analyze --bench neural`
 
+mod common;
+
 use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Reperception, Variant};
 use alc_ingest::WireEncoding;
 use alc_perceive::{GrayImage, LaneModel, McDropout};
@@ -13,14 +15,6 @@ use alc_sim::{simulate_to_log, AttackSide, DrpAttack, NeuralPerception, SimConfi
 use std::path::PathBuf;
 use std::time::Instant;
 
-fn cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
-}
-
-fn median(mut v: Vec<(f64, f64)>) -> (f64, f64) {
-    v.sort_by(|a, b| a.0.total_cmp(&b.0));
-    v[v.len() / 2]
-}
 
 fn main() {
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx");
@@ -61,16 +55,10 @@ fn main() {
         ("image re-perception, 2 replays + 7 variants", Reperception::Image, Variant::ALL.to_vec()),
     ] {
         let cfg = AnalyzeConfig { variants, neural: neural(reperception), ..AnalyzeConfig::default() };
-        let mut runs = Vec::new();
-        for _ in 0..3 {
-            let (c0, t0) = (cpu_ns(), Instant::now());
+        let (cpu, wall) = common::median_run(3, || {
             let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
-            let wall = t0.elapsed().as_secs_f64();
-            let cpu = cpu_ns().zip(c0).map_or(wall, |(c1, c0)| (c1 - c0) as f64 * 1e-9);
             assert_eq!(a.rows.len(), 400);
-            runs.push((cpu, wall));
-        }
-        let (cpu, wall) = median(runs);
+        });
         println!("analyze --model, T = 20 ({label:44}): median CPU {cpu:.2} s, wall {wall:.2} s, {:.0} frames/s ({:.1}x the 20 Hz camera)", 400.0 / wall, 400.0 / wall / 20.0);
     }
 }
