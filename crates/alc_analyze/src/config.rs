@@ -2,7 +2,8 @@
 
 use alc_detect::DetectorConfig;
 use alc_plan::{DesiredPathMode, FrameSourceMode, MitigationConfig};
-use alc_replay::{PipelineKind, PipelineSpec, ReplayConfig};
+use alc_engine::{Pipeline, StackKind};
+use alc_replay::ReplayConfig;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -110,15 +111,10 @@ impl Default for AnalyzeConfig {
 
 impl AnalyzeConfig {
     /// The pipelines to replay: OpenPilot, the paper's method, then the variants.
-    pub fn pipelines(&self) -> Vec<PipelineSpec> {
-        let mut v = vec![
-            PipelineSpec { name: "openpilot".into(), kind: PipelineKind::OpenPilot },
-            PipelineSpec { name: "mitigated".into(), kind: PipelineKind::Mitigated { config: self.mitigation } },
-        ];
-        for var in &self.variants {
-            v.push(PipelineSpec { name: var.name().into(), kind: PipelineKind::Mitigated { config: var.config(&self.mitigation) } });
-        }
-        v
+    pub fn pipelines(&self) -> Vec<(Pipeline, StackKind)> {
+        let mut v = vec![Pipeline::OPENPILOT, Pipeline::MITIGATED];
+        v.extend(self.variants.iter().filter_map(|var| Pipeline::from_name(var.name())));
+        v.into_iter().map(|p| (p, p.stack(&self.mitigation))).collect()
     }
 
     /// Validates values a user may set (NaN fails every check).

@@ -7,7 +7,8 @@
 
 use alc_core::{Diagnostics, GrayFrame, ImageHeader, LanePerception, Pose2, StreamKind, StreamRecord, TimeNs};
 use alc_ingest::StreamEvent;
-use alc_perceive::{LaneModel, McDropout, ModelInfo, PinholeCamera};
+use alc_perceive::{LaneModel, McDropout, ModelInfo};
+use alc_world::Camera;
 use alc_replay::{LoggedFrame, Reperceive};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -56,7 +57,7 @@ pub struct NeuralReport {
     pub model: ModelInfo,
     pub mc: McDropout,
     pub reperception: Reperception,
-    pub camera: PinholeCamera,
+    pub camera: Camera,
     /// Where the camera model came from (`camera_info + metadata`, or defaults).
     pub camera_source: String,
     pub frames_perceived: u64,
@@ -79,7 +80,7 @@ pub struct NeuralReport {
 pub(crate) struct Neural {
     pub model: LaneModel,
     pub cfg: NeuralConfig,
-    pub camera: PinholeCamera,
+    pub camera: Camera,
     pub camera_source: String,
     pub perceived: u64,
     pub failed: u64,
@@ -91,18 +92,9 @@ pub(crate) struct Neural {
     pub next_id: u64,
 }
 
-/// The default camera (alc_sim's renderer) when the log does not say.
-pub(crate) fn default_camera() -> PinholeCamera {
-    let c = alc_sim::render::Camera::default();
-    PinholeCamera { focal_px: c.focal_px, cx_px: c.cx_px, cy_px: c.cy_px, height_m: c.height_m }
-}
-
-/// The camera's offset to the left of the car's centre line (alc_sim's, OpenPilot's 0.06 m).
-use alc_sim::CAMERA_LEFT_M;
-
 impl Neural {
     pub fn new(model: LaneModel, cfg: NeuralConfig) -> Self {
-        let mut camera = default_camera();
+        let mut camera = Camera::default();
         if let Some(h) = cfg.camera_height_m {
             camera.height_m = h;
         }
@@ -125,7 +117,7 @@ impl Neural {
             }
             StreamRecord::CameraInfo(ci) => {
                 if self.camera_source.starts_with("defaults") {
-                    self.camera = PinholeCamera { focal_px: ci.k[0], cx_px: ci.k[2], cy_px: ci.k[5], height_m: self.camera.height_m };
+                    self.camera = Camera::from_info(ci, &self.camera);
                     self.camera_source = format!("camera info on `{}` (mounting height {} m {})", ev.topic, self.camera.height_m, if self.cfg.camera_height_m.is_some() { "as configured" } else { "assumed" });
                 }
                 None
@@ -229,15 +221,8 @@ pub(crate) struct ImageReperceiver<'a> {
 impl Reperceive for ImageReperceiver<'_> {
     fn reperceive(&mut self, src: &LoggedFrame, from: &Pose2, to: &Pose2, key: u64) -> Option<LanePerception> {
         let img = src.image.as_ref()?;
-        // Camera poses: CAMERA_LEFT_M to the left of each car pose.
-        let cam = |p: &Pose2| Pose2::new(p.x_m - CAMERA_LEFT_M * p.yaw_rad.sin(), p.y_m + CAMERA_LEFT_M * p.yaw_rad.cos(), p.yaw_rad);
-        let (a, b) = (cam(from), cam(to));
-        let (dxw, dyw) = (b.x_m - a.x_m, b.y_m - a.y_m);
-        let (s, c) = a.yaw_rad.sin_cos();
-        let (dx, dy) = (dxw * c + dyw * s, -dxw * s + dyw * c);
-        let mut dyaw = b.yaw_rad - a.yaw_rad;
-        dyaw -= (dyaw / std::f64::consts::TAU).round() * std::f64::consts::TAU;
-        let warped = alc_perceive::warp(img, &self.neural.camera, dx, dy, dyaw);
+        let d = self.neural.camera.displacement(from, to);
+        let warped = alc_perceive::warp(img, &self.neural.camera, d.x_m, d.y_m, d.yaw_rad);
         let n = &mut *self.neural;
         let out = n.model.perceive(&warped, &n.cfg.mc, (1 << 40) | (self.pipeline << 32) | key).ok()?;
         Some(out.to_perception(&n.model.info.lookahead_m, src.stamp, src.perception.frame_id))

@@ -13,8 +13,9 @@ use crate::report::*;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
-use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, PipelineKind, Replay, ReplayStep};
-use alc_sim::Road;
+use alc_engine::{Pipeline, StackKind};
+use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep};
+use alc_world::Road;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -183,7 +184,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         .neural
         .as_ref()
         .filter(|n| n.reperception == Reperception::Image)
-        .map(|_| Replay::new(alc_replay::PipelineSpec { name: "openpilot-geometric".into(), kind: PipelineKind::OpenPilot }, cfg.replay, vehicle));
+        .map(|_| Replay::new(Pipeline::OPENPILOT, StackKind::OpenPilot, cfg.replay, vehicle));
     let mut st = Streaming {
         cfg,
         assembler: FrameAssembler::default(),
@@ -194,7 +195,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
         history: FrameHistory::default(),
         pending: None,
-        replays: cfg.pipelines().into_iter().map(|p| Replay::new(p, cfg.replay, vehicle)).collect(),
+        replays: cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect(),
         rows: Vec::new(),
         centre: Vec::new(),
         worst: None,
@@ -281,10 +282,10 @@ fn finish(
         w.max_logged_deviation_m = in_w.fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.max(d))));
     }
     let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
-    let logged_road = Road::from_trace("logged", &dedup(&logged_track), cfg.lane_width_m, 5.0, 300.0);
+    let logged_road = Road::from_track("logged", &logged_track, cfg.lane_width_m);
     // Pipeline rows and metrics.
     let index_of: BTreeMap<TimeNs, usize> = st.rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
-    let names: Vec<String> = st.replays.iter().map(|r| r.spec.name.clone()).collect();
+    let names: Vec<String> = st.replays.iter().map(|r| r.pipeline.name().to_owned()).collect();
     for row in &mut st.rows {
         row.pipelines = vec![None; names.len()];
     }
@@ -305,8 +306,8 @@ fn finish(
             devs.push((step.t, dev));
             st.rows[i].pipelines[p] = Some(pipeline_row(step, dev));
         }
-        let description = describe(&replay.spec.kind, &replay.spec.name);
-        let mut m = metrics_of(&replay.spec.name, &description, &devs, cfg.departure_threshold_m);
+        let description = describe(&replay.stack, replay.pipeline.name());
+        let mut m = metrics_of(replay.pipeline.name(), &description, &devs, cfg.departure_threshold_m);
         m.max_abs_deviation_from_logged_m = from_logged;
         m.min_speed_mps = replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min);
         m.mpc_failures = replay.mpc_failures;
@@ -457,16 +458,6 @@ fn finish(
     Ok(Analysis { report, pipeline_names: names, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst })
 }
 
-fn dedup(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let mut out: Vec<(f64, f64)> = Vec::with_capacity(pts.len());
-    for &p in pts {
-        if out.last().is_none_or(|q: &(f64, f64)| (p.0 - q.0).hypot(p.1 - q.1) > 0.1) {
-            out.push(p);
-        }
-    }
-    out
-}
-
 fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
     PipelineRow {
         x_m: s.pose.x_m,
@@ -482,9 +473,9 @@ fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
     }
 }
 
-fn describe(kind: &PipelineKind, name: &str) -> String {
+fn describe(kind: &StackKind, name: &str) -> String {
     match (kind, name) {
-        (PipelineKind::OpenPilot, _) => "the original OpenPilot v0.6.6 planner and MPC".into(),
+        (StackKind::OpenPilot, _) => "the original OpenPilot v0.6.6 planner and MPC".into(),
         (_, "mitigated") => "the paper's method: 7-frame state cache (re-projected), L1-bounded lanes, Algorithm 2 as intended, uncertainty-aware MPC, speed adaptation".into(),
         (_, other) => crate::config::Variant::from_name(other).map_or_else(|| other.to_owned(), |v| match v {
             crate::config::Variant::NoCache => "ablation: the paper's method without the state cache".into(),

@@ -69,7 +69,9 @@ impl OpenPilotAlc {
         AlcStep { plan: Some(plan), mpc_status: sol.status, mpc: Some(sol), steer_cmd_rad: delta * self.vehicle.steer_ratio, fault: None }
     }
 
-    fn hold(&mut self, steer_angle_rad: f64, plan: Option<PathPlan>, status: MpcStatus, mpc: Option<MpcSolution>, fault: String) -> AlcStep {
+    /// Holds the current angle (a frame that cannot be planned, a failed solve); the next
+    /// solve's delay compensation starts from it.
+    pub fn hold(&mut self, steer_angle_rad: f64, plan: Option<PathPlan>, status: MpcStatus, mpc: Option<MpcSolution>, fault: String) -> AlcStep {
         self.delta_prev = steer_angle_rad / self.vehicle.steer_ratio;
         AlcStep { plan, mpc_status: status, mpc, steer_cmd_rad: steer_angle_rad, fault: Some(fault) }
     }

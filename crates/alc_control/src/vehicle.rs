@@ -30,6 +30,8 @@ pub struct VehicleParams {
     pub steer_rate_limit_rps: f64,
     /// MPC steer-rate cost (per car).
     pub steer_rate_cost: f64,
+    /// Overall width the lane-departure criterion uses, m.
+    pub width_m: f64,
 }
 
 impl VehicleParams {
@@ -45,6 +47,8 @@ impl VehicleParams {
             actuator_delay_s: 0.12,
             steer_rate_limit_rps: (0.25f64).to_radians() / 0.01,
             steer_rate_cost: 1.0,
+            // The width DRP's lane-departure criterion uses for this car (with mirrors).
+            width_m: 2.13,
         }
     }
 
@@ -116,6 +120,23 @@ pub struct PlantState {
     /// Lateral speed at the CG, body frame, m/s (+left).
     pub v_lat_mps: f64,
     pub yaw_rate_rps: f64,
+}
+
+impl PlantState {
+    /// The state of a car at world pose `(x_m, y_m, yaw_rad)` in a steady turn at `yaw_rate_rps`
+    /// with the steering-wheel angle `sa_rad` at speed `u_mps`: the lateral speed that makes
+    /// the dynamic model's `v̇ = 0` (0 for the kinematic plant, or below 1 m/s).
+    pub fn steady(params: &VehicleParams, model: PlantModel, (x_m, y_m, yaw_rad): (f64, f64, f64), u_mps: f64, yaw_rate_rps: f64, sa_rad: f64) -> PlantState {
+        let p = params;
+        let u = u_mps.max(0.1);
+        let (cf, cr, af, ar, m) = (p.c_front(), p.c_rear(), p.center_to_front_m, p.center_to_rear_m(), p.mass_kg);
+        let v_lat_mps = if model == PlantModel::DynamicBicycle && u > MIN_DYNAMIC_SPEED_MPS {
+            -((-(cf * af - cr * ar) / (m * u) - u) * yaw_rate_rps + cf / m / p.steer_ratio * sa_rad) / (-(cf + cr) / (m * u))
+        } else {
+            0.0
+        };
+        PlantState { x_m, y_m, yaw_rad, v_lat_mps, yaw_rate_rps }
+    }
 }
 
 /// Below this speed the dynamic model's `1/u` terms are not used (kinematic instead).
@@ -203,6 +224,18 @@ mod tests {
             let expect = p.steady_curvature(sa, u);
             assert!((kappa - expect).abs() / expect < 1e-3, "u={u}: {kappa} vs {expect}");
         }
+    }
+
+    #[test]
+    fn a_steady_turn_starts_in_equilibrium() {
+        let p = VehicleParams::rav4();
+        let (u, kappa) = (25.0, 1.0 / 800.0);
+        let sa = p.steady_steer(kappa, u);
+        let start = PlantState::steady(&p, PlantModel::DynamicBicycle, (0.0, 0.0, 0.0), u, u * kappa, sa);
+        let mut plant = Plant::new(p, PlantModel::DynamicBicycle, start);
+        plant.step(sa, u, 0.01);
+        assert!((plant.state.v_lat_mps - start.v_lat_mps).abs() < 1e-9 && (plant.state.yaw_rate_rps - start.yaw_rate_rps).abs() < 1e-9, "{:?} vs {start:?}", plant.state);
+        assert_eq!(PlantState::steady(&p, PlantModel::KinematicBicycle, (0.0, 0.0, 0.0), u, u * kappa, sa).v_lat_mps, 0.0);
     }
 
     #[test]

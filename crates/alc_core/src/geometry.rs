@@ -34,6 +34,18 @@ impl Pose2 {
         let (dx, dy) = (x - self.x_m, y - self.y_m);
         (c * dx + s * dy, -s * dx + c * dy)
     }
+
+    /// `other` expressed in this pose's ego frame: its position ahead and to the left, and its
+    /// heading relative to this one, wrapped to [−π, π].
+    pub fn relative(&self, other: &Pose2) -> Pose2 {
+        let (x, y) = self.ego_from_world(other.x_m, other.y_m);
+        Pose2::new(x, y, wrap_angle(other.yaw_rad - self.yaw_rad))
+    }
+}
+
+/// An angle wrapped to [−π, π] (rad).
+pub fn wrap_angle(a: f64) -> f64 {
+    a - (a / std::f64::consts::TAU).round() * std::f64::consts::TAU
 }
 
 /// Re-expresses a frame perceived at `from` in the ego frame of `to`, resampled on the frame's
@@ -128,6 +140,16 @@ mod tests {
         let g = reproject(&f, &Pose2::default(), &Pose2::new(0.0, 0.0, 0.01));
         // A 0.01 rad left turn makes a straight line appear to head right: y ≈ −0.01·x.
         assert!((g.path.y_m[50] + 0.5).abs() < 1e-3, "{}", g.path.y_m[50]);
+    }
+
+    #[test]
+    fn relative_pose_and_angle_wrapping() {
+        let a = Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2);
+        let b = Pose2::new(1.0, 3.0, std::f64::consts::FRAC_PI_2 + 0.1);
+        let r = a.relative(&b);
+        assert!((r.x_m - 2.0).abs() < 1e-12 && r.y_m.abs() < 1e-12 && (r.yaw_rad - 0.1).abs() < 1e-12);
+        assert!((wrap_angle(3.0 * std::f64::consts::PI).abs() - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap_angle(-0.2 - std::f64::consts::TAU) + 0.2).abs() < 1e-12);
     }
 
     proptest! {

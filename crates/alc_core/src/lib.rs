@@ -23,7 +23,7 @@ mod stream;
 mod time;
 
 pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
-pub use geometry::{reproject, Pose2};
+pub use geometry::{reproject, wrap_angle, Pose2};
 pub use poly::{interp, Cubic};
 pub use records::{
     CameraInfo, GrayFrame, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,

@@ -46,6 +46,11 @@ impl TimeNs {
         (sec, nsec)
     }
 
+    /// Seconds from `start` to `self` (negative when `self` is earlier).
+    pub fn secs_since(self, start: TimeNs) -> f64 {
+        (self.0 - start.0) as f64 * 1e-9
+    }
+
     /// `self - earlier`, saturating.
     pub fn saturating_sub(self, earlier: TimeNs) -> TimeNs {
         TimeNs(self.0.saturating_sub(earlier.0))

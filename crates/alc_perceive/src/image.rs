@@ -4,6 +4,7 @@
 //! sampled there).
 
 use crate::PerceiveError;
+use alc_world::Camera;
 
 /// A grey-scale frame, row-major.
 pub use alc_core::GrayFrame as GrayImage;
@@ -64,45 +65,19 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
     Err(PerceiveError::Image(format!("unknown image format `{format}` (JPEG and PNG are supported)")))
 }
 
-/// A pinhole camera over a flat road: intrinsics and mounting height (pitch 0).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
-pub struct PinholeCamera {
-    pub focal_px: f64,
-    pub cx_px: f64,
-    pub cy_px: f64,
-    pub height_m: f64,
-}
-
-impl PinholeCamera {
-    /// The road point (ego frame, x forward, y left) seen at pixel (u, v), if below the horizon.
-    pub fn ground(&self, u: f64, v: f64) -> Option<(f64, f64)> {
-        let yc = (v - self.cy_px) / self.focal_px;
-        if yc <= 1e-6 {
-            return None;
-        }
-        let t = self.height_m / yc;
-        Some((t, -t * (u - self.cx_px) / self.focal_px))
-    }
-
-    /// The pixel of a road point, if in front.
-    pub fn pixel(&self, x: f64, y: f64) -> Option<(f64, f64)> {
-        (x > 1e-6).then(|| (self.cx_px - self.focal_px * y / x, self.cy_px + self.focal_px * self.height_m / x))
-    }
-}
-
 /// The frame `img` (seen from the logged camera) as it would look from a camera displaced by
 /// `dx` forward, `dy` left and rotated by `dyaw` (rad, counter-clockwise) in the logged
 /// camera's frame. Road points are re-projected exactly; above the horizon the frame is kept.
-pub fn warp(img: &GrayImage, cam: &PinholeCamera, dx: f64, dy: f64, dyaw: f64) -> GrayImage {
+pub fn warp(img: &GrayImage, cam: &Camera, dx: f64, dy: f64, dyaw: f64) -> GrayImage {
     let (s, c) = dyaw.sin_cos();
     let mut out = Vec::with_capacity(img.pixels.len());
     for v in 0..img.height {
         for u in 0..img.width {
             let (uf, vf) = (f64::from(u) + 0.5, f64::from(v) + 0.5);
-            let value = match cam.ground(uf, vf) {
+            let value = match cam.ground_point(uf, vf, f64::INFINITY) {
                 Some((x1, y1)) => {
                     let (x0, y0) = (dx + x1 * c - y1 * s, dy + x1 * s + y1 * c);
-                    match cam.pixel(x0, y0) {
+                    match cam.project(x0, y0) {
                         Some((u0, v0)) => sample(img, u0, v0),
                         None => sample(img, uf, f64::from(img.height) - 0.5),
                     }
@@ -119,17 +94,8 @@ pub fn warp(img: &GrayImage, cam: &PinholeCamera, dx: f64, dy: f64, dyaw: f64) -
 mod tests {
     use super::*;
 
-    fn cam() -> PinholeCamera {
-        PinholeCamera { focal_px: 171.57, cx_px: 80.0, cy_px: 20.0, height_m: 1.22 }
-    }
-
-    #[test]
-    fn ground_and_pixel_are_inverse() {
-        let c = cam();
-        let (x, y) = c.ground(30.0, 50.0).expect("below the horizon");
-        let (u, v) = c.pixel(x, y).expect("in front");
-        assert!((u - 30.0).abs() < 1e-9 && (v - 50.0).abs() < 1e-9);
-        assert!(c.ground(10.0, 19.0).is_none());
+    fn cam() -> Camera {
+        Camera::default()
     }
 
     #[test]
@@ -141,7 +107,7 @@ mod tests {
             let mut px = Vec::new();
             for v in 0..h {
                 for u in 0..w {
-                    let g = match c.ground(f64::from(u) + 0.5, f64::from(v) + 0.5) {
+                    let g = match c.ground_point(f64::from(u) + 0.5, f64::from(v) + 0.5, f64::INFINITY) {
                         Some((_, y)) if (y - (-1.8 - dy)).abs() < 0.15 => 220u8,
                         Some(_) => 60,
                         None => 180,

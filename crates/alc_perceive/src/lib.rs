@@ -16,7 +16,7 @@ mod image;
 mod model;
 pub mod runtime;
 
-pub use image::{decode, warp, GrayImage, PinholeCamera};
+pub use image::{decode, warp, GrayImage};
 pub use model::{dropout_masks, LaneModel, McDropout, ModelInfo, NeuralOutput};
 
 /// Why neural perception cannot run.

@@ -70,6 +70,56 @@ pub struct SpeedAdaptation {
     pub v_min_mps: f64,
 }
 
+/// Algorithm 1's speed reference with its state. While the confidence is low the reference
+/// falls at `α_max` from where it stood — the cruise speed when the episode began — towards
+/// `v_min`, never rising: `v_ref = max(v_ref − α_max·Δt, min(v_min, v_ref))` (the paper prints
+/// `min`, which would snap to `v_min` at once; DESIGN.md §5.5). Otherwise there is no reference
+/// and the car follows its cruise speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedReference {
+    pub adaptation: SpeedAdaptation,
+    v_ref_mps: Option<f64>,
+}
+
+impl SpeedReference {
+    pub fn new(adaptation: SpeedAdaptation) -> Self {
+        SpeedReference { adaptation, v_ref_mps: None }
+    }
+
+    /// The reference at the end of a frame of `dt_s`: `Some` while `low`; `cruise_mps` is the
+    /// speed the car would follow without the adaptation.
+    pub fn next(&mut self, low: bool, cruise_mps: f64, dt_s: f64) -> Option<f64> {
+        if !low {
+            self.v_ref_mps = None;
+            return None;
+        }
+        let a = self.adaptation;
+        let v = self.v_ref_mps.unwrap_or(cruise_mps);
+        let next = (v - a.alpha_max_mps2 * dt_s).max(a.v_min_mps.min(v));
+        self.v_ref_mps = Some(next);
+        Some(next)
+    }
+
+    /// The reference now (the start of the next frame's ramp), if one is active.
+    pub fn current(&self) -> Option<f64> {
+        self.v_ref_mps
+    }
+}
+
+/// What the mitigated planner knows about the moment it plans at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanContext {
+    /// The world pose the frame was perceived from (the driven or replayed ego's).
+    pub pose: Pose2,
+    pub t: TimeNs,
+    /// The car's speed now, m/s.
+    pub speed_mps: f64,
+    /// The speed the car would follow without speed adaptation (the logged or the scenario's), m/s.
+    pub cruise_mps: f64,
+    /// The planner period, s.
+    pub dt_s: f64,
+}
+
 /// One pipeline's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MitigationConfig {
@@ -119,7 +169,7 @@ pub struct MitigatedPlan {
     pub weights: Option<(f64, f64)>,
     /// OpenPilot's desired path for the frame used.
     pub p_openpilot: Cubic,
-    /// Algorithm 1's reference speed, when it applies.
+    /// Algorithm 1's reference speed at the end of this frame, when it applies.
     pub speed_ref_mps: Option<f64>,
 }
 
@@ -142,16 +192,23 @@ pub struct MitigatedPlanner {
     held: Option<Remembered>,
     was_low: bool,
     fitter: BoundFitter,
+    speed: Option<SpeedReference>,
 }
 
 impl MitigatedPlanner {
     pub fn new(config: MitigationConfig) -> Self {
-        MitigatedPlanner { config, op: OpenPilotPlanner::default(), cache: VecDeque::new(), last_confident: None, held: None, was_low: false, fitter: BoundFitter::default() }
+        MitigatedPlanner { config, op: OpenPilotPlanner::default(), cache: VecDeque::new(), last_confident: None, held: None, was_low: false, fitter: BoundFitter::default(), speed: config.speed_adaptation.map(SpeedReference::new) }
     }
 
-    /// Plans one frame perceived at world pose `pose` (the replayed ego's), at speed `speed_mps`.
-    pub fn plan(&mut self, frame: &LanePerception, pose: Pose2, t: TimeNs, speed_mps: f64, dt_s: f64) -> Result<MitigatedPlan, FitError> {
+    /// Algorithm 1's reference as it stands (the start of the next frame's ramp), if active.
+    pub fn speed_reference(&self) -> Option<f64> {
+        self.speed.as_ref().and_then(SpeedReference::current)
+    }
+
+    /// Plans one frame perceived at `ctx.pose`.
+    pub fn plan(&mut self, frame: &LanePerception, ctx: &PlanContext) -> Result<MitigatedPlan, FitError> {
         let cfg = self.config;
+        let PlanContext { pose, t, speed_mps, cruise_mps, dt_s } = *ctx;
         let current = self.op.plan(frame, speed_mps)?;
         let conf = current.lr_prob;
         let remembered = Remembered { frame: frame.clone(), pose, conf, t };
@@ -186,10 +243,7 @@ impl MitigatedPlanner {
         if !low {
             self.last_confident = Some(remembered);
         }
-        let speed_ref_mps = match (low, cfg.speed_adaptation) {
-            (true, Some(s)) => Some((speed_mps - s.alpha_max_mps2 * dt_s).max(s.v_min_mps)),
-            _ => None,
-        };
+        let speed_ref_mps = self.speed.as_mut().and_then(|r| r.next(low, cruise_mps, dt_s));
         let run_weighted = match cfg.desired_path {
             DesiredPathMode::Literal => !low,
             _ => low,
@@ -312,12 +366,17 @@ mod tests {
 
     const DT: i64 = 50_000_000;
 
+    /// Planning at `pose` and `t`, at (and cruising at) 29 m/s, 20 Hz.
+    fn at(pose: Pose2, t: TimeNs) -> PlanContext {
+        PlanContext { pose, t, speed_mps: 29.0, cruise_mps: 29.0, dt_s: 0.05 }
+    }
+
     #[test]
     fn confident_frames_use_openpilot_unchanged() {
         let mut m = MitigatedPlanner::new(MitigationConfig::paper());
         let mut op = OpenPilotPlanner::default();
         let f = frame(0.0, 0.95, 0.1, 0);
-        let got = m.plan(&f, Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        let got = m.plan(&f, &at(Pose2::default(), TimeNs(0))).expect("plans");
         let want = op.plan(&f, 29.0).expect("plans");
         assert!(!got.low_confidence);
         assert_eq!(got.plan, want);
@@ -328,10 +387,10 @@ mod tests {
     fn low_confidence_uses_the_best_cached_frame_and_slows_down() {
         let mut m = MitigatedPlanner::new(MitigationConfig::paper());
         for k in 0..3 {
-            m.plan(&frame(0.0, 0.95, 0.1, k * DT), Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k * DT), 29.0, 0.05).expect("plans");
+            m.plan(&frame(0.0, 0.95, 0.1, k * DT), &at(Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k * DT))).expect("plans");
         }
         // An attacked frame: lines 1 m to the left, low probs, large stds.
-        let got = m.plan(&frame(1.0, 0.2, 0.6, 3 * DT), Pose2::new(4.5, 0.0, 0.0), TimeNs(3 * DT), 29.0, 0.05).expect("plans");
+        let got = m.plan(&frame(1.0, 0.2, 0.6, 3 * DT), &at(Pose2::new(4.5, 0.0, 0.0), TimeNs(3 * DT))).expect("plans");
         assert!(got.low_confidence);
         assert!(matches!(got.source, FrameSource::Cached { age_s } if (age_s - 0.05).abs() < 1e-9), "{:?}", got.source);
         // The cached benign frame has the car centred: the desired path stays near the centre.
@@ -344,10 +403,10 @@ mod tests {
     #[test]
     fn cache_of_seven_is_overrun_by_a_sustained_attack() {
         let mut m = MitigatedPlanner::new(MitigationConfig::paper());
-        m.plan(&frame(0.0, 0.95, 0.1, 0), Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        m.plan(&frame(0.0, 0.95, 0.1, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
         let mut last = None;
         for k in 1..=8 {
-            last = Some(m.plan(&frame(1.0, 0.2 + 0.01 * k as f32, 0.6, k * DT), Pose2::default(), TimeNs(k * DT), 29.0, 0.05).expect("plans"));
+            last = Some(m.plan(&frame(1.0, 0.2 + 0.01 * k as f32, 0.6, k * DT), &at(Pose2::default(), TimeNs(k * DT))).expect("plans"));
         }
         // After 7 attacked frames the benign one has left the cache.
         assert!(matches!(last.expect("ran").source, FrameSource::Cached { .. } | FrameSource::Current));
@@ -366,7 +425,7 @@ mod tests {
     fn literal_listing_returns_openpilot_when_confidence_is_low() {
         let cfg = MitigationConfig { desired_path: DesiredPathMode::Literal, source: FrameSourceMode::Current, ..MitigationConfig::paper() };
         let mut m = MitigatedPlanner::new(cfg);
-        let got = m.plan(&frame(1.0, 0.2, 0.6, 0), Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
+        let got = m.plan(&frame(1.0, 0.2, 0.6, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
         assert!(got.low_confidence);
         assert_eq!(got.plan.d_poly, got.p_openpilot);
         assert!(got.weights.is_none());
@@ -376,10 +435,10 @@ mod tests {
     fn hold_blend_keeps_the_last_confident_lanes() {
         let cfg = MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..MitigationConfig::paper() };
         let mut m = MitigatedPlanner::new(cfg);
-        m.plan(&frame(0.0, 0.95, 0.1, 0), Pose2::default(), TimeNs(0), 29.0, 0.05).expect("plans");
-        let got = m.plan(&frame(1.0, 0.2, 0.6, 20 * DT), Pose2::default(), TimeNs(20 * DT), 29.0, 0.05).expect("plans");
+        m.plan(&frame(0.0, 0.95, 0.1, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
+        let got = m.plan(&frame(1.0, 0.2, 0.6, 20 * DT), &at(Pose2::default(), TimeNs(20 * DT))).expect("plans");
         assert!(matches!(got.source, FrameSource::Held { age_s } if (age_s - 1.0).abs() < 1e-9));
-        let late = m.plan(&frame(1.0, 0.2, 0.6, 50 * DT), Pose2::default(), TimeNs(50 * DT), 29.0, 0.05).expect("plans");
+        let late = m.plan(&frame(1.0, 0.2, 0.6, 50 * DT), &at(Pose2::default(), TimeNs(50 * DT))).expect("plans");
         assert_eq!(late.source, FrameSource::Current, "held no longer than max_hold_s");
     }
 }

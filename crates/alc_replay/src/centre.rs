@@ -8,7 +8,7 @@
 
 use crate::frames::LoggedFrame;
 use alc_core::{GroundTruth, Pose2};
-use alc_sim::Road;
+use alc_world::Road;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -65,7 +65,7 @@ impl CentreLine {
         } else {
             points.iter().filter(|p| !p.suspicious).filter_map(|p| p.perceived_mid_m.map(|m| p.pose.world_from_ego(0.0, m))).collect()
         };
-        let road = Road::from_trace("centre", &dedup(&pts), lane_width_m, 5.0, 300.0)?;
+        let road = Road::from_track("centre", &pts, lane_width_m)?;
         Some(CentreLine { road, source: if all_truth { CentreSource::GroundTruth } else { CentreSource::BenignPerception } })
     }
 
@@ -75,17 +75,6 @@ impl CentreLine {
         *hint = Some(p.index);
         p.lateral_m
     }
-}
-
-/// Drops points closer than 0.1 m to the previous (a stopped car).
-fn dedup(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let mut out: Vec<(f64, f64)> = Vec::with_capacity(pts.len());
-    for &p in pts {
-        if out.last().is_none_or(|q| (p.0 - q.0).hypot(p.1 - q.1) > 0.1) {
-            out.push(p);
-        }
-    }
-    out
 }
 
 #[cfg(test)]

@@ -10,9 +10,10 @@
 //! would have seen — it matters when speed adaptation slows the car down).
 
 use crate::frames::LoggedFrame;
-use alc_control::{Actuator, LateralMpc, LongitudinalPid, MpcMode, MpcStatus, MpcWeights, OpenPilotAlc, Plant, PlantModel, PlantState, VehicleParams};
+use alc_control::{MpcMode, MpcStatus, PlantModel, PlantState, VehicleParams};
 use alc_core::{reproject, Pose2, TimeNs};
-use alc_plan::{FrameSource, MitigatedPlanner, MitigationConfig, OpenPilotPlanner};
+use alc_engine::{Engine, LoopConfig, Pipeline, StackKind, Start, TICKS_PER_FRAME};
+use alc_plan::FrameSource;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -24,23 +25,6 @@ pub enum FrameMapping {
     SameTime,
     #[default]
     SameDistance,
-}
-
-/// What a pipeline is.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case", tag = "stack")]
-pub enum PipelineKind {
-    /// The original OpenPilot planner and MPC.
-    OpenPilot,
-    /// The uncertainty-aware planner and MPC (with speed adaptation when configured).
-    Mitigated { config: MitigationConfig },
-}
-
-/// A named pipeline to replay.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-pub struct PipelineSpec {
-    pub name: String,
-    pub kind: PipelineKind,
 }
 
 /// Replay settings shared by every pipeline.
@@ -56,6 +40,13 @@ pub struct ReplayConfig {
 impl Default for ReplayConfig {
     fn default() -> Self {
         ReplayConfig { plant: PlantModel::DynamicBicycle, mpc_mode: MpcMode::Rti, mapping: FrameMapping::SameDistance, history_s: 30.0 }
+    }
+}
+
+impl ReplayConfig {
+    /// The closed loop's settings.
+    pub fn loop_config(&self) -> LoopConfig {
+        LoopConfig { plant: self.plant, mpc_mode: self.mpc_mode }
     }
 }
 
@@ -128,23 +119,14 @@ pub trait Reperceive {
     fn reperceive(&mut self, src: &LoggedFrame, from: &Pose2, to: &Pose2, key: u64) -> Option<alc_core::LanePerception>;
 }
 
-enum Stack {
-    OpenPilot(OpenPilotAlc),
-    Mitigated { control: OpenPilotAlc, planner: Box<MitigatedPlanner> },
-}
-
-/// One pipeline's replayed car.
+/// One pipeline's replayed car: a driver of the closed-loop engine whose frames are logged
+/// frames re-perceived from the replayed pose.
 pub struct Replay {
-    pub spec: PipelineSpec,
+    pub pipeline: Pipeline,
+    pub stack: StackKind,
     cfg: ReplayConfig,
     vehicle: VehicleParams,
-    stack: Stack,
-    plant: Option<Plant>,
-    actuator: Actuator,
-    speed: f64,
-    v_ref: f64,
-    pid: LongitudinalPid,
-    s_m: f64,
+    engine: Option<Engine>,
     pub steps: Vec<ReplayStep>,
     pub mpc_failures: u64,
     /// Steps re-perceived from a warped camera image.
@@ -153,40 +135,22 @@ pub struct Replay {
 
 impl std::fmt::Debug for Replay {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Replay").field("spec", &self.spec).field("steps", &self.steps.len()).finish_non_exhaustive()
+        f.debug_struct("Replay").field("pipeline", &self.pipeline).field("steps", &self.steps.len()).finish_non_exhaustive()
     }
 }
 
-const FRAME_S: f64 = 0.05;
-const TICKS: usize = 5;
-
 impl Replay {
-    pub fn new(spec: PipelineSpec, cfg: ReplayConfig, vehicle: VehicleParams) -> Self {
-        let mpc = || LateralMpc::new(MpcWeights { steer_rate: vehicle.steer_rate_cost, ..MpcWeights::default() }, cfg.mpc_mode);
-        let alc = || OpenPilotAlc::new(vehicle, OpenPilotPlanner::default(), mpc());
-        let stack = match spec.kind {
-            PipelineKind::OpenPilot => Stack::OpenPilot(alc()),
-            PipelineKind::Mitigated { config } => Stack::Mitigated { control: alc(), planner: Box::new(MitigatedPlanner::new(config)) },
-        };
-        Replay { spec, cfg, vehicle, stack, plant: None, actuator: Actuator::new(vehicle.actuator_delay_s, vehicle.steer_rate_limit_rps, 0.0), speed: 0.0, v_ref: 0.0, pid: LongitudinalPid::default(), s_m: 0.0, steps: Vec::new(), mpc_failures: 0, image_steps: 0 }
+    pub fn new(pipeline: Pipeline, stack: StackKind, cfg: ReplayConfig, vehicle: VehicleParams) -> Self {
+        Replay { pipeline, stack, cfg, vehicle, engine: None, steps: Vec::new(), mpc_failures: 0, image_steps: 0 }
     }
 
+    /// Starts the replayed car from the logged state of `f` (pose, speed, yaw rate, steering
+    /// angle; the lateral speed of a steady turn at that yaw rate).
     fn start(&mut self, f: &LoggedFrame) -> bool {
         let (Some(pose), Some(v)) = (f.pose, f.vehicle.as_ref()) else { return false };
-        let p = &self.vehicle;
-        let u = v.speed_mps.max(0.1);
-        // Lateral speed of a steady turn at the logged yaw rate (0 on a straight).
-        let (cf, cr, af, ar, m) = (p.c_front(), p.c_rear(), p.center_to_front_m, p.center_to_rear_m(), p.mass_kg);
-        let sa = v.steering_wheel_angle_rad;
-        let v_lat = if self.cfg.plant == PlantModel::DynamicBicycle && u > 1.0 {
-            -((-(cf * af - cr * ar) / (m * u) - u) * v.yaw_rate_rps + cf / m / p.steer_ratio * sa) / (-(cf + cr) / (m * u))
-        } else {
-            0.0
-        };
-        self.plant = Some(Plant::new(*p, self.cfg.plant, PlantState { x_m: pose.x_m, y_m: pose.y_m, yaw_rad: pose.yaw_rad, v_lat_mps: v_lat, yaw_rate_rps: v.yaw_rate_rps }));
-        self.actuator = Actuator::new(p.actuator_delay_s, p.steer_rate_limit_rps, sa);
-        self.speed = v.speed_mps;
-        self.v_ref = v.speed_mps;
+        let state = PlantState::steady(&self.vehicle, self.cfg.plant, (pose.x_m, pose.y_m, pose.yaw_rad), v.speed_mps, v.yaw_rate_rps, v.steering_wheel_angle_rad);
+        let start = Start { state, steer_angle_rad: v.steering_wheel_angle_rad, speed_mps: v.speed_mps };
+        self.engine = Some(Engine::new(&self.stack, self.vehicle, self.cfg.loop_config(), start));
         true
     }
 
@@ -194,15 +158,14 @@ impl Replay {
     /// logged speed at the next frame (for the speed profile within the step). With
     /// `reperceive`, frames that carry an image are re-perceived from their warped image.
     pub fn step(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, reperceive: Option<&mut dyn Reperceive>) {
-        if self.plant.is_none() && !self.start(f) {
+        if self.engine.is_none() && !self.start(f) {
             return;
         }
-        let Some(plant) = self.plant.as_ref() else { return };
-        let st = plant.state;
-        let pose = Pose2::new(st.x_m, st.y_m, st.yaw_rad);
+        let Some(engine) = self.engine.as_mut() else { return };
+        let pose = engine.pose();
         let src = match self.cfg.mapping {
             FrameMapping::SameTime => Some(f),
-            FrameMapping::SameDistance => history.at_distance(self.s_m, f.index),
+            FrameMapping::SameDistance => history.at_distance(engine.driven_m(), f.index),
         };
         let Some(src) = src.filter(|s| s.pose.is_some()) else { return };
         let Some(src_pose) = src.pose else { return };
@@ -213,74 +176,27 @@ impl Replay {
         self.image_steps += u64::from(warped.is_some());
         let mut frame = warped.unwrap_or_else(|| reproject(&src.perception, &src_pose, &pose));
         frame.header.stamp = f.stamp;
-        let cruise = f.vehicle.as_ref().map_or(self.speed, |v| v.speed_mps);
-        let cruise_next = next_speed.unwrap_or(cruise);
-        let angle = self.actuator.angle_rad;
-        let (cmd, status, conf, low, source, desired, ramp) = match &mut self.stack {
-            Stack::OpenPilot(alc) => {
-                let out = alc.step(&frame, self.speed, angle);
-                let conf = out.plan.map_or(f64::NAN, |p| p.lr_prob);
-                let d = out.plan.map_or([f64::NAN; 3], |p| [10.0, 30.0, 50.0].map(|x| p.d_poly.eval(x)));
-                (out.steer_cmd_rad, out.mpc_status, conf, false, FrameSource::Current, d, false)
-            }
-            Stack::Mitigated { control, planner } => match planner.plan(&frame, pose, f.stamp, self.speed, FRAME_S) {
-                Ok(mp) => {
-                    let out = control.control(mp.plan, self.speed, angle);
-                    let d = [10.0, 30.0, 50.0].map(|x| mp.plan.d_poly.eval(x));
-                    (out.steer_cmd_rad, out.mpc_status, mp.confidence, mp.low_confidence, mp.source, d, mp.speed_ref_mps.is_some())
-                }
-                Err(_) => (angle, MpcStatus::NonFinite, f64::NAN, true, FrameSource::Current, [f64::NAN; 3], false),
-            },
-        };
-        if !status.is_ok() {
+        // The logged speed profile over the step (linear between this frame and the next).
+        let cruise = f.vehicle.as_ref().map_or(engine.speed_mps(), |v| v.speed_mps);
+        let next = next_speed.unwrap_or(cruise);
+        let step = engine.step(f.stamp, Some(&frame), &|i| cruise + i as f64 / TICKS_PER_FRAME as f64 * (next - cruise));
+        let d = &step.decision;
+        if !d.mpc_status.is_ok() {
             self.mpc_failures += 1;
         }
-        self.actuator.command(f.stamp, cmd);
-        // Speed: the logged profile, or Algorithm 1's ramp towards v_min while confidence is low.
-        let adapt = match &self.stack {
-            Stack::Mitigated { planner, .. } => planner.config.speed_adaptation,
-            Stack::OpenPilot(_) => None,
-        };
-        let (v_ref_end, slope) = match (ramp, adapt) {
-            (true, Some(a)) => {
-                let v = (self.v_ref - a.alpha_max_mps2 * FRAME_S).max(a.v_min_mps.min(self.v_ref));
-                (v, (v - self.v_ref) / FRAME_S)
-            }
-            _ => (cruise_next, (cruise_next - cruise) / FRAME_S),
-        };
-        let uses_pid = adapt.is_some();
-        let v_ref_start = if ramp { self.v_ref } else { cruise };
-        let Some(plant) = self.plant.as_mut() else { return };
-        let speed0 = self.speed;
-        let dt = FRAME_S / TICKS as f64;
-        for i in 0..TICKS {
-            let tick = TimeNs(f.stamp.0 + TimeNs::from_secs_f64((i + 1) as f64 * dt).0);
-            let a = self.actuator.step(tick, dt);
-            let u = self.speed;
-            plant.step(a, u, dt);
-            self.s_m += u * dt;
-            let frac = (i + 1) as f64 / TICKS as f64;
-            let target = v_ref_start + frac * (v_ref_end - v_ref_start);
-            self.speed = if uses_pid {
-                (self.speed + self.pid.accel(target, slope, self.speed, dt) * dt).max(0.0)
-            } else {
-                target
-            };
-        }
-        self.v_ref = v_ref_end;
         self.steps.push(ReplayStep {
             t: f.stamp,
             pose,
-            speed_mps: speed0,
-            steer_cmd_rad: cmd,
-            steer_angle_rad: angle,
-            mpc_status: status,
+            speed_mps: step.speed_mps,
+            steer_cmd_rad: d.steer_cmd_rad,
+            steer_angle_rad: step.steer_angle_rad,
+            mpc_status: d.mpc_status,
             used_frame: src.index,
-            confidence: conf,
-            low_confidence: low,
-            source,
-            desired_y_m: desired,
-            s_m: self.s_m,
+            confidence: d.confidence,
+            low_confidence: d.low_confidence,
+            source: d.source,
+            desired_y_m: d.desired_y_m(),
+            s_m: step.driven_m,
         });
     }
 }

@@ -8,8 +8,9 @@
 //! look-ahead distances 0, 5, 10, 15, 20, 25, 30, 40, 50 m (9 values), then the line's presence (1/0)).
 //! Deterministic in SEED.
 
-use alc_sim::render::{line_offset_at, Camera, Renderer, Scene};
-use alc_sim::{CameraPose, Rng, Road};
+use alc_sim::render::{line_offset_at, Renderer, Scene};
+use alc_world::{Camera, Road};
+use alc_sim::{CameraPose, Rng};
 use std::io::Write;
 
 pub const LOOKAHEAD_M: [f64; 9] = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];

@@ -3,7 +3,7 @@
 //! profile. The human drove near the lane centre, so the trace is taken as the centre line.
 
 use crate::error::SimError;
-use crate::road::Road;
+use alc_world::Road;
 use std::path::Path;
 
 /// A recorded trace ready to drive.

@@ -18,12 +18,10 @@ mod error;
 mod perception;
 pub mod render;
 mod rng;
-mod road;
 mod sim;
 
 pub use attack::{smoothstep, AttackSide, DrpAttack, DrpEffect};
 pub use error::SimError;
 pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
 pub use rng::Rng;
-pub use road::{Projection, Road, RoadSample, DS_M};
-pub use sim::{patch_in_view, provenance, run, scene_of, simulate_to_log, topics, NeuralPerception, RoadSpec, CAMERA_LEFT_M, SimConfig, SimFrame, SimSummary, FRAME_S, HIGHWAY_DEPARTURE_M, PERCEPTION_LATENCY_S, PLANT_S, T0};
+pub use sim::{patch_in_view, provenance, run, scene_of, simulate_to_log, topics, NeuralPerception, RoadSpec, SimConfig, SimFrame, SimSummary, HIGHWAY_DEPARTURE_M, PERCEPTION_LATENCY_S, T0};

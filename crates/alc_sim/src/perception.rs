@@ -17,7 +17,7 @@
 
 use crate::attack::DrpAttack;
 use crate::rng::Rng;
-use crate::road::Road;
+use alc_world::Road;
 use alc_core::{Header, LaneLine, LanePerception, TimeNs};
 use serde::{Deserialize, Serialize};
 

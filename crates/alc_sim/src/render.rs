@@ -11,69 +11,7 @@
 
 use crate::attack::{AttackSide, DrpAttack};
 use crate::perception::CameraPose;
-use crate::road::Road;
-use alc_core::{CameraInfo, Header, TimeNs};
-
-/// The camera model (recorded in `CameraInfo` and the log's metadata).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Camera {
-    pub width_px: u32,
-    pub height_px: u32,
-    /// Focal length, px.
-    pub focal_px: f64,
-    /// Principal point, px.
-    pub cx_px: f64,
-    pub cy_px: f64,
-    /// Height of the optical centre above the road, m.
-    pub height_m: f64,
-    /// Downward pitch of the optical axis, rad.
-    pub pitch_rad: f64,
-}
-
-impl Default for Camera {
-    /// 160×80, 50° horizontal field of view, the horizon a quarter of the way down the image,
-    /// mounted 1.22 m up, level.
-    fn default() -> Self {
-        Camera { width_px: 160, height_px: 80, focal_px: 80.0 / (25.0f64).to_radians().tan(), cx_px: 80.0, cy_px: 20.0, height_m: 1.22, pitch_rad: 0.0 }
-    }
-}
-
-impl Camera {
-    /// The `sensor_msgs/CameraInfo` of the camera.
-    pub fn info(&self, stamp: TimeNs) -> CameraInfo {
-        CameraInfo {
-            header: Header { stamp, frame_id: "camera_front".into() },
-            width_px: self.width_px,
-            height_px: self.height_px,
-            distortion_model: "plumb_bob".into(),
-            d: vec![0.0; 5],
-            k: [self.focal_px, 0.0, self.cx_px, 0.0, self.focal_px, self.cy_px, 0.0, 0.0, 1.0],
-        }
-    }
-
-    /// Where the ray through pixel (u, v) (continuous coordinates) meets the road, in the ego
-    /// frame (x forward, y left), or `None` above the horizon or beyond `max_m`.
-    pub fn ground_point(&self, u: f64, v: f64, max_m: f64) -> Option<(f64, f64)> {
-        let (xc, yc) = ((u - self.cx_px) / self.focal_px, (v - self.cy_px) / self.focal_px);
-        let (s, c) = self.pitch_rad.sin_cos();
-        let forward = c - yc * s;
-        let down = yc * c + s;
-        if down <= 1e-6 {
-            return None;
-        }
-        let t = self.height_m / down;
-        let x = t * forward;
-        (x > 0.0 && x < max_m).then_some((x, -t * xc))
-    }
-
-    /// The pixel (u, v) of a road point in the ego frame, if in front of the camera.
-    pub fn project(&self, x: f64, y: f64) -> Option<(f64, f64)> {
-        let (s, c) = self.pitch_rad.sin_cos();
-        // Camera frame: right = −y, down = h·cos − x·sin... for a point on the road (z = −h).
-        let (right, down_v, fwd) = (-y, self.height_m * c - x * s, x * c + self.height_m * s);
-        (fwd > 1e-6).then(|| (self.cx_px + self.focal_px * right / fwd, self.cy_px + self.focal_px * down_v / fwd))
-    }
-}
+use alc_world::{Camera, Road};
 
 /// Per-drive look of the scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -276,20 +214,6 @@ pub fn encode_jpeg(pixels: &[u8], width: u32, height: u32) -> Result<Vec<u8>, St
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ground_points_and_projection_are_inverse() {
-        let cam = Camera::default();
-        for (u, v) in [(80.0, 40.0), (10.0, 70.0), (150.0, 25.0)] {
-            let (x, y) = cam.ground_point(u, v, 1e4).expect("below the horizon");
-            let (u2, v2) = cam.project(x, y).expect("in front");
-            assert!((u - u2).abs() < 1e-9 && (v - v2).abs() < 1e-9);
-        }
-        assert!(cam.ground_point(80.0, 19.0, 1e4).is_none(), "above the horizon");
-        // Row 40 looks at h·f/(40 − 20) m.
-        let (x, _) = cam.ground_point(80.0, 40.0, 1e4).expect("ground");
-        assert!((x - 1.22 * cam.focal_px / 20.0).abs() < 1e-9);
-    }
 
     #[test]
     fn lane_lines_are_painted_where_the_geometry_says() {

@@ -1,4 +1,6 @@
-//! Closed-loop drives with the original OpenPilot lateral stack in the loop.
+//! Closed-loop drives: a driver of the one closed-loop engine ([`alc_engine::Engine`]) whose
+//! frames come from the simulated world — the synthetic perception with the DRP effect model,
+//! or the lane network on rendered camera frames.
 //!
 //! The plant (vehicle model, RK4) runs at 100 Hz; perception, planner and MPC at 20 Hz. Each
 //! command reaches the wheel through the actuator (0.12 s delay, 0.25°/10 ms rate limit), and
@@ -8,24 +10,17 @@ use crate::attack::DrpAttack;
 use crate::comma2k19::{self, RecordedTrace};
 use crate::error::SimError;
 use crate::perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
-use crate::render::{encode_jpeg, Camera, Renderer, Scene};
-use crate::road::Road;
-use alc_control::{Actuator, AlcStep, LateralMpc, MpcMode, MpcWeights, OpenPilotAlc, Plant, PlantModel, PlantState, VehicleParams};
+use crate::render::{encode_jpeg, Renderer, Scene};
+use alc_control::{MpcMode, PlantModel, PlantState, VehicleParams};
 use alc_core::{GroundTruth, Header, ImageHeader, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
+use alc_engine::{Decision, Engine, LoopConfig, StackKind, Start, FRAME_S, PLANT_S};
 use alc_ingest::{LogWriter, WireEncoding};
-use alc_plan::{OpenPilotPlanner, PlannerOptions};
+use alc_world::{Camera, Road};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The simulated log's clock starts here (a fixed epoch keeps logs reproducible).
 pub const T0: TimeNs = TimeNs(1_700_000_000_000_000_000);
-/// Planner period, s (20 Hz).
-pub const FRAME_S: f64 = 0.05;
-/// Plant period, s (100 Hz).
-pub const PLANT_S: f64 = 0.01;
-/// The camera's mounting offset to the left of the car's centre line, m: what OpenPilot's
-/// `CAMERA_OFFSET` (+0.06 m on the lines) corrects for.
-pub const CAMERA_LEFT_M: f64 = alc_plan::CAMERA_OFFSET_M;
 /// Perception latency between capture (header stamp) and logging, s.
 pub const PERCEPTION_LATENCY_S: f64 = 0.02;
 
@@ -95,7 +90,8 @@ pub struct SimFrame {
     /// Capture time (header stamps).
     pub t: TimeNs,
     pub perception: LanePerception,
-    pub step: AlcStep,
+    /// What the stack decided on the frame.
+    pub decision: Decision,
     pub vehicle_state: VehicleState,
     pub pose: Pose,
     pub ground_truth: GroundTruth,
@@ -108,7 +104,7 @@ pub struct SimFrame {
 impl SimFrame {
     /// The planner output as logged on `/alc/plan`.
     pub fn plan_record(&self) -> Option<LanePlan> {
-        let p = self.step.plan.as_ref()?;
+        let p = self.decision.plan.as_ref()?;
         Some(LanePlan {
             header: Header { stamp: self.t, frame_id: "base_link".into() },
             d_poly: p.d_poly.0,
@@ -119,7 +115,7 @@ impl SimFrame {
             r_prob: p.r_prob,
             lane_width_m: p.lane_width_m,
             confidence: p.lr_prob,
-            steering_wheel_angle_cmd_rad: self.step.steer_cmd_rad,
+            steering_wheel_angle_cmd_rad: self.decision.steer_cmd_rad,
         })
     }
 }
@@ -218,38 +214,35 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let start = road.at(0.0);
     let (x0, y0) = road.point(0.0, cfg.start_offset_m);
     let u0 = speed_at(0.0);
-    let mut plant = Plant::new(vp, cfg.plant, PlantState { x_m: x0, y_m: y0, yaw_rad: start.heading_rad, v_lat_mps: 0.0, yaw_rate_rps: u0 * start.curvature_per_m });
-    let sa0 = vp.steady_steer(start.curvature_per_m, u0);
-    let mut actuator = Actuator::new(vp.actuator_delay_s, vp.steer_rate_limit_rps, sa0);
-    let mut alc = OpenPilotAlc::new(vp, OpenPilotPlanner::new(PlannerOptions::default()), LateralMpc::new(MpcWeights { steer_rate: vp.steer_rate_cost, ..MpcWeights::default() }, cfg.mpc_mode));
+    let state = PlantState { x_m: x0, y_m: y0, yaw_rad: start.heading_rad, v_lat_mps: 0.0, yaw_rate_rps: u0 * start.curvature_per_m };
+    let begin = Start { state, steer_angle_rad: vp.steady_steer(start.curvature_per_m, u0), speed_mps: u0 };
+    let mut engine = Engine::new(&StackKind::OpenPilot, vp, LoopConfig { plant: cfg.plant, mpc_mode: cfg.mpc_mode }, begin);
     let mut perception = SyntheticPerception::new(cfg.perception.clone(), cfg.seed);
-    let renderer = (cfg.camera || cfg.neural.is_some()).then(|| Renderer::new(Camera::default()));
+    let camera = Camera::default();
+    let renderer = (cfg.camera || cfg.neural.is_some()).then(|| Renderer::new(camera));
     let scene = scene_of(cfg.seed);
     let mut model = match &cfg.neural {
         Some(n) => Some((alc_perceive::LaneModel::load(&n.model).map_err(|e| SimError::Config(e.to_string()))?, n.mc)),
         None => None,
     };
     let frames = (cfg.duration_s / FRAME_S).round() as usize;
-    let ticks_per_frame = (FRAME_S / PLANT_S).round() as usize;
     let mut hint = None;
     let mut summary = SimSummary { frames, max_abs_offset_m: 0.0, offset_at_max_m: 0.0, time_of_max: T0, first_departure: None, attack_onset: None, mpc_failures: 0, provenance: provenance(cfg) };
     let mut prev_speed = u0;
     for k in 0..frames {
         let t_s = k as f64 * FRAME_S;
         let t = TimeNs(T0.0 + TimeNs::from_secs_f64(t_s).0);
-        let s = plant.state;
+        let s = *engine.state();
         let proj = road.project(s.x_m, s.y_m, hint);
         hint = Some(proj.index);
         if proj.s_m > road.length_m() - 250.0 {
             return Err(SimError::Config(format!("the road ends at {:.0} m; shorten the drive", road.length_m())));
         }
-        let u = speed_at(t_s);
-        // The camera sits CAMERA_LEFT_M to the left of the car's centre line: OpenPilot adds
-        // that much to the lines' offsets to refer them to the car.
-        let (sin, cos) = s.yaw_rad.sin_cos();
-        let (cx, cy) = (s.x_m - CAMERA_LEFT_M * sin, s.y_m + CAMERA_LEFT_M * cos);
-        let cam_proj = road.project(cx, cy, hint);
-        let cam = CameraPose { x_m: cx, y_m: cy, yaw_rad: s.yaw_rad, s_m: cam_proj.s_m, lateral_m: cam_proj.lateral_m };
+        // The camera sits left of the car's centre line: OpenPilot adds its offset to the
+        // lines' offsets to refer them to the car.
+        let cam_pose = camera.pose_in_world(&engine.pose());
+        let cam_proj = road.project(cam_pose.x_m, cam_pose.y_m, hint);
+        let cam = CameraPose { x_m: cam_pose.x_m, y_m: cam_pose.y_m, yaw_rad: cam_pose.yaw_rad, s_m: cam_proj.s_m, lateral_m: cam_proj.lateral_m };
         let rendered = renderer.as_ref().map(|r| alc_perceive::GrayImage { width: r.camera.width_px, height: r.camera.height_px, pixels: r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s) });
         let (frame, truth) = match (&mut model, &rendered) {
             (Some((m, mc)), Some(img)) => {
@@ -266,23 +259,22 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
             }
             None => None,
         };
-        let step = alc.step(&frame, u, actuator.angle_rad);
-        if !step.mpc_status.is_ok() {
+        let step = engine.step(t, Some(&frame), &|i| speed_at(t_s + i as f64 * PLANT_S));
+        if !step.decision.mpc_status.is_ok() {
             summary.mpc_failures += 1;
         }
-        actuator.command(t, step.steer_cmd_rad);
-        let mut heading_error = s.yaw_rad - proj.heading_rad;
-        heading_error -= (heading_error / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+        let u = step.speed_mps;
+        let heading_error = alc_core::wrap_angle(s.yaw_rad - proj.heading_rad);
         let header = |frame_id: &str| Header { stamp: t, frame_id: frame_id.into() };
         let accel = (u - prev_speed) / FRAME_S;
         prev_speed = u;
         let sim_frame = SimFrame {
             t,
-            vehicle_state: VehicleState { header: header("base_link"), speed_mps: u, accel_mps2: if k == 0 { 0.0 } else { accel }, yaw_rate_rps: s.yaw_rate_rps, steering_wheel_angle_rad: actuator.angle_rad, alc_engaged: true },
+            vehicle_state: VehicleState { header: header("base_link"), speed_mps: u, accel_mps2: if k == 0 { 0.0 } else { accel }, yaw_rate_rps: s.yaw_rate_rps, steering_wheel_angle_rad: step.steer_angle_rad, alc_engaged: true },
             pose: Pose { header: header("map"), position_m: [s.x_m, s.y_m, 0.0], orientation_xyzw: quaternion_z(s.yaw_rad) },
             ground_truth: GroundTruth { header: header("base_link"), lateral_offset_from_center_m: proj.lateral_m, heading_error_rad: heading_error, lane_width_m: road.lane_width_m, attack_active: truth.attack_intensity > 0.0 },
             perception: frame,
-            step,
+            decision: step.decision,
             attack_intensity: truth.attack_intensity,
             image,
         };
@@ -298,11 +290,6 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
             summary.first_departure = Some(t);
         }
         on_frame(&sim_frame)?;
-        for i in 0..ticks_per_frame {
-            let tick_t = TimeNs(t.0 + TimeNs::from_secs_f64((i + 1) as f64 * PLANT_S).0);
-            let angle = actuator.step(tick_t, PLANT_S);
-            plant.step(angle, speed_at(t_s + i as f64 * PLANT_S), PLANT_S);
-        }
     }
     Ok(summary)
 }
@@ -350,7 +337,7 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ("planner_hz", "20".to_owned()),
             ("plant_hz", "100".to_owned()),
             ("perception_latency_s", PERCEPTION_LATENCY_S.to_string()),
-            ("camera_left_of_centre_m", CAMERA_LEFT_M.to_string()),
+            ("camera_left_of_centre_m", Camera::default().left_of_centre_m.to_string()),
         ]),
     );
     if cfg.camera || cfg.neural.is_some() {
@@ -367,7 +354,7 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
                 ("cy_px", c.cy_px.to_string()),
                 ("height_m", c.height_m.to_string()),
                 ("pitch_rad", c.pitch_rad.to_string()),
-                ("left_of_centre_m", CAMERA_LEFT_M.to_string()),
+                ("left_of_centre_m", c.left_of_centre_m.to_string()),
                 ("format", "jpeg (quality 90)".to_owned()),
                 ("lighting_gain", sc.gain.to_string()),
                 ("lighting_drift", format!("{} over {} s", sc.drift, sc.drift_period_s)),
@@ -474,7 +461,7 @@ pub fn simulate_to_log(cfg: &SimConfig, path: &Path, encoding: WireEncoding) -> 
         writer.write(topics::VEHICLE_STATE, f.t, &StreamRecord::VehicleState(f.vehicle_state.clone()))?;
         writer.write(topics::POSE, f.t, &StreamRecord::Pose(f.pose.clone()))?;
         writer.write(topics::GROUND_TRUTH, f.t, &StreamRecord::GroundTruth(f.ground_truth.clone()))?;
-        let control = LateralControl { header: Header { stamp: f.t, frame_id: "base_link".into() }, steering_wheel_angle_cmd_rad: f.step.steer_cmd_rad, accel_cmd_mps2: f.vehicle_state.accel_mps2, engaged: true };
+        let control = LateralControl { header: Header { stamp: f.t, frame_id: "base_link".into() }, steering_wheel_angle_cmd_rad: f.decision.steer_cmd_rad, accel_cmd_mps2: f.vehicle_state.accel_mps2, engaged: true };
         writer.write(topics::CONTROL, TimeNs(f.t.0 + latency.0), &StreamRecord::Control(control))?;
         if let Some(plan) = f.plan_record() {
             writer.write(topics::PLAN, TimeNs(f.t.0 + latency.0), &StreamRecord::Plan(plan))?;

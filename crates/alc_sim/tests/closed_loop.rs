@@ -30,7 +30,7 @@ fn initial_offset_converges_without_overshoot() {
         assert!(overshoot < 0.05, "start {start}: overshoot {overshoot}");
         let late = frames.iter().filter(|f| secs(f) > 5.0).map(|f| f.ground_truth.lateral_offset_from_center_m.abs()).fold(0.0, f64::max);
         assert!(late < 0.05, "start {start}: {late} m after 5 s");
-        assert!(frames.iter().all(|f| f.step.mpc_status.is_ok()));
+        assert!(frames.iter().all(|f| f.decision.mpc_status.is_ok()));
     }
 }
 
@@ -88,7 +88,7 @@ fn full_strength_attack_leaves_the_lane_towards_its_side_within_two_seconds() {
         let last = frames.iter().rev().find(|f| f.ground_truth.attack_active).map(secs).expect("ends");
         let passed = (patch + 38.0 - alc_sim::DrpEffect::default().blind_distance_m) / v;
         assert!((last - passed).abs() < 0.15, "{v}: active until {last}, patch out of view at {passed}");
-        assert!(frames.iter().all(|f| f.step.mpc_status.is_ok()));
+        assert!(frames.iter().all(|f| f.decision.mpc_status.is_ok()));
     }
 }
 

@@ -126,6 +126,20 @@ impl Road {
         Some(Road { name: name.to_owned(), lane_width_m, samples })
     }
 
+    /// The lane centre along a driven track (a logged trajectory, or the centre points a log
+    /// gives): points closer than 0.1 m to the previous are dropped (a stopped car), the rest
+    /// resampled as [`Road::from_trace`] with 5 m heading smoothing and 300 m of straight
+    /// extension. `None` as `from_trace`.
+    pub fn from_track(name: &str, points: &[(f64, f64)], lane_width_m: f64) -> Option<Road> {
+        let mut kept: Vec<(f64, f64)> = Vec::with_capacity(points.len());
+        for &p in points {
+            if kept.last().is_none_or(|q| (p.0 - q.0).hypot(p.1 - q.1) > 0.1) {
+                kept.push(p);
+            }
+        }
+        Road::from_trace(name, &kept, lane_width_m, 5.0, 300.0)
+    }
+
     pub fn length_m(&self) -> f64 {
         self.samples.last().map_or(0.0, |s| s.s_m)
     }
