@@ -109,12 +109,16 @@ pub struct MpcInput {
 }
 
 /// How a solve ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MpcStatus {
+    /// RTI: the one Gauss-Newton step's QP solved; converge mode: the step fell below `tol`.
     Solved,
     /// clarabel reached reduced accuracy.
     AlmostSolved,
+    /// Converge mode stopped at `max_iter` with the last step still at or above `tol`: the
+    /// iterate is used, but it is not a converged solution.
+    IterationLimit,
     /// The linearised bounds cannot be met.
     Infeasible,
     /// clarabel stopped on iterations, time, numerical trouble or lack of progress.
@@ -124,8 +128,24 @@ pub enum MpcStatus {
 }
 
 impl MpcStatus {
+    /// Whether the solution is applied (otherwise the stack holds the current angle).
     pub fn is_ok(self) -> bool {
-        matches!(self, MpcStatus::Solved | MpcStatus::AlmostSolved)
+        matches!(self, MpcStatus::Solved | MpcStatus::AlmostSolved | MpcStatus::IterationLimit)
+    }
+
+    /// Every status, in report order.
+    pub const ALL: [MpcStatus; 6] = [MpcStatus::Solved, MpcStatus::AlmostSolved, MpcStatus::IterationLimit, MpcStatus::Infeasible, MpcStatus::SolverFailed, MpcStatus::NonFinite];
+
+    /// The status as `report.json` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            MpcStatus::Solved => "solved",
+            MpcStatus::AlmostSolved => "almost_solved",
+            MpcStatus::IterationLimit => "iteration_limit",
+            MpcStatus::Infeasible => "infeasible",
+            MpcStatus::SolverFailed => "solver_failed",
+            MpcStatus::NonFinite => "non_finite",
+        }
     }
 }
 
@@ -250,6 +270,7 @@ impl LateralMpc {
         let mut qp_iterations = 0;
         let mut status = MpcStatus::Solved;
         let mut iterations = 0;
+        let mut converged = false;
         for _ in 0..max_iter {
             iterations += 1;
             let (mut du, mut st, it) = self.qp_step(&problem, &u);
@@ -271,9 +292,15 @@ impl LateralMpc {
                 u[k] += du[k];
                 step = step.max(du[k].abs());
             }
-            if step < tol {
+            converged = step < tol;
+            if converged {
                 break;
             }
+        }
+        if status.is_ok() && !converged && matches!(self.mode, MpcMode::Converge { .. }) {
+            // Converge mode stopped at max_iter with the last step still above tol: usable, but
+            // not converged, and said so.
+            status = MpcStatus::IterationLimit;
         }
         if !status.is_ok() {
             self.reset();
@@ -698,6 +725,27 @@ mod tests {
         let second = again.solve(&input);
         assert!((first.delta_cmd() - second.delta_cmd()).abs() < 1e-6);
         assert!(second.gauss_newton_iterations <= 2, "{}", second.gauss_newton_iterations);
+    }
+
+    #[test]
+    fn converge_mode_says_when_it_stops_at_the_iteration_cap() {
+        // Far off the path at speed from a cold start: two Gauss-Newton steps are not enough.
+        let input = straight_input(1.5, 35.0);
+        let capped = LateralMpc::new(MpcWeights::default(), MpcMode::Converge { max_iter: 2, tol: 1e-9 }).solve(&input);
+        assert_eq!(capped.status, MpcStatus::IterationLimit);
+        assert_eq!(capped.gauss_newton_iterations, 2);
+        assert!(capped.status.is_ok(), "the capped iterate is still applied");
+        let full = LateralMpc::new(MpcWeights::default(), MpcMode::Converge { max_iter: 50, tol: 1e-9 }).solve(&input);
+        assert_eq!(full.status, MpcStatus::Solved);
+        assert!(full.gauss_newton_iterations > 2 && full.gauss_newton_iterations < 50, "{}", full.gauss_newton_iterations);
+        // The cap was real: the capped iterate is not the converged solution.
+        assert!((capped.delta_cmd() - full.delta_cmd()).abs() > 1e-9, "{} vs {}", capped.delta_cmd(), full.delta_cmd());
+        // RTI is one step by design, not a cap.
+        assert_eq!(LateralMpc::default().solve(&input).status, MpcStatus::Solved);
+        for (i, s) in MpcStatus::ALL.iter().enumerate() {
+            assert_eq!(serde_json::to_string(s).expect("json"), format!("\"{}\"", s.name()));
+            assert_eq!(MpcStatus::ALL.iter().position(|t| t == s), Some(i));
+        }
     }
 
     #[test]

@@ -9,7 +9,9 @@
 //! 3. the longitudinal side sets the frame's speed: the cruise profile the driver gives (the
 //!    scenario's or the logged speed), or, for a stack with speed adaptation, Algorithm 1's
 //!    reference ramp tracked by the longitudinal PID;
-//! 4. five plant ticks of 10 ms: the actuator's angle of the tick, the plant integrated over it.
+//! 4. five plant ticks of 10 ms: each holds the actuator's angle at the tick's start (so a
+//!    command issued at `t` first moves the plant in the tick that starts at `t + 0.12 s`, the
+//!    delay the MPC compensates), and the plant is integrated over it.
 
 use crate::clock::{tick_start, FRAME_S, PLANT_S, TICKS_PER_FRAME};
 use crate::pipeline::StackKind;
@@ -55,6 +57,8 @@ pub struct EngineStep {
     pub decision: Decision,
     /// Distance driven by the end of the frame (speed × time), m.
     pub driven_m: f64,
+    /// The steering-wheel angle the plant was driven with in each of the frame's ticks, rad.
+    pub tick_steer_rad: [f64; TICKS_PER_FRAME],
 }
 
 impl EngineStep {
@@ -129,7 +133,9 @@ impl Engine {
     pub fn step(&mut self, t: TimeNs, frame: Option<&LanePerception>, cruise: &dyn Fn(usize) -> f64) -> EngineStep {
         let state = self.plant.state;
         let pose = self.pose();
-        let angle = self.actuator.angle_rad;
+        // The angle over the tick that starts now: commands due by `t` take effect here. It is
+        // what the stack measures.
+        let angle = self.actuator.step(t, PLANT_S);
         let pid = self.stack.adapts_speed();
         let speed = if pid { self.speed_mps } else { cruise(0) };
         let ref_before = self.stack.speed_reference();
@@ -145,8 +151,14 @@ impl Engine {
         };
         let slope = (ref_end - ref_start) / FRAME_S;
         self.speed_mps = speed;
-        for i in 0..TICKS_PER_FRAME {
-            let sa = self.actuator.step(tick_start(t, i + 1), PLANT_S);
+        let mut tick_steer_rad = [angle; TICKS_PER_FRAME];
+        for (i, sa) in tick_steer_rad.iter_mut().enumerate() {
+            // Each tick holds the angle the actuator has at the tick's start, so a command
+            // issued at `t` first moves the plant in the tick that starts at `t` + delay.
+            if i > 0 {
+                *sa = self.actuator.step(tick_start(t, i), PLANT_S);
+            }
+            let sa = *sa;
             let u = if pid { self.speed_mps } else { cruise(i) };
             self.plant.step(sa, u, PLANT_S);
             self.driven_m += u * PLANT_S;
@@ -157,6 +169,82 @@ impl Engine {
                 cruise(i + 1)
             };
         }
-        EngineStep { t, state, speed_mps: speed, steer_angle_rad: angle, decision, driven_m: self.driven_m }
+        EngineStep { t, state, speed_mps: speed, steer_angle_rad: angle, decision, driven_m: self.driven_m, tick_steer_rad }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::{FRAME_NS, PLANT_NS};
+    use alc_core::LaneLine;
+
+    /// Lanes as seen from a car `offset_m` left of the centre of a straight road.
+    fn frame(offset_m: f32) -> LanePerception {
+        let line = |y: f32| LaneLine { y_m: vec![y - offset_m; 60], std_m: vec![0.1; 60], prob: 0.95, model_std_m: vec![] };
+        LanePerception { x_m: (0..60).map(|i| i as f32 * 2.0).collect(), left: line(1.8), right: line(-1.8), path: line(0.0), ..Default::default() }
+    }
+
+    fn engine(kind: &StackKind, offset_m: f64) -> Engine {
+        let start = Start { state: PlantState { y_m: offset_m, ..PlantState::default() }, steer_angle_rad: 0.0, speed_mps: 25.0 };
+        Engine::new(kind, VehicleParams::rav4(), LoopConfig::default(), start)
+    }
+
+    #[test]
+    fn a_command_first_moves_the_plant_one_actuator_delay_after_it_is_issued() {
+        let car = VehicleParams::rav4();
+        let delay_ticks = (car.actuator_delay_s / PLANT_S).round() as usize;
+        assert_eq!(delay_ticks, 12);
+        // Frame 0 sees the car 0.5 m left of the centre and commands a right turn; the frames
+        // after it see nothing, so the stack holds (commands the angle it measures: 0 until the
+        // first command arrives).
+        let mut e = engine(&StackKind::OpenPilot, 0.5);
+        let first = e.step(TimeNs(0), Some(&frame(0.5)), &|_| 25.0);
+        assert!(first.decision.steer_cmd_rad < -1e-4, "{}", first.decision.steer_cmd_rad);
+        let mut angles = first.tick_steer_rad.to_vec();
+        let mut yaw_rates = vec![first.state.yaw_rate_rps];
+        for k in 1..6 {
+            let s = e.step(TimeNs(k * FRAME_NS), None, &|_| 25.0);
+            angles.extend(s.tick_steer_rad);
+            yaw_rates.push(s.state.yaw_rate_rps);
+        }
+        let moving = angles.iter().position(|a| *a != 0.0).expect("the command arrives");
+        assert_eq!(moving, delay_ticks, "first moving tick (ticks from the command): {angles:?}");
+        // One rate-limited step in that tick.
+        assert!((angles[moving] + car.steer_rate_limit_rps * PLANT_S).abs() < 1e-12, "{}", angles[moving]);
+        // The plant has not turned before it (frames at 0, 50 and 100 ms: yaw rate 0); by 150 ms it has.
+        assert_eq!(&yaw_rates[..3], &[0.0, 0.0, 0.0]);
+        assert!(yaw_rates[3] < 0.0);
+        assert_eq!(PLANT_NS * delay_ticks as i64, TimeNs::from_secs_f64(car.actuator_delay_s).0);
+    }
+
+    #[test]
+    fn the_speed_follows_the_cruise_or_algorithm_1() {
+        // OpenPilot follows the cruise profile exactly.
+        let mut e = engine(&StackKind::OpenPilot, 0.0);
+        let s = e.step(TimeNs(0), Some(&frame(0.0)), &|i| 25.0 - 0.1 * i as f64);
+        assert_eq!(s.speed_mps, 25.0);
+        assert!((e.speed_mps() - 24.5).abs() < 1e-12);
+        assert!((e.driven_m() - (25.0 + 24.9 + 24.8 + 24.7 + 24.6) * PLANT_S).abs() < 1e-12);
+        // The paper's stack on a low-confidence frame slows down at α_max (PID-tracked).
+        let paper = alc_plan::MitigationConfig::paper();
+        let alpha = paper.speed_adaptation.expect("on").alpha_max_mps2;
+        let mut e = engine(&StackKind::Mitigated { config: paper }, 0.0);
+        let mut low = frame(0.0);
+        low.left.prob = 0.2;
+        low.right.prob = 0.2;
+        let mut last = None;
+        for k in 0..40 {
+            last = Some(e.step(TimeNs(k * FRAME_NS), Some(&low), &|_| 25.0));
+        }
+        let last = last.expect("stepped");
+        assert!(last.decision.low_confidence);
+        let v_ref = last.decision.speed_ref_mps.expect("Algorithm 1 applies");
+        assert!((v_ref - (25.0 - alpha * 40.0 * FRAME_S)).abs() < 1e-9, "{v_ref}");
+        assert!((e.speed_mps() - v_ref).abs() < 0.05, "tracked: {} vs {v_ref}", e.speed_mps());
+        // Confidence back: the reference is gone and the car returns towards the cruise.
+        let back = e.step(TimeNs(40 * FRAME_NS), Some(&frame(0.0)), &|_| 25.0);
+        assert_eq!(back.decision.speed_ref_mps, None);
+        assert!(e.speed_mps() > back.speed_mps);
     }
 }

@@ -6,8 +6,9 @@
 //! Each step re-perceives a logged frame from the replayed pose (geometric mode: the logged
 //! lane points are moved logged ego → world → replayed ego and resampled on the grid). Which
 //! logged frame a step uses is a choice: the one at the same time, or the one taken at the
-//! same travelled distance (default: what a camera at the replayed car's place along the road
-//! would have seen — it matters when speed adaptation slows the car down).
+//! same place along the logged track (default, `same_distance`: what a camera at the replayed
+//! car's place along the road would have seen — it matters when speed adaptation slows the car
+//! down).
 
 use crate::frames::LoggedFrame;
 use alc_control::{MpcMode, MpcStatus, PlantModel, PlantState, VehicleParams};
@@ -22,7 +23,9 @@ use std::collections::VecDeque;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum FrameMapping {
+    /// The logged frame of the step's own time.
     SameTime,
+    /// The logged frame taken where the replayed car is along the logged track.
     #[default]
     SameDistance,
 }
@@ -96,17 +99,41 @@ impl FrameHistory {
         self.frames.get(i.checked_sub(first)?)
     }
 
-    /// The latest frame taken at or before distance `s` (not later than `upto`).
-    fn at_distance(&self, s: f64, upto: usize) -> Option<&LoggedFrame> {
-        let mut best = None;
-        for f in self.frames.iter().filter(|f| f.index <= upto && f.pose.is_some()) {
-            if f.s_m <= s + 1e-6 || best.is_none() {
-                best = Some(f);
+    /// The logged frame taken at the replayed car's place along the logged track: `pose` is
+    /// projected onto the polyline through the held frames' poses (from frame `hint` − 10 on,
+    /// up to frame `upto`), and the latest frame whose own arc length `s_m` is at or before that
+    /// station is taken. Both sides measure along the same logged polyline, so a replay that
+    /// drives the logged trajectory re-perceives exactly the frame of its own step.
+    fn at_place(&self, pose: &Pose2, hint: usize, upto: usize) -> Option<&LoggedFrame> {
+        let posed = || self.frames.iter().filter(|f| f.index + 10 >= hint && f.index <= upto).filter_map(|f| f.pose.map(|p| (f, p)));
+        let mut best: Option<(f64, f64)> = None;
+        let mut prev: Option<(&LoggedFrame, Pose2)> = None;
+        for (f, p) in posed() {
+            let candidate = match prev {
+                None => ((pose.x_m - p.x_m).powi(2) + (pose.y_m - p.y_m).powi(2), f.s_m),
+                Some((a, ap)) => {
+                    let (dx, dy) = (p.x_m - ap.x_m, p.y_m - ap.y_m);
+                    let len2 = dx * dx + dy * dy;
+                    let t = if len2 > 0.0 { (((pose.x_m - ap.x_m) * dx + (pose.y_m - ap.y_m) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+                    let d2 = (pose.x_m - ap.x_m - t * dx).powi(2) + (pose.y_m - ap.y_m - t * dy).powi(2);
+                    (d2, a.s_m + t * (f.s_m - a.s_m))
+                }
+            };
+            if best.is_none_or(|b| candidate.0 <= b.0) {
+                best = Some(candidate);
+            }
+            prev = Some((f, p));
+        }
+        let (_, station) = best?;
+        let mut found = None;
+        for (f, _) in posed() {
+            if f.s_m <= station + 1e-6 || found.is_none() {
+                found = Some(f);
             } else {
                 break;
             }
         }
-        best
+        found
     }
 }
 
@@ -127,6 +154,8 @@ pub struct Replay {
     cfg: ReplayConfig,
     vehicle: VehicleParams,
     engine: Option<Engine>,
+    /// The logged frame the previous step re-perceived (where the next search starts).
+    last_used: usize,
     pub steps: Vec<ReplayStep>,
     pub mpc_failures: u64,
     /// Steps re-perceived from a warped camera image.
@@ -141,7 +170,7 @@ impl std::fmt::Debug for Replay {
 
 impl Replay {
     pub fn new(pipeline: Pipeline, stack: StackKind, cfg: ReplayConfig, vehicle: VehicleParams) -> Self {
-        Replay { pipeline, stack, cfg, vehicle, engine: None, steps: Vec::new(), mpc_failures: 0, image_steps: 0 }
+        Replay { pipeline, stack, cfg, vehicle, engine: None, last_used: 0, steps: Vec::new(), mpc_failures: 0, image_steps: 0 }
     }
 
     /// Starts the replayed car from the logged state of `f` (pose, speed, yaw rate, steering
@@ -165,10 +194,11 @@ impl Replay {
         let pose = engine.pose();
         let src = match self.cfg.mapping {
             FrameMapping::SameTime => Some(f),
-            FrameMapping::SameDistance => history.at_distance(engine.driven_m(), f.index),
+            FrameMapping::SameDistance => history.at_place(&pose, self.last_used, f.index),
         };
         let Some(src) = src.filter(|s| s.pose.is_some()) else { return };
         let Some(src_pose) = src.pose else { return };
+        self.last_used = src.index;
         let warped = match (reperceive, &src.image) {
             (Some(r), Some(_)) => r.reperceive(src, &src_pose, &pose, f.index as u64),
             _ => None,
