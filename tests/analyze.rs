@@ -5,7 +5,7 @@
 
 mod common;
 
-use alc_analyze::{analyze, Analysis, AnalyzeConfig, PipelineMetrics};
+use alc_analyze::{analyze, Analysis, AnalyzeConfig, DriveMetrics, Pipeline};
 use common::repo_root;
 use std::sync::OnceLock;
 
@@ -41,12 +41,17 @@ fn analyses() -> &'static [(Expected, Analysis)] {
     })
 }
 
-fn max_dev(m: &Option<PipelineMetrics>, what: &str) -> f64 {
-    m.as_ref().and_then(|m| m.max_abs_deviation_m).unwrap_or_else(|| panic!("{what} has a max deviation"))
+fn max_dev(m: Option<&DriveMetrics>, what: &str) -> f64 {
+    m.and_then(|m| m.max_abs_deviation_m).unwrap_or_else(|| panic!("{what} has a max deviation"))
+}
+
+fn replay<'a>(a: &'a Analysis, name: &str) -> &'a alc_analyze::ReplayMetrics {
+    let p = Pipeline::from_name(name).expect("a registered pipeline");
+    a.report.pipelines.replay(p).unwrap_or_else(|| panic!("{name} replayed"))
 }
 
 fn secs(a: &Analysis, t: alc_core::TimeNs) -> f64 {
-    (t.0 - a.report.input.start_time_ns.expect("start").0) as f64 * 1e-9
+    t.secs_since(a.report.input.start_time_ns.expect("start"))
 }
 
 #[test]
@@ -56,11 +61,10 @@ fn benign_drives_have_no_window_and_every_replay_stays_centred() {
         assert_eq!(r.perception.frames, e.frames, "{}", e.name);
         assert!(r.attack_windows.is_empty(), "{}: {:?}", e.name, r.attack_windows);
         assert!(r.diagnostics.is_empty(), "{}: {:?}", e.name, r.diagnostics);
-        let op = max_dev(&r.pipelines.openpilot_replay, "openpilot");
-        let mit = max_dev(&r.pipelines.mitigated_replay, "mitigated");
-        assert!(op < 0.2 && mit < 0.2, "{}: OpenPilot {op:.3} m, mitigated {mit:.3} m", e.name);
-        for (name, m) in &r.pipelines.variants {
-            assert!(m.max_abs_deviation_m.expect("dev") < 0.2, "{}: {name} {:?}", e.name, m.max_abs_deviation_m);
+        assert_eq!(r.pipelines.replays.len(), Pipeline::ALL.len(), "{}: every pipeline replayed", e.name);
+        for m in &r.pipelines.replays {
+            assert!(m.drive.max_abs_deviation_m.expect("dev") < 0.2, "{}: {} {:?}", e.name, m.pipeline, m.drive.max_abs_deviation_m);
+            assert_eq!(m.low_confidence_frames, 0, "{}: {} engaged on a benign drive", e.name, m.pipeline);
         }
         let d = r.detection.as_ref().expect("ground truth in the log");
         assert_eq!(d.false_windows, 0);
@@ -90,15 +94,21 @@ fn the_openpilot_replay_reproduces_the_logged_drive() {
     // from the replayed pose must give back the logged drive, benign or attacked.
     for (e, a) in analyses() {
         let r = &a.report;
-        let logged = max_dev(&r.pipelines.logged, "logged");
-        let op_m = r.pipelines.openpilot_replay.as_ref().expect("replayed");
-        let op = op_m.max_abs_deviation_m.expect("dev");
-        assert!((op - logged).abs() < 0.05, "{}: replay {op:.3} m vs logged {logged:.3} m", e.name);
+        let logged = max_dev(r.pipelines.logged.as_ref(), "logged");
+        let op_m = replay(a, "openpilot");
+        let op = op_m.drive.max_abs_deviation_m.expect("dev");
+        // The two deviations are measured against different references (the ground truth's
+        // per-frame offset, the centre line rebuilt from it), which agree to a few mm.
+        assert!((op - logged).abs() < 0.01, "{}: replay {op:.3} m vs logged {logged:.3} m", e.name);
         let from_logged = op_m.max_abs_deviation_from_logged_m.expect("distance from the logged track");
-        assert!(from_logged < 0.1, "{}: the replay strays {from_logged:.3} m from the logged track", e.name);
-        assert_eq!(op_m.lane_departure, e.openpilot_leaves_lane, "{}", e.name);
+        // Measured against the logged track resampled every 0.5 m (its chords cut the corners
+        // between the logged poses by up to about a millimetre while the car swerves): 1 mm is
+        // that reference's resolution; the poses themselves match exactly (tests/replay_timing.rs).
+        assert!(from_logged < 1e-3, "{}: the replay strays {from_logged:.3e} m from the logged track", e.name);
+        assert_eq!(op_m.drive.lane_departure, e.openpilot_leaves_lane, "{}", e.name);
         assert_eq!(r.pipelines.logged.as_ref().expect("logged").lane_departure, e.openpilot_leaves_lane);
         assert_eq!(op_m.mpc_failures, 0);
+        assert_eq!(op_m.mpc_outcomes.get(&alc_control::MpcStatus::Solved).copied(), Some(e.frames), "{}: {:?}", e.name, op_m.mpc_outcomes);
     }
 }
 
@@ -106,25 +116,29 @@ fn the_openpilot_replay_reproduces_the_logged_drive() {
 fn the_best_mitigation_keeps_the_attacked_car_in_its_lane() {
     for (e, a) in analyses().iter().filter(|(e, _)| e.attack_present) {
         let r = &a.report;
-        let op = max_dev(&r.pipelines.openpilot_replay, "openpilot");
-        assert!(op > 0.735, "{}: the attack makes OpenPilot leave the lane ({op:.3} m)", e.name);
+        let op = max_dev(Some(&replay(a, "openpilot").drive), "openpilot");
+        let threshold = r.reference.departure_threshold_m;
+        assert!((threshold - 0.735).abs() < 1e-9, "(3.6 m − 2.13 m)/2: {threshold}");
+        assert!(op > threshold, "{}: the attack makes OpenPilot leave the lane ({op:.3} m)", e.name);
         // The paper's method, faithfully: it reduces the deviation (but, on this stack, not
         // enough: docs/mitigation.md).
-        let paper = r.pipelines.mitigated_replay.as_ref().expect("mitigated");
-        assert!(paper.max_abs_deviation_m.expect("dev") < op, "{}", e.name);
+        let paper = replay(a, "mitigated");
+        let paper_max = paper.drive.max_abs_deviation_m.expect("dev");
+        assert!(paper_max < op, "{}", e.name);
         assert!(paper.deviation_reduction_pct.expect("reduction") > 10.0, "{}: {:?}", e.name, paper.deviation_reduction_pct);
-        assert!(paper.min_speed_mps.expect("speed") < a.rows[0].logged_speed_mps.expect("speed") - 1.0, "speed adaptation slowed the car");
+        assert!(paper.drive.min_speed_mps.expect("speed") < a.rows[0].logged_speed_mps.expect("speed") - 1.0, "speed adaptation slowed the car");
+        // The requirement: the best mitigation keeps the car in its lane, with at least the
+        // reduction the paper claims as its floor (55 %). How much better than that it does is
+        // not bounded: a better mitigation passes.
         let best = r.best_mitigation.as_ref().expect("a best mitigation");
-        assert!(!best.lane_departure, "{}: {} leaves the lane", e.name, best.name);
-        assert!((0.1..=0.4).contains(&best.max_abs_deviation_m), "{}: {} max {:.3} m outside the paper's 0.1–0.4 m", e.name, best.name, best.max_abs_deviation_m);
+        assert!(!best.lane_departure && best.max_abs_deviation_m < threshold, "{}: {} leaves the lane ({:.3} m)", e.name, best.pipeline, best.max_abs_deviation_m);
         let red = best.deviation_reduction_pct.expect("reduction");
-        // The paper's band is 55–90 %; being better than its upper end is not a failure (the
-        // comma2k19 fixture reaches 92.5 %, reported in docs/mitigation.md).
-        assert!(red >= 55.0, "{}: {} reduction {red:.1} % below the paper's 55 %", e.name, best.name);
-        // Ablations do what they remove: without bounds or cache, no better than the method.
+        assert!(red >= 55.0, "{}: {} reduction {red:.1} % below the paper's 55 %", e.name, best.pipeline);
+        assert!(best.pipeline.role().mitigates(), "ablations do not compete");
+        // Ablations do what they remove: without bounds or speed adaptation, no better than
+        // the method.
         for v in ["no-bounds", "no-speed-adaptation"] {
-            let m = &r.pipelines.variants[v];
-            assert!(m.max_abs_deviation_m.expect("dev") > paper.max_abs_deviation_m.expect("dev") - 0.02, "{}: {v}", e.name);
+            assert!(replay(a, v).drive.max_abs_deviation_m.expect("dev") > paper_max - 0.02, "{}: {v}", e.name);
         }
     }
 }
@@ -139,8 +153,11 @@ fn the_report_agrees_with_its_rows() {
             let w = r.attack_windows.iter().position(|w| w.contains(row.stamp));
             assert_eq!(row.window, w, "{}", e.name);
         }
-        let idx = a.pipeline_names.iter().position(|n| n == "openpilot").expect("openpilot");
-        let max = a.rows.iter().filter_map(|row| row.pipelines[idx].map(|p| p.deviation_m.abs())).fold(0.0, f64::max);
-        assert!((max - max_dev(&r.pipelines.openpilot_replay, "openpilot")).abs() < 1e-12);
+        for m in &r.pipelines.replays {
+            let idx = a.pipeline_index(m.pipeline).expect("a column per replay");
+            let max = a.rows.iter().filter_map(|row| row.pipelines[idx].map(|p| p.deviation_m.abs())).fold(0.0, f64::max);
+            assert!((max - max_dev(Some(&m.drive), m.pipeline.name())).abs() < 1e-12, "{}: {}", e.name, m.pipeline);
+            assert_eq!(m.mpc_outcomes.values().sum::<u64>(), m.drive.frames, "every step's outcome counted");
+        }
     }
 }

@@ -48,15 +48,18 @@ fn analyze_writes_every_output_and_a_json_summary() {
     let s: J = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
     assert_eq!(s["frames"], 200);
     assert_eq!(s["attack_windows"].as_array().expect("windows").len(), 1);
-    assert_eq!(s["pipelines"]["openpilot_replay"]["lane_departure"], true);
-    assert_eq!(s["best_mitigation"]["name"], "hold-best");
-    let variants: Vec<&String> = s["pipelines"]["variants"].as_object().expect("variants").keys().collect();
-    assert_eq!(variants, ["hold-best", "no-cache"]);
+    let replays = s["pipelines"]["replays"].as_array().expect("replays");
+    assert_eq!(replays[0]["pipeline"], "openpilot");
+    assert_eq!(replays[0]["lane_departure"], true);
+    assert_eq!(s["best_mitigation"]["pipeline"], "hold-best");
+    // Registry order, one spelling: the names the CLI takes.
+    let names: Vec<&str> = replays.iter().filter_map(|m| m["pipeline"].as_str()).collect();
+    assert_eq!(names, ["openpilot", "mitigated", "no-cache", "hold-best"]);
     for f in ["report.json", "frames.parquet", "report.md", "report.html", "plots/confidence.png", "plots/trajectory.png"] {
         assert!(dir.join(f).is_file(), "{f}");
     }
     let report: J = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("reads")).expect("JSON");
-    assert_eq!(report["config"]["variants"], serde_json::json!(["hold-best", "no-cache"]));
+    assert_eq!(report["config"]["variants"], serde_json::json!(["no-cache", "hold-best"]));
     assert_eq!(report["input"]["format"], "mcap");
     // Settings reach the analysis and are recorded.
     let dir2 = scratch("analyze-settings");
@@ -67,7 +70,7 @@ fn analyze_writes_every_output_and_a_json_summary() {
     let report: J = serde_json::from_str(&std::fs::read_to_string(dir2.join("report.json")).expect("reads")).expect("JSON");
     assert_eq!(report["config"]["mitigation"]["conf_threshold"], 0.5);
     assert_eq!(report["config"]["mitigation"]["speed_adaptation"]["alpha_max_mps2"], 1.0);
-    assert!(report["pipelines"]["variants"].as_object().expect("variants").is_empty());
+    assert_eq!(report["pipelines"]["replays"].as_array().expect("replays").len(), 2, "openpilot and mitigated only");
     assert!(!dir2.join("plots").exists() && !dir2.join("frames.parquet").exists());
 }
 
@@ -84,7 +87,7 @@ fn analyze_reports_bad_input_with_exit_code_2() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("no lane perception stream") && stderr(&o).contains("--topic perception="), "{}", stderr(&o));
     // Invalid settings are usage errors.
-    for bad in [&["--variants", "bogus"][..], &["--conf-threshold", "1.5"], &["--exit-confidence", "0.5"], &["--cache-size", "0"]] {
+    for bad in [&["--variants", "bogus"][..], &["--variants", "hold_best"], &["--conf-threshold", "1.5"], &["--exit-confidence", "0.5"], &["--cache-size", "0"]] {
         let mut args = vec!["analyze", "x.mcap", "-o", "y"];
         args.extend_from_slice(bad);
         let o = run(&args);
@@ -110,7 +113,7 @@ fn a_log_without_vehicle_state_or_pose_says_what_is_missing_and_still_analyses_p
     }
     // Perception analysis and windows still come out; the replays do not.
     assert_eq!(s["attack_windows"].as_array().expect("windows").len(), 1);
-    assert!(s["pipelines"]["openpilot_replay"].is_null());
+    assert!(s["pipelines"]["replays"].as_array().expect("replays").is_empty());
     assert!(s["notes"].as_array().expect("notes").iter().any(|n| n.as_str().is_some_and(|n| n.contains("no replay ran"))));
 }
 
@@ -229,28 +232,33 @@ fn audit_policies_exit_codes_and_job_counts() {
 }
 
 #[test]
-fn without_ground_truth_the_centre_is_rebuilt_from_benign_frames() {
+fn ground_truth_only_scores_it_never_steers() {
+    // Every pipeline replayed on the same log with and without its ground truth: the replayed
+    // poses, speeds and commands must be identical, bit for bit. Only the scoring (the lane
+    // centre the deviations are measured from, the detection metrics) may change.
     let dir = scratch("no-truth");
-    let src = fixture("curved-drp-right.mcap");
-    let log = dir.join("no-truth.mcap");
-    let keep: Vec<StreamKind> = StreamKind::ALL.into_iter().filter(|k| *k != StreamKind::GroundTruth).collect();
-    with_only(&src, &keep, &log);
-    let cfg = alc_analyze::AnalyzeConfig { variants: vec![alc_analyze::Variant::HoldBest], ..Default::default() };
-    let with = alc_analyze::analyze(&src, &cfg, &mut |_| {}).expect("analyses");
-    let without = alc_analyze::analyze(&log, &cfg, &mut |_| {}).expect("analyses");
-    assert_eq!(with.report.reference.centre_source, Some(alc_replay::CentreSource::GroundTruth));
-    assert_eq!(without.report.reference.centre_source, Some(alc_replay::CentreSource::BenignPerception));
-    assert!(without.report.detection.is_none());
-    let span = |a: &alc_analyze::Analysis| a.report.attack_windows.iter().map(|w| (w.start_time_ns, w.end_time_ns, w.min_confidence)).collect::<Vec<_>>();
-    assert_eq!(span(&without), span(&with), "windows do not depend on the centre");
-    let dev = |a: &alc_analyze::Analysis, f: fn(&alc_analyze::Pipelines) -> Option<&alc_analyze::PipelineMetrics>| f(&a.report.pipelines).and_then(|m| m.max_abs_deviation_m).expect("dev");
-    for (name, f) in [
-        ("logged", (|p| p.logged.as_ref()) as fn(&alc_analyze::Pipelines) -> Option<&alc_analyze::PipelineMetrics>),
-        ("openpilot", |p| p.openpilot_replay.as_ref()),
-        ("mitigated", |p| p.mitigated_replay.as_ref()),
-        ("hold-best", |p| p.variants.get("hold-best")),
-    ] {
-        let (a, b) = (dev(&with, f), dev(&without, f));
-        assert!((a - b).abs() < 0.1, "{name}: {a:.3} m against the true centre, {b:.3} m against the rebuilt one");
+    for name in ["curved-drp-right.mcap", "straight-drp-left.mcap"] {
+        let src = fixture(name);
+        let log = dir.join(format!("no-truth-{name}"));
+        let keep: Vec<StreamKind> = StreamKind::ALL.into_iter().filter(|k| *k != StreamKind::GroundTruth).collect();
+        with_only(&src, &keep, &log);
+        let cfg = alc_analyze::AnalyzeConfig::default();
+        let with = alc_analyze::analyze(&src, &cfg, &mut |_| {}).expect("analyses");
+        let without = alc_analyze::analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+        assert_eq!(with.pipelines, without.pipelines);
+        assert_eq!(with.pipelines.len(), alc_analyze::Pipeline::ALL.len(), "every pipeline");
+        assert_eq!(with.rows.len(), without.rows.len());
+        for (a, b) in with.rows.iter().zip(&without.rows) {
+            for (p, (pa, pb)) in with.pipelines.iter().zip(a.pipelines.iter().zip(&b.pipelines)) {
+                let (pa, pb) = (pa.expect("replayed"), pb.expect("replayed"));
+                let same = (pa.x_m, pa.y_m, pa.speed_mps, pa.steer_cmd_rad, pa.used_frame, pa.low_confidence) == (pb.x_m, pb.y_m, pb.speed_mps, pb.steer_cmd_rad, pb.used_frame, pb.low_confidence);
+                assert!(same, "{name}, {p} at frame {}: {pa:?} with ground truth, {pb:?} without", a.index);
+            }
+        }
+        let span = |a: &alc_analyze::Analysis| a.report.attack_windows.iter().map(|w| (w.start_time_ns, w.end_time_ns, w.min_confidence)).collect::<Vec<_>>();
+        assert_eq!(span(&without), span(&with), "windows do not depend on the ground truth");
+        assert_eq!(with.report.reference.centre_source, Some(alc_replay::CentreSource::GroundTruth));
+        assert_eq!(without.report.reference.centre_source, Some(alc_replay::CentreSource::BenignPerception));
+        assert!(without.report.detection.is_none());
     }
 }

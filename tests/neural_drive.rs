@@ -49,7 +49,7 @@ fn drives() -> &'static Drives {
 }
 
 fn neural_cfg(reperception: Reperception, seed: u64) -> AnalyzeConfig {
-    let mut cfg = AnalyzeConfig { variants: Vec::new(), seed, ..AnalyzeConfig::default() };
+    let mut cfg = AnalyzeConfig { variants: Vec::new(), ..AnalyzeConfig::default() };
     cfg.neural = Some(NeuralConfig { model: model_path().display().to_string(), mc: McDropout { samples: 20, rate: 0.2, seed }, reperception, mismatch_threshold_m: 0.3, camera_height_m: None });
     cfg
 }
@@ -271,7 +271,7 @@ fn the_camera_mounting_height_can_be_given_and_is_checked() {
     assert!(n.camera_source.contains("1.3 m as configured"), "{}", n.camera_source);
     cfg.neural.as_mut().expect("neural").camera_height_m = Some(12.0);
     match analyze(&drives().benign, &cfg, &mut |_| {}) {
-        Err(AnalyzeError::Config(msg)) => assert!(msg.contains("camera height 12"), "{msg}"),
+        Err(e @ AnalyzeError::Config { .. }) => assert!(e.to_string().contains("neural.camera_height_m") && e.to_string().contains("12 m"), "{e}"),
         other => panic!("expected a config error, got {:?}", other.map(|a| a.report.input.path)),
     }
 }

@@ -31,7 +31,7 @@ fn a_replay_of_a_long_drive_re_perceives_its_own_frame_at_every_step() {
     let cfg = AnalyzeConfig { variants: Vec::new(), ..AnalyzeConfig::default() };
     let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
     assert_eq!(a.rows.len(), 1200);
-    let op = a.pipeline_names.iter().position(|n| n == "openpilot").expect("openpilot replayed");
+    let op = a.pipeline_index(alc_analyze::Pipeline::OPENPILOT).expect("openpilot replayed");
     let mut worst_pose = 0.0f64;
     let mut worst_cmd = 0.0f64;
     for row in &a.rows {

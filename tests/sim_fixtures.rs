@@ -61,7 +61,7 @@ fn manifest_outcomes_are_what_the_logs_show() {
         let onset = truth.iter().find(|g| g.attack_active).map(|g| rel(g.header.stamp));
         assert_eq!(onset, e["patch_in_view_s"].as_f64(), "{name}: attack onset");
         assert_eq!(onset.is_some(), e["attack_present"].as_bool().expect("present"), "{name}");
-        let departure = truth.iter().find(|g| g.lateral_offset_from_center_m.abs() > alc_sim::HIGHWAY_DEPARTURE_M).map(|g| rel(g.header.stamp));
+        let departure = truth.iter().find(|g| g.lateral_offset_from_center_m.abs() > alc_world::departure_threshold_m(g.lane_width_m, alc_control::VehicleParams::rav4().width_m)).map(|g| rel(g.header.stamp));
         assert_eq!(departure, e["first_departure_s"].as_f64(), "{name}: departure");
         assert_eq!(departure.is_some(), e["openpilot_leaves_lane"].as_bool().expect("leaves"), "{name}");
         if let Some(side) = e["attack_side"].as_str() {

@@ -1,9 +1,10 @@
 //! `alc-forensics analyze` and `alc-forensics audit`.
 
-use crate::args::{AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, FailOnArg, FrameMappingArg, MpcArg, PlantArg, ReperceptionArg};
+use crate::args::{AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, ConfigArgs, FailOnArg, FrameMappingArg, MpcArg, PlantArg, ReperceptionArg, VariantArg};
 use crate::exit::{Failure, OK};
-use alc_analyze::{analyze, AnalyzeConfig, AnalyzeError, Report, Variant};
-use alc_plan::{BoundFit, FrameSourceMode, MitigationConfig, SpeedAdaptation};
+use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline, Report};
+use alc_ingest::TopicMap;
+use alc_plan::{BoundFit, FrameSourceMode};
 use alc_report::audit::{expand_inputs, junit_xml, run_audit, write_summary, AuditOptions, FailOn};
 use alc_report::{write_outputs, OutputOptions};
 use anyhow::{anyhow, Context};
@@ -11,71 +12,156 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
-/// The analysis configuration from the command line.
+/// The analysis configuration: the file's (`--config`) or the library's defaults, then every
+/// flag the user gave.
 pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
-    let topics = a.topics.topic_map()?;
-    let variants = match a.variants.as_str() {
-        "all" => Variant::ALL.to_vec(),
-        "none" | "" => Vec::new(),
-        list => list
-            .split(',')
-            .map(|n| Variant::from_name(n.trim()).ok_or_else(|| Failure::input(anyhow!("unknown variant `{}` (known: {})", n.trim(), Variant::ALL.iter().map(|v| v.name()).collect::<Vec<_>>().join(", ")))))
-            .collect::<Result<Vec<_>, _>>()?,
+    let mut cfg = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading the configuration `{}`", path.display())).map_err(Failure::input)?;
+            AnalyzeConfig::from_toml(&text).with_context(|| format!("configuration `{}`", path.display())).map_err(Failure::input)?
+        }
+        None => AnalyzeConfig::default(),
     };
-    if a.cache_size == 0 {
-        return Err(Failure::input(anyhow!("--cache-size must be at least 1")));
+    let mut topics = TopicMap::default();
+    for spec in &a.topics {
+        topics.apply_spec(spec).map_err(Failure::input)?;
     }
-    let mitigation = MitigationConfig {
-        conf_threshold: a.conf_threshold,
-        source: FrameSourceMode::Cache { size: a.cache_size, reproject: !a.no_reproject },
-        bounds: Some(match a.bound_fit {
+    cfg.topics.extend(topics.explicit().iter().map(|(k, t)| (k.key().to_owned(), t.clone())));
+    if let Some(list) = &a.variants {
+        cfg.variants = variants(list);
+    }
+    let d = &mut cfg.detector;
+    set(&mut d.enter_confidence, a.enter_confidence);
+    set(&mut d.exit_confidence, a.exit_confidence);
+    if a.enter_sigma_m.is_some() {
+        d.enter_sigma_m = a.enter_sigma_m;
+    }
+    set(&mut d.min_duration_s, a.min_window_s);
+    set(&mut d.merge_gap_s, a.merge_gap_s);
+    let m = &mut cfg.mitigation;
+    set(&mut m.conf_threshold, a.conf_threshold);
+    if a.alpha_max.is_some() || a.v_min.is_some() {
+        let mut s = m.speed_adaptation.unwrap_or_default();
+        set(&mut s.alpha_max_mps2, a.alpha_max);
+        set(&mut s.v_min_mps, a.v_min);
+        m.speed_adaptation = Some(s);
+    }
+    if a.cache_size.is_some() || a.no_reproject {
+        let FrameSourceMode::Cache { size, reproject } = &mut m.source else {
+            return Err(Failure::input(anyhow!("--cache-size and --no-reproject set the state cache, but the configured frame source is {:?}", m.source)));
+        };
+        set(size, a.cache_size);
+        if a.no_reproject {
+            *reproject = false;
+        }
+    }
+    if let Some(b) = a.bound_fit {
+        m.bounds = Some(match b {
             BoundFitArg::L1 => BoundFit::L1,
             BoundFitArg::Wls => BoundFit::Wls,
-        }),
-        speed_adaptation: Some(SpeedAdaptation { alpha_max_mps2: a.alpha_max, v_min_mps: a.v_min }),
-        ..MitigationConfig::paper()
-    };
-    let mut cfg = AnalyzeConfig {
-        topics: topics.explicit().iter().map(|(k, t)| (k.key().to_owned(), t.clone())).collect(),
-        mitigation,
-        variants,
-        departure_threshold_m: a.departure_threshold_m,
-        lane_width_m: a.lane_width_m,
-        ..AnalyzeConfig::default()
-    };
-    cfg.detector.enter_confidence = a.enter_confidence;
-    cfg.detector.exit_confidence = a.exit_confidence;
-    cfg.detector.enter_sigma_m = a.enter_sigma_m;
-    cfg.detector.min_duration_s = a.min_window_s;
-    cfg.detector.merge_gap_s = a.merge_gap_s;
-    cfg.replay.mapping = match a.frame_mapping {
-        FrameMappingArg::SameDistance => alc_replay::FrameMapping::SameDistance,
-        FrameMappingArg::SameTime => alc_replay::FrameMapping::SameTime,
-    };
-    cfg.replay.plant = match a.plant {
-        PlantArg::DynamicBicycle => alc_control::PlantModel::DynamicBicycle,
-        PlantArg::KinematicBicycle => alc_control::PlantModel::KinematicBicycle,
-    };
-    cfg.replay.mpc_mode = match a.mpc {
-        MpcArg::Rti => alc_control::MpcMode::Rti,
-        MpcArg::Converge => alc_control::MpcMode::Converge { max_iter: 10, tol: 1e-6 },
-    };
-    cfg.neural = match &a.neural.model {
-        Some(m) => Some(alc_analyze::NeuralConfig {
-            model: m.display().to_string(),
-            mc: a.neural.mc()?,
-            reperception: match a.reperception {
-                ReperceptionArg::Image => alc_analyze::Reperception::Image,
-                ReperceptionArg::Geometric => alc_analyze::Reperception::Geometric,
-            },
-            mismatch_threshold_m: a.mismatch_threshold_m,
-            camera_height_m: a.camera_height_m,
-        }),
-        None => None,
-    };
-    cfg.seed = a.neural.mc_seed;
-    cfg.validate().map_err(|e| Failure::input(anyhow!("invalid setting: {e}")))?;
+        });
+    }
+    if a.departure_threshold_m.is_some() {
+        cfg.departure_threshold_m = a.departure_threshold_m;
+    }
+    set(&mut cfg.lane_width_m, a.lane_width_m);
+    if let Some(f) = a.frame_mapping {
+        cfg.replay.mapping = match f {
+            FrameMappingArg::SameDistance => alc_replay::FrameMapping::SameDistance,
+            FrameMappingArg::SameTime => alc_replay::FrameMapping::SameTime,
+        };
+    }
+    if let Some(p) = a.plant {
+        cfg.replay.plant = p.model();
+    }
+    if let Some(m) = a.mpc {
+        cfg.replay.mpc_mode = m.mode();
+    }
+    if let Some(model) = &a.neural.model {
+        let model = model.display().to_string();
+        match &mut cfg.neural {
+            Some(n) => n.model = model,
+            None => cfg.neural = Some(NeuralConfig::new(model)),
+        }
+    }
+    let neural_given = a.neural.any_mc() || a.reperception.is_some() || a.mismatch_threshold_m.is_some() || a.camera_height_m.is_some();
+    match &mut cfg.neural {
+        Some(n) => {
+            n.mc = a.neural.apply(n.mc);
+            if let Some(r) = a.reperception {
+                n.reperception = match r {
+                    ReperceptionArg::Image => alc_analyze::Reperception::Image,
+                    ReperceptionArg::Geometric => alc_analyze::Reperception::Geometric,
+                };
+            }
+            set(&mut n.mismatch_threshold_m, a.mismatch_threshold_m);
+            if a.camera_height_m.is_some() {
+                n.camera_height_m = a.camera_height_m;
+            }
+        }
+        None if neural_given => return Err(Failure::input(anyhow!("--mc-samples, --dropout-rate, --mc-seed, --reperception, --mismatch-threshold-m and --camera-height-m need --model"))),
+        None => {}
+    }
+    cfg.validate().map_err(Failure::input)?;
     Ok(cfg)
+}
+
+fn set<T>(field: &mut T, given: Option<T>) {
+    if let Some(v) = given {
+        *field = v;
+    }
+}
+
+fn variants(list: &[VariantArg]) -> Vec<Pipeline> {
+    if list.contains(&VariantArg::All) {
+        return Pipeline::variants().collect();
+    }
+    // In registry order, each once.
+    Pipeline::variants().filter(|p| list.contains(&VariantArg::Only(*p))).collect()
+}
+
+/// The library's defaults of the analysis flags, for their help texts.
+pub fn help_defaults() -> Vec<(&'static str, String)> {
+    let d = AnalyzeConfig::default();
+    let m = &d.mitigation;
+    let speed = m.speed_adaptation.unwrap_or_default();
+    let mc = alc_perceive::McDropout::default();
+    let car = alc_control::VehicleParams::rav4();
+    let cache = match m.source {
+        FrameSourceMode::Cache { size, .. } => size.to_string(),
+        other => format!("{other:?}"),
+    };
+    let variants = if d.variants == Pipeline::variants().collect::<Vec<_>>() { "all".to_owned() } else { d.variants.iter().map(|p| p.name()).collect::<Vec<_>>().join(",") };
+    vec![
+        ("variants", variants),
+        ("enter_confidence", d.detector.enter_confidence.to_string()),
+        ("exit_confidence", d.detector.exit_confidence.to_string()),
+        ("enter_sigma_m", d.detector.enter_sigma_m.map_or_else(|| "off: confidence only".to_owned(), |v| v.to_string())),
+        ("min_window_s", d.detector.min_duration_s.to_string()),
+        ("merge_gap_s", d.detector.merge_gap_s.to_string()),
+        ("conf_threshold", m.conf_threshold.to_string()),
+        ("alpha_max", speed.alpha_max_mps2.to_string()),
+        ("v_min", speed.v_min_mps.to_string()),
+        ("cache_size", cache),
+        ("bound_fit", m.bounds.map_or_else(|| "off".to_owned(), |b| match b { BoundFit::L1 => "l1".to_owned(), BoundFit::Wls => "wls".to_owned() })),
+        (
+            "departure_threshold_m",
+            d.departure_threshold_m.map_or_else(
+                || format!("(lane width − vehicle width)/2; the lane width from the log's ground truth, else --lane-width-m: {} m for a {} m lane and the {} ({} m)", alc_world::departure_threshold_m(d.lane_width_m, car.width_m), d.lane_width_m, car.name, car.width_m),
+                |t| t.to_string(),
+            ),
+        ),
+        ("lane_width_m", d.lane_width_m.to_string()),
+        ("frame_mapping", match d.replay.mapping { alc_replay::FrameMapping::SameDistance => "same-distance".to_owned(), alc_replay::FrameMapping::SameTime => "same-time".to_owned() }),
+        ("plant", PlantArg::name_of(d.replay.plant).to_owned()),
+        ("mpc", MpcArg::name_of(d.replay.mpc_mode).to_owned()),
+        ("mc_samples", mc.samples.to_string()),
+        ("dropout_rate", mc.rate.to_string()),
+        ("mc_seed", mc.seed.to_string()),
+        ("reperception", match alc_analyze::Reperception::default() { alc_analyze::Reperception::Image => "image".to_owned(), alc_analyze::Reperception::Geometric => "geometric".to_owned() }),
+        ("mismatch_threshold_m", NeuralConfig::default_mismatch_threshold_m().to_string()),
+        ("camera_height_m", alc_world::Camera::default().height_m.to_string()),
+    ]
 }
 
 fn outputs(a: &AnalysisArgs) -> OutputOptions {
@@ -84,12 +170,6 @@ fn outputs(a: &AnalysisArgs) -> OutputOptions {
 
 fn show_progress(quiet: bool) -> bool {
     !quiet && std::io::stderr().is_terminal()
-}
-
-fn analyze_failure(e: AnalyzeError) -> Failure {
-    match e {
-        AnalyzeError::Config(_) | AnalyzeError::Input(_) | AnalyzeError::Io { .. } | AnalyzeError::NoPerception { .. } | AnalyzeError::NoImages { .. } | AnalyzeError::Neural(_) => Failure::input(e),
-    }
 }
 
 /// The machine summary of one analysis (`analyze --json`).
@@ -111,8 +191,39 @@ fn json_summary(r: &Report, out: &std::path::Path, files: &[std::path::PathBuf],
     })
 }
 
+/// `--print-config`: the effective configuration as TOML.
+fn print_config(cfg: &AnalyzeConfig) -> Result<u8, Failure> {
+    let text = cfg.to_toml().context("writing the configuration as TOML")?;
+    std::io::stdout().lock().write_all(text.as_bytes()).context("writing the configuration")?;
+    Ok(OK)
+}
+
+/// `alc-forensics config [--from-report REPORT.json]`.
+pub fn run_config(a: &ConfigArgs) -> Result<u8, Failure> {
+    let cfg = match &a.from_report {
+        None => AnalyzeConfig::default(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading `{}`", path.display())).map_err(Failure::input)?;
+            let report: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("`{}` is not JSON", path.display())).map_err(Failure::input)?;
+            let version = report.get("report_version").and_then(|v| v.as_str()).unwrap_or("?");
+            if version != alc_analyze::REPORT_VERSION {
+                return Err(Failure::input(anyhow!("`{}` is a report of format {version}; this tool reads the configuration of format {} reports", path.display(), alc_analyze::REPORT_VERSION)));
+            }
+            let config = report.get("config").cloned().ok_or_else(|| Failure::input(anyhow!("`{}` has no `config`", path.display())))?;
+            serde_json::from_value(config).with_context(|| format!("the configuration in `{}`", path.display())).map_err(Failure::input)?
+        }
+    };
+    print_config(&cfg)
+}
+
 pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     let cfg = config(&a.analysis)?;
+    if a.analysis.print_config {
+        return print_config(&cfg);
+    }
+    let (Some(log), Some(output)) = (&a.log, &a.output) else {
+        return Err(Failure::input(anyhow!("analyze needs LOG and -o DIR")));
+    };
     let started = Instant::now();
     let bar = show_progress(a.analysis.quiet).then(|| {
         let b = ProgressBar::new_spinner();
@@ -121,28 +232,28 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
         b
     });
     let mut t0 = None;
-    let analysis = analyze(&a.log, &cfg, &mut |p| {
+    let analysis = analyze(log, &cfg, &mut |p| {
         if let Some(b) = &bar {
-            let first = *t0.get_or_insert(p.stamp.0);
-            b.set_message(format!("{}: {} frames, {:.1} s of drive", a.log.display(), p.frames, (p.stamp.0 - first) as f64 * 1e-9));
+            let first = *t0.get_or_insert(p.stamp);
+            b.set_message(format!("{}: {} frames, {:.1} s of drive", log.display(), p.frames, p.stamp.secs_since(first)));
         }
     });
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let analysis = analysis.map_err(analyze_failure)?;
+    let analysis = analysis.map_err(Failure::input)?;
     let r = &analysis.report;
     for m in &r.missing_streams {
-        eprintln!("warning: `{}` has no {} stream: {}", a.log.display(), m.stream.key(), m.consequence);
+        eprintln!("warning: `{}` has no {} stream: {}", log.display(), m.stream.key(), m.consequence);
     }
-    let written = write_outputs(&analysis, &a.output, outputs(&a.analysis)).map_err(Failure::input)?;
+    let written = write_outputs(&analysis, output, outputs(&a.analysis)).map_err(Failure::input)?;
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer(&mut out, &json_summary(r, &a.output, &written.files, wall_s)).context("writing the summary")?;
+        serde_json::to_writer(&mut out, &json_summary(r, output, &written.files, wall_s)).context("writing the summary")?;
         writeln!(out).context("writing the summary")?;
     } else {
-        writeln!(out, "{}: {} frames analysed in {wall_s:.2} s", a.log.display(), r.perception.frames).context("writing the summary")?;
+        writeln!(out, "{}: {} frames analysed in {wall_s:.2} s", log.display(), r.perception.frames).context("writing the summary")?;
         for line in alc_report::findings(r) {
             writeln!(out, "  {}", line.replace("**", "")).context("writing the summary")?;
         }
@@ -153,23 +264,28 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
         if diags > 0 {
             writeln!(out, "  {diags} diagnostics (see report.md)").context("writing the summary")?;
         }
-        writeln!(out, "report: {}", a.output.join("report.md").display()).context("writing the summary")?;
+        writeln!(out, "report: {}", output.join("report.md").display()).context("writing the summary")?;
     }
     Ok(OK)
 }
 
 pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     let cfg = config(&a.analysis)?;
-    let known = ["mitigated"].into_iter().chain(cfg.variants.iter().map(|v| v.name()));
-    if !known.clone().any(|n| n == a.policy_pipeline) {
-        return Err(Failure::input(anyhow!("--policy-pipeline `{}` is not replayed (replayed: {})", a.policy_pipeline, known.collect::<Vec<_>>().join(", "))));
+    if a.analysis.print_config {
+        return print_config(&cfg);
     }
-    let (logs, skipped) = expand_inputs(&a.inputs).map_err(|e| Failure::input(anyhow!(e)))?;
-    if logs.is_empty() {
-        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
+    let Some(output) = &a.output else {
+        return Err(Failure::input(anyhow!("audit needs -o DIR")));
+    };
+    let mut opts = AuditOptions::new(cfg);
+    opts.outputs = outputs(&a.analysis);
+    if let Some(j) = a.jobs {
+        opts.jobs = j.max(1);
     }
-    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)).max(1);
-    let mut fail_on: Vec<FailOn> = a
+    if let Some(p) = a.policy_pipeline {
+        opts.policy_pipeline = p.0;
+    }
+    opts.fail_on = a
         .fail_on
         .iter()
         .map(|f| match f {
@@ -178,9 +294,14 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
             FailOnArg::MitigatedDeparture => FailOn::MitigatedDeparture,
         })
         .collect();
-    fail_on.sort();
-    fail_on.dedup();
-    let opts = AuditOptions { config: cfg, outputs: outputs(&a.analysis), jobs, fail_on, policy_pipeline: a.policy_pipeline.clone() };
+    opts.fail_on.sort();
+    opts.fail_on.dedup();
+    opts.validate().map_err(Failure::input)?;
+    let (logs, skipped) = expand_inputs(&a.inputs).map_err(|e| Failure::input(anyhow!(e)))?;
+    if logs.is_empty() {
+        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
+    }
+    let jobs = opts.jobs;
     let bar = show_progress(a.analysis.quiet).then(|| {
         let b = ProgressBar::new(logs.len() as u64);
         b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
@@ -188,7 +309,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         b
     });
     let started = Instant::now();
-    let summary = run_audit(&logs, skipped, &a.output, &opts, &|case| {
+    let summary = run_audit(&logs, skipped, output, &opts, &|case| {
         if let Some(b) = &bar {
             b.inc(1);
             b.set_message(case.log.clone());
@@ -198,9 +319,9 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    write_summary(&summary, &a.output).map_err(Failure::input)?;
+    write_summary(&summary, output).map_err(Failure::input)?;
     if let Some(j) = &a.junit {
-        std::fs::write(j, junit_xml(&summary, &a.output)).with_context(|| format!("writing {}", j.display())).map_err(Failure::input)?;
+        std::fs::write(j, junit_xml(&summary, output)).with_context(|| format!("writing {}", j.display())).map_err(Failure::input)?;
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
@@ -215,7 +336,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         for s in &summary.skipped {
             writeln!(out, "skip   {s}").context("writing the summary")?;
         }
-        writeln!(out, "{} logs in {wall_s:.2} s with {jobs} jobs: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, a.output.join("summary.md").display()).context("writing the summary")?;
+        writeln!(out, "{} logs in {wall_s:.2} s with {jobs} jobs: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, output.join("summary.md").display()).context("writing the summary")?;
     }
     Ok(if summary.exit_code() == 0 { OK } else { crate::exit::POLICY })
 }

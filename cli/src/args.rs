@@ -1,10 +1,17 @@
 //! Command-line arguments.
+//!
+//! No flag declares a default of its own: a setting the user does not give keeps the value of
+//! the configuration file (`--config`) or, without one, the library's default. Help texts show
+//! the library's defaults ([`command`] adds them from the config types), so they cannot drift.
 
 use crate::exit::Failure;
+use alc_engine::{Pipeline, Role, DEFS};
 use alc_ingest::TopicMap;
 use anyhow::Context;
-use clap::{Args, CommandFactory, Parser, Subcommand};
+use clap::builder::PossibleValue;
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 /// Forensic analysis of automated lane centering (ALC) drive logs under adversarial attack.
 #[derive(Debug, Parser)]
@@ -23,16 +30,40 @@ pub enum Command {
     Analyze(AnalyzeArgs),
     /// Analyse many logs in parallel for CI: per-log reports, a summary, JUnit, a pass/fail policy.
     Audit(AuditArgs),
-    /// Simulate a drive with OpenPilot's lane centering in the loop and write it as a log.
+    /// Simulate a drive with any pipeline's stack in the loop and write it as a log.
     Simulate(SimulateArgs),
+    /// Print an analysis configuration as TOML (for `analyze --config`): the defaults, or the
+    /// configuration a report was made with.
+    Config(ConfigArgs),
     /// Print a shell completion script.
     Completions(CompletionsArgs),
 }
 
-/// Topic mapping options shared by every command that reads logs.
+/// The command line with the library's defaults in the help texts.
+pub fn command() -> clap::Command {
+    let analysis = crate::analyze_cmd::help_defaults();
+    let simulate = crate::simulate_cmd::help_defaults();
+    Cli::command()
+        .mut_subcommand("analyze", |c| with_defaults(c, &analysis))
+        .mut_subcommand("audit", |c| with_defaults(c, &analysis))
+        .mut_subcommand("simulate", |c| with_defaults(c, &simulate))
+}
+
+fn with_defaults(mut cmd: clap::Command, defaults: &[(&'static str, String)]) -> clap::Command {
+    for (id, value) in defaults {
+        cmd = cmd.mut_arg(*id, |a| {
+            let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
+            a.help(format!("{help} [default: {value}]"))
+        });
+    }
+    cmd
+}
+
+/// Topic mapping options of `inspect`.
 #[derive(Debug, Args, Clone, Default)]
 pub struct TopicArgs {
-    /// TOML configuration file; its `[topics]` table maps streams to topics.
+    /// TOML configuration file; its `[topics]` table maps streams to topics (an `analyze`
+    /// configuration file works: its other tables are not used here).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Map a stream to a topic, e.g. `--topic perception=/cam/lanes` (repeatable). Streams:
@@ -66,62 +97,126 @@ pub struct InspectArgs {
     pub topics: TopicArgs,
 }
 
-/// Analysis settings shared by `analyze` and `audit` (defaults: docs/mitigation.md).
+/// A pipeline of the registry, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PipelineArg(pub Pipeline);
+
+static PIPELINE_ARGS: [PipelineArg; DEFS.len()] = {
+    let mut out = [PipelineArg(Pipeline::OPENPILOT); DEFS.len()];
+    let mut i = 0;
+    while i < DEFS.len() {
+        out[i] = PipelineArg(Pipeline::ALL[i]);
+        i += 1;
+    }
+    out
+};
+
+fn role_help(p: Pipeline) -> &'static str {
+    match p.role() {
+        Role::Baseline => "the original OpenPilot stack",
+        Role::Paper => "the paper's method",
+        Role::Ablation => "an ablation of the paper's method",
+        Role::BeyondPaper => "beyond the paper",
+    }
+}
+
+impl ValueEnum for PipelineArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &PIPELINE_ARGS
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.0.name()).help(role_help(self.0)))
+    }
+}
+
+/// One entry of `--variants`: every variant, none, or one by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VariantArg {
+    All,
+    None,
+    Only(Pipeline),
+}
+
+impl ValueEnum for VariantArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        static ALL: OnceLock<Vec<VariantArg>> = OnceLock::new();
+        ALL.get_or_init(|| [VariantArg::All, VariantArg::None].into_iter().chain(Pipeline::variants().map(VariantArg::Only)).collect())
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(match self {
+            VariantArg::All => PossibleValue::new("all").help("every variant"),
+            VariantArg::None => PossibleValue::new("none").help("only openpilot and mitigated"),
+            VariantArg::Only(p) => PossibleValue::new(p.name()).help(role_help(*p)),
+        })
+    }
+}
+
+/// Analysis settings shared by `analyze` and `audit` (the defaults and their reasons:
+/// docs/mitigation.md). Each overrides the configuration file's value.
 #[derive(Debug, Args, Clone)]
 pub struct AnalysisArgs {
-    #[command(flatten)]
-    pub topics: TopicArgs,
-    /// Extra pipelines to replay besides OpenPilot and the paper's method: `all`, `none`, or a
-    /// comma-separated list of no-cache, no-speed-adaptation, no-bounds, literal-alg2,
-    /// centred-bounds, hold-blend, hold-best.
-    #[arg(long, default_value = "all", value_name = "LIST")]
-    pub variants: String,
+    /// The analysis configuration (TOML: any of `[topics]`, `[detector]`, `[mitigation]`,
+    /// `variants`, `[replay]`, `[neural]`, …; print one with `alc-forensics config`). Flags
+    /// override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Map a stream to a topic, e.g. `--topic perception=/cam/lanes` (repeatable). Streams:
+    /// perception, vehicle_state, pose, control, plan, ground_truth, image, camera_info.
+    #[arg(long = "topic", value_name = "STREAM=TOPIC")]
+    pub topics: Vec<String>,
+    /// Pipelines to replay besides openpilot and mitigated: `all`, `none`, or a comma-separated list.
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
+    pub variants: Option<Vec<VariantArg>>,
     /// Attack window: opens below this confidence.
-    #[arg(long, default_value_t = 0.9, value_name = "CONF")]
-    pub enter_confidence: f64,
+    #[arg(long, value_name = "CONF")]
+    pub enter_confidence: Option<f64>,
     /// Attack window: closes above this confidence (hysteresis).
-    #[arg(long, default_value_t = 0.95, value_name = "CONF")]
-    pub exit_confidence: f64,
+    #[arg(long, value_name = "CONF")]
+    pub exit_confidence: Option<f64>,
     /// Attack window: also opens when the near-range total std exceeds this, m.
     #[arg(long, value_name = "M")]
     pub enter_sigma_m: Option<f64>,
     /// Attack window: windows shorter than this are dropped, s.
-    #[arg(long, default_value_t = 0.1, value_name = "S")]
-    pub min_window_s: f64,
+    #[arg(long, value_name = "S")]
+    pub min_window_s: Option<f64>,
     /// Attack window: windows closer than this are merged, s.
-    #[arg(long, default_value_t = 0.5, value_name = "S")]
-    pub merge_gap_s: f64,
+    #[arg(long, value_name = "S")]
+    pub merge_gap_s: Option<f64>,
     /// Mitigation: confidence below which the mitigation engages (`conf_threshold`).
-    #[arg(long, default_value_t = 0.9, value_name = "CONF")]
-    pub conf_threshold: f64,
+    #[arg(long, value_name = "CONF")]
+    pub conf_threshold: Option<f64>,
     /// Mitigation: deceleration of the speed adaptation (`α_max`), m/s².
-    #[arg(long, default_value_t = 2.5, value_name = "MPS2")]
-    pub alpha_max: f64,
+    #[arg(long, value_name = "MPS2")]
+    pub alpha_max: Option<f64>,
     /// Mitigation: lowest speed the adaptation slows to (`v_min`), m/s.
-    #[arg(long, default_value_t = 15.0, value_name = "MPS")]
-    pub v_min: f64,
+    #[arg(long, value_name = "MPS")]
+    pub v_min: Option<f64>,
     /// Mitigation: frames in the state cache (k).
-    #[arg(long, default_value_t = 7, value_name = "K")]
-    pub cache_size: usize,
+    #[arg(long, value_name = "K")]
+    pub cache_size: Option<usize>,
     /// Mitigation: use cached frames as they were, without re-projecting them for the ego motion.
     #[arg(long)]
     pub no_reproject: bool,
     /// Mitigation: how the uncertainty bounds are fitted.
-    #[arg(long, value_enum, default_value = "l1")]
-    pub bound_fit: BoundFitArg,
+    #[arg(long, value_enum)]
+    pub bound_fit: Option<BoundFitArg>,
     /// |deviation| from the lane centre beyond which the car has left its lane, m.
-    #[arg(long, default_value_t = 0.735, value_name = "M")]
-    pub departure_threshold_m: f64,
-    /// Lane width assumed when the centre is reconstructed from perception, m.
-    #[arg(long, default_value_t = 3.6, value_name = "M")]
-    pub lane_width_m: f64,
+    #[arg(long, value_name = "M")]
+    pub departure_threshold_m: Option<f64>,
+    /// Lane width where the log gives none (the reconstructed centre, the departure threshold), m.
+    #[arg(long, value_name = "M")]
+    pub lane_width_m: Option<f64>,
     /// Which logged frame a replay step re-perceives.
-    #[arg(long, value_enum, default_value = "same-distance")]
-    pub frame_mapping: FrameMappingArg,
-    #[arg(long, value_enum, default_value = "dynamic-bicycle")]
-    pub plant: PlantArg,
-    #[arg(long, value_enum, default_value = "rti")]
-    pub mpc: MpcArg,
+    #[arg(long, value_enum)]
+    pub frame_mapping: Option<FrameMappingArg>,
+    /// The vehicle model the replays drive.
+    #[arg(long, value_enum)]
+    pub plant: Option<PlantArg>,
+    /// How the lateral MPC solves each step.
+    #[arg(long, value_enum)]
+    pub mpc: Option<MpcArg>,
     /// Do not render the PNG plots (the reports then have none).
     #[arg(long)]
     pub no_plots: bool,
@@ -138,27 +233,31 @@ pub struct AnalysisArgs {
     pub neural: NeuralArgs,
     /// With `--model`: how replays re-perceive a logged frame from the replayed pose — warp its
     /// camera image and run the network (`image`), or move the lane points (`geometric`).
-    #[arg(long, value_enum, default_value = "image")]
-    pub reperception: ReperceptionArg,
+    #[arg(long, value_enum)]
+    pub reperception: Option<ReperceptionArg>,
     /// With `--model`: a logged-vs-recomputed perception difference above this (m, mean over
     /// the lines within 30 m) is reported as a finding.
-    #[arg(long, default_value_t = 0.3, value_name = "M")]
-    pub mismatch_threshold_m: f64,
-    /// With `--model`: the camera's mounting height above the road, m (CameraInfo does not
-    /// carry it; default: the simulator's 1.22 m).
+    #[arg(long, value_name = "M")]
+    pub mismatch_threshold_m: Option<f64>,
+    /// With `--model`: the camera's mounting height above the road, m (CameraInfo does not carry it).
     #[arg(long, value_name = "M")]
     pub camera_height_m: Option<f64>,
+    /// Print the effective configuration as TOML (usable with `--config`) and exit.
+    #[arg(long)]
+    pub print_config: bool,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ReperceptionArg {
     Image,
     Geometric,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PerceptionArg {
+    /// The synthetic perception with the DRP effect model.
     Synthetic,
+    /// The lane network on rendered frames (`--model`).
     Neural,
 }
 
@@ -168,30 +267,39 @@ pub struct NeuralArgs {
     /// The lane network (ONNX with dropout mask inputs, e.g. fixtures/model/lane_mlp.onnx).
     #[arg(long, value_name = "MODEL.onnx")]
     pub model: Option<PathBuf>,
-    /// Monte Carlo dropout samples T per frame (batched in one inference).
-    #[arg(long, default_value_t = 20, value_name = "T")]
-    pub mc_samples: usize,
+    /// Monte Carlo dropout samples T per frame (batched in one inference; 0: no model uncertainty).
+    #[arg(long, value_name = "T")]
+    pub mc_samples: Option<usize>,
     /// Dropout rate p of the Monte Carlo samples.
-    #[arg(long, default_value_t = 0.2, value_name = "P")]
-    pub dropout_rate: f64,
+    #[arg(long, value_name = "P")]
+    pub dropout_rate: Option<f64>,
     /// Seed of the dropout masks.
-    #[arg(long, default_value_t = 0, value_name = "N")]
-    pub mc_seed: u64,
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
+    pub mc_seed: Option<u64>,
 }
 
 impl NeuralArgs {
-    pub fn mc(&self) -> Result<alc_perceive::McDropout, Failure> {
-        if !(0.0..1.0).contains(&self.dropout_rate) {
-            return Err(Failure::input(anyhow::anyhow!("--dropout-rate {} is not in [0, 1)", self.dropout_rate)));
+    /// `mc` with the given settings applied.
+    pub fn apply(&self, mut mc: alc_perceive::McDropout) -> alc_perceive::McDropout {
+        if let Some(t) = self.mc_samples {
+            mc.samples = t;
         }
-        if self.mc_samples == 1 || self.mc_samples > 1000 {
-            return Err(Failure::input(anyhow::anyhow!("--mc-samples {} must be 0 (no model uncertainty) or 2..1000", self.mc_samples)));
+        if let Some(p) = self.dropout_rate {
+            mc.rate = p;
         }
-        Ok(alc_perceive::McDropout { samples: self.mc_samples, rate: self.dropout_rate, seed: self.mc_seed })
+        if let Some(s) = self.mc_seed {
+            mc.seed = s;
+        }
+        mc
+    }
+
+    /// Whether a Monte Carlo setting was given.
+    pub fn any_mc(&self) -> bool {
+        self.mc_samples.is_some() || self.dropout_rate.is_some() || self.mc_seed.is_some()
     }
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BoundFitArg {
     /// Weighted L1 (the paper's), an LP solved by clarabel.
     L1,
@@ -199,9 +307,10 @@ pub enum BoundFitArg {
     Wls,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FrameMappingArg {
-    /// The logged frame at the same travelled distance (speed adaptation then sees the patch later).
+    /// The logged frame taken where the replayed car is along the logged track (speed
+    /// adaptation then sees the patch later).
     SameDistance,
     /// The logged frame at the same time.
     SameTime,
@@ -210,10 +319,11 @@ pub enum FrameMappingArg {
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
     /// The log: an .mcap file, a ROS 1 .bag, a ROS 2 bag directory (or a .db3 file).
-    pub log: PathBuf,
+    #[arg(required_unless_present = "print_config")]
+    pub log: Option<PathBuf>,
     /// Output directory (report.json, frames.parquet, report.md, report.html, plots/).
-    #[arg(short = 'o', long = "output", value_name = "DIR")]
-    pub output: PathBuf,
+    #[arg(short = 'o', long = "output", value_name = "DIR", required_unless_present = "print_config")]
+    pub output: Option<PathBuf>,
     /// Print the summary as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
@@ -221,25 +331,25 @@ pub struct AnalyzeArgs {
     pub analysis: AnalysisArgs,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FailOnArg {
     /// An attack window was flagged.
     Attack,
     /// The logged drive left its lane.
     Departure,
-    /// Even the mitigated counterfactual leaves the lane.
+    /// Even the mitigated counterfactual (`--policy-pipeline`) leaves the lane.
     MitigatedDeparture,
 }
 
 #[derive(Debug, Args)]
 pub struct AuditArgs {
     /// Logs: files, directories (searched for .mcap, .bag, .db3 and ROS 2 bag directories), globs.
-    #[arg(required = true, value_name = "PATH")]
+    #[arg(required_unless_present = "print_config", value_name = "PATH")]
     pub inputs: Vec<String>,
     /// Output directory: one folder per log, summary.parquet, summary.md, summary.json.
-    #[arg(short = 'o', long = "output", value_name = "DIR")]
-    pub output: PathBuf,
-    /// Logs analysed in parallel (default: the number of CPUs).
+    #[arg(short = 'o', long = "output", value_name = "DIR", required_unless_present = "print_config")]
+    pub output: Option<PathBuf>,
+    /// Logs analysed in parallel [default: the number of CPUs].
     #[arg(short, long, value_name = "N")]
     pub jobs: Option<usize>,
     /// Write JUnit XML here (one test case per log).
@@ -248,14 +358,21 @@ pub struct AuditArgs {
     /// Fail a log when this happens (repeatable).
     #[arg(long, value_enum, value_name = "RULE")]
     pub fail_on: Vec<FailOnArg>,
-    /// The pipeline `--fail-on mitigated-departure` judges: `mitigated` (the paper's method) or a variant.
-    #[arg(long, default_value = "mitigated", value_name = "PIPELINE")]
-    pub policy_pipeline: String,
+    /// The pipeline `--fail-on mitigated-departure` judges [default: mitigated].
+    #[arg(long, value_enum, value_name = "PIPELINE")]
+    pub policy_pipeline: Option<PipelineArg>,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
     pub analysis: AnalysisArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ConfigArgs {
+    /// Print the configuration this `report.json` was made with (otherwise the defaults).
+    #[arg(long, value_name = "REPORT.json")]
+    pub from_report: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -266,7 +383,7 @@ pub struct CompletionsArgs {
 
 /// Writes the completion script for `shell` to stdout.
 pub fn completions(shell: clap_complete::Shell) -> Result<u8, Failure> {
-    let mut cmd = Cli::command();
+    let mut cmd = command();
     let mut out = Vec::new();
     clap_complete::generate(shell, &mut cmd, "alc-forensics", &mut out);
     use std::io::Write;
@@ -275,7 +392,7 @@ pub fn completions(shell: clap_complete::Shell) -> Result<u8, Failure> {
 }
 
 /// Which road to drive.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum RoadArg {
     Straight,
     Curved,
@@ -296,25 +413,27 @@ impl std::str::FromStr for RoadArg {
     }
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum AttackArg {
+    /// A benign drive.
     None,
+    /// The Dirty Road Patch.
     Drp,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SideArg {
     Left,
     Right,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum EncodingArg {
     Json,
     Cdr,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PlantArg {
     /// OpenPilot's dynamic single-track model (plant and MPC agree).
     DynamicBicycle,
@@ -322,63 +441,105 @@ pub enum PlantArg {
     KinematicBicycle,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+impl PlantArg {
+    pub fn model(self) -> alc_control::PlantModel {
+        match self {
+            PlantArg::DynamicBicycle => alc_control::PlantModel::DynamicBicycle,
+            PlantArg::KinematicBicycle => alc_control::PlantModel::KinematicBicycle,
+        }
+    }
+
+    /// The flag's spelling of a plant.
+    pub fn name_of(m: alc_control::PlantModel) -> &'static str {
+        m.name()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MpcArg {
     /// One Gauss-Newton iteration per step, as OpenPilot.
     Rti,
-    /// Iterate each step to convergence.
+    /// Iterate each step to convergence (at most 10 iterations, tolerance 1e-6 rad/s).
     Converge,
+}
+
+impl MpcArg {
+    pub fn mode(self) -> alc_control::MpcMode {
+        match self {
+            MpcArg::Rti => alc_control::MpcMode::Rti,
+            MpcArg::Converge => alc_control::MpcMode::CONVERGE,
+        }
+    }
+
+    /// The flag's spelling of a mode.
+    pub fn name_of(m: alc_control::MpcMode) -> &'static str {
+        match m {
+            alc_control::MpcMode::Rti => "rti",
+            alc_control::MpcMode::Converge { .. } => "converge",
+        }
+    }
 }
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
     /// Road: straight, curved, or comma2k19:PATH (a comma2k19 segment directory).
-    #[arg(long, default_value = "straight", value_name = "ROAD")]
-    pub road: RoadArg,
+    #[arg(long, value_name = "ROAD")]
+    pub road: Option<RoadArg>,
     /// Curvature of the `curved` road, 1/m (+left).
-    #[arg(long, default_value_t = 1.0 / 2000.0, allow_negative_numbers = true)]
-    pub curvature_per_m: f64,
+    #[arg(long, allow_negative_numbers = true, value_name = "PER_M")]
+    pub curvature_per_m: Option<f64>,
     /// Speed, m/s. On a recorded trace the recorded CAN speed is followed unless this is given.
-    #[arg(long)]
+    #[arg(long, value_name = "MPS")]
     pub speed_mps: Option<f64>,
-    #[arg(long, default_value_t = 20.0)]
-    pub duration_s: f64,
-    #[arg(long, default_value_t = 3.6)]
-    pub lane_width_m: f64,
+    /// Length of the drive, s.
+    #[arg(long, value_name = "S")]
+    pub duration_s: Option<f64>,
+    /// Width of the lane, m.
+    #[arg(long, value_name = "M")]
+    pub lane_width_m: Option<f64>,
     /// Initial offset from the lane centre, m (+left).
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub start_offset_m: f64,
-    #[arg(long, value_enum, default_value = "none")]
-    pub attack: AttackArg,
-    #[arg(long, value_enum, default_value = "left")]
-    pub attack_side: SideArg,
+    #[arg(long, allow_negative_numbers = true, value_name = "M")]
+    pub start_offset_m: Option<f64>,
+    /// The attack on the drive.
+    #[arg(long, value_enum)]
+    pub attack: Option<AttackArg>,
+    /// The side the patch pulls the car towards.
+    #[arg(long, value_enum)]
+    pub attack_side: Option<SideArg>,
     /// Road distance from the start position to the patch's near edge, m.
-    #[arg(long, default_value_t = 40.0)]
-    pub patch_start_m: f64,
-    #[arg(long, default_value_t = 38.0)]
-    pub patch_length_m: f64,
+    #[arg(long, value_name = "M")]
+    pub patch_start_m: Option<f64>,
+    /// Length of the patch along the road, m.
+    #[arg(long, value_name = "M")]
+    pub patch_length_m: Option<f64>,
     /// Attack strength 0..1.
-    #[arg(long, default_value_t = 1.0)]
-    pub attack_strength: f64,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[arg(long, value_name = "K")]
+    pub attack_strength: Option<f64>,
+    /// Seed of everything random in the drive (perception noise, scene).
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
     /// Spacing of the perception grid (0..191 m), m; OpenPilot: 1.
-    #[arg(long, default_value_t = 1.0)]
-    pub grid_step_m: f32,
-    #[arg(long, value_enum, default_value = "dynamic-bicycle")]
-    pub plant: PlantArg,
-    #[arg(long, value_enum, default_value = "rti")]
-    pub mpc: MpcArg,
+    #[arg(long, value_name = "M")]
+    pub grid_step_m: Option<f32>,
+    /// The vehicle model.
+    #[arg(long, value_enum)]
+    pub plant: Option<PlantArg>,
+    /// How the lateral MPC solves each step.
+    #[arg(long, value_enum)]
+    pub mpc: Option<MpcArg>,
+    /// The stack that drives the car: any pipeline `analyze` replays, by the same name.
+    #[arg(long, value_enum, value_name = "PIPELINE")]
+    pub stack: Option<PipelineArg>,
     /// Message encoding of the log (camera frames are always CDR).
-    #[arg(long, value_enum, default_value = "json")]
-    pub encoding: EncodingArg,
+    #[arg(long, value_enum)]
+    pub encoding: Option<EncodingArg>,
     /// Render the front camera: JPEG frames on /camera/front/image and /camera/front/info.
     #[arg(long)]
     pub camera: bool,
-    /// What drives the car: the synthetic perception (with the DRP effect model), or a lane
-    /// network on the rendered frames (`--model`; the attack is then the patch in the scene).
-    #[arg(long, value_enum, default_value = "synthetic")]
-    pub perception: PerceptionArg,
+    /// What the car perceives with: the synthetic perception (with the DRP effect model), or a
+    /// lane network on the rendered frames (`--model`; the attack is then the patch in the scene).
+    #[arg(long, value_enum)]
+    pub perception: Option<PerceptionArg>,
     #[command(flatten)]
     pub neural: NeuralArgs,
     /// Output log (MCAP).
@@ -387,4 +548,33 @@ pub struct SimulateArgs {
     /// Print the drive's summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_default_in_the_help_is_an_argument_and_the_command_is_consistent() {
+        // `mut_arg` on an unknown id panics: building the command checks every id.
+        command().debug_assert();
+        let mut cmd = command();
+        let help = cmd.find_subcommand_mut("analyze").expect("analyze").render_long_help().to_string();
+        let d = alc_analyze::AnalyzeConfig::default();
+        assert!(help.contains(&format!("[default: {}]", d.detector.enter_confidence)), "{help}");
+        assert!(help.contains(&format!("[default: {}]", d.mitigation.speed_adaptation.expect("on").v_min_mps)), "{help}");
+        assert!(help.contains("hold-best") && help.contains("beyond the paper"), "the pipeline names are listed");
+        let help = cmd.find_subcommand_mut("simulate").expect("simulate").render_long_help().to_string();
+        assert!(help.contains(&format!("[default: {}]", alc_sim::SimConfig::default().duration_s)), "{help}");
+    }
+
+    #[test]
+    fn pipeline_values_are_the_registry_names() {
+        let names: Vec<String> = PipelineArg::value_variants().iter().filter_map(|v| v.to_possible_value()).map(|p| p.get_name().to_owned()).collect();
+        assert_eq!(names, Pipeline::ALL.map(|p| p.name().to_owned()).to_vec());
+        let parsed = Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold-best", "-o", "x.mcap"]).expect("parses");
+        let Command::Simulate(s) = parsed.command else { panic!("simulate") };
+        assert_eq!(s.stack.map(|p| p.0.name()), Some("hold-best"));
+        assert!(Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold_best", "-o", "x.mcap"]).is_err());
+    }
 }

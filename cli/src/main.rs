@@ -11,11 +11,11 @@ mod inspect_cmd;
 mod simulate_cmd;
 
 use args::{Cli, Command};
-use clap::Parser;
+use clap::FromArgMatches;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let cli = match args::command().try_get_matches().and_then(|m| Cli::from_arg_matches(&m)) {
         Ok(cli) => cli,
         Err(e) => {
             let code = if e.use_stderr() { exit::USAGE } else { exit::OK };
@@ -28,6 +28,7 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze_cmd::run_analyze(&a),
         Command::Audit(a) => analyze_cmd::run_audit_cmd(&a),
         Command::Simulate(a) => simulate_cmd::run(&a),
+        Command::Config(a) => analyze_cmd::run_config(&a),
         Command::Completions(a) => args::completions(a.shell),
     };
     exit::finish(result)

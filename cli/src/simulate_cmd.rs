@@ -2,77 +2,136 @@
 
 use crate::args::{AttackArg, EncodingArg, MpcArg, PerceptionArg, PlantArg, RoadArg, SideArg, SimulateArgs};
 use crate::exit::{Failure, OK};
-use alc_control::{MpcMode, PlantModel};
 use alc_ingest::WireEncoding;
 use alc_sim::{simulate_to_log, AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig, SimError, T0};
 use anyhow::Context;
 use std::io::Write;
 
-fn config(a: &SimulateArgs) -> Result<SimConfig, Failure> {
-    let road = match &a.road {
-        RoadArg::Straight => RoadSpec::Straight,
-        RoadArg::Curved => RoadSpec::Curved { curvature_per_m: a.curvature_per_m },
-        RoadArg::Comma2k19(dir) => RoadSpec::Comma2k19 { dir: dir.clone() },
-    };
-    let speed_mps = match (&a.road, a.speed_mps) {
-        (RoadArg::Comma2k19(_), v) => v,
-        (_, v) => Some(v.unwrap_or(29.0)),
-    };
-    if !(a.grid_step_m > 0.0 && a.grid_step_m <= 64.0) {
-        return Err(Failure::input(anyhow::anyhow!("--grid-step-m {} is not in (0, 64]", a.grid_step_m)));
-    }
-    let attack = match a.attack {
-        AttackArg::None => None,
-        AttackArg::Drp => {
-            let side = match a.attack_side {
-                SideArg::Left => AttackSide::Left,
-                SideArg::Right => AttackSide::Right,
-            };
-            Some(DrpAttack::new(side, a.patch_start_m, a.patch_length_m, a.attack_strength))
-        }
-    };
-    Ok(SimConfig {
-        road,
-        lane_width_m: a.lane_width_m,
-        speed_mps,
-        duration_s: a.duration_s,
-        attack,
-        seed: a.seed,
-        perception: PerceptionParams { grid_m: PerceptionParams::grid_with_step(a.grid_step_m), ..Default::default() },
-        plant: match a.plant {
-            PlantArg::DynamicBicycle => PlantModel::DynamicBicycle,
-            PlantArg::KinematicBicycle => PlantModel::KinematicBicycle,
-        },
-        vehicle: alc_control::VehicleParams::rav4(),
-        mpc_mode: match a.mpc {
-            MpcArg::Rti => MpcMode::Rti,
-            MpcArg::Converge => MpcMode::Converge { max_iter: 10, tol: 1e-6 },
-        },
-        start_offset_m: a.start_offset_m,
-        camera: a.camera,
-        neural: match a.perception {
-            PerceptionArg::Synthetic => None,
-            PerceptionArg::Neural => {
-                let model = a.neural.model.clone().ok_or_else(|| Failure::input(anyhow::anyhow!("--perception neural needs --model MODEL.onnx (e.g. fixtures/model/lane_mlp.onnx)")))?;
-                Some(alc_sim::NeuralPerception { model, mc: a.neural.mc()? })
+/// The simulation's configuration: the library's defaults, then every flag the user gave.
+pub fn config(a: &SimulateArgs) -> Result<SimConfig, Failure> {
+    let mut cfg = SimConfig::default();
+    if let Some(road) = &a.road {
+        cfg.road = match road {
+            RoadArg::Straight => RoadSpec::Straight,
+            RoadArg::Curved => RoadSpec::Curved { curvature_per_m: a.curvature_per_m.unwrap_or(RoadSpec::DEFAULT_CURVATURE_PER_M) },
+            // A recorded trace follows its CAN speed unless a speed is given.
+            RoadArg::Comma2k19(dir) => {
+                cfg.speed_mps = None;
+                RoadSpec::Comma2k19 { dir: dir.clone() }
             }
-        },
-    })
+        };
+    }
+    if a.curvature_per_m.is_some() && !matches!(cfg.road, RoadSpec::Curved { .. }) {
+        return Err(Failure::input(anyhow::anyhow!("--curvature-per-m applies to --road curved")));
+    }
+    if a.speed_mps.is_some() {
+        cfg.speed_mps = a.speed_mps;
+    }
+    set(&mut cfg.duration_s, a.duration_s);
+    set(&mut cfg.lane_width_m, a.lane_width_m);
+    set(&mut cfg.start_offset_m, a.start_offset_m);
+    set(&mut cfg.seed, a.seed);
+    if let Some(step) = a.grid_step_m {
+        if !(step > 0.0 && step <= 64.0) {
+            return Err(Failure::input(anyhow::anyhow!("--grid-step-m {step} is not in (0, 64]")));
+        }
+        cfg.perception.grid_m = PerceptionParams::grid_with_step(step);
+    }
+    let attack_given = a.attack_side.is_some() || a.patch_start_m.is_some() || a.patch_length_m.is_some() || a.attack_strength.is_some();
+    match a.attack {
+        Some(AttackArg::Drp) => {
+            let d = DrpAttack::default();
+            let side = match a.attack_side {
+                Some(SideArg::Left) => AttackSide::Left,
+                Some(SideArg::Right) => AttackSide::Right,
+                None => d.side,
+            };
+            cfg.attack = Some(DrpAttack::new(side, a.patch_start_m.unwrap_or(d.patch_start_m), a.patch_length_m.unwrap_or(d.patch_length_m), a.attack_strength.unwrap_or(d.strength)));
+        }
+        Some(AttackArg::None) | None if attack_given => return Err(Failure::input(anyhow::anyhow!("--attack-side, --patch-start-m, --patch-length-m and --attack-strength need --attack drp"))),
+        Some(AttackArg::None) | None => cfg.attack = None,
+    }
+    if let Some(p) = a.plant {
+        cfg.plant = p.model();
+    }
+    if let Some(m) = a.mpc {
+        cfg.mpc_mode = m.mode();
+    }
+    if let Some(s) = a.stack {
+        cfg.stack = s.0;
+    }
+    cfg.camera = a.camera;
+    match a.perception {
+        Some(PerceptionArg::Neural) => {
+            let model = a.neural.model.clone().ok_or_else(|| Failure::input(anyhow::anyhow!("--perception neural needs --model MODEL.onnx (e.g. fixtures/model/lane_mlp.onnx)")))?;
+            let mc = a.neural.apply(alc_perceive::McDropout::default());
+            if !(0.0..1.0).contains(&mc.rate) {
+                return Err(Failure::input(anyhow::anyhow!("--dropout-rate {} is not in [0, 1)", mc.rate)));
+            }
+            if mc.samples == 1 || mc.samples > 1000 {
+                return Err(Failure::input(anyhow::anyhow!("--mc-samples {} must be 0 (no model uncertainty) or 2..1000", mc.samples)));
+            }
+            cfg.neural = Some(alc_sim::NeuralPerception { model, mc });
+        }
+        Some(PerceptionArg::Synthetic) | None if a.neural.model.is_some() || a.neural.any_mc() => {
+            return Err(Failure::input(anyhow::anyhow!("--model, --mc-samples, --dropout-rate and --mc-seed need --perception neural")));
+        }
+        Some(PerceptionArg::Synthetic) | None => {}
+    }
+    Ok(cfg)
+}
+
+fn set<T>(field: &mut T, given: Option<T>) {
+    if let Some(v) = given {
+        *field = v;
+    }
+}
+
+/// The library's defaults of the simulate flags, for their help texts.
+pub fn help_defaults() -> Vec<(&'static str, String)> {
+    let d = SimConfig::default();
+    let attack = DrpAttack::default();
+    let mc = alc_perceive::McDropout::default();
+    let step = d.perception.grid_m.get(1).zip(d.perception.grid_m.first()).map_or(0.0, |(b, a)| b - a);
+    vec![
+        ("road", match d.road { RoadSpec::Straight => "straight".to_owned(), RoadSpec::Curved { .. } => "curved".to_owned(), RoadSpec::Comma2k19 { .. } => "comma2k19".to_owned() }),
+        ("curvature_per_m", RoadSpec::DEFAULT_CURVATURE_PER_M.to_string()),
+        ("speed_mps", d.speed_mps.map_or_else(|| "the recorded speed".to_owned(), |v| format!("{v} on synthetic roads"))),
+        ("duration_s", d.duration_s.to_string()),
+        ("lane_width_m", d.lane_width_m.to_string()),
+        ("start_offset_m", d.start_offset_m.to_string()),
+        ("attack", if d.attack.is_some() { "drp".to_owned() } else { "none".to_owned() }),
+        ("attack_side", attack.side.name().to_owned()),
+        ("patch_start_m", attack.patch_start_m.to_string()),
+        ("patch_length_m", attack.patch_length_m.to_string()),
+        ("attack_strength", attack.strength.to_string()),
+        ("seed", d.seed.to_string()),
+        ("grid_step_m", step.to_string()),
+        ("plant", PlantArg::name_of(d.plant).to_owned()),
+        ("mpc", MpcArg::name_of(d.mpc_mode).to_owned()),
+        ("stack", d.stack.name().to_owned()),
+        ("encoding", "json".to_owned()),
+        ("perception", if d.neural.is_some() { "neural".to_owned() } else { "synthetic".to_owned() }),
+        ("mc_samples", mc.samples.to_string()),
+        ("dropout_rate", mc.rate.to_string()),
+        ("mc_seed", mc.seed.to_string()),
+    ]
 }
 
 pub fn run(a: &SimulateArgs) -> Result<u8, Failure> {
     let cfg = config(a)?;
     let encoding = match a.encoding {
-        EncodingArg::Json => WireEncoding::Json,
-        EncodingArg::Cdr => WireEncoding::Cdr,
+        Some(EncodingArg::Cdr) => WireEncoding::Cdr,
+        Some(EncodingArg::Json) | None => WireEncoding::Json,
     };
     let summary = simulate_to_log(&cfg, &a.output, encoding).map_err(|e| match e {
         SimError::Config(_) | SimError::Data { .. } => Failure::input(e),
         SimError::Write(w) => Failure::input(anyhow::Error::new(w).context("writing the log")),
     })?;
-    let rel = |t: alc_core::TimeNs| (t.0 - T0.0) as f64 * 1e-9;
+    let rel = |t: alc_core::TimeNs| t.secs_since(T0);
     let report = serde_json::json!({
         "output": a.output.display().to_string(),
+        "stack": cfg.stack.name(),
         "frames": summary.frames,
         "max_abs_offset_m": summary.max_abs_offset_m,
         "offset_at_max_m": summary.offset_at_max_m,

@@ -6,7 +6,7 @@
 
 mod common;
 
-use alc_analyze::{analyze, AnalyzeConfig, Variant};
+use alc_analyze::{analyze, AnalyzeConfig, Pipeline};
 use alc_ingest::WireEncoding;
 use alc_sim::{simulate_to_log, AttackSide, DrpAttack, PerceptionParams, SimConfig};
 
@@ -24,7 +24,7 @@ fn main() {
     simulate_to_log(&cfg, &log, WireEncoding::Json).expect("simulates");
     let size = std::fs::metadata(&log).map_or(0, |m| m.len());
     println!("input: 60 s straight drive at 29 m/s, DRP patch at 800 m, 192-point perception, JSON MCAP {:.1} MB", size as f64 / 1e6);
-    for (label, variants) in [("openpilot + mitigated", vec![]), ("openpilot + mitigated + 7 variants", Variant::ALL.to_vec())] {
+    for (label, variants) in [("openpilot + mitigated", vec![]), ("openpilot + mitigated + 7 variants", Pipeline::variants().collect())] {
         let cfg = AnalyzeConfig { variants, ..AnalyzeConfig::default() };
         let (cpu, wall) = common::median_run(5, || {
             let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");

@@ -8,7 +8,7 @@
 
 mod common;
 
-use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Reperception, Variant};
+use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline, Reperception};
 use alc_ingest::WireEncoding;
 use alc_perceive::{GrayImage, LaneModel, McDropout};
 use alc_sim::{simulate_to_log, AttackSide, DrpAttack, NeuralPerception, SimConfig};
@@ -48,11 +48,11 @@ fn main() {
         println!("network per frame (T = {t:2}): {:.2} ms ({:.0} frames/s)", per * 1e3, 1.0 / per);
     }
 
-    let neural = |reperception| Some(NeuralConfig { model: model.display().to_string(), mc, reperception, mismatch_threshold_m: 0.3, camera_height_m: None });
+    let neural = |reperception| Some(NeuralConfig { mc, reperception, ..NeuralConfig::new(model.display().to_string()) });
     for (label, reperception, variants) in [
         ("perception only, geometric replays", Reperception::Geometric, vec![]),
         ("image re-perception, 2 replays + check", Reperception::Image, vec![]),
-        ("image re-perception, 2 replays + 7 variants", Reperception::Image, Variant::ALL.to_vec()),
+        ("image re-perception, 2 replays + 7 variants", Reperception::Image, Pipeline::variants().collect()),
     ] {
         let cfg = AnalyzeConfig { variants, neural: neural(reperception), ..AnalyzeConfig::default() };
         let (cpu, wall) = common::median_run(3, || {

@@ -3,7 +3,7 @@
 //! analysed with every pipeline. Prints Markdown tables.
 //! `cargo run --release -p alc_analyze --example sweep`
 
-use alc_analyze::{analyze, AnalyzeConfig, PipelineMetrics, Variant};
+use alc_analyze::{analyze, AnalyzeConfig, Pipeline};
 use alc_ingest::WireEncoding;
 use alc_sim::{simulate_to_log, AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig};
 use std::collections::BTreeMap;
@@ -30,7 +30,7 @@ fn main() {
             cells.push(Cell { road: "curved", start_m, strength: 1.0, side });
         }
     }
-    let names: Vec<&str> = ["openpilot", "mitigated"].into_iter().chain(Variant::ALL.iter().map(|v| v.name())).collect();
+    let names: Vec<&str> = Pipeline::ALL.iter().map(|p| p.name()).collect();
     println!("| road | patch at (m) | strength | side | {} |", names.join(" | "));
     println!("|---|---|---|---|{}", "---|".repeat(names.len()));
     let mut per: BTreeMap<&str, Vec<(f64, f64, bool)>> = BTreeMap::new();
@@ -53,13 +53,13 @@ fn main() {
         let a = analyze(&log, &AnalyzeConfig::default(), &mut |_| {}).expect("analyses");
         let p = &a.report.pipelines;
         let mut row = Vec::new();
-        let metrics: Vec<&PipelineMetrics> = [p.openpilot_replay.as_ref().expect("op"), p.mitigated_replay.as_ref().expect("mitigated")].into_iter().chain(Variant::ALL.iter().map(|v| &p.variants[v.name()])).collect();
-        for (n, m) in names.iter().zip(&metrics) {
-            let dev = m.max_abs_deviation_m.unwrap_or(f64::NAN);
+        for (n, m) in names.iter().zip(&p.replays) {
+            assert_eq!(*n, m.pipeline.name(), "every pipeline replayed, in registry order");
+            let dev = m.drive.max_abs_deviation_m.unwrap_or(f64::NAN);
             let red = m.deviation_reduction_pct.unwrap_or(0.0);
-            per.entry(n).or_default().push((dev, red, m.lane_departure));
-            let mark = if m.lane_departure { " ✗" } else { "" };
-            row.push(if *n == "openpilot" { format!("{dev:.2}{mark}") } else { format!("{dev:.2}{mark} ({red:.0} %)") });
+            per.entry(n).or_default().push((dev, red, m.drive.lane_departure));
+            let mark = if m.drive.lane_departure { " ✗" } else { "" };
+            row.push(if m.pipeline == Pipeline::OPENPILOT { format!("{dev:.2}{mark}") } else { format!("{dev:.2}{mark} ({red:.0} %)") });
         }
         let side = match c.side {
             AttackSide::Left => "left",
@@ -76,7 +76,7 @@ fn main() {
         let (rlo, rhi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x.1), b.max(x.1)));
         let mean = v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64;
         let dep = v.iter().filter(|x| x.2).count();
-        if *n == "openpilot" {
+        if *n == Pipeline::OPENPILOT.name() {
             println!("| {n} | {lo:.2}–{hi:.2} | – | – | {dep} of {} |", v.len());
         } else {
             println!("| {n} | {lo:.2}–{hi:.2} | {rlo:.0}–{rhi:.0} | {mean:.0} | {dep} of {} |", v.len());

@@ -1,94 +1,42 @@
-//! The configuration of an analysis, recorded in the report.
+//! The configuration of an analysis: every default lives here (and in the config types of the
+//! crates it is made of), the command line only overrides what the user gives. It is recorded
+//! verbatim in `report.json`, and reads and writes as TOML ([`AnalyzeConfig::from_toml`],
+//! [`AnalyzeConfig::to_toml`]) so that a report's configuration can be fed back in.
 
+use crate::error::AnalyzeError;
+use alc_core::StreamKind;
 use alc_detect::DetectorConfig;
-use alc_plan::{DesiredPathMode, FrameSourceMode, MitigationConfig};
-use alc_engine::{Pipeline, StackKind};
+use alc_engine::{Pipeline, Role, StackKind};
+use alc_plan::MitigationConfig;
 use alc_replay::ReplayConfig;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// The pipelines besides OpenPilot and the paper's method that can be replayed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum Variant {
-    /// Ablation: the paper's method without the state cache.
-    NoCache,
-    /// Ablation: without speed adaptation.
-    NoSpeedAdaptation,
-    /// Ablation: without the uncertainty bounds (OpenPilot's own lane fits).
-    NoBounds,
-    /// Algorithm 2 exactly as printed (its branch inverted).
-    LiteralAlg2,
-    /// The paper's method with each bound shifted half a lane towards the centre before
-    /// Algorithm 2's weighting (DESIGN.md §5.5's suggested variant).
-    CentredBounds,
-    /// Beyond the paper: hold the last confident lanes (≤ 2 s, re-projected) blended 0.9/0.1
-    /// with the current frame, instead of the 7-frame cache.
-    HoldBlend,
-    /// Beyond the paper: when confidence falls, hold the most confident frame of the second
-    /// before (≤ 3 s, re-projected), blended 0.9/0.1 with the current frame.
-    HoldBest,
-}
-
-impl Variant {
-    pub const ALL: [Variant; 7] = [Variant::NoCache, Variant::NoSpeedAdaptation, Variant::NoBounds, Variant::LiteralAlg2, Variant::CentredBounds, Variant::HoldBlend, Variant::HoldBest];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Variant::NoCache => "no-cache",
-            Variant::NoSpeedAdaptation => "no-speed-adaptation",
-            Variant::NoBounds => "no-bounds",
-            Variant::LiteralAlg2 => "literal-alg2",
-            Variant::CentredBounds => "centred-bounds",
-            Variant::HoldBlend => "hold-blend",
-            Variant::HoldBest => "hold-best",
-        }
-    }
-
-    pub fn from_name(s: &str) -> Option<Variant> {
-        Variant::ALL.into_iter().find(|v| v.name() == s)
-    }
-
-    /// Whether this variant goes beyond the paper (an improvement rather than an ablation).
-    pub fn is_improvement(self) -> bool {
-        matches!(self, Variant::CentredBounds | Variant::HoldBlend | Variant::HoldBest)
-    }
-
-    /// The variant's mitigation configuration, derived from the paper's.
-    pub fn config(self, paper: &MitigationConfig) -> MitigationConfig {
-        match self {
-            Variant::NoCache => MitigationConfig { source: FrameSourceMode::Current, ..*paper },
-            Variant::NoSpeedAdaptation => MitigationConfig { speed_adaptation: None, ..*paper },
-            Variant::NoBounds => MitigationConfig { bounds: None, ..*paper },
-            Variant::LiteralAlg2 => MitigationConfig { desired_path: DesiredPathMode::Literal, ..*paper },
-            Variant::CentredBounds => MitigationConfig { desired_path: DesiredPathMode::CentredBounds, ..*paper },
-            Variant::HoldBlend => MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*paper },
-            Variant::HoldBest => MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..*paper },
-        }
-    }
-}
-
 /// Everything an analysis depends on (recorded verbatim in `report.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct AnalyzeConfig {
     /// Explicit stream → topic mappings (defaults and type matching apply to the rest).
     pub topics: BTreeMap<String, String>,
     pub detector: DetectorConfig,
-    pub replay: ReplayConfig,
-    /// The paper's method (`mitigated_replay`).
+    /// The paper's method (the `mitigated` pipeline); the variants derive from it.
     pub mitigation: MitigationConfig,
-    /// Extra pipelines, reported under `variants`.
-    pub variants: Vec<Variant>,
-    /// |deviation| beyond this is a lane departure, m (highway: (3.6 − 2.13)/2).
-    pub departure_threshold_m: f64,
-    /// Lane width assumed for the reconstructed centre, m.
+    /// Pipelines replayed besides `openpilot` and `mitigated` (which always are).
+    pub variants: Vec<Pipeline>,
+    pub replay: ReplayConfig,
+    /// Lane width where the log gives none (ground truth carries it): for the centre
+    /// reconstructed from perception and the departure threshold, m.
     pub lane_width_m: f64,
+    /// |deviation| from the lane centre beyond which the car has left its lane, m; unset: half
+    /// of (lane width − the vehicle's width), the lane width from the log's ground truth when it
+    /// has one, else `lane_width_m`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub departure_threshold_m: Option<f64>,
     /// Bin width of the uncertainty-vs-distance profiles, m.
     pub profile_bin_m: f64,
-    /// Seed for anything random (recorded for reproducibility; the geometric replay uses none).
-    pub seed: u64,
     /// Neural perception from the logged camera frames (`--model`).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub neural: Option<crate::neural::NeuralConfig>,
 }
 
@@ -97,58 +45,165 @@ impl Default for AnalyzeConfig {
         AnalyzeConfig {
             topics: BTreeMap::new(),
             detector: DetectorConfig::default(),
-            replay: ReplayConfig::default(),
             mitigation: MitigationConfig::paper(),
-            variants: Variant::ALL.to_vec(),
-            departure_threshold_m: 0.735,
-            lane_width_m: 3.6,
+            variants: Pipeline::variants().collect(),
+            replay: ReplayConfig::default(),
+            lane_width_m: alc_world::HIGHWAY_LANE_WIDTH_M,
+            departure_threshold_m: None,
             profile_bin_m: 10.0,
-            seed: 0,
             neural: None,
         }
     }
 }
 
 impl AnalyzeConfig {
-    /// The pipelines to replay: OpenPilot, the paper's method, then the variants.
+    /// The pipelines to replay, in registry order: OpenPilot, the paper's method, then the
+    /// configured variants.
     pub fn pipelines(&self) -> Vec<(Pipeline, StackKind)> {
-        let mut v = vec![Pipeline::OPENPILOT, Pipeline::MITIGATED];
-        v.extend(self.variants.iter().filter_map(|var| Pipeline::from_name(var.name())));
-        v.into_iter().map(|p| (p, p.stack(&self.mitigation))).collect()
+        Pipeline::ALL
+            .into_iter()
+            .filter(|p| matches!(p.role(), Role::Baseline | Role::Paper) || self.variants.contains(p))
+            .map(|p| (p, p.stack(&self.mitigation)))
+            .collect()
+    }
+
+    /// Reads a configuration file's text: any subset of the settings (the rest keep their
+    /// defaults); an unknown key is refused by name.
+    pub fn from_toml(text: &str) -> Result<AnalyzeConfig, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// The configuration as a TOML file that [`AnalyzeConfig::from_toml`] reads back to the
+    /// same value.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
     }
 
     /// Validates values a user may set (NaN fails every check).
     #[expect(clippy::neg_cmp_op_on_partial_ord, reason = "a NaN setting must fail the range checks")]
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), AnalyzeError> {
+        let bad = |setting: &str, why: String| Err(AnalyzeError::Config { setting: setting.to_owned(), why });
+        for stream in self.topics.keys() {
+            if StreamKind::from_key(stream).is_none() {
+                return bad("topics", format!("unknown stream `{stream}` (known: {})", StreamKind::ALL.map(|k| k.key()).join(", ")));
+            }
+        }
         let m = &self.mitigation;
         if !(0.0..=1.0).contains(&m.conf_threshold) {
-            return Err(format!("conf_threshold {} is not in 0..1", m.conf_threshold));
+            return bad("mitigation.conf_threshold", format!("{} is not in 0..1", m.conf_threshold));
+        }
+        if let alc_plan::FrameSourceMode::Cache { size: 0, .. } = m.source {
+            return bad("mitigation.source.size", "the state cache needs at least one frame".into());
         }
         if let Some(s) = m.speed_adaptation {
             if !(s.alpha_max_mps2 > 0.0 && s.alpha_max_mps2 <= 10.0) {
-                return Err(format!("alpha_max {} m/s² is not in (0, 10]", s.alpha_max_mps2));
+                return bad("mitigation.speed_adaptation.alpha_max_mps2", format!("{} m/s² is not in (0, 10]", s.alpha_max_mps2));
             }
             if !(s.v_min_mps >= 0.0) {
-                return Err(format!("v_min {} m/s is negative", s.v_min_mps));
+                return bad("mitigation.speed_adaptation.v_min_mps", format!("{} m/s is negative", s.v_min_mps));
             }
         }
         let d = &self.detector;
-        if d.exit_confidence < d.enter_confidence {
-            return Err(format!("exit confidence {} is below the enter confidence {}", d.exit_confidence, d.enter_confidence));
+        if !(0.0..=1.0).contains(&d.enter_confidence) || !(0.0..=1.0).contains(&d.exit_confidence) {
+            return bad("detector", format!("confidences {} and {} must be in 0..1", d.enter_confidence, d.exit_confidence));
         }
-        if !(self.departure_threshold_m > 0.0) {
-            return Err("the departure threshold must be positive".into());
+        if d.exit_confidence < d.enter_confidence {
+            return bad("detector.exit_confidence", format!("{} is below the enter confidence {}", d.exit_confidence, d.enter_confidence));
+        }
+        if !(d.min_duration_s >= 0.0 && d.merge_gap_s >= 0.0) {
+            return bad("detector", format!("durations {} s and {} s must not be negative", d.min_duration_s, d.merge_gap_s));
+        }
+        if let Some(p) = self.variants.iter().find(|p| !Pipeline::variants().any(|v| v == **p)) {
+            return bad("variants", format!("`{p}` is always replayed; variants are {}", Pipeline::variants().map(Pipeline::name).collect::<Vec<_>>().join(", ")));
+        }
+        if !(self.lane_width_m > 0.0) {
+            return bad("lane_width_m", format!("{} m must be positive", self.lane_width_m));
+        }
+        if let Some(t) = self.departure_threshold_m
+            && !(t > 0.0)
+        {
+            return bad("departure_threshold_m", format!("{t} m must be positive"));
+        }
+        if !(self.profile_bin_m > 0.0) {
+            return bad("profile_bin_m", format!("{} m must be positive", self.profile_bin_m));
+        }
+        if !(self.replay.history_s > 0.0) {
+            return bad("replay.history_s", format!("{} s must be positive", self.replay.history_s));
+        }
+        if let alc_control::MpcMode::Converge { max_iter, tol } = self.replay.mpc_mode
+            && !(max_iter >= 1 && tol > 0.0)
+        {
+            return bad("replay.mpc_mode", format!("converge mode needs max_iter ≥ 1 and tol > 0 (got {max_iter}, {tol})"));
         }
         if let Some(n) = &self.neural {
+            if !(0.0..1.0).contains(&n.mc.rate) {
+                return bad("neural.mc.rate", format!("{} is not in [0, 1)", n.mc.rate));
+            }
+            if n.mc.samples == 1 || n.mc.samples > 1000 {
+                return bad("neural.mc.samples", format!("{} must be 0 (no model uncertainty) or 2..1000", n.mc.samples));
+            }
             if !(n.mismatch_threshold_m > 0.0) {
-                return Err(format!("the mismatch threshold {} m must be positive", n.mismatch_threshold_m));
+                return bad("neural.mismatch_threshold_m", format!("{} m must be positive", n.mismatch_threshold_m));
             }
             if let Some(h) = n.camera_height_m
                 && !(0.2..=5.0).contains(&h)
             {
-                return Err(format!("camera height {h} m is not in 0.2..5 m"));
+                return bad("neural.camera_height_m", format!("{h} m is not in 0.2..5 m"));
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neural::NeuralConfig;
+
+    #[test]
+    fn a_configuration_round_trips_through_toml() {
+        let mut cfg = AnalyzeConfig::default();
+        assert_eq!(AnalyzeConfig::from_toml(&cfg.to_toml().expect("writes")).expect("reads"), cfg);
+        // Every kind of setting away from its default, components switched off included.
+        cfg.topics.insert("perception".into(), "/lanes".into());
+        cfg.detector.enter_sigma_m = Some(0.16);
+        cfg.mitigation.bounds = None;
+        cfg.mitigation.speed_adaptation = None;
+        cfg.mitigation.source = alc_plan::FrameSourceMode::Cache { size: 5, reproject: false };
+        cfg.variants = vec![Pipeline::from_name("hold-best").expect("registered")];
+        cfg.replay.mpc_mode = alc_control::MpcMode::CONVERGE;
+        cfg.departure_threshold_m = Some(0.5);
+        cfg.neural = Some(NeuralConfig { camera_height_m: Some(1.4), ..NeuralConfig::new("m.onnx".into()) });
+        cfg.neural.as_mut().expect("set").mc.seed = 7;
+        let text = cfg.to_toml().expect("writes");
+        assert_eq!(AnalyzeConfig::from_toml(&text).expect("reads"), cfg, "{text}");
+        assert!(cfg.validate().is_ok());
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_defaults_and_unknown_keys_are_refused_by_name() {
+        let cfg = AnalyzeConfig::from_toml("variants = []\n[detector]\nenter_confidence = 0.8\n[mitigation.speed_adaptation]\nv_min_mps = 20\n").expect("reads");
+        assert_eq!(cfg.detector.enter_confidence, 0.8);
+        assert_eq!(cfg.detector.exit_confidence, DetectorConfig::default().exit_confidence);
+        assert_eq!(cfg.mitigation.speed_adaptation.expect("on").v_min_mps, 20.0);
+        assert_eq!(cfg.mitigation.speed_adaptation.expect("on").alpha_max_mps2, alc_plan::SpeedAdaptation::default().alpha_max_mps2);
+        assert!(cfg.variants.is_empty());
+        for (text, name) in [("[detector]\nenter_confidense = 0.8\n", "enter_confidense"), ("[mitigaton]\n", "mitigaton"), ("[replay]\nplant = \"dynamic-bicycle\"\nspeed = 3\n", "speed"), ("variants = [\"hold_best\"]\n", "hold_best")] {
+            let err = AnalyzeConfig::from_toml(text).expect_err("refused").to_string();
+            assert!(err.contains(name), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn invalid_settings_name_the_setting() {
+        let mut cfg = AnalyzeConfig::default();
+        cfg.variants.push(Pipeline::OPENPILOT);
+        assert!(matches!(cfg.validate(), Err(AnalyzeError::Config { setting, .. }) if setting == "variants"));
+        let mut cfg = AnalyzeConfig::default();
+        cfg.topics.insert("lanes".into(), "/x".into());
+        assert!(matches!(cfg.validate(), Err(AnalyzeError::Config { setting, .. }) if setting == "topics"));
+        let mut cfg = AnalyzeConfig::default();
+        cfg.mitigation.conf_threshold = f64::NAN;
+        assert!(cfg.validate().is_err());
     }
 }

@@ -8,8 +8,8 @@ use std::path::PathBuf;
 pub enum AnalyzeError {
     #[error(transparent)]
     Input(#[from] alc_ingest::IngestError),
-    #[error("invalid analysis setting: {0}")]
-    Config(String),
+    #[error("invalid analysis setting `{setting}`: {why}")]
+    Config { setting: String, why: String },
     #[error("I/O error reading `{}`", path.display())]
     Io {
         path: PathBuf,
@@ -21,5 +21,5 @@ pub enum AnalyzeError {
     #[error("`{}` has no camera frames (sensor_msgs/msg/CompressedImage or foxglove.CompressedImage) for the lane model (streams found: {}); hint: map a topic with --topic image=TOPIC, or analyse without --model", path.display(), if found.is_empty() { "none".to_owned() } else { found.iter().map(|k| k.key()).collect::<Vec<_>>().join(", ") })]
     NoImages { path: PathBuf, found: Vec<StreamKind> },
     #[error(transparent)]
-    Neural(alc_perceive::PerceiveError),
+    Neural(#[from] alc_perceive::PerceiveError),
 }

@@ -18,7 +18,8 @@ mod neural;
 mod report;
 mod run;
 
-pub use config::{AnalyzeConfig, Variant};
+pub use alc_engine::{Pipeline, Role, StackKind};
+pub use config::AnalyzeConfig;
 pub use error::AnalyzeError;
 pub use neural::{NeuralConfig, NeuralReport, PerceptionComparison, Reperception};
 pub use report::*;

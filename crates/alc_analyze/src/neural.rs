@@ -16,10 +16,11 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 /// How the replays re-perceive a logged frame from the replayed pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Reperception {
     /// Warp the camera frame to the replayed viewpoint and run the network on it.
+    #[default]
     Image,
     /// Move the perceived lane points rigidly into the replayed ego frame.
     Geometric,
@@ -27,16 +28,34 @@ pub enum Reperception {
 
 /// `analyze --model`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct NeuralConfig {
+    /// The lane network (ONNX).
     pub model: String,
+    #[serde(default)]
     pub mc: McDropout,
+    #[serde(default)]
     pub reperception: Reperception,
     /// A logged-vs-recomputed difference above this is a finding, m.
+    #[serde(default = "NeuralConfig::default_mismatch_threshold_m")]
     pub mismatch_threshold_m: f64,
     /// The camera's mounting height above the road, m (`CameraInfo` does not carry it); `None`:
-    /// the simulator's 1.22 m.
-    #[serde(default)]
+    /// the default camera's 1.22 m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_height_m: Option<f64>,
+}
+
+impl NeuralConfig {
+    /// A mean |Δy| of 0.3 m within 30 m is about four times the network's held-out error at
+    /// those distances (docs/neural.md): more than model error alone explains.
+    pub fn default_mismatch_threshold_m() -> f64 {
+        0.3
+    }
+
+    /// The model at `model`, every other setting at its default.
+    pub fn new(model: String) -> Self {
+        NeuralConfig { model, mc: McDropout::default(), reperception: Reperception::default(), mismatch_threshold_m: NeuralConfig::default_mismatch_threshold_m(), camera_height_m: None }
+    }
 }
 
 /// How the logged perception compares with the recomputed one (left and right lines, mean

@@ -3,7 +3,9 @@
 
 use crate::config::AnalyzeConfig;
 use alc_core::{Diagnostic, LanePerception, StreamKind, TimeNs};
+use alc_control::MpcStatus;
 use alc_detect::{AttackWindow, DetectionMetrics, FrameAnalysis, ProfileBin};
+use alc_engine::{Pipeline, Role, StackKind};
 use alc_ingest::{Integrity, LogFormat, MetadataRecord, StreamAssignment};
 use alc_replay::CentreSource;
 use schemars::JsonSchema;
@@ -11,7 +13,10 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Version of the report format; bumped when a field changes meaning or goes away.
-pub const REPORT_VERSION: &str = "1.0";
+/// 2.0: pipelines by their registry name (`pipelines.replays`, one entry per replayed pipeline
+/// with its role, generated description and stack configuration, MPC outcomes by status), the
+/// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
+pub const REPORT_VERSION: &str = "2.0";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -80,11 +85,9 @@ pub struct PerceptionSummary {
     pub profile_attacked: Vec<ProfileBin>,
 }
 
-/// How a pipeline drove (or, for `logged`, how the logged car drove).
+/// How a car drove: the logged one, or a replayed pipeline's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-pub struct PipelineMetrics {
-    pub name: String,
-    pub description: String,
+pub struct DriveMetrics {
     pub frames: u64,
     /// Largest |deviation from the lane centre|, m (`null` when no centre could be established).
     pub max_abs_deviation_m: Option<f64>,
@@ -94,20 +97,35 @@ pub struct PipelineMetrics {
     pub lane_departure: bool,
     pub first_departure_time_ns: Option<TimeNs>,
     pub mean_abs_deviation_m: Option<f64>,
-    /// Largest distance from the logged trajectory, m (replays only).
-    pub max_abs_deviation_from_logged_m: Option<f64>,
     pub min_speed_mps: Option<f64>,
+}
+
+/// One replayed pipeline's result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ReplayMetrics {
+    pub pipeline: Pipeline,
+    pub role: Role,
+    /// Generated from the stack's configuration.
+    pub description: String,
+    pub stack: StackKind,
+    #[serde(flatten)]
+    pub drive: DriveMetrics,
+    /// Largest distance from the logged trajectory, m.
+    pub max_abs_deviation_from_logged_m: Option<f64>,
+    /// Steps whose MPC outcome was not usable (the angle was held).
     pub mpc_failures: u64,
+    /// Every step's MPC outcome, counted by status.
+    pub mpc_outcomes: BTreeMap<MpcStatus, u64>,
     /// Frames the pipeline treated as low-confidence.
     pub low_confidence_frames: u64,
-    /// Reduction of the max deviation relative to the OpenPilot replay, % (mitigated pipelines).
+    /// Reduction of the max deviation relative to the OpenPilot replay, % (not for OpenPilot).
     pub deviation_reduction_pct: Option<f64>,
 }
 
 /// The best mitigating pipeline of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct BestPipeline {
-    pub name: String,
+    pub pipeline: Pipeline,
     pub max_abs_deviation_m: f64,
     pub deviation_reduction_pct: Option<f64>,
     pub lane_departure: bool,
@@ -116,19 +134,31 @@ pub struct BestPipeline {
 /// Every pipeline's result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Pipelines {
-    pub logged: Option<PipelineMetrics>,
-    pub openpilot_replay: Option<PipelineMetrics>,
-    /// The paper's method, faithfully.
-    pub mitigated_replay: Option<PipelineMetrics>,
-    /// Ablations and improved variants, by name.
-    pub variants: BTreeMap<String, PipelineMetrics>,
+    /// The drive as logged.
+    pub logged: Option<DriveMetrics>,
+    /// Every replayed pipeline, in registry order (`openpilot`, `mitigated`, the variants).
+    pub replays: Vec<ReplayMetrics>,
 }
 
-/// What the deviations were measured from.
+impl Pipelines {
+    /// A replayed pipeline's result, if it ran.
+    pub fn replay(&self, p: Pipeline) -> Option<&ReplayMetrics> {
+        self.replays.iter().find(|m| m.pipeline == p)
+    }
+}
+
+/// What the deviations were measured from, and when a car has left its lane.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ReferenceInfo {
     pub centre_source: Option<CentreSource>,
     pub departure_threshold_m: f64,
+    /// How the threshold was set: configured, or derived from the lane and the vehicle widths.
+    pub departure_threshold_source: String,
+    /// The lane width the reference used (ground truth's when logged), m.
+    pub lane_width_m: f64,
+    /// The replayed vehicle and its width, m.
+    pub vehicle: String,
+    pub vehicle_width_m: f64,
 }
 
 /// `report.json`. Deterministic: the same input and config give the same report, byte for
@@ -151,8 +181,8 @@ pub struct Report {
     pub detection: Option<DetectionMetrics>,
     pub reference: ReferenceInfo,
     pub pipelines: Pipelines,
-    /// The paper's method against the OpenPilot replay: `100·(OP − mitigated)/OP` of the max
-    /// |deviation|.
+    /// The paper's method (`mitigated`) against the OpenPilot replay: `100·(OP − mitigated)/OP`
+    /// of the max |deviation|.
     pub deviation_reduction_pct: Option<f64>,
     /// The mitigating pipeline (the paper's method or an improved variant; ablations excluded)
     /// with the smallest max |deviation|.
@@ -178,6 +208,13 @@ pub struct PipelineRow {
     pub used_frame: usize,
 }
 
+impl Analysis {
+    /// The column of pipeline `p` in the rows, if it was replayed.
+    pub fn pipeline_index(&self, p: Pipeline) -> Option<usize> {
+        self.pipelines.iter().position(|q| *q == p)
+    }
+}
+
 /// One row of `frames.parquet`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameRow {
@@ -195,7 +232,7 @@ pub struct FrameRow {
     pub logged_deviation_m: Option<f64>,
     pub logged_speed_mps: Option<f64>,
     pub logged_steer_cmd_rad: Option<f64>,
-    /// Per pipeline, in [`Analysis::pipeline_names`] order.
+    /// Per pipeline, in [`Analysis::pipelines`] order.
     pub pipelines: Vec<Option<PipelineRow>>,
 }
 
@@ -210,7 +247,8 @@ pub struct WorstFrame {
 #[derive(Debug, Clone)]
 pub struct Analysis {
     pub report: Report,
-    pub pipeline_names: Vec<String>,
+    /// The replayed pipelines, in the order of [`FrameRow::pipelines`].
+    pub pipelines: Vec<Pipeline>,
     pub rows: Vec<FrameRow>,
     /// Sampled lane centre (world frame), for the trajectory plot.
     pub centre: Vec<(f64, f64)>,

@@ -15,7 +15,6 @@ use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
 use alc_engine::{Pipeline, StackKind};
 use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep};
-use alc_world::Road;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -82,14 +81,16 @@ struct Streaming<'a> {
     neural: Option<Neural>,
     /// With image re-perception: OpenPilot replayed geometrically, for comparison.
     geometric_check: Option<Replay>,
+    /// The narrowest lane the ground truth gives, m.
+    truth_lane_width_m: Option<f64>,
 }
 
 impl Streaming<'_> {
     fn step_replays(&mut self, prev: &LoggedFrame, next_speed: Option<f64>) {
         let image = self.neural.as_ref().is_some_and(|n| n.cfg.reperception == Reperception::Image);
-        for (i, r) in self.replays.iter_mut().enumerate() {
+        for r in &mut self.replays {
             match (&mut self.neural, image) {
-                (Some(n), true) => r.step(&self.history, prev, next_speed, Some(&mut ImageReperceiver { neural: n, pipeline: i as u64 })),
+                (Some(n), true) => r.step(&self.history, prev, next_speed, Some(&mut ImageReperceiver { neural: n, pipeline: r.pipeline.index() as u64 })),
                 _ => r.step(&self.history, prev, next_speed, None),
             }
         }
@@ -101,6 +102,9 @@ impl Streaming<'_> {
     fn frame(&mut self, mut f: LoggedFrame, diags: &mut Diagnostics) {
         if let Some(n) = &mut self.neural {
             n.assembled(&mut f);
+        }
+        if let Some(w) = f.ground_truth.as_ref().map(|g| g.lane_width_m).filter(|w| w.is_finite() && *w > 0.0) {
+            self.truth_lane_width_m = Some(self.truth_lane_width_m.map_or(w, |m: f64| m.min(w)));
         }
         let speed = f.vehicle.as_ref().map_or(0.0, |v| v.speed_mps);
         let analysis = match self.analyzer.analyze(&f.perception, speed) {
@@ -162,19 +166,31 @@ impl Streaming<'_> {
     }
 }
 
+/// What the analysed file is.
+struct Input {
+    format: alc_ingest::LogFormat,
+    size_bytes: u64,
+    sha256: String,
+    summary: alc_ingest::StreamSummary,
+    missing: Vec<MissingStream>,
+    diags: Diagnostics,
+}
+
 /// Analyses one log.
 pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Analysis, AnalyzeError> {
-    cfg.validate().map_err(AnalyzeError::Config)?;
+    cfg.validate()?;
     let mut topics = TopicMap::default();
     for (stream, topic) in &cfg.topics {
-        let kind = StreamKind::from_key(stream).ok_or_else(|| AnalyzeError::Config(format!("unknown stream `{stream}` in the topic mapping")))?;
-        topics.set(kind, topic);
+        // Validated: every key is a stream.
+        if let Some(kind) = StreamKind::from_key(stream) {
+            topics.set(kind, topic);
+        }
     }
     let mut log = Log::open(path)?;
     let sha256 = sha256_of(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
     let mut diags = Diagnostics::default();
     let neural = match &cfg.neural {
-        Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model)).map_err(AnalyzeError::Neural)?, n.clone())),
+        Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model))?, n.clone())),
         None => None,
     };
     let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL.into_iter().filter(|k| neural.is_some() || !matches!(k, StreamKind::Image | StreamKind::CameraInfo)).collect();
@@ -202,6 +218,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         fit_failures: 0,
         neural,
         geometric_check,
+        truth_lane_width_m: None,
     };
     let mut frame_diags = Diagnostics::default();
     let summary = read_streams(&mut log, &opts, &mut diags, |ev| {
@@ -231,176 +248,128 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     if (summary.missing.contains(&StreamKind::Perception) && st.neural.is_none()) || st.rows.is_empty() {
         return Err(AnalyzeError::NoPerception { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
     }
-    let missing: Vec<MissingStream> = summary
-        .missing
-        .iter()
-        .filter_map(|&k| match (k, st.neural.is_some()) {
-            (StreamKind::Perception, true) => Some(MissingStream { stream: k, consequence: "no logged perception to compare the recomputed one with".into() }),
-            (StreamKind::CameraInfo, true) => Some(MissingStream { stream: k, consequence: "the camera model is the renderer's default (the image warp may be off)".into() }),
-            _ => consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() }),
-        })
-        .collect();
-    let windows_raw = st.detector.finish();
-    finish(path, cfg, log.format(), log.size_bytes(), sha256, summary, missing, diags, st, windows_raw)
+    let missing = missing_streams(&summary, st.neural.is_some());
+    let input = Input { format: log.format(), size_bytes: log.size_bytes(), sha256, summary, missing, diags };
+    Ok(finish(path, cfg, input, st, &vehicle))
 }
 
-#[expect(clippy::too_many_arguments, reason = "the pieces of one streaming run, assembled once")]
-fn finish(
-    path: &Path,
-    cfg: &AnalyzeConfig,
-    format: alc_ingest::LogFormat,
-    size_bytes: u64,
-    sha256: String,
-    summary: alc_ingest::StreamSummary,
-    missing: Vec<MissingStream>,
-    diags: Diagnostics,
-    mut st: Streaming<'_>,
-    mut windows: Vec<alc_detect::AttackWindow>,
-) -> Result<Analysis, AnalyzeError> {
-    let mut notes = Vec::new();
-    st.profile_benign.finish();
-    st.profile_windows.finish();
-    st.profile_attacked.finish();
-    // Windows per row.
-    for row in &mut st.rows {
+fn missing_streams(summary: &alc_ingest::StreamSummary, neural: bool) -> Vec<MissingStream> {
+    summary
+        .missing
+        .iter()
+        .filter_map(|&k| match (k, neural) {
+            (StreamKind::Perception, true) => Some(MissingStream { stream: k, consequence: "no logged perception to compare the recomputed one with".into() }),
+            (StreamKind::CameraInfo, true) => Some(MissingStream { stream: k, consequence: "the camera model is the default camera's (the image warp may be off)".into() }),
+            _ => consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() }),
+        })
+        .collect()
+}
+
+/// The departure threshold and how it was set.
+fn reference(cfg: &AnalyzeConfig, truth_lane_width_m: Option<f64>, centre: Option<&CentreLine>, vehicle: &alc_control::VehicleParams) -> ReferenceInfo {
+    let (lane_width_m, lane_from) = match truth_lane_width_m {
+        Some(w) => (w, "ground truth"),
+        None => (cfg.lane_width_m, "configured"),
+    };
+    let (departure_threshold_m, departure_threshold_source) = match cfg.departure_threshold_m {
+        Some(t) => (t, "configured".to_owned()),
+        None => (
+            alc_world::departure_threshold_m(lane_width_m, vehicle.width_m),
+            format!("(lane width {lane_width_m} m, {lane_from} − vehicle width {} m) / 2", vehicle.width_m),
+        ),
+    };
+    ReferenceInfo { centre_source: centre.map(|c| c.source), departure_threshold_m, departure_threshold_source, lane_width_m, vehicle: vehicle.name.to_owned(), vehicle_width_m: vehicle.width_m }
+}
+
+/// Marks every row with its window, and every window with the largest logged deviation in it.
+fn mark_windows(rows: &mut [FrameRow], windows: &mut [alc_detect::AttackWindow]) {
+    for row in rows.iter_mut() {
         row.window = windows.iter().position(|w| w.contains(row.stamp));
     }
-    let centre = CentreLine::build(&st.centre, cfg.lane_width_m);
-    if centre.is_none() {
-        notes.push("the lane centre could not be established (too few usable frames): deviations are not computed".into());
-    }
-    // Logged deviation: ground truth, else from the reconstructed centre.
-    let mut hint = None;
-    for row in &mut st.rows {
-        if row.logged_deviation_m.is_none()
-            && let (Some(c), Some(x), Some(y)) = (&centre, row.logged_x_m, row.logged_y_m) {
-                row.logged_deviation_m = Some(c.deviation(x, y, &mut hint));
-            }
-    }
-    for w in &mut windows {
-        let in_w = st.rows.iter().filter(|r| w.contains(r.stamp)).filter_map(|r| r.logged_deviation_m.map(f64::abs));
+    for w in windows.iter_mut() {
+        let in_w = rows.iter().filter(|r| w.contains(r.stamp)).filter_map(|r| r.logged_deviation_m.map(f64::abs));
         w.max_logged_deviation_m = in_w.fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.max(d))));
     }
-    let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
-    let logged_road = Road::from_track("logged", &logged_track, cfg.lane_width_m);
-    // Pipeline rows and metrics.
-    let index_of: BTreeMap<TimeNs, usize> = st.rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
-    let names: Vec<String> = st.replays.iter().map(|r| r.pipeline.name().to_owned()).collect();
-    for row in &mut st.rows {
-        row.pipelines = vec![None; names.len()];
-    }
-    let mut metrics: Vec<PipelineMetrics> = Vec::new();
-    for (p, replay) in st.replays.iter().enumerate() {
-        let mut hint = None;
-        let mut hint_logged = None;
-        let mut devs = Vec::new();
-        let mut from_logged: Option<f64> = None;
-        for step in &replay.steps {
-            let Some(&i) = index_of.get(&step.t) else { continue };
-            let dev = centre.as_ref().map_or(f64::NAN, |c| c.deviation(step.pose.x_m, step.pose.y_m, &mut hint));
-            if let Some(road) = &logged_road {
-                let proj = road.project(step.pose.x_m, step.pose.y_m, hint_logged);
-                hint_logged = Some(proj.index);
-                from_logged = Some(from_logged.map_or(proj.lateral_m.abs(), |m: f64| m.max(proj.lateral_m.abs())));
-            }
-            devs.push((step.t, dev));
-            st.rows[i].pipelines[p] = Some(pipeline_row(step, dev));
+}
+
+/// The logged deviation where the log has no ground truth: from the reconstructed centre.
+fn fill_logged_deviation(rows: &mut [FrameRow], centre: Option<&CentreLine>) {
+    let Some(c) = centre else { return };
+    let mut hint = None;
+    for row in rows.iter_mut() {
+        if row.logged_deviation_m.is_none()
+            && let (Some(x), Some(y)) = (row.logged_x_m, row.logged_y_m)
+        {
+            row.logged_deviation_m = Some(c.deviation(x, y, &mut hint));
         }
-        let description = describe(&replay.stack, replay.pipeline.name());
-        let mut m = metrics_of(replay.pipeline.name(), &description, &devs, cfg.departure_threshold_m);
-        m.max_abs_deviation_from_logged_m = from_logged;
-        m.min_speed_mps = replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min);
-        m.mpc_failures = replay.mpc_failures;
-        m.low_confidence_frames = replay.steps.iter().filter(|s| s.low_confidence).count() as u64;
-        metrics.push(m);
     }
-    if st.replays.iter().all(|r| r.steps.is_empty()) {
-        notes.push("no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from".into());
+}
+
+/// Every replay's metrics; fills the rows' per-pipeline columns.
+fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&CentreLine>, logged_road: Option<&alc_world::Road>, cfg: &AnalyzeConfig, threshold_m: f64) -> Vec<ReplayMetrics> {
+    let index_of: BTreeMap<TimeNs, usize> = rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
+    for row in rows.iter_mut() {
+        row.pipelines = vec![None; replays.len()];
     }
-    let logged_devs: Vec<(TimeNs, f64)> = st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
-    let logged = (!logged_devs.is_empty()).then(|| {
-        let mut m = metrics_of("logged", "the drive as logged", &logged_devs, cfg.departure_threshold_m);
-        m.min_speed_mps = st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min);
-        m
-    });
-    let op_max = metrics.first().filter(|m| m.frames > 0).and_then(|m| m.max_abs_deviation_m);
-    for m in metrics.iter_mut().skip(1) {
-        m.deviation_reduction_pct = op_max.filter(|&o| o > 0.0).zip(m.max_abs_deviation_m).map(|(o, d)| 100.0 * (o - d) / o);
-    }
-    let mut it = metrics.into_iter();
-    let openpilot_replay = it.next().filter(|m| m.frames > 0);
-    let mitigated_replay = it.next().filter(|m| m.frames > 0);
-    let variants: BTreeMap<String, PipelineMetrics> = it.filter(|m| m.frames > 0).map(|m| (m.name.clone(), m)).collect();
-    let deviation_reduction_pct = mitigated_replay.as_ref().and_then(|m| m.deviation_reduction_pct);
-    let best_mitigation = mitigated_replay
+    let mut metrics: Vec<ReplayMetrics> = replays
         .iter()
-        .chain(variants.values().filter(|m| crate::config::Variant::from_name(&m.name).is_some_and(crate::config::Variant::is_improvement)))
-        .filter_map(|m| m.max_abs_deviation_m.map(|d| (d, m)))
+        .enumerate()
+        .map(|(p, replay)| {
+            let (mut hint, mut hint_logged) = (None, None);
+            let mut devs = Vec::with_capacity(replay.steps.len());
+            let mut from_logged: Option<f64> = None;
+            for step in &replay.steps {
+                let Some(&i) = index_of.get(&step.t) else { continue };
+                let dev = centre.map_or(f64::NAN, |c| c.deviation(step.pose.x_m, step.pose.y_m, &mut hint));
+                if let Some(road) = logged_road {
+                    let proj = road.project(step.pose.x_m, step.pose.y_m, hint_logged);
+                    hint_logged = Some(proj.index);
+                    from_logged = Some(from_logged.map_or(proj.distance_m, |m: f64| m.max(proj.distance_m)));
+                }
+                devs.push((step.t, dev));
+                rows[i].pipelines[p] = Some(pipeline_row(step, dev));
+            }
+            let mut outcomes = BTreeMap::new();
+            for s in &replay.steps {
+                *outcomes.entry(s.mpc_status).or_insert(0u64) += 1;
+            }
+            ReplayMetrics {
+                pipeline: replay.pipeline,
+                role: replay.pipeline.role(),
+                description: replay.pipeline.describe(&cfg.mitigation),
+                stack: replay.stack,
+                drive: DriveMetrics { min_speed_mps: replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min), ..drive_metrics(&devs, threshold_m) },
+                max_abs_deviation_from_logged_m: from_logged,
+                mpc_failures: replay.mpc_failures,
+                mpc_outcomes: outcomes,
+                low_confidence_frames: replay.steps.iter().filter(|s| s.low_confidence).count() as u64,
+                deviation_reduction_pct: None,
+            }
+        })
+        .filter(|m| m.drive.frames > 0)
+        .collect();
+    let op_max = metrics.iter().find(|m| m.pipeline == Pipeline::OPENPILOT).and_then(|m| m.drive.max_abs_deviation_m);
+    for m in metrics.iter_mut().filter(|m| m.pipeline != Pipeline::OPENPILOT) {
+        m.deviation_reduction_pct = op_max.filter(|&o| o > 0.0).zip(m.drive.max_abs_deviation_m).map(|(o, d)| 100.0 * (o - d) / o);
+    }
+    metrics
+}
+
+/// The mitigating pipeline (the paper's method or one beyond it) with the smallest max deviation.
+fn best_mitigation(replays: &[ReplayMetrics]) -> Option<BestPipeline> {
+    replays
+        .iter()
+        .filter(|m| m.role.mitigates())
+        .filter_map(|m| m.drive.max_abs_deviation_m.map(|d| (d, m)))
         .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(d, m)| BestPipeline { name: m.name.clone(), max_abs_deviation_m: d, deviation_reduction_pct: m.deviation_reduction_pct, lane_departure: m.lane_departure });
-    let truth: Vec<(TimeNs, bool)> = st.rows.iter().filter_map(|r| r.attack_active.map(|a| (r.stamp, a))).collect();
-    let detection = (!truth.is_empty() && truth.len() == st.rows.len()).then(|| score(&windows, &truth));
+        .map(|(d, m)| BestPipeline { pipeline: m.pipeline, max_abs_deviation_m: d, deviation_reduction_pct: m.deviation_reduction_pct, lane_departure: m.drive.lane_departure })
+}
+
+fn perception_summary(st: &Streaming<'_>, model_available: bool) -> PerceptionSummary {
     let analyses: Vec<&alc_detect::FrameAnalysis> = st.rows.iter().filter_map(|r| r.analysis.as_ref()).collect();
     let col = |f: &dyn Fn(&alc_detect::FrameAnalysis) -> Option<f64>| Stats::of(&analyses.iter().filter_map(|a| f(a)).collect::<Vec<_>>());
     let benign_conf: Vec<f64> = st.rows.iter().filter(|r| r.window.is_none()).filter_map(|r| r.analysis.as_ref().map(|a| a.confidence)).collect();
-    let model_available = analyses.iter().any(|a| a.sigma_model_near_m.is_some());
-    let neural_report = st.neural.as_ref().map(|n| {
-        let op_rows: Vec<Option<f64>> = st.rows.iter().map(|r| r.pipelines.first().and_then(|p| p.map(|p| p.deviation_m))).collect();
-        let (geo_max, diff) = match &st.geometric_check {
-            Some(g) => {
-                let mut hint = None;
-                let devs: Vec<(TimeNs, f64)> = g.steps.iter().map(|s| (s.t, centre.as_ref().map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint)))).collect();
-                let max = devs.iter().map(|d| d.1.abs()).filter(|d| d.is_finite()).reduce(f64::max);
-                // |image − geometric| per frame, and whether the frame is benign: outside every
-                // window and not marked attacked by the ground truth.
-                let diffs: Vec<(f64, bool)> = devs
-                    .iter()
-                    .filter_map(|(t, d)| {
-                        let &i = index_of.get(t)?;
-                        let benign = st.rows[i].window.is_none() && st.rows[i].attack_active != Some(true);
-                        op_rows[i].map(|o| ((o - d).abs(), benign))
-                    })
-                    .filter(|d| d.0.is_finite())
-                    .collect();
-                let all = diffs.iter().map(|d| d.0).reduce(f64::max);
-                let benign: Vec<f64> = diffs.iter().filter(|d| d.1).map(|d| d.0).collect();
-                let benign_max = benign.iter().copied().reduce(f64::max);
-                let benign_mean = (!benign.is_empty()).then(|| benign.iter().sum::<f64>() / benign.len() as f64);
-                (max, DiffStats { max: all, benign_max, benign_mean, benign_frames: benign.len() as u64 })
-            }
-            None => (None, DiffStats::default()),
-        };
-        NeuralReport {
-            model: n.model.info.clone(),
-            mc: n.cfg.mc,
-            reperception: n.cfg.reperception,
-            camera: n.camera,
-            camera_source: n.camera_source.clone(),
-            frames_perceived: n.perceived,
-            frames_failed: n.failed,
-            comparison: n.comparison(),
-            image_steps: st.replays.iter().map(|r| r.image_steps).sum(),
-            openpilot_geometric_max_abs_deviation_m: geo_max,
-            image_vs_geometric_max_diff_m: diff.max,
-            image_vs_geometric_benign_max_diff_m: diff.benign_max,
-            image_vs_geometric_benign_mean_diff_m: diff.benign_mean,
-            image_vs_geometric_benign_frames: diff.benign_frames,
-        }
-    });
-    if let Some(c) = neural_report.as_ref().and_then(|n| n.comparison.as_ref())
-        && c.frames_over_threshold > 0
-    {
-        let t0 = st.rows.first().map_or(0, |r| r.stamp.0);
-        notes.push(format!(
-            "forensic finding: the logged perception disagrees with the lane model's on the logged frames by more than {:.2} m in {} of {} frames (largest {:.2} m at {:.2} s)",
-            c.threshold_m,
-            c.frames_over_threshold,
-            c.frames,
-            c.max_abs_diff_m,
-            c.time_of_max_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9)
-        ));
-    }
-    let perception = PerceptionSummary {
+    PerceptionSummary {
         frames: st.rows.len() as u64,
         confidence: col(&|a| Some(a.confidence)),
         confidence_benign: Stats::of(&benign_conf),
@@ -417,21 +386,115 @@ fn finish(
         profile_benign: st.profile_benign.bins.clone(),
         profile_windows: st.profile_windows.bins.clone(),
         profile_attacked: st.profile_attacked.bins.clone(),
+    }
+}
+
+/// The neural part of the report: the model, and how the image-level OpenPilot replay compares
+/// with the geometric one.
+fn neural_report(n: &Neural, st: &Streaming<'_>, centre: Option<&CentreLine>, op: Option<usize>) -> NeuralReport {
+    let index_of: BTreeMap<TimeNs, usize> = st.rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
+    let op_rows: Vec<Option<f64>> = st.rows.iter().map(|r| op.and_then(|i| r.pipelines[i].map(|p| p.deviation_m))).collect();
+    let (geo_max, diff) = match &st.geometric_check {
+        Some(g) => {
+            let mut hint = None;
+            let devs: Vec<(TimeNs, f64)> = g.steps.iter().map(|s| (s.t, centre.map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint)))).collect();
+            let max = devs.iter().map(|d| d.1.abs()).filter(|d| d.is_finite()).reduce(f64::max);
+            // |image − geometric| per frame, and whether the frame is benign: outside every
+            // window and not marked attacked by the ground truth.
+            let diffs: Vec<(f64, bool)> = devs
+                .iter()
+                .filter_map(|(t, d)| {
+                    let &i = index_of.get(t)?;
+                    let benign = st.rows[i].window.is_none() && st.rows[i].attack_active != Some(true);
+                    op_rows[i].map(|o| ((o - d).abs(), benign))
+                })
+                .filter(|d| d.0.is_finite())
+                .collect();
+            let all = diffs.iter().map(|d| d.0).reduce(f64::max);
+            let benign: Vec<f64> = diffs.iter().filter(|d| d.1).map(|d| d.0).collect();
+            let benign_max = benign.iter().copied().reduce(f64::max);
+            let benign_mean = (!benign.is_empty()).then(|| benign.iter().sum::<f64>() / benign.len() as f64);
+            (max, DiffStats { max: all, benign_max, benign_mean, benign_frames: benign.len() as u64 })
+        }
+        None => (None, DiffStats::default()),
     };
+    NeuralReport {
+        model: n.model.info.clone(),
+        mc: n.cfg.mc,
+        reperception: n.cfg.reperception,
+        camera: n.camera,
+        camera_source: n.camera_source.clone(),
+        frames_perceived: n.perceived,
+        frames_failed: n.failed,
+        comparison: n.comparison(),
+        image_steps: st.replays.iter().map(|r| r.image_steps).sum(),
+        openpilot_geometric_max_abs_deviation_m: geo_max,
+        image_vs_geometric_max_diff_m: diff.max,
+        image_vs_geometric_benign_max_diff_m: diff.benign_max,
+        image_vs_geometric_benign_mean_diff_m: diff.benign_mean,
+        image_vs_geometric_benign_frames: diff.benign_frames,
+    }
+}
+
+fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>, vehicle: &alc_control::VehicleParams) -> Analysis {
+    let mut notes = Vec::new();
+    st.profile_benign.finish();
+    st.profile_windows.finish();
+    st.profile_attacked.finish();
+    let mut windows = st.detector.finish();
+    let centre = CentreLine::build(&st.centre, cfg.lane_width_m);
+    if centre.is_none() {
+        notes.push("the lane centre could not be established (too few usable frames): deviations are not computed".into());
+    }
+    fill_logged_deviation(&mut st.rows, centre.as_ref());
+    mark_windows(&mut st.rows, &mut windows);
+    let reference = reference(cfg, st.truth_lane_width_m, centre.as_ref(), vehicle);
+    let threshold = reference.departure_threshold_m;
+    let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
+    let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
+    let replays = replay_metrics(&st.replays, &mut st.rows, centre.as_ref(), logged_road.as_ref(), cfg, threshold);
+    if st.replays.iter().all(|r| r.steps.is_empty()) {
+        notes.push("no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from".into());
+    }
+    let logged_devs: Vec<(TimeNs, f64)> = st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
+    let logged = (!logged_devs.is_empty()).then(|| DriveMetrics { min_speed_mps: st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min), ..drive_metrics(&logged_devs, threshold) });
+    let deviation_reduction_pct = replays.iter().find(|m| m.pipeline == Pipeline::MITIGATED).and_then(|m| m.deviation_reduction_pct);
+    let best_mitigation = best_mitigation(&replays);
+    let truth: Vec<(TimeNs, bool)> = st.rows.iter().filter_map(|r| r.attack_active.map(|a| (r.stamp, a))).collect();
+    let detection = (!truth.is_empty() && truth.len() == st.rows.len()).then(|| score(&windows, &truth));
+    let model_available = st.rows.iter().filter_map(|r| r.analysis.as_ref()).any(|a| a.sigma_model_near_m.is_some());
+    let pipelines: Vec<Pipeline> = st.replays.iter().map(|r| r.pipeline).collect();
+    let op_column = pipelines.iter().position(|p| *p == Pipeline::OPENPILOT);
+    let neural = st.neural.as_ref().map(|n| neural_report(n, &st, centre.as_ref(), op_column));
+    if let Some(c) = neural.as_ref().and_then(|n| n.comparison.as_ref())
+        && c.frames_over_threshold > 0
+    {
+        let t0 = st.rows.first().map_or(TimeNs(0), |r| r.stamp);
+        notes.push(format!(
+            "forensic finding: the logged perception disagrees with the lane model's on the logged frames by more than {:.2} m in {} of {} frames (largest {:.2} m at {:.2} s)",
+            c.threshold_m,
+            c.frames_over_threshold,
+            c.frames,
+            c.max_abs_diff_m,
+            c.time_of_max_ns.map_or(f64::NAN, |t| t.secs_since(t0))
+        ));
+    }
+    let perception = perception_summary(&st, model_available);
     if !model_available {
         notes.push("σ_model is unavailable (the log carries no model_std and no model was given): σ_total = σ_data".into());
     }
     if st.fit_failures > 0 {
         notes.push(format!("{} frames could not be fitted and were not analysed", st.fit_failures));
     }
+    let summary = input.summary;
     let report = Report {
         report_version: REPORT_VERSION.into(),
         tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
         input: InputInfo {
             path: path.display().to_string(),
-            size_bytes,
-            sha256,
-            format,
+            size_bytes: input.size_bytes,
+            sha256: input.sha256,
+            format: input.format,
             writer: summary.read.writer.clone(),
             start_time_ns: st.rows.first().map(|r| r.stamp),
             end_time_ns: st.rows.last().map(|r| r.stamp),
@@ -440,22 +503,22 @@ fn finish(
         },
         config: cfg.clone(),
         streams: summary.assignments.clone(),
-        missing_streams: missing,
+        missing_streams: input.missing,
         integrity: summary.read.integrity.clone(),
-        diagnostics: diags.entries(),
+        diagnostics: input.diags.entries(),
         perception,
         attack_windows: windows,
         windows_dropped: st.detector.dropped,
         detection,
-        reference: ReferenceInfo { centre_source: centre.as_ref().map(|c| c.source), departure_threshold_m: cfg.departure_threshold_m },
-        pipelines: Pipelines { logged, openpilot_replay, mitigated_replay, variants },
+        reference,
+        pipelines: Pipelines { logged, replays },
         deviation_reduction_pct,
         best_mitigation,
-        neural: neural_report,
+        neural,
         notes,
     };
     let centre_pts = centre.as_ref().map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect()).unwrap_or_default();
-    Ok(Analysis { report, pipeline_names: names, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst })
+    Analysis { report, pipelines, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst }
 }
 
 fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
@@ -473,32 +536,14 @@ fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
     }
 }
 
-fn describe(kind: &StackKind, name: &str) -> String {
-    match (kind, name) {
-        (StackKind::OpenPilot, _) => "the original OpenPilot v0.6.6 planner and MPC".into(),
-        (_, "mitigated") => "the paper's method: 7-frame state cache (re-projected), L1-bounded lanes, Algorithm 2 as intended, uncertainty-aware MPC, speed adaptation".into(),
-        (_, other) => crate::config::Variant::from_name(other).map_or_else(|| other.to_owned(), |v| match v {
-            crate::config::Variant::NoCache => "ablation: the paper's method without the state cache".into(),
-            crate::config::Variant::NoSpeedAdaptation => "ablation: without speed adaptation".into(),
-            crate::config::Variant::NoBounds => "ablation: without uncertainty bounds (OpenPilot's lane fits)".into(),
-            crate::config::Variant::LiteralAlg2 => "Algorithm 2 as printed (its branch inverted)".into(),
-            crate::config::Variant::CentredBounds => "beyond the paper: its method with each bound shifted half a lane towards the centre before Algorithm 2's weighting".into(),
-            crate::config::Variant::HoldBlend => "beyond the paper: the last confident lanes held ≤ 2 s, re-projected, blended 0.9/0.1 with the current frame, instead of the cache".into(),
-            crate::config::Variant::HoldBest => "beyond the paper: when confidence falls, the most confident frame of the second before held ≤ 3 s, re-projected, blended 0.9/0.1 with the current frame".into(),
-        }),
-    }
-}
-
-fn metrics_of(name: &str, description: &str, devs: &[(TimeNs, f64)], threshold: f64) -> PipelineMetrics {
+fn drive_metrics(devs: &[(TimeNs, f64)], threshold: f64) -> DriveMetrics {
     let finite: Vec<&(TimeNs, f64)> = devs.iter().filter(|(_, d)| d.is_finite()).collect();
     let max = finite.iter().fold(None::<&(TimeNs, f64)>, |m, d| match m {
         Some(m) if m.1.abs() >= d.1.abs() => Some(m),
         _ => Some(d),
     });
     let first_departure = finite.iter().find(|(_, d)| d.abs() > threshold).map(|(t, _)| *t);
-    PipelineMetrics {
-        name: name.into(),
-        description: description.into(),
+    DriveMetrics {
         frames: devs.len() as u64,
         max_abs_deviation_m: max.map(|m| m.1.abs()),
         time_of_max_ns: max.map(|m| m.0),
@@ -506,11 +551,7 @@ fn metrics_of(name: &str, description: &str, devs: &[(TimeNs, f64)], threshold: 
         lane_departure: first_departure.is_some(),
         first_departure_time_ns: first_departure,
         mean_abs_deviation_m: (!finite.is_empty()).then(|| finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64),
-        max_abs_deviation_from_logged_m: None,
         min_speed_mps: None,
-        mpc_failures: 0,
-        low_confidence_frames: 0,
-        deviation_reduction_pct: None,
     }
 }
 

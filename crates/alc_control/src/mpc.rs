@@ -67,12 +67,18 @@ impl Default for MpcWeights {
 
 /// How many Gauss-Newton iterations a call makes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case", tag = "mode")]
+#[serde(rename_all = "snake_case", tag = "mode", deny_unknown_fields)]
 pub enum MpcMode {
     /// Real-time iteration: one step per call (OpenPilot).
     Rti,
     /// Iterate until the largest control change is below `tol` (rad/s) or `max_iter`.
     Converge { max_iter: u32, tol: f64 },
+}
+
+impl MpcMode {
+    /// Converge mode as the toolkit runs it when asked to iterate: at most 10 Gauss-Newton
+    /// steps, until the largest control change is below 1e-6 rad/s.
+    pub const CONVERGE: MpcMode = MpcMode::Converge { max_iter: 10, tol: 1e-6 };
 }
 
 /// One MPC state.

@@ -17,6 +17,7 @@
 
 mod diagnostics;
 mod geometry;
+pub mod off_or;
 mod poly;
 mod records;
 mod stream;

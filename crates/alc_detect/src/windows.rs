@@ -8,21 +8,28 @@ use alc_core::TimeNs;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+/// The window detector's settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
+    /// A window opens below this confidence.
     pub enter_confidence: f64,
+    /// An open window closes above this confidence (hysteresis).
     pub exit_confidence: f64,
     /// Also open a window when the near-range total std exceeds this (m); `None`: confidence only.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub enter_sigma_m: Option<f64>,
+    /// Windows shorter than this are dropped (and counted), s.
     pub min_duration_s: f64,
+    /// Windows closer than this are merged, s.
     pub merge_gap_s: f64,
 }
 
 impl Default for DetectorConfig {
-    /// Benign confidence on the fixtures sits at 0.98–1.0 (docs/mitigation.md); 0.9 leaves a
-    /// margin, and 0.95 to close keeps a flickering frame from splitting a window.
+    /// Opens where the mitigation engages ([`alc_plan::LOW_CONFIDENCE`], from the benign
+    /// confidence statistics), and 0.95 to close keeps a flickering frame from splitting a window.
     fn default() -> Self {
-        DetectorConfig { enter_confidence: 0.9, exit_confidence: 0.95, enter_sigma_m: None, min_duration_s: 0.1, merge_gap_s: 0.5 }
+        DetectorConfig { enter_confidence: alc_plan::LOW_CONFIDENCE, exit_confidence: 0.95, enter_sigma_m: None, min_duration_s: 0.1, merge_gap_s: 0.5 }
     }
 }
 

@@ -93,6 +93,11 @@ impl Pipeline {
     /// The paper's method.
     pub const MITIGATED: Pipeline = Pipeline(1);
 
+    /// The pipeline's place in the registry (stable: seeds keyed by pipeline use it).
+    pub fn index(self) -> usize {
+        usize::from(self.0)
+    }
+
     pub fn def(self) -> &'static PipelineDef {
         &DEFS[usize::from(self.0)]
     }

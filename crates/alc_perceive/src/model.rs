@@ -19,6 +19,7 @@ use std::path::Path;
 
 /// Monte Carlo dropout settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct McDropout {
     /// T, the number of dropout samples (0: no model uncertainty).
     pub samples: usize,

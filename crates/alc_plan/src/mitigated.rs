@@ -31,9 +31,14 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
+/// Below this confidence a frame is treated as attacked: the mitigation engages and the
+/// window detector opens. Benign confidence on every fixture stays at or above 0.987 and the
+/// attack drives it to about 0.37 (docs/mitigation.md); 0.9 sits well clear of benign noise.
+pub const LOW_CONFIDENCE: f64 = 0.9;
+
 /// Where the planner takes its lanes from when confidence is low.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case", tag = "kind")]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum FrameSourceMode {
     /// The current frame only (no state cache).
     Current,
@@ -65,9 +70,20 @@ pub enum DesiredPathMode {
 
 /// Algorithm 1's speed adaptation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct SpeedAdaptation {
+    /// Deceleration of the reference, m/s².
     pub alpha_max_mps2: f64,
+    /// The lowest speed the reference falls to, m/s.
     pub v_min_mps: f64,
+}
+
+impl Default for SpeedAdaptation {
+    /// A firm but comfortable 2.5 m/s² (below ISO 15622's 3.5 m/s² for ACC) down to 15 m/s
+    /// (54 km/h: slower, never towards a stop on a highway); docs/mitigation.md.
+    fn default() -> Self {
+        SpeedAdaptation { alpha_max_mps2: 2.5, v_min_mps: 15.0 }
+    }
 }
 
 /// Algorithm 1's speed reference with its state. While the confidence is low the reference
@@ -122,13 +138,20 @@ pub struct PlanContext {
 
 /// One pipeline's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct MitigationConfig {
+    /// The mitigation engages below this confidence.
     pub conf_threshold: f64,
+    /// Where the lanes come from while it is engaged.
     pub source: FrameSourceMode,
-    /// `None`: the ablation without uncertainty bounds.
+    /// How the uncertainty bounds are fitted; `off` (`None`): the ablation without bounds.
+    #[serde(with = "alc_core::off_or")]
+    #[schemars(with = "alc_core::off_or::OffOr<BoundFit>")]
     pub bounds: Option<BoundFit>,
     pub desired_path: DesiredPathMode,
-    /// `None`: the ablation without speed adaptation.
+    /// Algorithm 1; `off` (`None`): the ablation without speed adaptation.
+    #[serde(with = "alc_core::off_or")]
+    #[schemars(with = "alc_core::off_or::OffOr<SpeedAdaptation>")]
     pub speed_adaptation: Option<SpeedAdaptation>,
 }
 
@@ -136,12 +159,18 @@ impl MitigationConfig {
     /// The paper's method, with the toolkit's default thresholds (see docs/mitigation.md).
     pub fn paper() -> Self {
         MitigationConfig {
-            conf_threshold: 0.9,
+            conf_threshold: LOW_CONFIDENCE,
             source: FrameSourceMode::Cache { size: 7, reproject: true },
             bounds: Some(BoundFit::L1),
             desired_path: DesiredPathMode::AsIntended,
-            speed_adaptation: Some(SpeedAdaptation { alpha_max_mps2: 2.5, v_min_mps: 15.0 }),
+            speed_adaptation: Some(SpeedAdaptation::default()),
         }
+    }
+}
+
+impl Default for MitigationConfig {
+    fn default() -> Self {
+        MitigationConfig::paper()
     }
 }
 

@@ -32,6 +32,7 @@ pub enum FrameMapping {
 
 /// Replay settings shared by every pipeline.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct ReplayConfig {
     pub plant: PlantModel,
     pub mpc_mode: MpcMode,

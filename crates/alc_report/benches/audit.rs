@@ -29,7 +29,7 @@ fn main() {
     println!("outputs of one analysis (report.json, frames.parquet, 6 plots, report.md, report.html): {:.3} s", t.elapsed().as_secs_f64());
     let mut base = None;
     for jobs in [1, 2] {
-        let opts = AuditOptions { config: cfg.clone(), outputs: OutputOptions::default(), jobs, fail_on: vec![], policy_pipeline: "mitigated".into() };
+        let opts = AuditOptions { jobs, ..AuditOptions::new(cfg.clone()) };
         let t = Instant::now();
         let s = run_audit(&logs, vec![], &dir.path().join(format!("audit-{jobs}")), &opts, &|_| {}).expect("audits");
         let wall = t.elapsed().as_secs_f64();

@@ -4,8 +4,8 @@
 use crate::doc::Doc;
 use crate::error::ReportError;
 use crate::{write_outputs, OutputOptions};
-use alc_analyze::{analyze, AnalyzeConfig, Analysis};
-use alc_core::DiagnosticKind;
+use alc_analyze::{analyze, AnalyzeConfig, Analysis, Pipeline};
+use alc_core::{DiagnosticKind, TimeNs};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -44,7 +44,24 @@ pub struct AuditOptions {
     pub jobs: usize,
     pub fail_on: Vec<FailOn>,
     /// The pipeline `mitigated-departure` judges: `mitigated` (the paper's method) or a variant.
-    pub policy_pipeline: String,
+    pub policy_pipeline: Pipeline,
+}
+
+impl AuditOptions {
+    /// Every log analysed with `config`, one job per CPU, every output, no policy, and
+    /// `mitigated-departure` judged on the paper's method.
+    pub fn new(config: AnalyzeConfig) -> AuditOptions {
+        AuditOptions { config, outputs: OutputOptions::default(), jobs: std::thread::available_parallelism().map_or(1, usize::from), fail_on: Vec::new(), policy_pipeline: Pipeline::MITIGATED }
+    }
+
+    /// Refuses a policy pipeline the configuration does not replay.
+    pub fn validate(&self) -> Result<(), ReportError> {
+        let replayed: Vec<Pipeline> = self.config.pipelines().into_iter().map(|(p, _)| p).collect();
+        if replayed.contains(&self.policy_pipeline) {
+            return Ok(());
+        }
+        Err(ReportError::Policy { pipeline: self.policy_pipeline, replayed: replayed.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ") })
+    }
 }
 
 /// One log's outcome.
@@ -75,7 +92,7 @@ pub struct AuditCase {
     pub mitigated_max_abs_deviation_m: Option<f64>,
     pub mitigated_departure: Option<bool>,
     pub deviation_reduction_pct: Option<f64>,
-    pub best_mitigation: Option<String>,
+    pub best_mitigation: Option<Pipeline>,
     pub best_max_abs_deviation_m: Option<f64>,
     pub best_departure: Option<bool>,
     /// Wall time of this log's analysis and outputs, s (not in the deterministic outputs).
@@ -88,7 +105,7 @@ pub struct AuditCase {
 pub struct AuditSummary {
     pub tool: String,
     pub fail_on: Vec<FailOn>,
-    pub policy_pipeline: String,
+    pub policy_pipeline: Pipeline,
     pub logs: u64,
     pub ok: u64,
     pub failed: u64,
@@ -179,8 +196,8 @@ fn folder_names(logs: &[PathBuf]) -> Vec<String> {
 fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> AuditCase {
     let r = &a.report;
     let p = &r.pipelines;
-    let t0 = r.input.start_time_ns.map_or(0, |t| t.0);
-    let policy = if opts.policy_pipeline == "mitigated" { p.mitigated_replay.as_ref() } else { p.variants.get(&opts.policy_pipeline) };
+    let t0 = r.input.start_time_ns.unwrap_or(TimeNs(0));
+    let policy = p.replay(opts.policy_pipeline).map(|m| &m.drive);
     let mut failures = Vec::new();
     for rule in &opts.fail_on {
         match rule {
@@ -189,7 +206,7 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
                 failures.push(format!(
                     "attack: {} attack window(s) flagged, the first at {:.2} s for {:.2} s (min confidence {:.3})",
                     r.attack_windows.len(),
-                    (w.start_time_ns.0 - t0) as f64 * 1e-9,
+                    w.start_time_ns.secs_since(t0),
                     w.duration_s,
                     w.min_confidence
                 ));
@@ -198,7 +215,7 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
                 if let Some(m) = p.logged.as_ref().filter(|m| m.lane_departure) {
                     failures.push(format!(
                         "departure: the logged drive leaves its lane at {:.2} s (max |deviation| {:.3} m > {:.3} m)",
-                        m.first_departure_time_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9),
+                        m.first_departure_time_ns.map_or(f64::NAN, |t| t.secs_since(t0)),
                         m.max_abs_deviation_m.unwrap_or(f64::NAN),
                         r.reference.departure_threshold_m
                     ));
@@ -208,7 +225,7 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
                 Some(m) if m.lane_departure => failures.push(format!(
                     "mitigated-departure: even the mitigated replay (`{}`) leaves the lane at {:.2} s (max |deviation| {:.3} m)",
                     opts.policy_pipeline,
-                    m.first_departure_time_ns.map_or(f64::NAN, |t| (t.0 - t0) as f64 * 1e-9),
+                    m.first_departure_time_ns.map_or(f64::NAN, |t| t.secs_since(t0)),
                     m.max_abs_deviation_m.unwrap_or(f64::NAN)
                 )),
                 Some(_) => {}
@@ -240,17 +257,17 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
         failures,
         frames: Some(r.perception.frames),
         attack_windows: Some(r.attack_windows.len() as u64),
-        first_window_s: r.attack_windows.first().map(|w| (w.start_time_ns.0 - t0) as f64 * 1e-9),
+        first_window_s: r.attack_windows.first().map(|w| w.start_time_ns.secs_since(t0)),
         min_confidence: r.perception.confidence.map(|s| s.min),
         diagnostics: Some(r.diagnostics.iter().map(|d| d.count).sum()),
         logged_max_abs_deviation_m: p.logged.as_ref().and_then(|m| m.max_abs_deviation_m),
         logged_departure: p.logged.as_ref().map(|m| m.lane_departure),
-        openpilot_max_abs_deviation_m: p.openpilot_replay.as_ref().and_then(|m| m.max_abs_deviation_m),
-        openpilot_departure: p.openpilot_replay.as_ref().map(|m| m.lane_departure),
-        mitigated_max_abs_deviation_m: p.mitigated_replay.as_ref().and_then(|m| m.max_abs_deviation_m),
-        mitigated_departure: p.mitigated_replay.as_ref().map(|m| m.lane_departure),
+        openpilot_max_abs_deviation_m: p.replay(Pipeline::OPENPILOT).and_then(|m| m.drive.max_abs_deviation_m),
+        openpilot_departure: p.replay(Pipeline::OPENPILOT).map(|m| m.drive.lane_departure),
+        mitigated_max_abs_deviation_m: p.replay(Pipeline::MITIGATED).and_then(|m| m.drive.max_abs_deviation_m),
+        mitigated_departure: p.replay(Pipeline::MITIGATED).map(|m| m.drive.lane_departure),
         deviation_reduction_pct: r.deviation_reduction_pct,
-        best_mitigation: best.map(|b| b.name.clone()),
+        best_mitigation: best.map(|b| b.pipeline),
         best_max_abs_deviation_m: best.map(|b| b.max_abs_deviation_m),
         best_departure: best.map(|b| b.lane_departure),
         wall_s: 0.0,
@@ -334,7 +351,7 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
     Ok(AuditSummary {
         tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
         fail_on: opts.fail_on.clone(),
-        policy_pipeline: opts.policy_pipeline.clone(),
+        policy_pipeline: opts.policy_pipeline,
         logs: cases.len() as u64,
         ok: count("ok"),
         failed: count("fail"),
@@ -368,7 +385,7 @@ pub fn summary_dataframe(s: &AuditSummary) -> Result<DataFrame, ReportError> {
         Column::new("mitigated_max_abs_deviation_m".into(), fo(|x| x.mitigated_max_abs_deviation_m)),
         Column::new("mitigated_departure".into(), bo(|x| x.mitigated_departure)),
         Column::new("deviation_reduction_pct".into(), fo(|x| x.deviation_reduction_pct)),
-        Column::new("best_mitigation".into(), c.iter().map(|x| x.best_mitigation.clone()).collect::<Vec<Option<String>>>()),
+        Column::new("best_mitigation".into(), c.iter().map(|x| x.best_mitigation.map(|p| p.name().to_owned())).collect::<Vec<Option<String>>>()),
         Column::new("best_max_abs_deviation_m".into(), fo(|x| x.best_max_abs_deviation_m)),
         Column::new("best_departure".into(), bo(|x| x.best_departure)),
     ];
@@ -414,7 +431,7 @@ pub fn summary_doc(s: &AuditSummary) -> Doc {
                     opt(c.mitigated_max_abs_deviation_m, 3),
                     yn(c.mitigated_departure),
                     opt(c.deviation_reduction_pct, 1),
-                    c.best_mitigation.clone().unwrap_or_else(|| "–".into()),
+                    c.best_mitigation.map_or_else(|| "–".into(), |p| p.name().to_owned()),
                     opt(c.best_max_abs_deviation_m, 3),
                     c.error.iter().chain(&c.failures).cloned().collect::<Vec<_>>().join("; "),
                 ]
@@ -448,7 +465,7 @@ pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
     let _ = writeln!(x, "<testsuites name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
     let _ = writeln!(x, "  <testsuite name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" skipped=\"0\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
     let policy = s.fail_on.iter().map(|f| f.name()).collect::<Vec<_>>().join(",");
-    let _ = writeln!(x, "    <properties><property name=\"fail_on\" value=\"{}\"/><property name=\"policy_pipeline\" value=\"{}\"/></properties>", xml(&policy), xml(&s.policy_pipeline));
+    let _ = writeln!(x, "    <properties><property name=\"fail_on\" value=\"{}\"/><property name=\"policy_pipeline\" value=\"{}\"/></properties>", xml(&policy), xml(s.policy_pipeline.name()));
     for c in &s.cases {
         let _ = write!(x, "    <testcase classname=\"alc-forensics.audit\" name=\"{}\" time=\"{:.3}\"", xml(&c.log), c.wall_s);
         match c.status.as_str() {

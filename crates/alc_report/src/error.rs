@@ -4,18 +4,24 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    #[error("cannot write `{}`: {source}", path.display())]
+    #[error("cannot write `{}`", path.display())]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
-    #[error("table: {0}")]
+    #[error("cannot build the table")]
     Table(#[from] polars::error::PolarsError),
-    #[error("plot `{name}`: {message}")]
-    Plot { name: String, message: String },
-    #[error("JSON: {0}")]
+    #[error("cannot draw plot `{name}`")]
+    Plot {
+        name: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error("cannot write JSON")]
     Json(#[from] serde_json::Error),
+    #[error("`--policy-pipeline {pipeline}` is not replayed (replayed: {replayed})")]
+    Policy { pipeline: alc_analyze::Pipeline, replayed: String },
 }
 
 impl ReportError {

@@ -2,7 +2,7 @@
 //! depend on the machine's fonts), encoded as PNG in memory.
 
 use crate::error::ReportError;
-use alc_analyze::Analysis;
+use alc_analyze::{Analysis, Pipeline};
 use alc_plan::{bound_points, BoundFit, BoundFitter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -53,20 +53,23 @@ fn register_font() {
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
 
-fn plot_err(spec: &PlotSpec) -> impl Fn(String) -> ReportError + '_ {
-    move |message| ReportError::Plot { name: spec.file.into(), message }
+/// Why drawing failed: the plotting or encoding library's error.
+type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
+fn plot_err(spec: &PlotSpec) -> impl Fn(DrawError) -> ReportError + '_ {
+    move |source| ReportError::Plot { name: spec.file, source }
 }
 
 /// Renders into an RGB buffer and encodes it as PNG.
-fn render(spec: &PlotSpec, draw: impl FnOnce(&Area<'_>) -> Result<(), String>) -> Result<Plot, ReportError> {
+fn render(spec: &PlotSpec, draw: impl FnOnce(&Area<'_>) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
     register_font();
     let (w, h) = (spec.width, spec.height);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string()).map_err(plot_err(spec))?;
+        root.fill(&WHITE).map_err(e).map_err(plot_err(spec))?;
         draw(&root).map_err(plot_err(spec))?;
-        root.present().map_err(|e| e.to_string()).map_err(plot_err(spec))?;
+        root.present().map_err(e).map_err(plot_err(spec))?;
     }
     let mut png_bytes = Vec::new();
     {
@@ -74,14 +77,14 @@ fn render(spec: &PlotSpec, draw: impl FnOnce(&Area<'_>) -> Result<(), String>) -
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::High);
-        let mut writer = enc.write_header().map_err(|e| e.to_string()).map_err(plot_err(spec))?;
-        writer.write_image_data(&buf).map_err(|e| e.to_string()).map_err(plot_err(spec))?;
+        let mut writer = enc.write_header().map_err(e).map_err(plot_err(spec))?;
+        writer.write_image_data(&buf).map_err(e).map_err(plot_err(spec))?;
     }
     Ok(Plot { spec: *spec, png: png_bytes })
 }
 
-fn e<E: std::fmt::Display>(err: E) -> String {
-    err.to_string()
+fn e<E: std::error::Error + Send + Sync + 'static>(err: E) -> DrawError {
+    Box::new(err)
 }
 
 /// Splits a series into runs of finite points (gaps where a value is missing).
@@ -116,12 +119,12 @@ fn span(values: impl IntoIterator<Item = f64>, margin: f64, fallback: Range<f64>
 }
 
 fn t_of(a: &Analysis, stamp: i64) -> f64 {
-    let t0 = a.rows.first().map_or(0, |r| r.stamp.0);
-    (stamp - t0) as f64 * 1e-9
+    let t0 = a.rows.first().map_or(alc_core::TimeNs(0), |r| r.stamp);
+    alc_core::TimeNs(stamp).secs_since(t0)
 }
 
 /// Shades attack windows (red) and the ground-truth attack (grey band at the bottom) in time.
-fn shade_time(chart: &mut Chart<'_, '_>, a: &Analysis, y: Range<f64>) -> Result<(), String> {
+fn shade_time(chart: &mut Chart<'_, '_>, a: &Analysis, y: Range<f64>) -> Result<(), DrawError> {
     let r = &a.report;
     let band = y.start + (y.end - y.start) * 0.04;
     if let Some(d) = &r.detection {
@@ -139,7 +142,7 @@ fn shade_time(chart: &mut Chart<'_, '_>, a: &Analysis, y: Range<f64>) -> Result<
     Ok(())
 }
 
-fn draw_runs(chart: &mut Chart<'_, '_>, runs: Vec<Vec<(f64, f64)>>, style: ShapeStyle, label: &str) -> Result<(), String> {
+fn draw_runs(chart: &mut Chart<'_, '_>, runs: Vec<Vec<(f64, f64)>>, style: ShapeStyle, label: &str) -> Result<(), DrawError> {
     let mut first = true;
     for run in runs {
         let s = chart.draw_series(LineSeries::new(run, style)).map_err(e)?;
@@ -151,7 +154,7 @@ fn draw_runs(chart: &mut Chart<'_, '_>, runs: Vec<Vec<(f64, f64)>>, style: Shape
     Ok(())
 }
 
-fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, pos: SeriesLabelPosition) -> Result<(), String> {
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, pos: SeriesLabelPosition) -> Result<(), DrawError> {
     chart.configure_series_labels().position(pos).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.5)).label_font((FONT, 14)).draw().map_err(e)
 }
 
@@ -261,7 +264,9 @@ fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
         let offset = alc_plan::CAMERA_OFFSET_M;
         let fine: Vec<f64> = (0..=200).map(|i| x.start + (x.end - x.start) * f64::from(i) / 200.0).collect();
         let curve = |p: alc_core::Cubic| vec![fine.iter().map(|&x| (x, p.eval(x))).collect::<Vec<_>>()];
-        if let (Ok(lb), Ok(rb)) = (fitter.fit(&f.x_m, &l_b, &f.left.std_m, BoundFit::L1), fitter.fit(&f.x_m, &r_b, &f.right.std_m, BoundFit::L1)) {
+        // The fit the paper's method is configured with (L1 when its bounds are switched off).
+        let how = a.report.config.mitigation.bounds.unwrap_or(BoundFit::L1);
+        if let (Ok(lb), Ok(rb)) = (fitter.fit(&f.x_m, &l_b, &f.left.std_m, how), fitter.fit(&f.x_m, &r_b, &f.right.std_m, how)) {
             draw_runs(&mut chart, curve(lb), BLUE.mix(0.9).stroke_width(3), "left bound μ−σ_total, L1 fit")?;
             draw_runs(&mut chart, curve(rb), RED.mix(0.9).stroke_width(3), "right bound μ+σ_total, L1 fit")?;
         }
@@ -275,21 +280,21 @@ fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
     })
 }
 
-/// The pipelines drawn in the comparison plots: name, label, colour.
+/// The pipelines drawn in the comparison plots: column, label, colour.
 fn compared(a: &Analysis) -> Vec<(usize, String, RGBColor)> {
     let mut v = Vec::new();
-    let idx = |n: &str| a.pipeline_names.iter().position(|p| p == n);
-    if let Some(i) = idx("openpilot") {
-        v.push((i, "OpenPilot replay".to_owned(), RED));
+    if let Some(i) = a.pipeline_index(Pipeline::OPENPILOT) {
+        v.push((i, "openpilot replay".to_owned(), RED));
     }
-    if let Some(i) = idx("mitigated") {
-        v.push((i, "mitigated replay (paper's method)".to_owned(), BLUE));
+    if let Some(i) = a.pipeline_index(Pipeline::MITIGATED) {
+        v.push((i, "mitigated replay (the paper's method)".to_owned(), BLUE));
     }
     if let Some(best) = &a.report.best_mitigation
-        && best.name != "mitigated"
-            && let Some(i) = idx(&best.name) {
-                v.push((i, format!("{} (best variant)", best.name), GREEN_D));
-            }
+        && best.pipeline != Pipeline::MITIGATED
+        && let Some(i) = a.pipeline_index(best.pipeline)
+    {
+        v.push((i, format!("{} replay (best variant)", best.pipeline), GREEN_D));
+    }
     v
 }
 

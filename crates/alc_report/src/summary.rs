@@ -2,7 +2,7 @@
 
 use crate::doc::{Block, Doc};
 use crate::plots::Plot;
-use alc_analyze::{Analysis, PipelineMetrics, Report};
+use alc_analyze::{Analysis, DriveMetrics, Pipeline, Report};
 use serde::Serialize;
 
 /// A serde enum's wire name (`"mcap"`, `"ground_truth"`, …).
@@ -25,13 +25,13 @@ fn of(v: Option<f64>, digits: usize) -> String {
 /// Seconds from the first frame.
 fn rel(r: &Report, t: Option<alc_core::TimeNs>) -> String {
     match (t, r.input.start_time_ns) {
-        (Some(t), Some(t0)) => format!("{:.2}", (t.0 - t0.0) as f64 * 1e-9),
+        (Some(t), Some(t0)) => format!("{:.2}", t.secs_since(t0)),
         _ => "–".into(),
     }
 }
 
 /// One-line verdict of a pipeline.
-fn verdict(r: &Report, m: &PipelineMetrics) -> String {
+fn verdict(r: &Report, m: &DriveMetrics) -> String {
     let dev = of(m.max_abs_deviation_m, 3);
     if m.lane_departure {
         format!("leaves the lane at t = {} s (max |deviation| {dev} m)", rel(r, m.first_departure_time_ns))
@@ -64,51 +64,49 @@ pub fn findings(r: &Report) -> Vec<String> {
     if let Some(m) = &p.logged {
         v.push(format!("The **logged drive** {}.", verdict(r, m)));
     }
-    if let Some(m) = &p.openpilot_replay {
-        v.push(format!("The **OpenPilot replay** {}.", verdict(r, m)));
+    if let Some(m) = p.replay(Pipeline::OPENPILOT) {
+        v.push(format!("The **OpenPilot replay** {}.", verdict(r, &m.drive)));
     }
-    if let Some(m) = &p.mitigated_replay {
-        v.push(format!("The **mitigated replay** (the paper's method) {}; reduction {} %.", verdict(r, m), of(m.deviation_reduction_pct, 1)));
+    if let Some(m) = p.replay(Pipeline::MITIGATED) {
+        v.push(format!("The **`mitigated` replay** (the paper's method) {}; reduction {} %.", verdict(r, &m.drive), of(m.deviation_reduction_pct, 1)));
     }
     if let Some(b) = &r.best_mitigation
-        && b.name != "mitigated" {
-            v.push(format!(
-                "Best mitigation: **{}** (beyond the paper), max |deviation| {} m, reduction {} %, {}.",
-                b.name,
-                f(b.max_abs_deviation_m, 3),
-                of(b.deviation_reduction_pct, 1),
-                if b.lane_departure { "leaves the lane" } else { "stays in the lane" }
-            ));
-        }
+        && b.pipeline != Pipeline::MITIGATED
+    {
+        v.push(format!(
+            "Best mitigation: **`{}`** (beyond the paper), max |deviation| {} m, reduction {} %, {}.",
+            b.pipeline,
+            f(b.max_abs_deviation_m, 3),
+            of(b.deviation_reduction_pct, 1),
+            if b.lane_departure { "leaves the lane" } else { "stays in the lane" }
+        ));
+    }
     v
 }
 
 fn pipeline_rows(r: &Report) -> Vec<Vec<String>> {
     let p = &r.pipelines;
-    let named = [("logged", &p.logged), ("openpilot_replay", &p.openpilot_replay), ("mitigated_replay", &p.mitigated_replay)];
-    let mut out: Vec<Vec<String>> = Vec::new();
-    let mut row = |key: String, m: &PipelineMetrics| {
-        out.push(vec![
+    let row = |key: String, description: &str, m: &DriveMetrics, reduction: Option<f64>, low: String, failures: String| {
+        vec![
             format!("`{key}`"),
-            m.description.clone(),
+            description.to_owned(),
             of(m.max_abs_deviation_m, 3),
             rel(r, m.time_of_max_ns),
             if m.lane_departure { "**yes**".into() } else { "no".into() },
             rel(r, m.first_departure_time_ns),
             of(m.mean_abs_deviation_m, 3),
-            of(m.deviation_reduction_pct, 1),
+            of(reduction, 1),
             of(m.min_speed_mps, 1),
-            m.low_confidence_frames.to_string(),
-            m.mpc_failures.to_string(),
-        ]);
+            low,
+            failures,
+        ]
     };
-    for (key, m) in named {
-        if let Some(m) = m {
-            row(key.to_owned(), m);
-        }
+    let mut out: Vec<Vec<String>> = Vec::new();
+    if let Some(m) = &p.logged {
+        out.push(row("logged".into(), "the drive as logged", m, None, "–".into(), "–".into()));
     }
-    for (name, m) in &p.variants {
-        row(format!("variants.{name}"), m);
+    for m in &p.replays {
+        out.push(row(m.pipeline.name().to_owned(), &m.description, &m.drive, m.deviation_reduction_pct, m.low_confidence_frames.to_string(), m.mpc_failures.to_string()));
     }
     out
 }
@@ -127,7 +125,7 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
 
     d.h(2, "Input");
     let span = match (r.input.start_time_ns, r.input.end_time_ns) {
-        (Some(a), Some(b)) => format!("{} – {} ns ({:.2} s)", a.0, b.0, (b.0 - a.0) as f64 * 1e-9),
+        (Some(a), Some(b)) => format!("{} – {} ns ({:.2} s)", a.0, b.0, b.secs_since(a)),
         _ => "–".into(),
     };
     d.table(
@@ -218,9 +216,11 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
 
     d.h(2, "Counterfactual replays");
     d.p(format!(
-        "Deviation is measured from the lane centre ({}); a lane departure is |deviation| > {:.3} m. Each replay starts from the logged state and drives the vehicle model closed loop, {}.",
+        "Deviation is measured from the lane centre ({}); a lane departure is |deviation| > {:.3} m ({}). Each replay starts from the logged state and drives the vehicle model ({}) closed loop, {}.",
         r.reference.centre_source.as_ref().map_or_else(|| "unavailable".to_owned(), wire_name),
         r.reference.departure_threshold_m,
+        r.reference.departure_threshold_source,
+        r.reference.vehicle,
         match r.neural.as_ref().map(|n| n.reperception) {
             Some(alc_analyze::Reperception::Image) => "re-perceiving each frame by warping its camera image to the replayed pose and running the lane model on it",
             Some(alc_analyze::Reperception::Geometric) => "re-perceiving the lane model's lanes geometrically from the replayed pose",
@@ -235,7 +235,8 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
     }
 
     d.h(2, "Configuration");
-    d.blocks.push(Block::Code(serde_json::to_string_pretty(&r.config).unwrap_or_default()));
+    d.p("As TOML: save it as a file and pass it to `analyze --config` to run the same analysis again.");
+    d.blocks.push(Block::Code(r.config.to_toml().unwrap_or_else(|e| format!("(the configuration cannot be written as TOML: {e})"))));
     d
 }
 

@@ -3,7 +3,7 @@
 //! (and checked for drift), so the documentation cannot fall behind the file.
 
 use crate::error::ReportError;
-use alc_analyze::{Analysis, FrameRow, PipelineRow};
+use alc_analyze::{Analysis, FrameRow, Pipeline, PipelineRow};
 use polars::prelude::*;
 use std::path::Path;
 
@@ -75,25 +75,25 @@ pub const FRAME_COLUMNS: &[ColumnDoc] = &[
     col("logged_steer_cmd_rad", F64, "rad", true, "Logged steering-wheel angle command."),
 ];
 
-/// The columns repeated for each replayed pipeline (`openpilot`, `mitigated`, variants; `-` in a
-/// name becomes `_`).
+/// The columns repeated for each replayed pipeline, named `<pipeline>.<column>` with the
+/// pipeline's registry name (`openpilot.x_m`, `hold-best.deviation_m`).
 pub const PIPELINE_COLUMNS: &[ColumnDoc] = &[
-    col("{pipeline}_x_m", F64, "m", true, "Replayed ego position (east); null when the replay did not run at this frame."),
-    col("{pipeline}_y_m", F64, "m", true, "Replayed ego position (north)."),
-    col("{pipeline}_deviation_m", F64, "m", true, "Replayed signed offset from the lane centre (+left)."),
-    col("{pipeline}_speed_mps", F64, "m/s", true, "Replayed speed (speed adaptation shows here)."),
-    col("{pipeline}_steer_cmd_rad", F64, "rad", true, "Steering-wheel angle command of the replayed stack."),
-    col("{pipeline}_confidence", F64, "", true, "Confidence of the re-perceived frame as the pipeline's planner saw it."),
-    col("{pipeline}_low_confidence", Bool, "", true, "The pipeline treated the frame as low-confidence (mitigation engaged)."),
-    col("{pipeline}_mpc_ok", Bool, "", true, "The MPC step solved (false: its status was a failure and the angle was held)."),
-    col("{pipeline}_desired_y10_m", F64, "m", true, "The desired path's lateral offset 10 m ahead in the replayed ego frame."),
-    col("{pipeline}_desired_y30_m", F64, "m", true, "The desired path's lateral offset 30 m ahead."),
-    col("{pipeline}_used_frame", U32, "", true, "Index of the logged frame the replay re-perceived at this step."),
+    col("{pipeline}.x_m", F64, "m", true, "Replayed ego position (east); null when the replay did not run at this frame."),
+    col("{pipeline}.y_m", F64, "m", true, "Replayed ego position (north)."),
+    col("{pipeline}.deviation_m", F64, "m", true, "Replayed signed offset from the lane centre (+left)."),
+    col("{pipeline}.speed_mps", F64, "m/s", true, "Replayed speed (speed adaptation shows here)."),
+    col("{pipeline}.steer_cmd_rad", F64, "rad", true, "Steering-wheel angle command of the replayed stack."),
+    col("{pipeline}.confidence", F64, "", true, "Confidence of the re-perceived frame as the pipeline's planner saw it."),
+    col("{pipeline}.low_confidence", Bool, "", true, "The pipeline treated the frame as low-confidence (mitigation engaged)."),
+    col("{pipeline}.mpc_ok", Bool, "", true, "The MPC step solved (false: its status was a failure and the angle was held)."),
+    col("{pipeline}.desired_y10_m", F64, "m", true, "The desired path's lateral offset 10 m ahead in the replayed ego frame."),
+    col("{pipeline}.desired_y30_m", F64, "m", true, "The desired path's lateral offset 30 m ahead."),
+    col("{pipeline}.used_frame", U32, "", true, "Index of the logged frame the replay re-perceived at this step."),
 ];
 
-/// A pipeline name as a column prefix.
-pub fn column_prefix(pipeline: &str) -> String {
-    pipeline.replace('-', "_")
+/// A pipeline's column: `<pipeline>.<suffix>`.
+pub fn pipeline_column(pipeline: Pipeline, suffix: &str) -> String {
+    format!("{pipeline}.{suffix}")
 }
 
 fn opt_series<T: Copy>(rows: &[FrameRow], f: impl Fn(&FrameRow) -> Option<T>) -> Vec<Option<T>> {
@@ -103,13 +103,13 @@ fn opt_series<T: Copy>(rows: &[FrameRow], f: impl Fn(&FrameRow) -> Option<T>) ->
 /// The per-frame table.
 pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
     let rows = &a.rows;
-    let t0 = rows.first().map_or(0, |r| r.stamp.0);
+    let t0 = rows.first().map_or(alc_core::TimeNs(0), |r| r.stamp);
     let an = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| -> Vec<Option<f64>> { rows.iter().map(|r| r.analysis.as_ref().and_then(f)).collect() };
     let mut cols: Vec<Column> = vec![
         Column::new("frame_index".into(), rows.iter().map(|r| r.index as u32).collect::<Vec<u32>>()),
         Column::new("stamp_ns".into(), rows.iter().map(|r| r.stamp.0).collect::<Vec<i64>>()),
         Column::new("log_time_ns".into(), rows.iter().map(|r| r.log_time.0).collect::<Vec<i64>>()),
-        Column::new("t_s".into(), rows.iter().map(|r| (r.stamp.0 - t0) as f64 * 1e-9).collect::<Vec<f64>>()),
+        Column::new("t_s".into(), rows.iter().map(|r| r.stamp.secs_since(t0)).collect::<Vec<f64>>()),
         Column::new("frame_id".into(), rows.iter().map(|r| r.frame_id).collect::<Vec<u64>>()),
         Column::new("confidence".into(), an(|x| Some(x.confidence))),
         Column::new("l_prob".into(), an(|x| Some(x.l_prob))),
@@ -131,11 +131,10 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
         Column::new("logged_speed_mps".into(), opt_series(rows, |r| r.logged_speed_mps)),
         Column::new("logged_steer_cmd_rad".into(), opt_series(rows, |r| r.logged_steer_cmd_rad)),
     ];
-    for (p, name) in a.pipeline_names.iter().enumerate() {
-        let prefix = column_prefix(name);
+    for (p, &pipeline) in a.pipelines.iter().enumerate() {
         let pr = |f: fn(&PipelineRow) -> f64| -> Vec<Option<f64>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f).filter(|v| v.is_finite())).collect() };
         let pb = |f: fn(&PipelineRow) -> bool| -> Vec<Option<bool>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f)).collect() };
-        let named = |suffix: &str| PlSmallStr::from(format!("{prefix}_{suffix}"));
+        let named = |suffix: &str| PlSmallStr::from(pipeline_column(pipeline, suffix));
         cols.extend([
             Column::new(named("x_m"), pr(|s| s.x_m)),
             Column::new(named("y_m"), pr(|s| s.y_m)),
@@ -180,10 +179,12 @@ pub fn frames_doc() -> String {
         row(&mut s, c);
     }
     s.push_str(
-        "\n## Per replayed pipeline\n\nRepeated for each pipeline in `report.json` order: `openpilot` (the original stack), \
-         `mitigated` (the paper's method) and each enabled variant (`no_cache`, `no_speed_adaptation`, `no_bounds`, \
-         `literal_alg2`, `centred_bounds`, `hold_blend`, `hold_best`: the variant's name with `-` as `_`).\n\n\
-         | column | type | unit | nullable | meaning |\n|---|---|---|---|---|\n",
+        &format!(
+            "\n## Per replayed pipeline\n\nRepeated for each replayed pipeline, in `report.json` order, as `<pipeline>.<column>` with the \
+             pipeline's name as everywhere else ({}): `openpilot` is the original stack, `mitigated` the paper's method, the others \
+             its variants.\n\n| column | type | unit | nullable | meaning |\n|---|---|---|---|---|\n",
+            Pipeline::ALL.map(|p| format!("`{p}`")).join(", ")
+        ),
     );
     for c in PIPELINE_COLUMNS {
         row(&mut s, c);
@@ -192,11 +193,10 @@ pub fn frames_doc() -> String {
 }
 
 /// The declared type of a column name of a frames table with the given pipelines.
-pub fn declared_columns(pipelines: &[String]) -> Vec<(String, ColumnType)> {
+pub fn declared_columns(pipelines: &[Pipeline]) -> Vec<(String, ColumnType)> {
     let mut v: Vec<(String, ColumnType)> = FRAME_COLUMNS.iter().map(|c| (c.name.to_owned(), c.ty)).collect();
     for p in pipelines {
-        let prefix = column_prefix(p);
-        v.extend(PIPELINE_COLUMNS.iter().map(|c| (c.name.replace("{pipeline}", &prefix), c.ty)));
+        v.extend(PIPELINE_COLUMNS.iter().map(|c| (c.name.replace("{pipeline}", p.name()), c.ty)));
     }
     v
 }

@@ -2,7 +2,7 @@
 //! readable and consistent with the report, the plots valid PNGs of the documented sizes, the
 //! HTML self-contained, everything identical across runs.
 
-use alc_analyze::{analyze, AnalyzeConfig, Report, Variant};
+use alc_analyze::{analyze, AnalyzeConfig, Pipeline, Report};
 use alc_report::table::{declared_columns, dtype_of, frames_doc, read_parquet};
 use alc_report::{plots, report_json, report_schema, write_outputs, OutputOptions};
 use std::path::{Path, PathBuf};
@@ -38,7 +38,8 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn config() -> AnalyzeConfig {
-    AnalyzeConfig { variants: vec![Variant::NoCache, Variant::HoldBest], ..AnalyzeConfig::default() }
+    let named = |n: &str| Pipeline::from_name(n).expect("registered");
+    AnalyzeConfig { variants: vec![named("no-cache"), named("hold-best")], ..AnalyzeConfig::default() }
 }
 
 #[test]
@@ -63,7 +64,7 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let df = read_parquet(&dir.path().join("frames.parquet")).expect("reads back");
     assert_eq!(df.height(), a.rows.len());
     assert_eq!(df.height() as u64, a.report.perception.frames);
-    let declared = declared_columns(&a.pipeline_names);
+    let declared = declared_columns(&a.pipelines);
     let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
     assert_eq!(names, declared.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
     for (name, ty) in &declared {
@@ -76,9 +77,11 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let max_abs = |col: &str| floats(col).into_iter().map(f64::abs).fold(0.0, f64::max);
     let r = &a.report.pipelines;
     let close = |x: f64, y: Option<f64>| (x - y.expect("metric")).abs() < 1e-12;
-    assert!(close(max_abs("openpilot_deviation_m"), r.openpilot_replay.as_ref().and_then(|m| m.max_abs_deviation_m)));
-    assert!(close(max_abs("mitigated_deviation_m"), r.mitigated_replay.as_ref().and_then(|m| m.max_abs_deviation_m)));
-    assert!(close(max_abs("hold_best_deviation_m"), r.variants["hold-best"].max_abs_deviation_m));
+    for m in &r.replays {
+        // The column carries the pipeline's own name (`hold-best.deviation_m`).
+        assert!(close(max_abs(&format!("{}.deviation_m", m.pipeline)), m.drive.max_abs_deviation_m), "{}", m.pipeline);
+    }
+    assert!(names.contains(&"hold-best.deviation_m".to_owned()));
     assert!(close(max_abs("logged_deviation_m"), r.logged.as_ref().and_then(|m| m.max_abs_deviation_m)));
     let min_conf = floats("confidence").into_iter().fold(1.0, f64::min);
     assert!((min_conf - a.report.perception.confidence.expect("stats").min).abs() < 1e-12);

@@ -100,6 +100,14 @@ pub struct DrpAttack {
     pub effect: DrpEffect,
 }
 
+impl Default for DrpAttack {
+    /// DRP's highway patch (5.7 m × 38 m over the lane) at full strength, pulling left, its near
+    /// edge 40 m down the road from the start.
+    fn default() -> Self {
+        DrpAttack::new(AttackSide::Left, 40.0, 38.0, 1.0)
+    }
+}
+
 impl DrpAttack {
     pub fn new(side: AttackSide, patch_start_m: f64, patch_length_m: f64, strength: f64) -> Self {
         DrpAttack { side, patch_start_m, patch_length_m, patch_width_m: 5.7, patch_lateral_m: 0.0, strength, effect: DrpEffect::default() }

@@ -24,4 +24,4 @@ pub use attack::{smoothstep, AttackSide, DrpAttack, DrpEffect};
 pub use error::SimError;
 pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
 pub use rng::Rng;
-pub use sim::{patch_in_view, provenance, run, scene_of, simulate_to_log, topics, NeuralPerception, RoadSpec, SimConfig, SimFrame, SimSummary, HIGHWAY_DEPARTURE_M, PERCEPTION_LATENCY_S, T0};
+pub use sim::{patch_in_view, provenance, run, scene_of, simulate_to_log, topics, NeuralPerception, RoadSpec, SimConfig, SimFrame, SimSummary, PERCEPTION_LATENCY_S, T0};

@@ -13,7 +13,8 @@ use crate::perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerce
 use crate::render::{encode_jpeg, Renderer, Scene};
 use alc_control::{MpcMode, PlantModel, PlantState, VehicleParams};
 use alc_core::{GroundTruth, Header, ImageHeader, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
-use alc_engine::{Decision, Engine, LoopConfig, StackKind, Start, FRAME_S, PLANT_S};
+use alc_engine::{Decision, Engine, LoopConfig, Pipeline, Start, FRAME_S, PLANT_S};
+use alc_plan::MitigationConfig;
 use alc_ingest::{LogWriter, WireEncoding};
 use alc_world::{Camera, Road};
 use std::collections::BTreeMap;
@@ -55,6 +56,10 @@ pub struct SimConfig {
     /// Drive on a lane network's outputs from the rendered frames instead of the synthetic
     /// perception; the attack then acts only through the patch painted in the scene.
     pub neural: Option<NeuralPerception>,
+    /// The stack that drives (any pipeline of the registry).
+    pub stack: Pipeline,
+    /// The paper's method, from which a mitigated stack derives.
+    pub mitigation: MitigationConfig,
 }
 
 /// Neural perception in the loop.
@@ -68,8 +73,8 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             road: RoadSpec::Straight,
-            lane_width_m: 3.6,
-            speed_mps: Some(29.0),
+            lane_width_m: alc_world::HIGHWAY_LANE_WIDTH_M,
+            speed_mps: Some(SimConfig::DEFAULT_SPEED_MPS),
             duration_s: 20.0,
             attack: None,
             seed: 0,
@@ -80,8 +85,26 @@ impl Default for SimConfig {
             start_offset_m: 0.0,
             camera: false,
             neural: None,
+            stack: Pipeline::OPENPILOT,
+            mitigation: MitigationConfig::paper(),
         }
     }
+}
+
+impl SimConfig {
+    /// The constant speed on a synthetic road unless one is given: 29 m/s (104 km/h), DRP's
+    /// highway speed.
+    pub const DEFAULT_SPEED_MPS: f64 = 29.0;
+
+    /// |offset from the lane centre| beyond which the car has left its lane, m.
+    pub fn departure_threshold_m(&self) -> f64 {
+        alc_world::departure_threshold_m(self.lane_width_m, self.vehicle.width_m)
+    }
+}
+
+impl RoadSpec {
+    /// The curve of `curved` unless one is given: R = 2 km to the left, 1/m.
+    pub const DEFAULT_CURVATURE_PER_M: f64 = 1.0 / 2000.0;
 }
 
 /// One 20 Hz frame of a drive.
@@ -137,8 +160,6 @@ pub struct SimSummary {
     pub provenance: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-/// Highway lane departure: |offset| > (3.6 m lane − 2.13 m car)/2.
-pub const HIGHWAY_DEPARTURE_M: f64 = 0.735;
 
 enum Speed {
     Constant(f64),
@@ -148,12 +169,12 @@ enum Speed {
 fn build_road(cfg: &SimConfig, min_length_m: f64) -> Result<(Road, Speed), SimError> {
     let length = min_length_m + 600.0;
     Ok(match &cfg.road {
-        RoadSpec::Straight => (Road::straight(length, cfg.lane_width_m), Speed::Constant(cfg.speed_mps.unwrap_or(29.0))),
+        RoadSpec::Straight => (Road::straight(length, cfg.lane_width_m), Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS))),
         RoadSpec::Curved { curvature_per_m } => {
             if curvature_per_m.abs() > 0.02 {
                 return Err(SimError::Config(format!("curvature {curvature_per_m} 1/m is not a highway curve (radius under 50 m)")));
             }
-            (Road::curved(length, cfg.lane_width_m, 100.0, 60.0, *curvature_per_m), Speed::Constant(cfg.speed_mps.unwrap_or(29.0)))
+            (Road::curved(length, cfg.lane_width_m, 100.0, 60.0, *curvature_per_m), Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS)))
         }
         RoadSpec::Comma2k19 { dir } => {
             let trace = comma2k19::load(dir, cfg.lane_width_m)?;
@@ -214,9 +235,12 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let start = road.at(0.0);
     let (x0, y0) = road.point(0.0, cfg.start_offset_m);
     let u0 = speed_at(0.0);
-    let state = PlantState { x_m: x0, y_m: y0, yaw_rad: start.heading_rad, v_lat_mps: 0.0, yaw_rate_rps: u0 * start.curvature_per_m };
-    let begin = Start { state, steer_angle_rad: vp.steady_steer(start.curvature_per_m, u0), speed_mps: u0 };
-    let mut engine = Engine::new(&StackKind::OpenPilot, vp, LoopConfig { plant: cfg.plant, mpc_mode: cfg.mpc_mode }, begin);
+    // In a steady turn on the road's initial curvature (the state a replay starts a logged
+    // drive from: a log carries no lateral speed).
+    let sa0 = vp.steady_steer(start.curvature_per_m, u0);
+    let state = PlantState::steady(&vp, cfg.plant, (x0, y0, start.heading_rad), u0, u0 * start.curvature_per_m, sa0);
+    let begin = Start { state, steer_angle_rad: sa0, speed_mps: u0 };
+    let mut engine = Engine::new(&cfg.stack.stack(&cfg.mitigation), vp, LoopConfig { plant: cfg.plant, mpc_mode: cfg.mpc_mode }, begin);
     let mut perception = SyntheticPerception::new(cfg.perception.clone(), cfg.seed);
     let camera = Camera::default();
     let renderer = (cfg.camera || cfg.neural.is_some()).then(|| Renderer::new(camera));
@@ -229,6 +253,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let mut hint = None;
     let mut summary = SimSummary { frames, max_abs_offset_m: 0.0, offset_at_max_m: 0.0, time_of_max: T0, first_departure: None, attack_onset: None, mpc_failures: 0, provenance: provenance(cfg) };
     let mut prev_speed = u0;
+    let departure_m = cfg.departure_threshold_m();
     for k in 0..frames {
         let t_s = k as f64 * FRAME_S;
         let t = TimeNs(T0.0 + TimeNs::from_secs_f64(t_s).0);
@@ -286,7 +311,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
             summary.offset_at_max_m = proj.lateral_m;
             summary.time_of_max = t;
         }
-        if proj.lateral_m.abs() > HIGHWAY_DEPARTURE_M && summary.first_departure.is_none() {
+        if proj.lateral_m.abs() > departure_m && summary.first_departure.is_none() {
             summary.first_departure = Some(t);
         }
         on_frame(&sim_frame)?;
@@ -332,8 +357,12 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ("start_offset_m", cfg.start_offset_m.to_string()),
             ("plant", cfg.plant.name().to_owned()),
             ("vehicle", cfg.vehicle.name.to_owned()),
-            ("alc", "openpilot-v0.6.6 lane planner + lateral MPC (clarabel)".to_owned()),
+            ("stack", cfg.stack.name().to_owned()),
+            ("alc", cfg.stack.describe(&cfg.mitigation)),
+            ("stack_config", serde_json::to_string(&cfg.stack.stack(&cfg.mitigation)).unwrap_or_default()),
             ("mpc_mode", match cfg.mpc_mode { MpcMode::Rti => "rti".to_owned(), MpcMode::Converge { max_iter, tol } => format!("converge(max_iter={max_iter}, tol={tol})") }),
+            ("vehicle_width_m", cfg.vehicle.width_m.to_string()),
+            ("departure_threshold_m", cfg.departure_threshold_m().to_string()),
             ("planner_hz", "20".to_owned()),
             ("plant_hz", "100".to_owned()),
             ("perception_latency_s", PERCEPTION_LATENCY_S.to_string()),

@@ -1,6 +1,11 @@
 //! Closed-loop behaviour of the original OpenPilot stack on the vehicle model.
 
-use alc_sim::{run, AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig, SimFrame, HIGHWAY_DEPARTURE_M, T0};
+use alc_sim::{run, AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig, SimFrame, T0};
+
+/// Highway lane departure: (3.6 m lane − 2.13 m car)/2.
+fn departure_m() -> f64 {
+    SimConfig::default().departure_threshold_m()
+}
 
 fn drive(cfg: &SimConfig) -> Vec<SimFrame> {
     let mut frames = Vec::new();
@@ -80,7 +85,7 @@ fn full_strength_attack_leaves_the_lane_towards_its_side_within_two_seconds() {
         let cfg = SimConfig { speed_mps: Some(v), duration_s: 10.0, seed: 9, attack: Some(DrpAttack::new(side, patch, 38.0, 1.0)), ..Default::default() };
         let frames = drive(&cfg);
         let onset = frames.iter().find(|f| f.ground_truth.attack_active).map(secs).expect("attack acts");
-        let depart = frames.iter().find(|f| f.ground_truth.lateral_offset_from_center_m.abs() > HIGHWAY_DEPARTURE_M).expect("departs");
+        let depart = frames.iter().find(|f| f.ground_truth.lateral_offset_from_center_m.abs() > departure_m()).expect("departs");
         let dt = secs(depart) - onset;
         assert!((1.0..=2.0).contains(&dt), "{v} m/s {side:?}: departs {dt:.2} s after onset");
         assert_eq!(depart.ground_truth.lateral_offset_from_center_m.signum(), side.sign(), "towards the attack side");
@@ -98,7 +103,7 @@ fn weak_attack_does_not_leave_the_lane() {
     let frames = drive(&cfg);
     assert!(frames.iter().any(|f| f.ground_truth.attack_active));
     let worst = frames.iter().map(|f| f.ground_truth.lateral_offset_from_center_m.abs()).fold(0.0, f64::max);
-    assert!(worst < HIGHWAY_DEPARTURE_M, "{worst}");
+    assert!(worst < departure_m(), "{worst}");
     assert!(worst > 0.2, "but it does pull: {worst}");
 }
 
@@ -127,7 +132,7 @@ fn recorded_comma2k19_trace_drives() {
     assert!(worst < 0.4, "stays in its lane on the recorded curves: {worst}");
     let attacked = drive(&SimConfig { road: RoadSpec::Comma2k19 { dir }, speed_mps: None, duration_s: 12.0, seed: 3, attack: Some(DrpAttack::new(AttackSide::Right, 150.0, 38.0, 1.0)), ..Default::default() });
     let onset = attacked.iter().find(|f| f.ground_truth.attack_active).map(secs).expect("acts");
-    let depart = attacked.iter().find(|f| f.ground_truth.lateral_offset_from_center_m < -HIGHWAY_DEPARTURE_M).map(secs).expect("departs right");
+    let depart = attacked.iter().find(|f| f.ground_truth.lateral_offset_from_center_m < -departure_m()).map(secs).expect("departs right");
     assert!((1.0..=2.0).contains(&(depart - onset)), "{}", depart - onset);
 }
 

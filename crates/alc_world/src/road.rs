@@ -30,6 +30,9 @@ pub struct Projection {
     pub curvature_per_m: f64,
     /// Index of the sample before `s_m` (a hint for the next projection).
     pub index: usize,
+    /// Euclidean distance of the point from the sampled centre polyline, m (unsigned; unlike
+    /// `lateral_m` it does not depend on the smoothed heading).
+    pub distance_m: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -188,10 +191,10 @@ impl Road {
                 best = (d2, i, t);
             }
         }
-        let (_, i, t) = best;
+        let (d2, i, t) = best;
         let c = self.at(self.samples[i].s_m + t * DS_M);
         let lateral = -(x - c.x_m) * c.heading_rad.sin() + (y - c.y_m) * c.heading_rad.cos();
-        Projection { s_m: c.s_m, lateral_m: lateral, heading_rad: c.heading_rad, curvature_per_m: c.curvature_per_m, index: i }
+        Projection { s_m: c.s_m, lateral_m: lateral, heading_rad: c.heading_rad, curvature_per_m: c.curvature_per_m, index: i, distance_m: d2.sqrt() }
     }
 }
 
