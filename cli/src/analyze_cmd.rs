@@ -340,3 +340,71 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     }
     Ok(if summary.exit_code() == 0 { OK } else { crate::exit::POLICY })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::args::{Cli, Command};
+    use clap::Parser;
+
+    fn analysis_args(extra: &[&str]) -> AnalysisArgs {
+        let mut argv = vec!["alc-forensics", "analyze", "drive.mcap", "-o", "out"];
+        argv.extend_from_slice(extra);
+        match Cli::try_parse_from(argv).expect("parses").command {
+            Command::Analyze(a) => a.analysis,
+            other => panic!("analyze: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn without_flags_the_configuration_is_the_librarys_default() {
+        assert_eq!(config(&analysis_args(&[])).expect("valid"), AnalyzeConfig::default());
+    }
+
+    #[test]
+    fn a_configuration_file_is_kept_where_no_flag_is_given() {
+        // Every setting away from its default: a flag with a default of its own would
+        // overwrite one of them.
+        let mut want = AnalyzeConfig::default();
+        want.topics.insert("perception".into(), "/lanes".into());
+        want.detector = alc_analyze::DetectorConfig { enter_confidence: 0.8, exit_confidence: 0.85, enter_sigma_m: Some(0.2), min_duration_s: 0.3, merge_gap_s: 0.2 };
+        want.mitigation.conf_threshold = 0.7;
+        want.mitigation.source = FrameSourceMode::Cache { size: 4, reproject: false };
+        want.mitigation.bounds = Some(BoundFit::Wls);
+        want.mitigation.speed_adaptation = Some(alc_plan::SpeedAdaptation { alpha_max_mps2: 1.5, v_min_mps: 18.0 });
+        want.variants = vec![Pipeline::from_name("hold-best").expect("registered")];
+        want.replay = alc_replay::ReplayConfig { plant: alc_control::PlantModel::KinematicBicycle, mpc_mode: alc_control::MpcMode::CONVERGE, mapping: alc_replay::FrameMapping::SameTime, history_s: 12.0 };
+        want.lane_width_m = 3.4;
+        want.departure_threshold_m = Some(0.6);
+        want.profile_bin_m = 5.0;
+        want.neural = Some(NeuralConfig {
+            mc: alc_perceive::McDropout { samples: 8, rate: 0.1, seed: 3 },
+            reperception: alc_analyze::Reperception::Geometric,
+            mismatch_threshold_m: 0.4,
+            camera_height_m: Some(1.3),
+            ..NeuralConfig::new("m.onnx".into())
+        });
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("cfg.toml");
+        std::fs::write(&path, want.to_toml().expect("toml")).expect("writes");
+        let got = config(&analysis_args(&["--config", path.to_str().expect("utf8")])).expect("valid");
+        assert_eq!(got, want);
+        // A flag overrides the file, and only where it is given.
+        let got = config(&analysis_args(&["--config", path.to_str().expect("utf8"), "--enter-confidence", "0.6", "--mc-samples", "4"])).expect("valid");
+        assert_eq!(got.detector.enter_confidence, 0.6);
+        assert_eq!(got.detector.exit_confidence, 0.85);
+        assert_eq!(got.neural.as_ref().expect("neural").mc, alc_perceive::McDropout { samples: 4, rate: 0.1, seed: 3 });
+    }
+
+    #[test]
+    fn flags_set_what_they_name() {
+        let got = config(&analysis_args(&["--variants", "hold-best,no-cache", "--cache-size", "5", "--no-reproject", "--bound-fit", "wls", "--mpc", "converge", "--departure-threshold-m", "0.5"])).expect("valid");
+        assert_eq!(got.variants.iter().map(|p| p.name()).collect::<Vec<_>>(), ["no-cache", "hold-best"], "registry order");
+        assert_eq!(got.mitigation.source, FrameSourceMode::Cache { size: 5, reproject: false });
+        assert_eq!(got.mitigation.bounds, Some(BoundFit::Wls));
+        assert_eq!(got.replay.mpc_mode, alc_control::MpcMode::CONVERGE);
+        assert_eq!(got.departure_threshold_m, Some(0.5));
+        assert!(config(&analysis_args(&["--variants", "none"])).expect("valid").variants.is_empty());
+        assert!(config(&analysis_args(&["--mc-samples", "5"])).is_err(), "needs --model");
+    }
+}

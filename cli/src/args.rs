@@ -5,7 +5,7 @@
 //! the library's defaults ([`command`] adds them from the config types), so they cannot drift.
 
 use crate::exit::Failure;
-use alc_engine::{Pipeline, Role, DEFS};
+use alc_engine::{Pipeline, DEFS};
 use alc_ingest::TopicMap;
 use anyhow::Context;
 use clap::builder::PossibleValue;
@@ -111,22 +111,13 @@ static PIPELINE_ARGS: [PipelineArg; DEFS.len()] = {
     out
 };
 
-fn role_help(p: Pipeline) -> &'static str {
-    match p.role() {
-        Role::Baseline => "the original OpenPilot stack",
-        Role::Paper => "the paper's method",
-        Role::Ablation => "an ablation of the paper's method",
-        Role::BeyondPaper => "beyond the paper",
-    }
-}
-
 impl ValueEnum for PipelineArg {
     fn value_variants<'a>() -> &'a [Self] {
         &PIPELINE_ARGS
     }
 
     fn to_possible_value(&self) -> Option<PossibleValue> {
-        Some(PossibleValue::new(self.0.name()).help(role_help(self.0)))
+        Some(PossibleValue::new(self.0.name()).help(self.0.def().what))
     }
 }
 
@@ -148,7 +139,7 @@ impl ValueEnum for VariantArg {
         Some(match self {
             VariantArg::All => PossibleValue::new("all").help("every variant"),
             VariantArg::None => PossibleValue::new("none").help("only openpilot and mitigated"),
-            VariantArg::Only(p) => PossibleValue::new(p.name()).help(role_help(*p)),
+            VariantArg::Only(p) => PossibleValue::new(p.name()).help(p.def().what),
         })
     }
 }

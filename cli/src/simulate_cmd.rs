@@ -150,3 +150,32 @@ pub fn run(a: &SimulateArgs) -> Result<u8, Failure> {
     }
     Ok(OK)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::args::{Cli, Command};
+    use clap::Parser;
+
+    fn simulate_args(extra: &[&str]) -> SimulateArgs {
+        let mut argv = vec!["alc-forensics", "simulate", "-o", "x.mcap"];
+        argv.extend_from_slice(extra);
+        match Cli::try_parse_from(argv).expect("parses").command {
+            Command::Simulate(a) => a,
+            other => panic!("simulate: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn without_flags_the_simulation_is_the_librarys_default() {
+        assert_eq!(config(&simulate_args(&[])).expect("valid"), SimConfig::default());
+        // `--attack drp` alone is the default patch.
+        let attacked = config(&simulate_args(&["--attack", "drp"])).expect("valid");
+        assert_eq!(attacked.attack, Some(DrpAttack::default()));
+        let stacked = config(&simulate_args(&["--stack", "hold-best"])).expect("valid");
+        assert_eq!(stacked, SimConfig { stack: alc_engine::Pipeline::from_name("hold-best").expect("registered"), ..SimConfig::default() });
+        assert!(config(&simulate_args(&["--patch-start-m", "30"])).is_err(), "needs --attack drp");
+        let curved = config(&simulate_args(&["--road", "curved"])).expect("valid");
+        assert_eq!(curved.road, RoadSpec::Curved { curvature_per_m: RoadSpec::DEFAULT_CURVATURE_PER_M });
+    }
+}

@@ -18,6 +18,7 @@ mod neural;
 mod report;
 mod run;
 
+pub use alc_detect::DetectorConfig;
 pub use alc_engine::{Pipeline, Role, StackKind};
 pub use config::AnalyzeConfig;
 pub use error::AnalyzeError;

@@ -50,6 +50,8 @@ impl Role {
 pub struct PipelineDef {
     pub name: &'static str,
     pub role: Role,
+    /// What it changes, in a few words (for help texts; the report's description is generated).
+    pub what: &'static str,
     /// The stack, from the configured paper's method.
     pub stack: fn(&MitigationConfig) -> StackKind,
 }
@@ -60,15 +62,15 @@ fn mitigated(config: MitigationConfig) -> StackKind {
 
 /// Every pipeline, in report order.
 pub const DEFS: &[PipelineDef] = &[
-    PipelineDef { name: "openpilot", role: Role::Baseline, stack: |_| StackKind::OpenPilot },
-    PipelineDef { name: "mitigated", role: Role::Paper, stack: |m| mitigated(*m) },
-    PipelineDef { name: "no-cache", role: Role::Ablation, stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::Current, ..*m }) },
-    PipelineDef { name: "no-speed-adaptation", role: Role::Ablation, stack: |m| mitigated(MitigationConfig { speed_adaptation: None, ..*m }) },
-    PipelineDef { name: "no-bounds", role: Role::Ablation, stack: |m| mitigated(MitigationConfig { bounds: None, ..*m }) },
-    PipelineDef { name: "literal-alg2", role: Role::Ablation, stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::Literal, ..*m }) },
-    PipelineDef { name: "centred-bounds", role: Role::BeyondPaper, stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::CentredBounds, ..*m }) },
-    PipelineDef { name: "hold-blend", role: Role::BeyondPaper, stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*m }) },
-    PipelineDef { name: "hold-best", role: Role::BeyondPaper, stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..*m }) },
+    PipelineDef { name: "openpilot", role: Role::Baseline, what: "the original OpenPilot stack", stack: |_| StackKind::OpenPilot },
+    PipelineDef { name: "mitigated", role: Role::Paper, what: "the paper's method", stack: |m| mitigated(*m) },
+    PipelineDef { name: "no-cache", role: Role::Ablation, what: "the paper's method without its state cache", stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::Current, ..*m }) },
+    PipelineDef { name: "no-speed-adaptation", role: Role::Ablation, what: "the paper's method without speed adaptation", stack: |m| mitigated(MitigationConfig { speed_adaptation: None, ..*m }) },
+    PipelineDef { name: "no-bounds", role: Role::Ablation, what: "the paper's method without uncertainty bounds", stack: |m| mitigated(MitigationConfig { bounds: None, ..*m }) },
+    PipelineDef { name: "literal-alg2", role: Role::Ablation, what: "the paper's method with Algorithm 2 as printed", stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::Literal, ..*m }) },
+    PipelineDef { name: "centred-bounds", role: Role::BeyondPaper, what: "beyond the paper: bounds shifted to the centre before weighting", stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::CentredBounds, ..*m }) },
+    PipelineDef { name: "hold-blend", role: Role::BeyondPaper, what: "beyond the paper: holds the last confident lanes", stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*m }) },
+    PipelineDef { name: "hold-best", role: Role::BeyondPaper, what: "beyond the paper: holds the best frame from before the attack", stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..*m }) },
 ];
 
 /// A pipeline of the registry, by index into [`DEFS`]; serialised as its name.
