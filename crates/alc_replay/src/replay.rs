@@ -102,9 +102,12 @@ impl FrameHistory {
 
     /// The logged frame taken at the replayed car's place along the logged track: `pose` is
     /// projected onto the polyline through the held frames' poses (from frame `hint` − 10 on,
-    /// up to frame `upto`), and the latest frame whose own arc length `s_m` is at or before that
-    /// station is taken. Both sides measure along the same logged polyline, so a replay that
-    /// drives the logged trajectory re-perceives exactly the frame of its own step.
+    /// up to frame `upto`), and the frame whose own arc length `s_m` is nearest that station is
+    /// taken. Both sides measure along the same logged polyline, so a replay that drives the
+    /// logged trajectory re-perceives exactly the frame of its own step; a slower car re-uses a
+    /// frame while it is nearest (the nearest, not the last one passed: the latter lagged by half
+    /// a frame spacing on average, and the replayed mitigation saw the attack that much early in
+    /// its development — docs/counterfactual.md).
     fn at_place(&self, pose: &Pose2, hint: usize, upto: usize) -> Option<&LoggedFrame> {
         let posed = || self.frames.iter().filter(|f| f.index + 10 >= hint && f.index <= upto).filter_map(|f| f.pose.map(|p| (f, p)));
         let mut best: Option<(f64, f64)> = None;
@@ -126,15 +129,8 @@ impl FrameHistory {
             prev = Some((f, p));
         }
         let (_, station) = best?;
-        let mut found = None;
-        for (f, _) in posed() {
-            if f.s_m <= station + 1e-6 || found.is_none() {
-                found = Some(f);
-            } else {
-                break;
-            }
-        }
-        found
+        // The frame taken nearest that station (ties: the earlier one).
+        posed().map(|(f, _)| f).min_by(|a, b| (a.s_m - station).abs().total_cmp(&(b.s_m - station).abs()))
     }
 }
 
