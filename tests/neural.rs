@@ -104,7 +104,7 @@ fn mc_dropout_samples_differ_are_seeded_and_vanish_without_dropout() {
         far += o.model_std[0][8] + o.model_std[1][8];
     }
     assert!(far > 1.5 * near, "σ_model at 50 m {far} vs at 10 m {near}");
-    assert!(matches!(m.perceive(&imgs[0], &McDropout { rate: 1.0, ..mc }, 0), Err(alc_perceive::PerceiveError::Model(_))));
+    assert!(matches!(m.perceive(&imgs[0], &McDropout { rate: 1.0, ..mc }, 0), Err(alc_perceive::PerceiveError::DropoutRate { rate: 1.0 })));
 }
 
 #[test]

@@ -125,8 +125,8 @@ pub fn run(a: &SimulateArgs) -> Result<u8, Failure> {
         Some(EncodingArg::Json) | None => WireEncoding::Json,
     };
     let summary = simulate_to_log(&cfg, &a.output, encoding).map_err(|e| match e {
-        SimError::Config(_) | SimError::Data { .. } => Failure::input(e),
-        SimError::Write(w) => Failure::input(anyhow::Error::new(w).context("writing the log")),
+        SimError::Write(w) => Failure::input(anyhow::Error::new(w).context(format!("writing `{}`", a.output.display()))),
+        other => Failure::input(other),
     })?;
     let rel = |t: alc_core::TimeNs| t.secs_since(T0);
     let report = serde_json::json!({

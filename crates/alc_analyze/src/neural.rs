@@ -155,7 +155,7 @@ impl Neural {
         };
         let gray = match alc_perceive::decode(&img.format, &img.data) {
             Ok(g) => g,
-            Err(e) => return fail(e.to_string()),
+            Err(e) => return fail(alc_core::error_chain(&e)),
         };
         let key = self.next_id;
         self.next_id += 1;
@@ -165,7 +165,7 @@ impl Neural {
                 self.images.insert(stamp, Arc::new(gray));
                 Some(out.to_perception(&self.model.info.lookahead_m, stamp, key))
             }
-            Err(e) => fail(format!("the lane model cannot perceive this frame: {e}")),
+            Err(e) => fail(format!("the lane model cannot perceive this frame: {}", alc_core::error_chain(&e))),
         }
     }
 

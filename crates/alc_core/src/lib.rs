@@ -16,6 +16,7 @@
 //! ```
 
 mod diagnostics;
+mod error_chain;
 mod geometry;
 pub mod off_or;
 mod poly;
@@ -24,6 +25,7 @@ mod stream;
 mod time;
 
 pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
+pub use error_chain::error_chain;
 pub use geometry::{reproject, wrap_angle, Pose2};
 pub use poly::{interp, Cubic};
 pub use records::{

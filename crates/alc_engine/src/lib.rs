@@ -25,10 +25,12 @@
 
 mod clock;
 mod engine;
+mod error;
 mod pipeline;
 mod stack;
 
 pub use clock::{tick_start, FRAME_NS, FRAME_S, PLANT_NS, PLANT_S, TICKS_PER_FRAME};
 pub use engine::{Engine, EngineStep, LoopConfig, Start};
-pub use pipeline::{describe, Pipeline, PipelineDef, Role, StackKind, UnknownPipeline, DEFS};
+pub use error::UnknownPipeline;
+pub use pipeline::{describe, Pipeline, PipelineDef, Role, StackKind, DEFS};
 pub use stack::{Decision, Stack};

@@ -7,6 +7,7 @@
 //! configuration ([`describe`]). Adding a variant is one entry in [`DEFS`] (plus its planner
 //! code).
 
+use crate::error::UnknownPipeline;
 use alc_plan::{BoundFit, DesiredPathMode, FrameSourceMode, MitigationConfig};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -155,12 +156,6 @@ impl fmt::Display for Pipeline {
     }
 }
 
-/// A name that is not in the registry.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown pipeline `{name}` (known: {known})", known = Pipeline::known_names())]
-pub struct UnknownPipeline {
-    pub name: String,
-}
 
 impl std::str::FromStr for Pipeline {
     type Err = UnknownPipeline;

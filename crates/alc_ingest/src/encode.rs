@@ -3,6 +3,7 @@
 
 use crate::msgdef::{Arity, Layout, Primitive, StructLayout};
 use crate::value::{Name, Value};
+use crate::ReadError;
 use alc_core::{CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
 
 fn n(s: &str) -> Name {
@@ -187,7 +188,7 @@ impl serde::Serialize for Value {
 }
 
 /// JSON bytes of a value. Non-finite floats are an error: JSON cannot carry them.
-pub fn encode_json(value: &Value) -> Result<Vec<u8>, String> {
+pub fn encode_json(value: &Value) -> Result<Vec<u8>, ReadError> {
     fn finite(v: &Value) -> bool {
         match v {
             Value::F64(x) => x.is_finite(),
@@ -201,11 +202,11 @@ pub fn encode_json(value: &Value) -> Result<Vec<u8>, String> {
     if !finite(value) {
         return Err("a float is NaN or infinite, which JSON cannot carry".into());
     }
-    serde_json::to_vec(value).map_err(|e| e.to_string())
+    serde_json::to_vec(value).map_err(ReadError::library("cannot write JSON"))
 }
 
 /// Little-endian XCDR1 bytes of a value against its layout (with the encapsulation header).
-pub fn encode_cdr(layout: &StructLayout, value: &Value) -> Result<Vec<u8>, String> {
+pub fn encode_cdr(layout: &StructLayout, value: &Value) -> Result<Vec<u8>, ReadError> {
     let mut w = CdrWriter { buf: vec![0, 1, 0, 0] };
     w.write_struct(layout, value)?;
     Ok(w.buf)

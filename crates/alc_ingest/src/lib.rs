@@ -46,7 +46,7 @@ mod writer;
 
 pub use catalog::{ros2_message_text, ros2msg_definition, ROS2_MESSAGES};
 pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
-pub use error::IngestError;
+pub use error::{ConfigError, IngestError, ReadError};
 pub use inspect::{inspect, InspectReport, StreamInfo, TopicSummary};
 pub use log::Log;
 pub use mcap::records as mcap_records;

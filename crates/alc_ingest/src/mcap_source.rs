@@ -10,7 +10,7 @@ use crate::source::{
     ChannelInfo, CrcStatus, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source,
     SourceEvent,
 };
-use crate::IngestError;
+use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use mcap::records::{op, ChunkHeader, ChunkIndex, Record, Statistics};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -79,7 +79,7 @@ impl McapSource {
             }
             Ok(None) => {}
             Err(why) => {
-                src.summary_problem = Some((DiagnosticKind::Corrupt, format!("bad summary section ({why}); the index is not used")));
+                src.summary_problem = Some((DiagnosticKind::Corrupt, format!("bad summary section ({}); the index is not used", alc_core::error_chain(&why))));
             }
         }
         Ok(src)
@@ -123,7 +123,7 @@ impl McapSource {
                     _ => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata record `{}` at offset {} does not parse", idx.name, idx.offset)),
                 },
                 Ok((opcode, _)) => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata index `{}` points to a record with opcode {opcode:#04x}", idx.name)),
-                Err(why) => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata index `{}`: {why}", idx.name)),
+                Err(why) => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata index `{}`: {}", idx.name, alc_core::error_chain(&why))),
             }
         }
     }
@@ -183,36 +183,36 @@ fn read_up_to(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
 
 /// Reads one record (opcode, body) at `offset`; `length` is the whole record's length when
 /// known (indexes store it).
-fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) -> Result<(u8, Vec<u8>), String> {
+fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) -> Result<(u8, Vec<u8>), ReadError> {
     if offset.checked_add(9).is_none_or(|end| end > size) {
-        return Err(format!("offset {offset} is past the end of the file ({size} bytes)"));
+        return Err(format!("offset {offset} is past the end of the file ({size} bytes)").into());
     }
-    file.seek(SeekFrom::Start(offset)).map_err(|e| e.to_string())?;
+    file.seek(SeekFrom::Start(offset)).map_err(ReadError::io("cannot seek to the record"))?;
     let mut head = [0u8; 9];
-    file.read_exact(&mut head).map_err(|e| e.to_string())?;
+    file.read_exact(&mut head).map_err(ReadError::io("cannot read the record header"))?;
     let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
     if let Some(total) = length
         && total != len.saturating_add(9) {
-            return Err(format!("index says {total} bytes, record says {}", len.saturating_add(9)));
+            return Err(format!("index says {total} bytes, record says {}", len.saturating_add(9)).into());
         }
     if offset + 9 + len > size {
-        return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file"));
+        return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file").into());
     }
-    let mut body = vec![0u8; usize::try_from(len).map_err(|_| "record too large".to_string())?];
-    file.read_exact(&mut body).map_err(|e| e.to_string())?;
+    let mut body = vec![0u8; usize::try_from(len).map_err(|_| ReadError::from("record too large"))?];
+    file.read_exact(&mut body).map_err(ReadError::io("cannot read the record"))?;
     Ok((head[0], body))
 }
 
 /// Locates the footer (allowing padded footer records) and parses the summary section.
-fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus)>, String> {
+fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus)>, ReadError> {
     const MIN_TAIL: u64 = 9 + 20 + 8;
     if size < 8 + MIN_TAIL {
         return Ok(None);
     }
     let tail_len = size.min(8 + 9 + 64 + 8) - 8;
     let mut tail = vec![0u8; tail_len as usize];
-    file.seek(SeekFrom::Start(size - tail_len)).map_err(|e| e.to_string())?;
-    file.read_exact(&mut tail).map_err(|e| e.to_string())?;
+    file.seek(SeekFrom::Start(size - tail_len)).map_err(ReadError::io("cannot seek to the footer"))?;
+    file.read_exact(&mut tail).map_err(ReadError::io("cannot read the footer"))?;
     if &tail[tail.len() - 8..] != MAGIC {
         return Ok(None); // truncated or unfinished: no footer to trust
     }
@@ -225,7 +225,7 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
             tail[start] == op::FOOTER
                 && u64::from_le_bytes(tail[start + 1..start + 9].try_into().expect("8 bytes")) == (body_end - start - 9) as u64
         })
-        .ok_or_else(|| "no footer record before the end magic".to_string())?;
+        .ok_or_else(|| ReadError::from("no footer record before the end magic"))?;
     let f = &tail[footer_start + 9..];
     let summary_start = u64::from_le_bytes(f[0..8].try_into().expect("8"));
     let summary_crc = u32::from_le_bytes(f[16..20].try_into().expect("4"));
@@ -234,11 +234,11 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
         return Ok(None);
     }
     if summary_start < 8 || summary_start > footer_offset || footer_offset - summary_start > MAX_SUMMARY_BYTES {
-        return Err(format!("summary start {summary_start} is outside the file's summary area"));
+        return Err(format!("summary start {summary_start} is outside the file's summary area").into());
     }
     let mut bytes = vec![0u8; (footer_offset - summary_start) as usize];
-    file.seek(SeekFrom::Start(summary_start)).map_err(|e| e.to_string())?;
-    file.read_exact(&mut bytes).map_err(|e| e.to_string())?;
+    file.seek(SeekFrom::Start(summary_start)).map_err(ReadError::io("cannot seek to the summary"))?;
+    file.read_exact(&mut bytes).map_err(ReadError::io("cannot read the summary"))?;
     let crc = if summary_crc == 0 {
         CrcStatus::Absent
     } else {
@@ -251,7 +251,7 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
     let mut pos = 0usize;
     while pos < bytes.len() {
         if bytes.len() - pos < 9 {
-            return Err(format!("summary ends inside a record header at offset {}", summary_start + pos as u64));
+            return Err(format!("summary ends inside a record header at offset {}", summary_start + pos as u64).into());
         }
         let opcode = bytes[pos];
         let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().expect("8"));
@@ -849,7 +849,7 @@ impl IndexedRead<'_> {
                 return;
             }
             Err(why) => {
-                self.chunk_lost(idx, &BTreeMap::new(), format!("chunk at offset {offset}: {why}"));
+                self.chunk_lost(idx, &BTreeMap::new(), format!("chunk at offset {offset}: {}", alc_core::error_chain(&why)));
                 return;
             }
         };

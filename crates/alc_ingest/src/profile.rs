@@ -8,6 +8,7 @@
 use crate::msgdef::normalize_type_name;
 use crate::source::ChannelInfo;
 use crate::value::Value;
+use crate::error::ConfigError;
 use crate::IngestError;
 use alc_core::{
     CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose,
@@ -48,19 +49,19 @@ pub struct TopicMap {
 impl TopicMap {
     /// Reads a TOML configuration with a `[topics]` table (`perception = "/my/perception"`).
     pub fn from_toml_file(path: &Path) -> Result<TopicMap, IngestError> {
-        let text = std::fs::read_to_string(path).map_err(|e| IngestError::Config { path: path.to_owned(), why: e.to_string() })?;
-        Self::from_toml_str(&text).map_err(|why| IngestError::Config { path: path.to_owned(), why })
+        let text = std::fs::read_to_string(path).map_err(|e| IngestError::Config { path: path.to_owned(), source: ConfigError::Read(e) })?;
+        Self::from_toml_str(&text).map_err(|source| IngestError::Config { path: path.to_owned(), source })
     }
 
     /// Parses the `[topics]` table of a TOML document; other tables are left to other readers.
-    pub fn from_toml_str(text: &str) -> Result<TopicMap, String> {
-        let doc: toml::Table = text.parse().map_err(|e: toml::de::Error| e.to_string())?;
+    pub fn from_toml_str(text: &str) -> Result<TopicMap, ConfigError> {
+        let doc: toml::Table = text.parse().map_err(ConfigError::Parse)?;
         let mut map = TopicMap::default();
         let Some(topics) = doc.get("topics") else { return Ok(map) };
-        let table = topics.as_table().ok_or("`topics` must be a table")?;
+        let table = topics.as_table().ok_or(ConfigError::NotATable)?;
         for (key, value) in table {
-            let kind = StreamKind::from_key(key).ok_or_else(|| format!("unknown stream `{key}` in [topics] (known: {})", stream_keys()))?;
-            let topic = value.as_str().ok_or_else(|| format!("[topics] {key} must be a string"))?;
+            let kind = StreamKind::from_key(key).ok_or_else(|| ConfigError::UnknownStream { key: key.clone(), known: stream_keys() })?;
+            let topic = value.as_str().ok_or_else(|| ConfigError::NotAString { key: key.clone() })?;
             map.set(kind, topic);
         }
         Ok(map)
@@ -351,7 +352,7 @@ mod tests {
     fn toml_and_specs() {
         let mut m = TopicMap::from_toml_str("[topics]\nperception = \"/p\"\n[other]\nx = 1\n").expect("parses");
         assert_eq!(m.explicit().get(&StreamKind::Perception).map(String::as_str), Some("/p"));
-        assert!(TopicMap::from_toml_str("[topics]\nnope = \"/x\"\n").expect_err("rejected").contains("unknown stream"));
+        assert!(TopicMap::from_toml_str("[topics]\nnope = \"/x\"\n").expect_err("rejected").to_string().contains("unknown stream"));
         m.apply_spec("vehicle_state=/car").expect("spec");
         assert!(m.apply_spec("bogus").is_err());
         assert!(m.apply_spec("pose=").is_err());

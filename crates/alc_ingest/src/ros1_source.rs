@@ -7,7 +7,7 @@
 //! damage. The bag format has no checksums.
 
 use crate::source::{ChannelInfo, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
-use crate::IngestError;
+use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
 use std::collections::BTreeMap;
@@ -52,7 +52,7 @@ impl Ros1Source {
     pub fn open(path: &Path) -> Result<Ros1Source, IngestError> {
         let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let size = file.metadata().map_err(|e| IngestError::io(path, e))?.len();
-        let header = read_bag_header(&mut file).map_err(|why| IngestError::Unreadable { path: path.to_owned(), why })?;
+        let header = read_bag_header(&mut file).map_err(|why| IngestError::unreadable(path, why))?;
         let mut src = Ros1Source {
             path: path.to_owned(),
             repaired: None,
@@ -86,7 +86,7 @@ impl Ros1Source {
     }
 
     fn open_bag(&self) -> Result<RosBag, IngestError> {
-        RosBag::new(self.bag_path()).map_err(|e| IngestError::Unreadable { path: self.path.clone(), why: e.to_string() })
+        RosBag::new(self.bag_path()).map_err(|e| IngestError::unreadable(&self.path, ReadError::library("the rosbag reader cannot open it")(e)))
     }
 
     fn load_index(&mut self) -> Result<(), IngestError> {
@@ -153,23 +153,23 @@ fn connection_info(c: &rosbag::record_types::Connection<'_>) -> ChannelInfo {
 }
 
 /// Parses the bag header record (after the magic line).
-fn read_bag_header(file: &mut File) -> Result<BagHeader, String> {
+fn read_bag_header(file: &mut File) -> Result<BagHeader, ReadError> {
     let mut magic = [0u8; 13];
-    let n = file.read(&mut magic).map_err(|e| e.to_string())?;
+    let n = file.read(&mut magic).map_err(ReadError::io("cannot read the bag's magic"))?;
     if &magic[..n] != MAGIC {
         if magic[..n].starts_with(b"#ROSBAG V") {
-            return Err(format!("unsupported bag format `{}` (only 2.0)", String::from_utf8_lossy(&magic[..n]).trim()));
+            return Err(format!("unsupported bag format `{}` (only 2.0)", String::from_utf8_lossy(&magic[..n]).trim()).into());
         }
         return Err("no ROS bag magic".into());
     }
     let mut len = [0u8; 4];
-    file.read_exact(&mut len).map_err(|_| "file ends inside the bag header".to_string())?;
+    file.read_exact(&mut len).map_err(|_| ReadError::from("file ends inside the bag header"))?;
     let len = u32::from_le_bytes(len) as usize;
     if len > 4096 {
-        return Err(format!("bag header record is {len} bytes, more than the format allows"));
+        return Err(format!("bag header record is {len} bytes, more than the format allows").into());
     }
     let mut buf = vec![0u8; len];
-    file.read_exact(&mut buf).map_err(|_| "file ends inside the bag header".to_string())?;
+    file.read_exact(&mut buf).map_err(|_| ReadError::from("file ends inside the bag header"))?;
     let mut fields = BTreeMap::new();
     let mut pos = 0usize;
     while pos + 4 <= buf.len() {
@@ -186,12 +186,12 @@ fn read_bag_header(file: &mut File) -> Result<BagHeader, String> {
     if fields.get("op").map(|(_, v)| v.as_slice()) != Some(&[0x03]) {
         return Err("first record is not a bag header".into());
     }
-    let (at, index_pos) = fields.get("index_pos").filter(|(_, v)| v.len() == 8).ok_or("bag header has no index_pos")?;
+    let (at, index_pos) = fields.get("index_pos").filter(|(_, v)| v.len() == 8).ok_or(ReadError::from("bag header has no index_pos"))?;
     let chunk_count = fields
         .get("chunk_count")
         .filter(|(_, v)| v.len() == 4)
         .map(|(_, v)| u32::from_le_bytes(v[..4].try_into().expect("4 bytes")))
-        .ok_or("bag header has no chunk_count")?;
+        .ok_or(ReadError::from("bag header has no chunk_count"))?;
     Ok(BagHeader {
         index_pos: u64::from_le_bytes(index_pos[..8].try_into().expect("8 bytes")),
         chunk_count,

@@ -7,7 +7,7 @@
 
 use crate::mcap_source::McapSource;
 use crate::source::{ChannelInfo, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
-use crate::IngestError;
+use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use rusqlite::{Connection, OpenFlags};
 use std::collections::BTreeMap;
@@ -62,24 +62,21 @@ impl Ros2Source {
             } else {
                 format!("pass a storage file directly (found {})", storage.join(", "))
             };
-            return Err(IngestError::Unreadable {
-                path: dir.to_owned(),
-                why: format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}"),
-            });
+            return Err(IngestError::unreadable(dir, format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}")));
         }
         let text = std::fs::read_to_string(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?;
         let yaml: serde_norway::Value = serde_norway::from_str(&text)
-            .map_err(|e| IngestError::Unreadable { path: meta_path.clone(), why: format!("metadata.yaml is not valid YAML: {e}") })?;
+            .map_err(|e| IngestError::unreadable(&meta_path, ReadError::library("metadata.yaml is not valid YAML")(e)))?;
         let info = yaml
             .get("rosbag2_bagfile_information")
-            .ok_or_else(|| IngestError::Unreadable { path: meta_path.clone(), why: "metadata.yaml has no `rosbag2_bagfile_information`".into() })?;
+            .ok_or_else(|| IngestError::unreadable(&meta_path, "metadata.yaml has no `rosbag2_bagfile_information`"))?;
         let str_of = |v: Option<&serde_norway::Value>| v.and_then(|v| v.as_str()).unwrap_or_default().to_owned();
         let compression = match (str_of(info.get("compression_format")).as_str(), str_of(info.get("compression_mode")).to_ascii_uppercase().as_str()) {
             ("", _) => Compression::None,
             ("zstd", "MESSAGE") => Compression::ZstdMessage,
             ("zstd", _) => Compression::ZstdFile,
             (other, _) => {
-                return Err(IngestError::Unreadable { path: meta_path, why: format!("unsupported bag compression `{other}`") });
+                return Err(IngestError::unreadable(&meta_path, format!("unsupported bag compression `{other}`")));
             }
         };
         let mut topics = BTreeMap::new();
@@ -103,7 +100,7 @@ impl Ros2Source {
             .map(|f| dir.join(f))
             .collect();
         if files.is_empty() {
-            return Err(IngestError::Unreadable { path: meta_path, why: "metadata.yaml lists no storage files".into() });
+            return Err(IngestError::unreadable(&meta_path, "metadata.yaml lists no storage files"));
         }
         let mut entries = BTreeMap::new();
         for key in ["version", "storage_identifier", "message_count", "compression_format", "compression_mode"] {
@@ -129,8 +126,8 @@ impl Ros2Source {
 
     /// Opens one `.db3` file without a `metadata.yaml`.
     pub fn open_db3(path: &Path) -> Result<Ros2Source, IngestError> {
-        let conn = open_sqlite(path).map_err(|why| IngestError::Unreadable { path: path.to_owned(), why })?;
-        let topics = db3_topics(&conn).map_err(|why| IngestError::Unreadable { path: path.to_owned(), why })?;
+        let conn = open_sqlite(path).map_err(|why| IngestError::unreadable(path, why))?;
+        let topics = db3_topics(&conn).map_err(|why| IngestError::unreadable(path, why))?;
         let mut src = Ros2Source {
             files: vec![path.to_owned()],
             topics: topics.into_values().map(|(meta, _)| (meta.name.clone(), meta)).collect(),
@@ -196,23 +193,21 @@ fn is_mcap(path: &Path) -> bool {
     path.extension().is_some_and(|e| e == "mcap")
 }
 
-fn open_sqlite(path: &Path) -> Result<Connection, String> {
-    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
-        .map_err(|e| format!("cannot open SQLite storage: {e}"))?;
-    conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0))
-        .map_err(|e| format!("not a valid SQLite database: {e}"))?;
+fn open_sqlite(path: &Path) -> Result<Connection, ReadError> {
+    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX).map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
+    conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0)).map_err(ReadError::sqlite("not a valid SQLite database"))?;
     Ok(conn)
 }
 
 type TopicRow = (TopicMeta, Option<(String, Vec<u8>)>);
 
 /// The `topics` table (and `message_definitions` when present), keyed by db3 topic id.
-fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, String> {
+fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
     let mut defs: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
     if let Ok(mut stmt) = conn.prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions") {
         let rows = stmt
             .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?)))
-            .map_err(|e| e.to_string())?;
+            .map_err(ReadError::sqlite("cannot read `message_definitions`"))?;
         for (ty, enc, text) in rows.flatten() {
             if !text.is_empty() {
                 defs.insert(ty, (enc, text.into_bytes()));
@@ -221,13 +216,13 @@ fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, String> {
     }
     let mut stmt = conn
         .prepare("SELECT id, name, type, serialization_format FROM topics")
-        .map_err(|e| format!("storage has no usable `topics` table: {e}"))?;
+        .map_err(ReadError::sqlite("the storage has no usable `topics` table"))?;
     let rows = stmt
         .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?)))
-        .map_err(|e| e.to_string())?;
+        .map_err(ReadError::sqlite("cannot read `topics`"))?;
     let mut out = BTreeMap::new();
     for row in rows {
-        let (id, name, ty, fmt) = row.map_err(|e| e.to_string())?;
+        let (id, name, ty, fmt) = row.map_err(ReadError::sqlite("a `topics` row does not read"))?;
         let def = defs.get(&ty).cloned();
         out.insert(id, (TopicMeta { name, type_name: ty, serialization_format: fmt, message_count: None, qos: String::new() }, def));
     }
@@ -441,14 +436,14 @@ fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &m
     let conn = match open_sqlite(path) {
         Ok(c) => c,
         Err(why) => {
-            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {why}", path.display()));
+            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {}", path.display(), alc_core::error_chain(&why)));
             return false;
         }
     };
     let topics = match db3_topics(&conn) {
         Ok(t) => t,
         Err(why) => {
-            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {why}", path.display()));
+            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {}", path.display(), alc_core::error_chain(&why)));
             return false;
         }
     };

@@ -6,7 +6,7 @@ use crate::catalog::{ros2_registry, ros2msg_definition};
 use crate::encode::{encode_cdr, encode_json, record_value, type_name};
 use crate::jsonschema::json_schema;
 use crate::msgdef::StructLayout;
-use crate::IngestError;
+use crate::{IngestError, ReadError};
 use alc_core::{StreamRecord, TimeNs};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::BTreeMap;
@@ -54,8 +54,12 @@ impl std::fmt::Debug for LogWriter {
     }
 }
 
-fn write_err(path: &Path, e: impl std::fmt::Display) -> IngestError {
-    IngestError::Unreadable { path: path.to_owned(), why: format!("cannot write: {e}") }
+fn write_err(path: &Path, source: impl Into<ReadError>) -> IngestError {
+    IngestError::Write { path: path.to_owned(), source: source.into() }
+}
+
+fn mcap_err(what: &'static str) -> impl FnOnce(mcap::McapError) -> ReadError {
+    ReadError::library(what)
 }
 
 impl LogWriter {
@@ -68,26 +72,26 @@ impl LogWriter {
             .library(concat!("alc-forensics/", env!("CARGO_PKG_VERSION")))
             .chunk_size(Some(1 << 20))
             .create(BufWriter::new(file))
-            .map_err(|e| write_err(path, e))?;
+            .map_err(|e| write_err(path, mcap_err("cannot start the MCAP file")(e)))?;
         Ok(LogWriter { path: path.to_owned(), writer, encoding, channels: BTreeMap::new(), schemas: BTreeMap::new() })
     }
 
     fn channel(&mut self, topic: &str, ty: &'static str, wire: WireEncoding) -> Result<&mut Channel, IngestError> {
         if !self.channels.contains_key(topic) {
-            let layout = ros2_registry().compile(ty, None).map_err(|e| write_err(&self.path, e))?;
+            let layout = ros2_registry().compile(ty, None).map_err(|e| write_err(&self.path, ReadError::library(format!("no layout for `{ty}`"))(e)))?;
             let schema_id = match self.schemas.get(&(ty, wire.name())) {
                 Some(&id) => id,
                 None => {
                     let (encoding, data) = match wire {
-                        WireEncoding::Json => ("jsonschema", serde_json::to_vec_pretty(&json_schema(ty).unwrap_or_default()).map_err(|e| write_err(&self.path, e))?),
+                        WireEncoding::Json => ("jsonschema", serde_json::to_vec_pretty(&json_schema(ty).unwrap_or_default()).map_err(|e| write_err(&self.path, ReadError::library("cannot write the JSON Schema")(e)))?),
                         WireEncoding::Cdr => ("ros2msg", ros2msg_definition(ty).unwrap_or_default().into_bytes()),
                     };
-                    let id = self.writer.add_schema(ty, encoding, &data).map_err(|e| write_err(&self.path, e))?;
+                    let id = self.writer.add_schema(ty, encoding, &data).map_err(|e| write_err(&self.path, mcap_err("cannot add a schema")(e)))?;
                     self.schemas.insert((ty, wire.name()), id);
                     id
                 }
             };
-            let id = self.writer.add_channel(schema_id, topic, wire.name(), &BTreeMap::new()).map_err(|e| write_err(&self.path, e))?;
+            let id = self.writer.add_channel(schema_id, topic, wire.name(), &BTreeMap::new()).map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))?;
             self.channels.insert(topic.to_owned(), Channel { id, layout, sequence: 0, wire });
         }
         Ok(self.channels.get_mut(topic).expect("inserted above"))
@@ -107,7 +111,7 @@ impl LogWriter {
             WireEncoding::Json => encode_json(&value),
             WireEncoding::Cdr => encode_cdr(&ch.layout, &value),
         }
-        .map_err(|e| write_err(&path, format!("{topic}: {e}")))?;
+        .map_err(|e| write_err(&path, ReadError::library(format!("cannot encode a message on `{topic}`"))(e)))?;
         let header = MessageHeader {
             channel_id: ch.id,
             sequence: ch.sequence,
@@ -115,17 +119,17 @@ impl LogWriter {
             publish_time: u64::try_from(publish.0).unwrap_or(0),
         };
         ch.sequence += 1;
-        self.writer.write_to_known_channel(&header, &data).map_err(|e| write_err(&path, e))
+        self.writer.write_to_known_channel(&header, &data).map_err(|e| write_err(&path, mcap_err("cannot write a message")(e)))
     }
 
     /// Writes a metadata record (e.g. provenance).
     pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), IngestError> {
-        self.writer.write_metadata(&Metadata { name: name.to_owned(), metadata: entries }).map_err(|e| write_err(&self.path, e))
+        self.writer.write_metadata(&Metadata { name: name.to_owned(), metadata: entries }).map_err(|e| write_err(&self.path, mcap_err("cannot write a metadata record")(e)))
     }
 
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<(), IngestError> {
-        self.writer.finish().map_err(|e| write_err(&self.path, e))?;
+        self.writer.finish().map_err(|e| write_err(&self.path, mcap_err("cannot finish the MCAP file")(e)))?;
         Ok(())
     }
 }

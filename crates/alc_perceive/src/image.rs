@@ -41,28 +41,30 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
     let png = f.contains("png") || data.starts_with(b"\x89PNG");
     let jpeg = f.contains("jpeg") || f.contains("jpg") || data.starts_with(&[0xFF, 0xD8]);
     if png {
+        let decoding = |e: png::DecodingError| PerceiveError::Decode { format: "PNG", source: Box::new(e) };
         let decoder = png::Decoder::new(std::io::Cursor::new(data));
-        let mut reader = decoder.read_info().map_err(|e| PerceiveError::Image(format!("PNG: {e}")))?;
-        let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| PerceiveError::Image("PNG: image too large".into()))?];
-        let info = reader.next_frame(&mut buf).map_err(|e| PerceiveError::Image(format!("PNG: {e}")))?;
+        let mut reader = decoder.read_info().map_err(decoding)?;
+        let size = reader.output_buffer_size().ok_or_else(|| PerceiveError::Unsupported { format: "PNG", why: "the image is too large".into() })?;
+        let mut buf = vec![0; size];
+        let info = reader.next_frame(&mut buf).map_err(decoding)?;
         if info.bit_depth != png::BitDepth::Eight {
-            return Err(PerceiveError::Image(format!("PNG: {:?}-bit frames are not supported (8-bit grey or colour)", info.bit_depth)));
+            return Err(PerceiveError::Unsupported { format: "PNG", why: format!("{:?}-bit frames are not supported (8-bit grey or colour)", info.bit_depth) });
         }
         let channels = info.color_type.samples();
         return Ok(GrayImage { width: info.width, height: info.height, pixels: to_gray(&buf[..info.buffer_size()], channels) });
     }
     if jpeg {
         let mut d = jpeg_decoder::Decoder::new(data);
-        let pixels = d.decode().map_err(|e| PerceiveError::Image(format!("JPEG: {e}")))?;
-        let info = d.info().ok_or_else(|| PerceiveError::Image("JPEG: no header".into()))?;
+        let pixels = d.decode().map_err(|e| PerceiveError::Decode { format: "JPEG", source: Box::new(e) })?;
+        let info = d.info().ok_or_else(|| PerceiveError::Unsupported { format: "JPEG", why: "no header".into() })?;
         let channels = match info.pixel_format {
             jpeg_decoder::PixelFormat::L8 => 1,
             jpeg_decoder::PixelFormat::RGB24 => 3,
-            other => return Err(PerceiveError::Image(format!("JPEG: pixel format {other:?} is not supported"))),
+            other => return Err(PerceiveError::Unsupported { format: "JPEG", why: format!("pixel format {other:?} is not supported") }),
         };
         return Ok(GrayImage { width: u32::from(info.width), height: u32::from(info.height), pixels: to_gray(&pixels, channels) });
     }
-    Err(PerceiveError::Image(format!("unknown image format `{format}` (JPEG and PNG are supported)")))
+    Err(PerceiveError::Unsupported { format: "camera", why: format!("unknown image format `{format}` (JPEG and PNG are supported)") })
 }
 
 /// The frame `img` (seen from the logged camera) as it would look from a camera displaced by
@@ -139,7 +141,9 @@ mod tests {
         let g = decode("png", &bytes).expect("decodes");
         assert_eq!((g.width, g.height), (4, 2));
         assert_eq!(g.pixels[..3], [255, 0, 76]);
-        assert!(matches!(decode("bmp", b"BM...."), Err(PerceiveError::Image(_))));
-        assert!(matches!(decode("jpeg", b"\xFF\xD8garbage"), Err(PerceiveError::Image(_))));
+        assert!(matches!(decode("bmp", b"BM...."), Err(PerceiveError::Unsupported { .. })));
+        let err = decode("jpeg", b"\xFF\xD8garbage").expect_err("not a JPEG");
+        assert!(matches!(err, PerceiveError::Decode { format: "JPEG", .. }), "{err:?}");
+        assert!(std::error::Error::source(&err).is_some(), "the decoder's error is chained");
     }
 }

@@ -12,21 +12,12 @@
 //! # Ok::<(), alc_perceive::PerceiveError>(())
 //! ```
 
+mod error;
 mod image;
 mod model;
 pub mod runtime;
 
+pub use error::PerceiveError;
 pub use image::{decode, warp, GrayImage};
 pub use model::{dropout_masks, LaneModel, McDropout, ModelInfo, NeuralOutput};
 
-/// Why neural perception cannot run.
-#[derive(Debug, thiserror::Error)]
-pub enum PerceiveError {
-    /// The ONNX Runtime library is missing or cannot be loaded (the message says how to fix it).
-    #[error("{0}")]
-    Runtime(String),
-    #[error("lane model: {0}")]
-    Model(String),
-    #[error("camera frame: {0}")]
-    Image(String),
-}

@@ -121,13 +121,13 @@ fn dims(outlet: &ort::value::Outlet) -> Vec<i64> {
 impl LaneModel {
     /// Loads a model and checks its contract (one intra-op thread: analyses run one per core).
     pub fn load(path: &Path) -> Result<LaneModel, PerceiveError> {
-        let bytes = std::fs::read(path).map_err(|e| PerceiveError::Model(format!("cannot read `{}`: {e}", path.display())))?;
+        let bytes = std::fs::read(path).map_err(|source| PerceiveError::ModelRead { path: path.to_owned(), source })?;
         let env = crate::runtime::environment()?;
-        let bad = |why: String| PerceiveError::Model(format!("`{}`: {why}", path.display()));
+        let bad = |why: String| PerceiveError::ModelContract { path: path.to_owned(), why };
         let session = Session::builder(env)
             .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
             .and_then(|mut b| b.commit_from_memory(&bytes))
-            .map_err(|e| bad(format!("ONNX Runtime cannot load it: {e}")))?;
+            .map_err(|source| PerceiveError::ModelLoad { path: path.to_owned(), source })?;
         let inputs: Vec<(String, Vec<i64>)> = session.inputs().iter().map(|o| (o.name().to_owned(), dims(o))).collect();
         let outputs: Vec<String> = session.outputs().iter().map(|o| o.name().to_owned()).collect();
         let image = inputs.iter().find(|(n, _)| n == "image").ok_or_else(|| bad(format!("no `image` input (inputs: {})", inputs.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", "))))?;
@@ -147,7 +147,7 @@ impl LaneModel {
                 return Err(bad(format!("no `{want}` output (outputs: {})", outputs.join(", "))));
             }
         }
-        let meta = session.metadata().map_err(|e| bad(format!("no metadata: {e}")))?;
+        let meta = session.metadata().map_err(|source| PerceiveError::ModelLoad { path: path.to_owned(), source })?;
         let lookahead_m: Vec<f32> = meta
             .custom("alc.lookahead_m")
             .ok_or_else(|| bad("no `alc.lookahead_m` metadata (the look-ahead distances of the outputs)".into()))?
@@ -183,7 +183,7 @@ impl LaneModel {
     pub fn preprocess(&self, img: &GrayImage) -> Result<Vec<f32>, PerceiveError> {
         let i = &self.info;
         if (img.width, img.height) != (i.frame_width_px, i.frame_height_px) {
-            return Err(PerceiveError::Image(format!("the model takes {}×{} frames; this one is {}×{}", i.frame_width_px, i.frame_height_px, img.width, img.height)));
+            return Err(PerceiveError::FrameSize { want_width: i.frame_width_px, want_height: i.frame_height_px, width: img.width, height: img.height });
         }
         let (w, p) = (img.width as usize, i.pool as usize);
         let mut out = Vec::with_capacity(i.input_len);
@@ -207,16 +207,16 @@ impl LaneModel {
         let n = self.info.input_len;
         let flat: Vec<f32> = inputs.iter().flat_map(|r| r.iter().copied()).collect();
         if flat.len() != b * n || masks.len() != b {
-            return Err(PerceiveError::Model(format!("batch of {b} rows with {} values and {} mask sets", flat.len(), masks.len())));
+            return Err(PerceiveError::Batch { rows: b, values: flat.len(), masks: masks.len() });
         }
-        let err = |e: ort::Error| PerceiveError::Model(format!("inference: {e}"));
-        let mut feeds: Vec<(std::borrow::Cow<'_, str>, ort::session::SessionInputValue<'_>)> = vec![("image".into(), Tensor::from_array((vec![b as i64, n as i64], flat)).map_err(err)?.into())];
+        let err = |stage: &'static str| move |source: ort::Error| PerceiveError::Inference { stage, source };
+        let mut feeds: Vec<(std::borrow::Cow<'_, str>, ort::session::SessionInputValue<'_>)> = vec![("image".into(), Tensor::from_array((vec![b as i64, n as i64], flat)).map_err(err("input tensor"))?.into())];
         for (k, (name, width)) in self.info.dropout_inputs.iter().enumerate() {
             let m: Vec<f32> = masks.iter().flat_map(|row| row[k].iter().copied()).collect();
-            feeds.push((name.clone().into(), Tensor::from_array((vec![b as i64, *width as i64], m)).map_err(err)?.into()));
+            feeds.push((name.clone().into(), Tensor::from_array((vec![b as i64, *width as i64], m)).map_err(err("mask tensor"))?.into()));
         }
-        let outputs = self.session.run(feeds).map_err(err)?;
-        let get = |name: &str| -> Result<Vec<f32>, PerceiveError> { outputs[name].try_extract_tensor::<f32>().map(|(_, d)| d.to_vec()).map_err(err) };
+        let outputs = self.session.run(feeds).map_err(err("run"))?;
+        let get = |name: &str| -> Result<Vec<f32>, PerceiveError> { outputs[name].try_extract_tensor::<f32>().map(|(_, d)| d.to_vec()).map_err(err("output tensor")) };
         Ok((get("mean")?, get("std")?, get("prob")?))
     }
 
@@ -224,7 +224,7 @@ impl LaneModel {
     /// dropout samples, all in one batch; `frame` keys the masks.
     pub fn perceive(&mut self, img: &GrayImage, mc: &McDropout, frame: u64) -> Result<NeuralOutput, PerceiveError> {
         if !(0.0..1.0).contains(&mc.rate) {
-            return Err(PerceiveError::Model(format!("dropout rate {} is not in [0, 1)", mc.rate)));
+            return Err(PerceiveError::DropoutRate { rate: mc.rate });
         }
         let x = self.preprocess(img)?;
         let widths: Vec<usize> = self.info.dropout_inputs.iter().map(|(_, w)| *w).collect();

@@ -6,7 +6,7 @@
 
 use crate::PerceiveError;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 /// The ONNX Runtime version this build targets (the `api-31` feature of `ort`).
 pub const ORT_VERSION: &str = "1.31.1";
@@ -43,7 +43,7 @@ pub fn find_library() -> Result<(PathBuf, &'static str), PerceiveError> {
     for var in ["ALC_ORT_DYLIB", "ORT_DYLIB_PATH"] {
         if let Some(p) = std::env::var_os(var) {
             let p = PathBuf::from(p);
-            return if p.is_file() { Ok((p, "environment variable")) } else { Err(PerceiveError::Runtime(format!("${var} points to `{}`, which is not a file", p.display()))) };
+            return if p.is_file() { Ok((p, "environment variable")) } else { Err(PerceiveError::RuntimeNotAFile { var, path: p }) };
         }
     }
     let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_owned));
@@ -60,23 +60,20 @@ pub fn find_library() -> Result<(PathBuf, &'static str), PerceiveError> {
             return Ok((p, "the project's Python venv"));
         }
     }
-    Err(PerceiveError::Runtime(format!(
-        "the ONNX Runtime library (libonnxruntime.so, version {ORT_VERSION}) was not found: run `bash scripts/setup.sh` in the repository (it installs onnxruntime=={ORT_VERSION} into .venv), or set ALC_ORT_DYLIB to the library's path"
-    )))
+    Err(PerceiveError::RuntimeNotFound { version: ORT_VERSION })
 }
 
 /// The process-wide ONNX Runtime environment, created on first use.
 pub fn environment() -> Result<&'static ort::environment::Environment, PerceiveError> {
-    static ENV: OnceLock<Result<(ort::environment::Environment, String), String>> = OnceLock::new();
+    static ENV: OnceLock<Result<ort::environment::Environment, Arc<PerceiveError>>> = OnceLock::new();
     let r = ENV.get_or_init(|| {
-        let (path, how) = find_library().map_err(|e| e.to_string())?;
-        let builder = ort::init_from(&path).map_err(|e| format!("cannot load the ONNX Runtime library `{}` (found via {how}): {e}", path.display()))?;
-        let env = builder.with_name("alc-forensics").build().map_err(|e| format!("cannot create the ONNX Runtime environment: {e}"))?;
-        Ok((env, path.display().to_string()))
+        let (path, how) = find_library()?;
+        let builder = ort::init_from(&path).map_err(|source| PerceiveError::RuntimeLoad { path: path.clone(), how, source })?;
+        builder.with_name("alc-forensics").build().map_err(|source| Arc::new(PerceiveError::RuntimeEnvironment { source }))
     });
     match r {
-        Ok((env, _)) => Ok(env),
-        Err(e) => Err(PerceiveError::Runtime(e.clone())),
+        Ok(env) => Ok(env),
+        Err(e) => Err(PerceiveError::Runtime(Arc::clone(e))),
     }
 }
 

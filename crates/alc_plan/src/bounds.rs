@@ -111,11 +111,12 @@ impl BoundFitter {
             let solver = l1_solver(x, scale, &q, &b)?;
             self.l1 = Some((x.to_vec(), solver));
         }
-        let Some((_, solver)) = self.l1.as_mut() else { return Err(FitError::Singular) };
+        let Some((_, solver)) = self.l1.as_mut() else { return Err(FitError::SolverSetup) };
         solver.solve();
-        if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        let status = solver.solution.status;
+        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             self.l1 = None;
-            return Err(FitError::Singular);
+            return Err(FitError::Solver { status });
         }
         let s = &solver.solution.x;
         let poly = Cubic([s[0] / scale.powi(3), s[1] / scale.powi(2), s[2] / scale, b0]);
@@ -146,9 +147,9 @@ fn l1_solver(x: &[f32], scale: f64, q: &[f64], b: &[f64]) -> Result<DefaultSolve
     }
     let a = CscMatrix::new(2 * n, nv, colptr, rowval, nzval);
     let p = CscMatrix::zeros((nv, nv));
-    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).tol_gap_abs(1e-7).tol_gap_rel(1e-7).tol_feas(1e-7).iterative_refinement_enable(false).build().map_err(|_| FitError::Singular)?;
+    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).tol_gap_abs(1e-7).tol_gap_rel(1e-7).tol_feas(1e-7).iterative_refinement_enable(false).build().map_err(|_| FitError::SolverSetup)?;
     let cones = [SupportedConeT::NonnegativeConeT(2 * n)];
-    DefaultSolver::new(&p, q, &a, b, &cones, settings).map_err(|_| FitError::Singular)
+    DefaultSolver::new(&p, q, &a, b, &cones, settings).map_err(|_| FitError::SolverSetup)
 }
 
 #[cfg(test)]

@@ -5,21 +5,9 @@
 //! (so squared residuals are weighted by `1/std_i²`); columns are scaled for conditioning as
 //! OpenPilot does. Units: x and y in metres, std in metres.
 
+pub use crate::error::FitError;
 use alc_core::Cubic;
 use nalgebra::{Matrix3, Vector3};
-
-/// Why a fit is impossible.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum FitError {
-    #[error("{0} points are too few for a cubic fit (need 4)")]
-    TooFewPoints(usize),
-    #[error("x, y and std have {x}, {y} and {std} points")]
-    LengthMismatch { x: usize, y: usize, std: usize },
-    #[error("point {0} is not finite or its std is not positive")]
-    BadPoint(usize),
-    #[error("the normal equations are singular")]
-    Singular,
-}
 
 /// Smallest std accepted as a weight (avoids infinite weights on a zero std).
 const MIN_STD_M: f64 = 1e-4;

@@ -16,13 +16,15 @@
 //! ```
 
 mod bounds;
+mod error;
 mod fit;
 mod lane_width;
 mod mitigated;
 mod openpilot;
 
 pub use bounds::{bound_points, fit_bound, total_std, BoundFit, BoundFitter};
-pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64, FitError};
+pub use error::FitError;
+pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64};
 pub use mitigated::{DesiredPathMode, FrameSource, FrameSourceMode, MitigatedPlan, MitigatedPlanner, MitigationConfig, PlanContext, SpeedAdaptation, SpeedReference, LOW_CONFIDENCE};
 pub use lane_width::LaneWidthEstimator;
 pub use openpilot::{calc_d_poly, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, CAMERA_OFFSET_M};

@@ -470,4 +470,65 @@ mod tests {
         let late = m.plan(&frame(1.0, 0.2, 0.6, 50 * DT), &at(Pose2::default(), TimeNs(50 * DT))).expect("plans");
         assert_eq!(late.source, FrameSource::Current, "held no longer than max_hold_s");
     }
+
+    #[test]
+    fn hold_blend_mixes_the_held_lanes_point_by_point_and_tracks_the_latest_confident_frame() {
+        let cfg = MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..MitigationConfig::paper() };
+        let mut m = MitigatedPlanner::new(cfg);
+        // Two confident frames: the later one (lines 0.2 m further left) is the one held.
+        m.plan(&frame(0.0, 0.96, 0.1, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
+        m.plan(&frame(0.2, 0.92, 0.1, DT), &at(Pose2::default(), TimeNs(DT))).expect("plans");
+        let attacked = frame(1.0, 0.2, 0.6, 2 * DT);
+        let (used, source) = m.source_frame(&attacked, Pose2::default(), TimeNs(2 * DT));
+        assert!(matches!(source, FrameSource::Held { age_s } if (age_s - 0.05).abs() < 1e-9), "{source:?}");
+        // 0.9 × held + 0.1 × current, per point, probabilities and stds alike.
+        assert!((used.left.y_m[10] - (0.9 * 2.0 + 0.1 * 2.8)).abs() < 1e-5, "{}", used.left.y_m[10]);
+        assert!((used.right.y_m[50] - (0.9 * -1.6 + 0.1 * -0.8)).abs() < 1e-5, "{}", used.right.y_m[50]);
+        assert!((used.left.prob - (0.9 * 0.92 + 0.1 * 0.2)).abs() < 1e-6, "{}", used.left.prob);
+        assert!((used.left.std_m[3] - (0.9 * 0.1 + 0.1 * 0.6)).abs() < 1e-6);
+        assert_eq!(used.x_m, attacked.x_m);
+        // The held frame is re-projected for the ego motion: 0.5 m to the left since then, it
+        // lies 0.5 m further right.
+        let (moved, _) = m.source_frame(&attacked, Pose2::new(0.0, 0.5, 0.0), TimeNs(2 * DT));
+        assert!((used.left.y_m[10] - moved.left.y_m[10] - 0.9 * 0.5).abs() < 1e-4, "{} vs {}", used.left.y_m[10], moved.left.y_m[10]);
+    }
+
+    #[test]
+    fn hold_best_holds_the_most_confident_frame_of_the_lookback_for_one_episode() {
+        let cfg = MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..MitigationConfig::paper() };
+        let mut m = MitigatedPlanner::new(cfg);
+        // 0.0–1.5 s confident; the best frame (0.99) at 0.9 s, and a still-confident but worse
+        // one at 1.45 s, when the attack has begun to bend the lanes. The 0.995 frame at 0.1 s
+        // has left the 1 s lookback when the episode starts.
+        for k in 0..30 {
+            let (offset, prob) = match k {
+                2 => (0.0, 0.995),
+                18 => (0.0, 0.99),
+                29 => (0.3, 0.91),
+                _ => (0.0, 0.95),
+            };
+            let got = m.plan(&frame(offset, prob, 0.1, k * DT), &at(Pose2::default(), TimeNs(k * DT))).expect("plans");
+            assert!(!got.low_confidence && got.source == FrameSource::Current);
+        }
+        // The episode starts at 1.5 s: the 0.9 s frame is held, not the latest confident one.
+        let first = m.plan(&frame(1.0, 0.2, 0.6, 30 * DT), &at(Pose2::default(), TimeNs(30 * DT))).expect("plans");
+        assert!(matches!(first.source, FrameSource::Held { age_s } if (age_s - 0.6).abs() < 1e-9), "{:?}", first.source);
+        let held = m.held.as_ref().expect("held");
+        assert_eq!((held.t, held.conf.to_bits()), (TimeNs(18 * DT), m.cache.iter().find(|r| r.t == TimeNs(18 * DT)).expect("cached").conf.to_bits()));
+        // Held (and blended 0.9/0.1 with the current frame) through the episode ...
+        let (used, _) = m.source_frame(&frame(1.0, 0.2, 0.6, 40 * DT), Pose2::default(), TimeNs(40 * DT));
+        assert!((used.left.y_m[0] - (0.9 * 1.8 + 0.1 * 2.8)).abs() < 1e-5, "{}", used.left.y_m[0]);
+        for k in 31..78 {
+            let got = m.plan(&frame(1.0, 0.2, 0.6, k * DT), &at(Pose2::default(), TimeNs(k * DT))).expect("plans");
+            assert!(matches!(got.source, FrameSource::Held { .. }), "{k}: {:?}", got.source);
+        }
+        // ... for at most max_hold_s (3 s after the held frame was taken) ...
+        let expired = m.plan(&frame(1.0, 0.2, 0.6, 79 * DT), &at(Pose2::default(), TimeNs(79 * DT))).expect("plans");
+        assert_eq!(expired.source, FrameSource::Current, "held ≤ 3 s");
+        // ... and released when confidence returns; the next episode holds afresh.
+        let back = m.plan(&frame(0.0, 0.97, 0.1, 80 * DT), &at(Pose2::default(), TimeNs(80 * DT))).expect("plans");
+        assert!(!back.low_confidence && m.held.is_none());
+        let again = m.plan(&frame(1.0, 0.2, 0.6, 81 * DT), &at(Pose2::default(), TimeNs(81 * DT))).expect("plans");
+        assert!(matches!(again.source, FrameSource::Held { age_s } if (age_s - 0.05).abs() < 1e-9), "{:?}", again.source);
+    }
 }

@@ -5,7 +5,7 @@ use crate::doc::Doc;
 use crate::error::ReportError;
 use crate::{write_outputs, OutputOptions};
 use alc_analyze::{analyze, AnalyzeConfig, Analysis, Pipeline};
-use alc_core::{DiagnosticKind, TimeNs};
+use alc_core::{error_chain, DiagnosticKind, TimeNs};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -301,17 +301,6 @@ fn error_case(log: &Path, error: String) -> AuditCase {
     }
 }
 
-/// The full error chain on one line.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut src = e.source();
-    while let Some(c) = src {
-        let _ = write!(s, ": {c}");
-        src = c.source();
-    }
-    s
-}
-
 /// Runs the audit over `logs`, writing each log's outputs under `out/<name>/`. `on_case` is
 /// called as each log finishes (from worker threads, in completion order); the summary lists
 /// the cases in input order. A log that cannot be analysed is an `error` case; the batch goes on.
@@ -334,9 +323,9 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
                 let mut case = match analyze(log, &opts.config, &mut |_| {}) {
                     Ok(a) => match write_outputs(&a, &dir, opts.outputs) {
                         Ok(_) => case_of(log, &names[i], &a, opts),
-                        Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", chain(&e))),
+                        Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))),
                     },
-                    Err(e) => error_case(log, chain(&e)),
+                    Err(e) => error_case(log, error_chain(&e)),
                 };
                 case.wall_s = started.elapsed().as_secs_f64();
                 on_case(&case);

@@ -4,7 +4,7 @@ use alc_sim::render::{encode_jpeg, Renderer, Scene};
 use alc_world::{Camera, Road};
 use alc_sim::{AttackSide, CameraPose, DrpAttack};
 
-fn main() -> Result<(), String> {
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let out = args.get(1).ok_or("usage: render_frame OUT.jpg|OUT.pgm [S_M] [LATERAL_M] [PATCH_START_M]")?;
     let num = |i: usize, d: f64| args.get(i).and_then(|a| a.parse().ok()).unwrap_or(d);
@@ -19,8 +19,8 @@ fn main() -> Result<(), String> {
     if out.ends_with(".pgm") {
         let mut pgm = format!("P5\n{} {}\n255\n", r.camera.width_px, r.camera.height_px).into_bytes();
         pgm.extend_from_slice(&img);
-        return std::fs::write(out, pgm).map_err(|e| e.to_string());
+        return Ok(std::fs::write(out, pgm)?);
     }
     let jpeg = encode_jpeg(&img, r.camera.width_px, r.camera.height_px)?;
-    std::fs::write(out, jpeg).map_err(|e| e.to_string())
+    Ok(std::fs::write(out, jpeg)?)
 }

@@ -29,7 +29,7 @@ impl RecordedTrace {
 /// Reads a little-endian f8 NumPy array (`.npy`, no extension needed): its shape and values.
 pub fn read_npy_f8(path: &Path) -> Result<(Vec<usize>, Vec<f64>), SimError> {
     let err = |why: String| SimError::Data { path: path.to_owned(), why };
-    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    let bytes = std::fs::read(path).map_err(|source| SimError::DataIo { path: path.to_owned(), source })?;
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(err("not a NumPy .npy file".into()));
     }

@@ -204,10 +204,10 @@ pub fn line_offset_at(road: &Road, cam: &CameraPose, line_lat: f64, x: f64) -> f
 }
 
 /// Encodes a grey-scale frame as JPEG (quality 90).
-pub fn encode_jpeg(pixels: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
+pub fn encode_jpeg(pixels: &[u8], width: u32, height: u32) -> Result<Vec<u8>, jpeg_encoder::EncodingError> {
     let mut out = Vec::new();
     let enc = jpeg_encoder::Encoder::new(&mut out, 90);
-    enc.encode(pixels, width as u16, height as u16, jpeg_encoder::ColorType::Luma).map_err(|e| e.to_string())?;
+    enc.encode(pixels, width as u16, height as u16, jpeg_encoder::ColorType::Luma)?;
     Ok(out)
 }
 

@@ -172,7 +172,7 @@ fn build_road(cfg: &SimConfig, min_length_m: f64) -> Result<(Road, Speed), SimEr
         RoadSpec::Straight => (Road::straight(length, cfg.lane_width_m), Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS))),
         RoadSpec::Curved { curvature_per_m } => {
             if curvature_per_m.abs() > 0.02 {
-                return Err(SimError::Config(format!("curvature {curvature_per_m} 1/m is not a highway curve (radius under 50 m)")));
+                return Err(SimError::Config { setting: "curvature_per_m", why: format!("{curvature_per_m} 1/m is not a highway curve (radius under 50 m)") });
             }
             (Road::curved(length, cfg.lane_width_m, 100.0, 60.0, *curvature_per_m), Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS)))
         }
@@ -189,26 +189,27 @@ fn build_road(cfg: &SimConfig, min_length_m: f64) -> Result<(Road, Speed), SimEr
 }
 
 fn validate(cfg: &SimConfig) -> Result<(), SimError> {
-    let bad = |what: String| Err(SimError::Config(what));
+    let bad = |setting: &'static str, why: String| Err(SimError::Config { setting, why });
     if !(cfg.duration_s > 0.0 && cfg.duration_s <= 3600.0) {
-        return bad(format!("duration {} s is not in (0, 3600]", cfg.duration_s));
+        return bad("duration_s", format!("{} s is not in (0, 3600]", cfg.duration_s));
     }
     if let Some(v) = cfg.speed_mps
-        && !(1.0..=60.0).contains(&v) {
-            return bad(format!("speed {v} m/s is not in [1, 60]"));
-        }
+        && !(1.0..=60.0).contains(&v)
+    {
+        return bad("speed_mps", format!("{v} m/s is not in [1, 60]"));
+    }
     if !(2.5..=5.0).contains(&cfg.lane_width_m) {
-        return bad(format!("lane width {} m is not in [2.5, 5]", cfg.lane_width_m));
+        return bad("lane_width_m", format!("{} m is not in [2.5, 5]", cfg.lane_width_m));
     }
     if cfg.perception.grid_m.len() < 4 {
-        return bad("the perception grid needs at least 4 points".into());
+        return bad("grid", "the perception grid needs at least 4 points".into());
     }
     if let Some(a) = &cfg.attack {
         if !(0.0..=1.0).contains(&a.strength) {
-            return bad(format!("attack strength {} is not in 0..1", a.strength));
+            return bad("attack_strength", format!("{} is not in 0..1", a.strength));
         }
         if !(a.patch_length_m > 0.0 && a.patch_start_m >= 0.0) {
-            return bad("the patch needs a positive length and a start at or after the start position".into());
+            return bad("patch", "the patch needs a positive length and a start at or after the start position".into());
         }
     }
     Ok(())
@@ -225,7 +226,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let (road, speed) = build_road(cfg, cfg.duration_s * v_max)?;
     if let Speed::Recorded(trace) = &speed
         && cfg.duration_s > trace.duration_s + 1e-6 {
-            return Err(SimError::Config(format!("the recorded trace lasts {:.1} s, less than the {} s asked", trace.duration_s, cfg.duration_s)));
+            return Err(SimError::Config { setting: "duration_s", why: format!("the recorded trace lasts {:.1} s, less than the {} s asked", trace.duration_s, cfg.duration_s) });
         }
     let speed_at = |t: f64| match &speed {
         Speed::Constant(v) => *v,
@@ -246,7 +247,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let renderer = (cfg.camera || cfg.neural.is_some()).then(|| Renderer::new(camera));
     let scene = scene_of(cfg.seed);
     let mut model = match &cfg.neural {
-        Some(n) => Some((alc_perceive::LaneModel::load(&n.model).map_err(|e| SimError::Config(e.to_string()))?, n.mc)),
+        Some(n) => Some((alc_perceive::LaneModel::load(&n.model).map_err(SimError::Model)?, n.mc)),
         None => None,
     };
     let frames = (cfg.duration_s / FRAME_S).round() as usize;
@@ -261,7 +262,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         let proj = road.project(s.x_m, s.y_m, hint);
         hint = Some(proj.index);
         if proj.s_m > road.length_m() - 250.0 {
-            return Err(SimError::Config(format!("the road ends at {:.0} m; shorten the drive", road.length_m())));
+            return Err(SimError::Config { setting: "duration_s", why: format!("the road ends at {:.0} m; shorten the drive", road.length_m()) });
         }
         // The camera sits left of the car's centre line: OpenPilot adds its offset to the
         // lines' offsets to refer them to the car.
@@ -271,7 +272,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         let rendered = renderer.as_ref().map(|r| alc_perceive::GrayImage { width: r.camera.width_px, height: r.camera.height_px, pixels: r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s) });
         let (frame, truth) = match (&mut model, &rendered) {
             (Some((m, mc)), Some(img)) => {
-                let out = m.perceive(img, mc, k as u64).map_err(|e| SimError::Config(format!("neural perception at frame {k}: {e}")))?;
+                let out = m.perceive(img, mc, k as u64).map_err(|source| SimError::Perception { frame: k as u64, t_s, source })?;
                 let intensity = cfg.attack.as_ref().map_or(0.0, |a| patch_in_view(a, cam.s_m));
                 (out.to_perception(&m.info.lookahead_m, t, k as u64), FrameTruth { attack_intensity: intensity })
             }
@@ -279,7 +280,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         };
         let image = match &rendered {
             Some(img) => {
-                let data = encode_jpeg(&img.pixels, img.width, img.height).map_err(|e| SimError::Config(format!("JPEG encoding: {e}")))?;
+                let data = encode_jpeg(&img.pixels, img.width, img.height).map_err(|source| SimError::Encode { frame: k as u64, source })?;
                 Some(ImageHeader { header: Header { stamp: t, frame_id: "camera_front".into() }, format: "jpeg".into(), data_len: data.len(), data })
             }
             None => None,
