@@ -297,7 +297,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     opts.fail_on.sort();
     opts.fail_on.dedup();
     opts.validate().map_err(Failure::input)?;
-    let (logs, skipped) = expand_inputs(&a.inputs).map_err(|e| Failure::input(anyhow!(e)))?;
+    let (logs, skipped) = expand_inputs(&a.inputs).map_err(Failure::input)?;
     if logs.is_empty() {
         return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
     }

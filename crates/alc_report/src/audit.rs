@@ -127,7 +127,7 @@ const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
 
 /// Expands files, directories (recursively; a directory with `metadata.yaml` is one ROS 2 bag)
 /// and glob patterns into logs, in a stable order. Returns the logs and the skipped entries.
-pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), String> {
+pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), ReportError> {
     let mut logs = Vec::new();
     let mut skipped = Vec::new();
     for input in inputs {
@@ -137,18 +137,18 @@ pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), S
             continue;
         }
         if input.contains(['*', '?', '[']) {
-            let paths = glob::glob(input).map_err(|e| format!("bad glob `{input}`: {e}"))?;
+            let paths = glob::glob(input).map_err(|source| ReportError::Glob { pattern: input.clone(), source })?;
             let mut matched: Vec<PathBuf> = paths.filter_map(Result::ok).collect();
             matched.sort();
             if matched.is_empty() {
-                return Err(format!("`{input}` matches no file"));
+                return Err(ReportError::NoInput { input: input.clone(), why: "matches no file" });
             }
             for m in matched {
                 collect(&m, true, &mut logs, &mut skipped);
             }
             continue;
         }
-        return Err(format!("`{input}` does not exist"));
+        return Err(ReportError::NoInput { input: input.clone(), why: "does not exist" });
     }
     let mut seen = std::collections::BTreeSet::new();
     logs.retain(|p| seen.insert(p.clone()));

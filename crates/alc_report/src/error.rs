@@ -20,6 +20,14 @@ pub enum ReportError {
     },
     #[error("cannot write JSON")]
     Json(#[from] serde_json::Error),
+    #[error("bad glob `{pattern}`")]
+    Glob {
+        pattern: String,
+        #[source]
+        source: glob::PatternError,
+    },
+    #[error("`{input}` {why}")]
+    NoInput { input: String, why: &'static str },
     #[error("`--policy-pipeline {pipeline}` is not replayed (replayed: {replayed})")]
     Policy { pipeline: alc_analyze::Pipeline, replayed: String },
 }
