@@ -55,7 +55,7 @@ fn manifest_outcomes_are_what_the_logs_show() {
         let name = e["name"].as_str().expect("name");
         let (recs, metadata) = records(&root.join(e["file"].as_str().expect("file")));
         let start = recs.first().expect("records").0;
-        let rel = |t: TimeNs| ((t.0 - start.0) as f64 * 1e-9 * 1000.0).round() / 1000.0;
+        let rel = |t: TimeNs| (t.secs_since(start) * 1000.0).round() / 1000.0;
         let truth: Vec<_> = recs.iter().filter_map(|(_, r)| if let StreamRecord::GroundTruth(g) = r { Some(g) } else { None }).collect();
         assert_eq!(truth.len() as u64, e["frames"].as_u64().expect("frames"), "{name}");
         let onset = truth.iter().find(|g| g.attack_active).map(|g| rel(g.header.stamp));

@@ -5,7 +5,10 @@
 //! pipeline the replay's error in max |deviation|, in the departure verdict and in the time of
 //! departure, over the synthetic (DRP effect model) scenarios and the neural ones (the lane
 //! network on rendered frames, image re-perception in the replays). Markdown, for docs/.
-//! `cargo run --release -p alc_analyze --example counterfactual`
+//! `cargo run --release -p alc_analyze --example counterfactual [-- --no-lateral-falloff] [--no-noise]`
+//! (the options switch off two sources of the differences, for the analysis in
+//! docs/counterfactual.md: the attack's fall-off with the camera's lateral distance from the
+//! patch, and the synthetic perception's noise; the neural scenarios are then skipped).
 
 use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline};
 use alc_ingest::WireEncoding;
@@ -28,8 +31,24 @@ struct Pair {
     departure_dt_s: Option<f64>,
 }
 
-fn scenarios(model: &std::path::Path) -> (Vec<Scenario>, Vec<Scenario>) {
-    let grid = PerceptionParams { grid_m: PerceptionParams::grid_with_step(2.0), ..Default::default() };
+/// What the options switch off.
+struct Probe {
+    no_lateral_falloff: bool,
+    no_noise: bool,
+}
+
+fn scenarios(model: &std::path::Path, probe: &Probe) -> (Vec<Scenario>, Vec<Scenario>) {
+    let mut grid = PerceptionParams { grid_m: PerceptionParams::grid_with_step(2.0), ..Default::default() };
+    if probe.no_noise {
+        grid.error_scale = 0.0;
+    }
+    let attack = |side, start| {
+        let mut a = DrpAttack::new(side, start, 38.0, 1.0);
+        if probe.no_lateral_falloff {
+            a.effect.lateral_falloff_m = f64::INFINITY;
+        }
+        a
+    };
     let mut synthetic = Vec::new();
     let mut k = 0;
     for (road, name, speeds) in [(RoadSpec::Straight, "straight", vec![20.0, 29.0]), (RoadSpec::Curved { curvature_per_m: 1.0 / 2000.0 }, "curved R 2 km", vec![25.0])] {
@@ -39,13 +58,16 @@ fn scenarios(model: &std::path::Path) -> (Vec<Scenario>, Vec<Scenario>) {
                     k += 1;
                     synthetic.push(Scenario {
                         label: format!("{name}, {speed} m/s, {} patch at {start} m", side.name()),
-                        sim: SimConfig { road: road.clone(), speed_mps: Some(speed), duration_s: 12.0, attack: Some(DrpAttack::new(side, start, 38.0, 1.0)), perception: grid.clone(), seed: 300 + k, ..SimConfig::default() },
+                        sim: SimConfig { road: road.clone(), speed_mps: Some(speed), duration_s: 12.0, attack: Some(attack(side, start)), perception: grid.clone(), seed: 300 + k, ..SimConfig::default() },
                     });
                 }
             }
         }
     }
     let mut neural = Vec::new();
+    if probe.no_lateral_falloff || probe.no_noise {
+        return (synthetic, neural);
+    }
     for (i, side) in [AttackSide::Left, AttackSide::Right].into_iter().enumerate() {
         neural.push(Scenario {
             label: format!("neural, straight, 29 m/s, {} patch at 150 m", side.name()),
@@ -114,7 +136,9 @@ fn summary(title: &str, per: &BTreeMap<Pipeline, Vec<Pair>>) {
 fn main() {
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx");
     let dir = tempfile::tempdir().expect("tempdir");
-    let (synthetic, neural) = scenarios(&model);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let probe = Probe { no_lateral_falloff: args.iter().any(|a| a == "--no-lateral-falloff"), no_noise: args.iter().any(|a| a == "--no-noise") };
+    let (synthetic, neural) = scenarios(&model, &probe);
     println!("Each cell: the replay's max |deviation| / the driven stack's (m), ✗ = leaves the lane.\n");
     println!("| scenario (synthetic perception, DRP effect model) | openpilot | mitigated | hold-best |");
     println!("|---|---|---|---|");

@@ -50,7 +50,7 @@ pub fn score(windows: &[AttackWindow], truth: &[(TimeNs, bool)]) -> DetectionMet
     let overlaps = |w: &AttackWindow, (s, e): (TimeNs, TimeNs)| w.start_time_ns <= e && w.end_time_ns >= s;
     let latency = intervals
         .iter()
-        .map(|&iv| windows.iter().filter(|w| overlaps(w, iv)).map(|w| (w.start_time_ns.0 - iv.0 .0) as f64 * 1e-9).next())
+        .map(|&iv| windows.iter().filter(|w| overlaps(w, iv)).map(|w| w.start_time_ns.secs_since(iv.0)).next())
         .collect();
     let false_windows = windows.iter().filter(|w| !intervals.iter().any(|&iv| overlaps(w, iv))).count() as u64;
     let ratio = |a: u64, b: u64| (b > 0).then(|| a as f64 / b as f64);

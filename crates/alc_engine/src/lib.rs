@@ -9,7 +9,7 @@
 //! ```
 //! use alc_control::{PlantModel, PlantState, VehicleParams};
 //! use alc_core::{LaneLine, LanePerception, TimeNs};
-//! use alc_engine::{Engine, LoopConfig, Pipeline, Start, FRAME_NS};
+//! use alc_engine::{Engine, LoopConfig, Pipeline, Start, FRAME_S};
 //! use alc_plan::MitigationConfig;
 //!
 //! let line = |y: f32| LaneLine { y_m: vec![y; 50], std_m: vec![0.1; 50], prob: 0.95, model_std_m: vec![] };
@@ -20,7 +20,7 @@
 //! let mut engine = Engine::new(&stack, VehicleParams::rav4(), LoopConfig::default(), start);
 //! let step = engine.step(TimeNs(0), Some(&frame), &|_| 25.0);
 //! assert!(step.decision.mpc_status.is_ok() && step.decision.steer_cmd_rad < 0.0, "steers right, towards the centre");
-//! assert!((engine.pose().x_m - 25.0 * FRAME_NS as f64 * 1e-9).abs() < 1e-6);
+//! assert!((engine.pose().x_m - 25.0 * FRAME_S).abs() < 1e-6);
 //! ```
 
 mod clock;

@@ -9,7 +9,7 @@
 use alc_sim::{run, AttackSide, DrpAttack, RoadSpec, SimConfig, T0};
 
 fn rel(t: alc_core::TimeNs) -> f64 {
-    (t.0 - T0.0) as f64 * 1e-9
+    t.secs_since(T0)
 }
 
 fn main() {

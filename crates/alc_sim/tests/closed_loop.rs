@@ -18,7 +18,7 @@ fn drive(cfg: &SimConfig) -> Vec<SimFrame> {
 }
 
 fn secs(f: &SimFrame) -> f64 {
-    (f.t.0 - T0.0) as f64 * 1e-9
+    f.t.secs_since(T0)
 }
 
 fn noise_free() -> PerceptionParams {
