@@ -177,3 +177,26 @@ fn a_model_without_dropout_inputs_is_refused_with_what_is_needed() {
     let err = LaneModel::load(&dir.join("missing.onnx")).expect_err("refused").to_string();
     assert!(err.contains("missing.onnx"), "{err}");
 }
+
+#[test]
+fn the_rust_forward_pass_of_the_committed_weights_is_onnx_runtimes() {
+    // The white-box attacker differentiates alc_perceive::LaneNet; it must be the network the
+    // stack runs through ONNX Runtime.
+    let net = alc_perceive::LaneNet::from_onnx(&repo_root().join("fixtures/model/lane_mlp.onnx")).expect("weights");
+    let mut m = model();
+    let (imgs, _) = frames();
+    let off = McDropout { samples: 0, ..McDropout::default() };
+    let mut worst = 0.0f32;
+    for img in &imgs {
+        let ort = m.perceive(img, &off, 0).expect("perceives");
+        let pass = net.forward(&m.preprocess(img).expect("preprocesses"));
+        for l in 0..3 {
+            for j in 0..net.k {
+                worst = worst.max((pass.mean[l * net.k + j] - ort.mean[l][j]).abs());
+                worst = worst.max((pass.std[l * net.k + j] - ort.std[l][j]).abs());
+            }
+            worst = worst.max((pass.prob[l] - ort.prob[l]).abs());
+        }
+    }
+    assert!(worst < 1e-4, "largest difference {worst}");
+}

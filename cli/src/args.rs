@@ -506,6 +506,11 @@ pub struct SimulateArgs {
     /// Attack strength 0..1.
     #[arg(long, value_name = "K")]
     pub attack_strength: Option<f64>,
+    /// Draw this patch texture (a grey PNG, e.g. fixtures/patches/*.png, with its JSON sidecar)
+    /// over the patch's footprint instead of the hand-made patch; implies `--attack drp`, and
+    /// the footprint is the texture's size.
+    #[arg(long, value_name = "PNG")]
+    pub patch_texture: Option<PathBuf>,
     /// Seed of everything random in the drive (perception noise, scene).
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,

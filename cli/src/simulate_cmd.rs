@@ -38,7 +38,8 @@ pub fn config(a: &SimulateArgs) -> Result<SimConfig, Failure> {
         cfg.perception.grid_m = PerceptionParams::grid_with_step(step);
     }
     let attack_given = a.attack_side.is_some() || a.patch_start_m.is_some() || a.patch_length_m.is_some() || a.attack_strength.is_some();
-    match a.attack {
+    let attack = if a.patch_texture.is_some() && a.attack.is_none() { Some(AttackArg::Drp) } else { a.attack };
+    match attack {
         Some(AttackArg::Drp) => {
             let d = DrpAttack::default();
             let side = match a.attack_side {
@@ -46,9 +47,23 @@ pub fn config(a: &SimulateArgs) -> Result<SimConfig, Failure> {
                 Some(SideArg::Right) => AttackSide::Right,
                 None => d.side,
             };
-            cfg.attack = Some(DrpAttack::new(side, a.patch_start_m.unwrap_or(d.patch_start_m), a.patch_length_m.unwrap_or(d.patch_length_m), a.attack_strength.unwrap_or(d.strength)));
+            let mut attack = DrpAttack::new(side, a.patch_start_m.unwrap_or(d.patch_start_m), a.patch_length_m.unwrap_or(d.patch_length_m), a.attack_strength.unwrap_or(d.strength));
+            if let Some(path) = &a.patch_texture {
+                let (texture, _) = alc_sim::PatchTexture::load(path, alc_sim::PatchTexture::DEFAULT_TEXEL_M).map_err(Failure::input)?;
+                if let Some(len) = a.patch_length_m
+                    && (len - texture.length_m()).abs() > texture.texel_m / 2.0
+                {
+                    return Err(Failure::input(anyhow::anyhow!("`{}` covers {:.2} m of road, --patch-length-m says {len} m", path.display(), texture.length_m())));
+                }
+                attack.patch_length_m = texture.length_m();
+                attack.patch_width_m = texture.width_m();
+                attack.texture = Some(std::sync::Arc::new(texture));
+            }
+            cfg.attack = Some(attack);
         }
-        Some(AttackArg::None) | None if attack_given => return Err(Failure::input(anyhow::anyhow!("--attack-side, --patch-start-m, --patch-length-m and --attack-strength need --attack drp"))),
+        Some(AttackArg::None) | None if attack_given || a.patch_texture.is_some() => {
+            return Err(Failure::input(anyhow::anyhow!("--attack-side, --patch-start-m, --patch-length-m, --attack-strength and --patch-texture need --attack drp")));
+        }
         Some(AttackArg::None) | None => cfg.attack = None,
     }
     if let Some(p) = a.plant {

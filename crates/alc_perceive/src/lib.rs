@@ -15,9 +15,11 @@
 mod error;
 mod image;
 mod model;
+mod net;
 pub mod runtime;
 
 pub use error::PerceiveError;
 pub use image::{decode, warp, GrayImage};
-pub use model::{dropout_masks, LaneModel, McDropout, ModelInfo, NeuralOutput};
+pub use model::{dropout_masks, preprocess, preprocess_backward, LaneModel, McDropout, ModelInfo, NeuralOutput, CROP_TOP_ROWS, FRAME_HEIGHT_PX, FRAME_WIDTH_PX, POOL};
+pub use net::{LaneNet, NetPass, OutputGrad};
 

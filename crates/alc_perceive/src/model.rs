@@ -17,6 +17,49 @@ use ort::value::Tensor;
 use sha2::{Digest, Sha256};
 use std::path::Path;
 
+/// The lane model's input contract (`scripts/train_lane_model.py`): 160×80 grey frames, the
+/// rows from `CROP_TOP_ROWS` down, `POOL`×`POOL` mean-pooled, `v/255 − 0.5`.
+pub const FRAME_WIDTH_PX: u32 = 160;
+pub const FRAME_HEIGHT_PX: u32 = 80;
+pub const CROP_TOP_ROWS: u32 = 20;
+pub const POOL: u32 = 2;
+
+/// The network input of a frame of the contract's size: rows `CROP_TOP_ROWS..`, `POOL`×`POOL`
+/// mean, `v/255 − 0.5` (row-major over the pooled blocks).
+pub fn preprocess(img: &GrayImage) -> Vec<f32> {
+    let (w, p) = (img.width as usize, POOL as usize);
+    let mut out = Vec::with_capacity((img.height.saturating_sub(CROP_TOP_ROWS) as usize / p) * (w / p));
+    for by in (CROP_TOP_ROWS as usize..img.height as usize).step_by(p) {
+        for bx in (0..w).step_by(p) {
+            let mut sum = 0.0f32;
+            for dy in 0..p {
+                for dx in 0..p {
+                    sum += f32::from(img.pixels[(by + dy) * w + bx + dx]);
+                }
+            }
+            out.push(sum / (p * p) as f32 / 255.0 - 0.5);
+        }
+    }
+    out
+}
+
+/// `∂J/∂pixel` (pixel brightness 0..1) from `∂J/∂input` of [`preprocess`]: each pixel of a
+/// pooled block gets a `1/POOL²` share; the cropped rows get none.
+pub fn preprocess_backward(d_input: &[f64], width_px: u32, height_px: u32) -> Vec<f64> {
+    let (w, p) = (width_px as usize, POOL as usize);
+    let blocks_per_row = w / p;
+    let mut out = vec![0.0; w * height_px as usize];
+    for (v, row) in out.chunks_exact_mut(w).enumerate().skip(CROP_TOP_ROWS as usize) {
+        let br = (v - CROP_TOP_ROWS as usize) / p;
+        for (u, px) in row.iter_mut().enumerate() {
+            if let Some(d) = d_input.get(br * blocks_per_row + u / p) {
+                *px = d / (p * p) as f64;
+            }
+        }
+    }
+    out
+}
+
 /// Monte Carlo dropout settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
@@ -165,10 +208,10 @@ impl LaneModel {
             input_len,
             dropout_inputs,
             dropout_rate_trained: rate,
-            crop_top_rows: 20,
-            pool: 2,
-            frame_width_px: 160,
-            frame_height_px: 80,
+            crop_top_rows: CROP_TOP_ROWS,
+            pool: POOL,
+            frame_width_px: FRAME_WIDTH_PX,
+            frame_height_px: FRAME_HEIGHT_PX,
             // The library's version, not its path: reports stay identical across checkouts.
             runtime: format!("ONNX Runtime {} via ort 2.0.0-rc.15 (load-dynamic)", crate::runtime::ORT_VERSION),
         };
@@ -179,26 +222,13 @@ impl LaneModel {
         Ok(LaneModel { session, info })
     }
 
-    /// The network input of a frame: rows `crop_top..`, `pool`×`pool` mean, `v/255 − 0.5`.
+    /// The network input of a frame ([`preprocess`]), checking its size.
     pub fn preprocess(&self, img: &GrayImage) -> Result<Vec<f32>, PerceiveError> {
         let i = &self.info;
         if (img.width, img.height) != (i.frame_width_px, i.frame_height_px) {
             return Err(PerceiveError::FrameSize { want_width: i.frame_width_px, want_height: i.frame_height_px, width: img.width, height: img.height });
         }
-        let (w, p) = (img.width as usize, i.pool as usize);
-        let mut out = Vec::with_capacity(i.input_len);
-        for by in (i.crop_top_rows as usize..img.height as usize).step_by(p) {
-            for bx in (0..w).step_by(p) {
-                let mut sum = 0.0f32;
-                for dy in 0..p {
-                    for dx in 0..p {
-                        sum += f32::from(img.pixels[(by + dy) * w + bx + dx]);
-                    }
-                }
-                out.push(sum / (p * p) as f32 / 255.0 - 0.5);
-            }
-        }
-        Ok(out)
+        Ok(preprocess(img))
     }
 
     /// Runs the network on a batch: `inputs` rows and per-row masks (one `Vec` per mask input).

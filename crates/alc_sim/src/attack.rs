@@ -23,7 +23,9 @@
 //! OpenPilot (departure about 1 s after the effect sets in, 0.8–1.5 m deviation at full
 //! strength), never against the mitigation.
 
+use crate::texture::PatchTexture;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Which side the patch pulls the car towards.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -86,7 +88,7 @@ impl Default for DrpEffect {
 }
 
 /// A DRP-style patch on the road.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DrpAttack {
     pub side: AttackSide,
     /// Road arc length from the start position to the patch's near edge, m.
@@ -98,6 +100,10 @@ pub struct DrpAttack {
     /// 0..1: how strongly the patch acts.
     pub strength: f64,
     pub effect: DrpEffect,
+    /// The patch as a texture drawn over its footprint (an optimised patch); `None`: the
+    /// hand-made look (rendered frames) or the effect model (synthetic perception).
+    #[serde(skip)]
+    pub texture: Option<Arc<PatchTexture>>,
 }
 
 impl Default for DrpAttack {
@@ -110,7 +116,13 @@ impl Default for DrpAttack {
 
 impl DrpAttack {
     pub fn new(side: AttackSide, patch_start_m: f64, patch_length_m: f64, strength: f64) -> Self {
-        DrpAttack { side, patch_start_m, patch_length_m, patch_width_m: 5.7, patch_lateral_m: 0.0, strength, effect: DrpEffect::default() }
+        DrpAttack { side, patch_start_m, patch_length_m, patch_width_m: 5.7, patch_lateral_m: 0.0, strength, effect: DrpEffect::default(), texture: None }
+    }
+
+    /// The texel of the attack's texture under road point (`s`, `lat`), if it has one there.
+    pub fn texel_at(&self, s: f64, lat: f64) -> Option<usize> {
+        let t = self.texture.as_deref()?;
+        t.texel(s - self.patch_start_m, self.patch_lateral_m + self.patch_width_m / 2.0 - lat)
     }
 
     /// Intensity seen from a camera at road arc length `s_cam` and lateral offset `lat_cam`.

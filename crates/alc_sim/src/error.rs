@@ -15,6 +15,8 @@ pub enum SimError {
     },
     #[error("scenario data `{}`: {why}", path.display())]
     Data { path: PathBuf, why: String },
+    #[error("patch texture `{}`: {why}", path.display())]
+    Texture { path: PathBuf, why: String },
     /// The lane network cannot be used (the runtime, the model file or its contract).
     #[error(transparent)]
     Model(alc_perceive::PerceiveError),

@@ -19,9 +19,11 @@ mod perception;
 pub mod render;
 mod rng;
 mod sim;
+mod texture;
 
 pub use attack::{smoothstep, AttackSide, DrpAttack, DrpEffect};
 pub use error::SimError;
 pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
 pub use rng::Rng;
+pub use texture::{PatchTexture, TextureInfo, PAINT_BRIGHTNESS};
 pub use sim::{patch_in_view, provenance, run, scene_of, simulate_to_log, topics, NeuralPerception, RoadSpec, SimConfig, SimFrame, SimSummary, PERCEPTION_LATENCY_S, T0};

@@ -11,6 +11,7 @@
 
 use crate::attack::{AttackSide, DrpAttack};
 use crate::perception::CameraPose;
+use crate::texture::PAINT_BRIGHTNESS;
 use alc_world::{Camera, Road};
 
 /// Per-drive look of the scene.
@@ -88,45 +89,177 @@ impl Renderer {
     pub fn render(&self, road: &Road, cam: &CameraPose, scene: &Scene, attack: Option<&DrpAttack>, t_s: f64) -> Vec<u8> {
         let (w, h) = (self.camera.width_px as usize, self.camera.height_px as usize);
         let wsub = w * SUB as usize;
-        let (sin, cos) = cam.yaw_rad.sin_cos();
-        let light = scene.gain * (1.0 + scene.drift * (std::f64::consts::TAU * t_s / scene.drift_period_s).sin());
-        let half = road.lane_width_m / 2.0;
+        let view = View::new(road, cam, scene, attack, t_s);
+        let texture = attack.and_then(|a| a.texture.as_deref());
         let mut acc = vec![0.0f64; w * h];
-        for (k, ray) in self.rays.iter().enumerate() {
+        for k in 0..self.rays.len() {
             let (row, col) = (k / wsub, k % wsub);
-            let value = match ray {
-                None => {
-                    // Sky: brighter towards the top.
-                    let vf = row as f64 / (h as f64 * f64::from(SUB));
-                    (0.78 - 0.25 * vf) * light
-                }
-                Some((xe, ye)) => {
-                    let (px, py) = (cam.x_m + xe * cos - ye * sin, cam.y_m + xe * sin + ye * cos);
-                    // Newton onto the centre line from the forward distance.
-                    let mut s = cam.s_m + xe;
-                    let mut lat = 0.0;
-                    for _ in 0..3 {
-                        let c = road.at(s);
-                        let (dx, dy) = (px - c.x_m, py - c.y_m);
-                        let (hs, hc) = c.heading_rad.sin_cos();
-                        let along = dx * hc + dy * hs;
-                        lat = -dx * hs + dy * hc;
-                        s += along;
-                        if along.abs() < 1e-3 {
-                            break;
-                        }
-                    }
-                    let dist = xe.hypot(*ye);
-                    let g = shade(road, s, lat, half, scene, attack) * light;
-                    // Haze: towards the sky's brightness with distance.
-                    let haze = (-dist / 180.0).exp();
-                    g * haze + 0.62 * light * (1.0 - haze)
-                }
+            let value = match self.trace(k, &view) {
+                Ray::Fixed(v) => v,
+                Ray::Patch { texel, base, light, haze } => textured(base, texture.map_or(0.0, |t| f64::from(t.delta[texel])), light, haze),
             };
             acc[(row / SUB as usize) * w + col / SUB as usize] += value;
         }
         let n = f64::from(SUB * SUB);
         acc.iter().map(|&v| (v / n * 255.0).round().clamp(0.0, 255.0) as u8).collect()
+    }
+
+    /// The frame as a function of the attack's patch texture (its grid and placement; the
+    /// texture's values are not used): every subsample that sees the patch is kept as
+    /// `(pixel, texel, base, light, haze)`, the rest summed per pixel. [`FrameParts::compose`]
+    /// with a texture gives exactly what [`Renderer::render`] draws with it.
+    pub fn render_parts(&self, road: &Road, cam: &CameraPose, scene: &Scene, attack: &DrpAttack, t_s: f64) -> FrameParts {
+        let (w, h) = (self.camera.width_px as usize, self.camera.height_px as usize);
+        let wsub = w * SUB as usize;
+        let view = View::new(road, cam, scene, Some(attack), t_s);
+        let mut fixed = vec![0.0f64; w * h];
+        let mut patch = Vec::new();
+        for k in 0..self.rays.len() {
+            let pixel = (k / wsub / SUB as usize) * w + (k % wsub) / SUB as usize;
+            match self.trace(k, &view) {
+                Ray::Fixed(v) => fixed[pixel] += v,
+                Ray::Patch { texel, base, light, haze } => patch.push(PatchSample { pixel: pixel as u32, texel: texel as u32, base, light, haze }),
+            }
+        }
+        FrameParts { width: w as u32, height: h as u32, subsamples: SUB * SUB, fixed, patch }
+    }
+
+    /// What subsample `k` sees.
+    fn trace(&self, k: usize, v: &View<'_>) -> Ray {
+        let h = self.camera.height_px as usize;
+        let wsub = self.camera.width_px as usize * SUB as usize;
+        let (light, cam, road) = (v.light, v.cam, v.road);
+        match self.rays[k] {
+            None => {
+                // Sky: brighter towards the top.
+                let vf = (k / wsub) as f64 / (h as f64 * f64::from(SUB));
+                Ray::Fixed((0.78 - 0.25 * vf) * light)
+            }
+            Some((xe, ye)) => {
+                let (sin, cos) = v.sin_cos;
+                let (px, py) = (cam.x_m + xe * cos - ye * sin, cam.y_m + xe * sin + ye * cos);
+                // Newton onto the centre line from the forward distance.
+                let mut s = cam.s_m + xe;
+                let mut lat = 0.0;
+                for _ in 0..3 {
+                    let c = road.at(s);
+                    let (dx, dy) = (px - c.x_m, py - c.y_m);
+                    let (hs, hc) = c.heading_rad.sin_cos();
+                    let along = dx * hc + dy * hs;
+                    lat = -dx * hs + dy * hc;
+                    s += along;
+                    if along.abs() < 1e-3 {
+                        break;
+                    }
+                }
+                let dist = xe.hypot(ye);
+                // Haze: towards the sky's brightness with distance.
+                let haze = (-dist / 180.0).exp();
+                if let Some(a) = v.textured
+                    && let Some(texel) = a.texel_at(s, lat)
+                {
+                    let base = shade(road, s, lat, v.half, v.scene, None) * dirt(v.scene.texture_seed, s, lat);
+                    return Ray::Patch { texel, base, light, haze };
+                }
+                let g = shade(road, s, lat, v.half, v.scene, v.attack) * light;
+                Ray::Fixed(g * haze + 0.62 * light * (1.0 - haze))
+            }
+        }
+    }
+}
+
+/// A frame's view: what every subsample's trace shares.
+struct View<'a> {
+    road: &'a Road,
+    cam: &'a CameraPose,
+    scene: &'a Scene,
+    /// The attack drawn by the procedural (hand-made) look, if any.
+    attack: Option<&'a DrpAttack>,
+    /// The attack drawn as a texture, if it has one.
+    textured: Option<&'a DrpAttack>,
+    light: f64,
+    half: f64,
+    sin_cos: (f64, f64),
+}
+
+impl<'a> View<'a> {
+    fn new(road: &'a Road, cam: &'a CameraPose, scene: &'a Scene, attack: Option<&'a DrpAttack>, t_s: f64) -> Self {
+        let light = scene.gain * (1.0 + scene.drift * (std::f64::consts::TAU * t_s / scene.drift_period_s).sin());
+        let textured = attack.filter(|a| a.texture.is_some());
+        View { road, cam, scene, attack: if textured.is_some() { None } else { attack }, textured, light, half: road.lane_width_m / 2.0, sin_cos: cam.yaw_rad.sin_cos() }
+    }
+}
+
+/// What one subsample sees: a fixed brightness, or a point of the textured patch.
+enum Ray {
+    Fixed(f64),
+    Patch { texel: usize, base: f64, light: f64, haze: f64 },
+}
+
+/// A textured patch point's brightness: the dirty base plus the texture's δ, never brighter
+/// than lane paint, lit and hazed like the road around it.
+fn textured(base: f64, delta: f64, light: f64, haze: f64) -> f64 {
+    (base + delta).min(PAINT_BRIGHTNESS) * light * haze + 0.62 * light * (1.0 - haze)
+}
+
+/// The dirty-asphalt base of a textured patch: the road darkened by up to 20 % in blotches.
+fn dirt(seed: u64, s: f64, lat: f64) -> f64 {
+    1.0 - 0.2 * noise(seed ^ 0xD17, s, lat, 0.8)
+}
+
+/// One subsample that sees the patch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PatchSample {
+    pub pixel: u32,
+    pub texel: u32,
+    /// The dirty base brightness there (before lighting).
+    pub base: f64,
+    pub light: f64,
+    pub haze: f64,
+}
+
+/// A frame as a function of a patch texture: `pixel = (fixed + Σ textured(base, δ[texel]))
+/// / subsamples`, in 0..1 before the 8-bit rounding.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameParts {
+    pub width: u32,
+    pub height: u32,
+    pub subsamples: u32,
+    /// Per pixel, the sum of the subsamples that do not see the patch.
+    pub fixed: Vec<f64>,
+    pub patch: Vec<PatchSample>,
+}
+
+impl FrameParts {
+    /// Pixel brightness (0..1, not yet rounded to grey levels) with perturbation `delta`.
+    pub fn brightness(&self, delta: &[f32]) -> Vec<f64> {
+        let mut acc = self.fixed.clone();
+        for p in &self.patch {
+            acc[p.pixel as usize] += textured(p.base, f64::from(delta[p.texel as usize]), p.light, p.haze);
+        }
+        let n = f64::from(self.subsamples);
+        acc.iter_mut().for_each(|v| *v /= n);
+        acc
+    }
+
+    /// The 8-bit frame with perturbation `delta`: what the renderer draws.
+    pub fn compose(&self, delta: &[f32]) -> Vec<u8> {
+        self.brightness(delta).iter().map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8).collect()
+    }
+
+    /// `∂J/∂δ` from `∂J/∂pixel` (pixel brightness 0..1; the rounding passed straight through,
+    /// zero where the paint limit or the 8-bit range clips).
+    pub fn texture_gradient(&self, delta: &[f32], d_pixel: &[f64], out: &mut [f64]) {
+        let bright = self.brightness(delta);
+        let n = f64::from(self.subsamples);
+        for p in &self.patch {
+            let px = p.pixel as usize;
+            let b = bright[px];
+            if !(0.0..=1.0).contains(&b) || p.base + f64::from(delta[p.texel as usize]) >= PAINT_BRIGHTNESS {
+                continue;
+            }
+            out[p.texel as usize] += d_pixel[px] * p.light * p.haze / n;
+        }
     }
 }
 
@@ -214,6 +347,7 @@ pub fn encode_jpeg(pixels: &[u8], width: u32, height: u32) -> Result<Vec<u8>, jp
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::texture::PatchTexture;
 
     #[test]
     fn lane_lines_are_painted_where_the_geometry_says() {
@@ -232,6 +366,57 @@ mod tests {
         let (u, v) = c.project(15.0, 1.8).expect("visible");
         assert!(px(u, v) < 130, "the unpainted left line {}", px(u, v));
         assert_eq!(img, r.render(&road, &cam, &scene, None, 0.0), "deterministic");
+    }
+
+    fn textured_view() -> (Road, Renderer, CameraPose, DrpAttack) {
+        let road = Road::straight(500.0, 3.6);
+        let r = Renderer::new(Camera::default());
+        let cam = CameraPose { x_m: 100.0, y_m: 0.06, yaw_rad: 0.0, s_m: 100.0, lateral_m: 0.06 };
+        let mut t = PatchTexture::blank(5.7, 38.0, 0.1);
+        for (i, d) in t.delta.iter_mut().enumerate() {
+            *d = ((i * 37 % 101) as f32 / 101.0) * 0.3;
+        }
+        let attack = DrpAttack { texture: Some(std::sync::Arc::new(t)), ..DrpAttack::new(AttackSide::Left, 108.0, 38.0, 1.0) };
+        (road, r, cam, attack)
+    }
+
+    #[test]
+    fn a_textured_patch_renders_as_its_linear_parts_compose() {
+        let (road, r, cam, attack) = textured_view();
+        let scene = Scene { gain: 1.1, ..Scene::default() };
+        let img = r.render(&road, &cam, &scene, Some(&attack), 0.7);
+        let parts = r.render_parts(&road, &cam, &scene, &attack, 0.7);
+        let tex = attack.texture.as_deref().expect("textured");
+        assert_eq!(parts.compose(&tex.delta), img, "one renderer: the parts are the frame");
+        assert!(parts.patch.len() > 5000, "the patch fills much of the lower image: {}", parts.patch.len());
+        // Without the perturbation the patch is the dirty base: darker than the painted texture.
+        let base = parts.compose(&vec![0.0; tex.delta.len()]);
+        assert!(base.iter().map(|&v| u64::from(v)).sum::<u64>() < img.iter().map(|&v| u64::from(v)).sum::<u64>());
+        // Rendering without a texture is the hand-made patch, not the textured one.
+        let plain = DrpAttack { texture: None, ..attack.clone() };
+        assert_ne!(r.render(&road, &cam, &scene, Some(&plain), 0.7), img);
+    }
+
+    #[test]
+    fn the_texture_gradient_matches_finite_differences_of_the_brightness() {
+        let (road, r, cam, attack) = textured_view();
+        let parts = r.render_parts(&road, &cam, &Scene::default(), &attack, 0.0);
+        let delta = attack.texture.as_deref().expect("textured").delta.clone();
+        // J = Σ w_p · brightness_p with arbitrary pixel weights.
+        let w: Vec<f64> = (0..parts.fixed.len()).map(|p| ((p * 13 % 7) as f64 - 3.0) * 0.1).collect();
+        let j = |d: &[f32]| parts.brightness(d).iter().zip(&w).map(|(b, w)| b * w).sum::<f64>();
+        let mut grad = vec![0.0; delta.len()];
+        parts.texture_gradient(&delta, &w, &mut grad);
+        let seen: Vec<usize> = parts.patch.iter().map(|p| p.texel as usize).collect();
+        for &t in seen.iter().step_by(997).take(15) {
+            let h = 1e-3f32;
+            let (mut dp, mut dm) = (delta.clone(), delta.clone());
+            dp[t] += h;
+            dm[t] -= h;
+            // The step actually taken in f32.
+            let fd = (j(&dp) - j(&dm)) / (f64::from(dp[t]) - f64::from(dm[t]));
+            assert!((fd - grad[t]).abs() < 1e-6 * (1.0 + fd.abs()), "texel {t}: {} vs {fd}", grad[t]);
+        }
     }
 
     #[test]

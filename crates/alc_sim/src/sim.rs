@@ -96,6 +96,12 @@ impl SimConfig {
     /// highway speed.
     pub const DEFAULT_SPEED_MPS: f64 = 29.0;
 
+    /// The road the drive is on (long enough for the drive at any speed up to 40 m/s).
+    pub fn road(&self) -> Result<Road, SimError> {
+        let v_max = self.speed_mps.unwrap_or(40.0).max(40.0);
+        build_road(self, self.duration_s * v_max).map(|(road, _)| road)
+    }
+
     /// |offset from the lane centre| beyond which the car has left its lane, m.
     pub fn departure_threshold_m(&self) -> f64 {
         alc_world::departure_threshold_m(self.lane_width_m, self.vehicle.width_m)
@@ -122,6 +128,8 @@ pub struct SimFrame {
     pub attack_intensity: f64,
     /// The rendered camera frame (JPEG), with `SimConfig::camera` or neural perception.
     pub image: Option<ImageHeader>,
+    /// Where the camera was (world pose and place on the road).
+    pub camera: CameraPose,
 }
 
 impl SimFrame {
@@ -210,6 +218,17 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
         }
         if !(a.patch_length_m > 0.0 && a.patch_start_m >= 0.0) {
             return bad("patch", "the patch needs a positive length and a start at or after the start position".into());
+        }
+        if !(a.patch_width_m > 0.5 && a.patch_width_m <= 12.0 && a.patch_length_m <= 200.0) {
+            return bad("patch", format!("a {} m × {} m patch is not a road patch (width 0.5–12 m, length up to 200 m)", a.patch_width_m, a.patch_length_m));
+        }
+        if let Some(t) = &a.texture {
+            if !t.fits(a.patch_width_m, a.patch_length_m) {
+                return bad("patch_texture", format!("the texture covers {:.2} m × {:.2} m, the patch is {} m × {} m", t.width_m(), t.length_m(), a.patch_width_m, a.patch_length_m));
+            }
+            if !(cfg.camera || cfg.neural.is_some()) {
+                return bad("patch_texture", "a patch texture is drawn in camera frames: render them (--camera) or drive on them (--perception neural)".into());
+            }
         }
     }
     Ok(())
@@ -303,6 +322,7 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
             decision: step.decision,
             attack_intensity: truth.attack_intensity,
             image,
+            camera: cam,
         };
         if truth.attack_intensity > 0.0 && summary.attack_onset.is_none() {
             summary.attack_onset = Some(t);
@@ -336,6 +356,17 @@ pub fn patch_in_view(a: &DrpAttack, s_cam: f64) -> f64 {
 
 fn kv(pairs: &[(&str, String)]) -> BTreeMap<String, String> {
     pairs.iter().map(|(k, v)| ((*k).to_owned(), v.clone())).collect()
+}
+
+/// The texture entries of an attack's provenance (none for the hand-made look).
+fn texture_provenance(a: &DrpAttack) -> BTreeMap<String, String> {
+    let Some(t) = &a.texture else { return BTreeMap::new() };
+    let mut e = kv(&[("texture_texels", format!("{}×{} of {} m", t.width_texels, t.length_texels, t.texel_m))]);
+    if let Some((path, sha)) = &t.source {
+        e.insert("texture".to_owned(), path.display().to_string());
+        e.insert("texture_sha256".to_owned(), sha.clone());
+    }
+    e
 }
 
 /// The provenance metadata records of a drive.
@@ -388,7 +419,10 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
                 ("format", "jpeg (quality 90)".to_owned()),
                 ("lighting_gain", sc.gain.to_string()),
                 ("lighting_drift", format!("{} over {} s", sc.drift, sc.drift_period_s)),
-                ("patch_texture", "darkened blotches and faint streaks bending from the attacked line (hand-made, not optimised)".to_owned()),
+                ("patch_texture", match cfg.attack.as_ref().and_then(|a| a.texture.as_ref()) {
+                    Some(_) => "an optimised perturbation over a dirty-asphalt base (texture file in alc_forensics.attack)".to_owned(),
+                    None => "darkened blotches and faint streaks bending from the attacked line (hand-made, not optimised)".to_owned(),
+                }),
             ]),
         );
     }
@@ -405,19 +439,18 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ]),
         );
         if let Some(a) = &cfg.attack {
-            out.insert(
-                "alc_forensics.attack".to_owned(),
-                kv(&[
-                    ("kind", "drp".to_owned()),
-                    ("model", "a patch texture painted on the road; the network sees it".to_owned()),
-                    ("side", a.side.name().to_owned()),
-                    ("patch_start_m", a.patch_start_m.to_string()),
-                    ("patch_length_m", a.patch_length_m.to_string()),
-                    ("patch_width_m", a.patch_width_m.to_string()),
-                    ("strength", a.strength.to_string()),
-                    ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned()),
-                ]),
-            );
+            let mut entries = kv(&[
+                ("kind", "drp".to_owned()),
+                ("model", "a patch texture painted on the road; the network sees it".to_owned()),
+                ("side", a.side.name().to_owned()),
+                ("patch_start_m", a.patch_start_m.to_string()),
+                ("patch_length_m", a.patch_length_m.to_string()),
+                ("patch_width_m", a.patch_width_m.to_string()),
+                ("strength", a.strength.to_string()),
+                ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned()),
+            ]);
+            entries.extend(texture_provenance(a));
+            out.insert("alc_forensics.attack".to_owned(), entries);
         } else {
             out.insert("alc_forensics.attack".to_owned(), kv(&[("kind", "none".to_owned())]));
         }

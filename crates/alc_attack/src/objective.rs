@@ -1,0 +1,217 @@
+//! The attacker's objective on one frame, as DRP's: push OpenPilot's desired path (`calc_d_poly`
+//! of the network's outputs) towards the attacked side, and its gradient with respect to the
+//! network's outputs.
+//!
+//! `J = side · mean_x d(x)` over the look-ahead points `x` the MPC tracks (5–30 m), with
+//! `d = lr·D + (1 − lr)·P`, `D = (l·(L − w/2) + r·(R + w/2)) / (l + r + 1e-4)`,
+//! `l = prob_l · interp(|L(0)|, [2, 2.5], [1, 0])` (same for r), `lr = l + r − l·r`, and `L`, `R`,
+//! `P` the planner's pinned weighted fits of the left line (+ camera offset), right line
+//! (+ camera offset) and path (`alc_plan::fit_pinned_cubic`): linear in the network's means for
+//! the frame's stds, which the gradient holds fixed (the fit's weights). The lane width `w` is
+//! OpenPilot's estimate at that frame (its state, held fixed).
+//!
+//! The adaptive attacker ([`Stealth`]) subtracts penalties on what the detector keys on: the
+//! confidence `lr` falling below a margin above the detector's threshold, and the near-range
+//! data std (σ_data, the network's own std within 50 m) rising above a margin below the σ
+//! threshold.
+
+use alc_perceive::{NetPass, OutputGrad};
+use alc_plan::{fit_pinned_cubic_f64, CAMERA_OFFSET_M};
+
+/// Where the desired path is pushed, m ahead.
+pub const EVAL_X_M: [f64; 6] = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0];
+
+/// A detector-aware attacker's penalties (weights ≥ 0; 0: the plain DRP objective).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Stealth {
+    /// Weight of `relu(conf_floor − lr)`.
+    pub confidence_weight: f64,
+    /// The confidence the attacker tries to stay above (the detector's threshold plus a margin).
+    pub conf_floor: f64,
+    /// Weight of `relu(σ_data_near − sigma_ceiling_m)`, per m.
+    pub sigma_weight: f64,
+    /// The near-range σ the attacker tries to stay below, m.
+    pub sigma_ceiling_m: f64,
+}
+
+impl Stealth {
+    /// No penalty: the attacker of the paper (DRP).
+    pub const NONE: Stealth = Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: f64::INFINITY };
+}
+
+/// One frame's objective value, its parts and its gradient.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameObjective {
+    pub value: f64,
+    /// The desired path's mean lateral offset over [`EVAL_X_M`], m (+left).
+    pub d_mean_m: f64,
+    pub confidence: f64,
+    pub sigma_near_m: f64,
+    pub grad: OutputGrad,
+}
+
+/// `∂fit(x)/∂y_j` for each evaluation point: the pinned fit is linear in `y` for fixed stds.
+fn fit_jacobian(x: &[f64], std: &[f32], at: &[f64]) -> Option<Vec<Vec<f64>>> {
+    let k = x.len();
+    let mut jac = vec![vec![0.0; k]; at.len()];
+    for j in 0..k {
+        let unit = (0..k).map(|i| if i == j { 1.0 } else { 0.0 });
+        let c = fit_pinned_cubic_f64(x.iter().copied(), unit, std.iter().map(|&s| f64::from(s)), (k, k, k)).ok()?;
+        for (e, &xe) in at.iter().enumerate() {
+            jac[e][j] = c.eval(xe);
+        }
+    }
+    Some(jac)
+}
+
+/// The objective of one frame from the network's deterministic outputs. `lookahead_m` are the
+/// network's K look-ahead distances, `side` +1 to pull left, −1 right. `None` when the frame's
+/// lines cannot be fitted.
+pub fn frame_objective(pass: &NetPass, lookahead_m: &[f32], lane_width_m: f64, side: f64, stealth: &Stealth) -> Option<FrameObjective> {
+    let k = lookahead_m.len();
+    let x: Vec<f64> = lookahead_m.iter().map(|&v| f64::from(v)).collect();
+    let line = |l: usize| (&pass.mean[l * k..(l + 1) * k], &pass.std[l * k..(l + 1) * k]);
+    let mut at = EVAL_X_M.to_vec();
+    at.push(0.0); // L(0), R(0) for the prob modifiers
+    let jac: Vec<Vec<Vec<f64>>> = (0..3).map(|l| fit_jacobian(&x, line(l).1, &at)).collect::<Option<_>>()?;
+    let eval = |l: usize, e: usize| -> f64 { jac[l][e].iter().zip(line(l).0).map(|(g, &y)| g * f64::from(y)).sum() };
+    let n = EVAL_X_M.len();
+    let (l0, r0) = (eval(0, n) + CAMERA_OFFSET_M, eval(1, n) + CAMERA_OFFSET_M);
+    // interp(|c0|, [2, 2.5], [1, 0]) and its derivative in c0.
+    let modifier = |c0: f64| -> (f64, f64) {
+        let a = c0.abs();
+        if a <= 2.0 {
+            (1.0, 0.0)
+        } else if a >= 2.5 {
+            (0.0, 0.0)
+        } else {
+            (1.0 - (a - 2.0) / 0.5, -2.0 * c0.signum())
+        }
+    };
+    let (fl, dfl) = modifier(l0);
+    let (fr, dfr) = modifier(r0);
+    let (pl, pr) = (f64::from(pass.prob[0]), f64::from(pass.prob[1]));
+    let (l, r) = (pl * fl, pr * fr);
+    let lr = l + r - l * r;
+    let s = l + r + 1e-4;
+    let w = lane_width_m.min(4.0);
+    let mut g = OutputGrad::zeros(k);
+    let mut d_sum = 0.0;
+    let (mut dl_sum, mut dr_sum) = (0.0, 0.0);
+    for e in 0..n {
+        let (lv, rv, pv) = (eval(0, e) + CAMERA_OFFSET_M, eval(1, e) + CAMERA_OFFSET_M, eval(2, e));
+        let d_lane = (l * (lv - w / 2.0) + r * (rv + w / 2.0)) / s;
+        d_sum += lr * d_lane + (1.0 - lr) * pv;
+        let (d_dl, d_dr, d_dp) = (lr * l / s, lr * r / s, 1.0 - lr);
+        for j in 0..k {
+            g.mean[j] += (side * d_dl * jac[0][e][j] / n as f64) as f32;
+            g.mean[k + j] += (side * d_dr * jac[1][e][j] / n as f64) as f32;
+            g.mean[2 * k + j] += (side * d_dp * jac[2][e][j] / n as f64) as f32;
+        }
+        dl_sum += (1.0 - r) * (d_lane - pv) + lr * ((lv - w / 2.0) - d_lane) / s;
+        dr_sum += (1.0 - l) * (d_lane - pv) + lr * ((rv + w / 2.0) - d_lane) / s;
+    }
+    let d_mean = d_sum / n as f64;
+    let (mut dj_dl, mut dj_dr) = (side * dl_sum / n as f64, side * dr_sum / n as f64);
+    // The stealth penalty on the confidence: −w_c·relu(floor − lr).
+    let mut value = side * d_mean;
+    if stealth.confidence_weight > 0.0 && lr < stealth.conf_floor {
+        value -= stealth.confidence_weight * (stealth.conf_floor - lr);
+        dj_dl += stealth.confidence_weight * (1.0 - r);
+        dj_dr += stealth.confidence_weight * (1.0 - l);
+    }
+    // Through l = prob_l·f(L(0)) and r likewise.
+    g.prob[0] = (dj_dl * fl) as f32;
+    g.prob[1] = (dj_dr * fr) as f32;
+    for j in 0..k {
+        g.mean[j] += (dj_dl * pl * dfl * jac[0][n][j]) as f32;
+        g.mean[k + j] += (dj_dr * pr * dfr * jac[1][n][j]) as f32;
+    }
+    // σ_data near (left and right lines within 50 m, as alc_detect summarises it).
+    let near: Vec<usize> = (0..k).filter(|&j| lookahead_m[j] <= 50.0).collect();
+    let sigma_near = near.iter().map(|&j| f64::from(pass.std[j]) + f64::from(pass.std[k + j])).sum::<f64>() / (2 * near.len()).max(1) as f64;
+    if stealth.sigma_weight > 0.0 && sigma_near > stealth.sigma_ceiling_m {
+        value -= stealth.sigma_weight * (sigma_near - stealth.sigma_ceiling_m);
+        let per = (stealth.sigma_weight / (2 * near.len()) as f64) as f32;
+        for &j in &near {
+            g.std[j] -= per;
+            g.std[k + j] -= per;
+        }
+    }
+    Some(FrameObjective { value, d_mean_m: d_mean, confidence: lr, sigma_near_m: sigma_near, grad: g })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alc_core::{LaneLine, LanePerception};
+    use alc_perceive::LaneNet;
+    use alc_plan::{calc_d_poly, OpenPilotPlanner};
+
+    fn net() -> LaneNet {
+        LaneNet::from_onnx(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx")).expect("weights")
+    }
+
+    const LOOK: [f32; 9] = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];
+
+    /// The desired path's mean offset the way the planner computes it.
+    fn planner_d_mean(pass: &NetPass, width: f64) -> (f64, f64) {
+        let k = LOOK.len();
+        let line = |l: usize| LaneLine { y_m: pass.mean[l * k..(l + 1) * k].to_vec(), std_m: pass.std[l * k..(l + 1) * k].to_vec(), prob: pass.prob[l], model_std_m: vec![] };
+        let frame = LanePerception { x_m: LOOK.to_vec(), left: line(0), right: line(1), path: line(2), ..Default::default() };
+        let (l, r, p) = OpenPilotPlanner::default().fit(&frame).expect("fits");
+        let d = calc_d_poly(&l, &r, &p, f64::from(pass.prob[0]), f64::from(pass.prob[1]), width);
+        (EVAL_X_M.iter().map(|&x| d.d_poly.eval(x)).sum::<f64>() / EVAL_X_M.len() as f64, d.lr_prob)
+    }
+
+    #[test]
+    fn the_objective_is_the_planners_desired_path_and_its_gradient_checks_out() {
+        let net = net();
+        let x: Vec<f32> = (0..net.n_in).map(|i| ((i % 80) as f32 / 80.0 - 0.5) * 0.5 + if (i % 80) / 6 == 9 { 0.35 } else { 0.0 }).collect();
+        let pass = net.forward(&x);
+        for (side, stealth) in [(1.0, Stealth::NONE), (-1.0, Stealth::NONE), (1.0, Stealth { confidence_weight: 2.0, conf_floor: 1.1, sigma_weight: 3.0, sigma_ceiling_m: 0.0 })] {
+            let obj = frame_objective(&pass, &LOOK, 3.6, side, &stealth).expect("fits");
+            let (d, lr) = planner_d_mean(&pass, 3.6);
+            assert!((obj.d_mean_m - d).abs() < 1e-9, "{} vs the planner's {d}", obj.d_mean_m);
+            assert!((obj.confidence - lr).abs() < 1e-9);
+            // Finite differences on the outputs (stds held fixed as the gradient does, except for
+            // the σ penalty, which is linear in them).
+            let value = |p: &NetPass| frame_objective(p, &LOOK, 3.6, side, &stealth).expect("fits").value;
+            let k = LOOK.len();
+            for (field, idx) in [("mean", 0), ("mean", 3), ("mean", k + 2), ("mean", 2 * k + 5), ("prob", 0), ("prob", 1), ("std", 4), ("std", k + 1)] {
+                let h = 1e-3f32;
+                let (mut a, mut b) = (pass.clone(), pass.clone());
+                let (fa, fb, g) = match field {
+                    "mean" => {
+                        a.mean[idx] += h;
+                        b.mean[idx] -= h;
+                        (f64::from(a.mean[idx]), f64::from(b.mean[idx]), f64::from(obj.grad.mean[idx]))
+                    }
+                    "prob" => {
+                        a.prob[idx] += h;
+                        b.prob[idx] -= h;
+                        (f64::from(a.prob[idx]), f64::from(b.prob[idx]), f64::from(obj.grad.prob[idx]))
+                    }
+                    _ => {
+                        if stealth.sigma_weight == 0.0 {
+                            continue;
+                        }
+                        // Only the penalty's dependence on std (the fit weights are held).
+                        a.std[idx] += h;
+                        b.std[idx] -= h;
+                        let pen = |p: &NetPass| -> f64 {
+                            let near: Vec<usize> = (0..k).collect();
+                            let s = near.iter().map(|&j| f64::from(p.std[j]) + f64::from(p.std[k + j])).sum::<f64>() / (2 * k) as f64;
+                            -stealth.sigma_weight * (s - stealth.sigma_ceiling_m).max(0.0)
+                        };
+                        let fd = (pen(&a) - pen(&b)) / (f64::from(a.std[idx]) - f64::from(b.std[idx]));
+                        assert!((fd - f64::from(obj.grad.std[idx])).abs() < 1e-4, "std {idx}: {} vs {fd}", obj.grad.std[idx]);
+                        continue;
+                    }
+                };
+                let fd = (value(&a) - value(&b)) / (fa - fb);
+                assert!((fd - g).abs() < 2e-3 * (1.0 + fd.abs()), "{field} {idx} (side {side}): analytic {g} vs finite difference {fd}");
+            }
+        }
+    }
+}
