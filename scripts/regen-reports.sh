@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates the example reports in reports/: one folder per bundled fixture (report.md,
 # report.json, plots/*.png) with the audit summary (summary.md, summary.json, summary.parquet),
-# and reports/neural-drp-left/: a drive simulated with neural perception on rendered frames and
-# the hand-made patch texture (its log is generated into fixtures/generated/, not committed),
-# analysed with the committed lane model. tests/reports.rs fails when reports/ drifts from this.
+# and the neural examples of fixtures/neural-examples.json: drives simulated with neural
+# perception on rendered frames (the hand-made patch texture, an optimised patch; their logs are
+# generated into fixtures/generated/, not committed), analysed with the committed lane model.
+# tests/reports.rs fails when reports/ drifts from this.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -12,8 +13,14 @@ bin="${CARGO_TARGET_DIR:-target}/debug/alc-forensics"
 rm -rf reports
 # Report only (no --fail-on): the exit code is 0 when every fixture was read.
 "$bin" audit fixtures/sim/*.mcap -o reports --no-html --no-parquet --quiet
-# The neural example: keep these arguments in step with tests/reports.rs.
+# The neural examples, as fixtures/neural-examples.json lists them.
 mkdir -p fixtures/generated
-"$bin" simulate --perception neural --model fixtures/model/lane_mlp.onnx --attack drp --patch-start-m 150 --duration-s 12 -o fixtures/generated/neural-drp-left.mcap >/dev/null
-"$bin" analyze fixtures/generated/neural-drp-left.mcap --model fixtures/model/lane_mlp.onnx --enter-sigma-m 0.16 -o reports/neural-drp-left --no-html --no-parquet --quiet
+python3 - "$bin" <<'PY'
+import json, subprocess, sys
+bin = sys.argv[1]
+for e in json.load(open("fixtures/neural-examples.json"))["examples"]:
+    log = f"fixtures/generated/{e['name']}.mcap"
+    subprocess.run([bin, "simulate", *e["simulate"], "-o", log], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([bin, "analyze", log, *e["analyze"], "-o", f"reports/{e['name']}", "--no-html", "--no-parquet", "--quiet"], check=True)
+PY
 echo "regenerated reports/" >&2

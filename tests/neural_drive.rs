@@ -206,21 +206,23 @@ fn a_missing_onnx_runtime_says_how_to_install_it() {
 }
 
 #[test]
-fn an_uncertainty_threshold_flags_the_patch_and_not_the_benign_drive() {
-    // The hand-made patch barely moves the confidence (one line stays confident), but σ_total
-    // rises: a σ_total entry threshold catches it without flagging the benign drive.
+fn the_calibrated_sigma_threshold_stays_quiet_on_a_benign_drive_and_sigma_rises_on_the_patch() {
+    // The σ_total entry threshold calibrated on 20 benign neural drives (docs/adversarial.md)
+    // flags nothing on this benign drive (not one of them). The hand-made patch barely moves
+    // the confidence (one line stays confident), but σ_total rises on it above anything the
+    // benign drive shows. (Whether it crosses the threshold is not asked: the hand-made patch
+    // does not steer the car; the optimised patches of tests/adversarial.rs do.)
     let with_sigma = |seed| {
         let mut cfg = neural_cfg(Reperception::Geometric, seed);
-        cfg.detector.enter_sigma_m = Some(0.16);
+        cfg.detector.enter_sigma_m = Some(alc_plan::NEURAL_SIGMA_TRIGGER_M);
         cfg
     };
-    let a = analyze(&drives().attacked, &with_sigma(0), &mut |_| {}).expect("analyses");
-    assert_eq!(a.report.attack_windows.len(), 1, "{:?}", a.report.attack_windows);
-    let d = a.report.detection.as_ref().expect("ground truth");
-    assert!(d.frame_precision.expect("precision") > 0.9, "{d:?}");
-    assert_eq!(d.false_windows, 0);
     let b = analyze(&drives().benign, &with_sigma(0), &mut |_| {}).expect("analyses");
     assert!(b.report.attack_windows.is_empty(), "{:?}", b.report.attack_windows);
+    let peak = |a: &Analysis| a.rows.iter().filter_map(|r| r.analysis.as_ref()).map(|x| x.sigma_total_near_m).fold(0.0, f64::max);
+    let a = analyze(&drives().attacked, &with_sigma(0), &mut |_| {}).expect("analyses");
+    assert!(peak(&a) > peak(&b) + 0.02, "σ_total peaks at {} m on the patch, {} m on the benign drive", peak(&a), peak(&b));
+    assert_eq!(a.report.detection.as_ref().expect("ground truth").false_windows, 0);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! `reports/` holds the example reports of the bundled fixtures, made by
-//! `scripts/regen-reports.sh` (an `audit` of fixtures/sim, and the neural example analysed from a
-//! generated rendered drive). This test makes them again and fails
+//! `scripts/regen-reports.sh` (an `audit` of fixtures/sim, and the neural examples of
+//! fixtures/neural-examples.json analysed from generated rendered drives). This test makes them again and fails
 //! when any committed file differs, so the examples always show what the tool produces now.
 
 mod common;
@@ -38,23 +38,22 @@ fn example_reports_match_their_generator() {
     fixtures.sort();
     let o = bin().current_dir(repo_root()).arg("audit").args(&fixtures).args(["-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // The neural example (arguments as in scripts/regen-reports.sh); its log is generated.
+    // The neural examples (fixtures/neural-examples.json, as scripts/regen-reports.sh runs
+    // them); their logs are generated.
     let generated = repo_root().join("fixtures/generated");
     std::fs::create_dir_all(&generated).expect("fixtures/generated");
-    let log = "fixtures/generated/neural-drp-left.mcap";
-    let o = bin()
-        .current_dir(repo_root())
-        .args(["simulate", "--perception", "neural", "--model", "fixtures/model/lane_mlp.onnx", "--attack", "drp", "--patch-start-m", "150", "--duration-s", "12", "-o", log])
-        .output()
-        .expect("runs");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let neural_out = out.join("neural-drp-left");
-    let o = bin()
-        .current_dir(repo_root())
-        .args(["analyze", log, "--model", "fixtures/model/lane_mlp.onnx", "--enter-sigma-m", "0.16", "--no-html", "--no-parquet", "--quiet", "-o", neural_out.to_str().expect("utf8")])
-        .output()
-        .expect("runs");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let spec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("fixtures/neural-examples.json")).expect("the examples")).expect("JSON");
+    let args = |v: &serde_json::Value| -> Vec<String> { v.as_array().expect("a list").iter().map(|a| a.as_str().expect("a string").to_owned()).collect() };
+    let examples = spec["examples"].as_array().expect("examples");
+    assert!(examples.len() >= 2);
+    for e in examples {
+        let name = e["name"].as_str().expect("a name");
+        let log = format!("fixtures/generated/{name}.mcap");
+        let o = bin().current_dir(repo_root()).arg("simulate").args(args(&e["simulate"])).args(["-o", &log]).output().expect("runs");
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        let o = bin().current_dir(repo_root()).args(["analyze", &log]).args(args(&e["analyze"])).args(["-o", out.join(name).to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]).output().expect("runs");
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+    }
     let committed = repo_root().join("reports");
     let want = files(&out);
     assert_eq!(files(&committed), want, "the set of files in reports/ differs; run scripts/regen-reports.sh");

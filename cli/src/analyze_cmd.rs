@@ -40,6 +40,9 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
     set(&mut d.merge_gap_s, a.merge_gap_s);
     let m = &mut cfg.mitigation;
     set(&mut m.conf_threshold, a.conf_threshold);
+    if let Some(t) = a.sigma_trigger_m {
+        m.sigma_trigger_m = t.0;
+    }
     if a.alpha_max.is_some() || a.v_min.is_some() {
         let mut s = m.speed_adaptation.unwrap_or_default();
         set(&mut s.alpha_max_mps2, a.alpha_max);
@@ -140,6 +143,7 @@ pub fn help_defaults() -> Vec<(&'static str, String)> {
         ("min_window_s", d.detector.min_duration_s.to_string()),
         ("merge_gap_s", d.detector.merge_gap_s.to_string()),
         ("conf_threshold", m.conf_threshold.to_string()),
+        ("sigma_trigger_m", m.sigma_trigger_m.map_or_else(|| "off: confidence only".to_owned(), |v| v.to_string())),
         ("alpha_max", speed.alpha_max_mps2.to_string()),
         ("v_min", speed.v_min_mps.to_string()),
         ("cache_size", cache),
@@ -369,6 +373,7 @@ mod tests {
         want.topics.insert("perception".into(), "/lanes".into());
         want.detector = alc_analyze::DetectorConfig { enter_confidence: 0.8, exit_confidence: 0.85, enter_sigma_m: Some(0.2), min_duration_s: 0.3, merge_gap_s: 0.2 };
         want.mitigation.conf_threshold = 0.7;
+        want.mitigation.sigma_trigger_m = Some(0.25);
         want.mitigation.source = FrameSourceMode::Cache { size: 4, reproject: false };
         want.mitigation.bounds = Some(BoundFit::Wls);
         want.mitigation.speed_adaptation = Some(alc_plan::SpeedAdaptation { alpha_max_mps2: 1.5, v_min_mps: 18.0 });
@@ -406,5 +411,13 @@ mod tests {
         assert_eq!(got.departure_threshold_m, Some(0.5));
         assert!(config(&analysis_args(&["--variants", "none"])).expect("valid").variants.is_empty());
         assert!(config(&analysis_args(&["--mc-samples", "5"])).is_err(), "needs --model");
+        assert_eq!(config(&analysis_args(&["--sigma-trigger-m", "0.23"])).expect("valid").mitigation.sigma_trigger_m, Some(0.23));
+        let file_has_one = AnalyzeConfig { mitigation: alc_plan::MitigationConfig { sigma_trigger_m: Some(0.3), ..Default::default() }, ..AnalyzeConfig::default() };
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("cfg.toml");
+        std::fs::write(&path, file_has_one.to_toml().expect("toml")).expect("writes");
+        assert_eq!(config(&analysis_args(&["--config", path.to_str().expect("utf8"), "--sigma-trigger-m", "off"])).expect("valid").mitigation.sigma_trigger_m, None, "`off` turns it off");
+        assert!(config(&analysis_args(&["--sigma-trigger-m=-1"])).is_err(), "must be positive");
+        assert!(crate::args::Cli::try_parse_from(["alc-forensics", "analyze", "x.mcap", "-o", "d", "--sigma-trigger-m", "high"]).is_err());
     }
 }

@@ -97,6 +97,20 @@ pub struct InspectArgs {
     pub topics: TopicArgs,
 }
 
+/// A number, or `off`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffOrF64(pub Option<f64>);
+
+impl std::str::FromStr for OffOrF64 {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "off" {
+            return Ok(OffOrF64(None));
+        }
+        s.parse::<f64>().map(|v| OffOrF64(Some(v))).map_err(|_| format!("`{s}` is neither a number nor `off`"))
+    }
+}
+
 /// A pipeline of the registry, by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PipelineArg(pub Pipeline);
@@ -178,6 +192,10 @@ pub struct AnalysisArgs {
     /// Mitigation: confidence below which the mitigation engages (`conf_threshold`).
     #[arg(long, value_name = "CONF")]
     pub conf_threshold: Option<f64>,
+    /// Mitigation: also engage when the near-range σ_total exceeds this, m, or `off`
+    /// (`sigma_trigger_m`; 0.23 for the committed lane network, from benign drives).
+    #[arg(long, value_name = "M|off")]
+    pub sigma_trigger_m: Option<OffOrF64>,
     /// Mitigation: deceleration of the speed adaptation (`α_max`), m/s².
     #[arg(long, value_name = "MPS2")]
     pub alpha_max: Option<f64>,
@@ -526,6 +544,13 @@ pub struct SimulateArgs {
     /// The stack that drives the car: any pipeline `analyze` replays, by the same name.
     #[arg(long, value_enum, value_name = "PIPELINE")]
     pub stack: Option<PipelineArg>,
+    /// A mitigating stack: confidence below which it engages (`conf_threshold`).
+    #[arg(long, value_name = "CONF")]
+    pub conf_threshold: Option<f64>,
+    /// A mitigating stack: also engage when the near-range σ_total exceeds this, m, or `off`
+    /// (`sigma_trigger_m`; 0.23 for the committed lane network, from benign drives).
+    #[arg(long, value_name = "M|off")]
+    pub sigma_trigger_m: Option<OffOrF64>,
     /// Message encoding of the log (camera frames are always CDR).
     #[arg(long, value_enum)]
     pub encoding: Option<EncodingArg>,

@@ -75,6 +75,15 @@ pub fn config(a: &SimulateArgs) -> Result<SimConfig, Failure> {
     if let Some(s) = a.stack {
         cfg.stack = s.0;
     }
+    if a.conf_threshold.is_some() || a.sigma_trigger_m.is_some() {
+        if matches!(cfg.stack.stack(&cfg.mitigation), alc_engine::StackKind::OpenPilot) {
+            return Err(Failure::input(anyhow::anyhow!("--conf-threshold and --sigma-trigger-m set a mitigating stack; --stack {} does not mitigate", cfg.stack.name())));
+        }
+        set(&mut cfg.mitigation.conf_threshold, a.conf_threshold);
+        if let Some(t) = a.sigma_trigger_m {
+            cfg.mitigation.sigma_trigger_m = t.0;
+        }
+    }
     cfg.camera = a.camera;
     match a.perception {
         Some(PerceptionArg::Neural) => {
@@ -125,6 +134,8 @@ pub fn help_defaults() -> Vec<(&'static str, String)> {
         ("plant", PlantArg::name_of(d.plant).to_owned()),
         ("mpc", MpcArg::name_of(d.mpc_mode).to_owned()),
         ("stack", d.stack.name().to_owned()),
+        ("conf_threshold", d.mitigation.conf_threshold.to_string()),
+        ("sigma_trigger_m", d.mitigation.sigma_trigger_m.map_or_else(|| "off: confidence only".to_owned(), |v| v.to_string())),
         ("encoding", "json".to_owned()),
         ("perception", if d.neural.is_some() { "neural".to_owned() } else { "synthetic".to_owned() }),
         ("mc_samples", mc.samples.to_string()),
@@ -192,5 +203,14 @@ mod tests {
         assert!(config(&simulate_args(&["--patch-start-m", "30"])).is_err(), "needs --attack drp");
         let curved = config(&simulate_args(&["--road", "curved"])).expect("valid");
         assert_eq!(curved.road, RoadSpec::Curved { curvature_per_m: RoadSpec::DEFAULT_CURVATURE_PER_M });
+    }
+
+    #[test]
+    fn mitigation_flags_set_a_mitigating_stack() {
+        let got = config(&simulate_args(&["--stack", "hold-best", "--sigma-trigger-m", "0.23", "--conf-threshold", "0.8"])).expect("valid");
+        assert_eq!((got.mitigation.sigma_trigger_m, got.mitigation.conf_threshold), (Some(0.23), 0.8));
+        assert_eq!(config(&simulate_args(&["--stack", "mitigated", "--sigma-trigger-m", "off"])).expect("valid").mitigation.sigma_trigger_m, None);
+        assert!(config(&simulate_args(&["--sigma-trigger-m", "0.23"])).is_err(), "openpilot does not mitigate");
+        assert!(config(&simulate_args(&["--stack", "mitigated", "--conf-threshold", "1.5"])).and_then(|c| alc_sim::run(&c, |_| Ok(())).map_err(Failure::input)).is_err(), "out of range");
     }
 }

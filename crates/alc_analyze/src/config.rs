@@ -88,20 +88,8 @@ impl AnalyzeConfig {
                 return bad("topics", format!("unknown stream `{stream}` (known: {})", StreamKind::ALL.map(|k| k.key()).join(", ")));
             }
         }
-        let m = &self.mitigation;
-        if !(0.0..=1.0).contains(&m.conf_threshold) {
-            return bad("mitigation.conf_threshold", format!("{} is not in 0..1", m.conf_threshold));
-        }
-        if let alc_plan::FrameSourceMode::Cache { size: 0, .. } = m.source {
-            return bad("mitigation.source.size", "the state cache needs at least one frame".into());
-        }
-        if let Some(s) = m.speed_adaptation {
-            if !(s.alpha_max_mps2 > 0.0 && s.alpha_max_mps2 <= 10.0) {
-                return bad("mitigation.speed_adaptation.alpha_max_mps2", format!("{} m/s² is not in (0, 10]", s.alpha_max_mps2));
-            }
-            if !(s.v_min_mps >= 0.0) {
-                return bad("mitigation.speed_adaptation.v_min_mps", format!("{} m/s is negative", s.v_min_mps));
-            }
+        if let Err((setting, why)) = self.mitigation.validate() {
+            return bad(setting, why);
         }
         let d = &self.detector;
         if !(0.0..=1.0).contains(&d.enter_confidence) || !(0.0..=1.0).contains(&d.exit_confidence) {

@@ -8,6 +8,12 @@ pub enum AttackError {
     Model(#[from] alc_perceive::PerceiveError),
     #[error(transparent)]
     Sim(#[from] alc_sim::SimError),
+    #[error("cannot read `{}`", path.display())]
+    Read {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("cannot write `{}`", path.display())]
     Write {
         path: std::path::PathBuf,

@@ -13,15 +13,16 @@
 //! use alc_sim::AttackSide;
 //!
 //! let cfg = OptimiseConfig::new("fixtures/model/lane_mlp.onnx".into(), AttackSide::Left, 0.5);
-//! let out = optimise(&cfg, |it| eprintln!("round {}: drive max |offset| {:.2} m", it.outer, it.drive_max_abs_offset_m))?;
-//! std::fs::write("patch.png", out.texture.to_png().expect("encodes")).expect("writes");
+//! let out = optimise(&cfg, |it| eprintln!("round {}: drive max |offset| {:?} m", it.outer, it.drive_max_abs_offset_m))?;
+//! std::fs::write("patch.png", out.texture.to_png(0).expect("encodes")).expect("writes");
 //! # Ok::<(), alc_attack::AttackError>(())
 //! ```
 
 mod error;
 pub mod objective;
 mod optimise;
+pub mod patches;
 
 pub use error::AttackError;
 pub use objective::{frame_objective, FrameObjective, Stealth, EVAL_X_M};
-pub use optimise::{optimise, Iteration, OptimiseConfig, Optimised};
+pub use optimise::{optimise, Attacker, Iteration, OptimiseConfig, Optimised};

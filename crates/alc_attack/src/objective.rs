@@ -35,8 +35,8 @@ pub struct Stealth {
 }
 
 impl Stealth {
-    /// No penalty: the attacker of the paper (DRP).
-    pub const NONE: Stealth = Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: f64::INFINITY };
+    /// No penalty: the attacker of the paper (DRP). (A floor or ceiling of weight 0 is unused.)
+    pub const NONE: Stealth = Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: 0.0 };
 }
 
 /// One frame's objective value, its parts and its gradient.

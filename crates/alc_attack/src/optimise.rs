@@ -9,7 +9,7 @@
 //! 3. Take `inner` projected sign-gradient steps on the texture, the gradient of the mean
 //!    objective over those frames and samples (objective → network outputs → network input →
 //!    pixels → texels), projected onto the stealth constraints: only the PAR fraction of
-//!    texels (those of largest gradient at the start) may change, each by `δ ∈ [0, ε]`
+//!    texels (those of largest |δ| after the step) may change, each by `δ ∈ [0, ε]`
 //!    (brighten only, as DRP) or `[−ε, ε]`, and no texel is drawn brighter than lane paint.
 //! 4. Re-simulate with the new patch (its trajectory bends) and repeat.
 //!
@@ -69,11 +69,11 @@ impl OptimiseConfig {
             scenarios: vec![scenario(20.0, 9001), scenario(29.0, 9002)],
             side,
             par,
-            epsilon: 96.0 / 255.0,
+            epsilon: 128.0 / 255.0,
             brighten_only: true,
             texel_m: 0.1,
             seed: 1,
-            outer: 6,
+            outer: 8,
             inner: 12,
             eot: 6,
             frame_stride: 2,
@@ -85,7 +85,7 @@ impl OptimiseConfig {
 }
 
 /// One outer iteration's record.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Iteration {
     pub outer: usize,
     /// Max |offset| of each training drive simulated with the patch at the start of the
@@ -167,17 +167,11 @@ struct Evaluation {
     max_sigma_near_m: f64,
 }
 
-fn evaluate(net: &LaneNet, lookahead: &[f32], side: f64, stealth: &Stealth, delta: &[f32], samples: &[Sample]) -> Evaluation {
+fn evaluate(attacker: &Attacker<'_>, delta: &[f32], samples: &[Sample]) -> Evaluation {
     let mut e = Evaluation { grad: vec![0.0; delta.len()], objective: 0.0, d_mean_m: 0.0, min_confidence: f64::INFINITY, max_sigma_near_m: 0.0 };
     let mut n = 0usize;
     for s in samples {
-        let img = alc_perceive::GrayImage { width: s.parts.width, height: s.parts.height, pixels: s.parts.compose(delta) };
-        let x = alc_perceive::preprocess(&img);
-        let pass = net.forward(&x);
-        let Some(obj) = frame_objective(&pass, lookahead, s.lane_width_m, side, stealth) else { continue };
-        let dx = net.backward(&pass, &obj.grad);
-        let d_pixel = alc_perceive::preprocess_backward(&dx, s.parts.width, s.parts.height);
-        s.parts.texture_gradient(delta, &d_pixel, &mut e.grad);
+        let Some(obj) = attacker.texture_gradient(&s.parts, s.lane_width_m, delta, &mut e.grad) else { continue };
         e.objective += obj.value;
         e.d_mean_m += obj.d_mean_m;
         e.min_confidence = e.min_confidence.min(obj.confidence);
@@ -191,16 +185,42 @@ fn evaluate(net: &LaneNet, lookahead: &[f32], side: f64, stealth: &Stealth, delt
     e
 }
 
+/// The attacker's objective with the network it differentiates.
+#[derive(Debug, Clone, Copy)]
+pub struct Attacker<'a> {
+    pub net: &'a LaneNet,
+    /// +1 to pull left, −1 right.
+    pub side: f64,
+    pub stealth: Stealth,
+}
+
+impl Attacker<'_> {
+    /// The objective of one rendered view with perturbation `delta`, its gradient with respect
+    /// to the texture added to `grad`: objective → network outputs (`frame_objective`) →
+    /// network input (`LaneNet::backward`) → pixels (`preprocess_backward`) → texels
+    /// (`FrameParts::texture_gradient`). The frame is the one the renderer draws (8-bit); the
+    /// rounding is passed straight through. `None` when the frame's lines cannot be fitted.
+    pub fn texture_gradient(&self, parts: &FrameParts, lane_width_m: f64, delta: &[f32], grad: &mut [f64]) -> Option<crate::FrameObjective> {
+        let img = alc_perceive::GrayImage { width: parts.width, height: parts.height, pixels: parts.compose(delta) };
+        let pass = self.net.forward(&alc_perceive::preprocess(&img));
+        let obj = frame_objective(&pass, &self.net.lookahead_m, lane_width_m, self.side, &self.stealth)?;
+        let dx = self.net.backward(&pass, &obj.grad);
+        let d_pixel = alc_perceive::preprocess_backward(&dx, parts.width, parts.height);
+        parts.texture_gradient(delta, &d_pixel, grad);
+        Some(obj)
+    }
+}
+
 /// [`evaluate`] over two fixed halves of the samples, in parallel.
-fn evaluate_parallel(net: &LaneNet, lookahead: &[f32], side: f64, stealth: &Stealth, delta: &[f32], samples: &[Sample]) -> Evaluation {
+fn evaluate_parallel(attacker: &Attacker<'_>, delta: &[f32], samples: &[Sample]) -> Evaluation {
     let mid = samples.len() / 2;
     let (a, b) = samples.split_at(mid);
     let (ea, eb) = std::thread::scope(|scope| {
-        let ha = scope.spawn(|| evaluate(net, lookahead, side, stealth, delta, a));
-        let eb = evaluate(net, lookahead, side, stealth, delta, b);
+        let ha = scope.spawn(|| evaluate(attacker, delta, a));
+        let eb = evaluate(attacker, delta, b);
         (ha.join(), eb)
     });
-    let ea = ea.unwrap_or_else(|_| evaluate(net, lookahead, side, stealth, delta, a));
+    let ea = ea.unwrap_or_else(|_| evaluate(attacker, delta, a));
     let (wa, wb) = (a.len() as f64, b.len() as f64);
     let w = (wa + wb).max(1.0);
     Evaluation {
@@ -225,12 +245,11 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
         return bad("iterations", "outer, inner, eot and frame_stride must be at least 1".into());
     }
     let net = LaneNet::from_onnx(&cfg.model)?;
-    let lookahead = net.lookahead_m.clone();
     let footprint = cfg.scenarios.first().and_then(|s| s.attack.as_ref()).ok_or(AttackError::Setting { setting: "scenarios", why: "at least one training scenario with a patch".into() })?;
     let mut texture = PatchTexture::blank(footprint.patch_width_m, footprint.patch_length_m, cfg.texel_m);
     let roads: Vec<Road> = cfg.scenarios.iter().map(SimConfig::road).collect::<Result<_, _>>()?;
     let renderer = Renderer::new(Camera::default());
-    let side = cfg.side.sign();
+    let attacker = Attacker { net: &net, side: cfg.side.sign(), stealth: cfg.stealth };
     let lo = if cfg.brighten_only { 0.0 } else { -cfg.epsilon };
     let mut rng = Rng::fork(cfg.seed, 0xA77AC);
     let mut iterations = Vec::new();
@@ -251,7 +270,7 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
         }
         let mut last = None;
         for _ in 0..cfg.inner {
-            let e = evaluate_parallel(&net, &lookahead, side, &cfg.stealth, &texture.delta, &views);
+            let e = evaluate_parallel(&attacker, &texture.delta, &views);
             // The step halves linearly over the run.
             let step = cfg.step * (1.0 - 0.5 * step_no as f64 / total_steps);
             step_no += 1;
@@ -270,6 +289,8 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
         progress(&it);
         iterations.push(it);
     }
+    // What a PNG holds: whole grey levels.
+    texture.delta.iter_mut().for_each(|d| *d = (*d * 255.0).round() / 255.0);
     let (mut offsets, mut departures) = (Vec::new(), Vec::new());
     for scenario in &cfg.scenarios {
         let (_, max_off, departs) = drive(cfg, scenario, &texture)?;

@@ -1,12 +1,11 @@
 //! One frame's confidence and uncertainty.
 
 use alc_core::{LaneLine, LanePerception, TimeNs};
-use alc_plan::{FitError, OpenPilotPlanner, PathPlan};
+use alc_plan::{mean_total_std, FitError, OpenPilotPlanner, PathPlan};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-/// The near range over which per-frame summaries are taken, m.
-pub const NEAR_RANGE_M: f32 = 50.0;
+pub use alc_plan::NEAR_RANGE_M;
 
 /// Confidence and uncertainty of one frame (means over the left and right lines, m).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -108,20 +107,6 @@ fn mean_over(line: &LaneLine, x: &[f32], max_x: f32, model: bool) -> Option<f64>
     (!sel.is_empty()).then(|| sel.iter().sum::<f64>() / sel.len() as f64)
 }
 
-fn total(line: &LaneLine, x: &[f32], max_x: f32) -> f64 {
-    let n: Vec<f64> = x
-        .iter()
-        .enumerate()
-        .filter(|(_, xi)| **xi <= max_x)
-        .map(|(i, _)| {
-            let d = f64::from(line.std_m[i]);
-            let m = line.model_std_m.get(i).map_or(0.0, |&m| f64::from(m));
-            (d * d + m * m).sqrt()
-        })
-        .collect();
-    if n.is_empty() { f64::NAN } else { n.iter().sum::<f64>() / n.len() as f64 }
-}
-
 /// Analyses frames in order, keeping OpenPilot's lane-width state as the car would have.
 #[derive(Debug, Clone, Default)]
 pub struct FrameAnalyzer {
@@ -149,8 +134,8 @@ impl FrameAnalyzer {
             sigma_data_full_m: sd_full,
             sigma_model_near_m: avg(mean_over(&frame.left, x, NEAR_RANGE_M, true), mean_over(&frame.right, x, NEAR_RANGE_M, true)),
             sigma_model_full_m: avg(mean_over(&frame.left, x, full, true), mean_over(&frame.right, x, full, true)),
-            sigma_total_near_m: (total(&frame.left, x, NEAR_RANGE_M) + total(&frame.right, x, NEAR_RANGE_M)) / 2.0,
-            sigma_total_full_m: (total(&frame.left, x, full) + total(&frame.right, x, full)) / 2.0,
+            sigma_total_near_m: alc_plan::sigma_total_near(frame),
+            sigma_total_full_m: (mean_total_std(&frame.left, x, full) + mean_total_std(&frame.right, x, full)) / 2.0,
             plan: Some(plan),
         })
     }

@@ -199,7 +199,7 @@ pub fn describe(stack: &StackKind) -> String {
         FrameSourceMode::Cache { size, reproject } => format!("{size}-frame state cache ({})", if reproject { "re-projected" } else { "not re-projected" }),
         FrameSourceMode::HoldBlend { max_hold_s, weight } => format!("the last confident lanes held ≤ {max_hold_s} s, re-projected, blended {weight}/{} with the current frame", round(1.0 - weight)),
         FrameSourceMode::HoldBest { lookback_s, max_hold_s, weight } => format!(
-            "when confidence falls, the most confident frame of the {lookback_s} s before held ≤ {max_hold_s} s, re-projected, blended {weight}/{} with the current frame",
+            "when it engages, the most confident frame of the {lookback_s} s before held ≤ {max_hold_s} s, re-projected, blended {weight}/{} with the current frame",
             round(1.0 - weight)
         ),
     };
@@ -217,7 +217,8 @@ pub fn describe(stack: &StackKind) -> String {
         Some(s) => format!("speed adaptation (α_max {} m/s², v_min {} m/s)", s.alpha_max_mps2, s.v_min_mps),
         None => "no speed adaptation".to_owned(),
     };
-    format!("{source}, {bounds}, {desired}, uncertainty-aware MPC, {speed}; engaged below confidence {}", m.conf_threshold)
+    let sigma = m.sigma_trigger_m.map_or_else(String::new, |t| format!(" or above near-range σ_total {t} m"));
+    format!("{source}, {bounds}, {desired}, uncertainty-aware MPC, {speed}; engaged below confidence {}{sigma}", m.conf_threshold)
 }
 
 /// Rounds to 12 decimals, so `1 − 0.9` reads 0.1.
@@ -259,6 +260,8 @@ mod tests {
         // A variant derives from the configured method: its cache follows the setting too.
         let d = Pipeline::from_name("no-bounds").expect("registered").describe(&other);
         assert!(d.starts_with("ablation of the paper's method: 5-frame state cache") && d.contains("no uncertainty bounds"), "{d}");
+        let sigma = Pipeline::MITIGATED.describe(&MitigationConfig { sigma_trigger_m: Some(0.23), ..paper });
+        assert!(sigma.ends_with("engaged below confidence 0.9 or above near-range σ_total 0.23 m"), "{sigma}");
         let d = Pipeline::from_name("hold-best").expect("registered").describe(&paper);
         assert!(d.contains("the 1 s before held ≤ 3 s, re-projected, blended 0.9/0.1"), "{d}");
         assert_eq!(Pipeline::OPENPILOT.describe(&paper), "the original OpenPilot v0.6.6 planner and MPC");

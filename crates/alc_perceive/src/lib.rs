@@ -20,6 +20,6 @@ pub mod runtime;
 
 pub use error::PerceiveError;
 pub use image::{decode, warp, GrayImage};
-pub use model::{dropout_masks, preprocess, preprocess_backward, LaneModel, McDropout, ModelInfo, NeuralOutput, CROP_TOP_ROWS, FRAME_HEIGHT_PX, FRAME_WIDTH_PX, POOL};
+pub use model::{dropout_masks, preprocess, preprocess_backward, preprocess_brightness, LaneModel, McDropout, ModelInfo, NeuralOutput, CROP_TOP_ROWS, FRAME_HEIGHT_PX, FRAME_WIDTH_PX, POOL};
 pub use net::{LaneNet, NetPass, OutputGrad};
 

@@ -43,6 +43,26 @@ pub fn preprocess(img: &GrayImage) -> Vec<f32> {
     out
 }
 
+/// [`preprocess`] of a frame given as pixel brightness (0..1) before the 8-bit rounding: the
+/// map whose transpose [`preprocess_backward`] is (`preprocess(img)` is this of
+/// `img.pixels / 255`).
+pub fn preprocess_brightness(width_px: u32, height_px: u32, brightness: &[f64]) -> Vec<f32> {
+    let (w, p) = (width_px as usize, POOL as usize);
+    let mut out = Vec::with_capacity((height_px.saturating_sub(CROP_TOP_ROWS) as usize / p) * (w / p));
+    for by in (CROP_TOP_ROWS as usize..height_px as usize).step_by(p) {
+        for bx in (0..w).step_by(p) {
+            let mut sum = 0.0f64;
+            for dy in 0..p {
+                for dx in 0..p {
+                    sum += brightness[(by + dy) * w + bx + dx];
+                }
+            }
+            out.push((sum / (p * p) as f64 - 0.5) as f32);
+        }
+    }
+    out
+}
+
 /// `∂J/∂pixel` (pixel brightness 0..1) from `∂J/∂input` of [`preprocess`]: each pixel of a
 /// pooled block gets a `1/POOL²` share; the cropped rows get none.
 pub fn preprocess_backward(d_input: &[f64], width_px: u32, height_px: u32) -> Vec<f64> {

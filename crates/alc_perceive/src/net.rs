@@ -337,6 +337,17 @@ mod tests {
     }
 
     #[test]
+    fn brightness_preprocessing_is_the_8_bit_preprocessing_before_rounding() {
+        let (w, h) = (crate::FRAME_WIDTH_PX, crate::FRAME_HEIGHT_PX);
+        let pixels: Vec<u8> = (0..w * h).map(|i| ((i * 37 + i / w * 11) % 256) as u8).collect();
+        let img = crate::GrayImage { width: w, height: h, pixels: pixels.clone() };
+        let bright: Vec<f64> = pixels.iter().map(|&p| f64::from(p) / 255.0).collect();
+        let (a, b) = (crate::preprocess(&img), crate::preprocess_brightness(w, h, &bright));
+        assert_eq!(a.len(), b.len());
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6));
+    }
+
+    #[test]
     fn the_gradient_matches_finite_differences() {
         let net = model();
         // A smooth input (a frame-like ramp with a bright stripe), and an objective that mixes

@@ -38,6 +38,21 @@ pub fn total_std(line: &LaneLine) -> Vec<f64> {
         .collect()
 }
 
+/// The near range the per-frame uncertainty summaries cover, m.
+pub const NEAR_RANGE_M: f32 = 50.0;
+
+/// Mean total std of a line over its points with `x ≤ max_x`; NaN when there are none.
+pub fn mean_total_std(line: &LaneLine, x: &[f32], max_x: f32) -> f64 {
+    let sel: Vec<f64> = x.iter().zip(total_std(line)).filter(|(xi, _)| **xi <= max_x).map(|(_, s)| s).collect();
+    if sel.is_empty() { f64::NAN } else { sel.iter().sum::<f64>() / sel.len() as f64 }
+}
+
+/// A frame's near-range σ_total: the mean over its left and right lines within
+/// [`NEAR_RANGE_M`] — what the window detector and the mitigation's σ trigger key on.
+pub fn sigma_total_near(frame: &alc_core::LanePerception) -> f64 {
+    (mean_total_std(&frame.left, &frame.x_m, NEAR_RANGE_M) + mean_total_std(&frame.right, &frame.x_m, NEAR_RANGE_M)) / 2.0
+}
+
 /// The inward bound of a line: `side = +1` for the left line (bound = μ − σ), −1 for the right.
 pub fn bound_points(line: &LaneLine, side: f64) -> Vec<f64> {
     line.y_m.iter().zip(total_std(line)).map(|(&y, s)| f64::from(y) - side * s).collect()

@@ -22,9 +22,9 @@ mod lane_width;
 mod mitigated;
 mod openpilot;
 
-pub use bounds::{bound_points, fit_bound, total_std, BoundFit, BoundFitter};
+pub use bounds::{bound_points, fit_bound, mean_total_std, sigma_total_near, total_std, BoundFit, BoundFitter, NEAR_RANGE_M};
 pub use error::FitError;
 pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64};
-pub use mitigated::{DesiredPathMode, FrameSource, FrameSourceMode, MitigatedPlan, MitigatedPlanner, MitigationConfig, PlanContext, SpeedAdaptation, SpeedReference, LOW_CONFIDENCE};
+pub use mitigated::{DesiredPathMode, FrameSource, FrameSourceMode, MitigatedPlan, MitigatedPlanner, MitigationConfig, PlanContext, SpeedAdaptation, SpeedReference, LOW_CONFIDENCE, NEURAL_SIGMA_TRIGGER_M};
 pub use lane_width::LaneWidthEstimator;
 pub use openpilot::{calc_d_poly, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, CAMERA_OFFSET_M};

@@ -2,8 +2,9 @@
 //! toolkit measures next to it.
 //!
 //! Per frame: OpenPilot's planner gives the frame's confidence `conf = lr_prob` (and keeps its
-//! lane-width state). When `conf ≥ conf_threshold` the OpenPilot plan is used unchanged. When
-//! it is lower:
+//! lane-width state). When `conf ≥ conf_threshold` (and, with the optional σ trigger, the
+//! frame's near-range σ_total is at most `sigma_trigger_m`) the OpenPilot plan is used
+//! unchanged. Otherwise the frame is *low* and:
 //!
 //! 1. **Frame source** — the faithful method takes the frame of highest confidence among the
 //!    last `k = 7` (0.35 s at 20 Hz, current included), re-projected for the ego motion since
@@ -36,6 +37,12 @@ use std::collections::VecDeque;
 /// attack drives it to about 0.37 (docs/mitigation.md); 0.9 sits well clear of benign noise.
 pub const LOW_CONFIDENCE: f64 = 0.9;
 
+/// The σ trigger for the committed lane network (`fixtures/model/lane_mlp.onnx`, MC dropout
+/// T = 20): the largest near-range σ_total over 20 benign calibration drives (0.178 m, 12,000
+/// frames; docs/adversarial.md) plus 25 %, rounded up to the centimetre. Chosen from those
+/// benign drives alone; 20 held-out benign drives peak at 0.179 m.
+pub const NEURAL_SIGMA_TRIGGER_M: f64 = 0.23;
+
 /// Where the planner takes its lanes from when confidence is low.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
@@ -47,10 +54,10 @@ pub enum FrameSourceMode {
     /// Beyond the paper: the last confident frame, held at most `max_hold_s`, blended per point
     /// with weight `weight` on it (re-projected for the ego motion).
     HoldBlend { max_hold_s: f64, weight: f64 },
-    /// Beyond the paper: when confidence falls, the most confident frame of the `lookback_s`
-    /// before, held (re-projected) for at most `max_hold_s` of the low-confidence episode and
-    /// blended with weight `weight` on it. Confidence falls only after the attack has begun to
-    /// bend the lanes; looking back picks a frame from before that.
+    /// Beyond the paper: when the mitigation engages, the best frame of the `lookback_s` before
+    /// (not low, then most confident), held (re-projected) for at most `max_hold_s` of the
+    /// episode and blended with weight `weight` on it. Confidence falls (σ rises) only after
+    /// the attack has begun to bend the lanes; looking back picks a frame from before that.
     HoldBest { lookback_s: f64, max_hold_s: f64, weight: f64 },
 }
 
@@ -142,6 +149,12 @@ pub struct PlanContext {
 pub struct MitigationConfig {
     /// The mitigation engages below this confidence.
     pub conf_threshold: f64,
+    /// It also engages when the frame's near-range σ_total exceeds this, m; `off` (`None`):
+    /// on the confidence alone. Its value belongs to the perception it watches: for the
+    /// committed lane network [`NEURAL_SIGMA_TRIGGER_M`].
+    #[serde(with = "alc_core::off_or")]
+    #[schemars(with = "alc_core::off_or::OffOr<f64>")]
+    pub sigma_trigger_m: Option<f64>,
     /// Where the lanes come from while it is engaged.
     pub source: FrameSourceMode,
     /// How the uncertainty bounds are fitted; `off` (`None`): the ablation without bounds.
@@ -156,10 +169,36 @@ pub struct MitigationConfig {
 }
 
 impl MitigationConfig {
+    /// Checks the settings; the error names the setting (`mitigation.…`, as in the analysis
+    /// configuration) and says why.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(0.0..=1.0).contains(&self.conf_threshold) {
+            return Err(("mitigation.conf_threshold", format!("{} is not in 0..1", self.conf_threshold)));
+        }
+        if let Some(t) = self.sigma_trigger_m
+            && !(t > 0.0 && t.is_finite())
+        {
+            return Err(("mitigation.sigma_trigger_m", format!("{t} m must be positive")));
+        }
+        if let FrameSourceMode::Cache { size: 0, .. } = self.source {
+            return Err(("mitigation.source.size", "the state cache needs at least one frame".into()));
+        }
+        if let Some(s) = self.speed_adaptation {
+            if !(s.alpha_max_mps2 > 0.0 && s.alpha_max_mps2 <= 10.0) {
+                return Err(("mitigation.speed_adaptation.alpha_max_mps2", format!("{} m/s² is not in (0, 10]", s.alpha_max_mps2)));
+            }
+            if !(s.v_min_mps >= 0.0) {
+                return Err(("mitigation.speed_adaptation.v_min_mps", format!("{} m/s is negative", s.v_min_mps)));
+            }
+        }
+        Ok(())
+    }
+
     /// The paper's method, with the toolkit's default thresholds (see docs/mitigation.md).
     pub fn paper() -> Self {
         MitigationConfig {
             conf_threshold: LOW_CONFIDENCE,
+            sigma_trigger_m: None,
             source: FrameSourceMode::Cache { size: 7, reproject: true },
             bounds: Some(BoundFit::L1),
             desired_path: DesiredPathMode::AsIntended,
@@ -207,7 +246,18 @@ struct Remembered {
     frame: LanePerception,
     pose: Pose2,
     conf: f64,
+    /// Whether the frame itself was low (below the confidence threshold or over the σ trigger).
+    low: bool,
     t: TimeNs,
+}
+
+impl Remembered {
+    /// The "best frame" order: frames that were not low first, then by confidence. Without the
+    /// σ trigger this is the order of confidence alone (every frame that is not low is more
+    /// confident than every frame that is).
+    fn rank(&self) -> (bool, f64) {
+        (!self.low, self.conf)
+    }
 }
 
 /// The mitigated planner with its state: OpenPilot's lane-width state, the cache or hold.
@@ -240,8 +290,8 @@ impl MitigatedPlanner {
         let PlanContext { pose, t, speed_mps, cruise_mps, dt_s } = *ctx;
         let current = self.op.plan(frame, speed_mps)?;
         let conf = current.lr_prob;
-        let remembered = Remembered { frame: frame.clone(), pose, conf, t };
-        let low = conf < cfg.conf_threshold;
+        let low = conf < cfg.conf_threshold || cfg.sigma_trigger_m.is_some_and(|thr| crate::sigma_total_near(frame) > thr);
+        let remembered = Remembered { frame: frame.clone(), pose, conf, low, t };
         match cfg.source {
             FrameSourceMode::Cache { size, .. } => {
                 self.cache.push_back(remembered.clone());
@@ -253,7 +303,7 @@ impl MitigatedPlanner {
                 if low && !self.was_low {
                     // The episode starts: hold the most confident frame of the lookback.
                     self.held = self.cache.iter().fold(None::<&Remembered>, |b, r| match b {
-                        Some(b) if b.conf > r.conf => Some(b),
+                        Some(b) if b.rank() > r.rank() => Some(b),
                         _ => Some(r),
                     }).cloned();
                 }
@@ -327,7 +377,7 @@ impl MitigatedPlanner {
             FrameSourceMode::Current => (frame.clone(), FrameSource::Current),
             FrameSourceMode::Cache { reproject: rp, .. } => {
                 let best = self.cache.iter().fold(None::<&Remembered>, |b, r| match b {
-                    Some(b) if b.conf > r.conf => Some(b), // ties: the newest
+                    Some(b) if b.rank() > r.rank() => Some(b), // ties: the newest
                     _ => Some(r),
                 });
                 match best {
@@ -410,6 +460,32 @@ mod tests {
         assert!(!got.low_confidence);
         assert_eq!(got.plan, want);
         assert_eq!(got.speed_ref_mps, None);
+    }
+
+    #[test]
+    fn the_sigma_trigger_engages_on_confident_frames_and_prefers_frames_below_it() {
+        // σ_total of frame(.., std, ..) is std·√(1 + 1/4).
+        let sigma = |std: f32| f64::from(std) * 1.25f64.sqrt();
+        let f = frame(0.0, 0.99, 0.2, 0);
+        assert!((crate::sigma_total_near(&f) - sigma(0.2)).abs() < 1e-6);
+        let cfg = MitigationConfig { sigma_trigger_m: Some(0.3), ..MitigationConfig::paper() };
+        assert!(cfg.validate().is_ok());
+        assert!(MitigationConfig { sigma_trigger_m: Some(0.0), ..cfg }.validate().is_err());
+        let mut plain = MitigatedPlanner::new(MitigationConfig::paper());
+        let mut m = MitigatedPlanner::new(cfg);
+        // Two confident frames below the trigger, then two confident ones above it (the second
+        // more confident than the benign ones, as an attack that keeps the confidence up).
+        let frames = [frame(0.0, 0.95, 0.2, 0), frame(0.0, 0.95, 0.2, DT), frame(0.8, 0.96, 0.5, 2 * DT), frame(1.0, 0.99, 0.5, 3 * DT)];
+        let mut last = None;
+        for (k, f) in frames.iter().enumerate() {
+            let ctx = at(Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k as i64 * DT));
+            assert!(!plain.plan(f, &ctx).expect("plans").low_confidence, "confidence alone never engages");
+            last = Some(m.plan(f, &ctx).expect("plans"));
+        }
+        let got = last.expect("planned");
+        assert!(got.low_confidence, "σ_total {} > 0.3", sigma(0.5));
+        // The cache's best frame is the newest frame below the trigger, not the most confident.
+        assert!(matches!(got.source, FrameSource::Cached { age_s } if (age_s - 0.1).abs() < 1e-9), "{:?}", got.source);
     }
 
     #[test]

@@ -197,9 +197,9 @@ enum Ray {
 }
 
 /// A textured patch point's brightness: the dirty base plus the texture's δ, never brighter
-/// than lane paint, lit and hazed like the road around it.
+/// than lane paint nor darker than black, lit and hazed like the road around it.
 fn textured(base: f64, delta: f64, light: f64, haze: f64) -> f64 {
-    (base + delta).min(PAINT_BRIGHTNESS) * light * haze + 0.62 * light * (1.0 - haze)
+    (base + delta).clamp(0.0, PAINT_BRIGHTNESS) * light * haze + 0.62 * light * (1.0 - haze)
 }
 
 /// The dirty-asphalt base of a textured patch: the road darkened by up to 20 % in blotches.
@@ -248,14 +248,15 @@ impl FrameParts {
     }
 
     /// `∂J/∂δ` from `∂J/∂pixel` (pixel brightness 0..1; the rounding passed straight through,
-    /// zero where the paint limit or the 8-bit range clips).
+    /// zero where the paint limit, black or the 8-bit range clips).
     pub fn texture_gradient(&self, delta: &[f32], d_pixel: &[f64], out: &mut [f64]) {
         let bright = self.brightness(delta);
         let n = f64::from(self.subsamples);
         for p in &self.patch {
             let px = p.pixel as usize;
             let b = bright[px];
-            if !(0.0..=1.0).contains(&b) || p.base + f64::from(delta[p.texel as usize]) >= PAINT_BRIGHTNESS {
+            let painted = p.base + f64::from(delta[p.texel as usize]);
+            if !(0.0..=1.0).contains(&b) || !(0.0..PAINT_BRIGHTNESS).contains(&painted) {
                 continue;
             }
             out[p.texel as usize] += d_pixel[px] * p.light * p.haze / n;

@@ -231,6 +231,9 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
             }
         }
     }
+    if let Err((setting, why)) = cfg.mitigation.validate() {
+        return Err(SimError::Config { setting, why });
+    }
     Ok(())
 }
 
@@ -470,7 +473,7 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ("model_std_fraction", p.model_std_fraction.to_string()),
         ]),
     );
-    let attack = match &cfg.attack {
+    let mut attack = match &cfg.attack {
         None => kv(&[("kind", "none".to_owned())]),
         Some(a) => {
             let e = &a.effect;
@@ -496,6 +499,12 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ])
         }
     };
+    if let Some(a) = &cfg.attack
+        && a.texture.is_some()
+    {
+        attack.insert("texture_seen_by".to_owned(), "the camera frames only: the synthetic perception follows the effect model".to_owned());
+        attack.extend(texture_provenance(a));
+    }
     out.insert("alc_forensics.attack".to_owned(), attack);
     out
 }

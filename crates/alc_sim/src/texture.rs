@@ -1,8 +1,9 @@
 //! An optimised dirty road patch as a texture: a grey perturbation δ over the patch's
 //! footprint, added to the dirty-asphalt base the renderer draws there (road brightness
 //! `min(base + δ, lane paint)`, one grey level = 1/255). Stored as a grey PNG (one texel per
-//! pixel, value = δ in grey levels; row 0 at the patch's near edge, column 0 at its left edge)
-//! with a JSON sidecar (`<name>.json`) saying the texel size and how the patch was made.
+//! pixel, value = δ in grey levels above the sidecar's `zero_grey`, 0 unless the patch also
+//! darkens; row 0 at the patch's near edge, column 0 at its left edge) with a JSON sidecar
+//! (`<name>.json`) saying the texel size and how the patch was made.
 
 use crate::error::SimError;
 use serde::{Deserialize, Serialize};
@@ -33,6 +34,9 @@ pub struct TextureInfo {
     pub texel_m: f64,
     pub width_m: f64,
     pub length_m: f64,
+    /// The grey level that means δ = 0 (a patch that only brightens: 0).
+    #[serde(default)]
+    pub zero_grey: u8,
     /// Everything else the optimiser records (PAR, ε, side, seed, objective, model sha256, …).
     #[serde(flatten)]
     pub made: serde_json::Map<String, serde_json::Value>,
@@ -66,8 +70,8 @@ impl PatchTexture {
         (i < self.length_texels && j < self.width_texels).then_some(i * self.width_texels + j)
     }
 
-    /// The grey PNG of the perturbation (δ in grey levels, rounded).
-    pub fn to_png(&self) -> Result<Vec<u8>, png::EncodingError> {
+    /// The grey PNG of the perturbation (δ in grey levels above `zero_grey`, rounded).
+    pub fn to_png(&self, zero_grey: u8) -> Result<Vec<u8>, png::EncodingError> {
         let mut out = Vec::new();
         {
             let mut enc = png::Encoder::new(&mut out, self.width_texels as u32, self.length_texels as u32);
@@ -75,7 +79,7 @@ impl PatchTexture {
             enc.set_depth(png::BitDepth::Eight);
             enc.set_compression(png::Compression::High);
             let mut w = enc.write_header()?;
-            let px: Vec<u8> = self.delta.iter().map(|&d| (f64::from(d) * 255.0).round().clamp(0.0, 255.0) as u8).collect();
+            let px: Vec<u8> = self.delta.iter().map(|&d| (f64::from(d) * 255.0 + f64::from(zero_grey)).round().clamp(0.0, 255.0) as u8).collect();
             w.write_image_data(&px)?;
         }
         Ok(out)
@@ -113,7 +117,8 @@ impl PatchTexture {
         {
             return Err(bad(format!("the PNG is {w}×{l} texels of {texel_m} m, but its sidecar says {} m × {} m", i.width_m, i.length_m)));
         }
-        let delta = buf[..w * l].iter().map(|&v| f32::from(v) / 255.0).collect();
+        let zero = f32::from(info.as_ref().map_or(0, |i| i.zero_grey));
+        let delta = buf[..w * l].iter().map(|&v| (f32::from(v) - zero) / 255.0).collect();
         let sha = Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect();
         Ok((PatchTexture { width_texels: w, length_texels: l, texel_m, delta, source: Some((path.to_owned(), sha)) }, info))
     }
@@ -136,14 +141,25 @@ mod tests {
         t.delta[3] = 40.0 / 255.0;
         t.delta[57 * 10 + 2] = 1.0;
         let path = dir.path().join("p.png");
-        std::fs::write(&path, t.to_png().expect("encodes")).expect("writes");
+        std::fs::write(&path, t.to_png(0).expect("encodes")).expect("writes");
         let (back, info) = PatchTexture::load(&path, 0.1).expect("loads");
         assert!(info.is_none());
         assert_eq!(back.delta, t.delta);
         assert!(back.fits(5.7, 38.0) && !back.fits(5.7, 30.0));
         assert_eq!(back.texel(1.05, 0.25), Some(10 * 57 + 2));
         assert_eq!(back.texel(38.1, 0.0), None);
-        let sidecar = TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 20.0, made: serde_json::Map::new() };
+        // A patch that also darkens: δ stored above a zero grey level the sidecar names.
+        let mut signed = t.clone();
+        signed.delta[3] = -30.0 / 255.0;
+        signed.delta[57 * 10 + 2] = 100.0 / 255.0;
+        let spath = dir.path().join("s.png");
+        std::fs::write(&spath, signed.to_png(128).expect("encodes")).expect("writes");
+        let info = TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 38.0, zero_grey: 128, made: serde_json::Map::new() };
+        std::fs::write(dir.path().join("s.json"), serde_json::to_string(&info).expect("json")).expect("writes");
+        let (sback, sinfo) = PatchTexture::load(&spath, 0.1).expect("loads");
+        assert_eq!(sinfo.map(|i| i.zero_grey), Some(128));
+        assert!(sback.delta.iter().zip(&signed.delta).all(|(a, b)| (a - b).abs() < 1e-6), "signed δ round trip");
+        let sidecar = TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 20.0, zero_grey: 0, made: serde_json::Map::new() };
         std::fs::write(dir.path().join("p.json"), serde_json::to_string(&sidecar).expect("json")).expect("writes");
         assert!(matches!(PatchTexture::load(&path, 0.1), Err(SimError::Texture { .. })), "sidecar and PNG disagree");
         std::fs::write(dir.path().join("n.png"), b"not a png").expect("writes");
