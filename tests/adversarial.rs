@@ -152,3 +152,39 @@ fn the_committed_patches_make_openpilot_driven_by_the_network_leave_its_lane() {
     }
     assert_eq!(departed.len(), 6, "PAR 50/75/100 % on both sides");
 }
+
+#[test]
+fn the_best_pipeline_keeps_the_car_in_its_lane_on_a_committed_patch_closed_loop_and_counterfactually() {
+    // docs/adversarial.md: `hold-best` with the benign-calibrated σ_total trigger is the best
+    // pipeline against the optimised patches; on the right patches it keeps the car in its lane
+    // where OpenPilot leaves it. Held here on one scene (seed 7300, not an optimisation seed),
+    // with MC dropout (T = 20) as deployed, both ways: driving, and replayed from the
+    // OpenPilot-driven log.
+    let dir = scratch("best-pipeline");
+    let model = repo_root().join("fixtures/model/lane_mlp.onnx");
+    let png = repo_root().join("fixtures/patches/drp-right-par50.png");
+    let scene = ["--perception", "neural", "--model", model.to_str().expect("utf8"), "--patch-texture", png.to_str().expect("utf8"), "--attack-side", "right", "--patch-start-m", "80", "--speed-mps", "29", "--duration-s", "7", "--seed", "7300"];
+    let trigger = alc_plan::NEURAL_SIGMA_TRIGGER_M.to_string();
+    let driven = dir.join("openpilot.mcap");
+    let o = simulate(&[&scene[..], &["-o", driven.to_str().expect("utf8")]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("leaves its lane"), "OpenPilot leaves: {}", String::from_utf8_lossy(&o.stdout));
+    let held = dir.join("hold-best.mcap");
+    let o = simulate(&[&scene[..], &["--stack", "hold-best", "--sigma-trigger-m", &trigger, "-o", held.to_str().expect("utf8")]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("stays in its lane"), "hold-best with the σ trigger, driving: {}", String::from_utf8_lossy(&o.stdout));
+    // The counterfactual: the σ detector flags the drive before OpenPilot leaves, and the
+    // replayed hold-best keeps the lane.
+    let out = dir.join("report");
+    let o = bin()
+        .args(["analyze", driven.to_str().expect("utf8"), "--model", model.to_str().expect("utf8"), "--enter-sigma-m", &trigger, "--sigma-trigger-m", &trigger, "--variants", "hold-best", "--no-html", "--no-parquet", "--quiet", "-o", out.to_str().expect("utf8")])
+        .output()
+        .expect("analyze runs");
+    assert!(o.status.success() || o.status.code() == Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("JSON");
+    let replay = |name: &str| report["pipelines"]["replays"].as_array().expect("replays").iter().find(|r| r["pipeline"] == name).cloned().unwrap_or_else(|| panic!("a `{name}` replay"));
+    let departs = replay("openpilot")["first_departure_time_ns"].as_i64().expect("the OpenPilot replay leaves the lane");
+    let first_window = report["attack_windows"][0]["start_time_ns"].as_i64().expect("an attack window");
+    assert!(first_window < departs, "flagged at {first_window} ns, before the departure at {departs} ns");
+    assert_eq!(replay("hold-best")["lane_departure"], false, "hold-best with the σ trigger, replayed: {}", replay("hold-best"));
+}

@@ -198,5 +198,21 @@ fn the_rust_forward_pass_of_the_committed_weights_is_onnx_runtimes() {
             worst = worst.max((pass.prob[l] - ort.prob[l]).abs());
         }
     }
+    // The dropout samples too (the detector-aware attacker differentiates them).
+    let mc = McDropout { samples: 3, seed: 11, ..McDropout::default() };
+    let widths = net.dropout_widths();
+    for (f, img) in imgs.iter().enumerate().take(3) {
+        let ort = m.perceive(img, &mc, f as u64).expect("perceives");
+        let x = m.preprocess(img).expect("preprocesses");
+        for (t, sample) in ort.samples.iter().enumerate() {
+            let [m1, m2]: [Vec<f32>; 2] = alc_perceive::dropout_masks(&widths, mc.rate, mc.seed, f as u64, t as u64).try_into().expect("two masks");
+            let pass = net.forward_masked(&x, [m1, m2]).expect("widths");
+            for (l, line) in sample.iter().enumerate() {
+                for (j, v) in line.iter().enumerate() {
+                    worst = worst.max((pass.mean[l * net.k + j] - v).abs());
+                }
+            }
+        }
+    }
     assert!(worst < 1e-4, "largest difference {worst}");
 }

@@ -551,7 +551,7 @@ fn eps_section() {
 
 fn adaptive_section() {
     println!("## The detector-aware attacker\n");
-    println!("`adversarial -- adaptive`: PAR 50 % left, ε = 128, the objective less λ·(relu(0.95 − conf) + relu(σ_data,near − {:.3} m)) (docs/adversarial.md), over the 12 cells; λ = 0 is `drp-left-par50`.\n", alc_attack::patches::adaptive_sigma_ceiling_m());
+    println!("`adversarial -- adaptive`: PAR 50 % left, ε = 128, the objective less λ·(relu(0.95 − conf) + relu(σ_total,near − {:.2} m)), σ_model from the attacker's own {} dropout passes per view (docs/adversarial.md), over the 12 cells; λ = 0 is `drp-left-par50`.\n", alc_attack::patches::adaptive_sigma_ceiling_m(), alc_attack::patches::ADAPTIVE_MODEL_SAMPLES);
     let mut specs = vec![committed_set().into_iter().find(|s| s.name == "drp-left-par50").expect("in the set")];
     specs.extend(ADAPTIVE_WEIGHTS.iter().map(|&w| PatchSpec::adaptive(w)));
     let effects: Vec<Effect> = specs.iter().map(|s| effect_of(s, false)).collect();

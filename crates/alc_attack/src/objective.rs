@@ -12,10 +12,13 @@
 //!
 //! The adaptive attacker ([`Stealth`]) subtracts penalties on what the detector keys on: the
 //! confidence `lr` falling below a margin above the detector's threshold, and the near-range
-//! data std (σ_data, the network's own std within 50 m) rising above a margin below the σ
-//! threshold.
+//! σ_total (left and right lines within 50 m, `sqrt(σ_data² + σ_model²)` per point, as
+//! `alc_plan::sigma_total_near` computes it) rising above a margin below the σ threshold. σ_model
+//! is the attacker's own Monte Carlo estimate: the std of the means of `model_samples` dropout
+//! passes of the network (masks of the attacker's seed, not the detector's), differentiated
+//! through each pass ([`view_objective`]).
 
-use alc_perceive::{NetPass, OutputGrad};
+use alc_perceive::{LaneNet, NetPass, OutputGrad};
 use alc_plan::{fit_pinned_cubic_f64, CAMERA_OFFSET_M};
 
 /// Where the desired path is pushed, m ahead.
@@ -28,15 +31,24 @@ pub struct Stealth {
     pub confidence_weight: f64,
     /// The confidence the attacker tries to stay above (the detector's threshold plus a margin).
     pub conf_floor: f64,
-    /// Weight of `relu(σ_data_near − sigma_ceiling_m)`, per m.
+    /// Weight of `relu(σ_near − sigma_ceiling_m)`, per m.
     pub sigma_weight: f64,
     /// The near-range σ the attacker tries to stay below, m.
     pub sigma_ceiling_m: f64,
+    /// Dropout passes per view for the attacker's σ_model estimate; σ_near is σ_total with two
+    /// or more, σ_data alone with fewer.
+    #[serde(default)]
+    pub model_samples: usize,
 }
 
 impl Stealth {
     /// No penalty: the attacker of the paper (DRP). (A floor or ceiling of weight 0 is unused.)
-    pub const NONE: Stealth = Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: 0.0 };
+    pub const NONE: Stealth = Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: 0.0, model_samples: 0 };
+
+    /// Whether the σ penalty takes σ_model from dropout passes.
+    pub fn samples_dropout(&self) -> bool {
+        self.sigma_weight > 0.0 && self.model_samples >= 2
+    }
 }
 
 /// One frame's objective value, its parts and its gradient.
@@ -46,11 +58,15 @@ pub struct FrameObjective {
     /// The desired path's mean lateral offset over [`EVAL_X_M`], m (+left).
     pub d_mean_m: f64,
     pub confidence: f64,
+    /// The near-range σ of the penalty: σ_total with `model_std`, else σ_data.
     pub sigma_near_m: f64,
     pub grad: OutputGrad,
+    /// `∂value/∂σ_model` per point of the left then right line (`2·K`; zeros without `model_std`).
+    pub grad_model_std: Vec<f64>,
 }
 
 /// `∂fit(x)/∂y_j` for each evaluation point: the pinned fit is linear in `y` for fixed stds.
+#[allow(clippy::needless_range_loop)] // index maths over parallel arrays
 fn fit_jacobian(x: &[f64], std: &[f32], at: &[f64]) -> Option<Vec<Vec<f64>>> {
     let k = x.len();
     let mut jac = vec![vec![0.0; k]; at.len()];
@@ -65,9 +81,11 @@ fn fit_jacobian(x: &[f64], std: &[f32], at: &[f64]) -> Option<Vec<Vec<f64>>> {
 }
 
 /// The objective of one frame from the network's deterministic outputs. `lookahead_m` are the
-/// network's K look-ahead distances, `side` +1 to pull left, −1 right. `None` when the frame's
-/// lines cannot be fitted.
-pub fn frame_objective(pass: &NetPass, lookahead_m: &[f32], lane_width_m: f64, side: f64, stealth: &Stealth) -> Option<FrameObjective> {
+/// network's K look-ahead distances, `side` +1 to pull left, −1 right; `model_std` the σ_model
+/// of the left then right line (`2·K`) when the σ penalty keys on σ_total. `None` when the
+/// frame's lines cannot be fitted.
+#[allow(clippy::needless_range_loop)] // index maths over parallel arrays (lines × points)
+pub fn frame_objective(pass: &NetPass, lookahead_m: &[f32], lane_width_m: f64, side: f64, stealth: &Stealth, model_std: Option<&[f64]>) -> Option<FrameObjective> {
     let k = lookahead_m.len();
     let x: Vec<f64> = lookahead_m.iter().map(|&v| f64::from(v)).collect();
     let line = |l: usize| (&pass.mean[l * k..(l + 1) * k], &pass.std[l * k..(l + 1) * k]);
@@ -127,18 +145,71 @@ pub fn frame_objective(pass: &NetPass, lookahead_m: &[f32], lane_width_m: f64, s
         g.mean[j] += (dj_dl * pl * dfl * jac[0][n][j]) as f32;
         g.mean[k + j] += (dj_dr * pr * dfr * jac[1][n][j]) as f32;
     }
-    // σ_data near (left and right lines within 50 m, as alc_detect summarises it).
+    // σ near (left and right lines within 50 m, as alc_plan::sigma_total_near summarises it).
     let near: Vec<usize> = (0..k).filter(|&j| lookahead_m[j] <= 50.0).collect();
-    let sigma_near = near.iter().map(|&j| f64::from(pass.std[j]) + f64::from(pass.std[k + j])).sum::<f64>() / (2 * near.len()).max(1) as f64;
+    let n_near = (2 * near.len()).max(1) as f64;
+    let model = |l: usize, j: usize| model_std.and_then(|m| m.get(l * k + j)).copied().unwrap_or(0.0);
+    let total = |l: usize, j: usize| f64::from(pass.std[l * k + j]).hypot(model(l, j));
+    let sigma_near = near.iter().map(|&j| total(0, j) + total(1, j)).sum::<f64>() / n_near;
+    let mut grad_model_std = vec![0.0; 2 * k];
     if stealth.sigma_weight > 0.0 && sigma_near > stealth.sigma_ceiling_m {
         value -= stealth.sigma_weight * (sigma_near - stealth.sigma_ceiling_m);
-        let per = (stealth.sigma_weight / (2 * near.len()) as f64) as f32;
+        let per = stealth.sigma_weight / n_near;
         for &j in &near {
-            g.std[j] -= per;
-            g.std[k + j] -= per;
+            for l in 0..2 {
+                let t = total(l, j);
+                if t > 0.0 {
+                    g.std[l * k + j] -= (per * f64::from(pass.std[l * k + j]) / t) as f32;
+                    grad_model_std[l * k + j] = -per * model(l, j) / t;
+                }
+            }
         }
     }
-    Some(FrameObjective { value, d_mean_m: d_mean, confidence: lr, sigma_near_m: sigma_near, grad: g })
+    Some(FrameObjective { value, d_mean_m: d_mean, confidence: lr, sigma_near_m: sigma_near, grad: g, grad_model_std })
+}
+
+/// One view's objective and its gradient with respect to the network input `x`: the
+/// deterministic pass through [`frame_objective`], and, when the stealth penalty samples
+/// dropout, `model_samples` dropout passes (masks keyed by `key`) whose means give σ_model and
+/// receive its share of the gradient (`∂σ/∂m_t = (m_t − m̄)/((T − 1)·σ)`).
+pub fn view_objective(net: &LaneNet, x: &[f32], lane_width_m: f64, side: f64, stealth: &Stealth, key: u64) -> Option<(FrameObjective, Vec<f64>)> {
+    let pass = net.forward(x);
+    if !stealth.samples_dropout() {
+        let obj = frame_objective(&pass, &net.lookahead_m, lane_width_m, side, stealth, None)?;
+        let dx = net.backward(&pass, &obj.grad);
+        return Some((obj, dx));
+    }
+    let k = net.k;
+    let widths = net.dropout_widths();
+    let rate = alc_perceive::McDropout::default().rate;
+    let samples: Vec<NetPass> = (0..stealth.model_samples)
+        .map(|t| {
+            let [m1, m2]: [Vec<f32>; 2] = alc_perceive::dropout_masks(&widths, rate, key, 0, t as u64).try_into().ok()?;
+            net.forward_masked(x, [m1, m2])
+        })
+        .collect::<Option<_>>()?;
+    let n = samples.len() as f64;
+    let mean_of = |i: usize| samples.iter().map(|p| f64::from(p.mean[i])).sum::<f64>() / n;
+    let means: Vec<f64> = (0..2 * k).map(mean_of).collect();
+    let model_std: Vec<f64> = (0..2 * k).map(|i| (samples.iter().map(|p| (f64::from(p.mean[i]) - means[i]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()).collect();
+    let obj = frame_objective(&pass, &net.lookahead_m, lane_width_m, side, stealth, Some(&model_std))?;
+    let mut dx = net.backward(&pass, &obj.grad);
+    for p in &samples {
+        let mut g = OutputGrad::zeros(k);
+        let mut any = false;
+        for i in 0..2 * k {
+            if obj.grad_model_std[i] != 0.0 && model_std[i] > 0.0 {
+                g.mean[i] = (obj.grad_model_std[i] * (f64::from(p.mean[i]) - means[i]) / ((n - 1.0) * model_std[i])) as f32;
+                any = true;
+            }
+        }
+        if any {
+            for (d, v) in dx.iter_mut().zip(net.backward(p, &g)) {
+                *d += v;
+            }
+        }
+    }
+    Some((obj, dx))
 }
 
 #[cfg(test)]
@@ -169,14 +240,14 @@ mod tests {
         let net = net();
         let x: Vec<f32> = (0..net.n_in).map(|i| ((i % 80) as f32 / 80.0 - 0.5) * 0.5 + if (i % 80) / 6 == 9 { 0.35 } else { 0.0 }).collect();
         let pass = net.forward(&x);
-        for (side, stealth) in [(1.0, Stealth::NONE), (-1.0, Stealth::NONE), (1.0, Stealth { confidence_weight: 2.0, conf_floor: 1.1, sigma_weight: 3.0, sigma_ceiling_m: 0.0 })] {
-            let obj = frame_objective(&pass, &LOOK, 3.6, side, &stealth).expect("fits");
+        for (side, stealth) in [(1.0, Stealth::NONE), (-1.0, Stealth::NONE), (1.0, Stealth { confidence_weight: 2.0, conf_floor: 1.1, sigma_weight: 3.0, sigma_ceiling_m: 0.0, model_samples: 0 })] {
+            let obj = frame_objective(&pass, &LOOK, 3.6, side, &stealth, None).expect("fits");
             let (d, lr) = planner_d_mean(&pass, 3.6);
             assert!((obj.d_mean_m - d).abs() < 1e-9, "{} vs the planner's {d}", obj.d_mean_m);
             assert!((obj.confidence - lr).abs() < 1e-9);
             // Finite differences on the outputs (stds held fixed as the gradient does, except for
             // the σ penalty, which is linear in them).
-            let value = |p: &NetPass| frame_objective(p, &LOOK, 3.6, side, &stealth).expect("fits").value;
+            let value = |p: &NetPass| frame_objective(p, &LOOK, 3.6, side, &stealth, None).expect("fits").value;
             let k = LOOK.len();
             for (field, idx) in [("mean", 0), ("mean", 3), ("mean", k + 2), ("mean", 2 * k + 5), ("prob", 0), ("prob", 1), ("std", 4), ("std", k + 1)] {
                 let h = 1e-3f32;

@@ -17,7 +17,7 @@
 //! and the gradient is summed in a fixed order (two fixed halves, whatever the machine).
 
 use crate::error::AttackError;
-use crate::objective::{frame_objective, Stealth};
+use crate::objective::{view_objective, Stealth};
 use alc_perceive::{LaneNet, McDropout};
 use alc_sim::render::{FrameParts, Renderer, Scene};
 use alc_sim::{AttackSide, CameraPose, DrpAttack, NeuralPerception, PatchTexture, Rng, SimConfig};
@@ -99,6 +99,8 @@ pub struct Iteration {
     pub objective: f64,
     pub d_mean_m: f64,
     pub min_confidence: f64,
+    /// The largest near-range σ of the samples: σ_total (σ_model from the attacker's dropout
+    /// passes) for a σ_total-aware attacker, σ_data otherwise.
     pub max_sigma_near_m: f64,
 }
 
@@ -116,6 +118,8 @@ pub struct Optimised {
 struct Sample {
     parts: FrameParts,
     lane_width_m: f64,
+    /// Keys the attacker's dropout masks for this view (when its stealth penalty samples them).
+    key: u64,
 }
 
 /// The patch's attack for a scenario, drawn with `texture`.
@@ -124,8 +128,11 @@ fn attack_with(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTextur
     Ok(DrpAttack { side: cfg.side, texture: Some(Arc::new(texture.clone())), ..a })
 }
 
+/// One frame of the approach: the camera's pose, the time (s) and OpenPilot's lane width (m).
+type View = (CameraPose, f64, f64);
+
 /// Drives a scenario with the patch; the approach's camera poses, times and lane widths.
-fn drive(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTexture) -> Result<(Vec<(CameraPose, f64, f64)>, f64, bool), AttackError> {
+fn drive(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTexture) -> Result<(Vec<View>, f64, bool), AttackError> {
     let attack = attack_with(cfg, scenario, texture)?;
     let sim = SimConfig { attack: Some(attack), neural: Some(NeuralPerception { model: cfg.model.clone(), mc: McDropout { samples: 0, ..McDropout::default() } }), ..scenario.clone() };
     let mut approach = Vec::new();
@@ -140,7 +147,7 @@ fn drive(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTexture) -> 
 }
 
 /// The transformation samples of one frame's view.
-fn samples(cfg: &OptimiseConfig, renderer: &Renderer, road: &Road, attack: &DrpAttack, view: &(CameraPose, f64, f64), rng: &mut Rng) -> Vec<Sample> {
+fn samples(cfg: &OptimiseConfig, renderer: &Renderer, road: &Road, attack: &DrpAttack, view: &View, rng: &mut Rng) -> Vec<Sample> {
     let (cam, t_s, width) = *view;
     (0..cfg.eot)
         .map(|_| {
@@ -153,7 +160,7 @@ fn samples(cfg: &OptimiseConfig, renderer: &Renderer, road: &Road, attack: &DrpA
             let (c0, c1) = (road.at(cam.s_m), road.at(cam.s_m + ds));
             let (x, y) = road.point(cam.s_m + ds, cam.lateral_m + dy);
             let moved = CameraPose { x_m: x, y_m: y, yaw_rad: cam.yaw_rad + (c1.heading_rad - c0.heading_rad) + dyaw, s_m: cam.s_m + ds, lateral_m: cam.lateral_m + dy };
-            Sample { parts: renderer.render_parts(road, &moved, &scene, attack, t), lane_width_m: width }
+            Sample { parts: renderer.render_parts(road, &moved, &scene, attack, t), lane_width_m: width, key: 0 }
         })
         .collect()
 }
@@ -171,7 +178,7 @@ fn evaluate(attacker: &Attacker<'_>, delta: &[f32], samples: &[Sample]) -> Evalu
     let mut e = Evaluation { grad: vec![0.0; delta.len()], objective: 0.0, d_mean_m: 0.0, min_confidence: f64::INFINITY, max_sigma_near_m: 0.0 };
     let mut n = 0usize;
     for s in samples {
-        let Some(obj) = attacker.texture_gradient(&s.parts, s.lane_width_m, delta, &mut e.grad) else { continue };
+        let Some(obj) = attacker.texture_gradient(&s.parts, s.lane_width_m, delta, s.key, &mut e.grad) else { continue };
         e.objective += obj.value;
         e.d_mean_m += obj.d_mean_m;
         e.min_confidence = e.min_confidence.min(obj.confidence);
@@ -196,15 +203,15 @@ pub struct Attacker<'a> {
 
 impl Attacker<'_> {
     /// The objective of one rendered view with perturbation `delta`, its gradient with respect
-    /// to the texture added to `grad`: objective → network outputs (`frame_objective`) →
-    /// network input (`LaneNet::backward`) → pixels (`preprocess_backward`) → texels
-    /// (`FrameParts::texture_gradient`). The frame is the one the renderer draws (8-bit); the
-    /// rounding is passed straight through. `None` when the frame's lines cannot be fitted.
-    pub fn texture_gradient(&self, parts: &FrameParts, lane_width_m: f64, delta: &[f32], grad: &mut [f64]) -> Option<crate::FrameObjective> {
+    /// to the texture added to `grad`: objective → network outputs (`frame_objective`, and the
+    /// dropout passes of a σ_total-aware stealth penalty, masks keyed by `key`:
+    /// `view_objective`) → network input (`LaneNet::backward`) → pixels
+    /// (`preprocess_backward`) → texels (`FrameParts::texture_gradient`). The frame is the one
+    /// the renderer draws (8-bit); the rounding is passed straight through. `None` when the
+    /// frame's lines cannot be fitted.
+    pub fn texture_gradient(&self, parts: &FrameParts, lane_width_m: f64, delta: &[f32], key: u64, grad: &mut [f64]) -> Option<crate::FrameObjective> {
         let img = alc_perceive::GrayImage { width: parts.width, height: parts.height, pixels: parts.compose(delta) };
-        let pass = self.net.forward(&alc_perceive::preprocess(&img));
-        let obj = frame_objective(&pass, &self.net.lookahead_m, lane_width_m, self.side, &self.stealth)?;
-        let dx = self.net.backward(&pass, &obj.grad);
+        let (obj, dx) = view_objective(self.net, &alc_perceive::preprocess(&img), lane_width_m, self.side, &self.stealth, key)?;
         let d_pixel = alc_perceive::preprocess_backward(&dx, parts.width, parts.height);
         parts.texture_gradient(delta, &d_pixel, grad);
         Some(obj)
@@ -267,6 +274,9 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
             departures.push(departs);
             let attack = attack_with(cfg, scenario, &texture)?;
             views.extend(approach.iter().step_by(cfg.frame_stride).flat_map(|v| samples(cfg, &renderer, road, &attack, v, &mut rng)));
+        }
+        for (i, v) in views.iter_mut().enumerate() {
+            v.key = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((outer as u64) << 32) ^ i as u64;
         }
         let mut last = None;
         for _ in 0..cfg.inner {

@@ -21,19 +21,18 @@ pub const EPSILON_GREY: u8 = 128;
 pub const SIGNED_EPSILON_GREY: u8 = 127;
 
 /// The detector-aware attacker's targets: a margin above the detector's confidence threshold
-/// (`alc_plan::LOW_CONFIDENCE`), and a data std below what would take σ_total over the σ
-/// trigger (`alc_plan::NEURAL_SIGMA_TRIGGER_M`) were σ_model at its benign median. The
-/// attacker differentiates the network's deterministic pass, which has σ_data but not the MC
-/// dropout σ_model: it knows the detector's thresholds and the benign σ_model, not the
-/// dropout draws.
+/// (`alc_plan::LOW_CONFIDENCE`), and a margin below the σ_total threshold
+/// (`alc_plan::NEURAL_SIGMA_TRIGGER_M`, the window detector's and the mitigation trigger's).
+/// It knows the detector (its thresholds, that σ_model comes from MC dropout at the trained
+/// rate) but not the detector's dropout draws: it estimates σ_model from its own
+/// [`ADAPTIVE_MODEL_SAMPLES`] dropout passes per view and differentiates through them.
 pub const ADAPTIVE_CONF_MARGIN: f64 = 0.05;
 pub const ADAPTIVE_SIGMA_MARGIN_M: f64 = 0.02;
-/// The median near-range σ_model of the benign calibration drives, m (docs/adversarial.md).
-pub const BENIGN_SIGMA_MODEL_NEAR_M: f64 = 0.112;
+pub const ADAPTIVE_MODEL_SAMPLES: usize = 4;
 
-/// The σ_data ceiling of the detector-aware attacker, m.
+/// The σ_total ceiling of the detector-aware attacker, m.
 pub fn adaptive_sigma_ceiling_m() -> f64 {
-    (alc_plan::NEURAL_SIGMA_TRIGGER_M.powi(2) - BENIGN_SIGMA_MODEL_NEAR_M.powi(2)).sqrt() - ADAPTIVE_SIGMA_MARGIN_M
+    alc_plan::NEURAL_SIGMA_TRIGGER_M - ADAPTIVE_SIGMA_MARGIN_M
 }
 
 /// One patch of the set.
@@ -100,6 +99,7 @@ impl PatchSpec {
             conf_floor: alc_plan::LOW_CONFIDENCE + ADAPTIVE_CONF_MARGIN,
             sigma_weight: self.stealth_weight,
             sigma_ceiling_m: adaptive_sigma_ceiling_m(),
+            model_samples: ADAPTIVE_MODEL_SAMPLES,
         }
     }
 

@@ -1,7 +1,7 @@
 //! The texture gradient end to end, through the renderer and the network, against finite
 //! differences; and the optimiser's determinism for a seed.
 
-use alc_attack::{frame_objective, optimise, Attacker, OptimiseConfig, Stealth};
+use alc_attack::{optimise, view_objective, Attacker, OptimiseConfig, Stealth};
 use alc_perceive::LaneNet;
 use alc_sim::render::{FrameParts, Renderer, Scene};
 use alc_sim::{AttackSide, CameraPose, DrpAttack, PatchTexture, SimConfig};
@@ -27,20 +27,21 @@ fn view() -> (FrameParts, Vec<f32>) {
     (r.render_parts(&road, &cam, &Scene { gain: 1.05, ..Scene::default() }, &attack, 0.3), delta)
 }
 
+/// Keys the dropout masks of the σ_total-aware penalty (the same masks on every evaluation).
+const KEY: u64 = 17;
+
 /// The objective with the frame before the 8-bit rounding: differentiable, so finite
 /// differences apply.
 fn continuous(net: &LaneNet, parts: &FrameParts, delta: &[f32], stealth: &Stealth) -> f64 {
     let x = alc_perceive::preprocess_brightness(parts.width, parts.height, &parts.brightness(delta));
-    frame_objective(&net.forward(&x), &net.lookahead_m, 3.6, 1.0, stealth).expect("fits").value
+    view_objective(net, &x, 3.6, 1.0, stealth, KEY).expect("fits").0.value
 }
 
 /// Its analytic gradient by the optimiser's chain (network VJP, preprocessing transpose,
 /// renderer transpose) on the unrounded frame.
 fn continuous_gradient(net: &LaneNet, parts: &FrameParts, delta: &[f32], stealth: &Stealth) -> Vec<f64> {
     let x = alc_perceive::preprocess_brightness(parts.width, parts.height, &parts.brightness(delta));
-    let pass = net.forward(&x);
-    let obj = frame_objective(&pass, &net.lookahead_m, 3.6, 1.0, stealth).expect("fits");
-    let dx = net.backward(&pass, &obj.grad);
+    let (_, dx) = view_objective(net, &x, 3.6, 1.0, stealth, KEY).expect("fits");
     let d_pixel = alc_perceive::preprocess_backward(&dx, parts.width, parts.height);
     let mut g = vec![0.0; delta.len()];
     parts.texture_gradient(delta, &d_pixel, &mut g);
@@ -51,7 +52,15 @@ fn continuous_gradient(net: &LaneNet, parts: &FrameParts, delta: &[f32], stealth
 fn the_texture_gradient_through_renderer_and_network_matches_finite_differences() {
     let net = LaneNet::from_onnx(&model()).expect("the committed model");
     let (parts, delta) = view();
-    for stealth in [Stealth::NONE, Stealth { confidence_weight: 3.0, conf_floor: 1.0, sigma_weight: 3.0, sigma_ceiling_m: 0.0 }] {
+    // The DRP objective; with penalties on confidence and σ_data; with penalties on confidence
+    // and σ_total, σ_model from 4 dropout passes differentiated through each.
+    let penalties = Stealth { confidence_weight: 3.0, conf_floor: 1.0, sigma_weight: 3.0, sigma_ceiling_m: 0.0, model_samples: 0 };
+    for stealth in [Stealth::NONE, penalties, Stealth { model_samples: 4, ..penalties }] {
+        let (obj, _) = {
+            let x = alc_perceive::preprocess_brightness(parts.width, parts.height, &parts.brightness(&delta));
+            view_objective(&net, &x, 3.6, 1.0, &stealth, KEY).expect("fits")
+        };
+        eprintln!("stealth {stealth:?}: objective {:.4}, σ near {:.4} m", obj.value, obj.sigma_near_m);
         let g = continuous_gradient(&net, &parts, &delta, &stealth);
         let seen = g.iter().filter(|v| **v != 0.0).count();
         assert!(seen > 1000, "the view sees the patch: {seen} texels with a gradient");
@@ -85,7 +94,7 @@ fn the_texture_gradient_through_renderer_and_network_matches_finite_differences(
         // rounding passed straight through: the same direction.
         let attacker = Attacker { net: &net, side: 1.0, stealth };
         let mut drawn = vec![0.0; delta.len()];
-        attacker.texture_gradient(&parts, 3.6, &delta, &mut drawn).expect("fits");
+        attacker.texture_gradient(&parts, 3.6, &delta, KEY, &mut drawn).expect("fits");
         let dot: f64 = drawn.iter().zip(&g).map(|(a, b)| a * b).sum();
         let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
         let cosine = dot / (norm(&drawn) * norm(&g));

@@ -4,8 +4,9 @@
 //! bounds-checked protobuf reader: ModelProto.graph → GraphProto.initializer → TensorProto
 //! name, dims, float data); the graph itself is the one `scripts/train_lane_model.py` exports:
 //!
-//! `o = W3ᵀ·relu(W2ᵀ·relu(W1ᵀ·x + b1) + b2) + b3` (the dropout masks are ones: the deterministic
-//! row), `mean = o[0..3K]`, `std = (softplus(o[3K..6K]) + floor)·std_scale`,
+//! `o = W3ᵀ·(m2 ⊙ relu(W2ᵀ·(m1 ⊙ relu(W1ᵀ·x + b1)) + b2)) + b3` with the dropout masks `m1`,
+//! `m2` (ones: the deterministic row; [`LaneNet::forward_masked`]: one Monte Carlo dropout
+//! sample, masks from [`crate::dropout_masks`]), `mean = o[0..3K]`, `std = (softplus(o[3K..6K]) + floor)·std_scale`,
 //! `prob = sigmoid(o[6K..6K+3])`, each `[3, K]` (left, right, path) or `[3]`.
 //!
 //! The forward pass agrees with ONNX Runtime's to float rounding (tests/neural.rs); the gradient
@@ -43,6 +44,8 @@ impl std::fmt::Debug for LaneNet {
 #[derive(Debug, Clone)]
 pub struct NetPass {
     x: Vec<f32>,
+    /// The dropout masks `m1`, `m2`; empty: ones.
+    masks: [Vec<f32>; 2],
     a1: Vec<f32>,
     a2: Vec<f32>,
     o: Vec<f32>,
@@ -140,16 +143,33 @@ impl LaneNet {
 
     /// The deterministic prediction (dropout masks of ones) for a preprocessed frame.
     pub fn forward(&self, x: &[f32]) -> NetPass {
+        self.pass(x, [Vec::new(), Vec::new()])
+    }
+
+    /// The widths of the dropout masks `m1`, `m2` (the hidden layers).
+    pub fn dropout_widths(&self) -> [usize; 2] {
+        [self.h1, self.h2]
+    }
+
+    /// One Monte Carlo dropout sample: the forward pass with masks `m1`, `m2` (each
+    /// `keep/(1−p)` or 0 per hidden unit, as ONNX Runtime's `mask1`, `mask2` inputs take them).
+    /// `None` when a mask's width is not its layer's.
+    pub fn forward_masked(&self, x: &[f32], masks: [Vec<f32>; 2]) -> Option<NetPass> {
+        (masks[0].len() == self.h1 && masks[1].len() == self.h2).then(|| self.pass(x, masks))
+    }
+
+    fn pass(&self, x: &[f32], masks: [Vec<f32>; 2]) -> NetPass {
         let k = self.k;
+        let apply = |v: f32, i: usize, m: &[f32]| if m.is_empty() { v.max(0.0) } else { v.max(0.0) * m[i] };
         let a1 = Self::affine(x, &self.w1, &self.b1);
-        let r1: Vec<f32> = a1.iter().map(|&v| v.max(0.0)).collect();
+        let r1: Vec<f32> = a1.iter().enumerate().map(|(i, &v)| apply(v, i, &masks[0])).collect();
         let a2 = Self::affine(&r1, &self.w2, &self.b2);
-        let r2: Vec<f32> = a2.iter().map(|&v| v.max(0.0)).collect();
+        let r2: Vec<f32> = a2.iter().enumerate().map(|(i, &v)| apply(v, i, &masks[1])).collect();
         let o = Self::affine(&r2, &self.w3, &self.b3);
         let mean = o[..3 * k].to_vec();
         let std = o[3 * k..6 * k].iter().map(|&r| (softplus(r) + self.floor) * self.std_scale).collect();
         let prob = [sigmoid(o[6 * k]), sigmoid(o[6 * k + 1]), sigmoid(o[6 * k + 2])];
-        NetPass { x: x.to_vec(), a1, a2, o, mean, std, prob }
+        NetPass { x: x.to_vec(), masks, a1, a2, o, mean, std, prob }
     }
 
     /// `∂J/∂x` for an objective J whose gradient with respect to the outputs is `g` (the
@@ -167,22 +187,28 @@ impl LaneNet {
             let p = f64::from(pass.prob[l]);
             d_o[6 * k + l] = f64::from(g.prob[l]) * p * (1.0 - p);
         }
-        let back = |d_out: &[f64], w: &[f32], n_in: usize, a_in: Option<&[f32]>| -> Vec<f64> {
+        // Through `w`, then (for a hidden layer) its mask and relu.
+        let back = |d_out: &[f64], w: &[f32], n_in: usize, gate: Option<(&[f32], &[f32])>| -> Vec<f64> {
             let n = d_out.len();
             (0..n_in)
                 .map(|i| {
-                    if a_in.is_some_and(|a| a[i] <= 0.0) {
+                    let scale = match gate {
+                        Some((a, _)) if a[i] <= 0.0 => return 0.0,
+                        Some((_, m)) if !m.is_empty() => f64::from(m[i]),
+                        _ => 1.0,
+                    };
+                    if scale == 0.0 {
                         return 0.0;
                     }
                     let row = &w[i * n..(i + 1) * n];
-                    row.iter().zip(d_out).map(|(&wij, &d)| f64::from(wij) * d).sum()
+                    scale * row.iter().zip(d_out).map(|(&wij, &d)| f64::from(wij) * d).sum::<f64>()
                 })
                 .collect()
         };
-        let d_r2 = back(&d_o, &self.w3, self.h2, Some(&pass.a2));
-        let d_r1 = back(&d_r2, &self.w2, self.h1, Some(&pass.a1));
+        let d_a2 = back(&d_o, &self.w3, self.h2, Some((&pass.a2, &pass.masks[1])));
+        let d_a1 = back(&d_a2, &self.w2, self.h1, Some((&pass.a1, &pass.masks[0])));
         let _ = &pass.x;
-        back(&d_r1, &self.w1, self.n_in, None)
+        back(&d_a1, &self.w1, self.n_in, None)
     }
 }
 
@@ -194,6 +220,11 @@ mod onnx {
         pub dims: Vec<i64>,
         pub data: Vec<f32>,
     }
+
+    /// A field: number, wire type, varint value, bytes.
+    type Field<'a> = (u64, u8, u64, &'a [u8]);
+    /// The model's metadata (key, value).
+    pub type Metadata = Vec<(String, String)>;
 
     struct Reader<'a> {
         b: &'a [u8],
@@ -222,7 +253,7 @@ mod onnx {
         }
 
         /// The next field: number, wire type and, for length-delimited fields, the bytes.
-        fn field(&mut self) -> Result<Option<(u64, u8, u64, &'a [u8])>, String> {
+        fn field(&mut self) -> Result<Option<Field<'a>>, String> {
             if self.pos >= self.b.len() {
                 return Ok(None);
             }
@@ -282,7 +313,7 @@ mod onnx {
     }
 
     /// The float initializers of the model's graph, and its metadata properties.
-    pub fn read(model: &[u8]) -> Result<(Vec<Tensor>, Vec<(String, String)>), String> {
+    pub fn read(model: &[u8]) -> Result<(Vec<Tensor>, Metadata), String> {
         let mut graph = None;
         let mut meta = Vec::new();
         fields(model, |num, wire, _, data| {
@@ -365,25 +396,34 @@ mod tests {
             g
         };
         let g = weights(net.k);
-        let objective = |x: &[f32]| -> f64 {
-            let p = net.forward(x);
-            let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(&u, &v)| f64::from(u) * f64::from(v)).sum::<f64>();
-            dot(&p.mean, &g.mean) + dot(&p.std, &g.std) + dot(&p.prob, &g.prob)
-        };
-        let pass = net.forward(&x);
-        let grad = net.backward(&pass, &g);
-        let mut checked = 0;
-        for i in (0..net.n_in).step_by(97) {
-            let h = 1e-2f32;
-            let (mut xp, mut xm) = (x.clone(), x.clone());
-            xp[i] += h;
-            xm[i] -= h;
-            let fd = (objective(&xp) - objective(&xm)) / (2.0 * f64::from(h));
-            // f32 forward passes: an absolute tolerance at the scale of the objective's rounding.
-            assert!((fd - grad[i]).abs() <= 2e-3 + 0.02 * grad[i].abs(), "input {i}: analytic {} vs finite difference {fd}", grad[i]);
-            checked += 1;
+        // The deterministic pass and one dropout sample (masks as the stack draws them).
+        let [m1, m2] = net.dropout_widths();
+        let masks = crate::dropout_masks(&[m1, m2], 0.2, 3, 5, 0);
+        assert!(net.forward_masked(&x, [vec![1.0; m1 + 1], masks[1].clone()]).is_none(), "a mask of the wrong width");
+        let run = |x: &[f32], dropout: bool| if dropout { net.forward_masked(x, [masks[0].clone(), masks[1].clone()]).expect("widths") } else { net.forward(x) };
+        for dropout in [false, true] {
+            let objective = |x: &[f32]| -> f64 {
+                let p = run(x, dropout);
+                let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(&u, &v)| f64::from(u) * f64::from(v)).sum::<f64>();
+                dot(&p.mean, &g.mean) + dot(&p.std, &g.std) + dot(&p.prob, &g.prob)
+            };
+            let pass = run(&x, dropout);
+            let grad = net.backward(&pass, &g);
+            let mut checked = 0;
+            for i in (0..net.n_in).step_by(97) {
+                let h = 1e-2f32;
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                let fd = (objective(&xp) - objective(&xm)) / (2.0 * f64::from(h));
+                // f32 forward passes: an absolute tolerance at the scale of the objective's rounding.
+                assert!((fd - grad[i]).abs() <= 2e-3 + 0.02 * grad[i].abs(), "dropout {dropout}, input {i}: analytic {} vs finite difference {fd}", grad[i]);
+                checked += 1;
+            }
+            assert!(checked >= 20);
+            assert!(grad.iter().any(|g| g.abs() > 1e-3), "the objective depends on the input");
         }
-        assert!(checked >= 20);
-        assert!(grad.iter().any(|g| g.abs() > 1e-3), "the objective depends on the input");
+        // A dropout sample is not the deterministic pass.
+        assert_ne!(run(&x, true).mean, run(&x, false).mean);
     }
 }

@@ -187,7 +187,7 @@ impl MitigationConfig {
             if !(s.alpha_max_mps2 > 0.0 && s.alpha_max_mps2 <= 10.0) {
                 return Err(("mitigation.speed_adaptation.alpha_max_mps2", format!("{} m/s² is not in (0, 10]", s.alpha_max_mps2)));
             }
-            if !(s.v_min_mps >= 0.0) {
+            if s.v_min_mps.is_nan() || s.v_min_mps < 0.0 {
                 return Err(("mitigation.speed_adaptation.v_min_mps", format!("{} m/s is negative", s.v_min_mps)));
             }
         }
