@@ -27,6 +27,7 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
         topics.apply_spec(spec).map_err(Failure::input)?;
     }
     cfg.topics.extend(topics.explicit().iter().map(|(k, t)| (k.key().to_owned(), t.clone())));
+    set(&mut cfg.log_profile, a.profile);
     if let Some(list) = &a.variants {
         cfg.variants = variants(list);
     }

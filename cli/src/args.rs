@@ -70,6 +70,15 @@ pub struct TopicArgs {
     /// perception, vehicle_state, pose, control, plan, ground_truth, image, camera_info.
     #[arg(long = "topic", value_name = "STREAM=TOPIC")]
     pub topics: Vec<String>,
+    /// Which log layouts are read: `auto` (the canonical streams, and OpenPilot's converter
+    /// layouts where recognisable), `canonical`, or `openpilot` (cereal events by topic name).
+    #[arg(long, value_name = "PROFILE", value_parser = parse_profile)]
+    pub profile: Option<alc_ingest::LogProfile>,
+}
+
+/// `--profile`'s values.
+pub fn parse_profile(s: &str) -> Result<alc_ingest::LogProfile, String> {
+    alc_ingest::LogProfile::parse(s).ok_or_else(|| format!("`{s}` is not a profile: auto, canonical or openpilot"))
 }
 
 impl TopicArgs {
@@ -81,6 +90,9 @@ impl TopicArgs {
         };
         for spec in &self.topics {
             map.apply_spec(spec).map_err(Failure::input)?;
+        }
+        if let Some(p) = self.profile {
+            map.set_profile(p);
         }
         Ok(map)
     }
@@ -171,6 +183,10 @@ pub struct AnalysisArgs {
     /// perception, vehicle_state, pose, control, plan, ground_truth, image, camera_info.
     #[arg(long = "topic", value_name = "STREAM=TOPIC")]
     pub topics: Vec<String>,
+    /// Which log layouts are read: `auto` (the canonical streams, and OpenPilot's converter
+    /// layouts where recognisable), `canonical`, or `openpilot` (cereal events by topic name).
+    #[arg(long, value_name = "PROFILE", value_parser = parse_profile)]
+    pub profile: Option<alc_ingest::LogProfile>,
     /// Pipelines to replay besides openpilot and mitigated: `all`, `none`, or a comma-separated list.
     #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
     pub variants: Option<Vec<VariantArg>>,

@@ -19,6 +19,9 @@ use std::collections::BTreeMap;
 pub struct AnalyzeConfig {
     /// Explicit stream → topic mappings (defaults and type matching apply to the rest).
     pub topics: BTreeMap<String, String>,
+    /// Which log layouts are read: the canonical streams, OpenPilot's converter layouts, or
+    /// both where recognisable (`auto`).
+    pub log_profile: alc_ingest::LogProfile,
     pub detector: DetectorConfig,
     /// The paper's method (the `mitigated` pipeline); the variants derive from it.
     pub mitigation: MitigationConfig,
@@ -44,6 +47,7 @@ impl Default for AnalyzeConfig {
     fn default() -> Self {
         AnalyzeConfig {
             topics: BTreeMap::new(),
+            log_profile: alc_ingest::LogProfile::Auto,
             detector: DetectorConfig::default(),
             mitigation: MitigationConfig::paper(),
             variants: Pipeline::variants().collect(),

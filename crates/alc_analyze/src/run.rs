@@ -180,6 +180,7 @@ struct Input {
 pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Analysis, AnalyzeError> {
     cfg.validate()?;
     let mut topics = TopicMap::default();
+    topics.set_profile(cfg.log_profile);
     for (stream, topic) in &cfg.topics {
         // Validated: every key is a stream.
         if let Some(kind) = StreamKind::from_key(stream) {

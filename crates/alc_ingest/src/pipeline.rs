@@ -14,12 +14,15 @@ pub(crate) struct ChannelState {
     pub info: ChannelInfo,
     pub decoder: ChannelDecoder,
     pub stream: Option<(StreamKind, MatchedBy)>,
+    /// The OpenPilot event the channel carries, when it feeds its stream as one.
+    pub event: Option<&'static str>,
     pub count: u64,
     pub decoded: u64,
     pub records: u64,
     pub first_time: Option<TimeNs>,
     pub last_time: Option<TimeNs>,
     last_stamp: Option<TimeNs>,
+    last_frame_id: Option<u64>,
     reported_schema: bool,
 }
 
@@ -60,18 +63,21 @@ impl Pipeline {
                 s
             }
         };
+        let event = self.topics.openpilot_event(info).filter(|(_, kind)| stream.is_some_and(|(k, _)| k == *kind)).map(|(e, _)| e);
         self.channels.insert(
             info.id,
             ChannelState {
                 info: info.clone(),
                 decoder: ChannelDecoder::new(info),
                 stream,
+                event,
                 count: 0,
                 decoded: 0,
                 records: 0,
                 first_time: None,
                 last_time: None,
                 last_stamp: None,
+                last_frame_id: None,
                 reported_schema: false,
             },
         );
@@ -131,7 +137,11 @@ impl Pipeline {
     pub fn map(&mut self, channel_id: u32, log_time: TimeNs, value: &Value, diags: &mut Diagnostics) -> Option<StreamRecord> {
         let ch = self.channels.get_mut(&channel_id)?;
         let (kind, _) = ch.stream?;
-        let record = match map_record(kind, &ch.info.type_name, value) {
+        let mapped = match ch.event {
+            Some(event) => crate::openpilot::map_event(kind, event, value),
+            None => map_record(kind, &ch.info.type_name, value),
+        };
+        let record = match mapped {
             Ok(r) => r,
             Err(e) => {
                 diags.push(DiagnosticKind::Undecodable, Some(&ch.info.topic), Some(log_time), format!("not a valid {kind} message: {e}"));
@@ -147,8 +157,22 @@ impl Pipeline {
             diags.push(DiagnosticKind::TimeBackwards, Some(&ch.info.topic), Some(log_time), "header stamp went backwards");
         }
         ch.last_stamp = Some(stamp);
+        // Frame counters only go up; in log-time order one that goes back means the log's
+        // clock did (OpenPilot's logMonoTime restarts with each boot).
+        if let StreamRecord::Perception(p) = &record {
+            if ch.last_frame_id.is_some_and(|f| p.frame_id < f) {
+                diags.push(DiagnosticKind::TimeBackwards, Some(&ch.info.topic), Some(log_time), format!("frame {} follows frame {} in log-time order: the log's clock went back", p.frame_id, ch.last_frame_id.unwrap_or_default()));
+            }
+            ch.last_frame_id = Some(p.frame_id);
+        }
         ch.records += 1;
         Some(record)
+    }
+
+    /// Whether this channel's vehicle states also give the pose: an OpenPilot `carState` when
+    /// no channel feeds the pose stream.
+    pub fn dead_reckons(&self, channel_id: u32) -> bool {
+        self.channels.get(&channel_id).is_some_and(|c| c.event == Some("carState")) && !self.taken.contains_key(&StreamKind::Pose) && !self.channels.values().any(|c| c.stream.is_some_and(|(k, _)| k == StreamKind::Pose))
     }
 
     pub fn stream_of(&self, channel_id: u32) -> Option<StreamKind> {

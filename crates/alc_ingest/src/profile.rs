@@ -6,6 +6,7 @@
 //! stamps, upper-case `K`/`D` in CameraInfo) and foxglove schemas are accepted.
 
 use crate::msgdef::normalize_type_name;
+use crate::openpilot::LogProfile;
 use crate::source::ChannelInfo;
 use crate::value::Value;
 use crate::error::ConfigError;
@@ -27,6 +28,10 @@ pub enum MatchedBy {
     DefaultTopic,
     /// The only topic in the log with an accepted message type.
     MessageType,
+    /// An OpenPilot event of the converters' layout (`crate::openpilot`).
+    OpenpilotEvent,
+    /// Derived from another stream (the pose dead-reckoned from an OpenPilot log's `carState`).
+    DeadReckoning,
 }
 
 impl std::fmt::Display for MatchedBy {
@@ -35,6 +40,8 @@ impl std::fmt::Display for MatchedBy {
             MatchedBy::Config => "configured",
             MatchedBy::DefaultTopic => "default topic",
             MatchedBy::MessageType => "by message type",
+            MatchedBy::OpenpilotEvent => "OpenPilot event",
+            MatchedBy::DeadReckoning => "dead-reckoned",
         })
     }
 }
@@ -44,6 +51,7 @@ impl std::fmt::Display for MatchedBy {
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct TopicMap {
     explicit: BTreeMap<StreamKind, String>,
+    profile: LogProfile,
 }
 
 impl TopicMap {
@@ -88,6 +96,20 @@ impl TopicMap {
         &self.explicit
     }
 
+    /// Which log profiles are read (`--profile`).
+    pub fn set_profile(&mut self, profile: LogProfile) {
+        self.profile = profile;
+    }
+
+    pub fn profile(&self) -> LogProfile {
+        self.profile
+    }
+
+    /// The OpenPilot event a channel carries, when the profile reads it as one.
+    pub fn openpilot_event(&self, channel: &ChannelInfo) -> Option<(&'static str, StreamKind)> {
+        crate::openpilot::classify(self.profile, &channel.topic, &channel.type_name, &channel.message_encoding)
+    }
+
     /// Decides the stream of a channel, given the channels known so far. Returns `None` for a
     /// channel that feeds no stream.
     pub fn classify(&self, channel: &ChannelInfo, taken: &BTreeMap<StreamKind, String>) -> Option<(StreamKind, MatchedBy)> {
@@ -101,6 +123,12 @@ impl TopicMap {
             if kind.default_topic() == channel.topic && accepts(kind, &channel.type_name) {
                 return Some((kind, MatchedBy::DefaultTopic));
             }
+        }
+        if let Some((_, kind)) = self.openpilot_event(channel)
+            && !self.explicit.contains_key(&kind)
+            && !taken.contains_key(&kind)
+        {
+            return Some((kind, MatchedBy::OpenpilotEvent));
         }
         for kind in StreamKind::ALL {
             if self.explicit.contains_key(&kind) || taken.contains_key(&kind) {
@@ -137,6 +165,13 @@ impl TopicMap {
                     continue;
                 }
                 notes.push(format!("topic `{}` has type `{}`, not a {kind} type", c.topic, c.type_name));
+            }
+            // OpenPilot events: `modelV2` before v0.6.6's `model` when a log has both.
+            let mut events: Vec<(&'static str, &ChannelInfo)> = channels.iter().filter_map(|c| self.openpilot_event(c).filter(|(_, k)| *k == kind).map(|(e, _)| (e, c))).collect();
+            events.sort_by_key(|(e, _)| crate::openpilot::EVENTS.iter().position(|(x, _)| x == e));
+            if let Some((_, c)) = events.first() {
+                out.insert(kind, (c.topic.clone(), MatchedBy::OpenpilotEvent));
+                continue;
             }
             let candidates: Vec<&ChannelInfo> = channels.iter().filter(|c| accepts(kind, &c.type_name)).collect();
             match candidates.as_slice() {

@@ -92,6 +92,10 @@ pub fn read_streams(
         pipeline.preassign(&wanted);
         Selection::Topics(wanted.values().map(|(t, _)| t.clone()).collect())
     };
+    // An OpenPilot log has no pose the canonical stream takes: dead-reckon it from carState
+    // when the pose is wanted and no channel feeds it.
+    let mut reckoner = crate::openpilot::DeadReckoner::default();
+    let mut reckoned = 0u64;
     let mut reorder = Reorder::new(opts.reorder_window);
     let mut topic_names: BTreeMap<u32, Arc<str>> = BTreeMap::new();
     let mut stopped = false;
@@ -114,10 +118,22 @@ pub fn read_streams(
                     return ControlFlow::Continue(());
                 };
                 let topic = topic_names.get(&msg.channel_id).cloned().unwrap_or_else(|| Arc::from(""));
-                let event = StreamEvent { kind, topic, log_time: msg.log_time, record };
+                let derived = match &record {
+                    StreamRecord::VehicleState(state) if opts.streams.contains(&StreamKind::Pose) && pipeline.dead_reckons(msg.channel_id) => Some(reckoner.step(state)),
+                    _ => None,
+                };
+                let event = StreamEvent { kind, topic: topic.clone(), log_time: msg.log_time, record };
                 if reorder.push(event, &mut decode_diags, &mut sink).is_break() {
                     stopped = true;
                     return ControlFlow::Break(());
+                }
+                if let Some(pose) = derived {
+                    reckoned += 1;
+                    let event = StreamEvent { kind: StreamKind::Pose, topic, log_time: msg.log_time, record: StreamRecord::Pose(pose) };
+                    if reorder.push(event, &mut decode_diags, &mut sink).is_break() {
+                        stopped = true;
+                        return ControlFlow::Break(());
+                    }
                 }
             }
         }
@@ -144,6 +160,39 @@ pub fn read_streams(
                 messages: ch.count,
                 records: ch.records,
             });
+        }
+    }
+    if reckoned > 0
+        && let Some(ch) = pipeline.channels.values().find(|c| c.event == Some("carState"))
+    {
+        found.insert(StreamKind::Pose);
+        assignments.push(StreamAssignment {
+            stream: StreamKind::Pose,
+            topic: ch.info.topic.clone(),
+            type_name: "dead reckoning of carState vEgo and yawRate".into(),
+            message_encoding: ch.info.message_encoding.clone(),
+            matched_by: MatchedBy::DeadReckoning,
+            messages: ch.count,
+            records: reckoned,
+        });
+    }
+    let events: Vec<&str> = pipeline.channels.values().filter_map(|c| c.event).collect();
+    if !events.is_empty() {
+        diags.push(
+            DiagnosticKind::Note,
+            None,
+            None,
+            format!(
+                "OpenPilot log profile: the streams come from OpenPilot's cereal events ({}); OpenPilot version {}; no ground truth (detection is not scored and the lane centre is rebuilt from benign frames); the `openpilot` replay is a counterfactual of the v0.6.6 planner and MPC{}",
+                events.join(", "),
+                crate::openpilot::version_of(&events),
+                if events.contains(&"modelV2") { ", not of the newer stack that drove this log" } else { "" }
+            ),
+        );
+        for ch in pipeline.channels.values().filter(|c| c.stream.is_none()) {
+            if let Some(why) = crate::openpilot::unmapped(&ch.info.topic) {
+                diags.push(DiagnosticKind::Note, Some(&ch.info.topic), None, format!("OpenPilot event not read: {why}"));
+            }
         }
     }
     assignments.sort_by_key(|a| a.stream);

@@ -1,0 +1,495 @@
+//! The OpenPilot log profile: the MCAP files OpenPilot's own converters write
+//! (`tools/foxglove/cereal_to_mcap.py` and `fox.py`) mapped onto the canonical streams.
+//!
+//! What those files hold: one channel per cereal event, topic = schema name = the event's name,
+//! message encoding `json`; each message is the event as a dict, `{"logMonoTime": ns (a string
+//! or a number), "valid": …, "<event>": {…}}`, logged at `logMonoTime` (a monotonic clock since
+//! boot). `fox.py` turns every list into an object keyed by index (`{"0": …, "1": …}`), adds a
+//! `"title"`, writes bytes as latin-1 text and turns `thumbnail` into a `foxglove.CompressedImage`
+//! (base64, `timestamp {sec: "0", nsec: logMonoTime}`); `cereal_to_mcap.py` keeps lists and
+//! writes bytes as base64. Both spellings are read.
+//!
+//! The mapping (docs: README, "OpenPilot logs"):
+//!
+//! - `modelV2` (OpenPilot ≥ 0.8.2) → perception: `laneLines[1]` (left ego) and `[2]` (right ego)
+//!   at their x points (192·(i/32)² m, all 33: the planner fits the whole look-ahead); the
+//!   device frame's y is to the right, ours to the left: y is negated. σ_data per point is the
+//!   line's one `laneLineStds` value at every point (the log has no per-point std); the path is
+//!   `position` (y negated, `yStd` per point) interpolated at the lane points; its prob is 1 (the
+//!   log has none). Stamp: `timestampEof` (the frame's capture), else `logMonoTime`.
+//! - `model` (v0.6.6) → perception: `leftLane`, `rightLane`, `path`, each `points` at x = 0, 1,
+//!   … m (y to the left, as the v0.6.6 planner reads them), `prob`, σ_data from `stds` when it
+//!   has one per point, else `std` at every point.
+//! - `carState` → vehicle state: `vEgo`, `aEgo`, `yawRate`, `steeringAngleDeg` (or v0.6.6
+//!   `steeringAngle`, degrees) in rad; engaged from `cruiseState.enabled` (false when absent).
+//! - `pathPlan` (v0.6.6) → the logged plan: `dPoly`, `lPoly`, `rPoly`, `cPoly` (path), the
+//!   published `lProb`, `rProb` (after the planner's modifiers), `laneWidth`, the confidence
+//!   `l + r − l·r`, `angleSteers` (deg) in rad.
+//! - `thumbnail` → camera frames (JPEG), in either converter's form.
+//! - pose: the log's `liveLocationKalman` is geodetic and `cameraOdometry` relative; the stream
+//!   reader dead-reckons the pose from `carState` (speed and yaw rate) instead ([`DeadReckoner`]).
+//!
+//! No ground truth: detection scores are not computed and the lane centre is rebuilt.
+
+use crate::profile::MapError;
+use crate::value::Value;
+use alc_core::{Header, ImageHeader, LaneLine, LanePerception, LanePlan, Pose, StreamKind, StreamRecord, TimeNs, VehicleState};
+
+/// The cereal events the profile reads, and the stream each feeds.
+pub const EVENTS: [(&str, StreamKind); 5] =
+    [("modelV2", StreamKind::Perception), ("model", StreamKind::Perception), ("carState", StreamKind::VehicleState), ("pathPlan", StreamKind::Plan), ("thumbnail", StreamKind::Image)];
+
+/// Cereal events the profile recognises but does not map, and why.
+pub const UNMAPPED: [(&str, &str); 4] = [
+    ("lateralPlan", "its path is sampled in time, not as the polynomials the logged-plan stream holds"),
+    ("lateralPlanDEPRECATED", "its path is sampled in time, not as the polynomials the logged-plan stream holds"),
+    ("liveLocationKalman", "geodetic; the pose is dead-reckoned from carState"),
+    ("cameraOdometry", "relative motion; the pose is dead-reckoned from carState"),
+];
+
+/// Which profile reads a log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LogProfile {
+    /// The canonical `alc_msgs` streams, and OpenPilot's converter layouts where a channel is
+    /// recognisably one (JSON, topic = schema name = a cereal event).
+    #[default]
+    Auto,
+    /// The canonical streams only.
+    Canonical,
+    /// OpenPilot's events by topic name, whatever their schema name.
+    Openpilot,
+}
+
+impl LogProfile {
+    pub fn parse(s: &str) -> Option<LogProfile> {
+        match s {
+            "auto" => Some(LogProfile::Auto),
+            "canonical" => Some(LogProfile::Canonical),
+            "openpilot" => Some(LogProfile::Openpilot),
+            _ => None,
+        }
+    }
+}
+
+/// The stream an OpenPilot channel feeds under `profile`, and its event name.
+pub fn classify(profile: LogProfile, topic: &str, type_name: &str, message_encoding: &str) -> Option<(&'static str, StreamKind)> {
+    let (event, kind) = *EVENTS.iter().find(|(e, _)| *e == topic)?;
+    let recognisable = message_encoding == "json" && (type_name == topic || (event == "thumbnail" && type_name == "foxglove.CompressedImage"));
+    match profile {
+        LogProfile::Canonical => None,
+        LogProfile::Auto => recognisable.then_some((event, kind)),
+        LogProfile::Openpilot => Some((event, kind)),
+    }
+}
+
+/// Whether a channel is an OpenPilot event the profile knows but does not map (for notes).
+pub fn unmapped(topic: &str) -> Option<&'static str> {
+    UNMAPPED.iter().find(|(e, _)| *e == topic).map(|(_, why)| *why)
+}
+
+/// The elements of a list in either spelling: an array, or an object keyed `"0"`, `"1"`, …
+fn items<'a>(v: &'a Value, path: &str) -> Result<Vec<&'a Value>, MapError> {
+    match v {
+        Value::Array(xs) => Ok(xs.iter().collect()),
+        Value::Struct(fields) => {
+            let mut out = Vec::with_capacity(fields.len());
+            for i in 0..fields.len() {
+                let key = i.to_string();
+                let item = fields.iter().find(|(n, _)| **n == *key).map(|(_, x)| x).ok_or_else(|| MapError(format!("field `{path}` is an object without element {i}")))?;
+                out.push(item);
+            }
+            Ok(out)
+        }
+        _ => Err(MapError(format!("field `{path}` is not a list"))),
+    }
+}
+
+fn at<'a>(v: &'a Value, path: &str) -> Result<&'a Value, MapError> {
+    v.path(path).ok_or_else(|| MapError(format!("field `{path}` is missing")))
+}
+
+fn num(v: &Value, path: &str) -> Result<f64, MapError> {
+    match v {
+        Value::String(s) => Err(MapError(format!("field `{path}` is the string {s:?}, not a number"))),
+        _ => v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| MapError(format!("field `{path}` is not a finite number"))),
+    }
+}
+
+fn num_at(v: &Value, path: &str) -> Result<f64, MapError> {
+    num(at(v, path)?, path)
+}
+
+/// A numeric list in either spelling.
+fn nums(v: &Value, path: &str) -> Result<Vec<f64>, MapError> {
+    if let Some(xs) = v.to_f64_vec() {
+        return if xs.iter().all(|x| x.is_finite()) { Ok(xs) } else { Err(MapError(format!("field `{path}` has a non-finite element"))) };
+    }
+    items(v, path)?.into_iter().enumerate().map(|(i, x)| num(x, &format!("{path}.{i}"))).collect()
+}
+
+fn nums_at(v: &Value, path: &str) -> Result<Vec<f64>, MapError> {
+    nums(at(v, path)?, path)
+}
+
+/// `logMonoTime`: nanoseconds, as a string (uint64 in the converters' JSON) or a number.
+pub fn log_mono_time(v: &Value) -> Result<TimeNs, MapError> {
+    let t = at(v, "logMonoTime")?;
+    let ns = match t {
+        Value::String(s) => s.trim().parse::<u64>().map_err(|_| MapError(format!("field `logMonoTime` is {s:?}, not a count of nanoseconds")))?,
+        other => other.as_u64().ok_or_else(|| MapError("field `logMonoTime` is not a count of nanoseconds".into()))?,
+    };
+    i64::try_from(ns).map(TimeNs).map_err(|_| MapError(format!("`logMonoTime` {ns} overflows")))
+}
+
+fn stamp_or_log_time(body: &Value, event: &str, log_time: TimeNs) -> Result<TimeNs, MapError> {
+    match body.get("timestampEof") {
+        None | Some(Value::Null) => Ok(log_time),
+        Some(t) => {
+            let ns = num(t, &format!("{event}.timestampEof"))?;
+            if ns > 0.0 { Ok(TimeNs(ns as i64)) } else { Ok(log_time) }
+        }
+    }
+}
+
+/// Linear interpolation of `(xs, ys)` at `x` (clamped to the ends); `xs` increasing.
+fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+    match xs.iter().position(|&xi| xi >= x) {
+        Some(0) => ys[0],
+        Some(i) => {
+            let w = (x - xs[i - 1]) / (xs[i] - xs[i - 1]);
+            ys[i - 1] + w * (ys[i] - ys[i - 1])
+        }
+        None => ys[ys.len() - 1],
+    }
+}
+
+fn increasing(xs: &[f64], path: &str) -> Result<(), MapError> {
+    if xs.len() < 2 || xs.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater)) {
+        return Err(MapError(format!("field `{path}` is not an increasing list of at least two distances")));
+    }
+    Ok(())
+}
+
+fn line(y: Vec<f64>, std: Vec<f64>, prob: f64) -> LaneLine {
+    LaneLine { y_m: y.into_iter().map(|v| v as f32).collect(), std_m: std.into_iter().map(|v| v as f32).collect(), prob: prob as f32, model_std_m: Vec::new() }
+}
+
+fn model_v2(v: &Value, body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let lines = items(at(body, "laneLines")?, "modelV2.laneLines")?;
+    if lines.len() < 3 {
+        return Err(MapError(format!("field `modelV2.laneLines` has {} lines; the ego lines are 1 and 2 of 4", lines.len())));
+    }
+    let probs = nums_at(body, "laneLineProbs")?;
+    let stds = nums_at(body, "laneLineStds")?;
+    if probs.len() < 3 || stds.len() < 3 {
+        return Err(MapError(format!("`modelV2.laneLineProbs` ({}) and `laneLineStds` ({}) need the 4 lines' values", probs.len(), stds.len())));
+    }
+    let ego = |i: usize| -> Result<(Vec<f64>, Vec<f64>), MapError> {
+        let p = format!("modelV2.laneLines.{i}");
+        let x = nums_at(lines[i], "x").map_err(|e| MapError(format!("{p}: {}", e.0)))?;
+        let y = nums_at(lines[i], "y").map_err(|e| MapError(format!("{p}: {}", e.0)))?;
+        if x.len() != y.len() {
+            return Err(MapError(format!("`{p}` has {} x and {} y values", x.len(), y.len())));
+        }
+        increasing(&x, &format!("{p}.x"))?;
+        Ok((x, y))
+    };
+    let ((xl, yl), (xr, yr)) = (ego(1)?, ego(2)?);
+    let keep = xl.clone();
+    if keep.len() < 4 {
+        return Err(MapError(format!("`modelV2.laneLines` has {} points; the planner's fit needs 4", keep.len())));
+    }
+    let left: Vec<f64> = keep.iter().map(|&x| -interp(&xl, &yl, x)).collect();
+    let right: Vec<f64> = keep.iter().map(|&x| -interp(&xr, &yr, x)).collect();
+    let px = nums_at(body, "position.x")?;
+    let py = nums_at(body, "position.y")?;
+    let pstd = nums_at(body, "position.yStd")?;
+    if px.len() != py.len() || pstd.len() != py.len() {
+        return Err(MapError(format!("`modelV2.position` has {} x, {} y and {} yStd values", px.len(), py.len(), pstd.len())));
+    }
+    increasing(&px, "modelV2.position.x")?;
+    let path_y: Vec<f64> = keep.iter().map(|&x| -interp(&px, &py, x)).collect();
+    let path_std: Vec<f64> = keep.iter().map(|&x| interp(&px, &pstd, x)).collect();
+    let n = keep.len();
+    let frame_id = body.get("frameId").map(|f| num(f, "modelV2.frameId")).transpose()?.unwrap_or(0.0);
+    let _ = v;
+    Ok(StreamRecord::Perception(LanePerception {
+        header: Header { stamp: stamp_or_log_time(body, "modelV2", log_time)?, frame_id: "modelV2".into() },
+        frame_id: frame_id.max(0.0) as u64,
+        x_m: keep.iter().map(|&x| x as f32).collect(),
+        left: line(left, vec![stds[1]; n], probs[1]),
+        right: line(right, vec![stds[2]; n], probs[2]),
+        path: line(path_y, path_std, 1.0),
+    }))
+}
+
+fn model_066(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let lane = |name: &str| -> Result<(Vec<f64>, Vec<f64>, f64), MapError> {
+        let l = at(body, name).map_err(|_| MapError(format!("field `model.{name}` is missing")))?;
+        let pts = nums_at(l, "points").map_err(|e| MapError(format!("model.{name}: {}", e.0)))?;
+        let prob = match l.get("prob") {
+            Some(p) => num(p, &format!("model.{name}.prob"))?,
+            None if name == "path" => 1.0,
+            None => return Err(MapError(format!("field `model.{name}.prob` is missing"))),
+        };
+        let stds = match l.get("stds") {
+            Some(s) => nums(s, &format!("model.{name}.stds"))?,
+            None => Vec::new(),
+        };
+        let std = if stds.len() == pts.len() { stds } else { vec![num_at(l, "std").map_err(|e| MapError(format!("model.{name}: {}", e.0)))?; pts.len()] };
+        Ok((pts, std, prob))
+    };
+    let (l, r, p) = (lane("leftLane")?, lane("rightLane")?, lane("path")?);
+    let n = [l.0.len(), r.0.len(), p.0.len()].into_iter().min().unwrap_or(0);
+    if n < 4 {
+        return Err(MapError(format!("`model` lanes have {n} points; the planner's fit needs 4")));
+    }
+    let cut = |(y, s, prob): (Vec<f64>, Vec<f64>, f64)| line(y[..n].to_vec(), s[..n].to_vec(), prob);
+    let frame_id = body.get("frameId").map(|f| num(f, "model.frameId")).transpose()?.unwrap_or(0.0);
+    Ok(StreamRecord::Perception(LanePerception {
+        header: Header { stamp: stamp_or_log_time(body, "model", log_time)?, frame_id: "model".into() },
+        frame_id: frame_id.max(0.0) as u64,
+        x_m: (0..n).map(|i| i as f32).collect(),
+        left: cut(l),
+        right: cut(r),
+        path: cut(p),
+    }))
+}
+
+fn car_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let steer_deg = match (body.get("steeringAngleDeg"), body.get("steeringAngle")) {
+        (Some(a), _) => num(a, "carState.steeringAngleDeg")?,
+        (None, Some(a)) => num(a, "carState.steeringAngle")?,
+        (None, None) => return Err(MapError("field `carState.steeringAngleDeg` (or v0.6.6 `steeringAngle`) is missing".into())),
+    };
+    let engaged = body.path("cruiseState.enabled").and_then(Value::as_bool).unwrap_or(false);
+    Ok(StreamRecord::VehicleState(VehicleState {
+        header: Header { stamp: log_time, frame_id: "carState".into() },
+        speed_mps: num_at(body, "vEgo").map_err(|e| MapError(format!("carState: {}", e.0)))?,
+        accel_mps2: num_at(body, "aEgo").map_err(|e| MapError(format!("carState: {}", e.0)))?,
+        yaw_rate_rps: num_at(body, "yawRate").map_err(|e| MapError(format!("carState: {}", e.0)))?,
+        steering_wheel_angle_rad: steer_deg.to_radians(),
+        alc_engaged: engaged,
+    }))
+}
+
+fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let poly = |name: &str| -> Result<[f64; 4], MapError> {
+        let c = nums_at(body, name).map_err(|e| MapError(format!("pathPlan: {}", e.0)))?;
+        c.try_into().map_err(|c: Vec<f64>| MapError(format!("field `pathPlan.{name}` has {} coefficients, expected 4", c.len())))
+    };
+    let (l, r) = (num_at(body, "lProb")?, num_at(body, "rProb")?);
+    let p_poly = if body.get("cPoly").is_some() { poly("cPoly")? } else { poly("pPoly")? };
+    Ok(StreamRecord::Plan(LanePlan {
+        header: Header { stamp: log_time, frame_id: "pathPlan".into() },
+        d_poly: poly("dPoly")?,
+        l_poly: poly("lPoly")?,
+        r_poly: poly("rPoly")?,
+        p_poly,
+        l_prob: l,
+        r_prob: r,
+        lane_width_m: num_at(body, "laneWidth")?,
+        confidence: l + r - l * r,
+        steering_wheel_angle_cmd_rad: num_at(body, "angleSteers")?.to_radians(),
+    }))
+}
+
+/// Bytes as the converters write them: base64 (`cereal_to_mcap.py`) or latin-1 text (`fox.py`).
+fn bytes_of(v: &Value, path: &str) -> Result<Vec<u8>, MapError> {
+    match v {
+        Value::String(s) => {
+            use base64::Engine as _;
+            if let Ok(b) = base64::engine::general_purpose::STANDARD.decode(s.trim()) {
+                return Ok(b);
+            }
+            s.chars().map(|c| u8::try_from(u32::from(c)).map_err(|_| MapError(format!("field `{path}` is neither base64 nor latin-1 text")))).collect()
+        }
+        Value::Bytes(b) => Ok(b.clone()),
+        _ => Err(MapError(format!("field `{path}` is not bytes"))),
+    }
+}
+
+fn thumbnail(v: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    // fox.py: a foxglove.CompressedImage; cereal_to_mcap.py: the event itself.
+    let (data, stamp) = match v.get("thumbnail") {
+        Some(body) => (bytes_of(at(body, "thumbnail")?, "thumbnail.thumbnail")?, stamp_or_log_time(body, "thumbnail", log_time)?),
+        None => {
+            let nsec = at(v, "timestamp.nsec")?;
+            let ns = match nsec {
+                Value::String(s) => s.trim().parse::<i64>().map_err(|_| MapError(format!("field `timestamp.nsec` is {s:?}")))?,
+                other => num(other, "timestamp.nsec")? as i64,
+            };
+            let sec = match at(v, "timestamp.sec")? {
+                Value::String(s) => s.trim().parse::<i64>().map_err(|_| MapError(format!("field `timestamp.sec` is {s:?}")))?,
+                other => num(other, "timestamp.sec")? as i64,
+            };
+            (bytes_of(at(v, "data")?, "data")?, TimeNs(sec.saturating_mul(TimeNs::NS_PER_S).saturating_add(ns)))
+        }
+    };
+    Ok(StreamRecord::Image(ImageHeader { header: Header { stamp, frame_id: "thumbnail".into() }, format: "jpeg".into(), data_len: data.len(), data }))
+}
+
+/// Maps one decoded OpenPilot message of `event` onto the record of stream `kind`.
+pub fn map_event(kind: StreamKind, event: &str, v: &Value) -> Result<StreamRecord, MapError> {
+    // fox.py's thumbnail carries its time in `timestamp`, every event in `logMonoTime`.
+    let log_time = if event == "thumbnail" && v.get("thumbnail").is_none() { TimeNs(0) } else { log_mono_time(v)? };
+    let body = || at(v, event);
+    match (kind, event) {
+        (StreamKind::Perception, "modelV2") => model_v2(v, body()?, log_time),
+        (StreamKind::Perception, "model") => model_066(body()?, log_time),
+        (StreamKind::VehicleState, "carState") => car_state(body()?, log_time),
+        (StreamKind::Plan, "pathPlan") => path_plan(body()?, log_time),
+        (StreamKind::Image, "thumbnail") => thumbnail(v, log_time),
+        _ => Err(MapError(format!("the OpenPilot profile does not map `{event}` onto the {kind} stream"))),
+    }
+}
+
+/// The OpenPilot version a log looks like, from its events.
+pub fn version_of(events: &[&str]) -> &'static str {
+    if events.contains(&"modelV2") {
+        "≥ 0.8.2 (modelV2)"
+    } else if events.contains(&"model") || events.contains(&"pathPlan") {
+        "0.6.x (model, pathPlan: the paper's v0.6.6 generation)"
+    } else {
+        "unknown (no model event)"
+    }
+}
+
+/// Dead reckoning of the planar pose from speed and yaw rate (each interval an arc at its mean
+/// speed and yaw rate), starting at the origin heading along +x.
+#[derive(Debug, Clone, Default)]
+pub struct DeadReckoner {
+    last: Option<(TimeNs, f64, f64)>,
+    x: f64,
+    y: f64,
+    yaw: f64,
+}
+
+impl DeadReckoner {
+    /// The pose at this vehicle state's stamp.
+    pub fn step(&mut self, s: &VehicleState) -> Pose {
+        let t = s.header.stamp;
+        if let Some((t0, v0, r0)) = self.last {
+            let dt = t.saturating_sub(t0).as_secs_f64();
+            if dt > 0.0 {
+                // The interval's mean speed and yaw rate, integrated exactly (an arc).
+                let (v, r) = ((v0 + s.speed_mps) / 2.0, (r0 + s.yaw_rate_rps) / 2.0);
+                let yaw1 = self.yaw + r * dt;
+                if (r * dt).abs() > 1e-9 {
+                    self.x += v / r * (yaw1.sin() - self.yaw.sin());
+                    self.y += v / r * (self.yaw.cos() - yaw1.cos());
+                } else {
+                    let mid = self.yaw + r * dt / 2.0;
+                    self.x += v * dt * mid.cos();
+                    self.y += v * dt * mid.sin();
+                }
+                self.yaw = yaw1;
+            }
+        }
+        self.last = Some((t, s.speed_mps, s.yaw_rate_rps));
+        Pose { header: Header { stamp: t, frame_id: "dead_reckoning".into() }, position_m: [self.x, self.y, 0.0], orientation_xyzw: [0.0, 0.0, (self.yaw / 2.0).sin(), (self.yaw / 2.0).cos()] }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn json(s: &str) -> Value {
+        Value::from_json(serde_json::from_str(s).expect("json"))
+    }
+
+    /// A modelV2 event with straight lane lines 1.8 m either side, in the given list spelling.
+    fn model_v2_event(keyed: bool) -> String {
+        let xs: Vec<f64> = (0..33).map(|i| 192.0 * (f64::from(i) / 32.0).powi(2)).collect();
+        let list = |v: Vec<String>| if keyed { format!("{{{}}}", v.iter().enumerate().map(|(i, x)| format!("\"{i}\": {x}")).collect::<Vec<_>>().join(",")) } else { format!("[{}]", v.join(",")) };
+        let nums = |v: &[f64]| list(v.iter().map(|x| x.to_string()).collect());
+        let lane = |y: f64| format!("{{\"x\": {}, \"y\": {}, \"z\": {}, \"t\": {}}}", nums(&xs), nums(&vec![y; 33]), nums(&[0.0; 33]), nums(&[0.0; 33]));
+        let lanes = list(vec![lane(-5.4), lane(-1.8), lane(1.8), lane(5.4)]);
+        let px: Vec<f64> = (0..33).map(|i| f64::from(i) * 2.0).collect();
+        format!(
+            "{{\"logMonoTime\": \"1000000000\", \"valid\": true, \"modelV2\": {{\"frameId\": 7, \"timestampEof\": 990000000, \"laneLines\": {lanes}, \"laneLineProbs\": {}, \"laneLineStds\": {}, \"position\": {{\"x\": {}, \"y\": {}, \"yStd\": {}}}}}}}",
+            nums(&[0.1, 0.9, 0.8, 0.2]),
+            nums(&[0.3, 0.1, 0.2, 0.3]),
+            nums(&px),
+            nums(&vec![0.05; 33]),
+            nums(&vec![0.2; 33])
+        )
+    }
+
+    #[test]
+    fn model_v2_maps_in_both_list_spellings_with_the_sign_and_frame_conversions() {
+        for keyed in [false, true] {
+            let rec = map_event(StreamKind::Perception, "modelV2", &json(&model_v2_event(keyed))).expect("maps");
+            let StreamRecord::Perception(p) = rec else { panic!("a perception record") };
+            assert_eq!(p.header.stamp, TimeNs(990_000_000), "timestampEof is the capture time");
+            assert_eq!(p.frame_id, 7);
+            assert!(p.x_m.len() == 33 && p.x_m[32] == 192.0, "{:?}", p.x_m);
+            assert!(p.left.y_m.iter().all(|&y| (y - 1.8).abs() < 1e-6), "left is +y: {:?}", p.left.y_m);
+            assert!(p.right.y_m.iter().all(|&y| (y + 1.8).abs() < 1e-6));
+            assert!(p.path.y_m.iter().all(|&y| (y + 0.05).abs() < 1e-6), "the path negated");
+            assert_eq!((p.left.prob, p.right.prob), (0.9, 0.8));
+            assert!(p.left.std_m.iter().all(|&s| (s - 0.1).abs() < 1e-7) && p.right.std_m.iter().all(|&s| (s - 0.2).abs() < 1e-7));
+            assert!(p.left.model_std_m.is_empty(), "σ_model is unavailable, never zero");
+        }
+    }
+
+    #[test]
+    fn bad_events_are_errors_that_say_what_is_wrong() {
+        let no_lines = model_v2_event(false).replace("\"laneLines\"", "\"laneLinesX\"");
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines)).expect_err("no laneLines");
+        assert!(e.0.contains("laneLines"), "{e}");
+        let string_prob = model_v2_event(false).replace("\"laneLineProbs\": [0.1,0.9", "\"laneLineProbs\": [0.1,\"high\"");
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob)).expect_err("a string where a number belongs");
+        assert!(e.0.contains("laneLineProbs.1") && e.0.contains("string"), "{e}");
+        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "5", "carState": {"vEgo": 20.0, "aEgo": 0.0, "steeringAngleDeg": 1.0}}"#)).expect_err("no yaw rate");
+        assert!(e.0.contains("yawRate"), "{e}");
+        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "soon", "carState": {}}"#)).expect_err("bad time");
+        assert!(e.0.contains("logMonoTime"), "{e}");
+    }
+
+    #[test]
+    fn car_state_path_plan_and_thumbnails_map() {
+        let StreamRecord::VehicleState(s) = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": 2000, "carState": {"vEgo": 20.0, "aEgo": 0.5, "yawRate": 0.01, "steeringAngle": 90.0, "cruiseState": {"enabled": true}}}"#)).expect("maps") else { panic!() };
+        assert_eq!((s.header.stamp, s.speed_mps, s.alc_engaged), (TimeNs(2000), 20.0, true));
+        assert!((s.steering_wheel_angle_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "degrees to radians");
+        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "pathPlan", &json(r#"{"logMonoTime": "3", "pathPlan": {"dPoly": [0,0,0,0.1], "lPoly": [0,0,0,1.8], "rPoly": [0,0,0,-1.8], "cPoly": [0,0,0,0.05], "lProb": 0.5, "rProb": 0.5, "laneWidth": 3.6, "angleSteers": 1.0}}"#)).expect("maps") else { panic!() };
+        assert_eq!((p.d_poly[3], p.confidence), (0.1, 0.75));
+        use base64::Engine as _;
+        let jpeg = [0xFFu8, 0xD8, 0xFF, 0xE0, 0x80, 0x00];
+        let b64 = base64::engine::general_purpose::STANDARD.encode(jpeg);
+        let latin1: String = jpeg.iter().map(|&b| char::from(b)).collect();
+        let raw = json(&format!(r#"{{"logMonoTime": "10", "thumbnail": {{"thumbnail": "{b64}", "frameId": 1}}}}"#));
+        let StreamRecord::Image(a) = map_event(StreamKind::Image, "thumbnail", &raw).expect("base64") else { panic!() };
+        let fox = Value::from_json(serde_json::json!({"timestamp": {"sec": "0", "nsec": 1_500_000_000u64}, "frame_id": "1", "data": latin1, "format": "jpeg", "title": "foxglove.CompressedImage"}));
+        let StreamRecord::Image(b) = map_event(StreamKind::Image, "thumbnail", &fox).expect("fox.py") else { panic!() };
+        assert_eq!((a.data.as_slice(), b.data.as_slice()), (&jpeg[..], &jpeg[..]));
+        assert_eq!(b.header.stamp, TimeNs(1_500_000_000), "nsec carries past a second");
+    }
+
+    #[test]
+    fn classification_needs_the_converters_layout_unless_forced() {
+        assert_eq!(classify(LogProfile::Auto, "modelV2", "modelV2", "json"), Some(("modelV2", StreamKind::Perception)));
+        assert_eq!(classify(LogProfile::Auto, "thumbnail", "foxglove.CompressedImage", "json"), Some(("thumbnail", StreamKind::Image)));
+        assert_eq!(classify(LogProfile::Auto, "modelV2", "my/Model", "cdr"), None);
+        assert_eq!(classify(LogProfile::Openpilot, "modelV2", "my/Model", "cdr"), Some(("modelV2", StreamKind::Perception)));
+        assert_eq!(classify(LogProfile::Canonical, "modelV2", "modelV2", "json"), None);
+    }
+
+    #[test]
+    fn dead_reckoning_integrates_a_circle() {
+        let mut dr = DeadReckoner::default();
+        let (v, r) = (20.0, 0.1);
+        let mut last = None;
+        for i in 0..=200 {
+            let s = VehicleState { header: Header { stamp: TimeNs(i * 50_000_000), frame_id: String::new() }, speed_mps: v, yaw_rate_rps: r, ..VehicleState::default() };
+            last = Some(dr.step(&s));
+        }
+        let p = last.expect("poses");
+        // 10 s on a circle of radius v/r = 200 m: yaw 1 rad.
+        let (x, y) = (200.0 * 1.0f64.sin(), 200.0 * (1.0 - 1.0f64.cos()));
+        assert!((p.position_m[0] - x).abs() < 1e-6 && (p.position_m[1] - y).abs() < 1e-6, "{:?} vs ({x}, {y})", p.position_m);
+        assert!((p.yaw_rad() - 1.0).abs() < 1e-12);
+    }
+}

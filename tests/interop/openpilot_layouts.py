@@ -1,0 +1,195 @@
+#!/usr/bin/env python3
+"""Rewrites a canonical drive log as OpenPilot's own converters lay a route out, with the
+third-party `mcap` writer, for tests/openpilot.rs.
+
+Usage: openpilot_layouts.py CANONICAL.mcap OUTDIR
+
+Writes, from the same drive:
+- `canonical-no-gt.mcap`: the canonical log without /alc/ground_truth (what an OpenPilot log
+  cannot have), the reference the OpenPilot layouts are compared with;
+- `cereal.mcap`: `tools/foxglove/cereal_to_mcap.py`'s layout: one channel per cereal event,
+  topic = schema name = the event, json messages `{"logMonoTime": "<ns>", "valid": true,
+  "<event>": {...}}` with lists kept, bytes base64;
+- `fox.mcap`: `fox.py`'s layout: the same events with every list turned into an object keyed
+  by index, a `"title"`, integer `logMonoTime`;
+- `v066.mcap`: the v0.6.6 events (`model`, `pathPlan`, `carState`) in the cereal layout;
+- `bad.mcap`: the cereal layout with faults: a `modelV2` without `laneLines`, a string where a
+  lane probability belongs, and the clock jumping back 3 s for the last 30 frames.
+
+modelV2 lane lines are sampled at OpenPilot's 33 points x = 192·(i/32)² m (device frame: y to
+the right), linearly interpolated from the canonical points and held beyond the last;
+laneLineStds is each line's mean std; the path is `position` at the canonical points.
+"""
+
+import base64
+import json
+import sys
+from pathlib import Path
+
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+X33 = [192.0 * (i / 32.0) ** 2 for i in range(33)]
+
+
+def interp(xs, ys, x):
+    if x <= xs[0]:
+        return ys[0]
+    for i in range(1, len(xs)):
+        if x <= xs[i]:
+            w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return ys[i - 1] + w * (ys[i] - ys[i - 1])
+    return ys[-1]
+
+
+def read(path):
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        out = []
+        for schema, channel, msg in r.iter_messages(log_time_order=True):
+            if channel.message_encoding != "json":
+                continue
+            out.append((channel.topic, schema.name if schema else "", msg.log_time, json.loads(msg.data), msg.data))
+        return out
+
+
+def stamp_ns(h):
+    return h["stamp"]["sec"] * 1_000_000_000 + h["stamp"]["nanosec"]
+
+
+def model_v2(p, frame):
+    x = p["x"]
+
+    def lane(line, shift=0.0):
+        return {"x": X33, "y": [-(interp(x, line["y"], xi) + shift) for xi in X33], "z": [0.0] * 33, "t": [0.0] * 33}
+
+    mean = lambda v: sum(v) / len(v)
+    left, right = p["left"], p["right"]
+    return {
+        "frameId": frame,
+        "timestampEof": stamp_ns(p["header"]),
+        "laneLines": [lane(left, 3.6), lane(left), lane(right), lane(right, -3.6)],
+        "laneLineProbs": [0.5, left["prob"], right["prob"], 0.5],
+        "laneLineStds": [1.0, mean(left["std"]), mean(right["std"]), 1.0],
+        "position": {"x": x, "y": [-y for y in p["path"]["y"]], "z": [0.0] * len(x), "t": [0.0] * len(x), "xStd": [0.0] * len(x), "yStd": p["path"]["std"], "zStd": [0.0] * len(x)},
+    }
+
+
+def model_066(p, frame):
+    x = p["x"]
+    xs = [float(i) for i in range(50)]
+
+    def lane(line):
+        pts = [interp(x, line["y"], xi) for xi in xs]
+        stds = [interp(x, line["std"], xi) for xi in xs]
+        return {"points": pts, "prob": line["prob"], "std": sum(stds) / len(stds), "stds": stds, "poly": [0.0, 0.0, 0.0, 0.0]}
+
+    return {"frameId": frame, "leftLane": lane(p["left"]), "rightLane": lane(p["right"]), "path": lane(p["path"])}
+
+
+def car_state(s):
+    return {"vEgo": s["speed_mps"], "aEgo": s["accel_mps2"], "yawRate": s["yaw_rate_rps"], "steeringAngleDeg": s["steering_wheel_angle_rad"] * 57.29577951308232, "cruiseState": {"enabled": s["alc_engaged"]}}
+
+
+def car_state_066(s):
+    c = car_state(s)
+    c["steeringAngle"] = c.pop("steeringAngleDeg")
+    return c
+
+
+def path_plan(pl):
+    return {"dPoly": pl["d_poly"], "lPoly": pl["l_poly"], "rPoly": pl["r_poly"], "cPoly": pl["p_poly"], "lProb": pl["l_prob"], "rProb": pl["r_prob"], "laneWidth": pl["lane_width_m"], "angleSteers": pl["steering_wheel_angle_cmd_rad"] * 57.29577951308232}
+
+
+def keyed(v):
+    """fox.py: every list becomes an object keyed by index."""
+    if isinstance(v, list):
+        return {str(i): keyed(x) for i, x in enumerate(v)}
+    if isinstance(v, dict):
+        return {k: keyed(x) for k, x in v.items()}
+    return v
+
+
+def events(msgs, version):
+    """(event, log_time, body) of the drive, in log-time order."""
+    frame = 0
+    for topic, _, t, m, raw in msgs:
+        if topic == "/alc/perception":
+            frame += 1
+            yield ("modelV2", t, model_v2(m, frame)) if version == "v2" else ("model", t, model_066(m, frame))
+        elif topic == "/alc/vehicle_state":
+            yield ("carState", t, car_state(m) if version == "v2" else car_state_066(m))
+        elif topic == "/alc/plan" and version == "066":
+            yield ("pathPlan", t, path_plan(m))
+
+
+def write(path, evs, layout):
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="openpilot_layouts.py (tests)")
+        channels = {}
+        for event, t, body in evs:
+            if event not in channels:
+                schema = {"type": "object", "title": event, "properties": {"logMonoTime": {"type": "string"}, "valid": {"type": "boolean"}, event: {"type": "object"}}}
+                sid = w.register_schema(name=event, encoding="jsonschema", data=json.dumps(schema).encode())
+                channels[event] = w.register_channel(topic=event, message_encoding="json", schema_id=sid)
+            if layout == "fox":
+                msg = {"logMonoTime": t, "valid": True, event: keyed(body), "title": event}
+            else:
+                msg = {"logMonoTime": str(t), "valid": True, event: body}
+            w.add_message(channels[event], log_time=t, data=json.dumps(msg).encode(), publish_time=t)
+        w.finish()
+
+
+def write_canonical_without_gt(path, src):
+    with open(src, "rb") as f, open(path, "wb") as out:
+        r = make_reader(f)
+        w = Writer(out)
+        w.start(profile="", library="openpilot_layouts.py (tests)")
+        ids = {}
+        for schema, channel, msg in r.iter_messages(log_time_order=True):
+            if channel.topic == "/alc/ground_truth":
+                continue
+            if channel.id not in ids:
+                sid = w.register_schema(name=schema.name, encoding=schema.encoding, data=schema.data) if schema else 0
+                ids[channel.id] = w.register_channel(topic=channel.topic, message_encoding=channel.message_encoding, schema_id=sid, metadata=dict(channel.metadata))
+            w.add_message(ids[channel.id], log_time=msg.log_time, data=msg.data, publish_time=msg.publish_time)
+        w.finish()
+
+
+def bad(evs):
+    out = []
+    n_model = 0
+    jumped = False
+    for event, t, body in evs:
+        body = json.loads(json.dumps(body))
+        if event == "modelV2":
+            n_model += 1
+            if n_model == 5:
+                del body["laneLines"]
+            elif n_model == 9:
+                body["laneLineProbs"][1] = "high"
+            jumped = jumped or n_model > 170
+        if jumped:
+            # The clock jumps back 3 s for the last frames (a new boot's monotonic clock).
+            t -= 3_000_000_000
+            if event == "modelV2":
+                body["timestampEof"] -= 3_000_000_000
+        out.append((event, t, body))
+    return out
+
+
+def main():
+    src, outdir = Path(sys.argv[1]), Path(sys.argv[2])
+    outdir.mkdir(parents=True, exist_ok=True)
+    msgs = read(src)
+    write_canonical_without_gt(outdir / "canonical-no-gt.mcap", src)
+    v2 = list(events(msgs, "v2"))
+    write(outdir / "cereal.mcap", v2, "cereal")
+    write(outdir / "fox.mcap", v2, "fox")
+    write(outdir / "v066.mcap", list(events(msgs, "066")), "cereal")
+    write(outdir / "bad.mcap", bad(v2), "cereal")
+
+
+if __name__ == "__main__":
+    main()

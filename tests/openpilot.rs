@@ -1,0 +1,122 @@
+//! OpenPilot's own log layouts (`alc_ingest::openpilot`): an attacked drive rewritten by the
+//! third-party Python `mcap` writer the way OpenPilot's converters lay a route out
+//! (`cereal_to_mcap.py`, `fox.py`, and a v0.6.6-style log) is analysed like the canonical log
+//! of the same drive; faulty events give diagnostics and the rest is analysed.
+
+mod common;
+
+use common::{bin, repo_root, run_python, scratch};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The layouts of the bundled attacked drive, written once per test binary.
+fn layouts() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("openpilot-layouts");
+        let src = repo_root().join("fixtures/sim/straight-drp-left.mcap");
+        run_python("tests/interop/openpilot_layouts.py", &[&src, &dir]);
+        dir
+    })
+}
+
+fn analyze(name: &str, extra: &[&str]) -> (std::process::Output, Value) {
+    let input = layouts().join(format!("{name}.mcap"));
+    let out = layouts().join(format!("out-{name}-{}", extra.join("")));
+    let o = bin().arg("analyze").arg(&input).args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "-o"]).arg(&out).args(extra).output().expect("analyze runs");
+    let report = std::fs::read_to_string(out.join("report.json")).map(|t| serde_json::from_str(&t).expect("JSON")).unwrap_or(Value::Null);
+    (o, report)
+}
+
+fn windows(r: &Value) -> Vec<(i64, i64)> {
+    r["attack_windows"].as_array().expect("windows").iter().map(|w| (w["start_time_ns"].as_i64().expect("start"), w["end_time_ns"].as_i64().expect("end"))).collect()
+}
+
+fn replays(r: &Value) -> Vec<(String, bool, f64)> {
+    r["pipelines"]["replays"]
+        .as_array()
+        .expect("replays")
+        .iter()
+        .map(|p| (p["pipeline"].as_str().expect("name").to_owned(), p["lane_departure"].as_bool().expect("verdict"), p["max_abs_deviation_m"].as_f64().expect("deviation")))
+        .collect()
+}
+
+fn notes(r: &Value) -> String {
+    r["diagnostics"].as_array().expect("diagnostics").iter().map(|d| d["message"].as_str().unwrap_or_default().to_owned()).collect::<Vec<_>>().join("\n")
+}
+
+#[test]
+fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
+    // The reference: the canonical log of the same drive without ground truth, which an
+    // OpenPilot log cannot have (the centre is rebuilt from benign frames in both).
+    let (o, reference) = analyze("canonical-no-gt", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want = replays(&reference);
+    assert!(want.iter().any(|(_, departs, _)| *departs) && want.iter().any(|(_, departs, _)| !*departs), "the drive separates the pipelines: {want:?}");
+    for layout in ["cereal", "fox"] {
+        let (o, r) = analyze(layout, &[]);
+        assert!(o.status.success(), "{layout}: {}", String::from_utf8_lossy(&o.stderr));
+        // The profile, what each stream came from, and what it means for the replay.
+        let streams = r["streams"].as_array().expect("streams");
+        let from = |s: &str| streams.iter().find(|a| a["stream"] == s).map(|a| (a["topic"].as_str().unwrap_or_default().to_owned(), a["matched_by"].as_str().unwrap_or_default().to_owned()));
+        assert_eq!(from("perception"), Some(("modelV2".into(), "openpilot_event".into())), "{layout}");
+        assert_eq!(from("vehicle_state"), Some(("carState".into(), "openpilot_event".into())));
+        assert_eq!(from("pose"), Some(("carState".into(), "dead_reckoning".into())));
+        let n = notes(&r);
+        assert!(n.contains("OpenPilot log profile") && n.contains("≥ 0.8.2") && n.contains("not of the newer stack"), "{n}");
+        // Same windows, to the frame (50 ms).
+        let (a, b) = (windows(&r), windows(&reference));
+        assert_eq!(a.len(), b.len(), "{layout}: windows {a:?} vs {b:?}");
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x.0 - y.0).abs() <= 50_000_000 && (x.1 - y.1).abs() <= 50_000_000, "{layout}: window {x:?} vs {y:?}");
+        }
+        // Every pipeline's verdict, and its max |deviation| within 0.25 m. The conversions move
+        // it, each alone (measured on this drive by applying it to the canonical log): 33 lane
+        // points at OpenPilot's x grid instead of 96, −0.00…+0.25 m; one std per line instead of
+        // per point, −0.36…−0.01 m; no σ_model, ≤ 0.01 m; the pose dead-reckoned without
+        // sideslip, ≤ 0.09 m. Together they partly cancel: 0.01–0.20 m.
+        let got = replays(&r);
+        assert_eq!(got.len(), want.len());
+        for ((name, departs, dev), (wname, wdeparts, wdev)) in got.iter().zip(&want) {
+            assert_eq!((name, departs), (wname, wdeparts), "{layout}: {name}: {dev:.3} m vs {wdev:.3} m");
+            assert!((dev - wdev).abs() <= 0.25, "{layout}: {name}: max |deviation| {dev:.3} m vs the canonical log's {wdev:.3} m");
+        }
+    }
+    // Both list spellings and byte encodings decode to the same analysis.
+    assert_eq!(replays(&analyze("cereal", &[]).1), replays(&analyze("fox", &[]).1));
+}
+
+#[test]
+fn a_v066_log_is_recognised_and_its_windows_match() {
+    let (o, r) = analyze("v066", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let n = notes(&r);
+    assert!(n.contains("0.6.x") && !n.contains("not of the newer stack"), "{n}");
+    let streams = r["streams"].as_array().expect("streams");
+    assert!(streams.iter().any(|a| a["stream"] == "perception" && a["topic"] == "model"), "{streams:?}");
+    assert!(streams.iter().any(|a| a["stream"] == "plan" && a["topic"] == "pathPlan"), "the logged plan: {streams:?}");
+    let (a, b) = (windows(&r), windows(&analyze("canonical-no-gt", &[]).1));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x.0 - y.0).abs() <= 50_000_000 && (x.1 - y.1).abs() <= 50_000_000, "window {x:?} vs {y:?}");
+    }
+}
+
+#[test]
+fn faulty_events_are_diagnosed_and_the_rest_is_analysed() {
+    let (o, r) = analyze("bad", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let diags = r["diagnostics"].as_array().expect("diagnostics");
+    let has = |kind: &str, text: &str| diags.iter().any(|d| d["kind"] == kind && d["topic"] == "modelV2" && serde_json::to_string(d).unwrap_or_default().contains(text));
+    assert!(has("undecodable", "`laneLines` is missing"), "{diags:?}");
+    assert!(has("undecodable", "laneLineProbs.1` is the string"), "{diags:?}");
+    assert!(has("time_backwards", "clock went back"), "{diags:?}");
+    let perception = r["streams"].as_array().expect("streams").iter().find(|a| a["stream"] == "perception").cloned().expect("perception");
+    assert_eq!((perception["messages"].as_u64(), perception["records"].as_u64()), (Some(200), Some(198)), "two frames dropped, the rest read");
+    assert_eq!(windows(&r).len(), 1, "the attack is still found");
+    // Forced off, the OpenPilot events are not read: a clear input error (exit 2).
+    let (o, _) = analyze("cereal", &["--profile", "canonical"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no lane perception stream"));
+}
