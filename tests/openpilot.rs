@@ -62,7 +62,8 @@ fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
         let from = |s: &str| streams.iter().find(|a| a["stream"] == s).map(|a| (a["topic"].as_str().unwrap_or_default().to_owned(), a["matched_by"].as_str().unwrap_or_default().to_owned()));
         assert_eq!(from("perception"), Some(("modelV2".into(), "openpilot_event".into())), "{layout}");
         assert_eq!(from("vehicle_state"), Some(("carState".into(), "openpilot_event".into())));
-        assert_eq!(from("pose"), Some(("carState".into(), "dead_reckoning".into())));
+        let missing = serde_json::to_string(&r["missing_streams"]).unwrap_or_default();
+        assert!(missing.contains("\"pose\"") && missing.contains("dead-reckoned"), "no pose: the ego track is dead-reckoned from carState: {missing}");
         let n = notes(&r);
         assert!(n.contains("OpenPilot log profile") && n.contains("≥ 0.8.2") && n.contains("not of the newer stack"), "{n}");
         // Same windows, to the frame (50 ms).
@@ -75,7 +76,7 @@ fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
         // it, each alone (measured on this drive by applying it to the canonical log): 33 lane
         // points at OpenPilot's x grid instead of 96, −0.00…+0.25 m; one std per line instead of
         // per point, −0.36…−0.01 m; no σ_model, ≤ 0.01 m; the pose dead-reckoned without
-        // sideslip, ≤ 0.09 m. Together they partly cancel: 0.01–0.20 m.
+        // sideslip, ≤ 0.09 m. Together they partly cancel: measured 0.006–0.126 m.
         let got = replays(&r);
         assert_eq!(got.len(), want.len());
         for ((name, departs, dev), (wname, wdeparts, wdev)) in got.iter().zip(&want) {
@@ -96,6 +97,13 @@ fn a_v066_log_is_recognised_and_its_windows_match() {
     let streams = r["streams"].as_array().expect("streams");
     assert!(streams.iter().any(|a| a["stream"] == "perception" && a["topic"] == "model"), "{streams:?}");
     assert!(streams.iter().any(|a| a["stream"] == "plan" && a["topic"] == "pathPlan"), "the logged plan: {streams:?}");
+    // The fidelity check: the logged pathPlan against the planner recomputed on the logged
+    // model. The plan was made from the drive's 96-point lanes, the model holds them resampled
+    // at v0.6.6's 50 points to 49 m: the two agree to the resampling (measured in the report).
+    let agreement = &r["logged_plan"];
+    assert!(agreement["frames"].as_u64().is_some_and(|n| n >= 190), "{agreement}");
+    assert!(agreement["line_probs"]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "the probabilities are copied: {agreement}");
+    assert!(agreement["d_10m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.1), "{agreement}");
     let (a, b) = (windows(&r), windows(&analyze("canonical-no-gt", &[]).1));
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
@@ -119,4 +127,18 @@ fn faulty_events_are_diagnosed_and_the_rest_is_analysed() {
     let (o, _) = analyze("cereal", &["--profile", "canonical"]);
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no lane perception stream"));
+}
+
+#[test]
+fn the_recomputed_plan_is_the_simulators_logged_plan() {
+    // The simulator logs the plan OpenPilot's planner made while driving; the analysis
+    // recomputes it from the logged frames and speeds with its own lane-width state: the same
+    // planner must give the same plan (the fidelity check an OpenPilot v0.6.6 log gets).
+    let (o, r) = analyze("canonical-no-gt", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = &r["logged_plan"];
+    assert_eq!(a["frames"].as_u64(), Some(200), "{a}");
+    for q in ["d_10m", "d_30m", "lane_width_m", "line_probs"] {
+        assert!(a[q]["max_abs"].as_f64().is_some_and(|d| d <= 1e-9), "{q}: {a}");
+    }
 }

@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 /// 2.0: pipelines by their registry name (`pipelines.replays`, one entry per replayed pipeline
 /// with its role, generated description and stack configuration, MPC outcomes by status), the
 /// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
-pub const REPORT_VERSION: &str = "2.0";
+pub const REPORT_VERSION: &str = "2.1";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -33,6 +33,55 @@ pub struct InputInfo {
     /// The clock of every time in the report.
     pub clock: String,
     pub metadata: Vec<MetadataRecord>,
+}
+
+/// Mean and largest absolute difference.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct AbsError {
+    pub mean_abs: f64,
+    pub max_abs: f64,
+}
+
+/// The logged plan (OpenPilot's `pathPlan`, or a canonical `/alc/plan`) against the plan the
+/// analysis recomputes from the same frame (OpenPilot v0.6.6's lane planner and `calc_d_poly`
+/// on the logged perception, with its own lane-width state): a fidelity check of the planner
+/// on the log's own output. Frames are paired when the plan's stamp is within 30 ms of the
+/// perception's.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct PlanAgreement {
+    pub frames: u64,
+    /// The desired path's lateral offset 10 m and 30 m ahead, m.
+    pub d_10m: AbsError,
+    pub d_30m: AbsError,
+    pub lane_width_m: AbsError,
+    /// The line probabilities the plan was made with (`lProb`, `rProb`: the perception's,
+    /// before the planner's modifiers), left and right together.
+    pub line_probs: AbsError,
+}
+
+impl PlanAgreement {
+    fn add(e: &mut AbsError, n: u64, d: f64) {
+        let d = d.abs();
+        e.mean_abs += (d - e.mean_abs) / n as f64;
+        e.max_abs = e.max_abs.max(d);
+    }
+
+    /// Adds one paired frame: the logged plan and the recomputed one.
+    pub fn push(&mut self, logged: &alc_core::LanePlan, ours: &alc_plan::PathPlan) {
+        let d = alc_core::Cubic(logged.d_poly);
+        let diffs = [d.eval(10.0) - ours.d_poly.eval(10.0), d.eval(30.0) - ours.d_poly.eval(30.0), logged.lane_width_m - ours.lane_width_m];
+        let probs = [logged.l_prob - ours.l_prob, logged.r_prob - ours.r_prob];
+        if diffs.iter().chain(&probs).any(|x| !x.is_finite()) {
+            return;
+        }
+        self.frames += 1;
+        let n = self.frames;
+        for (e, x) in [&mut self.d_10m, &mut self.d_30m, &mut self.lane_width_m].into_iter().zip(diffs) {
+            Self::add(e, n, x);
+        }
+        let worse = if probs[0].abs() >= probs[1].abs() { probs[0] } else { probs[1] };
+        Self::add(&mut self.line_probs, n, worse);
+    }
 }
 
 /// A stream the analysis needs but the log lacks, and what that costs.
@@ -187,6 +236,8 @@ pub struct Report {
     /// The mitigating pipeline (the paper's method or an improved variant; ablations excluded)
     /// with the smallest max |deviation|.
     pub best_mitigation: Option<BestPipeline>,
+    /// The logged plan against the recomputed one, when the log has a plan stream.
+    pub logged_plan: Option<PlanAgreement>,
     /// Neural perception (`--model`): the model, Monte Carlo dropout, re-perception mode, and
     /// the comparison of the logged perception with the recomputed one.
     pub neural: Option<crate::neural::NeuralReport>,

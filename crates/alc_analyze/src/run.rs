@@ -57,7 +57,7 @@ fn consequence(kind: StreamKind) -> Option<&'static str> {
         StreamKind::VehicleState => "no speed or steering angle: the counterfactual replays are not computed, and the lane width estimate uses speed 0",
         StreamKind::Pose => "the ego track is dead-reckoned from speed and yaw rate",
         StreamKind::GroundTruth => "no detection metrics; the lane centre is reconstructed from frames outside attack windows",
-        StreamKind::Plan => "the logged plan is not reported",
+        StreamKind::Plan => "the logged plan is not compared with the recomputed one",
         StreamKind::Control => "the logged steering command is not reported",
         StreamKind::Perception | StreamKind::Image | StreamKind::CameraInfo => return None,
     })
@@ -78,6 +78,7 @@ struct Streaming<'a> {
     centre: Vec<CentrePoint>,
     worst: Option<WorstFrame>,
     fit_failures: u64,
+    plan_agreement: crate::report::PlanAgreement,
     neural: Option<Neural>,
     /// With image re-perception: OpenPilot replayed geometrically, for comparison.
     geometric_check: Option<Replay>,
@@ -115,6 +116,9 @@ impl Streaming<'_> {
                 None
             }
         };
+        if let (Some(logged), Some(ours)) = (&f.plan, analysis.as_ref().and_then(|a| a.plan.as_ref())) {
+            self.plan_agreement.push(logged, ours);
+        }
         let suspicious = match &analysis {
             Some(a) => self.detector.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m),
             None => false,
@@ -217,6 +221,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         centre: Vec::new(),
         worst: None,
         fit_failures: 0,
+        plan_agreement: Default::default(),
         neural,
         geometric_check,
         truth_lane_width_m: None,
@@ -515,6 +520,7 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
         pipelines: Pipelines { logged, replays },
         deviation_reduction_pct,
         best_mitigation,
+        logged_plan: (st.plan_agreement.frames > 0).then_some(st.plan_agreement),
         neural,
         notes,
     };

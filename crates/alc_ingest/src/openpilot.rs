@@ -22,18 +22,19 @@
 //!   has one per point, else `std` at every point.
 //! - `carState` → vehicle state: `vEgo`, `aEgo`, `yawRate`, `steeringAngleDeg` (or v0.6.6
 //!   `steeringAngle`, degrees) in rad; engaged from `cruiseState.enabled` (false when absent).
-//! - `pathPlan` (v0.6.6) → the logged plan: `dPoly`, `lPoly`, `rPoly`, `cPoly` (path), the
-//!   published `lProb`, `rProb` (after the planner's modifiers), `laneWidth`, the confidence
-//!   `l + r − l·r`, `angleSteers` (deg) in rad.
+//! - `pathPlan` (v0.6.6) → the logged plan: `dPoly`, `lPoly`, `rPoly`, `cPoly` (path), `lProb`,
+//!   `rProb` (the model's, as the planner published them), `laneWidth`, `angleSteers` (deg) in
+//!   rad; the plan's confidence is `l + r − l·r` of those (v0.6.6 does not publish its
+//!   `lr_prob`, which applies the lane-distance modifiers first).
 //! - `thumbnail` → camera frames (JPEG), in either converter's form.
-//! - pose: the log's `liveLocationKalman` is geodetic and `cameraOdometry` relative; the stream
-//!   reader dead-reckons the pose from `carState` (speed and yaw rate) instead ([`DeadReckoner`]).
+//! - pose: none (the log's `liveLocationKalman` is geodetic and `cameraOdometry` relative); the
+//!   analysis dead-reckons the ego track from the vehicle state, as for any log without a pose.
 //!
 //! No ground truth: detection scores are not computed and the lane centre is rebuilt.
 
 use crate::profile::MapError;
 use crate::value::Value;
-use alc_core::{Header, ImageHeader, LaneLine, LanePerception, LanePlan, Pose, StreamKind, StreamRecord, TimeNs, VehicleState};
+use alc_core::{Header, ImageHeader, LaneLine, LanePerception, LanePlan, StreamKind, StreamRecord, TimeNs, VehicleState};
 
 /// The cereal events the profile reads, and the stream each feeds.
 pub const EVENTS: [(&str, StreamKind); 5] =
@@ -43,8 +44,8 @@ pub const EVENTS: [(&str, StreamKind); 5] =
 pub const UNMAPPED: [(&str, &str); 4] = [
     ("lateralPlan", "its path is sampled in time, not as the polynomials the logged-plan stream holds"),
     ("lateralPlanDEPRECATED", "its path is sampled in time, not as the polynomials the logged-plan stream holds"),
-    ("liveLocationKalman", "geodetic; the pose is dead-reckoned from carState"),
-    ("cameraOdometry", "relative motion; the pose is dead-reckoned from carState"),
+    ("liveLocationKalman", "geodetic; the ego track is dead-reckoned from carState"),
+    ("cameraOdometry", "relative motion; the ego track is dead-reckoned from carState"),
 ];
 
 /// Which profile reads a log.
@@ -356,42 +357,6 @@ pub fn version_of(events: &[&str]) -> &'static str {
     }
 }
 
-/// Dead reckoning of the planar pose from speed and yaw rate (each interval an arc at its mean
-/// speed and yaw rate), starting at the origin heading along +x.
-#[derive(Debug, Clone, Default)]
-pub struct DeadReckoner {
-    last: Option<(TimeNs, f64, f64)>,
-    x: f64,
-    y: f64,
-    yaw: f64,
-}
-
-impl DeadReckoner {
-    /// The pose at this vehicle state's stamp.
-    pub fn step(&mut self, s: &VehicleState) -> Pose {
-        let t = s.header.stamp;
-        if let Some((t0, v0, r0)) = self.last {
-            let dt = t.saturating_sub(t0).as_secs_f64();
-            if dt > 0.0 {
-                // The interval's mean speed and yaw rate, integrated exactly (an arc).
-                let (v, r) = ((v0 + s.speed_mps) / 2.0, (r0 + s.yaw_rate_rps) / 2.0);
-                let yaw1 = self.yaw + r * dt;
-                if (r * dt).abs() > 1e-9 {
-                    self.x += v / r * (yaw1.sin() - self.yaw.sin());
-                    self.y += v / r * (self.yaw.cos() - yaw1.cos());
-                } else {
-                    let mid = self.yaw + r * dt / 2.0;
-                    self.x += v * dt * mid.cos();
-                    self.y += v * dt * mid.sin();
-                }
-                self.yaw = yaw1;
-            }
-        }
-        self.last = Some((t, s.speed_mps, s.yaw_rate_rps));
-        Pose { header: Header { stamp: t, frame_id: "dead_reckoning".into() }, position_m: [self.x, self.y, 0.0], orientation_xyzw: [0.0, 0.0, (self.yaw / 2.0).sin(), (self.yaw / 2.0).cos()] }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -475,21 +440,5 @@ mod tests {
         assert_eq!(classify(LogProfile::Auto, "modelV2", "my/Model", "cdr"), None);
         assert_eq!(classify(LogProfile::Openpilot, "modelV2", "my/Model", "cdr"), Some(("modelV2", StreamKind::Perception)));
         assert_eq!(classify(LogProfile::Canonical, "modelV2", "modelV2", "json"), None);
-    }
-
-    #[test]
-    fn dead_reckoning_integrates_a_circle() {
-        let mut dr = DeadReckoner::default();
-        let (v, r) = (20.0, 0.1);
-        let mut last = None;
-        for i in 0..=200 {
-            let s = VehicleState { header: Header { stamp: TimeNs(i * 50_000_000), frame_id: String::new() }, speed_mps: v, yaw_rate_rps: r, ..VehicleState::default() };
-            last = Some(dr.step(&s));
-        }
-        let p = last.expect("poses");
-        // 10 s on a circle of radius v/r = 200 m: yaw 1 rad.
-        let (x, y) = (200.0 * 1.0f64.sin(), 200.0 * (1.0 - 1.0f64.cos()));
-        assert!((p.position_m[0] - x).abs() < 1e-6 && (p.position_m[1] - y).abs() < 1e-6, "{:?} vs ({x}, {y})", p.position_m);
-        assert!((p.yaw_rad() - 1.0).abs() < 1e-12);
     }
 }

@@ -169,12 +169,6 @@ impl Pipeline {
         Some(record)
     }
 
-    /// Whether this channel's vehicle states also give the pose: an OpenPilot `carState` when
-    /// no channel feeds the pose stream.
-    pub fn dead_reckons(&self, channel_id: u32) -> bool {
-        self.channels.get(&channel_id).is_some_and(|c| c.event == Some("carState")) && !self.taken.contains_key(&StreamKind::Pose) && !self.channels.values().any(|c| c.stream.is_some_and(|(k, _)| k == StreamKind::Pose))
-    }
-
     pub fn stream_of(&self, channel_id: u32) -> Option<StreamKind> {
         self.channels.get(&channel_id).and_then(|c| c.stream.map(|(k, _)| k))
     }

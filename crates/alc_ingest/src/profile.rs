@@ -30,8 +30,6 @@ pub enum MatchedBy {
     MessageType,
     /// An OpenPilot event of the converters' layout (`crate::openpilot`).
     OpenpilotEvent,
-    /// Derived from another stream (the pose dead-reckoned from an OpenPilot log's `carState`).
-    DeadReckoning,
 }
 
 impl std::fmt::Display for MatchedBy {
@@ -41,7 +39,6 @@ impl std::fmt::Display for MatchedBy {
             MatchedBy::DefaultTopic => "default topic",
             MatchedBy::MessageType => "by message type",
             MatchedBy::OpenpilotEvent => "OpenPilot event",
-            MatchedBy::DeadReckoning => "dead-reckoned",
         })
     }
 }

@@ -92,10 +92,6 @@ pub fn read_streams(
         pipeline.preassign(&wanted);
         Selection::Topics(wanted.values().map(|(t, _)| t.clone()).collect())
     };
-    // An OpenPilot log has no pose the canonical stream takes: dead-reckon it from carState
-    // when the pose is wanted and no channel feeds it.
-    let mut reckoner = crate::openpilot::DeadReckoner::default();
-    let mut reckoned = 0u64;
     let mut reorder = Reorder::new(opts.reorder_window);
     let mut topic_names: BTreeMap<u32, Arc<str>> = BTreeMap::new();
     let mut stopped = false;
@@ -118,22 +114,10 @@ pub fn read_streams(
                     return ControlFlow::Continue(());
                 };
                 let topic = topic_names.get(&msg.channel_id).cloned().unwrap_or_else(|| Arc::from(""));
-                let derived = match &record {
-                    StreamRecord::VehicleState(state) if opts.streams.contains(&StreamKind::Pose) && pipeline.dead_reckons(msg.channel_id) => Some(reckoner.step(state)),
-                    _ => None,
-                };
-                let event = StreamEvent { kind, topic: topic.clone(), log_time: msg.log_time, record };
+                let event = StreamEvent { kind, topic, log_time: msg.log_time, record };
                 if reorder.push(event, &mut decode_diags, &mut sink).is_break() {
                     stopped = true;
                     return ControlFlow::Break(());
-                }
-                if let Some(pose) = derived {
-                    reckoned += 1;
-                    let event = StreamEvent { kind: StreamKind::Pose, topic, log_time: msg.log_time, record: StreamRecord::Pose(pose) };
-                    if reorder.push(event, &mut decode_diags, &mut sink).is_break() {
-                        stopped = true;
-                        return ControlFlow::Break(());
-                    }
                 }
             }
         }
@@ -161,20 +145,6 @@ pub fn read_streams(
                 records: ch.records,
             });
         }
-    }
-    if reckoned > 0
-        && let Some(ch) = pipeline.channels.values().find(|c| c.event == Some("carState"))
-    {
-        found.insert(StreamKind::Pose);
-        assignments.push(StreamAssignment {
-            stream: StreamKind::Pose,
-            topic: ch.info.topic.clone(),
-            type_name: "dead reckoning of carState vEgo and yawRate".into(),
-            message_encoding: ch.info.message_encoding.clone(),
-            matched_by: MatchedBy::DeadReckoning,
-            messages: ch.count,
-            records: reckoned,
-        });
     }
     let events: Vec<&str> = pipeline.channels.values().filter_map(|c| c.event).collect();
     if !events.is_empty() {

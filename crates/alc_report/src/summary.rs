@@ -229,6 +229,23 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
     ));
     d.table(&["pipeline", "what", "max |dev| (m)", "at (s)", "departs", "first departure (s)", "mean |dev| (m)", "reduction vs OpenPilot (%)", "min speed (m/s)", "low-confidence frames", "MPC failures"], pipeline_rows(r));
 
+    if let Some(a) = &r.logged_plan {
+        d.h(2, "Logged plan vs recomputed");
+        d.p(format!(
+            "The log's own plan against OpenPilot v0.6.6's lane planner recomputed on the same frames ({} frames paired within 30 ms): a fidelity check of the planner on the log's output.",
+            a.frames
+        ));
+        d.table(
+            &["quantity", "mean |Δ|", "max |Δ|"],
+            vec![
+                vec!["desired path at 10 m (m)".into(), f(a.d_10m.mean_abs, 4), f(a.d_10m.max_abs, 4)],
+                vec!["desired path at 30 m (m)".into(), f(a.d_30m.mean_abs, 4), f(a.d_30m.max_abs, 4)],
+                vec!["lane width (m)".into(), f(a.lane_width_m.mean_abs, 4), f(a.lane_width_m.max_abs, 4)],
+                vec!["line probabilities (the larger of left, right)".into(), f(a.line_probs.mean_abs, 4), f(a.line_probs.max_abs, 4)],
+            ],
+        );
+    }
+
     d.h(2, "Plots");
     for plot in plots {
         d.blocks.push(Block::Image { alt: plot.spec.title.to_owned(), path: format!("plots/{}", plot.spec.file), png: plot.png.clone() });
