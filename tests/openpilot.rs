@@ -99,7 +99,7 @@ fn a_v066_log_is_recognised_and_its_windows_match() {
     assert!(streams.iter().any(|a| a["stream"] == "plan" && a["topic"] == "pathPlan"), "the logged plan: {streams:?}");
     // The fidelity check: the logged pathPlan against the planner recomputed on the logged
     // model. The plan was made from the drive's 96-point lanes, the model holds them resampled
-    // at v0.6.6's 50 points to 49 m: the two agree to the resampling (measured in the report).
+    // at v0.6.6's 192 points, 0–191 m: the two agree to the resampling (measured in the report).
     let agreement = &r["logged_plan"];
     assert!(agreement["frames"].as_u64().is_some_and(|n| n >= 190), "{agreement}");
     assert!(agreement["line_probs"]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "the probabilities are copied: {agreement}");

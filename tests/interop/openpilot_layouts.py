@@ -77,14 +77,14 @@ def model_v2(p, frame):
 
 def model_066(p, frame):
     x = p["x"]
-    xs = [float(i) for i in range(50)]
+    xs = [float(i) for i in range(192)]  # v0.6.6: 192 points at x = 0..191 m
 
     def lane(line):
         pts = [interp(x, line["y"], xi) for xi in xs]
         stds = [interp(x, line["std"], xi) for xi in xs]
         return {"points": pts, "prob": line["prob"], "std": sum(stds) / len(stds), "stds": stds, "poly": [0.0, 0.0, 0.0, 0.0]}
 
-    return {"frameId": frame, "leftLane": lane(p["left"]), "rightLane": lane(p["right"]), "path": lane(p["path"])}
+    return {"frameId": frame, "timestampEof": stamp_ns(p["header"]), "leftLane": lane(p["left"]), "rightLane": lane(p["right"]), "path": lane(p["path"])}
 
 
 def car_state(s):
