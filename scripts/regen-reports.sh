@@ -12,7 +12,7 @@ cargo build --quiet --bin alc-forensics
 bin="${CARGO_TARGET_DIR:-target}/debug/alc-forensics"
 rm -rf reports
 # Report only (no --fail-on): the exit code is 0 when every fixture was read.
-"$bin" audit fixtures/sim/*.mcap -o reports --no-html --no-parquet --quiet
+"$bin" audit fixtures/sim/*.mcap -o reports --no-html --no-parquet --no-annotated-mcap --quiet
 # The neural examples, as fixtures/neural-examples.json lists them.
 mkdir -p fixtures/generated
 python3 - "$bin" <<'PY'
@@ -21,6 +21,6 @@ bin = sys.argv[1]
 for e in json.load(open("fixtures/neural-examples.json"))["examples"]:
     log = f"fixtures/generated/{e['name']}.mcap"
     subprocess.run([bin, "simulate", *e["simulate"], "-o", log], check=True, stdout=subprocess.DEVNULL)
-    subprocess.run([bin, "analyze", log, *e["analyze"], "-o", f"reports/{e['name']}", "--no-html", "--no-parquet", "--quiet"], check=True)
+    subprocess.run([bin, "analyze", log, *e["analyze"], "-o", f"reports/{e['name']}", "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"], check=True)
 PY
 echo "regenerated reports/" >&2

@@ -8,6 +8,15 @@ venv="$root/.venv"
 req="$root/scripts/requirements-interop.txt"
 stamp="$venv/.requirements.sha256"
 want="$(sha256sum "$req" | cut -d' ' -f1)"
+# The official Foxglove JSON Schemas (npm @foxglove/schemas, pinned), for the annotated-MCAP
+# tests: exported as one JSON file.
+fox="$venv/foxglove-schemas-2.1.0.json"
+if [[ ! -s "$fox" ]]; then
+  mkdir -p "$venv" && tmp="$(mktemp -d)"
+  (cd "$tmp" && npm pack --silent @foxglove/schemas@2.1.0 >/dev/null && tar xzf foxglove-schemas-2.1.0.tgz)
+  node -e 'process.stdout.write(JSON.stringify(require(process.argv[1])))' "$tmp/package/dist/jsonschema/index.js" > "$fox.tmp" && mv "$fox.tmp" "$fox"
+  rm -rf "$tmp"
+fi
 if [[ -x "$venv/bin/python" && -f "$stamp" && "$(cat "$stamp")" == "$want" ]]; then
   exit 0
 fi

@@ -36,7 +36,7 @@ fn example_reports_match_their_generator() {
         .map(|p| format!("fixtures/sim/{}", p.file_name().expect("name").to_string_lossy()))
         .collect();
     fixtures.sort();
-    let o = bin().current_dir(repo_root()).arg("audit").args(&fixtures).args(["-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]).output().expect("runs");
+    let o = bin().current_dir(repo_root()).arg("audit").args(&fixtures).args(["-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The neural examples (fixtures/neural-examples.json, as scripts/regen-reports.sh runs
     // them); their logs are generated.
@@ -51,7 +51,7 @@ fn example_reports_match_their_generator() {
         let log = format!("fixtures/generated/{name}.mcap");
         let o = bin().current_dir(repo_root()).arg("simulate").args(args(&e["simulate"])).args(["-o", &log]).output().expect("runs");
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
-        let o = bin().current_dir(repo_root()).args(["analyze", &log]).args(args(&e["analyze"])).args(["-o", out.join(name).to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]).output().expect("runs");
+        let o = bin().current_dir(repo_root()).args(["analyze", &log]).args(args(&e["analyze"])).args(["-o", out.join(name).to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
     }
     let committed = repo_root().join("reports");

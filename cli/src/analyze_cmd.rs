@@ -170,7 +170,8 @@ pub fn help_defaults() -> Vec<(&'static str, String)> {
 }
 
 fn outputs(a: &AnalysisArgs) -> OutputOptions {
-    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, html: !a.no_html, ..OutputOptions::default() }
+    let annotated = (!a.no_annotated_mcap).then(|| a.annotated_mcap.map(Into::into).unwrap_or_default());
+    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, html: !a.no_html, annotated, ..OutputOptions::default() }
 }
 
 fn show_progress(quiet: bool) -> bool {

@@ -251,6 +251,13 @@ pub struct AnalysisArgs {
     /// Do not write report.html.
     #[arg(long)]
     pub no_html: bool,
+    /// Do not write annotated.mcap (the input and its analysis in one file, for Foxglove).
+    #[arg(long, conflicts_with = "annotated_mcap")]
+    pub no_annotated_mcap: bool,
+    /// What annotated.mcap holds of the input: `full` (every message; the default) or
+    /// `without-images` (every message but the camera frames).
+    #[arg(long, value_enum, value_name = "WHAT")]
+    pub annotated_mcap: Option<AnnotatedArg>,
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
@@ -613,5 +620,21 @@ mod tests {
         let Command::Simulate(s) = parsed.command else { panic!("simulate") };
         assert_eq!(s.stack.map(|p| p.0.name()), Some("hold-best"));
         assert!(Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold_best", "-o", "x.mcap"]).is_err());
+    }
+}
+
+/// `--annotated-mcap`'s values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AnnotatedArg {
+    Full,
+    WithoutImages,
+}
+
+impl From<AnnotatedArg> for alc_report::AnnotatedMcap {
+    fn from(a: AnnotatedArg) -> Self {
+        match a {
+            AnnotatedArg::Full => alc_report::AnnotatedMcap::Full,
+            AnnotatedArg::WithoutImages => alc_report::AnnotatedMcap::WithoutImages,
+        }
     }
 }

@@ -57,4 +57,4 @@ pub use profile::{accepts, map_record, MapError, MatchedBy, TopicMap};
 pub use source::{ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent};
 pub use streams::{read_streams, StreamAssignment, StreamEvent, StreamOptions, StreamSummary};
 pub use value::{Name, Value};
-pub use writer::{LogWriter, WireEncoding};
+pub use writer::{LogWriter, RawWriter, WireEncoding};

@@ -133,3 +133,93 @@ impl LogWriter {
         Ok(())
     }
 }
+
+/// An MCAP writer for copies and annotations: channels copied from another log (same topic,
+/// schema, encodings and metadata; messages byte for byte) beside JSON channels of one's own,
+/// metadata records and attachments.
+pub struct RawWriter {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    schemas: BTreeMap<(String, String, Vec<u8>), u16>,
+    sequences: BTreeMap<u16, u32>,
+}
+
+impl RawWriter {
+    pub fn create(path: &Path) -> Result<RawWriter, IngestError> {
+        let file = File::create(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .library(concat!("alc-forensics/", env!("CARGO_PKG_VERSION")))
+            .chunk_size(Some(1 << 20))
+            .create(BufWriter::new(file))
+            .map_err(|e| write_err(path, mcap_err("cannot start the MCAP file")(e)))?;
+        Ok(RawWriter { path: path.to_owned(), writer, schemas: BTreeMap::new(), sequences: BTreeMap::new() })
+    }
+
+    fn schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> Result<u16, IngestError> {
+        if encoding.is_empty() && data.is_empty() {
+            return Ok(0);
+        }
+        let key = (name.to_owned(), encoding.to_owned(), data.to_vec());
+        if let Some(&id) = self.schemas.get(&key) {
+            return Ok(id);
+        }
+        let id = self.writer.add_schema(name, encoding, data).map_err(|e| write_err(&self.path, mcap_err("cannot add a schema")(e)))?;
+        self.schemas.insert(key, id);
+        Ok(id)
+    }
+
+    /// A channel like `info` (a channel of the log being copied); returns its id here.
+    pub fn copy_channel(&mut self, info: &crate::ChannelInfo) -> Result<u16, IngestError> {
+        let schema = self.schema(&info.type_name, &info.schema_encoding, &info.schema)?;
+        self.writer.add_channel(schema, &info.topic, &info.message_encoding, &info.metadata).map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))
+    }
+
+    /// A JSON channel with a JSON Schema.
+    pub fn json_channel(&mut self, topic: &str, schema_name: &str, schema: &serde_json::Value) -> Result<u16, IngestError> {
+        let data = serde_json::to_vec(schema).map_err(|e| write_err(&self.path, ReadError::library("cannot write the JSON Schema")(e)))?;
+        let id = self.schema(schema_name, "jsonschema", &data)?;
+        self.writer.add_channel(id, topic, "json", &BTreeMap::new()).map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))
+    }
+
+    /// Writes one message's bytes as they are.
+    pub fn write_raw(&mut self, channel: u16, log_time: TimeNs, publish_time: TimeNs, data: &[u8]) -> Result<(), IngestError> {
+        let seq = self.sequences.entry(channel).or_default();
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time: u64::try_from(log_time.0).map_err(|_| write_err(&self.path, "negative log time"))?,
+            publish_time: u64::try_from(publish_time.0).map_err(|_| write_err(&self.path, "negative publish time"))?,
+        };
+        *seq += 1;
+        self.writer.write_to_known_channel(&header, data).map_err(|e| write_err(&self.path, mcap_err("cannot write a message")(e)))
+    }
+
+    /// Writes a JSON message.
+    pub fn write_json(&mut self, channel: u16, log_time: TimeNs, value: &serde_json::Value) -> Result<(), IngestError> {
+        let data = serde_json::to_vec(value).map_err(|e| write_err(&self.path, ReadError::library("cannot encode a JSON message")(e)))?;
+        self.write_raw(channel, log_time, log_time, &data)
+    }
+
+    pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), IngestError> {
+        self.writer.write_metadata(&Metadata { name: name.to_owned(), metadata: entries }).map_err(|e| write_err(&self.path, mcap_err("cannot write a metadata record")(e)))
+    }
+
+    /// Attaches a file's bytes (`log_time` and create time both `at`).
+    pub fn attach(&mut self, name: &str, media_type: &str, at: TimeNs, data: &[u8]) -> Result<(), IngestError> {
+        let t = u64::try_from(at.0).unwrap_or(0);
+        let a = mcap::Attachment { log_time: t, create_time: t, name: name.to_owned(), media_type: media_type.to_owned(), data: std::borrow::Cow::Borrowed(data) };
+        self.writer.attach(&a).map_err(|e| write_err(&self.path, mcap_err("cannot write an attachment")(e)))
+    }
+
+    pub fn finish(mut self) -> Result<(), IngestError> {
+        self.writer.finish().map_err(|e| write_err(&self.path, mcap_err("cannot finish the MCAP file")(e)))?;
+        Ok(())
+    }
+}
+
+impl std::fmt::Debug for RawWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RawWriter").field("path", &self.path).finish_non_exhaustive()
+    }
+}

@@ -20,6 +20,12 @@ pub enum ReportError {
     },
     #[error("cannot write JSON")]
     Json(#[from] serde_json::Error),
+    #[error("cannot write the annotated MCAP `{}`", path.display())]
+    Annotated {
+        path: PathBuf,
+        #[source]
+        source: Box<alc_ingest::IngestError>,
+    },
     #[error("bad glob `{pattern}`")]
     Glob {
         pattern: String,

@@ -10,6 +10,7 @@
 //! and the batch outputs of `audit` ([`audit`]). This is the only crate that depends on polars
 //! and plotters.
 
+pub mod annotated;
 pub mod audit;
 pub mod doc;
 mod error;
@@ -17,6 +18,7 @@ pub mod plots;
 mod summary;
 pub mod table;
 
+pub use annotated::{write_annotated, AnnotatedMcap};
 pub use error::ReportError;
 pub use summary::{findings, report_doc};
 
@@ -30,11 +32,13 @@ pub struct OutputOptions {
     pub parquet: bool,
     pub markdown: bool,
     pub html: bool,
+    /// `annotated.mcap` (`None`: not written).
+    pub annotated: Option<AnnotatedMcap>,
 }
 
 impl Default for OutputOptions {
     fn default() -> Self {
-        OutputOptions { plots: true, parquet: true, markdown: true, html: true }
+        OutputOptions { plots: true, parquet: true, markdown: true, html: true, annotated: Some(AnnotatedMcap::Full) }
     }
 }
 
@@ -88,6 +92,11 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
         if opts.html {
             write(&dir.join("report.html"), doc.html().as_bytes(), &mut written)?;
         }
+    }
+    if let Some(mode) = opts.annotated {
+        let attach: Vec<PathBuf> = written.files.iter().filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png")).cloned().collect();
+        let path = annotated::write_annotated(a, dir, mode, &attach)?;
+        written.files.push(path);
     }
     Ok(written)
 }

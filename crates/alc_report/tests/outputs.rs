@@ -113,7 +113,7 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let dir2 = tempfile::tempdir().expect("tempdir");
     write_outputs(&again, dir2.path(), OutputOptions::default()).expect("writes");
     assert_eq!(report_json(&again.report).expect("json"), text);
-    for f in ["report.md", "report.html", "frames.parquet", "plots/deviation.png", "plots/bounded_lanes.png"] {
+    for f in ["report.md", "report.html", "frames.parquet", "plots/deviation.png", "plots/bounded_lanes.png", "annotated.mcap"] {
         assert!(std::fs::read(dir.path().join(f)).expect("reads") == std::fs::read(dir2.path().join(f)).expect("reads"), "{f} differs between runs");
     }
 }
@@ -122,9 +122,9 @@ fn outputs_are_complete_consistent_and_deterministic() {
 fn outputs_can_be_limited() {
     let a = analyze(&fixture("straight-benign.mcap"), &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() }, &mut |_| {}).expect("analyses");
     let dir = tempfile::tempdir().expect("tempdir");
-    write_outputs(&a, dir.path(), OutputOptions { plots: false, parquet: false, markdown: true, html: false }).expect("writes");
+    write_outputs(&a, dir.path(), OutputOptions { plots: false, parquet: false, markdown: true, html: false, annotated: None }).expect("writes");
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
-    assert!(!dir.path().join("plots").exists() && !dir.path().join("frames.parquet").exists() && !dir.path().join("report.html").exists());
+    assert!(!dir.path().join("plots").exists() && !dir.path().join("frames.parquet").exists() && !dir.path().join("report.html").exists() && !dir.path().join("annotated.mcap").exists());
     let md = std::fs::read_to_string(dir.path().join("report.md")).expect("reads");
     assert!(md.contains("No attack window"));
     assert!(!md.contains("](plots/"));
