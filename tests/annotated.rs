@@ -64,7 +64,7 @@ fn the_annotated_file_holds_the_drive_and_its_analysis() {
     let none = dir.join("none");
     let o = run(&["analyze", log.to_str().expect("utf8"), "-o", none.to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-plots", "--quiet", "--no-annotated-mcap"]);
     assert!(o.status.success());
-    assert!(!none.join("annotated.mcap").exists());
+    assert!(!none.join("annotated.mcap").exists() && !none.join("foxglove-layout.json").exists());
 }
 
 #[test]

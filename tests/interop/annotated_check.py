@@ -8,10 +8,12 @@ Fails (exit 1, with the reason) unless:
 - every input message is in the annotated file on a channel with the same topic, schema and
   encodings, byte for byte, at the same log and publish time (but those of SKIPPED_TOPIC,
   which must be absent);
-- the annotated file adds exactly the channels /alc_forensics/frames and /alc_forensics/log;
+- the annotated file adds exactly the channels /alc_forensics/frames, /log, /tf, /scene/ego and
+  /scene/world, one transform per frame and one world scene;
 - every channel's messages are in log-time order;
-- every /alc_forensics/log message validates against the official foxglove.Log schema, and
-  every /alc_forensics/frames message against the schema the file carries for it;
+- every /alc_forensics/log, /tf and /scene message validates against the official foxglove.Log,
+  FrameTransform and SceneUpdate schema, every /alc_forensics/frames message against the schema
+  the file carries for it; REPORT_DIR/foxglove-layout.json shows the added topics;
 - the attachments are report.json and the plots, identical to the files in REPORT_DIR, and the
   metadata records alc_forensics.attack_windows and alc_forensics.verdict are present.
 """
@@ -24,7 +26,7 @@ from pathlib import Path
 import jsonschema
 from mcap.reader import make_reader
 
-ADDED = {"/alc_forensics/frames", "/alc_forensics/log"}
+ADDED = {"/alc_forensics/frames", "/alc_forensics/log", "/alc_forensics/tf", "/alc_forensics/scene/ego", "/alc_forensics/scene/world"}
 
 
 def messages(path):
@@ -73,6 +75,17 @@ def main():
         jsonschema.validate(v, fox)
         if v["timestamp"]["sec"] * 1_000_000_000 + v["timestamp"]["nsec"] != t:
             fail("a foxglove.Log timestamp is not its log time")
+    for topic, name in [("/alc_forensics/tf", "FrameTransform"), ("/alc_forensics/scene/ego", "SceneUpdate"), ("/alc_forensics/scene/world", "SceneUpdate")]:
+        official = json.load(open(schemas_path))[name]
+        for _, _, data in got[topic]:
+            jsonschema.validate(json.loads(data), official)
+    if len(got["/alc_forensics/tf"]) != len(got["/alc_forensics/frames"]) or len(got["/alc_forensics/scene/world"]) != 1:
+        fail("one transform per frame and one world scene")
+    layout = json.load(open(report_dir / "foxglove-layout.json"))
+    named = json.dumps(layout)
+    for topic in ["/alc_forensics/frames", "/alc_forensics/log", "/alc_forensics/scene/ego"]:
+        if topic not in named:
+            fail(f"the layout does not show {topic}")
     frames_schema = json.loads(got_ch["/alc_forensics/frames"][2])
     for _, _, data in got["/alc_forensics/frames"]:
         jsonschema.validate(json.loads(data), frames_schema)

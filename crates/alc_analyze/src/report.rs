@@ -279,6 +279,8 @@ pub struct FrameRow {
     pub attack_active: Option<bool>,
     pub s_m: f64,
     pub logged_x_m: Option<f64>,
+    /// Logged heading, rad (not a Parquet column: the annotated MCAP's transforms use it).
+    pub logged_yaw_rad: Option<f64>,
     pub logged_y_m: Option<f64>,
     pub logged_deviation_m: Option<f64>,
     pub logged_speed_mps: Option<f64>,

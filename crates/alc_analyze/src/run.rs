@@ -149,6 +149,7 @@ impl Streaming<'_> {
             attack_active: f.ground_truth.as_ref().map(|g| g.attack_active),
             s_m: f.s_m,
             logged_x_m: f.pose.map(|p| p.x_m),
+            logged_yaw_rad: f.pose.map(|p| p.yaw_rad),
             logged_y_m: f.pose.map(|p| p.y_m),
             logged_deviation_m: f.ground_truth.as_ref().map(|g| g.lateral_offset_from_center_m),
             logged_speed_mps: f.vehicle.as_ref().map(|v| v.speed_mps),

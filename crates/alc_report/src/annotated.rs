@@ -10,8 +10,15 @@
 //!   command and speed;
 //! - `/alc_forensics/log` (`foxglove.Log`, JSON): each attack window's opening and closing
 //!   (level WARNING) with its figures;
+//! - `/alc_forensics/tf` (`foxglove.FrameTransform`): world → ego per frame, from the logged
+//!   (or dead-reckoned) pose;
+//! - `/alc_forensics/scene/ego` (`foxglove.SceneUpdate`, frame `ego`): per frame, the lane lines
+//!   and OpenPilot's desired path as the analysis's planner fitted them (0–50 m);
+//! - `/alc_forensics/scene/world` (`foxglove.SceneUpdate`, frame `world`, once): the logged
+//!   track, every replay's trajectory and the lane centre;
 //! - metadata records `alc_forensics.attack_windows` and `alc_forensics.verdict`;
-//! - `report.json` and the plots as attachments.
+//! - `report.json` and the plots as attachments; beside it, `foxglove-layout.json` (3D, image,
+//!   plot and log panels for this file).
 
 use crate::ReportError;
 use alc_analyze::Analysis;
@@ -34,6 +41,140 @@ pub enum AnnotatedMcap {
 
 pub const FRAMES_TOPIC: &str = "/alc_forensics/frames";
 pub const LOG_TOPIC: &str = "/alc_forensics/log";
+pub const TF_TOPIC: &str = "/alc_forensics/tf";
+pub const SCENE_EGO_TOPIC: &str = "/alc_forensics/scene/ego";
+pub const SCENE_WORLD_TOPIC: &str = "/alc_forensics/scene/world";
+
+fn time(at: TimeNs) -> Value {
+    json!({"sec": at.0.div_euclid(TimeNs::NS_PER_S), "nsec": at.0.rem_euclid(TimeNs::NS_PER_S)})
+}
+
+fn quat_z(yaw: f64) -> Value {
+    json!({"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()})
+}
+
+/// The JSON Schemas of the Foxglove messages written, by their documented fields.
+fn time_schema() -> Value {
+    json!({"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}}})
+}
+
+fn vec3_schema() -> Value {
+    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}})
+}
+
+fn quat_schema() -> Value {
+    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}})
+}
+
+fn frame_transform_schema() -> Value {
+    json!({
+        "title": "foxglove.FrameTransform",
+        "type": "object",
+        "properties": {"timestamp": time_schema(), "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"}, "translation": vec3_schema(), "rotation": quat_schema()},
+        "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]
+    })
+}
+
+fn scene_update_schema() -> Value {
+    let color = json!({"type": "object", "properties": {"r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}}});
+    let line = json!({
+        "type": "object",
+        "properties": {
+            "type": {"type": "integer", "minimum": 0, "maximum": 2, "description": "0 line strip, 1 line loop, 2 line list"},
+            "pose": {"type": "object", "properties": {"position": vec3_schema(), "orientation": quat_schema()}},
+            "thickness": {"type": "number"},
+            "scale_invariant": {"type": "boolean"},
+            "points": {"type": "array", "items": vec3_schema()},
+            "color": color,
+            "colors": {"type": "array", "items": color},
+            "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}}
+        }
+    });
+    let arr = json!({"type": "array", "items": {"type": "object"}});
+    json!({
+        "title": "foxglove.SceneUpdate",
+        "type": "object",
+        "properties": {
+            "deletions": arr,
+            "entities": {"type": "array", "items": {
+                "type": "object",
+                "properties": {
+                    "timestamp": time_schema(), "frame_id": {"type": "string"}, "id": {"type": "string"}, "lifetime": time_schema(), "frame_locked": {"type": "boolean"},
+                    "metadata": arr, "arrows": arr, "cubes": arr, "spheres": arr, "cylinders": arr, "lines": {"type": "array", "items": line}, "triangles": arr, "texts": arr, "models": arr
+                }
+            }}
+        },
+        "required": ["deletions", "entities"]
+    })
+}
+
+/// A line strip through `pts` (x, y), `rgba` its colour.
+fn strip(pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4], thickness: f64) -> Value {
+    let points: Vec<Value> = pts.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| json!({"x": x, "y": y, "z": 0.0})).collect();
+    json!({
+        "type": 0,
+        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": quat_z(0.0)},
+        "thickness": thickness,
+        "scale_invariant": false,
+        "points": points,
+        "color": {"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]},
+        "colors": [],
+        "indices": []
+    })
+}
+
+fn entity(at: TimeNs, frame: &str, id: &str, lifetime: TimeNs, lines: Vec<Value>) -> Value {
+    json!({
+        "timestamp": time(at), "frame_id": frame, "id": id, "lifetime": time(lifetime), "frame_locked": frame == "ego",
+        "metadata": [], "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": lines, "triangles": [], "texts": [], "models": []
+    })
+}
+
+/// Distinct colours for the pipelines (logged and OpenPilot first).
+const PALETTE: [[f64; 4]; 10] = [
+    [0.9, 0.2, 0.2, 1.0],
+    [0.2, 0.5, 0.9, 1.0],
+    [0.2, 0.8, 0.3, 1.0],
+    [0.9, 0.6, 0.1, 1.0],
+    [0.6, 0.3, 0.8, 1.0],
+    [0.1, 0.8, 0.8, 1.0],
+    [0.8, 0.8, 0.2, 1.0],
+    [0.9, 0.4, 0.7, 1.0],
+    [0.5, 0.5, 0.5, 1.0],
+    [0.3, 0.3, 0.9, 1.0],
+];
+
+/// A Foxglove layout for the annotated file: 3D (following the ego frame), the camera when
+/// there is one, the per-frame plots, the log.
+pub fn layout(image_topic: Option<&str>, pipelines: &[&str]) -> Value {
+    let series = vec![
+        json!({"value": format!("{FRAMES_TOPIC}.confidence"), "enabled": true, "timestampMethod": "receiveTime"}),
+        json!({"value": format!("{FRAMES_TOPIC}.sigma_total_near_m"), "enabled": true, "timestampMethod": "receiveTime"}),
+    ];
+    let deviations: Vec<Value> = std::iter::once(format!("{FRAMES_TOPIC}.logged_deviation_m"))
+        .chain(pipelines.iter().map(|p| format!("{FRAMES_TOPIC}.pipelines.{}.deviation_m", key(p))))
+        .map(|v| json!({"value": v, "enabled": true, "timestampMethod": "receiveTime"}))
+        .collect();
+    let mut config = serde_json::Map::new();
+    config.insert("3D!scene".into(), json!({"followTf": "ego", "topics": {TF_TOPIC: {"visible": true}, SCENE_EGO_TOPIC: {"visible": true}, SCENE_WORLD_TOPIC: {"visible": true}}}));
+    config.insert("Plot!perception".into(), json!({"title": "confidence and σ_total (near)", "paths": series}));
+    config.insert("Plot!deviation".into(), json!({"title": "deviation from the lane centre, m", "paths": deviations}));
+    config.insert("RosOut!log".into(), json!({"topicToRender": LOG_TOPIC}));
+    let left = match image_topic {
+        Some(t) => {
+            config.insert("Image!camera".into(), json!({"imageMode": {"imageTopic": t}}));
+            json!({"first": "Image!camera", "second": "3D!scene", "direction": "column", "splitPercentage": 40})
+        }
+        None => json!("3D!scene"),
+    };
+    json!({
+        "configById": config,
+        "globalVariables": {},
+        "userNodes": {},
+        "playbackConfig": {"speed": 1},
+        "layout": {"first": left, "second": {"first": "Plot!perception", "second": {"first": "Plot!deviation", "second": "RosOut!log", "direction": "column", "splitPercentage": 70}, "direction": "column", "splitPercentage": 35}, "direction": "row", "splitPercentage": 55}
+    })
+}
 
 /// The JSON Schema of `foxglove.Log` (its documented fields: timestamp, level, message, name,
 /// file, line).
@@ -54,6 +195,12 @@ fn log_schema() -> Value {
     })
 }
 
+/// A pipeline's key in the frame messages: its name with `_` for `-` (message paths take
+/// identifiers).
+fn key(pipeline: &str) -> String {
+    pipeline.replace('-', "_")
+}
+
 fn number_or_null() -> Value {
     json!({"type": ["number", "null"]})
 }
@@ -61,7 +208,7 @@ fn number_or_null() -> Value {
 fn frames_schema(pipelines: &[&str]) -> Value {
     let per: serde_json::Map<String, Value> = pipelines
         .iter()
-        .map(|p| ((*p).to_owned(), json!({"type": ["object", "null"], "properties": {"deviation_m": {"type": "number"}, "steer_cmd_rad": {"type": "number"}, "speed_mps": {"type": "number"}}})))
+        .map(|p| (key(p), json!({"type": ["object", "null"], "properties": {"deviation_m": {"type": "number"}, "steer_cmd_rad": {"type": "number"}, "speed_mps": {"type": "number"}}})))
         .collect();
     json!({
         "title": "alc_forensics.Frame",
@@ -106,11 +253,15 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     let skip = |info: &alc_ingest::ChannelInfo| mode == AnnotatedMcap::WithoutImages && (image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name));
     let mut log = Log::open(Path::new(&r.input.path)).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
+    let mut camera: Option<String> = None;
     let mut failure = None;
     let mut diags = Diagnostics::default();
     log.read_raw(&Selection::All, &mut diags, &mut |ev| {
         let result = match ev {
             SourceEvent::Channel(info) => {
+                if camera.is_none() && (image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name)) {
+                    camera = Some(info.topic.clone());
+                }
                 if skip(info) || ids.contains_key(&info.id) {
                     Ok(())
                 } else {
@@ -144,7 +295,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
         let per: serde_json::Map<String, Value> = names
             .iter()
             .zip(&row.pipelines)
-            .map(|(n, p)| ((*n).to_owned(), p.as_ref().map_or(Value::Null, |p| json!({"deviation_m": p.deviation_m, "steer_cmd_rad": p.steer_cmd_rad, "speed_mps": p.speed_mps}))))
+            .map(|(n, p)| (key(n), p.as_ref().map_or(Value::Null, |p| json!({"deviation_m": p.deviation_m, "steer_cmd_rad": p.steer_cmd_rad, "speed_mps": p.speed_mps}))))
             .collect();
         let v = json!({
             "stamp_ns": row.stamp.0,
@@ -160,6 +311,32 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
             "pipelines": per,
         });
         w.write_json(frames, row.log_time, &v).map_err(err)?;
+    }
+    // Transforms and scenes.
+    let tf = w.json_channel(TF_TOPIC, "foxglove.FrameTransform", &frame_transform_schema()).map_err(err)?;
+    let scene_ego = w.json_channel(SCENE_EGO_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
+    let xs: Vec<f64> = (0..=25).map(|i| f64::from(i) * 2.0).collect();
+    for row in &a.rows {
+        if let (Some(x), Some(y), Some(yaw)) = (row.logged_x_m, row.logged_y_m, row.logged_yaw_rad) {
+            let v = json!({"timestamp": time(row.log_time), "parent_frame_id": "world", "child_frame_id": "ego", "translation": {"x": x, "y": y, "z": 0.0}, "rotation": quat_z(yaw)});
+            w.write_json(tf, row.log_time, &v).map_err(err)?;
+        }
+        if let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) {
+            let poly = |c: &alc_core::Cubic| xs.iter().map(|&x| (x, c.eval(x))).collect::<Vec<_>>();
+            let lines = vec![strip(poly(&plan.l_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.r_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.d_poly), PALETTE[1], 0.25)];
+            let v = json!({"deletions": [], "entities": [entity(row.log_time, "ego", "openpilot_plan", TimeNs(100_000_000), lines)]});
+            w.write_json(scene_ego, row.log_time, &v).map_err(err)?;
+        }
+    }
+    let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
+    if let Some(first) = a.rows.first() {
+        let mut entities = vec![entity(first.log_time, "world", "logged", TimeNs(0), vec![strip(a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)), PALETTE[0], 0.3)])];
+        for (k, name) in names.iter().enumerate() {
+            let pts = a.rows.iter().filter_map(|r| r.pipelines.get(k).and_then(|p| p.as_ref()).map(|p| (p.x_m, p.y_m)));
+            entities.push(entity(first.log_time, "world", name, TimeNs(0), vec![strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.2)]));
+        }
+        entities.push(entity(first.log_time, "world", "lane_centre", TimeNs(0), vec![strip(a.centre.iter().copied(), [1.0, 1.0, 0.0, 0.6], 0.1)]));
+        w.write_json(scene_world, first.log_time, &json!({"deletions": [], "entities": entities})).map_err(err)?;
     }
     // 3. The windows, as log entries and metadata.
     let log_time_of = |stamp: TimeNs| a.rows.iter().find(|row| row.stamp >= stamp).map_or(stamp, |row| row.log_time);
@@ -196,5 +373,9 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
         w.attach(&name, media, at, &data).map_err(err)?;
     }
     w.finish().map_err(err)?;
+    let image = camera.as_deref();
+    let layout_path = dir.join("foxglove-layout.json");
+    let text = serde_json::to_string_pretty(&layout(if mode == AnnotatedMcap::Full { image } else { None }, &names))? + "\n";
+    std::fs::write(&layout_path, text).map_err(|e| ReportError::io(&layout_path, e))?;
     Ok(path)
 }

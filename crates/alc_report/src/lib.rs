@@ -97,6 +97,7 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
         let attach: Vec<PathBuf> = written.files.iter().filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png")).cloned().collect();
         let path = annotated::write_annotated(a, dir, mode, &attach)?;
         written.files.push(path);
+        written.files.push(dir.join("foxglove-layout.json"));
     }
     Ok(written)
 }
