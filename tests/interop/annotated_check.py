@@ -9,7 +9,8 @@ Fails (exit 1, with the reason) unless:
   encodings, byte for byte, at the same log and publish time (but those of SKIPPED_TOPIC,
   which must be absent);
 - the annotated file adds exactly the channels /alc_forensics/frames, /log, /tf, /scene/ego and
-  /scene/world, one transform per frame and one world scene;
+  /scene/world (and /image_annotations where the input has camera frames, one per frame), one
+  transform per frame and one world scene;
 - every channel's messages are in log-time order;
 - every /alc_forensics/log, /tf and /scene message validates against the official foxglove.Log,
   FrameTransform and SceneUpdate schema, every /alc_forensics/frames message against the schema
@@ -55,7 +56,8 @@ def main():
     skipped = sys.argv[5] if len(sys.argv) > 5 else None
     src, src_ch = messages(inp)
     got, got_ch = messages(ann)
-    want_topics = {t for t in src if t != skipped} | ADDED
+    camera_in = any(ch[0] in ("sensor_msgs/msg/CompressedImage", "foxglove.CompressedImage") for ch in src_ch.values())
+    want_topics = {t for t in src if t != skipped} | ADDED | ({"/alc_forensics/image_annotations"} if camera_in else set())
     if set(got) != want_topics:
         fail(f"channels: {sorted(got)} vs {sorted(want_topics)}")
     for topic, msgs in src.items():
@@ -75,7 +77,13 @@ def main():
         jsonschema.validate(v, fox)
         if v["timestamp"]["sec"] * 1_000_000_000 + v["timestamp"]["nsec"] != t:
             fail("a foxglove.Log timestamp is not its log time")
-    for topic, name in [("/alc_forensics/tf", "FrameTransform"), ("/alc_forensics/scene/ego", "SceneUpdate"), ("/alc_forensics/scene/world", "SceneUpdate")]:
+    checks = [("/alc_forensics/tf", "FrameTransform"), ("/alc_forensics/scene/ego", "SceneUpdate"), ("/alc_forensics/scene/world", "SceneUpdate")]
+    camera = any(ch[0] in ("sensor_msgs/msg/CompressedImage", "foxglove.CompressedImage") for ch in src_ch.values())
+    if camera:
+        checks.append(("/alc_forensics/image_annotations", "ImageAnnotations"))
+        if len(got["/alc_forensics/image_annotations"]) != len(got["/alc_forensics/frames"]):
+            fail("one image annotation per frame")
+    for topic, name in checks:
         official = json.load(open(schemas_path))[name]
         for _, _, data in got[topic]:
             jsonschema.validate(json.loads(data), official)

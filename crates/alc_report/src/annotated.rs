@@ -16,6 +16,9 @@
 //!   and OpenPilot's desired path as the analysis's planner fitted them (0–50 m);
 //! - `/alc_forensics/scene/world` (`foxglove.SceneUpdate`, frame `world`, once): the logged
 //!   track, every replay's trajectory and the lane centre;
+//! - `/alc_forensics/image_annotations` (`foxglove.ImageAnnotations`), where the log has camera
+//!   frames: the fitted lane lines and the desired path projected into the image (the camera of
+//!   `--model`'s CameraInfo, else the default camera), stamped with the frames' capture time;
 //! - metadata records `alc_forensics.attack_windows` and `alc_forensics.verdict`;
 //! - `report.json` and the plots as attachments; beside it, `foxglove-layout.json` (3D, image,
 //!   plot and log panels for this file).
@@ -44,6 +47,35 @@ pub const LOG_TOPIC: &str = "/alc_forensics/log";
 pub const TF_TOPIC: &str = "/alc_forensics/tf";
 pub const SCENE_EGO_TOPIC: &str = "/alc_forensics/scene/ego";
 pub const SCENE_WORLD_TOPIC: &str = "/alc_forensics/scene/world";
+pub const IMAGE_ANNOTATIONS_TOPIC: &str = "/alc_forensics/image_annotations";
+
+fn image_annotations_schema() -> Value {
+    let point = json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}}});
+    let color = json!({"type": "object", "properties": {"r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}}});
+    json!({
+        "title": "foxglove.ImageAnnotations",
+        "type": "object",
+        "properties": {
+            "circles": {"type": "array", "items": {"type": "object"}},
+            "points": {"type": "array", "items": {"type": "object", "properties": {
+                "timestamp": time_schema(),
+                "type": {"type": "integer", "minimum": 0, "maximum": 4, "description": "0 unknown, 1 points, 2 line loop, 3 line strip, 4 line list"},
+                "points": {"type": "array", "items": point},
+                "outline_color": color, "outline_colors": {"type": "array", "items": color}, "fill_color": color, "thickness": {"type": "number"}
+            }}},
+            "texts": {"type": "array", "items": {"type": "object"}}
+        },
+        "required": ["circles", "points", "texts"]
+    })
+}
+
+/// A line strip in the image through the camera-relative ground points `pts` (x forward, y
+/// left of the camera), projected with `camera`.
+fn image_strip(at: TimeNs, camera: &alc_world::Camera, pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4]) -> Value {
+    let px: Vec<Value> = pts.into_iter().filter_map(|(x, y)| camera.project(x, y)).filter(|(u, v)| u.is_finite() && v.is_finite()).map(|(u, v)| json!({"x": u, "y": v})).collect();
+    let color = json!({"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]});
+    json!({"timestamp": time(at), "type": 3, "points": px, "outline_color": color, "outline_colors": [], "fill_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0}, "thickness": 1.0})
+}
 
 fn time(at: TimeNs) -> Value {
     json!({"sec": at.0.div_euclid(TimeNs::NS_PER_S), "nsec": at.0.rem_euclid(TimeNs::NS_PER_S)})
@@ -162,7 +194,7 @@ pub fn layout(image_topic: Option<&str>, pipelines: &[&str]) -> Value {
     config.insert("RosOut!log".into(), json!({"topicToRender": LOG_TOPIC}));
     let left = match image_topic {
         Some(t) => {
-            config.insert("Image!camera".into(), json!({"imageMode": {"imageTopic": t}}));
+            config.insert("Image!camera".into(), json!({"imageMode": {"imageTopic": t, "annotations": {IMAGE_ANNOTATIONS_TOPIC: {"visible": true}}}}));
             json!({"first": "Image!camera", "second": "3D!scene", "direction": "column", "splitPercentage": 40})
         }
         None => json!("3D!scene"),
@@ -326,6 +358,21 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
             let lines = vec![strip(poly(&plan.l_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.r_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.d_poly), PALETTE[1], 0.25)];
             let v = json!({"deletions": [], "entities": [entity(row.log_time, "ego", "openpilot_plan", TimeNs(100_000_000), lines)]});
             w.write_json(scene_ego, row.log_time, &v).map_err(err)?;
+        }
+    }
+    // The lanes in the camera image, stamped like the frames they annotate (the camera of
+    // `--model`'s CameraInfo, else the default camera).
+    if camera.is_some() {
+        let cam = r.neural.as_ref().map_or_else(alc_world::Camera::default, |n| n.camera);
+        let ann = w.json_channel(IMAGE_ANNOTATIONS_TOPIC, "foxglove.ImageAnnotations", &image_annotations_schema()).map_err(err)?;
+        let near: Vec<f64> = (2..=25).map(|i| f64::from(i) * 2.0).collect();
+        for row in &a.rows {
+            let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) else { continue };
+            // The planner's lane polys are relative to the car's centre; the camera sits left of it.
+            let rel = |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - alc_plan::CAMERA_OFFSET_M)).collect::<Vec<_>>();
+            let rel_path = |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - cam.left_of_centre_m)).collect::<Vec<_>>();
+            let points = vec![image_strip(row.stamp, &cam, rel(&plan.l_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel(&plan.r_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel_path(&plan.d_poly), PALETTE[1])];
+            w.write_json(ann, row.log_time, &json!({"circles": [], "points": points, "texts": []})).map_err(err)?;
         }
     }
     let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
