@@ -56,7 +56,7 @@ def main():
     skipped = sys.argv[5] if len(sys.argv) > 5 else None
     src, src_ch = messages(inp)
     got, got_ch = messages(ann)
-    camera_in = any(ch[0] in ("sensor_msgs/msg/CompressedImage", "foxglove.CompressedImage") for ch in src_ch.values())
+    camera_in = any(ch[0] in ("sensor_msgs/msg/CompressedImage", "foxglove.CompressedImage") for t, ch in src_ch.items() if t != skipped)
     want_topics = {t for t in src if t != skipped} | ADDED | ({"/alc_forensics/image_annotations"} if camera_in else set())
     if set(got) != want_topics:
         fail(f"channels: {sorted(got)} vs {sorted(want_topics)}")
@@ -78,8 +78,7 @@ def main():
         if v["timestamp"]["sec"] * 1_000_000_000 + v["timestamp"]["nsec"] != t:
             fail("a foxglove.Log timestamp is not its log time")
     checks = [("/alc_forensics/tf", "FrameTransform"), ("/alc_forensics/scene/ego", "SceneUpdate"), ("/alc_forensics/scene/world", "SceneUpdate")]
-    camera = any(ch[0] in ("sensor_msgs/msg/CompressedImage", "foxglove.CompressedImage") for ch in src_ch.values())
-    if camera:
+    if camera_in:
         checks.append(("/alc_forensics/image_annotations", "ImageAnnotations"))
         if len(got["/alc_forensics/image_annotations"]) != len(got["/alc_forensics/frames"]):
             fail("one image annotation per frame")

@@ -17,7 +17,7 @@
 //! - `/alc_forensics/scene/world` (`foxglove.SceneUpdate`, frame `world`, once): the logged
 //!   track, every replay's trajectory and the lane centre;
 //! - `/alc_forensics/image_annotations` (`foxglove.ImageAnnotations`), where the log has camera
-//!   frames: the fitted lane lines and the desired path projected into the image (the camera of
+//!   frames and they are copied: the fitted lane lines and the desired path projected into the image (the camera of
 //!   `--model`'s CameraInfo, else the default camera), stamped with the frames' capture time;
 //! - metadata records `alc_forensics.attack_windows` and `alc_forensics.verdict`;
 //! - `report.json` and the plots as attachments; beside it, `foxglove-layout.json` (3D, image,
@@ -362,7 +362,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     }
     // The lanes in the camera image, stamped like the frames they annotate (the camera of
     // `--model`'s CameraInfo, else the default camera).
-    if camera.is_some() {
+    if camera.is_some() && mode == AnnotatedMcap::Full {
         let cam = r.neural.as_ref().map_or_else(alc_world::Camera::default, |n| n.camera);
         let ann = w.json_channel(IMAGE_ANNOTATIONS_TOPIC, "foxglove.ImageAnnotations", &image_annotations_schema()).map_err(err)?;
         let near: Vec<f64> = (2..=25).map(|i| f64::from(i) * 2.0).collect();
