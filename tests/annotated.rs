@@ -98,3 +98,30 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
     }
     out
 }
+
+#[test]
+fn a_bags_annotated_file_is_mcap_with_its_messages_decodable() {
+    // ROS 1 and ROS 2 bags (written by the third-party `rosbags`): the copies keep their ros1 /
+    // cdr encodings and message definitions, so the annotated MCAP decodes like the bag.
+    let dir = scratch("annotated-bags");
+    for bag in ["ros1-lz4.bag", "ros2-db3"] {
+        let input = common::interop_dir().join(bag);
+        let out = dir.join(bag);
+        let o = run(&["analyze", input.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-plots", "--quiet"]);
+        assert!(o.status.success(), "{bag}: {}", String::from_utf8_lossy(&o.stderr));
+        let inspect = |p: &Path| -> serde_json::Value {
+            let o = run(&["inspect", p.to_str().expect("utf8"), "--json"]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            serde_json::from_slice(&o.stdout).expect("inspect --json")
+        };
+        let (src, ann) = (inspect(&input), inspect(&out.join("annotated.mcap")));
+        let topics = |v: &serde_json::Value| -> Vec<(String, u64, u64)> {
+            v["topics"].as_array().expect("topics").iter().map(|t| (t["name"].as_str().unwrap_or_default().to_owned(), t["count"].as_u64().unwrap_or(0), t["decoded"].as_u64().unwrap_or(0))).collect()
+        };
+        let (a, b) = (topics(&src), topics(&ann));
+        for t in &a {
+            assert!(b.contains(t), "{bag}: {t:?} copied and decoded as in the bag: {b:?}");
+        }
+        assert!(b.iter().all(|(_, count, decoded)| count == decoded), "{bag}: every message of the annotated file decodes: {b:?}");
+    }
+}
