@@ -79,6 +79,7 @@ struct Streaming<'a> {
     worst: Option<WorstFrame>,
     fit_failures: u64,
     plan_agreement: crate::report::PlanAgreement,
+    bound_fitter: alc_plan::BoundFitter,
     neural: Option<Neural>,
     /// With image re-perception: OpenPilot replayed geometrically, for comparison.
     geometric_check: Option<Replay>,
@@ -116,6 +117,13 @@ impl Streaming<'_> {
                 None
             }
         };
+        let bounded_lanes = analysis.as_ref().and_then(|_| {
+            let how = self.cfg.mitigation.bounds.unwrap_or(alc_plan::BoundFit::L1);
+            let p = &f.perception;
+            let l = self.bound_fitter.fit(&p.x_m, &alc_plan::bound_points(&p.left, 1.0), &p.left.std_m, how).ok()?;
+            let r = self.bound_fitter.fit(&p.x_m, &alc_plan::bound_points(&p.right, -1.0), &p.right.std_m, how).ok()?;
+            Some((l, r))
+        });
         if let (Some(logged), Some(ours)) = (&f.plan, analysis.as_ref().and_then(|a| a.plan.as_ref())) {
             self.plan_agreement.push(logged, ours);
         }
@@ -150,6 +158,7 @@ impl Streaming<'_> {
             s_m: f.s_m,
             logged_x_m: f.pose.map(|p| p.x_m),
             logged_yaw_rad: f.pose.map(|p| p.yaw_rad),
+            bounded_lanes,
             logged_y_m: f.pose.map(|p| p.y_m),
             logged_deviation_m: f.ground_truth.as_ref().map(|g| g.lateral_offset_from_center_m),
             logged_speed_mps: f.vehicle.as_ref().map(|v| v.speed_mps),
@@ -223,6 +232,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         worst: None,
         fit_failures: 0,
         plan_agreement: Default::default(),
+        bound_fitter: alc_plan::BoundFitter::default(),
         neural,
         geometric_check,
         truth_lane_width_m: None,

@@ -13,11 +13,13 @@
 //! - `/alc_forensics/tf` (`foxglove.FrameTransform`): world → ego per frame, from the logged
 //!   (or dead-reckoned) pose;
 //! - `/alc_forensics/scene/ego` (`foxglove.SceneUpdate`, frame `ego`): per frame, the lane lines
-//!   and OpenPilot's desired path as the analysis's planner fitted them (0–50 m);
+//!   and OpenPilot's desired path as the analysis's planner fitted them, and the
+//!   uncertainty-bounded lanes (orange) of the paper's method (0–50 m);
 //! - `/alc_forensics/scene/world` (`foxglove.SceneUpdate`, frame `world`, once): the logged
 //!   track, every replay's trajectory and the lane centre;
 //! - `/alc_forensics/image_annotations` (`foxglove.ImageAnnotations`), where the log has camera
-//!   frames and they are copied: the fitted lane lines and the desired path projected into the image (the camera of
+//!   frames and they are copied: the fitted lane lines, the desired path and the bounded lanes
+//!   projected into the image (the camera of
 //!   `--model`'s CameraInfo, else the default camera), stamped with the frames' capture time;
 //! - metadata records `alc_forensics.attack_windows` and `alc_forensics.verdict`;
 //! - `report.json` and the plots as attachments; beside it, `foxglove-layout.json` (3D, image,
@@ -355,7 +357,13 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
         }
         if let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) {
             let poly = |c: &alc_core::Cubic| xs.iter().map(|&x| (x, c.eval(x))).collect::<Vec<_>>();
-            let lines = vec![strip(poly(&plan.l_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.r_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.d_poly), PALETTE[1], 0.25)];
+            let mut lines = vec![strip(poly(&plan.l_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.r_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.d_poly), PALETTE[1], 0.25)];
+            if let Some((lb, rb)) = &row.bounded_lanes {
+                // Camera frame → the car's: the camera sits left of the centre.
+                for b in [lb, rb] {
+                    lines.push(strip(poly(&b.offset(alc_plan::CAMERA_OFFSET_M)), [1.0, 0.6, 0.0, 0.9], 0.1));
+                }
+            }
             let v = json!({"deletions": [], "entities": [entity(row.log_time, "ego", "openpilot_plan", TimeNs(100_000_000), lines)]});
             w.write_json(scene_ego, row.log_time, &v).map_err(err)?;
         }
@@ -371,7 +379,12 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
             // The planner's lane polys are relative to the car's centre; the camera sits left of it.
             let rel = |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - alc_plan::CAMERA_OFFSET_M)).collect::<Vec<_>>();
             let rel_path = |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - cam.left_of_centre_m)).collect::<Vec<_>>();
-            let points = vec![image_strip(row.stamp, &cam, rel(&plan.l_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel(&plan.r_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel_path(&plan.d_poly), PALETTE[1])];
+            let mut points = vec![image_strip(row.stamp, &cam, rel(&plan.l_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel(&plan.r_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel_path(&plan.d_poly), PALETTE[1])];
+            if let Some((lb, rb)) = &row.bounded_lanes {
+                for b in [lb, rb] {
+                    points.push(image_strip(row.stamp, &cam, near.iter().map(|&x| (x, b.eval(x))), [1.0, 0.6, 0.0, 1.0]));
+                }
+            }
             w.write_json(ann, row.log_time, &json!({"circles": [], "points": points, "texts": []})).map_err(err)?;
         }
     }
