@@ -282,8 +282,7 @@ pub struct FrameRow {
     /// Logged heading, rad (not a Parquet column: the annotated MCAP's transforms use it).
     pub logged_yaw_rad: Option<f64>,
     /// The uncertainty-bounded lanes of the logged frame (left μ−σ_total, right μ+σ_total, in
-    /// the camera frame, fitted as the paper's method is configured; L1 when its bounds are
-    /// off): for the annotated MCAP.
+    /// the camera frame; the weighted least-squares fit, for display): for the annotated MCAP.
     pub bounded_lanes: Option<(alc_core::Cubic, alc_core::Cubic)>,
     pub logged_y_m: Option<f64>,
     pub logged_deviation_m: Option<f64>,

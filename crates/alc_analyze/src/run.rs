@@ -117,8 +117,11 @@ impl Streaming<'_> {
                 None
             }
         };
+        // For display (the annotated MCAP): the weighted least-squares fit of the bound points;
+        // the L1 fit the paper's method runs would cost about 1.7 ms a frame on 192 points, 4.5×
+        // the whole analysis (cargo bench -p alc_analyze --bench analyze).
         let bounded_lanes = analysis.as_ref().and_then(|_| {
-            let how = self.cfg.mitigation.bounds.unwrap_or(alc_plan::BoundFit::L1);
+            let how = alc_plan::BoundFit::Wls;
             let p = &f.perception;
             let l = self.bound_fitter.fit(&p.x_m, &alc_plan::bound_points(&p.left, 1.0), &p.left.std_m, how).ok()?;
             let r = self.bound_fitter.fit(&p.x_m, &alc_plan::bound_points(&p.right, -1.0), &p.right.std_m, how).ok()?;
