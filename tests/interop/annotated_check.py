@@ -8,8 +8,8 @@ Fails (exit 1, with the reason) unless:
 - every input message is in the annotated file on a channel with the same topic, schema and
   encodings, byte for byte, at the same log and publish time (but those of SKIPPED_TOPIC,
   which must be absent);
-- the annotated file adds exactly the channels /alc_forensics/frames, /log, /tf, /scene/ego and
-  /scene/world (and /image_annotations where the input has camera frames, one per frame), one
+- the annotated file adds exactly the channels /alc_forensics/frames, /log, /tf, /scene/ego,
+  /scene/desired and /scene/world (and /image_annotations where the input has camera frames, one per frame), one
   transform per frame and one world scene;
 - every channel's messages are in log-time order;
 - every /alc_forensics/log, /tf and /scene message validates against the official foxglove.Log,
@@ -27,7 +27,7 @@ from pathlib import Path
 import jsonschema
 from mcap.reader import make_reader
 
-ADDED = {"/alc_forensics/frames", "/alc_forensics/log", "/alc_forensics/tf", "/alc_forensics/scene/ego", "/alc_forensics/scene/world"}
+ADDED = {"/alc_forensics/frames", "/alc_forensics/log", "/alc_forensics/tf", "/alc_forensics/scene/ego", "/alc_forensics/scene/desired", "/alc_forensics/scene/world"}
 
 
 def messages(path):
@@ -77,7 +77,7 @@ def main():
         jsonschema.validate(v, fox)
         if v["timestamp"]["sec"] * 1_000_000_000 + v["timestamp"]["nsec"] != t:
             fail("a foxglove.Log timestamp is not its log time")
-    checks = [("/alc_forensics/tf", "FrameTransform"), ("/alc_forensics/scene/ego", "SceneUpdate"), ("/alc_forensics/scene/world", "SceneUpdate")]
+    checks = [("/alc_forensics/tf", "FrameTransform"), ("/alc_forensics/scene/ego", "SceneUpdate"), ("/alc_forensics/scene/desired", "SceneUpdate"), ("/alc_forensics/scene/world", "SceneUpdate")]
     if camera_in:
         checks.append(("/alc_forensics/image_annotations", "ImageAnnotations"))
         if len(got["/alc_forensics/image_annotations"]) != len(got["/alc_forensics/frames"]):

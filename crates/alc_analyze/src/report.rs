@@ -249,6 +249,8 @@ pub struct Report {
 pub struct PipelineRow {
     pub x_m: f64,
     pub y_m: f64,
+    /// Replayed heading, rad (world frame of the log).
+    pub yaw_rad: f64,
     pub deviation_m: f64,
     pub steer_cmd_rad: f64,
     pub speed_mps: f64,

@@ -546,6 +546,7 @@ fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
     PipelineRow {
         x_m: s.pose.x_m,
         y_m: s.pose.y_m,
+        yaw_rad: s.pose.yaw_rad,
         deviation_m: dev,
         steer_cmd_rad: s.steer_cmd_rad,
         speed_mps: s.speed_mps,

@@ -15,6 +15,8 @@
 //! - `/alc_forensics/scene/ego` (`foxglove.SceneUpdate`, frame `ego`): per frame, the lane lines
 //!   and OpenPilot's desired path as the analysis's planner fitted them, and the
 //!   uncertainty-bounded lanes (orange) of the paper's method (0–50 m);
+//! - `/alc_forensics/scene/desired` (`foxglove.SceneUpdate`, frame `world`): per frame, every
+//!   replayed pipeline's desired path ahead of its replayed car (0, 10, 30, 50 m);
 //! - `/alc_forensics/scene/world` (`foxglove.SceneUpdate`, frame `world`, once): the logged
 //!   track, every replay's trajectory and the lane centre;
 //! - `/alc_forensics/image_annotations` (`foxglove.ImageAnnotations`), where the log has camera
@@ -50,6 +52,7 @@ pub const TF_TOPIC: &str = "/alc_forensics/tf";
 pub const SCENE_EGO_TOPIC: &str = "/alc_forensics/scene/ego";
 pub const SCENE_WORLD_TOPIC: &str = "/alc_forensics/scene/world";
 pub const IMAGE_ANNOTATIONS_TOPIC: &str = "/alc_forensics/image_annotations";
+pub const SCENE_DESIRED_TOPIC: &str = "/alc_forensics/scene/desired";
 
 fn image_annotations_schema() -> Value {
     let point = json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}}});
@@ -190,7 +193,7 @@ pub fn layout(image_topic: Option<&str>, pipelines: &[&str]) -> Value {
         .map(|v| json!({"value": v, "enabled": true, "timestampMethod": "receiveTime"}))
         .collect();
     let mut config = serde_json::Map::new();
-    config.insert("3D!scene".into(), json!({"followTf": "ego", "topics": {TF_TOPIC: {"visible": true}, SCENE_EGO_TOPIC: {"visible": true}, SCENE_WORLD_TOPIC: {"visible": true}}}));
+    config.insert("3D!scene".into(), json!({"followTf": "ego", "topics": {TF_TOPIC: {"visible": true}, SCENE_EGO_TOPIC: {"visible": true}, SCENE_DESIRED_TOPIC: {"visible": true}, SCENE_WORLD_TOPIC: {"visible": true}}}));
     config.insert("Plot!perception".into(), json!({"title": "confidence and σ_total (near)", "paths": series}));
     config.insert("Plot!deviation".into(), json!({"title": "deviation from the lane centre, m", "paths": deviations}));
     config.insert("RosOut!log".into(), json!({"topicToRender": LOG_TOPIC}));
@@ -386,6 +389,25 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
                 }
             }
             w.write_json(ann, row.log_time, &json!({"circles": [], "points": points, "texts": []})).map_err(err)?;
+        }
+    }
+    // Every replayed pipeline's desired path (at 0, 10, 30 and 50 m ahead of its replayed car),
+    // in the world frame: where each stack was steering at that moment.
+    let desired = w.json_channel(SCENE_DESIRED_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
+    for row in &a.rows {
+        let entities: Vec<Value> = names
+            .iter()
+            .zip(&row.pipelines)
+            .enumerate()
+            .filter_map(|(k, (name, p))| {
+                let p = p.as_ref()?;
+                let (s, c) = p.yaw_rad.sin_cos();
+                let pts = [(0.0, 0.0), (10.0, p.desired_y_m[0]), (30.0, p.desired_y_m[1]), (50.0, p.desired_y_m[2])].map(|(x, y)| (p.x_m + c * x - s * y, p.y_m + s * x + c * y));
+                Some(entity(row.log_time, "world", &format!("desired/{name}"), TimeNs(100_000_000), vec![strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.15)]))
+            })
+            .collect();
+        if !entities.is_empty() {
+            w.write_json(desired, row.log_time, &json!({"deletions": [], "entities": entities})).map_err(err)?;
         }
     }
     let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
