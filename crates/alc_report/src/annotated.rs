@@ -16,7 +16,8 @@
 //!   and OpenPilot's desired path as the analysis's planner fitted them, and the
 //!   uncertainty-bounded lanes (orange) of the paper's method (0–50 m);
 //! - `/alc_forensics/scene/desired` (`foxglove.SceneUpdate`, frame `world`): per frame, every
-//!   replayed pipeline's desired path ahead of its replayed car (0, 10, 30, 50 m);
+//!   replayed pipeline's desired path ahead of its replayed car (0, 10, 30, 50 m), one line each
+//!   in the colour of its trajectory in `/scene/world`;
 //! - `/alc_forensics/scene/world` (`foxglove.SceneUpdate`, frame `world`, once): the logged
 //!   track, every replay's trajectory and the lane centre;
 //! - `/alc_forensics/image_annotations` (`foxglove.ImageAnnotations`), where the log has camera
@@ -395,19 +396,20 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     // in the world frame: where each stack was steering at that moment.
     let desired = w.json_channel(SCENE_DESIRED_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
     for row in &a.rows {
-        let entities: Vec<Value> = names
+        // One entity, a line per pipeline in its colour (the order of `pipelines`).
+        let lines: Vec<Value> = row
+            .pipelines
             .iter()
-            .zip(&row.pipelines)
             .enumerate()
-            .filter_map(|(k, (name, p))| {
+            .filter_map(|(k, p)| {
                 let p = p.as_ref()?;
                 let (s, c) = p.yaw_rad.sin_cos();
                 let pts = [(0.0, 0.0), (10.0, p.desired_y_m[0]), (30.0, p.desired_y_m[1]), (50.0, p.desired_y_m[2])].map(|(x, y)| (p.x_m + c * x - s * y, p.y_m + s * x + c * y));
-                Some(entity(row.log_time, "world", &format!("desired/{name}"), TimeNs(100_000_000), vec![strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.15)]))
+                Some(strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.15))
             })
             .collect();
-        if !entities.is_empty() {
-            w.write_json(desired, row.log_time, &json!({"deletions": [], "entities": entities})).map_err(err)?;
+        if !lines.is_empty() {
+            w.write_json(desired, row.log_time, &json!({"deletions": [], "entities": [entity(row.log_time, "world", "desired_paths", TimeNs(100_000_000), lines)]})).map_err(err)?;
         }
     }
     let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
