@@ -1,0 +1,54 @@
+#!/usr/bin/env python3
+"""Rewrites a canonical JSON MCAP log with its lane perception resampled on another look-ahead
+grid (0, STEP, 2·STEP, … up to XMAX m; linear interpolation, held beyond the last point) and
+without /alc/ground_truth: the sensitivity study of docs/counterfactual.md.
+
+Usage: .venv/bin/python scripts/resample_perception.py IN.mcap OUT.mcap STEP_M XMAX_M
+"""
+
+import json
+import sys
+
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+
+def interp(xs, ys, x):
+    if x <= xs[0]:
+        return ys[0]
+    for i in range(1, len(xs)):
+        if x <= xs[i]:
+            w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return ys[i - 1] + w * (ys[i] - ys[i - 1])
+    return ys[-1]
+
+
+def main():
+    src, dst, step, xmax = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
+    grid = [i * step for i in range(int(round(xmax / step)) + 1)]
+    with open(src, "rb") as g, open(dst, "wb") as out:
+        w = Writer(out)
+        w.start()
+        ids = {}
+        for schema, channel, msg in make_reader(g).iter_messages(log_time_order=True):
+            if channel.topic == "/alc/ground_truth":
+                continue
+            if channel.topic not in ids:
+                sid = w.register_schema(name=schema.name, encoding=schema.encoding, data=schema.data)
+                ids[channel.topic] = w.register_channel(topic=channel.topic, message_encoding=channel.message_encoding, schema_id=sid)
+            data = msg.data
+            if channel.topic == "/alc/perception":
+                p = json.loads(data)
+                x = p["x"]
+                for k in ("left", "right", "path"):
+                    for f in ("y", "std", "model_std"):
+                        if p[k].get(f):
+                            p[k][f] = [interp(x, p[k][f], xi) for xi in grid]
+                p["x"] = grid
+                data = json.dumps(p).encode()
+            w.add_message(ids[channel.topic], log_time=msg.log_time, data=data, publish_time=msg.publish_time)
+        w.finish()
+
+
+if __name__ == "__main__":
+    main()
