@@ -29,17 +29,10 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+from resample_perception import interp  # noqa: E402  (the same linear interpolation)
+
 X33 = [192.0 * (i / 32.0) ** 2 for i in range(33)]
-
-
-def interp(xs, ys, x):
-    if x <= xs[0]:
-        return ys[0]
-    for i in range(1, len(xs)):
-        if x <= xs[i]:
-            w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-            return ys[i - 1] + w * (ys[i] - ys[i - 1])
-    return ys[-1]
 
 
 def read(path):

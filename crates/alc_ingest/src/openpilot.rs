@@ -34,7 +34,7 @@
 
 use crate::profile::MapError;
 use crate::value::Value;
-use alc_core::{Header, ImageHeader, LaneLine, LanePerception, LanePlan, StreamKind, StreamRecord, TimeNs, VehicleState};
+use alc_core::{interp, Header, ImageHeader, LaneLine, LanePerception, LanePlan, StreamKind, StreamRecord, TimeNs, VehicleState};
 
 /// The cereal events the profile reads, and the stream each feeds.
 pub const EVENTS: [(&str, StreamKind); 5] =
@@ -153,18 +153,6 @@ fn stamp_or_log_time(body: &Value, event: &str, log_time: TimeNs) -> Result<Time
     }
 }
 
-/// Linear interpolation of `(xs, ys)` at `x` (clamped to the ends); `xs` increasing.
-fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
-    match xs.iter().position(|&xi| xi >= x) {
-        Some(0) => ys[0],
-        Some(i) => {
-            let w = (x - xs[i - 1]) / (xs[i] - xs[i - 1]);
-            ys[i - 1] + w * (ys[i] - ys[i - 1])
-        }
-        None => ys[ys.len() - 1],
-    }
-}
-
 fn increasing(xs: &[f64], path: &str) -> Result<(), MapError> {
     if xs.len() < 2 || xs.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater)) {
         return Err(MapError(format!("field `{path}` is not an increasing list of at least two distances")));
@@ -176,7 +164,7 @@ fn line(y: Vec<f64>, std: Vec<f64>, prob: f64) -> LaneLine {
     LaneLine { y_m: y.into_iter().map(|v| v as f32).collect(), std_m: std.into_iter().map(|v| v as f32).collect(), prob: prob as f32, model_std_m: Vec::new() }
 }
 
-fn model_v2(v: &Value, body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+fn model_v2(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     let lines = items(at(body, "laneLines")?, "modelV2.laneLines")?;
     if lines.len() < 3 {
         return Err(MapError(format!("field `modelV2.laneLines` has {} lines; the ego lines are 1 and 2 of 4", lines.len())));
@@ -197,12 +185,13 @@ fn model_v2(v: &Value, body: &Value, log_time: TimeNs) -> Result<StreamRecord, M
         Ok((x, y))
     };
     let ((xl, yl), (xr, yr)) = (ego(1)?, ego(2)?);
-    let keep = xl.clone();
-    if keep.len() < 4 {
-        return Err(MapError(format!("`modelV2.laneLines` has {} points; the planner's fit needs 4", keep.len())));
+    if xl.len() < 4 {
+        return Err(MapError(format!("`modelV2.laneLines` has {} points; the planner's fit needs 4", xl.len())));
     }
-    let left: Vec<f64> = keep.iter().map(|&x| -interp(&xl, &yl, x)).collect();
-    let right: Vec<f64> = keep.iter().map(|&x| -interp(&xr, &yr, x)).collect();
+    // The left line's points are the grid; the right line and the path are sampled on it.
+    let keep = xl;
+    let left: Vec<f64> = yl.iter().map(|y| -y).collect();
+    let right: Vec<f64> = keep.iter().map(|&x| -interp(x, &xr, &yr)).collect();
     let px = nums_at(body, "position.x")?;
     let py = nums_at(body, "position.y")?;
     let pstd = nums_at(body, "position.yStd")?;
@@ -210,11 +199,10 @@ fn model_v2(v: &Value, body: &Value, log_time: TimeNs) -> Result<StreamRecord, M
         return Err(MapError(format!("`modelV2.position` has {} x, {} y and {} yStd values", px.len(), py.len(), pstd.len())));
     }
     increasing(&px, "modelV2.position.x")?;
-    let path_y: Vec<f64> = keep.iter().map(|&x| -interp(&px, &py, x)).collect();
-    let path_std: Vec<f64> = keep.iter().map(|&x| interp(&px, &pstd, x)).collect();
+    let path_y: Vec<f64> = keep.iter().map(|&x| -interp(x, &px, &py)).collect();
+    let path_std: Vec<f64> = keep.iter().map(|&x| interp(x, &px, &pstd)).collect();
     let n = keep.len();
     let frame_id = body.get("frameId").map(|f| num(f, "modelV2.frameId")).transpose()?.unwrap_or(0.0);
-    let _ = v;
     Ok(StreamRecord::Perception(LanePerception {
         header: Header { stamp: stamp_or_log_time(body, "modelV2", log_time)?, frame_id: "modelV2".into() },
         frame_id: frame_id.max(0.0) as u64,
@@ -337,7 +325,7 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value) -> Result<StreamRecor
     let log_time = if event == "thumbnail" && v.get("thumbnail").is_none() { TimeNs(0) } else { log_mono_time(v)? };
     let body = || at(v, event);
     match (kind, event) {
-        (StreamKind::Perception, "modelV2") => model_v2(v, body()?, log_time),
+        (StreamKind::Perception, "modelV2") => model_v2(body()?, log_time),
         (StreamKind::Perception, "model") => model_066(body()?, log_time),
         (StreamKind::VehicleState, "carState") => car_state(body()?, log_time),
         (StreamKind::Plan, "pathPlan") => path_plan(body()?, log_time),

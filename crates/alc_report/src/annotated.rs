@@ -274,8 +274,7 @@ fn finite(v: Option<f64>) -> Value {
 }
 
 fn log_message(at: TimeNs, level: u8, message: String) -> Value {
-    let (sec, nsec) = (at.0.div_euclid(TimeNs::NS_PER_S), at.0.rem_euclid(TimeNs::NS_PER_S));
-    json!({"timestamp": {"sec": sec, "nsec": nsec}, "level": level, "message": message, "name": "alc-forensics", "file": "", "line": 0})
+    json!({"timestamp": time(at), "level": level, "message": message, "name": "alc-forensics", "file": "", "line": 0})
 }
 
 /// Writes `dir/annotated.mcap` for analysis `a` of its input, attaching `attachments`
@@ -288,7 +287,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     // 1. The input, as it is.
     // Camera frames: the image stream's topic, and any channel of an image type.
     let image_topics: Vec<String> = r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
-    let skip = |info: &alc_ingest::ChannelInfo| mode == AnnotatedMcap::WithoutImages && (image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name));
+    let is_camera = |info: &alc_ingest::ChannelInfo| image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name);
     let mut log = Log::open(Path::new(&r.input.path)).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
     let mut camera: Option<String> = None;
@@ -297,10 +296,11 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     log.read_raw(&Selection::All, &mut diags, &mut |ev| {
         let result = match ev {
             SourceEvent::Channel(info) => {
-                if camera.is_none() && (image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name)) {
+                let image = is_camera(info);
+                if image && camera.is_none() {
                     camera = Some(info.topic.clone());
                 }
-                if skip(info) || ids.contains_key(&info.id) {
+                if (image && mode == AnnotatedMcap::WithoutImages) || ids.contains_key(&info.id) {
                     Ok(())
                 } else {
                     w.copy_channel(info).map(|id| {

@@ -361,6 +361,18 @@ fn kv(pairs: &[(&str, String)]) -> BTreeMap<String, String> {
     pairs.iter().map(|(k, v)| ((*k).to_owned(), v.clone())).collect()
 }
 
+/// The entries of an attack's provenance both perceptions share: what and where the patch is.
+fn patch_provenance(a: &DrpAttack) -> BTreeMap<String, String> {
+    kv(&[
+        ("kind", "drp".to_owned()),
+        ("side", a.side.name().to_owned()),
+        ("patch_start_m", a.patch_start_m.to_string()),
+        ("patch_length_m", a.patch_length_m.to_string()),
+        ("patch_width_m", a.patch_width_m.to_string()),
+        ("strength", a.strength.to_string()),
+    ])
+}
+
 /// The texture entries of an attack's provenance (none for the hand-made look).
 fn texture_provenance(a: &DrpAttack) -> BTreeMap<String, String> {
     let Some(t) = &a.texture else { return BTreeMap::new() };
@@ -442,16 +454,8 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ]),
         );
         if let Some(a) = &cfg.attack {
-            let mut entries = kv(&[
-                ("kind", "drp".to_owned()),
-                ("model", "a patch texture painted on the road; the network sees it".to_owned()),
-                ("side", a.side.name().to_owned()),
-                ("patch_start_m", a.patch_start_m.to_string()),
-                ("patch_length_m", a.patch_length_m.to_string()),
-                ("patch_width_m", a.patch_width_m.to_string()),
-                ("strength", a.strength.to_string()),
-                ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned()),
-            ]);
+            let mut entries = patch_provenance(a);
+            entries.extend(kv(&[("model", "a patch texture painted on the road; the network sees it".to_owned()), ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned())]));
             entries.extend(texture_provenance(a));
             out.insert("alc_forensics.attack".to_owned(), entries);
         } else {
@@ -477,15 +481,10 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
         None => kv(&[("kind", "none".to_owned())]),
         Some(a) => {
             let e = &a.effect;
-            kv(&[
-                ("kind", "drp".to_owned()),
+            let mut entries = patch_provenance(a);
+            entries.extend(kv(&[
                 ("model", "world-anchored model of the DRP attack's observed effect (not an optimised patch)".to_owned()),
-                ("side", a.side.name().to_owned()),
-                ("patch_start_m", a.patch_start_m.to_string()),
-                ("patch_length_m", a.patch_length_m.to_string()),
-                ("patch_width_m", a.patch_width_m.to_string()),
                 ("patch_lateral_m", a.patch_lateral_m.to_string()),
-                ("strength", a.strength.to_string()),
                 ("onset_distance_m", e.onset_distance_m.to_string()),
                 ("full_distance_m", e.full_distance_m.to_string()),
                 ("blind_distance_m", e.blind_distance_m.to_string()),
@@ -496,7 +495,8 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
                 ("std_gain", e.std_gain.to_string()),
                 ("model_std_gain_m", e.model_std_gain_m.to_string()),
                 ("lateral_falloff_m", e.lateral_falloff_m.to_string()),
-            ])
+            ]));
+            entries
         }
     };
     if let Some(a) = &cfg.attack
