@@ -3,7 +3,10 @@
 grid (0, STEP, 2·STEP, … up to XMAX m; linear interpolation, held beyond the last point) and
 without /alc/ground_truth: the sensitivity study of docs/counterfactual.md.
 
-Usage: .venv/bin/python scripts/resample_perception.py IN.mcap OUT.mcap STEP_M XMAX_M
+Usage: .venv/bin/python scripts/resample_perception.py IN.mcap OUT.mcap STEP_M XMAX_M [--no-pose] [--no-model-std]
+
+`--no-pose` drops /alc/pose (the analysis then dead-reckons the track, as for an OpenPilot log);
+`--no-model-std` drops the lanes' model_std (σ_model unavailable, as in an OpenPilot log).
 """
 
 import json
@@ -24,14 +27,20 @@ def interp(xs, ys, x):
 
 
 def main():
-    src, dst, step, xmax = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    flags = {a for a in sys.argv[1:] if a.startswith("--")}
+    unknown = flags - {"--no-pose", "--no-model-std"}
+    if len(args) != 4 or unknown:
+        sys.exit(__doc__)
+    src, dst, step, xmax = args[0], args[1], float(args[2]), float(args[3])
+    drop = {"/alc/ground_truth"} | ({"/alc/pose"} if "--no-pose" in flags else set())
     grid = [i * step for i in range(int(round(xmax / step)) + 1)]
     with open(src, "rb") as g, open(dst, "wb") as out:
         w = Writer(out)
         w.start()
         ids = {}
         for schema, channel, msg in make_reader(g).iter_messages(log_time_order=True):
-            if channel.topic == "/alc/ground_truth":
+            if channel.topic in drop:
                 continue
             if channel.topic not in ids:
                 sid = w.register_schema(name=schema.name, encoding=schema.encoding, data=schema.data)
@@ -41,6 +50,8 @@ def main():
                 p = json.loads(data)
                 x = p["x"]
                 for k in ("left", "right", "path"):
+                    if "--no-model-std" in flags:
+                        p[k].pop("model_std", None)
                     for f in ("y", "std", "model_std"):
                         if p[k].get(f):
                             p[k][f] = [interp(x, p[k][f], xi) for xi in grid]

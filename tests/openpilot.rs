@@ -21,9 +21,26 @@ fn layouts() -> &'static Path {
     })
 }
 
+/// The layouts of a short simulated drive with camera frames, written once per test binary.
+fn camera_layouts() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("openpilot-camera-layouts");
+        let src = dir.join("camera.mcap");
+        let o = bin().args(["simulate", "--camera", "--attack", "drp", "--patch-start-m", "40", "--duration-s", "4", "-o"]).arg(&src).output().expect("simulate runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        run_python("tests/interop/openpilot_layouts.py", &[&src, &dir]);
+        dir
+    })
+}
+
 fn analyze(name: &str, extra: &[&str]) -> (std::process::Output, Value) {
-    let input = layouts().join(format!("{name}.mcap"));
-    let out = layouts().join(format!("out-{name}-{}", extra.join("")));
+    analyze_in(layouts(), name, extra)
+}
+
+fn analyze_in(dir: &Path, name: &str, extra: &[&str]) -> (std::process::Output, Value) {
+    let input = dir.join(format!("{name}.mcap"));
+    let out = dir.join(format!("out-{name}-{}", extra.join("")));
     let o = bin().arg("analyze").arg(&input).args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "-o"]).arg(&out).args(extra).output().expect("analyze runs");
     let report = std::fs::read_to_string(out.join("report.json")).map(|t| serde_json::from_str(&t).expect("JSON")).unwrap_or(Value::Null);
     (o, report)
@@ -66,6 +83,22 @@ fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
         assert!(missing.contains("\"pose\"") && missing.contains("dead-reckoned"), "no pose: the ego track is dead-reckoned from carState: {missing}");
         let n = notes(&r);
         assert!(n.contains("OpenPilot log profile") && n.contains("≥ 0.8.2") && n.contains("not of the newer stack"), "{n}");
+        // The logged plan is lateralPlan's time-sampled path, placed at vEgo·t and fitted. It was
+        // made by the v0.6.6 planner from the drive's 96-point lanes with per-point stds; the
+        // recomputation sees modelV2's 33 points with one std per line, which moves the fits:
+        // measured mean |Δ| 0.017 m at 10 m, 0.028 m at 30 m. Mis-placed points (a sign, the
+        // time grid, the speed) would be off by the path's own size: its mean |d(10 m)| on this
+        // drive is 0.32 m (max 1.71 m).
+        let plan = &r["logged_plan"];
+        assert_eq!((plan["source"].as_str(), plan["sampled_in_time"].as_bool(), plan["frames"].as_u64()), (Some("lateralPlan"), Some(true), Some(200)), "{layout}: {plan}");
+        assert!(plan["d_10m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.05) && plan["d_30m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.1), "{layout}: {plan}");
+        if layout == "cereal" {
+            for q in ["lane_width_m", "line_probs"] {
+                assert!(plan[q]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "logged by this version and copied: {q}: {plan}");
+            }
+        } else {
+            assert!(plan["lane_width_m"].is_null() && plan["line_probs"].is_null(), "not logged by the newest versions: not compared, never zero: {plan}");
+        }
         // Same windows, to the frame (50 ms).
         let (a, b) = (windows(&r), windows(&reference));
         assert_eq!(a.len(), b.len(), "{layout}: windows {a:?} vs {b:?}");
@@ -104,6 +137,10 @@ fn a_v066_log_is_recognised_and_its_windows_match() {
     assert!(agreement["frames"].as_u64().is_some_and(|n| n >= 190), "{agreement}");
     assert!(agreement["line_probs"]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "the probabilities are copied: {agreement}");
     assert!(agreement["d_10m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.1), "{agreement}");
+    assert_eq!((agreement["source"].as_str(), agreement["sampled_in_time"].as_bool()), (Some("pathPlan"), Some(false)));
+    // Its replays differ from the canonical log's by up to +0.14 m: the log has no pose, the
+    // track is dead-reckoned (the same drive on 1 m points in canonical form without /alc/pose
+    // replays within 0.03 m of this log, 0.004 m for openpilot; README, "OpenPilot logs").
     let (a, b) = (windows(&r), windows(&analyze("canonical-no-gt", &[]).1));
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
@@ -140,5 +177,29 @@ fn the_recomputed_plan_is_the_simulators_logged_plan() {
     assert_eq!(a["frames"].as_u64(), Some(200), "{a}");
     for q in ["d_10m", "d_30m", "lane_width_m", "line_probs"] {
         assert!(a[q]["max_abs"].as_f64().is_some_and(|d| d <= 1e-9), "{q}: {a}");
+    }
+}
+
+#[test]
+fn camera_frames_come_from_road_camera_state_or_thumbnail_and_are_copied_unannotated() {
+    let dir = camera_layouts();
+    for (layout, event) in [("cereal", "roadCameraState"), ("fox", "thumbnail")] {
+        let log = dir.join(format!("{layout}.mcap"));
+        let o = bin().args(["inspect", "--json"]).arg(&log).output().expect("inspect runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let i: Value = serde_json::from_slice(&o.stdout).expect("JSON");
+        let image = i["streams"].as_array().expect("streams").iter().find(|s| s["stream"] == "image").cloned().unwrap_or(Value::Null);
+        assert_eq!((image["topic"].as_str(), image["matched_by"].as_str()), (Some(event), Some("openpilot_event")), "{layout}: {image}");
+        assert_eq!((image["count"].as_u64(), image["valid"].as_u64()), (Some(80), Some(80)), "every frame's JPEG is read: {image}");
+        // The analysis copies the frames into annotated.mcap and says why they carry no lanes.
+        let (o, _) = analyze_in(dir, layout, &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let annotated = dir.join(format!("out-{layout}-/annotated.mcap"));
+        let o = bin().args(["inspect", "--json"]).arg(&annotated).output().expect("inspect runs");
+        let a: Value = serde_json::from_slice(&o.stdout).expect("JSON");
+        let topics: Vec<(String, u64)> = a["topics"].as_array().expect("topics").iter().map(|t| (t["name"].as_str().unwrap_or_default().to_owned(), t["count"].as_u64().unwrap_or_default())).collect();
+        assert!(topics.contains(&(event.to_owned(), 80)), "{layout}: the frames are copied: {topics:?}");
+        assert!(!topics.iter().any(|(t, _)| t == "/alc_forensics/image_annotations"), "no camera model, no projection: {topics:?}");
+        assert!(topics.contains(&("/alc_forensics/log".to_owned(), 3)), "two window entries and the note: {topics:?}");
     }
 }

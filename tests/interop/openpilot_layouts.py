@@ -12,6 +12,12 @@ Writes, from the same drive:
   "<event>": {...}}` with lists kept, bytes base64;
 - `fox.mcap`: `fox.py`'s layout: the same events with every list turned into an object keyed
   by index, a `"title"`, integer `logMonoTime`;
+  both with `lateralPlan`: the logged plan's desired path as OpenPilot ≥ 0.8 logs it,
+  `dPathPoints` (y to the right) at x = vEgo·T_IDXS[i], i = 0..16, with the last carState's
+  vEgo (in fox.mcap without laneWidth/lProb/rProb, as the newest versions log it);
+- where the drive logs a camera (sensor_msgs/CompressedImage JPEG, CDR), `cereal.mcap` carries
+  its frames as `roadCameraState` events whose `image` is the JPEG (base64), `fox.mcap` as
+  `thumbnail` events (latin-1 text);
 - `v066.mcap`: the v0.6.6 events (`model`, `pathPlan`, `carState`) in the cereal layout;
 - `bad.mcap`: the cereal layout with faults: a `modelV2` without `laneLines`, a string where a
   lane probability belongs, and the clock jumping back 3 s for the last 30 frames.
@@ -33,6 +39,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
 from resample_perception import interp  # noqa: E402  (the same linear interpolation)
 
 X33 = [192.0 * (i / 32.0) ** 2 for i in range(33)]
+T_IDXS = [10.0 * (i / 32.0) ** 2 for i in range(33)]
+CAMERA_TOPIC = "/camera/front/image"
+
+
+def jpeg_of(cdr):
+    """The JPEG bytes of a CDR sensor_msgs/CompressedImage: the last field, a uint32 length and
+    the bytes."""
+    at = cdr.find(b"\xff\xd8\xff")
+    n = int.from_bytes(cdr[at - 4 : at], "little")
+    return cdr[at : at + n]
 
 
 def read(path):
@@ -40,6 +56,11 @@ def read(path):
         r = make_reader(f)
         out = []
         for schema, channel, msg in r.iter_messages(log_time_order=True):
+            if channel.topic == CAMERA_TOPIC:
+                # CDR: 4-byte encapsulation, then the header's stamp (int32 sec, uint32 nanosec).
+                sec, nsec = int.from_bytes(msg.data[4:8], "little", signed=True), int.from_bytes(msg.data[8:12], "little")
+                out.append((CAMERA_TOPIC, schema.name, msg.log_time, {"stamp_ns": sec * 1_000_000_000 + nsec, "jpeg": jpeg_of(msg.data)}, msg.data))
+                continue
             if channel.message_encoding != "json":
                 continue
             out.append((channel.topic, schema.name if schema else "", msg.log_time, json.loads(msg.data), msg.data))
@@ -94,6 +115,17 @@ def path_plan(pl):
     return {"dPoly": pl["d_poly"], "lPoly": pl["l_poly"], "rPoly": pl["r_poly"], "cPoly": pl["p_poly"], "lProb": pl["l_prob"], "rProb": pl["r_prob"], "laneWidth": pl["lane_width_m"], "angleSteers": pl["steering_wheel_angle_cmd_rad"] * 57.29577951308232}
 
 
+def cubic(c, x):
+    return ((c[0] * x + c[1]) * x + c[2]) * x + c[3]
+
+
+def lateral_plan(pl, v_ego, model_time, full):
+    body = {"modelMonoTime": str(model_time), "dPathPoints": [-cubic(pl["d_poly"], v_ego * t) for t in T_IDXS[:17]]}
+    if full:
+        body.update({"laneWidth": pl["lane_width_m"], "lProb": pl["l_prob"], "rProb": pl["r_prob"]})
+    return body
+
+
 def keyed(v):
     """fox.py: every list becomes an object keyed by index."""
     if isinstance(v, list):
@@ -103,17 +135,35 @@ def keyed(v):
     return v
 
 
-def events(msgs, version):
+def events(msgs, version, full_lateral_plan=True):
     """(event, log_time, body) of the drive, in log-time order."""
     frame = 0
+    v_ego = None
+    model_time = 0
     for topic, _, t, m, raw in msgs:
         if topic == "/alc/perception":
             frame += 1
+            model_time = stamp_ns(m["header"])
             yield ("modelV2", t, model_v2(m, frame)) if version == "v2" else ("model", t, model_066(m, frame))
         elif topic == "/alc/vehicle_state":
+            v_ego = m["speed_mps"]
             yield ("carState", t, car_state(m) if version == "v2" else car_state_066(m))
         elif topic == "/alc/plan" and version == "066":
             yield ("pathPlan", t, path_plan(m))
+        elif topic == "/alc/plan" and version == "v2" and v_ego is not None:
+            yield ("lateralPlan", t, lateral_plan(m, v_ego, model_time, full_lateral_plan))
+
+
+def with_camera(evs, camera, event):
+    """The drive's camera frames (log time, stamp, JPEG) as `event`s, in log-time order."""
+    out = list(evs)
+    for i, (t, stamp, jpeg) in enumerate(camera):
+        if event == "roadCameraState":
+            out.append(("roadCameraState", t, {"frameId": i, "timestampEof": stamp, "image": base64.b64encode(jpeg).decode()}))
+        else:
+            out.append(("thumbnail", t, {"frameId": i, "timestampEof": stamp, "thumbnail": jpeg.decode("latin-1")}))
+    out.sort(key=lambda e: e[1])
+    return out
 
 
 def write(path, evs, layout):
@@ -178,8 +228,9 @@ def main():
     msgs = read(src)
     write_canonical_without_gt(outdir / "canonical-no-gt.mcap", src)
     v2 = list(events(msgs, "v2"))
-    write(outdir / "cereal.mcap", v2, "cereal")
-    write(outdir / "fox.mcap", v2, "fox")
+    camera = [(t, m["stamp_ns"], m["jpeg"]) for topic, _, t, m, _ in msgs if topic == CAMERA_TOPIC]
+    write(outdir / "cereal.mcap", with_camera(v2, camera, "roadCameraState"), "cereal")
+    write(outdir / "fox.mcap", with_camera(list(events(msgs, "v2", full_lateral_plan=False)), camera, "thumbnail"), "fox")
     write(outdir / "v066.mcap", list(events(msgs, "066")), "cereal")
     write(outdir / "bad.mcap", bad(v2), "cereal")
 

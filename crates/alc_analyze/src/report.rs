@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 /// 2.0: pipelines by their registry name (`pipelines.replays`, one entry per replayed pipeline
 /// with its role, generated description and stack configuration, MPC outcomes by status), the
 /// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
-pub const REPORT_VERSION: &str = "2.1";
+pub const REPORT_VERSION: &str = "2.2";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -35,52 +35,73 @@ pub struct InputInfo {
     pub metadata: Vec<MetadataRecord>,
 }
 
-/// Mean and largest absolute difference.
+/// Mean and largest absolute difference over the frames where both sides have the quantity.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct AbsError {
+    pub frames: u64,
     pub mean_abs: f64,
     pub max_abs: f64,
 }
 
-/// The logged plan (OpenPilot's `pathPlan`, or a canonical `/alc/plan`) against the plan the
-/// analysis recomputes from the same frame (OpenPilot v0.6.6's lane planner and `calc_d_poly`
-/// on the logged perception, with its own lane-width state): a fidelity check of the planner
-/// on the log's own output. Frames are paired when the plan's stamp is within 30 ms of the
-/// perception's.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+impl AbsError {
+    fn add(&mut self, d: f64) {
+        let d = d.abs();
+        self.frames += 1;
+        self.mean_abs += (d - self.mean_abs) / self.frames as f64;
+        self.max_abs = self.max_abs.max(d);
+    }
+}
+
+/// The logged plan (OpenPilot's `pathPlan` or `lateralPlan`, or a canonical `/alc/plan`) against
+/// the plan the analysis recomputes from the same frame (OpenPilot v0.6.6's lane planner and
+/// `calc_d_poly` on the logged perception, with its own lane-width state). For a v0.6.6 plan it
+/// is a fidelity check of the planner on the log's own output; for a newer `lateralPlan` it
+/// measures how far the newer stack's path is from what v0.6.6 would have planned. Frames are
+/// paired when the plan's stamp is within 30 ms of the perception's.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct PlanAgreement {
+    /// Frames paired (each has a desired path; the other quantities count their own frames).
     pub frames: u64,
+    /// The logged plan's topic.
+    pub source: String,
+    /// The logged path was sampled in time (OpenPilot's `lateralPlan`, placed at vEgo·t and
+    /// fitted by a cubic) and made by a newer planner than the one recomputed: the agreement
+    /// compares two planners. False for v0.6.6's `pathPlan` and canonical plans (polynomials).
+    pub sampled_in_time: bool,
     /// The desired path's lateral offset 10 m and 30 m ahead, m.
     pub d_10m: AbsError,
     pub d_30m: AbsError,
-    pub lane_width_m: AbsError,
+    /// Absent when the log's plan does not carry it (newer `lateralPlan`).
+    pub lane_width_m: Option<AbsError>,
     /// The line probabilities the plan was made with (`lProb`, `rProb`: the perception's,
-    /// before the planner's modifiers), left and right together.
-    pub line_probs: AbsError,
+    /// before the planner's modifiers), left and right together; absent when not logged.
+    pub line_probs: Option<AbsError>,
 }
 
 impl PlanAgreement {
-    fn add(e: &mut AbsError, n: u64, d: f64) {
-        let d = d.abs();
-        e.mean_abs += (d - e.mean_abs) / n as f64;
-        e.max_abs = e.max_abs.max(d);
-    }
-
-    /// Adds one paired frame: the logged plan and the recomputed one.
+    /// Adds one paired frame: the logged plan and the recomputed one. NaN in the logged plan
+    /// means "not logged": that quantity is not compared.
     pub fn push(&mut self, logged: &alc_core::LanePlan, ours: &alc_plan::PathPlan) {
         let d = alc_core::Cubic(logged.d_poly);
-        let diffs = [d.eval(10.0) - ours.d_poly.eval(10.0), d.eval(30.0) - ours.d_poly.eval(30.0), logged.lane_width_m - ours.lane_width_m];
-        let probs = [logged.l_prob - ours.l_prob, logged.r_prob - ours.r_prob];
-        if diffs.iter().chain(&probs).any(|x| !x.is_finite()) {
+        let path = [d.eval(10.0) - ours.d_poly.eval(10.0), d.eval(30.0) - ours.d_poly.eval(30.0)];
+        if path.iter().any(|x| !x.is_finite()) {
             return;
         }
-        self.frames += 1;
-        let n = self.frames;
-        for (e, x) in [&mut self.d_10m, &mut self.d_30m, &mut self.lane_width_m].into_iter().zip(diffs) {
-            Self::add(e, n, x);
+        if self.frames == 0 {
+            self.sampled_in_time = logged.header.frame_id == "lateralPlan";
         }
-        let worse = if probs[0].abs() >= probs[1].abs() { probs[0] } else { probs[1] };
-        Self::add(&mut self.line_probs, n, worse);
+        self.frames += 1;
+        self.d_10m.add(path[0]);
+        self.d_30m.add(path[1]);
+        let width = logged.lane_width_m - ours.lane_width_m;
+        if width.is_finite() {
+            self.lane_width_m.get_or_insert_with(AbsError::default).add(width);
+        }
+        let probs = [logged.l_prob - ours.l_prob, logged.r_prob - ours.r_prob];
+        if probs.iter().all(|x| x.is_finite()) {
+            let worse = if probs[0].abs() >= probs[1].abs() { probs[0] } else { probs[1] };
+            self.line_probs.get_or_insert_with(AbsError::default).add(worse);
+        }
     }
 }
 

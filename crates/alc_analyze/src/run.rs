@@ -534,7 +534,10 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
         pipelines: Pipelines { logged, replays },
         deviation_reduction_pct,
         best_mitigation,
-        logged_plan: (st.plan_agreement.frames > 0).then_some(st.plan_agreement),
+        logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
+            source: summary.assignments.iter().find(|a| a.stream == StreamKind::Plan).map(|a| a.topic.clone()).unwrap_or_default(),
+            ..st.plan_agreement
+        }),
         neural,
         notes,
     };

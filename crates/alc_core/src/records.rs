@@ -316,11 +316,15 @@ impl StreamRecord {
                 within("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad, 40.0)
             }
             StreamRecord::Plan(p) => {
-                let mut all: Vec<(&str, f64)> = vec![("l_prob", p.l_prob), ("r_prob", p.r_prob), ("lane_width_m", p.lane_width_m), ("confidence", p.confidence), ("steering_wheel_angle_cmd_rad", p.steering_wheel_angle_cmd_rad)];
-                for (name, poly) in [("d_poly", &p.d_poly), ("l_poly", &p.l_poly), ("r_poly", &p.r_poly), ("p_poly", &p.p_poly)] {
-                    all.extend(poly.iter().map(|&c| (name, c)));
+                // The desired path is what a logged plan is; the rest may be NaN, "not logged"
+                // (OpenPilot's lateralPlan has no line polynomials), never infinite.
+                finite(&p.d_poly.iter().map(|&c| ("d_poly", c)).collect::<Vec<_>>())?;
+                let mut rest: Vec<(&str, f64)> = vec![("l_prob", p.l_prob), ("r_prob", p.r_prob), ("lane_width_m", p.lane_width_m), ("confidence", p.confidence), ("steering_wheel_angle_cmd_rad", p.steering_wheel_angle_cmd_rad)];
+                for (name, poly) in [("l_poly", &p.l_poly), ("r_poly", &p.r_poly), ("p_poly", &p.p_poly)] {
+                    rest.extend(poly.iter().map(|&c| (name, c)));
                 }
-                finite(&all)
+                rest.retain(|(_, v)| !v.is_nan());
+                finite(&rest)
             }
             StreamRecord::GroundTruth(g) => {
                 finite(&[("lateral_offset_from_center_m", g.lateral_offset_from_center_m), ("heading_error_rad", g.heading_error_rad), ("lane_width_m", g.lane_width_m)])?;

@@ -26,7 +26,20 @@
 //!   `rProb` (the model's, as the planner published them), `laneWidth`, `angleSteers` (deg) in
 //!   rad; the plan's confidence is `l + r − l·r` of those (v0.6.6 does not publish its
 //!   `lr_prob`, which applies the lane-distance modifiers first).
-//! - `thumbnail` → camera frames (JPEG), in either converter's form.
+//! - `lateralPlan` (OpenPilot ≥ 0.8, also spelt `lateralPlanDEPRECATED`) → the logged plan when
+//!   the log has no `pathPlan`: `dPathPoints` are the desired path's y (device frame, to the
+//!   right: negated) sampled in *time*, at OpenPilot's T_IDXS t_i = 10·(i/32)² s; they are placed
+//!   at x_i = vEgo·t_i with the last `carState.vEgo` before the plan (the planner's own
+//!   `np.interp(v_ego·t_idxs, …)`; newer planners sample the model's position at t_i, whose x is
+//!   close to it) and the desired path is the least-squares cubic through them, evaluated where
+//!   the report compares it. `laneWidth`, `lProb`, `rProb` where the version logs them (also as
+//!   `…DEPRECATED`); what it does not log (the line polynomials, the steering command) is NaN,
+//!   "not logged". Stamp: `modelMonoTime` (the model frame it was planned on), else
+//!   `logMonoTime`.
+//! - `thumbnail` → camera frames (JPEG), in either converter's form; `roadCameraState` where its
+//!   `image` holds a JPEG (OpenPilot keeps road frames in the route's video files, so its frame
+//!   events usually carry none: each such event is a diagnostic). `thumbnail` is preferred when a
+//!   log has both.
 //! - pose: none (the log's `liveLocationKalman` is geodetic and `cameraOdometry` relative); the
 //!   analysis dead-reckons the ego track from the vehicle state, as for any log without a pose.
 //!
@@ -37,13 +50,32 @@ use crate::value::Value;
 use alc_core::{interp, Header, ImageHeader, LaneLine, LanePerception, LanePlan, StreamKind, StreamRecord, TimeNs, VehicleState};
 
 /// The cereal events the profile reads, and the stream each feeds.
-pub const EVENTS: [(&str, StreamKind); 5] =
-    [("modelV2", StreamKind::Perception), ("model", StreamKind::Perception), ("carState", StreamKind::VehicleState), ("pathPlan", StreamKind::Plan), ("thumbnail", StreamKind::Image)];
+/// The order is the preference when a log has several events for one stream.
+pub const EVENTS: [(&str, StreamKind); 8] = [
+    ("modelV2", StreamKind::Perception),
+    ("model", StreamKind::Perception),
+    ("carState", StreamKind::VehicleState),
+    ("pathPlan", StreamKind::Plan),
+    ("lateralPlan", StreamKind::Plan),
+    ("lateralPlanDEPRECATED", StreamKind::Plan),
+    ("thumbnail", StreamKind::Image),
+    ("roadCameraState", StreamKind::Image),
+];
+
+/// OpenPilot's model time grid, T_IDXS: t_i = 10·(i/32)² s, i = 0..32.
+pub fn t_idx(i: usize) -> f64 {
+    10.0 * (i as f64 / 32.0).powi(2)
+}
+
+/// What the mapping of one event may need from the events before it.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MapContext {
+    /// The last `carState.vEgo`, m/s.
+    pub v_ego_mps: Option<f64>,
+}
 
 /// Cereal events the profile recognises but does not map, and why.
-pub const UNMAPPED: [(&str, &str); 4] = [
-    ("lateralPlan", "its path is sampled in time, not as the polynomials the logged-plan stream holds"),
-    ("lateralPlanDEPRECATED", "its path is sampled in time, not as the polynomials the logged-plan stream holds"),
+pub const UNMAPPED: [(&str, &str); 2] = [
     ("liveLocationKalman", "geodetic; the ego track is dead-reckoned from carState"),
     ("cameraOdometry", "relative motion; the ego track is dead-reckoned from carState"),
 ];
@@ -284,6 +316,101 @@ fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     }))
 }
 
+/// The least-squares cubic through (x, y), coefficients highest power first (`np.polyfit(x, y,
+/// 3)`), by the normal equations on x scaled to [0, 1]; `None` when the points do not fix one.
+fn fit_cubic(x: &[f64], y: &[f64]) -> Option<[f64; 4]> {
+    let scale = x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if x.len() < 4 || scale <= 0.0 {
+        return None;
+    }
+    let mut a = [[0.0; 5]; 4];
+    for (&xi, &yi) in x.iter().zip(y) {
+        let u = xi / scale;
+        let pw = [1.0, u, u * u, u * u * u];
+        for r in 0..4 {
+            for c in 0..4 {
+                a[r][c] += pw[r] * pw[c];
+            }
+            a[r][4] += pw[r] * yi;
+        }
+    }
+    // Gauss–Jordan with partial pivoting.
+    for col in 0..4 {
+        let piv = (col..4).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[piv][col].abs() < 1e-12 {
+            return None;
+        }
+        a.swap(col, piv);
+        for r in 0..4 {
+            if r != col {
+                let f = a[r][col] / a[col][col];
+                for c in col..5 {
+                    a[r][c] -= f * a[col][c];
+                }
+            }
+        }
+    }
+    let b: Vec<f64> = (0..4).map(|i| a[i][4] / a[i][i]).collect();
+    // Back from u = x/scale: c_k x^k = b_k u^k.
+    Some([b[3] / scale.powi(3), b[2] / scale.powi(2), b[1] / scale, b[0]])
+}
+
+/// A number the version may log under either name, or NaN ("not logged") when it logs none.
+fn optional_num(body: &Value, names: &[&str]) -> Result<f64, MapError> {
+    match names.iter().find_map(|n| body.get(n).map(|v| (n, v))) {
+        Some((n, v)) => num(v, n),
+        None => Ok(f64::NAN),
+    }
+}
+
+fn lateral_plan(body: &Value, log_time: TimeNs, ctx: &MapContext) -> Result<StreamRecord, MapError> {
+    let y = nums_at(body, "dPathPoints").map_err(|e| MapError(format!("lateralPlan: {}", e.0)))?;
+    let v = ctx.v_ego_mps.ok_or_else(|| MapError("lateralPlan before any carState: its points are sampled in time and are placed with vEgo".into()))?;
+    if !(v >= 1.0) {
+        return Err(MapError(format!("lateralPlan at vEgo {v:.2} m/s: its time-sampled points do not span a path to compare")));
+    }
+    if y.len() < 4 || y.len() > 33 {
+        return Err(MapError(format!("field `lateralPlan.dPathPoints` has {} points, expected 4 to 33 (T_IDXS)", y.len())));
+    }
+    let x: Vec<f64> = (0..y.len()).map(|i| v * t_idx(i)).collect();
+    let y: Vec<f64> = y.iter().map(|v| -v).collect();
+    let d_poly = fit_cubic(&x, &y).ok_or_else(|| MapError("lateralPlan: dPathPoints do not determine a cubic".into()))?;
+    let stamp = match body.get("modelMonoTime") {
+        Some(Value::String(s)) => s.trim().parse::<i64>().map(TimeNs).map_err(|_| MapError(format!("field `lateralPlan.modelMonoTime` is {s:?}")))?,
+        Some(other) => other.as_u64().and_then(|n| i64::try_from(n).ok()).map(TimeNs).filter(|t| t.0 > 0).unwrap_or(log_time),
+        None => log_time,
+    };
+    let (l, r) = (optional_num(body, &["lProb", "lProbDEPRECATED"])?, optional_num(body, &["rProb", "rProbDEPRECATED"])?);
+    let nan = [f64::NAN; 4];
+    Ok(StreamRecord::Plan(LanePlan {
+        header: Header { stamp, frame_id: "lateralPlan".into() },
+        d_poly,
+        l_poly: nan,
+        r_poly: nan,
+        p_poly: nan,
+        l_prob: l,
+        r_prob: r,
+        lane_width_m: optional_num(body, &["laneWidth", "laneWidthDEPRECATED"])?,
+        confidence: l + r - l * r,
+        steering_wheel_angle_cmd_rad: f64::NAN,
+    }))
+}
+
+fn road_camera_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let data = match body.get("image") {
+        Some(v) => bytes_of(v, "roadCameraState.image")?,
+        None => Vec::new(),
+    };
+    if data.is_empty() {
+        return Err(MapError("roadCameraState carries no image (OpenPilot keeps road frames in the route's video files)".into()));
+    }
+    if !data.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        return Err(MapError(format!("roadCameraState.image ({} bytes) is not a JPEG", data.len())));
+    }
+    let stamp = stamp_or_log_time(body, "roadCameraState", log_time)?;
+    Ok(StreamRecord::Image(ImageHeader { header: Header { stamp, frame_id: "roadCameraState".into() }, format: "jpeg".into(), data_len: data.len(), data }))
+}
+
 /// Bytes as the converters write them: base64 (`cereal_to_mcap.py`) or latin-1 text (`fox.py`).
 fn bytes_of(v: &Value, path: &str) -> Result<Vec<u8>, MapError> {
     match v {
@@ -320,7 +447,7 @@ fn thumbnail(v: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
 }
 
 /// Maps one decoded OpenPilot message of `event` onto the record of stream `kind`.
-pub fn map_event(kind: StreamKind, event: &str, v: &Value) -> Result<StreamRecord, MapError> {
+pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> Result<StreamRecord, MapError> {
     // fox.py's thumbnail carries its time in `timestamp`, every event in `logMonoTime`.
     let log_time = if event == "thumbnail" && v.get("thumbnail").is_none() { TimeNs(0) } else { log_mono_time(v)? };
     let body = || at(v, event);
@@ -329,7 +456,9 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value) -> Result<StreamRecor
         (StreamKind::Perception, "model") => model_066(body()?, log_time),
         (StreamKind::VehicleState, "carState") => car_state(body()?, log_time),
         (StreamKind::Plan, "pathPlan") => path_plan(body()?, log_time),
+        (StreamKind::Plan, "lateralPlan" | "lateralPlanDEPRECATED") => lateral_plan(body()?, log_time, ctx),
         (StreamKind::Image, "thumbnail") => thumbnail(v, log_time),
+        (StreamKind::Image, "roadCameraState") => road_camera_state(body()?, log_time),
         _ => Err(MapError(format!("the OpenPilot profile does not map `{event}` onto the {kind} stream"))),
     }
 }
@@ -374,7 +503,7 @@ mod tests {
     #[test]
     fn model_v2_maps_in_both_list_spellings_with_the_sign_and_frame_conversions() {
         for keyed in [false, true] {
-            let rec = map_event(StreamKind::Perception, "modelV2", &json(&model_v2_event(keyed))).expect("maps");
+            let rec = map_event(StreamKind::Perception, "modelV2", &json(&model_v2_event(keyed)), &MapContext::default()).expect("maps");
             let StreamRecord::Perception(p) = rec else { panic!("a perception record") };
             assert_eq!(p.header.stamp, TimeNs(990_000_000), "timestampEof is the capture time");
             assert_eq!(p.frame_id, 7);
@@ -391,34 +520,83 @@ mod tests {
     #[test]
     fn bad_events_are_errors_that_say_what_is_wrong() {
         let no_lines = model_v2_event(false).replace("\"laneLines\"", "\"laneLinesX\"");
-        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines)).expect_err("no laneLines");
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines), &MapContext::default()).expect_err("no laneLines");
         assert!(e.0.contains("laneLines"), "{e}");
         let string_prob = model_v2_event(false).replace("\"laneLineProbs\": [0.1,0.9", "\"laneLineProbs\": [0.1,\"high\"");
-        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob)).expect_err("a string where a number belongs");
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob), &MapContext::default()).expect_err("a string where a number belongs");
         assert!(e.0.contains("laneLineProbs.1") && e.0.contains("string"), "{e}");
-        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "5", "carState": {"vEgo": 20.0, "aEgo": 0.0, "steeringAngleDeg": 1.0}}"#)).expect_err("no yaw rate");
+        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "5", "carState": {"vEgo": 20.0, "aEgo": 0.0, "steeringAngleDeg": 1.0}}"#), &MapContext::default()).expect_err("no yaw rate");
         assert!(e.0.contains("yawRate"), "{e}");
-        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "soon", "carState": {}}"#)).expect_err("bad time");
+        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "soon", "carState": {}}"#), &MapContext::default()).expect_err("bad time");
         assert!(e.0.contains("logMonoTime"), "{e}");
     }
 
     #[test]
     fn car_state_path_plan_and_thumbnails_map() {
-        let StreamRecord::VehicleState(s) = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": 2000, "carState": {"vEgo": 20.0, "aEgo": 0.5, "yawRate": 0.01, "steeringAngle": 90.0, "cruiseState": {"enabled": true}}}"#)).expect("maps") else { panic!() };
+        let StreamRecord::VehicleState(s) = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": 2000, "carState": {"vEgo": 20.0, "aEgo": 0.5, "yawRate": 0.01, "steeringAngle": 90.0, "cruiseState": {"enabled": true}}}"#), &MapContext::default()).expect("maps") else { panic!() };
         assert_eq!((s.header.stamp, s.speed_mps, s.alc_engaged), (TimeNs(2000), 20.0, true));
         assert!((s.steering_wheel_angle_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "degrees to radians");
-        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "pathPlan", &json(r#"{"logMonoTime": "3", "pathPlan": {"dPoly": [0,0,0,0.1], "lPoly": [0,0,0,1.8], "rPoly": [0,0,0,-1.8], "cPoly": [0,0,0,0.05], "lProb": 0.5, "rProb": 0.5, "laneWidth": 3.6, "angleSteers": 1.0}}"#)).expect("maps") else { panic!() };
+        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "pathPlan", &json(r#"{"logMonoTime": "3", "pathPlan": {"dPoly": [0,0,0,0.1], "lPoly": [0,0,0,1.8], "rPoly": [0,0,0,-1.8], "cPoly": [0,0,0,0.05], "lProb": 0.5, "rProb": 0.5, "laneWidth": 3.6, "angleSteers": 1.0}}"#), &MapContext::default()).expect("maps") else { panic!() };
         assert_eq!((p.d_poly[3], p.confidence), (0.1, 0.75));
         use base64::Engine as _;
         let jpeg = [0xFFu8, 0xD8, 0xFF, 0xE0, 0x80, 0x00];
         let b64 = base64::engine::general_purpose::STANDARD.encode(jpeg);
         let latin1: String = jpeg.iter().map(|&b| char::from(b)).collect();
         let raw = json(&format!(r#"{{"logMonoTime": "10", "thumbnail": {{"thumbnail": "{b64}", "frameId": 1}}}}"#));
-        let StreamRecord::Image(a) = map_event(StreamKind::Image, "thumbnail", &raw).expect("base64") else { panic!() };
+        let StreamRecord::Image(a) = map_event(StreamKind::Image, "thumbnail", &raw, &MapContext::default()).expect("base64") else { panic!() };
         let fox = Value::from_json(serde_json::json!({"timestamp": {"sec": "0", "nsec": 1_500_000_000u64}, "frame_id": "1", "data": latin1, "format": "jpeg", "title": "foxglove.CompressedImage"}));
-        let StreamRecord::Image(b) = map_event(StreamKind::Image, "thumbnail", &fox).expect("fox.py") else { panic!() };
+        let StreamRecord::Image(b) = map_event(StreamKind::Image, "thumbnail", &fox, &MapContext::default()).expect("fox.py") else { panic!() };
         assert_eq!((a.data.as_slice(), b.data.as_slice()), (&jpeg[..], &jpeg[..]));
         assert_eq!(b.header.stamp, TimeNs(1_500_000_000), "nsec carries past a second");
+    }
+
+    #[test]
+    fn lateral_plan_points_are_placed_in_time_with_v_ego_and_fitted() {
+        // A known cubic path (y to the left), sampled as OpenPilot's planner logs it: y to the
+        // right at x = vEgo·T_IDXS[i], i = 0..16.
+        let (v, c) = (25.0, [2e-6, -3e-4, 0.01, 0.2]);
+        let pts: Vec<f64> = (0..17).map(|i| -alc_core::Cubic(c).eval(v * t_idx(i))).collect();
+        let ev = serde_json::json!({"logMonoTime": "900", "lateralPlan": {"modelMonoTime": "850", "dPathPoints": pts, "laneWidth": 3.5, "lProb": 0.9, "rProb": 0.8}});
+        let ctx = MapContext { v_ego_mps: Some(v) };
+        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &ctx).expect("maps") else { panic!() };
+        for (got, want) in p.d_poly.iter().zip(c) {
+            assert!((got - want).abs() <= 1e-9 * want.abs().max(1e-3), "{:?} vs {c:?}", p.d_poly);
+        }
+        assert_eq!((p.header.stamp, p.lane_width_m, p.l_prob, p.r_prob), (TimeNs(850), 3.5, 0.9, 0.8));
+        assert!(p.l_poly[0].is_nan() && p.steering_wheel_angle_cmd_rad.is_nan(), "what lateralPlan does not log is NaN");
+        assert!(StreamRecord::Plan(p.clone()).validate().is_ok(), "NaN means not logged");
+        // A wrong speed places the points elsewhere: the fit is not the path.
+        let StreamRecord::Plan(q) = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext { v_ego_mps: Some(20.0) }).expect("maps") else { panic!() };
+        assert!((alc_core::Cubic(q.d_poly).eval(30.0) - alc_core::Cubic(c).eval(30.0)).abs() > 0.01);
+        // Newer versions log no lane width or probabilities: NaN, not zero.
+        let bare = serde_json::json!({"logMonoTime": 1, "lateralPlanDEPRECATED": {"dPathPoints": pts}});
+        let StreamRecord::Plan(b) = map_event(StreamKind::Plan, "lateralPlanDEPRECATED", &Value::from_json(bare), &ctx).expect("maps") else { panic!() };
+        assert!(b.lane_width_m.is_nan() && b.l_prob.is_nan() && b.header.stamp == TimeNs(1));
+        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext::default()).expect_err("no carState yet");
+        assert!(e.0.contains("before any carState"), "{}", e.0);
+        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev), &MapContext { v_ego_mps: Some(0.2) }).expect_err("standing still");
+        assert!(e.0.contains("vEgo 0.20"), "{}", e.0);
+        let mut bad = StreamRecord::Plan(LanePlan { d_poly: [f64::NAN; 4], ..Default::default() });
+        assert!(bad.validate().is_err(), "the desired path must be finite");
+        if let StreamRecord::Plan(p) = &mut bad {
+            p.d_poly = [0.0; 4];
+            p.l_prob = f64::INFINITY;
+        }
+        assert!(bad.validate().is_err(), "NaN is not logged, infinity is wrong");
+    }
+
+    #[test]
+    fn road_camera_state_frames_are_read_where_they_carry_a_jpeg() {
+        use base64::Engine as _;
+        let b64 = base64::engine::general_purpose::STANDARD.encode([0xFFu8, 0xD8, 0xFF, 0xDB, 0x00]);
+        let ev = json(&format!(r#"{{"logMonoTime": "10", "roadCameraState": {{"frameId": 3, "timestampEof": 7, "image": "{b64}"}}}}"#));
+        let StreamRecord::Image(i) = map_event(StreamKind::Image, "roadCameraState", &ev, &MapContext::default()).expect("maps") else { panic!() };
+        assert_eq!((i.header.stamp, i.data_len, i.header.frame_id.as_str()), (TimeNs(7), 5, "roadCameraState"));
+        let none = json(r#"{"logMonoTime": "10", "roadCameraState": {"frameId": 3}}"#);
+        assert!(map_event(StreamKind::Image, "roadCameraState", &none, &MapContext::default()).expect_err("no image").0.contains("video files"));
+        let raw = base64::engine::general_purpose::STANDARD.encode([1u8, 2, 3, 4]);
+        let not_jpeg = json(&format!(r#"{{"logMonoTime": "10", "roadCameraState": {{"image": "{raw}"}}}}"#));
+        assert!(map_event(StreamKind::Image, "roadCameraState", &not_jpeg, &MapContext::default()).expect_err("raw").0.contains("not a JPEG"));
     }
 
     #[test]

@@ -34,11 +34,13 @@ pub(crate) struct Pipeline {
     preassigned: BTreeMap<String, (StreamKind, MatchedBy)>,
     taken: BTreeMap<StreamKind, String>,
     gap_threshold: TimeNs,
+    /// What OpenPilot events mapped so far give the ones after them (`lateralPlan` needs vEgo).
+    op_context: crate::openpilot::MapContext,
 }
 
 impl Pipeline {
     pub fn new(topics: TopicMap, gap_threshold: TimeNs) -> Pipeline {
-        Pipeline { channels: BTreeMap::new(), topics, preassigned: BTreeMap::new(), taken: BTreeMap::new(), gap_threshold }
+        Pipeline { channels: BTreeMap::new(), topics, preassigned: BTreeMap::new(), taken: BTreeMap::new(), gap_threshold, op_context: Default::default() }
     }
 
     /// Fixes stream assignments up front, from a complete channel list.
@@ -138,7 +140,7 @@ impl Pipeline {
         let ch = self.channels.get_mut(&channel_id)?;
         let (kind, _) = ch.stream?;
         let mapped = match ch.event {
-            Some(event) => crate::openpilot::map_event(kind, event, value),
+            Some(event) => crate::openpilot::map_event(kind, event, value, &self.op_context),
             None => map_record(kind, &ch.info.type_name, value),
         };
         let record = match mapped {
@@ -151,6 +153,9 @@ impl Pipeline {
         if let Err(why) = record.validate() {
             diags.push(DiagnosticKind::InvalidValue, Some(&ch.info.topic), Some(log_time), format!("{kind} record rejected: {why}"));
             return None;
+        }
+        if let (Some(_), StreamRecord::VehicleState(v)) = (ch.event, &record) {
+            self.op_context.v_ego_mps = Some(v.speed_mps);
         }
         let stamp = record.header().stamp;
         if ch.last_stamp.is_some_and(|s| stamp < s) {

@@ -24,6 +24,8 @@
 //!   frames and they are copied: the fitted lane lines, the desired path and the bounded lanes
 //!   projected into the image (the camera of
 //!   `--model`'s CameraInfo, else the default camera), stamped with the frames' capture time;
+//!   OpenPilot's frame events (`thumbnail`, `roadCameraState`) are copied but not annotated
+//!   without `--model` (the log has no camera model), and a `/log` entry says so;
 //! - metadata records `alc_forensics.attack_windows` and `alc_forensics.verdict`;
 //! - `report.json` and the plots as attachments; beside it, `foxglove-layout.json` (3D, image,
 //!   plot and log panels for this file).
@@ -287,10 +289,13 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     // 1. The input, as it is.
     // Camera frames: the image stream's topic, and any channel of an image type.
     let image_topics: Vec<String> = r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
-    let is_camera = |info: &alc_ingest::ChannelInfo| image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name);
+    // OpenPilot's frame events (`thumbnail`, `roadCameraState`) are cameras too.
+    let openpilot_camera = |info: &alc_ingest::ChannelInfo| alc_ingest::openpilot::classify(r.config.log_profile, &info.topic, &info.type_name, &info.message_encoding).is_some_and(|(_, k)| k == StreamKind::Image);
+    let is_camera = |info: &alc_ingest::ChannelInfo| image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name) || openpilot_camera(info);
     let mut log = Log::open(Path::new(&r.input.path)).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
     let mut camera: Option<String> = None;
+    let mut camera_model_unknown = false;
     let mut failure = None;
     let mut diags = Diagnostics::default();
     log.read_raw(&Selection::All, &mut diags, &mut |ev| {
@@ -299,6 +304,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
                 let image = is_camera(info);
                 if image && camera.is_none() {
                     camera = Some(info.topic.clone());
+                    camera_model_unknown = openpilot_camera(info) && r.neural.is_none();
                 }
                 if (image && mode == AnnotatedMcap::WithoutImages) || ids.contains_key(&info.id) {
                     Ok(())
@@ -373,8 +379,10 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
         }
     }
     // The lanes in the camera image, stamped like the frames they annotate (the camera of
-    // `--model`'s CameraInfo, else the default camera).
-    if camera.is_some() && mode == AnnotatedMcap::Full {
+    // `--model`'s CameraInfo, else the default camera). An OpenPilot log carries no camera
+    // model (its road camera's intrinsics and mounting are not in the events read): its frames
+    // are not annotated unless `--model` gives one; the log channel says so.
+    if camera.is_some() && mode == AnnotatedMcap::Full && !camera_model_unknown {
         let cam = r.neural.as_ref().map_or_else(alc_world::Camera::default, |n| n.camera);
         let ann = w.json_channel(IMAGE_ANNOTATIONS_TOPIC, "foxglove.ImageAnnotations", &image_annotations_schema()).map_err(err)?;
         let near: Vec<f64> = (2..=25).map(|i| f64::from(i) * 2.0).collect();
@@ -426,6 +434,11 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     let log_time_of = |stamp: TimeNs| a.rows.iter().find(|row| row.stamp >= stamp).map_or(stamp, |row| row.log_time);
     let logs = w.json_channel(LOG_TOPIC, "foxglove.Log", &log_schema()).map_err(err)?;
     let t0 = a.rows.first().map_or(TimeNs(0), |row| row.stamp);
+    if let (Some(topic), true, AnnotatedMcap::Full) = (&camera, camera_model_unknown, mode) {
+        let at = a.rows.first().map_or(TimeNs(0), |row| row.log_time);
+        let text = format!("the camera frames on `{topic}` are not annotated: an OpenPilot log carries no camera model (intrinsics, mounting) to project the lanes with");
+        w.write_json(logs, at, &log_message(at, 2, text)).map_err(err)?;
+    }
     let mut windows = BTreeMap::new();
     for (k, win) in r.attack_windows.iter().enumerate() {
         let (start, end) = (log_time_of(win.start_time_ns), log_time_of(win.end_time_ns));

@@ -231,17 +231,23 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
 
     if let Some(a) = &r.logged_plan {
         d.h(2, "Logged plan vs recomputed");
-        d.p(format!(
-            "The log's own plan against OpenPilot v0.6.6's lane planner recomputed on the same frames ({} frames paired within 30 ms): a fidelity check of the planner on the log's output.",
-            a.frames
-        ));
+        let what = if a.sampled_in_time {
+            "how far the path of the stack that drove (its time-sampled `lateralPlan`, placed at vEgo·t and fitted by a cubic) is from what OpenPilot v0.6.6's planner makes of the same frames: a comparison of two planners, not a fidelity check"
+        } else {
+            "a fidelity check of the planner on the log's output"
+        };
+        d.p(format!("The log's own plan (`{}`) against OpenPilot v0.6.6's lane planner recomputed on the same frames ({} frames paired within 30 ms): {what}.", a.source, a.frames));
+        let row = |name: &str, e: Option<&alc_analyze::AbsError>| match e {
+            Some(e) => vec![name.to_owned(), e.frames.to_string(), f(e.mean_abs, 4), f(e.max_abs, 4)],
+            None => vec![name.to_owned(), "0".into(), "not logged".into(), "not logged".into()],
+        };
         d.table(
-            &["quantity", "mean |Δ|", "max |Δ|"],
+            &["quantity", "frames", "mean |Δ|", "max |Δ|"],
             vec![
-                vec!["desired path at 10 m (m)".into(), f(a.d_10m.mean_abs, 4), f(a.d_10m.max_abs, 4)],
-                vec!["desired path at 30 m (m)".into(), f(a.d_30m.mean_abs, 4), f(a.d_30m.max_abs, 4)],
-                vec!["lane width (m)".into(), f(a.lane_width_m.mean_abs, 4), f(a.lane_width_m.max_abs, 4)],
-                vec!["line probabilities (the larger of left, right)".into(), f(a.line_probs.mean_abs, 4), f(a.line_probs.max_abs, 4)],
+                row("desired path at 10 m (m)", Some(&a.d_10m)),
+                row("desired path at 30 m (m)", Some(&a.d_30m)),
+                row("lane width (m)", a.lane_width_m.as_ref()),
+                row("line probabilities (the larger of left, right)", a.line_probs.as_ref()),
             ],
         );
     }
