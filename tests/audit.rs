@@ -152,7 +152,7 @@ fn audit_of_a_mixed_folder_fails_the_right_logs_and_writes_valid_junit() {
     let out = b.dir.parent().expect("parent").join("out");
     let junit = b.dir.parent().expect("parent").join("junit.xml");
     let o = run(&["audit", b.dir.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--junit", junit.to_str().expect("utf8"), "--fail-on", "attack", "--jobs", "2", "--no-plots", "--quiet", "--json"]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(5), "a policy failure (1) and unreadable or damaged logs (4): {}", stderr(&o));
     let s: J = serde_json::from_slice(&o.stdout).expect("JSON summary");
     assert_eq!(s["logs"], 5);
     let by_name = |n: &str| s["cases"].as_array().expect("cases").iter().find(|c| c["log"].as_str().is_some_and(|l| l.ends_with(n))).unwrap_or_else(|| panic!("{n} audited")).clone();
@@ -217,15 +217,21 @@ fn audit_policies_exit_codes_and_job_counts() {
     check(&["--fail-on", "departure"], 1, Some("departure: the logged drive leaves its lane"));
     check(&["--fail-on", "mitigated-departure"], 1, Some("mitigated-departure: even the mitigated replay (`mitigated`)"));
     check(&["--fail-on", "mitigated-departure", "--policy-pipeline", "hold-best"], 0, None);
+    // Criticality thresholds: the logged drive comes within 0.02 s of the line and crosses
+    // it; hold-best stays 0.17 m from the centre; the OpenPilot replay peaks at 3.4 m/s².
+    check(&["--fail-if", "ttlc<1.0"], 1, Some("ttlc<1: the logged drive has ttlc = 0.0"));
+    check(&["--fail-if", "time-outside>0"], 1, Some("time-outside>0: the logged drive has time-outside = 1.750 s"));
+    check(&["--fail-if", "hold-best.max-deviation>0.5", "--fail-if", "hold-best.ttlc<1"], 0, None);
+    check(&["--fail-if", "openpilot.lateral-accel>3"], 1, Some("openpilot.lateral-accel>3: the `openpilot` replay has lateral-accel = 3.4"));
     // Usage errors: exit 2.
-    for bad in [&["audit", "/nonexistent/dir", "-o", "x"][..], &["audit", "-o", "x"], &["audit", benign[0], "-o", "x", "--fail-on", "bogus"], &["audit", benign[0], "-o", "x", "--policy-pipeline", "nope"]] {
+    for bad in [&["audit", "/nonexistent/dir", "-o", "x"][..], &["audit", "-o", "x"], &["audit", benign[0], "-o", "x", "--fail-on", "bogus"], &["audit", benign[0], "-o", "x", "--policy-pipeline", "nope"], &["audit", benign[0], "-o", "x", "--fail-if", "ttlc=1"], &["audit", benign[0], "-o", "x", "--variants", "no-cache", "--fail-if", "hold-best.ttlc<1"]] {
         assert_eq!(run(bad).status.code(), Some(2), "{bad:?}");
     }
     // --jobs does not change the result.
     let summary = |jobs: &str| {
         let out = root.join(format!("jobs{jobs}"));
         let o = run(&["audit", b.dir.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", jobs, "--no-plots", "--quiet"]);
-        assert_eq!(o.status.code(), Some(1), "two broken logs");
+        assert_eq!(o.status.code(), Some(4), "two broken logs, no policy");
         std::fs::read_to_string(out.join("summary.json")).expect("summary")
     };
     assert_eq!(summary("1"), summary("3"));

@@ -302,6 +302,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         .collect();
     opts.fail_on.sort();
     opts.fail_on.dedup();
+    opts.fail_if = a.fail_if.clone();
     opts.validate().map_err(Failure::input)?;
     let (logs, skipped) = expand_inputs(&a.inputs).map_err(Failure::input)?;
     if logs.is_empty() {
@@ -344,7 +345,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         }
         writeln!(out, "{} logs in {wall_s:.2} s with {jobs} jobs: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, output.join("summary.md").display()).context("writing the summary")?;
     }
-    Ok(if summary.exit_code() == 0 { OK } else { crate::exit::POLICY })
+    Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK }) | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
 }
 
 #[cfg(test)]

@@ -81,6 +81,11 @@ pub fn parse_profile(s: &str) -> Result<alc_ingest::LogProfile, String> {
     alc_ingest::LogProfile::parse(s).ok_or_else(|| format!("`{s}` is not a profile: auto, canonical or openpilot"))
 }
 
+/// `--fail-if RULE`.
+pub fn parse_metric_rule(s: &str) -> Result<alc_report::audit::MetricRule, String> {
+    s.parse()
+}
+
 impl TopicArgs {
     /// The topic map: defaults, then the config file, then `--topic` specs.
     pub fn topic_map(&self) -> Result<TopicMap, Failure> {
@@ -390,6 +395,13 @@ pub struct AuditArgs {
     /// Fail a log when this happens (repeatable).
     #[arg(long, value_enum, value_name = "RULE")]
     pub fail_on: Vec<FailOnArg>,
+    /// Fail a log when a criticality metric crosses a threshold (repeatable):
+    /// `[PIPELINE.]METRIC<VALUE` or `>VALUE`, the logged drive unless a replayed pipeline is
+    /// named. Metrics: ttlc (s), time-outside (s), distance-outside (m), max-deviation (m),
+    /// lateral-accel (m/s²), lateral-jerk (m/s³), steering-angle (°), steering-rate (°/s),
+    /// min-speed (m/s). E.g. `--fail-if 'ttlc<1.0' --fail-if 'mitigated.lateral-accel>3'`.
+    #[arg(long, value_name = "RULE", value_parser = parse_metric_rule)]
+    pub fail_if: Vec<alc_report::audit::MetricRule>,
     /// The pipeline `--fail-on mitigated-departure` judges [default: mitigated].
     #[arg(long, value_enum, value_name = "PIPELINE")]
     pub policy_pipeline: Option<PipelineArg>,

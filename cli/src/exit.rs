@@ -3,8 +3,10 @@
 use std::process::ExitCode;
 
 pub const OK: u8 = 0;
-/// `audit`: a log failed the policy (`--fail-on`) or could not be read.
+/// `audit`: a log failed the policy (`--fail-on`, `--fail-if`); every log was read.
 pub const POLICY: u8 = 1;
+/// `audit`: a log could not be read at all, or is damaged (added to `POLICY`: 5 is both).
+pub const UNREADABLE: u8 = 4;
 /// A usage error, or an input that cannot be read.
 pub const USAGE: u8 = 2;
 /// A bug.

@@ -13,6 +13,7 @@
 //! ```
 
 mod config;
+mod criticality;
 mod error;
 mod neural;
 mod report;
@@ -21,6 +22,7 @@ mod run;
 pub use alc_detect::DetectorConfig;
 pub use alc_engine::{Pipeline, Role, StackKind};
 pub use config::AnalyzeConfig;
+pub use criticality::{criticality, Criticality, FrameCriticality, Sample};
 pub use error::AnalyzeError;
 pub use neural::{NeuralConfig, NeuralReport, PerceptionComparison, Reperception};
 pub use report::*;

@@ -168,6 +168,9 @@ pub struct DriveMetrics {
     pub first_departure_time_ns: Option<TimeNs>,
     pub mean_abs_deviation_m: Option<f64>,
     pub min_speed_mps: Option<f64>,
+    /// How close it came: time to lane crossing, time and distance outside the lane, lateral
+    /// acceleration and jerk, steering angle and rate (`crate::criticality`).
+    pub criticality: crate::Criticality,
 }
 
 /// One replayed pipeline's result.
@@ -280,6 +283,8 @@ pub struct PipelineRow {
     pub low_confidence: bool,
     pub mpc_ok: bool,
     pub used_frame: usize,
+    /// Time to lane crossing and lateral acceleration at this frame.
+    pub criticality: crate::FrameCriticality,
 }
 
 impl Analysis {
@@ -311,6 +316,10 @@ pub struct FrameRow {
     pub logged_deviation_m: Option<f64>,
     pub logged_speed_mps: Option<f64>,
     pub logged_steer_cmd_rad: Option<f64>,
+    /// Logged steering-wheel angle (vehicle state), rad.
+    pub logged_steer_angle_rad: Option<f64>,
+    /// The logged drive's time to lane crossing and lateral acceleration at this frame.
+    pub logged_criticality: crate::FrameCriticality,
     /// Per pipeline, in [`Analysis::pipelines`] order.
     pub pipelines: Vec<Option<PipelineRow>>,
 }

@@ -10,6 +10,7 @@ use crate::config::AnalyzeConfig;
 use crate::error::AnalyzeError;
 use crate::neural::{ImageReperceiver, Neural, NeuralReport, Reperception};
 use crate::report::*;
+use crate::Sample;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
@@ -166,6 +167,8 @@ impl Streaming<'_> {
             logged_deviation_m: f.ground_truth.as_ref().map(|g| g.lateral_offset_from_center_m),
             logged_speed_mps: f.vehicle.as_ref().map(|v| v.speed_mps),
             logged_steer_cmd_rad: f.control.as_ref().map(|c| c.steering_wheel_angle_cmd_rad),
+            logged_steer_angle_rad: f.vehicle.as_ref().map(|v| v.steering_wheel_angle_rad),
+            logged_criticality: Default::default(),
             pipelines: Vec::new(),
         });
         let next_speed = f.vehicle.as_ref().map(|v| v.speed_mps);
@@ -328,6 +331,7 @@ fn fill_logged_deviation(rows: &mut [FrameRow], centre: Option<&CentreLine>) {
 /// Every replay's metrics; fills the rows' per-pipeline columns.
 fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&CentreLine>, logged_road: Option<&alc_world::Road>, cfg: &AnalyzeConfig, threshold_m: f64) -> Vec<ReplayMetrics> {
     let index_of: BTreeMap<TimeNs, usize> = rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
+    let t0 = rows.first().map_or(TimeNs(0), |r| r.stamp);
     for row in rows.iter_mut() {
         row.pipelines = vec![None; replays.len()];
     }
@@ -337,6 +341,8 @@ fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&Cen
         .map(|(p, replay)| {
             let (mut hint, mut hint_logged) = (None, None);
             let mut devs = Vec::with_capacity(replay.steps.len());
+            let mut samples = Vec::with_capacity(replay.steps.len());
+            let mut at = Vec::with_capacity(replay.steps.len());
             let mut from_logged: Option<f64> = None;
             for step in &replay.steps {
                 let Some(&i) = index_of.get(&step.t) else { continue };
@@ -347,7 +353,15 @@ fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&Cen
                     from_logged = Some(from_logged.map_or(proj.distance_m, |m: f64| m.max(proj.distance_m)));
                 }
                 devs.push((step.t, dev));
+                samples.push(Sample { t_s: step.t.secs_since(t0), deviation_m: dev, speed_mps: step.speed_mps, yaw_rad: step.pose.yaw_rad, steer_rad: step.steer_angle_rad });
+                at.push(i);
                 rows[i].pipelines[p] = Some(pipeline_row(step, dev));
+            }
+            let (crit, per) = crate::criticality(&samples, threshold_m);
+            for (&i, c) in at.iter().zip(per) {
+                if let Some(row) = rows[i].pipelines[p].as_mut() {
+                    row.criticality = c;
+                }
             }
             let mut outcomes = BTreeMap::new();
             for s in &replay.steps {
@@ -358,7 +372,7 @@ fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&Cen
                 role: replay.pipeline.role(),
                 description: replay.pipeline.describe(&cfg.mitigation),
                 stack: replay.stack,
-                drive: DriveMetrics { min_speed_mps: replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min), ..drive_metrics(&devs, threshold_m) },
+                drive: DriveMetrics { min_speed_mps: replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min), criticality: crit, ..drive_metrics(&devs, threshold_m) },
                 max_abs_deviation_from_logged_m: from_logged,
                 mpc_failures: replay.mpc_failures,
                 mpc_outcomes: outcomes,
@@ -477,7 +491,21 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
         notes.push("no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from".into());
     }
     let logged_devs: Vec<(TimeNs, f64)> = st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
-    let logged = (!logged_devs.is_empty()).then(|| DriveMetrics { min_speed_mps: st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min), ..drive_metrics(&logged_devs, threshold) });
+    let t0 = st.rows.first().map_or(TimeNs(0), |r| r.stamp);
+    let logged_samples: Vec<(usize, Sample)> = st
+        .rows
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| {
+            let (d, v, yaw) = (r.logged_deviation_m?, r.logged_speed_mps?, r.logged_yaw_rad?);
+            Some((i, Sample { t_s: r.stamp.secs_since(t0), deviation_m: d, speed_mps: v, yaw_rad: yaw, steer_rad: r.logged_steer_angle_rad.unwrap_or(f64::NAN) }))
+        })
+        .collect();
+    let (logged_crit, per) = crate::criticality(&logged_samples.iter().map(|(_, s)| *s).collect::<Vec<_>>(), threshold);
+    for ((i, _), c) in logged_samples.iter().zip(per) {
+        st.rows[*i].logged_criticality = c;
+    }
+    let logged = (!logged_devs.is_empty()).then(|| DriveMetrics { min_speed_mps: st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min), criticality: logged_crit, ..drive_metrics(&logged_devs, threshold) });
     let deviation_reduction_pct = replays.iter().find(|m| m.pipeline == Pipeline::MITIGATED).and_then(|m| m.deviation_reduction_pct);
     let best_mitigation = best_mitigation(&replays);
     let truth: Vec<(TimeNs, bool)> = st.rows.iter().filter_map(|r| r.attack_active.map(|a| (r.stamp, a))).collect();
@@ -558,6 +586,7 @@ fn pipeline_row(s: &ReplayStep, dev: f64) -> PipelineRow {
         low_confidence: s.low_confidence,
         mpc_ok: s.mpc_status.is_ok(),
         used_frame: s.used_frame,
+        criticality: Default::default(),
     }
 }
 
@@ -577,6 +606,7 @@ fn drive_metrics(devs: &[(TimeNs, f64)], threshold: f64) -> DriveMetrics {
         first_departure_time_ns: first_departure,
         mean_abs_deviation_m: (!finite.is_empty()).then(|| finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64),
         min_speed_mps: None,
+        criticality: Default::default(),
     }
 }
 

@@ -36,6 +36,119 @@ impl FailOn {
     }
 }
 
+/// A criticality metric a policy may threshold (`--fail-if`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Metric {
+    /// Minimum time to lane crossing, s (never approaching a line: +∞).
+    Ttlc,
+    /// Time outside the lane, s.
+    TimeOutside,
+    /// Distance travelled outside the lane, m.
+    DistanceOutside,
+    /// Max |deviation| from the lane centre, m.
+    MaxDeviation,
+    /// Max |lateral acceleration|, m/s².
+    LateralAccel,
+    /// Max |lateral jerk|, m/s³.
+    LateralJerk,
+    /// Max |steering-wheel angle|, degrees.
+    SteeringAngle,
+    /// Max |steering-wheel rate|, degrees/s.
+    SteeringRate,
+    /// Minimum speed, m/s.
+    MinSpeed,
+}
+
+impl Metric {
+    pub const ALL: [Metric; 9] = [Metric::Ttlc, Metric::TimeOutside, Metric::DistanceOutside, Metric::MaxDeviation, Metric::LateralAccel, Metric::LateralJerk, Metric::SteeringAngle, Metric::SteeringRate, Metric::MinSpeed];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Ttlc => "ttlc",
+            Metric::TimeOutside => "time-outside",
+            Metric::DistanceOutside => "distance-outside",
+            Metric::MaxDeviation => "max-deviation",
+            Metric::LateralAccel => "lateral-accel",
+            Metric::LateralJerk => "lateral-jerk",
+            Metric::SteeringAngle => "steering-angle",
+            Metric::SteeringRate => "steering-rate",
+            Metric::MinSpeed => "min-speed",
+        }
+    }
+
+    pub fn unit(self) -> &'static str {
+        match self {
+            Metric::Ttlc | Metric::TimeOutside => "s",
+            Metric::DistanceOutside | Metric::MaxDeviation => "m",
+            Metric::LateralAccel => "m/s²",
+            Metric::LateralJerk => "m/s³",
+            Metric::SteeringAngle => "°",
+            Metric::SteeringRate => "°/s",
+            Metric::MinSpeed => "m/s",
+        }
+    }
+
+    /// The drive's value; `None`: not computable for it.
+    pub fn of(self, m: &alc_analyze::DriveMetrics) -> Option<f64> {
+        let c = &m.criticality;
+        match self {
+            // Never approaching a line: the crossing is infinitely far (only with a centre).
+            Metric::Ttlc => c.min_ttlc_s.or(c.time_outside_lane_s.map(|_| f64::INFINITY)),
+            Metric::TimeOutside => c.time_outside_lane_s,
+            Metric::DistanceOutside => c.distance_outside_lane_m,
+            Metric::MaxDeviation => m.max_abs_deviation_m,
+            Metric::LateralAccel => c.max_abs_lateral_accel_mps2,
+            Metric::LateralJerk => c.max_abs_lateral_jerk_mps3,
+            Metric::SteeringAngle => c.max_abs_steering_angle_rad.map(f64::to_degrees),
+            Metric::SteeringRate => c.max_abs_steering_rate_rps.map(f64::to_degrees),
+            Metric::MinSpeed => m.min_speed_mps,
+        }
+    }
+}
+
+/// A threshold policy on one drive's metric: `[PIPELINE.]METRIC<VALUE` or `>VALUE`; the
+/// drive is the logged one unless a replayed pipeline is named (`openpilot.ttlc<1.0`).
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize)]
+pub struct MetricRule {
+    /// `None`: the logged drive.
+    pub pipeline: Option<Pipeline>,
+    pub metric: Metric,
+    /// True: fails when the value is below `value`; false: above it.
+    pub below: bool,
+    pub value: f64,
+}
+
+impl std::fmt::Display for MetricRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some(p) = self.pipeline {
+            write!(f, "{p}.")?;
+        }
+        write!(f, "{}{}{}", self.metric.name(), if self.below { '<' } else { '>' }, self.value)
+    }
+}
+
+impl std::str::FromStr for MetricRule {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<MetricRule, String> {
+        let s = s.trim();
+        let at = s.find(['<', '>']).ok_or_else(|| format!("`{s}` is not METRIC<VALUE or METRIC>VALUE (metrics: {})", Metric::ALL.map(Metric::name).join(", ")))?;
+        let (lhs, rest) = s.split_at(at);
+        let below = rest.starts_with('<');
+        let value: f64 = rest[1..].trim().parse().map_err(|_| format!("`{}` in `{s}` is not a number", rest[1..].trim()))?;
+        if !value.is_finite() {
+            return Err(format!("`{s}`: the threshold must be finite"));
+        }
+        let (pipeline, metric) = match lhs.trim().rsplit_once('.') {
+            Some((p, m)) => (Some(Pipeline::from_name(p).ok_or_else(|| format!("`{p}` in `{s}` is not a pipeline (pipelines: {})", Pipeline::ALL.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ")))?), m),
+            None => (None, lhs.trim()),
+        };
+        let metric = Metric::ALL.into_iter().find(|m| m.name() == metric).ok_or_else(|| format!("`{metric}` in `{s}` is not a metric (metrics: {})", Metric::ALL.map(Metric::name).join(", ")))?;
+        Ok(MetricRule { pipeline, metric, below, value })
+    }
+}
+
 /// How an audit runs.
 #[derive(Debug, Clone)]
 pub struct AuditOptions {
@@ -43,6 +156,8 @@ pub struct AuditOptions {
     pub outputs: OutputOptions,
     pub jobs: usize,
     pub fail_on: Vec<FailOn>,
+    /// Threshold policies on criticality metrics (`--fail-if`).
+    pub fail_if: Vec<MetricRule>,
     /// The pipeline `mitigated-departure` judges: `mitigated` (the paper's method) or a variant.
     pub policy_pipeline: Pipeline,
 }
@@ -51,16 +166,18 @@ impl AuditOptions {
     /// Every log analysed with `config`, one job per CPU, every output, no policy, and
     /// `mitigated-departure` judged on the paper's method.
     pub fn new(config: AnalyzeConfig) -> AuditOptions {
-        AuditOptions { config, outputs: OutputOptions::default(), jobs: std::thread::available_parallelism().map_or(1, usize::from), fail_on: Vec::new(), policy_pipeline: Pipeline::MITIGATED }
+        AuditOptions { config, outputs: OutputOptions::default(), jobs: std::thread::available_parallelism().map_or(1, usize::from), fail_on: Vec::new(), fail_if: Vec::new(), policy_pipeline: Pipeline::MITIGATED }
     }
 
     /// Refuses a policy pipeline the configuration does not replay.
     pub fn validate(&self) -> Result<(), ReportError> {
         let replayed: Vec<Pipeline> = self.config.pipelines().into_iter().map(|(p, _)| p).collect();
-        if replayed.contains(&self.policy_pipeline) {
-            return Ok(());
+        for p in std::iter::once(self.policy_pipeline).chain(self.fail_if.iter().filter_map(|r| r.pipeline)) {
+            if !replayed.contains(&p) {
+                return Err(ReportError::Policy { pipeline: p, replayed: replayed.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ") });
+            }
         }
-        Err(ReportError::Policy { pipeline: self.policy_pipeline, replayed: replayed.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ") })
+        Ok(())
     }
 }
 
@@ -105,6 +222,7 @@ pub struct AuditCase {
 pub struct AuditSummary {
     pub tool: String,
     pub fail_on: Vec<FailOn>,
+    pub fail_if: Vec<String>,
     pub policy_pipeline: Pipeline,
     pub logs: u64,
     pub ok: u64,
@@ -115,12 +233,6 @@ pub struct AuditSummary {
     pub skipped: Vec<String>,
 }
 
-impl AuditSummary {
-    /// 0 when every log was read and none failed the policy, else 1.
-    pub fn exit_code(&self) -> u8 {
-        u8::from(self.failed > 0 || self.errors > 0)
-    }
-}
 
 /// The log-like extensions a directory walk picks up.
 const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
@@ -234,6 +346,20 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
             FailOn::Attack => {}
         }
     }
+    for rule in &opts.fail_if {
+        let (drive, whose) = match rule.pipeline {
+            None => (p.logged.as_ref(), "the logged drive".to_owned()),
+            Some(pl) => (p.replay(pl).map(|m| &m.drive), format!("the `{pl}` replay")),
+        };
+        match drive.map(|d| rule.metric.of(d)) {
+            Some(Some(v)) if (rule.below && v < rule.value) || (!rule.below && v > rule.value) => {
+                failures.push(format!("{rule}: {whose} has {} = {v:.3} {}", rule.metric.name(), rule.metric.unit()));
+            }
+            Some(Some(_)) => {}
+            Some(None) => failures.push(format!("{rule}: {} cannot be computed for {whose} (no lane centre or too few frames)", rule.metric.name())),
+            None => failures.push(format!("{rule}: {whose} is not in this analysis (no replay possible, or no logged track)")),
+        }
+    }
     let best = r.best_mitigation.as_ref();
     let damage: Vec<String> = r
         .diagnostics
@@ -340,6 +466,7 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
     Ok(AuditSummary {
         tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
         fail_on: opts.fail_on.clone(),
+        fail_if: opts.fail_if.iter().map(ToString::to_string).collect(),
         policy_pipeline: opts.policy_pipeline,
         logs: cases.len() as u64,
         ok: count("ok"),
@@ -396,7 +523,8 @@ fn yn(v: Option<bool>) -> String {
 /// The Markdown summary.
 pub fn summary_doc(s: &AuditSummary) -> Doc {
     let mut d = Doc::new("ALC forensic audit");
-    let policy = if s.fail_on.is_empty() { "none (report only)".to_owned() } else { s.fail_on.iter().map(|f| format!("`{}`", f.name())).collect::<Vec<_>>().join(", ") };
+    let rules: Vec<String> = s.fail_on.iter().map(|f| format!("`{}`", f.name())).chain(s.fail_if.iter().map(|r| format!("`{r}`"))).collect();
+    let policy = if rules.is_empty() { "none (report only)".to_owned() } else { rules.join(", ") };
     d.p(format!(
         "{} · {} logs: {} ok, {} failed the policy, {} could not be analysed · policy: {policy} · mitigated-departure judged on `{}`.",
         s.tool, s.logs, s.ok, s.failed, s.errors, s.policy_pipeline
@@ -453,7 +581,7 @@ pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     let _ = writeln!(x, "<testsuites name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
     let _ = writeln!(x, "  <testsuite name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" skipped=\"0\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
-    let policy = s.fail_on.iter().map(|f| f.name()).collect::<Vec<_>>().join(",");
+    let policy = s.fail_on.iter().map(|f| f.name().to_owned()).chain(s.fail_if.iter().cloned()).collect::<Vec<_>>().join(",");
     let _ = writeln!(x, "    <properties><property name=\"fail_on\" value=\"{}\"/><property name=\"policy_pipeline\" value=\"{}\"/></properties>", xml(&policy), xml(s.policy_pipeline.name()));
     for c in &s.cases {
         let _ = write!(x, "    <testcase classname=\"alc-forensics.audit\" name=\"{}\" time=\"{:.3}\"", xml(&c.log), c.wall_s);
@@ -510,6 +638,39 @@ pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, Repor
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn metric_rules_parse_print_and_refuse_what_they_cannot_mean() {
+        let r: MetricRule = "openpilot.ttlc<1.5".parse().expect("parses");
+        assert_eq!((r.pipeline, r.metric, r.below, r.value), (Some(Pipeline::OPENPILOT), Metric::Ttlc, true, 1.5));
+        assert_eq!(r.to_string(), "openpilot.ttlc<1.5");
+        let r: MetricRule = " lateral-accel > 3 ".parse().expect("parses");
+        assert_eq!((r.pipeline, r.metric, r.below, r.to_string()), (None, Metric::LateralAccel, false, "lateral-accel>3".to_owned()));
+        for (bad, why) in [("ttlc=1", "METRIC<VALUE"), ("ttlc<soon", "not a number"), ("speed<3", "not a metric"), ("nobody.ttlc<1", "not a pipeline"), ("ttlc<inf", "finite")] {
+            let e = bad.parse::<MetricRule>().expect_err(bad);
+            assert!(e.contains(why), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn metric_values_of_a_drive() {
+        let m = alc_analyze::DriveMetrics {
+            frames: 3,
+            max_abs_deviation_m: Some(0.5),
+            time_of_max_ns: None,
+            deviation_at_max_m: None,
+            lane_departure: false,
+            first_departure_time_ns: None,
+            mean_abs_deviation_m: None,
+            min_speed_mps: Some(20.0),
+            criticality: alc_analyze::Criticality { time_outside_lane_s: Some(0.0), max_abs_steering_angle_rad: Some(std::f64::consts::PI), ..Default::default() },
+        };
+        assert_eq!(Metric::Ttlc.of(&m), Some(f64::INFINITY), "never approaching a line: no crossing ahead");
+        assert_eq!(Metric::SteeringAngle.of(&m), Some(180.0));
+        assert_eq!(Metric::LateralJerk.of(&m), None);
+        let blind = alc_analyze::DriveMetrics { criticality: Default::default(), ..m };
+        assert_eq!(Metric::Ttlc.of(&blind), None, "without a centre nothing is claimed");
+    }
 
     #[test]
     fn folder_names_are_unique() {

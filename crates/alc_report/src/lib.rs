@@ -20,7 +20,7 @@ pub mod table;
 
 pub use annotated::{write_annotated, AnnotatedMcap};
 pub use error::ReportError;
-pub use summary::{findings, report_doc};
+pub use summary::{findings, iso_utc, report_doc, verdict_block, Reproduce, GLOSSARY};
 
 use alc_analyze::{Analysis, Report};
 use std::path::{Path, PathBuf};
@@ -70,6 +70,9 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     std::fs::create_dir_all(dir).map_err(|e| ReportError::io(dir, e))?;
     let mut written = Written::default();
     write(&dir.join("report.json"), report_json(&a.report)?.as_bytes(), &mut written)?;
+    // The whole configuration, for the report's reproduce command.
+    let toml = a.report.config.to_toml().map_err(|e| ReportError::io(&dir.join("config.toml"), std::io::Error::other(e)))?;
+    write(&dir.join("config.toml"), toml.as_bytes(), &mut written)?;
     if opts.parquet {
         let path = dir.join("frames.parquet");
         let mut df = table::frames_dataframe(a)?;
@@ -85,7 +88,7 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
         }
     }
     if opts.markdown || opts.html {
-        let doc = report_doc(a, &plots);
+        let doc = report_doc(a, &plots, &Reproduce { dir: dir.to_owned(), opts });
         if opts.markdown {
             write(&dir.join("report.md"), doc.markdown().as_bytes(), &mut written)?;
         }

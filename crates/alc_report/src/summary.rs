@@ -30,6 +30,231 @@ fn rel(r: &Report, t: Option<alc_core::TimeNs>) -> String {
     }
 }
 
+/// A stamp as ISO-8601 UTC, when it looks like the Unix epoch (after 2000-01-01; OpenPilot's
+/// `logMonoTime` and other boot clocks are far smaller).
+pub fn iso_utc(t: alc_core::TimeNs) -> Option<String> {
+    const Y2000_NS: i64 = 946_684_800 * 1_000_000_000;
+    if t.0 < Y2000_NS {
+        return None;
+    }
+    let (secs, nanos) = (t.0.div_euclid(1_000_000_000), t.0.rem_euclid(1_000_000_000));
+    let (days, sod) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1_460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    Some(format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z", sod / 3_600, sod % 3_600 / 60, sod % 60, nanos / 1_000_000))
+}
+
+/// Seconds from the first frame, with the UTC time where the clock is the epoch.
+fn when(r: &Report, t: Option<alc_core::TimeNs>) -> String {
+    match t.and_then(iso_utc) {
+        Some(iso) => format!("{} s ({iso})", rel(r, t)),
+        None => format!("{} s", rel(r, t)),
+    }
+}
+
+fn opt_s(v: Option<f64>, digits: usize, unit: &str) -> String {
+    v.filter(|x| x.is_finite()).map_or_else(|| "–".into(), |x| format!("{x:.digits$}{unit}"))
+}
+
+/// The verdict block: what happened, when, and what each pipeline would have done.
+pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut v = Vec::new();
+    let det = &r.config.detector;
+    // 1. Detected?
+    if r.attack_windows.is_empty() {
+        v.push("**Attack detected: no.** No attack window was flagged.".to_owned());
+    } else {
+        let ws: Vec<String> = r
+            .attack_windows
+            .iter()
+            .map(|w| {
+                let on = if w.min_confidence < det.enter_confidence {
+                    format!("confidence fell to {:.3} < {:.2}", w.min_confidence, det.enter_confidence)
+                } else {
+                    format!("σ_total rose to {:.3} m > {:.2} m (confidence stayed ≥ {:.2})", w.peak_sigma_total_m, det.enter_sigma_m.unwrap_or(f64::NAN), det.enter_confidence)
+                };
+                format!("{} – {} ({on})", when(r, Some(w.start_time_ns)), when(r, Some(w.end_time_ns)))
+            })
+            .collect();
+        v.push(format!("**Attack detected: yes.** {} window{}: {}.", ws.len(), if ws.len() == 1 { "" } else { "s" }, ws.join("; ")));
+    }
+    // 2. Departed? And the lead time.
+    let first_flag = r.attack_windows.first().map(|w| w.start_time_ns);
+    let lead = |dep: alc_core::TimeNs| match first_flag {
+        Some(f) if f <= dep => format!("; the first flag came **{:.2} s before** it", dep.secs_since(f)),
+        Some(f) => format!("; the first flag came {:.2} s **after** it", f.secs_since(dep)),
+        None => String::new(),
+    };
+    match &r.pipelines.logged {
+        Some(m) if m.lane_departure => {
+            let c = &m.criticality;
+            let dep = m.first_departure_time_ns.unwrap_or_default();
+            v.push(format!(
+                "**The car left its lane** at {}, |deviation| up to {} m (threshold {:.3} m), outside the lane for {} over {}{}.",
+                when(r, m.first_departure_time_ns),
+                of(m.max_abs_deviation_m, 3),
+                r.reference.departure_threshold_m,
+                opt_s(c.time_outside_lane_s, 2, " s"),
+                opt_s(c.distance_outside_lane_m, 1, " m"),
+                lead(dep)
+            ));
+        }
+        Some(m) => v.push(format!("**The car stayed in its lane** (max |deviation| {} m, threshold {:.3} m; min time to lane crossing {}).", of(m.max_abs_deviation_m, 3), r.reference.departure_threshold_m, opt_s(m.criticality.min_ttlc_s, 2, " s"))),
+        None => v.push("Whether the logged car left its lane cannot be said: no lane centre could be established for it.".into()),
+    }
+    if !r.pipelines.logged.as_ref().is_some_and(|m| m.lane_departure)
+        && let Some(op) = r.pipelines.replay(Pipeline::OPENPILOT).filter(|m| m.drive.lane_departure)
+    {
+        v.push(format!("The OpenPilot replay leaves the lane at {}{}.", when(r, op.drive.first_departure_time_ns), lead(op.drive.first_departure_time_ns.unwrap_or_default())));
+    }
+    // 3. Would the mitigations have prevented it?
+    if let Some(m) = r.pipelines.replay(Pipeline::MITIGATED) {
+        v.push(format!(
+            "The paper's mitigation (`mitigated`) **{}** have kept the car in its lane (max |deviation| {} m{}).",
+            if m.drive.lane_departure { "would not" } else { "would" },
+            of(m.drive.max_abs_deviation_m, 3),
+            m.drive.first_departure_time_ns.map_or_else(String::new, |t| format!(", leaves it at {}", when(r, Some(t))))
+        ));
+    }
+    if let Some(b) = &r.best_mitigation
+        && b.pipeline != Pipeline::MITIGATED
+    {
+        v.push(format!(
+            "The best pipeline, `{}` (beyond the paper), **would {}** (max |deviation| {:.3} m).",
+            b.pipeline,
+            if b.lane_departure { "not have kept it in the lane either" } else { "have kept it in the lane" },
+            b.max_abs_deviation_m
+        ));
+    }
+    // 4. Mitigations that never engaged, and why.
+    let idle: Vec<String> = r.pipelines.replays.iter().filter(|m| m.pipeline != Pipeline::OPENPILOT && m.low_confidence_frames == 0).map(|m| format!("`{}`", m.pipeline)).collect();
+    if !idle.is_empty() {
+        let mc = &r.config.mitigation;
+        let trigger = match mc.sigma_trigger_m {
+            Some(s) => format!("confidence < {:.2} or σ_total > {s:.2} m", mc.conf_threshold),
+            None => format!("confidence < {:.2}", mc.conf_threshold),
+        };
+        let lowest = r.perception.confidence.map_or_else(|| "–".into(), |s| format!("{:.3}", s.min));
+        let windows = if r.attack_windows.is_empty() {
+            "no attack window was flagged either".to_owned()
+        } else if mc.sigma_trigger_m.is_none() && r.attack_windows.iter().all(|w| w.min_confidence >= mc.conf_threshold) {
+            "the attack window opened on σ_total, which the mitigation does not watch (`--sigma-trigger-m` makes it)".to_owned()
+        } else {
+            "the replayed car re-perceived the frames from its own pose, where the trigger was not met".to_owned()
+        };
+        let one = if idle.len() == 1 { "it" } else { "they" };
+        v.push(format!(
+            "{} **never engaged**: {one} engage{} on {trigger}, which no frame {one} saw met (the lowest confidence of the logged frames is {lowest}); {windows}. A reduction near 0 % here means no mitigation took place, not that one failed.",
+            idle.join(", "),
+            if idle.len() == 1 { "s" } else { "" }
+        ));
+    }
+    // The per-pipeline criticality table.
+    let mut rows = Vec::new();
+    let row = |name: &str, m: &DriveMetrics| {
+        let c = &m.criticality;
+        vec![
+            format!("`{name}`"),
+            if m.max_abs_deviation_m.is_none() { "–".into() } else if m.lane_departure { "**no**".into() } else { "yes".into() },
+            rel(r, m.first_departure_time_ns),
+            of(m.max_abs_deviation_m, 3),
+            opt_s(c.min_ttlc_s, 2, ""),
+            opt_s(c.time_outside_lane_s, 2, ""),
+            opt_s(c.distance_outside_lane_m, 1, ""),
+            opt_s(c.max_abs_lateral_accel_mps2, 2, ""),
+            opt_s(c.max_abs_lateral_jerk_mps3, 1, ""),
+            opt_s(c.max_abs_steering_angle_rad.map(f64::to_degrees), 1, ""),
+            opt_s(c.max_abs_steering_rate_rps.map(f64::to_degrees), 1, ""),
+            of(m.min_speed_mps, 1),
+        ]
+    };
+    if let Some(m) = &r.pipelines.logged {
+        rows.push(row("logged", m));
+    }
+    for m in &r.pipelines.replays {
+        rows.push(row(m.pipeline.name(), &m.drive));
+    }
+    (v, rows)
+}
+
+/// The verdict table's header.
+pub const VERDICT_COLUMNS: [&str; 12] = [
+    "pipeline",
+    "stays in lane",
+    "first departure (s)",
+    "max |dev| (m)",
+    "min TTLC (s)",
+    "time outside (s)",
+    "distance outside (m)",
+    "max |a_lat| (m/s²)",
+    "max |jerk| (m/s³)",
+    "max |steering| (°)",
+    "max |steering rate| (°/s)",
+    "min speed (m/s)",
+];
+
+/// Every metric the report uses, defined.
+pub const GLOSSARY: [(&str, &str); 20] = [
+    ("confidence", "OpenPilot v0.6.6's `lr_prob` recomputed for the frame: l + r − l·r of the line probabilities after the planner's lane-distance modifiers. Low: the lanes are not believed."),
+    ("σ_data", "Data uncertainty: the lane model's own std outputs, mean of the left and right lines within 50 m (near) or over the whole look-ahead (full), m."),
+    ("σ_model", "Model uncertainty: the std of the lane positions over T Monte Carlo dropout passes, same ranges, m; unavailable (not zero) when the log carries none and no model was given."),
+    ("σ_total", "sqrt(σ_data² + σ_model²), m; σ_data alone when σ_model is unavailable."),
+    ("attack window", "A run of frames from the first whose confidence falls below the entry threshold (or whose σ_total exceeds its threshold, when set) until the confidence is back above the exit threshold; shorter runs are dropped, close ones merged."),
+    ("frame precision", "Of the frames inside attack windows, the share the ground truth marks as attacked (needs ground truth)."),
+    ("frame recall", "Of the frames the ground truth marks as attacked, the share inside attack windows."),
+    ("detection latency", "For each true attack interval, the time from its start to the start of the first window overlapping it, s (negative: flagged before it; missed: no window overlaps)."),
+    ("false window", "A window that overlaps no true attack interval."),
+    ("lead time", "From the first window's start to the car's first lane departure, s: how long a defence keyed on the detector had."),
+    ("deviation", "Signed lateral offset of the car's centre from the lane centre, m, + to the left; from the ground truth where logged, else from the lane centre rebuilt from frames outside attack windows."),
+    ("lane departure", "|deviation| above the departure threshold: half the lane width less half the vehicle's width (the wheels touch the line)."),
+    ("reduction", "How much smaller a pipeline's max |deviation| is than the OpenPilot replay's, %."),
+    ("TTLC", "Time to lane crossing, first order: (threshold − |d|) / |lateral velocity| while inside the lane and moving toward the line on that side, 0 outside the lane; the minimum over the frames inside the lane, s."),
+    ("time outside", "Total time with |deviation| above the threshold, s."),
+    ("distance outside", "Distance travelled while outside the lane, m."),
+    ("a_lat", "Lateral acceleration: speed × yaw rate (backward difference of the heading between frames), m/s²."),
+    ("jerk", "Lateral jerk: the backward difference of a_lat, m/s³."),
+    ("steering", "Steering-wheel angle (the plant's, in replays; the vehicle state's, logged) and its rate (backward difference), shown in degrees."),
+    ("replay", "The drive re-run closed loop from the logged start with a pipeline's stack: each step re-perceives the logged frame from the replayed pose, plans, controls and moves the vehicle model."),
+];
+
+/// How the report is reproduced: the output directory and which outputs were written.
+#[derive(Debug, Clone)]
+pub struct Reproduce {
+    pub dir: std::path::PathBuf,
+    pub opts: crate::OutputOptions,
+}
+
+impl Reproduce {
+    /// The command line that rewrites this directory byte for byte (with `config.toml`, which
+    /// holds the whole configuration, written beside the report).
+    pub fn command(&self, input: &str) -> String {
+        let quote = |s: &str| if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c)) { s.to_owned() } else { format!("'{}'", s.replace('\'', "'\\''")) };
+        let dir = self.dir.to_string_lossy();
+        let mut cmd = format!("alc-forensics analyze {} --config {} -o {}", quote(input), quote(&format!("{}/config.toml", dir.trim_end_matches('/'))), quote(&dir));
+        let o = &self.opts;
+        for (on, flag) in [(o.plots, "--no-plots"), (o.parquet, "--no-parquet"), (o.html, "--no-html")] {
+            if !on {
+                cmd.push(' ');
+                cmd.push_str(flag);
+            }
+        }
+        match o.annotated {
+            None => cmd.push_str(" --no-annotated-mcap"),
+            Some(crate::AnnotatedMcap::WithoutImages) => cmd.push_str(" --annotated-mcap without-images"),
+            Some(crate::AnnotatedMcap::Full) => {}
+        }
+        cmd
+    }
+}
+
 /// One-line verdict of a pipeline.
 fn verdict(r: &Report, m: &DriveMetrics) -> String {
     let dev = of(m.max_abs_deviation_m, 3);
@@ -112,11 +337,16 @@ fn pipeline_rows(r: &Report) -> Vec<Vec<String>> {
 }
 
 /// The report document; `plots` are referenced as `plots/<file>`.
-pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
+pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
     let r = &a.report;
     let file = std::path::Path::new(&r.input.path).file_name().map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
     let mut d = Doc::new(format!("ALC forensic report: {file}"));
     d.p(format!("{} · report format {} · every time is seconds from the first perception frame's stamp unless marked ns.", r.tool, r.report_version));
+    d.h(2, "Verdict");
+    let (lines, rows) = verdict_block(r);
+    d.list(lines);
+    d.table(&VERDICT_COLUMNS, rows);
+    d.p("Every metric is defined in the glossary at the end; the command that reproduces this report is below it.");
     d.h(2, "Findings");
     d.list(findings(r));
     for n in &r.notes {
@@ -258,8 +488,15 @@ pub fn report_doc(a: &Analysis, plots: &[Plot]) -> Doc {
     }
 
     d.h(2, "Configuration");
-    d.p("As TOML: save it as a file and pass it to `analyze --config` to run the same analysis again.");
+    d.p("As TOML (also written as `config.toml` beside this report): pass it to `analyze --config` to run the same analysis again.");
     d.blocks.push(Block::Code(r.config.to_toml().unwrap_or_else(|e| format!("(the configuration cannot be written as TOML: {e})"))));
+
+    d.h(2, "Glossary");
+    d.table(&["term", "definition"], GLOSSARY.iter().map(|(t, def)| vec![(*t).to_owned(), (*def).to_owned()]).collect());
+
+    d.h(2, "Reproduce");
+    d.p(format!("From the directory the analysis ran in, with {} (same input, sha256 `{}`), this command rewrites every file of this report byte for byte:", r.tool, r.input.sha256));
+    d.blocks.push(Block::Code(reproduce.command(&r.input.path) + "\n"));
     d
 }
 
@@ -310,5 +547,30 @@ fn neural_section(d: &mut Doc, r: &Report, n: &alc_analyze::NeuralReport) {
             of(n.image_vs_geometric_benign_max_diff_m, 3),
             of(n.image_vs_geometric_benign_mean_diff_m, 3)
         ));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alc_core::TimeNs;
+
+    #[test]
+    fn utc_times_of_the_epoch_clock() {
+        // 1,700,000,000 s after the epoch is 2023-11-14 22:13:20 UTC; leap days and the
+        // century rules: 2000-02-29 and 2100-03-01.
+        assert_eq!(iso_utc(TimeNs(1_700_000_000_123_456_789)).as_deref(), Some("2023-11-14T22:13:20.123Z"));
+        assert_eq!(iso_utc(TimeNs(951_782_400 * 1_000_000_000)).as_deref(), Some("2000-02-29T00:00:00.000Z"));
+        assert_eq!(iso_utc(TimeNs(4_107_542_400 * 1_000_000_000)).as_deref(), Some("2100-03-01T00:00:00.000Z"));
+        // A boot clock (OpenPilot's logMonoTime) is not a date.
+        assert_eq!(iso_utc(TimeNs(3_600 * 1_000_000_000)), None);
+    }
+
+    #[test]
+    fn the_reproduce_command_names_every_output_choice() {
+        let all = Reproduce { dir: "out/run 1".into(), opts: crate::OutputOptions::default() };
+        assert_eq!(all.command("logs/a.mcap"), "alc-forensics analyze logs/a.mcap --config 'out/run 1/config.toml' -o 'out/run 1'");
+        let lean = Reproduce { dir: "o".into(), opts: crate::OutputOptions { plots: false, html: false, annotated: Some(crate::AnnotatedMcap::WithoutImages), ..Default::default() } };
+        assert_eq!(lean.command("it's.mcap"), "alc-forensics analyze 'it'\\''s.mcap' --config o/config.toml -o o --no-plots --no-html --annotated-mcap without-images");
     }
 }

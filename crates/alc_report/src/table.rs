@@ -73,6 +73,9 @@ pub const FRAME_COLUMNS: &[ColumnDoc] = &[
     col("logged_deviation_m", F64, "m", true, "Logged signed offset from the lane centre (+left): ground truth, else from the reconstructed centre."),
     col("logged_speed_mps", F64, "m/s", true, "Logged speed."),
     col("logged_steer_cmd_rad", F64, "rad", true, "Logged steering-wheel angle command."),
+    col("logged_steer_angle_rad", F64, "rad", true, "Logged steering-wheel angle (vehicle state)."),
+    col("logged_ttlc_s", F64, "s", true, "Logged drive's time to lane crossing: (D − |d|)/|v_lat| while inside the lane and approaching a line, 0 outside it; null while not approaching (docs/metrics.md)."),
+    col("logged_lateral_accel_mps2", F64, "m/s²", true, "Logged drive's lateral acceleration, speed × yaw rate (backward difference of the heading)."),
 ];
 
 /// The columns repeated for each replayed pipeline, named `<pipeline>.<column>` with the
@@ -89,6 +92,8 @@ pub const PIPELINE_COLUMNS: &[ColumnDoc] = &[
     col("{pipeline}.desired_y10_m", F64, "m", true, "The desired path's lateral offset 10 m ahead in the replayed ego frame."),
     col("{pipeline}.desired_y30_m", F64, "m", true, "The desired path's lateral offset 30 m ahead."),
     col("{pipeline}.used_frame", U32, "", true, "Index of the logged frame the replay re-perceived at this step."),
+    col("{pipeline}.ttlc_s", F64, "s", true, "Replayed time to lane crossing (as `logged_ttlc_s`)."),
+    col("{pipeline}.lateral_accel_mps2", F64, "m/s²", true, "Replayed lateral acceleration (as `logged_lateral_accel_mps2`)."),
 ];
 
 /// A pipeline's column: `<pipeline>.<suffix>`.
@@ -130,6 +135,9 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
         Column::new("logged_deviation_m".into(), opt_series(rows, |r| r.logged_deviation_m)),
         Column::new("logged_speed_mps".into(), opt_series(rows, |r| r.logged_speed_mps)),
         Column::new("logged_steer_cmd_rad".into(), opt_series(rows, |r| r.logged_steer_cmd_rad)),
+        Column::new("logged_steer_angle_rad".into(), opt_series(rows, |r| r.logged_steer_angle_rad)),
+        Column::new("logged_ttlc_s".into(), opt_series(rows, |r| r.logged_criticality.ttlc_s)),
+        Column::new("logged_lateral_accel_mps2".into(), opt_series(rows, |r| r.logged_criticality.lateral_accel_mps2)),
     ];
     for (p, &pipeline) in a.pipelines.iter().enumerate() {
         let pr = |f: fn(&PipelineRow) -> f64| -> Vec<Option<f64>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f).filter(|v| v.is_finite())).collect() };
@@ -147,6 +155,8 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
             Column::new(named("desired_y10_m"), pr(|s| s.desired_y_m[0])),
             Column::new(named("desired_y30_m"), pr(|s| s.desired_y_m[1])),
             Column::new(named("used_frame"), rows.iter().map(|r| r.pipelines[p].as_ref().map(|s| s.used_frame as u32)).collect::<Vec<Option<u32>>>()),
+            Column::new(named("ttlc_s"), rows.iter().map(|r| r.pipelines[p].as_ref().and_then(|s| s.criticality.ttlc_s)).collect::<Vec<Option<f64>>>()),
+            Column::new(named("lateral_accel_mps2"), rows.iter().map(|r| r.pipelines[p].as_ref().and_then(|s| s.criticality.lateral_accel_mps2)).collect::<Vec<Option<f64>>>()),
         ]);
     }
     Ok(DataFrame::new(rows.len(), cols)?)

@@ -82,6 +82,23 @@ fn outputs_are_complete_consistent_and_deterministic() {
         assert!(close(max_abs(&format!("{}.deviation_m", m.pipeline)), m.drive.max_abs_deviation_m), "{}", m.pipeline);
     }
     assert!(names.contains(&"hold-best.deviation_m".to_owned()));
+    // The per-frame criticality columns carry the report's figures: the smallest TTLC over
+    // the frames inside the lane, and the frames outside it (20 Hz frames, 0.05 s each).
+    let opt = |col: &str| -> Vec<Option<f64>> {
+        let ca = df.column(col).expect("column").f64().expect("f64").clone();
+        (0..ca.len()).map(|i| ca.get(i)).collect()
+    };
+    let threshold = a.report.reference.departure_threshold_m;
+    for m in &r.replays {
+        let (ttlc, dev) = (opt(&format!("{}.ttlc_s", m.pipeline)), opt(&format!("{}.deviation_m", m.pipeline)));
+        let inside_min = ttlc.iter().zip(&dev).filter_map(|(t, d)| t.filter(|_| d.is_some_and(|d| d.abs() <= threshold))).fold(None, |acc: Option<f64>, t| Some(acc.map_or(t, |a| a.min(t))));
+        assert_eq!(inside_min, m.drive.criticality.min_ttlc_s, "{}", m.pipeline);
+        let outside = dev.iter().skip(1).filter(|d| d.is_some_and(|d| d.abs() > threshold)).count() as f64 * 0.05;
+        assert!((outside - m.drive.criticality.time_outside_lane_s.expect("a centre")).abs() < 1e-6, "{}: {outside}", m.pipeline);
+        assert_eq!(m.drive.lane_departure, outside > 0.0);
+        let accel = opt(&format!("{}.lateral_accel_mps2", m.pipeline)).into_iter().flatten().map(f64::abs).fold(0.0, f64::max);
+        assert!((accel - m.drive.criticality.max_abs_lateral_accel_mps2.expect("moves")).abs() < 1e-12);
+    }
     assert!(close(max_abs("logged_deviation_m"), r.logged.as_ref().and_then(|m| m.max_abs_deviation_m)));
     let min_conf = floats("confidence").into_iter().fold(1.0, f64::min);
     assert!((min_conf - a.report.perception.confidence.expect("stats").min).abs() < 1e-12);
@@ -113,7 +130,12 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let dir2 = tempfile::tempdir().expect("tempdir");
     write_outputs(&again, dir2.path(), OutputOptions::default()).expect("writes");
     assert_eq!(report_json(&again.report).expect("json"), text);
-    for f in ["report.md", "report.html", "frames.parquet", "plots/deviation.png", "plots/bounded_lanes.png", "annotated.mcap"] {
+    // The reports name their own directory in the reproduce command; otherwise the same.
+    for f in ["report.md", "report.html"] {
+        let text = |d: &Path| std::fs::read_to_string(d.join(f)).expect("reads").replace(&d.to_string_lossy().into_owned(), "DIR");
+        assert_eq!(text(dir.path()), text(dir2.path()), "{f} differs between runs");
+    }
+    for f in ["config.toml", "frames.parquet", "plots/deviation.png", "plots/bounded_lanes.png", "annotated.mcap"] {
         assert!(std::fs::read(dir.path().join(f)).expect("reads") == std::fs::read(dir2.path().join(f)).expect("reads"), "{f} differs between runs");
     }
 }
