@@ -24,18 +24,24 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Show what a drive log (MCAP, ROS 1 bag, ROS 2 bag directory) contains.
+    #[command(after_long_help = "Examples:\n  alc-forensics inspect fixtures/sim/straight-drp-left.mcap\n  alc-forensics inspect ../shared/data/ros2_bag --json | jq .streams\n  alc-forensics inspect route.mcap --profile openpilot\n\nExit codes: 0 read (any damage is in the diagnostics), 2 not a readable log, 3 internal error.")]
     Inspect(InspectArgs),
     /// Analyse a drive log: per-frame confidence and uncertainty, attack windows, closed-loop
     /// counterfactual replays (OpenPilot, the paper's mitigation, variants); write the report.
+    #[command(after_long_help = "Examples:\n  alc-forensics analyze fixtures/sim/straight-drp-left.mcap -o out/run\n  alc-forensics analyze drive.mcap -o out/run --variants hold-best --no-html --json\n  alc-forensics analyze neural.mcap --model fixtures/model/lane_mlp.onnx --enter-sigma-m 0.23 --sigma-trigger-m 0.23 -o out/neural\n  alc-forensics analyze drive.mcap --config out/run/config.toml -o out/run   # reproduce a report\n\nExit codes: 0 analysed, 2 usage error or unreadable input, 3 internal error.")]
     Analyze(AnalyzeArgs),
     /// Analyse many logs in parallel for CI: per-log reports, a summary, JUnit, a pass/fail policy.
+    #[command(after_long_help = "Examples:\n  alc-forensics audit fixtures/sim -o out/audit --junit out/audit/junit.xml --fail-on attack\n  alc-forensics audit 'logs/**/*.mcap' -o out/audit --fail-on mitigated-departure --policy-pipeline hold-best\n  alc-forensics audit logs -o out/audit --fail-if 'ttlc<1.0' --fail-if 'mitigated.lateral-accel>3'\n\nExit codes: 0 every log read and none failed, 1 a log failed the policy, 4 a log unreadable or damaged, 5 both, 2 usage error.")]
     Audit(AuditArgs),
     /// Simulate a drive with any pipeline's stack in the loop and write it as a log.
+    #[command(after_long_help = "Examples:\n  alc-forensics simulate -o benign.mcap\n  alc-forensics simulate --attack drp --attack-side left --patch-start-m 40 -o attacked.mcap\n  alc-forensics simulate --stack hold-best --attack drp -o defended.mcap\n  alc-forensics simulate --perception neural --model fixtures/model/lane_mlp.onnx --attack drp --patch-start-m 150 --duration-s 12 -o neural.mcap")]
     Simulate(SimulateArgs),
     /// Print an analysis configuration as TOML (for `analyze --config`): the defaults, or the
     /// configuration a report was made with.
+    #[command(after_long_help = "Examples:\n  alc-forensics config > analysis.toml\n  alc-forensics config --from-report out/run/report.json > same.toml")]
     Config(ConfigArgs),
     /// Print a shell completion script.
+    #[command(after_long_help = "Examples:\n  alc-forensics completions bash > ~/.local/share/bash-completion/completions/alc-forensics\n  alc-forensics completions zsh > ~/.zfunc/_alc-forensics\n  alc-forensics completions fish > ~/.config/fish/completions/alc-forensics.fish")]
     Completions(CompletionsArgs),
 }
 
@@ -622,6 +628,34 @@ mod tests {
         assert!(help.contains("hold-best") && help.contains("beyond the paper"), "the pipeline names are listed");
         let help = cmd.find_subcommand_mut("simulate").expect("simulate").render_long_help().to_string();
         assert!(help.contains(&format!("[default: {}]", alc_sim::SimConfig::default().duration_s)), "{help}");
+    }
+
+    /// Every argument of every command, with its command path, and whether it has help text.
+    fn undocumented(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
+        for a in cmd.get_arguments() {
+            let id = a.get_id().as_str();
+            if matches!(id, "help" | "version") {
+                continue;
+            }
+            if a.get_help().is_none_or(|h| h.to_string().trim().is_empty()) {
+                out.push(format!("{path} --{}", a.get_long().unwrap_or(id)));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            undocumented(sub, &format!("{path} {}", sub.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn every_flag_has_help_text_and_every_command_examples() {
+        let cmd = command();
+        let mut missing = Vec::new();
+        undocumented(&cmd, "alc-forensics", &mut missing);
+        assert!(missing.is_empty(), "arguments without help: {missing:?}");
+        for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
+            let examples = sub.get_after_long_help().map(|h| h.to_string()).unwrap_or_default();
+            assert!(examples.contains("Examples:") && examples.contains(&format!("alc-forensics {}", sub.get_name())), "`{}` has no examples in --help", sub.get_name());
+        }
     }
 
     #[test]
