@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates the example reports in reports/: one folder per bundled fixture (report.md,
 # report.json, plots/*.png) with the audit summary (summary.md, summary.json, summary.parquet),
+# reports/example (the attacked drive with every output but annotated.mcap: report.html and
+# frames.parquet to open without building),
 # and the neural examples of fixtures/neural-examples.json: drives simulated with neural
 # perception on rendered frames (the hand-made patch texture, an optimised patch; their logs are
 # generated into fixtures/generated/, not committed), analysed with the committed lane model.
@@ -13,6 +15,8 @@ bin="${CARGO_TARGET_DIR:-target}/debug/alc-forensics"
 rm -rf reports
 # Report only (no --fail-on): the exit code is 0 when every fixture was read.
 "$bin" audit fixtures/sim/*.mcap -o reports --no-html --no-parquet --no-annotated-mcap --quiet
+# One complete example a reader opens without building (report.html, frames.parquet, plots).
+"$bin" analyze fixtures/sim/straight-drp-left.mcap -o reports/example --no-annotated-mcap --quiet
 # The neural examples, as fixtures/neural-examples.json lists them.
 mkdir -p fixtures/generated
 python3 - "$bin" <<'PY'

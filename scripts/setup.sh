@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up everything the tests need, idempotently: the Python venv with the pinned interop
-# writers in .venv/, and ONNX Runtime (the onnxruntime wheel carries libonnxruntime.so, which
+# writers in .venv/, headless Chromium (apt, when absent), and ONNX Runtime (the onnxruntime wheel carries libonnxruntime.so, which
 # alc_perceive finds in .venv at run time). Safe to run repeatedly; a no-op when the pins have not changed.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,6 +16,13 @@ if [[ ! -s "$fox" ]]; then
   (cd "$tmp" && npm pack --silent @foxglove/schemas@2.1.0 >/dev/null && tar xzf foxglove-schemas-2.1.0.tgz)
   node -e 'process.stdout.write(JSON.stringify(require(process.argv[1])))' "$tmp/package/dist/jsonschema/index.js" > "$fox.tmp" && mv "$fox.tmp" "$fox"
   rm -rf "$tmp"
+fi
+# Headless Chromium (Debian's `chromium`) for the browser test of report.html.
+if ! command -v chromium >/dev/null 2>&1 && [[ -z "${ALC_CHROMIUM:-}" ]]; then
+  sudo=""
+  [[ "$(id -u)" != 0 ]] && sudo="sudo"
+  echo "setup: installing Debian's chromium for the browser test" >&2
+  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq chromium >/dev/null
 fi
 if [[ -x "$venv/bin/python" && -f "$stamp" && "$(cat "$stamp")" == "$want" ]]; then
   exit 0

@@ -27,7 +27,11 @@ fn files(root: &Path) -> Vec<PathBuf> {
 
 #[test]
 fn example_reports_match_their_generator() {
-    let out = scratch("reports").join("reports");
+    // Run where `reports/…` is a relative path, as the script does (the reports name their
+    // output directory in their reproduce command): a scratch root with `fixtures` linked in.
+    let root = scratch("reports");
+    std::os::unix::fs::symlink(repo_root().join("fixtures"), root.join("fixtures")).expect("links fixtures");
+    let out = root.join("reports");
     let mut fixtures: Vec<String> = std::fs::read_dir(repo_root().join("fixtures/sim"))
         .expect("fixtures")
         .filter_map(Result::ok)
@@ -36,7 +40,10 @@ fn example_reports_match_their_generator() {
         .map(|p| format!("fixtures/sim/{}", p.file_name().expect("name").to_string_lossy()))
         .collect();
     fixtures.sort();
-    let o = bin().current_dir(repo_root()).arg("audit").args(&fixtures).args(["-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
+    let o = bin().current_dir(&root).arg("audit").args(&fixtures).args(["-o", "reports", "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The complete example a reader opens without building: HTML, Parquet, plots.
+    let o = bin().current_dir(&root).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "-o", "reports/example", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The neural examples (fixtures/neural-examples.json, as scripts/regen-reports.sh runs
     // them); their logs are generated.
@@ -49,9 +56,9 @@ fn example_reports_match_their_generator() {
     for e in examples {
         let name = e["name"].as_str().expect("a name");
         let log = format!("fixtures/generated/{name}.mcap");
-        let o = bin().current_dir(repo_root()).arg("simulate").args(args(&e["simulate"])).args(["-o", &log]).output().expect("runs");
+        let o = bin().current_dir(&root).arg("simulate").args(args(&e["simulate"])).args(["-o", &log]).output().expect("runs");
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
-        let o = bin().current_dir(repo_root()).args(["analyze", &log]).args(args(&e["analyze"])).args(["-o", out.join(name).to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
+        let o = bin().current_dir(&root).args(["analyze", &log]).args(args(&e["analyze"])).args(["-o", &format!("reports/{name}"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
     }
     let committed = repo_root().join("reports");

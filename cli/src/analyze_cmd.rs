@@ -180,21 +180,22 @@ fn show_progress(quiet: bool) -> bool {
 
 /// The machine summary of one analysis (`analyze --json`).
 fn json_summary(r: &Report, out: &std::path::Path, files: &[std::path::PathBuf], wall_s: f64) -> serde_json::Value {
-    serde_json::json!({
-        "log": r.input.path,
-        "output_dir": out.display().to_string(),
-        "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
-        "frames": r.perception.frames,
-        "attack_windows": r.attack_windows,
-        "detection": r.detection,
-        "pipelines": r.pipelines,
-        "deviation_reduction_pct": r.deviation_reduction_pct,
-        "best_mitigation": r.best_mitigation,
-        "missing_streams": r.missing_streams,
-        "diagnostics": r.diagnostics.iter().map(|d| d.count).sum::<u64>(),
-        "notes": r.notes,
-        "wall_s": wall_s,
-    })
+    let s = alc_report::contract::AnalyzeSummary {
+        log: r.input.path.clone(),
+        output_dir: out.display().to_string(),
+        files: files.iter().map(|f| f.display().to_string()).collect(),
+        frames: r.perception.frames,
+        attack_windows: r.attack_windows.clone(),
+        detection: r.detection.clone(),
+        pipelines: r.pipelines.clone(),
+        deviation_reduction_pct: r.deviation_reduction_pct,
+        best_mitigation: r.best_mitigation.clone(),
+        missing_streams: r.missing_streams.clone(),
+        diagnostics: r.diagnostics.iter().map(|d| d.count).sum(),
+        notes: r.notes.clone(),
+        wall_s,
+    };
+    alc_report::contract::to_contract(alc_report::contract::ANALYZE_SUMMARY, serde_json::to_value(s).unwrap_or_default(), r.input.start_time_ns.map(|t| t.0))
 }
 
 /// `--print-config`: the effective configuration as TOML.
@@ -333,7 +334,8 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer(&mut out, &summary).context("writing the summary")?;
+        let v = alc_report::contract::to_contract(alc_report::contract::AUDIT_SUMMARY, serde_json::to_value(&summary).context("writing the summary")?, None);
+        serde_json::to_writer(&mut out, &v).context("writing the summary")?;
         writeln!(out).context("writing the summary")?;
     } else {
         for c in &summary.cases {

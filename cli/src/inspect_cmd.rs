@@ -11,7 +11,9 @@ pub fn run(args: &InspectArgs) -> Result<u8, Failure> {
     let report = inspect(&args.log, &topics).map_err(Failure::input)?;
     let mut out = std::io::stdout().lock();
     if args.json {
-        serde_json::to_writer_pretty(&mut out, &report).context("writing JSON")?;
+        let v = serde_json::to_value(&report).context("writing JSON")?;
+        let v = alc_report::contract::to_contract(alc_report::contract::INSPECT, v, report.start_time_ns.map(|t| t.0));
+        serde_json::to_writer_pretty(&mut out, &v).context("writing JSON")?;
         writeln!(out).context("writing JSON")?;
     } else {
         write_human(&mut out, &report).context("writing the summary")?;

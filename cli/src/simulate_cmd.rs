@@ -155,17 +155,18 @@ pub fn run(a: &SimulateArgs) -> Result<u8, Failure> {
         other => Failure::input(other),
     })?;
     let rel = |t: alc_core::TimeNs| t.secs_since(T0);
-    let report = serde_json::json!({
-        "output": a.output.display().to_string(),
-        "stack": cfg.stack.name(),
-        "frames": summary.frames,
-        "max_abs_offset_m": summary.max_abs_offset_m,
-        "offset_at_max_m": summary.offset_at_max_m,
-        "time_of_max_s": rel(summary.time_of_max),
-        "attack_onset_s": summary.attack_onset.map(rel),
-        "first_departure_s": summary.first_departure.map(rel),
-        "mpc_failures": summary.mpc_failures,
-    });
+    let report = alc_report::contract::SimulateSummary {
+        output: a.output.display().to_string(),
+        stack: cfg.stack.name().to_owned(),
+        frames: summary.frames as u64,
+        max_abs_offset_m: summary.max_abs_offset_m,
+        offset_at_max_m: summary.offset_at_max_m,
+        time_of_max_s: rel(summary.time_of_max),
+        attack_onset_s: summary.attack_onset.map(rel),
+        first_departure_s: summary.first_departure.map(rel),
+        mpc_failures: summary.mpc_failures as u64,
+    };
+    let report = alc_report::contract::to_contract(alc_report::contract::SIMULATE_SUMMARY, serde_json::to_value(&report).context("summary")?, None);
     let mut out = std::io::stdout().lock();
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&report).context("summary")?).context("writing the summary")?;

@@ -11,8 +11,10 @@ pub struct DetectionMetrics {
     pub frames: u64,
     pub attack_frames: u64,
     /// Of the frames inside windows, the share the attack was acting on.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub frame_precision: Option<f64>,
     /// Of the frames the attack acted on, the share inside windows.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub frame_recall: Option<f64>,
     /// The true attack intervals (`attack_active` runs).
     pub true_attack_intervals: Vec<(TimeNs, TimeNs)>,

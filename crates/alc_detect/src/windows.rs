@@ -13,8 +13,10 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
     /// A window opens below this confidence.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub enter_confidence: f64,
     /// An open window closes above this confidence (hysteresis).
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub exit_confidence: f64,
     /// Also open a window when the near-range total std exceeds this (m); `None`: confidence only.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -42,6 +44,7 @@ pub struct AttackWindow {
     pub frames: u64,
     /// Distance travelled during the window (from the logged pose track or speed), m.
     pub distance_m: f64,
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub min_confidence: f64,
     /// Largest near-range total std in the window, m.
     pub peak_sigma_total_m: f64,

@@ -11,7 +11,7 @@ use std::ops::ControlFlow;
 use std::path::Path;
 
 /// The `inspect --json` document.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct InspectReport {
     pub format: LogFormat,
     pub path: String,
@@ -29,7 +29,7 @@ pub struct InspectReport {
     pub diagnostics: Vec<Diagnostic>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct TopicSummary {
     pub name: String,
     #[serde(rename = "type")]
@@ -43,7 +43,7 @@ pub struct TopicSummary {
     pub last_time_ns: Option<TimeNs>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct StreamInfo {
     pub stream: StreamKind,
     pub topic: String,

@@ -148,6 +148,7 @@ pub struct PlanContext {
 #[serde(default, deny_unknown_fields)]
 pub struct MitigationConfig {
     /// The mitigation engages below this confidence.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub conf_threshold: f64,
     /// It also engages when the frame's near-range σ_total exceeds this, m; `off` (`None`):
     /// on the confidence alone. Its value belongs to the perception it watches: for the

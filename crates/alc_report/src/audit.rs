@@ -15,7 +15,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 /// What makes a log fail the audit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum FailOn {
     /// An attack window was flagged.
@@ -182,7 +182,7 @@ impl AuditOptions {
 }
 
 /// One log's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AuditCase {
     pub log: String,
     /// Its output folder, relative to the audit's output directory (`null` when the log could
@@ -191,8 +191,10 @@ pub struct AuditCase {
     /// `ok`, `fail` (policy) or `error`: unreadable or not analysable, or damaged (truncated,
     /// corrupt, checksum mismatch, messages lost) — a damaged log is still analysed as far as
     /// it can be read, its outputs written and its metrics listed.
+    #[schemars(regex(pattern = r"^(ok|fail|error)$"))]
     pub status: String,
     /// `unreadable` or `damaged`, with `error`.
+    #[schemars(regex(pattern = r"^(unreadable|damaged)$"))]
     pub error_kind: Option<String>,
     pub error: Option<String>,
     /// Why the policy failed the log.
@@ -218,7 +220,7 @@ pub struct AuditCase {
 }
 
 /// The whole audit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AuditSummary {
     pub tool: String,
     pub fail_on: Vec<FailOn>,
@@ -625,9 +627,9 @@ pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, Repor
     let mut files = Vec::new();
     let pq = out.join("summary.parquet");
     let mut df = summary_dataframe(s)?;
-    crate::table::write_parquet(&mut df, &pq)?;
+    crate::table::write_parquet(&mut df, &pq, vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))])?;
     files.push(pq);
-    for (name, text) in [("summary.md", summary_doc(s).markdown()), ("summary.json", serde_json::to_string_pretty(s)? + "\n")] {
+    for (name, text) in [("summary.md", summary_doc(s).markdown()), ("summary.json", crate::contract::to_string_pretty(crate::contract::AUDIT_SUMMARY, serde_json::to_value(s)?, None))] {
         let p = out.join(name);
         std::fs::write(&p, text).map_err(|e| ReportError::io(&p, e))?;
         files.push(p);

@@ -12,6 +12,7 @@
 
 pub mod annotated;
 pub mod audit;
+pub mod contract;
 pub mod doc;
 mod error;
 pub mod plots;
@@ -48,15 +49,15 @@ pub struct Written {
     pub files: Vec<PathBuf>,
 }
 
-/// `report.json` as written: pretty JSON with a trailing newline.
+/// `report.json` as written: pretty JSON with a trailing newline, under its contract
+/// ([`contract`]: format name and version, seconds beside nanoseconds, floats without noise).
 pub fn report_json(report: &Report) -> Result<String, ReportError> {
-    Ok(serde_json::to_string_pretty(report)? + "\n")
+    Ok(contract::to_string_pretty(contract::REPORT, serde_json::to_value(report)?, report.input.start_time_ns.map(|t| t.0)))
 }
 
-/// The JSON Schema of `report.json`, generated from the Rust types.
+/// The JSON Schema of `report.json`, generated from the Rust types and closed.
 pub fn report_schema() -> String {
-    let schema = schemars::schema_for!(Report);
-    serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n"
+    contract::schema_of(contract::REPORT)
 }
 
 fn write(path: &Path, bytes: &[u8], written: &mut Written) -> Result<(), ReportError> {
@@ -76,7 +77,7 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     if opts.parquet {
         let path = dir.join("frames.parquet");
         let mut df = table::frames_dataframe(a)?;
-        table::write_parquet(&mut df, &path)?;
+        table::write_parquet(&mut df, &path, table::frames_metadata(a))?;
         written.files.push(path);
     }
     let plots = if opts.plots { plots::render_all(a)? } else { Vec::new() };

@@ -1,5 +1,14 @@
 //! The report's plots (plotters, bitmap backend, DejaVu Sans embedded so the output does not
 //! depend on the machine's fonts), encoded as PNG in memory.
+//!
+//! Drawn for an assessor: the ground-truth attack interval as a full-height band and the
+//! flagged windows shaded in every time plot; every threshold the analysis used drawn (window
+//! entry and exit, the mitigation's trigger, σ thresholds, the departure lines); a vertical
+//! marker at each drawn pipeline's first departure; the Okabe–Ito colour-blind-safe palette
+//! with a distinct dash pattern per pipeline; legends in a panel beside the data, never over
+//! it; text of at least 16 px; a footer with the log's name, its sha256 prefix and the tool
+//! version, repeated in the PNG's text chunks. What each plot drew (bands, thresholds,
+//! markers) is returned with it as [`PlotNotes`], for the tests and for readers of the code.
 
 use crate::error::ReportError;
 use alc_analyze::{Analysis, Pipeline};
@@ -18,29 +27,75 @@ pub struct PlotSpec {
     pub title: &'static str,
 }
 
-pub const CONFIDENCE: PlotSpec = PlotSpec { file: "confidence.png", width: 1200, height: 500, title: "Perception confidence over time, attack windows shaded" };
-pub const UNCERTAINTY_TIME: PlotSpec = PlotSpec { file: "uncertainty_time.png", width: 1200, height: 500, title: "σ_data, σ_model and σ_total (near range) over time" };
-pub const UNCERTAINTY_DISTANCE: PlotSpec = PlotSpec { file: "uncertainty_distance.png", width: 1000, height: 600, title: "Uncertainty vs look-ahead distance: outside windows, in attack windows, attacked frames (ground truth)" };
-pub const BOUNDED_LANES: PlotSpec = PlotSpec { file: "bounded_lanes.png", width: 1000, height: 700, title: "Uncertainty-bounded lanes vs the original prediction at the least confident frame" };
-pub const DEVIATION: PlotSpec = PlotSpec { file: "deviation.png", width: 1200, height: 600, title: "Lateral deviation from the lane centre vs distance" };
-pub const TRAJECTORY: PlotSpec = PlotSpec { file: "trajectory.png", width: 1200, height: 700, title: "Bird's-eye view of the trajectories" };
+pub const CONFIDENCE: PlotSpec = PlotSpec { file: "confidence.png", width: 1400, height: 560, title: "Perception confidence over time" };
+pub const UNCERTAINTY_TIME: PlotSpec = PlotSpec { file: "uncertainty_time.png", width: 1400, height: 560, title: "σ_data, σ_model and σ_total (near range) over time" };
+pub const UNCERTAINTY_DISTANCE: PlotSpec = PlotSpec { file: "uncertainty_distance.png", width: 1400, height: 640, title: "Uncertainty vs look-ahead distance" };
+pub const BOUNDED_LANES: PlotSpec = PlotSpec { file: "bounded_lanes.png", width: 1400, height: 720, title: "Uncertainty-bounded lanes vs the original prediction at the least confident frame" };
+pub const DEVIATION: PlotSpec = PlotSpec { file: "deviation.png", width: 1400, height: 820, title: "Lateral deviation from the lane centre" };
+pub const TRAJECTORY: PlotSpec = PlotSpec { file: "trajectory.png", width: 1400, height: 720, title: "Bird's-eye view of the trajectories" };
 
 /// Every plot, in report order.
 pub const ALL: [PlotSpec; 6] = [CONFIDENCE, UNCERTAINTY_TIME, UNCERTAINTY_DISTANCE, BOUNDED_LANES, DEVIATION, TRAJECTORY];
+
+/// Smallest text on any plot, px.
+pub const MIN_TEXT_PX: u32 = 16;
+/// Width of the legend panel right of the data, px.
+pub const LEGEND_PANEL_PX: u32 = 360;
+
+/// A shaded time interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// `ground truth attack` or `attack window`.
+    pub what: &'static str,
+    pub from_s: f64,
+    pub to_s: f64,
+    /// Spans the plot's whole height.
+    pub full_height: bool,
+}
+
+/// What a plot drew, beyond its data lines.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlotNotes {
+    /// Shaded intervals, seconds since the first frame.
+    pub bands: Vec<Band>,
+    /// Horizontal threshold lines: label, value (in the y unit).
+    pub thresholds: Vec<(String, f64)>,
+    /// Vertical markers: label (`first departure: <pipeline>`), time in s.
+    pub markers: Vec<(String, f64)>,
+    /// The legend entries, in the panel beside the data.
+    pub legend: Vec<String>,
+    /// The x axis: `time (s)`, `distance (m)`, …
+    pub x_axis: Vec<&'static str>,
+    /// The smallest font size used, px.
+    pub min_font_px: u32,
+    /// The footer's provenance line (also in the PNG's text chunks).
+    pub footer: String,
+}
 
 /// A rendered plot.
 #[derive(Debug, Clone)]
 pub struct Plot {
     pub spec: PlotSpec,
     pub png: Vec<u8>,
+    pub notes: PlotNotes,
 }
 
 const FONT: &str = "sans-serif";
-const WINDOW_FILL: RGBAColor = RGBAColor(220, 40, 40, 0.15);
-const TRUTH_FILL: RGBAColor = RGBAColor(120, 120, 120, 0.18);
-const ORANGE: RGBColor = RGBColor(230, 130, 0);
-const GREEN_D: RGBColor = RGBColor(0, 140, 60);
-const PURPLE: RGBColor = RGBColor(130, 60, 170);
+const TEXT: u32 = 16;
+const CAPTION: u32 = 22;
+
+// Okabe & Ito's colour-blind-safe palette.
+const OI_BLACK: RGBColor = RGBColor(0, 0, 0);
+const OI_ORANGE: RGBColor = RGBColor(230, 159, 0);
+const OI_SKY: RGBColor = RGBColor(86, 180, 233);
+const OI_GREEN: RGBColor = RGBColor(0, 158, 115);
+const OI_BLUE: RGBColor = RGBColor(0, 114, 178);
+const OI_VERMILLION: RGBColor = RGBColor(213, 94, 0);
+const OI_PURPLE: RGBColor = RGBColor(204, 121, 167);
+const GREY: RGBColor = RGBColor(110, 110, 110);
+
+const WINDOW_FILL: RGBAColor = RGBAColor(213, 94, 0, 0.13);
+const TRUTH_FILL: RGBAColor = RGBAColor(0, 114, 178, 0.10);
 
 fn register_font() {
     static ONCE: Once = Once::new();
@@ -56,20 +111,136 @@ type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<plotters::c
 /// Why drawing failed: the plotting or encoding library's error.
 type DrawError = Box<dyn std::error::Error + Send + Sync>;
 
-fn plot_err(spec: &PlotSpec) -> impl Fn(DrawError) -> ReportError + '_ {
-    move |source| ReportError::Plot { name: spec.file, source }
+fn e<E: std::error::Error + Send + Sync + 'static>(err: E) -> DrawError {
+    Box::new(err)
 }
 
-/// Renders into an RGB buffer and encodes it as PNG.
-fn render(spec: &PlotSpec, draw: impl FnOnce(&Area<'_>) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
+/// A line's look: colour, width, dash (`None`: solid; `Some((dash, gap))` px).
+#[derive(Debug, Clone, Copy)]
+struct Pen {
+    color: RGBColor,
+    width: u32,
+    dash: Option<(u32, u32)>,
+}
+
+const fn pen(color: RGBColor, width: u32, dash: Option<(u32, u32)>) -> Pen {
+    Pen { color, width, dash }
+}
+
+/// What the legend panel lists.
+enum Key {
+    Line(Pen),
+    Fill(RGBAColor),
+    Dot(RGBColor),
+}
+
+/// The drawing state of one plot: its notes and its legend.
+struct Canvas {
+    notes: PlotNotes,
+    keys: Vec<(String, Key)>,
+}
+
+impl Canvas {
+    fn key(&mut self, label: &str, k: Key) {
+        if !label.is_empty() && !self.keys.iter().any(|(l, _)| l == label) {
+            self.keys.push((label.to_owned(), k));
+            self.notes.legend.push(label.to_owned());
+        }
+    }
+
+    /// Draws runs of points with `p`, listing `label` once.
+    fn lines(&mut self, chart: &mut Chart<'_, '_>, runs: Vec<Vec<(f64, f64)>>, p: Pen, label: &str) -> Result<(), DrawError> {
+        let style = p.color.stroke_width(p.width);
+        for run in runs {
+            match p.dash {
+                None => {
+                    chart.draw_series(LineSeries::new(run, style)).map_err(e)?;
+                }
+                Some((dash, gap)) => {
+                    chart.draw_series(DashedLineSeries::new(run, dash, gap, style)).map_err(e)?;
+                }
+            }
+        }
+        self.key(label, Key::Line(p));
+        Ok(())
+    }
+
+    fn threshold(&mut self, chart: &mut Chart<'_, '_>, x: &Range<f64>, value: f64, p: Pen, label: String) -> Result<(), DrawError> {
+        self.lines(chart, vec![vec![(x.start, value), (x.end, value)]], p, &label)?;
+        self.notes.thresholds.push((label, value));
+        Ok(())
+    }
+
+    /// The legend panel: one row per entry, beside the data.
+    fn draw_legend(&self, area: &Area<'_>) -> Result<(), DrawError> {
+        let row = 30;
+        let mut y = 70;
+        let font = (FONT, TEXT).into_font();
+        for (label, k) in &self.keys {
+            match k {
+                Key::Line(p) => {
+                    let style = p.color.stroke_width(p.width.max(2));
+                    match p.dash {
+                        None => area.draw(&PathElement::new(vec![(8, y), (48, y)], style)).map_err(e)?,
+                        Some((d, g)) => {
+                            let mut x = 8;
+                            while x < 48 {
+                                let x1 = (x + d as i32).min(48);
+                                area.draw(&PathElement::new(vec![(x, y), (x1, y)], style)).map_err(e)?;
+                                x = x1 + g as i32;
+                            }
+                        }
+                    }
+                }
+                Key::Fill(c) => area.draw(&Rectangle::new([(8, y - 9), (48, y + 9)], c.filled())).map_err(e)?,
+                Key::Dot(c) => area.draw(&Circle::new((28, y), 5, c.filled())).map_err(e)?,
+            }
+            // Long labels wrap at the panel's width.
+            let mut line = String::new();
+            let mut lines = Vec::new();
+            for word in label.split(' ') {
+                if !line.is_empty() && line.chars().count() + word.chars().count() > 30 {
+                    lines.push(std::mem::take(&mut line));
+                }
+                if !line.is_empty() {
+                    line.push(' ');
+                }
+                line.push_str(word);
+            }
+            lines.push(line);
+            for (i, l) in lines.iter().enumerate() {
+                area.draw(&Text::new(l.clone(), (58, y - 9 + i as i32 * 20), font.clone())).map_err(e)?;
+            }
+            y += row + 20 * (lines.len() as i32 - 1);
+        }
+        Ok(())
+    }
+}
+
+/// The provenance line of every plot.
+fn footer(a: &Analysis) -> String {
+    let r = &a.report;
+    let name = std::path::Path::new(&r.input.path).file_name().map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
+    format!("{name} · sha256 {} · {} · report {}", &r.input.sha256[..r.input.sha256.len().min(12)], r.tool, r.report_version)
+}
+
+/// Renders into an RGB buffer: the data area left, the legend panel right, the footer below;
+/// encodes it as PNG with the provenance in its text chunks.
+fn render(a: &Analysis, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, &mut Canvas) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
     register_font();
+    let err = |source| ReportError::Plot { name: spec.file, source };
     let (w, h) = (spec.width, spec.height);
     let mut buf = vec![255u8; (w * h * 3) as usize];
+    let mut canvas = Canvas { notes: PlotNotes { min_font_px: TEXT, footer: footer(a), ..Default::default() }, keys: Vec::new() };
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(e).map_err(plot_err(spec))?;
-        draw(&root).map_err(plot_err(spec))?;
-        root.present().map_err(e).map_err(plot_err(spec))?;
+        root.fill(&WHITE).map_err(e).map_err(err)?;
+        let (main, foot) = root.split_vertically(h - 30);
+        let (data, panel) = main.split_horizontally(w - LEGEND_PANEL_PX);
+        draw(&data, &mut canvas).map_err(err)?;
+        canvas.draw_legend(&panel).map_err(err)?;
+        foot.draw(&Text::new(canvas.notes.footer.clone(), (12, 6), (FONT, TEXT).into_font().color(&GREY))).map_err(e).map_err(err)?;
+        root.present().map_err(e).map_err(err)?;
     }
     let mut png_bytes = Vec::new();
     {
@@ -77,14 +248,17 @@ fn render(spec: &PlotSpec, draw: impl FnOnce(&Area<'_>) -> Result<(), DrawError>
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::High);
-        let mut writer = enc.write_header().map_err(e).map_err(plot_err(spec))?;
-        writer.write_image_data(&buf).map_err(e).map_err(plot_err(spec))?;
+        let r = &a.report;
+        // tEXt is Latin-1: the title (σ) goes in an iTXt chunk, other characters become '?'.
+        let latin1 = |s: &str| s.chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect::<String>();
+        enc.add_itxt_chunk("Title".to_owned(), spec.title.to_owned()).map_err(e).map_err(err)?;
+        for (k, v) in [("Source", r.input.path.clone()), ("Software", r.tool.clone()), ("Comment", format!("input sha256 {}; report format {}", r.input.sha256, r.report_version))] {
+            enc.add_text_chunk(k.to_owned(), latin1(&v)).map_err(e).map_err(err)?;
+        }
+        let mut writer = enc.write_header().map_err(e).map_err(err)?;
+        writer.write_image_data(&buf).map_err(e).map_err(err)?;
     }
-    Ok(Plot { spec: *spec, png: png_bytes })
-}
-
-fn e<E: std::error::Error + Send + Sync + 'static>(err: E) -> DrawError {
-    Box::new(err)
+    Ok(Plot { spec: *spec, png: png_bytes, notes: canvas.notes })
 }
 
 /// Splits a series into runs of finite points (gaps where a value is missing).
@@ -123,121 +297,162 @@ fn t_of(a: &Analysis, stamp: i64) -> f64 {
     alc_core::TimeNs(stamp).secs_since(t0)
 }
 
-/// Shades attack windows (red) and the ground-truth attack (grey band at the bottom) in time.
-fn shade_time(chart: &mut Chart<'_, '_>, a: &Analysis, y: Range<f64>) -> Result<(), DrawError> {
-    let r = &a.report;
-    let band = y.start + (y.end - y.start) * 0.04;
-    if let Some(d) = &r.detection {
-        chart
-            .draw_series(d.true_attack_intervals.iter().map(|(s, t)| Rectangle::new([(t_of(a, s.0), y.start), (t_of(a, t.0), band)], TRUTH_FILL.filled())))
-            .map_err(e)?
-            .label("attack active (ground truth)")
-            .legend(|(x, yy)| Rectangle::new([(x, yy - 5), (x + 20, yy + 5)], TRUTH_FILL.filled()));
-    }
-    chart
-        .draw_series(r.attack_windows.iter().map(|w| Rectangle::new([(t_of(a, w.start_time_ns.0), y.start), (t_of(a, w.end_time_ns.0), y.end)], WINDOW_FILL.filled())))
-        .map_err(e)?
-        .label("flagged attack window")
-        .legend(|(x, yy)| Rectangle::new([(x, yy - 5), (x + 20, yy + 5)], WINDOW_FILL.filled()));
-    Ok(())
-}
-
-fn draw_runs(chart: &mut Chart<'_, '_>, runs: Vec<Vec<(f64, f64)>>, style: ShapeStyle, label: &str) -> Result<(), DrawError> {
-    let mut first = true;
-    for run in runs {
-        let s = chart.draw_series(LineSeries::new(run, style)).map_err(e)?;
-        if first {
-            s.label(label.to_owned()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-            first = false;
-        }
-    }
-    Ok(())
-}
-
-fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, pos: SeriesLabelPosition) -> Result<(), DrawError> {
-    chart.configure_series_labels().position(pos).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.5)).label_font((FONT, 14)).draw().map_err(e)
-}
-
 fn times(a: &Analysis) -> Range<f64> {
     let end = a.rows.last().map_or(1.0, |r| t_of(a, r.stamp.0));
     0.0..end.max(0.05)
 }
 
+fn chart<'a, 'b>(area: &'a Area<'b>, caption: &str, x: Range<f64>, y: Range<f64>, x_desc: &str, y_desc: &str) -> Result<Chart<'a, 'b>, DrawError> {
+    let mut c = ChartBuilder::on(area).caption(caption, (FONT, CAPTION)).margin(14).x_label_area_size(52).y_label_area_size(76).build_cartesian_2d(x, y).map_err(e)?;
+    c.configure_mesh().x_desc(x_desc).y_desc(y_desc).label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).max_light_lines(2).draw().map_err(e)?;
+    Ok(c)
+}
+
+/// The ground-truth attack (full-height band) and the flagged windows, in time.
+fn shade_time(chart: &mut Chart<'_, '_>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError> {
+    let r = &a.report;
+    if let Some(d) = &r.detection {
+        for (s, t) in &d.true_attack_intervals {
+            let (from, to) = (t_of(a, s.0), t_of(a, t.0));
+            chart.draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], TRUTH_FILL.filled()))).map_err(e)?;
+            cv.notes.bands.push(Band { what: "ground truth attack", from_s: from, to_s: to, full_height: true });
+        }
+        if !d.true_attack_intervals.is_empty() {
+            cv.key("attack active (ground truth)", Key::Fill(TRUTH_FILL));
+        }
+    }
+    for w in &r.attack_windows {
+        let (from, to) = (t_of(a, w.start_time_ns.0), t_of(a, w.end_time_ns.0));
+        chart.draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], WINDOW_FILL.filled()))).map_err(e)?;
+        cv.notes.bands.push(Band { what: "attack window", from_s: from, to_s: to, full_height: true });
+    }
+    if !r.attack_windows.is_empty() {
+        cv.key("flagged attack window", Key::Fill(WINDOW_FILL));
+    }
+    Ok(())
+}
+
+/// The drawn pipelines: column, label, pen. Logged solid black; OpenPilot vermillion solid;
+/// the paper's method blue, long dashes; the best variant green, short dashes.
+fn compared(a: &Analysis) -> Vec<(usize, String, Pen)> {
+    let mut v = Vec::new();
+    if let Some(i) = a.pipeline_index(Pipeline::OPENPILOT) {
+        v.push((i, "openpilot replay".to_owned(), pen(OI_VERMILLION, 3, None)));
+    }
+    if let Some(i) = a.pipeline_index(Pipeline::MITIGATED) {
+        v.push((i, "mitigated replay (the paper's method)".to_owned(), pen(OI_BLUE, 3, Some((14, 7)))));
+    }
+    if let Some(best) = &a.report.best_mitigation
+        && best.pipeline != Pipeline::MITIGATED
+        && let Some(i) = a.pipeline_index(best.pipeline)
+    {
+        v.push((i, format!("{} replay (best variant)", best.pipeline), pen(OI_GREEN, 3, Some((5, 5)))));
+    }
+    v
+}
+
+const LOGGED: Pen = pen(OI_BLACK, 2, None);
+
+/// A vertical marker at the first departure of the logged drive and each drawn pipeline.
+fn departure_markers(chart: &mut Chart<'_, '_>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError> {
+    let r = &a.report;
+    let mut marks: Vec<(String, f64, Pen)> = Vec::new();
+    if let Some(t) = r.pipelines.logged.as_ref().and_then(|m| m.first_departure_time_ns) {
+        marks.push(("logged".into(), t_of(a, t.0), LOGGED));
+    }
+    for (i, _, p) in compared(a) {
+        let pl = a.pipelines[i];
+        if let Some(t) = r.pipelines.replay(pl).and_then(|m| m.drive.first_departure_time_ns) {
+            marks.push((pl.name().to_owned(), t_of(a, t.0), p));
+        }
+    }
+    for (name, t, p) in marks {
+        let style = p.color.stroke_width(2);
+        chart.draw_series(DashedLineSeries::new(vec![(t, y.start), (t, y.end)], 3, 4, style)).map_err(e)?;
+        chart.draw_series(std::iter::once(TriangleMarker::new((t, y.end - (y.end - y.start) * 0.03), 7, p.color.filled()))).map_err(e)?;
+        cv.notes.markers.push((format!("first departure: {name}"), t));
+    }
+    if !cv.notes.markers.is_empty() {
+        cv.key("▼ first lane departure (dotted, the pipeline's colour)", Key::Line(pen(GREY, 2, Some((3, 4)))));
+    }
+    Ok(())
+}
+
 fn confidence(a: &Analysis) -> Result<Plot, ReportError> {
-    render(&CONFIDENCE, |root| {
+    render(a, &CONFIDENCE, |root, cv| {
         let x = times(a);
         let y = 0.0..1.05;
-        let mut chart = ChartBuilder::on(root).caption(CONFIDENCE.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x.clone(), y.clone()).map_err(e)?;
-        chart.configure_mesh().x_desc("time since first frame (s)").y_desc("confidence (lr_prob)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
-        shade_time(&mut chart, a, y)?;
+        cv.notes.x_axis.push("time (s)");
+        let mut chart = chart(root, CONFIDENCE.title, x.clone(), y.clone(), "time since first frame (s)", "confidence (lr_prob)")?;
+        shade_time(&mut chart, cv, a, &y)?;
         let conf = runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().map(|x| x.confidence))));
-        draw_runs(&mut chart, conf, BLUE.stroke_width(2), "confidence")?;
+        cv.lines(&mut chart, conf, pen(OI_BLUE, 2, None), "confidence")?;
         let det = &a.report.config.detector;
+        cv.threshold(&mut chart, &x, det.enter_confidence, pen(OI_VERMILLION, 2, Some((10, 5))), format!("window entry: confidence < {:.2}", det.enter_confidence))?;
+        cv.threshold(&mut chart, &x, det.exit_confidence, pen(OI_ORANGE, 2, Some((4, 4))), format!("window exit: confidence > {:.2}", det.exit_confidence))?;
         let thr = a.report.config.mitigation.conf_threshold;
-        draw_runs(&mut chart, vec![vec![(x.start, det.enter_confidence), (x.end, det.enter_confidence)]], RED.mix(0.8).stroke_width(1), &format!("window entry threshold {:.2}", det.enter_confidence))?;
-        if (thr - det.enter_confidence).abs() > 1e-9 {
-            draw_runs(&mut chart, vec![vec![(x.start, thr), (x.end, thr)]], ORANGE.stroke_width(1), &format!("mitigation threshold {thr:.2}"))?;
-        }
-        legend(&mut chart, SeriesLabelPosition::LowerLeft)
+        cv.threshold(&mut chart, &x, thr, pen(OI_PURPLE, 2, Some((2, 6))), format!("mitigation engages: confidence < {thr:.2}"))?;
+        departure_markers(&mut chart, cv, a, &y)
     })
 }
 
 fn uncertainty_time(a: &Analysis) -> Result<Plot, ReportError> {
-    render(&UNCERTAINTY_TIME, |root| {
+    render(a, &UNCERTAINTY_TIME, |root, cv| {
         let x = times(a);
+        let det = &a.report.config.detector;
+        let trig = a.report.config.mitigation.sigma_trigger_m;
         let vals = a.rows.iter().filter_map(|r| r.analysis.as_ref()).flat_map(|x| [x.sigma_data_near_m, x.sigma_total_near_m, x.sigma_model_near_m.unwrap_or(0.0)]);
-        let hi = span(vals, 0.08, 0.0..1.0).end;
+        let hi = span(vals.chain(det.enter_sigma_m).chain(trig), 0.08, 0.0..1.0).end;
         let y = 0.0..hi;
-        let mut chart = ChartBuilder::on(root).caption(UNCERTAINTY_TIME.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y.clone()).map_err(e)?;
-        chart.configure_mesh().x_desc("time since first frame (s)").y_desc("mean std within 50 m (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
-        shade_time(&mut chart, a, y)?;
+        cv.notes.x_axis.push("time (s)");
+        let mut chart = chart(root, UNCERTAINTY_TIME.title, x.clone(), y.clone(), "time since first frame (s)", "mean std within 50 m (m)")?;
+        shade_time(&mut chart, cv, a, &y)?;
         let series = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().and_then(f))));
-        draw_runs(&mut chart, series(|x| Some(x.sigma_data_near_m)), BLUE.stroke_width(2), "σ_data")?;
+        cv.lines(&mut chart, series(|x| Some(x.sigma_data_near_m)), pen(OI_SKY, 3, Some((10, 5))), "σ_data")?;
         let model = series(|x| x.sigma_model_near_m);
-        if model.is_empty() {
-            draw_runs(&mut chart, Vec::new(), GREEN_D.stroke_width(2), "σ_model (unavailable)")?;
-        } else {
-            draw_runs(&mut chart, model, GREEN_D.stroke_width(2), "σ_model")?;
+        let label = if model.is_empty() { "σ_model (unavailable: not drawn)" } else { "σ_model" };
+        cv.lines(&mut chart, model, pen(OI_GREEN, 3, Some((4, 4))), label)?;
+        cv.lines(&mut chart, series(|x| Some(x.sigma_total_near_m)), pen(OI_BLACK, 2, None), "σ_total")?;
+        if let Some(s) = det.enter_sigma_m {
+            cv.threshold(&mut chart, &x, s, pen(OI_VERMILLION, 2, Some((10, 5))), format!("window entry: σ_total > {s:.2} m"))?;
         }
-        draw_runs(&mut chart, series(|x| Some(x.sigma_total_near_m)), BLACK.stroke_width(2), "σ_total")?;
-        legend(&mut chart, SeriesLabelPosition::UpperLeft)
+        if let Some(s) = trig {
+            cv.threshold(&mut chart, &x, s, pen(OI_PURPLE, 2, Some((2, 6))), format!("mitigation engages: σ_total > {s:.2} m"))?;
+        }
+        departure_markers(&mut chart, cv, a, &y)
     })
 }
 
 fn uncertainty_distance(a: &Analysis) -> Result<Plot, ReportError> {
-    render(&UNCERTAINTY_DISTANCE, |root| {
+    render(a, &UNCERTAINTY_DISTANCE, |root, cv| {
         let p = &a.report.perception;
         let mid = |b: &alc_detect::ProfileBin| 0.5 * (b.x_from_m + b.x_to_m);
         let all = p.profile_benign.iter().chain(&p.profile_windows).chain(&p.profile_attacked);
         let x = span(all.clone().flat_map(|b| [b.x_from_m, b.x_to_m]), 0.0, 0.0..200.0);
         let y = 0.0..span(all.flat_map(|b| [b.sigma_total_m, b.sigma_data_m]), 0.08, 0.0..1.0).end;
-        let mut chart = ChartBuilder::on(root).caption(UNCERTAINTY_DISTANCE.title, (FONT, 18)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y).map_err(e)?;
-        chart.configure_mesh().x_desc("look-ahead distance (m)").y_desc("mean std (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
-        let sets = [(&p.profile_benign, "outside windows", 0), (&p.profile_windows, "attack windows", 1), (&p.profile_attacked, "attacked (ground truth)", 2)];
-        for (bins, tag, kind) in sets {
+        cv.notes.x_axis.push("distance ahead (m)");
+        let mut chart = chart(root, UNCERTAINTY_DISTANCE.title, x, y, "look-ahead distance (m)", "mean std (m)")?;
+        // The quantity by colour, the frame set by dash.
+        let sets = [(&p.profile_benign, "outside windows", None), (&p.profile_windows, "in attack windows", Some((12, 6))), (&p.profile_attacked, "attacked (ground truth)", Some((3, 5)))];
+        for (bins, tag, dash) in sets {
             if bins.is_empty() {
                 continue;
             }
-            let style = |c: RGBColor| match kind {
-                0 => c.stroke_width(2),
-                1 => c.mix(0.55).stroke_width(3),
-                _ => c.mix(0.35).stroke_width(5),
-            };
-            draw_runs(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_data_m)))), style(BLUE), &format!("σ_data, {tag}"))?;
+            cv.lines(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_data_m)))), pen(OI_SKY, 3, dash), &format!("σ_data, {tag}"))?;
             let model = runs(bins.iter().map(|b| (mid(b), b.sigma_model_m)));
             if !model.is_empty() {
-                draw_runs(&mut chart, model, style(GREEN_D), &format!("σ_model, {tag}"))?;
+                cv.lines(&mut chart, model, pen(OI_GREEN, 3, dash), &format!("σ_model, {tag}"))?;
             }
-            draw_runs(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_total_m)))), style(BLACK), &format!("σ_total, {tag}"))?;
+            cv.lines(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_total_m)))), pen(OI_BLACK, 2, dash), &format!("σ_total, {tag}"))?;
         }
-        legend(&mut chart, SeriesLabelPosition::UpperLeft)
+        Ok(())
     })
 }
 
 fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
-    render(&BOUNDED_LANES, |root| {
+    render(a, &BOUNDED_LANES, |root, cv| {
         let Some(w) = &a.worst else {
-            return root.draw(&Text::new("no analysable frame", (40, 40), (FONT, 20))).map_err(e);
+            return root.draw(&Text::new("no analysable frame", (40, 40), (FONT, CAPTION))).map_err(e);
         };
         let f = &w.frame;
         let xs: Vec<f64> = f.x_m.iter().map(|&v| f64::from(v)).collect();
@@ -245,21 +460,34 @@ fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
         let r_mu: Vec<f64> = f.right.y_m.iter().map(|&v| f64::from(v)).collect();
         let l_b = bound_points(&f.left, 1.0);
         let r_b = bound_points(&f.right, -1.0);
+        // The true lane lines at this frame, where the log has ground truth: the car's offset
+        // from the centre and the lane width, projected straight ahead (the camera frame's y).
+        let row = a.rows.iter().find(|r| r.stamp == w.analysis.stamp_ns);
+        let truth = row.filter(|r| r.attack_active.is_some()).and_then(|r| r.logged_deviation_m).map(|d| {
+            let half = a.report.reference.lane_width_m / 2.0;
+            (half - d - alc_plan::CAMERA_OFFSET_M, -half - d - alc_plan::CAMERA_OFFSET_M)
+        });
         let x = span(xs.iter().copied(), 0.0, 0.0..200.0);
-        let y = span(l_mu.iter().chain(&r_mu).chain(&l_b).chain(&r_b).copied().chain([2.5, -2.5]), 0.05, -3.0..3.0);
+        let y = span(l_mu.iter().chain(&r_mu).chain(&l_b).chain(&r_b).copied().chain([2.5, -2.5]).chain(truth.map_or(vec![], |(l, r)| vec![l, r])), 0.05, -3.0..3.0);
         let t = t_of(a, w.analysis.stamp_ns.0);
         let caption = format!("Least confident frame (t = {t:.2} s, confidence {:.3})", w.analysis.confidence);
-        let mut chart = ChartBuilder::on(root).caption(caption, (FONT, 18)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x.clone(), y).map_err(e)?;
-        chart.configure_mesh().x_desc("distance ahead (m)").y_desc("lateral offset, +left (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
+        cv.notes.x_axis.push("distance ahead (m)");
+        let mut chart = chart(root, &caption, x.clone(), y, "distance ahead (m)", "lateral offset, +left (m)")?;
         let pts = |ys: &[f64]| vec![xs.iter().copied().zip(ys.iter().copied()).collect::<Vec<_>>()];
         // The σ_total band around each predicted line.
-        for (mu, b, c) in [(&l_mu, &l_b, BLUE), (&r_mu, &r_b, RED)] {
+        for (mu, b, c) in [(&l_mu, &l_b, OI_BLUE), (&r_mu, &r_b, OI_VERMILLION)] {
             let mut poly: Vec<(f64, f64)> = xs.iter().zip(mu.iter()).zip(b.iter()).map(|((&x, &m), &bb)| (x, m + (m - bb))).collect();
             poly.extend(xs.iter().zip(b.iter()).rev().map(|(&x, &bb)| (x, bb)));
             chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.12).filled()))).map_err(e)?;
         }
-        draw_runs(&mut chart, pts(&l_mu), BLUE.stroke_width(2), "left line, predicted (μ, band ±σ_total)")?;
-        draw_runs(&mut chart, pts(&r_mu), RED.stroke_width(2), "right line, predicted")?;
+        cv.key("±σ_total around each predicted line", Key::Fill(RGBAColor(0, 114, 178, 0.12)));
+        if let Some((l, r)) = truth {
+            cv.lines(&mut chart, vec![vec![(x.start, l), (x.end.min(60.0), l)], vec![(x.start, r), (x.end.min(60.0), r)]], pen(OI_BLACK, 4, None), "true lane lines (ground truth, straight ahead)")?;
+            cv.notes.thresholds.push(("true left line".into(), l));
+            cv.notes.thresholds.push(("true right line".into(), r));
+        }
+        cv.lines(&mut chart, pts(&l_mu), pen(OI_BLUE, 2, None), "left line, predicted (μ)")?;
+        cv.lines(&mut chart, pts(&r_mu), pen(OI_VERMILLION, 2, None), "right line, predicted (μ)")?;
         let mut fitter = BoundFitter::default();
         let offset = alc_plan::CAMERA_OFFSET_M;
         let fine: Vec<f64> = (0..=200).map(|i| x.start + (x.end - x.start) * f64::from(i) / 200.0).collect();
@@ -267,80 +495,71 @@ fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
         // The fit the paper's method is configured with (L1 when its bounds are switched off).
         let how = a.report.config.mitigation.bounds.unwrap_or(BoundFit::L1);
         if let (Ok(lb), Ok(rb)) = (fitter.fit(&f.x_m, &l_b, &f.left.std_m, how), fitter.fit(&f.x_m, &r_b, &f.right.std_m, how)) {
-            draw_runs(&mut chart, curve(lb), BLUE.mix(0.9).stroke_width(3), "left bound μ−σ_total, L1 fit")?;
-            draw_runs(&mut chart, curve(rb), RED.mix(0.9).stroke_width(3), "right bound μ+σ_total, L1 fit")?;
+            cv.lines(&mut chart, curve(lb), pen(OI_BLUE, 3, Some((12, 6))), "left bound μ−σ_total (fit)")?;
+            cv.lines(&mut chart, curve(rb), pen(OI_VERMILLION, 3, Some((12, 6))), "right bound μ+σ_total (fit)")?;
         }
         if let Some(plan) = &w.analysis.plan {
             // OpenPilot's polys include the camera offset; the points above are in the camera frame.
-            draw_runs(&mut chart, curve(plan.l_poly.offset(-offset)), BLUE.mix(0.5).stroke_width(1), "left line, OpenPilot fit")?;
-            draw_runs(&mut chart, curve(plan.r_poly.offset(-offset)), RED.mix(0.5).stroke_width(1), "right line, OpenPilot fit")?;
-            draw_runs(&mut chart, curve(plan.d_poly.offset(-offset)), BLACK.stroke_width(2), "OpenPilot desired path")?;
+            cv.lines(&mut chart, curve(plan.l_poly.offset(-offset)), pen(OI_SKY, 2, Some((3, 4))), "left line, OpenPilot fit")?;
+            cv.lines(&mut chart, curve(plan.r_poly.offset(-offset)), pen(OI_ORANGE, 2, Some((3, 4))), "right line, OpenPilot fit")?;
+            cv.lines(&mut chart, curve(plan.d_poly.offset(-offset)), pen(OI_BLACK, 2, Some((8, 4))), "OpenPilot desired path")?;
         }
-        legend(&mut chart, SeriesLabelPosition::LowerLeft)
+        Ok(())
     })
 }
 
-/// The pipelines drawn in the comparison plots: column, label, colour.
-fn compared(a: &Analysis) -> Vec<(usize, String, RGBColor)> {
-    let mut v = Vec::new();
-    if let Some(i) = a.pipeline_index(Pipeline::OPENPILOT) {
-        v.push((i, "openpilot replay".to_owned(), RED));
-    }
-    if let Some(i) = a.pipeline_index(Pipeline::MITIGATED) {
-        v.push((i, "mitigated replay (the paper's method)".to_owned(), BLUE));
-    }
-    if let Some(best) = &a.report.best_mitigation
-        && best.pipeline != Pipeline::MITIGATED
-        && let Some(i) = a.pipeline_index(best.pipeline)
-    {
-        v.push((i, format!("{} replay (best variant)", best.pipeline), GREEN_D));
-    }
-    v
-}
-
 fn deviation(a: &Analysis) -> Result<Plot, ReportError> {
-    render(&DEVIATION, |root| {
-        let x = span(a.rows.iter().map(|r| r.s_m), 0.0, 0.0..100.0);
+    render(a, &DEVIATION, |root, cv| {
         let thr = a.report.reference.departure_threshold_m;
         let pipes = compared(a);
-        let vals = a.rows.iter().flat_map(|r| {
-            let mut v = vec![r.logged_deviation_m.unwrap_or(0.0)];
-            v.extend(pipes.iter().filter_map(|(i, _, _)| r.pipelines[*i].map(|p| p.deviation_m)));
-            v
-        });
-        let y = span(vals.chain([thr * 1.15, -thr * 1.15]), 0.05, -1.0..1.0);
-        let mut chart = ChartBuilder::on(root).caption(DEVIATION.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x.clone(), y.clone()).map_err(e)?;
-        chart.configure_mesh().x_desc("logged distance travelled (m)").y_desc("deviation from lane centre, +left (m)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
-        let s_at = |stamp: i64| a.rows.iter().find(|r| r.stamp.0 >= stamp).or(a.rows.last()).map_or(0.0, |r| r.s_m);
-        chart
-            .draw_series(a.report.attack_windows.iter().map(|w| Rectangle::new([(s_at(w.start_time_ns.0), y.start), (s_at(w.end_time_ns.0), y.end)], WINDOW_FILL.filled())))
-            .map_err(e)?
-            .label("flagged attack window")
-            .legend(|(x, yy)| Rectangle::new([(x, yy - 5), (x + 20, yy + 5)], WINDOW_FILL.filled()));
+        let vals: Vec<f64> = a
+            .rows
+            .iter()
+            .flat_map(|r| {
+                let mut v = vec![r.logged_deviation_m.unwrap_or(0.0)];
+                v.extend(pipes.iter().filter_map(|(i, _, _)| r.pipelines[*i].map(|p| p.deviation_m)));
+                v
+            })
+            .collect();
+        let y = span(vals.iter().copied().chain([thr * 1.15, -thr * 1.15]), 0.05, -1.0..1.0);
+        // Time above (every time in the report is in seconds), distance below.
+        let (top, bottom) = root.split_vertically((DEVIATION.height - 30) * 62 / 100);
+        let x = times(a);
+        cv.notes.x_axis.push("time (s)");
+        let mut chart_t = chart(&top, "Lateral deviation from the lane centre over time", x.clone(), y.clone(), "time since first frame (s)", "deviation, +left (m)")?;
+        shade_time(&mut chart_t, cv, a, &y)?;
         for sign in [1.0, -1.0] {
-            let label = if sign > 0.0 { format!("lane departure (±{thr:.3} m)") } else { String::new() };
-            let line = vec![vec![(x.start, sign * thr), (x.end, sign * thr)]];
-            if sign > 0.0 {
-                draw_runs(&mut chart, line, PURPLE.stroke_width(1), &label)?;
-            } else {
-                chart.draw_series(LineSeries::new(line.into_iter().flatten(), PURPLE.stroke_width(1))).map_err(e)?;
-            }
+            cv.lines(&mut chart_t, vec![vec![(x.start, sign * thr), (x.end, sign * thr)]], pen(OI_PURPLE, 2, Some((2, 5))), &format!("lane departure: |deviation| > {thr:.3} m"))?;
         }
-        draw_runs(&mut chart, runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))), BLACK.stroke_width(2), "logged drive")?;
-        for (i, label, c) in &pipes {
-            draw_runs(&mut chart, runs(a.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))), c.stroke_width(2), label)?;
+        cv.notes.thresholds.push((format!("lane departure +{thr:.3} m"), thr));
+        cv.notes.thresholds.push((format!("lane departure −{thr:.3} m"), -thr));
+        cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.logged_deviation_m))), LOGGED, "logged drive")?;
+        for (i, label, p) in &pipes {
+            cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.pipelines[*i].map(|p| p.deviation_m)))), *p, label)?;
         }
-        legend(&mut chart, SeriesLabelPosition::LowerLeft)
+        departure_markers(&mut chart_t, cv, a, &y)?;
+        // The same over the logged distance.
+        let xs = span(a.rows.iter().map(|r| r.s_m), 0.0, 0.0..100.0);
+        cv.notes.x_axis.push("distance (m)");
+        let mut chart_s = chart(&bottom, "… and over the logged distance travelled", xs.clone(), y.clone(), "logged distance travelled (m)", "deviation (m)")?;
+        for sign in [1.0, -1.0] {
+            chart_s.draw_series(DashedLineSeries::new(vec![(xs.start, sign * thr), (xs.end, sign * thr)], 2, 5, OI_PURPLE.stroke_width(2))).map_err(e)?;
+        }
+        cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))), LOGGED, "logged drive")?;
+        for (i, label, p) in &pipes {
+            cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))), *p, label)?;
+        }
+        Ok(())
     })
 }
 
 fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
-    render(&TRAJECTORY, |root| {
+    render(a, &TRAJECTORY, |root, cv| {
         // A local frame: origin at the first logged pose, x along the first heading (from the
         // first two distinct logged points), so the drive runs left to right.
         let track: Vec<(f64, f64)> = a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
         let Some(&(x0, y0)) = track.first() else {
-            return root.draw(&Text::new("no logged pose: nothing to draw", (40, 40), (FONT, 20))).map_err(e);
+            return root.draw(&Text::new("no logged pose: nothing to draw", (40, 40), (FONT, CAPTION))).map_err(e);
         };
         let heading = track.iter().find(|p| (p.0 - x0).hypot(p.1 - y0) > 5.0).map_or(0.0, |p| (p.1 - y0).atan2(p.0 - x0));
         let (c, s) = (heading.cos(), heading.sin());
@@ -356,8 +575,8 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
         let centre: Vec<(f64, f64)> = centre.into_iter().filter(|p| x.contains(&p.0)).collect();
         let half = a.lane_width_m / 2.0;
         let y = span(all.iter().map(|p| p.1).chain(centre.iter().flat_map(|p| [p.1 + half, p.1 - half])), 0.08, -3.0..3.0);
-        let mut chart = ChartBuilder::on(root).caption(TRAJECTORY.title, (FONT, 20)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x, y).map_err(e)?;
-        chart.configure_mesh().x_desc("along the initial heading (m)").y_desc("left of the start (m, exaggerated)").label_style((FONT, 14)).max_light_lines(2).draw().map_err(e)?;
+        cv.notes.x_axis.push("along the initial heading (m)");
+        let mut chart = chart(root, TRAJECTORY.title, x, y, "along the initial heading (m)", "left of the start (m, exaggerated)")?;
         if !centre.is_empty() {
             // Lane edges: the centre shifted by half a lane along its normal.
             let edge = |side: f64| -> Vec<(f64, f64)> {
@@ -370,29 +589,29 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
                     })
                     .collect()
             };
-            draw_runs(&mut chart, vec![edge(1.0)], RGBColor(90, 90, 90).stroke_width(2), "lane edges")?;
-            chart.draw_series(LineSeries::new(edge(-1.0), RGBColor(90, 90, 90).stroke_width(2))).map_err(e)?;
-            draw_runs(&mut chart, vec![centre.clone()], RGBColor(160, 160, 160).stroke_width(1), "lane centre")?;
+            cv.lines(&mut chart, vec![edge(1.0), edge(-1.0)], pen(GREY, 3, None), "lane edges")?;
+            cv.lines(&mut chart, vec![centre.clone()], pen(GREY, 1, Some((6, 6))), "lane centre")?;
         }
-        draw_runs(&mut chart, vec![track.iter().copied().map(local).collect()], BLACK.stroke_width(2), "logged drive")?;
-        for (i, label, col) in &pipes {
-            let pts: Vec<(f64, Option<f64>)> = a.rows.iter().map(|r| r.pipelines[*i].map_or((f64::NAN, None), |p| { let q = local((p.x_m, p.y_m)); (q.0, Some(q.1)) })).collect();
-            draw_runs(&mut chart, runs(pts), col.stroke_width(2), label)?;
-        }
-        let windows: Vec<(f64, f64)> = a
-            .rows
-            .iter()
-            .filter(|r| r.window.is_some())
-            .filter_map(|r| r.logged_x_m.zip(r.logged_y_m).map(local))
-            .collect();
+        let windows: Vec<(f64, f64)> = a.rows.iter().filter(|r| r.window.is_some()).filter_map(|r| r.logged_x_m.zip(r.logged_y_m).map(local)).collect();
         if !windows.is_empty() {
-            chart
-                .draw_series(windows.iter().map(|&p| Circle::new(p, 3, WINDOW_FILL.mix(4.0).filled())))
-                .map_err(e)?
-                .label("logged pose in an attack window")
-                .legend(|(x, y)| Circle::new((x + 10, y), 3, WINDOW_FILL.mix(4.0).filled()));
+            chart.draw_series(windows.iter().map(|&p| Circle::new(p, 4, OI_ORANGE.filled()))).map_err(e)?;
+            cv.key("logged pose in an attack window", Key::Dot(OI_ORANGE));
         }
-        legend(&mut chart, SeriesLabelPosition::LowerLeft)
+        cv.lines(&mut chart, vec![track.iter().copied().map(local).collect()], LOGGED, "logged drive")?;
+        for (i, label, p) in &pipes {
+            let pts: Vec<(f64, Option<f64>)> = a
+                .rows
+                .iter()
+                .map(|r| {
+                    r.pipelines[*i].map_or((f64::NAN, None), |q| {
+                        let q = local((q.x_m, q.y_m));
+                        (q.0, Some(q.1))
+                    })
+                })
+                .collect();
+            cv.lines(&mut chart, runs(pts), *p, label)?;
+        }
+        Ok(())
     })
 }
 

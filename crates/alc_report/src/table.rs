@@ -16,6 +16,9 @@ pub enum ColumnType {
     F64,
     Bool,
     Str,
+    /// Parquet TIMESTAMP(NANOS), no time zone: the clock is named in the file's metadata
+    /// (`clock`), and is the epoch only where the log's is.
+    TimestampNs,
 }
 
 impl ColumnType {
@@ -27,6 +30,7 @@ impl ColumnType {
             ColumnType::F64 => "Float64",
             ColumnType::Bool => "Boolean",
             ColumnType::Str => "String",
+            ColumnType::TimestampNs => "Timestamp(ns)",
         }
     }
 }
@@ -50,8 +54,8 @@ use ColumnType::*;
 /// The per-frame columns, in file order.
 pub const FRAME_COLUMNS: &[ColumnDoc] = &[
     col("frame_index", U32, "", false, "Position of the frame in the analysed sequence (0-based)."),
-    col("stamp_ns", I64, "ns", false, "Perception header stamp (capture time): the clock of every time in the report."),
-    col("log_time_ns", I64, "ns", false, "Log (receive) time of the perception message."),
+    col("stamp_ns", TimestampNs, "ns", false, "Perception header stamp (capture time): the clock of every time in the report."),
+    col("log_time_ns", TimestampNs, "ns", false, "Log (receive) time of the perception message."),
     col("t_s", F64, "s", false, "Seconds since the first frame's stamp."),
     col("frame_id", U64, "", false, "The perception's own frame counter."),
     col("confidence", F64, "", true, "Recomputed `lr_prob` (OpenPilot's modifiers, lane-width state): the frame's confidence. Null when the frame could not be fitted."),
@@ -112,8 +116,8 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
     let an = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| -> Vec<Option<f64>> { rows.iter().map(|r| r.analysis.as_ref().and_then(f)).collect() };
     let mut cols: Vec<Column> = vec![
         Column::new("frame_index".into(), rows.iter().map(|r| r.index as u32).collect::<Vec<u32>>()),
-        Column::new("stamp_ns".into(), rows.iter().map(|r| r.stamp.0).collect::<Vec<i64>>()),
-        Column::new("log_time_ns".into(), rows.iter().map(|r| r.log_time.0).collect::<Vec<i64>>()),
+        Column::from(Series::new("stamp_ns".into(), rows.iter().map(|r| r.stamp.0).collect::<Vec<i64>>()).into_datetime(TimeUnit::Nanoseconds, None)),
+        Column::from(Series::new("log_time_ns".into(), rows.iter().map(|r| r.log_time.0).collect::<Vec<i64>>()).into_datetime(TimeUnit::Nanoseconds, None)),
         Column::new("t_s".into(), rows.iter().map(|r| r.stamp.secs_since(t0)).collect::<Vec<f64>>()),
         Column::new("frame_id".into(), rows.iter().map(|r| r.frame_id).collect::<Vec<u64>>()),
         Column::new("confidence".into(), an(|x| Some(x.confidence))),
@@ -162,10 +166,26 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
     Ok(DataFrame::new(rows.len(), cols)?)
 }
 
-/// Writes a frame as Parquet (zstd-compressed, statistics on).
-pub fn write_parquet(df: &mut DataFrame, path: &Path) -> Result<(), ReportError> {
+/// The key-value metadata of `frames.parquet`: what wrote it, from what, on which clock.
+pub fn frames_metadata(a: &Analysis) -> Vec<(String, String)> {
+    let r = &a.report;
+    vec![
+        ("alc_forensics.tool".into(), r.tool.clone()),
+        ("alc_forensics.report_version".into(), r.report_version.clone()),
+        ("alc_forensics.input_path".into(), r.input.path.clone()),
+        ("alc_forensics.input_sha256".into(), r.input.sha256.clone()),
+        ("alc_forensics.clock".into(), format!("stamp_ns: {}; log_time_ns: the log's log_time ({})", r.input.clock, if r.input.start_time_ns.is_some_and(|t| crate::iso_utc(t).is_some()) { "Unix epoch" } else { "not the epoch" })),
+    ]
+}
+
+/// Writes a frame as Parquet (zstd-compressed, statistics on) with key-value `metadata`.
+pub fn write_parquet(df: &mut DataFrame, path: &Path, metadata: Vec<(String, String)>) -> Result<(), ReportError> {
     let file = std::fs::File::create(path).map_err(|e| ReportError::io(path, e))?;
-    ParquetWriter::new(std::io::BufWriter::new(file)).with_compression(ParquetCompression::Zstd(None)).with_statistics(StatisticsOptions::full()).finish(df)?;
+    ParquetWriter::new(std::io::BufWriter::new(file))
+        .with_compression(ParquetCompression::Zstd(None))
+        .with_statistics(StatisticsOptions::full())
+        .with_key_value_metadata(Some(KeyValueMetadata::from_static(metadata)))
+        .finish(df)?;
     Ok(())
 }
 
@@ -220,5 +240,6 @@ pub fn dtype_of(ty: ColumnType) -> DataType {
         F64 => DataType::Float64,
         Bool => DataType::Boolean,
         Str => DataType::String,
+        TimestampNs => DataType::Datetime(TimeUnit::Nanoseconds, None),
     }
 }

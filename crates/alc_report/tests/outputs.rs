@@ -25,6 +25,9 @@ fn check_generated(rel: &str, text: &str) {
 #[test]
 fn report_schema_and_column_docs_match_the_types() {
     check_generated("schemas/report.schema.json", &report_schema());
+    for f in alc_report::contract::ALL {
+        check_generated(&format!("schemas/{}", f.schema_file), &alc_report::contract::schema_of(f));
+    }
     check_generated("schemas/frames.md", &frames_doc());
     let schema: serde_json::Value = serde_json::from_str(&report_schema()).expect("JSON");
     let required: Vec<&str> = schema["required"].as_array().expect("required").iter().filter_map(|v| v.as_str()).collect();
@@ -52,10 +55,12 @@ fn outputs_are_complete_consistent_and_deterministic() {
         assert!(written.files.contains(&dir.path().join(f)), "{f} written");
     }
 
-    // report.json round-trips into the typed report.
+    // report.json reads back into the typed report, which writes the same text (its floats
+    // are written at 15 significant digits, so the reading is the written report's).
     let text = std::fs::read_to_string(dir.path().join("report.json")).expect("reads");
     let back: Report = serde_json::from_str(&text).expect("report.json parses as a Report");
-    assert_eq!(back, a.report);
+    assert_eq!(report_json(&back).expect("json"), text);
+    assert_eq!(back.pipelines.replays.len(), a.report.pipelines.replays.len());
     assert_eq!(back.report_version, alc_analyze::REPORT_VERSION);
     assert_eq!(back.input.sha256.len(), 64);
 
@@ -64,6 +69,14 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let df = read_parquet(&dir.path().join("frames.parquet")).expect("reads back");
     assert_eq!(df.height(), a.rows.len());
     assert_eq!(df.height() as u64, a.report.perception.frames);
+    // Its metadata says what wrote it, from which input, on which clock.
+    let file = std::fs::File::open(dir.path().join("frames.parquet")).expect("opens");
+    let mut reader = <polars::prelude::ParquetReader<_> as polars::prelude::SerReader<_>>::new(file);
+    let meta = reader.get_metadata().expect("metadata").clone();
+    let kv: std::collections::BTreeMap<String, String> = meta.key_value_metadata().iter().flatten().filter_map(|k| k.value.clone().map(|v| (k.key.clone(), v))).collect();
+    assert_eq!(kv.get("alc_forensics.input_sha256"), Some(&a.report.input.sha256), "{kv:?}");
+    assert_eq!(kv.get("alc_forensics.report_version").map(String::as_str), Some(alc_analyze::REPORT_VERSION));
+    assert!(kv.get("alc_forensics.tool").is_some_and(|t| t.starts_with("alc-forensics ")) && kv.get("alc_forensics.clock").is_some_and(|c| c.contains("Unix epoch")), "{kv:?}");
     let declared = declared_columns(&a.pipelines);
     let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
     assert_eq!(names, declared.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());

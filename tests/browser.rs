@@ -1,0 +1,51 @@
+//! `report.html` in a real browser: headless Chromium (Debian's `chromium`, installed by
+//! scripts/setup.sh) renders it at 1280 px; nothing may overflow the page and every image must
+//! load. The checker is shown to catch an overflowing page.
+
+mod common;
+
+use common::{bin, python, repo_root, scratch};
+use serde_json::Value;
+use std::path::Path;
+
+fn check(page: &Path) -> Value {
+    let o = std::process::Command::new(python()).arg(repo_root().join("tests/interop/html_check.py")).arg(page).arg("1280").output().expect("python runs");
+    assert!(o.status.success(), "the browser check failed to run:\n{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("JSON")
+}
+
+fn assert_fits(r: &Value, images: usize, what: &str) {
+    assert_eq!(r["viewport"], 1280, "{what}: {r}");
+    assert!(r["scroll_width"].as_i64().is_some_and(|w| w <= 1280), "{what}: the page scrolls sideways: {r}");
+    assert_eq!(r["overflowing"].as_array().map(Vec::len), Some(0), "{what}: {r}");
+    let imgs = r["images"].as_array().expect("images");
+    assert_eq!(imgs.len(), images, "{what}: {r}");
+    for i in imgs {
+        assert!(i["ok"].as_bool().unwrap_or(false) && i["natural_width"].as_i64().is_some_and(|w| w > 0), "{what}: an image did not load: {i}");
+        assert!(i["shown_width"].as_i64().is_some_and(|w| w <= 1280), "{what}: {i}");
+    }
+}
+
+#[test]
+fn the_html_report_fits_1280_px_and_every_image_loads() {
+    let out = scratch("browser").join("attacked");
+    let o = bin().current_dir(repo_root()).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--no-parquet", "--no-annotated-mcap", "-o"]).arg(&out).output().expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plots = std::fs::read_dir(out.join("plots")).expect("plots").filter(|e| e.as_ref().is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))).count();
+    assert!(plots >= 6);
+    assert_fits(&check(&out.join("report.html")), plots, "a fresh report");
+    // The committed example a reader opens without building.
+    let example = repo_root().join("reports/example/report.html");
+    assert_fits(&check(&example), plots, "reports/example/report.html");
+}
+
+#[test]
+fn the_checker_sees_an_overflowing_page_and_a_broken_image() {
+    let dir = scratch("browser-negative");
+    let page = dir.join("bad.html");
+    std::fs::write(&page, "<!DOCTYPE html><html><body><div style=\"width:3000px\">wide</div><img alt=\"gone\" src=\"data:image/png;base64,AAAA\"></body></html>").expect("writes");
+    let r = check(&page);
+    assert!(r["scroll_width"].as_i64().is_some_and(|w| w > 1280), "{r}");
+    assert!(r["overflowing"].as_array().is_some_and(|o| !o.is_empty()), "{r}");
+    assert_eq!(r["images"][0]["ok"], false, "{r}");
+}
