@@ -31,6 +31,8 @@ fn example_reports_match_their_generator() {
     // output directory in their reproduce command): a scratch root with `fixtures` linked in.
     let root = scratch("reports");
     std::os::unix::fs::symlink(repo_root().join("fixtures"), root.join("fixtures")).expect("links fixtures");
+    // ONNX Runtime is found in ./.venv (scripts/setup.sh), for the neural examples.
+    std::os::unix::fs::symlink(repo_root().join(".venv"), root.join(".venv")).expect("links .venv");
     let out = root.join("reports");
     let mut fixtures: Vec<String> = std::fs::read_dir(repo_root().join("fixtures/sim"))
         .expect("fixtures")

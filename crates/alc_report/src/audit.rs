@@ -622,14 +622,23 @@ pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
     x
 }
 
-/// Writes `summary.parquet`, `summary.md`, `summary.json` into `out`.
+/// Writes `summary.parquet`, `summary.md` (with the fleet figure), `summary.json` and
+/// `fleet.png` into `out`.
 pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let mut files = Vec::new();
     let pq = out.join("summary.parquet");
     let mut df = summary_dataframe(s)?;
     crate::table::write_parquet(&mut df, &pq, vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))])?;
     files.push(pq);
-    for (name, text) in [("summary.md", summary_doc(s).markdown()), ("summary.json", crate::contract::to_string_pretty(crate::contract::AUDIT_SUMMARY, serde_json::to_value(s)?, None))] {
+    // The fleet figure, embedded in summary.md.
+    let fleet = crate::plots::fleet(s)?;
+    let fp = out.join(crate::plots::FLEET.file);
+    std::fs::write(&fp, &fleet.png).map_err(|e| ReportError::io(&fp, e))?;
+    files.push(fp);
+    let mut doc = summary_doc(s);
+    doc.h(2, "Fleet");
+    doc.blocks.push(crate::doc::Block::Image { alt: crate::plots::FLEET.title.to_owned(), path: crate::plots::FLEET.file.to_owned(), png: fleet.png });
+    for (name, text) in [("summary.md", doc.markdown()), ("summary.json", crate::contract::to_string_pretty(crate::contract::AUDIT_SUMMARY, serde_json::to_value(s)?, None))] {
         let p = out.join(name);
         std::fs::write(&p, text).map_err(|e| ReportError::io(&p, e))?;
         files.push(p);

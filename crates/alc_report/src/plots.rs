@@ -217,21 +217,39 @@ impl Canvas {
     }
 }
 
-/// The provenance line of every plot.
-fn footer(a: &Analysis) -> String {
-    let r = &a.report;
-    let name = std::path::Path::new(&r.input.path).file_name().map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
-    format!("{name} · sha256 {} · {} · report {}", &r.input.sha256[..r.input.sha256.len().min(12)], r.tool, r.report_version)
+/// Where a plot comes from: the footer line and the PNG text chunks.
+struct Provenance {
+    footer: String,
+    source: String,
+    software: String,
+    comment: String,
+}
+
+impl Provenance {
+    fn of(a: &Analysis) -> Provenance {
+        let r = &a.report;
+        let name = std::path::Path::new(&r.input.path).file_name().map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
+        Provenance {
+            footer: format!("{name} · sha256 {} · {} · report {}", &r.input.sha256[..r.input.sha256.len().min(12)], r.tool, r.report_version),
+            source: r.input.path.clone(),
+            software: r.tool.clone(),
+            comment: format!("input sha256 {}; report format {}", r.input.sha256, r.report_version),
+        }
+    }
 }
 
 /// Renders into an RGB buffer: the data area left, the legend panel right, the footer below;
 /// encodes it as PNG with the provenance in its text chunks.
 fn render(a: &Analysis, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, &mut Canvas) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
+    render_with(&Provenance::of(a), spec, draw)
+}
+
+fn render_with(prov: &Provenance, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, &mut Canvas) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
     register_font();
     let err = |source| ReportError::Plot { name: spec.file, source };
     let (w, h) = (spec.width, spec.height);
     let mut buf = vec![255u8; (w * h * 3) as usize];
-    let mut canvas = Canvas { notes: PlotNotes { min_font_px: TEXT, footer: footer(a), ..Default::default() }, keys: Vec::new() };
+    let mut canvas = Canvas { notes: PlotNotes { min_font_px: TEXT, footer: prov.footer.clone(), ..Default::default() }, keys: Vec::new() };
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(e).map_err(err)?;
@@ -248,11 +266,10 @@ fn render(a: &Analysis, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, &mut Canva
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::High);
-        let r = &a.report;
         // tEXt is Latin-1: the title (σ) goes in an iTXt chunk, other characters become '?'.
         let latin1 = |s: &str| s.chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect::<String>();
         enc.add_itxt_chunk("Title".to_owned(), spec.title.to_owned()).map_err(e).map_err(err)?;
-        for (k, v) in [("Source", r.input.path.clone()), ("Software", r.tool.clone()), ("Comment", format!("input sha256 {}; report format {}", r.input.sha256, r.report_version))] {
+        for (k, v) in [("Source", prov.source.clone()), ("Software", prov.software.clone()), ("Comment", prov.comment.clone())] {
             enc.add_text_chunk(k.to_owned(), latin1(&v)).map_err(e).map_err(err)?;
         }
         let mut writer = enc.write_header().map_err(e).map_err(err)?;
@@ -351,7 +368,9 @@ fn compared(a: &Analysis) -> Vec<(usize, String, Pen)> {
     v
 }
 
-const LOGGED: Pen = pen(OI_BLACK, 2, None);
+/// The logged drive: thin black, drawn over the replays so an exact replay (OpenPilot's, on
+/// its own logs) shows as a black line inside the coloured one instead of hiding it.
+const LOGGED: Pen = pen(OI_BLACK, 1, None);
 
 /// A vertical marker at the first departure of the logged drive and each drawn pipeline.
 fn departure_markers(chart: &mut Chart<'_, '_>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError> {
@@ -533,10 +552,10 @@ fn deviation(a: &Analysis) -> Result<Plot, ReportError> {
         }
         cv.notes.thresholds.push((format!("lane departure +{thr:.3} m"), thr));
         cv.notes.thresholds.push((format!("lane departure −{thr:.3} m"), -thr));
-        cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.logged_deviation_m))), LOGGED, "logged drive")?;
         for (i, label, p) in &pipes {
             cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.pipelines[*i].map(|p| p.deviation_m)))), *p, label)?;
         }
+        cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.logged_deviation_m))), LOGGED, "logged drive (drawn on top)")?;
         departure_markers(&mut chart_t, cv, a, &y)?;
         // The same over the logged distance.
         let xs = span(a.rows.iter().map(|r| r.s_m), 0.0, 0.0..100.0);
@@ -545,10 +564,10 @@ fn deviation(a: &Analysis) -> Result<Plot, ReportError> {
         for sign in [1.0, -1.0] {
             chart_s.draw_series(DashedLineSeries::new(vec![(xs.start, sign * thr), (xs.end, sign * thr)], 2, 5, OI_PURPLE.stroke_width(2))).map_err(e)?;
         }
-        cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))), LOGGED, "logged drive")?;
         for (i, label, p) in &pipes {
             cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))), *p, label)?;
         }
+        cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))), LOGGED, "logged drive (drawn on top)")?;
         Ok(())
     })
 }
@@ -597,7 +616,6 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
             chart.draw_series(windows.iter().map(|&p| Circle::new(p, 4, OI_ORANGE.filled()))).map_err(e)?;
             cv.key("logged pose in an attack window", Key::Dot(OI_ORANGE));
         }
-        cv.lines(&mut chart, vec![track.iter().copied().map(local).collect()], LOGGED, "logged drive")?;
         for (i, label, p) in &pipes {
             let pts: Vec<(f64, Option<f64>)> = a
                 .rows
@@ -611,6 +629,7 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
                 .collect();
             cv.lines(&mut chart, runs(pts), *p, label)?;
         }
+        cv.lines(&mut chart, vec![track.iter().copied().map(local).collect()], LOGGED, "logged drive (drawn on top)")?;
         Ok(())
     })
 }
@@ -618,4 +637,57 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
 /// Renders every plot.
 pub fn render_all(a: &Analysis) -> Result<Vec<Plot>, ReportError> {
     Ok(vec![confidence(a)?, uncertainty_time(a)?, uncertainty_distance(a)?, bounded_lanes(a)?, deviation(a)?, trajectory(a)?])
+}
+
+/// The audit's fleet figure.
+pub const FLEET: PlotSpec = PlotSpec { file: "fleet.png", width: 1400, height: 820, title: "Fleet: per-log minimum confidence and maximum deviation per pipeline" };
+
+/// The fleet figure of an audit: per log, the minimum confidence (top) and the max |deviation|
+/// of the logged drive, the OpenPilot replay, the paper's method and the best variant
+/// (bottom), a filled marker where that drive left its lane, a hollow one where it stayed.
+pub fn fleet(s: &crate::audit::AuditSummary) -> Result<Plot, ReportError> {
+    let prov = Provenance {
+        footer: format!("audit of {} logs · {}", s.logs, s.tool),
+        source: format!("{} logs", s.logs),
+        software: s.tool.clone(),
+        comment: format!("{} ok, {} failed, {} errors", s.ok, s.failed, s.errors),
+    };
+    render_with(&prov, &FLEET, |root, cv| {
+        let n = s.cases.len().max(1) as f64;
+        let x = -0.5..(n - 0.5);
+        let name = |i: usize| s.cases.get(i).map_or_else(String::new, |c| std::path::Path::new(&c.log).file_stem().map_or_else(|| c.log.clone(), |f| f.to_string_lossy().into_owned()));
+        let (top, bottom) = root.split_vertically((FLEET.height - 30) * 40 / 100);
+        cv.notes.x_axis.push("log");
+        let label_x = |v: &f64| if (v - v.round()).abs() < 1e-9 && *v >= 0.0 { name(v.round() as usize) } else { String::new() };
+        let mut c1 = ChartBuilder::on(&top).caption("Minimum confidence per log", (FONT, CAPTION)).margin(14).x_label_area_size(30).y_label_area_size(76).build_cartesian_2d(x.clone(), 0.0..1.05).map_err(e)?;
+        c1.configure_mesh().x_labels(s.cases.len().max(1)).x_label_formatter(&label_x).y_desc("min confidence").label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).draw().map_err(e)?;
+        c1.draw_series(s.cases.iter().enumerate().filter_map(|(i, c)| c.min_confidence.map(|m| Circle::new((i as f64, m), 7, OI_PURPLE.filled())))).map_err(e)?;
+        cv.key("minimum confidence (top)", Key::Dot(OI_PURPLE));
+        let devs: Vec<f64> = s.cases.iter().flat_map(|c| [c.logged_max_abs_deviation_m, c.openpilot_max_abs_deviation_m, c.mitigated_max_abs_deviation_m, c.best_max_abs_deviation_m]).flatten().collect();
+        let y = 0.0..span(devs, 0.08, 0.0..1.0).end.max(1.0);
+        let mut c2 = ChartBuilder::on(&bottom).caption("Maximum |deviation| per log and pipeline (filled: left the lane)", (FONT, CAPTION)).margin(14).x_label_area_size(52).y_label_area_size(76).build_cartesian_2d(x, y).map_err(e)?;
+        c2.configure_mesh().x_labels(s.cases.len().max(1)).x_label_formatter(&label_x).y_desc("max |deviation| (m)").label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).draw().map_err(e)?;
+        type Get = fn(&crate::audit::AuditCase) -> (Option<f64>, Option<bool>);
+        let series: [(&str, RGBColor, f64, Get); 4] = [
+            ("logged drive", OI_BLACK, -0.24, |c| (c.logged_max_abs_deviation_m, c.logged_departure)),
+            ("openpilot replay", OI_VERMILLION, -0.08, |c| (c.openpilot_max_abs_deviation_m, c.openpilot_departure)),
+            ("mitigated replay (the paper's method)", OI_BLUE, 0.08, |c| (c.mitigated_max_abs_deviation_m, c.mitigated_departure)),
+            ("best variant", OI_GREEN, 0.24, |c| (c.best_max_abs_deviation_m, c.best_departure)),
+        ];
+        for (label, color, dx, get) in series {
+            for (i, c) in s.cases.iter().enumerate() {
+                let (Some(d), departs) = get(c) else { continue };
+                let at = (i as f64 + dx, d);
+                if departs == Some(true) {
+                    c2.draw_series(std::iter::once(TriangleMarker::new(at, 9, color.filled()))).map_err(e)?;
+                    cv.notes.markers.push((format!("departure: {label}: {}", name(i)), i as f64));
+                } else {
+                    c2.draw_series(std::iter::once(Circle::new(at, 7, color.stroke_width(2)))).map_err(e)?;
+                }
+            }
+            cv.key(label, Key::Dot(color));
+        }
+        cv.key("▲ filled: left the lane; ○ stayed in it", Key::Line(pen(GREY, 1, None)));
+        Ok(())
+    })
 }
