@@ -34,6 +34,27 @@ fn the_html_report_fits_1280_px_and_every_image_loads() {
     let plots = std::fs::read_dir(out.join("plots")).expect("plots").filter(|e| e.as_ref().is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))).count();
     assert!(plots >= 6);
     assert_fits(&check(&out.join("report.html")), plots, "a fresh report");
+    // The plots as SVG (`--plot-format png,svg`), decoded by the browser at their sizes.
+    let svg_out = scratch("browser-svg").join("svg");
+    let o = bin().current_dir(repo_root()).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--no-parquet", "--no-html", "--no-annotated-mcap", "--plot-format", "png,svg", "-o"]).arg(&svg_out).output().expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut imgs = String::new();
+    let mut want = Vec::new();
+    for e in std::fs::read_dir(svg_out.join("plots")).expect("plots") {
+        let p = e.expect("entry").path();
+        if p.extension().is_some_and(|x| x == "svg") {
+            let png = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p.with_extension("png")).expect("its PNG"))).read_info().expect("PNG").info().width;
+            imgs.push_str(&format!("<img alt=\"{}\" src=\"plots/{}\" style=\"max-width:100%\">", p.display(), p.file_name().expect("name").to_string_lossy()));
+            want.push(png as i64);
+        }
+    }
+    assert_eq!(want.len(), plots, "one SVG per PNG");
+    let page = svg_out.join("svgs.html");
+    std::fs::write(&page, format!("<!DOCTYPE html><html><body>{imgs}</body></html>")).expect("writes");
+    let r = check(&page);
+    assert_fits(&r, plots, "the SVG plots");
+    let widths: Vec<i64> = r["images"].as_array().expect("images").iter().map(|i| i["natural_width"].as_i64().unwrap_or(0)).collect();
+    assert_eq!(widths, want, "each SVG decodes at its PNG's width");
     // The committed example a reader opens without building.
     let example = repo_root().join("reports/example/report.html");
     assert_fits(&check(&example), plots, "reports/example/report.html");

@@ -79,20 +79,20 @@ fn the_reproduce_command_rewrites_every_file_byte_for_byte() {
     // Non-default settings, to show the command carries them (through config.toml).
     let o = bin()
         .current_dir(repo_root())
-        .args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--variants", "hold-best", "--enter-confidence", "0.85", "--annotated-mcap", "without-images", "--quiet", "-o"])
+        .args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--variants", "hold-best", "--enter-confidence", "0.85", "--annotated-mcap", "without-images", "--plot-format", "png,svg", "--quiet", "-o"])
         .arg(&out)
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let before = files(&out);
-    for f in ["report.json", "report.md", "report.html", "frames.parquet", "config.toml", "annotated.mcap", "plots/deviation.png"] {
+    for f in ["report.json", "report.md", "report.html", "frames.parquet", "config.toml", "annotated.mcap", "plots/deviation.png", "plots/deviation.svg"] {
         assert!(before.contains_key(f), "{f} written: {:?}", before.keys());
     }
     let md = String::from_utf8(before["report.md"].clone()).expect("utf8");
     let cmd = section(&md, "Reproduce").lines().skip_while(|l| !l.starts_with("```")).nth(1).expect("the command").to_owned();
     let words: Vec<&str> = cmd.split_whitespace().collect();
     assert_eq!(words[0], "alc-forensics", "{cmd}");
-    assert!(cmd.contains("--annotated-mcap without-images") && cmd.contains("--config"), "{cmd}");
+    assert!(cmd.contains("--annotated-mcap without-images") && cmd.contains("--plot-format png,svg") && cmd.contains("--config"), "{cmd}");
     // Everything but the config goes; the command rewrites it all.
     for f in before.keys().filter(|f| *f != "config.toml") {
         std::fs::remove_file(out.join(f)).expect("removes");

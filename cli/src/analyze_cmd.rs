@@ -171,7 +171,8 @@ pub fn help_defaults() -> Vec<(&'static str, String)> {
 
 fn outputs(a: &AnalysisArgs) -> OutputOptions {
     let annotated = (!a.no_annotated_mcap).then(|| a.annotated_mcap.map(Into::into).unwrap_or_default());
-    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, html: !a.no_html, annotated, ..OutputOptions::default() }
+    let svg = a.plot_format.as_ref().is_some_and(|f| f.contains(&crate::args::PlotFormatArg::Svg));
+    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, html: !a.no_html, svg, annotated, ..OutputOptions::default() }
 }
 
 fn show_progress(quiet: bool) -> bool {

@@ -256,6 +256,10 @@ pub struct AnalysisArgs {
     /// Do not render the PNG plots (the reports then have none).
     #[arg(long)]
     pub no_plots: bool,
+    /// Plot formats: `png` (always written: the HTML embeds them) and `svg` beside them, e.g.
+    /// `--plot-format png,svg`.
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
+    pub plot_format: Option<Vec<PlotFormatArg>>,
     /// Do not write frames.parquet.
     #[arg(long)]
     pub no_parquet: bool,
@@ -667,6 +671,13 @@ mod tests {
         assert_eq!(s.stack.map(|p| p.0.name()), Some("hold-best"));
         assert!(Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold_best", "-o", "x.mcap"]).is_err());
     }
+}
+
+/// `--plot-format`'s values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlotFormatArg {
+    Png,
+    Svg,
 }
 
 /// `--annotated-mcap`'s values.

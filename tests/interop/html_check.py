@@ -45,12 +45,16 @@ def main():
     if not chromium:
         sys.exit("no chromium: install Debian's `chromium` (bash scripts/setup.sh does) or set ALC_CHROMIUM")
     html = open(page, encoding="utf-8").read()
+    # The copy sits beside the page, so its relative links (plots/…) resolve as the page's.
+    copy = os.path.join(os.path.dirname(os.path.abspath(page)), ".alc-check-" + os.path.basename(page))
     with tempfile.TemporaryDirectory() as tmp:
-        copy = os.path.join(tmp, "page.html")
         with open(copy, "w", encoding="utf-8") as f:
             f.write(html.replace("</body>", CHECK + "</body>"))
-        cmd = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--hide-scrollbars", f"--user-data-dir={tmp}/profile", f"--window-size={width},1000", "--virtual-time-budget=15000", "--dump-dom", "file://" + copy]
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+        cmd = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--hide-scrollbars", "--allow-file-access-from-files", f"--user-data-dir={tmp}/profile", f"--window-size={width},1000", "--virtual-time-budget=15000", "--dump-dom", "file://" + copy]
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+        finally:
+            os.remove(copy)
     m = re.search(r'<pre id="alc-check">(.*?)</pre>', out.stdout, re.S)
     if not m:
         sys.exit(f"chromium gave no result (exit {out.returncode}):\n{out.stderr[-2000:]}")

@@ -33,13 +33,15 @@ pub struct OutputOptions {
     pub parquet: bool,
     pub markdown: bool,
     pub html: bool,
+    /// SVG beside each PNG plot (`--plot-format png,svg`).
+    pub svg: bool,
     /// `annotated.mcap` (`None`: not written).
     pub annotated: Option<AnnotatedMcap>,
 }
 
 impl Default for OutputOptions {
     fn default() -> Self {
-        OutputOptions { plots: true, parquet: true, markdown: true, html: true, annotated: Some(AnnotatedMcap::Full) }
+        OutputOptions { plots: true, parquet: true, markdown: true, html: true, svg: false, annotated: Some(AnnotatedMcap::Full) }
     }
 }
 
@@ -80,12 +82,15 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
         table::write_parquet(&mut df, &path, table::frames_metadata(a))?;
         written.files.push(path);
     }
-    let plots = if opts.plots { plots::render_all(a)? } else { Vec::new() };
+    let plots = if opts.plots { plots::render_all_as(a, opts.svg)? } else { Vec::new() };
     if !plots.is_empty() {
         let pdir = dir.join("plots");
         std::fs::create_dir_all(&pdir).map_err(|e| ReportError::io(&pdir, e))?;
         for p in &plots {
             write(&pdir.join(p.spec.file), &p.png, &mut written)?;
+            if let Some(svg) = &p.svg {
+                write(&pdir.join(p.spec.file.replace(".png", ".svg")), svg.as_bytes(), &mut written)?;
+            }
         }
     }
     if opts.markdown || opts.html {

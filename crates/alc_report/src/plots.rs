@@ -77,6 +77,8 @@ pub struct PlotNotes {
 pub struct Plot {
     pub spec: PlotSpec,
     pub png: Vec<u8>,
+    /// The same figure as SVG (`--plot-format svg`).
+    pub svg: Option<String>,
     pub notes: PlotNotes,
 }
 
@@ -105,8 +107,14 @@ fn register_font() {
     });
 }
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
-type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+
+/// A plot's drawing, on any plotters backend (the bitmap for PNG, SVG).
+trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static;
+}
 
 /// Why drawing failed: the plotting or encoding library's error.
 type DrawError = Box<dyn std::error::Error + Send + Sync>;
@@ -149,7 +157,10 @@ impl Canvas {
     }
 
     /// Draws runs of points with `p`, listing `label` once.
-    fn lines(&mut self, chart: &mut Chart<'_, '_>, runs: Vec<Vec<(f64, f64)>>, p: Pen, label: &str) -> Result<(), DrawError> {
+    fn lines<DB: DrawingBackend>(&mut self, chart: &mut Chart<'_, DB>, runs: Vec<Vec<(f64, f64)>>, p: Pen, label: &str) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
         let style = p.color.stroke_width(p.width);
         for run in runs {
             match p.dash {
@@ -165,14 +176,20 @@ impl Canvas {
         Ok(())
     }
 
-    fn threshold(&mut self, chart: &mut Chart<'_, '_>, x: &Range<f64>, value: f64, p: Pen, label: String) -> Result<(), DrawError> {
+    fn threshold<DB: DrawingBackend>(&mut self, chart: &mut Chart<'_, DB>, x: &Range<f64>, value: f64, p: Pen, label: String) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
         self.lines(chart, vec![vec![(x.start, value), (x.end, value)]], p, &label)?;
         self.notes.thresholds.push((label, value));
         Ok(())
     }
 
     /// The legend panel: one row per entry, beside the data.
-    fn draw_legend(&self, area: &Area<'_>) -> Result<(), DrawError> {
+    fn draw_legend<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
         let row = 30;
         let mut y = 70;
         let font = (FONT, TEXT).into_font();
@@ -238,28 +255,47 @@ impl Provenance {
     }
 }
 
-/// Renders into an RGB buffer: the data area left, the legend panel right, the footer below;
-/// encodes it as PNG with the provenance in its text chunks.
-fn render(a: &Analysis, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, &mut Canvas) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
-    render_with(&Provenance::of(a), spec, draw)
+/// Lays a plot out on `root`: the data area left, the legend panel right, the footer below.
+fn lay_out<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, spec: &PlotSpec, fig: &impl Figure, cv: &mut Canvas) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
+    let (w, h) = (spec.width, spec.height);
+    root.fill(&WHITE).map_err(e)?;
+    let (main, foot) = root.split_vertically(h - 30);
+    let (data, panel) = main.split_horizontally(w - LEGEND_PANEL_PX);
+    fig.draw(&data, cv)?;
+    cv.draw_legend(&panel)?;
+    foot.draw(&Text::new(cv.notes.footer.clone(), (12, 6), (FONT, TEXT).into_font().color(&GREY))).map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
 }
 
-fn render_with(prov: &Provenance, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, &mut Canvas) -> Result<(), DrawError>) -> Result<Plot, ReportError> {
+fn render(a: &Analysis, spec: &PlotSpec, fig: &impl Figure, svg: bool) -> Result<Plot, ReportError> {
+    render_with(&Provenance::of(a), spec, fig, svg)
+}
+
+/// Renders into an RGB buffer and encodes it as PNG with the provenance in its text chunks;
+/// with `svg`, draws the same figure as SVG too (the provenance in its `<desc>`).
+fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: bool) -> Result<Plot, ReportError> {
     register_font();
     let err = |source| ReportError::Plot { name: spec.file, source };
     let (w, h) = (spec.width, spec.height);
     let mut buf = vec![255u8; (w * h * 3) as usize];
-    let mut canvas = Canvas { notes: PlotNotes { min_font_px: TEXT, footer: prov.footer.clone(), ..Default::default() }, keys: Vec::new() };
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(e).map_err(err)?;
-        let (main, foot) = root.split_vertically(h - 30);
-        let (data, panel) = main.split_horizontally(w - LEGEND_PANEL_PX);
-        draw(&data, &mut canvas).map_err(err)?;
-        canvas.draw_legend(&panel).map_err(err)?;
-        foot.draw(&Text::new(canvas.notes.footer.clone(), (12, 6), (FONT, TEXT).into_font().color(&GREY))).map_err(e).map_err(err)?;
-        root.present().map_err(e).map_err(err)?;
-    }
+    let fresh = || Canvas { notes: PlotNotes { min_font_px: TEXT, footer: prov.footer.clone(), ..Default::default() }, keys: Vec::new() };
+    let mut canvas = fresh();
+    lay_out(&BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area(), spec, fig, &mut canvas).map_err(err)?;
+    let svg_text = if svg {
+        let mut text = String::new();
+        lay_out(&SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(), spec, fig, &mut fresh()).map_err(err)?;
+        let desc = format!("<desc>{}; {}; {}</desc>", xml_escape(&prov.source), xml_escape(&prov.software), xml_escape(&prov.comment));
+        Some(match text.find('>') {
+            Some(i) => format!("{}{desc}{}", &text[..=i], &text[i + 1..]),
+            None => text,
+        })
+    } else {
+        None
+    };
     let mut png_bytes = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut png_bytes, w, h);
@@ -275,7 +311,11 @@ fn render_with(prov: &Provenance, spec: &PlotSpec, draw: impl FnOnce(&Area<'_>, 
         let mut writer = enc.write_header().map_err(e).map_err(err)?;
         writer.write_image_data(&buf).map_err(e).map_err(err)?;
     }
-    Ok(Plot { spec: *spec, png: png_bytes, notes: canvas.notes })
+    Ok(Plot { spec: *spec, png: png_bytes, svg: svg_text, notes: canvas.notes })
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
 /// Splits a series into runs of finite points (gaps where a value is missing).
@@ -319,14 +359,20 @@ fn times(a: &Analysis) -> Range<f64> {
     0.0..end.max(0.05)
 }
 
-fn chart<'a, 'b>(area: &'a Area<'b>, caption: &str, x: Range<f64>, y: Range<f64>, x_desc: &str, y_desc: &str) -> Result<Chart<'a, 'b>, DrawError> {
+fn chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, caption: &str, x: Range<f64>, y: Range<f64>, x_desc: &str, y_desc: &str) -> Result<Chart<'a, DB>, DrawError>
+where
+    DB::ErrorType: 'static,
+{
     let mut c = ChartBuilder::on(area).caption(caption, (FONT, CAPTION)).margin(14).x_label_area_size(52).y_label_area_size(76).build_cartesian_2d(x, y).map_err(e)?;
     c.configure_mesh().x_desc(x_desc).y_desc(y_desc).label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).max_light_lines(2).draw().map_err(e)?;
     Ok(c)
 }
 
 /// The ground-truth attack (full-height band) and the flagged windows, in time.
-fn shade_time(chart: &mut Chart<'_, '_>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError> {
+fn shade_time<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
     let r = &a.report;
     if let Some(d) = &r.detection {
         for (s, t) in &d.true_attack_intervals {
@@ -373,7 +419,10 @@ fn compared(a: &Analysis) -> Vec<(usize, String, Pen)> {
 const LOGGED: Pen = pen(OI_BLACK, 1, None);
 
 /// A vertical marker at the first departure of the logged drive and each drawn pipeline.
-fn departure_markers(chart: &mut Chart<'_, '_>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError> {
+fn departure_markers<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
     let r = &a.report;
     let mut marks: Vec<(String, f64, Pen)> = Vec::new();
     if let Some(t) = r.pipelines.logged.as_ref().and_then(|m| m.first_departure_time_ns) {
@@ -397,8 +446,14 @@ fn departure_markers(chart: &mut Chart<'_, '_>, cv: &mut Canvas, a: &Analysis, y
     Ok(())
 }
 
-fn confidence(a: &Analysis) -> Result<Plot, ReportError> {
-    render(a, &CONFIDENCE, |root, cv| {
+struct Confidence<'a>(&'a Analysis);
+
+impl Figure for Confidence<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let a = self.0;
         let x = times(a);
         let y = 0.0..1.05;
         cv.notes.x_axis.push("time (s)");
@@ -412,11 +467,21 @@ fn confidence(a: &Analysis) -> Result<Plot, ReportError> {
         let thr = a.report.config.mitigation.conf_threshold;
         cv.threshold(&mut chart, &x, thr, pen(OI_PURPLE, 2, Some((2, 6))), format!("mitigation engages: confidence < {thr:.2}"))?;
         departure_markers(&mut chart, cv, a, &y)
-    })
+    }
 }
 
-fn uncertainty_time(a: &Analysis) -> Result<Plot, ReportError> {
-    render(a, &UNCERTAINTY_TIME, |root, cv| {
+fn confidence(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render(a, &CONFIDENCE, &Confidence(a), svg)
+}
+
+struct UncertaintyTime<'a>(&'a Analysis);
+
+impl Figure for UncertaintyTime<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let a = self.0;
         let x = times(a);
         let det = &a.report.config.detector;
         let trig = a.report.config.mitigation.sigma_trigger_m;
@@ -439,11 +504,21 @@ fn uncertainty_time(a: &Analysis) -> Result<Plot, ReportError> {
             cv.threshold(&mut chart, &x, s, pen(OI_PURPLE, 2, Some((2, 6))), format!("mitigation engages: σ_total > {s:.2} m"))?;
         }
         departure_markers(&mut chart, cv, a, &y)
-    })
+    }
 }
 
-fn uncertainty_distance(a: &Analysis) -> Result<Plot, ReportError> {
-    render(a, &UNCERTAINTY_DISTANCE, |root, cv| {
+fn uncertainty_time(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render(a, &UNCERTAINTY_TIME, &UncertaintyTime(a), svg)
+}
+
+struct UncertaintyDistance<'a>(&'a Analysis);
+
+impl Figure for UncertaintyDistance<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let a = self.0;
         let p = &a.report.perception;
         let mid = |b: &alc_detect::ProfileBin| 0.5 * (b.x_from_m + b.x_to_m);
         let all = p.profile_benign.iter().chain(&p.profile_windows).chain(&p.profile_attacked);
@@ -465,11 +540,21 @@ fn uncertainty_distance(a: &Analysis) -> Result<Plot, ReportError> {
             cv.lines(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_total_m)))), pen(OI_BLACK, 2, dash), &format!("σ_total, {tag}"))?;
         }
         Ok(())
-    })
+    }
 }
 
-fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
-    render(a, &BOUNDED_LANES, |root, cv| {
+fn uncertainty_distance(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render(a, &UNCERTAINTY_DISTANCE, &UncertaintyDistance(a), svg)
+}
+
+struct BoundedLanes<'a>(&'a Analysis);
+
+impl Figure for BoundedLanes<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let a = self.0;
         let Some(w) = &a.worst else {
             return root.draw(&Text::new("no analysable frame", (40, 40), (FONT, CAPTION))).map_err(e);
         };
@@ -524,11 +609,21 @@ fn bounded_lanes(a: &Analysis) -> Result<Plot, ReportError> {
             cv.lines(&mut chart, curve(plan.d_poly.offset(-offset)), pen(OI_BLACK, 2, Some((8, 4))), "OpenPilot desired path")?;
         }
         Ok(())
-    })
+    }
 }
 
-fn deviation(a: &Analysis) -> Result<Plot, ReportError> {
-    render(a, &DEVIATION, |root, cv| {
+fn bounded_lanes(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render(a, &BOUNDED_LANES, &BoundedLanes(a), svg)
+}
+
+struct Deviation<'a>(&'a Analysis);
+
+impl Figure for Deviation<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let a = self.0;
         let thr = a.report.reference.departure_threshold_m;
         let pipes = compared(a);
         let vals: Vec<f64> = a
@@ -569,11 +664,21 @@ fn deviation(a: &Analysis) -> Result<Plot, ReportError> {
         }
         cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))), LOGGED, "logged drive (drawn on top)")?;
         Ok(())
-    })
+    }
 }
 
-fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
-    render(a, &TRAJECTORY, |root, cv| {
+fn deviation(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render(a, &DEVIATION, &Deviation(a), svg)
+}
+
+struct Trajectory<'a>(&'a Analysis);
+
+impl Figure for Trajectory<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let a = self.0;
         // A local frame: origin at the first logged pose, x along the first heading (from the
         // first two distinct logged points), so the drive runs left to right.
         let track: Vec<(f64, f64)> = a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
@@ -631,12 +736,21 @@ fn trajectory(a: &Analysis) -> Result<Plot, ReportError> {
         }
         cv.lines(&mut chart, vec![track.iter().copied().map(local).collect()], LOGGED, "logged drive (drawn on top)")?;
         Ok(())
-    })
+    }
+}
+
+fn trajectory(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render(a, &TRAJECTORY, &Trajectory(a), svg)
 }
 
 /// Renders every plot.
 pub fn render_all(a: &Analysis) -> Result<Vec<Plot>, ReportError> {
-    Ok(vec![confidence(a)?, uncertainty_time(a)?, uncertainty_distance(a)?, bounded_lanes(a)?, deviation(a)?, trajectory(a)?])
+    render_all_as(a, false)
+}
+
+/// Renders every plot, with its SVG when `svg`.
+pub fn render_all_as(a: &Analysis, svg: bool) -> Result<Vec<Plot>, ReportError> {
+    Ok(vec![confidence(a, svg)?, uncertainty_time(a, svg)?, uncertainty_distance(a, svg)?, bounded_lanes(a, svg)?, deviation(a, svg)?, trajectory(a, svg)?])
 }
 
 /// The audit's fleet figure.
@@ -646,13 +760,28 @@ pub const FLEET: PlotSpec = PlotSpec { file: "fleet.png", width: 1400, height: 8
 /// of the logged drive, the OpenPilot replay, the paper's method and the best variant
 /// (bottom), a filled marker where that drive left its lane, a hollow one where it stayed.
 pub fn fleet(s: &crate::audit::AuditSummary) -> Result<Plot, ReportError> {
+    fleet_as(s, false)
+}
+
+/// The fleet figure, with its SVG when `svg`.
+pub fn fleet_as(s: &crate::audit::AuditSummary, svg: bool) -> Result<Plot, ReportError> {
     let prov = Provenance {
         footer: format!("audit of {} logs · {}", s.logs, s.tool),
         source: format!("{} logs", s.logs),
         software: s.tool.clone(),
         comment: format!("{} ok, {} failed, {} errors", s.ok, s.failed, s.errors),
     };
-    render_with(&prov, &FLEET, |root, cv| {
+    render_with(&prov, &FLEET, &Fleet(s), svg)
+}
+
+struct Fleet<'a>(&'a crate::audit::AuditSummary);
+
+impl Figure for Fleet<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, cv: &mut Canvas) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let s = self.0;
         let n = s.cases.len().max(1) as f64;
         let x = -0.5..(n - 0.5);
         let name = |i: usize| s.cases.get(i).map_or_else(String::new, |c| std::path::Path::new(&c.log).file_stem().map_or_else(|| c.log.clone(), |f| f.to_string_lossy().into_owned()));
@@ -689,5 +818,5 @@ pub fn fleet(s: &crate::audit::AuditSummary) -> Result<Plot, ReportError> {
         }
         cv.key("▲ filled: left the lane; ○ stayed in it", Key::Line(pen(GREY, 1, None)));
         Ok(())
-    })
+    }
 }

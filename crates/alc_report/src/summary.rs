@@ -246,6 +246,9 @@ impl Reproduce {
                 cmd.push_str(flag);
             }
         }
+        if o.svg && o.plots {
+            cmd.push_str(" --plot-format png,svg");
+        }
         match o.annotated {
             None => cmd.push_str(" --no-annotated-mcap"),
             Some(crate::AnnotatedMcap::WithoutImages) => cmd.push_str(" --annotated-mcap without-images"),

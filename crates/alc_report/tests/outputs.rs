@@ -157,7 +157,7 @@ fn outputs_are_complete_consistent_and_deterministic() {
 fn outputs_can_be_limited() {
     let a = analyze(&fixture("straight-benign.mcap"), &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() }, &mut |_| {}).expect("analyses");
     let dir = tempfile::tempdir().expect("tempdir");
-    write_outputs(&a, dir.path(), OutputOptions { plots: false, parquet: false, markdown: true, html: false, annotated: None }).expect("writes");
+    write_outputs(&a, dir.path(), OutputOptions { plots: false, parquet: false, markdown: true, html: false, svg: false, annotated: None }).expect("writes");
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
     assert!(!dir.path().join("plots").exists() && !dir.path().join("frames.parquet").exists() && !dir.path().join("report.html").exists() && !dir.path().join("annotated.mcap").exists());
     let md = std::fs::read_to_string(dir.path().join("report.md")).expect("reads");

@@ -110,3 +110,20 @@ fn the_fleet_figure_marks_every_departure_of_every_log() {
     let md = std::fs::read_to_string(dir.path().join("summary.md")).expect("summary.md");
     assert!(md.contains("(fleet.png)"));
 }
+
+#[test]
+fn svgs_are_the_same_figures_at_the_documented_sizes() {
+    let a = analyze(&fixture("straight-drp-left.mcap"), &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() }, &mut |_| {}).expect("analyses");
+    let png_only = render_all(&a).expect("renders");
+    let both = plots::render_all_as(&a, true).expect("renders");
+    for (p, q) in png_only.iter().zip(&both) {
+        assert!(p.svg.is_none());
+        assert_eq!(p.png, q.png, "{}: the PNG does not change with the SVG", p.spec.file);
+        assert_eq!(p.notes, q.notes);
+        let svg = q.svg.as_deref().expect("an SVG");
+        let head = &svg[..svg.find('>').expect("a root element")];
+        assert!(head.starts_with("<svg") && head.contains(&format!("width=\"{}\"", q.spec.width)) && head.contains(&format!("height=\"{}\"", q.spec.height)), "{}: {head}", q.spec.file);
+        assert!(svg.contains(&format!("<desc>{}", a.report.input.path)) && svg.contains(&a.report.input.sha256), "{}: provenance", q.spec.file);
+        assert!(svg.trim_end().ends_with("</svg>"));
+    }
+}
