@@ -161,3 +161,29 @@ fn the_report_agrees_with_its_rows() {
         }
     }
 }
+
+#[test]
+fn the_outputs_are_byte_identical_for_any_thread_count() {
+    let root = common::scratch("threads");
+    let run = |n: &str| {
+        let out = root.join(format!("t{n}"));
+        let o = common::bin().current_dir(common::repo_root()).args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--threads", n, "--quiet", "--no-html", "-o"]).arg(&out).output().expect("runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    let one = run("1");
+    for n in ["2", "5"] {
+        let other = run(n);
+        for f in ["report.json", "frames.parquet", "annotated.mcap", "plots/deviation.png", "config.toml"] {
+            assert!(std::fs::read(one.join(f)).expect("reads") == std::fs::read(other.join(f)).expect("reads"), "{f} differs between --threads 1 and --threads {n}");
+        }
+        // report.md names its own directory in the reproduce command; otherwise the same.
+        let md = |d: &std::path::Path| std::fs::read_to_string(d.join("report.md")).expect("reads").replace(&d.to_string_lossy().into_owned(), "DIR");
+        assert_eq!(md(&one), md(&other));
+    }
+    // Nine replays ran (OpenPilot, the paper's method, seven variants).
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(one.join("report.json")).expect("reads")).expect("JSON");
+    assert_eq!(r["pipelines"]["replays"].as_array().map(Vec::len), Some(9));
+    let o = common::bin().args(["analyze", "x.mcap", "-o", "x", "--threads", "0"]).output().expect("runs");
+    assert_eq!(o.status.code(), Some(2), "0 threads is a usage error");
+}

@@ -229,6 +229,9 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     if a.analysis.print_config {
         return print_config(&cfg);
     }
+    if let Some(n) = a.analysis.threads {
+        alc_analyze::set_threads(n as usize);
+    }
     let (Some(log), Some(output)) = (&a.log, &a.output) else {
         return Err(Failure::input(anyhow!("analyze needs LOG and -o DIR")));
     };
@@ -311,6 +314,10 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
     }
     let jobs = opts.jobs;
+    // The jobs and each log's replay threads share the CPUs: every CPU once, not jobs × CPUs.
+    let cpus = std::thread::available_parallelism().map_or(1, usize::from);
+    let running = jobs.clamp(1, logs.len().max(1));
+    alc_analyze::set_threads(a.analysis.threads.map_or((cpus / running).max(1), |n| n as usize));
     let bar = show_progress(a.analysis.quiet).then(|| {
         let b = ProgressBar::new(logs.len() as u64);
         b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));

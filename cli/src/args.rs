@@ -276,6 +276,10 @@ pub struct AnalysisArgs {
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
+    /// Threads one analysis steps its replays on (the outputs are the same for any count)
+    /// [default: every CPU; in `audit`, the CPUs shared among the jobs].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: Option<u32>,
     #[command(flatten)]
     pub neural: NeuralArgs,
     /// With `--model`: how replays re-perceive a logged frame from the replayed pose — warp its

@@ -1,8 +1,10 @@
-//! Frames per second through the analysis (perception analysis, windows, both replays), on
-//! one core, for a 60 s, 20 Hz attacked drive (1,200 frames). Target: under 1 s of CPU.
+//! Frames per second through the analysis (perception analysis, windows, the replays) for a
+//! 60 s, 20 Hz attacked drive (1,200 frames), with the replays on 1 and on 2 threads
+//! (`alc_analyze::set_threads`, `--threads`). Target: under 1 s of CPU on one thread.
 //! `cargo bench -p alc_analyze --bench analyze`
 //!
-//! CPU time is the main thread's from /proc/self/schedstat (the analysis is single-threaded).
+//! CPU time is the main thread's from /proc/self/schedstat (all of it with one thread; with
+//! more, the wall time is the figure that counts).
 
 mod common;
 
@@ -26,10 +28,16 @@ fn main() {
     println!("input: 60 s straight drive at 29 m/s, DRP patch at 800 m, 192-point perception, JSON MCAP {:.1} MB", size as f64 / 1e6);
     for (label, variants) in [("openpilot + mitigated", vec![]), ("openpilot + mitigated + 7 variants", Pipeline::variants().collect())] {
         let cfg = AnalyzeConfig { variants, ..AnalyzeConfig::default() };
-        let (cpu, wall) = common::median_run(5, || {
-            let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
-            assert_eq!(a.rows.len(), 1200);
-        });
-        println!("analyze ({label:34}): median CPU {cpu:.3} s, wall {wall:.3} s, {:.0} frames/s ({:.0}x real time), {:.0} us/frame", 1200.0 / cpu, 60.0 / cpu, cpu / 1200.0 * 1e6);
+        let mut walls = Vec::new();
+        for threads in [1, 2] {
+            alc_analyze::set_threads(threads);
+            let (cpu, wall) = common::median_run(5, || {
+                let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+                assert_eq!(a.rows.len(), 1200);
+            });
+            println!("analyze ({label:34}, {threads} thread{}): median main-thread CPU {cpu:.3} s, wall {wall:.3} s, {:.0} frames/s of wall ({:.0}x real time), {:.0} us/frame", if threads == 1 { "" } else { "s" }, 1200.0 / wall, 60.0 / wall, wall / 1200.0 * 1e6);
+            walls.push(wall);
+        }
+        println!("analyze ({label:34}): 2 threads {:.2}x the speed of 1", walls[0] / walls[1]);
     }
 }

@@ -75,6 +75,9 @@ struct Streaming<'a> {
     history: FrameHistory,
     pending: Option<LoggedFrame>,
     replays: Vec<Replay>,
+    /// Replays stepped on other threads (`--threads`): each worker keeps its own copy of the
+    /// frame history and steps its replays on the same sequence of frames as this thread.
+    workers: Vec<std::sync::mpsc::SyncSender<WorkerMsg>>,
     rows: Vec<FrameRow>,
     centre: Vec<CentrePoint>,
     worst: Option<WorstFrame>,
@@ -90,6 +93,7 @@ struct Streaming<'a> {
 
 impl Streaming<'_> {
     fn step_replays(&mut self, prev: &LoggedFrame, next_speed: Option<f64>) {
+        self.send(|| WorkerMsg::Step(prev.clone(), next_speed));
         let image = self.neural.as_ref().is_some_and(|n| n.cfg.reperception == Reperception::Image);
         for r in &mut self.replays {
             match (&mut self.neural, image) {
@@ -173,10 +177,19 @@ impl Streaming<'_> {
         });
         let next_speed = f.vehicle.as_ref().map(|v| v.speed_mps);
         self.history.push(f.clone(), self.cfg.replay.history_s);
+        self.send(|| WorkerMsg::Push(f.clone()));
         if let Some(prev) = self.pending.take() {
             self.step_replays(&prev, next_speed);
         }
         self.pending = Some(f);
+    }
+
+    /// Sends a message to every worker. A worker that stopped (it panicked) is noticed when
+    /// it is joined.
+    fn send(&self, msg: impl Fn() -> WorkerMsg) {
+        for w in &self.workers {
+            let _ = w.send(msg());
+        }
     }
 
     fn flush(&mut self) {
@@ -196,6 +209,30 @@ struct Input {
     diags: Diagnostics,
 }
 
+/// What the analysis thread sends a replay worker.
+enum WorkerMsg {
+    /// A frame enters the history (`FrameHistory::push`).
+    Push(LoggedFrame),
+    /// Step every replay on this frame, with the next frame's speed.
+    Step(LoggedFrame, Option<f64>),
+}
+
+/// A replay worker: steps `replays` on the frames it receives, returns them at the end.
+fn replay_worker(mut replays: Vec<(usize, Replay)>, rx: std::sync::mpsc::Receiver<WorkerMsg>, history_s: f64) -> Vec<(usize, Replay)> {
+    let mut history = FrameHistory::default();
+    for msg in rx {
+        match msg {
+            WorkerMsg::Push(f) => history.push(f, history_s),
+            WorkerMsg::Step(prev, next_speed) => {
+                for (_, r) in &mut replays {
+                    r.step(&history, &prev, next_speed, None);
+                }
+            }
+        }
+    }
+    replays
+}
+
 /// Analyses one log.
 pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Analysis, AnalyzeError> {
     cfg.validate()?;
@@ -209,7 +246,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     }
     let mut log = Log::open(path)?;
     let sha256 = sha256_of(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
-    let mut diags = Diagnostics::default();
+    let diags = Diagnostics::default();
     let neural = match &cfg.neural {
         Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model))?, n.clone())),
         None => None,
@@ -232,7 +269,8 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
         history: FrameHistory::default(),
         pending: None,
-        replays: cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect(),
+        replays: Vec::new(),
+        workers: Vec::new(),
         rows: Vec::new(),
         centre: Vec::new(),
         worst: None,
@@ -243,8 +281,44 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         geometric_check,
         truth_lane_width_m: None,
     };
+    // The replays: those this thread steps, and the others' shares, dealt round-robin over
+    // `threads()` (the image re-perception needs the network, which this thread holds).
+    let all: Vec<Replay> = cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect();
+    let threads = if st.neural.is_some() { 1 } else { crate::threads().clamp(1, all.len().max(1)) };
+    let mut shares: Vec<Vec<(usize, Replay)>> = (0..threads).map(|_| Vec::new()).collect();
+    for (i, r) in all.into_iter().enumerate() {
+        shares[i % threads].push((i, r));
+    }
+    let mut shares = shares.into_iter();
+    let own: Vec<(usize, Replay)> = shares.next().unwrap_or_default();
+    let own_index: Vec<usize> = own.iter().map(|(i, _)| *i).collect();
+    st.replays = own.into_iter().map(|(_, r)| r).collect();
+    std::thread::scope(|scope| -> Result<Analysis, AnalyzeError> {
+        let handles: Vec<_> = shares
+            .map(|share| {
+                let (tx, rx) = std::sync::mpsc::sync_channel(256);
+                st.workers.push(tx);
+                let history_s = cfg.replay.history_s;
+                scope.spawn(move || replay_worker(share, rx, history_s))
+            })
+            .collect();
+        let result = stream_log(path, &mut log, &opts, diags, sha256, &mut st, progress);
+        st.workers.clear();
+        let mut back: Vec<(usize, Replay)> = own_index.iter().copied().zip(std::mem::take(&mut st.replays)).collect();
+        for h in handles {
+            back.extend(h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+        }
+        back.sort_by_key(|(i, _)| *i);
+        st.replays = back.into_iter().map(|(_, r)| r).collect();
+        let input = result?;
+        Ok(finish(path, cfg, input, st, &vehicle))
+    })
+}
+
+/// Reads the log through the analysis and every replay; returns what `finish` needs of it.
+fn stream_log(path: &Path, log: &mut Log, opts: &StreamOptions, mut diags: Diagnostics, sha256: String, st: &mut Streaming<'_>, progress: &mut dyn FnMut(Progress)) -> Result<Input, AnalyzeError> {
     let mut frame_diags = Diagnostics::default();
-    let summary = read_streams(&mut log, &opts, &mut diags, |ev| {
+    let summary = read_streams(log, opts, &mut diags, |ev| {
         let ev = match &mut st.neural {
             Some(n) => n.on_event(ev, &mut frame_diags),
             None => Some(ev),
@@ -272,8 +346,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         return Err(AnalyzeError::NoPerception { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
     }
     let missing = missing_streams(&summary, st.neural.is_some());
-    let input = Input { format: log.format(), size_bytes: log.size_bytes(), sha256, summary, missing, diags };
-    Ok(finish(path, cfg, input, st, &vehicle))
+    Ok(Input { format: log.format(), size_bytes: log.size_bytes(), sha256, summary, missing, diags })
 }
 
 fn missing_streams(summary: &alc_ingest::StreamSummary, neural: bool) -> Vec<MissingStream> {
