@@ -178,8 +178,7 @@ fn the_outputs_are_byte_identical_for_any_thread_count() {
             assert!(std::fs::read(one.join(f)).expect("reads") == std::fs::read(other.join(f)).expect("reads"), "{f} differs between --threads 1 and --threads {n}");
         }
         // report.md names its own directory in the reproduce command; otherwise the same.
-        let md = |d: &std::path::Path| std::fs::read_to_string(d.join("report.md")).expect("reads").replace(&d.to_string_lossy().into_owned(), "DIR");
-        assert_eq!(md(&one), md(&other));
+        assert_eq!(common::text_without_dir(&one, "report.md"), common::text_without_dir(&other, "report.md"));
     }
     // Nine replays ran (OpenPilot, the paper's method, seven variants).
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(one.join("report.json")).expect("reads")).expect("JSON");

@@ -39,8 +39,7 @@ fn a_reports_configuration_reproduces_the_report_byte_for_byte() {
     ok(bin().arg("analyze").arg(&log).arg("-o").arg(&second).arg("--config").arg(&cfg).args(["--no-plots", "--no-parquet", "--quiet"]).output().expect("runs"));
     // The reports name their own directory (in their reproduce command); otherwise the same.
     for f in ["report.json", "report.md", "report.html"] {
-        let text = |d: &std::path::Path| std::fs::read_to_string(d.join(f)).expect("reads").replace(&d.to_string_lossy().into_owned(), "DIR");
-        assert!(text(&first) == text(&second), "{f} differs between the flag run and the config-file run");
+        assert!(common::text_without_dir(&first, f) == common::text_without_dir(&second, f), "{f} differs between the flag run and the config-file run");
     }
     // --print-config says the same as the report.
     let printed = ok(bin().args(["analyze", "--print-config", "--config"]).arg(&cfg).output().expect("runs")).stdout;

@@ -5,25 +5,8 @@
 
 mod common;
 
-use common::{bin, repo_root, scratch};
-use std::path::{Path, PathBuf};
+use common::{bin, files_under as files, repo_root, scratch};
 
-fn files(root: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_owned()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).expect("lists").filter_map(Result::ok) {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push(p.strip_prefix(root).expect("under root").to_owned());
-            }
-        }
-    }
-    out.sort();
-    out
-}
 
 #[test]
 fn example_reports_match_their_generator() {

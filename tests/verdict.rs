@@ -3,25 +3,13 @@
 
 mod common;
 
-use common::{bin, repo_root, scratch};
+use common::{bin, files_under, repo_root, scratch};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_owned()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).expect("reads dir") {
-            let p = e.expect("entry").path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(p.strip_prefix(dir).expect("inside").to_string_lossy().into_owned(), std::fs::read(&p).expect("reads"));
-            }
-        }
-    }
-    out
+    files_under(dir).into_iter().map(|f| (f.to_string_lossy().into_owned(), std::fs::read(dir.join(&f)).expect("reads"))).collect()
 }
 
 fn section<'a>(md: &'a str, heading: &str) -> &'a str {

@@ -36,6 +36,30 @@ pub fn run_python(script: &str, args: &[&Path]) {
     assert!(out.status.success(), "{script} failed:\n{}", String::from_utf8_lossy(&out.stderr));
 }
 
+/// Every file under `root`, relative to it, sorted.
+pub fn files_under(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_owned()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).expect("lists").filter_map(Result::ok) {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(root).expect("under root").to_owned());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A report file of output directory `dir` as text with `dir` itself replaced by `DIR`: the
+/// reports name their own directory in their reproduce command.
+pub fn text_without_dir(dir: &Path, file: &str) -> String {
+    std::fs::read_to_string(dir.join(file)).expect("reads").replace(&dir.to_string_lossy().into_owned(), "DIR")
+}
+
 /// A scratch directory under the target dir, fresh per test binary run.
 pub fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));

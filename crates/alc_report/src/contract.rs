@@ -15,24 +15,26 @@
 use serde_json::{Map, Value};
 
 /// A JSON output's name and version.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 pub struct Format {
     pub name: &'static str,
     pub version: &'static str,
     /// The schema file under `schemas/`.
     pub schema_file: &'static str,
+    /// The schema of the value before [`to_contract`], generated from its type.
+    pub value_schema: fn() -> schemars::Schema,
 }
 
 /// `report.json`.
-pub const REPORT: Format = Format { name: "alc-forensics.report", version: alc_analyze::REPORT_VERSION, schema_file: "report.schema.json" };
+pub const REPORT: Format = Format { name: "alc-forensics.report", version: alc_analyze::REPORT_VERSION, schema_file: "report.schema.json", value_schema: || schemars::schema_for!(alc_analyze::Report) };
 /// `summary.json` and `audit --json`.
-pub const AUDIT_SUMMARY: Format = Format { name: "alc-forensics.audit-summary", version: "1.1", schema_file: "summary.schema.json" };
+pub const AUDIT_SUMMARY: Format = Format { name: "alc-forensics.audit-summary", version: "1.1", schema_file: "summary.schema.json", value_schema: || schemars::schema_for!(crate::audit::AuditSummary) };
 /// `analyze --json`.
-pub const ANALYZE_SUMMARY: Format = Format { name: "alc-forensics.analyze-summary", version: "1.1", schema_file: "analyze-summary.schema.json" };
+pub const ANALYZE_SUMMARY: Format = Format { name: "alc-forensics.analyze-summary", version: "1.1", schema_file: "analyze-summary.schema.json", value_schema: || schemars::schema_for!(AnalyzeSummary) };
 /// `inspect --json`.
-pub const INSPECT: Format = Format { name: "alc-forensics.inspect", version: "1.1", schema_file: "inspect.schema.json" };
+pub const INSPECT: Format = Format { name: "alc-forensics.inspect", version: "1.1", schema_file: "inspect.schema.json", value_schema: || schemars::schema_for!(alc_ingest::InspectReport) };
 /// `simulate --json`.
-pub const SIMULATE_SUMMARY: Format = Format { name: "alc-forensics.simulate-summary", version: "1.0", schema_file: "simulate-summary.schema.json" };
+pub const SIMULATE_SUMMARY: Format = Format { name: "alc-forensics.simulate-summary", version: "1.0", schema_file: "simulate-summary.schema.json", value_schema: || schemars::schema_for!(SimulateSummary) };
 
 /// Every format, for the schema files and their tests.
 pub const ALL: [Format; 5] = [REPORT, AUDIT_SUMMARY, ANALYZE_SUMMARY, INSPECT, SIMULATE_SUMMARY];
@@ -221,16 +223,9 @@ pub struct SimulateSummary {
     pub mpc_failures: u64,
 }
 
-/// Every format's schema, generated from the types.
+/// A format's schema file, generated from its type and closed.
 pub fn schema_of(format: Format) -> String {
-    let s = match format.name {
-        n if n == REPORT.name => serde_json::to_value(schemars::schema_for!(alc_analyze::Report)),
-        n if n == AUDIT_SUMMARY.name => serde_json::to_value(schemars::schema_for!(crate::audit::AuditSummary)),
-        n if n == ANALYZE_SUMMARY.name => serde_json::to_value(schemars::schema_for!(AnalyzeSummary)),
-        n if n == INSPECT.name => serde_json::to_value(schemars::schema_for!(alc_ingest::InspectReport)),
-        _ => serde_json::to_value(schemars::schema_for!(SimulateSummary)),
-    };
-    schema_text(format, s.unwrap_or_default())
+    schema_text(format, serde_json::to_value((format.value_schema)()).unwrap_or_default())
 }
 
 #[cfg(test)]

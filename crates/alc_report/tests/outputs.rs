@@ -24,7 +24,7 @@ fn check_generated(rel: &str, text: &str) {
 
 #[test]
 fn report_schema_and_column_docs_match_the_types() {
-    check_generated("schemas/report.schema.json", &report_schema());
+    // Every format's schema, report.schema.json among them.
     for f in alc_report::contract::ALL {
         check_generated(&format!("schemas/{}", f.schema_file), &alc_report::contract::schema_of(f));
     }
