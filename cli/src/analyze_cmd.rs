@@ -5,11 +5,12 @@ use crate::exit::{Failure, OK};
 use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline, Report};
 use alc_ingest::TopicMap;
 use alc_plan::{BoundFit, FrameSourceMode};
-use alc_report::audit::{expand_inputs, junit_xml, run_audit, write_summary, AuditOptions, FailOn};
+use alc_report::audit::{expand_inputs, junit_xml, run_audit, write_summary, AuditOptions, AuditPlan, FailOn};
 use alc_report::{write_outputs, OutputOptions};
 use anyhow::{anyhow, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// The analysis configuration: the file's (`--config`) or the library's defaults, then every
@@ -309,32 +310,34 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     opts.fail_on.dedup();
     opts.fail_if = a.fail_if.clone();
     opts.validate().map_err(Failure::input)?;
-    let (logs, skipped) = expand_inputs(&a.inputs).map_err(Failure::input)?;
-    if logs.is_empty() {
-        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
-    }
-    let jobs = opts.jobs;
-    // The jobs and each log's replay threads share the CPUs: every CPU once, not jobs × CPUs.
-    let cpus = std::thread::available_parallelism().map_or(1, usize::from);
-    let running = jobs.clamp(1, logs.len().max(1));
-    alc_analyze::set_threads(a.analysis.threads.map_or((cpus / running).max(1), |n| n as usize));
-    let bar = show_progress(a.analysis.quiet).then(|| {
-        let b = ProgressBar::new(logs.len() as u64);
-        b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
-        b.enable_steady_tick(Duration::from_millis(120));
-        b
-    });
-    let started = Instant::now();
-    let summary = run_audit(&logs, skipped, output, &opts, &|case| {
-        if let Some(b) = &bar {
-            b.inc(1);
-            b.set_message(case.log.clone());
+    if a.plan {
+        let plan = AuditPlan::of(&a.inputs).map_err(Failure::input)?;
+        if plan.logs.is_empty() {
+            return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
         }
-    })
-    .map_err(Failure::input)?;
-    if let Some(b) = &bar {
-        b.finish_and_clear();
+        plan.write(output).map_err(Failure::input)?;
+        let mut out = std::io::stdout().lock();
+        serde_json::to_writer(&mut out, &plan).context("writing the plan")?;
+        writeln!(out).context("writing the plan")?;
+        return Ok(OK);
     }
+    if let Some(index) = a.only_case {
+        // One task of a distributed audit: this process is one job.
+        let plan = AuditPlan::read(output).map_err(Failure::input)?;
+        alc_analyze::set_threads(a.analysis.threads.map_or(1, |n| n as usize));
+        let case = plan.run_case(index, output, &opts).map_err(Failure::input)?;
+        if !a.analysis.quiet {
+            println!("{:5}  {}", case.status.to_uppercase(), case.log);
+        }
+        return Ok(OK);
+    }
+    let started = Instant::now();
+    let (summary, jobs) = if a.merge {
+        let plan = AuditPlan::read(output).map_err(Failure::input)?;
+        (plan.merge(output, &opts).map_err(Failure::input)?, 0)
+    } else {
+        local_audit(a, output, &opts)?
+    };
     write_summary(&summary, output).map_err(Failure::input)?;
     if let Some(j) = &a.junit {
         std::fs::write(j, junit_xml(&summary, output)).with_context(|| format!("writing {}", j.display())).map_err(Failure::input)?;
@@ -353,9 +356,40 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         for s in &summary.skipped {
             writeln!(out, "skip   {s}").context("writing the summary")?;
         }
-        writeln!(out, "{} logs in {wall_s:.2} s with {jobs} jobs: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, output.join("summary.md").display()).context("writing the summary")?;
+        let how = if a.merge { "merged".to_owned() } else { format!("in {wall_s:.2} s with {jobs} jobs") };
+        writeln!(out, "{} logs {how}: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, output.join("summary.md").display()).context("writing the summary")?;
     }
     Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK }) | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
+}
+
+/// The audit on this machine: the logs over `--jobs` worker threads.
+fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<(alc_report::audit::AuditSummary, usize), Failure> {
+    let (logs, skipped) = expand_inputs(&a.inputs).map_err(Failure::input)?;
+    if logs.is_empty() {
+        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
+    }
+    let jobs = opts.jobs;
+    // The jobs and each log's replay threads share the CPUs: every CPU once, not jobs × CPUs.
+    let cpus = std::thread::available_parallelism().map_or(1, usize::from);
+    let running = jobs.clamp(1, logs.len().max(1));
+    alc_analyze::set_threads(a.analysis.threads.map_or((cpus / running).max(1), |n| n as usize));
+    let bar = show_progress(a.analysis.quiet).then(|| {
+        let b = ProgressBar::new(logs.len() as u64);
+        b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+        b.enable_steady_tick(Duration::from_millis(120));
+        b
+    });
+    let summary = run_audit(&logs, skipped, output, opts, &|case| {
+        if let Some(b) = &bar {
+            b.inc(1);
+            b.set_message(case.log.clone());
+        }
+    })
+    .map_err(Failure::input)?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    Ok((summary, jobs))
 }
 
 #[cfg(test)]

@@ -395,7 +395,8 @@ pub enum FailOnArg {
 #[derive(Debug, Args)]
 pub struct AuditArgs {
     /// Logs: files, directories (searched for .mcap, .bag, .db3 and ROS 2 bag directories), globs.
-    #[arg(required_unless_present = "print_config", value_name = "PATH")]
+    /// (With `--only-case` or `--merge` the plan lists the logs: inputs are not needed.)
+    #[arg(required_unless_present_any = ["print_config", "only_case", "merge"], value_name = "PATH")]
     pub inputs: Vec<String>,
     /// Output directory: one folder per log, summary.parquet, summary.md, summary.json.
     #[arg(short = 'o', long = "output", value_name = "DIR", required_unless_present = "print_config")]
@@ -422,6 +423,19 @@ pub struct AuditArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Distributed audit, step 1: expand the inputs into DIR/audit-plan.json (the logs and
+    /// their output folders) and print it; nothing is analysed.
+    #[arg(long, conflicts_with_all = ["only_case", "merge"])]
+    pub plan: bool,
+    /// Distributed audit, step 2 (one task per log): analyse log INDEX of DIR/audit-plan.json
+    /// into its folder and write its judged case (audit-case.json) there.
+    #[arg(long, value_name = "INDEX", conflicts_with = "merge")]
+    pub only_case: Option<usize>,
+    /// Distributed audit, step 3: gather every case of DIR/audit-plan.json into the summary,
+    /// JUnit and exit code a local audit of the same inputs gives (a log without a case is an
+    /// error case, with the reason in DIR/audit-task-failures.json where the driver gave one).
+    #[arg(long)]
+    pub merge: bool,
     #[command(flatten)]
     pub analysis: AnalysisArgs,
 }

@@ -146,9 +146,18 @@ pub struct RawWriter {
 
 impl RawWriter {
     pub fn create(path: &Path) -> Result<RawWriter, IngestError> {
+        RawWriter::create_with_threads(path, 0)
+    }
+
+    /// A writer whose zstd compression runs on `compression_threads` helper threads (0: in the
+    /// writing thread). The messages are the same for any count, the compressed bytes are not
+    /// (zstd's multi-threaded frames differ from its single-threaded ones): a caller that needs
+    /// the same bytes everywhere uses one fixed count.
+    pub fn create_with_threads(path: &Path, compression_threads: u32) -> Result<RawWriter, IngestError> {
         let file = File::create(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(compression_threads)
             .library(concat!("alc-forensics/", env!("CARGO_PKG_VERSION")))
             .chunk_size(Some(1 << 20))
             .create(BufWriter::new(file))
@@ -196,7 +205,7 @@ impl RawWriter {
     }
 
     /// Writes a JSON message.
-    pub fn write_json(&mut self, channel: u16, log_time: TimeNs, value: &serde_json::Value) -> Result<(), IngestError> {
+    pub fn write_json(&mut self, channel: u16, log_time: TimeNs, value: &impl serde::Serialize) -> Result<(), IngestError> {
         let data = serde_json::to_vec(value).map_err(|e| write_err(&self.path, ReadError::library("cannot encode a JSON message")(e)))?;
         self.write_raw(channel, log_time, log_time, &data)
     }
@@ -221,5 +230,36 @@ impl RawWriter {
 impl std::fmt::Debug for RawWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RawWriter").field("path", &self.path).finish_non_exhaustive()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_messages_do_not_depend_on_the_compression_threads() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let write = |threads: u32, name: &str| {
+            let path = dir.path().join(format!("{name}.mcap"));
+            let mut w = RawWriter::create_with_threads(&path, threads).expect("creates");
+            let schema = serde_json::json!({"type": "object"});
+            let ch = w.json_channel("/t", "T", &schema).expect("channel");
+            // ~6 MB over several 1 MB chunks, compressible but not trivially.
+            for i in 0..6000u32 {
+                let v: Vec<u32> = (0..250u32).map(|k| (i.wrapping_mul(2_654_435_761) ^ k.wrapping_mul(40_503)) % 1000).collect();
+                w.write_json(ch, TimeNs(i64::from(i) * 50_000_000), &v).expect("writes");
+            }
+            w.finish().expect("finishes");
+            std::fs::read(&path).expect("reads")
+        };
+        let messages = |bytes: &[u8]| -> Vec<(u64, Vec<u8>)> { mcap::MessageStream::new(bytes).expect("an MCAP").map(|m| m.map(|m| (m.log_time, m.data.into_owned())).expect("decodes")).collect() };
+        let inline = write(0, "inline");
+        assert!(inline.len() > 1 << 20);
+        let one = write(1, "one");
+        assert_eq!(messages(&inline).len(), 6000);
+        assert!(messages(&inline) == messages(&one) && messages(&one) == messages(&write(2, "two")));
+        // A fixed count writes the same bytes every time.
+        assert!(one == write(1, "again"));
     }
 }

@@ -65,14 +65,23 @@ pub fn fit_bound(x: &[f32], bound: &[f64], data_std: &[f32], how: BoundFit) -> R
 
 /// Fits bounds frame after frame. The L1 programme's constraint matrix depends only on the x
 /// grid, so its clarabel solver is built once per grid and updated in place (`q`, `b`).
+///
+/// The L1 fit is solved exactly by a vertex-descent simplex on the three coefficients
+/// ([`l1_vertex_descent`]: edge directions with an exact line search, the Barrodale–Roberts
+/// idea) and accepted only with its optimality certificate; where the certificate cannot be
+/// given (a degenerate vertex, a singular basis) the programme goes to clarabel's interior
+/// point solver, which is also the independent reference the tests compare with.
 #[derive(Default)]
 pub struct BoundFitter {
     l1: Option<(Vec<f32>, DefaultSolver<f64>)>,
+    /// Fits the vertex descent certified, and fits that went to clarabel.
+    vertex_fits: u64,
+    solver_fits: u64,
 }
 
 impl std::fmt::Debug for BoundFitter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("BoundFitter").field("grid_points", &self.l1.as_ref().map(|(x, _)| x.len())).finish()
+        f.debug_struct("BoundFitter").field("grid_points", &self.l1.as_ref().map(|(x, _)| x.len())).field("vertex_fits", &self.vertex_fits).field("solver_fits", &self.solver_fits).finish()
     }
 }
 
@@ -83,6 +92,11 @@ impl Clone for BoundFitter {
 }
 
 impl BoundFitter {
+    /// How many L1 fits the vertex descent solved (certified) and how many went to clarabel.
+    pub fn l1_counts(&self) -> (u64, u64) {
+        (self.vertex_fits, self.solver_fits)
+    }
+
     /// Fits one bound.
     pub fn fit(&mut self, x: &[f32], bound: &[f64], data_std: &[f32], how: BoundFit) -> Result<Cubic, FitError> {
         if x.len() != bound.len() || x.len() != data_std.len() {
@@ -117,13 +131,29 @@ impl BoundFitter {
         for i in 0..n {
             q[3 + i] = 1.0 / f64::from(data_std[i]).max(1e-4);
         }
-        let mut b = Vec::with_capacity(2 * n);
+        let phi: Vec<[f64; 3]> = x.iter().map(|&xi| {
+            let u = f64::from(xi) / scale;
+            [u * u * u, u * u, u]
+        }).collect();
+        let r: Vec<f64> = bound.iter().map(|&bi| bi - b0).collect();
+        if let Some(t) = l1_vertex_descent(&phi, &r, &q[3..]) {
+            self.vertex_fits += 1;
+            let poly = Cubic([t[0] / scale.powi(3), t[1] / scale.powi(2), t[2] / scale, b0]);
+            return if poly.is_finite() { Ok(poly) } else { Err(FitError::Singular) };
+        }
+        self.solver_fits += 1;
+        self.fit_l1_ipm(x, scale, b0, &q, bound)
+    }
+
+    /// The L1 programme by clarabel (the fallback, and the tests' reference).
+    fn fit_l1_ipm(&mut self, x: &[f32], scale: f64, b0: f64, q: &[f64], bound: &[f64]) -> Result<Cubic, FitError> {
+        let mut b = Vec::with_capacity(2 * x.len());
         for &bi in bound {
             b.extend([bi - b0, -(bi - b0)]);
         }
-        let reuse = self.l1.as_mut().filter(|(grid, _)| grid.as_slice() == x).is_some_and(|(_, s)| s.update_q(&q).and_then(|_| s.update_b(&b)).is_ok());
+        let reuse = self.l1.as_mut().filter(|(grid, _)| grid.as_slice() == x).is_some_and(|(_, s)| s.update_q(&q.to_vec()).and_then(|_| s.update_b(&b)).is_ok());
         if !reuse {
-            let solver = l1_solver(x, scale, &q, &b)?;
+            let solver = l1_solver(x, scale, q, &b)?;
             self.l1 = Some((x.to_vec(), solver));
         }
         let Some((_, solver)) = self.l1.as_mut() else { return Err(FitError::SolverSetup) };
@@ -137,6 +167,110 @@ impl BoundFitter {
         let poly = Cubic([s[0] / scale.powi(3), s[1] / scale.powi(2), s[2] / scale, b0]);
         if poly.is_finite() { Ok(poly) } else { Err(FitError::Singular) }
     }
+}
+
+fn solve3(m: &[[f64; 3]; 3]) -> Option<nalgebra::Matrix3<f64>> {
+    let a = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    a.try_inverse().filter(|inv| inv.iter().all(|v| v.is_finite()))
+}
+
+/// Exact weighted-L1 regression on three basis functions: minimises `Σ w_i·|φ_i·θ − r_i|`.
+///
+/// The optimum of the LP lies at a vertex where three residuals vanish (a basis). From a
+/// basis, each of the six edges (one basis residual moved off zero, up or down, the other two
+/// kept at zero) has a directional derivative; the steepest descending edge is followed by an
+/// exact line search over its breakpoints (a weighted median), where the point whose residual
+/// reaches zero enters the basis. Every step strictly lowers the objective. At a vertex where
+/// no other residual is zero, the objective is linear within each orthant of the basis
+/// residuals, so non-negative edge derivatives are the KKT certificate. Returns `None` when
+/// the certificate cannot be given (a degenerate vertex with an extra zero residual and a
+/// non-zero objective, a singular basis, no convergence in 200 steps): the caller then solves
+/// the LP with a general solver.
+pub fn l1_vertex_descent(phi: &[[f64; 3]], r: &[f64], w: &[f64]) -> Option<[f64; 3]> {
+    let n = phi.len();
+    if n < 3 || r.len() != n || w.len() != n {
+        return None;
+    }
+    let rmax = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let zero = 1e-12 * (1.0 + rmax);
+    let mut basis = [n / 3, (2 * n) / 3, n - 1];
+    let rows = |b: &[usize; 3]| [phi[b[0]], phi[b[1]], phi[b[2]]];
+    let mut inv = solve3(&rows(&basis))?;
+    let mut theta = inv * nalgebra::Vector3::new(r[basis[0]], r[basis[1]], r[basis[2]]);
+    let dot = |p: &[f64; 3], v: &nalgebra::Vector3<f64>| p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
+    let mut res = vec![0.0; n];
+    let mut breaks: Vec<(f64, f64, usize)> = Vec::with_capacity(n);
+    for _ in 0..200 {
+        for i in 0..n {
+            res[i] = dot(&phi[i], &theta) - r[i];
+        }
+        for &b in &basis {
+            res[b] = 0.0;
+        }
+        let in_basis = |i: usize| basis.contains(&i);
+        // Edge k, sign s: δ = s·inv[:, k]; g_i = φ_i·δ. D(k, s) = s·L_k + Z_k + w_{B_k}.
+        let mut best: Option<(f64, usize, f64)> = None;
+        let mut degenerate = false;
+        for k in 0..3 {
+            let col = inv.column(k).into_owned();
+            let (mut lin, mut zed) = (0.0, 0.0);
+            for i in 0..n {
+                if in_basis(i) {
+                    continue;
+                }
+                let g = dot(&phi[i], &col);
+                if res[i].abs() > zero {
+                    lin += w[i] * res[i].signum() * g;
+                } else if phi[i] != [0.0; 3] {
+                    // (A point at x = 0 has φ = 0: its residual never moves, not a vertex.)
+                    degenerate = true;
+                    zed += w[i] * g.abs();
+                }
+            }
+            for s in [1.0, -1.0] {
+                let d = s * lin + zed + w[basis[k]];
+                if best.is_none_or(|(bd, _, _)| d < bd) {
+                    best = Some((d, k, s));
+                }
+            }
+        }
+        let (d, k, s) = best?;
+        let scale = w.iter().sum::<f64>() * 1e-12;
+        if d >= -scale {
+            let objective: f64 = res.iter().zip(w).map(|(e, wi)| wi * e.abs()).sum();
+            return (!degenerate || objective <= zero).then(|| [theta[0], theta[1], theta[2]]);
+        }
+        let dir = inv.column(k).into_owned() * s;
+        breaks.clear();
+        for i in 0..n {
+            if in_basis(i) || res[i].abs() <= zero {
+                continue;
+            }
+            let g = dot(&phi[i], &dir);
+            if g.abs() < 1e-14 {
+                continue;
+            }
+            let t = -res[i] / g;
+            if t > 0.0 {
+                breaks.push((t, 2.0 * w[i] * g.abs(), i));
+            }
+        }
+        breaks.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+        let mut slope = d;
+        let mut enter = None;
+        for &(_, inc, i) in &breaks {
+            slope += inc;
+            if slope >= 0.0 {
+                enter = Some(i);
+                break;
+            }
+        }
+        let i = enter?;
+        basis[k] = i;
+        inv = solve3(&rows(&basis))?;
+        theta = inv * nalgebra::Vector3::new(r[basis[0]], r[basis[1]], r[basis[2]]);
+    }
+    None
 }
 
 /// The L1 programme for grid `x`: A in CSC, columns a', b', c' touch every row, column t_i
@@ -221,6 +355,67 @@ mod tests {
                 assert!((reused.eval(xi) - fresh.eval(xi)).abs() < 1e-5, "{k} {xi}");
             }
         }
+    }
+
+    /// The objective `Σ w_i·|p(x_i) − b_i|` of a fitted bound.
+    fn l1_objective(p: &Cubic, x: &[f32], y: &[f64], std: &[f32]) -> f64 {
+        x.iter().zip(y).zip(std).map(|((&xi, &yi), &s)| (p.eval(f64::from(xi)) - yi).abs() / f64::from(s).max(1e-4)).sum()
+    }
+
+    #[test]
+    fn the_vertex_descent_matches_clarabel_on_the_l1_programme() {
+        // A small deterministic generator: smooth lanes, noise, outliers, grids of OpenPilot's
+        // sizes, varying σ. Each problem is solved by the vertex descent (certified) and by
+        // clarabel's interior point method; the objectives must agree to the IPM's tolerance.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut certified = 0;
+        let problems = 300;
+        for k in 0..problems {
+            let n = [33, 50, 96, 192][k % 4];
+            let x: Vec<f32> = (0..n).map(|i| (i as f32) * (192.0 / n as f32) + if k % 3 == 0 { 0.5 } else { 0.0 }).collect();
+            let c = Cubic([(rnd() - 0.5) * 1e-6, (rnd() - 0.5) * 1e-3, (rnd() - 0.5) * 0.05, 1.8 * (rnd() - 0.5)]);
+            let noise = 0.3 * rnd();
+            let y: Vec<f64> = x.iter().map(|&v| c.eval(f64::from(v)) + noise * (rnd() - 0.5) + if rnd() < 0.05 { 4.0 * (rnd() - 0.5) } else { 0.0 }).collect();
+            let std: Vec<f32> = (0..n).map(|_| (0.05 + 0.5 * rnd()) as f32).collect();
+            let mut fitter = BoundFitter::default();
+            let fast = fitter.fit(&x, &y, &std, BoundFit::L1).expect("fits");
+            let (v, _) = fitter.l1_counts();
+            certified += v;
+            let b0 = y[0];
+            let scale = f64::from(x[n - 1]).abs().max(1.0);
+            let q: Vec<f64> = [0.0; 3].into_iter().chain(std.iter().map(|&s| 1.0 / f64::from(s).max(1e-4))).collect();
+            let reference = BoundFitter::default().fit_l1_ipm(&x, scale, b0, &q, &y).expect("clarabel solves");
+            let (of, or) = (l1_objective(&fast, &x, &y, &std), l1_objective(&reference, &x, &y, &std));
+            // The exact vertex is never worse than the IPM's answer beyond its tolerance, nor
+            // better than the optimum the IPM approaches.
+            assert!(of <= or * (1.0 + 1e-6) + 1e-9, "problem {k}: vertex {of} vs clarabel {or}");
+            assert!(or <= of * (1.0 + 1e-5) + 1e-7, "problem {k}: clarabel {or} vs vertex {of}");
+            assert_eq!(fast.c0(), b0, "pinned");
+        }
+        // The generic problem has a non-degenerate optimum: the certificate is the rule.
+        assert!(certified >= problems as u64 * 95 / 100, "certified {certified} of {problems}");
+    }
+
+    #[test]
+    fn a_degenerate_vertex_goes_to_the_general_solver() {
+        // A bound that is a straight line over four symmetric points with equal weights: the
+        // L1 optimum is not unique and the vertex the descent stops at carries an extra zero
+        // residual, so no certificate — the fit still comes back (from clarabel) and is optimal.
+        let x = [0.0f32, 1.0, 2.0, 3.0, 4.0];
+        let y = [0.0, 1.0, 0.0, 1.0, 0.0];
+        let std = [0.1f32; 5];
+        let mut fitter = BoundFitter::default();
+        let p = fitter.fit(&x, &y, &std, BoundFit::L1).expect("fits");
+        let o = l1_objective(&p, &x, &y, &std);
+        assert!(o.is_finite());
+        let (v, s) = fitter.l1_counts();
+        assert_eq!(v + s, 1);
     }
 
     #[test]

@@ -34,6 +34,7 @@ use crate::ReportError;
 use alc_analyze::Analysis;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_ingest::{Log, RawWriter, Selection, SourceEvent};
+use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
@@ -77,20 +78,136 @@ fn image_annotations_schema() -> Value {
     })
 }
 
+// The Foxglove messages written per frame, typed (serialising them straight to bytes is a
+// fraction of building `serde_json::Value` trees); field order is the schemas' order.
+const NONE: [u8; 0] = [];
+
+#[derive(Serialize)]
+struct Time {
+    sec: i64,
+    nsec: i64,
+}
+
+#[derive(Serialize)]
+struct Xy {
+    x: f64,
+    y: f64,
+}
+
+#[derive(Serialize)]
+struct Xyz {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct Quat {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Serialize)]
+struct Color {
+    r: f64,
+    g: f64,
+    b: f64,
+    a: f64,
+}
+
+impl Color {
+    fn of(rgba: [f64; 4]) -> Color {
+        Color { r: rgba[0], g: rgba[1], b: rgba[2], a: rgba[3] }
+    }
+}
+
+/// foxglove.PointsAnnotation (a line strip).
+#[derive(Serialize)]
+struct PointsAnnotation {
+    timestamp: Time,
+    r#type: u8,
+    points: Vec<Xy>,
+    outline_color: Color,
+    outline_colors: [u8; 0],
+    fill_color: Color,
+    thickness: f64,
+}
+
+#[derive(Serialize)]
+struct ImageAnnotations {
+    circles: [u8; 0],
+    points: Vec<PointsAnnotation>,
+    texts: [u8; 0],
+}
+
+#[derive(Serialize)]
+struct Pose {
+    position: Xyz,
+    orientation: Quat,
+}
+
+/// foxglove.LinePrimitive (a line strip).
+#[derive(Serialize)]
+struct LinePrimitive {
+    r#type: u8,
+    pose: Pose,
+    thickness: f64,
+    scale_invariant: bool,
+    points: Vec<Xyz>,
+    color: Color,
+    colors: [u8; 0],
+    indices: [u8; 0],
+}
+
+/// foxglove.SceneEntity with line primitives only.
+#[derive(Serialize)]
+struct SceneEntity<'a> {
+    timestamp: Time,
+    frame_id: &'a str,
+    id: &'a str,
+    lifetime: Time,
+    frame_locked: bool,
+    metadata: [u8; 0],
+    arrows: [u8; 0],
+    cubes: [u8; 0],
+    spheres: [u8; 0],
+    cylinders: [u8; 0],
+    lines: Vec<LinePrimitive>,
+    triangles: [u8; 0],
+    texts: [u8; 0],
+    models: [u8; 0],
+}
+
+#[derive(Serialize)]
+struct SceneUpdate<'a> {
+    deletions: [u8; 0],
+    entities: Vec<SceneEntity<'a>>,
+}
+
+#[derive(Serialize)]
+struct FrameTransform {
+    timestamp: Time,
+    parent_frame_id: &'static str,
+    child_frame_id: &'static str,
+    translation: Xyz,
+    rotation: Quat,
+}
+
 /// A line strip in the image through the camera-relative ground points `pts` (x forward, y
 /// left of the camera), projected with `camera`.
-fn image_strip(at: TimeNs, camera: &alc_world::Camera, pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4]) -> Value {
-    let px: Vec<Value> = pts.into_iter().filter_map(|(x, y)| camera.project(x, y)).filter(|(u, v)| u.is_finite() && v.is_finite()).map(|(u, v)| json!({"x": u, "y": v})).collect();
-    let color = json!({"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]});
-    json!({"timestamp": time(at), "type": 3, "points": px, "outline_color": color, "outline_colors": [], "fill_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0}, "thickness": 1.0})
+fn image_strip(at: TimeNs, camera: &alc_world::Camera, pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4]) -> PointsAnnotation {
+    let points = pts.into_iter().filter_map(|(x, y)| camera.project(x, y)).filter(|(u, v)| u.is_finite() && v.is_finite()).map(|(x, y)| Xy { x, y }).collect();
+    PointsAnnotation { timestamp: time(at), r#type: 3, points, outline_color: Color::of(rgba), outline_colors: NONE, fill_color: Color::of([0.0; 4]), thickness: 1.0 }
 }
 
-fn time(at: TimeNs) -> Value {
-    json!({"sec": at.0.div_euclid(TimeNs::NS_PER_S), "nsec": at.0.rem_euclid(TimeNs::NS_PER_S)})
+fn time(at: TimeNs) -> Time {
+    Time { sec: at.0.div_euclid(TimeNs::NS_PER_S), nsec: at.0.rem_euclid(TimeNs::NS_PER_S) }
 }
 
-fn quat_z(yaw: f64) -> Value {
-    json!({"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()})
+fn quat_z(yaw: f64) -> Quat {
+    Quat { x: 0.0, y: 0.0, z: (yaw / 2.0).sin(), w: (yaw / 2.0).cos() }
 }
 
 /// The JSON Schemas of the Foxglove messages written, by their documented fields.
@@ -149,25 +266,26 @@ fn scene_update_schema() -> Value {
 }
 
 /// A line strip through `pts` (x, y), `rgba` its colour.
-fn strip(pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4], thickness: f64) -> Value {
-    let points: Vec<Value> = pts.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| json!({"x": x, "y": y, "z": 0.0})).collect();
-    json!({
-        "type": 0,
-        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": quat_z(0.0)},
-        "thickness": thickness,
-        "scale_invariant": false,
-        "points": points,
-        "color": {"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]},
-        "colors": [],
-        "indices": []
-    })
+fn strip(pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4], thickness: f64) -> LinePrimitive {
+    let points = pts.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| Xyz { x, y, z: 0.0 }).collect();
+    LinePrimitive {
+        r#type: 0,
+        pose: Pose { position: Xyz { x: 0.0, y: 0.0, z: 0.0 }, orientation: quat_z(0.0) },
+        thickness,
+        scale_invariant: false,
+        points,
+        color: Color::of(rgba),
+        colors: NONE,
+        indices: NONE,
+    }
 }
 
-fn entity(at: TimeNs, frame: &str, id: &str, lifetime: TimeNs, lines: Vec<Value>) -> Value {
-    json!({
-        "timestamp": time(at), "frame_id": frame, "id": id, "lifetime": time(lifetime), "frame_locked": frame == "ego",
-        "metadata": [], "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": lines, "triangles": [], "texts": [], "models": []
-    })
+fn entity<'a>(at: TimeNs, frame: &'a str, id: &'a str, lifetime: TimeNs, lines: Vec<LinePrimitive>) -> SceneEntity<'a> {
+    SceneEntity { timestamp: time(at), frame_id: frame, id, lifetime: time(lifetime), frame_locked: frame == "ego", metadata: NONE, arrows: NONE, cubes: NONE, spheres: NONE, cylinders: NONE, lines, triangles: NONE, texts: NONE, models: NONE }
+}
+
+fn scene(entities: Vec<SceneEntity<'_>>) -> SceneUpdate<'_> {
+    SceneUpdate { deletions: NONE, entities }
 }
 
 /// Distinct colours for the pipelines (logged and OpenPilot first).
@@ -271,8 +389,46 @@ fn frames_schema(pipelines: &[&str]) -> Value {
     })
 }
 
-fn finite(v: Option<f64>) -> Value {
-    v.filter(|x| x.is_finite()).map_or(Value::Null, |x| json!(x))
+/// A number, or null where it is missing or not finite.
+fn finite(v: Option<f64>) -> Option<f64> {
+    v.filter(|x| x.is_finite())
+}
+
+/// One `/alc_forensics/frames` message (the order of `frames_schema`).
+#[derive(Serialize)]
+struct FrameMessage {
+    stamp_ns: i64,
+    frame_id: u64,
+    confidence: Option<f64>,
+    sigma_data_near_m: Option<f64>,
+    sigma_model_near_m: Option<f64>,
+    sigma_total_near_m: Option<f64>,
+    sigma_total_full_m: Option<f64>,
+    in_window: bool,
+    window: Option<usize>,
+    logged_deviation_m: Option<f64>,
+    pipelines: PerPipeline,
+}
+
+#[derive(Serialize)]
+struct PipelineNumbers {
+    deviation_m: f64,
+    steer_cmd_rad: f64,
+    speed_mps: f64,
+}
+
+/// The pipelines' numbers keyed by pipeline, in the order of the analysis.
+struct PerPipeline(Vec<(String, Option<PipelineNumbers>)>);
+
+impl Serialize for PerPipeline {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            m.serialize_entry(k, v)?;
+        }
+        m.end()
+    }
 }
 
 fn log_message(at: TimeNs, level: u8, message: String) -> Value {
@@ -285,7 +441,10 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     let path = dir.join("annotated.mcap");
     let err = |e: alc_ingest::IngestError| ReportError::Annotated { path: path.clone(), source: Box::new(e) };
     let r = &a.report;
-    let mut w = RawWriter::create(&path).map_err(err)?;
+    // zstd compresses on one helper thread while this one writes: a fixed count, because its
+    // multi-threaded frames differ from its inline ones and the bytes must not depend on
+    // `--threads`.
+    let mut w = RawWriter::create_with_threads(&path, 1).map_err(err)?;
     // 1. The input, as it is.
     // Camera frames: the image stream's topic, and any channel of an image type.
     let image_topics: Vec<String> = r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
@@ -336,24 +495,20 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     let frames = w.json_channel(FRAMES_TOPIC, "alc_forensics.Frame", &frames_schema(&names)).map_err(err)?;
     for row in &a.rows {
         let an = row.analysis.as_ref();
-        let per: serde_json::Map<String, Value> = names
-            .iter()
-            .zip(&row.pipelines)
-            .map(|(n, p)| (key(n), p.as_ref().map_or(Value::Null, |p| json!({"deviation_m": p.deviation_m, "steer_cmd_rad": p.steer_cmd_rad, "speed_mps": p.speed_mps}))))
-            .collect();
-        let v = json!({
-            "stamp_ns": row.stamp.0,
-            "frame_id": row.frame_id,
-            "confidence": finite(an.map(|x| x.confidence)),
-            "sigma_data_near_m": finite(an.map(|x| x.sigma_data_near_m)),
-            "sigma_model_near_m": finite(an.and_then(|x| x.sigma_model_near_m)),
-            "sigma_total_near_m": finite(an.map(|x| x.sigma_total_near_m)),
-            "sigma_total_full_m": finite(an.map(|x| x.sigma_total_full_m)),
-            "in_window": row.window.is_some(),
-            "window": row.window,
-            "logged_deviation_m": finite(row.logged_deviation_m),
-            "pipelines": per,
-        });
+        let per = PerPipeline(names.iter().zip(&row.pipelines).map(|(n, p)| (key(n), p.as_ref().map(|p| PipelineNumbers { deviation_m: p.deviation_m, steer_cmd_rad: p.steer_cmd_rad, speed_mps: p.speed_mps }))).collect());
+        let v = FrameMessage {
+            stamp_ns: row.stamp.0,
+            frame_id: row.frame_id,
+            confidence: finite(an.map(|x| x.confidence)),
+            sigma_data_near_m: finite(an.map(|x| x.sigma_data_near_m)),
+            sigma_model_near_m: finite(an.and_then(|x| x.sigma_model_near_m)),
+            sigma_total_near_m: finite(an.map(|x| x.sigma_total_near_m)),
+            sigma_total_full_m: finite(an.map(|x| x.sigma_total_full_m)),
+            in_window: row.window.is_some(),
+            window: row.window,
+            logged_deviation_m: finite(row.logged_deviation_m),
+            pipelines: per,
+        };
         w.write_json(frames, row.log_time, &v).map_err(err)?;
     }
     // Transforms and scenes.
@@ -362,7 +517,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     let xs: Vec<f64> = (0..=25).map(|i| f64::from(i) * 2.0).collect();
     for row in &a.rows {
         if let (Some(x), Some(y), Some(yaw)) = (row.logged_x_m, row.logged_y_m, row.logged_yaw_rad) {
-            let v = json!({"timestamp": time(row.log_time), "parent_frame_id": "world", "child_frame_id": "ego", "translation": {"x": x, "y": y, "z": 0.0}, "rotation": quat_z(yaw)});
+            let v = FrameTransform { timestamp: time(row.log_time), parent_frame_id: "world", child_frame_id: "ego", translation: Xyz { x, y, z: 0.0 }, rotation: quat_z(yaw) };
             w.write_json(tf, row.log_time, &v).map_err(err)?;
         }
         if let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) {
@@ -374,7 +529,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
                     lines.push(strip(poly(&b.offset(alc_plan::CAMERA_OFFSET_M)), [1.0, 0.6, 0.0, 0.9], 0.1));
                 }
             }
-            let v = json!({"deletions": [], "entities": [entity(row.log_time, "ego", "openpilot_plan", TimeNs(100_000_000), lines)]});
+            let v = scene(vec![entity(row.log_time, "ego", "openpilot_plan", TimeNs(100_000_000), lines)]);
             w.write_json(scene_ego, row.log_time, &v).map_err(err)?;
         }
     }
@@ -397,7 +552,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
                     points.push(image_strip(row.stamp, &cam, near.iter().map(|&x| (x, b.eval(x))), [1.0, 0.6, 0.0, 1.0]));
                 }
             }
-            w.write_json(ann, row.log_time, &json!({"circles": [], "points": points, "texts": []})).map_err(err)?;
+            w.write_json(ann, row.log_time, &ImageAnnotations { circles: NONE, points, texts: NONE }).map_err(err)?;
         }
     }
     // Every replayed pipeline's desired path (at 0, 10, 30 and 50 m ahead of its replayed car),
@@ -405,7 +560,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
     let desired = w.json_channel(SCENE_DESIRED_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
     for row in &a.rows {
         // One entity, a line per pipeline in its colour (the order of `pipelines`).
-        let lines: Vec<Value> = row
+        let lines: Vec<LinePrimitive> = row
             .pipelines
             .iter()
             .enumerate()
@@ -417,7 +572,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
             })
             .collect();
         if !lines.is_empty() {
-            w.write_json(desired, row.log_time, &json!({"deletions": [], "entities": [entity(row.log_time, "world", "desired_paths", TimeNs(100_000_000), lines)]})).map_err(err)?;
+            w.write_json(desired, row.log_time, &scene(vec![entity(row.log_time, "world", "desired_paths", TimeNs(100_000_000), lines)])).map_err(err)?;
         }
     }
     let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
@@ -428,7 +583,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
             entities.push(entity(first.log_time, "world", name, TimeNs(0), vec![strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.2)]));
         }
         entities.push(entity(first.log_time, "world", "lane_centre", TimeNs(0), vec![strip(a.centre.iter().copied(), [1.0, 1.0, 0.0, 0.6], 0.1)]));
-        w.write_json(scene_world, first.log_time, &json!({"deletions": [], "entities": entities})).map_err(err)?;
+        w.write_json(scene_world, first.log_time, &scene(entities)).map_err(err)?;
     }
     // 3. The windows, as log entries and metadata.
     let log_time_of = |stamp: TimeNs| a.rows.iter().find(|row| row.stamp >= stamp).map_or(stamp, |row| row.log_time);

@@ -8,6 +8,7 @@ use alc_analyze::{analyze, AnalyzeConfig, Analysis, Pipeline};
 use alc_core::{error_chain, DiagnosticKind, TimeNs};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -445,17 +446,7 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
                 if i >= logs.len() {
                     break;
                 }
-                let started = Instant::now();
-                let log = &logs[i];
-                let dir = out.join(&names[i]);
-                let mut case = match analyze(log, &opts.config, &mut |_| {}) {
-                    Ok(a) => match write_outputs(&a, &dir, opts.outputs) {
-                        Ok(_) => case_of(log, &names[i], &a, opts),
-                        Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))),
-                    },
-                    Err(e) => error_case(log, error_chain(&e)),
-                };
-                case.wall_s = started.elapsed().as_secs_f64();
+                let case = audit_case(&logs[i], &names[i], out, opts);
                 on_case(&case);
                 if let Ok(mut r) = results.lock() {
                     r[i] = Some(case);
@@ -464,8 +455,30 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
         }
     });
     let cases: Vec<AuditCase> = results.into_inner().unwrap_or_default().into_iter().zip(logs).map(|(c, log)| c.unwrap_or_else(|| error_case(log, "the worker analysing it stopped unexpectedly".into()))).collect();
+    Ok(summarise(cases, skipped, opts))
+}
+
+/// Analyses one log of an audit into `out/<folder>/` and judges it by the policy: what each
+/// worker of `run_audit` does per log, and what one task of a distributed audit does
+/// (`audit --only-case`).
+pub fn audit_case(log: &Path, folder: &str, out: &Path, opts: &AuditOptions) -> AuditCase {
+    let started = Instant::now();
+    let dir = out.join(folder);
+    let mut case = match analyze(log, &opts.config, &mut |_| {}) {
+        Ok(a) => match write_outputs(&a, &dir, opts.outputs) {
+            Ok(_) => case_of(log, folder, &a, opts),
+            Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))),
+        },
+        Err(e) => error_case(log, error_chain(&e)),
+    };
+    case.wall_s = started.elapsed().as_secs_f64();
+    case
+}
+
+/// The summary of judged cases (in input order).
+pub fn summarise(cases: Vec<AuditCase>, skipped: Vec<String>, opts: &AuditOptions) -> AuditSummary {
     let count = |s: &str| cases.iter().filter(|c| c.status == s).count() as u64;
-    Ok(AuditSummary {
+    AuditSummary {
         tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
         fail_on: opts.fail_on.clone(),
         fail_if: opts.fail_if.iter().map(ToString::to_string).collect(),
@@ -476,7 +489,107 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
         errors: count("error"),
         cases,
         skipped,
-    })
+    }
+}
+
+/// The file a distributed audit's plan is kept in, in the output directory.
+pub const PLAN_FILE: &str = "audit-plan.json";
+/// The file one log's judged case is kept in, in its output folder.
+pub const CASE_FILE: &str = "audit-case.json";
+/// The file a distributed audit's driver lists the tasks that gave no result in (index → why).
+pub const TASK_FAILURES_FILE: &str = "audit-task-failures.json";
+
+/// A distributed audit's plan: the logs the inputs expand to, each with its output folder (the
+/// same names a local audit gives), and the inputs skipped. Written by `audit --plan`, read by
+/// each task (`--only-case INDEX`) and by `--merge`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AuditPlan {
+    pub logs: Vec<PlannedLog>,
+    pub skipped: Vec<String>,
+}
+
+/// One task's result: the judged case and its wall time (for the JUnit times).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CaseFile {
+    case: AuditCase,
+    wall_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedLog {
+    pub log: PathBuf,
+    pub folder: String,
+}
+
+impl AuditPlan {
+    /// Expands `inputs` as a local audit does.
+    pub fn of(inputs: &[String]) -> Result<AuditPlan, ReportError> {
+        let (logs, skipped) = expand_inputs(inputs)?;
+        let folders = folder_names(&logs);
+        Ok(AuditPlan { logs: logs.into_iter().zip(folders).map(|(log, folder)| PlannedLog { log, folder }).collect(), skipped })
+    }
+
+    pub fn write(&self, out: &Path) -> Result<PathBuf, ReportError> {
+        std::fs::create_dir_all(out).map_err(|e| ReportError::io(out, e))?;
+        let path = out.join(PLAN_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(self)? + "\n").map_err(|e| ReportError::io(&path, e))?;
+        Ok(path)
+    }
+
+    pub fn read(out: &Path) -> Result<AuditPlan, ReportError> {
+        let path = out.join(PLAN_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| ReportError::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path, why: e.to_string() })
+    }
+
+    /// Runs task `index`: analyses that log and writes its case file (atomically: a task
+    /// killed mid-write leaves no half file for `merge` to read).
+    pub fn run_case(&self, index: usize, out: &Path, opts: &AuditOptions) -> Result<AuditCase, ReportError> {
+        let Some(planned) = self.logs.get(index) else {
+            return Err(ReportError::BadFile { path: out.join(PLAN_FILE), why: format!("has {} logs, no index {index}", self.logs.len()) });
+        };
+        let case = audit_case(&planned.log, &planned.folder, out, opts);
+        let dir = out.join(&planned.folder);
+        std::fs::create_dir_all(&dir).map_err(|e| ReportError::io(&dir, e))?;
+        let path = dir.join(CASE_FILE);
+        let tmp = dir.join(format!("{CASE_FILE}.tmp{}", std::process::id()));
+        let file = CaseFile { wall_s: case.wall_s, case: case.clone() };
+        std::fs::write(&tmp, serde_json::to_string_pretty(&file)? + "\n").map_err(|e| ReportError::io(&tmp, e))?;
+        std::fs::rename(&tmp, &path).map_err(|e| ReportError::io(&path, e))?;
+        Ok(case)
+    }
+
+    /// Gathers every task's case (in plan order) into the summary a local audit of the same
+    /// inputs gives. A log without a case file is an `error` case, with the driver's reason
+    /// from `audit-task-failures.json` where it gave one.
+    pub fn merge(&self, out: &Path, opts: &AuditOptions) -> Result<AuditSummary, ReportError> {
+        let failures_path = out.join(TASK_FAILURES_FILE);
+        let failures: BTreeMap<String, String> = match std::fs::read_to_string(&failures_path) {
+            Ok(text) => serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path: failures_path.clone(), why: e.to_string() })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => BTreeMap::new(),
+            Err(e) => return Err(ReportError::io(&failures_path, e)),
+        };
+        let mut cases = Vec::with_capacity(self.logs.len());
+        for (i, planned) in self.logs.iter().enumerate() {
+            let path = out.join(&planned.folder).join(CASE_FILE);
+            let case = match std::fs::read_to_string(&path) {
+                Ok(text) => {
+                    let file: CaseFile = serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path: path.clone(), why: e.to_string() })?;
+                    AuditCase { wall_s: file.wall_s, ..file.case }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    let why = failures.get(&i.to_string()).cloned().unwrap_or_else(|| "the task analysing it gave no result".into());
+                    error_case(&planned.log, format!("not analysed: {why}"))
+                }
+                Err(e) => return Err(ReportError::io(&path, e)),
+            };
+            cases.push(case);
+        }
+        Ok(summarise(cases, self.skipped.clone(), opts))
+    }
 }
 
 /// The summary as a table (one row per log).

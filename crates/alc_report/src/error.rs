@@ -34,6 +34,8 @@ pub enum ReportError {
     },
     #[error("`{input}` {why}")]
     NoInput { input: String, why: &'static str },
+    #[error("`{}` {why}", path.display())]
+    BadFile { path: PathBuf, why: String },
     #[error("`--policy-pipeline {pipeline}` is not replayed (replayed: {replayed})")]
     Policy { pipeline: alc_analyze::Pipeline, replayed: String },
 }

@@ -76,13 +76,31 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     // The whole configuration, for the report's reproduce command.
     let toml = a.report.config.to_toml().map_err(|e| ReportError::io(&dir.join("config.toml"), std::io::Error::other(e)))?;
     write(&dir.join("config.toml"), toml.as_bytes(), &mut written)?;
-    if opts.parquet {
+    // frames.parquet and the plots are independent: with more than one thread the table is
+    // written while the plots render (themselves spread over the threads); the files and their
+    // order are the same for any thread count.
+    let parquet = || -> Result<Option<PathBuf>, ReportError> {
+        if !opts.parquet {
+            return Ok(None);
+        }
         let path = dir.join("frames.parquet");
         let mut df = table::frames_dataframe(a)?;
         table::write_parquet(&mut df, &path, table::frames_metadata(a))?;
-        written.files.push(path);
-    }
-    let plots = if opts.plots { plots::render_all_as(a, opts.svg)? } else { Vec::new() };
+        Ok(Some(path))
+    };
+    let threads = alc_analyze::threads();
+    let render = |threads: usize| if opts.plots { plots::render_all_on(a, opts.svg, threads) } else { Ok(Vec::new()) };
+    let (table, plots) = if threads > 1 {
+        std::thread::scope(|s| {
+            let table = s.spawn(parquet);
+            let plots = render(threads - 1);
+            (table.join().unwrap_or_else(|p| std::panic::resume_unwind(p)), plots)
+        })
+    } else {
+        (parquet(), render(1))
+    };
+    written.files.extend(table?);
+    let plots = plots?;
     if !plots.is_empty() {
         let pdir = dir.join("plots");
         std::fs::create_dir_all(&pdir).map_err(|e| ReportError::io(&pdir, e))?;

@@ -301,7 +301,7 @@ fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: bool)
         let mut enc = png::Encoder::new(&mut png_bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::High);
+        enc.set_compression(png::Compression::Balanced);
         // tEXt is Latin-1: the title (σ) goes in an iTXt chunk, other characters become '?'.
         let latin1 = |s: &str| s.chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect::<String>();
         enc.add_itxt_chunk("Title".to_owned(), spec.title.to_owned()).map_err(e).map_err(err)?;
@@ -750,7 +750,26 @@ pub fn render_all(a: &Analysis) -> Result<Vec<Plot>, ReportError> {
 
 /// Renders every plot, with its SVG when `svg`.
 pub fn render_all_as(a: &Analysis, svg: bool) -> Result<Vec<Plot>, ReportError> {
-    Ok(vec![confidence(a, svg)?, uncertainty_time(a, svg)?, uncertainty_distance(a, svg)?, bounded_lanes(a, svg)?, deviation(a, svg)?, trajectory(a, svg)?])
+    render_all_on(a, svg, 1)
+}
+
+/// Every plot, rendered on up to `threads` threads (plot k on thread k mod `threads`); the
+/// plots come back in their fixed order whatever the count.
+pub fn render_all_on(a: &Analysis, svg: bool, threads: usize) -> Result<Vec<Plot>, ReportError> {
+    type Render = fn(&Analysis, bool) -> Result<Plot, ReportError>;
+    const ALL: [Render; 6] = [confidence, uncertainty_time, uncertainty_distance, bounded_lanes, deviation, trajectory];
+    let threads = threads.clamp(1, ALL.len());
+    if threads == 1 {
+        return ALL.iter().map(|f| f(a, svg)).collect();
+    }
+    let mut done: Vec<(usize, Result<Plot, ReportError>)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| s.spawn(move || ALL.iter().enumerate().skip(t).step_by(threads).map(|(k, f)| (k, f(a, svg))).collect::<Vec<_>>()))
+            .collect();
+        handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
+    });
+    done.sort_by_key(|(k, _)| *k);
+    done.into_iter().map(|(_, p)| p).collect()
 }
 
 /// The audit's fleet figure.
