@@ -277,3 +277,30 @@ fn the_camera_mounting_height_can_be_given_and_is_checked() {
         other => panic!("expected a config error, got {:?}", other.map(|a| a.report.input.path)),
     }
 }
+
+#[test]
+fn image_reperception_is_the_same_on_any_thread_count_and_with_any_pipelines() {
+    // The replays' network runs spread over one session per thread, and replays at the same
+    // place share one run (MC-dropout masks keyed by step and source frame, not by pipeline):
+    // neither may change a number.
+    let root = scratch("neural-threads");
+    let run = |name: &str, args: &[&str]| {
+        let out = root.join(name);
+        let o = bin().arg("analyze").arg(&drives().attacked).arg("--model").arg(model_path()).args(args).args(["--quiet", "--no-html", "--no-annotated-mcap", "--no-plots", "-o"]).arg(&out).output().expect("runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("JSON");
+        (out, r)
+    };
+    let (one, r1) = run("all-1", &["--threads", "1"]);
+    let (two, r2) = run("all-2", &["--threads", "2"]);
+    assert_eq!(r1, r2);
+    assert!(std::fs::read(one.join("frames.parquet")).expect("reads") == std::fs::read(two.join("frames.parquet")).expect("reads"));
+    assert!(r1["neural"]["image_steps"].as_u64().is_some_and(|n| n > 0), "the replays re-perceived images");
+    // The OpenPilot and paper replays are the same whether the variants run beside them or not.
+    let (_, alone) = run("none-2", &["--threads", "2", "--variants", "none"]);
+    for k in 0..2 {
+        let (a, b) = (&r1["pipelines"]["replays"][k], &alone["pipelines"]["replays"][k]);
+        assert_eq!(a["pipeline"], b["pipeline"]);
+        assert_eq!(a["drive"], b["drive"], "{}", a["pipeline"]);
+    }
+}

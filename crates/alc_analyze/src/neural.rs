@@ -9,7 +9,7 @@ use alc_core::{Diagnostics, GrayFrame, ImageHeader, LanePerception, Pose2, Strea
 use alc_ingest::StreamEvent;
 use alc_perceive::{LaneModel, McDropout, ModelInfo};
 use alc_world::Camera;
-use alc_replay::{LoggedFrame, Reperceive};
+use alc_replay::LoggedFrame;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -230,20 +230,41 @@ fn compare(logged: &LanePerception, model: &LanePerception) -> Option<f64> {
     (n > 0).then(|| sum / f64::from(n))
 }
 
-/// The image-level counterfactual: warp the logged frame to the replayed camera pose and run
-/// the network on it.
-pub(crate) struct ImageReperceiver<'a> {
-    pub neural: &'a mut Neural,
-    pub pipeline: u64,
+/// The image-level counterfactual: warps logged frame `src` from its pose `from` to the
+/// replayed camera pose `to` and runs the network on it. The MC-dropout masks are keyed by the
+/// step and the source frame, not by the pipeline (common random numbers): replays that stand
+/// at the same place at the same step see the same perception, so the analysis computes it
+/// once per distinct place (`Streaming::step_replays`) and the outputs do not depend on which
+/// other pipelines run, nor on which thread's network session computed them.
+pub(crate) fn reperceive(model: &mut LaneModel, camera: &Camera, mc: &alc_perceive::McDropout, src: &LoggedFrame, from: &Pose2, to: &Pose2, step: u64) -> Option<LanePerception> {
+    let img = src.image.as_ref()?;
+    let d = camera.displacement(from, to);
+    let warped = alc_perceive::warp(img, camera, d.x_m, d.y_m, d.yaw_rad);
+    let out = model.perceive(&warped, mc, (1 << 40) | ((src.index as u64 & 0xf_ffff) << 20) | (step & 0xf_ffff)).ok()?;
+    Some(out.to_perception(&model.info.lookahead_m, src.stamp, src.perception.frame_id))
 }
 
-impl Reperceive for ImageReperceiver<'_> {
-    fn reperceive(&mut self, src: &LoggedFrame, from: &Pose2, to: &Pose2, key: u64) -> Option<LanePerception> {
-        let img = src.image.as_ref()?;
-        let d = self.neural.camera.displacement(from, to);
-        let warped = alc_perceive::warp(img, &self.neural.camera, d.x_m, d.y_m, d.yaw_rad);
-        let n = &mut *self.neural;
-        let out = n.model.perceive(&warped, &n.cfg.mc, (1 << 40) | (self.pipeline << 32) | key).ok()?;
-        Some(out.to_perception(&n.model.info.lookahead_m, src.stamp, src.perception.frame_id))
+/// One re-perception a step needs: the source frame (history index) and the two poses.
+pub(crate) type Sighting = (usize, Pose2, Pose2);
+
+/// Runs the step's distinct re-perceptions, spread over `main` and the extra network sessions
+/// in `pool` (one thread each; job k on session k mod sessions), in job order.
+pub(crate) fn reperceive_all(main: &mut Neural, pool: &mut [LaneModel], history: &alc_replay::FrameHistory, f: &LoggedFrame, jobs: &[Sighting]) -> Vec<Option<LanePerception>> {
+    let (camera, mc) = (main.camera, main.cfg.mc);
+    let run = |model: &mut LaneModel, (src, from, to): &Sighting| history.frame(*src, f).and_then(|s| reperceive(model, &camera, &mc, s, from, to, f.index as u64));
+    if pool.is_empty() || jobs.len() < 2 {
+        return jobs.iter().map(|j| run(&mut main.model, j)).collect();
     }
+    let sessions = 1 + pool.len();
+    let mut out: Vec<(usize, Option<LanePerception>)> = std::thread::scope(|s| {
+        let run = &run;
+        let handles: Vec<_> = pool.iter_mut().enumerate().map(|(t, model)| s.spawn(move || jobs.iter().enumerate().skip(t + 1).step_by(sessions).map(|(k, j)| (k, run(model, j))).collect::<Vec<_>>())).collect();
+        let mut mine: Vec<_> = jobs.iter().enumerate().step_by(sessions).map(|(k, j)| (k, run(&mut main.model, j))).collect();
+        for h in handles {
+            mine.extend(h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+        }
+        mine
+    });
+    out.sort_by_key(|(k, _)| *k);
+    out.into_iter().map(|(_, p)| p).collect()
 }

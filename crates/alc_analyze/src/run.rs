@@ -8,14 +8,14 @@
 
 use crate::config::AnalyzeConfig;
 use crate::error::AnalyzeError;
-use crate::neural::{ImageReperceiver, Neural, NeuralReport, Reperception};
+use crate::neural::{reperceive_all, Neural, NeuralReport, Reperception, Sighting};
 use crate::report::*;
 use crate::Sample;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
 use alc_engine::{Pipeline, StackKind};
-use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep};
+use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep, Sight};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -85,6 +85,9 @@ struct Streaming<'a> {
     plan_agreement: crate::report::PlanAgreement,
     bound_fitter: alc_plan::BoundFitter,
     neural: Option<Neural>,
+    /// With image re-perception on more than one thread: the network sessions of the other
+    /// threads (`--threads` − 1).
+    network_pool: Vec<alc_perceive::LaneModel>,
     /// With image re-perception: OpenPilot replayed geometrically, for comparison.
     geometric_check: Option<Replay>,
     /// The narrowest lane the ground truth gives, m.
@@ -94,11 +97,36 @@ struct Streaming<'a> {
 impl Streaming<'_> {
     fn step_replays(&mut self, prev: &LoggedFrame, next_speed: Option<f64>) {
         self.send(|| WorkerMsg::Step(prev.clone(), next_speed));
-        let image = self.neural.as_ref().is_some_and(|n| n.cfg.reperception == Reperception::Image);
-        for r in &mut self.replays {
-            match (&mut self.neural, image) {
-                (Some(n), true) => r.step(&self.history, prev, next_speed, Some(&mut ImageReperceiver { neural: n, pipeline: r.pipeline.index() as u64 })),
-                _ => r.step(&self.history, prev, next_speed, None),
+        match self.neural.as_mut().filter(|n| n.cfg.reperception == Reperception::Image) {
+            Some(n) => {
+                // Where each replay stands; the distinct places' images re-perceived once each,
+                // on every network session; then every replay drives on with its perception.
+                let sights: Vec<Option<Sight>> = self.replays.iter_mut().map(|r| r.sight(&self.history, prev)).collect();
+                let mut jobs: Vec<Sighting> = Vec::new();
+                let bits = |p: &alc_core::Pose2| [p.x_m, p.y_m, p.yaw_rad].map(f64::to_bits);
+                let job_of: Vec<Option<usize>> = sights
+                    .iter()
+                    .map(|s| {
+                        let s = s.as_ref()?;
+                        self.history.frame(s.src, prev).filter(|src| src.image.is_some())?;
+                        let same = |j: &Sighting| j.0 == s.src && bits(&j.1) == bits(&s.src_pose) && bits(&j.2) == bits(&s.pose);
+                        Some(jobs.iter().position(same).unwrap_or_else(|| {
+                            jobs.push((s.src, s.src_pose, s.pose));
+                            jobs.len() - 1
+                        }))
+                    })
+                    .collect();
+                let seen = reperceive_all(n, &mut self.network_pool, &self.history, prev, &jobs);
+                for ((r, s), j) in self.replays.iter_mut().zip(&sights).zip(&job_of) {
+                    if let Some(s) = s {
+                        r.advance(&self.history, prev, next_speed, s, j.and_then(|j| seen[j].clone()));
+                    }
+                }
+            }
+            None => {
+                for r in &mut self.replays {
+                    r.step(&self.history, prev, next_speed, None);
+                }
             }
         }
         if let Some(g) = &mut self.geometric_check {
@@ -279,12 +307,20 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         bound_fitter: alc_plan::BoundFitter::default(),
         neural,
         geometric_check,
+        network_pool: Vec::new(),
         truth_lane_width_m: None,
     };
     // The replays: those this thread steps, and the others' shares, dealt round-robin over
     // `threads()` (the image re-perception needs the network, which this thread holds).
     let all: Vec<Replay> = cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect();
     let threads = if st.neural.is_some() { 1 } else { crate::threads().clamp(1, all.len().max(1)) };
+    // With the network in the replays, their steps stay on this thread and the network runs
+    // of each step spread over one session per thread.
+    if let Some(n) = cfg.neural.as_ref().filter(|n| n.reperception == Reperception::Image) {
+        for _ in 1..crate::threads() {
+            st.network_pool.push(alc_perceive::LaneModel::load(Path::new(&n.model))?);
+        }
+    }
     let mut shares: Vec<Vec<(usize, Replay)>> = (0..threads).map(|_| Vec::new()).collect();
     for (i, r) in all.into_iter().enumerate() {
         shares[i % threads].push((i, r));

@@ -94,6 +94,11 @@ impl FrameHistory {
         self.frames.back()
     }
 
+    /// Frame `i` of the history, or `f` itself when it is that frame.
+    pub fn frame<'a>(&'a self, i: usize, f: &'a LoggedFrame) -> Option<&'a LoggedFrame> {
+        if f.index == i { Some(f) } else { self.get(i) }
+    }
+
     /// The frame at index `i`, if still held.
     pub fn get(&self, i: usize) -> Option<&LoggedFrame> {
         let first = self.frames.front()?.index;
@@ -132,6 +137,15 @@ impl FrameHistory {
         // The frame taken nearest that station (ties: the earlier one).
         posed().map(|(f, _)| f).min_by(|a, b| (a.s_m - station).abs().total_cmp(&(b.s_m - station).abs()))
     }
+}
+
+/// Where a replay stands at a step: the logged frame it re-perceives (`src`, an index into the
+/// history), that frame's pose and the replayed pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sight {
+    pub src: usize,
+    pub src_pose: Pose2,
+    pub pose: Pose2,
 }
 
 /// Re-perceives a logged frame from the replayed pose (the image-level counterfactual): the
@@ -184,22 +198,37 @@ impl Replay {
     /// logged speed at the next frame (for the speed profile within the step). With
     /// `reperceive`, frames that carry an image are re-perceived from their warped image.
     pub fn step(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, reperceive: Option<&mut dyn Reperceive>) {
+        let Some(sight) = self.sight(history, f) else { return };
+        let warped = match (reperceive, history.frame(sight.src, f)) {
+            (Some(r), Some(src)) if src.image.is_some() => r.reperceive(src, &sight.src_pose, &sight.pose, f.index as u64),
+            _ => None,
+        };
+        self.advance(history, f, next_speed, &sight, warped);
+    }
+
+    /// The first half of a step: where the replayed car stands and which logged frame it
+    /// re-perceives (starting the car at its first frame). `None`: no step this frame.
+    pub fn sight(&mut self, history: &FrameHistory, f: &LoggedFrame) -> Option<Sight> {
         if self.engine.is_none() && !self.start(f) {
-            return;
+            return None;
         }
-        let Some(engine) = self.engine.as_mut() else { return };
-        let pose = engine.pose();
+        let pose = self.engine.as_ref()?.pose();
         let src = match self.cfg.mapping {
             FrameMapping::SameTime => Some(f),
             FrameMapping::SameDistance => history.at_place(&pose, self.last_used, f.index),
         };
-        let Some(src) = src.filter(|s| s.pose.is_some()) else { return };
-        let Some(src_pose) = src.pose else { return };
+        let src = src.filter(|s| s.pose.is_some())?;
+        let src_pose = src.pose?;
         self.last_used = src.index;
-        let warped = match (reperceive, &src.image) {
-            (Some(r), Some(_)) => r.reperceive(src, &src_pose, &pose, f.index as u64),
-            _ => None,
-        };
+        Some(Sight { src: src.index, src_pose, pose })
+    }
+
+    /// The second half: perceives (`warped`, the image re-perception of `sight`, or else the
+    /// logged lane points moved to the replayed pose), plans, controls and drives one frame.
+    pub fn advance(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, sight: &Sight, warped: Option<alc_core::LanePerception>) {
+        let Some(src) = history.frame(sight.src, f) else { return };
+        let Some(engine) = self.engine.as_mut() else { return };
+        let (pose, src_pose) = (sight.pose, sight.src_pose);
         self.image_steps += u64::from(warped.is_some());
         let mut frame = warped.unwrap_or_else(|| reproject(&src.perception, &src_pose, &pose));
         frame.header.stamp = f.stamp;
