@@ -7,6 +7,8 @@ whole-process wall time and peak RSS, medians of --repeat runs, of
   - the reference (benches/reference_pipeline.py), all outputs and analysis only;
   - `analyze` with OpenPilot + the paper's replay, all outputs and outputs off, 1 and N threads;
   - `analyze` with all nine replays, outputs off, 1 and N threads;
+  - `analyze --model` (image re-perception, T = 20) of a 20 s rendered drive, all nine and two
+    replays, all outputs, 1 and N threads (frames/s end to end);
 
 on a 60 s, 20 Hz attacked drive it generates with `alc-forensics simulate` (not committed).
 
@@ -25,14 +27,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def run(cmd):
-    """Wall seconds and peak RSS (MB) of one child process."""
-    t = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t
-    err = p.stderr.read().decode(errors="replace")
-    if os.waitstatus_to_exitcode(status) != 0:
-        sys.exit(f"failed: {' '.join(cmd)}\n{err}")
+    """Wall seconds and peak RSS (MB) of one child process (ru_maxrss from os.wait4)."""
+    with tempfile.TemporaryFile() as err:
+        t = time.perf_counter()
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t
+        code = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            err.seek(0)
+            sys.exit(f"failed ({code}): {' '.join(cmd)}\n{err.read().decode(errors='replace')}")
     return wall, usage.ru_maxrss / 1024.0
 
 
@@ -63,6 +67,14 @@ def main():
         rows[f"ours, 2 replays, all outputs, {n} thr"] = median_of(base + ["--variants", "none"], args.repeat)
         rows[f"ours, 2 replays, outputs off, {n} thr"] = median_of(base + ["--variants", "none"] + off, args.repeat)
         rows[f"ours, 9 replays, outputs off, {n} thr"] = median_of(base + ["--variants", "all"] + off, args.repeat)
+    # analyze --model: a 20 s rendered drive (400 frames), image re-perception, all pipelines.
+    model = os.path.join(ROOT, "fixtures", "model", "lane_mlp.onnx")
+    neural = os.path.join(tmp, "neural-20s.mcap")
+    run([args.bin, "simulate", "--duration-s", "20", "--camera", "--perception", "neural", "--model", model, "--attack", "drp", "--patch-start-m", "250", "--seed", "7", "-o", neural])
+    for n in sorted({1, args.threads}):
+        base = [args.bin, "analyze", neural, "--model", model, "-o", out, "--quiet", "--threads", str(n)]
+        rows[f"ours, --model, 9 replays, all outputs, {n} thr"] = median_of(base, args.repeat)
+        rows[f"ours, --model, 2 replays, all outputs, {n} thr"] = median_of(base + ["--variants", "none"], args.repeat)
     width = max(map(len, rows))
     print(f"{'run':{width}}  wall (median of {args.repeat})  peak RSS")
     for k, (w, m) in rows.items():
@@ -76,11 +88,13 @@ def main():
         f"9 replays / 2 replays, outputs off, {n} thr": rows[f"ours, 9 replays, outputs off, {n} thr"][0] / rows[f"ours, 2 replays, outputs off, {n} thr"][0],
         "9 replays / 2 replays, outputs off, 1 thr": rows["ours, 9 replays, outputs off, 1 thr"][0] / rows["ours, 2 replays, outputs off, 1 thr"][0],
     }
+    for k in (f"ours, --model, 9 replays, all outputs, {n} thr", "ours, --model, 9 replays, all outputs, 1 thr", f"ours, --model, 2 replays, all outputs, {n} thr"):
+        ratios[f"{k}: frames/s"] = 400.0 / rows[k][0]
     if n > 1:
         ratios[f"speed-up {n} thr vs 1, 2 replays, all outputs"] = rows["ours, 2 replays, all outputs, 1 thr"][0] / rows[f"ours, 2 replays, all outputs, {n} thr"][0]
         ratios[f"speed-up {n} thr vs 1, 9 replays"] = rows["ours, 9 replays, outputs off, 1 thr"][0] / rows[f"ours, 9 replays, outputs off, {n} thr"][0]
     for k, v in ratios.items():
-        print(f"{k}: {v:.2f}x")
+        print(f"{k}: {v:.0f}" if k.endswith("frames/s") else f"{k}: {v:.2f}x")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": {k: {"wall_s": w, "peak_rss_mb": m} for k, (w, m) in rows.items()}, "ratios": ratios, "cpu": os.cpu_count()}, f, indent=2)

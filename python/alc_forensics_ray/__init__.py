@@ -56,8 +56,13 @@ class AuditJob:
 def _task(binary: str, audit_args: list[str], index: int, timeout_s: float, kill_marker: str | None, cwd: str):
     """Runs one log's case on this worker, in the driver's working directory (relative inputs
     and -o resolve as they did for the plan); returns (index, status, detail, seconds)."""
+    # A relative binary is this worker's own (shipped in the job's working_dir); the inputs
+    # and the output resolve in the driver's working directory where this node has it (a
+    # shared filesystem mounted at the same path), else in this task's (absolute paths work
+    # either way).
+    binary = os.path.abspath(binary) if not os.path.isabs(binary) and os.sep in binary else binary
     if not os.path.isdir(cwd):
-        return index, "error", f"the driver's working directory {cwd} is not on this worker (mount the shared filesystem at the same path)", 0.0
+        cwd = os.getcwd()
     if kill_marker:
         try:
             fd = os.open(os.path.join(kill_marker, "worker-killed"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
@@ -82,10 +87,13 @@ def _task(binary: str, audit_args: list[str], index: int, timeout_s: float, kill
 
 
 def _binary(cmd: str) -> str:
+    """Checks the binary on the driver; a path stays as given (a relative one is resolved on
+    each worker in its own working directory, e.g. a `runtime_env` working_dir), a bare name
+    is looked up on PATH."""
     found = shutil.which(cmd) if os.sep not in cmd else (cmd if os.access(cmd, os.X_OK) else None)
     if not found:
         raise SystemExit(f"alc-forensics-ray: the binary `{cmd}` is not found or not executable (--bin)")
-    return os.path.abspath(found)
+    return cmd if os.sep in cmd else os.path.abspath(found)
 
 
 def run(job: AuditJob) -> int:
@@ -97,7 +105,7 @@ def run(job: AuditJob) -> int:
 
     binary = _binary(job.binary)
     out = output_dir(job.audit_args)
-    plan_p = subprocess.run([binary, "audit", *job.audit_args, "--plan"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    plan_p = subprocess.run([os.path.abspath(binary) if os.sep in binary else binary, "audit", *job.audit_args, "--plan"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     if plan_p.returncode != 0:
         sys.stderr.write(plan_p.stderr.decode(errors="replace"))
         return plan_p.returncode
@@ -133,5 +141,5 @@ def run(job: AuditJob) -> int:
     if job.failures:
         with open(failures_path, "w") as f:
             json.dump(job.failures, f, indent=2, sort_keys=True)
-    merged = subprocess.run([binary, "audit", *job.audit_args, "--merge"])
+    merged = subprocess.run([os.path.abspath(binary) if os.sep in binary else binary, "audit", *job.audit_args, "--merge"])
     return merged.returncode

@@ -354,7 +354,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
 /// Reads the log through the analysis and every replay; returns what `finish` needs of it.
 fn stream_log(path: &Path, log: &mut Log, opts: &StreamOptions, mut diags: Diagnostics, sha256: String, st: &mut Streaming<'_>, progress: &mut dyn FnMut(Progress)) -> Result<Input, AnalyzeError> {
     let mut frame_diags = Diagnostics::default();
-    let summary = read_streams(log, opts, &mut diags, |ev| {
+    let mut on_event = |ev: alc_ingest::StreamEvent| {
         let ev = match &mut st.neural {
             Some(n) => n.on_event(ev, &mut frame_diags),
             None => Some(ev),
@@ -367,8 +367,25 @@ fn stream_log(path: &Path, log: &mut Log, opts: &StreamOptions, mut diags: Diagn
             st.frame(f, &mut frame_diags);
             progress(Progress { frames: st.rows.len(), stamp });
         }
-        ControlFlow::Continue(())
-    })?;
+    };
+    let summary = if crate::threads() > 1 {
+        // Reading and decoding on a thread of their own, feeding this one in order over a
+        // bounded channel: the same events in the same order as on one thread.
+        std::thread::scope(|s| -> Result<alc_ingest::StreamSummary, AnalyzeError> {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<alc_ingest::StreamEvent>(512);
+            let (diags, log) = (&mut diags, &mut *log);
+            let reader = s.spawn(move || read_streams(log, opts, diags, |ev| if tx.send(ev).is_ok() { ControlFlow::Continue(()) } else { ControlFlow::Break(()) }));
+            for ev in rx {
+                on_event(ev);
+            }
+            Ok(reader.join().unwrap_or_else(|p| std::panic::resume_unwind(p))?)
+        })?
+    } else {
+        read_streams(log, opts, &mut diags, |ev| {
+            on_event(ev);
+            ControlFlow::Continue(())
+        })?
+    };
     st.assembler.finish();
     while let Some(f) = st.assembler.pop() {
         st.frame(f, &mut frame_diags);

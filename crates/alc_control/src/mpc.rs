@@ -185,7 +185,6 @@ pub struct LateralMpc {
     /// The same QP without the bound rows: when its minimiser satisfies the bounds it is the
     /// bounded QP's minimiser too (the cost is strictly convex), and it solves in a fraction of
     /// the time. Otherwise the bounded QP is solved.
-    free_solver: Option<DefaultSolver<f64>>,
     p_pattern: (Vec<usize>, Vec<usize>),
     a_pattern: (Vec<usize>, Vec<usize>),
 }
@@ -198,7 +197,7 @@ impl std::fmt::Debug for LateralMpc {
 
 impl Clone for LateralMpc {
     fn clone(&self) -> Self {
-        LateralMpc { weights: self.weights, mode: self.mode, warm_u: self.warm_u, solver: None, free_solver: None, p_pattern: self.p_pattern.clone(), a_pattern: self.a_pattern.clone() }
+        LateralMpc { weights: self.weights, mode: self.mode, warm_u: self.warm_u, solver: None, p_pattern: self.p_pattern.clone(), a_pattern: self.a_pattern.clone() }
     }
 }
 
@@ -211,6 +210,60 @@ fn p_pattern() -> (Vec<usize>, Vec<usize>) {
         colptr.push(rowval.len());
     }
     (colptr, rowval)
+}
+
+/// Solves `P x = −q` for the symmetric positive definite P given by its upper triangle in the
+/// column order of [`p_pattern`] (column j: rows 0..=j), by Cholesky (P = L Lᵀ). `None` when P
+/// is not positive definite or the solution is not finite.
+fn solve_spd_upper(p_vals: &[f64], q: &[f64]) -> Option<[f64; N]> {
+    if p_vals.len() != N * (N + 1) / 2 || q.len() != N {
+        return None;
+    }
+    let mut a = [[0.0f64; N]; N];
+    let mut k = 0;
+    for j in 0..N {
+        for i in 0..=j {
+            a[i][j] = p_vals[k];
+            a[j][i] = p_vals[k];
+            k += 1;
+        }
+    }
+    // In place: the lower triangle becomes L.
+    for j in 0..N {
+        let mut d = a[j][j];
+        for m in 0..j {
+            d -= a[j][m] * a[j][m];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        for i in (j + 1)..N {
+            let mut v = a[i][j];
+            for m in 0..j {
+                v -= a[i][m] * a[j][m];
+            }
+            a[i][j] = v / d;
+        }
+    }
+    let mut y = [0.0f64; N];
+    for i in 0..N {
+        let mut v = -q[i];
+        for m in 0..i {
+            v -= a[i][m] * y[m];
+        }
+        y[i] = v / a[i][i];
+    }
+    let mut x = [0.0f64; N];
+    for i in (0..N).rev() {
+        let mut v = y[i];
+        for m in (i + 1)..N {
+            v -= a[m][i] * x[m];
+        }
+        x[i] = v / a[i][i];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 /// Rows of the bound constraints: for node k = 1..N, ψ upper/lower and δ upper/lower
@@ -245,7 +298,7 @@ impl Default for LateralMpc {
 
 impl LateralMpc {
     pub fn new(weights: MpcWeights, mode: MpcMode) -> Self {
-        LateralMpc { weights, mode, warm_u: [0.0; N], solver: None, free_solver: None, p_pattern: p_pattern(), a_pattern: a_pattern() }
+        LateralMpc { weights, mode, warm_u: [0.0; N], solver: None, p_pattern: p_pattern(), a_pattern: a_pattern() }
     }
 
     /// Forgets the warm start (OpenPilot resets after a failed solve).
@@ -373,22 +426,13 @@ impl LateralMpc {
         self.run_solver()
     }
 
-    /// The QP without its bound rows; `Some` when that minimiser satisfies every bound.
-    fn free_step(&mut self, p_vals: &Vec<f64>, q: &Vec<f64>, a_vals: &[f64], b: &[f64]) -> Option<([f64; N], MpcStatus, u32)> {
-        let updated = self.free_solver.as_mut().is_some_and(|s| s.update_P(p_vals).and_then(|_| s.update_q(q)).is_ok());
-        if !updated {
-            let p = CscMatrix::new(N, N, self.p_pattern.0.clone(), self.p_pattern.1.clone(), p_vals.clone());
-            let a = CscMatrix::<f64>::zeros((0, N));
-            self.free_solver = Some(DefaultSolver::new(&p, q, &a, &[] as &[f64], &[], settings()).ok()?);
-        }
-        let solver = self.free_solver.as_mut()?;
-        solver.solve();
-        let sol = &solver.solution;
-        if !matches!(sol.status, SolverStatus::Solved) || !sol.x.iter().all(|v| v.is_finite()) {
-            return None;
-        }
-        let mut du = [0.0; N];
-        du.copy_from_slice(&sol.x[..N]);
+    /// The QP without its bound rows, `min ½ duᵀ P du + qᵀ du`: its minimiser solves `P du = −q`
+    /// (P positive definite: the steer-rate rows alone make it so), by a dense Cholesky
+    /// factorisation of the 20×20 P — exact where an interior point method stops at its
+    /// tolerance, and a fraction of the cost. `Some` when that minimiser satisfies every bound
+    /// (else, or when P is not positive definite, the bounded QP decides).
+    fn free_step(&mut self, p_vals: &[f64], q: &[f64], a_vals: &[f64], b: &[f64]) -> Option<([f64; N], MpcStatus, u32)> {
+        let du = solve_spd_upper(p_vals, q)?;
         // A du ≤ b, row by row (A in CSC).
         let mut lhs = vec![0.0; b.len()];
         let (colptr, rowval) = &self.a_pattern;
@@ -397,7 +441,7 @@ impl LateralMpc {
                 lhs[rowval[k]] += a_vals[k] * du[j];
             }
         }
-        lhs.iter().zip(b).all(|(l, r)| *l <= *r).then_some((du, MpcStatus::Solved, sol.iterations))
+        lhs.iter().zip(b).all(|(l, r)| *l <= *r).then_some((du, MpcStatus::Solved, 1))
     }
 
     fn run_solver(&mut self) -> ([f64; N], MpcStatus, u32) {
@@ -843,5 +887,42 @@ mod jacobian_tests {
                 assert!((b[r] - (fp[r] - fm[r]) / 2e-6).abs() < 1e-6, "B[{r}]");
             }
         }
+    }
+
+    #[test]
+    fn the_free_step_solves_the_unconstrained_qp_as_clarabel_does() {
+        // Random positive definite P = JᵀJ + I in the MPC's upper-triangle pattern and random
+        // q: the Cholesky solve against clarabel's interior point method without constraints.
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (colptr, rowval) = p_pattern();
+        for _ in 0..20 {
+            let j: Vec<Vec<f64>> = (0..3 * N).map(|_| (0..N).map(|_| rnd() * 10.0).collect()).collect();
+            let mut p_vals = Vec::new();
+            for c in 0..N {
+                for r in 0..=c {
+                    p_vals.push(j.iter().map(|row| row[r] * row[c]).sum::<f64>() + if r == c { 1.0 } else { 0.0 });
+                }
+            }
+            let q: Vec<f64> = (0..N).map(|_| rnd() * 100.0).collect();
+            let x = solve_spd_upper(&p_vals, &q).expect("positive definite");
+            let p = CscMatrix::new(N, N, colptr.clone(), rowval.clone(), p_vals.clone());
+            let a = CscMatrix::<f64>::zeros((0, N));
+            let mut solver = DefaultSolver::new(&p, &q, &a, &[] as &[f64], &[], settings()).expect("sets up");
+            solver.solve();
+            assert!(matches!(solver.solution.status, SolverStatus::Solved));
+            for (xi, ci) in x.iter().zip(&solver.solution.x) {
+                assert!((xi - ci).abs() <= 1e-6 * (1.0 + ci.abs()), "{xi} vs {ci}");
+            }
+        }
+        // Not positive definite: no free step (the bounded QP decides).
+        let mut p_vals = vec![0.0; N * (N + 1) / 2];
+        p_vals[0] = -1.0;
+        assert!(solve_spd_upper(&p_vals, &[0.0; N]).is_none());
     }
 }

@@ -66,7 +66,9 @@ pub fn reproject(frame: &LanePerception, from: &Pose2, to: &Pose2) -> LanePercep
             })
             .collect();
         let xs: Vec<f64> = moved.iter().map(|p| p.0).collect();
-        let resample = |vals: &[f64]| -> Vec<f32> { grid.iter().map(|&gx| interp_extrapolate(&xs, vals, gx) as f32).collect() };
+        // The segment of every grid point, found once for the three quantities.
+        let at = segments(&xs, &grid);
+        let resample = |vals: &[f64]| -> Vec<f32> { at.iter().map(|&(i, gx)| interp_at(&xs, vals, i, gx) as f32).collect() };
         let ys: Vec<f64> = moved.iter().map(|p| p.1).collect();
         let std: Vec<f64> = l.std_m.iter().map(|&s| f64::from(s)).collect();
         let model: Vec<f64> = l.model_std_m.iter().map(|&s| f64::from(s)).collect();
@@ -88,21 +90,44 @@ pub fn reproject(frame: &LanePerception, from: &Pose2, to: &Pose2) -> LanePercep
     }
 }
 
-/// Linear interpolation over increasing `xs`, extrapolating from the end segments.
-fn interp_extrapolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+/// For each of the increasing `grid` points, the index `i` (1..n−1) of the segment
+/// `xs[i−1]..xs[i]` that [`interp_at`] interpolates it on: the number of `xs` ≤ x, clamped —
+/// found by one sweep when `xs` is increasing (the usual case), by binary search otherwise
+/// (the same index either way).
+fn segments(xs: &[f64], grid: &[f64]) -> Vec<(usize, f64)> {
     let n = xs.len();
-    if n == 0 {
-        return f64::NAN;
+    let hi = n.max(2) - 1;
+    let sorted = xs.windows(2).all(|w| w[0] <= w[1]) && grid.windows(2).all(|w| w[0] <= w[1]);
+    let mut k = 0;
+    grid.iter()
+        .map(|&x| {
+            let count = if sorted {
+                while k < n && xs[k] <= x {
+                    k += 1;
+                }
+                k
+            } else {
+                xs.partition_point(|&v| v <= x)
+            };
+            (count.clamp(1, hi), x)
+        })
+        .collect()
+}
+
+/// The linear interpolation of `ys` over `xs` at `x` on segment `i` (extrapolating from the
+/// end segments); NaN without points.
+fn interp_at(xs: &[f64], ys: &[f64], i: usize, x: f64) -> f64 {
+    match xs.len() {
+        0 => f64::NAN,
+        1 => ys[0],
+        _ => {
+            let (x0, x1) = (xs[i - 1], xs[i]);
+            if x1 == x0 {
+                return ys[i];
+            }
+            ys[i - 1] + (x - x0) * (ys[i] - ys[i - 1]) / (x1 - x0)
+        }
     }
-    if n == 1 {
-        return ys[0];
-    }
-    let i = xs.partition_point(|&v| v <= x).clamp(1, n - 1);
-    let (x0, x1) = (xs[i - 1], xs[i]);
-    if x1 == x0 {
-        return ys[i];
-    }
-    ys[i - 1] + (x - x0) * (ys[i] - ys[i - 1]) / (x1 - x0)
 }
 
 #[cfg(test)]
@@ -113,6 +138,37 @@ mod tests {
     fn frame(n: usize, y: f32) -> LanePerception {
         let line = |o: f32| LaneLine { y_m: vec![o + y; n], std_m: vec![0.1; n], prob: 0.9, model_std_m: vec![0.01; n] };
         LanePerception { x_m: (0..n).map(|i| i as f32).collect(), left: line(1.8), right: line(-1.8), path: line(0.0), ..Default::default() }
+    }
+
+    proptest! {
+        #[test]
+        fn the_sweep_finds_the_binary_searchs_segments(mut xs in proptest::collection::vec(-50.0f64..250.0, 0..60), mut grid in proptest::collection::vec(-60.0f64..260.0, 0..60), sort in any::<bool>()) {
+            grid.sort_by(f64::total_cmp);
+            if sort {
+                xs.sort_by(f64::total_cmp);
+            }
+            let hi = xs.len().max(2) - 1;
+            for (&(i, x), &g) in segments(&xs, &grid).iter().zip(&grid) {
+                prop_assert_eq!(x, g);
+                prop_assert_eq!(i, xs.partition_point(|&v| v <= g).clamp(1, hi));
+            }
+        }
+    }
+
+    #[test]
+    fn interpolation_extrapolates_from_the_end_segments() {
+        let xs = [0.0, 1.0, 3.0];
+        let ys = [0.0, 2.0, 4.0];
+        let at = |x: f64| {
+            let (i, x) = segments(&xs, &[x])[0];
+            interp_at(&xs, &ys, i, x)
+        };
+        assert_eq!(at(0.5), 1.0);
+        assert_eq!(at(2.0), 3.0);
+        assert_eq!(at(-1.0), -2.0);
+        assert_eq!(at(5.0), 6.0);
+        assert_eq!(interp_at(&[1.0], &[7.0], 1, 3.0), 7.0);
+        assert!(interp_at(&[], &[], 1, 3.0).is_nan());
     }
 
     #[test]

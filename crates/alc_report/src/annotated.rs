@@ -438,6 +438,54 @@ fn log_message(at: TimeNs, level: u8, message: String) -> Value {
 /// Writes `dir/annotated.mcap` for analysis `a` of its input, attaching `attachments`
 /// (paths under `dir`).
 pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachments: &[PathBuf]) -> Result<PathBuf, ReportError> {
+    begin_annotated(a, dir, mode)?.finish(a, attachments)
+}
+
+/// An annotated MCAP with everything but its attachments written ([`begin_annotated`]): the
+/// report files and plots it attaches can be written meanwhile.
+pub struct Annotated {
+    w: RawWriter,
+    path: PathBuf,
+    dir: PathBuf,
+    layout: Value,
+}
+
+impl std::fmt::Debug for Annotated {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Annotated").field("path", &self.path).finish_non_exhaustive()
+    }
+}
+
+impl Annotated {
+    /// Attaches `attachments` (paths under the output directory), finishes the file and writes
+    /// the Foxglove layout beside it.
+    pub fn finish(mut self, a: &Analysis, attachments: &[PathBuf]) -> Result<PathBuf, ReportError> {
+        let path = self.path.clone();
+        let err = |e: alc_ingest::IngestError| ReportError::Annotated { path: path.clone(), source: Box::new(e) };
+        // 4. The report and the plots.
+        let at = a.rows.first().map_or(TimeNs(0), |row| row.log_time);
+        for file in attachments {
+            let name = file.strip_prefix(&self.dir).unwrap_or(file).to_string_lossy().replace('\\', "/");
+            let media = match file.extension().and_then(|e| e.to_str()) {
+                Some("json") => "application/json",
+                Some("png") => "image/png",
+                Some("md") => "text/markdown",
+                _ => "application/octet-stream",
+            };
+            let data = std::fs::read(file).map_err(|e| ReportError::io(file, e))?;
+            self.w.attach(&name, media, at, &data).map_err(err)?;
+        }
+        self.w.finish().map_err(err)?;
+        let layout_path = self.dir.join("foxglove-layout.json");
+        let text = serde_json::to_string_pretty(&self.layout)? + "\n";
+        std::fs::write(&layout_path, text).map_err(|e| ReportError::io(&layout_path, e))?;
+        Ok(path)
+    }
+}
+
+/// Writes `dir/annotated.mcap` up to its attachments: the input, the per-frame numbers, the
+/// transforms and scenes, the image annotations, the log and the metadata.
+pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<Annotated, ReportError> {
     let path = dir.join("annotated.mcap");
     let err = |e: alc_ingest::IngestError| ReportError::Annotated { path: path.clone(), source: Box::new(e) };
     let r = &a.report;
@@ -611,23 +659,7 @@ pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachment
         verdict.insert(p.pipeline.name().to_owned(), format!("lane departure {}, max |deviation| {} m", p.drive.lane_departure, p.drive.max_abs_deviation_m.map_or("–".into(), |d| format!("{d:.3}"))));
     }
     w.metadata("alc_forensics.verdict", verdict).map_err(err)?;
-    // 4. The report and the plots.
-    let at = a.rows.first().map_or(TimeNs(0), |row| row.log_time);
-    for file in attachments {
-        let name = file.strip_prefix(dir).unwrap_or(file).to_string_lossy().replace('\\', "/");
-        let media = match file.extension().and_then(|e| e.to_str()) {
-            Some("json") => "application/json",
-            Some("png") => "image/png",
-            Some("md") => "text/markdown",
-            _ => "application/octet-stream",
-        };
-        let data = std::fs::read(file).map_err(|e| ReportError::io(file, e))?;
-        w.attach(&name, media, at, &data).map_err(err)?;
-    }
-    w.finish().map_err(err)?;
     let image = camera.as_deref();
-    let layout_path = dir.join("foxglove-layout.json");
-    let text = serde_json::to_string_pretty(&layout(if mode == AnnotatedMcap::Full { image } else { None }, &names))? + "\n";
-    std::fs::write(&layout_path, text).map_err(|e| ReportError::io(&layout_path, e))?;
-    Ok(path)
+    let layout = layout(if mode == AnnotatedMcap::Full { image } else { None }, &names);
+    Ok(Annotated { w, path, dir: dir.to_owned(), layout })
 }

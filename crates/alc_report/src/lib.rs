@@ -76,9 +76,10 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     // The whole configuration, for the report's reproduce command.
     let toml = a.report.config.to_toml().map_err(|e| ReportError::io(&dir.join("config.toml"), std::io::Error::other(e)))?;
     write(&dir.join("config.toml"), toml.as_bytes(), &mut written)?;
-    // frames.parquet and the plots are independent: with more than one thread the table is
-    // written while the plots render (themselves spread over the threads); the files and their
-    // order are the same for any thread count.
+    // frames.parquet, the plots and annotated.mcap (all but its attachments, which are the
+    // report and the plots) are independent: with more than one thread the annotated file is
+    // written on this one while the table and the plots are made on the others. The files are
+    // the same for any thread count.
     let parquet = || -> Result<Option<PathBuf>, ReportError> {
         if !opts.parquet {
             return Ok(None);
@@ -90,15 +91,18 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     };
     let threads = alc_analyze::threads();
     let render = |threads: usize| if opts.plots { plots::render_all_on(a, opts.svg, threads) } else { Ok(Vec::new()) };
-    let (table, plots) = if threads > 1 {
+    let annotated = || opts.annotated.map(|mode| annotated::begin_annotated(a, dir, mode)).transpose();
+    let (table, plots, annotated) = if threads > 1 {
         std::thread::scope(|s| {
-            let table = s.spawn(parquet);
-            let plots = render(threads - 1);
-            (table.join().unwrap_or_else(|p| std::panic::resume_unwind(p)), plots)
+            let table_and_plots = s.spawn(move || (parquet(), render(threads - 1)));
+            let annotated = annotated();
+            let (table, plots) = table_and_plots.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+            (table, plots, annotated)
         })
     } else {
-        (parquet(), render(1))
+        (parquet(), render(1), annotated())
     };
+    let annotated = annotated?;
     written.files.extend(table?);
     let plots = plots?;
     if !plots.is_empty() {
@@ -120,9 +124,9 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
             write(&dir.join("report.html"), doc.html().as_bytes(), &mut written)?;
         }
     }
-    if let Some(mode) = opts.annotated {
+    if let Some(annotated) = annotated {
         let attach: Vec<PathBuf> = written.files.iter().filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png")).cloned().collect();
-        let path = annotated::write_annotated(a, dir, mode, &attach)?;
+        let path = annotated.finish(a, &attach)?;
         written.files.push(path);
         written.files.push(dir.join("foxglove-layout.json"));
     }
