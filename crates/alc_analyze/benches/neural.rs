@@ -3,7 +3,8 @@
 //! camera. Three configurations: perception only (T = 20, geometric re-perception in the two
 //! replays), the default (image re-perception: each replay step warps the frame and runs the
 //! network again, plus the geometric OpenPilot check), and the default with the 7 variants.
-//! The network and the analysis run on one thread; the figures are per core.
+//! The analysis runs on the default threads (every CPU: the replays' network runs spread over one
+//! session per thread).
 //! `cargo bench -p alc_analyze --bench neural`
 
 mod common;

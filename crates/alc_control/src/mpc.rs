@@ -441,7 +441,7 @@ impl LateralMpc {
                 lhs[rowval[k]] += a_vals[k] * du[j];
             }
         }
-        lhs.iter().zip(b).all(|(l, r)| *l <= *r).then_some((du, MpcStatus::Solved, 1))
+        lhs.iter().zip(b).all(|(l, r)| *l <= *r).then_some((du, MpcStatus::Solved, 0))
     }
 
     fn run_solver(&mut self) -> ([f64; N], MpcStatus, u32) {

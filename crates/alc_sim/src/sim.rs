@@ -196,10 +196,14 @@ fn build_road(cfg: &SimConfig, min_length_m: f64) -> Result<(Road, Speed), SimEr
     })
 }
 
+/// The longest drive `simulate` writes, s.
+pub const MAX_DURATION_S: f64 = 21_600.0;
+
 fn validate(cfg: &SimConfig) -> Result<(), SimError> {
     let bad = |setting: &'static str, why: String| Err(SimError::Config { setting, why });
-    if !(cfg.duration_s > 0.0 && cfg.duration_s <= 3600.0) {
-        return bad("duration_s", format!("{} s is not in (0, 3600]", cfg.duration_s));
+    // Up to 6 h: long drives are what the memory benchmark analyses (benches/memory.py).
+    if !(cfg.duration_s > 0.0 && cfg.duration_s <= MAX_DURATION_S) {
+        return bad("duration_s", format!("{} s is not in (0, {MAX_DURATION_S}]", cfg.duration_s));
     }
     if let Some(v) = cfg.speed_mps
         && !(1.0..=60.0).contains(&v)
