@@ -321,9 +321,16 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
             st.network_pool.push(alc_perceive::LaneModel::load(Path::new(&n.model))?);
         }
     }
+    // Dealt by load, in order: each replay to the least loaded thread (ties: the lowest). This
+    // thread starts with the per-frame analysis, which costs about what two geometric replays
+    // do (docs/performance.md); the workers start empty. Any assignment gives the same outputs.
+    const ANALYSIS_LOAD: usize = 2;
     let mut shares: Vec<Vec<(usize, Replay)>> = (0..threads).map(|_| Vec::new()).collect();
+    let mut load: Vec<usize> = (0..threads).map(|t| if t == 0 && threads > 1 { ANALYSIS_LOAD } else { 0 }).collect();
     for (i, r) in all.into_iter().enumerate() {
-        shares[i % threads].push((i, r));
+        let t = (0..threads).min_by_key(|&t| (load[t], t)).unwrap_or(0);
+        load[t] += 1;
+        shares[t].push((i, r));
     }
     let mut shares = shares.into_iter();
     let own: Vec<(usize, Replay)> = shares.next().unwrap_or_default();
