@@ -215,6 +215,7 @@ fn p_pattern() -> (Vec<usize>, Vec<usize>) {
 /// Solves `P x = −q` for the symmetric positive definite P given by its upper triangle in the
 /// column order of [`p_pattern`] (column j: rows 0..=j), by Cholesky (P = L Lᵀ). `None` when P
 /// is not positive definite or the solution is not finite.
+#[allow(clippy::needless_range_loop, reason = "the factorisation reads clearest with the textbook's indices")]
 fn solve_spd_upper(p_vals: &[f64], q: &[f64]) -> Option<[f64; N]> {
     if p_vals.len() != N * (N + 1) / 2 || q.len() != N {
         return None;
