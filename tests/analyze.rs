@@ -163,6 +163,34 @@ fn the_report_agrees_with_its_rows() {
 }
 
 #[test]
+fn replays_that_follow_their_leader_give_the_outputs_of_replays_on_their_own() {
+    // The variants follow `mitigated` while they would decide alike and fork where they first
+    // differ (alc_replay::Following); ALC_NO_REPLAY_SHARING turns that off. Attacked and benign
+    // drives, one and two threads (a leader copied to both): every output the same bytes.
+    let root = common::scratch("sharing");
+    let run = |log: &str, threads: &str, share: bool| {
+        let out = root.join(format!("{}-{threads}-{share}", log.replace('/', "_")));
+        let mut cmd = common::bin();
+        if !share {
+            cmd.env("ALC_NO_REPLAY_SHARING", "1");
+        }
+        let o = cmd.current_dir(common::repo_root()).args(["analyze", log, "--threads", threads, "--quiet", "--no-html", "-o"]).arg(&out).output().expect("runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    for log in ["fixtures/sim/straight-drp-left.mcap", "fixtures/sim/comma2k19-drp-left.mcap", "fixtures/sim/curved-benign.mcap"] {
+        let alone = run(log, "1", false);
+        for threads in ["1", "2"] {
+            let shared = run(log, threads, true);
+            for f in ["frames.parquet", "annotated.mcap", "plots/deviation.png"] {
+                assert!(std::fs::read(alone.join(f)).expect("reads") == std::fs::read(shared.join(f)).expect("reads"), "{log}: {f} differs with shared replays on {threads} thread(s)");
+            }
+            assert_eq!(common::text_without_dir(&alone, "report.json"), common::text_without_dir(&shared, "report.json"), "{log}");
+        }
+    }
+}
+
+#[test]
 fn the_outputs_are_byte_identical_for_any_thread_count() {
     let root = common::scratch("threads");
     let run = |n: &str| {

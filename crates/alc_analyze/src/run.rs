@@ -15,7 +15,7 @@ use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
 use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
 use alc_engine::{Pipeline, StackKind};
-use alc_replay::{CentreLine, CentrePoint, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep, Sight};
+use alc_replay::{followers, step_all, CentreLine, CentrePoint, FrameAssembler, FrameHistory, Following, LoggedFrame, Replay, ReplayStep, Sight};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -75,6 +75,8 @@ struct Streaming<'a> {
     history: FrameHistory,
     pending: Option<LoggedFrame>,
     replays: Vec<Replay>,
+    /// Which of `replays` follow another while they decide alike (geometric re-perception).
+    follow: Vec<Option<Following>>,
     /// Replays stepped on other threads (`--threads`): each worker keeps its own copy of the
     /// frame history and steps its replays on the same sequence of frames as this thread.
     workers: Vec<std::sync::mpsc::SyncSender<WorkerMsg>>,
@@ -123,11 +125,7 @@ impl Streaming<'_> {
                     }
                 }
             }
-            None => {
-                for r in &mut self.replays {
-                    r.step(&self.history, prev, next_speed, None);
-                }
-            }
+            None => step_all(&mut self.replays, &mut self.follow, &self.history, prev, next_speed),
         }
         if let Some(g) = &mut self.geometric_check {
             g.step(&self.history, prev, next_speed, None);
@@ -246,19 +244,23 @@ enum WorkerMsg {
 }
 
 /// A replay worker: steps `replays` on the frames it receives, returns them at the end.
-fn replay_worker(mut replays: Vec<(usize, Replay)>, rx: std::sync::mpsc::Receiver<WorkerMsg>, history_s: f64) -> Vec<(usize, Replay)> {
+fn replay_worker(replays: Vec<(usize, Replay)>, rx: std::sync::mpsc::Receiver<WorkerMsg>, history_s: f64, share: bool) -> Vec<(usize, Replay)> {
     let mut history = FrameHistory::default();
+    let (index, mut replays): (Vec<usize>, Vec<Replay>) = replays.into_iter().unzip();
+    let mut follow = followers(&replays, share);
     for msg in rx {
         match msg {
             WorkerMsg::Push(f) => history.push(f, history_s),
-            WorkerMsg::Step(prev, next_speed) => {
-                for (_, r) in &mut replays {
-                    r.step(&history, &prev, next_speed, None);
-                }
-            }
+            WorkerMsg::Step(prev, next_speed) => step_all(&mut replays, &mut follow, &history, &prev, next_speed),
         }
     }
-    replays
+    index.into_iter().zip(replays).collect()
+}
+
+/// Whether replays share work while they decide alike (`alc_replay::Following`); the
+/// `ALC_NO_REPLAY_SHARING` environment variable turns it off (the tests compare both).
+fn share_replays() -> bool {
+    std::env::var_os("ALC_NO_REPLAY_SHARING").is_none()
 }
 
 /// Analyses one log.
@@ -298,6 +300,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         history: FrameHistory::default(),
         pending: None,
         replays: Vec::new(),
+        follow: Vec::new(),
         workers: Vec::new(),
         rows: Vec::new(),
         centre: Vec::new(),
@@ -321,28 +324,56 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
             st.network_pool.push(alc_perceive::LaneModel::load(Path::new(&n.model))?);
         }
     }
-    // Dealt by load, in order: each replay to the least loaded thread (ties: the lowest). This
-    // thread starts with the per-frame analysis, which costs about what two geometric replays
-    // do (docs/performance.md); the workers start empty. Any assignment gives the same outputs.
-    const ANALYSIS_LOAD: usize = 2;
+    // Dealt by load: a follower must share a thread with its leader, so a leader with several
+    // followers is copied to every thread and its followers split among them (the copies
+    // compute the same steps; one is kept). Then each other replay to the least loaded thread
+    // (ties: the lowest). Loads in half replays: a replay 2, a follower 1 (it follows about half
+    // a drive); this thread starts with the per-frame analysis, about two replays. Any
+    // assignment gives the same outputs.
+    let share = share_replays() && cfg.neural.as_ref().is_none_or(|n| n.reperception != Reperception::Image);
+    let follow = followers(&all, share);
     let mut shares: Vec<Vec<(usize, Replay)>> = (0..threads).map(|_| Vec::new()).collect();
-    let mut load: Vec<usize> = (0..threads).map(|t| if t == 0 && threads > 1 { ANALYSIS_LOAD } else { 0 }).collect();
+    let mut load: Vec<usize> = (0..threads).map(|t| if t == 0 && threads > 1 { 4 } else { 0 }).collect();
+    let mut placed = vec![false; all.len()];
+    for (l, leader) in all.iter().enumerate() {
+        let group: Vec<usize> = follow.iter().enumerate().filter(|(_, f)| f.as_ref().is_some_and(|f| f.leader == l)).map(|(i, _)| i).collect();
+        if group.is_empty() {
+            continue;
+        }
+        let parts = threads.min(group.len());
+        for (p, t) in (0..threads).take(parts).enumerate() {
+            shares[t].push((l, leader.clone()));
+            load[t] += 2;
+            for &i in group.iter().skip(p).step_by(parts) {
+                shares[t].push((i, all[i].clone()));
+                load[t] += 1;
+                placed[i] = true;
+            }
+        }
+        placed[l] = true;
+    }
     for (i, r) in all.into_iter().enumerate() {
-        let t = (0..threads).min_by_key(|&t| (load[t], t)).unwrap_or(0);
-        load[t] += 1;
-        shares[t].push((i, r));
+        if !placed[i] {
+            let t = (0..threads).min_by_key(|&t| (load[t], t)).unwrap_or(0);
+            load[t] += 2;
+            shares[t].push((i, r));
+        }
+    }
+    for s in &mut shares {
+        s.sort_by_key(|(i, _)| *i);
     }
     let mut shares = shares.into_iter();
     let own: Vec<(usize, Replay)> = shares.next().unwrap_or_default();
     let own_index: Vec<usize> = own.iter().map(|(i, _)| *i).collect();
     st.replays = own.into_iter().map(|(_, r)| r).collect();
+    st.follow = followers(&st.replays, share);
     std::thread::scope(|scope| -> Result<Analysis, AnalyzeError> {
         let handles: Vec<_> = shares
-            .map(|share| {
+            .map(|replays| {
                 let (tx, rx) = std::sync::mpsc::sync_channel(256);
                 st.workers.push(tx);
                 let history_s = cfg.replay.history_s;
-                scope.spawn(move || replay_worker(share, rx, history_s))
+                scope.spawn(move || replay_worker(replays, rx, history_s, share))
             })
             .collect();
         let result = stream_log(path, &mut log, &opts, diags, sha256, &mut st, progress);
@@ -352,6 +383,8 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
             back.extend(h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
         }
         back.sort_by_key(|(i, _)| *i);
+        // A leader copied to several threads: the copies are the same replay; keep one.
+        back.dedup_by_key(|(i, _)| *i);
         st.replays = back.into_iter().map(|(_, r)| r).collect();
         let input = result?;
         Ok(finish(path, cfg, input, st, &vehicle))

@@ -96,6 +96,18 @@ impl Engine {
         &self.vehicle
     }
 
+    /// This engine with its mitigated stack's planner replaced by `planner` (everything else —
+    /// plant, actuator, speed, the MPC's warm start — as it is): how a replay that followed this
+    /// one forks from it. `None` when the stack is not a mitigated one.
+    pub fn with_planner(&self, planner: alc_plan::MitigatedPlanner) -> Option<Engine> {
+        let mut e = self.clone();
+        match &mut e.stack {
+            Stack::Mitigated { planner: p, .. } => **p = planner,
+            Stack::OpenPilot(_) => return None,
+        }
+        Some(e)
+    }
+
     /// The plant's state now.
     pub fn state(&self) -> &PlantState {
         &self.plant.state

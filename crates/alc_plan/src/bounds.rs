@@ -63,32 +63,21 @@ pub fn fit_bound(x: &[f32], bound: &[f64], data_std: &[f32], how: BoundFit) -> R
     BoundFitter::default().fit(x, bound, data_std, how)
 }
 
-/// Fits bounds frame after frame. The L1 programme's constraint matrix depends only on the x
-/// grid, so its clarabel solver is built once per grid and updated in place (`q`, `b`).
+/// Fits bounds frame after frame.
 ///
 /// The L1 fit is solved exactly by a vertex-descent simplex on the three coefficients
 /// ([`l1_vertex_descent`]: edge directions with an exact line search, the Barrodale–Roberts
 /// idea) and accepted only with its optimality certificate; where the certificate cannot be
 /// given (a degenerate vertex, a singular basis) the programme goes to clarabel's interior
 /// point solver, which is also the independent reference the tests compare with.
-#[derive(Default)]
+///
+/// It keeps no solver between fits (the fallback builds a fresh one), so a fit depends only on
+/// its inputs and a clone of a planner fits exactly as the original would.
+#[derive(Debug, Clone, Default)]
 pub struct BoundFitter {
-    l1: Option<(Vec<f32>, DefaultSolver<f64>)>,
     /// Fits the vertex descent certified, and fits that went to clarabel.
     vertex_fits: u64,
     solver_fits: u64,
-}
-
-impl std::fmt::Debug for BoundFitter {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("BoundFitter").field("grid_points", &self.l1.as_ref().map(|(x, _)| x.len())).field("vertex_fits", &self.vertex_fits).field("solver_fits", &self.solver_fits).finish()
-    }
-}
-
-impl Clone for BoundFitter {
-    fn clone(&self) -> Self {
-        BoundFitter::default()
-    }
 }
 
 impl BoundFitter {
@@ -145,22 +134,16 @@ impl BoundFitter {
         self.fit_l1_ipm(x, scale, b0, &q, bound)
     }
 
-    /// The L1 programme by clarabel (the fallback, and the tests' reference).
+    /// The L1 programme by clarabel (the fallback, and the tests' reference), on a fresh solver.
     fn fit_l1_ipm(&mut self, x: &[f32], scale: f64, b0: f64, q: &[f64], bound: &[f64]) -> Result<Cubic, FitError> {
         let mut b = Vec::with_capacity(2 * x.len());
         for &bi in bound {
             b.extend([bi - b0, -(bi - b0)]);
         }
-        let reuse = self.l1.as_mut().filter(|(grid, _)| grid.as_slice() == x).is_some_and(|(_, s)| s.update_q(&q.to_vec()).and_then(|_| s.update_b(&b)).is_ok());
-        if !reuse {
-            let solver = l1_solver(x, scale, q, &b)?;
-            self.l1 = Some((x.to_vec(), solver));
-        }
-        let Some((_, solver)) = self.l1.as_mut() else { return Err(FitError::SolverSetup) };
+        let mut solver = l1_solver(x, scale, q, &b)?;
         solver.solve();
         let status = solver.solution.status;
         if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-            self.l1 = None;
             return Err(FitError::Solver { status });
         }
         let s = &solver.solution.x;
@@ -342,7 +325,7 @@ mod tests {
     }
 
     #[test]
-    fn a_reused_solver_fits_like_a_fresh_one() {
+    fn a_fitter_used_frame_after_frame_fits_exactly_like_a_fresh_one() {
         let x = grid(96);
         let mut fitter = BoundFitter::default();
         for k in 0..5 {
@@ -351,9 +334,7 @@ mod tests {
             let std: Vec<f32> = (0..96).map(|i| 0.1 + 0.002 * (i + k as usize) as f32).collect();
             let reused = fitter.fit(&x, &y, &std, BoundFit::L1).expect("fits");
             let fresh = fit_bound(&x, &y, &std, BoundFit::L1).expect("fits");
-            for xi in [10.0, 60.0, 95.0] {
-                assert!((reused.eval(xi) - fresh.eval(xi)).abs() < 1e-5, "{k} {xi}");
-            }
+            assert_eq!(reused, fresh, "{k}: a fit depends only on its inputs");
         }
     }
 

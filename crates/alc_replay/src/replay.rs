@@ -13,7 +13,8 @@
 use crate::frames::LoggedFrame;
 use alc_control::{MpcMode, MpcStatus, PlantModel, PlantState, VehicleParams};
 use alc_core::{reproject, Pose2, TimeNs};
-use alc_engine::{Engine, LoopConfig, Pipeline, StackKind, Start, TICKS_PER_FRAME};
+use alc_engine::{Decision, Engine, LoopConfig, Pipeline, StackKind, Start, FRAME_S, TICKS_PER_FRAME};
+use alc_plan::{MitigatedPlanner, PlanContext};
 use alc_plan::FrameSource;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -139,6 +140,116 @@ impl FrameHistory {
     }
 }
 
+/// What a replay's stack was given and decided at a step.
+struct Seen {
+    frame: alc_core::LanePerception,
+    ctx: PlanContext,
+    decision: Decision,
+}
+
+/// A replay that follows another (its leader) while the two would decide alike: it runs only
+/// its own planner, on the leader's frame, and takes the leader's step; at the first step where
+/// its planner decides otherwise it forks — takes a copy of the leader's engine from before
+/// that step with its own planner — and drives on its own. The leader must run the same engine
+/// ([`Replay::can_follow`]), so a forked replay is exactly the replay that never followed.
+#[derive(Debug, Clone)]
+pub struct Following {
+    pub leader: usize,
+    planner: MitigatedPlanner,
+}
+
+impl Replay {
+    /// Whether this replay may follow `leader`: both the mitigated stack, both with speed
+    /// adaptation or both without (the engine's longitudinal side differs), the same replay
+    /// settings and car.
+    pub fn can_follow(&self, leader: &Replay) -> bool {
+        match (&self.stack, &leader.stack) {
+            (StackKind::Mitigated { config: a }, StackKind::Mitigated { config: b }) => a.speed_adaptation.is_some() == b.speed_adaptation.is_some() && self.cfg == leader.cfg && self.vehicle == leader.vehicle,
+            _ => false,
+        }
+    }
+
+    fn planner_config(&self) -> Option<alc_plan::MitigationConfig> {
+        match &self.stack {
+            StackKind::Mitigated { config } => Some(*config),
+            StackKind::OpenPilot => None,
+        }
+    }
+}
+
+/// Who follows whom among `replays` (stepped in this order): each mitigated replay follows the
+/// first earlier replay it can follow that follows no one. `None` everywhere when `share` is off.
+pub fn followers(replays: &[Replay], share: bool) -> Vec<Option<Following>> {
+    let mut out: Vec<Option<Following>> = Vec::with_capacity(replays.len());
+    for (i, r) in replays.iter().enumerate() {
+        let leader = (0..i).find(|&j| out[j].is_none() && r.can_follow(&replays[j]));
+        out.push(match (share, leader, r.planner_config()) {
+            (true, Some(leader), Some(config)) => Some(Following { leader, planner: MitigatedPlanner::new(config) }),
+            _ => None,
+        });
+    }
+    out
+}
+
+/// Steps every replay by logged frame `f` (geometric re-perception), followers with their
+/// leaders (see [`Following`]); the result is that of stepping each on its own.
+pub fn step_all(replays: &mut [Replay], follow: &mut [Option<Following>], history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>) {
+    // A follower that forks is stepped with its leader: not again in this call.
+    let mut stepped_here = vec![false; replays.len()];
+    for i in 0..replays.len() {
+        if follow[i].is_some() || stepped_here[i] {
+            continue;
+        }
+        if !follow.iter().any(|x| x.as_ref().is_some_and(|x| x.leader == i)) {
+            replays[i].step(history, f, next_speed, None);
+            continue;
+        }
+        let (pre, pre_last) = (replays[i].engine.clone(), replays[i].last_used);
+        let (steps_before, failures_before) = (replays[i].steps.len(), replays[i].mpc_failures);
+        let seen = replays[i].sight(history, f).and_then(|s| replays[i].advance_seen(history, f, next_speed, &s, None));
+        let stepped = replays[i].steps.len() > steps_before;
+        for k in (i + 1)..replays.len() {
+            let Some(fol) = follow[k].as_mut().filter(|x| x.leader == i) else { continue };
+            let alike = match &seen {
+                Some(seen) => {
+                    let saved = fol.planner.clone();
+                    let same = fol.planner.plan(&seen.frame, &seen.ctx).is_ok_and(|mp| decides_alike(&mp, &seen.decision));
+                    if !same {
+                        fol.planner = saved;
+                    }
+                    same
+                }
+                // The leader took no step (no frame at its place, or no start): nor would this one.
+                None => !stepped,
+            };
+            if alike {
+                let (lead, this) = (replays[i].steps.last().cloned(), replays[i].last_used);
+                let failures = replays[i].mpc_failures - failures_before;
+                let r = &mut replays[k];
+                if stepped {
+                    r.steps.extend(lead);
+                }
+                r.last_used = this;
+                r.mpc_failures += failures;
+                continue;
+            }
+            let planner = fol.planner.clone();
+            follow[k] = None;
+            stepped_here[k] = true;
+            let r = &mut replays[k];
+            r.engine = pre.as_ref().and_then(|e| e.with_planner(planner));
+            r.last_used = pre_last;
+            r.step(history, f, next_speed, None);
+        }
+    }
+}
+
+/// Whether a follower's plan makes its stack decide exactly as the leader's decision shows
+/// (bitwise; a NaN anywhere forks).
+fn decides_alike(mp: &alc_plan::MitigatedPlan, d: &Decision) -> bool {
+    d.plan == Some(mp.plan) && d.confidence.to_bits() == mp.confidence.to_bits() && d.low_confidence == mp.low_confidence && d.source == mp.source && d.speed_ref_mps.map(f64::to_bits) == mp.speed_ref_mps.map(f64::to_bits) && d.fault.is_none()
+}
+
 /// Where a replay stands at a step: the logged frame it re-perceives (`src`, an index into the
 /// history), that frame's pose and the replayed pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,6 +270,7 @@ pub trait Reperceive {
 
 /// One pipeline's replayed car: a driver of the closed-loop engine whose frames are logged
 /// frames re-perceived from the replayed pose.
+#[derive(Clone)]
 pub struct Replay {
     pub pipeline: Pipeline,
     pub stack: StackKind,
@@ -226,8 +338,13 @@ impl Replay {
     /// The second half: perceives (`warped`, the image re-perception of `sight`, or else the
     /// logged lane points moved to the replayed pose), plans, controls and drives one frame.
     pub fn advance(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, sight: &Sight, warped: Option<alc_core::LanePerception>) {
-        let Some(src) = history.frame(sight.src, f) else { return };
-        let Some(engine) = self.engine.as_mut() else { return };
+        self.advance_seen(history, f, next_speed, sight, warped);
+    }
+
+    /// [`Replay::advance`], returning what the stack was given and decided (for followers).
+    fn advance_seen(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, sight: &Sight, warped: Option<alc_core::LanePerception>) -> Option<Seen> {
+        let src = history.frame(sight.src, f)?;
+        let engine = self.engine.as_mut()?;
         let (pose, src_pose) = (sight.pose, sight.src_pose);
         self.image_steps += u64::from(warped.is_some());
         let mut frame = warped.unwrap_or_else(|| reproject(&src.perception, &src_pose, &pose));
@@ -236,6 +353,7 @@ impl Replay {
         let cruise = f.vehicle.as_ref().map_or(engine.speed_mps(), |v| v.speed_mps);
         let next = next_speed.unwrap_or(cruise);
         let step = engine.step(f.stamp, Some(&frame), &|i| cruise + i as f64 / TICKS_PER_FRAME as f64 * (next - cruise));
+        let ctx = PlanContext { pose, t: f.stamp, speed_mps: step.speed_mps, cruise_mps: cruise, dt_s: FRAME_S };
         let d = &step.decision;
         if !d.mpc_status.is_ok() {
             self.mpc_failures += 1;
@@ -254,5 +372,32 @@ impl Replay {
             desired_y_m: d.desired_y_m(),
             s_m: step.driven_m,
         });
+        Some(Seen { frame, ctx, decision: step.decision })
+    }
+}
+
+#[cfg(test)]
+mod follow_tests {
+    use super::*;
+    use alc_control::VehicleParams;
+    use alc_plan::MitigationConfig;
+
+    #[test]
+    fn the_variants_follow_the_paper_replay_that_drives_the_same_engine() {
+        let paper = MitigationConfig::paper();
+        let replays: Vec<Replay> = Pipeline::ALL.iter().map(|p| Replay::new(*p, p.stack(&paper), ReplayConfig::default(), VehicleParams::rav4())).collect();
+        let follow = followers(&replays, true);
+        let leader_of = |name: &str| {
+            let i = replays.iter().position(|r| r.pipeline.name() == name).expect("registered");
+            follow[i].as_ref().map(|f| replays[f.leader].pipeline.name())
+        };
+        // OpenPilot's stack and the one variant without speed adaptation run other engines.
+        assert_eq!(leader_of("openpilot"), None);
+        assert_eq!(leader_of("mitigated"), None);
+        assert_eq!(leader_of("no-speed-adaptation"), None);
+        for v in ["no-cache", "no-bounds", "literal-alg2", "centred-bounds", "hold-blend", "hold-best"] {
+            assert_eq!(leader_of(v), Some("mitigated"), "{v}");
+        }
+        assert!(followers(&replays, false).iter().all(Option::is_none), "sharing off");
     }
 }
