@@ -248,23 +248,9 @@ pub(crate) fn reperceive(model: &mut LaneModel, camera: &Camera, mc: &alc_percei
 pub(crate) type Sighting = (usize, Pose2, Pose2);
 
 /// Runs the step's distinct re-perceptions, spread over `main` and the extra network sessions
-/// in `pool` (one thread each; job k on session k mod sessions), in job order.
+/// in `pool` (one thread each: `alc_core::par::map_on_states`), in job order.
 pub(crate) fn reperceive_all(main: &mut Neural, pool: &mut [LaneModel], history: &alc_replay::FrameHistory, f: &LoggedFrame, jobs: &[Sighting]) -> Vec<Option<LanePerception>> {
     let (camera, mc) = (main.camera, main.cfg.mc);
-    let run = |model: &mut LaneModel, (src, from, to): &Sighting| history.frame(*src, f).and_then(|s| reperceive(model, &camera, &mc, s, from, to, f.index as u64));
-    if pool.is_empty() || jobs.len() < 2 {
-        return jobs.iter().map(|j| run(&mut main.model, j)).collect();
-    }
-    let sessions = 1 + pool.len();
-    let mut out: Vec<(usize, Option<LanePerception>)> = std::thread::scope(|s| {
-        let run = &run;
-        let handles: Vec<_> = pool.iter_mut().enumerate().map(|(t, model)| s.spawn(move || jobs.iter().enumerate().skip(t + 1).step_by(sessions).map(|(k, j)| (k, run(model, j))).collect::<Vec<_>>())).collect();
-        let mut mine: Vec<_> = jobs.iter().enumerate().step_by(sessions).map(|(k, j)| (k, run(&mut main.model, j))).collect();
-        for h in handles {
-            mine.extend(h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
-        }
-        mine
-    });
-    out.sort_by_key(|(k, _)| *k);
-    out.into_iter().map(|(_, p)| p).collect()
+    let mut sessions: Vec<&mut LaneModel> = std::iter::once(&mut main.model).chain(pool.iter_mut()).collect();
+    alc_core::par::map_on_states(&mut sessions, jobs, |model, (src, from, to)| history.frame(*src, f).and_then(|s| reperceive(model, &camera, &mc, s, from, to, f.index as u64)))
 }

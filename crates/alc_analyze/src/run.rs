@@ -128,7 +128,7 @@ impl Streaming<'_> {
             None => step_all(&mut self.replays, &mut self.follow, &self.history, prev, next_speed),
         }
         if let Some(g) = &mut self.geometric_check {
-            g.step(&self.history, prev, next_speed, None);
+            g.step(&self.history, prev, next_speed);
         }
     }
 
@@ -313,8 +313,8 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         network_pool: Vec::new(),
         truth_lane_width_m: None,
     };
-    // The replays: those this thread steps, and the others' shares, dealt round-robin over
-    // `threads()` (the image re-perception needs the network, which this thread holds).
+    // The replays, and how many threads step them (one with image re-perception: its replays
+    // stay with the network on this thread).
     let all: Vec<Replay> = cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect();
     let threads = if st.neural.is_some() { 1 } else { crate::threads().clamp(1, all.len().max(1)) };
     // With the network in the replays, their steps stay on this thread and the network runs

@@ -19,6 +19,7 @@ mod diagnostics;
 mod error_chain;
 mod geometry;
 pub mod off_or;
+pub mod par;
 mod poly;
 mod records;
 mod stream;

@@ -145,15 +145,11 @@ pub struct RawWriter {
 }
 
 impl RawWriter {
-    pub fn create(path: &Path) -> Result<RawWriter, IngestError> {
-        RawWriter::create_with_threads(path, 0)
-    }
-
     /// A writer whose zstd compression runs on `compression_threads` helper threads (0: in the
     /// writing thread). The messages are the same for any count, the compressed bytes are not
     /// (zstd's multi-threaded frames differ from its single-threaded ones): a caller that needs
     /// the same bytes everywhere uses one fixed count.
-    pub fn create_with_threads(path: &Path, compression_threads: u32) -> Result<RawWriter, IngestError> {
+    pub fn create(path: &Path, compression_threads: u32) -> Result<RawWriter, IngestError> {
         let file = File::create(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -242,7 +238,7 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         let write = |threads: u32, name: &str| {
             let path = dir.path().join(format!("{name}.mcap"));
-            let mut w = RawWriter::create_with_threads(&path, threads).expect("creates");
+            let mut w = RawWriter::create(&path, threads).expect("creates");
             let schema = serde_json::json!({"type": "object"});
             let ch = w.json_channel("/t", "T", &schema).expect("channel");
             // ~6 MB over several 1 MB chunks, compressible but not trivially.

@@ -201,7 +201,7 @@ pub fn step_all(replays: &mut [Replay], follow: &mut [Option<Following>], histor
             continue;
         }
         if !follow.iter().any(|x| x.as_ref().is_some_and(|x| x.leader == i)) {
-            replays[i].step(history, f, next_speed, None);
+            replays[i].step(history, f, next_speed);
             continue;
         }
         let (pre, pre_last) = (replays[i].engine.clone(), replays[i].last_used);
@@ -239,7 +239,7 @@ pub fn step_all(replays: &mut [Replay], follow: &mut [Option<Following>], histor
             let r = &mut replays[k];
             r.engine = pre.as_ref().and_then(|e| e.with_planner(planner));
             r.last_used = pre_last;
-            r.step(history, f, next_speed, None);
+            r.step(history, f, next_speed);
         }
     }
 }
@@ -257,15 +257,6 @@ pub struct Sight {
     pub src: usize,
     pub src_pose: Pose2,
     pub pose: Pose2,
-}
-
-/// Re-perceives a logged frame from the replayed pose (the image-level counterfactual): the
-/// caller warps the frame's camera image to the new viewpoint and runs its perception on it.
-pub trait Reperceive {
-    /// `src` is the logged frame (with `src.image`), `from` its pose, `to` the replayed pose;
-    /// `key` identifies the step (for seeded sampling). `None` falls back to the geometric
-    /// re-perception of the logged lane points.
-    fn reperceive(&mut self, src: &LoggedFrame, from: &Pose2, to: &Pose2, key: u64) -> Option<alc_core::LanePerception>;
 }
 
 /// One pipeline's replayed car: a driver of the closed-loop engine whose frames are logged
@@ -306,16 +297,14 @@ impl Replay {
         true
     }
 
-    /// Replays the step of logged frame `f` (the newest in `history`); `next_speed` is the
-    /// logged speed at the next frame (for the speed profile within the step). With
-    /// `reperceive`, frames that carry an image are re-perceived from their warped image.
-    pub fn step(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, reperceive: Option<&mut dyn Reperceive>) {
-        let Some(sight) = self.sight(history, f) else { return };
-        let warped = match (reperceive, history.frame(sight.src, f)) {
-            (Some(r), Some(src)) if src.image.is_some() => r.reperceive(src, &sight.src_pose, &sight.pose, f.index as u64),
-            _ => None,
-        };
-        self.advance(history, f, next_speed, &sight, warped);
+    /// Replays the step of logged frame `f` (the newest in `history`) with geometric
+    /// re-perception; `next_speed` is the logged speed at the next frame (for the speed profile
+    /// within the step). Image re-perception: [`Replay::sight`], the caller's network run, then
+    /// [`Replay::advance`].
+    pub fn step(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>) {
+        if let Some(sight) = self.sight(history, f) {
+            self.advance(history, f, next_speed, &sight, None);
+        }
     }
 
     /// The first half of a step: where the replayed car stands and which logged frame it

@@ -492,7 +492,7 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     // zstd compresses on one helper thread while this one writes: a fixed count, because its
     // multi-threaded frames differ from its inline ones and the bytes must not depend on
     // `--threads`.
-    let mut w = RawWriter::create_with_threads(&path, 1).map_err(err)?;
+    let mut w = RawWriter::create(&path, 1).map_err(err)?;
     // 1. The input, as it is.
     // Camera frames: the image stream's topic, and any channel of an image type.
     let image_topics: Vec<String> = r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();

@@ -758,18 +758,8 @@ pub fn render_all_as(a: &Analysis, svg: bool) -> Result<Vec<Plot>, ReportError> 
 pub fn render_all_on(a: &Analysis, svg: bool, threads: usize) -> Result<Vec<Plot>, ReportError> {
     type Render = fn(&Analysis, bool) -> Result<Plot, ReportError>;
     const ALL: [Render; 6] = [confidence, uncertainty_time, uncertainty_distance, bounded_lanes, deviation, trajectory];
-    let threads = threads.clamp(1, ALL.len());
-    if threads == 1 {
-        return ALL.iter().map(|f| f(a, svg)).collect();
-    }
-    let mut done: Vec<(usize, Result<Plot, ReportError>)> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads)
-            .map(|t| s.spawn(move || ALL.iter().enumerate().skip(t).step_by(threads).map(|(k, f)| (k, f(a, svg))).collect::<Vec<_>>()))
-            .collect();
-        handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
-    });
-    done.sort_by_key(|(k, _)| *k);
-    done.into_iter().map(|(_, p)| p).collect()
+    let mut workers = vec![(); threads.clamp(1, ALL.len())];
+    alc_core::par::map_on_states(&mut workers, &ALL, |_, render| render(a, svg)).into_iter().collect()
 }
 
 /// The audit's fleet figure.
