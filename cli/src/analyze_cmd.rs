@@ -5,7 +5,7 @@ use crate::exit::{Failure, OK};
 use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline, Report};
 use alc_ingest::TopicMap;
 use alc_plan::{BoundFit, FrameSourceMode};
-use alc_report::audit::{expand_inputs, junit_xml, run_audit, write_summary, AuditOptions, AuditPlan, FailOn};
+use alc_report::audit::{junit_xml, write_summary, AuditOptions, AuditPlan, FailOn};
 use alc_report::{write_outputs, OutputOptions};
 use anyhow::{anyhow, Context};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -108,6 +108,7 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
         None => {}
     }
     cfg.validate().map_err(Failure::input)?;
+    alc_core::limits::set(cfg.limits);
     Ok(cfg)
 }
 
@@ -258,7 +259,7 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     for m in &r.missing_streams {
         eprintln!("warning: `{}` has no {} stream: {}", log.display(), m.stream.key(), m.consequence);
     }
-    let written = write_outputs(&analysis, output, outputs(&a.analysis)).map_err(Failure::input)?;
+    let written = write_outputs(&analysis, output, outputs(&a.analysis)).map_err(Failure::output)?;
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if a.json {
@@ -315,7 +316,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         if plan.logs.is_empty() {
             return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
         }
-        plan.write(output).map_err(Failure::input)?;
+        plan.write(output).map_err(Failure::output)?;
         let mut out = std::io::stdout().lock();
         serde_json::to_writer(&mut out, &plan).context("writing the plan")?;
         writeln!(out).context("writing the plan")?;
@@ -325,22 +326,35 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         // One task of a distributed audit: this process is one job.
         let plan = AuditPlan::read(output).map_err(Failure::input)?;
         alc_analyze::set_threads(a.analysis.threads.map_or(1, |n| n as usize));
-        let case = plan.run_case(index, output, &opts).map_err(Failure::input)?;
+        // A worker of a local audit reports its progress for the driver's timeout message.
+        let report = std::env::var_os(crate::audit_run::PROGRESS_ENV).is_some();
+        let mut last = Instant::now();
+        let mut t0 = None;
+        let case = plan
+            .run_case(index, output, &opts, &mut |p| {
+                let first = *t0.get_or_insert(p.stamp);
+                if report && last.elapsed() > Duration::from_millis(100) {
+                    last = Instant::now();
+                    eprintln!("{}{} frames, {:.1} s of drive", crate::audit_run::PROGRESS_PREFIX, p.frames, p.stamp.secs_since(first));
+                }
+            })
+            .map_err(Failure::input)?;
         if !a.analysis.quiet {
             println!("{:5}  {}", case.status.to_uppercase(), case.log);
         }
         return Ok(OK);
     }
     let started = Instant::now();
-    let (summary, jobs) = if a.merge {
+    let (summary, jobs, stopped, resumed) = if a.merge {
         let plan = AuditPlan::read(output).map_err(Failure::input)?;
-        (plan.merge(output, &opts).map_err(Failure::input)?, 0)
+        (plan.merge(output, &opts).map_err(Failure::input)?, 0, None, 0)
     } else {
-        local_audit(a, output, &opts)?
+        let b = local_audit(a, output, &opts)?;
+        (b.summary, b.jobs, b.stopped, b.resumed)
     };
-    write_summary(&summary, output).map_err(Failure::input)?;
+    write_summary(&summary, output).map_err(Failure::output)?;
     if let Some(j) = &a.junit {
-        std::fs::write(j, junit_xml(&summary, output)).with_context(|| format!("writing {}", j.display())).map_err(Failure::input)?;
+        alc_report::staging::write_atomic(j, junit_xml(&summary, output).as_bytes()).with_context(|| format!("writing {}", j.display())).map_err(Failure::output)?;
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
@@ -356,40 +370,43 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         for s in &summary.skipped {
             writeln!(out, "skip   {s}").context("writing the summary")?;
         }
-        let how = if a.merge { "merged".to_owned() } else { format!("in {wall_s:.2} s with {jobs} jobs") };
+        for s in &summary.not_analysed {
+            writeln!(out, "todo   {s}").context("writing the summary")?;
+        }
+        let how = if a.merge { "merged".to_owned() } else { format!("in {wall_s:.2} s with {jobs} jobs{}", if resumed > 0 { format!(", {resumed} kept from the previous run (--resume)") } else { String::new() }) };
         writeln!(out, "{} logs {how}: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, output.join("summary.md").display()).context("writing the summary")?;
+    }
+    match stopped {
+        Some(crate::audit_run::Stop::Interrupt) => {
+            eprintln!("audit interrupted: {} of {} logs not analysed; the summary is marked incomplete (`--resume` goes on)", summary.not_analysed.len(), summary.logs as usize + summary.not_analysed.len());
+            return Ok(crate::exit::INTERRUPTED);
+        }
+        Some(crate::audit_run::Stop::Terminate) => return Ok(crate::exit::TERMINATED),
+        None => {}
     }
     Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK }) | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
 }
 
-/// The audit on this machine: the logs over `--jobs` worker threads.
-fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<(alc_report::audit::AuditSummary, usize), Failure> {
-    let (logs, skipped) = expand_inputs(&a.inputs).map_err(Failure::input)?;
-    if logs.is_empty() {
-        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
-    }
-    let jobs = opts.jobs;
-    // The jobs and each log's replay threads share the CPUs: every CPU once, not jobs × CPUs.
-    let cpus = std::thread::available_parallelism().map_or(1, usize::from);
-    let running = jobs.clamp(1, logs.len().max(1));
-    alc_analyze::set_threads(a.analysis.threads.map_or((cpus / running).max(1), |n| n as usize));
+/// The audit on this machine: the logs over `--jobs` worker processes ([`crate::audit_run`]).
+fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<crate::audit_run::Batch, Failure> {
+    let signals = crate::audit_run::Signals::install()?;
     let bar = show_progress(a.analysis.quiet).then(|| {
-        let b = ProgressBar::new(logs.len() as u64);
+        let logs = alc_report::audit::expand_inputs(&a.inputs).map_or(0, |(l, _)| l.len());
+        let b = ProgressBar::new(logs as u64);
         b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
         b.enable_steady_tick(Duration::from_millis(120));
         b
     });
-    let summary = run_audit(&logs, skipped, output, opts, &|case| {
+    let batch = crate::audit_run::local_audit(a, output, opts, &|case| {
         if let Some(b) = &bar {
             b.inc(1);
             b.set_message(case.log.clone());
         }
-    })
-    .map_err(Failure::input)?;
+    }, &signals);
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    Ok((summary, jobs))
+    batch
 }
 
 #[cfg(test)]

@@ -68,8 +68,9 @@ fn with_defaults(mut cmd: clap::Command, defaults: &[(&'static str, String)]) ->
 /// Topic mapping options of `inspect`.
 #[derive(Debug, Args, Clone, Default)]
 pub struct TopicArgs {
-    /// TOML configuration file; its `[topics]` table maps streams to topics (an `analyze`
-    /// configuration file works: its other tables are not used here).
+    /// TOML configuration file; its `[topics]` table maps streams to topics and its `[limits]`
+    /// bound what a read accepts (docs/reliability.md); an `analyze` configuration file works:
+    /// its other tables are not used here.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Map a stream to a topic, e.g. `--topic perception=/cam/lanes` (repeatable). Streams:
@@ -436,8 +437,23 @@ pub struct AuditArgs {
     /// error case, with the reason in DIR/audit-task-failures.json where the driver gave one).
     #[arg(long)]
     pub merge: bool,
+    /// Keep the logs whose complete output folders in DIR match the input's SHA-256 and this
+    /// configuration (from an interrupted or earlier run); analyse the rest.
+    #[arg(long, conflicts_with_all = ["plan", "only_case", "merge"])]
+    pub resume: bool,
+    /// Stop a log's analysis after this long and report it as an error case with how far it
+    /// read, so that one pathological log cannot stall the batch.
+    #[arg(long, value_name = "SECONDS", value_parser = parse_timeout, conflicts_with_all = ["plan", "only_case", "merge"])]
+    pub timeout_per_log: Option<f64>,
     #[command(flatten)]
     pub analysis: AnalysisArgs,
+}
+
+fn parse_timeout(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v > 0.0 && v.is_finite() && v < 1e9 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of seconds")),
+    }
 }
 
 #[derive(Debug, Args)]

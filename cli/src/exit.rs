@@ -11,6 +11,13 @@ pub const UNREADABLE: u8 = 4;
 pub const USAGE: u8 = 2;
 /// A bug.
 pub const INTERNAL: u8 = 3;
+/// An output could not be written (disk full, file size limit, read-only or missing
+/// permission): nothing partial was left under the output's name.
+pub const OUTPUT: u8 = 8;
+/// `audit` stopped by SIGINT (128 + 2): the summary of the finished logs is marked incomplete.
+pub const INTERRUPTED: u8 = 130;
+/// `audit` stopped by SIGTERM (128 + 15).
+pub const TERMINATED: u8 = 143;
 
 /// A command's failure with the exit code it maps to.
 #[derive(Debug)]
@@ -22,6 +29,11 @@ pub struct Failure {
 impl Failure {
     pub fn input(error: impl Into<anyhow::Error>) -> Self {
         Failure { code: USAGE, error: error.into() }
+    }
+
+    /// An output that could not be written.
+    pub fn output(error: impl Into<anyhow::Error>) -> Self {
+        Failure { code: OUTPUT, error: error.into() }
     }
 }
 

@@ -2,10 +2,13 @@
 //! output formatting only; every analysis lives in the library crates.
 //!
 //! Exit codes: 0 success; 1 a policy failure (`audit`); 2 a usage error or an input that cannot
-//! be read; 3 an internal error. A closed stdout (broken pipe) exits 0.
+//! be read; 3 an internal error; 4 (with 1: 5) `audit`: a log unreadable or damaged; 8 an output
+//! could not be written; 130/143 `audit` stopped by SIGINT/SIGTERM. A closed stdout (broken
+//! pipe) exits 0.
 
 mod analyze_cmd;
 mod args;
+mod audit_run;
 mod exit;
 mod inspect_cmd;
 mod simulate_cmd;
@@ -18,6 +21,8 @@ use std::process::ExitCode;
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
+    // A write past `ulimit -f` fails with EFBIG (a clear error) instead of killing the process.
+    let _ = signal_hook::flag::register(signal_hook::consts::SIGXFSZ, std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)));
     let cli = match args::command().try_get_matches().and_then(|m| Cli::from_arg_matches(&m)) {
         Ok(cli) => cli,
         Err(e) => {

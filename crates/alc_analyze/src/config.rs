@@ -41,6 +41,14 @@ pub struct AnalyzeConfig {
     /// Neural perception from the logged camera frames (`--model`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub neural: Option<crate::neural::NeuralConfig>,
+    /// Resource limits against crafted inputs (docs/reliability.md); written only where they
+    /// differ from the defaults.
+    #[serde(skip_serializing_if = "is_default_limits")]
+    pub limits: alc_core::Limits,
+}
+
+fn is_default_limits(l: &alc_core::Limits) -> bool {
+    *l == alc_core::Limits::DEFAULT
 }
 
 impl Default for AnalyzeConfig {
@@ -56,6 +64,7 @@ impl Default for AnalyzeConfig {
             departure_threshold_m: None,
             profile_bin_m: 10.0,
             neural: None,
+            limits: alc_core::Limits::DEFAULT,
         }
     }
 }
@@ -115,6 +124,9 @@ impl AnalyzeConfig {
             && !(t > 0.0)
         {
             return bad("departure_threshold_m", format!("{t} m must be positive"));
+        }
+        if let Err(why) = self.limits.validate() {
+            return bad("limits", why);
         }
         if !(self.profile_bin_m > 0.0) {
             return bad("profile_bin_m", format!("{} m must be positive", self.profile_bin_m));

@@ -26,7 +26,7 @@ pub use criticality::{criticality, Criticality, FrameCriticality, Sample};
 pub use error::AnalyzeError;
 pub use neural::{NeuralConfig, NeuralReport, PerceptionComparison, Reperception};
 pub use report::*;
-pub use run::{analyze, Progress};
+pub use run::{analyze, input_sha256, Progress};
 
 static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 

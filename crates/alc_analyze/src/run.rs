@@ -30,7 +30,9 @@ pub struct Progress {
     pub stamp: TimeNs,
 }
 
-fn sha256_of(path: &Path) -> std::io::Result<String> {
+/// The SHA-256 of a log's bytes (a bag directory: its files in name order), hex: what
+/// `report.json` records and `audit --resume` compares.
+pub fn input_sha256(path: &Path) -> std::io::Result<String> {
     let mut files: Vec<std::path::PathBuf> = if path.is_dir() {
         let mut v: Vec<_> = std::fs::read_dir(path)?.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_file()).collect();
         v.sort();
@@ -275,7 +277,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         }
     }
     let mut log = Log::open(path)?;
-    let sha256 = sha256_of(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
+    let sha256 = input_sha256(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
     let diags = Diagnostics::default();
     let neural = match &cfg.neural {
         Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model))?, n.clone())),

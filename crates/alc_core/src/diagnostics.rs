@@ -42,6 +42,9 @@ pub enum DiagnosticKind {
     Lost,
     /// A message delivered out of time order because it arrived later than the reorder window.
     OutOfOrder,
+    /// A declared length, count, size or ratio over a configured resource limit: that part of
+    /// the log was not read (`[limits]` in the configuration raises the bound).
+    LimitExceeded,
     /// A fact about how the log was read (e.g. channels skipped through the index).
     Note,
 }
@@ -64,6 +67,7 @@ impl DiagnosticKind {
             DiagnosticKind::MissingStream => "missing_stream",
             DiagnosticKind::Lost => "lost",
             DiagnosticKind::OutOfOrder => "out_of_order",
+            DiagnosticKind::LimitExceeded => "limit_exceeded",
             DiagnosticKind::Note => "note",
         }
     }
@@ -77,6 +81,7 @@ impl DiagnosticKind {
                 | DiagnosticKind::CrcMismatch
                 | DiagnosticKind::Undecodable
                 | DiagnosticKind::Lost
+                | DiagnosticKind::LimitExceeded
         )
     }
 }

@@ -18,6 +18,7 @@
 mod diagnostics;
 mod error_chain;
 mod geometry;
+pub mod limits;
 pub mod off_or;
 pub mod par;
 mod poly;
@@ -27,6 +28,7 @@ mod time;
 
 pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
 pub use error_chain::error_chain;
+pub use limits::Limits;
 pub use geometry::{reproject, wrap_angle, Pose2};
 pub use poly::{interp, Cubic};
 pub use records::{

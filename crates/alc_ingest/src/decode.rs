@@ -80,6 +80,7 @@ fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
     let undecodable = |e: WireError| DecodeError { kind: DiagnosticKind::Undecodable, what: e.to_string() };
     let (decoded, max_trailing): (Decoded, usize) = match codec {
         Codec::Json => {
+            check_json_shape(data).map_err(|what| DecodeError { kind: DiagnosticKind::LimitExceeded, what })?;
             return serde_json::from_slice::<Value>(data)
                 .map_err(|e| DecodeError { kind: DiagnosticKind::Undecodable, what: format!("invalid JSON: {e}") });
         }
@@ -93,6 +94,50 @@ fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
         });
     }
     Ok(decoded.value)
+}
+
+/// Checks a JSON document's nesting depth and array lengths against the limits in one pass
+/// over its bytes, before it is parsed (the parser would build every element first).
+fn check_json_shape(data: &[u8]) -> Result<(), String> {
+    let limits = alc_core::limits::get();
+    let max_depth = limits.max_json_depth as usize;
+    // Per open bracket: whether it is an array, and its elements so far.
+    let mut open: Vec<(bool, u64)> = Vec::new();
+    let (mut in_string, mut escaped) = (false, false);
+    for (i, &b) in data.iter().enumerate() {
+        if in_string {
+            if escaped {
+                escaped = false;
+            } else if b == b'\\' {
+                escaped = true;
+            } else if b == b'"' {
+                in_string = false;
+            }
+            continue;
+        }
+        match b {
+            b'"' => in_string = true,
+            b'[' | b'{' => {
+                open.push((b == b'[', 1));
+                if open.len() > max_depth {
+                    return Err(format!("JSON nested deeper than limits.max_json_depth ({max_depth}) at byte {i}"));
+                }
+            }
+            b']' | b'}' => {
+                open.pop();
+            }
+            b',' => {
+                if let Some((true, n)) = open.last_mut() {
+                    *n += 1;
+                    if *n > limits.max_array_len {
+                        return Err(format!("a JSON array has more than limits.max_array_len ({}) elements (at byte {i})", limits.max_array_len));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 fn primary_codec(channel: &ChannelInfo) -> Result<Codec, DecodeError> {
@@ -171,6 +216,24 @@ mod tests {
         let ch = channel("cdr", "ros2msg", "x/msg/Y", "uint8 a");
         let err = ChannelDecoder::new(&ch).decode(&[0, 1, 0, 0, 1, 2, 3, 4, 5, 6]).expect_err("mismatch");
         assert_eq!(err.kind, DiagnosticKind::SchemaMismatch);
+    }
+
+    #[test]
+    fn json_depth_and_array_length_are_bounded_before_parsing() {
+        let json = ChannelDecoder::new(&channel("json", "jsonschema", "x", "{}"));
+        let deep = format!("{}{}", "[".repeat(65), "]".repeat(65));
+        let e = json.decode(deep.as_bytes()).expect_err("too deep");
+        assert_eq!(e.kind, DiagnosticKind::LimitExceeded);
+        assert!(e.what.contains("limits.max_json_depth (64)"), "{}", e.what);
+        let ok = format!("{}{}", "[".repeat(64), "]".repeat(64));
+        assert!(json.decode(ok.as_bytes()).is_ok());
+        // Brackets and commas inside strings do not count.
+        assert!(json.decode(format!("{{\"a\": \"{}\\\" ,,,\"}}", "[".repeat(100)).as_bytes()).is_ok());
+        let long = format!("[{}0]", "0,".repeat(1 << 20));
+        let e = json.decode(long.as_bytes()).expect_err("too long");
+        assert!(e.what.contains("limits.max_array_len (1048576)"), "{}", e.what);
+        let fits = format!("[{}0]", "0,".repeat((1 << 20) - 1));
+        assert!(json.decode(fits.as_bytes()).is_ok());
     }
 
     #[test]

@@ -25,8 +25,6 @@ use std::path::{Path, PathBuf};
 /// The MCAP magic bytes.
 pub const MAGIC: &[u8] = mcap::MAGIC;
 const READ_SIZE: usize = 1 << 20;
-/// A summary larger than this is not trusted (it would have to be read into memory).
-const MAX_SUMMARY_BYTES: u64 = 256 << 20;
 
 #[derive(Debug, Clone)]
 struct SchemaInfo {
@@ -198,6 +196,10 @@ fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) 
     if offset + 9 + len > size {
         return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file").into());
     }
+    let max = alc_core::limits::get().max_record_bytes;
+    if len > max {
+        return Err(format!("record at offset {offset} claims {len} bytes; limits.max_record_bytes allows {max}").into());
+    }
     let mut body = vec![0u8; usize::try_from(len).map_err(|_| ReadError::from("record too large"))?];
     file.read_exact(&mut body).map_err(ReadError::io("cannot read the record"))?;
     Ok((head[0], body))
@@ -233,8 +235,12 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
     if summary_start == 0 {
         return Ok(None);
     }
-    if summary_start < 8 || summary_start > footer_offset || footer_offset - summary_start > MAX_SUMMARY_BYTES {
+    if summary_start < 8 || summary_start > footer_offset {
         return Err(format!("summary start {summary_start} is outside the file's summary area").into());
+    }
+    let limits = alc_core::limits::get();
+    if footer_offset - summary_start > limits.max_summary_bytes {
+        return Err(format!("the summary at offset {summary_start} is {} bytes; limits.max_summary_bytes allows {}", footer_offset - summary_start, limits.max_summary_bytes).into());
     }
     let mut bytes = vec![0u8; (footer_offset - summary_start) as usize];
     file.seek(SeekFrom::Start(summary_start)).map_err(ReadError::io("cannot seek to the summary"))?;
@@ -260,6 +266,9 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
         })? as usize;
         let body = &bytes[pos + 9..end];
         match mcap::parse_record(opcode, body).map_err(|e| format!("record at offset {}: {e}", summary_start + pos as u64))? {
+            Record::Schema { .. } | Record::Channel(_) if summary.schemas.len().max(summary.channels.len()) as u64 >= limits.max_channels => {
+                return Err(format!("the summary defines more than limits.max_channels ({}) schemas or channels", limits.max_channels).into());
+            }
             Record::Schema { header, data } => {
                 summary.schemas.insert(header.id, SchemaInfo { name: header.name, encoding: header.encoding, data: data.into_owned() });
             }
@@ -317,7 +326,8 @@ impl<'s> LinearState<'s> {
 
     fn run(&mut self, file: &mut File, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> std::io::Result<()> {
         file.seek(SeekFrom::Start(0))?;
-        let limit = usize::try_from(self.size).unwrap_or(usize::MAX);
+        // A record may not claim more than the file holds, nor more than the limit allows.
+        let limit = usize::try_from(self.size.min(alc_core::limits::get().max_record_bytes)).unwrap_or(usize::MAX);
         let mut reader = LinearReader::new_with_options(
             LinearReaderOptions::default().with_emit_chunks(true).with_record_length_limit(limit),
         );
@@ -376,6 +386,12 @@ impl<'s> LinearState<'s> {
                 None,
                 None,
                 format!("file ends inside a record after byte {at} (file size {}); everything before was read", self.size),
+            ),
+            McapError::RecordTooLarge { opcode, len } if len <= self.size.saturating_sub(at + 9) => diags.push(
+                DiagnosticKind::LimitExceeded,
+                None,
+                None,
+                format!("record with opcode {opcode:#04x} at byte {at} claims {len} bytes; limits.max_record_bytes allows {}; reading stopped there", alc_core::limits::get().max_record_bytes),
             ),
             McapError::RecordTooLarge { opcode, len } => diags.push(
                 DiagnosticKind::Truncated,
@@ -456,6 +472,11 @@ impl<'s> LinearState<'s> {
     fn inner_record(&mut self, record: Record<'_>, offset: u64, diags: &mut Diagnostics, sink: &mut Sink<'_>, delivered: Option<&mut BTreeMap<u16, u64>>) {
         match record {
             Record::Schema { header, data } => {
+                let max = alc_core::limits::get().max_channels;
+                if self.schemas.len() as u64 >= max && !self.schemas.contains_key(&header.id) {
+                    diags.push(DiagnosticKind::LimitExceeded, None, None, format!("schema {} (`{}`) at offset {offset} is one more than limits.max_channels allows ({max}); channels using it have no schema", header.id, header.name));
+                    return;
+                }
                 self.schemas.entry(header.id).or_insert(SchemaInfo { name: header.name, encoding: header.encoding, data: data.into_owned() });
             }
             Record::Channel(c) => self.channel(c, diags, sink),
@@ -492,6 +513,11 @@ impl<'s> LinearState<'s> {
             if existing.topic != c.topic || existing.message_encoding != c.message_encoding {
                 diags.push(DiagnosticKind::Corrupt, Some(&c.topic), None, format!("channel {} redefined with different content", c.id));
             }
+            return;
+        }
+        let max = alc_core::limits::get().max_channels;
+        if self.channels.len() as u64 >= max {
+            diags.push(DiagnosticKind::LimitExceeded, Some(&c.topic), None, format!("channel {} is one more than limits.max_channels allows ({max}); its messages are not read", c.id));
             return;
         }
         if c.schema_id != 0 && !self.schemas.contains_key(&c.schema_id) {
@@ -531,7 +557,7 @@ impl<'s> LinearState<'s> {
         let at = self.offset;
         file.seek(SeekFrom::Start(at))?;
         let mut rest = Vec::new();
-        file.take(self.size.saturating_sub(at)).read_to_end(&mut rest)?;
+        file.take(self.size.saturating_sub(at).min(alc_core::limits::get().max_record_bytes)).read_to_end(&mut rest)?;
         if rest.first() != Some(&op::CHUNK) {
             return Ok(());
         }
@@ -590,6 +616,8 @@ enum ChunkOutcome {
     Stopped,
     CrcMismatch { saved: u32, calculated: u32 },
     Failed(String),
+    /// The chunk's claims exceed a resource limit; it was not decompressed.
+    OverLimit(String),
 }
 
 enum ChunkFate {
@@ -597,8 +625,6 @@ enum ChunkFate {
     Damaged,
 }
 
-/// No chunk may claim more uncompressed bytes than this (a corrupt size must not allocate).
-const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
 /// The header of a chunk record cut short by the end of the file, and the part of its
 /// compressed records that is there.
@@ -617,9 +643,9 @@ fn parse_cut_chunk(body: &[u8]) -> Option<(ChunkHeader, &[u8])> {
 }
 
 /// As much of a cut chunk's records as its compressed prefix yields (bounded by the claimed
-/// size and [`MAX_CHUNK_BYTES`]).
+/// size and `limits.max_decompressed_bytes`).
 fn decompress_prefix(header: &ChunkHeader, data: &[u8]) -> Vec<u8> {
-    let cap = header.uncompressed_size.min(MAX_CHUNK_BYTES);
+    let cap = header.uncompressed_size.min(alc_core::limits::get().max_decompressed_bytes);
     let mut out = Vec::new();
     let drain = |r: &mut dyn Read, out: &mut Vec<u8>| {
         let mut buf = [0u8; 16 * 1024];
@@ -648,13 +674,20 @@ fn decompress_prefix(header: &ChunkHeader, data: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Decompresses a chunk's records, checking the claimed size before allocating.
-fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, String> {
+/// Decompresses a chunk's records, checking the claimed size against the limits before
+/// allocating (`Err(Ok(why))` is a limit, `Err(Err(why))` damage).
+fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, Result<String, String>> {
     let size = header.uncompressed_size;
-    if size > MAX_CHUNK_BYTES {
-        return Err(format!("claims {size} uncompressed bytes, more than the {MAX_CHUNK_BYTES} a chunk may hold"));
+    let limits = alc_core::limits::get();
+    if !header.compression.is_empty() {
+        limits.check_decompression(compressed.len() as u64, size, limits.max_decompressed_bytes, "max_decompressed_bytes").map_err(Ok)?;
     }
-    let size = size as usize;
+    let size = usize::try_from(size).map_err(|_| Err(format!("claims {size} uncompressed bytes")))?;
+    let out = decompress_checked(header, compressed, size).map_err(Err)?;
+    Ok(out)
+}
+
+fn decompress_checked<'a>(header: &ChunkHeader, compressed: &'a [u8], size: usize) -> Result<std::borrow::Cow<'a, [u8]>, String> {
     let out = match header.compression.as_str() {
         "" => {
             if compressed.len() != size {
@@ -681,7 +714,8 @@ fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<st
 fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl FnMut(Record<'_>) -> ControlFlow<()>) -> ChunkOutcome {
     let records = match decompress_chunk(header, compressed) {
         Ok(r) => r,
-        Err(e) => return ChunkOutcome::Failed(e),
+        Err(Ok(limit)) => return ChunkOutcome::OverLimit(limit),
+        Err(Err(e)) => return ChunkOutcome::Failed(e),
     };
     let crc = match header.uncompressed_crc {
         0 => None,
@@ -730,6 +764,11 @@ fn account_chunk(header: &ChunkHeader, outcome: ChunkOutcome, offset: u64, t: Op
             ctx.integrity.chunk_crc_mismatched += 1;
             diags.push(DiagnosticKind::CrcMismatch, None, t, format!("chunk at offset {offset} ({compression}): CRC mismatch (stored {saved:08x}, computed {calculated:08x}); its messages were read but may be corrupt"));
             ChunkFate::Intact
+        }
+        ChunkOutcome::OverLimit(why) => {
+            ctx.integrity.chunks_unreadable += 1;
+            diags.push(DiagnosticKind::LimitExceeded, None, t, format!("chunk at offset {offset} ({compression}) not read: it {why}"));
+            ChunkFate::Damaged
         }
         ChunkOutcome::Failed(e) => {
             ctx.integrity.chunks_unreadable += 1;

@@ -101,6 +101,11 @@ impl Ros1Source {
             for rec in bag.index_records() {
                 match rec {
                     Ok(IndexRecord::Connection(c)) => {
+                        let max = alc_core::limits::get().max_channels;
+                        if conns.len() as u64 >= max && !conns.contains_key(&c.id) {
+                            problem = Some((DiagnosticKind::LimitExceeded, format!("the bag index defines more than limits.max_channels ({max}) connections; chunks are read in sequence")));
+                            break;
+                        }
                         conns.insert(c.id, connection_info(&c));
                     }
                     Ok(IndexRecord::ChunkInfo(ci)) => {
@@ -231,8 +236,10 @@ impl Source for Ros1Source {
             return Ok(());
         }
         let bag = self.open_bag()?;
+        let mut file = File::open(self.bag_path()).map_err(|source| IngestError::Open { path: self.path.clone(), source })?;
+        let file_size = file.metadata().map_err(|e| IngestError::io(&self.path, e))?.len();
         let use_index = self.repaired.is_none() && self.index_problem.is_none();
-        let mut reader = BagRead { selection, announced: BTreeMap::new(), known: &self.connections, ctx, diags, stop: false };
+        let mut reader = BagRead { selection, announced: BTreeMap::new(), known: &self.connections, ctx, diags, stop: false, file: &mut file, file_size };
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             if use_index {
                 reader.ctx.integrity.index_used = true;
@@ -258,9 +265,121 @@ struct BagRead<'a> {
     ctx: &'a mut ReadContext,
     diags: &'a mut Diagnostics,
     stop: bool,
+    /// The file the bag reader maps, for checking what each record claims before the bag
+    /// reader decompresses it.
+    file: &'a mut File,
+    file_size: u64,
+}
+
+/// The op codes of the records in a bag's chunk section and index.
+const OP_INDEX_DATA: u8 = 0x04;
+const OP_CHUNK: u8 = 0x05;
+
+/// What the record at a position is, read from its header only.
+struct RecordHead {
+    op: u8,
+    /// A chunk's `compression` and `size` fields.
+    compression: Vec<u8>,
+    size: Option<u32>,
+    data_len: u64,
+    data_at: u64,
+    next: u64,
+}
+
+/// Reads the header of the record at `pos` (no data), checking its lengths against the file
+/// and `limits.max_record_bytes`. `Err(Ok)` is a limit, `Err(Err)` damage.
+fn record_head(file: &mut File, file_size: u64, pos: u64) -> Result<RecordHead, Result<String, String>> {
+    let max = alc_core::limits::get().max_record_bytes;
+    let u32_at = |file: &mut File, at: u64| -> Result<u32, Result<String, String>> {
+        let mut b = [0u8; 4];
+        file.seek(SeekFrom::Start(at)).and_then(|_| file.read_exact(&mut b)).map_err(|_| Err(format!("the file ends inside the record at offset {pos}")))?;
+        Ok(u32::from_le_bytes(b))
+    };
+    let header_len = u64::from(u32_at(file, pos)?);
+    if header_len > max {
+        return Err(Ok(format!("the record at offset {pos} claims a {header_len}-byte header; limits.max_record_bytes allows {max}")));
+    }
+    if pos + 4 + header_len > file_size {
+        return Err(Err(format!("the record header at offset {pos} ({header_len} bytes) runs past the end of the file")));
+    }
+    let mut header = vec![0u8; header_len as usize];
+    file.read_exact(&mut header).map_err(|_| Err(format!("the file ends inside the record at offset {pos}")))?;
+    let data_len = u64::from(u32_at(file, pos + 4 + header_len)?);
+    if data_len > max {
+        return Err(Ok(format!("the record at offset {pos} claims {data_len} data bytes; limits.max_record_bytes allows {max}")));
+    }
+    let data_at = pos + 8 + header_len;
+    if data_at + data_len > file_size {
+        return Err(Err(format!("the record at offset {pos} ({data_len} data bytes) runs past the end of the file")));
+    }
+    let (mut op, mut compression, mut size) = (None, Vec::new(), None);
+    let mut at = 0usize;
+    while let Some(len) = header.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize) {
+        let Some(field) = header.get(at + 4..at + 4 + len) else { break };
+        if let Some(eq) = field.iter().position(|&b| b == b'=') {
+            let (name, value) = (&field[..eq], &field[eq + 1..]);
+            match name {
+                b"op" => op = value.first().copied(),
+                b"compression" => compression = value.to_vec(),
+                b"size" if value.len() == 4 => size = Some(u32::from_le_bytes(value.try_into().expect("4 bytes"))),
+                _ => {}
+            }
+        }
+        at += 4 + len;
+    }
+    let op = op.ok_or_else(|| Err(format!("the record at offset {pos} has no op field")))?;
+    Ok(RecordHead { op, compression, size, data_len, data_at, next: data_at + data_len })
+}
+
+/// Checks a chunk's claimed decompressed size against the limits before the bag reader
+/// decompresses it (the bag reader allocates the claimed size up front, and an lz4 chunk may
+/// decompress to more than it claims).
+fn check_chunk(file: &mut File, head: &RecordHead, pos: u64) -> Result<(), String> {
+    let limits = alc_core::limits::get();
+    let size = u64::from(head.size.unwrap_or(0));
+    let compression = String::from_utf8_lossy(&head.compression).into_owned();
+    if compression == "none" {
+        return Ok(());
+    }
+    limits
+        .check_decompression(head.data_len, size, limits.max_decompressed_bytes, "max_decompressed_bytes")
+        .map_err(|why| format!("the {compression} chunk at offset {pos} {why}"))?;
+    // LZ4 expands at most ~255:1; beyond what that bound allows, count what the data really
+    // decompresses to (without keeping it) before the bag reader keeps all of it.
+    if compression == "lz4" && head.data_len.saturating_mul(255) > limits.max_decompressed_bytes {
+        let mut data = Vec::new();
+        file.seek(SeekFrom::Start(head.data_at)).and_then(|_| file.take(head.data_len).read_to_end(&mut data)).map_err(|e| format!("the chunk at offset {pos}: {e}"))?;
+        let mut out = 0u64;
+        if let Ok(mut d) = lz4::Decoder::new(data.as_slice()) {
+            let mut buf = vec![0u8; 64 * 1024];
+            while out <= size {
+                match d.read(&mut buf) {
+                    Ok(0) | Err(_) => break,
+                    Ok(n) => out += n as u64,
+                }
+            }
+        }
+        if out > size {
+            return Err(format!("the lz4 chunk at offset {pos} decompresses to more than the {size} bytes it claims; not read"));
+        }
+    }
+    Ok(())
 }
 
 impl BagRead<'_> {
+    /// Whether the chunk at `pos` may be handed to the bag reader: `Err` with the diagnostic
+    /// when its header claims more than the limits allow, or is damaged.
+    fn admit_chunk(&mut self, pos: u64) -> Result<(), (DiagnosticKind, String)> {
+        let head = record_head(self.file, self.file_size, pos).map_err(|e| match e {
+            Ok(limit) => (DiagnosticKind::LimitExceeded, limit),
+            Err(damage) => (DiagnosticKind::Corrupt, damage),
+        })?;
+        if head.op != OP_CHUNK {
+            return Ok(()); // the bag reader reports what it is
+        }
+        check_chunk(self.file, &head, pos).map_err(|why| (DiagnosticKind::LimitExceeded, why))
+    }
+
     fn by_index(&mut self, bag: &RosBag, infos: &[ChunkInfo], sink: &mut Sink<'_>) {
         for info in infos {
             self.ctx.integrity.chunks += 1;
@@ -272,6 +391,15 @@ impl BagRead<'_> {
                         && let Some(count) = self.ctx.skipped.entry(ch.topic.clone()).or_insert(Some(0)) {
                             *count += u64::from(*n);
                         }
+                }
+                continue;
+            }
+            if let Err((kind, why)) = self.admit_chunk(info.pos) {
+                self.ctx.integrity.chunks_unreadable += 1;
+                self.diags.push(kind, None, None, why.clone());
+                for (conn, n) in &info.counts {
+                    let topic = self.known.get(conn).map(|c| c.topic.clone());
+                    self.diags.push_n(DiagnosticKind::Lost, topic.as_deref(), None, format!("messages not read: {why}"), u64::from(*n));
                 }
                 continue;
             }
@@ -304,7 +432,40 @@ impl BagRead<'_> {
     }
 
     fn sequential(&mut self, bag: &RosBag, sink: &mut Sink<'_>) {
-        for rec in bag.chunk_records() {
+        // Record by record from the start of the chunk section, each record's claims checked
+        // before the bag reader parses it.
+        let mut pos = record_head(self.file, self.file_size, MAGIC.len() as u64).map_or(MAGIC.len() as u64 + HEADER_AREA, |h| h.next);
+        let mut it = bag.chunk_records();
+        while pos < self.file_size {
+            let head = match record_head(self.file, self.file_size, pos) {
+                Ok(h) => h,
+                Err(Ok(limit)) => {
+                    self.diags.push(DiagnosticKind::LimitExceeded, None, None, format!("{limit}; the records after it are not read"));
+                    return;
+                }
+                Err(Err(damage)) => {
+                    self.diags.push(DiagnosticKind::Truncated, None, None, format!("chunk section ends in a damaged record ({damage}); everything before was read"));
+                    return;
+                }
+            };
+            if head.op != OP_CHUNK && head.op != OP_INDEX_DATA {
+                break; // the index section
+            }
+            let at = pos;
+            pos = head.next;
+            if head.op == OP_CHUNK
+                && let Err(why) = check_chunk(self.file, &head, at) {
+                    self.ctx.integrity.chunks += 1;
+                    self.ctx.integrity.chunks_unreadable += 1;
+                    self.diags.push(DiagnosticKind::LimitExceeded, None, None, why);
+                    self.diags.push(DiagnosticKind::Lost, None, None, format!("the messages of the chunk at offset {at} were not read (no index to count them)"));
+                    continue;
+                }
+            if it.seek(at).is_err() {
+                self.diags.push(DiagnosticKind::Corrupt, None, None, format!("the bag reader cannot reach the record at offset {at}"));
+                return;
+            }
+            let Some(rec) = it.next() else { break };
             match rec {
                 Ok(ChunkRecord::Chunk(chunk)) => {
                     self.ctx.integrity.chunks += 1;
@@ -332,6 +493,11 @@ impl BagRead<'_> {
         for rec in chunk.messages() {
             match rec {
                 Ok(MessageRecord::Connection(c)) => {
+                    let max = alc_core::limits::get().max_channels;
+                    if !self.announced.contains_key(&c.id) && self.announced.len() as u64 >= max {
+                        self.diags.push(DiagnosticKind::LimitExceeded, Some(c.topic), None, format!("connection {} is one more than limits.max_channels allows ({max}); its messages are not read", c.id));
+                        continue;
+                    }
                     if !self.announced.contains_key(&c.id) {
                         let info = self.known.get(&c.id).cloned().unwrap_or_else(|| connection_info(&c));
                         let wanted = self.selection.wants(&info.topic);

@@ -11,6 +11,7 @@ use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use rusqlite::{Connection, OpenFlags};
 use std::collections::BTreeMap;
+use std::io::Read;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
@@ -64,6 +65,11 @@ impl Ros2Source {
             };
             return Err(IngestError::unreadable(dir, format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}")));
         }
+        let limits = alc_core::limits::get();
+        let meta_len = std::fs::metadata(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?.len();
+        if meta_len > limits.max_record_bytes {
+            return Err(IngestError::unreadable(&meta_path, format!("limit exceeded: metadata.yaml is {meta_len} bytes; limits.max_record_bytes allows {}", limits.max_record_bytes)));
+        }
         let text = std::fs::read_to_string(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?;
         let yaml: serde_norway::Value = serde_norway::from_str(&text)
             .map_err(|e| IngestError::unreadable(&meta_path, ReadError::library("metadata.yaml is not valid YAML")(e)))?;
@@ -90,6 +96,9 @@ impl Ros2Source {
                 qos: str_of(tm.get("offered_qos_profiles")),
             };
             topics.insert(meta.name.clone(), meta);
+            if topics.len() as u64 > limits.max_channels {
+                return Err(IngestError::unreadable(&meta_path, format!("limit exceeded: metadata.yaml lists more than limits.max_channels ({}) topics", limits.max_channels)));
+            }
         }
         let files: Vec<PathBuf> = info
             .get("relative_file_paths")
@@ -193,8 +202,33 @@ fn is_mcap(path: &Path) -> bool {
     path.extension().is_some_and(|e| e == "mcap")
 }
 
+/// Checks the page count the SQLite header declares against `limits.max_sqlite_pages`, and
+/// bounds SQLite's memory (`limits.sqlite_heap_bytes`), before SQLite reads the file.
+fn check_sqlite_header(path: &Path) -> Result<(), ReadError> {
+    let limits = alc_core::limits::get();
+    let mut head = [0u8; 100];
+    let mut file = std::fs::File::open(path).map_err(ReadError::io("cannot open the SQLite storage"))?;
+    let mut n = 0;
+    while n < head.len() {
+        match file.read(&mut head[n..]).map_err(ReadError::io("cannot read the SQLite header"))? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    if n == head.len() {
+        let pages = u64::from(u32::from_be_bytes(head[28..32].try_into().expect("4 bytes")));
+        if pages > limits.max_sqlite_pages {
+            return Err(format!("limit exceeded: the SQLite header declares {pages} pages; limits.max_sqlite_pages allows {}", limits.max_sqlite_pages).into());
+        }
+    }
+    Ok(())
+}
+
 fn open_sqlite(path: &Path) -> Result<Connection, ReadError> {
+    check_sqlite_header(path)?;
     let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX).map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
+    let heap = i64::try_from(alc_core::limits::get().sqlite_heap_bytes).unwrap_or(i64::MAX);
+    conn.pragma_update_and_check(None, "hard_heap_limit", heap, |r| r.get::<_, i64>(0)).map_err(ReadError::sqlite("cannot bound SQLite's memory"))?;
     conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0)).map_err(ReadError::sqlite("not a valid SQLite database"))?;
     Ok(conn)
 }
@@ -223,6 +257,10 @@ fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
     let mut out = BTreeMap::new();
     for row in rows {
         let (id, name, ty, fmt) = row.map_err(ReadError::sqlite("a `topics` row does not read"))?;
+        let max = alc_core::limits::get().max_channels;
+        if out.len() as u64 >= max {
+            return Err(format!("limit exceeded: the `topics` table has more than limits.max_channels ({max}) rows").into());
+        }
         let def = defs.get(&ty).cloned();
         out.insert(id, (TopicMeta { name, type_name: ty, serialization_format: fmt, message_count: None, qos: String::new() }, def));
     }
@@ -351,7 +389,7 @@ impl ForwardSink<'_> {
     fn message(&mut self, topic: &str, id: u32, log_time: TimeNs, publish_time: Option<TimeNs>, data: &[u8], sink: &mut Sink<'_>) -> ControlFlow<()> {
         *self.counts.entry(topic.to_owned()).or_default() += 1;
         let data = if self.message_zstd {
-            match zstd::stream::decode_all(data) {
+            match bounded_zstd(data) {
                 Ok(d) => {
                     self.scratch = d;
                     self.scratch.as_slice()
@@ -372,11 +410,32 @@ impl ForwardSink<'_> {
     }
 }
 
+/// Decompresses one zstd-compressed message, at most `limits.max_decompressed_bytes` (and
+/// the compression ratio limit).
+fn bounded_zstd(data: &[u8]) -> std::io::Result<Vec<u8>> {
+    let limits = alc_core::limits::get();
+    let cap = limits.max_decompressed_bytes;
+    let mut out = Vec::new();
+    zstd::stream::read::Decoder::new(data)?.take(cap + 1).read_to_end(&mut out)?;
+    limits.check_decompression(data.len() as u64, out.len() as u64, cap, "max_decompressed_bytes").map_err(std::io::Error::other)?;
+    Ok(out)
+}
+
+/// Decompresses a zstd-compressed storage file to a temporary file, at most
+/// `limits.max_decompressed_file_bytes` and within the compression ratio limit.
 fn decompress_file(file: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     let ext = if file.to_string_lossy().contains(".mcap") { ".mcap" } else { ".db3" };
     let mut tmp = tempfile::Builder::new().prefix("alc-forensics-").suffix(ext).tempfile()?;
     let input = std::fs::File::open(file)?;
-    zstd::stream::copy_decode(input, tmp.as_file_mut())?;
+    let compressed = input.metadata()?.len();
+    let limits = alc_core::limits::get();
+    let ratio_cap = compressed.saturating_mul(limits.max_compression_ratio).max(alc_core::Limits::RATIO_FLOOR_BYTES);
+    let cap = limits.max_decompressed_file_bytes.min(ratio_cap);
+    let written = std::io::copy(&mut zstd::stream::read::Decoder::new(input)?.take(cap + 1), tmp.as_file_mut())?;
+    if written > cap {
+        let why = limits.check_decompression(compressed, written, limits.max_decompressed_file_bytes, "max_decompressed_file_bytes").err().unwrap_or_else(|| format!("decompresses to more than {cap} bytes"));
+        return Err(std::io::Error::other(format!("limit exceeded: {why}")));
+    }
     Ok(tmp)
 }
 

@@ -156,6 +156,10 @@ impl<'a> Wire<'a> {
             Layout::Primitive(Primitive::Float32) => Ok(Value::F32s(self.read_floats(n, f32::from_le_bytes, f32::from_be_bytes)?)),
             Layout::Primitive(Primitive::Float64) => Ok(Value::F64s(self.read_floats(n, f64::from_le_bytes, f64::from_be_bytes)?)),
             other => {
+                let max = alc_core::limits::get().max_array_len;
+                if n as u64 > max {
+                    return Err(self.err(format!("array of {n} elements; limits.max_array_len allows {max}")));
+                }
                 let min = min_size(other, 0).max(1);
                 if n.saturating_mul(min) > self.remaining() {
                     return Err(self.err(format!("{n} elements cannot fit in the {} bytes left", self.remaining())));

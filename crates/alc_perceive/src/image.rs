@@ -34,6 +34,24 @@ fn to_gray(pixels: &[u8], channels: usize) -> Vec<u8> {
     }
 }
 
+/// Refuses a frame whose header claims more than `limits.max_image_side` or
+/// `limits.max_image_pixels`, before its pixels are allocated.
+fn check_dimensions(format: &'static str, width: u32, height: u32) -> Result<(), PerceiveError> {
+    let limits = alc_core::limits::get();
+    let side = width.max(height);
+    let pixels = u64::from(width) * u64::from(height);
+    if side > limits.max_image_side || pixels > limits.max_image_pixels {
+        return Err(PerceiveError::Unsupported {
+            format,
+            why: format!(
+                "limit exceeded: the header claims {width}×{height} pixels; limits.max_image_side allows {} per side and limits.max_image_pixels {} in all",
+                limits.max_image_side, limits.max_image_pixels
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Decodes a compressed frame (`format` as in `sensor_msgs/CompressedImage`: contains `jpeg` or
 /// `png`; otherwise the bytes' magic decides).
 pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
@@ -42,8 +60,14 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
     let jpeg = f.contains("jpeg") || f.contains("jpg") || data.starts_with(&[0xFF, 0xD8]);
     if png {
         let decoding = |e: png::DecodingError| PerceiveError::Decode { format: "PNG", source: Box::new(e) };
-        let decoder = png::Decoder::new(std::io::Cursor::new(data));
+        let limits = alc_core::limits::get();
+        // The png crate's own allocation bound, and the dimensions from the header before any
+        // pixel buffer exists.
+        let bytes = usize::try_from(limits.max_image_pixels.saturating_mul(8)).unwrap_or(usize::MAX);
+        let decoder = png::Decoder::new_with_limits(std::io::Cursor::new(data), png::Limits { bytes });
         let mut reader = decoder.read_info().map_err(decoding)?;
+        let (w, h) = (reader.info().width, reader.info().height);
+        check_dimensions("PNG", w, h)?;
         let size = reader.output_buffer_size().ok_or_else(|| PerceiveError::Unsupported { format: "PNG", why: "the image is too large".into() })?;
         let mut buf = vec![0; size];
         let info = reader.next_frame(&mut buf).map_err(decoding)?;
@@ -55,6 +79,11 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
     }
     if jpeg {
         let mut d = jpeg_decoder::Decoder::new(data);
+        d.read_info().map_err(|e| PerceiveError::Decode { format: "JPEG", source: Box::new(e) })?;
+        let info = d.info().ok_or_else(|| PerceiveError::Unsupported { format: "JPEG", why: "no header".into() })?;
+        check_dimensions("JPEG", u32::from(info.width), u32::from(info.height))?;
+        let limits = alc_core::limits::get();
+        d.set_max_decoding_buffer_size(usize::try_from(limits.max_image_pixels.saturating_mul(4)).unwrap_or(usize::MAX));
         let pixels = d.decode().map_err(|e| PerceiveError::Decode { format: "JPEG", source: Box::new(e) })?;
         let info = d.info().ok_or_else(|| PerceiveError::Unsupported { format: "JPEG", why: "no header".into() })?;
         let channels = match info.pixel_format {

@@ -3,7 +3,8 @@
 
 use crate::doc::Doc;
 use crate::error::ReportError;
-use crate::{write_outputs, OutputOptions};
+use crate::staging::{write_atomic, Staged};
+use crate::{stage_outputs, OutputOptions};
 use alc_analyze::{analyze, AnalyzeConfig, Analysis, Pipeline};
 use alc_core::{error_chain, DiagnosticKind, TimeNs};
 use polars::prelude::*;
@@ -234,6 +235,13 @@ pub struct AuditSummary {
     pub cases: Vec<AuditCase>,
     /// Inputs that were not logs (and why), so nothing is dropped silently.
     pub skipped: Vec<String>,
+    /// Set when the audit was interrupted (SIGINT/SIGTERM): `cases` are the logs finished
+    /// before it stopped, `not_analysed` the rest.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub incomplete: bool,
+    /// The logs an interrupted audit did not analyse.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub not_analysed: Vec<String>,
 }
 
 
@@ -245,10 +253,11 @@ const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
 pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), ReportError> {
     let mut logs = Vec::new();
     let mut skipped = Vec::new();
+    let mut walk = Walk::default();
     for input in inputs {
         let path = Path::new(input);
         if path.exists() {
-            collect(path, true, &mut logs, &mut skipped);
+            walk.collect(path, true, &mut logs, &mut skipped);
             continue;
         }
         if input.contains(['*', '?', '[']) {
@@ -259,7 +268,7 @@ pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), R
                 return Err(ReportError::NoInput { input: input.clone(), why: "matches no file" });
             }
             for m in matched {
-                collect(&m, true, &mut logs, &mut skipped);
+                walk.collect(&m, true, &mut logs, &mut skipped);
             }
             continue;
         }
@@ -270,40 +279,84 @@ pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), R
     Ok((logs, skipped))
 }
 
-fn collect(path: &Path, explicit: bool, logs: &mut Vec<PathBuf>, skipped: &mut Vec<String>) {
-    if path.is_dir() {
-        if path.join("metadata.yaml").is_file() {
-            logs.push(path.to_owned());
-            return;
-        }
-        let mut entries: Vec<PathBuf> = match std::fs::read_dir(path) {
-            Ok(rd) => rd.filter_map(Result::ok).map(|e| e.path()).collect(),
-            Err(e) => {
-                skipped.push(format!("{}: cannot list ({e})", path.display()));
+/// The directories a walk has entered (by identity), so that a symlink loop or a directory
+/// reached twice is searched once.
+#[derive(Default)]
+struct Walk {
+    entered: std::collections::BTreeSet<PathBuf>,
+}
+
+impl Walk {
+    fn collect(&mut self, path: &Path, explicit: bool, logs: &mut Vec<PathBuf>, skipped: &mut Vec<String>) {
+        if path.is_dir() {
+            let real = match std::fs::canonicalize(path) {
+                Ok(r) => r,
+                Err(e) => {
+                    skipped.push(format!("{}: cannot resolve ({e})", path.display()));
+                    return;
+                }
+            };
+            if !self.entered.insert(real.clone()) {
+                skipped.push(format!("{}: already searched (as {}; a symlink loop or a second link)", path.display(), real.display()));
                 return;
             }
-        };
-        entries.sort();
-        for e in entries {
-            collect(&e, false, logs, skipped);
+            if path.join("metadata.yaml").is_file() {
+                logs.push(path.to_owned());
+                return;
+            }
+            let mut entries: Vec<PathBuf> = match std::fs::read_dir(path) {
+                Ok(rd) => rd.filter_map(Result::ok).map(|e| e.path()).collect(),
+                Err(e) => {
+                    skipped.push(format!("{}: cannot list ({e})", path.display()));
+                    return;
+                }
+            };
+            entries.sort();
+            for e in entries {
+                self.collect(&e, false, logs, skipped);
+            }
+        } else if !path.exists() {
+            skipped.push(format!("{}: a broken link or a vanished file", path.display()));
+        } else if explicit || path.extension().and_then(|e| e.to_str()).is_some_and(|e| LOG_EXTENSIONS.contains(&e)) {
+            logs.push(path.to_owned());
+        } else {
+            skipped.push(format!("{}: not a log extension ({})", path.display(), LOG_EXTENSIONS.join(", ")));
         }
-    } else if explicit || path.extension().and_then(|e| e.to_str()).is_some_and(|e| LOG_EXTENSIONS.contains(&e)) {
-        logs.push(path.to_owned());
-    } else {
-        skipped.push(format!("{}: not a log extension ({})", path.display(), LOG_EXTENSIONS.join(", ")));
     }
 }
 
-/// A unique, readable output folder name per log.
-fn folder_names(logs: &[PathBuf]) -> Vec<String> {
-    let mut used = std::collections::BTreeMap::<String, usize>::new();
+/// Names the audit itself writes in its output directory, which no log folder may take.
+const RESERVED: [&str; 8] = ["summary", "summary.json", "summary.md", "summary.parquet", "fleet", "fleet.png", PLAN_FILE, TASK_FAILURES_FILE];
+
+/// The longest folder name stem (file systems allow 255 bytes; the suffix and staging prefix
+/// need some).
+const MAX_FOLDER_CHARS: usize = 80;
+
+/// A unique, readable output folder name per log: the file stem with anything but ASCII
+/// letters, digits, `-`, `_` and inner `.` replaced by `_`, never starting with `.` or `-`
+/// (no hidden folder, no `..`, nothing a shell takes for an option), never a name the audit
+/// writes itself, and numbered (`-2`, `-3`, …) where two logs would share one. Every name is a
+/// single path component inside the output directory.
+pub fn folder_names(logs: &[PathBuf]) -> Vec<String> {
+    let mut used = std::collections::BTreeSet::<String>::new();
     logs.iter()
         .map(|p| {
-            let stem = p.file_stem().map_or_else(|| "log".to_owned(), |s| s.to_string_lossy().into_owned());
-            let clean: String = stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect();
-            let n = used.entry(clean.clone()).or_insert(0);
-            *n += 1;
-            if *n == 1 { clean } else { format!("{clean}-{n}") }
+            let stem = p.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+            let mut clean: String = stem.chars().take(MAX_FOLDER_CHARS).map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect();
+            if clean.starts_with(['.', '-']) {
+                clean.replace_range(..1, "_");
+            }
+            if clean.is_empty() {
+                clean = "log".into();
+            }
+            let mut name = clean.clone();
+            let mut n = 1;
+            while used.contains(&name.to_ascii_lowercase()) || RESERVED.contains(&name.as_str()) {
+                n += 1;
+                name = format!("{clean}-{n}");
+            }
+            used.insert(name.to_ascii_lowercase());
+            name
         })
         .collect()
 }
@@ -367,7 +420,7 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
     let damage: Vec<String> = r
         .diagnostics
         .iter()
-        .filter(|d| matches!(d.kind, DiagnosticKind::Corrupt | DiagnosticKind::Truncated | DiagnosticKind::CrcMismatch | DiagnosticKind::Lost))
+        .filter(|d| matches!(d.kind, DiagnosticKind::Corrupt | DiagnosticKind::Truncated | DiagnosticKind::CrcMismatch | DiagnosticKind::Lost | DiagnosticKind::LimitExceeded))
         .map(|d| format!("{} ×{}: {}", d.kind.name(), d.count, d.message))
         .collect();
     let status = if !damage.is_empty() {
@@ -403,7 +456,8 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
     }
 }
 
-fn error_case(log: &Path, error: String) -> AuditCase {
+/// The case of a log that could not be analysed.
+pub fn error_case(log: &Path, error: String) -> AuditCase {
     AuditCase {
         log: log.display().to_string(),
         output_dir: None,
@@ -446,7 +500,7 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
                 if i >= logs.len() {
                     break;
                 }
-                let case = audit_case(&logs[i], &names[i], out, opts);
+                let case = audit_case(&logs[i], &names[i], out, opts, &mut |_| {});
                 on_case(&case);
                 if let Ok(mut r) = results.lock() {
                     r[i] = Some(case);
@@ -460,19 +514,77 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
 
 /// Analyses one log of an audit into `out/<folder>/` and judges it by the policy: what each
 /// worker of `run_audit` does per log, and what one task of a distributed audit does
-/// (`audit --only-case`).
-pub fn audit_case(log: &Path, folder: &str, out: &Path, opts: &AuditOptions) -> AuditCase {
+/// (`audit --only-case`). The folder is written atomically with its case file
+/// ([`CASE_FILE`]) inside, so a folder with a case file is complete; a log that cannot be
+/// analysed gets a folder with the case file only.
+pub fn audit_case(log: &Path, folder: &str, out: &Path, opts: &AuditOptions, progress: &mut dyn FnMut(alc_analyze::Progress)) -> AuditCase {
     let started = Instant::now();
     let dir = out.join(folder);
-    let mut case = match analyze(log, &opts.config, &mut |_| {}) {
-        Ok(a) => match write_outputs(&a, &dir, opts.outputs) {
-            Ok(_) => case_of(log, folder, &a, opts),
-            Err(e) => error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))),
+    let config_sha256 = config_fingerprint(opts);
+    let (mut case, staged, input_sha256) = match analyze(log, &opts.config, progress) {
+        Ok(a) => match stage_outputs(&a, &dir, opts.outputs) {
+            Ok(staged) => (case_of(log, folder, &a, opts), Some(staged), Some(a.report.input.sha256.clone())),
+            Err(e) => (error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))), None, Some(a.report.input.sha256.clone())),
         },
-        Err(e) => error_case(log, error_chain(&e)),
+        Err(e) => (error_case(log, error_chain(&e)), None, alc_analyze::input_sha256(log).ok()),
     };
     case.wall_s = started.elapsed().as_secs_f64();
+    let file = CaseFile { case: case.clone(), wall_s: case.wall_s, input_sha256, config_sha256: Some(config_sha256) };
+    let commit = |staged: Option<Staged>| -> Result<(), ReportError> {
+        let mut staged = match staged {
+            Some(s) => s,
+            None => Staged::begin(&dir)?,
+        };
+        staged.add(CASE_FILE, (serde_json::to_string_pretty(&file)? + "\n").as_bytes())?;
+        staged.commit().map(|_| ())
+    };
+    if let Err(e) = commit(staged) {
+        case = error_case(log, format!("the outputs could not be written: {}", error_chain(&e)));
+        case.wall_s = started.elapsed().as_secs_f64();
+    }
     case
+}
+
+/// What a case's outputs depend on besides the input: the configuration, the outputs asked for
+/// and the policy, as the SHA-256 of their canonical text (stored in each case file; `audit
+/// --resume` reuses a case only where it matches).
+pub fn config_fingerprint(opts: &AuditOptions) -> String {
+    use sha2::Digest;
+    let text = format!(
+        "{}\n{:?}\n{:?}\n{:?}\n{}\n{}",
+        opts.config.to_toml().unwrap_or_default(),
+        opts.outputs,
+        opts.fail_on,
+        opts.fail_if.iter().map(ToString::to_string).collect::<Vec<_>>(),
+        opts.policy_pipeline,
+        env!("CARGO_PKG_VERSION")
+    );
+    sha2::Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The case of a log whose complete outputs are already in `out/<folder>/` for this input (same
+/// SHA-256) and this configuration (same [`config_fingerprint`]): what `audit --resume` keeps.
+pub fn finished_case(log: &Path, folder: &str, out: &Path, fingerprint: &str) -> Option<AuditCase> {
+    let text = std::fs::read_to_string(out.join(folder).join(CASE_FILE)).ok()?;
+    let file: CaseFile = serde_json::from_str(&text).ok()?;
+    if file.case.log != log.display().to_string() || file.config_sha256.as_deref() != Some(fingerprint) || file.case.status == "error" && file.case.output_dir.is_none() {
+        return None;
+    }
+    let sha = alc_analyze::input_sha256(log).ok()?;
+    (file.input_sha256.as_deref() == Some(sha.as_str())).then(|| AuditCase { wall_s: file.wall_s, ..file.case })
+}
+
+/// Reads the case file of `out/<folder>/`, when there is one.
+pub fn read_case(out: &Path, folder: &str) -> Result<Option<AuditCase>, ReportError> {
+    let path = out.join(folder).join(CASE_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            let file: CaseFile = serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path: path.clone(), why: e.to_string() })?;
+            Ok(Some(AuditCase { wall_s: file.wall_s, ..file.case }))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(ReportError::io(&path, e)),
+    }
 }
 
 /// The summary of judged cases (in input order).
@@ -489,6 +601,8 @@ pub fn summarise(cases: Vec<AuditCase>, skipped: Vec<String>, opts: &AuditOption
         errors: count("error"),
         cases,
         skipped,
+        incomplete: false,
+        not_analysed: Vec::new(),
     }
 }
 
@@ -515,6 +629,12 @@ pub struct AuditPlan {
 struct CaseFile {
     case: AuditCase,
     wall_s: f64,
+    /// The input's SHA-256 (`null` when it could not be read).
+    #[serde(default)]
+    input_sha256: Option<String>,
+    /// [`config_fingerprint`] of the run that wrote it.
+    #[serde(default)]
+    config_sha256: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -535,7 +655,7 @@ impl AuditPlan {
     pub fn write(&self, out: &Path) -> Result<PathBuf, ReportError> {
         std::fs::create_dir_all(out).map_err(|e| ReportError::io(out, e))?;
         let path = out.join(PLAN_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(self)? + "\n").map_err(|e| ReportError::io(&path, e))?;
+        write_atomic(&path, (serde_json::to_string_pretty(self)? + "\n").as_bytes())?;
         Ok(path)
     }
 
@@ -545,21 +665,13 @@ impl AuditPlan {
         serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path, why: e.to_string() })
     }
 
-    /// Runs task `index`: analyses that log and writes its case file (atomically: a task
-    /// killed mid-write leaves no half file for `merge` to read).
-    pub fn run_case(&self, index: usize, out: &Path, opts: &AuditOptions) -> Result<AuditCase, ReportError> {
+    /// Runs task `index`: analyses that log into its folder, case file included (atomically:
+    /// a task killed mid-write leaves no half folder for `merge` to read).
+    pub fn run_case(&self, index: usize, out: &Path, opts: &AuditOptions, progress: &mut dyn FnMut(alc_analyze::Progress)) -> Result<AuditCase, ReportError> {
         let Some(planned) = self.logs.get(index) else {
             return Err(ReportError::BadFile { path: out.join(PLAN_FILE), why: format!("has {} logs, no index {index}", self.logs.len()) });
         };
-        let case = audit_case(&planned.log, &planned.folder, out, opts);
-        let dir = out.join(&planned.folder);
-        std::fs::create_dir_all(&dir).map_err(|e| ReportError::io(&dir, e))?;
-        let path = dir.join(CASE_FILE);
-        let tmp = dir.join(format!("{CASE_FILE}.tmp{}", std::process::id()));
-        let file = CaseFile { wall_s: case.wall_s, case: case.clone() };
-        std::fs::write(&tmp, serde_json::to_string_pretty(&file)? + "\n").map_err(|e| ReportError::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| ReportError::io(&path, e))?;
-        Ok(case)
+        Ok(audit_case(&planned.log, &planned.folder, out, opts, progress))
     }
 
     /// Gathers every task's case (in plan order) into the summary a local audit of the same
@@ -574,17 +686,12 @@ impl AuditPlan {
         };
         let mut cases = Vec::with_capacity(self.logs.len());
         for (i, planned) in self.logs.iter().enumerate() {
-            let path = out.join(&planned.folder).join(CASE_FILE);
-            let case = match std::fs::read_to_string(&path) {
-                Ok(text) => {
-                    let file: CaseFile = serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path: path.clone(), why: e.to_string() })?;
-                    AuditCase { wall_s: file.wall_s, ..file.case }
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let case = match read_case(out, &planned.folder)? {
+                Some(case) => case,
+                None => {
                     let why = failures.get(&i.to_string()).cloned().unwrap_or_else(|| "the task analysing it gave no result".into());
                     error_case(&planned.log, format!("not analysed: {why}"))
                 }
-                Err(e) => return Err(ReportError::io(&path, e)),
             };
             cases.push(case);
         }
@@ -740,20 +847,22 @@ pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
 pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let mut files = Vec::new();
     let pq = out.join("summary.parquet");
+    let pq_tmp = out.join(format!(".summary.parquet.partial-{}", std::process::id()));
     let mut df = summary_dataframe(s)?;
-    crate::table::write_parquet(&mut df, &pq, vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))])?;
+    crate::table::write_parquet(&mut df, &pq_tmp, vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))])?;
+    std::fs::rename(&pq_tmp, &pq).map_err(|e| ReportError::io(&pq, e))?;
     files.push(pq);
     // The fleet figure, embedded in summary.md.
     let fleet = crate::plots::fleet(s)?;
     let fp = out.join(crate::plots::FLEET.file);
-    std::fs::write(&fp, &fleet.png).map_err(|e| ReportError::io(&fp, e))?;
+    write_atomic(&fp, &fleet.png)?;
     files.push(fp);
     let mut doc = summary_doc(s);
     doc.h(2, "Fleet");
     doc.blocks.push(crate::doc::Block::Image { alt: crate::plots::FLEET.title.to_owned(), path: crate::plots::FLEET.file.to_owned(), png: fleet.png });
     for (name, text) in [("summary.md", doc.markdown()), ("summary.json", crate::contract::to_string_pretty(crate::contract::AUDIT_SUMMARY, serde_json::to_value(s)?, None))] {
         let p = out.join(name);
-        std::fs::write(&p, text).map_err(|e| ReportError::io(&p, e))?;
+        write_atomic(&p, text.as_bytes())?;
         files.push(p);
     }
     Ok(files)
@@ -800,6 +909,28 @@ mod tests {
     fn folder_names_are_unique() {
         let logs = [PathBuf::from("a/x.mcap"), PathBuf::from("b/x.mcap"), PathBuf::from("c/y z.bag")];
         assert_eq!(folder_names(&logs), ["x", "x-2", "y_z"]);
+    }
+
+    #[test]
+    fn hostile_names_give_distinct_folders_inside_the_output() {
+        let logs: Vec<PathBuf> = [
+            "a/x.mcap", "b/x.mcap", "x-2.mcap", "X.mcap", "...mcap", "..mcap", "-rf.bag", "--help.mcap", "ünï cødé.mcap", "a b.mcap", "a_b.mcap",
+            "summary.json.mcap", "audit-plan.json.mcap", ".hidden.mcap", "/", "..", &"l".repeat(300),
+        ]
+        .iter()
+        .map(PathBuf::from)
+        .collect();
+        let names = folder_names(&logs);
+        let lower: std::collections::BTreeSet<String> = names.iter().map(|n| n.to_ascii_lowercase()).collect();
+        assert_eq!(lower.len(), names.len(), "distinct even on a case-insensitive file system: {names:?}");
+        for n in &names {
+            assert!(!n.is_empty() && !n.starts_with(['.', '-']) && n.len() <= MAX_FOLDER_CHARS + 4, "{n:?}");
+            assert!(n.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)), "{n:?}");
+            assert!(!RESERVED.contains(&n.as_str()), "{n:?}");
+            assert_eq!(Path::new(n).components().count(), 1, "{n:?}");
+            assert!(matches!(Path::new(n).components().next(), Some(std::path::Component::Normal(_))), "{n:?}");
+        }
+        assert_eq!(&names[..4], ["x", "x-2", "x-2-2", "X-3"]);
     }
 
     #[test]

@@ -16,11 +16,13 @@ pub mod contract;
 pub mod doc;
 mod error;
 pub mod plots;
+pub mod staging;
 mod summary;
 pub mod table;
 
 pub use annotated::{write_annotated, AnnotatedMcap};
 pub use error::ReportError;
+pub use staging::Staged;
 pub use summary::{findings, iso_utc, report_doc, verdict_block, Reproduce, GLOSSARY};
 
 use alc_analyze::{Analysis, Report};
@@ -68,14 +70,23 @@ fn write(path: &Path, bytes: &[u8], written: &mut Written) -> Result<(), ReportE
     Ok(())
 }
 
-/// Writes an analysis's outputs into `dir` (created if needed).
+/// Writes an analysis's outputs into `dir`, atomically ([`staging`]): a process killed at any
+/// point leaves the previous folder or the complete new one, never a partial one under `dir`.
+/// An existing `dir` is replaced only when it is empty or an output folder itself.
 pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Written, ReportError> {
-    std::fs::create_dir_all(dir).map_err(|e| ReportError::io(dir, e))?;
+    Ok(Written { files: stage_outputs(a, dir, opts)?.commit()? })
+}
+
+/// Writes an analysis's outputs into the staging folder of `dir`, for the caller to add files
+/// to and commit ([`Staged::commit`]).
+pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Staged, ReportError> {
+    let mut staged = Staged::begin(dir)?;
+    let stage = staged.path().to_owned();
     let mut written = Written::default();
-    write(&dir.join("report.json"), report_json(&a.report)?.as_bytes(), &mut written)?;
+    write(&stage.join("report.json"), report_json(&a.report)?.as_bytes(), &mut written)?;
     // The whole configuration, for the report's reproduce command.
-    let toml = a.report.config.to_toml().map_err(|e| ReportError::io(&dir.join("config.toml"), std::io::Error::other(e)))?;
-    write(&dir.join("config.toml"), toml.as_bytes(), &mut written)?;
+    let toml = a.report.config.to_toml().map_err(|e| ReportError::io(&stage.join("config.toml"), std::io::Error::other(e)))?;
+    write(&stage.join("config.toml"), toml.as_bytes(), &mut written)?;
     // frames.parquet, the plots and annotated.mcap (all but its attachments, which are the
     // report and the plots) are independent: with more than one thread the annotated file is
     // written on this one while the table and the plots are made on the others. The files are
@@ -84,14 +95,14 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
         if !opts.parquet {
             return Ok(None);
         }
-        let path = dir.join("frames.parquet");
+        let path = stage.join("frames.parquet");
         let mut df = table::frames_dataframe(a)?;
         table::write_parquet(&mut df, &path, table::frames_metadata(a))?;
         Ok(Some(path))
     };
     let threads = alc_analyze::threads();
     let render = |threads: usize| if opts.plots { plots::render_all_on(a, opts.svg, threads) } else { Ok(Vec::new()) };
-    let annotated = || opts.annotated.map(|mode| annotated::begin_annotated(a, dir, mode)).transpose();
+    let annotated = || opts.annotated.map(|mode| annotated::begin_annotated(a, &stage, mode)).transpose();
     let (table, plots, annotated) = if threads > 1 {
         std::thread::scope(|s| {
             let table_and_plots = s.spawn(move || (parquet(), render(threads - 1)));
@@ -106,7 +117,7 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     written.files.extend(table?);
     let plots = plots?;
     if !plots.is_empty() {
-        let pdir = dir.join("plots");
+        let pdir = stage.join("plots");
         std::fs::create_dir_all(&pdir).map_err(|e| ReportError::io(&pdir, e))?;
         for p in &plots {
             write(&pdir.join(p.spec.file), &p.png, &mut written)?;
@@ -118,17 +129,20 @@ pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Wr
     if opts.markdown || opts.html {
         let doc = report_doc(a, &plots, &Reproduce { dir: dir.to_owned(), opts });
         if opts.markdown {
-            write(&dir.join("report.md"), doc.markdown().as_bytes(), &mut written)?;
+            write(&stage.join("report.md"), doc.markdown().as_bytes(), &mut written)?;
         }
         if opts.html {
-            write(&dir.join("report.html"), doc.html().as_bytes(), &mut written)?;
+            write(&stage.join("report.html"), doc.html().as_bytes(), &mut written)?;
         }
     }
     if let Some(annotated) = annotated {
         let attach: Vec<PathBuf> = written.files.iter().filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png")).cloned().collect();
         let path = annotated.finish(a, &attach)?;
         written.files.push(path);
-        written.files.push(dir.join("foxglove-layout.json"));
+        written.files.push(stage.join("foxglove-layout.json"));
     }
-    Ok(written)
+    for f in written.files {
+        staged.record(f);
+    }
+    Ok(staged)
 }

@@ -1,0 +1,204 @@
+//! The fuzz entry points: one function per decoder of untrusted bytes. Each takes arbitrary
+//! bytes, drives the same code a user's log goes through, and must return (whatever the bytes)
+//! without panicking, aborting, hanging or exceeding the documented resource limits.
+//!
+//! The cargo-fuzz targets in `fuzz/fuzz_targets/` are one-line wrappers of these functions
+//! (libFuzzer, nightly); `tests/corpus.rs` replays the committed corpora through them on
+//! stable, so a regression is caught by `cargo test` on any toolchain. docs/reliability.md has
+//! the campaign.
+//!
+//! The container readers take a path (they seek, and the ROS 1 reader maps the file), so the
+//! container targets write the input to a scratch file first: under `$TMPDIR` (point it at a
+//! tmpfs such as `/dev/shm` for speed), named by process id so parallel fuzzing jobs do not
+//! share one.
+
+use alc_core::{Diagnostics, StreamKind};
+use alc_ingest::{read_streams, ChannelDecoder, ChannelInfo, Log, StreamOptions, TopicMap};
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// A fuzz entry point.
+pub type Target = fn(&[u8]);
+
+/// Every target, by the name its corpus folder and its cargo-fuzz binary have.
+pub const TARGETS: [(&str, Target); 10] = [
+    ("mcap", mcap),
+    ("ros1_bag", ros1_bag),
+    ("rosbag2_metadata", rosbag2_metadata),
+    ("db3", db3),
+    ("msgdef", msgdef),
+    ("cdr", cdr),
+    ("ros1_wire", ros1_wire),
+    ("json_profile", json_profile),
+    ("image", image),
+    ("config_toml", config_toml),
+];
+
+/// The per-process scratch directory of the container targets.
+fn scratch() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("alc-fuzz-{}", std::process::id()));
+        // A failure here shows as an open error of every input, not as a crash.
+        let _ = std::fs::create_dir_all(&dir);
+        dir
+    })
+}
+
+/// Everything a user's `inspect` and `analyze` do with a log's bytes: open (format detection),
+/// the inspect read (every channel decoded and mapped) and the typed stream read of every
+/// stream, camera frames included.
+fn read_log(path: &Path) {
+    let _ = alc_ingest::inspect(path, &TopicMap::default());
+    let Ok(mut log) = Log::open(path) else { return };
+    let opts = StreamOptions { streams: StreamKind::ALL.into_iter().collect(), ..StreamOptions::default() };
+    let mut diags = Diagnostics::default();
+    let _ = read_streams(&mut log, &opts, &mut diags, |ev| {
+        if let alc_core::StreamRecord::Image(img) = &ev.record {
+            let _ = alc_perceive::decode(&img.format, &img.data);
+        }
+        ControlFlow::Continue(())
+    });
+}
+
+fn read_file_as(name: &str, data: &[u8]) {
+    let path = scratch().join(name);
+    if std::fs::write(&path, data).is_ok() {
+        read_log(&path);
+    }
+}
+
+/// The MCAP reader: records, chunks (zstd, lz4), indexes, summary, CRCs; then decoding.
+pub fn mcap(data: &[u8]) {
+    read_file_as("in.mcap", data);
+}
+
+/// The ROS 1 bag reader (`rosbag`): bag header, chunks (bz2, lz4), connections, index.
+pub fn ros1_bag(data: &[u8]) {
+    read_file_as("in.bag", data);
+}
+
+/// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
+pub fn db3(data: &[u8]) {
+    read_file_as("in.db3", data);
+}
+
+/// A rosbag2 `metadata.yaml` in front of a small valid `.db3` (`bag_0.db3`) of one topic.
+pub fn rosbag2_metadata(data: &[u8]) {
+    let dir = scratch().join("bag2");
+    let Some(()) = bag2_storage(&dir) else { return };
+    if std::fs::write(dir.join("metadata.yaml"), data).is_ok() {
+        read_log(&dir);
+    }
+}
+
+/// Writes the fixed storage file of [`rosbag2_metadata`] once per process.
+fn bag2_storage(dir: &Path) -> Option<()> {
+    static MADE: OnceLock<bool> = OnceLock::new();
+    let ok = *MADE.get_or_init(|| {
+        let make = || -> Result<(), Box<dyn std::error::Error>> {
+            std::fs::create_dir_all(dir)?;
+            let path = dir.join("bag_0.db3");
+            let _ = std::fs::remove_file(&path);
+            let conn = rusqlite::Connection::open(&path)?;
+            conn.execute_batch(
+                "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+                 CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+                 INSERT INTO topics VALUES(1, '/chatter', 'std_msgs/msg/String', 'cdr', '');",
+            )?;
+            let mut msg = vec![0, 1, 0, 0];
+            msg.extend(6u32.to_le_bytes());
+            msg.extend(b"hello\0");
+            for i in 0..3i64 {
+                conn.execute("INSERT INTO messages(topic_id, timestamp, data) VALUES(1, ?1, ?2)", rusqlite::params![1_000_000_000 + i * 100_000_000, msg])?;
+            }
+            Ok(())
+        };
+        make().is_ok()
+    });
+    ok.then_some(())
+}
+
+/// Splits `type name \n definition \0 message bytes`.
+fn split_schema(data: &[u8]) -> (String, String, &[u8]) {
+    let (schema, message) = match data.iter().position(|&b| b == 0) {
+        Some(i) => (&data[..i], &data[i + 1..]),
+        None => (data, &[][..]),
+    };
+    let text = String::from_utf8_lossy(schema);
+    let (type_name, definition) = text.split_once('\n').unwrap_or((&text, ""));
+    (type_name.trim().to_owned(), definition.to_owned(), message)
+}
+
+/// The `.msg` parser and compiler, both dialects: `type name \n definition`.
+pub fn msgdef(data: &[u8]) {
+    let (type_name, definition, _) = split_schema(data);
+    for dialect in [alc_ingest::msgdef::Dialect::Ros2, alc_ingest::msgdef::Dialect::Ros1] {
+        if let Ok(reg) = alc_ingest::msgdef::Registry::parse(&type_name, &definition, dialect) {
+            let _ = reg.compile(&type_name, None);
+        }
+    }
+}
+
+fn channel(encoding: &str, schema_encoding: &str, type_name: &str, schema: &str) -> ChannelInfo {
+    ChannelInfo {
+        id: 1,
+        topic: "/fuzz".into(),
+        type_name: type_name.into(),
+        message_encoding: encoding.into(),
+        schema_encoding: schema_encoding.into(),
+        schema: schema.as_bytes().to_vec(),
+        metadata: BTreeMap::new(),
+    }
+}
+
+/// The CDR decoder (XCDR1 and XCDR2, both byte orders) driven by a fuzzed layout: `type name
+/// \n ros2msg definition \0 message bytes`; the built-in catalogue is the fallback, as in a
+/// read.
+pub fn cdr(data: &[u8]) {
+    let (type_name, definition, message) = split_schema(data);
+    let _ = ChannelDecoder::new(&channel("cdr", "ros2msg", &type_name, &definition)).decode(message);
+}
+
+/// The ROS 1 wire decoder driven by a fuzzed layout: `type name \n ros1msg definition \0
+/// message bytes`.
+pub fn ros1_wire(data: &[u8]) {
+    let (type_name, definition, message) = split_schema(data);
+    let _ = ChannelDecoder::new(&channel("ros1", "ros1msg", &type_name, &definition)).decode(message);
+}
+
+/// JSON decoding and the mapping of the decoded value onto every stream's record, under every
+/// profile: each canonical type of each stream, and each OpenPilot event.
+pub fn json_profile(data: &[u8]) {
+    let Ok(out) = ChannelDecoder::new(&channel("json", "jsonschema", "fuzz", "")).decode(data) else { return };
+    let v = &out.value;
+    for kind in StreamKind::ALL {
+        for ty in kind.accepted_types() {
+            let _ = alc_ingest::map_record(kind, ty, v);
+        }
+    }
+    for (event, kind) in alc_ingest::openpilot::EVENTS {
+        for v_ego in [None, Some(20.0)] {
+            let _ = alc_ingest::openpilot::map_event(kind, event, v, &alc_ingest::openpilot::MapContext { v_ego_mps: v_ego });
+        }
+    }
+}
+
+/// Camera frame decoding (JPEG, PNG): the first byte picks the `format` string a log gives.
+pub fn image(data: &[u8]) {
+    let Some((&hint, bytes)) = data.split_first() else { return };
+    let format = ["jpeg", "png", "", "rgb8; jpeg compressed bgr8"][usize::from(hint) % 4];
+    let _ = alc_perceive::decode(format, bytes);
+}
+
+/// The TOML configuration: the analysis configuration (parse and validate) and the topic map.
+pub fn config_toml(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    if let Ok(cfg) = alc_analyze::AnalyzeConfig::from_toml(text) {
+        let _ = cfg.validate();
+        let _ = cfg.to_toml();
+    }
+    let _ = TopicMap::from_toml_str(text);
+}

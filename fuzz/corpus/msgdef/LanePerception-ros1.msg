@@ -1,0 +1,18 @@
+alc_msgs/msg/LanePerception
+std_msgs/Header header
+uint64 frame_id
+float32[] x
+alc_msgs/LaneLine left
+alc_msgs/LaneLine right
+alc_msgs/LaneLine path
+================================================================================
+MSG: std_msgs/Header
+uint32 seq
+time stamp
+string frame_id
+================================================================================
+MSG: alc_msgs/LaneLine
+float32[] y
+float32[] std
+float32 prob
+float32[] model_std

@@ -1,0 +1,15 @@
+alc_msgs/msg/VehicleState
+std_msgs/Header header
+float64 speed_mps
+float64 accel_mps2
+float64 yaw_rate_rps
+float64 steering_wheel_angle_rad
+bool alc_engaged
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
