@@ -23,6 +23,6 @@ one() { # target, time budget (s)
     -artifact_prefix="work/crashes/$t/" > "work/logs/$t.log" 2>&1
   echo "$(date -u +%FT%TZ) end $t rc=$?" >> work/logs/campaign.log
 }
-( for t in msgdef cdr ros1_wire json_profile config_toml; do one "$t" 1200; done; one image 1500; one mcap 1800 ) &
-( one ros1_bag 1500; one rosbag2_metadata 1200; one db3 1800 ) &
+( for t in msgdef cdr ros1_wire json_profile config_toml; do one "$t" 900; done; one image 1500; one mcap 3000 ) &
+( one ros1_bag 1800; one rosbag2_metadata 1200; one db3 2100 ) &
 wait

@@ -15,6 +15,9 @@ bin="${CARGO_TARGET_DIR:-target}/debug/alc-forensics"
 rm -rf reports
 # Report only (no --fail-on): the exit code is 0 when every fixture was read.
 "$bin" audit fixtures/sim/*.mcap -o reports --no-html --no-parquet --no-annotated-mcap --quiet
+# The audit's bookkeeping (its plan, the workers' configuration, each log's case file with its
+# wall time) is not part of the examples.
+rm -f reports/audit-plan.json reports/.audit-config.toml reports/*/audit-case.json
 # One complete example a reader opens without building (report.html, frames.parquet, plots).
 "$bin" analyze fixtures/sim/straight-drp-left.mcap -o reports/example --no-annotated-mcap --quiet
 # The neural examples, as fixtures/neural-examples.json lists them.

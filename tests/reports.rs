@@ -27,6 +27,14 @@ fn example_reports_match_their_generator() {
     fixtures.sort();
     let o = bin().current_dir(&root).arg("audit").args(&fixtures).args(["-o", "reports", "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The audit's bookkeeping is not part of the examples (as the script removes it).
+    for f in files(&out) {
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if [alc_report::audit::CASE_FILE, alc_report::audit::PLAN_FILE, ".audit-config.toml"].contains(&name.as_str()) {
+            std::fs::remove_file(out.join(&f)).expect("removes");
+        }
+    }
+    let _ = std::fs::remove_file(out.join(".audit-config.toml"));
     // The complete example a reader opens without building: HTML, Parquet, plots.
     let o = bin().current_dir(&root).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "-o", "reports/example", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

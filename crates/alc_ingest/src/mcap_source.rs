@@ -335,7 +335,10 @@ impl<'s> LinearState<'s> {
         while let Some(event) = reader.next_event() {
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let buf = reader.insert(need.max(READ_SIZE));
+                    // Reads of up to READ_SIZE, but no bigger than what is left of the file
+                    // (the buffer is zeroed first: a small log must not pay for 1 MiB each time).
+                    let left = usize::try_from(self.size.saturating_sub(file.stream_position()?)).unwrap_or(usize::MAX);
+                    let buf = reader.insert(need.max(READ_SIZE.min(left)));
                     let n = read_up_to(file, buf)?;
                     reader.notify_read(n);
                 }

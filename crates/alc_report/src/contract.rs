@@ -28,11 +28,11 @@ pub struct Format {
 /// `report.json`.
 pub const REPORT: Format = Format { name: "alc-forensics.report", version: alc_analyze::REPORT_VERSION, schema_file: "report.schema.json", value_schema: || schemars::schema_for!(alc_analyze::Report) };
 /// `summary.json` and `audit --json`.
-pub const AUDIT_SUMMARY: Format = Format { name: "alc-forensics.audit-summary", version: "1.1", schema_file: "summary.schema.json", value_schema: || schemars::schema_for!(crate::audit::AuditSummary) };
+pub const AUDIT_SUMMARY: Format = Format { name: "alc-forensics.audit-summary", version: "1.2", schema_file: "summary.schema.json", value_schema: || schemars::schema_for!(crate::audit::AuditSummary) };
 /// `analyze --json`.
 pub const ANALYZE_SUMMARY: Format = Format { name: "alc-forensics.analyze-summary", version: "1.1", schema_file: "analyze-summary.schema.json", value_schema: || schemars::schema_for!(AnalyzeSummary) };
 /// `inspect --json`.
-pub const INSPECT: Format = Format { name: "alc-forensics.inspect", version: "1.1", schema_file: "inspect.schema.json", value_schema: || schemars::schema_for!(alc_ingest::InspectReport) };
+pub const INSPECT: Format = Format { name: "alc-forensics.inspect", version: "1.2", schema_file: "inspect.schema.json", value_schema: || schemars::schema_for!(alc_ingest::InspectReport) };
 /// `simulate --json`.
 pub const SIMULATE_SUMMARY: Format = Format { name: "alc-forensics.simulate-summary", version: "1.0", schema_file: "simulate-summary.schema.json", value_schema: || schemars::schema_for!(SimulateSummary) };
 
