@@ -148,14 +148,15 @@ impl Neural {
     /// Decodes a logged frame and runs the network on it; a frame that cannot be decoded or
     /// perceived is counted and reported at its stamp.
     fn perceive(&mut self, img: &ImageHeader, stamp: TimeNs, topic: &str, diags: &mut Diagnostics) -> Option<LanePerception> {
-        let mut fail = |message: String| {
+        let mut fail = |kind: alc_core::DiagnosticKind, message: String| {
             self.failed += 1;
-            diags.push(alc_core::DiagnosticKind::Undecodable, Some(topic), Some(stamp), message);
+            diags.push(kind, Some(topic), Some(stamp), message);
             None
         };
         let gray = match alc_perceive::decode(&img.format, &img.data) {
             Ok(g) => g,
-            Err(e) => return fail(alc_core::error_chain(&e)),
+            Err(e @ alc_perceive::PerceiveError::TooLarge { .. }) => return fail(alc_core::DiagnosticKind::LimitExceeded, alc_core::error_chain(&e)),
+            Err(e) => return fail(alc_core::DiagnosticKind::Undecodable, alc_core::error_chain(&e)),
         };
         let key = self.next_id;
         self.next_id += 1;
@@ -165,7 +166,7 @@ impl Neural {
                 self.images.insert(stamp, Arc::new(gray));
                 Some(out.to_perception(&self.model.info.lookahead_m, stamp, key))
             }
-            Err(e) => fail(format!("the lane model cannot perceive this frame: {}", alc_core::error_chain(&e))),
+            Err(e) => fail(alc_core::DiagnosticKind::Undecodable, format!("the lane model cannot perceive this frame: {}", alc_core::error_chain(&e))),
         }
     }
 

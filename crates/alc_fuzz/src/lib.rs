@@ -70,6 +70,12 @@ fn read_file_as(name: &str, data: &[u8]) {
     }
 }
 
+/// `inspect` alone (every channel decoded and mapped), for the SQLite-backed targets whose
+/// per-execution cost is opening the database: a second read would halve the campaign.
+fn inspect_only(path: &Path) {
+    let _ = alc_ingest::inspect(path, &TopicMap::default());
+}
+
 /// The MCAP reader: records, chunks (zstd, lz4), indexes, summary, CRCs; then decoding.
 pub fn mcap(data: &[u8]) {
     read_file_as("in.mcap", data);
@@ -82,7 +88,10 @@ pub fn ros1_bag(data: &[u8]) {
 
 /// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
 pub fn db3(data: &[u8]) {
-    read_file_as("in.db3", data);
+    let path = scratch().join("in.db3");
+    if std::fs::write(&path, data).is_ok() {
+        inspect_only(&path);
+    }
 }
 
 /// A rosbag2 `metadata.yaml` in front of a small valid `.db3` (`bag_0.db3`) of one topic.
@@ -90,7 +99,7 @@ pub fn rosbag2_metadata(data: &[u8]) {
     let dir = scratch().join("bag2");
     let Some(()) = bag2_storage(&dir) else { return };
     if std::fs::write(dir.join("metadata.yaml"), data).is_ok() {
-        read_log(&dir);
+        inspect_only(&dir);
     }
 }
 

@@ -1,8 +1,12 @@
 //! Replays every committed fuzz input (the seed corpora in `fuzz/corpus/<target>/` and the
 //! inputs that once crashed a target, `fuzz/regressions/<target>/`) through its entry point, on
-//! stable: an input that panics fails this test, so a fixed crash cannot come back unnoticed.
+//! stable. As under libFuzzer, any panic counts — also one a reader catches (the ROS 1 reader
+//! guards the `rosbag` crate with `catch_unwind`, but a panic there is still a bug) — so a fixed
+//! crash cannot come back unnoticed.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, Once};
 
 fn fuzz_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz")
@@ -17,15 +21,40 @@ fn inputs(dir: &Path) -> Vec<PathBuf> {
     files
 }
 
+static PANICS: AtomicUsize = AtomicUsize::new(0);
+/// One input at a time: the panic count is process-wide.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn count_panics() {
+    static HOOK: Once = Once::new();
+    HOOK.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            PANICS.fetch_add(1, Ordering::SeqCst);
+            default(info);
+        }));
+    });
+}
+
+/// Runs `input` through target `name`; panics (failing the test) when it panicked anywhere.
+fn survives(name: &str, input: &Path) {
+    count_panics();
+    let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let (_, target) = alc_fuzz::TARGETS.iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("no target `{name}`"));
+    let data = std::fs::read(input).unwrap_or_else(|e| panic!("{}: {e}", input.display()));
+    let before = PANICS.load(Ordering::SeqCst);
+    let outcome = std::panic::catch_unwind(|| target(&data));
+    let panics = PANICS.load(Ordering::SeqCst) - before;
+    assert!(outcome.is_ok() && panics == 0, "{name}: {} panicked ({panics} panics)", input.display());
+}
+
 #[test]
 fn every_target_has_a_seed_corpus_and_survives_it() {
-    for (name, target) in alc_fuzz::TARGETS {
+    for (name, _) in alc_fuzz::TARGETS {
         let corpus = inputs(&fuzz_dir().join("corpus").join(name));
         assert!(corpus.len() >= 2, "fuzz/corpus/{name}/ has {} seeds", corpus.len());
-        let regressions = inputs(&fuzz_dir().join("regressions").join(name));
-        for input in corpus.iter().chain(&regressions) {
-            let data = std::fs::read(input).unwrap_or_else(|e| panic!("{}: {e}", input.display()));
-            target(&data);
+        for input in corpus.iter().chain(&inputs(&fuzz_dir().join("regressions").join(name))) {
+            survives(name, input);
         }
     }
 }
@@ -38,4 +67,17 @@ fn every_target_has_a_cargo_fuzz_binary() {
         let src = std::fs::read_to_string(fuzz_dir().join("fuzz_targets").join(format!("{name}.rs"))).expect("target source");
         assert!(src.contains(&format!("alc_fuzz::{name}(data)")), "fuzz_targets/{name}.rs does not call alc_fuzz::{name}");
     }
+}
+
+// The crashes the campaign found (docs/reliability.md), one test each, named after the bug.
+
+fn regression(target: &str, file: &str) {
+    survives(target, &fuzz_dir().join("regressions").join(target).join(file));
+}
+
+/// A bag header whose padding is longer than 4 KiB and an index position inside it: the
+/// `rosbag` crate slices `data[start..index_pos]` with start > index_pos.
+#[test]
+fn ros1_index_pos_inside_a_long_bag_header() {
+    regression("ros1_bag", "index-pos-inside-a-long-bag-header.bag");
 }

@@ -34,7 +34,8 @@ pub(crate) struct Ros1Source {
     chunk_count: u32,
     index_problem: Option<(DiagnosticKind, String)>,
     /// The file ends inside the 4 KiB bag header area: nothing after the header exists.
-    cut_in_header: Option<u64>,
+    /// (file size, where the chunk section would start).
+    cut_in_header: Option<(u64, u64)>,
 }
 
 /// The bag header record and its padding fill this many bytes after the magic line.
@@ -46,6 +47,9 @@ struct BagHeader {
     chunk_count: u32,
     /// Byte offset of the `index_pos` value inside the file.
     index_pos_at: u64,
+    /// Where the chunk section starts: after the bag header record and its padding (4 KiB in
+    /// bags that follow the format, but the padding length is the file's to say).
+    records_start: u64,
 }
 
 impl Ros1Source {
@@ -63,9 +67,9 @@ impl Ros1Source {
             index_problem: None,
             cut_in_header: None,
         };
-        let start = MAGIC.len() as u64 + HEADER_AREA;
+        let start = header.records_start;
         if size < start {
-            src.cut_in_header = Some(size);
+            src.cut_in_header = Some((size, start));
             return Ok(src);
         }
         if header.index_pos == 0 || header.index_pos > size || header.index_pos < start.min(size) {
@@ -175,6 +179,13 @@ fn read_bag_header(file: &mut File) -> Result<BagHeader, ReadError> {
     }
     let mut buf = vec![0u8; len];
     file.read_exact(&mut buf).map_err(|_| ReadError::from("file ends inside the bag header"))?;
+    // The padding after the header fields: where the chunk section starts.
+    let mut pad = [0u8; 4];
+    let padding = match file.read_exact(&mut pad) {
+        Ok(()) => u64::from(u32::from_le_bytes(pad)),
+        Err(_) => HEADER_AREA,
+    };
+    let records_start = (MAGIC.len() + 4 + len + 4) as u64 + padding;
     let mut fields = BTreeMap::new();
     let mut pos = 0usize;
     while pos + 4 <= buf.len() {
@@ -201,6 +212,7 @@ fn read_bag_header(file: &mut File) -> Result<BagHeader, ReadError> {
         index_pos: u64::from_le_bytes(index_pos[..8].try_into().expect("8 bytes")),
         chunk_count,
         index_pos_at: (MAGIC.len() + 4 + at) as u64,
+        records_start,
     })
 }
 
@@ -230,8 +242,7 @@ impl Source for Ros1Source {
         if let Some((kind, p)) = &self.index_problem {
             diags.push(*kind, None, None, p.clone());
         }
-        if let Some(size) = self.cut_in_header {
-            let area = MAGIC.len() as u64 + HEADER_AREA;
+        if let Some((size, area)) = self.cut_in_header {
             diags.push(DiagnosticKind::Truncated, None, None, format!("the file ends inside the bag header area ({size} of {area} bytes): it holds no chunk"));
             return Ok(());
         }

@@ -6,6 +6,9 @@ use std::sync::Arc;
 /// A neural perception error; sources are chained (print with `{:#}` or walk `source()`).
 #[derive(Debug, thiserror::Error)]
 pub enum PerceiveError {
+    /// A frame whose header claims more than the resource limits allow (not decoded).
+    #[error("{format} frame: {why}")]
+    TooLarge { format: &'static str, why: String },
     /// The ONNX Runtime library is not installed where it is looked for.
     #[error("the ONNX Runtime library (libonnxruntime.so, version {version}) was not found: run `bash scripts/setup.sh` in the repository (it installs onnxruntime=={version} into .venv), or set ALC_ORT_DYLIB to the library's path")]
     RuntimeNotFound { version: &'static str },

@@ -41,10 +41,10 @@ fn check_dimensions(format: &'static str, width: u32, height: u32) -> Result<(),
     let side = width.max(height);
     let pixels = u64::from(width) * u64::from(height);
     if side > limits.max_image_side || pixels > limits.max_image_pixels {
-        return Err(PerceiveError::Unsupported {
+        return Err(PerceiveError::TooLarge {
             format,
             why: format!(
-                "limit exceeded: the header claims {width}×{height} pixels; limits.max_image_side allows {} per side and limits.max_image_pixels {} in all",
+                "the header claims {width}×{height} pixels; limits.max_image_side allows {} per side and limits.max_image_pixels {} in all",
                 limits.max_image_side, limits.max_image_pixels
             ),
         });
@@ -60,9 +60,13 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
     let jpeg = f.contains("jpeg") || f.contains("jpg") || data.starts_with(&[0xFF, 0xD8]);
     if png {
         let decoding = |e: png::DecodingError| PerceiveError::Decode { format: "PNG", source: Box::new(e) };
+        // The dimensions from the IHDR chunk (always first) before the decoder sees the frame.
+        if data.len() >= 24 && &data[12..16] == b"IHDR" {
+            let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+            check_dimensions("PNG", be(&data[16..20]), be(&data[20..24]))?;
+        }
         let limits = alc_core::limits::get();
-        // The png crate's own allocation bound, and the dimensions from the header before any
-        // pixel buffer exists.
+        // The png crate's own allocation bound, and the dimensions again after its header read.
         let bytes = usize::try_from(limits.max_image_pixels.saturating_mul(8)).unwrap_or(usize::MAX);
         let decoder = png::Decoder::new_with_limits(std::io::Cursor::new(data), png::Limits { bytes });
         let mut reader = decoder.read_info().map_err(decoding)?;
@@ -127,6 +131,59 @@ mod tests {
 
     fn cam() -> Camera {
         Camera::default()
+    }
+
+    /// A JPEG header (SOI, a quantisation table, SOF0) claiming `w`×`h` grey pixels, no scan.
+    fn jpeg_header(w: u16, h: u16) -> Vec<u8> {
+        let mut j = vec![0xFF, 0xD8, 0xFF, 0xDB, 0x00, 0x43, 0x00];
+        j.extend([1u8; 64]);
+        j.extend([0xFF, 0xC0, 0x00, 0x0B, 0x08]);
+        j.extend(h.to_be_bytes());
+        j.extend(w.to_be_bytes());
+        j.extend([0x01, 0x01, 0x11, 0x00]);
+        j
+    }
+
+    /// A PNG (signature, IHDR claiming `w`×`h` RGBA pixels, an IDAT of a few bytes, IEND).
+    fn png_header(w: u32, h: u32) -> Vec<u8> {
+        fn chunk(kind: &[u8], data: &[u8]) -> Vec<u8> {
+            let mut body = kind.to_vec();
+            body.extend(data);
+            // CRC-32 (PNG), bitwise.
+            let mut c = 0xFFFF_FFFFu32;
+            for &b in &body {
+                c ^= u32::from(b);
+                for _ in 0..8 {
+                    c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+                }
+            }
+            let mut out = (data.len() as u32).to_be_bytes().to_vec();
+            out.extend(body);
+            out.extend((!c).to_be_bytes());
+            out
+        }
+        let mut ihdr = w.to_be_bytes().to_vec();
+        ihdr.extend(h.to_be_bytes());
+        ihdr.extend([8, 6, 0, 0, 0]);
+        let mut p = b"\x89PNG\r\n\x1a\n".to_vec();
+        p.extend(chunk(b"IHDR", &ihdr));
+        p.extend(chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]));
+        p.extend(chunk(b"IEND", &[]));
+        p
+    }
+
+    #[test]
+    fn frames_claiming_huge_dimensions_are_refused_from_their_headers() {
+        for (format, data) in [("jpeg", jpeg_header(65535, 65535)), ("png", png_header(65535, 65535)), ("png", png_header(1 << 30, 2))] {
+            match decode(format, &data) {
+                Err(PerceiveError::TooLarge { why, .. }) => assert!(why.contains("limits.max_image_side allows 16384"), "{why}"),
+                other => panic!("{format}: {other:?}"),
+            }
+        }
+        // Within the limits the same headers are decoded as far as they go (no scan: an error,
+        // not a limit).
+        assert!(!matches!(decode("jpeg", &jpeg_header(64, 48)), Err(PerceiveError::TooLarge { .. })));
+        assert!(!matches!(decode("png", &png_header(64, 48)), Err(PerceiveError::TooLarge { .. })));
     }
 
     #[test]

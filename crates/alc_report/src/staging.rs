@@ -2,14 +2,40 @@
 //! destination (`.NAME.partial-PID-N`), synced, and renamed into place at the end. A process
 //! killed at any point leaves either the previous complete folder or the new complete one at
 //! the destination, never a half-written folder under its name; leftovers of killed runs (hidden,
-//! named `.partial`/`.old`) are removed by the next write to the same destination.
+//! named `.partial`/`.old`) are removed by the next write to the same destination. A
+//! destination is replaced only when it holds nothing but alc-forensics outputs.
 
 use crate::error::ReportError;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Files whose presence marks a folder as an alc-forensics output (which a new write may replace).
-const OUTPUT_MARKERS: [&str; 2] = ["report.json", crate::audit::CASE_FILE];
+/// The names an output folder holds: a folder with nothing else (any subset: a reproduce
+/// command keeps only `config.toml`) may be replaced by a new write; any other file in it means
+/// it is not ours to replace.
+const OUTPUT_NAMES: [&str; 9] = ["report.json", "report.md", "report.html", "frames.parquet", "config.toml", "annotated.mcap", "foxglove-layout.json", "plots", crate::audit::CASE_FILE];
+
+/// Whether `dir` holds nothing but alc-forensics outputs (`plots/` nothing but plots).
+fn only_outputs(dir: &Path) -> std::io::Result<bool> {
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !OUTPUT_NAMES.contains(&name.as_str()) {
+            return Ok(false);
+        }
+        if name == "plots" {
+            if !e.file_type()?.is_dir() {
+                return Ok(false);
+            }
+            for p in std::fs::read_dir(e.path())? {
+                let n = p?.file_name().to_string_lossy().into_owned();
+                if !(n.ends_with(".png") || n.ends_with(".svg")) {
+                    return Ok(false);
+                }
+            }
+        }
+    }
+    Ok(true)
+}
 
 /// An output folder being written.
 #[derive(Debug)]
@@ -97,11 +123,10 @@ impl Staged {
                 return Err(ReportError::BadFile { path: self.dir.clone(), why: "exists and is not a folder; the outputs were not written".into() });
             }
             Ok(_) => {
-                let empty = std::fs::read_dir(&self.dir).map_err(|e| ReportError::io(&self.dir, e))?.next().is_none();
-                if !empty && !OUTPUT_MARKERS.iter().any(|m| self.dir.join(m).is_file()) {
+                if !only_outputs(&self.dir).map_err(|e| ReportError::io(&self.dir, e))? {
                     return Err(ReportError::BadFile {
                         path: self.dir.clone(),
-                        why: format!("exists and is not an alc-forensics output folder (it has no {}); refusing to replace it", OUTPUT_MARKERS.join(" or ")),
+                        why: "exists and holds files that are not alc-forensics outputs; refusing to replace it (choose a new folder, or empty this one)".into(),
                     });
                 }
                 let name = self.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -185,6 +210,13 @@ mod tests {
         s.add("report.json", b"3").expect("writes");
         let e = s.commit().expect_err("refuses");
         assert!(e.to_string().contains("mine"), "{e}");
+        // A folder with only a configuration (what a reproduce command leaves) is replaced.
+        let repro = root.path().join("repro");
+        std::fs::create_dir(&repro).expect("mkdir");
+        std::fs::write(repro.join("config.toml"), b"").expect("writes");
+        let mut s = Staged::begin(&repro).expect("begins");
+        s.add("report.json", b"4").expect("writes");
+        s.commit().expect("replaces");
         assert_eq!(std::fs::read(other.join("notes.txt")).expect("kept"), b"keep");
         let left: Vec<_> = std::fs::read_dir(root.path()).expect("lists").filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
         assert!(left.iter().all(|n| !n.contains(".partial-")), "an abandoned stage is removed: {left:?}");
