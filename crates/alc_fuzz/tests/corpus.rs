@@ -81,3 +81,11 @@ fn regression(target: &str, file: &str) {
 fn ros1_index_pos_inside_a_long_bag_header() {
     regression("ros1_bag", "index-pos-inside-a-long-bag-header.bag");
 }
+
+/// An MCAP attachment record whose body ends before its CRC: the `mcap` crate's
+/// `parse_record` slices `body[header_len..len - 4]` with len - 4 < header_len. (Found by the
+/// `db3` target: the mutated file had become an MCAP.)
+#[test]
+fn mcap_attachment_shorter_than_its_header() {
+    regression("db3", "mcap-attachment-shorter-than-its-header.mcap");
+}

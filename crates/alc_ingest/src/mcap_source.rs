@@ -116,7 +116,7 @@ impl McapSource {
     fn read_metadata_from_index(&self, file: &mut File, summary: &Summary, ctx: &mut ReadContext, diags: &mut Diagnostics) {
         for idx in &summary.metadata_indexes {
             match read_record_at(file, self.size, idx.offset, Some(idx.length)) {
-                Ok((op::METADATA, body)) => match mcap::parse_record(op::METADATA, &body) {
+                Ok((op::METADATA, body)) => match parse_record(op::METADATA, &body) {
                     Ok(Record::Metadata(m)) => ctx.metadata.push(MetadataRecord { name: m.name, entries: m.metadata }),
                     _ => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata record `{}` at offset {} does not parse", idx.name, idx.offset)),
                 },
@@ -166,6 +166,24 @@ pub fn walk_mcap_records(path: &Path, diags: &mut Diagnostics, visit: &mut dyn F
     let mut ctx = ReadContext::default();
     state.run(&mut file, &mut ctx, diags, &mut |_| ControlFlow::Continue(())).map_err(|e| IngestError::io(path, e))?;
     Ok(ctx)
+}
+
+/// `mcap::parse_record`, with the one layout it does not check first: an attachment whose body
+/// ends before its CRC (the crate slices `body[header_len..len - 4]` unchecked; found by the
+/// fuzz campaign, docs/reliability.md).
+fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, McapError> {
+    if opcode == op::ATTACHMENT {
+        // log_time, create_time, name, media_type, data_len, then the data and a 4-byte CRC.
+        let u32_at = |p: usize| body.get(p..p + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize);
+        let name_len = u32_at(16).ok_or(McapError::UnexpectedEof)?;
+        let media_at = 20usize.checked_add(name_len).ok_or(McapError::UnexpectedEof)?;
+        let media_len = u32_at(media_at).ok_or(McapError::UnexpectedEof)?;
+        let header_len = media_at.checked_add(4 + media_len).and_then(|p| p.checked_add(8)).ok_or(McapError::UnexpectedEof)?;
+        if body.len() < header_len.saturating_add(4) {
+            return Err(McapError::UnexpectedEof);
+        }
+    }
+    mcap::parse_record(opcode, body)
 }
 
 fn read_up_to(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
@@ -265,7 +283,7 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
             format!("summary record at offset {} runs past the footer", summary_start + pos as u64)
         })? as usize;
         let body = &bytes[pos + 9..end];
-        match mcap::parse_record(opcode, body).map_err(|e| format!("record at offset {}: {e}", summary_start + pos as u64))? {
+        match parse_record(opcode, body).map_err(|e| format!("record at offset {}: {e}", summary_start + pos as u64))? {
             Record::Schema { .. } | Record::Channel(_) if summary.schemas.len().max(summary.channels.len()) as u64 >= limits.max_channels => {
                 return Err(format!("the summary defines more than limits.max_channels ({}) schemas or channels", limits.max_channels).into());
             }
@@ -442,7 +460,7 @@ impl<'s> LinearState<'s> {
         if self.after_data_end && self.observer.is_none() {
             return; // the summary repeats what the data section held
         }
-        let record = match mcap::parse_record(opcode, body) {
+        let record = match parse_record(opcode, body) {
             Ok(r) => r,
             Err(e) => {
                 if opcode == op::CHUNK {
@@ -576,7 +594,7 @@ impl<'s> LinearState<'s> {
             let opcode = head[0];
             let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
             let Some(end) = (pos as u64 + 9).checked_add(len).filter(|&e| e <= records.len() as u64) else { break };
-            let Ok(record) = mcap::parse_record(opcode, &records[pos + 9..end as usize]) else { break };
+            let Ok(record) = parse_record(opcode, &records[pos + 9..end as usize]) else { break };
             if let Some(observe) = self.observer.as_mut() {
                 observe(&record);
             }
@@ -735,7 +753,7 @@ fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl Fn
         let Some(end) = end else {
             return ChunkOutcome::Failed(format!("record at byte {pos} claims {len} bytes, past the end of the chunk"));
         };
-        let record = match mcap::parse_record(opcode, &records[pos + 9..end as usize]) {
+        let record = match parse_record(opcode, &records[pos + 9..end as usize]) {
             Ok(r) => r,
             Err(e) => return ChunkOutcome::Failed(format!("record at byte {pos} (opcode {opcode:#04x}) does not parse: {e}")),
         };
@@ -895,7 +913,7 @@ impl IndexedRead<'_> {
                 return;
             }
         };
-        let (header, compressed) = match mcap::parse_record(op::CHUNK, &body) {
+        let (header, compressed) = match parse_record(op::CHUNK, &body) {
             Ok(Record::Chunk { header, data }) => (header, data),
             _ => {
                 self.chunk_lost(idx, &BTreeMap::new(), format!("chunk at offset {offset}: header does not parse"));
@@ -936,7 +954,7 @@ impl IndexedRead<'_> {
         let mut bytes_read = 0u64;
         for (&channel, &mi_offset) in idx.message_index_offsets.iter().filter(|(c, _)| wanted.contains_key(c)) {
             let (opcode, body) = read_record_at(self.file, self.size, mi_offset, None).ok()?;
-            let Ok(Record::MessageIndex(mi)) = mcap::parse_record(opcode, &body) else { return None };
+            let Ok(Record::MessageIndex(mi)) = parse_record(opcode, &body) else { return None };
             if mi.channel_id != channel {
                 return None;
             }
@@ -946,7 +964,7 @@ impl IndexedRead<'_> {
                 if entry.offset + 9 + body.len() as u64 > data_len {
                     return None;
                 }
-                let Ok(Record::Message { header, data }) = mcap::parse_record(opcode, &body) else { return None };
+                let Ok(Record::Message { header, data }) = parse_record(opcode, &body) else { return None };
                 if header.channel_id != channel || header.log_time != entry.log_time {
                     return None;
                 }
@@ -977,7 +995,7 @@ impl IndexedRead<'_> {
         for (&channel, &mi_offset) in &idx.message_index_offsets {
             let topic = self.summary.channels.get(&channel).map(|c| c.topic.clone());
             let total = match read_record_at(self.file, self.size, mi_offset, None) {
-                Ok((op::MESSAGE_INDEX, body)) => match mcap::parse_record(op::MESSAGE_INDEX, &body) {
+                Ok((op::MESSAGE_INDEX, body)) => match parse_record(op::MESSAGE_INDEX, &body) {
                     Ok(Record::MessageIndex(mi)) => mi.records.len() as u64,
                     _ => continue,
                 },
