@@ -362,8 +362,9 @@ fn summary(out: &Path) -> J {
     serde_json::from_slice(&std::fs::read(out.join("summary.json")).expect("summary.json")).expect("json")
 }
 
+/// Log folders committed with their case file (not the hidden staging folders being written).
 fn cases_done(out: &Path) -> usize {
-    std::fs::read_dir(out).map_or(0, |rd| rd.filter_map(Result::ok).filter(|e| e.path().join(alc_report::audit::CASE_FILE).is_file()).count())
+    std::fs::read_dir(out).map_or(0, |rd| rd.filter_map(Result::ok).filter(|e| !e.file_name().to_string_lossy().starts_with('.') && e.path().join(alc_report::audit::CASE_FILE).is_file()).count())
 }
 
 #[test]
