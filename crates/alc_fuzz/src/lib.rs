@@ -70,8 +70,9 @@ fn read_file_as(name: &str, data: &[u8]) {
     }
 }
 
-/// `inspect` alone (every channel decoded and mapped), for the SQLite-backed targets whose
-/// per-execution cost is opening the database: a second read would halve the campaign.
+/// `inspect` alone (every channel decoded and mapped), for the targets whose per-execution cost
+/// is opening the container (SQLite; the ROS 1 bag's map and repaired copy): a second read
+/// would halve the campaign.
 fn inspect_only(path: &Path) {
     let _ = alc_ingest::inspect(path, &TopicMap::default());
 }
@@ -81,9 +82,14 @@ pub fn mcap(data: &[u8]) {
     read_file_as("in.mcap", data);
 }
 
-/// The ROS 1 bag reader (`rosbag`): bag header, chunks (bz2, lz4), connections, index.
+/// The ROS 1 bag reader (`rosbag`): bag header, chunks (bz2, lz4), connections, index, the
+/// sequential read of an unindexed bag (from a repaired copy); `inspect` alone, as the typed
+/// read goes through the same reader.
 pub fn ros1_bag(data: &[u8]) {
-    read_file_as("in.bag", data);
+    let path = scratch().join("in.bag");
+    if std::fs::write(&path, data).is_ok() {
+        inspect_only(&path);
+    }
 }
 
 /// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
