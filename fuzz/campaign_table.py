@@ -37,7 +37,7 @@ def main():
     print("| target | runs | executions | time (s) | exec/s | coverage (edges / features) | working corpus | crashes (fixed) |")
     print("|---|---|---|---|---|---|---|---|")
     for t in TARGETS:
-        logs = sorted(glob.glob(os.path.join(work, "logs", f"{t}.log")) + glob.glob(os.path.join(work, "logs", f"{t}.*.log")))
+        logs = sorted(glob.glob(os.path.join(work, "logs", f"{t}.log")) + glob.glob(os.path.join(work, "logs", f"{t}.*.log")), key=os.path.getmtime)
         total, secs, last, crashes = 0, 0.0, None, 0
         for log in logs:
             n, s, st, crashed = stats(log)

@@ -511,3 +511,78 @@ fn the_reliability_doc_lists_every_limit() {
         assert!(doc.contains(&format!("`{name}`")), "docs/reliability.md does not document `{name}`");
     }
 }
+
+// ---- camera frames claiming huge dimensions ----------------------------------------------------
+
+/// A copy of `src` in which every third JPEG camera frame claims `side`×`side` pixels in its
+/// SOF0 header.
+fn with_huge_frames(src: &Path, out: &Path, side: u16) -> usize {
+    use alc_ingest::{Log, RawWriter, Selection, SourceEvent};
+    let mut log = Log::open(src).expect("opens");
+    let mut w = RawWriter::create(out, 1).expect("creates");
+    let mut ids = std::collections::BTreeMap::new();
+    let (mut patched, mut images) = (0, 0);
+    let mut diags = alc_core::Diagnostics::default();
+    log.read_raw(&Selection::All, &mut diags, &mut |ev| {
+        match ev {
+            SourceEvent::Channel(c) => {
+                ids.insert(c.id, (w.copy_channel(c).expect("channel"), c.topic.ends_with("image")));
+            }
+            SourceEvent::Message(m) => {
+                let (id, image) = ids[&m.channel_id];
+                let mut data = m.data.to_vec();
+                images += usize::from(image);
+                if image && images % 3 == 0 && let Some(at) = data.windows(2).position(|p| p == [0xFF, 0xC0]) {
+                    data[at + 5..at + 7].copy_from_slice(&side.to_be_bytes());
+                    data[at + 7..at + 9].copy_from_slice(&side.to_be_bytes());
+                    patched += 1;
+                }
+                w.write_raw(id, m.log_time, m.publish_time.unwrap_or(m.log_time), &data).expect("writes");
+            }
+        }
+        std::ops::ControlFlow::Continue(())
+    })
+    .expect("reads");
+    w.finish().expect("finishes");
+    patched
+}
+
+#[test]
+fn camera_frames_claiming_65535_squared_pixels_are_refused_within_one_gib() {
+    let dir = scratch("reliability-frames");
+    let src = dir.join("camera.mcap");
+    let o = bin().args(["simulate", "--duration-s", "2", "--camera", "-o"]).arg(&src).output().expect("runs");
+    assert!(o.status.success(), "{}", text(&o));
+    let log = dir.join("huge-frames.mcap");
+    let frames = with_huge_frames(&src, &log, 65535);
+    assert!(frames >= 10, "{frames} frames patched");
+    let model = repo_root().join("fixtures/model/lane_mlp.onnx");
+    let out = dir.join("out");
+    let o = Command::new("bash")
+        .current_dir(repo_root())
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
+        .arg(exe())
+        .args(["analyze", log.to_str().expect("utf8"), "--model", model.to_str().expect("utf8"), "--no-plots", "--quiet", "-o", out.to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", text(&o));
+    let report: J = serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report")).expect("json");
+    let d = report["diagnostics"].as_array().expect("diagnostics").iter().find(|d| d["kind"] == "limit_exceeded").unwrap_or_else(|| panic!("no limit_exceeded: {}", report["diagnostics"])).clone();
+    assert_eq!(d["count"].as_u64(), Some(frames as u64), "{d}");
+    assert!(d["message"].as_str().expect("message").contains("65535×65535") && d["message"].as_str().expect("message").contains("limits.max_image_side allows 16384"), "{d}");
+    // The limit is what keeps it alive: raised past the claim, the decoder's 4 GiB allocation
+    // fails under the same memory limit and the process aborts.
+    let raised = dir.join("raised.toml");
+    std::fs::write(&raised, "[limits]\nmax_image_side = 65535\nmax_image_pixels = 4294836225\n").expect("writes");
+    let o = Command::new("bash")
+        .current_dir(repo_root())
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
+        .arg(exe())
+        .args(["analyze", log.to_str().expect("utf8"), "--model", model.to_str().expect("utf8"), "--no-plots", "--quiet", "--config", raised.to_str().expect("utf8"), "-o", dir.join("raised").to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    assert!(!o.status.success(), "without the limit the frames are decoded: {}", text(&o));
+    assert!(!dir.join("raised").exists(), "and no output is left");
+}
