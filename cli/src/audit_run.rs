@@ -104,7 +104,7 @@ fn worker_flags(a: &AuditArgs) -> Vec<String> {
 
 /// How one worker ended.
 enum Outcome {
-    Case(AuditCase),
+    Case(Box<AuditCase>),
     Stopped,
 }
 
@@ -129,7 +129,7 @@ impl Worker<'_> {
         cmd.env(PROGRESS_ENV, "1").stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped());
         let mut child = match cmd.spawn() {
             Ok(c) => c,
-            Err(e) => return Outcome::Case(error_case(log, format!("cannot start the analysis process `{}`: {e}", self.exe.display()))),
+            Err(e) => return Outcome::Case(Box::new(error_case(log, format!("cannot start the analysis process `{}`: {e}", self.exe.display())))),
         };
         // The worker's stderr: the newest progress line and the last other lines.
         let said: Arc<Mutex<(Option<String>, Vec<String>)>> = Arc::default();
@@ -162,7 +162,7 @@ impl Worker<'_> {
                 let _ = child.wait();
                 // A worker that committed its folder before the stop has a complete case.
                 return match read_case(self.output, folder) {
-                    Ok(Some(case)) => Outcome::Case(case),
+                    Ok(Some(case)) => Outcome::Case(Box::new(case)),
                     _ => Outcome::Stopped,
                 };
             }
@@ -177,7 +177,7 @@ impl Worker<'_> {
                 let read = said.lock().ok().and_then(|s| s.0.clone()).unwrap_or_else(|| "no frame analysed yet".into());
                 let mut case = error_case(log, format!("timed out after {:.1} s (--timeout-per-log {}); read so far: {read}; the analysis was stopped and its outputs discarded", started.elapsed().as_secs_f64(), limit.as_secs_f64()));
                 case.wall_s = started.elapsed().as_secs_f64();
-                return Outcome::Case(case);
+                return Outcome::Case(Box::new(case));
             }
             std::thread::sleep(Duration::from_millis(10));
         };
@@ -203,7 +203,7 @@ impl Worker<'_> {
             }
             (Err(e), _) => error_case(log, e),
         };
-        Outcome::Case(case)
+        Outcome::Case(Box::new(case))
     }
 }
 
@@ -257,7 +257,7 @@ pub fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions, on_case: &
                     if let Outcome::Case(case) = worker.run(i, &p.log, &p.folder) {
                         on_case(&case);
                         if let Ok(mut r) = results.lock() {
-                            r[i] = Some(case);
+                            r[i] = Some(*case);
                         }
                     }
                 }

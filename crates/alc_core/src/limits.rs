@@ -160,7 +160,7 @@ mod tests {
         assert!(l.check_decompression(1, Limits::RATIO_FLOOR_BYTES, u64::MAX, "x").is_ok(), "small outputs pass at any ratio");
         let bomb = l.check_decompression(20_000, 64 * MIB, u64::MAX, "x").expect_err("ratio 3355");
         assert!(bomb.contains("ratio 3355") && bomb.contains("max_compression_ratio"), "{bomb}");
-        assert!(l.check_decompression(1 * MIB, 64 * MIB, u64::MAX, "x").is_ok(), "ratio 64 is real data");
+        assert!(l.check_decompression(MIB, 64 * MIB, u64::MAX, "x").is_ok(), "ratio 64 is real data");
         let big = l.check_decompression(200 * MIB, 300 * MIB, l.max_decompressed_bytes, "max_decompressed_bytes").expect_err("over the size");
         assert!(big.contains("limits.max_decompressed_bytes allows 268435456"), "{big}");
     }

@@ -571,7 +571,7 @@ pub fn finished_case(log: &Path, folder: &str, out: &Path, fingerprint: &str) ->
         return None;
     }
     let sha = alc_analyze::input_sha256(log).ok()?;
-    (file.input_sha256.as_deref() == Some(sha.as_str())).then(|| AuditCase { wall_s: file.wall_s, ..file.case })
+    (file.input_sha256.as_deref() == Some(sha.as_str())).then_some(AuditCase { wall_s: file.wall_s, ..file.case })
 }
 
 /// Reads the case file of `out/<folder>/`, when there is one.
