@@ -89,3 +89,12 @@ fn ros1_index_pos_inside_a_long_bag_header() {
 fn mcap_attachment_shorter_than_its_header() {
     regression("db3", "mcap-attachment-shorter-than-its-header.mcap");
 }
+
+/// A chunk index pointing at a message index whose record length is near 2⁶⁴: `offset + 9 +
+/// len` overflowed in the end-of-file check of the indexed read (a panic with overflow checks;
+/// in a release build the wrapped sum passed the check and only the record-length limit stood
+/// between it and a huge allocation).
+#[test]
+fn mcap_record_length_overflowing_the_end_of_file_check() {
+    regression("mcap", "message-index-offset-overflows.mcap");
+}

@@ -211,7 +211,7 @@ fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) 
         && total != len.saturating_add(9) {
             return Err(format!("index says {total} bytes, record says {}", len.saturating_add(9)).into());
         }
-    if offset + 9 + len > size {
+    if offset.saturating_add(9).saturating_add(len) > size {
         return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file").into());
     }
     let max = alc_core::limits::get().max_record_bytes;
@@ -961,7 +961,7 @@ impl IndexedRead<'_> {
             for entry in &mi.records {
                 let at = data_start.checked_add(entry.offset)?;
                 let (opcode, body) = read_record_at(self.file, self.size, at, None).ok()?;
-                if entry.offset + 9 + body.len() as u64 > data_len {
+                if entry.offset.saturating_add(9 + body.len() as u64) > data_len {
                     return None;
                 }
                 let Ok(Record::Message { header, data }) = parse_record(opcode, &body) else { return None };
