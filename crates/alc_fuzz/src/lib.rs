@@ -36,6 +36,25 @@ pub const TARGETS: [(&str, Target); 10] = [
     ("config_toml", config_toml),
 ];
 
+/// The limits the targets run under: the defaults' checks with smaller bounds, so that an input
+/// cannot spend an execution filling a buffer the defaults legitimately allow (a 256 MiB chunk,
+/// an 8192×8192 frame); the code paths are the same.
+pub const FUZZ_LIMITS: alc_core::Limits = alc_core::Limits {
+    max_record_bytes: 16 << 20,
+    max_decompressed_bytes: 16 << 20,
+    max_summary_bytes: 16 << 20,
+    max_array_len: 1 << 16,
+    max_image_side: 4096,
+    max_image_pixels: 4 << 20,
+    sqlite_heap_bytes: 64 << 20,
+    ..alc_core::Limits::DEFAULT
+};
+
+fn init() {
+    static SET: std::sync::Once = std::sync::Once::new();
+    SET.call_once(|| alc_core::limits::set(FUZZ_LIMITS));
+}
+
 /// The per-process scratch directory of the container targets.
 fn scratch() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -79,6 +98,7 @@ fn inspect_only(path: &Path) {
 
 /// The MCAP reader: records, chunks (zstd, lz4), indexes, summary, CRCs; then decoding.
 pub fn mcap(data: &[u8]) {
+    init();
     read_file_as("in.mcap", data);
 }
 
@@ -86,6 +106,7 @@ pub fn mcap(data: &[u8]) {
 /// sequential read of an unindexed bag (from a repaired copy); `inspect` alone, as the typed
 /// read goes through the same reader.
 pub fn ros1_bag(data: &[u8]) {
+    init();
     let path = scratch().join("in.bag");
     if std::fs::write(&path, data).is_ok() {
         inspect_only(&path);
@@ -94,6 +115,7 @@ pub fn ros1_bag(data: &[u8]) {
 
 /// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
 pub fn db3(data: &[u8]) {
+    init();
     let path = scratch().join("in.db3");
     if std::fs::write(&path, data).is_ok() {
         inspect_only(&path);
@@ -102,6 +124,7 @@ pub fn db3(data: &[u8]) {
 
 /// A rosbag2 `metadata.yaml` in front of a small valid `.db3` (`bag_0.db3`) of one topic.
 pub fn rosbag2_metadata(data: &[u8]) {
+    init();
     let dir = scratch().join("bag2");
     let Some(()) = bag2_storage(&dir) else { return };
     if std::fs::write(dir.join("metadata.yaml"), data).is_ok() {
@@ -149,6 +172,7 @@ fn split_schema(data: &[u8]) -> (String, String, &[u8]) {
 
 /// The `.msg` parser and compiler, both dialects: `type name \n definition`.
 pub fn msgdef(data: &[u8]) {
+    init();
     let (type_name, definition, _) = split_schema(data);
     for dialect in [alc_ingest::msgdef::Dialect::Ros2, alc_ingest::msgdef::Dialect::Ros1] {
         if let Ok(reg) = alc_ingest::msgdef::Registry::parse(&type_name, &definition, dialect) {
@@ -173,6 +197,7 @@ fn channel(encoding: &str, schema_encoding: &str, type_name: &str, schema: &str)
 /// \n ros2msg definition \0 message bytes`; the built-in catalogue is the fallback, as in a
 /// read.
 pub fn cdr(data: &[u8]) {
+    init();
     let (type_name, definition, message) = split_schema(data);
     let _ = ChannelDecoder::new(&channel("cdr", "ros2msg", &type_name, &definition)).decode(message);
 }
@@ -180,6 +205,7 @@ pub fn cdr(data: &[u8]) {
 /// The ROS 1 wire decoder driven by a fuzzed layout: `type name \n ros1msg definition \0
 /// message bytes`.
 pub fn ros1_wire(data: &[u8]) {
+    init();
     let (type_name, definition, message) = split_schema(data);
     let _ = ChannelDecoder::new(&channel("ros1", "ros1msg", &type_name, &definition)).decode(message);
 }
@@ -187,6 +213,7 @@ pub fn ros1_wire(data: &[u8]) {
 /// JSON decoding and the mapping of the decoded value onto every stream's record, under every
 /// profile: each canonical type of each stream, and each OpenPilot event.
 pub fn json_profile(data: &[u8]) {
+    init();
     let Ok(out) = ChannelDecoder::new(&channel("json", "jsonschema", "fuzz", "")).decode(data) else { return };
     let v = &out.value;
     for kind in StreamKind::ALL {
@@ -203,6 +230,7 @@ pub fn json_profile(data: &[u8]) {
 
 /// Camera frame decoding (JPEG, PNG): the first byte picks the `format` string a log gives.
 pub fn image(data: &[u8]) {
+    init();
     let Some((&hint, bytes)) = data.split_first() else { return };
     let format = ["jpeg", "png", "", "rgb8; jpeg compressed bgr8"][usize::from(hint) % 4];
     let _ = alc_perceive::decode(format, bytes);
@@ -210,6 +238,7 @@ pub fn image(data: &[u8]) {
 
 /// The TOML configuration: the analysis configuration (parse and validate) and the topic map.
 pub fn config_toml(data: &[u8]) {
+    init();
     let Ok(text) = std::str::from_utf8(data) else { return };
     if let Ok(cfg) = alc_analyze::AnalyzeConfig::from_toml(text) {
         let _ = cfg.validate();
