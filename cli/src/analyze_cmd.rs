@@ -312,10 +312,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     opts.fail_if = a.fail_if.clone();
     opts.validate().map_err(Failure::input)?;
     if a.plan {
-        let plan = AuditPlan::of(&a.inputs).map_err(Failure::input)?;
-        if plan.logs.is_empty() {
-            return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
-        }
+        let plan = plan_of(a)?;
         plan.write(output).map_err(Failure::output)?;
         let mut out = std::io::stdout().lock();
         serde_json::to_writer(&mut out, &plan).context("writing the plan")?;
@@ -387,17 +384,26 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK }) | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
 }
 
+/// The inputs expanded into logs and their output folders; refuses inputs that hold no log.
+fn plan_of(a: &AuditArgs) -> Result<AuditPlan, Failure> {
+    let plan = AuditPlan::of(&a.inputs).map_err(Failure::input)?;
+    if plan.logs.is_empty() {
+        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
+    }
+    Ok(plan)
+}
+
 /// The audit on this machine: the logs over `--jobs` worker processes ([`crate::audit_run`]).
 fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<crate::audit_run::Batch, Failure> {
+    let plan = plan_of(a)?;
     let signals = crate::audit_run::Signals::install()?;
     let bar = show_progress(a.analysis.quiet).then(|| {
-        let logs = alc_report::audit::expand_inputs(&a.inputs).map_or(0, |(l, _)| l.len());
-        let b = ProgressBar::new(logs as u64);
+        let b = ProgressBar::new(plan.logs.len() as u64);
         b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
         b.enable_steady_tick(Duration::from_millis(120));
         b
     });
-    let batch = crate::audit_run::local_audit(a, output, opts, &|case| {
+    let batch = crate::audit_run::local_audit(a, &plan, output, opts, &|case| {
         if let Some(b) = &bar {
             b.inc(1);
             b.set_message(case.log.clone());

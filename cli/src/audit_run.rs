@@ -14,7 +14,7 @@ use anyhow::{anyhow, Context};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -207,34 +207,20 @@ impl Worker<'_> {
     }
 }
 
-/// Runs the audit of `a.inputs` into `output`.
-pub fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions, on_case: &(dyn Fn(&AuditCase) + Sync), signals: &Signals) -> Result<Batch, Failure> {
-    let plan = AuditPlan::of(&a.inputs).map_err(Failure::input)?;
-    if plan.logs.is_empty() {
-        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
-    }
+/// Runs the audit of `plan` (the expansion of `a.inputs`) into `output`.
+pub fn local_audit(a: &AuditArgs, plan: &AuditPlan, output: &Path, opts: &AuditOptions, on_case: &(dyn Fn(&AuditCase) + Sync), signals: &Signals) -> Result<Batch, Failure> {
     plan.write(output).map_err(Failure::output)?;
     let config = output.join(WORKER_CONFIG);
     let toml = opts.config.to_toml().context("writing the configuration as TOML")?;
     alc_report::staging::write_atomic(&config, toml.as_bytes()).map_err(Failure::output)?;
     let fingerprint = config_fingerprint(opts);
-    let n = plan.logs.len();
-    let results: Mutex<Vec<Option<AuditCase>>> = Mutex::new(vec![None; n]);
-    let mut resumed = 0;
-    if a.resume {
-        let mut r = results.lock().map_err(|_| anyhow!("results lock"))?;
-        for (i, p) in plan.logs.iter().enumerate() {
-            if let Some(case) = finished_case(&p.log, &p.folder, output, &fingerprint) {
-                on_case(&case);
-                r[i] = Some(case);
-                resumed += 1;
-            }
-        }
+    let kept: Vec<Option<AuditCase>> = plan.logs.iter().map(|p| if a.resume { finished_case(&p.log, &p.folder, output, &fingerprint) } else { None }).collect();
+    for case in kept.iter().flatten() {
+        on_case(case);
     }
-    let todo: Vec<usize> = {
-        let r = results.lock().map_err(|_| anyhow!("results lock"))?;
-        (0..n).filter(|&i| r[i].is_none()).collect()
-    };
+    let resumed = kept.iter().flatten().count();
+    let todo: Vec<usize> = (0..kept.len()).filter(|&i| kept[i].is_none()).collect();
+    let results = Mutex::new(kept);
     let cpus = std::thread::available_parallelism().map_or(1, usize::from);
     let jobs = opts.jobs.clamp(1, todo.len().max(1));
     let worker = Worker {
@@ -246,23 +232,18 @@ pub fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions, on_case: &
         timeout: a.timeout_per_log.map(Duration::from_secs_f64),
         signals,
     };
-    let next = AtomicUsize::new(0);
-    std::thread::scope(|s| {
-        for _ in 0..jobs {
-            s.spawn(|| {
-                while signals.stop().is_none() {
-                    let k = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(&i) = todo.get(k) else { break };
-                    let p = &plan.logs[i];
-                    if let Outcome::Case(case) = worker.run(i, &p.log, &p.folder) {
-                        on_case(&case);
-                        if let Ok(mut r) = results.lock() {
-                            r[i] = Some(*case);
-                        }
-                    }
-                }
-            });
+    alc_core::par::pull(jobs, todo.len(), |k| {
+        if signals.stop().is_some() {
+            return std::ops::ControlFlow::Break(());
         }
+        let (i, p) = (todo[k], &plan.logs[todo[k]]);
+        if let Outcome::Case(case) = worker.run(i, &p.log, &p.folder) {
+            on_case(&case);
+            if let Ok(mut r) = results.lock() {
+                r[i] = Some(*case);
+            }
+        }
+        std::ops::ControlFlow::Continue(())
     });
     let results = results.into_inner().map_err(|_| anyhow!("results lock"))?;
     let stopped = signals.stop();

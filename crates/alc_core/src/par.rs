@@ -25,6 +25,24 @@ pub fn map_on_states<S: Send, T: Sync, R: Send>(states: &mut [S], items: &[T], f
     out.into_iter().map(|(_, r)| r).collect()
 }
 
+/// `f(k)` for k in `0..count` on `workers` scoped threads, each taking the next k as it finishes
+/// its last (for items of very different cost, such as the logs of an audit); a worker stops at
+/// the end or when `f` breaks. A panic in `f` is resumed here.
+pub fn pull(workers: usize, count: usize, f: impl Fn(usize) -> std::ops::ControlFlow<()> + Sync) {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (f, next) = (&f, &next);
+    std::thread::scope(|scope| {
+        for _ in 0..workers.clamp(1, count.max(1)) {
+            scope.spawn(move || loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                if k >= count || f(k).is_break() {
+                    break;
+                }
+            });
+        }
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -46,5 +64,27 @@ mod tests {
             }
         }
         assert!(map_on_states(&mut Vec::<()>::new(), &items, |_, x| *x).is_empty());
+    }
+
+    #[test]
+    fn pull_visits_every_item_once_and_stops_on_break() {
+        use std::ops::ControlFlow;
+        use std::sync::Mutex;
+        for workers in [1, 2, 5] {
+            let seen = Mutex::new(Vec::new());
+            pull(workers, 9, |k| {
+                seen.lock().expect("lock").push(k);
+                ControlFlow::Continue(())
+            });
+            let mut seen = seen.into_inner().expect("lock");
+            seen.sort_unstable();
+            assert_eq!(seen, (0..9).collect::<Vec<_>>(), "{workers} workers");
+        }
+        let calls = Mutex::new(0);
+        pull(1, 9, |k| {
+            *calls.lock().expect("lock") += 1;
+            if k == 3 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        });
+        assert_eq!(*calls.lock().expect("lock"), 4, "one worker stops at the break");
     }
 }

@@ -82,10 +82,11 @@ fn read_log(path: &Path) {
     });
 }
 
-fn read_file_as(name: &str, data: &[u8]) {
+/// Writes the input to the scratch file `name` and reads it with `read`.
+fn read_file_as(name: &str, data: &[u8], read: fn(&Path)) {
     let path = scratch().join(name);
     if std::fs::write(&path, data).is_ok() {
-        read_log(&path);
+        read(&path);
     }
 }
 
@@ -99,7 +100,7 @@ fn inspect_only(path: &Path) {
 /// The MCAP reader: records, chunks (zstd, lz4), indexes, summary, CRCs; then decoding.
 pub fn mcap(data: &[u8]) {
     init();
-    read_file_as("in.mcap", data);
+    read_file_as("in.mcap", data, read_log);
 }
 
 /// The ROS 1 bag reader (`rosbag`): bag header, chunks (bz2, lz4), connections, index, the
@@ -107,19 +108,13 @@ pub fn mcap(data: &[u8]) {
 /// read goes through the same reader.
 pub fn ros1_bag(data: &[u8]) {
     init();
-    let path = scratch().join("in.bag");
-    if std::fs::write(&path, data).is_ok() {
-        inspect_only(&path);
-    }
+    read_file_as("in.bag", data, inspect_only);
 }
 
 /// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
 pub fn db3(data: &[u8]) {
     init();
-    let path = scratch().join("in.db3");
-    if std::fs::write(&path, data).is_ok() {
-        inspect_only(&path);
-    }
+    read_file_as("in.db3", data, inspect_only);
 }
 
 /// A rosbag2 `metadata.yaml` in front of a small valid `.db3` (`bag_0.db3`) of one topic.

@@ -6,7 +6,6 @@ use crate::ros2_source::{Ros2Source, SQLITE_MAGIC};
 use crate::source::{ChannelInfo, LogFormat, ReadContext, Selection, Sink, Source};
 use crate::IngestError;
 use alc_core::Diagnostics;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// An opened log of any supported format.
@@ -36,13 +35,7 @@ impl Log {
         let mut file = std::fs::File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let size_bytes = file.metadata().map_err(|e| IngestError::io(path, e))?.len();
         let mut head = [0u8; 16];
-        let mut n = 0;
-        while n < head.len() {
-            match file.read(&mut head[n..]).map_err(|e| IngestError::io(path, e))? {
-                0 => break,
-                k => n += k,
-            }
-        }
+        let n = crate::source::read_up_to(&mut file, &mut head).map_err(|e| IngestError::io(path, e))?;
         let head = &head[..n];
         if head.is_empty() {
             return Err(IngestError::Empty { path: path.to_owned() });

@@ -7,8 +7,8 @@
 //! never the rest of the file.
 
 use crate::source::{
-    ChannelInfo, CrcStatus, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source,
-    SourceEvent,
+    read_up_to, ChannelInfo, Refusal, CrcStatus, MetadataRecord, RawMessage, ReadContext, Selection, Sink,
+    Source, SourceEvent,
 };
 use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
@@ -186,16 +186,6 @@ fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, McapError> {
     mcap::parse_record(opcode, body)
 }
 
-fn read_up_to(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut n = 0;
-    while n < buf.len() {
-        match file.read(&mut buf[n..])? {
-            0 => break,
-            k => n += k,
-        }
-    }
-    Ok(n)
-}
 
 /// Reads one record (opcode, body) at `offset`; `length` is the whole record's length when
 /// known (indexes store it).
@@ -696,15 +686,15 @@ fn decompress_prefix(header: &ChunkHeader, data: &[u8]) -> Vec<u8> {
 }
 
 /// Decompresses a chunk's records, checking the claimed size against the limits before
-/// allocating (`Err(Ok(why))` is a limit, `Err(Err(why))` damage).
-fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, Result<String, String>> {
+/// allocating.
+fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, Refusal> {
     let size = header.uncompressed_size;
     let limits = alc_core::limits::get();
     if !header.compression.is_empty() {
-        limits.check_decompression(compressed.len() as u64, size, limits.max_decompressed_bytes, "max_decompressed_bytes").map_err(Ok)?;
+        limits.check_decompression(compressed.len() as u64, size, limits.max_decompressed_bytes, "max_decompressed_bytes").map_err(Refusal::Limit)?;
     }
-    let size = usize::try_from(size).map_err(|_| Err(format!("claims {size} uncompressed bytes")))?;
-    let out = decompress_checked(header, compressed, size).map_err(Err)?;
+    let size = usize::try_from(size).map_err(|_| Refusal::Damage(format!("claims {size} uncompressed bytes")))?;
+    let out = decompress_checked(header, compressed, size).map_err(Refusal::Damage)?;
     Ok(out)
 }
 
@@ -735,8 +725,8 @@ fn decompress_checked<'a>(header: &ChunkHeader, compressed: &'a [u8], size: usiz
 fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl FnMut(Record<'_>) -> ControlFlow<()>) -> ChunkOutcome {
     let records = match decompress_chunk(header, compressed) {
         Ok(r) => r,
-        Err(Ok(limit)) => return ChunkOutcome::OverLimit(limit),
-        Err(Err(e)) => return ChunkOutcome::Failed(e),
+        Err(Refusal::Limit(why)) => return ChunkOutcome::OverLimit(why),
+        Err(Refusal::Damage(why)) => return ChunkOutcome::Failed(why),
     };
     let crc = match header.uncompressed_crc {
         0 => None,

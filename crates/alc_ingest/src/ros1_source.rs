@@ -6,7 +6,7 @@
 //! interrupted, file truncated) is read sequentially from a repaired temporary copy until the
 //! damage. The bag format has no checksums.
 
-use crate::source::{ChannelInfo, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
+use crate::source::{ChannelInfo, Refusal, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
 use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
@@ -186,34 +186,50 @@ fn read_bag_header(file: &mut File) -> Result<BagHeader, ReadError> {
         Err(_) => HEADER_AREA,
     };
     let records_start = (MAGIC.len() + 4 + len + 4) as u64 + padding;
-    let mut fields = BTreeMap::new();
-    let mut pos = 0usize;
-    while pos + 4 <= buf.len() {
-        let flen = u32::from_le_bytes(buf[pos..pos + 4].try_into().expect("4 bytes")) as usize;
-        let field_start = pos + 4;
-        let Some(field) = buf.get(field_start..field_start + flen) else {
-            return Err("bag header field runs past the record".into());
-        };
-        if let Some(eq) = field.iter().position(|&b| b == b'=') {
-            fields.insert(String::from_utf8_lossy(&field[..eq]).into_owned(), (field_start + eq + 1, field[eq + 1..].to_vec()));
-        }
-        pos = field_start + flen;
+    let (fields, whole) = header_fields(&buf);
+    if !whole {
+        return Err("bag header field runs past the record".into());
     }
-    if fields.get("op").map(|(_, v)| v.as_slice()) != Some(&[0x03]) {
+    // The last field of a name counts.
+    let field = |name: &[u8]| fields.iter().rev().find(|f| f.name == name);
+    if field(b"op").map(|f| f.value) != Some(&[0x03]) {
         return Err("first record is not a bag header".into());
     }
-    let (at, index_pos) = fields.get("index_pos").filter(|(_, v)| v.len() == 8).ok_or(ReadError::from("bag header has no index_pos"))?;
-    let chunk_count = fields
-        .get("chunk_count")
-        .filter(|(_, v)| v.len() == 4)
-        .map(|(_, v)| u32::from_le_bytes(v[..4].try_into().expect("4 bytes")))
+    let index_pos = field(b"index_pos").filter(|f| f.value.len() == 8).ok_or(ReadError::from("bag header has no index_pos"))?;
+    let chunk_count = field(b"chunk_count")
+        .filter(|f| f.value.len() == 4)
+        .map(|f| u32::from_le_bytes(f.value.try_into().expect("4 bytes")))
         .ok_or(ReadError::from("bag header has no chunk_count"))?;
     Ok(BagHeader {
-        index_pos: u64::from_le_bytes(index_pos[..8].try_into().expect("8 bytes")),
+        index_pos: u64::from_le_bytes(index_pos.value.try_into().expect("8 bytes")),
         chunk_count,
-        index_pos_at: (MAGIC.len() + 4 + at) as u64,
+        index_pos_at: (MAGIC.len() + 4 + index_pos.at) as u64,
         records_start,
     })
+}
+
+/// One `name=value` field of a ROS 1 record header, with the offset of its value in the header.
+struct Field<'h> {
+    name: &'h [u8],
+    at: usize,
+    value: &'h [u8],
+}
+
+/// The fields of a record header in order (each a 4-byte length, then `name=value`; a field
+/// without `=` is skipped), and whether the whole header parsed (`false`: a field runs past it,
+/// the fields before it are returned).
+fn header_fields(header: &[u8]) -> (Vec<Field<'_>>, bool) {
+    let mut fields = Vec::new();
+    let mut pos = 0usize;
+    while let Some(len) = header.get(pos..pos + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize) {
+        let start = pos + 4;
+        let Some(field) = header.get(start..start.saturating_add(len)) else { return (fields, false) };
+        if let Some(eq) = field.iter().position(|&b| b == b'=') {
+            fields.push(Field { name: &field[..eq], at: start + eq + 1, value: &field[eq + 1..] });
+        }
+        pos = start + len;
+    }
+    (fields, true)
 }
 
 /// Copies the bag with `index_pos` pointing at its end, so the chunk section can be scanned.
@@ -298,47 +314,41 @@ struct RecordHead {
 }
 
 /// Reads the header of the record at `pos` (no data), checking its lengths against the file
-/// and `limits.max_record_bytes`. `Err(Ok)` is a limit, `Err(Err)` damage.
-fn record_head(file: &mut File, file_size: u64, pos: u64) -> Result<RecordHead, Result<String, String>> {
+/// and `limits.max_record_bytes`.
+fn record_head(file: &mut File, file_size: u64, pos: u64) -> Result<RecordHead, Refusal> {
     let max = alc_core::limits::get().max_record_bytes;
-    let u32_at = |file: &mut File, at: u64| -> Result<u32, Result<String, String>> {
+    let u32_at = |file: &mut File, at: u64| -> Result<u32, Refusal> {
         let mut b = [0u8; 4];
-        file.seek(SeekFrom::Start(at)).and_then(|_| file.read_exact(&mut b)).map_err(|_| Err(format!("the file ends inside the record at offset {pos}")))?;
+        file.seek(SeekFrom::Start(at)).and_then(|_| file.read_exact(&mut b)).map_err(|_| Refusal::Damage(format!("the file ends inside the record at offset {pos}")))?;
         Ok(u32::from_le_bytes(b))
     };
     let header_len = u64::from(u32_at(file, pos)?);
     if header_len > max {
-        return Err(Ok(format!("the record at offset {pos} claims a {header_len}-byte header; limits.max_record_bytes allows {max}")));
+        return Err(Refusal::Limit(format!("the record at offset {pos} claims a {header_len}-byte header; limits.max_record_bytes allows {max}")));
     }
     if pos + 4 + header_len > file_size {
-        return Err(Err(format!("the record header at offset {pos} ({header_len} bytes) runs past the end of the file")));
+        return Err(Refusal::Damage(format!("the record header at offset {pos} ({header_len} bytes) runs past the end of the file")));
     }
     let mut header = vec![0u8; header_len as usize];
-    file.read_exact(&mut header).map_err(|_| Err(format!("the file ends inside the record at offset {pos}")))?;
+    file.read_exact(&mut header).map_err(|_| Refusal::Damage(format!("the file ends inside the record at offset {pos}")))?;
     let data_len = u64::from(u32_at(file, pos + 4 + header_len)?);
     if data_len > max {
-        return Err(Ok(format!("the record at offset {pos} claims {data_len} data bytes; limits.max_record_bytes allows {max}")));
+        return Err(Refusal::Limit(format!("the record at offset {pos} claims {data_len} data bytes; limits.max_record_bytes allows {max}")));
     }
     let data_at = pos + 8 + header_len;
     if data_at + data_len > file_size {
-        return Err(Err(format!("the record at offset {pos} ({data_len} data bytes) runs past the end of the file")));
+        return Err(Refusal::Damage(format!("the record at offset {pos} ({data_len} data bytes) runs past the end of the file")));
     }
     let (mut op, mut compression, mut size) = (None, Vec::new(), None);
-    let mut at = 0usize;
-    while let Some(len) = header.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize) {
-        let Some(field) = header.get(at + 4..at + 4 + len) else { break };
-        if let Some(eq) = field.iter().position(|&b| b == b'=') {
-            let (name, value) = (&field[..eq], &field[eq + 1..]);
-            match name {
-                b"op" => op = value.first().copied(),
-                b"compression" => compression = value.to_vec(),
-                b"size" if value.len() == 4 => size = Some(u32::from_le_bytes(value.try_into().expect("4 bytes"))),
-                _ => {}
-            }
+    for f in header_fields(&header).0 {
+        match f.name {
+            b"op" => op = f.value.first().copied(),
+            b"compression" => compression = f.value.to_vec(),
+            b"size" if f.value.len() == 4 => size = Some(u32::from_le_bytes(f.value.try_into().expect("4 bytes"))),
+            _ => {}
         }
-        at += 4 + len;
     }
-    let op = op.ok_or_else(|| Err(format!("the record at offset {pos} has no op field")))?;
+    let op = op.ok_or_else(|| Refusal::Damage(format!("the record at offset {pos} has no op field")))?;
     Ok(RecordHead { op, compression, size, data_len, data_at, next: data_at + data_len })
 }
 
@@ -381,10 +391,7 @@ impl BagRead<'_> {
     /// Whether the chunk at `pos` may be handed to the bag reader: `Err` with the diagnostic
     /// when its header claims more than the limits allow, or is damaged.
     fn admit_chunk(&mut self, pos: u64) -> Result<(), (DiagnosticKind, String)> {
-        let head = record_head(self.file, self.file_size, pos).map_err(|e| match e {
-            Ok(limit) => (DiagnosticKind::LimitExceeded, limit),
-            Err(damage) => (DiagnosticKind::Corrupt, damage),
-        })?;
+        let head = record_head(self.file, self.file_size, pos).map_err(Refusal::diagnostic)?;
         if head.op != OP_CHUNK {
             return Ok(()); // the bag reader reports what it is
         }
@@ -450,11 +457,11 @@ impl BagRead<'_> {
         while pos < self.file_size {
             let head = match record_head(self.file, self.file_size, pos) {
                 Ok(h) => h,
-                Err(Ok(limit)) => {
+                Err(Refusal::Limit(limit)) => {
                     self.diags.push(DiagnosticKind::LimitExceeded, None, None, format!("{limit}; the records after it are not read"));
                     return;
                 }
-                Err(Err(damage)) => {
+                Err(Refusal::Damage(damage)) => {
                     self.diags.push(DiagnosticKind::Truncated, None, None, format!("chunk section ends in a damaged record ({damage}); everything before was read"));
                     return;
                 }

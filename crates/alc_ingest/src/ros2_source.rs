@@ -208,13 +208,7 @@ fn check_sqlite_header(path: &Path) -> Result<(), ReadError> {
     let limits = alc_core::limits::get();
     let mut head = [0u8; 100];
     let mut file = std::fs::File::open(path).map_err(ReadError::io("cannot open the SQLite storage"))?;
-    let mut n = 0;
-    while n < head.len() {
-        match file.read(&mut head[n..]).map_err(ReadError::io("cannot read the SQLite header"))? {
-            0 => break,
-            k => n += k,
-        }
-    }
+    let n = crate::source::read_up_to(&mut file, &mut head).map_err(ReadError::io("cannot read the SQLite header"))?;
     if n == head.len() {
         let pages = u64::from(u32::from_be_bytes(head[28..32].try_into().expect("4 bytes")));
         if pages > limits.max_sqlite_pages {

@@ -1,7 +1,7 @@
 //! What every container reader produces: channels, raw messages, integrity facts.
 
 use crate::IngestError;
-use alc_core::{Diagnostics, TimeNs};
+use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
@@ -158,4 +158,33 @@ pub(crate) trait Source: Send {
         diags: &mut Diagnostics,
         sink: &mut Sink<'_>,
     ) -> Result<(), IngestError>;
+}
+
+/// Reads until `buf` is full or the input ends; the bytes read.
+pub(crate) fn read_up_to(r: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
+
+/// Why part of a log is not read: a claim over a resource limit, or damage.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum Refusal {
+    Limit(String),
+    Damage(String),
+}
+
+impl Refusal {
+    /// The diagnostic kind it is reported as, and its text.
+    pub(crate) fn diagnostic(self) -> (DiagnosticKind, String) {
+        match self {
+            Refusal::Limit(why) => (DiagnosticKind::LimitExceeded, why),
+            Refusal::Damage(why) => (DiagnosticKind::Corrupt, why),
+        }
+    }
 }

@@ -12,7 +12,6 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -490,23 +489,14 @@ pub fn error_case(log: &Path, error: String) -> AuditCase {
 pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &AuditOptions, on_case: &(dyn Fn(&AuditCase) + Sync)) -> Result<AuditSummary, ReportError> {
     std::fs::create_dir_all(out).map_err(|e| ReportError::io(out, e))?;
     let names = folder_names(logs);
-    let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<AuditCase>>> = Mutex::new(vec![None; logs.len()]);
-    let jobs = opts.jobs.clamp(1, logs.len().max(1));
-    std::thread::scope(|s| {
-        for _ in 0..jobs {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                if i >= logs.len() {
-                    break;
-                }
-                let case = audit_case(&logs[i], &names[i], out, opts, &mut |_| {});
-                on_case(&case);
-                if let Ok(mut r) = results.lock() {
-                    r[i] = Some(case);
-                }
-            });
+    alc_core::par::pull(opts.jobs, logs.len(), |i| {
+        let case = audit_case(&logs[i], &names[i], out, opts, &mut |_| {});
+        on_case(&case);
+        if let Ok(mut r) = results.lock() {
+            r[i] = Some(case);
         }
+        std::ops::ControlFlow::Continue(())
     });
     let cases: Vec<AuditCase> = results.into_inner().unwrap_or_default().into_iter().zip(logs).map(|(c, log)| c.unwrap_or_else(|| error_case(log, "the worker analysing it stopped unexpectedly".into()))).collect();
     Ok(summarise(cases, skipped, opts))
@@ -847,10 +837,9 @@ pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
 pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let mut files = Vec::new();
     let pq = out.join("summary.parquet");
-    let pq_tmp = out.join(format!(".summary.parquet.partial-{}", std::process::id()));
     let mut df = summary_dataframe(s)?;
-    crate::table::write_parquet(&mut df, &pq_tmp, vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))])?;
-    std::fs::rename(&pq_tmp, &pq).map_err(|e| ReportError::io(&pq, e))?;
+    let meta = vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))];
+    crate::staging::write_atomic_with(&pq, |tmp| crate::table::write_parquet(&mut df, tmp, meta))?;
     files.push(pq);
     // The fleet figure, embedded in summary.md.
     let fleet = crate::plots::fleet(s)?;

@@ -176,14 +176,19 @@ fn sync_dir(dir: &Path) {
 
 /// Writes `bytes` to `path` atomically (a temporary file beside it, synced, then renamed).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    write_atomic_with(path, |tmp| std::fs::write(tmp, bytes).map_err(|e| ReportError::io(path, e)))
+}
+
+/// Writes `path` atomically through `write`, which writes the temporary file beside it; the
+/// file is synced and renamed into place, or removed when anything fails.
+pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<(), ReportError>) -> Result<(), ReportError> {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
-    let result = std::fs::write(&tmp, bytes).and_then(|()| std::fs::File::open(&tmp)?.sync_all()).and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
+    let result = write(&tmp).and_then(|()| std::fs::File::open(&tmp).and_then(|f| f.sync_all()).and_then(|()| std::fs::rename(&tmp, path)).map_err(|e| ReportError::io(path, e)));
+    if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
-        return Err(ReportError::io(path, e));
     }
-    Ok(())
+    result
 }
 
 #[cfg(test)]
