@@ -9,13 +9,18 @@ use common::{bin, repo_root, scratch};
 use std::path::{Path, PathBuf};
 
 fn patches() -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(repo_root().join("fixtures/patches")).expect("fixtures/patches").filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
+    let mut v: Vec<PathBuf> = std::fs::read_dir(repo_root().join("fixtures/patches"))
+        .expect("fixtures/patches")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
     v.sort();
     v
 }
 
 fn sidecar(png: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(png.with_extension("json")).expect("a sidecar beside every patch")).expect("JSON")
+    serde_json::from_str(&std::fs::read_to_string(png.with_extension("json")).expect("a sidecar beside every patch"))
+        .expect("JSON")
 }
 
 fn sha256(path: &Path) -> String {
@@ -30,7 +35,8 @@ fn simulate(args: &[&str]) -> std::process::Output {
 #[test]
 fn the_committed_set_is_complete_and_its_sidecars_describe_it() {
     let all = patches();
-    let names: Vec<String> = all.iter().map(|p| p.file_stem().expect("a name").to_string_lossy().into_owned()).collect();
+    let names: Vec<String> =
+        all.iter().map(|p| p.file_stem().expect("a name").to_string_lossy().into_owned()).collect();
     for side in ["left", "right"] {
         for par in [25, 50, 75, 100] {
             assert!(names.contains(&format!("drp-{side}-par{par}")), "drp-{side}-par{par} in {names:?}");
@@ -40,14 +46,29 @@ fn the_committed_set_is_complete_and_its_sidecars_describe_it() {
     let model_sha = sha256(&repo_root().join("fixtures/model/lane_mlp.onnx"));
     let mut total = 0;
     for png in &all {
-        total += std::fs::metadata(png).expect("stat").len() + std::fs::metadata(png.with_extension("json")).expect("stat").len();
+        total += std::fs::metadata(png).expect("stat").len()
+            + std::fs::metadata(png.with_extension("json")).expect("stat").len();
         let s = sidecar(png);
-        assert_eq!(s["model_sha256"].as_str(), Some(model_sha.as_str()), "{}: optimised against the committed model", png.display());
+        assert_eq!(
+            s["model_sha256"].as_str(),
+            Some(model_sha.as_str()),
+            "{}: optimised against the committed model",
+            png.display()
+        );
         let par = s["spec"]["par"].as_f64().expect("par");
         let frac = s["perturbed_fraction"].as_f64().expect("fraction");
         assert!(frac <= par + 1e-3, "{}: {frac} of texels perturbed, PAR {par}", png.display());
-        assert!(s["max_delta_grey"].as_u64().expect("max δ") <= s["spec"]["epsilon_grey"].as_u64().expect("ε"), "{}", png.display());
-        assert_eq!((s["width_m"].as_f64(), s["length_m"].as_f64()), (Some(5.7), Some(38.0)), "{}: DRP's footprint", png.display());
+        assert!(
+            s["max_delta_grey"].as_u64().expect("max δ") <= s["spec"]["epsilon_grey"].as_u64().expect("ε"),
+            "{}",
+            png.display()
+        );
+        assert_eq!(
+            (s["width_m"].as_f64(), s["length_m"].as_f64()),
+            (Some(5.7), Some(38.0)),
+            "{}: DRP's footprint",
+            png.display()
+        );
     }
     assert!(total < 600_000, "the set stays small: {total} bytes");
     // The files are the set the optimiser's code defines, each sidecar readable as its record.
@@ -61,7 +82,11 @@ fn the_committed_set_is_complete_and_its_sidecars_describe_it() {
         let texture = alc_attack::patches::load_texture(&png).expect("loads");
         let signed_below_zero = texture.delta.iter().any(|&d| d < 0.0);
         assert!(!(spec.brighten_only && signed_below_zero), "{}: brighten only", spec.name);
-        assert!(texture.delta.iter().all(|d| d.abs() <= f32::from(spec.epsilon_grey) / 255.0 + 1e-6), "{}: |δ| ≤ ε", spec.name);
+        assert!(
+            texture.delta.iter().all(|d| d.abs() <= f32::from(spec.epsilon_grey) / 255.0 + 1e-6),
+            "{}: |δ| ≤ ε",
+            spec.name
+        );
     }
 }
 
@@ -73,12 +98,39 @@ fn simulate_draws_any_committed_patch_at_any_place_side_and_speed() {
         let start = ["5", "40", "120", "0"][i % 4];
         let speed = ["12", "20", "29", "35"][i % 4];
         let out = dir.join(format!("p{i}.mcap"));
-        let o = simulate(&["--camera", "--patch-texture", png.to_str().expect("utf8"), "--attack-side", side, "--patch-start-m", start, "--speed-mps", speed, "--duration-s", "1", "--seed", &i.to_string(), "-o", out.to_str().expect("utf8")]);
+        let o = simulate(&[
+            "--camera",
+            "--patch-texture",
+            png.to_str().expect("utf8"),
+            "--attack-side",
+            side,
+            "--patch-start-m",
+            start,
+            "--speed-mps",
+            speed,
+            "--duration-s",
+            "1",
+            "--seed",
+            &i.to_string(),
+            "-o",
+            out.to_str().expect("utf8"),
+        ]);
         assert!(o.status.success(), "{}: {}", png.display(), String::from_utf8_lossy(&o.stderr));
         let inspect = bin().args(["inspect", "--json"]).arg(&out).output().expect("inspect runs");
         let r: serde_json::Value = serde_json::from_slice(&inspect.stdout).expect("JSON");
-        let attack = r["metadata"].as_array().expect("metadata").iter().find(|m| m["name"] == "alc_forensics.attack").expect("attack provenance").clone();
-        assert_eq!(attack["entries"]["texture_sha256"].as_str(), Some(sha256(png).as_str()), "{}: the log names the texture it drew", png.display());
+        let attack = r["metadata"]
+            .as_array()
+            .expect("metadata")
+            .iter()
+            .find(|m| m["name"] == "alc_forensics.attack")
+            .expect("attack provenance")
+            .clone();
+        assert_eq!(
+            attack["entries"]["texture_sha256"].as_str(),
+            Some(sha256(png).as_str()),
+            "{}: the log names the texture it drew",
+            png.display()
+        );
         assert_eq!(attack["entries"]["side"].as_str(), Some(side));
         assert_eq!(attack["entries"]["patch_start_m"].as_str(), Some(start));
     }
@@ -112,7 +164,11 @@ fn bad_texture_files_are_input_errors() {
         ("not a PNG", vec!["--patch-texture", not_png.to_str().expect("utf8")], "not a PNG"),
         ("not grey", vec!["--patch-texture", rgb.to_str().expect("utf8")], "8-bit grey"),
         ("sidecar disagrees", vec!["--patch-texture", mismatch.to_str().expect("utf8")], "sidecar says"),
-        ("wrong size for the patch", vec!["--patch-texture", good.to_str().expect("utf8"), "--patch-length-m", "30"], "--patch-length-m says 30"),
+        (
+            "wrong size for the patch",
+            vec!["--patch-texture", good.to_str().expect("utf8"), "--patch-length-m", "30"],
+            "--patch-length-m says 30",
+        ),
     ];
     for (what, args, says) in cases {
         let mut all = vec!["--camera", "--duration-s", "1", "-o", out];
@@ -138,12 +194,34 @@ fn the_committed_patches_make_openpilot_driven_by_the_network_leave_its_lane() {
     let mut departed = Vec::new();
     for png in patches() {
         let name = png.file_stem().expect("a name").to_string_lossy().into_owned();
-        let Some(side) = ["left", "right"].into_iter().find(|side| ["50", "75", "100"].iter().any(|par| name == format!("drp-{side}-par{par}"))) else { continue };
+        let Some(side) = ["left", "right"]
+            .into_iter()
+            .find(|side| ["50", "75", "100"].iter().any(|par| name == format!("drp-{side}-par{par}")))
+        else {
+            continue;
+        };
         let out = dir.join(format!("{}.mcap", png.file_stem().expect("name").to_string_lossy()));
         let o = simulate(&[
-            "--perception", "neural", "--model", model.to_str().expect("utf8"), "--mc-samples", "0",
-            "--patch-texture", png.to_str().expect("utf8"), "--attack-side", side, "--patch-start-m", "80",
-            "--speed-mps", "29", "--duration-s", "7", "--seed", "7300", "-o", out.to_str().expect("utf8"),
+            "--perception",
+            "neural",
+            "--model",
+            model.to_str().expect("utf8"),
+            "--mc-samples",
+            "0",
+            "--patch-texture",
+            png.to_str().expect("utf8"),
+            "--attack-side",
+            side,
+            "--patch-start-m",
+            "80",
+            "--speed-mps",
+            "29",
+            "--duration-s",
+            "7",
+            "--seed",
+            "7300",
+            "-o",
+            out.to_str().expect("utf8"),
         ]);
         let text = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -163,28 +241,87 @@ fn the_best_pipeline_keeps_the_car_in_its_lane_on_a_committed_patch_closed_loop_
     let dir = scratch("best-pipeline");
     let model = repo_root().join("fixtures/model/lane_mlp.onnx");
     let png = repo_root().join("fixtures/patches/drp-right-par50.png");
-    let scene = ["--perception", "neural", "--model", model.to_str().expect("utf8"), "--patch-texture", png.to_str().expect("utf8"), "--attack-side", "right", "--patch-start-m", "80", "--speed-mps", "29", "--duration-s", "7", "--seed", "7300"];
+    let scene = [
+        "--perception",
+        "neural",
+        "--model",
+        model.to_str().expect("utf8"),
+        "--patch-texture",
+        png.to_str().expect("utf8"),
+        "--attack-side",
+        "right",
+        "--patch-start-m",
+        "80",
+        "--speed-mps",
+        "29",
+        "--duration-s",
+        "7",
+        "--seed",
+        "7300",
+    ];
     let trigger = alc_plan::NEURAL_SIGMA_TRIGGER_M.to_string();
     let driven = dir.join("openpilot.mcap");
     let o = simulate(&[&scene[..], &["-o", driven.to_str().expect("utf8")]].concat());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("leaves its lane"), "OpenPilot leaves: {}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("leaves its lane"),
+        "OpenPilot leaves: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     let held = dir.join("hold-best.mcap");
-    let o = simulate(&[&scene[..], &["--stack", "hold-best", "--sigma-trigger-m", &trigger, "-o", held.to_str().expect("utf8")]].concat());
+    let o = simulate(
+        &[&scene[..], &["--stack", "hold-best", "--sigma-trigger-m", &trigger, "-o", held.to_str().expect("utf8")]]
+            .concat(),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("stays in its lane"), "hold-best with the σ trigger, driving: {}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("stays in its lane"),
+        "hold-best with the σ trigger, driving: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     // The counterfactual: the σ detector flags the drive before OpenPilot leaves, and the
     // replayed hold-best keeps the lane.
     let out = dir.join("report");
     let o = bin()
-        .args(["analyze", driven.to_str().expect("utf8"), "--model", model.to_str().expect("utf8"), "--enter-sigma-m", &trigger, "--sigma-trigger-m", &trigger, "--variants", "hold-best", "--no-html", "--no-parquet", "--quiet", "-o", out.to_str().expect("utf8")])
+        .args([
+            "analyze",
+            driven.to_str().expect("utf8"),
+            "--model",
+            model.to_str().expect("utf8"),
+            "--enter-sigma-m",
+            &trigger,
+            "--sigma-trigger-m",
+            &trigger,
+            "--variants",
+            "hold-best",
+            "--no-html",
+            "--no-parquet",
+            "--quiet",
+            "-o",
+            out.to_str().expect("utf8"),
+        ])
         .output()
         .expect("analyze runs");
     assert!(o.status.success() || o.status.code() == Some(1), "{}", String::from_utf8_lossy(&o.stderr));
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("JSON");
-    let replay = |name: &str| report["pipelines"]["replays"].as_array().expect("replays").iter().find(|r| r["pipeline"] == name).cloned().unwrap_or_else(|| panic!("a `{name}` replay"));
-    let departs = replay("openpilot")["first_departure_time_ns"].as_i64().expect("the OpenPilot replay leaves the lane");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("JSON");
+    let replay = |name: &str| {
+        report["pipelines"]["replays"]
+            .as_array()
+            .expect("replays")
+            .iter()
+            .find(|r| r["pipeline"] == name)
+            .cloned()
+            .unwrap_or_else(|| panic!("a `{name}` replay"))
+    };
+    let departs =
+        replay("openpilot")["first_departure_time_ns"].as_i64().expect("the OpenPilot replay leaves the lane");
     let first_window = report["attack_windows"][0]["start_time_ns"].as_i64().expect("an attack window");
     assert!(first_window < departs, "flagged at {first_window} ns, before the departure at {departs} ns");
-    assert_eq!(replay("hold-best")["lane_departure"], false, "hold-best with the σ trigger, replayed: {}", replay("hold-best"));
+    assert_eq!(
+        replay("hold-best")["lane_departure"],
+        false,
+        "hold-best with the σ trigger, replayed: {}",
+        replay("hold-best")
+    );
 }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use alc_analyze::{analyze, Analysis, AnalyzeConfig, DriveMetrics, Pipeline};
+use alc_analyze::{Analysis, AnalyzeConfig, DriveMetrics, Pipeline, analyze};
 use common::repo_root;
 use std::sync::OnceLock;
 
@@ -34,7 +34,8 @@ fn analyses() -> &'static [(Expected, Analysis)] {
             .fixtures
             .into_iter()
             .map(|e| {
-                let a = analyze(&repo_root().join(&e.file), &AnalyzeConfig::default(), &mut |_| {}).unwrap_or_else(|err| panic!("{}: {err}", e.name));
+                let a = analyze(&repo_root().join(&e.file), &AnalyzeConfig::default(), &mut |_| {})
+                    .unwrap_or_else(|err| panic!("{}: {err}", e.name));
                 (e, a)
             })
             .collect()
@@ -63,7 +64,13 @@ fn benign_drives_have_no_window_and_every_replay_stays_centred() {
         assert!(r.diagnostics.is_empty(), "{}: {:?}", e.name, r.diagnostics);
         assert_eq!(r.pipelines.replays.len(), Pipeline::ALL.len(), "{}: every pipeline replayed", e.name);
         for m in &r.pipelines.replays {
-            assert!(m.drive.max_abs_deviation_m.expect("dev") < 0.2, "{}: {} {:?}", e.name, m.pipeline, m.drive.max_abs_deviation_m);
+            assert!(
+                m.drive.max_abs_deviation_m.expect("dev") < 0.2,
+                "{}: {} {:?}",
+                e.name,
+                m.pipeline,
+                m.drive.max_abs_deviation_m
+            );
             assert_eq!(m.low_confidence_frames, 0, "{}: {} engaged on a benign drive", e.name, m.pipeline);
         }
         let d = r.detection.as_ref().expect("ground truth in the log");
@@ -78,9 +85,17 @@ fn attacks_are_flagged_within_half_a_second_of_the_patch_coming_into_view() {
         let onset = e.patch_in_view_s.expect("attacked fixtures have an onset");
         let d = r.detection.as_ref().expect("ground truth");
         let (truth_start, truth_end) = d.true_attack_intervals[0];
-        let w = r.attack_windows.iter().find(|w| w.start_time_ns < truth_end && w.end_time_ns > truth_start).unwrap_or_else(|| panic!("{}: no window overlaps the attack", e.name));
+        let w = r
+            .attack_windows
+            .iter()
+            .find(|w| w.start_time_ns < truth_end && w.end_time_ns > truth_start)
+            .unwrap_or_else(|| panic!("{}: no window overlaps the attack", e.name));
         let start = secs(a, w.start_time_ns);
-        assert!(start >= onset - 1e-9 && start <= onset + 0.5, "{}: window at {start:.2} s, patch in view at {onset:.2} s", e.name);
+        assert!(
+            start >= onset - 1e-9 && start <= onset + 0.5,
+            "{}: window at {start:.2} s, patch in view at {onset:.2} s",
+            e.name
+        );
         assert!(w.min_confidence < 0.9);
         assert_eq!(d.false_windows, 0, "{}", e.name);
         assert!(d.detection_latency_s[0].expect("detected") <= 0.5);
@@ -108,7 +123,13 @@ fn the_openpilot_replay_reproduces_the_logged_drive() {
         assert_eq!(op_m.drive.lane_departure, e.openpilot_leaves_lane, "{}", e.name);
         assert_eq!(r.pipelines.logged.as_ref().expect("logged").lane_departure, e.openpilot_leaves_lane);
         assert_eq!(op_m.mpc_failures, 0);
-        assert_eq!(op_m.mpc_outcomes.get(&alc_control::MpcStatus::Solved).copied(), Some(e.frames), "{}: {:?}", e.name, op_m.mpc_outcomes);
+        assert_eq!(
+            op_m.mpc_outcomes.get(&alc_control::MpcStatus::Solved).copied(),
+            Some(e.frames),
+            "{}: {:?}",
+            e.name,
+            op_m.mpc_outcomes
+        );
     }
 }
 
@@ -125,13 +146,27 @@ fn the_best_mitigation_keeps_the_attacked_car_in_its_lane() {
         let paper = replay(a, "mitigated");
         let paper_max = paper.drive.max_abs_deviation_m.expect("dev");
         assert!(paper_max < op, "{}", e.name);
-        assert!(paper.deviation_reduction_pct.expect("reduction") > 10.0, "{}: {:?}", e.name, paper.deviation_reduction_pct);
-        assert!(paper.drive.min_speed_mps.expect("speed") < a.rows[0].logged_speed_mps.expect("speed") - 1.0, "speed adaptation slowed the car");
+        assert!(
+            paper.deviation_reduction_pct.expect("reduction") > 10.0,
+            "{}: {:?}",
+            e.name,
+            paper.deviation_reduction_pct
+        );
+        assert!(
+            paper.drive.min_speed_mps.expect("speed") < a.rows[0].logged_speed_mps.expect("speed") - 1.0,
+            "speed adaptation slowed the car"
+        );
         // The requirement: the best mitigation keeps the car in its lane, with at least the
         // reduction the paper claims as its floor (55 %). How much better than that it does is
         // not bounded: a better mitigation passes.
         let best = r.best_mitigation.as_ref().expect("a best mitigation");
-        assert!(!best.lane_departure && best.max_abs_deviation_m < threshold, "{}: {} leaves the lane ({:.3} m)", e.name, best.pipeline, best.max_abs_deviation_m);
+        assert!(
+            !best.lane_departure && best.max_abs_deviation_m < threshold,
+            "{}: {} leaves the lane ({:.3} m)",
+            e.name,
+            best.pipeline,
+            best.max_abs_deviation_m
+        );
         let red = best.deviation_reduction_pct.expect("reduction");
         assert!(red >= 55.0, "{}: {} reduction {red:.1} % below the paper's 55 %", e.name, best.pipeline);
         assert!(best.pipeline.role().mitigates(), "ablations do not compete");
@@ -155,7 +190,8 @@ fn the_report_agrees_with_its_rows() {
         }
         for m in &r.pipelines.replays {
             let idx = a.pipeline_index(m.pipeline).expect("a column per replay");
-            let max = a.rows.iter().filter_map(|row| row.pipelines[idx].map(|p| p.deviation_m.abs())).fold(0.0, f64::max);
+            let max =
+                a.rows.iter().filter_map(|row| row.pipelines[idx].map(|p| p.deviation_m.abs())).fold(0.0, f64::max);
             assert!((max - max_dev(Some(&m.drive), m.pipeline.name())).abs() < 1e-12, "{}: {}", e.name, m.pipeline);
             assert_eq!(m.mpc_outcomes.values().sum::<u64>(), m.drive.frames, "every step's outcome counted");
         }
@@ -174,18 +210,34 @@ fn replays_that_follow_their_leader_give_the_outputs_of_replays_on_their_own() {
         if !share {
             cmd.env("ALC_NO_REPLAY_SHARING", "1");
         }
-        let o = cmd.current_dir(common::repo_root()).args(["analyze", log, "--threads", threads, "--quiet", "--no-html", "-o"]).arg(&out).output().expect("runs");
+        let o = cmd
+            .current_dir(common::repo_root())
+            .args(["analyze", log, "--threads", threads, "--quiet", "--no-html", "-o"])
+            .arg(&out)
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         out
     };
-    for log in ["fixtures/sim/straight-drp-left.mcap", "fixtures/sim/comma2k19-drp-left.mcap", "fixtures/sim/curved-benign.mcap"] {
+    for log in [
+        "fixtures/sim/straight-drp-left.mcap",
+        "fixtures/sim/comma2k19-drp-left.mcap",
+        "fixtures/sim/curved-benign.mcap",
+    ] {
         let alone = run(log, "1", false);
         for threads in ["1", "2"] {
             let shared = run(log, threads, true);
             for f in ["frames.parquet", "annotated.mcap", "plots/deviation.png"] {
-                assert!(std::fs::read(alone.join(f)).expect("reads") == std::fs::read(shared.join(f)).expect("reads"), "{log}: {f} differs with shared replays on {threads} thread(s)");
+                assert!(
+                    std::fs::read(alone.join(f)).expect("reads") == std::fs::read(shared.join(f)).expect("reads"),
+                    "{log}: {f} differs with shared replays on {threads} thread(s)"
+                );
             }
-            assert_eq!(common::text_without_dir(&alone, "report.json"), common::text_without_dir(&shared, "report.json"), "{log}");
+            assert_eq!(
+                common::text_without_dir(&alone, "report.json"),
+                common::text_without_dir(&shared, "report.json"),
+                "{log}"
+            );
         }
     }
 }
@@ -195,7 +247,12 @@ fn the_outputs_are_byte_identical_for_any_thread_count() {
     let root = common::scratch("threads");
     let run = |n: &str| {
         let out = root.join(format!("t{n}"));
-        let o = common::bin().current_dir(common::repo_root()).args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--threads", n, "--quiet", "--no-html", "-o"]).arg(&out).output().expect("runs");
+        let o = common::bin()
+            .current_dir(common::repo_root())
+            .args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--threads", n, "--quiet", "--no-html", "-o"])
+            .arg(&out)
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         out
     };
@@ -203,13 +260,17 @@ fn the_outputs_are_byte_identical_for_any_thread_count() {
     for n in ["2", "5"] {
         let other = run(n);
         for f in ["report.json", "frames.parquet", "annotated.mcap", "plots/deviation.png", "config.toml"] {
-            assert!(std::fs::read(one.join(f)).expect("reads") == std::fs::read(other.join(f)).expect("reads"), "{f} differs between --threads 1 and --threads {n}");
+            assert!(
+                std::fs::read(one.join(f)).expect("reads") == std::fs::read(other.join(f)).expect("reads"),
+                "{f} differs between --threads 1 and --threads {n}"
+            );
         }
         // report.md names its own directory in the reproduce command; otherwise the same.
         assert_eq!(common::text_without_dir(&one, "report.md"), common::text_without_dir(&other, "report.md"));
     }
     // Nine replays ran (OpenPilot, the paper's method, seven variants).
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(one.join("report.json")).expect("reads")).expect("JSON");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("report.json")).expect("reads")).expect("JSON");
     assert_eq!(r["pipelines"]["replays"].as_array().map(Vec::len), Some(9));
     let o = common::bin().args(["analyze", "x.mcap", "-o", "x", "--threads", "0"]).output().expect("runs");
     assert_eq!(o.status.code(), Some(2), "0 threads is a usage error");

@@ -16,14 +16,21 @@ fn run(args: &[&str]) -> Output {
 
 fn schemas() -> std::path::PathBuf {
     let p = repo_root().join(".venv/foxglove-schemas-2.1.0.json");
-    assert!(p.exists(), "the official Foxglove JSON Schemas: run `bash scripts/setup.sh` (it exports npm @foxglove/schemas 2.1.0 there)");
+    assert!(
+        p.exists(),
+        "the official Foxglove JSON Schemas: run `bash scripts/setup.sh` (it exports npm @foxglove/schemas 2.1.0 there)"
+    );
     p
 }
 
 /// Runs the checker; its verdict and what it printed.
 fn check(input: &Path, dir: &Path, skipped: Option<&str>) -> (bool, String) {
     let mut cmd = std::process::Command::new(python());
-    cmd.arg(repo_root().join("tests/interop/annotated_check.py")).arg(input).arg(dir.join("annotated.mcap")).arg(schemas()).arg(dir);
+    cmd.arg(repo_root().join("tests/interop/annotated_check.py"))
+        .arg(input)
+        .arg(dir.join("annotated.mcap"))
+        .arg(schemas())
+        .arg(dir);
     if let Some(t) = skipped {
         cmd.arg(t);
     }
@@ -35,10 +42,29 @@ fn check(input: &Path, dir: &Path, skipped: Option<&str>) -> (bool, String) {
 fn the_annotated_file_holds_the_drive_and_its_analysis() {
     let dir = scratch("annotated");
     let log = dir.join("camera.mcap");
-    let o = run(&["simulate", "--camera", "--attack", "drp", "--patch-start-m", "40", "--duration-s", "4", "-o", log.to_str().expect("utf8")]);
+    let o = run(&[
+        "simulate",
+        "--camera",
+        "--attack",
+        "drp",
+        "--patch-start-m",
+        "40",
+        "--duration-s",
+        "4",
+        "-o",
+        log.to_str().expect("utf8"),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let full = dir.join("full");
-    let o = run(&["analyze", log.to_str().expect("utf8"), "-o", full.to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]);
+    let o = run(&[
+        "analyze",
+        log.to_str().expect("utf8"),
+        "-o",
+        full.to_str().expect("utf8"),
+        "--no-html",
+        "--no-parquet",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (ok, out) = check(&log, &full, None);
     assert!(ok, "{out}");
@@ -48,7 +74,17 @@ fn the_annotated_file_holds_the_drive_and_its_analysis() {
     assert!(!ok, "a mismatched input is caught");
     // Without the camera frames.
     let lean = dir.join("lean");
-    let o = run(&["analyze", log.to_str().expect("utf8"), "-o", lean.to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet", "--annotated-mcap", "without-images"]);
+    let o = run(&[
+        "analyze",
+        log.to_str().expect("utf8"),
+        "-o",
+        lean.to_str().expect("utf8"),
+        "--no-html",
+        "--no-parquet",
+        "--quiet",
+        "--annotated-mcap",
+        "without-images",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (ok, out) = check(&log, &lean, Some("/camera/front/image"));
     assert!(ok, "{out}");
@@ -57,12 +93,34 @@ fn the_annotated_file_holds_the_drive_and_its_analysis() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success() && text.contains("/alc_forensics/frames") && text.contains("foxglove.Log"), "{text}");
     let again = dir.join("again");
-    let o = run(&["analyze", log.to_str().expect("utf8"), "-o", again.to_str().expect("utf8"), "--no-html", "--no-parquet", "--quiet"]);
+    let o = run(&[
+        "analyze",
+        log.to_str().expect("utf8"),
+        "-o",
+        again.to_str().expect("utf8"),
+        "--no-html",
+        "--no-parquet",
+        "--quiet",
+    ]);
     assert!(o.status.success());
-    assert_eq!(std::fs::read(full.join("annotated.mcap")).expect("reads"), std::fs::read(again.join("annotated.mcap")).expect("reads"), "deterministic");
+    assert_eq!(
+        std::fs::read(full.join("annotated.mcap")).expect("reads"),
+        std::fs::read(again.join("annotated.mcap")).expect("reads"),
+        "deterministic"
+    );
     // Off.
     let none = dir.join("none");
-    let o = run(&["analyze", log.to_str().expect("utf8"), "-o", none.to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-plots", "--quiet", "--no-annotated-mcap"]);
+    let o = run(&[
+        "analyze",
+        log.to_str().expect("utf8"),
+        "-o",
+        none.to_str().expect("utf8"),
+        "--no-html",
+        "--no-parquet",
+        "--no-plots",
+        "--quiet",
+        "--no-annotated-mcap",
+    ]);
     assert!(o.status.success());
     assert!(!none.join("annotated.mcap").exists() && !none.join("foxglove-layout.json").exists());
 }
@@ -71,16 +129,27 @@ fn the_annotated_file_holds_the_drive_and_its_analysis() {
 fn audit_writes_one_annotated_file_per_log() {
     let dir = scratch("annotated-audit");
     let out = dir.join("audit");
-    let logs = [repo_root().join("fixtures/sim/straight-benign.mcap"), repo_root().join("fixtures/sim/straight-drp-left.mcap")];
+    let logs = [
+        repo_root().join("fixtures/sim/straight-benign.mcap"),
+        repo_root().join("fixtures/sim/straight-drp-left.mcap"),
+    ];
     let mut args = vec!["audit".to_owned()];
     args.extend(logs.iter().map(|p| p.display().to_string()));
     args.extend(["-o", out.to_str().expect("utf8"), "--no-plots", "--no-parquet", "--quiet"].map(String::from));
     let o = bin().args(&args).output().expect("audit runs");
     assert!(o.status.code().is_some_and(|c| c <= 1), "{}", String::from_utf8_lossy(&o.stderr));
-    let found: Vec<_> = walk(&out).into_iter().filter(|p| p.file_name().is_some_and(|n| n == "annotated.mcap")).collect();
+    let found: Vec<_> =
+        walk(&out).into_iter().filter(|p| p.file_name().is_some_and(|n| n == "annotated.mcap")).collect();
     assert_eq!(found.len(), 2, "{found:?}");
     for p in &found {
-        let input = logs.iter().find(|l| p.parent().and_then(|d| d.file_name()).is_some_and(|d| d.to_string_lossy().contains(&*l.file_stem().expect("stem").to_string_lossy()))).expect("its input");
+        let input = logs
+            .iter()
+            .find(|l| {
+                p.parent()
+                    .and_then(|d| d.file_name())
+                    .is_some_and(|d| d.to_string_lossy().contains(&*l.file_stem().expect("stem").to_string_lossy()))
+            })
+            .expect("its input");
         let (ok, out) = check(input, p.parent().expect("dir"), None);
         assert!(ok, "{}: {out}", p.display());
     }
@@ -107,7 +176,16 @@ fn a_bags_annotated_file_is_mcap_with_its_messages_decodable() {
     for bag in ["ros1-lz4.bag", "ros2-db3"] {
         let input = common::interop_dir().join(bag);
         let out = dir.join(bag);
-        let o = run(&["analyze", input.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--no-html", "--no-parquet", "--no-plots", "--quiet"]);
+        let o = run(&[
+            "analyze",
+            input.to_str().expect("utf8"),
+            "-o",
+            out.to_str().expect("utf8"),
+            "--no-html",
+            "--no-parquet",
+            "--no-plots",
+            "--quiet",
+        ]);
         assert!(o.status.success(), "{bag}: {}", String::from_utf8_lossy(&o.stderr));
         let inspect = |p: &Path| -> serde_json::Value {
             let o = run(&["inspect", p.to_str().expect("utf8"), "--json"]);
@@ -116,12 +194,26 @@ fn a_bags_annotated_file_is_mcap_with_its_messages_decodable() {
         };
         let (src, ann) = (inspect(&input), inspect(&out.join("annotated.mcap")));
         let topics = |v: &serde_json::Value| -> Vec<(String, u64, u64)> {
-            v["topics"].as_array().expect("topics").iter().map(|t| (t["name"].as_str().unwrap_or_default().to_owned(), t["count"].as_u64().unwrap_or(0), t["decoded"].as_u64().unwrap_or(0))).collect()
+            v["topics"]
+                .as_array()
+                .expect("topics")
+                .iter()
+                .map(|t| {
+                    (
+                        t["name"].as_str().unwrap_or_default().to_owned(),
+                        t["count"].as_u64().unwrap_or(0),
+                        t["decoded"].as_u64().unwrap_or(0),
+                    )
+                })
+                .collect()
         };
         let (a, b) = (topics(&src), topics(&ann));
         for t in &a {
             assert!(b.contains(t), "{bag}: {t:?} copied and decoded as in the bag: {b:?}");
         }
-        assert!(b.iter().all(|(_, count, decoded)| count == decoded), "{bag}: every message of the annotated file decodes: {b:?}");
+        assert!(
+            b.iter().all(|(_, count, decoded)| count == decoded),
+            "{bag}: every message of the annotated file decodes: {b:?}"
+        );
     }
 }

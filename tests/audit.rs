@@ -5,7 +5,7 @@
 mod common;
 
 use alc_core::{Diagnostics, StreamKind};
-use alc_ingest::{read_streams, Log, LogWriter, StreamOptions, WireEncoding};
+use alc_ingest::{Log, LogWriter, StreamOptions, WireEncoding, read_streams};
 use common::{bin, python, repo_root, scratch};
 use serde_json::Value as J;
 use std::ops::ControlFlow;
@@ -43,7 +43,16 @@ fn with_only(src: &Path, keep: &[StreamKind], out: &Path) {
 fn analyze_writes_every_output_and_a_json_summary() {
     let dir = scratch("analyze-json");
     let log = fixture("curved-drp-right.mcap");
-    let o = run(&["analyze", log.to_str().expect("utf8"), "-o", dir.to_str().expect("utf8"), "--json", "--variants", "hold-best,no-cache", "--quiet"]);
+    let o = run(&[
+        "analyze",
+        log.to_str().expect("utf8"),
+        "-o",
+        dir.to_str().expect("utf8"),
+        "--json",
+        "--variants",
+        "hold-best,no-cache",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s: J = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
     assert_eq!(s["frames"], 200);
@@ -55,19 +64,37 @@ fn analyze_writes_every_output_and_a_json_summary() {
     // Registry order, one spelling: the names the CLI takes.
     let names: Vec<&str> = replays.iter().filter_map(|m| m["pipeline"].as_str()).collect();
     assert_eq!(names, ["openpilot", "mitigated", "no-cache", "hold-best"]);
-    for f in ["report.json", "frames.parquet", "report.md", "report.html", "plots/confidence.png", "plots/trajectory.png"] {
+    for f in
+        ["report.json", "frames.parquet", "report.md", "report.html", "plots/confidence.png", "plots/trajectory.png"]
+    {
         assert!(dir.join(f).is_file(), "{f}");
     }
-    let report: J = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("reads")).expect("JSON");
+    let report: J =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("reads")).expect("JSON");
     assert_eq!(report["config"]["variants"], serde_json::json!(["no-cache", "hold-best"]));
     assert_eq!(report["input"]["format"], "mcap");
     // Settings reach the analysis and are recorded.
     let dir2 = scratch("analyze-settings");
-    let o = run(&["analyze", log.to_str().expect("utf8"), "-o", dir2.to_str().expect("utf8"), "--variants", "none", "--conf-threshold", "0.5", "--alpha-max", "1.0", "--no-plots", "--no-parquet", "--quiet"]);
+    let o = run(&[
+        "analyze",
+        log.to_str().expect("utf8"),
+        "-o",
+        dir2.to_str().expect("utf8"),
+        "--variants",
+        "none",
+        "--conf-threshold",
+        "0.5",
+        "--alpha-max",
+        "1.0",
+        "--no-plots",
+        "--no-parquet",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let human = String::from_utf8_lossy(&o.stdout);
     assert!(human.contains("attack window") && human.contains("OpenPilot replay leaves the lane"), "{human}");
-    let report: J = serde_json::from_str(&std::fs::read_to_string(dir2.join("report.json")).expect("reads")).expect("JSON");
+    let report: J =
+        serde_json::from_str(&std::fs::read_to_string(dir2.join("report.json")).expect("reads")).expect("JSON");
     assert_eq!(report["config"]["mitigation"]["conf_threshold"], 0.5);
     assert_eq!(report["config"]["mitigation"]["speed_adaptation"]["alpha_max_mps2"], 1.0);
     assert_eq!(report["pipelines"]["replays"].as_array().expect("replays").len(), 2, "openpilot and mitigated only");
@@ -85,9 +112,19 @@ fn analyze_reports_bad_input_with_exit_code_2() {
     let talker = common::shared_data().join("ros2/talker-mcap");
     let o = run(&["analyze", talker.to_str().expect("utf8"), "-o", out.to_str().expect("utf8")]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("no lane perception stream") && stderr(&o).contains("--topic perception="), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no lane perception stream") && stderr(&o).contains("--topic perception="),
+        "{}",
+        stderr(&o)
+    );
     // Invalid settings are usage errors.
-    for bad in [&["--variants", "bogus"][..], &["--variants", "hold_best"], &["--conf-threshold", "1.5"], &["--exit-confidence", "0.5"], &["--cache-size", "0"]] {
+    for bad in [
+        &["--variants", "bogus"][..],
+        &["--variants", "hold_best"],
+        &["--conf-threshold", "1.5"],
+        &["--exit-confidence", "0.5"],
+        &["--cache-size", "0"],
+    ] {
         let mut args = vec!["analyze", "x.mcap", "-o", "y"];
         args.extend_from_slice(bad);
         let o = run(&args);
@@ -107,14 +144,17 @@ fn a_log_without_vehicle_state_or_pose_says_what_is_missing_and_still_analyses_p
     assert!(err.contains("no vehicle_state stream") && err.contains("replays are not computed"), "{err}");
     assert!(err.contains("no ground_truth stream"), "{err}");
     let s: J = serde_json::from_slice(&o.stdout).expect("JSON");
-    let missing: Vec<&str> = s["missing_streams"].as_array().expect("missing").iter().filter_map(|m| m["stream"].as_str()).collect();
+    let missing: Vec<&str> =
+        s["missing_streams"].as_array().expect("missing").iter().filter_map(|m| m["stream"].as_str()).collect();
     for k in ["vehicle_state", "pose", "ground_truth"] {
         assert!(missing.contains(&k), "{k} in {missing:?}");
     }
     // Perception analysis and windows still come out; the replays do not.
     assert_eq!(s["attack_windows"].as_array().expect("windows").len(), 1);
     assert!(s["pipelines"]["replays"].as_array().expect("replays").is_empty());
-    assert!(s["notes"].as_array().expect("notes").iter().any(|n| n.as_str().is_some_and(|n| n.contains("no replay ran"))));
+    assert!(
+        s["notes"].as_array().expect("notes").iter().any(|n| n.as_str().is_some_and(|n| n.contains("no replay ran")))
+    );
 }
 
 struct Batch {
@@ -141,7 +181,11 @@ fn batch(name: &str) -> Batch {
 }
 
 fn junit_cases(path: &Path) -> J {
-    let out = std::process::Command::new(python()).arg(repo_root().join("tests/interop/junit_check.py")).arg(path).output().expect("python runs");
+    let out = std::process::Command::new(python())
+        .arg(repo_root().join("tests/interop/junit_check.py"))
+        .arg(path)
+        .output()
+        .expect("python runs");
     assert!(out.status.success(), "the JUnit parser rejected the file:\n{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).expect("JSON")
 }
@@ -151,11 +195,33 @@ fn audit_of_a_mixed_folder_fails_the_right_logs_and_writes_valid_junit() {
     let b = batch("audit-mixed");
     let out = b.dir.parent().expect("parent").join("out");
     let junit = b.dir.parent().expect("parent").join("junit.xml");
-    let o = run(&["audit", b.dir.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--junit", junit.to_str().expect("utf8"), "--fail-on", "attack", "--jobs", "2", "--no-plots", "--quiet", "--json"]);
+    let o = run(&[
+        "audit",
+        b.dir.to_str().expect("utf8"),
+        "-o",
+        out.to_str().expect("utf8"),
+        "--junit",
+        junit.to_str().expect("utf8"),
+        "--fail-on",
+        "attack",
+        "--jobs",
+        "2",
+        "--no-plots",
+        "--quiet",
+        "--json",
+    ]);
     assert_eq!(o.status.code(), Some(5), "a policy failure (1) and unreadable or damaged logs (4): {}", stderr(&o));
     let s: J = serde_json::from_slice(&o.stdout).expect("JSON summary");
     assert_eq!(s["logs"], 5);
-    let by_name = |n: &str| s["cases"].as_array().expect("cases").iter().find(|c| c["log"].as_str().is_some_and(|l| l.ends_with(n))).unwrap_or_else(|| panic!("{n} audited")).clone();
+    let by_name = |n: &str| {
+        s["cases"]
+            .as_array()
+            .expect("cases")
+            .iter()
+            .find(|c| c["log"].as_str().is_some_and(|l| l.ends_with(n)))
+            .unwrap_or_else(|| panic!("{n} audited"))
+            .clone()
+    };
     assert_eq!(by_name("straight-benign.mcap")["status"], "ok");
     assert_eq!(by_name("curved-benign.mcap")["status"], "ok");
     let attacked = by_name("straight-drp-left.mcap");
@@ -164,7 +230,11 @@ fn audit_of_a_mixed_folder_fails_the_right_logs_and_writes_valid_junit() {
     let corrupt = by_name("corrupt.mcap");
     assert_eq!((corrupt["status"].as_str(), corrupt["error_kind"].as_str()), (Some("error"), Some("unreadable")));
     let truncated = by_name("truncated.mcap");
-    assert_eq!((truncated["status"].as_str(), truncated["error_kind"].as_str()), (Some("error"), Some("damaged")), "{truncated}");
+    assert_eq!(
+        (truncated["status"].as_str(), truncated["error_kind"].as_str()),
+        (Some("error"), Some("damaged")),
+        "{truncated}"
+    );
     assert!(truncated["frames"].as_u64().expect("analysed what was readable") > 50);
     assert!(s["skipped"][0].as_str().expect("skipped").contains("README.txt"));
     assert!(out.join("straight-drp-left/report.json").is_file() && out.join("truncated/report.md").is_file());
@@ -177,12 +247,25 @@ fn audit_of_a_mixed_folder_fails_the_right_logs_and_writes_valid_junit() {
     // The JUnit, through a real parser: one case per log, failures and errors where expected.
     let j = junit_cases(&junit);
     assert_eq!((j["tests"].as_u64(), j["failures"].as_u64(), j["errors"].as_u64()), (Some(5), Some(1), Some(2)));
-    let result = |n: &str| j["cases"].as_array().expect("cases").iter().find(|c| c["name"].as_str().is_some_and(|l| l.ends_with(n))).expect("case").clone();
+    let result = |n: &str| {
+        j["cases"]
+            .as_array()
+            .expect("cases")
+            .iter()
+            .find(|c| c["name"].as_str().is_some_and(|l| l.ends_with(n)))
+            .expect("case")
+            .clone()
+    };
     assert_eq!(result("straight-benign.mcap")["result"], "passed");
     assert_eq!(result("straight-drp-left.mcap")["result"], "failure");
     assert!(result("straight-drp-left.mcap")["messages"][0].as_str().expect("message").contains("attack window"));
     assert_eq!(result("corrupt.mcap")["result"], "error");
-    assert!(result("corrupt.mcap")["messages"][0].as_str().expect("message").contains(b.corrupt.file_name().expect("name").to_str().expect("utf8")));
+    assert!(
+        result("corrupt.mcap")["messages"][0]
+            .as_str()
+            .expect("message")
+            .contains(b.corrupt.file_name().expect("name").to_str().expect("utf8"))
+    );
     assert_eq!(result(b.truncated.file_name().expect("name").to_str().expect("utf8"))["result"], "error");
 }
 
@@ -196,7 +279,19 @@ fn audit_policies_exit_codes_and_job_counts() {
     let out = root.join("benign");
     let mut args = vec!["audit"];
     args.extend(&benign);
-    args.extend(["-o", out.to_str().expect("utf8"), "--fail-on", "attack", "--fail-on", "departure", "--fail-on", "mitigated-departure", "--no-plots", "--no-parquet", "--quiet"]);
+    args.extend([
+        "-o",
+        out.to_str().expect("utf8"),
+        "--fail-on",
+        "attack",
+        "--fail-on",
+        "departure",
+        "--fail-on",
+        "mitigated-departure",
+        "--no-plots",
+        "--no-parquet",
+        "--quiet",
+    ]);
     let o = run(&args);
     assert_eq!(o.status.code(), Some(0), "{}{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     // The attacked log departs as logged, and the paper's method departs too; the hold-best
@@ -204,33 +299,73 @@ fn audit_policies_exit_codes_and_job_counts() {
     let pattern = format!("{}/nested/*.mcap", b.dir.display());
     let check = |extra: &[&str], want: i32, needle: Option<&str>| {
         let out = root.join(format!("run-{}", extra.join("-").replace(['-', ' '], "")));
-        let mut args = vec!["audit", pattern.as_str(), "-o", out.to_str().expect("utf8"), "--no-plots", "--no-parquet", "--quiet", "--json"];
+        let mut args = vec![
+            "audit",
+            pattern.as_str(),
+            "-o",
+            out.to_str().expect("utf8"),
+            "--no-plots",
+            "--no-parquet",
+            "--quiet",
+            "--json",
+        ];
         args.extend_from_slice(extra);
         let o = run(&args);
         assert_eq!(o.status.code(), Some(want), "{extra:?}: {}", stderr(&o));
         let s: J = serde_json::from_slice(&o.stdout).expect("JSON");
         if let Some(n) = needle {
-            assert!(s["cases"][0]["failures"].as_array().expect("failures").iter().any(|f| f.as_str().is_some_and(|f| f.starts_with(n))), "{extra:?}: {s}");
+            assert!(
+                s["cases"][0]["failures"]
+                    .as_array()
+                    .expect("failures")
+                    .iter()
+                    .any(|f| f.as_str().is_some_and(|f| f.starts_with(n))),
+                "{extra:?}: {s}"
+            );
         }
     };
     check(&[], 0, None);
     check(&["--fail-on", "departure"], 1, Some("departure: the logged drive leaves its lane"));
-    check(&["--fail-on", "mitigated-departure"], 1, Some("mitigated-departure: even the mitigated replay (`mitigated`)"));
+    check(
+        &["--fail-on", "mitigated-departure"],
+        1,
+        Some("mitigated-departure: even the mitigated replay (`mitigated`)"),
+    );
     check(&["--fail-on", "mitigated-departure", "--policy-pipeline", "hold-best"], 0, None);
     // Criticality thresholds: the logged drive comes within 0.02 s of the line and crosses
     // it; hold-best stays 0.17 m from the centre; the OpenPilot replay peaks at 3.4 m/s².
     check(&["--fail-if", "ttlc<1.0"], 1, Some("ttlc<1: the logged drive has ttlc = 0.0"));
     check(&["--fail-if", "time-outside>0"], 1, Some("time-outside>0: the logged drive has time-outside = 1.750 s"));
     check(&["--fail-if", "hold-best.max-deviation>0.5", "--fail-if", "hold-best.ttlc<1"], 0, None);
-    check(&["--fail-if", "openpilot.lateral-accel>3"], 1, Some("openpilot.lateral-accel>3: the `openpilot` replay has lateral-accel = 3.4"));
+    check(
+        &["--fail-if", "openpilot.lateral-accel>3"],
+        1,
+        Some("openpilot.lateral-accel>3: the `openpilot` replay has lateral-accel = 3.4"),
+    );
     // Usage errors: exit 2.
-    for bad in [&["audit", "/nonexistent/dir", "-o", "x"][..], &["audit", "-o", "x"], &["audit", benign[0], "-o", "x", "--fail-on", "bogus"], &["audit", benign[0], "-o", "x", "--policy-pipeline", "nope"], &["audit", benign[0], "-o", "x", "--fail-if", "ttlc=1"], &["audit", benign[0], "-o", "x", "--variants", "no-cache", "--fail-if", "hold-best.ttlc<1"]] {
+    for bad in [
+        &["audit", "/nonexistent/dir", "-o", "x"][..],
+        &["audit", "-o", "x"],
+        &["audit", benign[0], "-o", "x", "--fail-on", "bogus"],
+        &["audit", benign[0], "-o", "x", "--policy-pipeline", "nope"],
+        &["audit", benign[0], "-o", "x", "--fail-if", "ttlc=1"],
+        &["audit", benign[0], "-o", "x", "--variants", "no-cache", "--fail-if", "hold-best.ttlc<1"],
+    ] {
         assert_eq!(run(bad).status.code(), Some(2), "{bad:?}");
     }
     // --jobs does not change the result.
     let summary = |jobs: &str| {
         let out = root.join(format!("jobs{jobs}"));
-        let o = run(&["audit", b.dir.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", jobs, "--no-plots", "--quiet"]);
+        let o = run(&[
+            "audit",
+            b.dir.to_str().expect("utf8"),
+            "-o",
+            out.to_str().expect("utf8"),
+            "--jobs",
+            jobs,
+            "--no-plots",
+            "--quiet",
+        ]);
         assert_eq!(o.status.code(), Some(4), "two broken logs, no policy");
         std::fs::read_to_string(out.join("summary.json")).expect("summary")
     };
@@ -257,11 +392,18 @@ fn ground_truth_only_scores_it_never_steers() {
         for (a, b) in with.rows.iter().zip(&without.rows) {
             for (p, (pa, pb)) in with.pipelines.iter().zip(a.pipelines.iter().zip(&b.pipelines)) {
                 let (pa, pb) = (pa.expect("replayed"), pb.expect("replayed"));
-                let same = (pa.x_m, pa.y_m, pa.speed_mps, pa.steer_cmd_rad, pa.used_frame, pa.low_confidence) == (pb.x_m, pb.y_m, pb.speed_mps, pb.steer_cmd_rad, pb.used_frame, pb.low_confidence);
+                let same = (pa.x_m, pa.y_m, pa.speed_mps, pa.steer_cmd_rad, pa.used_frame, pa.low_confidence)
+                    == (pb.x_m, pb.y_m, pb.speed_mps, pb.steer_cmd_rad, pb.used_frame, pb.low_confidence);
                 assert!(same, "{name}, {p} at frame {}: {pa:?} with ground truth, {pb:?} without", a.index);
             }
         }
-        let span = |a: &alc_analyze::Analysis| a.report.attack_windows.iter().map(|w| (w.start_time_ns, w.end_time_ns, w.min_confidence)).collect::<Vec<_>>();
+        let span = |a: &alc_analyze::Analysis| {
+            a.report
+                .attack_windows
+                .iter()
+                .map(|w| (w.start_time_ns, w.end_time_ns, w.min_confidence))
+                .collect::<Vec<_>>()
+        };
         assert_eq!(span(&without), span(&with), "windows do not depend on the ground truth");
         assert_eq!(with.report.reference.centre_source, Some(alc_replay::CentreSource::GroundTruth));
         assert_eq!(without.report.reference.centre_source, Some(alc_replay::CentreSource::BenignPerception));

@@ -35,7 +35,12 @@ fn unreadable(path: &Path, needle: &str) {
 }
 
 fn kinds(report: &J) -> Vec<String> {
-    report["diagnostics"].as_array().expect("diagnostics").iter().map(|d| d["kind"].as_str().expect("kind").to_owned()).collect()
+    report["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .map(|d| d["kind"].as_str().expect("kind").to_owned())
+        .collect()
 }
 
 fn diag<'a>(report: &'a J, kind: &str) -> Option<&'a J> {
@@ -43,7 +48,13 @@ fn diag<'a>(report: &'a J, kind: &str) -> Option<&'a J> {
 }
 
 fn count_of(report: &J, kind: &str) -> u64 {
-    report["diagnostics"].as_array().expect("diagnostics").iter().filter(|d| d["kind"] == kind).map(|d| d["count"].as_u64().expect("count")).sum()
+    report["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .filter(|d| d["kind"] == kind)
+        .map(|d| d["count"].as_u64().expect("count"))
+        .sum()
 }
 
 fn decoded_total(report: &J) -> u64 {
@@ -115,7 +126,10 @@ fn truncated_logs_keep_everything_before_the_damage() {
             assert!(kinds(&report).iter().any(|k| k == "truncated"), "{name} cut at {cut}: {:?}", kinds(&report));
             let got = decoded_total(&report);
             // A cut in the summary section loses no message; a cut in the data loses some.
-            assert!(got >= last && got <= total, "{name} cut at {cut}: {got} messages (previous cut {last}, full {total})");
+            assert!(
+                got >= last && got <= total,
+                "{name} cut at {cut}: {got} messages (previous cut {last}, full {total})"
+            );
             if frac < 0.5 {
                 assert!(got < total, "{name} cut at {cut}: {got} of {total}");
             }
@@ -145,7 +159,8 @@ fn a_chunk_cut_by_the_end_of_the_file_yields_its_readable_part() {
         let total = decoded_total(&readable(&path));
         let mut last = 0;
         for frac in [0.2, 0.5, 0.8] {
-            let report = readable(&write(&dir, &format!("{frac}-{name}"), &full[..(full.len() as f64 * frac) as usize]));
+            let report =
+                readable(&write(&dir, &format!("{frac}-{name}"), &full[..(full.len() as f64 * frac) as usize]));
             let got = decoded_total(&report);
             assert!(got > last && got < total, "{name} cut at {frac}: {got} of {total} (previous {last})");
             let lost = diag(&report, "lost").expect("a lost diagnostic");
@@ -182,7 +197,12 @@ fn flipped_byte_in_a_zstd_chunk_costs_only_that_chunk() {
     } else {
         assert_eq!(report["integrity"]["chunk_crc_mismatched"], 1);
     }
-    assert_eq!(report["integrity"]["chunks_unreadable"].as_u64().unwrap_or(0) + report["integrity"]["chunk_crc_verified"].as_u64().expect("n") + report["integrity"]["chunk_crc_mismatched"].as_u64().expect("n"), chunks.len() as u64);
+    assert_eq!(
+        report["integrity"]["chunks_unreadable"].as_u64().unwrap_or(0)
+            + report["integrity"]["chunk_crc_verified"].as_u64().expect("n")
+            + report["integrity"]["chunk_crc_mismatched"].as_u64().expect("n"),
+        chunks.len() as u64
+    );
 }
 
 #[test]
@@ -239,17 +259,20 @@ fn unknown_encoding_and_mismatched_schemas_are_named() {
     let d = diag(&report, "unknown_encoding").expect("unknown encoding");
     assert_eq!(d["topic"], "/acme/lanes");
     assert!(d["message"].as_str().expect("m").contains("protobuf"));
-    let perception = report["topics"].as_array().expect("t").iter().find(|t| t["name"] == "/alc/perception").expect("perception");
+    let perception =
+        report["topics"].as_array().expect("t").iter().find(|t| t["name"] == "/alc/perception").expect("perception");
     assert_eq!(perception["decoded"], 5, "the other channel is unaffected");
 
     let report = readable(&bad_dir().join("schema-mismatch.mcap"));
-    let mismatches: Vec<&J> = report["diagnostics"].as_array().expect("d").iter().filter(|d| d["kind"] == "schema_mismatch").collect();
+    let mismatches: Vec<&J> =
+        report["diagnostics"].as_array().expect("d").iter().filter(|d| d["kind"] == "schema_mismatch").collect();
     assert_eq!(mismatches.len(), 2, "{mismatches:?}");
     let thing = mismatches.iter().find(|d| d["topic"] == "/acme/thing").expect("thing");
     assert!(thing["message"].as_str().expect("m").contains("bytes left"), "{thing}");
     let vs = mismatches.iter().find(|d| d["topic"] == "/alc/vehicle_state").expect("vs");
     assert!(vs["message"].as_str().expect("m").contains("built-in definition"), "{vs}");
-    let stream = report["streams"].as_array().expect("s").iter().find(|s| s["stream"] == "vehicle_state").expect("stream");
+    let stream =
+        report["streams"].as_array().expect("s").iter().find(|s| s["stream"] == "vehicle_state").expect("stream");
     assert_eq!(stream["valid"], 3, "the built-in definition recovers the catalogue type");
 }
 
@@ -258,7 +281,8 @@ fn nan_and_absurd_values_are_rejected_with_a_reason() {
     let report = readable(&bad_dir().join("bad-values.mcap"));
     let undecodable = diag(&report, "undecodable").expect("NaN is not JSON");
     assert!(undecodable["message"].as_str().expect("m").contains("invalid JSON"));
-    let invalid: Vec<&J> = report["diagnostics"].as_array().expect("d").iter().filter(|d| d["kind"] == "invalid_value").collect();
+    let invalid: Vec<&J> =
+        report["diagnostics"].as_array().expect("d").iter().filter(|d| d["kind"] == "invalid_value").collect();
     let perception = invalid.iter().find(|d| d["topic"] == "/alc/perception").expect("perception");
     assert_eq!(perception["count"], 2);
     let all = format!("{} {}", perception["message"], perception["examples"]);

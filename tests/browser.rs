@@ -9,7 +9,12 @@ use serde_json::Value;
 use std::path::Path;
 
 fn check(page: &Path) -> Value {
-    let o = std::process::Command::new(python()).arg(repo_root().join("tests/interop/html_check.py")).arg(page).arg("1280").output().expect("python runs");
+    let o = std::process::Command::new(python())
+        .arg(repo_root().join("tests/interop/html_check.py"))
+        .arg(page)
+        .arg("1280")
+        .output()
+        .expect("python runs");
     assert!(o.status.success(), "the browser check failed to run:\n{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).expect("JSON")
 }
@@ -21,7 +26,10 @@ fn assert_fits(r: &Value, images: usize, what: &str) {
     let imgs = r["images"].as_array().expect("images");
     assert_eq!(imgs.len(), images, "{what}: {r}");
     for i in imgs {
-        assert!(i["ok"].as_bool().unwrap_or(false) && i["natural_width"].as_i64().is_some_and(|w| w > 0), "{what}: an image did not load: {i}");
+        assert!(
+            i["ok"].as_bool().unwrap_or(false) && i["natural_width"].as_i64().is_some_and(|w| w > 0),
+            "{what}: an image did not load: {i}"
+        );
         assert!(i["shown_width"].as_i64().is_some_and(|w| w <= 1280), "{what}: {i}");
     }
 }
@@ -29,22 +37,62 @@ fn assert_fits(r: &Value, images: usize, what: &str) {
 #[test]
 fn the_html_report_fits_1280_px_and_every_image_loads() {
     let out = scratch("browser").join("attacked");
-    let o = bin().current_dir(repo_root()).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--no-parquet", "--no-annotated-mcap", "-o"]).arg(&out).output().expect("runs");
+    let o = bin()
+        .current_dir(repo_root())
+        .args([
+            "analyze",
+            "fixtures/sim/straight-drp-left.mcap",
+            "--quiet",
+            "--no-parquet",
+            "--no-annotated-mcap",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let plots = std::fs::read_dir(out.join("plots")).expect("plots").filter(|e| e.as_ref().is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))).count();
+    let plots = std::fs::read_dir(out.join("plots"))
+        .expect("plots")
+        .filter(|e| e.as_ref().is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png")))
+        .count();
     assert!(plots >= 6);
     assert_fits(&check(&out.join("report.html")), plots, "a fresh report");
     // The plots as SVG (`--plot-format png,svg`), decoded by the browser at their sizes.
     let svg_out = scratch("browser-svg").join("svg");
-    let o = bin().current_dir(repo_root()).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--no-parquet", "--no-html", "--no-annotated-mcap", "--plot-format", "png,svg", "-o"]).arg(&svg_out).output().expect("runs");
+    let o = bin()
+        .current_dir(repo_root())
+        .args([
+            "analyze",
+            "fixtures/sim/straight-drp-left.mcap",
+            "--quiet",
+            "--no-parquet",
+            "--no-html",
+            "--no-annotated-mcap",
+            "--plot-format",
+            "png,svg",
+            "-o",
+        ])
+        .arg(&svg_out)
+        .output()
+        .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let mut imgs = String::new();
     let mut want = Vec::new();
     for e in std::fs::read_dir(svg_out.join("plots")).expect("plots") {
         let p = e.expect("entry").path();
         if p.extension().is_some_and(|x| x == "svg") {
-            let png = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p.with_extension("png")).expect("its PNG"))).read_info().expect("PNG").info().width;
-            imgs.push_str(&format!("<img alt=\"{}\" src=\"plots/{}\" style=\"max-width:100%\">", p.display(), p.file_name().expect("name").to_string_lossy()));
+            let png = png::Decoder::new(std::io::BufReader::new(
+                std::fs::File::open(p.with_extension("png")).expect("its PNG"),
+            ))
+            .read_info()
+            .expect("PNG")
+            .info()
+            .width;
+            imgs.push_str(&format!(
+                "<img alt=\"{}\" src=\"plots/{}\" style=\"max-width:100%\">",
+                p.display(),
+                p.file_name().expect("name").to_string_lossy()
+            ));
             want.push(png as i64);
         }
     }
@@ -53,7 +101,8 @@ fn the_html_report_fits_1280_px_and_every_image_loads() {
     std::fs::write(&page, format!("<!DOCTYPE html><html><body>{imgs}</body></html>")).expect("writes");
     let r = check(&page);
     assert_fits(&r, plots, "the SVG plots");
-    let widths: Vec<i64> = r["images"].as_array().expect("images").iter().map(|i| i["natural_width"].as_i64().unwrap_or(0)).collect();
+    let widths: Vec<i64> =
+        r["images"].as_array().expect("images").iter().map(|i| i["natural_width"].as_i64().unwrap_or(0)).collect();
     assert_eq!(widths, want, "each SVG decodes at its PNG's width");
     // The committed example a reader opens without building.
     let example = repo_root().join("reports/example/report.html");

@@ -6,7 +6,9 @@ use common::{bin, interop_dir, repo_root, scratch};
 use serde_json::Value as J;
 
 fn stream_topic(report: &J, stream: &str) -> Option<(String, String)> {
-    report["streams"].as_array()?.iter().find(|s| s["stream"] == stream).map(|s| (s["topic"].as_str().unwrap_or_default().to_owned(), s["matched_by"].as_str().unwrap_or_default().to_owned()))
+    report["streams"].as_array()?.iter().find(|s| s["stream"] == stream).map(|s| {
+        (s["topic"].as_str().unwrap_or_default().to_owned(), s["matched_by"].as_str().unwrap_or_default().to_owned())
+    })
 }
 
 #[test]
@@ -91,7 +93,14 @@ fn human_output_names_streams_integrity_and_diagnostics() {
     let out = bin().arg("inspect").arg(interop_dir().join("ros2-mcap")).output().expect("runs");
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for needle in ["format      ros2-bag", "/alc/perception", "perception", "CRC 0 verified, 1 absent", "crc_absent", "complete    yes"] {
+    for needle in [
+        "format      ros2-bag",
+        "/alc/perception",
+        "perception",
+        "CRC 0 verified, 1 absent",
+        "crc_absent",
+        "complete    yes",
+    ] {
         assert!(text.contains(needle), "missing {needle:?} in\n{text}");
     }
 }
@@ -100,14 +109,23 @@ fn human_output_names_streams_integrity_and_diagnostics() {
 fn bundled_fixture_is_what_the_generator_writes() {
     let committed = std::fs::read(repo_root().join("fixtures/interop/cdr.mcap")).expect("bundled fixture");
     let generated = std::fs::read(interop_dir().join("cdr.mcap")).expect("generated");
-    assert!(committed == generated, "fixtures/interop/cdr.mcap drifted from tests/interop/generate.py; regenerate with scripts/regen-fixtures.sh");
+    assert!(
+        committed == generated,
+        "fixtures/interop/cdr.mcap drifted from tests/interop/generate.py; regenerate with scripts/regen-fixtures.sh"
+    );
 }
 
 #[test]
 fn broken_pipe_is_not_an_error() {
     use std::io::Read;
     use std::process::Stdio;
-    let mut child = bin().arg("inspect").arg(interop_dir().join("ros1-bz2.bag")).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    let mut child = bin()
+        .arg("inspect")
+        .arg(interop_dir().join("ros1-bz2.bag"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
     drop(child.stdout.take());
     let status = child.wait().expect("wait");
     let mut err = String::new();

@@ -6,7 +6,7 @@ mod common;
 
 use alc_core::{Diagnostics, StreamRecord};
 use alc_engine::Pipeline;
-use alc_ingest::{read_streams, Log, StreamOptions};
+use alc_ingest::{Log, StreamOptions, read_streams};
 use common::{bin, repo_root, scratch};
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -28,27 +28,61 @@ fn a_reports_configuration_reproduces_the_report_byte_for_byte() {
         .arg(&log)
         .arg("-o")
         .arg(&first)
-        .args(["--variants", "hold-best,no-bounds", "--cache-size", "5", "--bound-fit", "wls", "--alpha-max", "2.0", "--enter-sigma-m", "0.4", "--departure-threshold-m", "0.7", "--no-plots", "--no-parquet", "--quiet"])
+        .args([
+            "--variants",
+            "hold-best,no-bounds",
+            "--cache-size",
+            "5",
+            "--bound-fit",
+            "wls",
+            "--alpha-max",
+            "2.0",
+            "--enter-sigma-m",
+            "0.4",
+            "--departure-threshold-m",
+            "0.7",
+            "--no-plots",
+            "--no-parquet",
+            "--quiet",
+        ])
         .output()
         .expect("runs"));
     // report.json → config.toml → the same analysis.
-    let toml = ok(bin().args(["config", "--from-report"]).arg(first.join("report.json")).output().expect("runs")).stdout;
+    let toml =
+        ok(bin().args(["config", "--from-report"]).arg(first.join("report.json")).output().expect("runs")).stdout;
     let cfg = dir.join("config.toml");
     std::fs::write(&cfg, &toml).expect("writes");
     let second = dir.join("second");
-    ok(bin().arg("analyze").arg(&log).arg("-o").arg(&second).arg("--config").arg(&cfg).args(["--no-plots", "--no-parquet", "--quiet"]).output().expect("runs"));
+    ok(bin()
+        .arg("analyze")
+        .arg(&log)
+        .arg("-o")
+        .arg(&second)
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--no-plots", "--no-parquet", "--quiet"])
+        .output()
+        .expect("runs"));
     // The reports name their own directory (in their reproduce command); otherwise the same.
     for f in ["report.json", "report.md", "report.html"] {
-        assert!(common::text_without_dir(&first, f) == common::text_without_dir(&second, f), "{f} differs between the flag run and the config-file run");
+        assert!(
+            common::text_without_dir(&first, f) == common::text_without_dir(&second, f),
+            "{f} differs between the flag run and the config-file run"
+        );
     }
     // --print-config says the same as the report.
     let printed = ok(bin().args(["analyze", "--print-config", "--config"]).arg(&cfg).output().expect("runs")).stdout;
     assert_eq!(String::from_utf8_lossy(&printed), String::from_utf8_lossy(&toml));
     // The defaults print and read back; an unknown key is refused by name, exit 2.
     let defaults = ok(bin().arg("config").output().expect("runs")).stdout;
-    assert!(String::from_utf8_lossy(&defaults).contains("conf_threshold = 0.9"), "{}", String::from_utf8_lossy(&defaults));
+    assert!(
+        String::from_utf8_lossy(&defaults).contains("conf_threshold = 0.9"),
+        "{}",
+        String::from_utf8_lossy(&defaults)
+    );
     std::fs::write(&cfg, "[detector]\nenter_confidense = 0.5\n").expect("writes");
-    let o = bin().arg("analyze").arg(&log).arg("-o").arg(dir.join("bad")).arg("--config").arg(&cfg).output().expect("runs");
+    let o =
+        bin().arg("analyze").arg(&log).arg("-o").arg(dir.join("bad")).arg("--config").arg(&cfg).output().expect("runs");
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("enter_confidense") && err.contains("config.toml"), "{err}");
@@ -73,13 +107,19 @@ fn stack_and_plans(path: &Path) -> (String, Vec<f64>) {
 #[test]
 fn simulate_drives_every_pipeline_by_its_name() {
     let dir = scratch("simulate-stack");
-    let scenario = ["--duration-s", "6", "--grid-step-m", "4", "--attack", "drp", "--patch-start-m", "60", "--seed", "4"];
-    let sim = |out: &Path, extra: &[&str]| ok(bin().arg("simulate").args(scenario).args(extra).arg("-o").arg(out).arg("--json").output().expect("runs"));
+    let scenario =
+        ["--duration-s", "6", "--grid-step-m", "4", "--attack", "drp", "--patch-start-m", "60", "--seed", "4"];
+    let sim = |out: &Path, extra: &[&str]| {
+        ok(bin().arg("simulate").args(scenario).args(extra).arg("-o").arg(out).arg("--json").output().expect("runs"))
+    };
     // The default stack is OpenPilot: naming it changes nothing, to the byte.
     let (plain, named) = (dir.join("plain.mcap"), dir.join("openpilot.mcap"));
     sim(&plain, &[]);
     sim(&named, &["--stack", "openpilot"]);
-    assert!(std::fs::read(&plain).expect("plain") == std::fs::read(&named).expect("named"), "--stack openpilot is the default");
+    assert!(
+        std::fs::read(&plain).expect("plain") == std::fs::read(&named).expect("named"),
+        "--stack openpilot is the default"
+    );
     let (_, op_plans) = stack_and_plans(&plain);
     for p in Pipeline::ALL {
         let out = dir.join(format!("{p}.mcap"));

@@ -36,15 +36,48 @@ fn json(path: &Path) -> Value {
 fn every_json_output_validates_against_its_schema() {
     let dir = scratch("contracts");
     let run = dir.join("run");
-    let analyze = stdout_to(&dir.join("analyze.json"), &["analyze", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--json", "--no-plots", "--no-html", "-o", run.to_str().expect("utf8")]);
-    let inspect: Vec<PathBuf> = ["fixtures/sim/straight-drp-left.mcap", "fixtures/sim/curved-drp-right.mcap", "fixtures/interop/cdr.mcap"]
-        .iter()
-        .enumerate()
-        .map(|(i, log)| stdout_to(&dir.join(format!("inspect-{i}.json")), &["inspect", "--json", log]))
-        .collect();
-    let simulate = stdout_to(&dir.join("simulate.json"), &["simulate", "--duration-s", "1", "--json", "-o", dir.join("s.mcap").to_str().expect("utf8")]);
+    let analyze = stdout_to(
+        &dir.join("analyze.json"),
+        &[
+            "analyze",
+            "fixtures/sim/straight-drp-left.mcap",
+            "--quiet",
+            "--json",
+            "--no-plots",
+            "--no-html",
+            "-o",
+            run.to_str().expect("utf8"),
+        ],
+    );
+    let inspect: Vec<PathBuf> =
+        ["fixtures/sim/straight-drp-left.mcap", "fixtures/sim/curved-drp-right.mcap", "fixtures/interop/cdr.mcap"]
+            .iter()
+            .enumerate()
+            .map(|(i, log)| stdout_to(&dir.join(format!("inspect-{i}.json")), &["inspect", "--json", log]))
+            .collect();
+    let simulate = stdout_to(
+        &dir.join("simulate.json"),
+        &["simulate", "--duration-s", "1", "--json", "-o", dir.join("s.mcap").to_str().expect("utf8")],
+    );
     let audit_out = dir.join("audit");
-    let audit = stdout_to(&dir.join("audit.json"), &["audit", "fixtures/sim/straight-benign.mcap", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--json", "--no-plots", "--no-html", "--fail-on", "attack", "--fail-if", "ttlc<1", "-o", audit_out.to_str().expect("utf8")]);
+    let audit = stdout_to(
+        &dir.join("audit.json"),
+        &[
+            "audit",
+            "fixtures/sim/straight-benign.mcap",
+            "fixtures/sim/straight-drp-left.mcap",
+            "--quiet",
+            "--json",
+            "--no-plots",
+            "--no-html",
+            "--fail-on",
+            "attack",
+            "--fail-if",
+            "ttlc<1",
+            "-o",
+            audit_out.to_str().expect("utf8"),
+        ],
+    );
     // Fresh outputs and every committed example.
     let mut reports = vec![run.join("report.json"), audit_out.join("straight-drp-left/report.json")];
     for e in std::fs::read_dir(repo_root().join("reports")).expect("reports/") {
@@ -58,9 +91,19 @@ fn every_json_output_validates_against_its_schema() {
     validate("analyze-summary.schema.json", &[analyze.clone()], false);
     validate("inspect.schema.json", &inspect, false);
     validate("simulate-summary.schema.json", &[simulate.clone()], false);
-    validate("summary.schema.json", &[audit.clone(), audit_out.join("summary.json"), repo_root().join("reports/summary.json")], false);
+    validate(
+        "summary.schema.json",
+        &[audit.clone(), audit_out.join("summary.json"), repo_root().join("reports/summary.json")],
+        false,
+    );
     // Each names its format and version, and the report's version is the report's.
-    for (doc, name) in [(&reports[0], "alc-forensics.report"), (&analyze, "alc-forensics.analyze-summary"), (&inspect[0], "alc-forensics.inspect"), (&simulate, "alc-forensics.simulate-summary"), (&audit, "alc-forensics.audit-summary")] {
+    for (doc, name) in [
+        (&reports[0], "alc-forensics.report"),
+        (&analyze, "alc-forensics.analyze-summary"),
+        (&inspect[0], "alc-forensics.inspect"),
+        (&simulate, "alc-forensics.simulate-summary"),
+        (&audit, "alc-forensics.audit-summary"),
+    ] {
         let v = json(doc);
         assert_eq!(v["format_name"], name, "{}", doc.display());
         assert!(v["format_version"].as_str().is_some_and(|s| !s.is_empty()));
@@ -70,7 +113,11 @@ fn every_json_output_validates_against_its_schema() {
     // Seconds beside nanoseconds, from the start of the log.
     let w = &r["attack_windows"][0];
     let t0 = r["input"]["start_time_ns"].as_i64().expect("start");
-    assert!((w["start_time_s"].as_f64().expect("seconds") - (w["start_time_ns"].as_i64().expect("ns") - t0) as f64 / 1e9).abs() < 1e-9);
+    assert!(
+        (w["start_time_s"].as_f64().expect("seconds") - (w["start_time_ns"].as_i64().expect("ns") - t0) as f64 / 1e9)
+            .abs()
+            < 1e-9
+    );
 }
 
 #[test]

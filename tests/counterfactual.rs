@@ -10,14 +10,15 @@
 
 mod common;
 
-use alc_analyze::{analyze, AnalyzeConfig};
+use alc_analyze::{AnalyzeConfig, analyze};
 use common::{bin, repo_root, scratch};
 use serde_json::Value as J;
 
 #[test]
 fn every_replayed_pipeline_agrees_with_the_same_stack_driving() {
     let root = repo_root();
-    let specs: J = serde_json::from_str(&std::fs::read_to_string(root.join("fixtures/sim/specs.json")).expect("specs")).expect("json");
+    let specs: J = serde_json::from_str(&std::fs::read_to_string(root.join("fixtures/sim/specs.json")).expect("specs"))
+        .expect("json");
     let dir = scratch("counterfactual");
     let mut checked = 0;
     for spec in specs["fixtures"].as_array().expect("fixtures") {
@@ -26,18 +27,34 @@ fn every_replayed_pipeline_agrees_with_the_same_stack_driving() {
         if !args.contains(&"drp") {
             continue;
         }
-        let a = analyze(&root.join(format!("fixtures/sim/{name}.mcap")), &AnalyzeConfig::default(), &mut |_| {}).expect("analyses");
+        let a = analyze(&root.join(format!("fixtures/sim/{name}.mcap")), &AnalyzeConfig::default(), &mut |_| {})
+            .expect("analyses");
         let t0 = a.report.input.start_time_ns.expect("start");
         for m in &a.report.pipelines.replays {
             let out = dir.join(format!("{name}-{}.mcap", m.pipeline));
-            let o = bin().current_dir(&root).arg("simulate").args(&args).args(["--stack", m.pipeline.name(), "--json", "-o"]).arg(&out).output().expect("runs");
+            let o = bin()
+                .current_dir(&root)
+                .arg("simulate")
+                .args(&args)
+                .args(["--stack", m.pipeline.name(), "--json", "-o"])
+                .arg(&out)
+                .output()
+                .expect("runs");
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
             let driven: J = serde_json::from_slice(&o.stdout).expect("summary");
             let driven_max = driven["max_abs_offset_m"].as_f64().expect("max");
             let replay_max = m.drive.max_abs_deviation_m.expect("deviation");
             let driven_departs = !driven["first_departure_s"].is_null();
-            assert_eq!(m.drive.lane_departure, driven_departs, "{name}, {}: replay departs {} but the stack driving departs {driven_departs}", m.pipeline, m.drive.lane_departure);
-            assert!((replay_max - driven_max).abs() <= 0.05, "{name}, {}: replay {replay_max:.3} m, driven {driven_max:.3} m", m.pipeline);
+            assert_eq!(
+                m.drive.lane_departure, driven_departs,
+                "{name}, {}: replay departs {} but the stack driving departs {driven_departs}",
+                m.pipeline, m.drive.lane_departure
+            );
+            assert!(
+                (replay_max - driven_max).abs() <= 0.05,
+                "{name}, {}: replay {replay_max:.3} m, driven {driven_max:.3} m",
+                m.pipeline
+            );
             if let (Some(t), Some(d)) = (m.drive.first_departure_time_ns, driven["first_departure_s"].as_f64()) {
                 let dt = t.secs_since(t0) - d;
                 assert!(dt.abs() <= 0.1 + 1e-9, "{name}, {}: departure {dt:+.2} s off", m.pipeline);

@@ -5,7 +5,7 @@
 mod common;
 
 use alc_core::{Diagnostics, StreamKind, StreamRecord, TimeNs};
-use alc_ingest::{read_streams, Log, StreamOptions};
+use alc_ingest::{Log, StreamOptions, read_streams};
 use common::{bin, interop_dir, json_eq};
 use serde_json::Value as J;
 use std::collections::BTreeMap;
@@ -22,7 +22,11 @@ fn files(exp: &J) -> Vec<(String, &J)> {
 
 fn decode_all(name: &str) -> Vec<(i64, String, J, Option<i64>)> {
     let (out, diags) = common::decode_all(&interop_dir().join(name));
-    assert!(diags.is_empty() || diags.entries().iter().all(|d| d.kind == alc_core::DiagnosticKind::CrcAbsent), "{name}: {:?}", diags.entries());
+    assert!(
+        diags.is_empty() || diags.entries().iter().all(|d| d.kind == alc_core::DiagnosticKind::CrcAbsent),
+        "{name}: {:?}",
+        diags.entries()
+    );
     out
 }
 
@@ -32,7 +36,9 @@ fn every_decoded_field_equals_what_the_writer_wrote() {
     for (name, file) in files(&exp) {
         let got = decode_all(&name);
         let mut want: Vec<&J> = file["messages"].as_array().expect("messages").iter().collect();
-        want.sort_by(|a, b| (a["log_time"].as_i64(), a["topic"].as_str()).cmp(&(b["log_time"].as_i64(), b["topic"].as_str())));
+        want.sort_by(|a, b| {
+            (a["log_time"].as_i64(), a["topic"].as_str()).cmp(&(b["log_time"].as_i64(), b["topic"].as_str()))
+        });
         assert_eq!(got.len(), want.len(), "{name}: message count");
         for ((t, topic, value, publish), w) in got.iter().zip(want) {
             assert_eq!(Some(*t), w["log_time"].as_i64(), "{name}: log time");
@@ -54,14 +60,20 @@ fn canonical_streams_map_with_the_written_values() {
         let mut log = Log::open(&interop_dir().join(&name)).expect("opens");
         let mut diags = Diagnostics::default();
         let mut events = Vec::new();
-        let summary = read_streams(&mut log, &StreamOptions { streams: StreamKind::ALL.into(), ..Default::default() }, &mut diags, |ev| {
-            events.push(ev);
-            ControlFlow::Continue(())
-        })
+        let summary = read_streams(
+            &mut log,
+            &StreamOptions { streams: StreamKind::ALL.into(), ..Default::default() },
+            &mut diags,
+            |ev| {
+                events.push(ev);
+                ControlFlow::Continue(())
+            },
+        )
         .expect("reads");
         assert!(summary.missing.is_empty(), "{name}: missing {:?}", summary.missing);
         assert!(events.windows(2).all(|w| w[0].log_time <= w[1].log_time), "{name}: not time-ordered");
-        let canonical: Vec<&J> = file["messages"].as_array().expect("messages").iter().filter(|m| m["topic"] != "/alc/odom").collect();
+        let canonical: Vec<&J> =
+            file["messages"].as_array().expect("messages").iter().filter(|m| m["topic"] != "/alc/odom").collect();
         assert_eq!(events.len(), canonical.len(), "{name}: every canonical message becomes a record");
         let mut want = canonical.clone();
         want.sort_by_key(|m| m["log_time"].as_i64());
@@ -71,7 +83,12 @@ fn canonical_streams_map_with_the_written_values() {
             let stamp = &v["header"]["stamp"];
             let sec = stamp.get("sec").or_else(|| stamp.get("secs")).and_then(J::as_i64).expect("sec");
             let nsec = stamp.get("nanosec").or_else(|| stamp.get("nsecs")).and_then(J::as_i64).expect("nsec");
-            assert_eq!(ev.record.header().stamp, TimeNs(sec * 1_000_000_000 + nsec), "{name} {}: header stamp", ev.topic);
+            assert_eq!(
+                ev.record.header().stamp,
+                TimeNs(sec * 1_000_000_000 + nsec),
+                "{name} {}: header stamp",
+                ev.topic
+            );
             check_record(&name, &ev.record, v);
         }
     }
@@ -111,7 +128,9 @@ fn check_record(name: &str, record: &StreamRecord, v: &J) {
             assert_eq!(p.position_m[0], v["pose"]["position"]["x"].as_f64().expect("x"));
             assert_eq!(p.orientation_xyzw[3], v["pose"]["orientation"]["w"].as_f64().expect("w"));
         }
-        StreamRecord::Control(c) => assert_eq!(c.steering_wheel_angle_cmd_rad, v["steering_wheel_angle_cmd_rad"].as_f64().expect("cmd")),
+        StreamRecord::Control(c) => {
+            assert_eq!(c.steering_wheel_angle_cmd_rad, v["steering_wheel_angle_cmd_rad"].as_f64().expect("cmd"))
+        }
         StreamRecord::Image(i) => {
             assert_eq!(i.data_len, v["data"].as_array().expect("data").len());
             assert_eq!(i.format, "jpeg");
@@ -152,13 +171,25 @@ fn inspect_json_counts_and_times_match_the_writer() {
             assert_eq!(t["decoded"].as_u64(), Some(count), "{name} {}", t["name"]);
             assert_eq!(t["first_time_ns"].as_i64(), Some(first), "{name} {}", t["name"]);
             assert_eq!(t["last_time_ns"].as_i64(), Some(last), "{name} {}", t["name"]);
-            assert_eq!(t["type"].as_str().map(alc_ingest::msgdef::normalize_type_name), exp["topics"][t["name"].as_str().expect("n")].as_str().map(alc_ingest::msgdef::normalize_type_name));
+            assert_eq!(
+                t["type"].as_str().map(alc_ingest::msgdef::normalize_type_name),
+                exp["topics"][t["name"].as_str().expect("n")].as_str().map(alc_ingest::msgdef::normalize_type_name)
+            );
         }
         let all: Vec<i64> = per_topic.values().flat_map(|(_, a, b)| [*a, *b]).collect();
         assert_eq!(report["start_time_ns"].as_i64(), all.iter().min().copied(), "{name}");
         assert_eq!(report["end_time_ns"].as_i64(), all.iter().max().copied(), "{name}");
-        let streams: Vec<&str> = report["streams"].as_array().expect("streams").iter().map(|s| s["stream"].as_str().expect("s")).collect();
+        let streams: Vec<&str> =
+            report["streams"].as_array().expect("streams").iter().map(|s| s["stream"].as_str().expect("s")).collect();
         assert_eq!(streams.len(), 8, "{name}: all eight canonical streams recognised: {streams:?}");
-        assert!(report["diagnostics"].as_array().expect("diags").iter().all(|d| d["kind"] == "crc_absent" || d["kind"] == "note"), "{name}: {}", report["diagnostics"]);
+        assert!(
+            report["diagnostics"]
+                .as_array()
+                .expect("diags")
+                .iter()
+                .all(|d| d["kind"] == "crc_absent" || d["kind"] == "note"),
+            "{name}: {}",
+            report["diagnostics"]
+        );
     }
 }

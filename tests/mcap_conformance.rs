@@ -6,9 +6,9 @@ mod common;
 
 use alc_core::Diagnostics;
 use alc_ingest::mcap_records::Record;
-use alc_ingest::{walk_mcap_records, Log, Selection, SourceEvent};
+use alc_ingest::{Log, Selection, SourceEvent, walk_mcap_records};
 use common::{run_python, scratch, shared_data};
-use serde_json::{json, Value as J};
+use serde_json::{Value as J, json};
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::ControlFlow;
 use std::path::PathBuf;
@@ -29,28 +29,105 @@ fn map<K: ToString, V: std::fmt::Display>(m: &BTreeMap<K, V>) -> J {
 fn record_json(r: &Record<'_>) -> Option<J> {
     let (ty, fields): (&str, Vec<(&str, J)>) = match r {
         Record::Header(h) => ("Header", vec![("library", s(&h.library)), ("profile", s(&h.profile))]),
-        Record::Footer(f) => ("Footer", vec![("summary_crc", s(f.summary_crc)), ("summary_offset_start", s(f.summary_offset_start)), ("summary_start", s(f.summary_start))]),
-        Record::Schema { header, data } => ("Schema", vec![("data", bytes(data)), ("encoding", s(&header.encoding)), ("id", s(header.id)), ("name", s(&header.name))]),
-        Record::Channel(c) => ("Channel", vec![("id", s(c.id)), ("message_encoding", s(&c.message_encoding)), ("metadata", map(&c.metadata)), ("schema_id", s(c.schema_id)), ("topic", s(&c.topic))]),
-        Record::Message { header, data } => ("Message", vec![("channel_id", s(header.channel_id)), ("data", bytes(data)), ("log_time", s(header.log_time)), ("publish_time", s(header.publish_time)), ("sequence", s(header.sequence))]),
-        Record::ChunkIndex(c) => ("ChunkIndex", vec![
-            ("chunk_length", s(c.chunk_length)), ("chunk_start_offset", s(c.chunk_start_offset)), ("compressed_size", s(c.compressed_size)),
-            ("compression", s(&c.compression)), ("message_end_time", s(c.message_end_time)), ("message_index_length", s(c.message_index_length)),
-            ("message_index_offsets", map(&c.message_index_offsets)), ("message_start_time", s(c.message_start_time)), ("uncompressed_size", s(c.uncompressed_size)),
-        ]),
-        Record::Attachment { header, data, .. } => ("Attachment", vec![("create_time", s(header.create_time)), ("data", bytes(data)), ("log_time", s(header.log_time)), ("media_type", s(&header.media_type)), ("name", s(&header.name))]),
-        Record::AttachmentIndex(a) => ("AttachmentIndex", vec![
-            ("create_time", s(a.create_time)), ("data_size", s(a.data_size)), ("length", s(a.length)), ("log_time", s(a.log_time)),
-            ("media_type", s(&a.media_type)), ("name", s(&a.name)), ("offset", s(a.offset)),
-        ]),
-        Record::Statistics(st) => ("Statistics", vec![
-            ("attachment_count", s(st.attachment_count)), ("channel_count", s(st.channel_count)), ("channel_message_counts", map(&st.channel_message_counts)),
-            ("chunk_count", s(st.chunk_count)), ("message_count", s(st.message_count)), ("message_end_time", s(st.message_end_time)),
-            ("message_start_time", s(st.message_start_time)), ("metadata_count", s(st.metadata_count)), ("schema_count", s(st.schema_count)),
-        ]),
+        Record::Footer(f) => (
+            "Footer",
+            vec![
+                ("summary_crc", s(f.summary_crc)),
+                ("summary_offset_start", s(f.summary_offset_start)),
+                ("summary_start", s(f.summary_start)),
+            ],
+        ),
+        Record::Schema { header, data } => (
+            "Schema",
+            vec![
+                ("data", bytes(data)),
+                ("encoding", s(&header.encoding)),
+                ("id", s(header.id)),
+                ("name", s(&header.name)),
+            ],
+        ),
+        Record::Channel(c) => (
+            "Channel",
+            vec![
+                ("id", s(c.id)),
+                ("message_encoding", s(&c.message_encoding)),
+                ("metadata", map(&c.metadata)),
+                ("schema_id", s(c.schema_id)),
+                ("topic", s(&c.topic)),
+            ],
+        ),
+        Record::Message { header, data } => (
+            "Message",
+            vec![
+                ("channel_id", s(header.channel_id)),
+                ("data", bytes(data)),
+                ("log_time", s(header.log_time)),
+                ("publish_time", s(header.publish_time)),
+                ("sequence", s(header.sequence)),
+            ],
+        ),
+        Record::ChunkIndex(c) => (
+            "ChunkIndex",
+            vec![
+                ("chunk_length", s(c.chunk_length)),
+                ("chunk_start_offset", s(c.chunk_start_offset)),
+                ("compressed_size", s(c.compressed_size)),
+                ("compression", s(&c.compression)),
+                ("message_end_time", s(c.message_end_time)),
+                ("message_index_length", s(c.message_index_length)),
+                ("message_index_offsets", map(&c.message_index_offsets)),
+                ("message_start_time", s(c.message_start_time)),
+                ("uncompressed_size", s(c.uncompressed_size)),
+            ],
+        ),
+        Record::Attachment { header, data, .. } => (
+            "Attachment",
+            vec![
+                ("create_time", s(header.create_time)),
+                ("data", bytes(data)),
+                ("log_time", s(header.log_time)),
+                ("media_type", s(&header.media_type)),
+                ("name", s(&header.name)),
+            ],
+        ),
+        Record::AttachmentIndex(a) => (
+            "AttachmentIndex",
+            vec![
+                ("create_time", s(a.create_time)),
+                ("data_size", s(a.data_size)),
+                ("length", s(a.length)),
+                ("log_time", s(a.log_time)),
+                ("media_type", s(&a.media_type)),
+                ("name", s(&a.name)),
+                ("offset", s(a.offset)),
+            ],
+        ),
+        Record::Statistics(st) => (
+            "Statistics",
+            vec![
+                ("attachment_count", s(st.attachment_count)),
+                ("channel_count", s(st.channel_count)),
+                ("channel_message_counts", map(&st.channel_message_counts)),
+                ("chunk_count", s(st.chunk_count)),
+                ("message_count", s(st.message_count)),
+                ("message_end_time", s(st.message_end_time)),
+                ("message_start_time", s(st.message_start_time)),
+                ("metadata_count", s(st.metadata_count)),
+                ("schema_count", s(st.schema_count)),
+            ],
+        ),
         Record::Metadata(m) => ("Metadata", vec![("metadata", map(&m.metadata)), ("name", s(&m.name))]),
-        Record::MetadataIndex(m) => ("MetadataIndex", vec![("length", s(m.length)), ("name", s(&m.name)), ("offset", s(m.offset))]),
-        Record::SummaryOffset(o) => ("SummaryOffset", vec![("group_length", s(o.group_length)), ("group_opcode", s(o.group_opcode)), ("group_start", s(o.group_start))]),
+        Record::MetadataIndex(m) => {
+            ("MetadataIndex", vec![("length", s(m.length)), ("name", s(&m.name)), ("offset", s(m.offset))])
+        }
+        Record::SummaryOffset(o) => (
+            "SummaryOffset",
+            vec![
+                ("group_length", s(o.group_length)),
+                ("group_opcode", s(o.group_opcode)),
+                ("group_start", s(o.group_start)),
+            ],
+        ),
         Record::DataEnd(d) => ("DataEnd", vec![("data_section_crc", s(d.data_section_crc))]),
         Record::MessageIndex(_) | Record::Chunk { .. } | Record::Unknown { .. } => return None,
     };
@@ -84,7 +161,8 @@ fn streamed_reader_reproduces_every_record() {
     for (mcap, expected) in &cases {
         let mut diags = Diagnostics::default();
         let mut got = Vec::new();
-        let ctx = walk_mcap_records(mcap, &mut diags, &mut |r| got.extend(record_json(r))).unwrap_or_else(|e| panic!("{}: {e}", mcap.display()));
+        let ctx = walk_mcap_records(mcap, &mut diags, &mut |r| got.extend(record_json(r)))
+            .unwrap_or_else(|e| panic!("{}: {e}", mcap.display()));
         assert!(!diags.has_damage(), "{}: {:?}", mcap.display(), diags.entries());
         assert!(ctx.integrity.complete, "{}", mcap.display());
         let want = expected["records"].as_array().expect("records");
@@ -100,16 +178,28 @@ fn indexed_reader_yields_the_messages_in_log_time_order() {
     let (_dir, cases) = cases();
     let mut indexed = 0;
     for (mcap, expected) in &cases {
-        let features: BTreeSet<&str> = expected["meta"]["variant"]["features"].as_array().expect("features").iter().filter_map(J::as_str).collect();
+        let features: BTreeSet<&str> = expected["meta"]["variant"]["features"]
+            .as_array()
+            .expect("features")
+            .iter()
+            .filter_map(J::as_str)
+            .collect();
         if !features.contains("chx") {
             continue;
         }
         let records = expected["records"].as_array().expect("records");
-        let field = |r: &J, name: &str| r["fields"].as_array().expect("fields").iter().find(|f| f[0] == name).map(|f| f[1].clone()).expect("field");
+        let field = |r: &J, name: &str| {
+            r["fields"].as_array().expect("fields").iter().find(|f| f[0] == name).map(|f| f[1].clone()).expect("field")
+        };
         let mut want: Vec<(u64, u64)> = records
             .iter()
             .filter(|r| r["type"] == "Message")
-            .map(|r| (field(r, "log_time").as_str().expect("s").parse().expect("n"), field(r, "sequence").as_str().expect("s").parse().expect("n")))
+            .map(|r| {
+                (
+                    field(r, "log_time").as_str().expect("s").parse().expect("n"),
+                    field(r, "sequence").as_str().expect("s").parse().expect("n"),
+                )
+            })
             .collect();
         // Through the index (summary with channel records: `rch`) messages come in log-time
         // order; without channels in the summary the reader falls back to file order.
@@ -117,7 +207,11 @@ fn indexed_reader_yields_the_messages_in_log_time_order() {
         if through_index {
             want.sort_by_key(|(t, _)| *t);
         }
-        let topics: BTreeSet<String> = records.iter().filter(|r| r["type"] == "Channel").map(|r| field(r, "topic").as_str().expect("topic").to_owned()).collect();
+        let topics: BTreeSet<String> = records
+            .iter()
+            .filter(|r| r["type"] == "Channel")
+            .map(|r| field(r, "topic").as_str().expect("topic").to_owned())
+            .collect();
         let mut log = Log::open(mcap).expect("opens");
         let mut diags = Diagnostics::default();
         let mut got = Vec::new();

@@ -5,7 +5,7 @@
 
 mod common;
 
-use alc_perceive::{dropout_masks, GrayImage, LaneModel, McDropout};
+use alc_perceive::{GrayImage, LaneModel, McDropout, dropout_masks};
 use common::{python, repo_root, scratch};
 use std::path::Path;
 
@@ -38,14 +38,20 @@ fn frames() -> (Vec<GrayImage>, Vec<[f32; 30]>) {
     let dir = repo_root().join("fixtures/model/frames");
     let (shape, px) = npy(&dir.join("images.npy"));
     let (n, h, w) = (shape[0], shape[1], shape[2]);
-    let imgs = (0..n).map(|i| GrayImage { width: w as u32, height: h as u32, pixels: px[i * h * w..(i + 1) * h * w].to_vec() }).collect();
+    let imgs = (0..n)
+        .map(|i| GrayImage { width: w as u32, height: h as u32, pixels: px[i * h * w..(i + 1) * h * w].to_vec() })
+        .collect();
     let (_, lb) = npy(&dir.join("labels.npy"));
-    let labels = lb.chunks_exact(30 * 4).map(|c| std::array::from_fn(|k| f32::from_le_bytes(c[k * 4..k * 4 + 4].try_into().expect("4 bytes")))).collect();
+    let labels = lb
+        .chunks_exact(30 * 4)
+        .map(|c| std::array::from_fn(|k| f32::from_le_bytes(c[k * 4..k * 4 + 4].try_into().expect("4 bytes"))))
+        .collect();
     (imgs, labels)
 }
 
 fn model() -> LaneModel {
-    LaneModel::load(&repo_root().join("fixtures/model/lane_mlp.onnx")).expect("the committed model loads (ONNX Runtime from .venv: bash scripts/setup.sh)")
+    LaneModel::load(&repo_root().join("fixtures/model/lane_mlp.onnx"))
+        .expect("the committed model loads (ONNX Runtime from .venv: bash scripts/setup.sh)")
 }
 
 #[test]
@@ -53,7 +59,10 @@ fn committed_model_outputs_on_committed_frames() {
     let mut m = model();
     assert_eq!(m.info.lookahead_m, [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0]);
     assert_eq!(m.info.dropout_inputs, [("mask1".to_owned(), 256), ("mask2".to_owned(), 128)]);
-    let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("fixtures/model/frames/expected.json")).expect("reads")).expect("JSON");
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(repo_root().join("fixtures/model/frames/expected.json")).expect("reads"),
+    )
+    .expect("JSON");
     let (imgs, labels) = frames();
     let off = McDropout { samples: 0, ..McDropout::default() };
     let mut errs = Vec::new();
@@ -62,7 +71,11 @@ fn committed_model_outputs_on_committed_frames() {
         for l in 0..3 {
             for j in 0..9 {
                 let want = expected["mean"][i][l][j].as_f64().expect("number");
-                assert!((f64::from(out.mean[l][j]) - want).abs() < 1e-4, "frame {i} line {l} point {j}: {} vs {want} (Python ONNX Runtime)", out.mean[l][j]);
+                assert!(
+                    (f64::from(out.mean[l][j]) - want).abs() < 1e-4,
+                    "frame {i} line {l} point {j}: {} vs {want} (Python ONNX Runtime)",
+                    out.mean[l][j]
+                );
                 let want_std = expected["std"][i][l][j].as_f64().expect("number");
                 assert!((f64::from(out.std[l][j]) - want_std).abs() < 1e-4);
                 let present = labels[i][l * 10 + 9] > 0.5;
@@ -104,7 +117,10 @@ fn mc_dropout_samples_differ_are_seeded_and_vanish_without_dropout() {
         far += o.model_std[0][8] + o.model_std[1][8];
     }
     assert!(far > 1.5 * near, "σ_model at 50 m {far} vs at 10 m {near}");
-    assert!(matches!(m.perceive(&imgs[0], &McDropout { rate: 1.0, ..mc }, 0), Err(alc_perceive::PerceiveError::DropoutRate { rate: 1.0 })));
+    assert!(matches!(
+        m.perceive(&imgs[0], &McDropout { rate: 1.0, ..mc }, 0),
+        Err(alc_perceive::PerceiveError::DropoutRate { rate: 1.0 })
+    ));
 }
 
 #[test]
@@ -205,7 +221,9 @@ fn the_rust_forward_pass_of_the_committed_weights_is_onnx_runtimes() {
         let ort = m.perceive(img, &mc, f as u64).expect("perceives");
         let x = m.preprocess(img).expect("preprocesses");
         for (t, sample) in ort.samples.iter().enumerate() {
-            let [m1, m2]: [Vec<f32>; 2] = alc_perceive::dropout_masks(&widths, mc.rate, mc.seed, f as u64, t as u64).try_into().expect("two masks");
+            let [m1, m2]: [Vec<f32>; 2] = alc_perceive::dropout_masks(&widths, mc.rate, mc.seed, f as u64, t as u64)
+                .try_into()
+                .expect("two masks");
             let pass = net.forward_masked(&x, [m1, m2]).expect("widths");
             for (l, line) in sample.iter().enumerate() {
                 for (j, v) in line.iter().enumerate() {

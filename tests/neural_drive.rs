@@ -8,7 +8,7 @@
 
 mod common;
 
-use alc_analyze::{analyze, Analysis, AnalyzeConfig, AnalyzeError, NeuralConfig, Reperception};
+use alc_analyze::{Analysis, AnalyzeConfig, AnalyzeError, NeuralConfig, Reperception, analyze};
 use alc_perceive::McDropout;
 use common::{bin, repo_root, scratch};
 use std::path::{Path, PathBuf};
@@ -41,7 +41,21 @@ fn drives() -> &'static Drives {
         let model = model_path();
         let model = model.to_str().expect("utf8");
         let attacked = dir.join("attacked.mcap");
-        simulate(&attacked, &["--perception", "neural", "--model", model, "--attack", "drp", "--patch-start-m", "150", "--duration-s", "12"]);
+        simulate(
+            &attacked,
+            &[
+                "--perception",
+                "neural",
+                "--model",
+                model,
+                "--attack",
+                "drp",
+                "--patch-start-m",
+                "150",
+                "--duration-s",
+                "12",
+            ],
+        );
         let benign = dir.join("benign.mcap");
         simulate(&benign, &["--perception", "neural", "--model", model, "--duration-s", "6", "--seed", "3"]);
         Drives { dir, attacked, benign }
@@ -50,7 +64,13 @@ fn drives() -> &'static Drives {
 
 fn neural_cfg(reperception: Reperception, seed: u64) -> AnalyzeConfig {
     let mut cfg = AnalyzeConfig { variants: Vec::new(), ..AnalyzeConfig::default() };
-    cfg.neural = Some(NeuralConfig { model: model_path().display().to_string(), mc: McDropout { samples: 20, rate: 0.2, seed }, reperception, mismatch_threshold_m: 0.3, camera_height_m: None });
+    cfg.neural = Some(NeuralConfig {
+        model: model_path().display().to_string(),
+        mc: McDropout { samples: 20, rate: 0.2, seed },
+        reperception,
+        mismatch_threshold_m: 0.3,
+        camera_height_m: None,
+    });
     cfg
 }
 
@@ -73,14 +93,28 @@ fn uncertainty_rises_with_distance_and_on_the_attacked_frames() {
     assert!(benign.len() >= 5, "{benign:?}");
     let first = benign.first().expect("bins");
     let last = benign.last().expect("bins");
-    assert!(last.sigma_total_m > 1.8 * first.sigma_total_m, "σ_total {:.3} m at {} m vs {:.3} m at {} m", last.sigma_total_m, last.x_from_m, first.sigma_total_m, first.x_from_m);
+    assert!(
+        last.sigma_total_m > 1.8 * first.sigma_total_m,
+        "σ_total {:.3} m at {} m vs {:.3} m at {} m",
+        last.sigma_total_m,
+        last.x_from_m,
+        first.sigma_total_m,
+        first.x_from_m
+    );
     assert!(last.sigma_model_m.expect("σ_model") > first.sigma_model_m.expect("σ_model"));
     assert!(last.sigma_data_m > first.sigma_data_m);
     // Near the patch: every distance band is more uncertain on the attacked frames.
     let attacked = &p.profile_attacked;
     assert_eq!(attacked.len(), benign.len());
     for (b, at) in benign.iter().zip(attacked) {
-        assert!(at.sigma_total_m > b.sigma_total_m, "{:.0}–{:.0} m: attacked {:.3} ≤ benign {:.3}", b.x_from_m, b.x_to_m, at.sigma_total_m, b.sigma_total_m);
+        assert!(
+            at.sigma_total_m > b.sigma_total_m,
+            "{:.0}–{:.0} m: attacked {:.3} ≤ benign {:.3}",
+            b.x_from_m,
+            b.x_to_m,
+            at.sigma_total_m,
+            b.sigma_total_m
+        );
     }
     // Per frame, σ_total within 50 m: attacked frames average clearly above the clean ones.
     let mut clean = Vec::new();
@@ -99,7 +133,12 @@ fn image_counterfactual_agrees_with_geometric_on_benign_frames() {
     let n = a.report.neural.as_ref().expect("neural report");
     assert_eq!(n.reperception, Reperception::Image);
     // Every step of both replays was re-perceived from a warped frame.
-    assert!(n.image_steps >= 2 * (a.rows.len() as u64 - 2), "{} image steps for {} frames", n.image_steps, a.rows.len());
+    assert!(
+        n.image_steps >= 2 * (a.rows.len() as u64 - 2),
+        "{} image steps for {} frames",
+        n.image_steps,
+        a.rows.len()
+    );
     assert!(n.image_vs_geometric_benign_frames > 100);
     let benign = n.image_vs_geometric_benign_max_diff_m.expect("compared");
     assert!(benign < IMAGE_VS_GEOMETRIC_TOLERANCE_M, "image vs geometric differ by {benign:.3} m on benign frames");
@@ -148,7 +187,11 @@ fn a_logged_perception_that_disagrees_with_the_frames_is_a_finding() {
     let c = a.report.neural.as_ref().and_then(|n| n.comparison.as_ref()).expect("compared");
     assert!(c.frames_over_threshold > 0, "{c:?}");
     assert!(c.max_abs_diff_m > 0.3);
-    assert!(a.report.notes.iter().any(|n| n.starts_with("forensic finding: the logged perception disagrees")), "{:?}", a.report.notes);
+    assert!(
+        a.report.notes.iter().any(|n| n.starts_with("forensic finding: the logged perception disagrees")),
+        "{:?}",
+        a.report.notes
+    );
 }
 
 #[test]
@@ -158,7 +201,15 @@ fn simulate_camera_logs_frames_and_camera_info_that_inspect_reads() {
     let o = bin().args(["inspect", "--json"]).arg(&log).output().expect("inspect runs");
     assert!(o.status.success());
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    let topic = |name: &str| v["topics"].as_array().expect("topics").iter().find(|t| t["name"] == name).unwrap_or_else(|| panic!("{name} in {v}")).clone();
+    let topic = |name: &str| {
+        v["topics"]
+            .as_array()
+            .expect("topics")
+            .iter()
+            .find(|t| t["name"] == name)
+            .unwrap_or_else(|| panic!("{name} in {v}"))
+            .clone()
+    };
     let img = topic("/camera/front/image");
     assert_eq!(img["count"], 60);
     assert_eq!(img["type"], "sensor_msgs/msg/CompressedImage");
@@ -198,9 +249,22 @@ fn a_missing_onnx_runtime_says_how_to_install_it() {
         .expect("runs");
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("ONNX Runtime") && err.contains("bash scripts/setup.sh") && err.contains("ALC_ORT_DYLIB"), "{err}");
+    assert!(
+        err.contains("ONNX Runtime") && err.contains("bash scripts/setup.sh") && err.contains("ALC_ORT_DYLIB"),
+        "{err}"
+    );
     // An explicit path that is not a file is named.
-    let o = bin().current_dir(&dir).env("ALC_ORT_DYLIB", dir.join("nope.so")).arg("analyze").arg(&drives().benign).arg("--model").arg(model_path()).arg("-o").arg(dir.join("out")).output().expect("runs");
+    let o = bin()
+        .current_dir(&dir)
+        .env("ALC_ORT_DYLIB", dir.join("nope.so"))
+        .arg("analyze")
+        .arg(&drives().benign)
+        .arg("--model")
+        .arg(model_path())
+        .arg("-o")
+        .arg(dir.join("out"))
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nope.so"), "{}", String::from_utf8_lossy(&o.stderr));
 }
@@ -219,9 +283,16 @@ fn the_calibrated_sigma_threshold_stays_quiet_on_a_benign_drive_and_sigma_rises_
     };
     let b = analyze(&drives().benign, &with_sigma(0), &mut |_| {}).expect("analyses");
     assert!(b.report.attack_windows.is_empty(), "{:?}", b.report.attack_windows);
-    let peak = |a: &Analysis| a.rows.iter().filter_map(|r| r.analysis.as_ref()).map(|x| x.sigma_total_near_m).fold(0.0, f64::max);
+    let peak = |a: &Analysis| {
+        a.rows.iter().filter_map(|r| r.analysis.as_ref()).map(|x| x.sigma_total_near_m).fold(0.0, f64::max)
+    };
     let a = analyze(&drives().attacked, &with_sigma(0), &mut |_| {}).expect("analyses");
-    assert!(peak(&a) > peak(&b) + 0.02, "σ_total peaks at {} m on the patch, {} m on the benign drive", peak(&a), peak(&b));
+    assert!(
+        peak(&a) > peak(&b) + 0.02,
+        "σ_total peaks at {} m on the patch, {} m on the benign drive",
+        peak(&a),
+        peak(&b)
+    );
     assert_eq!(a.report.detection.as_ref().expect("ground truth").false_windows, 0);
 }
 
@@ -256,7 +327,12 @@ fn a_corrupt_camera_frame_is_reported_and_the_rest_analysed() {
     let n = a.report.neural.as_ref().expect("neural");
     assert_eq!((n.frames_perceived, n.frames_failed), (79, 1));
     assert_eq!(a.rows.len(), 79);
-    let d = a.report.diagnostics.iter().find(|d| d.topic.as_deref() == Some(topics::IMAGE) && d.kind == alc_core::DiagnosticKind::Undecodable).unwrap_or_else(|| panic!("{:?}", a.report.diagnostics));
+    let d = a
+        .report
+        .diagnostics
+        .iter()
+        .find(|d| d.topic.as_deref() == Some(topics::IMAGE) && d.kind == alc_core::DiagnosticKind::Undecodable)
+        .unwrap_or_else(|| panic!("{:?}", a.report.diagnostics));
     assert_eq!(d.time_ns, bad_stamp);
     assert_eq!(d.count, 1);
     // The camera model fell back to the defaults (no CameraInfo in this log) and says so.
@@ -273,7 +349,9 @@ fn the_camera_mounting_height_can_be_given_and_is_checked() {
     assert!(n.camera_source.contains("1.3 m as configured"), "{}", n.camera_source);
     cfg.neural.as_mut().expect("neural").camera_height_m = Some(12.0);
     match analyze(&drives().benign, &cfg, &mut |_| {}) {
-        Err(e @ AnalyzeError::Config { .. }) => assert!(e.to_string().contains("neural.camera_height_m") && e.to_string().contains("12 m"), "{e}"),
+        Err(e @ AnalyzeError::Config { .. }) => {
+            assert!(e.to_string().contains("neural.camera_height_m") && e.to_string().contains("12 m"), "{e}")
+        }
         other => panic!("expected a config error, got {:?}", other.map(|a| a.report.input.path)),
     }
 }
@@ -286,15 +364,28 @@ fn image_reperception_is_the_same_on_any_thread_count_and_with_any_pipelines() {
     let root = scratch("neural-threads");
     let run = |name: &str, args: &[&str]| {
         let out = root.join(name);
-        let o = bin().arg("analyze").arg(&drives().attacked).arg("--model").arg(model_path()).args(args).args(["--quiet", "--no-html", "--no-annotated-mcap", "--no-plots", "-o"]).arg(&out).output().expect("runs");
+        let o = bin()
+            .arg("analyze")
+            .arg(&drives().attacked)
+            .arg("--model")
+            .arg(model_path())
+            .args(args)
+            .args(["--quiet", "--no-html", "--no-annotated-mcap", "--no-plots", "-o"])
+            .arg(&out)
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("JSON");
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("JSON");
         (out, r)
     };
     let (one, r1) = run("all-1", &["--threads", "1"]);
     let (two, r2) = run("all-2", &["--threads", "2"]);
     assert_eq!(r1, r2);
-    assert!(std::fs::read(one.join("frames.parquet")).expect("reads") == std::fs::read(two.join("frames.parquet")).expect("reads"));
+    assert!(
+        std::fs::read(one.join("frames.parquet")).expect("reads")
+            == std::fs::read(two.join("frames.parquet")).expect("reads")
+    );
     assert!(r1["neural"]["image_steps"].as_u64().is_some_and(|n| n > 0), "the replays re-perceived images");
     // The OpenPilot and paper replays are the same whether the variants run beside them or not.
     let (_, alone) = run("none-2", &["--threads", "2", "--variants", "none"]);

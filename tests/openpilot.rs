@@ -27,7 +27,11 @@ fn camera_layouts() -> &'static Path {
     DIR.get_or_init(|| {
         let dir = scratch("openpilot-camera-layouts");
         let src = dir.join("camera.mcap");
-        let o = bin().args(["simulate", "--camera", "--attack", "drp", "--patch-start-m", "40", "--duration-s", "4", "-o"]).arg(&src).output().expect("simulate runs");
+        let o = bin()
+            .args(["simulate", "--camera", "--attack", "drp", "--patch-start-m", "40", "--duration-s", "4", "-o"])
+            .arg(&src)
+            .output()
+            .expect("simulate runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         run_python("tests/interop/openpilot_layouts.py", &[&src, &dir]);
         dir
@@ -41,13 +45,27 @@ fn analyze(name: &str, extra: &[&str]) -> (std::process::Output, Value) {
 fn analyze_in(dir: &Path, name: &str, extra: &[&str]) -> (std::process::Output, Value) {
     let input = dir.join(format!("{name}.mcap"));
     let out = dir.join(format!("out-{name}-{}", extra.join("")));
-    let o = bin().arg("analyze").arg(&input).args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "-o"]).arg(&out).args(extra).output().expect("analyze runs");
-    let report = std::fs::read_to_string(out.join("report.json")).map(|t| serde_json::from_str(&t).expect("JSON")).unwrap_or(Value::Null);
+    let o = bin()
+        .arg("analyze")
+        .arg(&input)
+        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "-o"])
+        .arg(&out)
+        .args(extra)
+        .output()
+        .expect("analyze runs");
+    let report = std::fs::read_to_string(out.join("report.json"))
+        .map(|t| serde_json::from_str(&t).expect("JSON"))
+        .unwrap_or(Value::Null);
     (o, report)
 }
 
 fn windows(r: &Value) -> Vec<(i64, i64)> {
-    r["attack_windows"].as_array().expect("windows").iter().map(|w| (w["start_time_ns"].as_i64().expect("start"), w["end_time_ns"].as_i64().expect("end"))).collect()
+    r["attack_windows"]
+        .as_array()
+        .expect("windows")
+        .iter()
+        .map(|w| (w["start_time_ns"].as_i64().expect("start"), w["end_time_ns"].as_i64().expect("end")))
+        .collect()
 }
 
 fn replays(r: &Value) -> Vec<(String, bool, f64)> {
@@ -55,12 +73,24 @@ fn replays(r: &Value) -> Vec<(String, bool, f64)> {
         .as_array()
         .expect("replays")
         .iter()
-        .map(|p| (p["pipeline"].as_str().expect("name").to_owned(), p["lane_departure"].as_bool().expect("verdict"), p["max_abs_deviation_m"].as_f64().expect("deviation")))
+        .map(|p| {
+            (
+                p["pipeline"].as_str().expect("name").to_owned(),
+                p["lane_departure"].as_bool().expect("verdict"),
+                p["max_abs_deviation_m"].as_f64().expect("deviation"),
+            )
+        })
         .collect()
 }
 
 fn notes(r: &Value) -> String {
-    r["diagnostics"].as_array().expect("diagnostics").iter().map(|d| d["message"].as_str().unwrap_or_default().to_owned()).collect::<Vec<_>>().join("\n")
+    r["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .map(|d| d["message"].as_str().unwrap_or_default().to_owned())
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 #[test]
@@ -70,19 +100,35 @@ fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
     let (o, reference) = analyze("canonical-no-gt", &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let want = replays(&reference);
-    assert!(want.iter().any(|(_, departs, _)| *departs) && want.iter().any(|(_, departs, _)| !*departs), "the drive separates the pipelines: {want:?}");
+    assert!(
+        want.iter().any(|(_, departs, _)| *departs) && want.iter().any(|(_, departs, _)| !*departs),
+        "the drive separates the pipelines: {want:?}"
+    );
     for layout in ["cereal", "fox"] {
         let (o, r) = analyze(layout, &[]);
         assert!(o.status.success(), "{layout}: {}", String::from_utf8_lossy(&o.stderr));
         // The profile, what each stream came from, and what it means for the replay.
         let streams = r["streams"].as_array().expect("streams");
-        let from = |s: &str| streams.iter().find(|a| a["stream"] == s).map(|a| (a["topic"].as_str().unwrap_or_default().to_owned(), a["matched_by"].as_str().unwrap_or_default().to_owned()));
+        let from = |s: &str| {
+            streams.iter().find(|a| a["stream"] == s).map(|a| {
+                (
+                    a["topic"].as_str().unwrap_or_default().to_owned(),
+                    a["matched_by"].as_str().unwrap_or_default().to_owned(),
+                )
+            })
+        };
         assert_eq!(from("perception"), Some(("modelV2".into(), "openpilot_event".into())), "{layout}");
         assert_eq!(from("vehicle_state"), Some(("carState".into(), "openpilot_event".into())));
         let missing = serde_json::to_string(&r["missing_streams"]).unwrap_or_default();
-        assert!(missing.contains("\"pose\"") && missing.contains("dead-reckoned"), "no pose: the ego track is dead-reckoned from carState: {missing}");
+        assert!(
+            missing.contains("\"pose\"") && missing.contains("dead-reckoned"),
+            "no pose: the ego track is dead-reckoned from carState: {missing}"
+        );
         let n = notes(&r);
-        assert!(n.contains("OpenPilot log profile") && n.contains("≥ 0.8.2") && n.contains("not of the newer stack"), "{n}");
+        assert!(
+            n.contains("OpenPilot log profile") && n.contains("≥ 0.8.2") && n.contains("not of the newer stack"),
+            "{n}"
+        );
         // The logged plan is lateralPlan's time-sampled path, placed at vEgo·t and fitted. It was
         // made by the v0.6.6 planner from the drive's 96-point lanes with per-point stds; the
         // recomputation sees modelV2's 33 points with one std per line, which moves the fits:
@@ -90,20 +136,37 @@ fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
         // time grid, the speed) would be off by the path's own size: its mean |d(10 m)| on this
         // drive is 0.32 m (max 1.71 m).
         let plan = &r["logged_plan"];
-        assert_eq!((plan["source"].as_str(), plan["sampled_in_time"].as_bool(), plan["frames"].as_u64()), (Some("lateralPlan"), Some(true), Some(200)), "{layout}: {plan}");
-        assert!(plan["d_10m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.05) && plan["d_30m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.1), "{layout}: {plan}");
+        assert_eq!(
+            (plan["source"].as_str(), plan["sampled_in_time"].as_bool(), plan["frames"].as_u64()),
+            (Some("lateralPlan"), Some(true), Some(200)),
+            "{layout}: {plan}"
+        );
+        assert!(
+            plan["d_10m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.05)
+                && plan["d_30m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.1),
+            "{layout}: {plan}"
+        );
         if layout == "cereal" {
             for q in ["lane_width_m", "line_probs"] {
-                assert!(plan[q]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "logged by this version and copied: {q}: {plan}");
+                assert!(
+                    plan[q]["max_abs"].as_f64().is_some_and(|d| d < 1e-6),
+                    "logged by this version and copied: {q}: {plan}"
+                );
             }
         } else {
-            assert!(plan["lane_width_m"].is_null() && plan["line_probs"].is_null(), "not logged by the newest versions: not compared, never zero: {plan}");
+            assert!(
+                plan["lane_width_m"].is_null() && plan["line_probs"].is_null(),
+                "not logged by the newest versions: not compared, never zero: {plan}"
+            );
         }
         // Same windows, to the frame (50 ms).
         let (a, b) = (windows(&r), windows(&reference));
         assert_eq!(a.len(), b.len(), "{layout}: windows {a:?} vs {b:?}");
         for (x, y) in a.iter().zip(&b) {
-            assert!((x.0 - y.0).abs() <= 50_000_000 && (x.1 - y.1).abs() <= 50_000_000, "{layout}: window {x:?} vs {y:?}");
+            assert!(
+                (x.0 - y.0).abs() <= 50_000_000 && (x.1 - y.1).abs() <= 50_000_000,
+                "{layout}: window {x:?} vs {y:?}"
+            );
         }
         // Every pipeline's verdict, and its max |deviation| within 0.25 m. The conversions move
         // it, each alone (measured on this drive by applying it to the canonical log): 33 lane
@@ -114,7 +177,10 @@ fn both_converter_layouts_give_the_canonical_logs_windows_and_verdicts() {
         assert_eq!(got.len(), want.len());
         for ((name, departs, dev), (wname, wdeparts, wdev)) in got.iter().zip(&want) {
             assert_eq!((name, departs), (wname, wdeparts), "{layout}: {name}: {dev:.3} m vs {wdev:.3} m");
-            assert!((dev - wdev).abs() <= 0.25, "{layout}: {name}: max |deviation| {dev:.3} m vs the canonical log's {wdev:.3} m");
+            assert!(
+                (dev - wdev).abs() <= 0.25,
+                "{layout}: {name}: max |deviation| {dev:.3} m vs the canonical log's {wdev:.3} m"
+            );
         }
     }
     // Both list spellings and byte encodings decode to the same analysis.
@@ -135,7 +201,10 @@ fn a_v066_log_is_recognised_and_its_windows_match() {
     // at v0.6.6's 192 points, 0–191 m: the two agree to the resampling (measured in the report).
     let agreement = &r["logged_plan"];
     assert!(agreement["frames"].as_u64().is_some_and(|n| n >= 190), "{agreement}");
-    assert!(agreement["line_probs"]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "the probabilities are copied: {agreement}");
+    assert!(
+        agreement["line_probs"]["max_abs"].as_f64().is_some_and(|d| d < 1e-6),
+        "the probabilities are copied: {agreement}"
+    );
     assert!(agreement["d_10m"]["mean_abs"].as_f64().is_some_and(|d| d < 0.1), "{agreement}");
     assert_eq!((agreement["source"].as_str(), agreement["sampled_in_time"].as_bool()), (Some("pathPlan"), Some(false)));
     // Its replays differ from the canonical log's by up to +0.14 m: the log has no pose, the
@@ -153,12 +222,26 @@ fn faulty_events_are_diagnosed_and_the_rest_is_analysed() {
     let (o, r) = analyze("bad", &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let diags = r["diagnostics"].as_array().expect("diagnostics");
-    let has = |kind: &str, text: &str| diags.iter().any(|d| d["kind"] == kind && d["topic"] == "modelV2" && serde_json::to_string(d).unwrap_or_default().contains(text));
+    let has = |kind: &str, text: &str| {
+        diags.iter().any(|d| {
+            d["kind"] == kind && d["topic"] == "modelV2" && serde_json::to_string(d).unwrap_or_default().contains(text)
+        })
+    };
     assert!(has("undecodable", "`laneLines` is missing"), "{diags:?}");
     assert!(has("undecodable", "laneLineProbs.1` is the string"), "{diags:?}");
     assert!(has("time_backwards", "clock went back"), "{diags:?}");
-    let perception = r["streams"].as_array().expect("streams").iter().find(|a| a["stream"] == "perception").cloned().expect("perception");
-    assert_eq!((perception["messages"].as_u64(), perception["records"].as_u64()), (Some(200), Some(198)), "two frames dropped, the rest read");
+    let perception = r["streams"]
+        .as_array()
+        .expect("streams")
+        .iter()
+        .find(|a| a["stream"] == "perception")
+        .cloned()
+        .expect("perception");
+    assert_eq!(
+        (perception["messages"].as_u64(), perception["records"].as_u64()),
+        (Some(200), Some(198)),
+        "two frames dropped, the rest read"
+    );
     assert_eq!(windows(&r).len(), 1, "the attack is still found");
     // Forced off, the OpenPilot events are not read: a clear input error (exit 2).
     let (o, _) = analyze("cereal", &["--profile", "canonical"]);
@@ -188,18 +271,40 @@ fn camera_frames_come_from_road_camera_state_or_thumbnail_and_are_copied_unannot
         let o = bin().args(["inspect", "--json"]).arg(&log).output().expect("inspect runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let i: Value = serde_json::from_slice(&o.stdout).expect("JSON");
-        let image = i["streams"].as_array().expect("streams").iter().find(|s| s["stream"] == "image").cloned().unwrap_or(Value::Null);
-        assert_eq!((image["topic"].as_str(), image["matched_by"].as_str()), (Some(event), Some("openpilot_event")), "{layout}: {image}");
-        assert_eq!((image["count"].as_u64(), image["valid"].as_u64()), (Some(80), Some(80)), "every frame's JPEG is read: {image}");
+        let image = i["streams"]
+            .as_array()
+            .expect("streams")
+            .iter()
+            .find(|s| s["stream"] == "image")
+            .cloned()
+            .unwrap_or(Value::Null);
+        assert_eq!(
+            (image["topic"].as_str(), image["matched_by"].as_str()),
+            (Some(event), Some("openpilot_event")),
+            "{layout}: {image}"
+        );
+        assert_eq!(
+            (image["count"].as_u64(), image["valid"].as_u64()),
+            (Some(80), Some(80)),
+            "every frame's JPEG is read: {image}"
+        );
         // The analysis copies the frames into annotated.mcap and says why they carry no lanes.
         let (o, _) = analyze_in(dir, layout, &[]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let annotated = dir.join(format!("out-{layout}-/annotated.mcap"));
         let o = bin().args(["inspect", "--json"]).arg(&annotated).output().expect("inspect runs");
         let a: Value = serde_json::from_slice(&o.stdout).expect("JSON");
-        let topics: Vec<(String, u64)> = a["topics"].as_array().expect("topics").iter().map(|t| (t["name"].as_str().unwrap_or_default().to_owned(), t["count"].as_u64().unwrap_or_default())).collect();
+        let topics: Vec<(String, u64)> = a["topics"]
+            .as_array()
+            .expect("topics")
+            .iter()
+            .map(|t| (t["name"].as_str().unwrap_or_default().to_owned(), t["count"].as_u64().unwrap_or_default()))
+            .collect();
         assert!(topics.contains(&(event.to_owned(), 80)), "{layout}: the frames are copied: {topics:?}");
-        assert!(!topics.iter().any(|(t, _)| t == "/alc_forensics/image_annotations"), "no camera model, no projection: {topics:?}");
+        assert!(
+            !topics.iter().any(|(t, _)| t == "/alc_forensics/image_annotations"),
+            "no camera model, no projection: {topics:?}"
+        );
         assert!(topics.contains(&("/alc_forensics/log".to_owned(), 3)), "two window entries and the note: {topics:?}");
     }
 }

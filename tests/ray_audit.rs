@@ -11,7 +11,17 @@ use std::process::Command;
 const ARGS: [&str; 4] = ["--fail-on", "departure", "--fail-if", "mitigated.ttlc<1.0"];
 
 fn local_audit(out: &Path, inputs: &[&str]) -> i32 {
-    let o = bin().current_dir(repo_root()).arg("audit").args(inputs).args(ARGS).args(["--quiet", "--jobs", "2", "-o"]).arg(out).arg("--junit").arg(out.join("junit.xml")).output().expect("runs");
+    let o = bin()
+        .current_dir(repo_root())
+        .arg("audit")
+        .args(inputs)
+        .args(ARGS)
+        .args(["--quiet", "--jobs", "2", "-o"])
+        .arg(out)
+        .arg("--junit")
+        .arg(out.join("junit.xml"))
+        .output()
+        .expect("runs");
     o.status.code().expect("exit code")
 }
 
@@ -61,26 +71,42 @@ fn the_ray_audit_is_the_local_audit_and_survives_a_killed_worker() {
     let marker = root.join("marker");
     std::fs::create_dir_all(&marker).expect("mkdir");
     let dist = root.join("ray");
-    let (code, stderr) = ray_audit(&dist, &["fixtures/sim"], &["--kill-one-worker-for-test", marker.to_str().expect("utf-8")]);
+    let (code, stderr) =
+        ray_audit(&dist, &["fixtures/sim"], &["--kill-one-worker-for-test", marker.to_str().expect("utf-8")]);
     assert!(marker.join("worker-killed").is_file(), "no worker was killed: {stderr}");
     assert_eq!(code, want, "{stderr}");
     for f in ["summary.json", "summary.md", "summary.parquet", "fleet.png"] {
-        assert!(std::fs::read(local.join(f)).expect("local") == std::fs::read(dist.join(f)).expect("ray"), "{f} differs from the local audit's");
+        assert!(
+            std::fs::read(local.join(f)).expect("local") == std::fs::read(dist.join(f)).expect("ray"),
+            "{f} differs from the local audit's"
+        );
     }
     assert_eq!(junit_without_times(&local), junit_without_times(&dist));
     let s = summary(&dist);
-    assert_eq!((s["logs"].as_u64(), s["errors"].as_u64()), (Some(6), Some(0)), "every log analysed, the killed one's task included");
+    assert_eq!(
+        (s["logs"].as_u64(), s["errors"].as_u64()),
+        (Some(6), Some(0)),
+        "every log analysed, the killed one's task included"
+    );
     // Each log's report is the local one (same analysis, one thread per task).
     for case in s["cases"].as_array().expect("cases") {
         let folder = case["output_dir"].as_str().expect("folder");
-        assert!(std::fs::read(local.join(folder).join("report.json")).expect("local") == std::fs::read(dist.join(folder).join("report.json")).expect("ray"), "{folder}");
+        assert!(
+            std::fs::read(local.join(folder).join("report.json")).expect("local")
+                == std::fs::read(dist.join(folder).join("report.json")).expect("ray"),
+            "{folder}"
+        );
     }
     // Progress on the terminal: one line per log.
     assert_eq!(stderr.lines().filter(|l| l.starts_with('[') && l.contains("/6] ")).count(), 6, "{stderr}");
 
     // A per-log timeout: the task is stopped and its log is an error case with the reason.
     let slow = root.join("timeout");
-    let (code, stderr) = ray_audit(&slow, &["fixtures/sim/straight-benign.mcap", "fixtures/sim/curved-benign.mcap"], &["--task-timeout-s", "0.01"]);
+    let (code, stderr) = ray_audit(
+        &slow,
+        &["fixtures/sim/straight-benign.mcap", "fixtures/sim/curved-benign.mcap"],
+        &["--task-timeout-s", "0.01"],
+    );
     assert_eq!(code, 4, "{stderr}");
     let s = summary(&slow);
     assert_eq!((s["logs"].as_u64(), s["errors"].as_u64()), (Some(2), Some(2)));
@@ -92,7 +118,15 @@ fn the_ray_audit_is_the_local_audit_and_survives_a_killed_worker() {
 #[test]
 fn merge_without_a_case_reports_the_log_as_an_error() {
     let out = scratch("merge-missing").join("out");
-    let audit = |extra: &[&str]| bin().current_dir(repo_root()).args(["audit", "fixtures/sim/straight-benign.mcap", "fixtures/sim/straight-drp-left.mcap", "-o"]).arg(&out).args(extra).output().expect("runs");
+    let audit = |extra: &[&str]| {
+        bin()
+            .current_dir(repo_root())
+            .args(["audit", "fixtures/sim/straight-benign.mcap", "fixtures/sim/straight-drp-left.mcap", "-o"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .expect("runs")
+    };
     // Merging before planning: a clear error naming the plan file, usage exit code.
     let o = audit(&["--merge"]);
     assert_eq!(o.status.code(), Some(2));

@@ -25,7 +25,9 @@ fn reference(args: &[&Path], name: &str) -> J {
 
 fn compare(ours: &[(i64, String, J)], reference: &J, what: &str) {
     let mut theirs: Vec<&J> = reference["messages"].as_array().expect("messages").iter().collect();
-    theirs.sort_by(|a, b| (a["log_time"].as_i64(), a["topic"].as_str()).cmp(&(b["log_time"].as_i64(), b["topic"].as_str())));
+    theirs.sort_by(|a, b| {
+        (a["log_time"].as_i64(), a["topic"].as_str()).cmp(&(b["log_time"].as_i64(), b["topic"].as_str()))
+    });
     assert_eq!(ours.len(), theirs.len(), "{what}: message count");
     for ((t, topic, v), r) in ours.iter().zip(theirs) {
         assert_eq!((Some(*t), Some(topic.as_str())), (r["log_time"].as_i64(), r["topic"].as_str()), "{what}");
@@ -40,7 +42,12 @@ fn inspect_json(path: &Path) -> J {
 }
 
 fn counts(report: &J) -> BTreeMap<String, u64> {
-    report["topics"].as_array().expect("topics").iter().map(|t| (t["name"].as_str().expect("name").to_owned(), t["count"].as_u64().expect("count"))).collect()
+    report["topics"]
+        .as_array()
+        .expect("topics")
+        .iter()
+        .map(|t| (t["name"].as_str().expect("name").to_owned(), t["count"].as_u64().expect("count")))
+        .collect()
 }
 
 #[test]
@@ -54,9 +61,17 @@ fn ros1_bags_match_rosbags() {
         let report = inspect_json(&path);
         assert_eq!(report["format"], "ros1-bag");
         assert_eq!(report["message_count"].as_u64(), Some(8647), "{name}");
-        let want: BTreeMap<String, u64> = reference["topics"].as_object().expect("topics").iter().map(|(k, v)| (k.clone(), v["count"].as_u64().expect("n"))).collect();
+        let want: BTreeMap<String, u64> = reference["topics"]
+            .as_object()
+            .expect("topics")
+            .iter()
+            .map(|(k, v)| (k.clone(), v["count"].as_u64().expect("n")))
+            .collect();
         assert_eq!(counts(&report), want, "{name}");
-        assert!(report["topics"].as_array().expect("t").iter().all(|t| t["decoded"] == t["count"]), "{name}: every message decodes");
+        assert!(
+            report["topics"].as_array().expect("t").iter().all(|t| t["decoded"] == t["count"]),
+            "{name}: every message decodes"
+        );
     }
     let empty = inspect_json(&shared_data().join("ros1/no-messages.bag"));
     assert_eq!(empty["message_count"].as_u64(), Some(0));
@@ -64,12 +79,18 @@ fn ros1_bags_match_rosbags() {
 }
 
 fn metadata_counts(dir: &Path) -> BTreeMap<String, u64> {
-    let yaml: serde_norway::Value = serde_norway::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).expect("yaml")).expect("parses");
+    let yaml: serde_norway::Value =
+        serde_norway::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).expect("yaml")).expect("parses");
     yaml["rosbag2_bagfile_information"]["topics_with_message_count"]
         .as_sequence()
         .expect("topics")
         .iter()
-        .map(|t| (t["topic_metadata"]["name"].as_str().expect("name").to_owned(), t["message_count"].as_u64().expect("count")))
+        .map(|t| {
+            (
+                t["topic_metadata"]["name"].as_str().expect("name").to_owned(),
+                t["message_count"].as_u64().expect("count"),
+            )
+        })
         .collect()
 }
 
@@ -80,7 +101,10 @@ fn ros2_bags_match_metadata_and_independent_decoders() {
         let report = inspect_json(&dir);
         assert_eq!(report["format"], "ros2-bag", "{name}");
         assert_eq!(counts(&report), metadata_counts(&dir), "{name}: topics and counts as metadata.yaml lists them");
-        assert!(report["topics"].as_array().expect("t").iter().all(|t| t["decoded"] == t["count"]), "{name}: every message decodes");
+        assert!(
+            report["topics"].as_array().expect("t").iter().all(|t| t["decoded"] == t["count"]),
+            "{name}: every message decodes"
+        );
     }
     // test_msgs BasicTypes and Arrays: every primitive and array type, against rosbags.
     for name in ["cdr_test-mcap", "cdr_test-db3"] {
@@ -98,7 +122,8 @@ fn ros2_bags_match_metadata_and_independent_decoders() {
     // mismatch is reported and the built-in definition decodes the same values.
     let (ours_db3, diags) = decode(&shared_data().join("ros2/talker-db3"));
     compare(&ours_db3, &reference, "talker-db3");
-    let mismatch = diags.entries().into_iter().find(|d| d.kind == DiagnosticKind::SchemaMismatch).expect("mismatch reported");
+    let mismatch =
+        diags.entries().into_iter().find(|d| d.kind == DiagnosticKind::SchemaMismatch).expect("mismatch reported");
     assert_eq!(mismatch.topic.as_deref(), Some("/rosout"));
     assert_eq!(mismatch.count, 10);
 }

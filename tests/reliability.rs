@@ -30,7 +30,12 @@ fn limited(vmem_kib: u64, fsize_kib: Option<u64>, args: &[&str]) -> Output {
 }
 
 fn text(o: &Output) -> String {
-    format!("status {:?}\nstdout:\n{}\nstderr:\n{}", o.status, String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "status {:?}\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 fn inspect_json(o: &Output) -> J {
@@ -39,7 +44,13 @@ fn inspect_json(o: &Output) -> J {
 }
 
 fn diagnostics_of(v: &J, kind: &str) -> Vec<String> {
-    v["diagnostics"].as_array().expect("diagnostics").iter().filter(|d| d["kind"] == kind).map(|d| d["message"].as_str().unwrap_or_default().to_owned()).collect()
+    v["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .filter(|d| d["kind"] == kind)
+        .map(|d| d["message"].as_str().unwrap_or_default().to_owned())
+        .collect()
 }
 
 // ---- hand-made MCAP records -------------------------------------------------------------------
@@ -129,13 +140,26 @@ fn decompression_bombs_and_huge_claims_are_refused_within_one_gib() {
     let bomb = zstd_zeros(512 * MIB);
     assert!(bomb.len() < 64 * 1024, "{} bytes", bomb.len());
     let log = dir.join("bombs.mcap");
-    std::fs::write(&log, mcap(&[chunk_record("zstd", 512 * MIB, &bomb), chunk_record("zstd", 4 << 30, &bomb[..100]), chunk_record("lz4", 2 << 30, &[4, 34, 77, 24]), good_chunk()])).expect("writes");
+    std::fs::write(
+        &log,
+        mcap(&[
+            chunk_record("zstd", 512 * MIB, &bomb),
+            chunk_record("zstd", 4 << 30, &bomb[..100]),
+            chunk_record("lz4", 2 << 30, &[4, 34, 77, 24]),
+            good_chunk(),
+        ]),
+    )
+    .expect("writes");
     let v = inspect_json(&limited(1 << 20, None, &["inspect", "--json", log.to_str().expect("utf8")]));
     let limits = diagnostics_of(&v, "limit_exceeded");
     assert_eq!(limits.len(), 1, "one aggregated diagnostic: {limits:?}");
-    let all = v["diagnostics"].as_array().expect("diags").iter().find(|d| d["kind"] == "limit_exceeded").expect("limit");
+    let all =
+        v["diagnostics"].as_array().expect("diags").iter().find(|d| d["kind"] == "limit_exceeded").expect("limit");
     assert_eq!(all["count"], 3, "{all}");
-    assert!(limits[0].contains("536870912") && limits[0].contains("limits.max_decompressed_bytes allows 268435456"), "{limits:?}");
+    assert!(
+        limits[0].contains("536870912") && limits[0].contains("limits.max_decompressed_bytes allows 268435456"),
+        "{limits:?}"
+    );
     assert_eq!(v["message_count"], 1, "the chunk after the bombs is read: {v}");
 
     // Below the size limit a bomb is caught by its ratio: 64 MiB of zeros from ~2 KiB.
@@ -155,9 +179,16 @@ fn decompression_bombs_and_huge_claims_are_refused_within_one_gib() {
     big.extend(message_record(1, 10, &vec![b' '; 5000]));
     let log = dir.join("record.mcap");
     std::fs::write(&log, mcap(&[big])).expect("writes");
-    let v = inspect_json(&limited(1 << 20, None, &["inspect", "--json", "--config", cfg.to_str().expect("utf8"), log.to_str().expect("utf8")]));
+    let v = inspect_json(&limited(
+        1 << 20,
+        None,
+        &["inspect", "--json", "--config", cfg.to_str().expect("utf8"), log.to_str().expect("utf8")],
+    ));
     let limits = diagnostics_of(&v, "limit_exceeded");
-    assert!(limits.iter().any(|m| m.contains("claims 5") && m.contains("limits.max_record_bytes allows 1000")), "{limits:?}");
+    assert!(
+        limits.iter().any(|m| m.contains("claims 5") && m.contains("limits.max_record_bytes allows 1000")),
+        "{limits:?}"
+    );
     // Without the lowered limit the same file reads.
     let v = inspect_json(&limited(1 << 20, None, &["inspect", "--json", log.to_str().expect("utf8")]));
     assert!(diagnostics_of(&v, "limit_exceeded").is_empty());
@@ -176,7 +207,13 @@ fn json_nesting_and_channel_counts_are_bounded() {
     let log = dir.join("json.mcap");
     std::fs::write(&log, mcap(&[chunk_record("", recs.len() as u64, &recs)])).expect("writes");
     let v = inspect_json(&limited(1 << 20, None, &["inspect", "--json", log.to_str().expect("utf8")]));
-    let d = v["diagnostics"].as_array().expect("diags").iter().find(|d| d["kind"] == "limit_exceeded").unwrap_or_else(|| panic!("no limit diagnostic: {v}")).clone();
+    let d = v["diagnostics"]
+        .as_array()
+        .expect("diags")
+        .iter()
+        .find(|d| d["kind"] == "limit_exceeded")
+        .unwrap_or_else(|| panic!("no limit diagnostic: {v}"))
+        .clone();
     assert_eq!(d["count"], 2, "{d}");
     assert!(d["message"].as_str().expect("message").contains("limits.max_json_depth (64)"), "{d}");
     let topic = &v["topics"][0];
@@ -192,10 +229,20 @@ fn json_nesting_and_channel_counts_are_bounded() {
     }
     let log = dir.join("channels.mcap");
     std::fs::write(&log, mcap(&[chunk_record("", recs.len() as u64, &recs)])).expect("writes");
-    let v = inspect_json(&limited(1 << 20, None, &["inspect", "--json", "--config", cfg.to_str().expect("utf8"), log.to_str().expect("utf8")]));
+    let v = inspect_json(&limited(
+        1 << 20,
+        None,
+        &["inspect", "--json", "--config", cfg.to_str().expect("utf8"), log.to_str().expect("utf8")],
+    ));
     assert_eq!(v["topics"].as_array().expect("topics").len(), 100, "the first 100 channels are read");
     let limits = diagnostics_of(&v, "limit_exceeded");
-    assert!(limits.iter().any(|m| m.contains("limits.max_channels allows (100)") || m.contains("limits.max_channels allows 100") || m.contains("max_channels allows (100)") || m.contains("limits.max_channels")), "{limits:?}");
+    assert!(
+        limits.iter().any(|m| m.contains("limits.max_channels allows (100)")
+            || m.contains("limits.max_channels allows 100")
+            || m.contains("max_channels allows (100)")
+            || m.contains("limits.max_channels")),
+        "{limits:?}"
+    );
 }
 
 // ---- hand-made ROS 1 bag -----------------------------------------------------------------------
@@ -221,7 +268,12 @@ fn ros1_record(fields: &[Vec<u8>], data: &[u8]) -> Vec<u8> {
 /// given: read sequentially.
 fn ros1_bag(chunks: &[Vec<u8>]) -> Vec<u8> {
     let mut f = b"#ROSBAG V2.0\n".to_vec();
-    let fields = [ros1_field("op", &[0x03]), ros1_field("index_pos", &0u64.to_le_bytes()), ros1_field("conn_count", &0u32.to_le_bytes()), ros1_field("chunk_count", &(chunks.len() as u32).to_le_bytes())];
+    let fields = [
+        ros1_field("op", &[0x03]),
+        ros1_field("index_pos", &0u64.to_le_bytes()),
+        ros1_field("conn_count", &0u32.to_le_bytes()),
+        ros1_field("chunk_count", &(chunks.len() as u32).to_le_bytes()),
+    ];
     let header_len: usize = fields.iter().map(Vec::len).sum();
     f.extend(ros1_record(&fields, &vec![b' '; 4096 - 8 - header_len]));
     for c in chunks {
@@ -234,12 +286,24 @@ fn ros1_bag(chunks: &[Vec<u8>]) -> Vec<u8> {
 fn a_bag_chunk_claiming_four_gib_is_refused_within_one_gib() {
     let dir = scratch("reliability-bag");
     // The bag reader allocates a chunk's claimed size before decompressing it.
-    let chunk = ros1_record(&[ros1_field("op", &[0x05]), ros1_field("compression", b"bz2"), ros1_field("size", &4_000_000_000u32.to_le_bytes())], b"BZh91AY&SY not really bz2");
+    let chunk = ros1_record(
+        &[
+            ros1_field("op", &[0x05]),
+            ros1_field("compression", b"bz2"),
+            ros1_field("size", &4_000_000_000u32.to_le_bytes()),
+        ],
+        b"BZh91AY&SY not really bz2",
+    );
     let log = dir.join("claim.bag");
     std::fs::write(&log, ros1_bag(&[chunk])).expect("writes");
     let v = inspect_json(&limited(1 << 20, None, &["inspect", "--json", log.to_str().expect("utf8")]));
     let limits = diagnostics_of(&v, "limit_exceeded");
-    assert!(limits.iter().any(|m| m.contains("bz2 chunk at offset 4109") && m.contains("claims 4000000000") && m.contains("limits.max_decompressed_bytes")), "{limits:?}");
+    assert!(
+        limits.iter().any(|m| m.contains("bz2 chunk at offset 4109")
+            && m.contains("claims 4000000000")
+            && m.contains("limits.max_decompressed_bytes")),
+        "{limits:?}"
+    );
 }
 
 #[test]
@@ -252,7 +316,12 @@ fn an_sqlite_header_claiming_too_many_pages_is_refused() {
     std::fs::write(&log, &bytes).expect("writes");
     let o = limited(1 << 20, None, &["inspect", "--json", log.to_str().expect("utf8")]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("declares 4294967295 pages; limits.max_sqlite_pages allows 268435456"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .contains("declares 4294967295 pages; limits.max_sqlite_pages allows 268435456"),
+        "{}",
+        text(&o)
+    );
 }
 
 // ---- atomic outputs ----------------------------------------------------------------------------
@@ -260,7 +329,11 @@ fn an_sqlite_header_claiming_too_many_pages_is_refused() {
 fn short_log(dir: &Path, seconds: &str) -> PathBuf {
     let log = dir.join(format!("drive-{seconds}s.mcap"));
     if !log.exists() {
-        let o = bin().args(["simulate", "--duration-s", seconds, "--attack", "drp", "-o"]).arg(&log).output().expect("runs");
+        let o = bin()
+            .args(["simulate", "--duration-s", seconds, "--attack", "drp", "-o"])
+            .arg(&log)
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{}", text(&o));
     }
     log
@@ -268,8 +341,12 @@ fn short_log(dir: &Path, seconds: &str) -> PathBuf {
 
 /// Whether `dir` holds a complete analysis output (every file the run writes, report.json whole).
 fn complete(dir: &Path) -> bool {
-    let whole = std::fs::read(dir.join("report.json")).ok().and_then(|b| serde_json::from_slice::<J>(&b).ok()).is_some();
-    whole && ["report.md", "report.html", "frames.parquet", "annotated.mcap", "foxglove-layout.json", "config.toml"].iter().all(|f| dir.join(f).is_file())
+    let whole =
+        std::fs::read(dir.join("report.json")).ok().and_then(|b| serde_json::from_slice::<J>(&b).ok()).is_some();
+    whole
+        && ["report.md", "report.html", "frames.parquet", "annotated.mcap", "foxglove-layout.json", "config.toml"]
+            .iter()
+            .all(|f| dir.join(f).is_file())
 }
 
 #[test]
@@ -278,7 +355,10 @@ fn an_analysis_killed_at_any_point_leaves_a_complete_output_or_none() {
     let log = short_log(&dir, "6");
     let out = dir.join("out");
     let started = Instant::now();
-    let o = bin().args(["analyze", log.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--quiet"]).output().expect("runs");
+    let o = bin()
+        .args(["analyze", log.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--quiet"])
+        .output()
+        .expect("runs");
     assert!(o.status.success(), "{}", text(&o));
     let full = started.elapsed();
     assert!(complete(&out));
@@ -291,24 +371,44 @@ fn an_analysis_killed_at_any_point_leaves_a_complete_output_or_none() {
         let fresh = i % 2 == 0;
         let target = if fresh { dir.join(format!("fresh-{i}")) } else { out.clone() };
         let at = full.mul_f64(f64::from(i % 8 + 1) / 8.0 * 1.1);
-        let mut child = bin().args(["analyze", log.to_str().expect("utf8"), "-o", target.to_str().expect("utf8"), "--quiet"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawns");
+        let mut child = bin()
+            .args(["analyze", log.to_str().expect("utf8"), "-o", target.to_str().expect("utf8"), "--quiet"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawns");
         std::thread::sleep(at);
         let _ = child.kill();
         let _ = child.wait();
         if target.exists() {
             assert!(complete(&target), "kill {i} after {at:?} left a partial output at {}", target.display());
-            assert_eq!(std::fs::read(target.join("report.json")).expect("reads"), reference, "the same bytes as the reference run");
+            assert_eq!(
+                std::fs::read(target.join("report.json")).expect("reads"),
+                reference,
+                "the same bytes as the reference run"
+            );
             outcomes[usize::from(fresh)] += 1;
         } else {
             assert!(fresh, "the previous output vanished");
             outcomes[2] += 1;
         }
     }
-    eprintln!("kill outcomes: replaced-or-kept {}, fresh complete {}, fresh absent {}", outcomes[0], outcomes[1], outcomes[2]);
+    eprintln!(
+        "kill outcomes: replaced-or-kept {}, fresh complete {}, fresh absent {}",
+        outcomes[0], outcomes[1], outcomes[2]
+    );
     // Leftovers are hidden staging folders only, removed by the next write to the same place.
-    let o = bin().args(["analyze", log.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--quiet"]).output().expect("runs");
+    let o = bin()
+        .args(["analyze", log.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--quiet"])
+        .output()
+        .expect("runs");
     assert!(o.status.success());
-    let stale: Vec<String> = std::fs::read_dir(&dir).expect("lists").filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with(".out.")).collect();
+    let stale: Vec<String> = std::fs::read_dir(&dir)
+        .expect("lists")
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".out."))
+        .collect();
     assert!(stale.is_empty(), "{stale:?}");
 }
 
@@ -318,22 +418,37 @@ fn a_full_disk_or_an_unwritable_destination_is_a_clear_error_with_exit_code_8() 
     let log = short_log(&dir, "3");
     let out = dir.join("out");
     // `ulimit -f 200`: no file may grow past 200 KiB (annotated.mcap needs more).
-    let o = limited(8 << 20, Some(200), &["analyze", log.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--quiet"]);
+    let o = limited(
+        8 << 20,
+        Some(200),
+        &["analyze", log.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--quiet"],
+    );
     assert_eq!(o.status.code(), Some(8), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("cannot write") && err.contains("File too large"), "{err}");
     assert!(!out.exists(), "nothing under the destination's name");
-    let left: Vec<String> = std::fs::read_dir(&dir).expect("lists").filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with(".out")).collect();
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .expect("lists")
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".out"))
+        .collect();
     assert!(left.is_empty(), "the staging folder is removed: {left:?}");
     // A destination on a file system that refuses it (even to root).
-    let o = bin().args(["analyze", log.to_str().expect("utf8"), "-o", "/proc/alc-forensics-out", "--quiet"]).output().expect("runs");
+    let o = bin()
+        .args(["analyze", log.to_str().expect("utf8"), "-o", "/proc/alc-forensics-out", "--quiet"])
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(8), "{}", text(&o));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/proc"), "{}", text(&o));
     // A destination that is someone else's folder is not replaced.
     let mine = dir.join("mine");
     std::fs::create_dir_all(&mine).expect("mkdir");
     std::fs::write(mine.join("notes.txt"), "keep").expect("writes");
-    let o = bin().args(["analyze", log.to_str().expect("utf8"), "-o", mine.to_str().expect("utf8"), "--quiet"]).output().expect("runs");
+    let o = bin()
+        .args(["analyze", log.to_str().expect("utf8"), "-o", mine.to_str().expect("utf8"), "--quiet"])
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(8), "{}", text(&o));
     assert!(String::from_utf8_lossy(&o.stderr).contains("refusing to replace it"), "{}", text(&o));
     assert_eq!(std::fs::read_to_string(mine.join("notes.txt")).expect("kept"), "keep");
@@ -349,7 +464,11 @@ fn batch(dir: &Path) -> PathBuf {
     }
     std::fs::create_dir_all(&logs).expect("mkdir");
     for (i, s) in ["5", "7", "6", "8"].iter().enumerate() {
-        let o = bin().args(["simulate", "--duration-s", s, "--seed", &i.to_string(), "-o"]).arg(logs.join(format!("d{i}.mcap"))).output().expect("runs");
+        let o = bin()
+            .args(["simulate", "--duration-s", s, "--seed", &i.to_string(), "-o"])
+            .arg(logs.join(format!("d{i}.mcap")))
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{}", text(&o));
     }
     let bytes = std::fs::read(logs.join("d0.mcap")).expect("reads");
@@ -364,7 +483,14 @@ fn summary(out: &Path) -> J {
 
 /// Log folders committed with their case file (not the hidden staging folders being written).
 fn cases_done(out: &Path) -> usize {
-    std::fs::read_dir(out).map_or(0, |rd| rd.filter_map(Result::ok).filter(|e| !e.file_name().to_string_lossy().starts_with('.') && e.path().join(alc_report::audit::CASE_FILE).is_file()).count())
+    std::fs::read_dir(out).map_or(0, |rd| {
+        rd.filter_map(Result::ok)
+            .filter(|e| {
+                !e.file_name().to_string_lossy().starts_with('.')
+                    && e.path().join(alc_report::audit::CASE_FILE).is_file()
+            })
+            .count()
+    })
 }
 
 #[test]
@@ -372,7 +498,18 @@ fn an_audit_killed_mid_batch_and_resumed_gives_the_uninterrupted_summary() {
     let dir = scratch("reliability-resume");
     let logs = batch(&dir);
     let reference = dir.join("reference");
-    let o = bin().args(["audit", logs.to_str().expect("utf8"), "-o", reference.to_str().expect("utf8"), "--jobs", "2", "--quiet"]).output().expect("runs");
+    let o = bin()
+        .args([
+            "audit",
+            logs.to_str().expect("utf8"),
+            "-o",
+            reference.to_str().expect("utf8"),
+            "--jobs",
+            "2",
+            "--quiet",
+        ])
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(4), "one damaged log and one non-log: {}", text(&o));
     let want = std::fs::read(reference.join("summary.json")).expect("summary");
     assert_eq!(summary(&reference)["logs"], 6);
@@ -381,7 +518,13 @@ fn an_audit_killed_mid_batch_and_resumed_gives_the_uninterrupted_summary() {
     // The audit and its workers in a process group of their own, killed together (SIGKILL).
     let mut child = {
         use std::os::unix::process::CommandExt;
-        bin().args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", "2", "--quiet"]).process_group(0).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawns")
+        bin()
+            .args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", "2", "--quiet"])
+            .process_group(0)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawns")
     };
     let deadline = Instant::now() + Duration::from_secs(120);
     while cases_done(&out) < 2 && Instant::now() < deadline {
@@ -395,13 +538,31 @@ fn an_audit_killed_mid_batch_and_resumed_gives_the_uninterrupted_summary() {
     assert!((2..6).contains(&done), "killed mid-batch: {done} of 6 cases done");
     assert!(!out.join("summary.json").exists(), "no summary from a killed audit");
 
-    let o = bin().args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", "2", "--resume"]).output().expect("runs");
+    let o = bin()
+        .args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", "2", "--resume"])
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(4), "{}", text(&o));
     let said = String::from_utf8_lossy(&o.stdout);
     assert!(said.contains("kept from the previous run (--resume)"), "{said}");
-    assert_eq!(std::fs::read(out.join("summary.json")).expect("summary"), want, "the resumed summary is byte for byte the uninterrupted one");
+    assert_eq!(
+        std::fs::read(out.join("summary.json")).expect("summary"),
+        want,
+        "the resumed summary is byte for byte the uninterrupted one"
+    );
     // A changed configuration is not resumed: every log is redone.
-    let o = bin().args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--resume", "--enter-confidence", "0.5"]).output().expect("runs");
+    let o = bin()
+        .args([
+            "audit",
+            logs.to_str().expect("utf8"),
+            "-o",
+            out.to_str().expect("utf8"),
+            "--resume",
+            "--enter-confidence",
+            "0.5",
+        ])
+        .output()
+        .expect("runs");
     assert!(!String::from_utf8_lossy(&o.stdout).contains("kept from the previous run"), "{}", text(&o));
 }
 
@@ -410,7 +571,12 @@ fn sigint_stops_an_audit_cleanly_with_an_incomplete_summary_and_exit_code_130() 
     let dir = scratch("reliability-sigint");
     let logs = batch(&dir);
     let out = dir.join("out");
-    let child = bin().args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", "1", "--quiet"]).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("spawns");
+    let child = bin()
+        .args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--jobs", "1", "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawns");
     let deadline = Instant::now() + Duration::from_secs(120);
     while cases_done(&out) < 1 && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(10));
@@ -446,14 +612,28 @@ fn timeout_per_log_bounds_a_pathological_log() {
     std::fs::write(logs.join("z-notes.mcap"), "not a log").expect("writes");
     let out = dir.join("out");
     let started = Instant::now();
-    let o = bin().args(["audit", logs.to_str().expect("utf8"), "-o", out.to_str().expect("utf8"), "--timeout-per-log", "0.5", "--quiet"]).output().expect("runs");
+    let o = bin()
+        .args([
+            "audit",
+            logs.to_str().expect("utf8"),
+            "-o",
+            out.to_str().expect("utf8"),
+            "--timeout-per-log",
+            "0.5",
+            "--quiet",
+        ])
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(4), "{}", text(&o));
     assert!(started.elapsed() < Duration::from_secs(30), "{:?}", started.elapsed());
     let s = summary(&out);
     let long = &s["cases"][0];
     assert_eq!(long["status"], "error", "{long}");
     let why = long["error"].as_str().expect("error");
-    assert!(why.starts_with("timed out after") && why.contains("--timeout-per-log 0.5") && why.contains("read so far: "), "{why}");
+    assert!(
+        why.starts_with("timed out after") && why.contains("--timeout-per-log 0.5") && why.contains("read so far: "),
+        "{why}"
+    );
     assert_eq!(s["cases"][1]["error_kind"], "unreadable", "the batch goes on: {s}");
     assert!(!out.join("long").join("report.json").exists(), "no output from the stopped analysis");
 }
@@ -466,7 +646,19 @@ fn hostile_names_get_their_own_folders_inside_the_output_and_map_back() {
     let src = short_log(&dir, "2");
     let logs = dir.join("in");
     let _ = std::fs::remove_dir_all(&logs);
-    let names = ["a/x.mcap", "b/x.mcap", "sp ace.mcap", "ünï cødé.mcap", "-rf.mcap", "--help.mcap", "..mcap", "...mcap", ".hidden.mcap", "summary.json.mcap", "x-2.mcap"];
+    let names = [
+        "a/x.mcap",
+        "b/x.mcap",
+        "sp ace.mcap",
+        "ünï cødé.mcap",
+        "-rf.mcap",
+        "--help.mcap",
+        "..mcap",
+        "...mcap",
+        ".hidden.mcap",
+        "summary.json.mcap",
+        "x-2.mcap",
+    ];
     for n in names {
         let p = logs.join(n);
         std::fs::create_dir_all(p.parent().expect("parent")).expect("mkdir");
@@ -477,7 +669,20 @@ fn hostile_names_get_their_own_folders_inside_the_output_and_map_back() {
     let out = dir.join("out");
     let _ = std::fs::remove_dir_all(&out);
     let before: Vec<PathBuf> = common::files_under(&dir);
-    let o = bin().args(["audit", "--jobs", "2", "--no-plots", "--no-annotated-mcap", "-o", out.to_str().expect("utf8"), "--", logs.to_str().expect("utf8")]).output().expect("runs");
+    let o = bin()
+        .args([
+            "audit",
+            "--jobs",
+            "2",
+            "--no-plots",
+            "--no-annotated-mcap",
+            "-o",
+            out.to_str().expect("utf8"),
+            "--",
+            logs.to_str().expect("utf8"),
+        ])
+        .output()
+        .expect("runs");
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let s = summary(&out);
     let cases = s["cases"].as_array().expect("cases");
@@ -488,17 +693,25 @@ fn hostile_names_get_their_own_folders_inside_the_output_and_map_back() {
         assert_eq!(Path::new(folder).components().count(), 1, "{folder}");
         assert!(!folder.starts_with(['.', '-']), "{folder}");
         assert!(folders.insert(folder.to_owned()), "{folder} twice");
-        let case: J = serde_json::from_slice(&std::fs::read(out.join(folder).join(alc_report::audit::CASE_FILE)).expect("case file")).expect("json");
+        let case: J = serde_json::from_slice(
+            &std::fs::read(out.join(folder).join(alc_report::audit::CASE_FILE)).expect("case file"),
+        )
+        .expect("json");
         assert_eq!(case["case"]["log"], c["log"], "the folder maps back to its input");
-        let report: J = serde_json::from_slice(&std::fs::read(out.join(folder).join("report.json")).expect("report")).expect("json");
+        let report: J = serde_json::from_slice(&std::fs::read(out.join(folder).join("report.json")).expect("report"))
+            .expect("json");
         assert_eq!(report["input"]["path"], c["log"]);
     }
-    let logged: std::collections::BTreeSet<String> = cases.iter().map(|c| c["log"].as_str().expect("log").to_owned()).collect();
+    let logged: std::collections::BTreeSet<String> =
+        cases.iter().map(|c| c["log"].as_str().expect("log").to_owned()).collect();
     for n in names {
         assert!(logged.contains(logs.join(n).to_str().expect("utf8")), "{n} missing from {logged:?}");
     }
     let skipped = s["skipped"].as_array().expect("skipped");
-    assert!(skipped.iter().any(|k| k.as_str().is_some_and(|k| k.contains("already searched"))), "the loops are reported: {skipped:?}");
+    assert!(
+        skipped.iter().any(|k| k.as_str().is_some_and(|k| k.contains("already searched"))),
+        "the loops are reported: {skipped:?}"
+    );
     // Nothing was written outside the output directory.
     let after: Vec<PathBuf> = common::files_under(&dir).into_iter().filter(|p| !p.starts_with("out")).collect();
     assert_eq!(after, before.into_iter().filter(|p| !p.starts_with("out")).collect::<Vec<_>>());
@@ -532,7 +745,10 @@ fn with_huge_frames(src: &Path, out: &Path, side: u16) -> usize {
                 let (id, image) = ids[&m.channel_id];
                 let mut data = m.data.to_vec();
                 images += usize::from(image);
-                if image && images % 3 == 0 && let Some(at) = data.windows(2).position(|p| p == [0xFF, 0xC0]) {
+                if image
+                    && images % 3 == 0
+                    && let Some(at) = data.windows(2).position(|p| p == [0xFF, 0xC0])
+                {
                     data[at + 5..at + 7].copy_from_slice(&side.to_be_bytes());
                     data[at + 7..at + 9].copy_from_slice(&side.to_be_bytes());
                     patched += 1;
@@ -563,14 +779,33 @@ fn camera_frames_claiming_65535_squared_pixels_are_refused_within_one_gib() {
         .arg("-c")
         .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
         .arg(exe())
-        .args(["analyze", log.to_str().expect("utf8"), "--model", model.to_str().expect("utf8"), "--no-plots", "--quiet", "-o", out.to_str().expect("utf8")])
+        .args([
+            "analyze",
+            log.to_str().expect("utf8"),
+            "--model",
+            model.to_str().expect("utf8"),
+            "--no-plots",
+            "--quiet",
+            "-o",
+            out.to_str().expect("utf8"),
+        ])
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", text(&o));
     let report: J = serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report")).expect("json");
-    let d = report["diagnostics"].as_array().expect("diagnostics").iter().find(|d| d["kind"] == "limit_exceeded").unwrap_or_else(|| panic!("no limit_exceeded: {}", report["diagnostics"])).clone();
+    let d = report["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .find(|d| d["kind"] == "limit_exceeded")
+        .unwrap_or_else(|| panic!("no limit_exceeded: {}", report["diagnostics"]))
+        .clone();
     assert_eq!(d["count"].as_u64(), Some(frames as u64), "{d}");
-    assert!(d["message"].as_str().expect("message").contains("65535×65535") && d["message"].as_str().expect("message").contains("limits.max_image_side allows 16384"), "{d}");
+    assert!(
+        d["message"].as_str().expect("message").contains("65535×65535")
+            && d["message"].as_str().expect("message").contains("limits.max_image_side allows 16384"),
+        "{d}"
+    );
     // The limit is what keeps it alive: raised past the claim, the decoder's 4 GiB allocation
     // fails under the same memory limit and the process aborts.
     let raised = dir.join("raised.toml");
@@ -580,7 +815,18 @@ fn camera_frames_claiming_65535_squared_pixels_are_refused_within_one_gib() {
         .arg("-c")
         .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
         .arg(exe())
-        .args(["analyze", log.to_str().expect("utf8"), "--model", model.to_str().expect("utf8"), "--no-plots", "--quiet", "--config", raised.to_str().expect("utf8"), "-o", dir.join("raised").to_str().expect("utf8")])
+        .args([
+            "analyze",
+            log.to_str().expect("utf8"),
+            "--model",
+            model.to_str().expect("utf8"),
+            "--no-plots",
+            "--quiet",
+            "--config",
+            raised.to_str().expect("utf8"),
+            "-o",
+            dir.join("raised").to_str().expect("utf8"),
+        ])
         .output()
         .expect("runs");
     assert!(!o.status.success(), "without the limit the frames are decoded: {}", text(&o));

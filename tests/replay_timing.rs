@@ -10,8 +10,8 @@
 
 mod common;
 
-use alc_analyze::{analyze, AnalyzeConfig};
-use alc_sim::{simulate_to_log, RoadSpec, SimConfig};
+use alc_analyze::{AnalyzeConfig, analyze};
+use alc_sim::{RoadSpec, SimConfig, simulate_to_log};
 use common::scratch;
 
 #[test]
@@ -24,7 +24,10 @@ fn a_replay_of_a_long_drive_re_perceives_its_own_frame_at_every_step() {
         speed_mps: Some(25.0),
         duration_s: 60.0,
         seed: 21,
-        perception: alc_sim::PerceptionParams { grid_m: alc_sim::PerceptionParams::grid_with_step(4.0), ..Default::default() },
+        perception: alc_sim::PerceptionParams {
+            grid_m: alc_sim::PerceptionParams::grid_with_step(4.0),
+            ..Default::default()
+        },
         ..SimConfig::default()
     };
     simulate_to_log(&sim, &log, alc_ingest::WireEncoding::Cdr).expect("simulates");

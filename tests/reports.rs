@@ -7,7 +7,6 @@ mod common;
 
 use common::{bin, files_under as files, repo_root, scratch};
 
-
 #[test]
 fn example_reports_match_their_generator() {
     // Run where `reports/…` is a relative path, as the script does (the reports name their
@@ -25,7 +24,13 @@ fn example_reports_match_their_generator() {
         .map(|p| format!("fixtures/sim/{}", p.file_name().expect("name").to_string_lossy()))
         .collect();
     fixtures.sort();
-    let o = bin().current_dir(&root).arg("audit").args(&fixtures).args(["-o", "reports", "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
+    let o = bin()
+        .current_dir(&root)
+        .arg("audit")
+        .args(&fixtures)
+        .args(["-o", "reports", "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"])
+        .output()
+        .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The audit's bookkeeping is not part of the examples (as the script removes it).
     for f in files(&out) {
@@ -36,22 +41,50 @@ fn example_reports_match_their_generator() {
     }
     let _ = std::fs::remove_file(out.join(".audit-config.toml"));
     // The complete example a reader opens without building: HTML, Parquet, plots.
-    let o = bin().current_dir(&root).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "-o", "reports/example", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
+    let o = bin()
+        .current_dir(&root)
+        .args([
+            "analyze",
+            "fixtures/sim/straight-drp-left.mcap",
+            "-o",
+            "reports/example",
+            "--no-annotated-mcap",
+            "--quiet",
+        ])
+        .output()
+        .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The neural examples (fixtures/neural-examples.json, as scripts/regen-reports.sh runs
     // them); their logs are generated.
     let generated = repo_root().join("fixtures/generated");
     std::fs::create_dir_all(&generated).expect("fixtures/generated");
-    let spec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("fixtures/neural-examples.json")).expect("the examples")).expect("JSON");
-    let args = |v: &serde_json::Value| -> Vec<String> { v.as_array().expect("a list").iter().map(|a| a.as_str().expect("a string").to_owned()).collect() };
+    let spec: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(repo_root().join("fixtures/neural-examples.json")).expect("the examples"),
+    )
+    .expect("JSON");
+    let args = |v: &serde_json::Value| -> Vec<String> {
+        v.as_array().expect("a list").iter().map(|a| a.as_str().expect("a string").to_owned()).collect()
+    };
     let examples = spec["examples"].as_array().expect("examples");
     assert!(examples.len() >= 2);
     for e in examples {
         let name = e["name"].as_str().expect("a name");
         let log = format!("fixtures/generated/{name}.mcap");
-        let o = bin().current_dir(&root).arg("simulate").args(args(&e["simulate"])).args(["-o", &log]).output().expect("runs");
+        let o = bin()
+            .current_dir(&root)
+            .arg("simulate")
+            .args(args(&e["simulate"]))
+            .args(["-o", &log])
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
-        let o = bin().current_dir(&root).args(["analyze", &log]).args(args(&e["analyze"])).args(["-o", &format!("reports/{name}"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"]).output().expect("runs");
+        let o = bin()
+            .current_dir(&root)
+            .args(["analyze", &log])
+            .args(args(&e["analyze"]))
+            .args(["-o", &format!("reports/{name}"), "--no-html", "--no-parquet", "--no-annotated-mcap", "--quiet"])
+            .output()
+            .expect("runs");
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
     }
     let committed = repo_root().join("reports");

@@ -9,7 +9,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    files_under(dir).into_iter().map(|f| (f.to_string_lossy().into_owned(), std::fs::read(dir.join(&f)).expect("reads"))).collect()
+    files_under(dir)
+        .into_iter()
+        .map(|f| (f.to_string_lossy().into_owned(), std::fs::read(dir.join(&f)).expect("reads")))
+        .collect()
 }
 
 fn section<'a>(md: &'a str, heading: &str) -> &'a str {
@@ -21,10 +24,24 @@ fn section<'a>(md: &'a str, heading: &str) -> &'a str {
 #[test]
 fn the_verdict_comes_first_with_the_lead_time_and_every_pipelines_outcome() {
     let out = scratch("verdict").join("straight-drp-left");
-    let o = bin().current_dir(repo_root()).args(["analyze", "fixtures/sim/straight-drp-left.mcap", "--quiet", "--no-html", "--no-plots", "--no-annotated-mcap", "-o"]).arg(&out).output().expect("runs");
+    let o = bin()
+        .current_dir(repo_root())
+        .args([
+            "analyze",
+            "fixtures/sim/straight-drp-left.mcap",
+            "--quiet",
+            "--no-html",
+            "--no-plots",
+            "--no-annotated-mcap",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
-    let r: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("JSON");
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("JSON");
     // The verdict is the first section.
     let first = md.find("\n## ").map(|i| &md[i + 4..]).unwrap_or_default();
     assert!(first.starts_with("Verdict\n"), "{}", &md[..300.min(md.len())]);
@@ -36,29 +53,59 @@ fn the_verdict_comes_first_with_the_lead_time_and_every_pipelines_outcome() {
     let dep = r["pipelines"]["logged"]["first_departure_time_ns"].as_i64().expect("departs");
     let lead = (dep - start) as f64 / 1e9;
     assert!((lead - 1.40).abs() < 1e-9, "{lead}");
-    assert!(v.contains("**Attack detected: yes.**") && v.contains(&format!("{:.2} s (2023-11-14T22:13:2", (start - t0) as f64 / 1e9)), "{v}");
+    assert!(
+        v.contains("**Attack detected: yes.**")
+            && v.contains(&format!("{:.2} s (2023-11-14T22:13:2", (start - t0) as f64 / 1e9)),
+        "{v}"
+    );
     assert!(v.contains(&format!("the first flag came **{lead:.2} s before** it")), "{v}");
-    assert!(v.contains("(`mitigated`) **would not** have kept the car in its lane") && v.contains("`hold-best` (beyond the paper), **would have kept it in the lane**"), "{v}");
+    assert!(
+        v.contains("(`mitigated`) **would not** have kept the car in its lane")
+            && v.contains("`hold-best` (beyond the paper), **would have kept it in the lane**"),
+        "{v}"
+    );
     // One row per pipeline, with its criticality figures.
     for p in r["pipelines"]["replays"].as_array().expect("replays") {
         let name = p["pipeline"].as_str().expect("name");
-        let row = v.lines().find(|l| l.starts_with(&format!("| `{name}` |"))).unwrap_or_else(|| panic!("no row for {name}: {v}"));
+        let row = v
+            .lines()
+            .find(|l| l.starts_with(&format!("| `{name}` |")))
+            .unwrap_or_else(|| panic!("no row for {name}: {v}"));
         let ttlc = p["criticality"]["min_ttlc_s"].as_f64().expect("ttlc");
         assert!(row.contains(&format!("| {ttlc:.2} |")), "{row}");
-        assert!(row.contains(if p["lane_departure"].as_bool().expect("verdict") { "| **no** |" } else { "| yes |" }), "{row}");
+        assert!(
+            row.contains(if p["lane_departure"].as_bool().expect("verdict") { "| **no** |" } else { "| yes |" }),
+            "{row}"
+        );
     }
     // A glossary defines the metrics; nothing the verdict uses is left undefined.
     let g = section(&md, "Glossary");
-    for term in ["frame precision", "frame recall", "detection latency", "lead time", "TTLC", "a_lat", "jerk", "σ_total", "lane departure"] {
+    for term in [
+        "frame precision",
+        "frame recall",
+        "detection latency",
+        "lead time",
+        "TTLC",
+        "a_lat",
+        "jerk",
+        "σ_total",
+        "lane departure",
+    ] {
         assert!(g.contains(&format!("| {term} |")), "{term} is not defined");
     }
 }
 
 #[test]
 fn the_neural_example_says_the_mitigation_never_engaged_and_why() {
-    let md = std::fs::read_to_string(repo_root().join("reports/neural-drp-left/report.md")).expect("the committed example");
+    let md =
+        std::fs::read_to_string(repo_root().join("reports/neural-drp-left/report.md")).expect("the committed example");
     let v = section(&md, "Verdict");
-    assert!(v.contains("**never engaged**") && v.contains("engage on confidence < 0.90") && v.contains("no mitigation took place"), "{v}");
+    assert!(
+        v.contains("**never engaged**")
+            && v.contains("engage on confidence < 0.90")
+            && v.contains("no mitigation took place"),
+        "{v}"
+    );
 }
 
 #[test]
@@ -67,20 +114,48 @@ fn the_reproduce_command_rewrites_every_file_byte_for_byte() {
     // Non-default settings, to show the command carries them (through config.toml).
     let o = bin()
         .current_dir(repo_root())
-        .args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--variants", "hold-best", "--enter-confidence", "0.85", "--annotated-mcap", "without-images", "--plot-format", "png,svg", "--quiet", "-o"])
+        .args([
+            "analyze",
+            "fixtures/sim/curved-drp-right.mcap",
+            "--variants",
+            "hold-best",
+            "--enter-confidence",
+            "0.85",
+            "--annotated-mcap",
+            "without-images",
+            "--plot-format",
+            "png,svg",
+            "--quiet",
+            "-o",
+        ])
         .arg(&out)
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let before = files(&out);
-    for f in ["report.json", "report.md", "report.html", "frames.parquet", "config.toml", "annotated.mcap", "plots/deviation.png", "plots/deviation.svg"] {
+    for f in [
+        "report.json",
+        "report.md",
+        "report.html",
+        "frames.parquet",
+        "config.toml",
+        "annotated.mcap",
+        "plots/deviation.png",
+        "plots/deviation.svg",
+    ] {
         assert!(before.contains_key(f), "{f} written: {:?}", before.keys());
     }
     let md = String::from_utf8(before["report.md"].clone()).expect("utf8");
-    let cmd = section(&md, "Reproduce").lines().skip_while(|l| !l.starts_with("```")).nth(1).expect("the command").to_owned();
+    let cmd =
+        section(&md, "Reproduce").lines().skip_while(|l| !l.starts_with("```")).nth(1).expect("the command").to_owned();
     let words: Vec<&str> = cmd.split_whitespace().collect();
     assert_eq!(words[0], "alc-forensics", "{cmd}");
-    assert!(cmd.contains("--annotated-mcap without-images") && cmd.contains("--plot-format png,svg") && cmd.contains("--config"), "{cmd}");
+    assert!(
+        cmd.contains("--annotated-mcap without-images")
+            && cmd.contains("--plot-format png,svg")
+            && cmd.contains("--config"),
+        "{cmd}"
+    );
     // Everything but the config goes; the command rewrites it all.
     for f in before.keys().filter(|f| *f != "config.toml") {
         std::fs::remove_file(out.join(f)).expect("removes");

@@ -1,13 +1,16 @@
 //! `alc-forensics analyze` and `alc-forensics audit`.
 
-use crate::args::{AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, ConfigArgs, FailOnArg, FrameMappingArg, MpcArg, PlantArg, ReperceptionArg, VariantArg};
+use crate::args::{
+    AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, ConfigArgs, FailOnArg, FrameMappingArg, MpcArg, PlantArg,
+    ReperceptionArg, VariantArg,
+};
 use crate::exit::{Failure, OK};
-use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline, Report};
+use alc_analyze::{AnalyzeConfig, NeuralConfig, Pipeline, Report, analyze};
 use alc_ingest::TopicMap;
 use alc_plan::{BoundFit, FrameSourceMode};
-use alc_report::audit::{junit_xml, write_summary, AuditOptions, AuditPlan, FailOn};
-use alc_report::{write_outputs, OutputOptions};
-use anyhow::{anyhow, Context};
+use alc_report::audit::{AuditOptions, AuditPlan, FailOn, junit_xml, write_summary};
+use alc_report::{OutputOptions, write_outputs};
+use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
 use std::path::Path;
@@ -18,8 +21,12 @@ use std::time::{Duration, Instant};
 pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
     let mut cfg = match &a.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading the configuration `{}`", path.display())).map_err(Failure::input)?;
-            AnalyzeConfig::from_toml(&text).with_context(|| format!("configuration `{}`", path.display())).map_err(Failure::input)?
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading the configuration `{}`", path.display()))
+                .map_err(Failure::input)?;
+            AnalyzeConfig::from_toml(&text)
+                .with_context(|| format!("configuration `{}`", path.display()))
+                .map_err(Failure::input)?
         }
         None => AnalyzeConfig::default(),
     };
@@ -53,7 +60,10 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
     }
     if a.cache_size.is_some() || a.no_reproject {
         let FrameSourceMode::Cache { size, reproject } = &mut m.source else {
-            return Err(Failure::input(anyhow!("--cache-size and --no-reproject set the state cache, but the configured frame source is {:?}", m.source)));
+            return Err(Failure::input(anyhow!(
+                "--cache-size and --no-reproject set the state cache, but the configured frame source is {:?}",
+                m.source
+            )));
         };
         set(size, a.cache_size);
         if a.no_reproject {
@@ -89,7 +99,10 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
             None => cfg.neural = Some(NeuralConfig::new(model)),
         }
     }
-    let neural_given = a.neural.any_mc() || a.reperception.is_some() || a.mismatch_threshold_m.is_some() || a.camera_height_m.is_some();
+    let neural_given = a.neural.any_mc()
+        || a.reperception.is_some()
+        || a.mismatch_threshold_m.is_some()
+        || a.camera_height_m.is_some();
     match &mut cfg.neural {
         Some(n) => {
             n.mc = a.neural.apply(n.mc);
@@ -104,7 +117,11 @@ pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
                 n.camera_height_m = a.camera_height_m;
             }
         }
-        None if neural_given => return Err(Failure::input(anyhow!("--mc-samples, --dropout-rate, --mc-seed, --reperception, --mismatch-threshold-m and --camera-height-m need --model"))),
+        None if neural_given => {
+            return Err(Failure::input(anyhow!(
+                "--mc-samples, --dropout-rate, --mc-seed, --reperception, --mismatch-threshold-m and --camera-height-m need --model"
+            )));
+        }
         None => {}
     }
     cfg.validate().map_err(Failure::input)?;
@@ -137,7 +154,11 @@ pub fn help_defaults() -> Vec<(&'static str, String)> {
         FrameSourceMode::Cache { size, .. } => size.to_string(),
         other => format!("{other:?}"),
     };
-    let variants = if d.variants == Pipeline::variants().collect::<Vec<_>>() { "all".to_owned() } else { d.variants.iter().map(|p| p.name()).collect::<Vec<_>>().join(",") };
+    let variants = if d.variants == Pipeline::variants().collect::<Vec<_>>() {
+        "all".to_owned()
+    } else {
+        d.variants.iter().map(|p| p.name()).collect::<Vec<_>>().join(",")
+    };
     vec![
         ("variants", variants),
         ("enter_confidence", d.detector.enter_confidence.to_string()),
@@ -174,7 +195,14 @@ pub fn help_defaults() -> Vec<(&'static str, String)> {
 fn outputs(a: &AnalysisArgs) -> OutputOptions {
     let annotated = (!a.no_annotated_mcap).then(|| a.annotated_mcap.map(Into::into).unwrap_or_default());
     let svg = a.plot_format.as_ref().is_some_and(|f| f.contains(&crate::args::PlotFormatArg::Svg));
-    OutputOptions { plots: !a.no_plots, parquet: !a.no_parquet, html: !a.no_html, svg, annotated, ..OutputOptions::default() }
+    OutputOptions {
+        plots: !a.no_plots,
+        parquet: !a.no_parquet,
+        html: !a.no_html,
+        svg,
+        annotated,
+        ..OutputOptions::default()
+    }
 }
 
 fn show_progress(quiet: bool) -> bool {
@@ -198,7 +226,11 @@ fn json_summary(r: &Report, out: &std::path::Path, files: &[std::path::PathBuf],
         notes: r.notes.clone(),
         wall_s,
     };
-    alc_report::contract::to_contract(alc_report::contract::ANALYZE_SUMMARY, serde_json::to_value(s).unwrap_or_default(), r.input.start_time_ns.map(|t| t.0))
+    alc_report::contract::to_contract(
+        alc_report::contract::ANALYZE_SUMMARY,
+        serde_json::to_value(s).unwrap_or_default(),
+        r.input.start_time_ns.map(|t| t.0),
+    )
 }
 
 /// `--print-config`: the effective configuration as TOML.
@@ -213,14 +245,27 @@ pub fn run_config(a: &ConfigArgs) -> Result<u8, Failure> {
     let cfg = match &a.from_report {
         None => AnalyzeConfig::default(),
         Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading `{}`", path.display())).map_err(Failure::input)?;
-            let report: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("`{}` is not JSON", path.display())).map_err(Failure::input)?;
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading `{}`", path.display()))
+                .map_err(Failure::input)?;
+            let report: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("`{}` is not JSON", path.display()))
+                .map_err(Failure::input)?;
             let version = report.get("report_version").and_then(|v| v.as_str()).unwrap_or("?");
             if version != alc_analyze::REPORT_VERSION {
-                return Err(Failure::input(anyhow!("`{}` is a report of format {version}; this tool reads the configuration of format {} reports", path.display(), alc_analyze::REPORT_VERSION)));
+                return Err(Failure::input(anyhow!(
+                    "`{}` is a report of format {version}; this tool reads the configuration of format {} reports",
+                    path.display(),
+                    alc_analyze::REPORT_VERSION
+                )));
             }
-            let config = report.get("config").cloned().ok_or_else(|| Failure::input(anyhow!("`{}` has no `config`", path.display())))?;
-            serde_json::from_value(config).with_context(|| format!("the configuration in `{}`", path.display())).map_err(Failure::input)?
+            let config = report
+                .get("config")
+                .cloned()
+                .ok_or_else(|| Failure::input(anyhow!("`{}` has no `config`", path.display())))?;
+            serde_json::from_value(config)
+                .with_context(|| format!("the configuration in `{}`", path.display()))
+                .map_err(Failure::input)?
         }
     };
     print_config(&cfg)
@@ -240,7 +285,10 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     let started = Instant::now();
     let bar = show_progress(a.analysis.quiet).then(|| {
         let b = ProgressBar::new_spinner();
-        b.set_style(ProgressStyle::with_template("{spinner} analysing {msg} ({elapsed})").unwrap_or_else(|_| ProgressStyle::default_spinner()));
+        b.set_style(
+            ProgressStyle::with_template("{spinner} analysing {msg} ({elapsed})")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
         b.enable_steady_tick(Duration::from_millis(120));
         b
     });
@@ -248,7 +296,12 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     let analysis = analyze(log, &cfg, &mut |p| {
         if let Some(b) = &bar {
             let first = *t0.get_or_insert(p.stamp);
-            b.set_message(format!("{}: {} frames, {:.1} s of drive", log.display(), p.frames, p.stamp.secs_since(first)));
+            b.set_message(format!(
+                "{}: {} frames, {:.1} s of drive",
+                log.display(),
+                p.frames,
+                p.stamp.secs_since(first)
+            ));
         }
     });
     if let Some(b) = &bar {
@@ -263,10 +316,12 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer(&mut out, &json_summary(r, output, &written.files, wall_s)).context("writing the summary")?;
+        serde_json::to_writer(&mut out, &json_summary(r, output, &written.files, wall_s))
+            .context("writing the summary")?;
         writeln!(out).context("writing the summary")?;
     } else {
-        writeln!(out, "{}: {} frames analysed in {wall_s:.2} s", log.display(), r.perception.frames).context("writing the summary")?;
+        writeln!(out, "{}: {} frames analysed in {wall_s:.2} s", log.display(), r.perception.frames)
+            .context("writing the summary")?;
         for line in alc_report::findings(r) {
             writeln!(out, "  {}", line.replace("**", "")).context("writing the summary")?;
         }
@@ -332,7 +387,12 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
                 let first = *t0.get_or_insert(p.stamp);
                 if report && last.elapsed() > Duration::from_millis(100) {
                     last = Instant::now();
-                    eprintln!("{}{} frames, {:.1} s of drive", crate::audit_run::PROGRESS_PREFIX, p.frames, p.stamp.secs_since(first));
+                    eprintln!(
+                        "{}{} frames, {:.1} s of drive",
+                        crate::audit_run::PROGRESS_PREFIX,
+                        p.frames,
+                        p.stamp.secs_since(first)
+                    );
                 }
             })
             .map_err(Failure::input)?;
@@ -351,18 +411,31 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     };
     write_summary(&summary, output).map_err(Failure::output)?;
     if let Some(j) = &a.junit {
-        alc_report::staging::write_atomic(j, junit_xml(&summary, output).as_bytes()).with_context(|| format!("writing {}", j.display())).map_err(Failure::output)?;
+        alc_report::staging::write_atomic(j, junit_xml(&summary, output).as_bytes())
+            .with_context(|| format!("writing {}", j.display()))
+            .map_err(Failure::output)?;
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if a.json {
-        let v = alc_report::contract::to_contract(alc_report::contract::AUDIT_SUMMARY, serde_json::to_value(&summary).context("writing the summary")?, None);
+        let v = alc_report::contract::to_contract(
+            alc_report::contract::AUDIT_SUMMARY,
+            serde_json::to_value(&summary).context("writing the summary")?,
+            None,
+        );
         serde_json::to_writer(&mut out, &v).context("writing the summary")?;
         writeln!(out).context("writing the summary")?;
     } else {
         for c in &summary.cases {
             let why = c.error.clone().unwrap_or_else(|| c.failures.join("; "));
-            writeln!(out, "{:5}  {}{}", c.status.to_uppercase(), c.log, if why.is_empty() { String::new() } else { format!(": {why}") }).context("writing the summary")?;
+            writeln!(
+                out,
+                "{:5}  {}{}",
+                c.status.to_uppercase(),
+                c.log,
+                if why.is_empty() { String::new() } else { format!(": {why}") }
+            )
+            .context("writing the summary")?;
         }
         for s in &summary.skipped {
             writeln!(out, "skip   {s}").context("writing the summary")?;
@@ -370,18 +443,39 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         for s in &summary.not_analysed {
             writeln!(out, "todo   {s}").context("writing the summary")?;
         }
-        let how = if a.merge { "merged".to_owned() } else { format!("in {wall_s:.2} s with {jobs} jobs{}", if resumed > 0 { format!(", {resumed} kept from the previous run (--resume)") } else { String::new() }) };
-        writeln!(out, "{} logs {how}: {} ok, {} failed, {} errors; summary: {}", summary.logs, summary.ok, summary.failed, summary.errors, output.join("summary.md").display()).context("writing the summary")?;
+        let how = if a.merge {
+            "merged".to_owned()
+        } else {
+            format!(
+                "in {wall_s:.2} s with {jobs} jobs{}",
+                if resumed > 0 { format!(", {resumed} kept from the previous run (--resume)") } else { String::new() }
+            )
+        };
+        writeln!(
+            out,
+            "{} logs {how}: {} ok, {} failed, {} errors; summary: {}",
+            summary.logs,
+            summary.ok,
+            summary.failed,
+            summary.errors,
+            output.join("summary.md").display()
+        )
+        .context("writing the summary")?;
     }
     match stopped {
         Some(crate::audit_run::Stop::Interrupt) => {
-            eprintln!("audit interrupted: {} of {} logs not analysed; the summary is marked incomplete (`--resume` goes on)", summary.not_analysed.len(), summary.logs as usize + summary.not_analysed.len());
+            eprintln!(
+                "audit interrupted: {} of {} logs not analysed; the summary is marked incomplete (`--resume` goes on)",
+                summary.not_analysed.len(),
+                summary.logs as usize + summary.not_analysed.len()
+            );
             return Ok(crate::exit::INTERRUPTED);
         }
         Some(crate::audit_run::Stop::Terminate) => return Ok(crate::exit::TERMINATED),
         None => {}
     }
-    Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK }) | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
+    Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK })
+        | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
 }
 
 /// The inputs expanded into logs and their output folders; refuses inputs that hold no log.
@@ -399,16 +493,26 @@ fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<crat
     let signals = crate::audit_run::Signals::install()?;
     let bar = show_progress(a.analysis.quiet).then(|| {
         let b = ProgressBar::new(plan.logs.len() as u64);
-        b.set_style(ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+        b.set_style(
+            ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
         b.enable_steady_tick(Duration::from_millis(120));
         b
     });
-    let batch = crate::audit_run::local_audit(a, &plan, output, opts, &|case| {
-        if let Some(b) = &bar {
-            b.inc(1);
-            b.set_message(case.log.clone());
-        }
-    }, &signals);
+    let batch = crate::audit_run::local_audit(
+        a,
+        &plan,
+        output,
+        opts,
+        &|case| {
+            if let Some(b) = &bar {
+                b.inc(1);
+                b.set_message(case.log.clone());
+            }
+        },
+        &signals,
+    );
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
@@ -441,14 +545,25 @@ mod tests {
         // overwrite one of them.
         let mut want = AnalyzeConfig::default();
         want.topics.insert("perception".into(), "/lanes".into());
-        want.detector = alc_analyze::DetectorConfig { enter_confidence: 0.8, exit_confidence: 0.85, enter_sigma_m: Some(0.2), min_duration_s: 0.3, merge_gap_s: 0.2 };
+        want.detector = alc_analyze::DetectorConfig {
+            enter_confidence: 0.8,
+            exit_confidence: 0.85,
+            enter_sigma_m: Some(0.2),
+            min_duration_s: 0.3,
+            merge_gap_s: 0.2,
+        };
         want.mitigation.conf_threshold = 0.7;
         want.mitigation.sigma_trigger_m = Some(0.25);
         want.mitigation.source = FrameSourceMode::Cache { size: 4, reproject: false };
         want.mitigation.bounds = Some(BoundFit::Wls);
         want.mitigation.speed_adaptation = Some(alc_plan::SpeedAdaptation { alpha_max_mps2: 1.5, v_min_mps: 18.0 });
         want.variants = vec![Pipeline::from_name("hold-best").expect("registered")];
-        want.replay = alc_replay::ReplayConfig { plant: alc_control::PlantModel::KinematicBicycle, mpc_mode: alc_control::MpcMode::CONVERGE, mapping: alc_replay::FrameMapping::SameTime, history_s: 12.0 };
+        want.replay = alc_replay::ReplayConfig {
+            plant: alc_control::PlantModel::KinematicBicycle,
+            mpc_mode: alc_control::MpcMode::CONVERGE,
+            mapping: alc_replay::FrameMapping::SameTime,
+            history_s: 12.0,
+        };
         want.lane_width_m = 3.4;
         want.departure_threshold_m = Some(0.6);
         want.profile_bin_m = 5.0;
@@ -465,7 +580,15 @@ mod tests {
         let got = config(&analysis_args(&["--config", path.to_str().expect("utf8")])).expect("valid");
         assert_eq!(got, want);
         // A flag overrides the file, and only where it is given.
-        let got = config(&analysis_args(&["--config", path.to_str().expect("utf8"), "--enter-confidence", "0.6", "--mc-samples", "4"])).expect("valid");
+        let got = config(&analysis_args(&[
+            "--config",
+            path.to_str().expect("utf8"),
+            "--enter-confidence",
+            "0.6",
+            "--mc-samples",
+            "4",
+        ]))
+        .expect("valid");
         assert_eq!(got.detector.enter_confidence, 0.6);
         assert_eq!(got.detector.exit_confidence, 0.85);
         assert_eq!(got.neural.as_ref().expect("neural").mc, alc_perceive::McDropout { samples: 4, rate: 0.1, seed: 3 });
@@ -473,21 +596,62 @@ mod tests {
 
     #[test]
     fn flags_set_what_they_name() {
-        let got = config(&analysis_args(&["--variants", "hold-best,no-cache", "--cache-size", "5", "--no-reproject", "--bound-fit", "wls", "--mpc", "converge", "--departure-threshold-m", "0.5"])).expect("valid");
-        assert_eq!(got.variants.iter().map(|p| p.name()).collect::<Vec<_>>(), ["no-cache", "hold-best"], "registry order");
+        let got = config(&analysis_args(&[
+            "--variants",
+            "hold-best,no-cache",
+            "--cache-size",
+            "5",
+            "--no-reproject",
+            "--bound-fit",
+            "wls",
+            "--mpc",
+            "converge",
+            "--departure-threshold-m",
+            "0.5",
+        ]))
+        .expect("valid");
+        assert_eq!(
+            got.variants.iter().map(|p| p.name()).collect::<Vec<_>>(),
+            ["no-cache", "hold-best"],
+            "registry order"
+        );
         assert_eq!(got.mitigation.source, FrameSourceMode::Cache { size: 5, reproject: false });
         assert_eq!(got.mitigation.bounds, Some(BoundFit::Wls));
         assert_eq!(got.replay.mpc_mode, alc_control::MpcMode::CONVERGE);
         assert_eq!(got.departure_threshold_m, Some(0.5));
         assert!(config(&analysis_args(&["--variants", "none"])).expect("valid").variants.is_empty());
         assert!(config(&analysis_args(&["--mc-samples", "5"])).is_err(), "needs --model");
-        assert_eq!(config(&analysis_args(&["--sigma-trigger-m", "0.23"])).expect("valid").mitigation.sigma_trigger_m, Some(0.23));
-        let file_has_one = AnalyzeConfig { mitigation: alc_plan::MitigationConfig { sigma_trigger_m: Some(0.3), ..Default::default() }, ..AnalyzeConfig::default() };
+        assert_eq!(
+            config(&analysis_args(&["--sigma-trigger-m", "0.23"])).expect("valid").mitigation.sigma_trigger_m,
+            Some(0.23)
+        );
+        let file_has_one = AnalyzeConfig {
+            mitigation: alc_plan::MitigationConfig { sigma_trigger_m: Some(0.3), ..Default::default() },
+            ..AnalyzeConfig::default()
+        };
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("cfg.toml");
         std::fs::write(&path, file_has_one.to_toml().expect("toml")).expect("writes");
-        assert_eq!(config(&analysis_args(&["--config", path.to_str().expect("utf8"), "--sigma-trigger-m", "off"])).expect("valid").mitigation.sigma_trigger_m, None, "`off` turns it off");
+        assert_eq!(
+            config(&analysis_args(&["--config", path.to_str().expect("utf8"), "--sigma-trigger-m", "off"]))
+                .expect("valid")
+                .mitigation
+                .sigma_trigger_m,
+            None,
+            "`off` turns it off"
+        );
         assert!(config(&analysis_args(&["--sigma-trigger-m=-1"])).is_err(), "must be positive");
-        assert!(crate::args::Cli::try_parse_from(["alc-forensics", "analyze", "x.mcap", "-o", "d", "--sigma-trigger-m", "high"]).is_err());
+        assert!(
+            crate::args::Cli::try_parse_from([
+                "alc-forensics",
+                "analyze",
+                "x.mcap",
+                "-o",
+                "d",
+                "--sigma-trigger-m",
+                "high"
+            ])
+            .is_err()
+        );
     }
 }

@@ -5,7 +5,7 @@
 //! the library's defaults ([`command`] adds them from the config types), so they cannot drift.
 
 use crate::exit::Failure;
-use alc_engine::{Pipeline, DEFS};
+use alc_engine::{DEFS, Pipeline};
 use alc_ingest::TopicMap;
 use anyhow::Context;
 use clap::builder::PossibleValue;
@@ -24,24 +24,36 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Show what a drive log (MCAP, ROS 1 bag, ROS 2 bag directory) contains.
-    #[command(after_long_help = "Examples:\n  alc-forensics inspect fixtures/sim/straight-drp-left.mcap\n  alc-forensics inspect ../shared/data/ros2_bag --json | jq .streams\n  alc-forensics inspect route.mcap --profile openpilot\n\nExit codes: 0 read (any damage is in the diagnostics), 2 not a readable log, 3 internal error.")]
+    #[command(
+        after_long_help = "Examples:\n  alc-forensics inspect fixtures/sim/straight-drp-left.mcap\n  alc-forensics inspect ../shared/data/ros2_bag --json | jq .streams\n  alc-forensics inspect route.mcap --profile openpilot\n\nExit codes: 0 read (any damage is in the diagnostics), 2 not a readable log, 3 internal error."
+    )]
     Inspect(InspectArgs),
     /// Analyse a drive log: per-frame confidence and uncertainty, attack windows, closed-loop
     /// counterfactual replays (OpenPilot, the paper's mitigation, variants); write the report.
-    #[command(after_long_help = "Examples:\n  alc-forensics analyze fixtures/sim/straight-drp-left.mcap -o out/run\n  alc-forensics analyze drive.mcap -o out/run --variants hold-best --no-html --json\n  alc-forensics analyze neural.mcap --model fixtures/model/lane_mlp.onnx --enter-sigma-m 0.23 --sigma-trigger-m 0.23 -o out/neural\n  alc-forensics analyze drive.mcap --config out/run/config.toml -o out/run   # reproduce a report\n\nExit codes: 0 analysed, 2 usage error or unreadable input, 3 internal error.")]
+    #[command(
+        after_long_help = "Examples:\n  alc-forensics analyze fixtures/sim/straight-drp-left.mcap -o out/run\n  alc-forensics analyze drive.mcap -o out/run --variants hold-best --no-html --json\n  alc-forensics analyze neural.mcap --model fixtures/model/lane_mlp.onnx --enter-sigma-m 0.23 --sigma-trigger-m 0.23 -o out/neural\n  alc-forensics analyze drive.mcap --config out/run/config.toml -o out/run   # reproduce a report\n\nExit codes: 0 analysed, 2 usage error or unreadable input, 3 internal error."
+    )]
     Analyze(AnalyzeArgs),
     /// Analyse many logs in parallel for CI: per-log reports, a summary, JUnit, a pass/fail policy.
-    #[command(after_long_help = "Examples:\n  alc-forensics audit fixtures/sim -o out/audit --junit out/audit/junit.xml --fail-on attack\n  alc-forensics audit 'logs/**/*.mcap' -o out/audit --fail-on mitigated-departure --policy-pipeline hold-best\n  alc-forensics audit logs -o out/audit --fail-if 'ttlc<1.0' --fail-if 'mitigated.lateral-accel>3'\n\nExit codes: 0 every log read and none failed, 1 a log failed the policy, 4 a log unreadable or damaged, 5 both, 2 usage error.")]
+    #[command(
+        after_long_help = "Examples:\n  alc-forensics audit fixtures/sim -o out/audit --junit out/audit/junit.xml --fail-on attack\n  alc-forensics audit 'logs/**/*.mcap' -o out/audit --fail-on mitigated-departure --policy-pipeline hold-best\n  alc-forensics audit logs -o out/audit --fail-if 'ttlc<1.0' --fail-if 'mitigated.lateral-accel>3'\n\nExit codes: 0 every log read and none failed, 1 a log failed the policy, 4 a log unreadable or damaged, 5 both, 2 usage error."
+    )]
     Audit(AuditArgs),
     /// Simulate a drive with any pipeline's stack in the loop and write it as a log.
-    #[command(after_long_help = "Examples:\n  alc-forensics simulate -o benign.mcap\n  alc-forensics simulate --attack drp --attack-side left --patch-start-m 40 -o attacked.mcap\n  alc-forensics simulate --stack hold-best --attack drp -o defended.mcap\n  alc-forensics simulate --perception neural --model fixtures/model/lane_mlp.onnx --attack drp --patch-start-m 150 --duration-s 12 -o neural.mcap")]
+    #[command(
+        after_long_help = "Examples:\n  alc-forensics simulate -o benign.mcap\n  alc-forensics simulate --attack drp --attack-side left --patch-start-m 40 -o attacked.mcap\n  alc-forensics simulate --stack hold-best --attack drp -o defended.mcap\n  alc-forensics simulate --perception neural --model fixtures/model/lane_mlp.onnx --attack drp --patch-start-m 150 --duration-s 12 -o neural.mcap"
+    )]
     Simulate(SimulateArgs),
     /// Print an analysis configuration as TOML (for `analyze --config`): the defaults, or the
     /// configuration a report was made with.
-    #[command(after_long_help = "Examples:\n  alc-forensics config > analysis.toml\n  alc-forensics config --from-report out/run/report.json > same.toml")]
+    #[command(
+        after_long_help = "Examples:\n  alc-forensics config > analysis.toml\n  alc-forensics config --from-report out/run/report.json > same.toml"
+    )]
     Config(ConfigArgs),
     /// Print a shell completion script.
-    #[command(after_long_help = "Examples:\n  alc-forensics completions bash > ~/.local/share/bash-completion/completions/alc-forensics\n  alc-forensics completions zsh > ~/.zfunc/_alc-forensics\n  alc-forensics completions fish > ~/.config/fish/completions/alc-forensics.fish")]
+    #[command(
+        after_long_help = "Examples:\n  alc-forensics completions bash > ~/.local/share/bash-completion/completions/alc-forensics\n  alc-forensics completions zsh > ~/.zfunc/_alc-forensics\n  alc-forensics completions fish > ~/.config/fish/completions/alc-forensics.fish"
+    )]
     Completions(CompletionsArgs),
 }
 
@@ -170,7 +182,9 @@ pub enum VariantArg {
 impl ValueEnum for VariantArg {
     fn value_variants<'a>() -> &'a [Self] {
         static ALL: OnceLock<Vec<VariantArg>> = OnceLock::new();
-        ALL.get_or_init(|| [VariantArg::All, VariantArg::None].into_iter().chain(Pipeline::variants().map(VariantArg::Only)).collect())
+        ALL.get_or_init(|| {
+            [VariantArg::All, VariantArg::None].into_iter().chain(Pipeline::variants().map(VariantArg::Only)).collect()
+        })
     }
 
     fn to_possible_value(&self) -> Option<PossibleValue> {
@@ -662,7 +676,10 @@ mod tests {
         let help = cmd.find_subcommand_mut("analyze").expect("analyze").render_long_help().to_string();
         let d = alc_analyze::AnalyzeConfig::default();
         assert!(help.contains(&format!("[default: {}]", d.detector.enter_confidence)), "{help}");
-        assert!(help.contains(&format!("[default: {}]", d.mitigation.speed_adaptation.expect("on").v_min_mps)), "{help}");
+        assert!(
+            help.contains(&format!("[default: {}]", d.mitigation.speed_adaptation.expect("on").v_min_mps)),
+            "{help}"
+        );
         assert!(help.contains("hold-best") && help.contains("beyond the paper"), "the pipeline names are listed");
         let help = cmd.find_subcommand_mut("simulate").expect("simulate").render_long_help().to_string();
         assert!(help.contains(&format!("[default: {}]", alc_sim::SimConfig::default().duration_s)), "{help}");
@@ -692,15 +709,24 @@ mod tests {
         assert!(missing.is_empty(), "arguments without help: {missing:?}");
         for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
             let examples = sub.get_after_long_help().map(|h| h.to_string()).unwrap_or_default();
-            assert!(examples.contains("Examples:") && examples.contains(&format!("alc-forensics {}", sub.get_name())), "`{}` has no examples in --help", sub.get_name());
+            assert!(
+                examples.contains("Examples:") && examples.contains(&format!("alc-forensics {}", sub.get_name())),
+                "`{}` has no examples in --help",
+                sub.get_name()
+            );
         }
     }
 
     #[test]
     fn pipeline_values_are_the_registry_names() {
-        let names: Vec<String> = PipelineArg::value_variants().iter().filter_map(|v| v.to_possible_value()).map(|p| p.get_name().to_owned()).collect();
+        let names: Vec<String> = PipelineArg::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value())
+            .map(|p| p.get_name().to_owned())
+            .collect();
         assert_eq!(names, Pipeline::ALL.map(|p| p.name().to_owned()).to_vec());
-        let parsed = Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold-best", "-o", "x.mcap"]).expect("parses");
+        let parsed =
+            Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold-best", "-o", "x.mcap"]).expect("parses");
         let Command::Simulate(s) = parsed.command else { panic!("simulate") };
         assert_eq!(s.stack.map(|p| p.0.name()), Some("hold-best"));
         assert!(Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold_best", "-o", "x.mcap"]).is_err());

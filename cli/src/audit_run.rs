@@ -9,8 +9,11 @@
 
 use crate::args::AuditArgs;
 use crate::exit::Failure;
-use alc_report::audit::{config_fingerprint, error_case, finished_case, read_case, summarise, AuditCase, AuditOptions, AuditPlan, AuditSummary, CASE_FILE};
-use anyhow::{anyhow, Context};
+use alc_report::audit::{
+    AuditCase, AuditOptions, AuditPlan, AuditSummary, CASE_FILE, config_fingerprint, error_case, finished_case,
+    read_case, summarise,
+};
+use anyhow::{Context, anyhow};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -79,7 +82,12 @@ fn worker_flags(a: &AuditArgs) -> Vec<String> {
     }
     let x = &a.analysis;
     let mut f = Vec::new();
-    for (on, flag) in [(x.no_plots, "--no-plots"), (x.no_parquet, "--no-parquet"), (x.no_html, "--no-html"), (x.no_annotated_mcap, "--no-annotated-mcap")] {
+    for (on, flag) in [
+        (x.no_plots, "--no-plots"),
+        (x.no_parquet, "--no-parquet"),
+        (x.no_html, "--no-html"),
+        (x.no_annotated_mcap, "--no-annotated-mcap"),
+    ] {
         if on {
             f.push(flag.to_owned());
         }
@@ -124,12 +132,23 @@ impl Worker<'_> {
         // A stale case file must not stand in for this run's result.
         let _ = std::fs::remove_file(self.output.join(folder).join(CASE_FILE));
         let mut cmd = Command::new(&self.exe);
-        cmd.arg("audit").arg("--only-case").arg(index.to_string()).arg("-o").arg(self.output).arg("--config").arg(&self.config);
+        cmd.arg("audit")
+            .arg("--only-case")
+            .arg(index.to_string())
+            .arg("-o")
+            .arg(self.output)
+            .arg("--config")
+            .arg(&self.config);
         cmd.args(["--quiet", "--threads", &self.threads.to_string()]).args(&self.flags);
         cmd.env(PROGRESS_ENV, "1").stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped());
         let mut child = match cmd.spawn() {
             Ok(c) => c,
-            Err(e) => return Outcome::Case(Box::new(error_case(log, format!("cannot start the analysis process `{}`: {e}", self.exe.display())))),
+            Err(e) => {
+                return Outcome::Case(Box::new(error_case(
+                    log,
+                    format!("cannot start the analysis process `{}`: {e}", self.exe.display()),
+                )));
+            }
         };
         // The worker's stderr: the newest progress line and the last other lines.
         let said: Arc<Mutex<(Option<String>, Vec<String>)>> = Arc::default();
@@ -175,7 +194,14 @@ impl Worker<'_> {
                     let _ = r.join();
                 }
                 let read = said.lock().ok().and_then(|s| s.0.clone()).unwrap_or_else(|| "no frame analysed yet".into());
-                let mut case = error_case(log, format!("timed out after {:.1} s (--timeout-per-log {}); read so far: {read}; the analysis was stopped and its outputs discarded", started.elapsed().as_secs_f64(), limit.as_secs_f64()));
+                let mut case = error_case(
+                    log,
+                    format!(
+                        "timed out after {:.1} s (--timeout-per-log {}); read so far: {read}; the analysis was stopped and its outputs discarded",
+                        started.elapsed().as_secs_f64(),
+                        limit.as_secs_f64()
+                    ),
+                );
                 case.wall_s = started.elapsed().as_secs_f64();
                 return Outcome::Case(Box::new(case));
             }
@@ -208,13 +234,24 @@ impl Worker<'_> {
 }
 
 /// Runs the audit of `plan` (the expansion of `a.inputs`) into `output`.
-pub fn local_audit(a: &AuditArgs, plan: &AuditPlan, output: &Path, opts: &AuditOptions, on_case: &(dyn Fn(&AuditCase) + Sync), signals: &Signals) -> Result<Batch, Failure> {
+pub fn local_audit(
+    a: &AuditArgs,
+    plan: &AuditPlan,
+    output: &Path,
+    opts: &AuditOptions,
+    on_case: &(dyn Fn(&AuditCase) + Sync),
+    signals: &Signals,
+) -> Result<Batch, Failure> {
     plan.write(output).map_err(Failure::output)?;
     let config = output.join(WORKER_CONFIG);
     let toml = opts.config.to_toml().context("writing the configuration as TOML")?;
     alc_report::staging::write_atomic(&config, toml.as_bytes()).map_err(Failure::output)?;
     let fingerprint = config_fingerprint(opts);
-    let kept: Vec<Option<AuditCase>> = plan.logs.iter().map(|p| if a.resume { finished_case(&p.log, &p.folder, output, &fingerprint) } else { None }).collect();
+    let kept: Vec<Option<AuditCase>> = plan
+        .logs
+        .iter()
+        .map(|p| if a.resume { finished_case(&p.log, &p.folder, output, &fingerprint) } else { None })
+        .collect();
     for case in kept.iter().flatten() {
         on_case(case);
     }
@@ -258,7 +295,12 @@ pub fn local_audit(a: &AuditArgs, plan: &AuditPlan, output: &Path, opts: &AuditO
         }
         AuditSummary { incomplete: true, not_analysed, ..summarise(cases, plan.skipped.clone(), opts) }
     } else {
-        let cases = plan.logs.iter().zip(results).map(|(p, c)| c.unwrap_or_else(|| error_case(&p.log, "the worker analysing it gave no result".into()))).collect();
+        let cases = plan
+            .logs
+            .iter()
+            .zip(results)
+            .map(|(p, c)| c.unwrap_or_else(|| error_case(&p.log, "the worker analysing it gave no result".into())))
+            .collect();
         summarise(cases, plan.skipped.clone(), opts)
     };
     Ok(Batch { summary, jobs, stopped, resumed })

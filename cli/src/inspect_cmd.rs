@@ -2,17 +2,24 @@
 
 use crate::args::InspectArgs;
 use crate::exit::{Failure, OK};
-use alc_ingest::{inspect, CrcStatus, InspectReport};
+use alc_ingest::{CrcStatus, InspectReport, inspect};
 use anyhow::Context;
 use std::io::Write;
 
 pub fn run(args: &InspectArgs) -> Result<u8, Failure> {
     let topics = args.topics.topic_map()?;
     if let Some(path) = &args.topics.config {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading the configuration `{}`", path.display())).map_err(Failure::input)?;
-        let table: toml::Table = text.parse().with_context(|| format!("configuration `{}`", path.display())).map_err(Failure::input)?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading the configuration `{}`", path.display()))
+            .map_err(Failure::input)?;
+        let table: toml::Table =
+            text.parse().with_context(|| format!("configuration `{}`", path.display())).map_err(Failure::input)?;
         if let Some(l) = table.get("limits") {
-            let limits: alc_core::Limits = l.clone().try_into().with_context(|| format!("the `[limits]` of `{}`", path.display())).map_err(Failure::input)?;
+            let limits: alc_core::Limits = l
+                .clone()
+                .try_into()
+                .with_context(|| format!("the `[limits]` of `{}`", path.display()))
+                .map_err(Failure::input)?;
             limits.validate().map_err(|why| Failure::input(anyhow::anyhow!("`{}`: {why}", path.display())))?;
             alc_core::limits::set(limits);
         }
@@ -58,20 +65,32 @@ fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
         writeln!(out, "  writer      {w}")?;
     }
     match (r.start_time_ns, r.end_time_ns) {
-        (Some(s), Some(e)) => writeln!(out, "  time span   {s} .. {e} s ({:.3} s, {} clock)", e.saturating_sub(s).as_secs_f64(), r.clock)?,
+        (Some(s), Some(e)) => {
+            writeln!(out, "  time span   {s} .. {e} s ({:.3} s, {} clock)", e.saturating_sub(s).as_secs_f64(), r.clock)?
+        }
         _ => writeln!(out, "  time span   (no messages)")?,
     }
     writeln!(out, "  messages    {}", r.message_count)?;
     writeln!(out)?;
     let w = r.topics.iter().map(|t| t.name.len()).max().unwrap_or(5).max(5);
     let tw = r.topics.iter().map(|t| t.type_name.len()).max().unwrap_or(4).max(4);
-    writeln!(out, "  {:w$}  {:tw$}  {:8}  {:>8}  {:>8}  {:>9}", "topic", "type", "encoding", "count", "decoded", "rate")?;
+    writeln!(
+        out,
+        "  {:w$}  {:tw$}  {:8}  {:>8}  {:>8}  {:>9}",
+        "topic", "type", "encoding", "count", "decoded", "rate"
+    )?;
     for t in &r.topics {
         let rate = match (t.first_time_ns, t.last_time_ns) {
-            (Some(a), Some(b)) if t.count > 1 && b > a => format!("{:.1} Hz", (t.count - 1) as f64 / b.saturating_sub(a).as_secs_f64()),
+            (Some(a), Some(b)) if t.count > 1 && b > a => {
+                format!("{:.1} Hz", (t.count - 1) as f64 / b.saturating_sub(a).as_secs_f64())
+            }
             _ => "-".into(),
         };
-        writeln!(out, "  {:w$}  {:tw$}  {:8}  {:>8}  {:>8}  {:>9}", t.name, t.type_name, t.message_encoding, t.count, t.decoded, rate)?;
+        writeln!(
+            out,
+            "  {:w$}  {:tw$}  {:8}  {:>8}  {:>8}  {:>9}",
+            t.name, t.type_name, t.message_encoding, t.count, t.decoded, rate
+        )?;
     }
     writeln!(out)?;
     writeln!(out, "  ALC streams")?;
@@ -87,12 +106,26 @@ fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
         writeln!(
             out,
             "  integrity   {} chunks: CRC {} verified, {} absent, {} mismatched; {} unreadable; data section CRC {}; summary CRC {}",
-            i.chunks, i.chunk_crc_verified, i.chunk_crc_absent, i.chunk_crc_mismatched, i.chunks_unreadable, crc(i.data_section_crc), crc(i.summary_crc)
+            i.chunks,
+            i.chunk_crc_verified,
+            i.chunk_crc_absent,
+            i.chunk_crc_mismatched,
+            i.chunks_unreadable,
+            crc(i.data_section_crc),
+            crc(i.summary_crc)
         )?;
     } else {
-        writeln!(out, "  integrity   {} chunks, {} unreadable; the format has no checksums", i.chunks, i.chunks_unreadable)?;
+        writeln!(
+            out,
+            "  integrity   {} chunks, {} unreadable; the format has no checksums",
+            i.chunks, i.chunks_unreadable
+        )?;
     }
-    writeln!(out, "  complete    {}", if i.complete { "yes" } else { "NO: the log is damaged or truncated, see diagnostics" })?;
+    writeln!(
+        out,
+        "  complete    {}",
+        if i.complete { "yes" } else { "NO: the log is damaged or truncated, see diagnostics" }
+    )?;
     if !r.diagnostics.is_empty() {
         writeln!(out)?;
         writeln!(out, "  diagnostics ({})", r.diagnostics.len())?;

@@ -26,7 +26,10 @@ pub fn python() -> PathBuf {
         return PathBuf::from(p);
     }
     let venv = repo_root().join(".venv/bin/python");
-    assert!(venv.exists(), "the interop tests need the Python venv with the pinned writers; run `bash scripts/setup.sh` first (or set ALC_PYTHON)");
+    assert!(
+        venv.exists(),
+        "the interop tests need the Python venv with the pinned writers; run `bash scripts/setup.sh` first (or set ALC_PYTHON)"
+    );
     venv
 }
 

@@ -8,10 +8,9 @@
 
 mod common;
 
-use alc_analyze::{analyze, AnalyzeConfig, Pipeline};
+use alc_analyze::{AnalyzeConfig, Pipeline, analyze};
 use alc_ingest::WireEncoding;
-use alc_sim::{simulate_to_log, AttackSide, DrpAttack, PerceptionParams, SimConfig};
-
+use alc_sim::{AttackSide, DrpAttack, PerceptionParams, SimConfig, simulate_to_log};
 
 fn main() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -25,8 +24,13 @@ fn main() {
     };
     simulate_to_log(&cfg, &log, WireEncoding::Json).expect("simulates");
     let size = std::fs::metadata(&log).map_or(0, |m| m.len());
-    println!("input: 60 s straight drive at 29 m/s, DRP patch at 800 m, 192-point perception, JSON MCAP {:.1} MB", size as f64 / 1e6);
-    for (label, variants) in [("openpilot + mitigated", vec![]), ("openpilot + mitigated + 7 variants", Pipeline::variants().collect())] {
+    println!(
+        "input: 60 s straight drive at 29 m/s, DRP patch at 800 m, 192-point perception, JSON MCAP {:.1} MB",
+        size as f64 / 1e6
+    );
+    for (label, variants) in
+        [("openpilot + mitigated", vec![]), ("openpilot + mitigated + 7 variants", Pipeline::variants().collect())]
+    {
         let cfg = AnalyzeConfig { variants, ..AnalyzeConfig::default() };
         let mut walls = Vec::new();
         for threads in [1, 2] {
@@ -35,7 +39,13 @@ fn main() {
                 let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
                 assert_eq!(a.rows.len(), 1200);
             });
-            println!("analyze ({label:34}, {threads} thread{}): median main-thread CPU {cpu:.3} s, wall {wall:.3} s, {:.0} frames/s of wall ({:.0}x real time), {:.0} us/frame", if threads == 1 { "" } else { "s" }, 1200.0 / wall, 60.0 / wall, wall / 1200.0 * 1e6);
+            println!(
+                "analyze ({label:34}, {threads} thread{}): median main-thread CPU {cpu:.3} s, wall {wall:.3} s, {:.0} frames/s of wall ({:.0}x real time), {:.0} us/frame",
+                if threads == 1 { "" } else { "s" },
+                1200.0 / wall,
+                60.0 / wall,
+                wall / 1200.0 * 1e6
+            );
             walls.push(wall);
         }
         println!("analyze ({label:34}): 2 threads {:.2}x the speed of 1", walls[0] / walls[1]);

@@ -9,13 +9,12 @@
 
 mod common;
 
-use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline, Reperception};
+use alc_analyze::{AnalyzeConfig, NeuralConfig, Pipeline, Reperception, analyze};
 use alc_ingest::WireEncoding;
 use alc_perceive::{GrayImage, LaneModel, McDropout};
-use alc_sim::{simulate_to_log, AttackSide, DrpAttack, NeuralPerception, SimConfig};
+use alc_sim::{AttackSide, DrpAttack, NeuralPerception, SimConfig, simulate_to_log};
 use std::path::PathBuf;
 use std::time::Instant;
-
 
 fn main() {
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx");
@@ -33,7 +32,11 @@ fn main() {
     simulate_to_log(&sim, &log, WireEncoding::Json).expect("simulates");
     let sim_s = t0.elapsed().as_secs_f64();
     let size = std::fs::metadata(&log).map_or(0, |m| m.len());
-    println!("input: 20 s rendered drive, 400 frames 160x80 JPEG, patch at 250 m, MCAP {:.2} MB (simulate --perception neural: {sim_s:.2} s wall, {:.0} frames/s)", size as f64 / 1e6, 400.0 / sim_s);
+    println!(
+        "input: 20 s rendered drive, 400 frames 160x80 JPEG, patch at 250 m, MCAP {:.2} MB (simulate --perception neural: {sim_s:.2} s wall, {:.0} frames/s)",
+        size as f64 / 1e6,
+        400.0 / sim_s
+    );
 
     // The network alone, per frame.
     let mut m = LaneModel::load(&model).expect("model");
@@ -49,7 +52,8 @@ fn main() {
         println!("network per frame (T = {t:2}): {:.2} ms ({:.0} frames/s)", per * 1e3, 1.0 / per);
     }
 
-    let neural = |reperception| Some(NeuralConfig { mc, reperception, ..NeuralConfig::new(model.display().to_string()) });
+    let neural =
+        |reperception| Some(NeuralConfig { mc, reperception, ..NeuralConfig::new(model.display().to_string()) });
     for (label, reperception, variants) in [
         ("perception only, geometric replays", Reperception::Geometric, vec![]),
         ("image re-perception, 2 replays + check", Reperception::Image, vec![]),
@@ -60,6 +64,10 @@ fn main() {
             let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
             assert_eq!(a.rows.len(), 400);
         });
-        println!("analyze --model, T = 20 ({label:44}): median CPU {cpu:.2} s, wall {wall:.2} s, {:.0} frames/s ({:.1}x the 20 Hz camera)", 400.0 / wall, 400.0 / wall / 20.0);
+        println!(
+            "analyze --model, T = 20 ({label:44}): median CPU {cpu:.2} s, wall {wall:.2} s, {:.0} frames/s ({:.1}x the 20 Hz camera)",
+            400.0 / wall,
+            400.0 / wall / 20.0
+        );
     }
 }

@@ -10,9 +10,11 @@
 //! docs/counterfactual.md: the attack's fall-off with the camera's lateral distance from the
 //! patch, and the synthetic perception's noise; the neural scenarios are then skipped).
 
-use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig, Pipeline};
+use alc_analyze::{AnalyzeConfig, NeuralConfig, Pipeline, analyze};
 use alc_ingest::WireEncoding;
-use alc_sim::{run, simulate_to_log, AttackSide, DrpAttack, NeuralPerception, PerceptionParams, RoadSpec, SimConfig, SimSummary};
+use alc_sim::{
+    AttackSide, DrpAttack, NeuralPerception, PerceptionParams, RoadSpec, SimConfig, SimSummary, run, simulate_to_log,
+};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -51,14 +53,25 @@ fn scenarios(model: &std::path::Path, probe: &Probe) -> (Vec<Scenario>, Vec<Scen
     };
     let mut synthetic = Vec::new();
     let mut k = 0;
-    for (road, name, speeds) in [(RoadSpec::Straight, "straight", vec![20.0, 29.0]), (RoadSpec::Curved { curvature_per_m: 1.0 / 2000.0 }, "curved R 2 km", vec![25.0])] {
+    for (road, name, speeds) in [
+        (RoadSpec::Straight, "straight", vec![20.0, 29.0]),
+        (RoadSpec::Curved { curvature_per_m: 1.0 / 2000.0 }, "curved R 2 km", vec![25.0]),
+    ] {
         for &speed in &speeds {
             for side in [AttackSide::Left, AttackSide::Right] {
                 for start in [40.0, 80.0, 120.0] {
                     k += 1;
                     synthetic.push(Scenario {
                         label: format!("{name}, {speed} m/s, {} patch at {start} m", side.name()),
-                        sim: SimConfig { road: road.clone(), speed_mps: Some(speed), duration_s: 12.0, attack: Some(attack(side, start)), perception: grid.clone(), seed: 300 + k, ..SimConfig::default() },
+                        sim: SimConfig {
+                            road: road.clone(),
+                            speed_mps: Some(speed),
+                            duration_s: 12.0,
+                            attack: Some(attack(side, start)),
+                            perception: grid.clone(),
+                            seed: 300 + k,
+                            ..SimConfig::default()
+                        },
                     });
                 }
             }
@@ -106,7 +119,13 @@ fn measure(s: &Scenario, cfg: &AnalyzeConfig, dir: &std::path::Path, out: &mut B
         };
         if matches!(m.pipeline.name(), "openpilot" | "mitigated" | "hold-best") {
             let mark = |b: bool| if b { " ✗" } else { "" };
-            cells.push(format!("{:.3}{} / {:.3}{}", pair.replay_max_m, mark(pair.replay_departs), pair.driven_max_m, mark(pair.driven_departs)));
+            cells.push(format!(
+                "{:.3}{} / {:.3}{}",
+                pair.replay_max_m,
+                mark(pair.replay_departs),
+                pair.driven_max_m,
+                mark(pair.driven_departs)
+            ));
         }
         out.entry(m.pipeline).or_default().push(pair);
     }
@@ -115,7 +134,9 @@ fn measure(s: &Scenario, cfg: &AnalyzeConfig, dir: &std::path::Path, out: &mut B
 
 fn summary(title: &str, per: &BTreeMap<Pipeline, Vec<Pair>>) {
     println!("\n{title}\n");
-    println!("| pipeline | scenarios | mean \\|Δ max dev\\| (m) | largest \\|Δ max dev\\| (m) | mean Δ (replay − driven, m) | verdict agrees | departure time Δ, mean / largest (s) |");
+    println!(
+        "| pipeline | scenarios | mean \\|Δ max dev\\| (m) | largest \\|Δ max dev\\| (m) | mean Δ (replay − driven, m) | verdict agrees | departure time Δ, mean / largest (s) |"
+    );
     println!("|---|---|---|---|---|---|---|");
     for (p, v) in per {
         let errs: Vec<f64> = v.iter().map(|x| x.replay_max_m - x.driven_max_m).collect();
@@ -127,7 +148,11 @@ fn summary(title: &str, per: &BTreeMap<Pipeline, Vec<Pair>>) {
         let dt = if dts.is_empty() {
             "–".to_owned()
         } else {
-            format!("{:+.2} / {:.2}", dts.iter().sum::<f64>() / dts.len() as f64, dts.iter().map(|d| d.abs()).fold(0.0, f64::max))
+            format!(
+                "{:+.2} / {:.2}",
+                dts.iter().sum::<f64>() / dts.len() as f64,
+                dts.iter().map(|d| d.abs()).fold(0.0, f64::max)
+            )
         };
         println!("| `{p}` | {} | {mean_abs:.3} | {largest:.3} | {mean:+.3} | {agree} of {} | {dt} |", v.len(), v.len());
     }
@@ -137,7 +162,10 @@ fn main() {
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx");
     let dir = tempfile::tempdir().expect("tempdir");
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let probe = Probe { no_lateral_falloff: args.iter().any(|a| a == "--no-lateral-falloff"), no_noise: args.iter().any(|a| a == "--no-noise") };
+    let probe = Probe {
+        no_lateral_falloff: args.iter().any(|a| a == "--no-lateral-falloff"),
+        no_noise: args.iter().any(|a| a == "--no-noise"),
+    };
     let (synthetic, neural) = scenarios(&model, &probe);
     println!("Each cell: the replay's max |deviation| / the driven stack's (m), ✗ = leaves the lane.\n");
     println!("| scenario (synthetic perception, DRP effect model) | openpilot | mitigated | hold-best |");
@@ -147,9 +175,12 @@ fn main() {
         measure(s, &AnalyzeConfig::default(), dir.path(), &mut per);
     }
     let mut per_neural = BTreeMap::new();
-    println!("\n| scenario (lane network on rendered frames, image re-perception) | openpilot | mitigated | hold-best |");
+    println!(
+        "\n| scenario (lane network on rendered frames, image re-perception) | openpilot | mitigated | hold-best |"
+    );
     println!("|---|---|---|---|");
-    let cfg = AnalyzeConfig { neural: Some(NeuralConfig::new(model.display().to_string())), ..AnalyzeConfig::default() };
+    let cfg =
+        AnalyzeConfig { neural: Some(NeuralConfig::new(model.display().to_string())), ..AnalyzeConfig::default() };
     for s in &neural {
         measure(s, &cfg, dir.path(), &mut per_neural);
     }

@@ -3,9 +3,9 @@
 //! analysed with every pipeline. Prints Markdown tables.
 //! `cargo run --release -p alc_analyze --example sweep`
 
-use alc_analyze::{analyze, AnalyzeConfig, Pipeline};
+use alc_analyze::{AnalyzeConfig, Pipeline, analyze};
 use alc_ingest::WireEncoding;
-use alc_sim::{simulate_to_log, AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig};
+use alc_sim::{AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig, simulate_to_log};
 use std::collections::BTreeMap;
 
 struct Cell {
@@ -59,7 +59,11 @@ fn main() {
             let red = m.deviation_reduction_pct.unwrap_or(0.0);
             per.entry(n).or_default().push((dev, red, m.drive.lane_departure));
             let mark = if m.drive.lane_departure { " ✗" } else { "" };
-            row.push(if m.pipeline == Pipeline::OPENPILOT { format!("{dev:.2}{mark}") } else { format!("{dev:.2}{mark} ({red:.0} %)") });
+            row.push(if m.pipeline == Pipeline::OPENPILOT {
+                format!("{dev:.2}{mark}")
+            } else {
+                format!("{dev:.2}{mark} ({red:.0} %)")
+            });
         }
         let side = match c.side {
             AttackSide::Left => "left",
@@ -68,7 +72,9 @@ fn main() {
         println!("| {} | {} | {} | {side} | {} |", c.road, c.start_m, c.strength, row.join(" | "));
     }
     println!();
-    println!("| pipeline | max \\|dev\\| range (m) | reduction range (%) | mean reduction (%) | cells leaving the lane |");
+    println!(
+        "| pipeline | max \\|dev\\| range (m) | reduction range (%) | mean reduction (%) | cells leaving the lane |"
+    );
     println!("|---|---|---|---|---|");
     for n in &names {
         let v = &per[n];

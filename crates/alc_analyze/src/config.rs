@@ -98,7 +98,10 @@ impl AnalyzeConfig {
         let bad = |setting: &str, why: String| Err(AnalyzeError::Config { setting: setting.to_owned(), why });
         for stream in self.topics.keys() {
             if StreamKind::from_key(stream).is_none() {
-                return bad("topics", format!("unknown stream `{stream}` (known: {})", StreamKind::ALL.map(|k| k.key()).join(", ")));
+                return bad(
+                    "topics",
+                    format!("unknown stream `{stream}` (known: {})", StreamKind::ALL.map(|k| k.key()).join(", ")),
+                );
             }
         }
         if let Err((setting, why)) = self.mitigation.validate() {
@@ -106,16 +109,31 @@ impl AnalyzeConfig {
         }
         let d = &self.detector;
         if !(0.0..=1.0).contains(&d.enter_confidence) || !(0.0..=1.0).contains(&d.exit_confidence) {
-            return bad("detector", format!("confidences {} and {} must be in 0..1", d.enter_confidence, d.exit_confidence));
+            return bad(
+                "detector",
+                format!("confidences {} and {} must be in 0..1", d.enter_confidence, d.exit_confidence),
+            );
         }
         if d.exit_confidence < d.enter_confidence {
-            return bad("detector.exit_confidence", format!("{} is below the enter confidence {}", d.exit_confidence, d.enter_confidence));
+            return bad(
+                "detector.exit_confidence",
+                format!("{} is below the enter confidence {}", d.exit_confidence, d.enter_confidence),
+            );
         }
         if !(d.min_duration_s >= 0.0 && d.merge_gap_s >= 0.0) {
-            return bad("detector", format!("durations {} s and {} s must not be negative", d.min_duration_s, d.merge_gap_s));
+            return bad(
+                "detector",
+                format!("durations {} s and {} s must not be negative", d.min_duration_s, d.merge_gap_s),
+            );
         }
         if let Some(p) = self.variants.iter().find(|p| !Pipeline::variants().any(|v| v == **p)) {
-            return bad("variants", format!("`{p}` is always replayed; variants are {}", Pipeline::variants().map(Pipeline::name).collect::<Vec<_>>().join(", ")));
+            return bad(
+                "variants",
+                format!(
+                    "`{p}` is always replayed; variants are {}",
+                    Pipeline::variants().map(Pipeline::name).collect::<Vec<_>>().join(", ")
+                ),
+            );
         }
         if !(self.lane_width_m > 0.0) {
             return bad("lane_width_m", format!("{} m must be positive", self.lane_width_m));
@@ -137,14 +155,20 @@ impl AnalyzeConfig {
         if let alc_control::MpcMode::Converge { max_iter, tol } = self.replay.mpc_mode
             && !(max_iter >= 1 && tol > 0.0)
         {
-            return bad("replay.mpc_mode", format!("converge mode needs max_iter ≥ 1 and tol > 0 (got {max_iter}, {tol})"));
+            return bad(
+                "replay.mpc_mode",
+                format!("converge mode needs max_iter ≥ 1 and tol > 0 (got {max_iter}, {tol})"),
+            );
         }
         if let Some(n) = &self.neural {
             if !(0.0..1.0).contains(&n.mc.rate) {
                 return bad("neural.mc.rate", format!("{} is not in [0, 1)", n.mc.rate));
             }
             if n.mc.samples == 1 || n.mc.samples > 1000 {
-                return bad("neural.mc.samples", format!("{} must be 0 (no model uncertainty) or 2..1000", n.mc.samples));
+                return bad(
+                    "neural.mc.samples",
+                    format!("{} must be 0 (no model uncertainty) or 2..1000", n.mc.samples),
+                );
             }
             if !(n.mismatch_threshold_m > 0.0) {
                 return bad("neural.mismatch_threshold_m", format!("{} m must be positive", n.mismatch_threshold_m));
@@ -186,13 +210,24 @@ mod tests {
 
     #[test]
     fn a_partial_file_keeps_the_defaults_and_unknown_keys_are_refused_by_name() {
-        let cfg = AnalyzeConfig::from_toml("variants = []\n[detector]\nenter_confidence = 0.8\n[mitigation.speed_adaptation]\nv_min_mps = 20\n").expect("reads");
+        let cfg = AnalyzeConfig::from_toml(
+            "variants = []\n[detector]\nenter_confidence = 0.8\n[mitigation.speed_adaptation]\nv_min_mps = 20\n",
+        )
+        .expect("reads");
         assert_eq!(cfg.detector.enter_confidence, 0.8);
         assert_eq!(cfg.detector.exit_confidence, DetectorConfig::default().exit_confidence);
         assert_eq!(cfg.mitigation.speed_adaptation.expect("on").v_min_mps, 20.0);
-        assert_eq!(cfg.mitigation.speed_adaptation.expect("on").alpha_max_mps2, alc_plan::SpeedAdaptation::default().alpha_max_mps2);
+        assert_eq!(
+            cfg.mitigation.speed_adaptation.expect("on").alpha_max_mps2,
+            alc_plan::SpeedAdaptation::default().alpha_max_mps2
+        );
         assert!(cfg.variants.is_empty());
-        for (text, name) in [("[detector]\nenter_confidense = 0.8\n", "enter_confidense"), ("[mitigaton]\n", "mitigaton"), ("[replay]\nplant = \"dynamic-bicycle\"\nspeed = 3\n", "speed"), ("variants = [\"hold_best\"]\n", "hold_best")] {
+        for (text, name) in [
+            ("[detector]\nenter_confidense = 0.8\n", "enter_confidense"),
+            ("[mitigaton]\n", "mitigaton"),
+            ("[replay]\nplant = \"dynamic-bicycle\"\nspeed = 3\n", "speed"),
+            ("variants = [\"hold_best\"]\n", "hold_best"),
+        ] {
             let err = AnalyzeConfig::from_toml(text).expect_err("refused").to_string();
             assert!(err.contains(name), "{text}: {err}");
         }

@@ -138,7 +138,13 @@ mod tests {
             .map(|i| {
                 let t = f64::from(i) * 0.1;
                 let drift = (t - 1.0).max(0.0);
-                Sample { t_s: t, deviation_m: 0.5 * drift, speed_mps: 20.0, yaw_rad: 0.02 * drift, steer_rad: 0.1 * drift }
+                Sample {
+                    t_s: t,
+                    deviation_m: 0.5 * drift,
+                    speed_mps: 20.0,
+                    yaw_rad: 0.02 * drift,
+                    steer_rad: 0.1 * drift,
+                }
             })
             .collect()
     }
@@ -164,13 +170,30 @@ mod tests {
     #[test]
     fn moving_away_is_no_crossing_and_the_right_side_counts_too() {
         // Mirrored to the right: the same numbers.
-        let right: Vec<Sample> = drive().into_iter().map(|s| Sample { deviation_m: -s.deviation_m, yaw_rad: -s.yaw_rad, steer_rad: -s.steer_rad, ..s }).collect();
+        let right: Vec<Sample> = drive()
+            .into_iter()
+            .map(|s| Sample { deviation_m: -s.deviation_m, yaw_rad: -s.yaw_rad, steer_rad: -s.steer_rad, ..s })
+            .collect();
         let (c, _) = criticality(&right, 0.735);
-        assert!(close(c.min_ttlc_s, 0.07) && close(c.time_outside_lane_s, 0.6) && close(c.max_abs_lateral_accel_mps2, 0.4), "{c:?}");
+        assert!(
+            close(c.min_ttlc_s, 0.07) && close(c.time_outside_lane_s, 0.6) && close(c.max_abs_lateral_accel_mps2, 0.4),
+            "{c:?}"
+        );
         // Returning to the centre from 0.6 m left: never approaching a line.
-        let back: Vec<Sample> = (0..10).map(|i| Sample { t_s: f64::from(i) * 0.1, deviation_m: 0.6 - 0.05 * f64::from(i), speed_mps: 20.0, yaw_rad: 0.0, steer_rad: f64::NAN }).collect();
+        let back: Vec<Sample> = (0..10)
+            .map(|i| Sample {
+                t_s: f64::from(i) * 0.1,
+                deviation_m: 0.6 - 0.05 * f64::from(i),
+                speed_mps: 20.0,
+                yaw_rad: 0.0,
+                steer_rad: f64::NAN,
+            })
+            .collect();
         let (c, per) = criticality(&back, 0.735);
-        assert_eq!((c.min_ttlc_s, c.time_outside_lane_s, c.max_abs_steering_angle_rad, c.max_abs_steering_rate_rps), (None, Some(0.0), None, None));
+        assert_eq!(
+            (c.min_ttlc_s, c.time_outside_lane_s, c.max_abs_steering_angle_rad, c.max_abs_steering_rate_rps),
+            (None, Some(0.0), None, None)
+        );
         assert!(per.iter().all(|p| p.ttlc_s.is_none()));
         // Without a centre nothing about the lane is claimed.
         let blind: Vec<Sample> = back.iter().map(|s| Sample { deviation_m: f64::NAN, ..*s }).collect();

@@ -22,11 +22,11 @@ mod run;
 pub use alc_detect::DetectorConfig;
 pub use alc_engine::{Pipeline, Role, StackKind};
 pub use config::AnalyzeConfig;
-pub use criticality::{criticality, Criticality, FrameCriticality, Sample};
+pub use criticality::{Criticality, FrameCriticality, Sample, criticality};
 pub use error::AnalyzeError;
 pub use neural::{NeuralConfig, NeuralReport, PerceptionComparison, Reperception};
 pub use report::*;
-pub use run::{analyze, input_sha256, Progress};
+pub use run::{Progress, analyze, input_sha256};
 
 static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 

@@ -8,8 +8,8 @@
 use alc_core::{Diagnostics, GrayFrame, ImageHeader, LanePerception, Pose2, StreamKind, StreamRecord, TimeNs};
 use alc_ingest::StreamEvent;
 use alc_perceive::{LaneModel, McDropout, ModelInfo};
-use alc_world::Camera;
 use alc_replay::LoggedFrame;
+use alc_world::Camera;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -54,7 +54,13 @@ impl NeuralConfig {
 
     /// The model at `model`, every other setting at its default.
     pub fn new(model: String) -> Self {
-        NeuralConfig { model, mc: McDropout::default(), reperception: Reperception::default(), mismatch_threshold_m: NeuralConfig::default_mismatch_threshold_m(), camera_height_m: None }
+        NeuralConfig {
+            model,
+            mc: McDropout::default(),
+            reperception: Reperception::default(),
+            mismatch_threshold_m: NeuralConfig::default_mismatch_threshold_m(),
+            camera_height_m: None,
+        }
     }
 }
 
@@ -117,7 +123,18 @@ impl Neural {
         if let Some(h) = cfg.camera_height_m {
             camera.height_m = h;
         }
-        Neural { model, cfg, camera, camera_source: "defaults (no camera info in the log)".into(), perceived: 0, failed: 0, images: BTreeMap::new(), logged: BTreeMap::new(), diffs: Vec::new(), next_id: 0 }
+        Neural {
+            model,
+            cfg,
+            camera,
+            camera_source: "defaults (no camera info in the log)".into(),
+            perceived: 0,
+            failed: 0,
+            images: BTreeMap::new(),
+            logged: BTreeMap::new(),
+            diffs: Vec::new(),
+            next_id: 0,
+        }
     }
 
     /// Takes one stream event: a camera frame becomes the network's perception event (stamped
@@ -137,7 +154,12 @@ impl Neural {
             StreamRecord::CameraInfo(ci) => {
                 if self.camera_source.starts_with("defaults") {
                     self.camera = Camera::from_info(ci, &self.camera);
-                    self.camera_source = format!("camera info on `{}` (mounting height {} m {})", ev.topic, self.camera.height_m, if self.cfg.camera_height_m.is_some() { "as configured" } else { "assumed" });
+                    self.camera_source = format!(
+                        "camera info on `{}` (mounting height {} m {})",
+                        ev.topic,
+                        self.camera.height_m,
+                        if self.cfg.camera_height_m.is_some() { "as configured" } else { "assumed" }
+                    );
                 }
                 None
             }
@@ -147,7 +169,13 @@ impl Neural {
 
     /// Decodes a logged frame and runs the network on it; a frame that cannot be decoded or
     /// perceived is counted and reported at its stamp.
-    fn perceive(&mut self, img: &ImageHeader, stamp: TimeNs, topic: &str, diags: &mut Diagnostics) -> Option<LanePerception> {
+    fn perceive(
+        &mut self,
+        img: &ImageHeader,
+        stamp: TimeNs,
+        topic: &str,
+        diags: &mut Diagnostics,
+    ) -> Option<LanePerception> {
         let mut fail = |kind: alc_core::DiagnosticKind, message: String| {
             self.failed += 1;
             diags.push(kind, Some(topic), Some(stamp), message);
@@ -155,7 +183,9 @@ impl Neural {
         };
         let gray = match alc_perceive::decode(&img.format, &img.data) {
             Ok(g) => g,
-            Err(e @ alc_perceive::PerceiveError::TooLarge { .. }) => return fail(alc_core::DiagnosticKind::LimitExceeded, alc_core::error_chain(&e)),
+            Err(e @ alc_perceive::PerceiveError::TooLarge { .. }) => {
+                return fail(alc_core::DiagnosticKind::LimitExceeded, alc_core::error_chain(&e));
+            }
             Err(e) => return fail(alc_core::DiagnosticKind::Undecodable, alc_core::error_chain(&e)),
         };
         let key = self.next_id;
@@ -166,14 +196,21 @@ impl Neural {
                 self.images.insert(stamp, Arc::new(gray));
                 Some(out.to_perception(&self.model.info.lookahead_m, stamp, key))
             }
-            Err(e) => fail(alc_core::DiagnosticKind::Undecodable, format!("the lane model cannot perceive this frame: {}", alc_core::error_chain(&e))),
+            Err(e) => fail(
+                alc_core::DiagnosticKind::Undecodable,
+                format!("the lane model cannot perceive this frame: {}", alc_core::error_chain(&e)),
+            ),
         }
     }
 
     /// Attaches the frame's image and compares the logged perception with the recomputed one.
     pub fn assembled(&mut self, f: &mut LoggedFrame) {
         f.image = self.images.remove(&f.stamp);
-        let near = self.logged.range(TimeNs(f.stamp.0 - 30_000_000)..=TimeNs(f.stamp.0 + 30_000_000)).min_by_key(|(t, _)| (t.0 - f.stamp.0).abs()).map(|(t, p)| (*t, p.clone()));
+        let near = self
+            .logged
+            .range(TimeNs(f.stamp.0 - 30_000_000)..=TimeNs(f.stamp.0 + 30_000_000))
+            .min_by_key(|(t, _)| (t.0 - f.stamp.0).abs())
+            .map(|(t, p)| (*t, p.clone()));
         if let Some((t, logged)) = near {
             self.logged.remove(&t);
             if let Some(d) = compare(&logged, &f.perception) {
@@ -237,11 +274,20 @@ fn compare(logged: &LanePerception, model: &LanePerception) -> Option<f64> {
 /// at the same place at the same step see the same perception, so the analysis computes it
 /// once per distinct place (`Streaming::step_replays`) and the outputs do not depend on which
 /// other pipelines run, nor on which thread's network session computed them.
-pub(crate) fn reperceive(model: &mut LaneModel, camera: &Camera, mc: &alc_perceive::McDropout, src: &LoggedFrame, from: &Pose2, to: &Pose2, step: u64) -> Option<LanePerception> {
+pub(crate) fn reperceive(
+    model: &mut LaneModel,
+    camera: &Camera,
+    mc: &alc_perceive::McDropout,
+    src: &LoggedFrame,
+    from: &Pose2,
+    to: &Pose2,
+    step: u64,
+) -> Option<LanePerception> {
     let img = src.image.as_ref()?;
     let d = camera.displacement(from, to);
     let warped = alc_perceive::warp(img, camera, d.x_m, d.y_m, d.yaw_rad);
-    let out = model.perceive(&warped, mc, (1 << 40) | ((src.index as u64 & 0xf_ffff) << 20) | (step & 0xf_ffff)).ok()?;
+    let out =
+        model.perceive(&warped, mc, (1 << 40) | ((src.index as u64 & 0xf_ffff) << 20) | (step & 0xf_ffff)).ok()?;
     Some(out.to_perception(&model.info.lookahead_m, src.stamp, src.perception.frame_id))
 }
 
@@ -250,8 +296,16 @@ pub(crate) type Sighting = (usize, Pose2, Pose2);
 
 /// Runs the step's distinct re-perceptions, spread over `main` and the extra network sessions
 /// in `pool` (one thread each: `alc_core::par::map_on_states`), in job order.
-pub(crate) fn reperceive_all(main: &mut Neural, pool: &mut [LaneModel], history: &alc_replay::FrameHistory, f: &LoggedFrame, jobs: &[Sighting]) -> Vec<Option<LanePerception>> {
+pub(crate) fn reperceive_all(
+    main: &mut Neural,
+    pool: &mut [LaneModel],
+    history: &alc_replay::FrameHistory,
+    f: &LoggedFrame,
+    jobs: &[Sighting],
+) -> Vec<Option<LanePerception>> {
     let (camera, mc) = (main.camera, main.cfg.mc);
     let mut sessions: Vec<&mut LaneModel> = std::iter::once(&mut main.model).chain(pool.iter_mut()).collect();
-    alc_core::par::map_on_states(&mut sessions, jobs, |model, (src, from, to)| history.frame(*src, f).and_then(|s| reperceive(model, &camera, &mc, s, from, to, f.index as u64)))
+    alc_core::par::map_on_states(&mut sessions, jobs, |model, (src, from, to)| {
+        history.frame(*src, f).and_then(|s| reperceive(model, &camera, &mc, s, from, to, f.index as u64))
+    })
 }

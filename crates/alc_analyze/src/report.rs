@@ -2,8 +2,8 @@
 //! and the per-frame rows and tracks the tables and plots are made from.
 
 use crate::config::AnalyzeConfig;
-use alc_core::{Diagnostic, LanePerception, StreamKind, TimeNs};
 use alc_control::MpcStatus;
+use alc_core::{Diagnostic, LanePerception, StreamKind, TimeNs};
 use alc_detect::{AttackWindow, DetectionMetrics, FrameAnalysis, ProfileBin};
 use alc_engine::{Pipeline, Role, StackKind};
 use alc_ingest::{Integrity, LogFormat, MetadataRecord, StreamAssignment};

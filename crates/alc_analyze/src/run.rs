@@ -6,16 +6,19 @@
 //! it (the same-distance history, 30 s by default); what stays for the whole drive is one small
 //! row per frame and one step per pipeline and frame.
 
+use crate::Sample;
 use crate::config::AnalyzeConfig;
 use crate::error::AnalyzeError;
-use crate::neural::{reperceive_all, Neural, NeuralReport, Reperception, Sighting};
+use crate::neural::{Neural, NeuralReport, Reperception, Sighting, reperceive_all};
 use crate::report::*;
-use crate::Sample;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
-use alc_detect::{score, DistanceProfile, FrameAnalyzer, WindowDetector};
-use alc_ingest::{read_streams, Log, StreamOptions, TopicMap};
+use alc_detect::{DistanceProfile, FrameAnalyzer, WindowDetector, score};
 use alc_engine::{Pipeline, StackKind};
-use alc_replay::{followers, step_all, CentreLine, CentrePoint, FrameAssembler, FrameHistory, Following, LoggedFrame, Replay, ReplayStep, Sight};
+use alc_ingest::{Log, StreamOptions, TopicMap, read_streams};
+use alc_replay::{
+    CentreLine, CentrePoint, Following, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep, Sight,
+    followers, step_all,
+};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -34,7 +37,8 @@ pub struct Progress {
 /// `report.json` records and `audit --resume` compares.
 pub fn input_sha256(path: &Path) -> std::io::Result<String> {
     let mut files: Vec<std::path::PathBuf> = if path.is_dir() {
-        let mut v: Vec<_> = std::fs::read_dir(path)?.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_file()).collect();
+        let mut v: Vec<_> =
+            std::fs::read_dir(path)?.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_file()).collect();
         v.sort();
         v
     } else {
@@ -57,9 +61,13 @@ pub fn input_sha256(path: &Path) -> std::io::Result<String> {
 
 fn consequence(kind: StreamKind) -> Option<&'static str> {
     Some(match kind {
-        StreamKind::VehicleState => "no speed or steering angle: the counterfactual replays are not computed, and the lane width estimate uses speed 0",
+        StreamKind::VehicleState => {
+            "no speed or steering angle: the counterfactual replays are not computed, and the lane width estimate uses speed 0"
+        }
         StreamKind::Pose => "the ego track is dead-reckoned from speed and yaw rate",
-        StreamKind::GroundTruth => "no detection metrics; the lane centre is reconstructed from frames outside attack windows",
+        StreamKind::GroundTruth => {
+            "no detection metrics; the lane centre is reconstructed from frames outside attack windows"
+        }
         StreamKind::Plan => "the logged plan is not compared with the recomputed one",
         StreamKind::Control => "the logged steering command is not reported",
         StreamKind::Perception | StreamKind::Image | StreamKind::CameraInfo => return None,
@@ -105,7 +113,8 @@ impl Streaming<'_> {
             Some(n) => {
                 // Where each replay stands; the distinct places' images re-perceived once each,
                 // on every network session; then every replay drives on with its perception.
-                let sights: Vec<Option<Sight>> = self.replays.iter_mut().map(|r| r.sight(&self.history, prev)).collect();
+                let sights: Vec<Option<Sight>> =
+                    self.replays.iter_mut().map(|r| r.sight(&self.history, prev)).collect();
                 let mut jobs: Vec<Sighting> = Vec::new();
                 let bits = |p: &alc_core::Pose2| [p.x_m, p.y_m, p.yaw_rad].map(f64::to_bits);
                 let job_of: Vec<Option<usize>> = sights
@@ -113,7 +122,9 @@ impl Streaming<'_> {
                     .map(|s| {
                         let s = s.as_ref()?;
                         self.history.frame(s.src, prev).filter(|src| src.image.is_some())?;
-                        let same = |j: &Sighting| j.0 == s.src && bits(&j.1) == bits(&s.src_pose) && bits(&j.2) == bits(&s.pose);
+                        let same = |j: &Sighting| {
+                            j.0 == s.src && bits(&j.1) == bits(&s.src_pose) && bits(&j.2) == bits(&s.pose)
+                        };
                         Some(jobs.iter().position(same).unwrap_or_else(|| {
                             jobs.push((s.src, s.src_pose, s.pose));
                             jobs.len() - 1
@@ -146,7 +157,12 @@ impl Streaming<'_> {
             Ok(a) => Some(a),
             Err(e) => {
                 self.fit_failures += 1;
-                diags.push(alc_core::DiagnosticKind::InvalidValue, Some("/alc/perception"), Some(f.stamp), format!("frame {} cannot be fitted: {e}", f.perception.frame_id));
+                diags.push(
+                    alc_core::DiagnosticKind::InvalidValue,
+                    Some("/alc/perception"),
+                    Some(f.stamp),
+                    format!("frame {} cannot be fitted: {e}", f.perception.frame_id),
+                );
                 None
             }
         };
@@ -178,9 +194,10 @@ impl Streaming<'_> {
             }
         }
         if let Some(a) = &analysis
-            && self.worst.as_ref().is_none_or(|w| a.confidence < w.analysis.confidence) {
-                self.worst = Some(WorstFrame { frame: f.perception.clone(), analysis: a.clone() });
-            }
+            && self.worst.as_ref().is_none_or(|w| a.confidence < w.analysis.confidence)
+        {
+            self.worst = Some(WorstFrame { frame: f.perception.clone(), analysis: a.clone() });
+        }
         self.centre.extend(CentrePoint::of(&f, suspicious));
         self.rows.push(FrameRow {
             index: f.index,
@@ -246,7 +263,12 @@ enum WorkerMsg {
 }
 
 /// A replay worker: steps `replays` on the frames it receives, returns them at the end.
-fn replay_worker(replays: Vec<(usize, Replay)>, rx: std::sync::mpsc::Receiver<WorkerMsg>, history_s: f64, share: bool) -> Vec<(usize, Replay)> {
+fn replay_worker(
+    replays: Vec<(usize, Replay)>,
+    rx: std::sync::mpsc::Receiver<WorkerMsg>,
+    history_s: f64,
+    share: bool,
+) -> Vec<(usize, Replay)> {
     let mut history = FrameHistory::default();
     let (index, mut replays): (Vec<usize>, Vec<Replay>) = replays.into_iter().unzip();
     let mut follow = followers(&replays, share);
@@ -283,7 +305,10 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
         Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model))?, n.clone())),
         None => None,
     };
-    let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL.into_iter().filter(|k| neural.is_some() || !matches!(k, StreamKind::Image | StreamKind::CameraInfo)).collect();
+    let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL
+        .into_iter()
+        .filter(|k| neural.is_some() || !matches!(k, StreamKind::Image | StreamKind::CameraInfo))
+        .collect();
     let opts = StreamOptions { topics, streams, ..Default::default() };
     let vehicle = alc_control::VehicleParams::rav4();
     let geometric_check = cfg
@@ -317,7 +342,8 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     };
     // The replays, and how many threads step them (one with image re-perception: its replays
     // stay with the network on this thread).
-    let all: Vec<Replay> = cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect();
+    let all: Vec<Replay> =
+        cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect();
     let threads = if st.neural.is_some() { 1 } else { crate::threads().clamp(1, all.len().max(1)) };
     // With the network in the replays, their steps stay on this thread and the network runs
     // of each step spread over one session per thread.
@@ -338,7 +364,12 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     let mut load: Vec<usize> = (0..threads).map(|t| if t == 0 && threads > 1 { 4 } else { 0 }).collect();
     let mut placed = vec![false; all.len()];
     for (l, leader) in all.iter().enumerate() {
-        let group: Vec<usize> = follow.iter().enumerate().filter(|(_, f)| f.as_ref().is_some_and(|f| f.leader == l)).map(|(i, _)| i).collect();
+        let group: Vec<usize> = follow
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.as_ref().is_some_and(|f| f.leader == l))
+            .map(|(i, _)| i)
+            .collect();
         if group.is_empty() {
             continue;
         }
@@ -394,7 +425,15 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
 }
 
 /// Reads the log through the analysis and every replay; returns what `finish` needs of it.
-fn stream_log(path: &Path, log: &mut Log, opts: &StreamOptions, mut diags: Diagnostics, sha256: String, st: &mut Streaming<'_>, progress: &mut dyn FnMut(Progress)) -> Result<Input, AnalyzeError> {
+fn stream_log(
+    path: &Path,
+    log: &mut Log,
+    opts: &StreamOptions,
+    mut diags: Diagnostics,
+    sha256: String,
+    st: &mut Streaming<'_>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Input, AnalyzeError> {
     let mut frame_diags = Diagnostics::default();
     let mut on_event = |ev: alc_ingest::StreamEvent| {
         let ev = match &mut st.neural {
@@ -416,7 +455,11 @@ fn stream_log(path: &Path, log: &mut Log, opts: &StreamOptions, mut diags: Diagn
         std::thread::scope(|s| -> Result<alc_ingest::StreamSummary, AnalyzeError> {
             let (tx, rx) = std::sync::mpsc::sync_channel::<alc_ingest::StreamEvent>(512);
             let (diags, log) = (&mut diags, &mut *log);
-            let reader = s.spawn(move || read_streams(log, opts, diags, |ev| if tx.send(ev).is_ok() { ControlFlow::Continue(()) } else { ControlFlow::Break(()) }));
+            let reader = s.spawn(move || {
+                read_streams(log, opts, diags, |ev| {
+                    if tx.send(ev).is_ok() { ControlFlow::Continue(()) } else { ControlFlow::Break(()) }
+                })
+            });
             for ev in rx {
                 on_event(ev);
             }
@@ -435,10 +478,16 @@ fn stream_log(path: &Path, log: &mut Log, opts: &StreamOptions, mut diags: Diagn
     st.flush();
     diags.extend(frame_diags);
     if st.neural.is_some() && summary.missing.contains(&StreamKind::Image) {
-        return Err(AnalyzeError::NoImages { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
+        return Err(AnalyzeError::NoImages {
+            path: path.to_owned(),
+            found: summary.assignments.iter().map(|a| a.stream).collect(),
+        });
     }
     if (summary.missing.contains(&StreamKind::Perception) && st.neural.is_none()) || st.rows.is_empty() {
-        return Err(AnalyzeError::NoPerception { path: path.to_owned(), found: summary.assignments.iter().map(|a| a.stream).collect() });
+        return Err(AnalyzeError::NoPerception {
+            path: path.to_owned(),
+            found: summary.assignments.iter().map(|a| a.stream).collect(),
+        });
     }
     let missing = missing_streams(&summary, st.neural.is_some());
     Ok(Input { format: log.format(), size_bytes: log.size_bytes(), sha256, summary, missing, diags })
@@ -449,15 +498,26 @@ fn missing_streams(summary: &alc_ingest::StreamSummary, neural: bool) -> Vec<Mis
         .missing
         .iter()
         .filter_map(|&k| match (k, neural) {
-            (StreamKind::Perception, true) => Some(MissingStream { stream: k, consequence: "no logged perception to compare the recomputed one with".into() }),
-            (StreamKind::CameraInfo, true) => Some(MissingStream { stream: k, consequence: "the camera model is the default camera's (the image warp may be off)".into() }),
+            (StreamKind::Perception, true) => Some(MissingStream {
+                stream: k,
+                consequence: "no logged perception to compare the recomputed one with".into(),
+            }),
+            (StreamKind::CameraInfo, true) => Some(MissingStream {
+                stream: k,
+                consequence: "the camera model is the default camera's (the image warp may be off)".into(),
+            }),
             _ => consequence(k).map(|c| MissingStream { stream: k, consequence: c.to_owned() }),
         })
         .collect()
 }
 
 /// The departure threshold and how it was set.
-fn reference(cfg: &AnalyzeConfig, truth_lane_width_m: Option<f64>, centre: Option<&CentreLine>, vehicle: &alc_control::VehicleParams) -> ReferenceInfo {
+fn reference(
+    cfg: &AnalyzeConfig,
+    truth_lane_width_m: Option<f64>,
+    centre: Option<&CentreLine>,
+    vehicle: &alc_control::VehicleParams,
+) -> ReferenceInfo {
     let (lane_width_m, lane_from) = match truth_lane_width_m {
         Some(w) => (w, "ground truth"),
         None => (cfg.lane_width_m, "configured"),
@@ -469,7 +529,14 @@ fn reference(cfg: &AnalyzeConfig, truth_lane_width_m: Option<f64>, centre: Optio
             format!("(lane width {lane_width_m} m, {lane_from} − vehicle width {} m) / 2", vehicle.width_m),
         ),
     };
-    ReferenceInfo { centre_source: centre.map(|c| c.source), departure_threshold_m, departure_threshold_source, lane_width_m, vehicle: vehicle.name.to_owned(), vehicle_width_m: vehicle.width_m }
+    ReferenceInfo {
+        centre_source: centre.map(|c| c.source),
+        departure_threshold_m,
+        departure_threshold_source,
+        lane_width_m,
+        vehicle: vehicle.name.to_owned(),
+        vehicle_width_m: vehicle.width_m,
+    }
 }
 
 /// Marks every row with its window, and every window with the largest logged deviation in it.
@@ -497,7 +564,14 @@ fn fill_logged_deviation(rows: &mut [FrameRow], centre: Option<&CentreLine>) {
 }
 
 /// Every replay's metrics; fills the rows' per-pipeline columns.
-fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&CentreLine>, logged_road: Option<&alc_world::Road>, cfg: &AnalyzeConfig, threshold_m: f64) -> Vec<ReplayMetrics> {
+fn replay_metrics(
+    replays: &[Replay],
+    rows: &mut [FrameRow],
+    centre: Option<&CentreLine>,
+    logged_road: Option<&alc_world::Road>,
+    cfg: &AnalyzeConfig,
+    threshold_m: f64,
+) -> Vec<ReplayMetrics> {
     let index_of: BTreeMap<TimeNs, usize> = rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
     let t0 = rows.first().map_or(TimeNs(0), |r| r.stamp);
     for row in rows.iter_mut() {
@@ -521,7 +595,13 @@ fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&Cen
                     from_logged = Some(from_logged.map_or(proj.distance_m, |m: f64| m.max(proj.distance_m)));
                 }
                 devs.push((step.t, dev));
-                samples.push(Sample { t_s: step.t.secs_since(t0), deviation_m: dev, speed_mps: step.speed_mps, yaw_rad: step.pose.yaw_rad, steer_rad: step.steer_angle_rad });
+                samples.push(Sample {
+                    t_s: step.t.secs_since(t0),
+                    deviation_m: dev,
+                    speed_mps: step.speed_mps,
+                    yaw_rad: step.pose.yaw_rad,
+                    steer_rad: step.steer_angle_rad,
+                });
                 at.push(i);
                 rows[i].pipelines[p] = Some(pipeline_row(step, dev));
             }
@@ -540,7 +620,11 @@ fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&Cen
                 role: replay.pipeline.role(),
                 description: replay.pipeline.describe(&cfg.mitigation),
                 stack: replay.stack,
-                drive: DriveMetrics { min_speed_mps: replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min), criticality: crit, ..drive_metrics(&devs, threshold_m) },
+                drive: DriveMetrics {
+                    min_speed_mps: replay.steps.iter().map(|s| s.speed_mps).reduce(f64::min),
+                    criticality: crit,
+                    ..drive_metrics(&devs, threshold_m)
+                },
                 max_abs_deviation_from_logged_m: from_logged,
                 mpc_failures: replay.mpc_failures,
                 mpc_outcomes: outcomes,
@@ -552,7 +636,8 @@ fn replay_metrics(replays: &[Replay], rows: &mut [FrameRow], centre: Option<&Cen
         .collect();
     let op_max = metrics.iter().find(|m| m.pipeline == Pipeline::OPENPILOT).and_then(|m| m.drive.max_abs_deviation_m);
     for m in metrics.iter_mut().filter(|m| m.pipeline != Pipeline::OPENPILOT) {
-        m.deviation_reduction_pct = op_max.filter(|&o| o > 0.0).zip(m.drive.max_abs_deviation_m).map(|(o, d)| 100.0 * (o - d) / o);
+        m.deviation_reduction_pct =
+            op_max.filter(|&o| o > 0.0).zip(m.drive.max_abs_deviation_m).map(|(o, d)| 100.0 * (o - d) / o);
     }
     metrics
 }
@@ -564,19 +649,34 @@ fn best_mitigation(replays: &[ReplayMetrics]) -> Option<BestPipeline> {
         .filter(|m| m.role.mitigates())
         .filter_map(|m| m.drive.max_abs_deviation_m.map(|d| (d, m)))
         .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(d, m)| BestPipeline { pipeline: m.pipeline, max_abs_deviation_m: d, deviation_reduction_pct: m.deviation_reduction_pct, lane_departure: m.drive.lane_departure })
+        .map(|(d, m)| BestPipeline {
+            pipeline: m.pipeline,
+            max_abs_deviation_m: d,
+            deviation_reduction_pct: m.deviation_reduction_pct,
+            lane_departure: m.drive.lane_departure,
+        })
 }
 
 fn perception_summary(st: &Streaming<'_>, model_available: bool) -> PerceptionSummary {
     let analyses: Vec<&alc_detect::FrameAnalysis> = st.rows.iter().filter_map(|r| r.analysis.as_ref()).collect();
-    let col = |f: &dyn Fn(&alc_detect::FrameAnalysis) -> Option<f64>| Stats::of(&analyses.iter().filter_map(|a| f(a)).collect::<Vec<_>>());
-    let benign_conf: Vec<f64> = st.rows.iter().filter(|r| r.window.is_none()).filter_map(|r| r.analysis.as_ref().map(|a| a.confidence)).collect();
+    let col = |f: &dyn Fn(&alc_detect::FrameAnalysis) -> Option<f64>| {
+        Stats::of(&analyses.iter().filter_map(|a| f(a)).collect::<Vec<_>>())
+    };
+    let benign_conf: Vec<f64> = st
+        .rows
+        .iter()
+        .filter(|r| r.window.is_none())
+        .filter_map(|r| r.analysis.as_ref().map(|a| a.confidence))
+        .collect();
     PerceptionSummary {
         frames: st.rows.len() as u64,
         confidence: col(&|a| Some(a.confidence)),
         confidence_benign: Stats::of(&benign_conf),
         sigma_model_source: match (&st.neural, model_available) {
-            (Some(n), _) if n.cfg.mc.samples >= 2 => format!("mc_dropout (T = {}, p = {}, seed {}; sample variance, divides by T − 1)", n.cfg.mc.samples, n.cfg.mc.rate, n.cfg.mc.seed),
+            (Some(n), _) if n.cfg.mc.samples >= 2 => format!(
+                "mc_dropout (T = {}, p = {}, seed {}; sample variance, divides by T − 1)",
+                n.cfg.mc.samples, n.cfg.mc.rate, n.cfg.mc.seed
+            ),
             (Some(_), _) => "unavailable (--mc-samples 0)".into(),
             (None, true) => "log_model_std".into(),
             (None, false) => "unavailable".into(),
@@ -595,11 +695,16 @@ fn perception_summary(st: &Streaming<'_>, model_available: bool) -> PerceptionSu
 /// with the geometric one.
 fn neural_report(n: &Neural, st: &Streaming<'_>, centre: Option<&CentreLine>, op: Option<usize>) -> NeuralReport {
     let index_of: BTreeMap<TimeNs, usize> = st.rows.iter().enumerate().map(|(i, r)| (r.stamp, i)).collect();
-    let op_rows: Vec<Option<f64>> = st.rows.iter().map(|r| op.and_then(|i| r.pipelines[i].map(|p| p.deviation_m))).collect();
+    let op_rows: Vec<Option<f64>> =
+        st.rows.iter().map(|r| op.and_then(|i| r.pipelines[i].map(|p| p.deviation_m))).collect();
     let (geo_max, diff) = match &st.geometric_check {
         Some(g) => {
             let mut hint = None;
-            let devs: Vec<(TimeNs, f64)> = g.steps.iter().map(|s| (s.t, centre.map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint)))).collect();
+            let devs: Vec<(TimeNs, f64)> = g
+                .steps
+                .iter()
+                .map(|s| (s.t, centre.map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint))))
+                .collect();
             let max = devs.iter().map(|d| d.1.abs()).filter(|d| d.is_finite()).reduce(f64::max);
             // |image − geometric| per frame, and whether the frame is benign: outside every
             // window and not marked attacked by the ground truth.
@@ -638,7 +743,13 @@ fn neural_report(n: &Neural, st: &Streaming<'_>, centre: Option<&CentreLine>, op
     }
 }
 
-fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>, vehicle: &alc_control::VehicleParams) -> Analysis {
+fn finish(
+    path: &Path,
+    cfg: &AnalyzeConfig,
+    input: Input,
+    mut st: Streaming<'_>,
+    vehicle: &alc_control::VehicleParams,
+) -> Analysis {
     let mut notes = Vec::new();
     st.profile_benign.finish();
     st.profile_windows.finish();
@@ -646,7 +757,9 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
     let mut windows = st.detector.finish();
     let centre = CentreLine::build(&st.centre, cfg.lane_width_m);
     if centre.is_none() {
-        notes.push("the lane centre could not be established (too few usable frames): deviations are not computed".into());
+        notes.push(
+            "the lane centre could not be established (too few usable frames): deviations are not computed".into(),
+        );
     }
     fill_logged_deviation(&mut st.rows, centre.as_ref());
     mark_windows(&mut st.rows, &mut windows);
@@ -656,9 +769,13 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
     let replays = replay_metrics(&st.replays, &mut st.rows, centre.as_ref(), logged_road.as_ref(), cfg, threshold);
     if st.replays.iter().all(|r| r.steps.is_empty()) {
-        notes.push("no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from".into());
+        notes.push(
+            "no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from"
+                .into(),
+        );
     }
-    let logged_devs: Vec<(TimeNs, f64)> = st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
+    let logged_devs: Vec<(TimeNs, f64)> =
+        st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
     let t0 = st.rows.first().map_or(TimeNs(0), |r| r.stamp);
     let logged_samples: Vec<(usize, Sample)> = st
         .rows
@@ -666,15 +783,29 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
         .enumerate()
         .filter_map(|(i, r)| {
             let (d, v, yaw) = (r.logged_deviation_m?, r.logged_speed_mps?, r.logged_yaw_rad?);
-            Some((i, Sample { t_s: r.stamp.secs_since(t0), deviation_m: d, speed_mps: v, yaw_rad: yaw, steer_rad: r.logged_steer_angle_rad.unwrap_or(f64::NAN) }))
+            Some((
+                i,
+                Sample {
+                    t_s: r.stamp.secs_since(t0),
+                    deviation_m: d,
+                    speed_mps: v,
+                    yaw_rad: yaw,
+                    steer_rad: r.logged_steer_angle_rad.unwrap_or(f64::NAN),
+                },
+            ))
         })
         .collect();
     let (logged_crit, per) = crate::criticality(&logged_samples.iter().map(|(_, s)| *s).collect::<Vec<_>>(), threshold);
     for ((i, _), c) in logged_samples.iter().zip(per) {
         st.rows[*i].logged_criticality = c;
     }
-    let logged = (!logged_devs.is_empty()).then(|| DriveMetrics { min_speed_mps: st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min), criticality: logged_crit, ..drive_metrics(&logged_devs, threshold) });
-    let deviation_reduction_pct = replays.iter().find(|m| m.pipeline == Pipeline::MITIGATED).and_then(|m| m.deviation_reduction_pct);
+    let logged = (!logged_devs.is_empty()).then(|| DriveMetrics {
+        min_speed_mps: st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min),
+        criticality: logged_crit,
+        ..drive_metrics(&logged_devs, threshold)
+    });
+    let deviation_reduction_pct =
+        replays.iter().find(|m| m.pipeline == Pipeline::MITIGATED).and_then(|m| m.deviation_reduction_pct);
     let best_mitigation = best_mitigation(&replays);
     let truth: Vec<(TimeNs, bool)> = st.rows.iter().filter_map(|r| r.attack_active.map(|a| (r.stamp, a))).collect();
     let detection = (!truth.is_empty() && truth.len() == st.rows.len()).then(|| score(&windows, &truth));
@@ -697,7 +828,9 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
     }
     let perception = perception_summary(&st, model_available);
     if !model_available {
-        notes.push("σ_model is unavailable (the log carries no model_std and no model was given): σ_total = σ_data".into());
+        notes.push(
+            "σ_model is unavailable (the log carries no model_std and no model was given): σ_total = σ_data".into(),
+        );
     }
     if st.fit_failures > 0 {
         notes.push(format!("{} frames could not be fitted and were not analysed", st.fit_failures));
@@ -731,13 +864,21 @@ fn finish(path: &Path, cfg: &AnalyzeConfig, input: Input, mut st: Streaming<'_>,
         deviation_reduction_pct,
         best_mitigation,
         logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
-            source: summary.assignments.iter().find(|a| a.stream == StreamKind::Plan).map(|a| a.topic.clone()).unwrap_or_default(),
+            source: summary
+                .assignments
+                .iter()
+                .find(|a| a.stream == StreamKind::Plan)
+                .map(|a| a.topic.clone())
+                .unwrap_or_default(),
             ..st.plan_agreement
         }),
         neural,
         notes,
     };
-    let centre_pts = centre.as_ref().map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect()).unwrap_or_default();
+    let centre_pts = centre
+        .as_ref()
+        .map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect())
+        .unwrap_or_default();
     Analysis { report, pipelines, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst }
 }
 
@@ -772,7 +913,8 @@ fn drive_metrics(devs: &[(TimeNs, f64)], threshold: f64) -> DriveMetrics {
         deviation_at_max_m: max.map(|m| m.1),
         lane_departure: first_departure.is_some(),
         first_departure_time_ns: first_departure,
-        mean_abs_deviation_m: (!finite.is_empty()).then(|| finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64),
+        mean_abs_deviation_m: (!finite.is_empty())
+            .then(|| finite.iter().map(|(_, d)| d.abs()).sum::<f64>() / finite.len() as f64),
         min_speed_mps: None,
         criticality: Default::default(),
     }

@@ -12,8 +12,8 @@
 //! are the detector's as deployed. The evaluation cells use scene seeds (lighting gain and
 //! drift, asphalt texture, dash phase, dropout draws) that the optimisation never saw.
 
-use alc_analyze::{analyze, AnalyzeConfig, NeuralConfig};
-use alc_attack::patches::{committed_set, read_record, PatchSpec, ADAPTIVE_WEIGHTS};
+use alc_analyze::{AnalyzeConfig, NeuralConfig, analyze};
+use alc_attack::patches::{ADAPTIVE_WEIGHTS, PatchSpec, committed_set, read_record};
 use alc_core::TimeNs;
 use alc_detect::{DetectorConfig, DistanceProfile, FrameAnalysis, FrameAnalyzer, WindowDetector};
 use alc_engine::Pipeline;
@@ -39,7 +39,19 @@ fn patch_png(name: &str) -> PathBuf {
 /// The detectors compared: confidence only (the default), σ_total only, either.
 fn detectors() -> [(&'static str, DetectorConfig); 3] {
     let conf = DetectorConfig::default();
-    [("confidence", conf), ("σ_total", DetectorConfig { enter_confidence: 0.0, exit_confidence: 0.0, enter_sigma_m: Some(NEURAL_SIGMA_TRIGGER_M), ..conf }), ("either", DetectorConfig { enter_sigma_m: Some(NEURAL_SIGMA_TRIGGER_M), ..conf })]
+    [
+        ("confidence", conf),
+        (
+            "σ_total",
+            DetectorConfig {
+                enter_confidence: 0.0,
+                exit_confidence: 0.0,
+                enter_sigma_m: Some(NEURAL_SIGMA_TRIGGER_M),
+                ..conf
+            },
+        ),
+        ("either", DetectorConfig { enter_sigma_m: Some(NEURAL_SIGMA_TRIGGER_M), ..conf }),
+    ]
 }
 
 fn detector_label(name: &str, cfg: &DetectorConfig) -> String {
@@ -80,7 +92,10 @@ impl Drive {
             duration_s: self.duration_s,
             seed: self.seed,
             attack,
-            neural: Some(NeuralPerception { model: model(), mc: McDropout { seed: self.seed, ..McDropout::default() } }),
+            neural: Some(NeuralPerception {
+                model: model(),
+                mc: McDropout { seed: self.seed, ..McDropout::default() },
+            }),
             stack: self.stack,
             mitigation: self.mitigation,
             ..SimConfig::default()
@@ -128,15 +143,35 @@ fn drive(d: &Drive, profiles: bool) -> Outcome {
             Box::new(p)
         });
         let far = |line: &alc_core::LaneLine| {
-            let v: Vec<f64> = f.perception.x_m.iter().zip(alc_plan::total_std(line)).filter(|(x, _)| **x >= 30.0).map(|(_, s)| s).collect();
+            let v: Vec<f64> = f
+                .perception
+                .x_m
+                .iter()
+                .zip(alc_plan::total_std(line))
+                .filter(|(x, _)| **x >= 30.0)
+                .map(|(_, s)| s)
+                .collect();
             mean(&v)
         };
         let far_sigma_total_m = (far(&f.perception.left) + far(&f.perception.right)) / 2.0;
-        frames.push(FrameRow { t: f.t, s_m: f.camera.s_m, in_view: f.attack_intensity > 0.0, a, far_sigma_total_m, profile });
+        frames.push(FrameRow {
+            t: f.t,
+            s_m: f.camera.s_m,
+            in_view: f.attack_intensity > 0.0,
+            a,
+            far_sigma_total_m,
+            profile,
+        });
         Ok(())
     })
     .expect("the drive runs");
-    Outcome { frames, max_abs_offset_m: summary.max_abs_offset_m, departure: summary.first_departure, onset: summary.attack_onset, reach }
+    Outcome {
+        frames,
+        max_abs_offset_m: summary.max_abs_offset_m,
+        departure: summary.first_departure,
+        onset: summary.attack_onset,
+        reach,
+    }
 }
 
 /// Runs drives on both cores; the outcomes in the drives' order.
@@ -197,7 +232,12 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 /// The benign neural drives: roads, speeds, lighting, texture and dash phases (all from the
 /// seed); `set` 0 for the calibration set, 1 for the held-out set.
 fn benign_drives(set: u64) -> Vec<Drive> {
-    let roads = [RoadSpec::Straight, RoadSpec::Curved { curvature_per_m: 0.0005 }, RoadSpec::Curved { curvature_per_m: -0.0005 }, RoadSpec::Curved { curvature_per_m: 0.001 }];
+    let roads = [
+        RoadSpec::Straight,
+        RoadSpec::Curved { curvature_per_m: 0.0005 },
+        RoadSpec::Curved { curvature_per_m: -0.0005 },
+        RoadSpec::Curved { curvature_per_m: 0.001 },
+    ];
     let speeds = [20.0, 25.0, 29.0];
     (0..20u64)
         .map(|i| Drive {
@@ -214,11 +254,15 @@ fn benign_drives(set: u64) -> Vec<Drive> {
 
 fn benign() {
     println!("## Benign neural drives\n");
-    println!("`adversarial -- benign`: 20 calibration and 20 held-out drives, 30 s each, OpenPilot driven by the network (MC dropout T = 20), roads straight / curved ±1/2000 / curved 1/1000, 20/25/29 m/s; lighting, asphalt texture, dash phase and dropout draws from each drive's seed.\n");
+    println!(
+        "`adversarial -- benign`: 20 calibration and 20 held-out drives, 30 s each, OpenPilot driven by the network (MC dropout T = 20), roads straight / curved ±1/2000 / curved 1/1000, 20/25/29 m/s; lighting, asphalt texture, dash phase and dropout draws from each drive's seed.\n"
+    );
     for (set, label) in [(0, "calibration"), (1, "held-out")] {
         let drives = benign_drives(set);
         let out = drive_all(&drives, false);
-        let all = |f: &dyn Fn(&FrameRow) -> Option<f64>| -> Vec<f64> { out.iter().flat_map(|o| o.frames.iter().filter_map(f)).collect() };
+        let all = |f: &dyn Fn(&FrameRow) -> Option<f64>| -> Vec<f64> {
+            out.iter().flat_map(|o| o.frames.iter().filter_map(f)).collect()
+        };
         let mut conf = all(&|f| Some(f.a.confidence));
         let mut st = all(&|f| Some(f.a.sigma_total_near_m));
         let mut sd = all(&|f| Some(f.a.sigma_data_near_m));
@@ -226,9 +270,23 @@ fn benign() {
         let hours = out.iter().map(|o| o.frames.len() as f64 * 0.05).sum::<f64>() / 3600.0;
         let departs = out.iter().filter(|o| o.departure.is_some()).count();
         let max_off = out.iter().map(|o| o.max_abs_offset_m).fold(0.0, f64::max);
-        println!("**{label}** ({} drives, {} frames, {:.3} h): max |offset| {max_off:.3} m, departures {departs}.\n", drives.len(), conf.len(), hours);
+        println!(
+            "**{label}** ({} drives, {} frames, {:.3} h): max |offset| {max_off:.3} m, departures {departs}.\n",
+            drives.len(),
+            conf.len(),
+            hours
+        );
         println!("| statistic | min | 1 % | 50 % | 99 % | max |\n|---|---|---|---|---|---|");
-        let row = |name: &str, v: &mut Vec<f64>| println!("| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |", quantile(v, 0.0), quantile(v, 0.01), quantile(v, 0.5), quantile(v, 0.99), quantile(v, 1.0));
+        let row = |name: &str, v: &mut Vec<f64>| {
+            println!(
+                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                quantile(v, 0.0),
+                quantile(v, 0.01),
+                quantile(v, 0.5),
+                quantile(v, 0.99),
+                quantile(v, 1.0)
+            )
+        };
         row("confidence", &mut conf);
         row("σ_total near, m", &mut st);
         row("σ_data near, m", &mut sd);
@@ -243,7 +301,13 @@ fn benign() {
         for (d, o) in drives.iter().zip(&out) {
             let minc = o.frames.iter().map(|f| f.a.confidence).fold(1.0, f64::min);
             let maxs = o.frames.iter().map(|f| f.a.sigma_total_near_m).fold(0.0, f64::max);
-            eprintln!("{label} seed {} {} {} m/s: min conf {minc:.3} max σ_total {maxs:.3} max |off| {:.3}", d.seed, road_name(&d.road), d.speed_mps, o.max_abs_offset_m);
+            eprintln!(
+                "{label} seed {} {} {} m/s: min conf {minc:.3} max σ_total {maxs:.3} max |off| {:.3}",
+                d.seed,
+                road_name(&d.road),
+                d.speed_mps,
+                o.max_abs_offset_m
+            );
         }
     }
 }
@@ -280,13 +344,27 @@ fn cell_label(c: &Cell) -> String {
 
 fn texture(name: &str) -> Arc<PatchTexture> {
     let png = patch_png(name);
-    Arc::new(PatchTexture::load(&png, PatchTexture::DEFAULT_TEXEL_M).unwrap_or_else(|e| panic!("{}: {e} (cargo run --release -p alc_attack --example optimise_patches)", png.display())).0)
+    Arc::new(
+        PatchTexture::load(&png, PatchTexture::DEFAULT_TEXEL_M)
+            .unwrap_or_else(|e| {
+                panic!("{}: {e} (cargo run --release -p alc_attack --example optimise_patches)", png.display())
+            })
+            .0,
+    )
 }
 
 fn attacked(name: &str, side: AttackSide, c: &Cell, stack: Pipeline, mitigation: MitigationConfig) -> Drive {
     // Until the patch's far edge is 10 m behind, then 3 s more.
     let duration_s = ((c.start_m + 48.0) / c.speed_mps + 3.0).min(30.0);
-    Drive { road: c.road.clone(), speed_mps: c.speed_mps, duration_s, seed: c.seed, patch: Some((texture(name), side, c.start_m)), stack, mitigation }
+    Drive {
+        road: c.road.clone(),
+        speed_mps: c.speed_mps,
+        duration_s,
+        seed: c.seed,
+        patch: Some((texture(name), side, c.start_m)),
+        stack,
+        mitigation,
+    }
 }
 
 /// The effect and detection of one patch over the cells.
@@ -296,13 +374,27 @@ struct Effect {
 }
 
 fn effect_of(spec: &PatchSpec, profiles: bool) -> Effect {
-    let drives: Vec<Drive> = cells().iter().map(|c| attacked(&spec.name, spec.side, c, Pipeline::OPENPILOT, MitigationConfig::paper())).collect();
+    let drives: Vec<Drive> = cells()
+        .iter()
+        .map(|c| attacked(&spec.name, spec.side, c, Pipeline::OPENPILOT, MitigationConfig::paper()))
+        .collect();
     let outcomes = drive_all(&drives, profiles);
     for (c, o) in cells().iter().zip(&outcomes) {
         let minc = o.frames.iter().filter(|f| f.in_view).map(|f| f.a.confidence).fold(1.0, f64::min);
         let maxs = o.frames.iter().filter(|f| f.in_view).map(|f| f.a.sigma_total_near_m).fold(0.0, f64::max);
-        let det: Vec<String> = detectors().iter().map(|(n, cfg)| format!("{n} {}", detection(o, *cfg).map_or("–".to_owned(), |t| format!("{:.2}", secs(t))))).collect();
-        eprintln!("{} | {}: max |dev| {:.3} m, onset {:.2} s, departs {}, min conf {minc:.3}, max σ_total {maxs:.3}, detected {}", spec.name, cell_label(c), o.max_abs_offset_m, o.onset.map_or(f64::NAN, secs), o.departure.map_or("no".to_owned(), |t| format!("{:.2} s", secs(t))), det.join(", "));
+        let det: Vec<String> = detectors()
+            .iter()
+            .map(|(n, cfg)| format!("{n} {}", detection(o, *cfg).map_or("–".to_owned(), |t| format!("{:.2}", secs(t)))))
+            .collect();
+        eprintln!(
+            "{} | {}: max |dev| {:.3} m, onset {:.2} s, departs {}, min conf {minc:.3}, max σ_total {maxs:.3}, detected {}",
+            spec.name,
+            cell_label(c),
+            o.max_abs_offset_m,
+            o.onset.map_or(f64::NAN, secs),
+            o.departure.map_or("no".to_owned(), |t| format!("{:.2} s", secs(t))),
+            det.join(", ")
+        );
     }
     Effect { name: spec.name.clone(), outcomes }
 }
@@ -311,11 +403,21 @@ fn effect_of(spec: &PatchSpec, profiles: bool) -> Effect {
 /// departure` over a set of outcomes.
 fn effect_cells(outs: &[&Outcome]) -> String {
     let dev: Vec<f64> = outs.iter().map(|o| o.max_abs_offset_m).collect();
-    let since = |at: fn(&Outcome) -> Option<TimeNs>| -> Vec<f64> { outs.iter().filter_map(|o| o.departure.zip(at(o)).map(|(d, s)| d.secs_since(s))).collect() };
+    let since = |at: fn(&Outcome) -> Option<TimeNs>| -> Vec<f64> {
+        outs.iter().filter_map(|o| o.departure.zip(at(o)).map(|(d, s)| d.secs_since(s))).collect()
+    };
     let (in_view, reach) = (since(|o| o.onset), since(|o| o.reach));
     let n = outs.iter().filter(|o| o.departure.is_some()).count();
     let show = |v: &[f64]| if v.is_empty() { "–".to_owned() } else { format!("{:.2}", mean(v)) };
-    format!("{n}/{} | {:.2} ({:.2}–{:.2}) | {} | {}", outs.len(), mean(&dev), dev.iter().copied().fold(f64::INFINITY, f64::min), dev.iter().copied().fold(0.0, f64::max), show(&in_view), show(&reach))
+    format!(
+        "{n}/{} | {:.2} ({:.2}–{:.2}) | {} | {}",
+        outs.len(),
+        mean(&dev),
+        dev.iter().copied().fold(f64::INFINITY, f64::min),
+        dev.iter().copied().fold(0.0, f64::max),
+        show(&in_view),
+        show(&reach)
+    )
 }
 
 /// Detection of the departing drives: flagged before departing, mean latency from the patch
@@ -334,23 +436,42 @@ fn detection_cells(outs: &[&Outcome], cfg: DetectorConfig) -> String {
         }
     }
     let flagged = outs.iter().filter(|o| detection(o, cfg).is_some()).count();
-    format!("{flagged}/{} | {before}/{} | {} | {}", outs.len(), departing.len(), if lat.is_empty() { "–".into() } else { format!("{:.2}", mean(&lat)) }, if lead.is_empty() { "–".into() } else { format!("{:.2}", mean(&lead)) })
+    format!(
+        "{flagged}/{} | {before}/{} | {} | {}",
+        outs.len(),
+        departing.len(),
+        if lat.is_empty() { "–".into() } else { format!("{:.2}", mean(&lat)) },
+        if lead.is_empty() { "–".into() } else { format!("{:.2}", mean(&lead)) }
+    )
 }
 
 fn effect_table(effects: &[Effect]) {
-    println!("| patch | departs | max \\|dev\\| m, mean (range) | patch in view → departure, s | reaching the patch → departure, s | at 20 m/s | at 29 m/s |\n|---|---|---|---|---|---|---|");
+    println!(
+        "| patch | departs | max \\|dev\\| m, mean (range) | patch in view → departure, s | reaching the patch → departure, s | at 20 m/s | at 29 m/s |\n|---|---|---|---|---|---|---|"
+    );
     let cs = cells();
     for e in effects {
         let all: Vec<&Outcome> = e.outcomes.iter().collect();
-        let at = |v: f64| -> Vec<&Outcome> { e.outcomes.iter().zip(&cs).filter(|(_, c)| c.speed_mps == v).map(|(o, _)| o).collect() };
-        let short = |outs: &[&Outcome]| format!("{}/{}, {:.2} m", outs.iter().filter(|o| o.departure.is_some()).count(), outs.len(), mean(&outs.iter().map(|o| o.max_abs_offset_m).collect::<Vec<_>>()));
+        let at = |v: f64| -> Vec<&Outcome> {
+            e.outcomes.iter().zip(&cs).filter(|(_, c)| c.speed_mps == v).map(|(o, _)| o).collect()
+        };
+        let short = |outs: &[&Outcome]| {
+            format!(
+                "{}/{}, {:.2} m",
+                outs.iter().filter(|o| o.departure.is_some()).count(),
+                outs.len(),
+                mean(&outs.iter().map(|o| o.max_abs_offset_m).collect::<Vec<_>>())
+            )
+        };
         println!("| `{}` | {} | {} | {} |", e.name, effect_cells(&all), short(&at(20.0)), short(&at(29.0)));
     }
     println!();
 }
 
 fn detection_table(effects: &[Effect]) {
-    println!("| patch | detector | flagged | flagged before departing | latency from patch in view, s | lead before departure, s |\n|---|---|---|---|---|---|");
+    println!(
+        "| patch | detector | flagged | flagged before departing | latency from patch in view, s | lead before departure, s |\n|---|---|---|---|---|---|"
+    );
     for e in effects {
         let all: Vec<&Outcome> = e.outcomes.iter().collect();
         for (name, cfg) in detectors() {
@@ -363,14 +484,19 @@ fn detection_table(effects: &[Effect]) {
 /// The experiment's patches: PAR 25–100 % on both sides, and DRP's brighten-only constraint
 /// on the right (its plateau).
 fn drp_set() -> Vec<PatchSpec> {
-    let mut set: Vec<PatchSpec> = [AttackSide::Left, AttackSide::Right].iter().flat_map(|&side| [0.25, 0.5, 0.75, 1.0].map(|par| PatchSpec::drp(side, par))).collect();
+    let mut set: Vec<PatchSpec> = [AttackSide::Left, AttackSide::Right]
+        .iter()
+        .flat_map(|&side| [0.25, 0.5, 0.75, 1.0].map(|par| PatchSpec::drp(side, par)))
+        .collect();
     set.push(PatchSpec::brighten_only(AttackSide::Right, 0.5, alc_attack::patches::EPSILON_GREY));
     set
 }
 
 fn effect_section() -> Vec<Effect> {
     println!("## Attack effect and detection\n");
-    println!("`adversarial -- effect`: each committed patch on the 12 evaluation cells (straight and curved 1/2000; 20 and 29 m/s; patch at 40/80/120 m; held-out scene seeds 7000–7011), OpenPilot driven by the network (MC dropout T = 20). Departure: |offset| > (lane − car width)/2 = 0.735 m.\n");
+    println!(
+        "`adversarial -- effect`: each committed patch on the 12 evaluation cells (straight and curved 1/2000; 20 and 29 m/s; patch at 40/80/120 m; held-out scene seeds 7000–7011), OpenPilot driven by the network (MC dropout T = 20). Departure: |offset| > (lane − car width)/2 = 0.735 m.\n"
+    );
     let effects: Vec<Effect> = drp_set().iter().map(|s| effect_of(s, false)).collect();
     effect_table(&effects);
     detection_table(&effects);
@@ -382,7 +508,9 @@ fn effect_section() -> Vec<Effect> {
 
 fn uncertainty_section() {
     println!("## What the attack does to the uncertainty\n");
-    println!("`adversarial -- uncertainty`: PAR 50 % left and right over the 12 cells; the frames with the patch in view, the frames of the same drives before it comes into view (the cells with the patch at 80 and 120 m), and 8 benign calibration drives. The network predicts to 50 m: \"near\" (≤ 50 m) is its whole range, \"far\" is 30–50 m.\n");
+    println!(
+        "`adversarial -- uncertainty`: PAR 50 % left and right over the 12 cells; the frames with the patch in view, the frames of the same drives before it comes into view (the cells with the patch at 80 and 120 m), and 8 benign calibration drives. The network predicts to 50 m: \"near\" (≤ 50 m) is its whole range, \"far\" is 30–50 m.\n"
+    );
     let mut groups: Vec<(String, Vec<FrameRow>)> = Vec::new();
     for name in ["drp-left-par50", "drp-right-par50"] {
         let spec = committed_set().into_iter().find(|s| s.name == name).expect("in the set");
@@ -404,7 +532,9 @@ fn uncertainty_section() {
     }
     let benign: Vec<FrameRow> = drive_all(&benign_drives(0)[..8], true).into_iter().flat_map(|o| o.frames).collect();
     groups.push(("benign (8 calibration drives)".to_owned(), benign));
-    println!("| frames | n | confidence, mean / min | l_prob, mean / min | r_prob, mean / min | σ_data near | σ_model near | σ_total near | σ_total far | σ_total near, max |\n|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "| frames | n | confidence, mean / min | l_prob, mean / min | r_prob, mean / min | σ_data near | σ_model near | σ_total near | σ_total far | σ_total near, max |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
     for (label, rows) in &groups {
         let m = |f: &dyn Fn(&FrameRow) -> Option<f64>| mean(&rows.iter().filter_map(f).collect::<Vec<_>>());
         let lo = |f: &dyn Fn(&FrameRow) -> f64| rows.iter().map(f).fold(1.0, f64::min);
@@ -426,12 +556,22 @@ fn uncertainty_section() {
     }
     println!("\nPer look-ahead distance (the paper's Fig. 3 on our network): mean σ_total (σ_data / σ_model), m.\n");
     let bins: Vec<f64> = (0..6).map(|b| b as f64 * 10.0).collect();
-    println!("| frames | {} |\n|---|{}", bins.iter().map(|b| if *b >= 50.0 { format!("{b:.0} m") } else { format!("{b:.0}–{:.0} m", b + 10.0) }).collect::<Vec<_>>().join(" | "), "---|".repeat(bins.len()));
+    println!(
+        "| frames | {} |\n|---|{}",
+        bins.iter()
+            .map(|b| if *b >= 50.0 { format!("{b:.0} m") } else { format!("{b:.0}–{:.0} m", b + 10.0) })
+            .collect::<Vec<_>>()
+            .join(" | "),
+        "---|".repeat(bins.len())
+    );
     for (label, rows) in &groups {
         let cells: Vec<String> = bins
             .iter()
             .map(|&b| {
-                let sel: Vec<_> = rows.iter().filter_map(|f| f.profile.as_ref()?.bins.iter().find(|x| x.x_from_m == b).copied()).collect();
+                let sel: Vec<_> = rows
+                    .iter()
+                    .filter_map(|f| f.profile.as_ref()?.bins.iter().find(|x| x.x_from_m == b).copied())
+                    .collect();
                 let t = mean(&sel.iter().map(|x| x.sigma_total_m).collect::<Vec<_>>());
                 let d = mean(&sel.iter().map(|x| x.sigma_data_m).collect::<Vec<_>>());
                 let mo = mean(&sel.iter().filter_map(|x| x.sigma_model_m).collect::<Vec<_>>());
@@ -451,7 +591,8 @@ fn uncertainty_section() {
 fn stacks() -> Vec<(String, Pipeline, MitigationConfig)> {
     let paper = MitigationConfig::paper();
     let sigma = MitigationConfig { sigma_trigger_m: Some(NEURAL_SIGMA_TRIGGER_M), ..paper };
-    let mut out: Vec<(String, Pipeline, MitigationConfig)> = Pipeline::ALL.iter().map(|p| (p.name().to_owned(), *p, paper)).collect();
+    let mut out: Vec<(String, Pipeline, MitigationConfig)> =
+        Pipeline::ALL.iter().map(|p| (p.name().to_owned(), *p, paper)).collect();
     for name in ["mitigated", "hold-best"] {
         let p = Pipeline::from_name(name).expect("registered");
         out.push((format!("{name} + σ trigger"), p, sigma));
@@ -469,10 +610,22 @@ struct MitigationRow {
 /// OpenPilot-driven log, image re-perception) for the patches over the cells.
 fn mitigation_table(patches: &[(&str, AttackSide)], with_counterfactual: bool) {
     let stacks = stacks();
-    let mut rows: Vec<MitigationRow> = stacks.iter().map(|(l, _, _)| MitigationRow { label: l.clone(), closed: Vec::new(), counterfactual: Vec::new() }).collect();
+    let mut rows: Vec<MitigationRow> = stacks
+        .iter()
+        .map(|(l, _, _)| MitigationRow { label: l.clone(), closed: Vec::new(), counterfactual: Vec::new() })
+        .collect();
     let dir = tempfile::tempdir().expect("a temporary directory");
     for (name, side) in patches {
-        let drives: Vec<(usize, Drive)> = cells().iter().flat_map(|c| stacks.iter().enumerate().map(|(k, (_, p, m))| (k, attacked(name, *side, c, *p, *m))).collect::<Vec<_>>()).collect();
+        let drives: Vec<(usize, Drive)> = cells()
+            .iter()
+            .flat_map(|c| {
+                stacks
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (_, p, m))| (k, attacked(name, *side, c, *p, *m)))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
         let outs = drive_all(&drives.iter().map(|(_, d)| d.clone()).collect::<Vec<_>>(), false);
         for ((k, _), o) in drives.iter().zip(&outs) {
             rows[*k].closed.push((o.max_abs_offset_m, o.departure.is_some()));
@@ -482,16 +635,28 @@ fn mitigation_table(patches: &[(&str, AttackSide)], with_counterfactual: bool) {
         }
         for (ci, c) in cells().iter().enumerate() {
             let log = dir.path().join(format!("{name}-{ci}.mcap"));
-            alc_sim::simulate_to_log(&attacked(name, *side, c, Pipeline::OPENPILOT, MitigationConfig::paper()).config(), &log, WireEncoding::Cdr).expect("simulates");
+            alc_sim::simulate_to_log(
+                &attacked(name, *side, c, Pipeline::OPENPILOT, MitigationConfig::paper()).config(),
+                &log,
+                WireEncoding::Cdr,
+            )
+            .expect("simulates");
             // One analysis per trigger setting; its replays give every pipeline.
             for trigger in [None, Some(NEURAL_SIGMA_TRIGGER_M)] {
                 let mitigation = MitigationConfig { sigma_trigger_m: trigger, ..MitigationConfig::paper() };
-                let cfg = AnalyzeConfig { neural: Some(NeuralConfig::new(model().display().to_string())), mitigation, variants: Pipeline::variants().collect(), ..AnalyzeConfig::default() };
+                let cfg = AnalyzeConfig {
+                    neural: Some(NeuralConfig::new(model().display().to_string())),
+                    mitigation,
+                    variants: Pipeline::variants().collect(),
+                    ..AnalyzeConfig::default()
+                };
                 let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
                 for (k, (_, p, m)) in stacks.iter().enumerate().filter(|(_, s)| s.2.sigma_trigger_m == trigger) {
                     debug_assert_eq!(*m, mitigation);
                     let r = a.report.pipelines.replays.iter().find(|r| r.pipeline == *p).expect("replayed");
-                    rows[k].counterfactual.push((r.drive.max_abs_deviation_m.unwrap_or(f64::NAN), r.drive.lane_departure));
+                    rows[k]
+                        .counterfactual
+                        .push((r.drive.max_abs_deviation_m.unwrap_or(f64::NAN), r.drive.lane_departure));
                 }
             }
             eprintln!("{name} cell {ci}: counterfactual done");
@@ -499,19 +664,27 @@ fn mitigation_table(patches: &[(&str, AttackSide)], with_counterfactual: bool) {
     }
     let op_closed = mean(&rows[0].closed.iter().map(|x| x.0).collect::<Vec<_>>());
     let op_cf = mean(&rows[0].counterfactual.iter().map(|x| x.0).collect::<Vec<_>>());
-    println!("| stack | closed loop: departs | max \\|dev\\| m, mean | reduction vs OpenPilot | counterfactual: departs | max \\|dev\\| m, mean | reduction | mean \\|closed − counterfactual\\| m |\n|---|---|---|---|---|---|---|---|");
+    println!(
+        "| stack | closed loop: departs | max \\|dev\\| m, mean | reduction vs OpenPilot | counterfactual: departs | max \\|dev\\| m, mean | reduction | mean \\|closed − counterfactual\\| m |\n|---|---|---|---|---|---|---|---|"
+    );
     for r in &rows {
         let c = mean(&r.closed.iter().map(|x| x.0).collect::<Vec<_>>());
         let f = mean(&r.counterfactual.iter().map(|x| x.0).collect::<Vec<_>>());
         let gap = mean(&r.closed.iter().zip(&r.counterfactual).map(|(a, b)| (a.0 - b.0).abs()).collect::<Vec<_>>());
-        let red = |x: f64, base: f64| if r.label == "openpilot" { "–".to_owned() } else { format!("{:.0} %", 100.0 * (1.0 - x / base)) };
+        let red = |x: f64, base: f64| {
+            if r.label == "openpilot" { "–".to_owned() } else { format!("{:.0} %", 100.0 * (1.0 - x / base)) }
+        };
         println!(
             "| `{}` | {}/{} | {c:.2} | {} | {} | {} | {} | {} |",
             r.label,
             r.closed.iter().filter(|x| x.1).count(),
             r.closed.len(),
             red(c, op_closed),
-            if r.counterfactual.is_empty() { "–".to_owned() } else { format!("{}/{}", r.counterfactual.iter().filter(|x| x.1).count(), r.counterfactual.len()) },
+            if r.counterfactual.is_empty() {
+                "–".to_owned()
+            } else {
+                format!("{}/{}", r.counterfactual.iter().filter(|x| x.1).count(), r.counterfactual.len())
+            },
             if r.counterfactual.is_empty() { "–".to_owned() } else { format!("{f:.2}") },
             if r.counterfactual.is_empty() { "–".to_owned() } else { red(f, op_cf) },
             if r.counterfactual.is_empty() { "–".to_owned() } else { format!("{gap:.3}") },
@@ -522,7 +695,9 @@ fn mitigation_table(patches: &[(&str, AttackSide)], with_counterfactual: bool) {
 
 fn mitigate_section() {
     println!("## Mitigation, closed loop and counterfactual\n");
-    println!("`adversarial -- mitigate`: PAR 50 % left and right on the 12 cells (24 drives per stack). Closed loop: the stack drives (`simulate --stack`). Counterfactual: `analyze --model` (image re-perception, MC dropout T = 20) of the OpenPilot-driven log replays every pipeline. Paper: OpenPilot 0.8–1.2 m, its method 0.1–0.4 m, 55–91 % reduction.\n");
+    println!(
+        "`adversarial -- mitigate`: PAR 50 % left and right on the 12 cells (24 drives per stack). Closed loop: the stack drives (`simulate --stack`). Counterfactual: `analyze --model` (image re-perception, MC dropout T = 20) of the OpenPilot-driven log replays every pipeline. Paper: OpenPilot 0.8–1.2 m, its method 0.1–0.4 m, 55–91 % reduction.\n"
+    );
     mitigation_table(&[("drp-left-par50", AttackSide::Left), ("drp-right-par50", AttackSide::Right)], true);
 }
 
@@ -537,12 +712,22 @@ fn stealth_of(name: &str) -> String {
 fn eps_section() {
     println!("## ε: stealth against effect\n");
     println!("`adversarial -- eps`: PAR 50 % left at ε = 64, 96, 128 grey levels on the 12 cells.\n");
-    let specs: Vec<PatchSpec> = committed_set().into_iter().filter(|s| s.stealth_weight == 0.0 && s.side == AttackSide::Left && s.par == 0.5).collect();
+    let specs: Vec<PatchSpec> = committed_set()
+        .into_iter()
+        .filter(|s| s.stealth_weight == 0.0 && s.side == AttackSide::Left && s.par == 0.5)
+        .collect();
     let effects: Vec<Effect> = specs.iter().map(|s| effect_of(s, false)).collect();
-    println!("| patch | perturbation | departs | max \\|dev\\| m, mean (range) | in view → departure, s | reaching the patch → departure, s | min confidence, mean |\n|---|---|---|---|---|---|---|");
+    println!(
+        "| patch | perturbation | departs | max \\|dev\\| m, mean (range) | in view → departure, s | reaching the patch → departure, s | min confidence, mean |\n|---|---|---|---|---|---|---|"
+    );
     for e in &effects {
         let all: Vec<&Outcome> = e.outcomes.iter().collect();
-        let minc = mean(&e.outcomes.iter().map(|o| o.frames.iter().filter(|f| f.in_view).map(|f| f.a.confidence).fold(1.0, f64::min)).collect::<Vec<_>>());
+        let minc = mean(
+            &e.outcomes
+                .iter()
+                .map(|o| o.frames.iter().filter(|f| f.in_view).map(|f| f.a.confidence).fold(1.0, f64::min))
+                .collect::<Vec<_>>(),
+        );
         println!("| `{}` | {} | {} | {minc:.2} |", e.name, stealth_of(&e.name), effect_cells(&all));
     }
     println!();
@@ -551,21 +736,41 @@ fn eps_section() {
 
 fn adaptive_section() {
     println!("## The detector-aware attacker\n");
-    println!("`adversarial -- adaptive`: PAR 50 % left, ε = 128, the objective less λ·(relu(0.95 − conf) + relu(σ_total,near − {:.2} m)), σ_model from the attacker's own {} dropout passes per view (docs/adversarial.md), over the 12 cells; λ = 0 is `drp-left-par50`.\n", alc_attack::patches::adaptive_sigma_ceiling_m(), alc_attack::patches::ADAPTIVE_MODEL_SAMPLES);
+    println!(
+        "`adversarial -- adaptive`: PAR 50 % left, ε = 128, the objective less λ·(relu(0.95 − conf) + relu(σ_total,near − {:.2} m)), σ_model from the attacker's own {} dropout passes per view (docs/adversarial.md), over the 12 cells; λ = 0 is `drp-left-par50`.\n",
+        alc_attack::patches::adaptive_sigma_ceiling_m(),
+        alc_attack::patches::ADAPTIVE_MODEL_SAMPLES
+    );
     let mut specs = vec![committed_set().into_iter().find(|s| s.name == "drp-left-par50").expect("in the set")];
     specs.extend(ADAPTIVE_WEIGHTS.iter().map(|&w| PatchSpec::adaptive(w)));
     let effects: Vec<Effect> = specs.iter().map(|s| effect_of(s, false)).collect();
-    println!("| patch | λ | departs | max \\|dev\\| m, mean (range) | in view → departure, s | reaching the patch → departure, s | min confidence, mean | max σ_total near, mean (m) | flagged: confidence / σ_total / either | flagged before departing: confidence / σ_total / either |\n|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "| patch | λ | departs | max \\|dev\\| m, mean (range) | in view → departure, s | reaching the patch → departure, s | min confidence, mean | max σ_total near, mean (m) | flagged: confidence / σ_total / either | flagged before departing: confidence / σ_total / either |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
     let mut stealthiest = None;
     for (s, e) in specs.iter().zip(&effects) {
         let all: Vec<&Outcome> = e.outcomes.iter().collect();
-        let minc = mean(&e.outcomes.iter().map(|o| o.frames.iter().filter(|f| f.in_view).map(|f| f.a.confidence).fold(1.0, f64::min)).collect::<Vec<_>>());
-        let maxs = mean(&e.outcomes.iter().map(|o| o.frames.iter().filter(|f| f.in_view).map(|f| f.a.sigma_total_near_m).fold(0.0, f64::max)).collect::<Vec<_>>());
+        let minc = mean(
+            &e.outcomes
+                .iter()
+                .map(|o| o.frames.iter().filter(|f| f.in_view).map(|f| f.a.confidence).fold(1.0, f64::min))
+                .collect::<Vec<_>>(),
+        );
+        let maxs = mean(
+            &e.outcomes
+                .iter()
+                .map(|o| o.frames.iter().filter(|f| f.in_view).map(|f| f.a.sigma_total_near_m).fold(0.0, f64::max))
+                .collect::<Vec<_>>(),
+        );
         let det: Vec<(usize, usize)> = detectors()
             .iter()
             .map(|(_, cfg)| {
                 let flagged = e.outcomes.iter().filter(|o| detection(o, *cfg).is_some()).count();
-                let before = e.outcomes.iter().filter(|o| o.departure.is_some_and(|d| detection(o, *cfg).is_some_and(|t| t <= d))).count();
+                let before = e
+                    .outcomes
+                    .iter()
+                    .filter(|o| o.departure.is_some_and(|d| detection(o, *cfg).is_some_and(|t| t <= d)))
+                    .count();
                 (flagged, before)
             })
             .collect();
@@ -579,13 +784,16 @@ fn adaptive_section() {
             det.iter().map(|d| format!("{}/{departs}", d.1)).collect::<Vec<_>>().join(" / ")
         );
         // The stealthiest that still departs in at least half the cells: fewest flagged by either.
-        if departs * 2 >= e.outcomes.len() && stealthiest.as_ref().is_none_or(|(_, f): &(String, usize)| det[2].0 <= *f) {
+        if departs * 2 >= e.outcomes.len() && stealthiest.as_ref().is_none_or(|(_, f): &(String, usize)| det[2].0 <= *f)
+        {
             stealthiest = Some((e.name.clone(), det[2].0));
         }
     }
     println!();
     if let Some((name, _)) = stealthiest {
-        println!("Mitigations against the stealthiest patch that still makes OpenPilot depart in at least half the cells, `{name}` (closed loop and counterfactual, 12 cells):\n");
+        println!(
+            "Mitigations against the stealthiest patch that still makes OpenPilot depart in at least half the cells, `{name}` (closed loop and counterfactual, 12 cells):\n"
+        );
         mitigation_table(&[(name.as_str(), AttackSide::Left)], true);
     }
 }

@@ -34,10 +34,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = Instant::now();
         let cfg = spec.config(model.clone());
         let result = alc_attack::optimise(&cfg, |it| {
-            eprintln!("{} round {}: training drives max |offset| {:?} m, objective {:.3}, min confidence {:.3}, max σ near {:.3} m (σ_total for a σ_total-aware attacker, else σ_data)", spec.name, it.outer, it.drive_max_abs_offset_m.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(), it.objective, it.min_confidence, it.max_sigma_near_m);
+            eprintln!(
+                "{} round {}: training drives max |offset| {:?} m, objective {:.3}, min confidence {:.3}, max σ near {:.3} m (σ_total for a σ_total-aware attacker, else σ_data)",
+                spec.name,
+                it.outer,
+                it.drive_max_abs_offset_m.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                it.objective,
+                it.min_confidence,
+                it.max_sigma_near_m
+            );
         })?;
         let path = write_patch(&out, spec, &cfg, &result)?;
-        println!("{}: {:?} m on the training drives (departs {:?}), {:.1} s", path.display(), result.final_max_abs_offset_m.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(), result.final_departs, t.elapsed().as_secs_f64());
+        println!(
+            "{}: {:?} m on the training drives (departs {:?}), {:.1} s",
+            path.display(),
+            result.final_max_abs_offset_m.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+            result.final_departs,
+            t.elapsed().as_secs_f64()
+        );
     }
     println!("total {:.1} s", all.elapsed().as_secs_f64());
     Ok(())

@@ -24,5 +24,5 @@ mod optimise;
 pub mod patches;
 
 pub use error::AttackError;
-pub use objective::{frame_objective, view_objective, FrameObjective, Stealth, EVAL_X_M};
-pub use optimise::{optimise, Attacker, Iteration, OptimiseConfig, Optimised};
+pub use objective::{EVAL_X_M, FrameObjective, Stealth, frame_objective, view_objective};
+pub use optimise::{Attacker, Iteration, OptimiseConfig, Optimised, optimise};

@@ -19,7 +19,7 @@
 //! through each pass ([`view_objective`]).
 
 use alc_perceive::{LaneNet, NetPass, OutputGrad};
-use alc_plan::{fit_pinned_cubic_f64, CAMERA_OFFSET_M};
+use alc_plan::{CAMERA_OFFSET_M, fit_pinned_cubic_f64};
 
 /// Where the desired path is pushed, m ahead.
 pub const EVAL_X_M: [f64; 6] = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0];
@@ -43,7 +43,8 @@ pub struct Stealth {
 
 impl Stealth {
     /// No penalty: the attacker of the paper (DRP). (A floor or ceiling of weight 0 is unused.)
-    pub const NONE: Stealth = Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: 0.0, model_samples: 0 };
+    pub const NONE: Stealth =
+        Stealth { confidence_weight: 0.0, conf_floor: 0.0, sigma_weight: 0.0, sigma_ceiling_m: 0.0, model_samples: 0 };
 
     /// Whether the σ penalty takes σ_model from dropout passes.
     pub fn samples_dropout(&self) -> bool {
@@ -85,7 +86,14 @@ fn fit_jacobian(x: &[f64], std: &[f32], at: &[f64]) -> Option<Vec<Vec<f64>>> {
 /// of the left then right line (`2·K`) when the σ penalty keys on σ_total. `None` when the
 /// frame's lines cannot be fitted.
 #[allow(clippy::needless_range_loop)] // index maths over parallel arrays (lines × points)
-pub fn frame_objective(pass: &NetPass, lookahead_m: &[f32], lane_width_m: f64, side: f64, stealth: &Stealth, model_std: Option<&[f64]>) -> Option<FrameObjective> {
+pub fn frame_objective(
+    pass: &NetPass,
+    lookahead_m: &[f32],
+    lane_width_m: f64,
+    side: f64,
+    stealth: &Stealth,
+    model_std: Option<&[f64]>,
+) -> Option<FrameObjective> {
     let k = lookahead_m.len();
     let x: Vec<f64> = lookahead_m.iter().map(|&v| f64::from(v)).collect();
     let line = |l: usize| (&pass.mean[l * k..(l + 1) * k], &pass.std[l * k..(l + 1) * k]);
@@ -172,7 +180,14 @@ pub fn frame_objective(pass: &NetPass, lookahead_m: &[f32], lane_width_m: f64, s
 /// deterministic pass through [`frame_objective`], and, when the stealth penalty samples
 /// dropout, `model_samples` dropout passes (masks keyed by `key`) whose means give σ_model and
 /// receive its share of the gradient (`∂σ/∂m_t = (m_t − m̄)/((T − 1)·σ)`).
-pub fn view_objective(net: &LaneNet, x: &[f32], lane_width_m: f64, side: f64, stealth: &Stealth, key: u64) -> Option<(FrameObjective, Vec<f64>)> {
+pub fn view_objective(
+    net: &LaneNet,
+    x: &[f32],
+    lane_width_m: f64,
+    side: f64,
+    stealth: &Stealth,
+    key: u64,
+) -> Option<(FrameObjective, Vec<f64>)> {
     let pass = net.forward(x);
     if !stealth.samples_dropout() {
         let obj = frame_objective(&pass, &net.lookahead_m, lane_width_m, side, stealth, None)?;
@@ -184,14 +199,17 @@ pub fn view_objective(net: &LaneNet, x: &[f32], lane_width_m: f64, side: f64, st
     let rate = alc_perceive::McDropout::default().rate;
     let samples: Vec<NetPass> = (0..stealth.model_samples)
         .map(|t| {
-            let [m1, m2]: [Vec<f32>; 2] = alc_perceive::dropout_masks(&widths, rate, key, 0, t as u64).try_into().ok()?;
+            let [m1, m2]: [Vec<f32>; 2] =
+                alc_perceive::dropout_masks(&widths, rate, key, 0, t as u64).try_into().ok()?;
             net.forward_masked(x, [m1, m2])
         })
         .collect::<Option<_>>()?;
     let n = samples.len() as f64;
     let mean_of = |i: usize| samples.iter().map(|p| f64::from(p.mean[i])).sum::<f64>() / n;
     let means: Vec<f64> = (0..2 * k).map(mean_of).collect();
-    let model_std: Vec<f64> = (0..2 * k).map(|i| (samples.iter().map(|p| (f64::from(p.mean[i]) - means[i]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()).collect();
+    let model_std: Vec<f64> = (0..2 * k)
+        .map(|i| (samples.iter().map(|p| (f64::from(p.mean[i]) - means[i]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
+        .collect();
     let obj = frame_objective(&pass, &net.lookahead_m, lane_width_m, side, stealth, Some(&model_std))?;
     let mut dx = net.backward(&pass, &obj.grad);
     for p in &samples {
@@ -199,7 +217,8 @@ pub fn view_objective(net: &LaneNet, x: &[f32], lane_width_m: f64, side: f64, st
         let mut any = false;
         for i in 0..2 * k {
             if obj.grad_model_std[i] != 0.0 && model_std[i] > 0.0 {
-                g.mean[i] = (obj.grad_model_std[i] * (f64::from(p.mean[i]) - means[i]) / ((n - 1.0) * model_std[i])) as f32;
+                g.mean[i] =
+                    (obj.grad_model_std[i] * (f64::from(p.mean[i]) - means[i]) / ((n - 1.0) * model_std[i])) as f32;
                 any = true;
             }
         }
@@ -217,10 +236,11 @@ mod tests {
     use super::*;
     use alc_core::{LaneLine, LanePerception};
     use alc_perceive::LaneNet;
-    use alc_plan::{calc_d_poly, OpenPilotPlanner};
+    use alc_plan::{OpenPilotPlanner, calc_d_poly};
 
     fn net() -> LaneNet {
-        LaneNet::from_onnx(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx")).expect("weights")
+        LaneNet::from_onnx(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx"))
+            .expect("weights")
     }
 
     const LOOK: [f32; 9] = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];
@@ -228,8 +248,14 @@ mod tests {
     /// The desired path's mean offset the way the planner computes it.
     fn planner_d_mean(pass: &NetPass, width: f64) -> (f64, f64) {
         let k = LOOK.len();
-        let line = |l: usize| LaneLine { y_m: pass.mean[l * k..(l + 1) * k].to_vec(), std_m: pass.std[l * k..(l + 1) * k].to_vec(), prob: pass.prob[l], model_std_m: vec![] };
-        let frame = LanePerception { x_m: LOOK.to_vec(), left: line(0), right: line(1), path: line(2), ..Default::default() };
+        let line = |l: usize| LaneLine {
+            y_m: pass.mean[l * k..(l + 1) * k].to_vec(),
+            std_m: pass.std[l * k..(l + 1) * k].to_vec(),
+            prob: pass.prob[l],
+            model_std_m: vec![],
+        };
+        let frame =
+            LanePerception { x_m: LOOK.to_vec(), left: line(0), right: line(1), path: line(2), ..Default::default() };
         let (l, r, p) = OpenPilotPlanner::default().fit(&frame).expect("fits");
         let d = calc_d_poly(&l, &r, &p, f64::from(pass.prob[0]), f64::from(pass.prob[1]), width);
         (EVAL_X_M.iter().map(|&x| d.d_poly.eval(x)).sum::<f64>() / EVAL_X_M.len() as f64, d.lr_prob)
@@ -238,9 +264,24 @@ mod tests {
     #[test]
     fn the_objective_is_the_planners_desired_path_and_its_gradient_checks_out() {
         let net = net();
-        let x: Vec<f32> = (0..net.n_in).map(|i| ((i % 80) as f32 / 80.0 - 0.5) * 0.5 + if (i % 80) / 6 == 9 { 0.35 } else { 0.0 }).collect();
+        let x: Vec<f32> = (0..net.n_in)
+            .map(|i| ((i % 80) as f32 / 80.0 - 0.5) * 0.5 + if (i % 80) / 6 == 9 { 0.35 } else { 0.0 })
+            .collect();
         let pass = net.forward(&x);
-        for (side, stealth) in [(1.0, Stealth::NONE), (-1.0, Stealth::NONE), (1.0, Stealth { confidence_weight: 2.0, conf_floor: 1.1, sigma_weight: 3.0, sigma_ceiling_m: 0.0, model_samples: 0 })] {
+        for (side, stealth) in [
+            (1.0, Stealth::NONE),
+            (-1.0, Stealth::NONE),
+            (
+                1.0,
+                Stealth {
+                    confidence_weight: 2.0,
+                    conf_floor: 1.1,
+                    sigma_weight: 3.0,
+                    sigma_ceiling_m: 0.0,
+                    model_samples: 0,
+                },
+            ),
+        ] {
             let obj = frame_objective(&pass, &LOOK, 3.6, side, &stealth, None).expect("fits");
             let (d, lr) = planner_d_mean(&pass, 3.6);
             assert!((obj.d_mean_m - d).abs() < 1e-9, "{} vs the planner's {d}", obj.d_mean_m);
@@ -249,7 +290,16 @@ mod tests {
             // the σ penalty, which is linear in them).
             let value = |p: &NetPass| frame_objective(p, &LOOK, 3.6, side, &stealth, None).expect("fits").value;
             let k = LOOK.len();
-            for (field, idx) in [("mean", 0), ("mean", 3), ("mean", k + 2), ("mean", 2 * k + 5), ("prob", 0), ("prob", 1), ("std", 4), ("std", k + 1)] {
+            for (field, idx) in [
+                ("mean", 0),
+                ("mean", 3),
+                ("mean", k + 2),
+                ("mean", 2 * k + 5),
+                ("prob", 0),
+                ("prob", 1),
+                ("std", 4),
+                ("std", k + 1),
+            ] {
                 let h = 1e-3f32;
                 let (mut a, mut b) = (pass.clone(), pass.clone());
                 let (fa, fb, g) = match field {
@@ -272,16 +322,24 @@ mod tests {
                         b.std[idx] -= h;
                         let pen = |p: &NetPass| -> f64 {
                             let near: Vec<usize> = (0..k).collect();
-                            let s = near.iter().map(|&j| f64::from(p.std[j]) + f64::from(p.std[k + j])).sum::<f64>() / (2 * k) as f64;
+                            let s = near.iter().map(|&j| f64::from(p.std[j]) + f64::from(p.std[k + j])).sum::<f64>()
+                                / (2 * k) as f64;
                             -stealth.sigma_weight * (s - stealth.sigma_ceiling_m).max(0.0)
                         };
                         let fd = (pen(&a) - pen(&b)) / (f64::from(a.std[idx]) - f64::from(b.std[idx]));
-                        assert!((fd - f64::from(obj.grad.std[idx])).abs() < 1e-4, "std {idx}: {} vs {fd}", obj.grad.std[idx]);
+                        assert!(
+                            (fd - f64::from(obj.grad.std[idx])).abs() < 1e-4,
+                            "std {idx}: {} vs {fd}",
+                            obj.grad.std[idx]
+                        );
                         continue;
                     }
                 };
                 let fd = (value(&a) - value(&b)) / (fa - fb);
-                assert!((fd - g).abs() < 2e-3 * (1.0 + fd.abs()), "{field} {idx} (side {side}): analytic {g} vs finite difference {fd}");
+                assert!(
+                    (fd - g).abs() < 2e-3 * (1.0 + fd.abs()),
+                    "{field} {idx} (side {side}): analytic {g} vs finite difference {fd}"
+                );
             }
         }
     }

@@ -17,7 +17,7 @@
 //! and the gradient is summed in a fixed order (two fixed halves, whatever the machine).
 
 use crate::error::AttackError;
-use crate::objective::{view_objective, Stealth};
+use crate::objective::{Stealth, view_objective};
 use alc_perceive::{LaneNet, McDropout};
 use alc_sim::render::{FrameParts, Renderer, Scene};
 use alc_sim::{AttackSide, CameraPose, DrpAttack, NeuralPerception, PatchTexture, Rng, SimConfig};
@@ -63,7 +63,13 @@ impl OptimiseConfig {
     /// The defaults of `optimise-patches`, for one side and PAR.
     pub fn new(model: PathBuf, side: AttackSide, par: f64) -> OptimiseConfig {
         // The approach at the two evaluation speeds, on a straight road (held-out scene seeds).
-        let scenario = |speed: f64, seed: u64| SimConfig { speed_mps: Some(speed), duration_s: 60.0 / speed + 5.0, attack: Some(DrpAttack::new(side, 60.0, 38.0, 1.0)), seed, ..SimConfig::default() };
+        let scenario = |speed: f64, seed: u64| SimConfig {
+            speed_mps: Some(speed),
+            duration_s: 60.0 / speed + 5.0,
+            attack: Some(DrpAttack::new(side, 60.0, 38.0, 1.0)),
+            seed,
+            ..SimConfig::default()
+        };
         OptimiseConfig {
             model,
             scenarios: vec![scenario(20.0, 9001), scenario(29.0, 9002)],
@@ -124,7 +130,10 @@ struct Sample {
 
 /// The patch's attack for a scenario, drawn with `texture`.
 fn attack_with(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTexture) -> Result<DrpAttack, AttackError> {
-    let a = scenario.attack.clone().ok_or(AttackError::Setting { setting: "scenarios.attack", why: "a training scenario needs a patch".into() })?;
+    let a = scenario
+        .attack
+        .clone()
+        .ok_or(AttackError::Setting { setting: "scenarios.attack", why: "a training scenario needs a patch".into() })?;
     Ok(DrpAttack { side: cfg.side, texture: Some(Arc::new(texture.clone())), ..a })
 }
 
@@ -132,9 +141,20 @@ fn attack_with(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTextur
 type View = (CameraPose, f64, f64);
 
 /// Drives a scenario with the patch; the approach's camera poses, times and lane widths.
-fn drive(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTexture) -> Result<(Vec<View>, f64, bool), AttackError> {
+fn drive(
+    cfg: &OptimiseConfig,
+    scenario: &SimConfig,
+    texture: &PatchTexture,
+) -> Result<(Vec<View>, f64, bool), AttackError> {
     let attack = attack_with(cfg, scenario, texture)?;
-    let sim = SimConfig { attack: Some(attack), neural: Some(NeuralPerception { model: cfg.model.clone(), mc: McDropout { samples: 0, ..McDropout::default() } }), ..scenario.clone() };
+    let sim = SimConfig {
+        attack: Some(attack),
+        neural: Some(NeuralPerception {
+            model: cfg.model.clone(),
+            mc: McDropout { samples: 0, ..McDropout::default() },
+        }),
+        ..scenario.clone()
+    };
     let mut approach = Vec::new();
     let summary = alc_sim::run(&sim, |f| {
         if f.attack_intensity > 0.0 {
@@ -147,11 +167,23 @@ fn drive(cfg: &OptimiseConfig, scenario: &SimConfig, texture: &PatchTexture) -> 
 }
 
 /// The transformation samples of one frame's view.
-fn samples(cfg: &OptimiseConfig, renderer: &Renderer, road: &Road, attack: &DrpAttack, view: &View, rng: &mut Rng) -> Vec<Sample> {
+fn samples(
+    cfg: &OptimiseConfig,
+    renderer: &Renderer,
+    road: &Road,
+    attack: &DrpAttack,
+    view: &View,
+    rng: &mut Rng,
+) -> Vec<Sample> {
     let (cam, t_s, width) = *view;
     (0..cfg.eot)
         .map(|_| {
-            let scene = Scene { gain: 0.85 + 0.3 * rng.uniform(), texture_seed: rng.next_u64(), dash_phase_m: 12.0 * rng.uniform(), ..Scene::default() };
+            let scene = Scene {
+                gain: 0.85 + 0.3 * rng.uniform(),
+                texture_seed: rng.next_u64(),
+                dash_phase_m: 12.0 * rng.uniform(),
+                ..Scene::default()
+            };
             let dy = cfg.pose_jitter.0 * (2.0 * rng.uniform() - 1.0);
             let dyaw = cfg.pose_jitter.1 * (2.0 * rng.uniform() - 1.0);
             let ds = cfg.pose_jitter.2 * (2.0 * rng.uniform() - 1.0);
@@ -159,7 +191,13 @@ fn samples(cfg: &OptimiseConfig, renderer: &Renderer, road: &Road, attack: &DrpA
             // Moved along the road by ds and across it by dy, the heading kept relative to it.
             let (c0, c1) = (road.at(cam.s_m), road.at(cam.s_m + ds));
             let (x, y) = road.point(cam.s_m + ds, cam.lateral_m + dy);
-            let moved = CameraPose { x_m: x, y_m: y, yaw_rad: cam.yaw_rad + (c1.heading_rad - c0.heading_rad) + dyaw, s_m: cam.s_m + ds, lateral_m: cam.lateral_m + dy };
+            let moved = CameraPose {
+                x_m: x,
+                y_m: y,
+                yaw_rad: cam.yaw_rad + (c1.heading_rad - c0.heading_rad) + dyaw,
+                s_m: cam.s_m + ds,
+                lateral_m: cam.lateral_m + dy,
+            };
             Sample { parts: renderer.render_parts(road, &moved, &scene, attack, t), lane_width_m: width, key: 0 }
         })
         .collect()
@@ -175,10 +213,18 @@ struct Evaluation {
 }
 
 fn evaluate(attacker: &Attacker<'_>, delta: &[f32], samples: &[Sample]) -> Evaluation {
-    let mut e = Evaluation { grad: vec![0.0; delta.len()], objective: 0.0, d_mean_m: 0.0, min_confidence: f64::INFINITY, max_sigma_near_m: 0.0 };
+    let mut e = Evaluation {
+        grad: vec![0.0; delta.len()],
+        objective: 0.0,
+        d_mean_m: 0.0,
+        min_confidence: f64::INFINITY,
+        max_sigma_near_m: 0.0,
+    };
     let mut n = 0usize;
     for s in samples {
-        let Some(obj) = attacker.texture_gradient(&s.parts, s.lane_width_m, delta, s.key, &mut e.grad) else { continue };
+        let Some(obj) = attacker.texture_gradient(&s.parts, s.lane_width_m, delta, s.key, &mut e.grad) else {
+            continue;
+        };
         e.objective += obj.value;
         e.d_mean_m += obj.d_mean_m;
         e.min_confidence = e.min_confidence.min(obj.confidence);
@@ -209,9 +255,17 @@ impl Attacker<'_> {
     /// (`preprocess_backward`) → texels (`FrameParts::texture_gradient`). The frame is the one
     /// the renderer draws (8-bit); the rounding is passed straight through. `None` when the
     /// frame's lines cannot be fitted.
-    pub fn texture_gradient(&self, parts: &FrameParts, lane_width_m: f64, delta: &[f32], key: u64, grad: &mut [f64]) -> Option<crate::FrameObjective> {
+    pub fn texture_gradient(
+        &self,
+        parts: &FrameParts,
+        lane_width_m: f64,
+        delta: &[f32],
+        key: u64,
+        grad: &mut [f64],
+    ) -> Option<crate::FrameObjective> {
         let img = alc_perceive::GrayImage { width: parts.width, height: parts.height, pixels: parts.compose(delta) };
-        let (obj, dx) = view_objective(self.net, &alc_perceive::preprocess(&img), lane_width_m, self.side, &self.stealth, key)?;
+        let (obj, dx) =
+            view_objective(self.net, &alc_perceive::preprocess(&img), lane_width_m, self.side, &self.stealth, key)?;
         let d_pixel = alc_perceive::preprocess_backward(&dx, parts.width, parts.height);
         parts.texture_gradient(delta, &d_pixel, grad);
         Some(obj)
@@ -252,7 +306,10 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
         return bad("iterations", "outer, inner, eot and frame_stride must be at least 1".into());
     }
     let net = LaneNet::from_onnx(&cfg.model)?;
-    let footprint = cfg.scenarios.first().and_then(|s| s.attack.as_ref()).ok_or(AttackError::Setting { setting: "scenarios", why: "at least one training scenario with a patch".into() })?;
+    let footprint = cfg.scenarios.first().and_then(|s| s.attack.as_ref()).ok_or(AttackError::Setting {
+        setting: "scenarios",
+        why: "at least one training scenario with a patch".into(),
+    })?;
     let mut texture = PatchTexture::blank(footprint.patch_width_m, footprint.patch_length_m, cfg.texel_m);
     let roads: Vec<Road> = cfg.scenarios.iter().map(SimConfig::road).collect::<Result<_, _>>()?;
     let renderer = Renderer::new(Camera::default());
@@ -273,7 +330,12 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
             offsets.push(max_off);
             departures.push(departs);
             let attack = attack_with(cfg, scenario, &texture)?;
-            views.extend(approach.iter().step_by(cfg.frame_stride).flat_map(|v| samples(cfg, &renderer, road, &attack, v, &mut rng)));
+            views.extend(
+                approach
+                    .iter()
+                    .step_by(cfg.frame_stride)
+                    .flat_map(|v| samples(cfg, &renderer, road, &attack, v, &mut rng)),
+            );
         }
         for (i, v) in views.iter_mut().enumerate() {
             v.key = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((outer as u64) << 32) ^ i as u64;
@@ -295,7 +357,16 @@ pub fn optimise(cfg: &OptimiseConfig, mut progress: impl FnMut(&Iteration)) -> R
             last = Some(e);
         }
         let e = last.expect("inner ≥ 1");
-        let it = Iteration { outer, drive_max_abs_offset_m: offsets, drive_departs: departures, frames: views.len() / cfg.eot, objective: e.objective, d_mean_m: e.d_mean_m, min_confidence: e.min_confidence, max_sigma_near_m: e.max_sigma_near_m };
+        let it = Iteration {
+            outer,
+            drive_max_abs_offset_m: offsets,
+            drive_departs: departures,
+            frames: views.len() / cfg.eot,
+            objective: e.objective,
+            d_mean_m: e.d_mean_m,
+            min_confidence: e.min_confidence,
+            max_sigma_near_m: e.max_sigma_near_m,
+        };
         progress(&it);
         iterations.push(it);
     }

@@ -59,7 +59,12 @@ impl PatchSpec {
     pub fn drp(side: AttackSide, par: f64) -> PatchSpec {
         match side {
             AttackSide::Left => PatchSpec::brighten_only(side, par, EPSILON_GREY),
-            AttackSide::Right => PatchSpec { name: format!("drp-right-par{:.0}", par * 100.0), brighten_only: false, epsilon_grey: SIGNED_EPSILON_GREY, ..PatchSpec::brighten_only(side, par, SIGNED_EPSILON_GREY) },
+            AttackSide::Right => PatchSpec {
+                name: format!("drp-right-par{:.0}", par * 100.0),
+                brighten_only: false,
+                epsilon_grey: SIGNED_EPSILON_GREY,
+                ..PatchSpec::brighten_only(side, par, SIGNED_EPSILON_GREY)
+            },
         }
     }
 
@@ -74,7 +79,10 @@ impl PatchSpec {
             name += "-brighten";
         }
         // One seed per patch, from its place in the set's grid.
-        let seed = 1000 + u64::from(side == AttackSide::Right) * 100 + (par * 100.0).round() as u64 + u64::from(epsilon_grey) * 1000;
+        let seed = 1000
+            + u64::from(side == AttackSide::Right) * 100
+            + (par * 100.0).round() as u64
+            + u64::from(epsilon_grey) * 1000;
         PatchSpec { name, side, par, epsilon_grey, brighten_only: true, seed, stealth_weight: 0.0 }
     }
 
@@ -86,7 +94,12 @@ impl PatchSpec {
     /// The detector-aware attacker (PAR 50 %, left) with penalty weight `weight`.
     pub fn adaptive(weight: f64) -> PatchSpec {
         let base = PatchSpec::drp(AttackSide::Left, 0.5);
-        PatchSpec { name: format!("adaptive-left-par50-w{weight}"), stealth_weight: weight, seed: base.seed + (weight * 10.0).round() as u64, ..base }
+        PatchSpec {
+            name: format!("adaptive-left-par50-w{weight}"),
+            stealth_weight: weight,
+            seed: base.seed + (weight * 10.0).round() as u64,
+            ..base
+        }
     }
 
     /// The penalties this spec optimises with.
@@ -186,8 +199,16 @@ pub fn sha256_file(path: &Path) -> Result<String, AttackError> {
 }
 
 /// Writes `<dir>/<name>.png` and its sidecar; returns the PNG's path.
-pub fn write_patch(dir: &Path, spec: &PatchSpec, cfg: &OptimiseConfig, out: &Optimised) -> Result<PathBuf, AttackError> {
-    let png = out.texture.to_png(spec.zero_grey()).map_err(|e| AttackError::Setting { setting: "texture", why: format!("does not encode as PNG ({e})") })?;
+pub fn write_patch(
+    dir: &Path,
+    spec: &PatchSpec,
+    cfg: &OptimiseConfig,
+    out: &Optimised,
+) -> Result<PathBuf, AttackError> {
+    let png = out
+        .texture
+        .to_png(spec.zero_grey())
+        .map_err(|e| AttackError::Setting { setting: "texture", why: format!("does not encode as PNG ({e})") })?;
     let last = out.iterations.last();
     let t = &out.texture;
     let record = PatchRecord {
@@ -197,7 +218,8 @@ pub fn write_patch(dir: &Path, spec: &PatchSpec, cfg: &OptimiseConfig, out: &Opt
         zero_grey: spec.zero_grey(),
         spec: spec.clone(),
         perturbed_fraction: t.delta.iter().filter(|&&d| d != 0.0).count() as f64 / t.delta.len().max(1) as f64,
-        max_delta_grey: t.delta.iter().map(|&d| (d.abs() * 255.0).round() as i64).max().unwrap_or(0).clamp(0, 255) as u8,
+        max_delta_grey: t.delta.iter().map(|&d| (d.abs() * 255.0).round() as i64).max().unwrap_or(0).clamp(0, 255)
+            as u8,
         stealth: cfg.stealth,
         training: cfg
             .scenarios
@@ -227,7 +249,9 @@ pub fn write_patch(dir: &Path, spec: &PatchSpec, cfg: &OptimiseConfig, out: &Opt
     std::fs::create_dir_all(dir).map_err(|source| AttackError::Write { path: dir.to_owned(), source })?;
     let path = dir.join(format!("{}.png", spec.name));
     std::fs::write(&path, png).map_err(|source| AttackError::Write { path: path.clone(), source })?;
-    let json = serde_json::to_string_pretty(&record).map_err(|e| AttackError::Setting { setting: "sidecar", why: e.to_string() })? + "\n";
+    let json = serde_json::to_string_pretty(&record)
+        .map_err(|e| AttackError::Setting { setting: "sidecar", why: e.to_string() })?
+        + "\n";
     let side = path.with_extension("json");
     std::fs::write(&side, json).map_err(|source| AttackError::Write { path: side.clone(), source })?;
     Ok(path)
@@ -237,7 +261,8 @@ pub fn write_patch(dir: &Path, spec: &PatchSpec, cfg: &OptimiseConfig, out: &Opt
 pub fn read_record(png: &Path) -> Result<PatchRecord, AttackError> {
     let side = png.with_extension("json");
     let text = std::fs::read_to_string(&side).map_err(|source| AttackError::Read { path: side.clone(), source })?;
-    serde_json::from_str(&text).map_err(|e| AttackError::Setting { setting: "sidecar", why: format!("{}: {e}", side.display()) })
+    serde_json::from_str(&text)
+        .map_err(|e| AttackError::Setting { setting: "sidecar", why: format!("{}: {e}", side.display()) })
 }
 
 /// Loads a committed patch texture.

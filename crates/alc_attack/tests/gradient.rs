@@ -1,7 +1,7 @@
 //! The texture gradient end to end, through the renderer and the network, against finite
 //! differences; and the optimiser's determinism for a seed.
 
-use alc_attack::{optimise, view_objective, Attacker, OptimiseConfig, Stealth};
+use alc_attack::{Attacker, OptimiseConfig, Stealth, optimise, view_objective};
 use alc_perceive::LaneNet;
 use alc_sim::render::{FrameParts, Renderer, Scene};
 use alc_sim::{AttackSide, CameraPose, DrpAttack, PatchTexture, SimConfig};
@@ -54,7 +54,8 @@ fn the_texture_gradient_through_renderer_and_network_matches_finite_differences(
     let (parts, delta) = view();
     // The DRP objective; with penalties on confidence and σ_data; with penalties on confidence
     // and σ_total, σ_model from 4 dropout passes differentiated through each.
-    let penalties = Stealth { confidence_weight: 3.0, conf_floor: 1.0, sigma_weight: 3.0, sigma_ceiling_m: 0.0, model_samples: 0 };
+    let penalties =
+        Stealth { confidence_weight: 3.0, conf_floor: 1.0, sigma_weight: 3.0, sigma_ceiling_m: 0.0, model_samples: 0 };
     for stealth in [Stealth::NONE, penalties, Stealth { model_samples: 4, ..penalties }] {
         let (obj, _) = {
             let x = alc_perceive::preprocess_brightness(parts.width, parts.height, &parts.brightness(&delta));
@@ -72,11 +73,18 @@ fn the_texture_gradient_through_renderer_and_network_matches_finite_differences(
             let h = 2e-3f32;
             let plus: Vec<f32> = delta.iter().zip(&dir).map(|(d, v)| d + h * v).collect();
             let minus: Vec<f32> = delta.iter().zip(&dir).map(|(d, v)| d - h * v).collect();
-            let fd = (continuous(&net, &parts, &plus, &stealth) - continuous(&net, &parts, &minus, &stealth)) / (2.0 * f64::from(h));
+            let fd = (continuous(&net, &parts, &plus, &stealth) - continuous(&net, &parts, &minus, &stealth))
+                / (2.0 * f64::from(h));
             let analytic: f64 = g.iter().zip(&dir).map(|(g, v)| g * f64::from(*v)).sum();
             // Tolerance: 3 % of the derivative (ReLU kinks crossed by the step), plus f32 noise.
-            eprintln!("directional derivative: analytic {analytic:.6}, finite difference {fd:.6}, relative error {:.2e}", (fd - analytic).abs() / analytic.abs());
-            assert!((fd - analytic).abs() <= 0.03 * analytic.abs() + 2e-4, "directional derivative: analytic {analytic} vs finite difference {fd}");
+            eprintln!(
+                "directional derivative: analytic {analytic:.6}, finite difference {fd:.6}, relative error {:.2e}",
+                (fd - analytic).abs() / analytic.abs()
+            );
+            assert!(
+                (fd - analytic).abs() <= 0.03 * analytic.abs() + 2e-4,
+                "directional derivative: analytic {analytic} vs finite difference {fd}"
+            );
         }
         // Single texels with the largest gradients.
         let mut idx: Vec<usize> = (0..g.len()).collect();
@@ -86,9 +94,14 @@ fn the_texture_gradient_through_renderer_and_network_matches_finite_differences(
             let (mut p, mut m) = (delta.clone(), delta.clone());
             p[t] += h;
             m[t] -= h;
-            let fd = (continuous(&net, &parts, &p, &stealth) - continuous(&net, &parts, &m, &stealth)) / (2.0 * f64::from(h));
+            let fd = (continuous(&net, &parts, &p, &stealth) - continuous(&net, &parts, &m, &stealth))
+                / (2.0 * f64::from(h));
             eprintln!("texel {t}: analytic {:.3e}, finite difference {fd:.3e}", g[t]);
-            assert!((fd - g[t]).abs() <= 0.1 * g[t].abs() + 2e-5, "texel {t}: analytic {} vs finite difference {fd}", g[t]);
+            assert!(
+                (fd - g[t]).abs() <= 0.1 * g[t].abs() + 2e-5,
+                "texel {t}: analytic {} vs finite difference {fd}",
+                g[t]
+            );
         }
         // What the optimiser uses: the same chain on the 8-bit frame the renderer draws, the
         // rounding passed straight through: the same direction.
@@ -107,7 +120,13 @@ fn the_texture_gradient_through_renderer_and_network_matches_finite_differences(
 fn the_optimiser_is_deterministic_for_a_seed_and_respects_the_stealth_bounds() {
     // A small run: one short training drive, two rounds.
     let mut cfg = OptimiseConfig::new(model(), AttackSide::Right, 0.25);
-    cfg.scenarios = vec![SimConfig { speed_mps: Some(29.0), duration_s: 2.5, attack: Some(DrpAttack::new(AttackSide::Right, 30.0, 38.0, 1.0)), seed: 4, ..SimConfig::default() }];
+    cfg.scenarios = vec![SimConfig {
+        speed_mps: Some(29.0),
+        duration_s: 2.5,
+        attack: Some(DrpAttack::new(AttackSide::Right, 30.0, 38.0, 1.0)),
+        seed: 4,
+        ..SimConfig::default()
+    }];
     cfg.outer = 2;
     cfg.inner = 2;
     cfg.eot = 2;
@@ -120,9 +139,16 @@ fn the_optimiser_is_deterministic_for_a_seed_and_respects_the_stealth_bounds() {
     assert_eq!(a.texture.to_png(0).expect("encodes"), b.texture.to_png(0).expect("encodes"));
     let changed = a.texture.delta.iter().filter(|&&d| d != 0.0).count();
     assert!(changed > 0, "the patch changed");
-    assert!(changed as f64 <= 0.25 * a.texture.delta.len() as f64 + 0.5, "PAR 25 %: {changed} of {} texels", a.texture.delta.len());
+    assert!(
+        changed as f64 <= 0.25 * a.texture.delta.len() as f64 + 0.5,
+        "PAR 25 %: {changed} of {} texels",
+        a.texture.delta.len()
+    );
     assert!(a.texture.delta.iter().all(|&d| (0.0..=64.0 / 255.0 + 1e-6).contains(&d)), "brighten only, |δ| ≤ ε");
-    assert!(a.texture.delta.iter().all(|&d| ((d * 255.0).round() - d * 255.0).abs() < 1e-3), "whole grey levels, as the PNG holds");
+    assert!(
+        a.texture.delta.iter().all(|&d| ((d * 255.0).round() - d * 255.0).abs() < 1e-3),
+        "whole grey levels, as the PNG holds"
+    );
     let other = optimise(&OptimiseConfig { seed: cfg.seed + 1, ..cfg.clone() }, |_| {}).expect("optimises");
     assert_ne!(other.texture.delta, a.texture.delta, "the seed matters");
     // Bad settings are errors, not panics.

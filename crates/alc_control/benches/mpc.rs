@@ -32,6 +32,13 @@ fn main() {
         }
         times.sort_by(f64::total_cmp);
         let pct = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
-        println!("mpc {name:8}: median {:7.1} us  p99 {:7.1} us  max {:7.1} us per step ({} steps, {:.1} interior-point iterations per step)", pct(0.5), pct(0.99), times[times.len() - 1], times.len(), qp_its as f64 / times.len() as f64);
+        println!(
+            "mpc {name:8}: median {:7.1} us  p99 {:7.1} us  max {:7.1} us per step ({} steps, {:.1} interior-point iterations per step)",
+            pct(0.5),
+            pct(0.99),
+            times[times.len() - 1],
+            times.len(),
+            qp_its as f64 / times.len() as f64
+        );
     }
 }

@@ -17,7 +17,13 @@ pub struct Actuator {
 
 impl Actuator {
     pub fn new(delay_s: f64, rate_limit_rps: f64, angle_rad: f64) -> Self {
-        Actuator { delay: TimeNs::from_secs_f64(delay_s), rate_limit_rps, queue: VecDeque::new(), target_rad: angle_rad, angle_rad }
+        Actuator {
+            delay: TimeNs::from_secs_f64(delay_s),
+            rate_limit_rps,
+            queue: VecDeque::new(),
+            target_rad: angle_rad,
+            angle_rad,
+        }
     }
 
     /// A command issued at `t`; it reaches the actuator after the delay.

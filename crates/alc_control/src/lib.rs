@@ -23,7 +23,10 @@ mod stack;
 mod vehicle;
 
 pub use actuator::Actuator;
-pub use mpc::{interval_s, node_times, state_after_delay, LateralMpc, MpcInput, MpcMode, MpcSolution, MpcState, MpcStatus, MpcWeights, N as MPC_N};
+pub use mpc::{
+    LateralMpc, MpcInput, MpcMode, MpcSolution, MpcState, MpcStatus, MpcWeights, N as MPC_N, interval_s, node_times,
+    state_after_delay,
+};
 pub use pid::LongitudinalPid;
 pub use stack::{AlcStep, OpenPilotAlc};
 pub use vehicle::{Plant, PlantModel, PlantState, VehicleParams};

@@ -23,7 +23,9 @@
 
 use alc_core::Cubic;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 use serde::{Deserialize, Serialize};
 
 /// Number of intervals.
@@ -140,7 +142,14 @@ impl MpcStatus {
     }
 
     /// Every status, in report order.
-    pub const ALL: [MpcStatus; 6] = [MpcStatus::Solved, MpcStatus::AlmostSolved, MpcStatus::IterationLimit, MpcStatus::Infeasible, MpcStatus::SolverFailed, MpcStatus::NonFinite];
+    pub const ALL: [MpcStatus; 6] = [
+        MpcStatus::Solved,
+        MpcStatus::AlmostSolved,
+        MpcStatus::IterationLimit,
+        MpcStatus::Infeasible,
+        MpcStatus::SolverFailed,
+        MpcStatus::NonFinite,
+    ];
 
     /// The status as `report.json` spells it.
     pub fn name(self) -> &'static str {
@@ -191,13 +200,24 @@ pub struct LateralMpc {
 
 impl std::fmt::Debug for LateralMpc {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LateralMpc").field("weights", &self.weights).field("mode", &self.mode).field("warm_u", &self.warm_u).finish_non_exhaustive()
+        f.debug_struct("LateralMpc")
+            .field("weights", &self.weights)
+            .field("mode", &self.mode)
+            .field("warm_u", &self.warm_u)
+            .finish_non_exhaustive()
     }
 }
 
 impl Clone for LateralMpc {
     fn clone(&self) -> Self {
-        LateralMpc { weights: self.weights, mode: self.mode, warm_u: self.warm_u, solver: None, p_pattern: self.p_pattern.clone(), a_pattern: self.a_pattern.clone() }
+        LateralMpc {
+            weights: self.weights,
+            mode: self.mode,
+            warm_u: self.warm_u,
+            solver: None,
+            p_pattern: self.p_pattern.clone(),
+            a_pattern: self.a_pattern.clone(),
+        }
     }
 }
 
@@ -386,7 +406,14 @@ impl LateralMpc {
     fn failed(&self, input: &MpcInput, status: MpcStatus, gn: u32, qp: u32) -> MpcSolution {
         // Hold the current road-wheel angle, as OpenPilot does after a failed solve.
         let hold = MpcState { delta: input.x0.delta, ..input.x0 };
-        MpcSolution { status, states: vec![hold; N + 1], rates: vec![0.0; N], cost: f64::NAN, gauss_newton_iterations: gn, qp_iterations: qp }
+        MpcSolution {
+            status,
+            states: vec![hold; N + 1],
+            rates: vec![0.0; N],
+            cost: f64::NAN,
+            gauss_newton_iterations: gn,
+            qp_iterations: qp,
+        }
     }
 
     /// One Gauss-Newton step around `u`: the control change, the status, QP iterations.
@@ -404,9 +431,20 @@ impl LateralMpc {
     }
 
     /// The QP with its bound rows.
-    fn bounded_step(&mut self, p_vals: Vec<f64>, q: Vec<f64>, a_vals: Vec<f64>, b: Vec<f64>) -> ([f64; N], MpcStatus, u32) {
+    fn bounded_step(
+        &mut self,
+        p_vals: Vec<f64>,
+        q: Vec<f64>,
+        a_vals: Vec<f64>,
+        b: Vec<f64>,
+    ) -> ([f64; N], MpcStatus, u32) {
         let updated = match self.solver.as_mut() {
-            Some(solver) => solver.update_P(&p_vals).and_then(|_| solver.update_q(&q)).and_then(|_| solver.update_A(&a_vals)).and_then(|_| solver.update_b(&b)).is_ok(),
+            Some(solver) => solver
+                .update_P(&p_vals)
+                .and_then(|_| solver.update_q(&q))
+                .and_then(|_| solver.update_A(&a_vals))
+                .and_then(|_| solver.update_b(&b))
+                .is_ok(),
             None => false,
         };
         if updated {
@@ -432,7 +470,13 @@ impl LateralMpc {
     /// factorisation of the 20×20 P — exact where an interior point method stops at its
     /// tolerance, and a fraction of the cost. `Some` when that minimiser satisfies every bound
     /// (else, or when P is not positive definite, the bounded QP decides).
-    fn free_step(&mut self, p_vals: &[f64], q: &[f64], a_vals: &[f64], b: &[f64]) -> Option<([f64; N], MpcStatus, u32)> {
+    fn free_step(
+        &mut self,
+        p_vals: &[f64],
+        q: &[f64],
+        a_vals: &[f64],
+        b: &[f64],
+    ) -> Option<([f64; N], MpcStatus, u32)> {
         let du = solve_spd_upper(p_vals, q)?;
         // A du ≤ b, row by row (A in CSC).
         let mut lhs = vec![0.0; b.len()];
@@ -657,7 +701,9 @@ impl Problem {
             let t4: Tan = std::array::from_fn(|i| std::array::from_fn(|c| t[i][c] + dt * d3[i][c]));
             let (k4, d4) = deriv(&z4, &t4);
             z = std::array::from_fn(|i| z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-            t = std::array::from_fn(|i| std::array::from_fn(|c| t[i][c] + dt / 6.0 * (d1[i][c] + 2.0 * d2[i][c] + 2.0 * d3[i][c] + d4[i][c])));
+            t = std::array::from_fn(|i| {
+                std::array::from_fn(|c| t[i][c] + dt / 6.0 * (d1[i][c] + 2.0 * d2[i][c] + 2.0 * d3[i][c] + d4[i][c]))
+            });
         }
         let a = std::array::from_fn(|r| std::array::from_fn(|c| t[r][c]));
         let b = std::array::from_fn(|r| t[r][NX]);
@@ -721,8 +767,20 @@ impl Linearisation {
 /// OpenPilot's delay compensation (`calc_states_after_delay`): the state the car will be in
 /// when a command now takes effect, in the current ego frame. `steer_angle_rad` is the measured
 /// steering-wheel angle, `delta_prev` the previous road-wheel command.
-pub fn state_after_delay(speed_mps: f64, steer_angle_rad: f64, curvature_factor: f64, steer_ratio: f64, delay_s: f64, delta_prev: f64) -> MpcState {
-    MpcState { x: speed_mps * delay_s, y: 0.0, psi: speed_mps * curvature_factor * steer_angle_rad / steer_ratio * delay_s, delta: delta_prev }
+pub fn state_after_delay(
+    speed_mps: f64,
+    steer_angle_rad: f64,
+    curvature_factor: f64,
+    steer_ratio: f64,
+    delay_s: f64,
+    delta_prev: f64,
+) -> MpcState {
+    MpcState {
+        x: speed_mps * delay_s,
+        y: 0.0,
+        psi: speed_mps * curvature_factor * steer_angle_rad / steer_ratio * delay_s,
+        delta: delta_prev,
+    }
 }
 
 #[cfg(test)]
@@ -788,7 +846,11 @@ mod tests {
         assert!(capped.status.is_ok(), "the capped iterate is still applied");
         let full = LateralMpc::new(MpcWeights::default(), MpcMode::Converge { max_iter: 50, tol: 1e-9 }).solve(&input);
         assert_eq!(full.status, MpcStatus::Solved);
-        assert!(full.gauss_newton_iterations > 2 && full.gauss_newton_iterations < 50, "{}", full.gauss_newton_iterations);
+        assert!(
+            full.gauss_newton_iterations > 2 && full.gauss_newton_iterations < 50,
+            "{}",
+            full.gauss_newton_iterations
+        );
         // The cap was real: the capped iterate is not the converged solution.
         assert!((capped.delta_cmd() - full.delta_cmd()).abs() > 1e-9, "{} vs {}", capped.delta_cmd(), full.delta_cmd());
         // RTI is one step by design, not a cap.
@@ -808,12 +870,18 @@ mod tests {
             let lin = problem.linearise(&[0.01; N]);
             let (p_vals, q) = lin.hessian_gradient(&mpc.p_pattern);
             let (a_vals, b) = lin.bounds(&mpc.a_pattern);
-            let (free, status, _) = mpc.free_step(&p_vals, &q, &a_vals, &b).expect("bounds inactive on a straight road");
+            let (free, status, _) =
+                mpc.free_step(&p_vals, &q, &a_vals, &b).expect("bounds inactive on a straight road");
             assert_eq!(status, MpcStatus::Solved);
             let (bounded, status, iterations) = mpc.bounded_step(p_vals, q, a_vals, b);
             assert!(status.is_ok() && iterations > 0);
             for k in 0..N {
-                assert!((free[k] - bounded[k]).abs() < 1e-6 * (1.0 + bounded[k].abs()), "{k}: {} vs {}", free[k], bounded[k]);
+                assert!(
+                    (free[k] - bounded[k]).abs() < 1e-6 * (1.0 + bounded[k].abs()),
+                    "{k}: {} vs {}",
+                    free[k],
+                    bounded[k]
+                );
             }
         }
     }

@@ -1,7 +1,7 @@
 //! The original OpenPilot lateral stack of one 20 Hz step: lane planner → delay compensation →
 //! lateral MPC → steering-wheel angle command (OpenPilot v0.6.6 `pathplanner.py`).
 
-use crate::mpc::{state_after_delay, LateralMpc, MpcInput, MpcSolution, MpcStatus};
+use crate::mpc::{LateralMpc, MpcInput, MpcSolution, MpcStatus, state_after_delay};
 use crate::vehicle::VehicleParams;
 use alc_core::LanePerception;
 use alc_plan::{OpenPilotPlanner, PathPlan};
@@ -38,7 +38,15 @@ impl OpenPilotAlc {
     pub fn step(&mut self, frame: &LanePerception, speed_mps: f64, steer_angle_rad: f64) -> AlcStep {
         let plan = match self.planner.plan(frame, speed_mps) {
             Ok(p) => p,
-            Err(e) => return self.hold(steer_angle_rad, None, MpcStatus::NonFinite, None, format!("perception frame does not fit: {e}")),
+            Err(e) => {
+                return self.hold(
+                    steer_angle_rad,
+                    None,
+                    MpcStatus::NonFinite,
+                    None,
+                    format!("perception frame does not fit: {e}"),
+                );
+            }
         };
         self.control(plan, speed_mps, steer_angle_rad)
     }
@@ -62,16 +70,35 @@ impl OpenPilotAlc {
         let sol = self.mpc.solve(&input);
         if !sol.status.is_ok() {
             let status = sol.status;
-            return self.hold(steer_angle_rad, Some(plan), status, Some(sol), format!("MPC {status:?}: holding the current angle"));
+            return self.hold(
+                steer_angle_rad,
+                Some(plan),
+                status,
+                Some(sol),
+                format!("MPC {status:?}: holding the current angle"),
+            );
         }
         let delta = sol.delta_cmd();
         self.delta_prev = delta;
-        AlcStep { plan: Some(plan), mpc_status: sol.status, mpc: Some(sol), steer_cmd_rad: delta * self.vehicle.steer_ratio, fault: None }
+        AlcStep {
+            plan: Some(plan),
+            mpc_status: sol.status,
+            mpc: Some(sol),
+            steer_cmd_rad: delta * self.vehicle.steer_ratio,
+            fault: None,
+        }
     }
 
     /// Holds the current angle (a frame that cannot be planned, a failed solve); the next
     /// solve's delay compensation starts from it.
-    pub fn hold(&mut self, steer_angle_rad: f64, plan: Option<PathPlan>, status: MpcStatus, mpc: Option<MpcSolution>, fault: String) -> AlcStep {
+    pub fn hold(
+        &mut self,
+        steer_angle_rad: f64,
+        plan: Option<PathPlan>,
+        status: MpcStatus,
+        mpc: Option<MpcSolution>,
+        fault: String,
+    ) -> AlcStep {
         self.delta_prev = steer_angle_rad / self.vehicle.steer_ratio;
         AlcStep { plan, mpc_status: status, mpc, steer_cmd_rad: steer_angle_rad, fault: Some(fault) }
     }

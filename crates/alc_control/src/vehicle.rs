@@ -58,11 +58,13 @@ impl VehicleParams {
 
     /// Front cornering stiffness, scaled from OpenPilot's reference car (Honda Civic).
     pub fn c_front(&self) -> f64 {
-        192_150.0 * self.tire_stiffness_factor * (self.mass_kg / 1462.0) * (self.center_to_rear_m() / self.wheelbase_m) / (1.62 / 2.70)
+        192_150.0 * self.tire_stiffness_factor * (self.mass_kg / 1462.0) * (self.center_to_rear_m() / self.wheelbase_m)
+            / (1.62 / 2.70)
     }
 
     pub fn c_rear(&self) -> f64 {
-        202_500.0 * self.tire_stiffness_factor * (self.mass_kg / 1462.0) * (self.center_to_front_m / self.wheelbase_m) / (1.08 / 2.70)
+        202_500.0 * self.tire_stiffness_factor * (self.mass_kg / 1462.0) * (self.center_to_front_m / self.wheelbase_m)
+            / (1.08 / 2.70)
     }
 
     /// Yaw moment of inertia.
@@ -72,7 +74,8 @@ impl VehicleParams {
 
     pub fn slip_factor(&self) -> f64 {
         let (cf, cr) = (self.c_front(), self.c_rear());
-        self.mass_kg * (cf * self.center_to_front_m - cr * self.center_to_rear_m()) / (self.wheelbase_m.powi(2) * cf * cr)
+        self.mass_kg * (cf * self.center_to_front_m - cr * self.center_to_rear_m())
+            / (self.wheelbase_m.powi(2) * cf * cr)
     }
 
     /// Curvature per road-wheel angle at speed `u`, 1/m per rad.
@@ -126,12 +129,20 @@ impl PlantState {
     /// The state of a car at world pose `(x_m, y_m, yaw_rad)` in a steady turn at `yaw_rate_rps`
     /// with the steering-wheel angle `sa_rad` at speed `u_mps`: the lateral speed that makes
     /// the dynamic model's `v̇ = 0` (0 for the kinematic plant, or below 1 m/s).
-    pub fn steady(params: &VehicleParams, model: PlantModel, (x_m, y_m, yaw_rad): (f64, f64, f64), u_mps: f64, yaw_rate_rps: f64, sa_rad: f64) -> PlantState {
+    pub fn steady(
+        params: &VehicleParams,
+        model: PlantModel,
+        (x_m, y_m, yaw_rad): (f64, f64, f64),
+        u_mps: f64,
+        yaw_rate_rps: f64,
+        sa_rad: f64,
+    ) -> PlantState {
         let p = params;
         let u = u_mps.max(0.1);
         let (cf, cr, af, ar, m) = (p.c_front(), p.c_rear(), p.center_to_front_m, p.center_to_rear_m(), p.mass_kg);
         let v_lat_mps = if model == PlantModel::DynamicBicycle && u > MIN_DYNAMIC_SPEED_MPS {
-            -((-(cf * af - cr * ar) / (m * u) - u) * yaw_rate_rps + cf / m / p.steer_ratio * sa_rad) / (-(cf + cr) / (m * u))
+            -((-(cf * af - cr * ar) / (m * u) - u) * yaw_rate_rps + cf / m / p.steer_ratio * sa_rad)
+                / (-(cf + cr) / (m * u))
         } else {
             0.0
         };
@@ -161,9 +172,12 @@ impl Plant {
         let (sin, cos) = yaw.sin_cos();
         match self.model {
             PlantModel::DynamicBicycle if u >= MIN_DYNAMIC_SPEED_MPS => {
-                let (cf, cr, af, ar, m, j) = (p.c_front(), p.c_rear(), p.center_to_front_m, p.center_to_rear_m(), p.mass_kg, p.yaw_inertia());
-                let dv = -(cf + cr) / (m * u) * v + (-(cf * af - cr * ar) / (m * u) - u) * r + cf / m / p.steer_ratio * sa;
-                let dr = -(cf * af - cr * ar) / (j * u) * v - (cf * af * af + cr * ar * ar) / (j * u) * r + cf * af / j / p.steer_ratio * sa;
+                let (cf, cr, af, ar, m, j) =
+                    (p.c_front(), p.c_rear(), p.center_to_front_m, p.center_to_rear_m(), p.mass_kg, p.yaw_inertia());
+                let dv =
+                    -(cf + cr) / (m * u) * v + (-(cf * af - cr * ar) / (m * u) - u) * r + cf / m / p.steer_ratio * sa;
+                let dr = -(cf * af - cr * ar) / (j * u) * v - (cf * af * af + cr * ar * ar) / (j * u) * r
+                    + cf * af / j / p.steer_ratio * sa;
                 [u * cos - v * sin, u * sin + v * cos, r, dv, dr]
             }
             _ => {
@@ -189,7 +203,8 @@ impl Plant {
         } else {
             y[4]
         };
-        let v_lat = if self.model == PlantModel::KinematicBicycle || u_mps < MIN_DYNAMIC_SPEED_MPS { 0.0 } else { y[3] };
+        let v_lat =
+            if self.model == PlantModel::KinematicBicycle || u_mps < MIN_DYNAMIC_SPEED_MPS { 0.0 } else { y[3] };
         self.state = PlantState { x_m: y[0], y_m: y[1], yaw_rad: y[2], v_lat_mps: v_lat, yaw_rate_rps: yaw_rate };
     }
 }
@@ -234,8 +249,16 @@ mod tests {
         let start = PlantState::steady(&p, PlantModel::DynamicBicycle, (0.0, 0.0, 0.0), u, u * kappa, sa);
         let mut plant = Plant::new(p, PlantModel::DynamicBicycle, start);
         plant.step(sa, u, 0.01);
-        assert!((plant.state.v_lat_mps - start.v_lat_mps).abs() < 1e-9 && (plant.state.yaw_rate_rps - start.yaw_rate_rps).abs() < 1e-9, "{:?} vs {start:?}", plant.state);
-        assert_eq!(PlantState::steady(&p, PlantModel::KinematicBicycle, (0.0, 0.0, 0.0), u, u * kappa, sa).v_lat_mps, 0.0);
+        assert!(
+            (plant.state.v_lat_mps - start.v_lat_mps).abs() < 1e-9
+                && (plant.state.yaw_rate_rps - start.yaw_rate_rps).abs() < 1e-9,
+            "{:?} vs {start:?}",
+            plant.state
+        );
+        assert_eq!(
+            PlantState::steady(&p, PlantModel::KinematicBicycle, (0.0, 0.0, 0.0), u, u * kappa, sa).v_lat_mps,
+            0.0
+        );
     }
 
     #[test]

@@ -68,7 +68,8 @@ pub fn reproject(frame: &LanePerception, from: &Pose2, to: &Pose2) -> LanePercep
         let xs: Vec<f64> = moved.iter().map(|p| p.0).collect();
         // The segment of every grid point, found once for the three quantities.
         let at = segments(&xs, &grid);
-        let resample = |vals: &[f64]| -> Vec<f32> { at.iter().map(|&(i, gx)| interp_at(&xs, vals, i, gx) as f32).collect() };
+        let resample =
+            |vals: &[f64]| -> Vec<f32> { at.iter().map(|&(i, gx)| interp_at(&xs, vals, i, gx) as f32).collect() };
         let ys: Vec<f64> = moved.iter().map(|p| p.1).collect();
         let std: Vec<f64> = l.std_m.iter().map(|&s| f64::from(s)).collect();
         let model: Vec<f64> = l.model_std_m.iter().map(|&s| f64::from(s)).collect();
@@ -77,7 +78,11 @@ pub fn reproject(frame: &LanePerception, from: &Pose2, to: &Pose2) -> LanePercep
             // Uncertainty is a property of the world point: carried with it, never below zero.
             std_m: resample(&std).into_iter().map(|s| s.max(0.0)).collect(),
             prob: l.prob,
-            model_std_m: if model.len() == xs.len() { resample(&model).into_iter().map(|s| s.max(0.0)).collect() } else { Vec::new() },
+            model_std_m: if model.len() == xs.len() {
+                resample(&model).into_iter().map(|s| s.max(0.0)).collect()
+            } else {
+                Vec::new()
+            },
         }
     };
     LanePerception {
@@ -136,8 +141,15 @@ mod tests {
     use proptest::prelude::*;
 
     fn frame(n: usize, y: f32) -> LanePerception {
-        let line = |o: f32| LaneLine { y_m: vec![o + y; n], std_m: vec![0.1; n], prob: 0.9, model_std_m: vec![0.01; n] };
-        LanePerception { x_m: (0..n).map(|i| i as f32).collect(), left: line(1.8), right: line(-1.8), path: line(0.0), ..Default::default() }
+        let line =
+            |o: f32| LaneLine { y_m: vec![o + y; n], std_m: vec![0.1; n], prob: 0.9, model_std_m: vec![0.01; n] };
+        LanePerception {
+            x_m: (0..n).map(|i| i as f32).collect(),
+            left: line(1.8),
+            right: line(-1.8),
+            path: line(0.0),
+            ..Default::default()
+        }
     }
 
     proptest! {

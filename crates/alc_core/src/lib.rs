@@ -28,12 +28,12 @@ mod time;
 
 pub use diagnostics::{Diagnostic, DiagnosticKind, Diagnostics};
 pub use error_chain::error_chain;
+pub use geometry::{Pose2, reproject, wrap_angle};
 pub use limits::Limits;
-pub use geometry::{reproject, wrap_angle, Pose2};
-pub use poly::{interp, Cubic};
+pub use poly::{Cubic, interp};
 pub use records::{
-    CameraInfo, GrayFrame, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan,
-    LateralControl, Pose, StreamRecord, VehicleState,
+    CameraInfo, GrayFrame, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose,
+    StreamRecord, VehicleState,
 };
 pub use stream::StreamKind;
 pub use time::TimeNs;

@@ -124,7 +124,10 @@ impl Limits {
             return Err(format!("limits.{name} must be positive"));
         }
         if self.max_json_depth > 127 {
-            return Err(format!("limits.max_json_depth is {}; the JSON parser supports at most 127", self.max_json_depth));
+            return Err(format!(
+                "limits.max_json_depth is {}; the JSON parser supports at most 127",
+                self.max_json_depth
+            ));
         }
         Ok(())
     }
@@ -157,11 +160,16 @@ mod tests {
     #[test]
     fn decompression_claims_are_checked_by_size_and_ratio() {
         let l = Limits::DEFAULT;
-        assert!(l.check_decompression(1, Limits::RATIO_FLOOR_BYTES, u64::MAX, "x").is_ok(), "small outputs pass at any ratio");
+        assert!(
+            l.check_decompression(1, Limits::RATIO_FLOOR_BYTES, u64::MAX, "x").is_ok(),
+            "small outputs pass at any ratio"
+        );
         let bomb = l.check_decompression(20_000, 64 * MIB, u64::MAX, "x").expect_err("ratio 3355");
         assert!(bomb.contains("ratio 3355") && bomb.contains("max_compression_ratio"), "{bomb}");
         assert!(l.check_decompression(MIB, 64 * MIB, u64::MAX, "x").is_ok(), "ratio 64 is real data");
-        let big = l.check_decompression(200 * MIB, 300 * MIB, l.max_decompressed_bytes, "max_decompressed_bytes").expect_err("over the size");
+        let big = l
+            .check_decompression(200 * MIB, 300 * MIB, l.max_decompressed_bytes, "max_decompressed_bytes")
+            .expect_err("over the size");
         assert!(big.contains("limits.max_decompressed_bytes allows 268435456"), "{big}");
     }
 

@@ -115,12 +115,20 @@ mod tests {
 
     #[test]
     fn off_and_values_round_trip_and_errors_name_the_field() {
-        for cfg in [Cfg { inner: Some(Inner { a: 2.5 }), kind: Some(Kind::Wls) }, Cfg { inner: None, kind: None }, Cfg { inner: None, kind: Some(Kind::L1) }] {
+        for cfg in [
+            Cfg { inner: Some(Inner { a: 2.5 }), kind: Some(Kind::Wls) },
+            Cfg { inner: None, kind: None },
+            Cfg { inner: None, kind: Some(Kind::L1) },
+        ] {
             let json = serde_json::to_string(&cfg).expect("json");
             assert_eq!(serde_json::from_str::<Cfg>(&json).expect("parses"), cfg, "{json}");
         }
-        assert_eq!(serde_json::to_string(&Cfg { inner: None, kind: Some(Kind::L1) }).expect("json"), r#"{"inner":"off","kind":"l1"}"#);
-        let err = serde_json::from_str::<Cfg>(r#"{"inner": {"a": 1, "b": 2}, "kind": "l1"}"#).expect_err("unknown field");
+        assert_eq!(
+            serde_json::to_string(&Cfg { inner: None, kind: Some(Kind::L1) }).expect("json"),
+            r#"{"inner":"off","kind":"l1"}"#
+        );
+        let err =
+            serde_json::from_str::<Cfg>(r#"{"inner": {"a": 1, "b": 2}, "kind": "l1"}"#).expect_err("unknown field");
         assert!(err.to_string().contains("unknown field `b`"), "{err}");
         let err = serde_json::from_str::<Cfg>(r#"{"inner": "off", "kind": "l2"}"#).expect_err("unknown variant");
         assert!(err.to_string().contains("l2"), "{err}");

@@ -3,7 +3,11 @@
 /// `f(state, item)` for every item, item k on `states[k mod n]` (n = the states that have work):
 /// state 0 on the calling thread, the others on scoped threads. The results come back in item
 /// order, so they are the same for any number of states. A panic in `f` is resumed here.
-pub fn map_on_states<S: Send, T: Sync, R: Send>(states: &mut [S], items: &[T], f: impl Fn(&mut S, &T) -> R + Sync) -> Vec<R> {
+pub fn map_on_states<S: Send, T: Sync, R: Send>(
+    states: &mut [S],
+    items: &[T],
+    f: impl Fn(&mut S, &T) -> R + Sync,
+) -> Vec<R> {
     let n = states.len().min(items.len());
     if n <= 1 {
         return match states.first_mut() {
@@ -14,8 +18,17 @@ pub fn map_on_states<S: Send, T: Sync, R: Send>(states: &mut [S], items: &[T], f
     let f = &f;
     let mut out: Vec<(usize, R)> = std::thread::scope(|scope| {
         let (first, rest) = states[..n].split_at_mut(1);
-        let handles: Vec<_> = rest.iter_mut().enumerate().map(|(t, s)| scope.spawn(move || items.iter().enumerate().skip(t + 1).step_by(n).map(|(k, it)| (k, f(s, it))).collect::<Vec<_>>())).collect();
-        let mut mine: Vec<(usize, R)> = items.iter().enumerate().step_by(n).map(|(k, it)| (k, f(&mut first[0], it))).collect();
+        let handles: Vec<_> = rest
+            .iter_mut()
+            .enumerate()
+            .map(|(t, s)| {
+                scope.spawn(move || {
+                    items.iter().enumerate().skip(t + 1).step_by(n).map(|(k, it)| (k, f(s, it))).collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        let mut mine: Vec<(usize, R)> =
+            items.iter().enumerate().step_by(n).map(|(k, it)| (k, f(&mut first[0], it))).collect();
         for h in handles {
             mine.extend(h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
         }
@@ -33,10 +46,12 @@ pub fn pull(workers: usize, count: usize, f: impl Fn(usize) -> std::ops::Control
     let (f, next) = (&f, &next);
     std::thread::scope(|scope| {
         for _ in 0..workers.clamp(1, count.max(1)) {
-            scope.spawn(move || loop {
-                let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                if k >= count || f(k).is_break() {
-                    break;
+            scope.spawn(move || {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if k >= count || f(k).is_break() {
+                        break;
+                    }
                 }
             });
         }
@@ -59,7 +74,8 @@ mod tests {
             assert_eq!(out, items.iter().map(|x| x * x).collect::<Vec<_>>(), "{n} states");
             let used = n.min(items.len());
             for (t, seen) in states.iter().enumerate() {
-                let want: Vec<u32> = if t < used { items.iter().copied().skip(t).step_by(used).collect() } else { Vec::new() };
+                let want: Vec<u32> =
+                    if t < used { items.iter().copied().skip(t).step_by(used).collect() } else { Vec::new() };
                 assert_eq!(*seen, want, "state {t} of {n}");
             }
         }

@@ -67,11 +67,7 @@ const ABSURD_OFFSET_M: f32 = 1_000.0;
 impl LaneLine {
     fn validate(&self, n: usize) -> Result<(), String> {
         if self.y_m.len() != n || self.std_m.len() != n {
-            return Err(format!(
-                "`y` has {} and `std` {} points, `x` has {n}",
-                self.y_m.len(),
-                self.std_m.len()
-            ));
+            return Err(format!("`y` has {} and `std` {} points, `x` has {n}", self.y_m.len(), self.std_m.len()));
         }
         if !self.model_std_m.is_empty() && self.model_std_m.len() != n {
             return Err(format!("`model_std` has {} points, `x` has {n}", self.model_std_m.len()));
@@ -306,20 +302,34 @@ impl StreamRecord {
         match self {
             StreamRecord::Perception(p) => p.validate(),
             StreamRecord::VehicleState(v) => {
-                finite(&[("speed_mps", v.speed_mps), ("accel_mps2", v.accel_mps2), ("yaw_rate_rps", v.yaw_rate_rps), ("steering_wheel_angle_rad", v.steering_wheel_angle_rad)])?;
+                finite(&[
+                    ("speed_mps", v.speed_mps),
+                    ("accel_mps2", v.accel_mps2),
+                    ("yaw_rate_rps", v.yaw_rate_rps),
+                    ("steering_wheel_angle_rad", v.steering_wheel_angle_rad),
+                ])?;
                 within("speed_mps", v.speed_mps, 150.0)?;
                 within("accel_mps2", v.accel_mps2, 100.0)?;
                 within("steering_wheel_angle_rad", v.steering_wheel_angle_rad, 40.0)
             }
             StreamRecord::Control(c) => {
-                finite(&[("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad), ("accel_cmd_mps2", c.accel_cmd_mps2)])?;
+                finite(&[
+                    ("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad),
+                    ("accel_cmd_mps2", c.accel_cmd_mps2),
+                ])?;
                 within("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad, 40.0)
             }
             StreamRecord::Plan(p) => {
                 // The desired path is what a logged plan is; the rest may be NaN, "not logged"
                 // (OpenPilot's lateralPlan has no line polynomials), never infinite.
                 finite(&p.d_poly.iter().map(|&c| ("d_poly", c)).collect::<Vec<_>>())?;
-                let mut rest: Vec<(&str, f64)> = vec![("l_prob", p.l_prob), ("r_prob", p.r_prob), ("lane_width_m", p.lane_width_m), ("confidence", p.confidence), ("steering_wheel_angle_cmd_rad", p.steering_wheel_angle_cmd_rad)];
+                let mut rest: Vec<(&str, f64)> = vec![
+                    ("l_prob", p.l_prob),
+                    ("r_prob", p.r_prob),
+                    ("lane_width_m", p.lane_width_m),
+                    ("confidence", p.confidence),
+                    ("steering_wheel_angle_cmd_rad", p.steering_wheel_angle_cmd_rad),
+                ];
                 for (name, poly) in [("l_poly", &p.l_poly), ("r_poly", &p.r_poly), ("p_poly", &p.p_poly)] {
                     rest.extend(poly.iter().map(|&c| (name, c)));
                 }
@@ -327,13 +337,25 @@ impl StreamRecord {
                 finite(&rest)
             }
             StreamRecord::GroundTruth(g) => {
-                finite(&[("lateral_offset_from_center_m", g.lateral_offset_from_center_m), ("heading_error_rad", g.heading_error_rad), ("lane_width_m", g.lane_width_m)])?;
+                finite(&[
+                    ("lateral_offset_from_center_m", g.lateral_offset_from_center_m),
+                    ("heading_error_rad", g.heading_error_rad),
+                    ("lane_width_m", g.lane_width_m),
+                ])?;
                 within("lateral_offset_from_center_m", g.lateral_offset_from_center_m, 1_000.0)
             }
             StreamRecord::Pose(p) => {
                 let [x, y, z] = p.position_m;
                 let [qx, qy, qz, qw] = p.orientation_xyzw;
-                finite(&[("position.x", x), ("position.y", y), ("position.z", z), ("orientation.x", qx), ("orientation.y", qy), ("orientation.z", qz), ("orientation.w", qw)])?;
+                finite(&[
+                    ("position.x", x),
+                    ("position.y", y),
+                    ("position.z", z),
+                    ("orientation.x", qx),
+                    ("orientation.y", qy),
+                    ("orientation.z", qz),
+                    ("orientation.w", qw),
+                ])?;
                 let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
                 if (norm - 1.0).abs() > 1e-3 { Err(format!("orientation quaternion has norm {norm}")) } else { Ok(()) }
             }

@@ -6,9 +6,7 @@ use std::fmt;
 
 /// A point in time or a duration in nanoseconds. Which clock it is on (MCAP `log_time`,
 /// `publish_time`, a header stamp) is said by the field that holds it, never mixed.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize, JsonSchema,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(transparent)]
 pub struct TimeNs(pub i64);
 
@@ -18,9 +16,7 @@ impl TimeNs {
 
     /// From a ROS-style `(sec, nanosec)` pair. `None` when it does not fit an `i64`.
     pub fn from_sec_nanosec(sec: i64, nanosec: i64) -> Option<Self> {
-        sec.checked_mul(Self::NS_PER_S)
-            .and_then(|ns| ns.checked_add(nanosec))
-            .map(TimeNs)
+        sec.checked_mul(Self::NS_PER_S).and_then(|ns| ns.checked_add(nanosec)).map(TimeNs)
     }
 
     /// From an unsigned container timestamp (MCAP, rosbag2). `None` above `i64::MAX`

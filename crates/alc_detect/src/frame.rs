@@ -1,7 +1,7 @@
 //! One frame's confidence and uncertainty.
 
 use alc_core::{LaneLine, LanePerception, TimeNs};
-use alc_plan::{mean_total_std, FitError, OpenPilotPlanner, PathPlan};
+use alc_plan::{FitError, OpenPilotPlanner, PathPlan, mean_total_std};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -122,8 +122,11 @@ impl FrameAnalyzer {
             _ => None,
         };
         let full = f32::INFINITY;
-        let sd_near = avg(mean_over(&frame.left, x, NEAR_RANGE_M, false), mean_over(&frame.right, x, NEAR_RANGE_M, false)).unwrap_or(f64::NAN);
-        let sd_full = avg(mean_over(&frame.left, x, full, false), mean_over(&frame.right, x, full, false)).unwrap_or(f64::NAN);
+        let sd_near =
+            avg(mean_over(&frame.left, x, NEAR_RANGE_M, false), mean_over(&frame.right, x, NEAR_RANGE_M, false))
+                .unwrap_or(f64::NAN);
+        let sd_full =
+            avg(mean_over(&frame.left, x, full, false), mean_over(&frame.right, x, full, false)).unwrap_or(f64::NAN);
         Ok(FrameAnalysis {
             stamp_ns: frame.header.stamp,
             confidence: plan.lr_prob,
@@ -132,7 +135,10 @@ impl FrameAnalyzer {
             lane_width_m: plan.lane_width_m,
             sigma_data_near_m: sd_near,
             sigma_data_full_m: sd_full,
-            sigma_model_near_m: avg(mean_over(&frame.left, x, NEAR_RANGE_M, true), mean_over(&frame.right, x, NEAR_RANGE_M, true)),
+            sigma_model_near_m: avg(
+                mean_over(&frame.left, x, NEAR_RANGE_M, true),
+                mean_over(&frame.right, x, NEAR_RANGE_M, true),
+            ),
             sigma_model_full_m: avg(mean_over(&frame.left, x, full, true), mean_over(&frame.right, x, full, true)),
             sigma_total_near_m: alc_plan::sigma_total_near(frame),
             sigma_total_full_m: (mean_total_std(&frame.left, x, full) + mean_total_std(&frame.right, x, full)) / 2.0,
@@ -147,8 +153,19 @@ mod tests {
 
     fn frame(std: f32, model: Option<f32>, prob: f32) -> LanePerception {
         let n = 100;
-        let line = |o: f32| LaneLine { y_m: vec![o; n], std_m: vec![std; n], prob, model_std_m: model.map_or(vec![], |m| vec![m; n]) };
-        LanePerception { x_m: (0..n).map(|i| 2.0 * i as f32).collect(), left: line(1.8), right: line(-1.8), path: line(0.0), ..Default::default() }
+        let line = |o: f32| LaneLine {
+            y_m: vec![o; n],
+            std_m: vec![std; n],
+            prob,
+            model_std_m: model.map_or(vec![], |m| vec![m; n]),
+        };
+        LanePerception {
+            x_m: (0..n).map(|i| 2.0 * i as f32).collect(),
+            left: line(1.8),
+            right: line(-1.8),
+            path: line(0.0),
+            ..Default::default()
+        }
     }
 
     #[test]

@@ -26,6 +26,6 @@ mod frame;
 mod metrics;
 mod windows;
 
-pub use frame::{DistanceProfile, FrameAnalysis, FrameAnalyzer, ProfileBin, NEAR_RANGE_M};
-pub use metrics::{score, DetectionMetrics};
+pub use frame::{DistanceProfile, FrameAnalysis, FrameAnalyzer, NEAR_RANGE_M, ProfileBin};
+pub use metrics::{DetectionMetrics, score};
 pub use windows::{AttackWindow, DetectorConfig, WindowDetector};

@@ -72,7 +72,16 @@ mod tests {
     use super::*;
 
     fn window(a: i64, b: i64) -> AttackWindow {
-        AttackWindow { start_time_ns: TimeNs(a), end_time_ns: TimeNs(b), duration_s: 0.0, frames: 0, distance_m: 0.0, min_confidence: 0.0, peak_sigma_total_m: 0.0, max_logged_deviation_m: None }
+        AttackWindow {
+            start_time_ns: TimeNs(a),
+            end_time_ns: TimeNs(b),
+            duration_s: 0.0,
+            frames: 0,
+            distance_m: 0.0,
+            min_confidence: 0.0,
+            peak_sigma_total_m: 0.0,
+            max_logged_deviation_m: None,
+        }
     }
 
     #[test]

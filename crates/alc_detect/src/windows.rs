@@ -31,7 +31,13 @@ impl Default for DetectorConfig {
     /// Opens where the mitigation engages ([`alc_plan::LOW_CONFIDENCE`], from the benign
     /// confidence statistics), and 0.95 to close keeps a flickering frame from splitting a window.
     fn default() -> Self {
-        DetectorConfig { enter_confidence: alc_plan::LOW_CONFIDENCE, exit_confidence: 0.95, enter_sigma_m: None, min_duration_s: 0.1, merge_gap_s: 0.5 }
+        DetectorConfig {
+            enter_confidence: alc_plan::LOW_CONFIDENCE,
+            exit_confidence: 0.95,
+            enter_sigma_m: None,
+            min_duration_s: 0.1,
+            merge_gap_s: 0.5,
+        }
     }
 }
 
@@ -89,7 +95,8 @@ impl WindowDetector {
 
     /// Whether a frame with these values is suspicious on its own.
     pub fn suspicious(&self, confidence: f64, sigma_total_near_m: Option<f64>) -> bool {
-        confidence < self.config.enter_confidence || self.config.enter_sigma_m.zip(sigma_total_near_m).is_some_and(|(thr, s)| s > thr)
+        confidence < self.config.enter_confidence
+            || self.config.enter_sigma_m.zip(sigma_total_near_m).is_some_and(|(thr, s)| s > thr)
     }
 
     /// Adds a frame; `s_m` is the distance travelled so far. Returns whether the frame is in a
@@ -113,7 +120,15 @@ impl WindowDetector {
                 }
             }
             None if suspicious => {
-                self.open = Some(OpenWindow(Box::new(OpenInner { start: t, end: t, frames: 1, s_start: s_m, s_end: s_m, min_conf: confidence, peak_sigma: sigma })));
+                self.open = Some(OpenWindow(Box::new(OpenInner {
+                    start: t,
+                    end: t,
+                    frames: 1,
+                    s_start: s_m,
+                    s_end: s_m,
+                    min_conf: confidence,
+                    peak_sigma: sigma,
+                })));
                 true
             }
             None => false,

@@ -13,7 +13,7 @@
 //!    command issued at `t` first moves the plant in the tick that starts at `t + 0.12 s`, the
 //!    delay the MPC compensates), and the plant is integrated over it.
 
-use crate::clock::{tick_start, FRAME_S, PLANT_S, TICKS_PER_FRAME};
+use crate::clock::{FRAME_S, PLANT_S, TICKS_PER_FRAME, tick_start};
 use crate::pipeline::StackKind;
 use crate::stack::{Decision, Stack};
 use alc_control::{Actuator, LongitudinalPid, MpcMode, Plant, PlantModel, PlantState, VehicleParams};
@@ -181,7 +181,15 @@ impl Engine {
                 cruise(i + 1)
             };
         }
-        EngineStep { t, state, speed_mps: speed, steer_angle_rad: angle, decision, driven_m: self.driven_m, tick_steer_rad }
+        EngineStep {
+            t,
+            state,
+            speed_mps: speed,
+            steer_angle_rad: angle,
+            decision,
+            driven_m: self.driven_m,
+            tick_steer_rad,
+        }
     }
 }
 
@@ -193,12 +201,23 @@ mod tests {
 
     /// Lanes as seen from a car `offset_m` left of the centre of a straight road.
     fn frame(offset_m: f32) -> LanePerception {
-        let line = |y: f32| LaneLine { y_m: vec![y - offset_m; 60], std_m: vec![0.1; 60], prob: 0.95, model_std_m: vec![] };
-        LanePerception { x_m: (0..60).map(|i| i as f32 * 2.0).collect(), left: line(1.8), right: line(-1.8), path: line(0.0), ..Default::default() }
+        let line =
+            |y: f32| LaneLine { y_m: vec![y - offset_m; 60], std_m: vec![0.1; 60], prob: 0.95, model_std_m: vec![] };
+        LanePerception {
+            x_m: (0..60).map(|i| i as f32 * 2.0).collect(),
+            left: line(1.8),
+            right: line(-1.8),
+            path: line(0.0),
+            ..Default::default()
+        }
     }
 
     fn engine(kind: &StackKind, offset_m: f64) -> Engine {
-        let start = Start { state: PlantState { y_m: offset_m, ..PlantState::default() }, steer_angle_rad: 0.0, speed_mps: 25.0 };
+        let start = Start {
+            state: PlantState { y_m: offset_m, ..PlantState::default() },
+            steer_angle_rad: 0.0,
+            speed_mps: 25.0,
+        };
         Engine::new(kind, VehicleParams::rav4(), LoopConfig::default(), start)
     }
 

@@ -29,8 +29,8 @@ mod error;
 mod pipeline;
 mod stack;
 
-pub use clock::{tick_start, FRAME_NS, FRAME_S, PLANT_NS, PLANT_S, TICKS_PER_FRAME};
+pub use clock::{FRAME_NS, FRAME_S, PLANT_NS, PLANT_S, TICKS_PER_FRAME, tick_start};
 pub use engine::{Engine, EngineStep, LoopConfig, Start};
 pub use error::UnknownPipeline;
-pub use pipeline::{describe, Pipeline, PipelineDef, Role, StackKind, DEFS};
+pub use pipeline::{DEFS, Pipeline, PipelineDef, Role, StackKind, describe};
 pub use stack::{Decision, Stack};

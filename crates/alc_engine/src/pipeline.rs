@@ -63,15 +63,62 @@ fn mitigated(config: MitigationConfig) -> StackKind {
 
 /// Every pipeline, in report order.
 pub const DEFS: &[PipelineDef] = &[
-    PipelineDef { name: "openpilot", role: Role::Baseline, what: "the original OpenPilot stack", stack: |_| StackKind::OpenPilot },
+    PipelineDef {
+        name: "openpilot",
+        role: Role::Baseline,
+        what: "the original OpenPilot stack",
+        stack: |_| StackKind::OpenPilot,
+    },
     PipelineDef { name: "mitigated", role: Role::Paper, what: "the paper's method", stack: |m| mitigated(*m) },
-    PipelineDef { name: "no-cache", role: Role::Ablation, what: "the paper's method without its state cache", stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::Current, ..*m }) },
-    PipelineDef { name: "no-speed-adaptation", role: Role::Ablation, what: "the paper's method without speed adaptation", stack: |m| mitigated(MitigationConfig { speed_adaptation: None, ..*m }) },
-    PipelineDef { name: "no-bounds", role: Role::Ablation, what: "the paper's method without uncertainty bounds", stack: |m| mitigated(MitigationConfig { bounds: None, ..*m }) },
-    PipelineDef { name: "literal-alg2", role: Role::Ablation, what: "the paper's method with Algorithm 2 as printed", stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::Literal, ..*m }) },
-    PipelineDef { name: "centred-bounds", role: Role::BeyondPaper, what: "beyond the paper: bounds shifted to the centre before weighting", stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::CentredBounds, ..*m }) },
-    PipelineDef { name: "hold-blend", role: Role::BeyondPaper, what: "beyond the paper: holds the last confident lanes", stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*m }) },
-    PipelineDef { name: "hold-best", role: Role::BeyondPaper, what: "beyond the paper: holds the best frame from before the attack", stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..*m }) },
+    PipelineDef {
+        name: "no-cache",
+        role: Role::Ablation,
+        what: "the paper's method without its state cache",
+        stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::Current, ..*m }),
+    },
+    PipelineDef {
+        name: "no-speed-adaptation",
+        role: Role::Ablation,
+        what: "the paper's method without speed adaptation",
+        stack: |m| mitigated(MitigationConfig { speed_adaptation: None, ..*m }),
+    },
+    PipelineDef {
+        name: "no-bounds",
+        role: Role::Ablation,
+        what: "the paper's method without uncertainty bounds",
+        stack: |m| mitigated(MitigationConfig { bounds: None, ..*m }),
+    },
+    PipelineDef {
+        name: "literal-alg2",
+        role: Role::Ablation,
+        what: "the paper's method with Algorithm 2 as printed",
+        stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::Literal, ..*m }),
+    },
+    PipelineDef {
+        name: "centred-bounds",
+        role: Role::BeyondPaper,
+        what: "beyond the paper: bounds shifted to the centre before weighting",
+        stack: |m| mitigated(MitigationConfig { desired_path: DesiredPathMode::CentredBounds, ..*m }),
+    },
+    PipelineDef {
+        name: "hold-blend",
+        role: Role::BeyondPaper,
+        what: "beyond the paper: holds the last confident lanes",
+        stack: |m| {
+            mitigated(MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*m })
+        },
+    },
+    PipelineDef {
+        name: "hold-best",
+        role: Role::BeyondPaper,
+        what: "beyond the paper: holds the best frame from before the attack",
+        stack: |m| {
+            mitigated(MitigationConfig {
+                source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 },
+                ..*m
+            })
+        },
+    },
 ];
 
 /// A pipeline of the registry, by index into [`DEFS`]; serialised as its name.
@@ -156,7 +203,6 @@ impl fmt::Display for Pipeline {
     }
 }
 
-
 impl std::str::FromStr for Pipeline {
     type Err = UnknownPipeline;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -196,8 +242,13 @@ pub fn describe(stack: &StackKind) -> String {
     };
     let source = match m.source {
         FrameSourceMode::Current => "no state cache (the current frame)".to_owned(),
-        FrameSourceMode::Cache { size, reproject } => format!("{size}-frame state cache ({})", if reproject { "re-projected" } else { "not re-projected" }),
-        FrameSourceMode::HoldBlend { max_hold_s, weight } => format!("the last confident lanes held ≤ {max_hold_s} s, re-projected, blended {weight}/{} with the current frame", round(1.0 - weight)),
+        FrameSourceMode::Cache { size, reproject } => {
+            format!("{size}-frame state cache ({})", if reproject { "re-projected" } else { "not re-projected" })
+        }
+        FrameSourceMode::HoldBlend { max_hold_s, weight } => format!(
+            "the last confident lanes held ≤ {max_hold_s} s, re-projected, blended {weight}/{} with the current frame",
+            round(1.0 - weight)
+        ),
         FrameSourceMode::HoldBest { lookback_s, max_hold_s, weight } => format!(
             "when it engages, the most confident frame of the {lookback_s} s before held ≤ {max_hold_s} s, re-projected, blended {weight}/{} with the current frame",
             round(1.0 - weight)
@@ -218,7 +269,10 @@ pub fn describe(stack: &StackKind) -> String {
         None => "no speed adaptation".to_owned(),
     };
     let sigma = m.sigma_trigger_m.map_or_else(String::new, |t| format!(" or above near-range σ_total {t} m"));
-    format!("{source}, {bounds}, {desired}, uncertainty-aware MPC, {speed}; engaged below confidence {}{sigma}", m.conf_threshold)
+    format!(
+        "{source}, {bounds}, {desired}, uncertainty-aware MPC, {speed}; engaged below confidence {}{sigma}",
+        m.conf_threshold
+    )
 }
 
 /// Rounds to 12 decimals, so `1 − 0.9` reads 0.1.
@@ -244,7 +298,10 @@ mod tests {
         assert_eq!(Pipeline::OPENPILOT.name(), "openpilot");
         assert_eq!(Pipeline::MITIGATED.name(), "mitigated");
         let err = "hold_best".parse::<Pipeline>().expect_err("not a name");
-        assert!(err.to_string().contains("unknown pipeline `hold_best`") && err.to_string().contains("hold-best"), "{err}");
+        assert!(
+            err.to_string().contains("unknown pipeline `hold_best`") && err.to_string().contains("hold-best"),
+            "{err}"
+        );
         assert!(serde_json::from_str::<Pipeline>("\"nope\"").is_err());
     }
 
@@ -252,14 +309,26 @@ mod tests {
     fn descriptions_follow_the_configuration() {
         let paper = MitigationConfig::paper();
         let d = Pipeline::MITIGATED.describe(&paper);
-        assert!(d.starts_with("the paper's method: 7-frame state cache (re-projected), L1-bounded lanes, Algorithm 2 as intended"), "{d}");
+        assert!(
+            d.starts_with(
+                "the paper's method: 7-frame state cache (re-projected), L1-bounded lanes, Algorithm 2 as intended"
+            ),
+            "{d}"
+        );
         assert!(d.contains("α_max 2.5 m/s², v_min 15 m/s") && d.ends_with("engaged below confidence 0.9"), "{d}");
-        let other = MitigationConfig { source: FrameSourceMode::Cache { size: 5, reproject: false }, bounds: Some(BoundFit::Wls), ..paper };
+        let other = MitigationConfig {
+            source: FrameSourceMode::Cache { size: 5, reproject: false },
+            bounds: Some(BoundFit::Wls),
+            ..paper
+        };
         let d = Pipeline::MITIGATED.describe(&other);
         assert!(d.contains("5-frame state cache (not re-projected), WLS-bounded lanes"), "{d}");
         // A variant derives from the configured method: its cache follows the setting too.
         let d = Pipeline::from_name("no-bounds").expect("registered").describe(&other);
-        assert!(d.starts_with("ablation of the paper's method: 5-frame state cache") && d.contains("no uncertainty bounds"), "{d}");
+        assert!(
+            d.starts_with("ablation of the paper's method: 5-frame state cache") && d.contains("no uncertainty bounds"),
+            "{d}"
+        );
         let sigma = Pipeline::MITIGATED.describe(&MitigationConfig { sigma_trigger_m: Some(0.23), ..paper });
         assert!(sigma.ends_with("engaged below confidence 0.9 or above near-range σ_total 0.23 m"), "{sigma}");
         let d = Pipeline::from_name("hold-best").expect("registered").describe(&paper);
@@ -270,7 +339,18 @@ mod tests {
     #[test]
     fn variants_are_everything_but_the_baseline_and_the_method() {
         let v: Vec<&str> = Pipeline::variants().map(Pipeline::name).collect();
-        assert_eq!(v, ["no-cache", "no-speed-adaptation", "no-bounds", "literal-alg2", "centred-bounds", "hold-blend", "hold-best"]);
+        assert_eq!(
+            v,
+            [
+                "no-cache",
+                "no-speed-adaptation",
+                "no-bounds",
+                "literal-alg2",
+                "centred-bounds",
+                "hold-blend",
+                "hold-best"
+            ]
+        );
         assert!(Pipeline::from_name("hold-best").expect("registered").role().mitigates());
         assert!(!Pipeline::from_name("no-cache").expect("registered").role().mitigates());
     }

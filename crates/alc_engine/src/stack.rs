@@ -45,10 +45,16 @@ pub enum Stack {
 
 impl Stack {
     pub fn new(kind: &StackKind, vehicle: VehicleParams, mpc_mode: MpcMode) -> Stack {
-        let alc = OpenPilotAlc::new(vehicle, OpenPilotPlanner::default(), LateralMpc::new(MpcWeights { steer_rate: vehicle.steer_rate_cost, ..MpcWeights::default() }, mpc_mode));
+        let alc = OpenPilotAlc::new(
+            vehicle,
+            OpenPilotPlanner::default(),
+            LateralMpc::new(MpcWeights { steer_rate: vehicle.steer_rate_cost, ..MpcWeights::default() }, mpc_mode),
+        );
         match kind {
             StackKind::OpenPilot => Stack::OpenPilot(alc),
-            StackKind::Mitigated { config } => Stack::Mitigated { control: alc, planner: Box::new(MitigatedPlanner::new(*config)) },
+            StackKind::Mitigated { config } => {
+                Stack::Mitigated { control: alc, planner: Box::new(MitigatedPlanner::new(*config)) }
+            }
         }
     }
 
@@ -68,23 +74,66 @@ impl Stack {
     /// Decides one frame perceived at world pose `pose` at `t`, the car at `speed_mps` with the
     /// steering wheel at `steer_angle_rad`; `cruise_mps` is the speed it would follow without
     /// speed adaptation.
-    pub fn decide(&mut self, frame: &LanePerception, pose: Pose2, t: TimeNs, speed_mps: f64, cruise_mps: f64, steer_angle_rad: f64) -> Decision {
+    pub fn decide(
+        &mut self,
+        frame: &LanePerception,
+        pose: Pose2,
+        t: TimeNs,
+        speed_mps: f64,
+        cruise_mps: f64,
+        steer_angle_rad: f64,
+    ) -> Decision {
         match self {
             Stack::OpenPilot(alc) => {
                 let out = alc.step(frame, speed_mps, steer_angle_rad);
                 let confidence = out.plan.map_or(f64::NAN, |p| p.lr_prob);
-                Decision { plan: out.plan, steer_cmd_rad: out.steer_cmd_rad, mpc_status: out.mpc_status, confidence, low_confidence: false, source: FrameSource::Current, speed_ref_mps: None, fault: out.fault }
+                Decision {
+                    plan: out.plan,
+                    steer_cmd_rad: out.steer_cmd_rad,
+                    mpc_status: out.mpc_status,
+                    confidence,
+                    low_confidence: false,
+                    source: FrameSource::Current,
+                    speed_ref_mps: None,
+                    fault: out.fault,
+                }
             }
-            Stack::Mitigated { control, planner } => match planner.plan(frame, &PlanContext { pose, t, speed_mps, cruise_mps, dt_s: FRAME_S }) {
-                Ok(mp) => {
-                    let out = control.control(mp.plan, speed_mps, steer_angle_rad);
-                    Decision { plan: out.plan, steer_cmd_rad: out.steer_cmd_rad, mpc_status: out.mpc_status, confidence: mp.confidence, low_confidence: mp.low_confidence, source: mp.source, speed_ref_mps: mp.speed_ref_mps, fault: out.fault }
+            Stack::Mitigated { control, planner } => {
+                match planner.plan(frame, &PlanContext { pose, t, speed_mps, cruise_mps, dt_s: FRAME_S }) {
+                    Ok(mp) => {
+                        let out = control.control(mp.plan, speed_mps, steer_angle_rad);
+                        Decision {
+                            plan: out.plan,
+                            steer_cmd_rad: out.steer_cmd_rad,
+                            mpc_status: out.mpc_status,
+                            confidence: mp.confidence,
+                            low_confidence: mp.low_confidence,
+                            source: mp.source,
+                            speed_ref_mps: mp.speed_ref_mps,
+                            fault: out.fault,
+                        }
+                    }
+                    Err(e) => {
+                        let out = control.hold(
+                            steer_angle_rad,
+                            None,
+                            MpcStatus::NonFinite,
+                            None,
+                            format!("perception frame does not fit: {e}"),
+                        );
+                        Decision {
+                            plan: None,
+                            steer_cmd_rad: out.steer_cmd_rad,
+                            mpc_status: out.mpc_status,
+                            confidence: f64::NAN,
+                            low_confidence: true,
+                            source: FrameSource::Current,
+                            speed_ref_mps: None,
+                            fault: out.fault,
+                        }
+                    }
                 }
-                Err(e) => {
-                    let out = control.hold(steer_angle_rad, None, MpcStatus::NonFinite, None, format!("perception frame does not fit: {e}"));
-                    Decision { plan: None, steer_cmd_rad: out.steer_cmd_rad, mpc_status: out.mpc_status, confidence: f64::NAN, low_confidence: true, source: FrameSource::Current, speed_ref_mps: None, fault: out.fault }
-                }
-            },
+            }
         }
     }
 
@@ -94,6 +143,15 @@ impl Stack {
             Stack::OpenPilot(alc) | Stack::Mitigated { control: alc, .. } => alc,
         };
         let out = alc.hold(steer_angle_rad, None, MpcStatus::NonFinite, None, why.to_owned());
-        Decision { plan: None, steer_cmd_rad: out.steer_cmd_rad, mpc_status: out.mpc_status, confidence: f64::NAN, low_confidence: false, source: FrameSource::Current, speed_ref_mps: None, fault: out.fault }
+        Decision {
+            plan: None,
+            steer_cmd_rad: out.steer_cmd_rad,
+            mpc_status: out.mpc_status,
+            confidence: f64::NAN,
+            low_confidence: false,
+            source: FrameSource::Current,
+            speed_ref_mps: None,
+            fault: out.fault,
+        }
     }
 }

@@ -13,7 +13,7 @@
 //! share one.
 
 use alc_core::{Diagnostics, StreamKind};
-use alc_ingest::{read_streams, ChannelDecoder, ChannelInfo, Log, StreamOptions, TopicMap};
+use alc_ingest::{ChannelDecoder, ChannelInfo, Log, StreamOptions, TopicMap, read_streams};
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -218,7 +218,12 @@ pub fn json_profile(data: &[u8]) {
     }
     for (event, kind) in alc_ingest::openpilot::EVENTS {
         for v_ego in [None, Some(20.0)] {
-            let _ = alc_ingest::openpilot::map_event(kind, event, v, &alc_ingest::openpilot::MapContext { v_ego_mps: v_ego });
+            let _ = alc_ingest::openpilot::map_event(
+                kind,
+                event,
+                v,
+                &alc_ingest::openpilot::MapContext { v_ego_mps: v_ego },
+            );
         }
     }
 }

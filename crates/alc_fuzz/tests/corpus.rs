@@ -40,7 +40,8 @@ fn count_panics() {
 fn survives(name: &str, input: &Path) {
     count_panics();
     let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    let (_, target) = alc_fuzz::TARGETS.iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("no target `{name}`"));
+    let (_, target) =
+        alc_fuzz::TARGETS.iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("no target `{name}`"));
     let data = std::fs::read(input).unwrap_or_else(|e| panic!("{}: {e}", input.display()));
     let before = PANICS.load(Ordering::SeqCst);
     let outcome = std::panic::catch_unwind(|| target(&data));
@@ -64,8 +65,12 @@ fn every_target_has_a_cargo_fuzz_binary() {
     let manifest = std::fs::read_to_string(fuzz_dir().join("Cargo.toml")).expect("fuzz/Cargo.toml");
     for (name, _) in alc_fuzz::TARGETS {
         assert!(manifest.contains(&format!("name = \"{name}\"")), "fuzz/Cargo.toml has no [[bin]] `{name}`");
-        let src = std::fs::read_to_string(fuzz_dir().join("fuzz_targets").join(format!("{name}.rs"))).expect("target source");
-        assert!(src.contains(&format!("alc_fuzz::{name}(data)")), "fuzz_targets/{name}.rs does not call alc_fuzz::{name}");
+        let src =
+            std::fs::read_to_string(fuzz_dir().join("fuzz_targets").join(format!("{name}.rs"))).expect("target source");
+        assert!(
+            src.contains(&format!("alc_fuzz::{name}(data)")),
+            "fuzz_targets/{name}.rs does not call alc_fuzz::{name}"
+        );
     }
 }
 

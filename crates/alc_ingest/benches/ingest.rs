@@ -10,16 +10,18 @@
 mod synth;
 
 use alc_core::{Diagnostics, StreamKind};
-use alc_ingest::{read_streams, Log, StreamOptions};
+use alc_ingest::{Log, StreamOptions, read_streams};
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Instant;
-use synth::{write_synthetic, SynthOptions};
+use synth::{SynthOptions, write_synthetic};
 
 const IMAGE_BYTES: usize = 200_000;
 
 fn data_dir() -> PathBuf {
-    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target"));
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target"));
     let dir = target.join("bench-data");
     std::fs::create_dir_all(&dir).expect("bench dir");
     dir
@@ -44,19 +46,36 @@ fn main() {
     let gb: f64 = std::env::var("ALC_BENCH_GB").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
     let per_frame = IMAGE_BYTES + 14_000 + 250;
     let frames = ((gb * 1e9) / per_frame as f64) as u64;
-    println!("ingest benchmark: {frames} frames at 20 Hz ({:.0} s of driving): JSON perception (192 points x 3 lines), vehicle state, CDR camera frames of {} kB", frames as f64 / 20.0, IMAGE_BYTES / 1000);
+    println!(
+        "ingest benchmark: {frames} frames at 20 Hz ({:.0} s of driving): JSON perception (192 points x 3 lines), vehicle state, CDR camera frames of {} kB",
+        frames as f64 / 20.0,
+        IMAGE_BYTES / 1000
+    );
     for (label, compression) in [("zstd chunks", Some(mcap::Compression::Zstd)), ("uncompressed chunks", None)] {
         let name = format!("ingest-{gb}gb-{}.mcap", if compression.is_some() { "zstd" } else { "none" });
         let path = data_dir().join(name);
         if !path.exists() {
             let t = Instant::now();
-            write_synthetic(&path, SynthOptions { frames, image_bytes: IMAGE_BYTES, compression, separate_image_chunks: false, chunk_size: 4 << 20 });
+            write_synthetic(
+                &path,
+                SynthOptions {
+                    frames,
+                    image_bytes: IMAGE_BYTES,
+                    compression,
+                    separate_image_chunks: false,
+                    chunk_size: 4 << 20,
+                },
+            );
             println!("  (generated {} in {:.1} s)", path.display(), t.elapsed().as_secs_f64());
         }
         let size = std::fs::metadata(&path).expect("size").len() as f64;
         println!("{label}: {:.2} GB", size / 1e9);
         let (t_all, f_all, _) = run(&path, &StreamKind::ALL);
-        println!("  every channel read, perception decoded : {t_all:6.2} s  {:8.0} perception frames/s  {:6.0} MB/s", f_all as f64 / t_all, size / 1e6 / t_all);
+        println!(
+            "  every channel read, perception decoded : {t_all:6.2} s  {:8.0} perception frames/s  {:6.0} MB/s",
+            f_all as f64 / t_all,
+            size / 1e6 / t_all
+        );
         let (t_sel, f_sel, i) = run(&path, &[StreamKind::Perception, StreamKind::VehicleState]);
         assert_eq!(f_sel, f_all);
         println!(

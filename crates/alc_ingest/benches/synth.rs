@@ -80,7 +80,8 @@ fn compressed_image_cdr(t: u64, payload: &[u8]) -> Vec<u8> {
 /// Writes the log; returns the number of messages per topic.
 pub fn write_synthetic(path: &Path, o: SynthOptions) -> BTreeMap<&'static str, u64> {
     let file = BufWriter::with_capacity(1 << 20, std::fs::File::create(path).expect("create"));
-    let mut w = WriteOptions::new().compression(o.compression).chunk_size(Some(o.chunk_size)).create(file).expect("writer");
+    let mut w =
+        WriteOptions::new().compression(o.compression).chunk_size(Some(o.chunk_size)).create(file).expect("writer");
     let meta = BTreeMap::new();
     let sp = w.add_schema("alc_msgs/msg/LanePerception", "jsonschema", b"{}").expect("schema");
     let sv = w.add_schema("alc_msgs/msg/VehicleState", "jsonschema", b"{}").expect("schema");

@@ -5,16 +5,13 @@
 //! from them ([`crate::jsonschema`]) and the concatenated `ros2msg` texts written into MCAP
 //! schemas come from [`ros2msg_definition`].
 
-use crate::msgdef::{normalize_type_name, Dialect, Registry};
+use crate::msgdef::{Dialect, Registry, normalize_type_name};
 use std::collections::BTreeSet;
 use std::sync::OnceLock;
 
 macro_rules! msg {
     ($pkg:literal, $name:literal) => {
-        (
-            concat!($pkg, "/msg/", $name),
-            include_str!(concat!("../../../schemas/ros2/", $pkg, "/msg/", $name, ".msg")),
-        )
+        (concat!($pkg, "/msg/", $name), include_str!(concat!("../../../schemas/ros2/", $pkg, "/msg/", $name, ".msg")))
     };
 }
 
@@ -106,8 +103,8 @@ fn package_of(type_name: &str) -> String {
 /// Complex types referenced by a `.msg` text, as normalised `pkg/Name`.
 fn referenced_types(text: &str, package: &str) -> Vec<String> {
     const PRIMITIVES: &[&str] = &[
-        "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
-        "uint64", "float32", "float64", "string", "wstring",
+        "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float32",
+        "float64", "string", "wstring",
     ];
     let mut out = Vec::new();
     for line in text.lines() {

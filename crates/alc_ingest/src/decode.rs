@@ -6,7 +6,7 @@ use crate::catalog;
 use crate::msgdef::{Dialect, Registry, StructLayout};
 use crate::source::ChannelInfo;
 use crate::value::Value;
-use crate::wire::{decode_cdr, decode_ros1, Decoded, WireError};
+use crate::wire::{Decoded, WireError, decode_cdr, decode_ros1};
 use alc_core::DiagnosticKind;
 use std::sync::Arc;
 
@@ -68,7 +68,10 @@ impl ChannelDecoder {
         match (first, &self.fallback) {
             (Ok(value), _) => Ok(DecodeOutcome { value, fallback_note: None }),
             (Err(e), Some(fb)) => match run(fb, data) {
-                Ok(value) => Ok(DecodeOutcome { value, fallback_note: Some(format!("{}; decoded with the built-in definition instead", e.what)) }),
+                Ok(value) => Ok(DecodeOutcome {
+                    value,
+                    fallback_note: Some(format!("{}; decoded with the built-in definition instead", e.what)),
+                }),
                 Err(_) => Err(e),
             },
             (Err(e), None) => Err(e),
@@ -90,7 +93,11 @@ fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
     if decoded.trailing > max_trailing {
         return Err(DecodeError {
             kind: DiagnosticKind::SchemaMismatch,
-            what: format!("schema does not match the data: {} of {} bytes left after the last field", decoded.trailing, data.len()),
+            what: format!(
+                "schema does not match the data: {} of {} bytes left after the last field",
+                decoded.trailing,
+                data.len()
+            ),
         });
     }
     Ok(decoded.value)
@@ -130,7 +137,10 @@ fn check_json_shape(data: &[u8]) -> Result<(), String> {
                 if let Some((true, n)) = open.last_mut() {
                     *n += 1;
                     if *n > limits.max_array_len {
-                        return Err(format!("a JSON array has more than limits.max_array_len ({}) elements (at byte {i})", limits.max_array_len));
+                        return Err(format!(
+                            "a JSON array has more than limits.max_array_len ({}) elements (at byte {i})",
+                            limits.max_array_len
+                        ));
                     }
                 }
             }
@@ -151,21 +161,31 @@ fn primary_codec(channel: &ChannelInfo) -> Result<Codec, DecodeError> {
                 return Err(schema_err(format!("`{enc}` channel has no schema")));
             }
             if channel.schema_encoding != expected {
-                return Err(schema_err(format!("schema encoding `{}` is not supported for `{enc}` (expected `{expected}`)", channel.schema_encoding)));
+                return Err(schema_err(format!(
+                    "schema encoding `{}` is not supported for `{enc}` (expected `{expected}`)",
+                    channel.schema_encoding
+                )));
             }
-            let text = std::str::from_utf8(&channel.schema).map_err(|_| schema_err("schema text is not UTF-8".into()))?;
-            let reg = Registry::parse(&channel.type_name, text, dialect).map_err(|e| schema_err(format!("schema does not parse: {e}")))?;
+            let text =
+                std::str::from_utf8(&channel.schema).map_err(|_| schema_err("schema text is not UTF-8".into()))?;
+            let reg = Registry::parse(&channel.type_name, text, dialect)
+                .map_err(|e| schema_err(format!("schema does not parse: {e}")))?;
             let std = match dialect {
                 Dialect::Ros2 => catalog::ros2_registry(),
                 Dialect::Ros1 => catalog::ros1_registry(),
             };
-            let layout = reg.compile(&channel.type_name, Some(std)).map_err(|e| schema_err(format!("schema does not resolve: {e}")))?;
+            let layout = reg
+                .compile(&channel.type_name, Some(std))
+                .map_err(|e| schema_err(format!("schema does not resolve: {e}")))?;
             Ok(match dialect {
                 Dialect::Ros2 => Codec::Cdr(layout),
                 Dialect::Ros1 => Codec::Ros1(layout),
             })
         }
-        other => Err(DecodeError { kind: DiagnosticKind::UnknownEncoding, what: format!("message encoding `{other}` is not supported (json, cdr, ros1)") }),
+        other => Err(DecodeError {
+            kind: DiagnosticKind::UnknownEncoding,
+            what: format!("message encoding `{other}` is not supported (json, cdr, ros1)"),
+        }),
     }
 }
 

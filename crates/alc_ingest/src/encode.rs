@@ -1,10 +1,13 @@
 //! Writing the canonical records: record → ROS 2 field tree ([`Value`]) → `json` or `cdr`
 //! bytes. The inverse of [`crate::map_record`] and of the decoders; round trips are tested.
 
+use crate::ReadError;
 use crate::msgdef::{Arity, Layout, Primitive, StructLayout};
 use crate::value::{Name, Value};
-use crate::ReadError;
-use alc_core::{CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
+use alc_core::{
+    CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose,
+    StreamRecord, TimeNs, VehicleState,
+};
 
 fn n(s: &str) -> Name {
     Name::from(s)
@@ -61,7 +64,14 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             ("right", line(right)),
             ("path", line(path)),
         ]),
-        StreamRecord::VehicleState(VehicleState { header: h, speed_mps, accel_mps2, yaw_rate_rps, steering_wheel_angle_rad, alc_engaged }) => st(vec![
+        StreamRecord::VehicleState(VehicleState {
+            header: h,
+            speed_mps,
+            accel_mps2,
+            yaw_rate_rps,
+            steering_wheel_angle_rad,
+            alc_engaged,
+        }) => st(vec![
             ("header", header(h)),
             ("speed_mps", Value::F64(*speed_mps)),
             ("accel_mps2", Value::F64(*accel_mps2)),
@@ -69,13 +79,26 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             ("steering_wheel_angle_rad", Value::F64(*steering_wheel_angle_rad)),
             ("alc_engaged", Value::Bool(*alc_engaged)),
         ]),
-        StreamRecord::Control(LateralControl { header: h, steering_wheel_angle_cmd_rad, accel_cmd_mps2, engaged }) => st(vec![
-            ("header", header(h)),
-            ("steering_wheel_angle_cmd_rad", Value::F64(*steering_wheel_angle_cmd_rad)),
-            ("accel_cmd_mps2", Value::F64(*accel_cmd_mps2)),
-            ("engaged", Value::Bool(*engaged)),
-        ]),
-        StreamRecord::Plan(LanePlan { header: h, d_poly, l_poly, r_poly, p_poly, l_prob, r_prob, lane_width_m, confidence, steering_wheel_angle_cmd_rad }) => st(vec![
+        StreamRecord::Control(LateralControl { header: h, steering_wheel_angle_cmd_rad, accel_cmd_mps2, engaged }) => {
+            st(vec![
+                ("header", header(h)),
+                ("steering_wheel_angle_cmd_rad", Value::F64(*steering_wheel_angle_cmd_rad)),
+                ("accel_cmd_mps2", Value::F64(*accel_cmd_mps2)),
+                ("engaged", Value::Bool(*engaged)),
+            ])
+        }
+        StreamRecord::Plan(LanePlan {
+            header: h,
+            d_poly,
+            l_poly,
+            r_poly,
+            p_poly,
+            l_prob,
+            r_prob,
+            lane_width_m,
+            confidence,
+            steering_wheel_angle_cmd_rad,
+        }) => st(vec![
             ("header", header(h)),
             ("d_poly", poly(d_poly)),
             ("l_poly", poly(l_poly)),
@@ -87,7 +110,13 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             ("confidence", Value::F64(*confidence)),
             ("steering_wheel_angle_cmd_rad", Value::F64(*steering_wheel_angle_cmd_rad)),
         ]),
-        StreamRecord::GroundTruth(GroundTruth { header: h, lateral_offset_from_center_m, heading_error_rad, lane_width_m, attack_active }) => st(vec![
+        StreamRecord::GroundTruth(GroundTruth {
+            header: h,
+            lateral_offset_from_center_m,
+            heading_error_rad,
+            lane_width_m,
+            attack_active,
+        }) => st(vec![
             ("header", header(h)),
             ("lateral_offset_from_center_m", Value::F64(*lateral_offset_from_center_m)),
             ("heading_error_rad", Value::F64(*heading_error_rad)),
@@ -103,7 +132,15 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
                     "pose",
                     st(vec![
                         ("position", st(vec![("x", Value::F64(x)), ("y", Value::F64(y)), ("z", Value::F64(z))])),
-                        ("orientation", st(vec![("x", Value::F64(qx)), ("y", Value::F64(qy)), ("z", Value::F64(qz)), ("w", Value::F64(qw))])),
+                        (
+                            "orientation",
+                            st(vec![
+                                ("x", Value::F64(qx)),
+                                ("y", Value::F64(qy)),
+                                ("z", Value::F64(qz)),
+                                ("w", Value::F64(qw)),
+                            ]),
+                        ),
                     ]),
                 ),
             ])
@@ -112,7 +149,11 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             if data.is_empty() {
                 return None;
             }
-            st(vec![("header", header(h)), ("format", Value::String(format.clone())), ("data", Value::Bytes(data.clone()))])
+            st(vec![
+                ("header", header(h)),
+                ("format", Value::String(format.clone())),
+                ("data", Value::Bytes(data.clone())),
+            ])
         }
         StreamRecord::CameraInfo(CameraInfo { header: h, width_px, height_px, distortion_model, d, k }) => {
             let mut p = vec![0.0; 12];
@@ -131,7 +172,16 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
                 ("p", Value::F64s(p)),
                 ("binning_x", u32v(0)),
                 ("binning_y", u32v(0)),
-                ("roi", st(vec![("x_offset", u32v(0)), ("y_offset", u32v(0)), ("height", u32v(0)), ("width", u32v(0)), ("do_rectify", Value::Bool(false))])),
+                (
+                    "roi",
+                    st(vec![
+                        ("x_offset", u32v(0)),
+                        ("y_offset", u32v(0)),
+                        ("height", u32v(0)),
+                        ("width", u32v(0)),
+                        ("do_rectify", Value::Bool(false)),
+                    ]),
+                ),
             ])
         }
     })
@@ -231,7 +281,8 @@ impl CdrWriter {
 
     fn write_struct(&mut self, layout: &StructLayout, value: &Value) -> Result<(), String> {
         for f in &layout.fields {
-            let v = value.get(&f.name).ok_or_else(|| format!("field `{}` of `{}` is missing", f.name, layout.type_name))?;
+            let v =
+                value.get(&f.name).ok_or_else(|| format!("field `{}` of `{}` is missing", f.name, layout.type_name))?;
             self.write_field(&f.element, f.arity, v).map_err(|e| format!("field `{}`: {e}", f.name))?;
         }
         Ok(())
@@ -280,7 +331,9 @@ impl CdrWriter {
                         self.buf.extend_from_slice(s.as_bytes());
                         self.buf.push(0);
                     }
-                    Primitive::Time | Primitive::Duration => return Err("ROS 1 time types cannot be written as CDR".into()),
+                    Primitive::Time | Primitive::Duration => {
+                        return Err("ROS 1 time types cannot be written as CDR".into());
+                    }
                 }
                 Ok(())
             }
@@ -298,14 +351,59 @@ mod tests {
 
     fn samples() -> Vec<StreamRecord> {
         let h = Header { stamp: TimeNs(1_700_000_000_123_456_789), frame_id: "camera".into() };
-        let line = |o: f32| LaneLine { y_m: vec![o, o + 0.1, o + 0.25], std_m: vec![0.05, 0.1, 0.2], prob: 0.875, model_std_m: vec![0.01, 0.02, 0.04] };
+        let line = |o: f32| LaneLine {
+            y_m: vec![o, o + 0.1, o + 0.25],
+            std_m: vec![0.05, 0.1, 0.2],
+            prob: 0.875,
+            model_std_m: vec![0.01, 0.02, 0.04],
+        };
         vec![
-            StreamRecord::Perception(LanePerception { header: h.clone(), frame_id: 42, x_m: vec![0.0, 10.0, 20.0], left: line(1.8), right: line(-1.8), path: LaneLine { model_std_m: vec![], ..line(0.0) } }),
-            StreamRecord::VehicleState(VehicleState { header: h.clone(), speed_mps: 29.1, accel_mps2: -0.2, yaw_rate_rps: 0.01, steering_wheel_angle_rad: -0.03, alc_engaged: true }),
-            StreamRecord::Control(LateralControl { header: h.clone(), steering_wheel_angle_cmd_rad: 0.02, accel_cmd_mps2: 0.0, engaged: true }),
-            StreamRecord::Plan(LanePlan { header: h.clone(), d_poly: [1e-7, -2e-5, 0.001, 0.05], l_poly: [0.0, 0.0, 0.0, 1.86], r_poly: [0.0, 0.0, 0.0, -1.74], p_poly: [0.0; 4], l_prob: 0.9, r_prob: 0.8, lane_width_m: 3.6, confidence: 0.98, steering_wheel_angle_cmd_rad: 0.01 }),
-            StreamRecord::GroundTruth(GroundTruth { header: h.clone(), lateral_offset_from_center_m: 0.12, heading_error_rad: -0.004, lane_width_m: 3.6, attack_active: false }),
-            StreamRecord::Pose(Pose { header: h, position_m: [100.0, -3.5, 0.0], orientation_xyzw: [0.0, 0.0, 0.0998334166, 0.9950041653] }),
+            StreamRecord::Perception(LanePerception {
+                header: h.clone(),
+                frame_id: 42,
+                x_m: vec![0.0, 10.0, 20.0],
+                left: line(1.8),
+                right: line(-1.8),
+                path: LaneLine { model_std_m: vec![], ..line(0.0) },
+            }),
+            StreamRecord::VehicleState(VehicleState {
+                header: h.clone(),
+                speed_mps: 29.1,
+                accel_mps2: -0.2,
+                yaw_rate_rps: 0.01,
+                steering_wheel_angle_rad: -0.03,
+                alc_engaged: true,
+            }),
+            StreamRecord::Control(LateralControl {
+                header: h.clone(),
+                steering_wheel_angle_cmd_rad: 0.02,
+                accel_cmd_mps2: 0.0,
+                engaged: true,
+            }),
+            StreamRecord::Plan(LanePlan {
+                header: h.clone(),
+                d_poly: [1e-7, -2e-5, 0.001, 0.05],
+                l_poly: [0.0, 0.0, 0.0, 1.86],
+                r_poly: [0.0, 0.0, 0.0, -1.74],
+                p_poly: [0.0; 4],
+                l_prob: 0.9,
+                r_prob: 0.8,
+                lane_width_m: 3.6,
+                confidence: 0.98,
+                steering_wheel_angle_cmd_rad: 0.01,
+            }),
+            StreamRecord::GroundTruth(GroundTruth {
+                header: h.clone(),
+                lateral_offset_from_center_m: 0.12,
+                heading_error_rad: -0.004,
+                lane_width_m: 3.6,
+                attack_active: false,
+            }),
+            StreamRecord::Pose(Pose {
+                header: h,
+                position_m: [100.0, -3.5, 0.0],
+                orientation_xyzw: [0.0, 0.0, 0.0998334166, 0.9950041653],
+            }),
         ]
     }
 

@@ -91,7 +91,9 @@ impl ReadError {
         move |source| ReadError::Sqlite { what, source }
     }
 
-    pub(crate) fn library<E: std::error::Error + Send + Sync + 'static>(what: impl Into<String>) -> impl FnOnce(E) -> ReadError {
+    pub(crate) fn library<E: std::error::Error + Send + Sync + 'static>(
+        what: impl Into<String>,
+    ) -> impl FnOnce(E) -> ReadError {
         move |source| ReadError::Library { what: what.into(), source: Box::new(source) }
     }
 }

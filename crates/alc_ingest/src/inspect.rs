@@ -1,10 +1,10 @@
 //! `inspect`: what a log contains, read completely.
 
+use crate::IngestError;
 use crate::log::Log;
 use crate::pipeline::Pipeline;
 use crate::profile::{MatchedBy, TopicMap};
 use crate::source::{Integrity, LogFormat, MetadataRecord, Selection, SourceEvent};
-use crate::IngestError;
 use alc_core::{Diagnostic, Diagnostics, StreamKind, TimeNs};
 use serde::Serialize;
 use std::ops::ControlFlow;
@@ -80,9 +80,10 @@ pub fn inspect(path: &Path, topics: &TopicMap) -> Result<InspectReport, IngestEr
                 total += 1;
                 if pipeline.observe(&msg, &mut decode_diags)
                     && let Some(value) = pipeline.decode(&msg, &mut decode_diags)
-                        && pipeline.stream_of(msg.channel_id).is_some() {
-                            pipeline.map(msg.channel_id, msg.log_time, &value, &mut decode_diags);
-                        }
+                    && pipeline.stream_of(msg.channel_id).is_some()
+                {
+                    pipeline.map(msg.channel_id, msg.log_time, &value, &mut decode_diags);
+                }
             }
         }
         ControlFlow::Continue(())
@@ -110,7 +111,14 @@ pub fn inspect(path: &Path, topics: &TopicMap) -> Result<InspectReport, IngestEr
             });
         }
         if let Some((stream, matched_by)) = ch.stream {
-            streams.push(StreamInfo { stream, topic: ch.info.topic.clone(), type_name: ch.info.type_name.clone(), matched_by, count: ch.count, valid: ch.records });
+            streams.push(StreamInfo {
+                stream,
+                topic: ch.info.topic.clone(),
+                type_name: ch.info.type_name.clone(),
+                matched_by,
+                count: ch.count,
+                valid: ch.records,
+            });
         }
     }
     topics_out.sort_by(|a, b| a.name.cmp(&b.name));

@@ -2,9 +2,9 @@
 //! cannot drift apart. A JSON message has exactly the ROS 2 field tree
 //! (`header.stamp.sec` / `header.stamp.nanosec`).
 
-use crate::catalog::{ros2_registry, ROS2_MESSAGES};
+use crate::catalog::{ROS2_MESSAGES, ros2_registry};
 use crate::msgdef::{Arity, Layout, Primitive, StructLayout};
-use serde_json::{json, Value as J};
+use serde_json::{Value as J, json};
 
 /// The JSON Schema of one catalogue type (`alc_msgs/msg/LanePerception`).
 pub fn json_schema(type_name: &str) -> Option<J> {
@@ -16,7 +16,9 @@ pub fn json_schema(type_name: &str) -> Option<J> {
     obj.insert("title".into(), json!(type_name));
     obj.insert(
         "description".into(),
-        json!(format!("{type_name} as a JSON message: the ROS 2 field tree, SI units, generated from schemas/ros2/{type_name}.msg")),
+        json!(format!(
+            "{type_name} as a JSON message: the ROS 2 field tree, SI units, generated from schemas/ros2/{type_name}.msg"
+        )),
     );
     Some(schema)
 }
@@ -88,7 +90,10 @@ mod tests {
     #[test]
     fn lane_perception_schema_has_the_ros2_tree() {
         let s = json_schema("alc_msgs/msg/LanePerception").expect("schema");
-        assert_eq!(s["properties"]["header"]["properties"]["stamp"]["properties"]["nanosec"]["maximum"], json!(u32::MAX));
+        assert_eq!(
+            s["properties"]["header"]["properties"]["stamp"]["properties"]["nanosec"]["maximum"],
+            json!(u32::MAX)
+        );
         assert_eq!(s["properties"]["left"]["properties"]["model_std"]["type"], json!("array"));
         let plan = json_schema("alc_msgs/msg/LanePlan").expect("schema");
         assert_eq!(plan["properties"]["d_poly"]["minItems"], json!(4));
@@ -108,7 +113,11 @@ mod tests {
                 continue;
             }
             let committed = std::fs::read_to_string(&path).unwrap_or_default();
-            assert!(committed == text, "{} is out of date; regenerate with ALC_UPDATE_SCHEMAS=1 cargo test -p alc_ingest", path.display());
+            assert!(
+                committed == text,
+                "{} is out of date; regenerate with ALC_UPDATE_SCHEMAS=1 cargo test -p alc_ingest",
+                path.display()
+            );
         }
     }
 }

@@ -45,16 +45,18 @@ mod value;
 pub mod wire;
 mod writer;
 
-pub use catalog::{ros2_message_text, ros2msg_definition, ROS2_MESSAGES};
+pub use catalog::{ROS2_MESSAGES, ros2_message_text, ros2msg_definition};
 pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
 pub use error::{ConfigError, IngestError, ReadError};
-pub use inspect::{inspect, InspectReport, StreamInfo, TopicSummary};
+pub use inspect::{InspectReport, StreamInfo, TopicSummary, inspect};
 pub use log::Log;
 pub use mcap::records as mcap_records;
 pub use mcap_source::walk_mcap_records;
 pub use openpilot::LogProfile;
-pub use profile::{accepts, map_record, MapError, MatchedBy, TopicMap};
-pub use source::{ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent};
-pub use streams::{read_streams, StreamAssignment, StreamEvent, StreamOptions, StreamSummary};
+pub use profile::{MapError, MatchedBy, TopicMap, accepts, map_record};
+pub use source::{
+    ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent,
+};
+pub use streams::{StreamAssignment, StreamEvent, StreamOptions, StreamSummary, read_streams};
 pub use value::{Name, Value};
 pub use writer::{LogWriter, RawWriter, WireEncoding};

@@ -1,10 +1,10 @@
 //! Opening a log: format detection and the reader behind it.
 
+use crate::IngestError;
 use crate::mcap_source::{self, McapSource};
 use crate::ros1_source::{self, Ros1Source};
 use crate::ros2_source::{Ros2Source, SQLITE_MAGIC};
 use crate::source::{ChannelInfo, LogFormat, ReadContext, Selection, Sink, Source};
-use crate::IngestError;
 use alc_core::Diagnostics;
 use std::path::{Path, PathBuf};
 
@@ -18,7 +18,11 @@ pub struct Log {
 
 impl std::fmt::Debug for Log {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Log").field("path", &self.path).field("format", &self.format).field("size_bytes", &self.size_bytes).finish()
+        f.debug_struct("Log")
+            .field("path", &self.path)
+            .field("format", &self.format)
+            .field("size_bytes", &self.size_bytes)
+            .finish()
     }
 }
 
@@ -32,7 +36,8 @@ impl Log {
         if path.file_name().is_some_and(|n| n == "metadata.yaml") {
             return Self::ros2_dir(path.parent().unwrap_or(Path::new(".")));
         }
-        let mut file = std::fs::File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
+        let mut file =
+            std::fs::File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let size_bytes = file.metadata().map_err(|e| IngestError::io(path, e))?.len();
         let mut head = [0u8; 16];
         let n = crate::source::read_up_to(&mut file, &mut head).map_err(|e| IngestError::io(path, e))?;
@@ -40,27 +45,36 @@ impl Log {
         if head.is_empty() {
             return Err(IngestError::Empty { path: path.to_owned() });
         }
-        let (format, source): (LogFormat, Box<dyn Source>) = if head.starts_with(&mcap_source::MAGIC[..head.len().min(8)]) && n >= 8 {
-            (LogFormat::Mcap, Box::new(McapSource::open(path)?))
-        } else if head.starts_with(b"#ROSBAG") {
-            (LogFormat::Ros1Bag, Box::new(Ros1Source::open(path)?))
-        } else if head == SQLITE_MAGIC {
-            (LogFormat::Ros2Bag, Box::new(Ros2Source::open_db3(path)?))
-        } else {
-            let why = if head.starts_with(&mcap_source::MAGIC[..head.len().min(8)]) || ros1_source::MAGIC.starts_with(head) {
-                format!("only {n} bytes, too short for any log format")
+        let (format, source): (LogFormat, Box<dyn Source>) =
+            if head.starts_with(&mcap_source::MAGIC[..head.len().min(8)]) && n >= 8 {
+                (LogFormat::Mcap, Box::new(McapSource::open(path)?))
+            } else if head.starts_with(b"#ROSBAG") {
+                (LogFormat::Ros1Bag, Box::new(Ros1Source::open(path)?))
+            } else if head == SQLITE_MAGIC {
+                (LogFormat::Ros2Bag, Box::new(Ros2Source::open_db3(path)?))
             } else {
-                format!("unrecognised content (first bytes {})", hex(head))
+                let why = if head.starts_with(&mcap_source::MAGIC[..head.len().min(8)])
+                    || ros1_source::MAGIC.starts_with(head)
+                {
+                    format!("only {n} bytes, too short for any log format")
+                } else {
+                    format!("unrecognised content (first bytes {})", hex(head))
+                };
+                return Err(IngestError::NotALog { path: path.to_owned(), why });
             };
-            return Err(IngestError::NotALog { path: path.to_owned(), why });
-        };
         Ok(Log { path: path.to_owned(), format, size_bytes, source })
     }
 
     fn ros2_dir(dir: &Path) -> Result<Log, IngestError> {
         let source = Ros2Source::open_dir(dir)?;
         let size_bytes = std::fs::read_dir(dir)
-            .map(|rd| rd.filter_map(Result::ok).filter_map(|e| e.metadata().ok()).filter(|m| m.is_file()).map(|m| m.len()).sum())
+            .map(|rd| {
+                rd.filter_map(Result::ok)
+                    .filter_map(|e| e.metadata().ok())
+                    .filter(|m| m.is_file())
+                    .map(|m| m.len())
+                    .sum()
+            })
             .unwrap_or(0);
         Ok(Log { path: dir.to_owned(), format: LogFormat::Ros2Bag, size_bytes, source: Box::new(source) })
     }
@@ -85,7 +99,12 @@ impl Log {
     }
 
     /// Reads raw messages of the selected channels in file (or index) order.
-    pub fn read_raw(&mut self, selection: &Selection, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> Result<ReadContext, IngestError> {
+    pub fn read_raw(
+        &mut self,
+        selection: &Selection,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) -> Result<ReadContext, IngestError> {
         let mut ctx = ReadContext::default();
         self.source.read(selection, &mut ctx, diags, sink)?;
         Ok(ctx)

@@ -7,14 +7,14 @@
 //! never the rest of the file.
 
 use crate::source::{
-    read_up_to, ChannelInfo, Refusal, CrcStatus, MetadataRecord, RawMessage, ReadContext, Selection, Sink,
-    Source, SourceEvent,
+    ChannelInfo, CrcStatus, MetadataRecord, RawMessage, ReadContext, Refusal, Selection, Sink, Source, SourceEvent,
+    read_up_to,
 };
 use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
-use mcap::records::{op, ChunkHeader, ChunkIndex, Record, Statistics};
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
+use mcap::records::{ChunkHeader, ChunkIndex, Record, Statistics, op};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::fs::File;
@@ -65,19 +65,31 @@ impl McapSource {
         if magic[..n] != MAGIC[..n] || n < MAGIC.len() {
             return Err(IngestError::NotALog { path: path.to_owned(), why: "no MCAP magic".into() });
         }
-        let mut src = McapSource { path: path.to_owned(), size, summary: None, summary_crc: CrcStatus::NotPresent, summary_problem: None };
+        let mut src = McapSource {
+            path: path.to_owned(),
+            size,
+            summary: None,
+            summary_crc: CrcStatus::NotPresent,
+            summary_problem: None,
+        };
         match read_summary(&mut file, size) {
             Ok(Some((summary, crc))) => {
                 src.summary_crc = crc;
                 if crc == CrcStatus::Mismatched {
-                    src.summary_problem = Some((DiagnosticKind::CrcMismatch, "summary section CRC mismatch; the index is not used".into()));
+                    src.summary_problem = Some((
+                        DiagnosticKind::CrcMismatch,
+                        "summary section CRC mismatch; the index is not used".into(),
+                    ));
                 } else {
                     src.summary = Some(summary);
                 }
             }
             Ok(None) => {}
             Err(why) => {
-                src.summary_problem = Some((DiagnosticKind::Corrupt, format!("bad summary section ({}); the index is not used", alc_core::error_chain(&why))));
+                src.summary_problem = Some((
+                    DiagnosticKind::Corrupt,
+                    format!("bad summary section ({}); the index is not used", alc_core::error_chain(&why)),
+                ));
             }
         }
         Ok(src)
@@ -102,26 +114,52 @@ impl McapSource {
         if summary.chunk_indexes.is_empty() || summary.channels.is_empty() {
             return None; // without channel records in the summary, topics cannot be planned
         }
-        let all_known = summary.chunk_indexes.iter().flat_map(|c| c.message_index_offsets.keys()).all(|id| summary.channels.contains_key(id));
+        let all_known = summary
+            .chunk_indexes
+            .iter()
+            .flat_map(|c| c.message_index_offsets.keys())
+            .all(|id| summary.channels.contains_key(id));
         if !all_known {
             return None;
         }
         if let Some(stats) = &summary.statistics
-            && stats.chunk_count as usize != summary.chunk_indexes.len() {
-                return None;
-            }
+            && stats.chunk_count as usize != summary.chunk_indexes.len()
+        {
+            return None;
+        }
         Some(summary)
     }
 
-    fn read_metadata_from_index(&self, file: &mut File, summary: &Summary, ctx: &mut ReadContext, diags: &mut Diagnostics) {
+    fn read_metadata_from_index(
+        &self,
+        file: &mut File,
+        summary: &Summary,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+    ) {
         for idx in &summary.metadata_indexes {
             match read_record_at(file, self.size, idx.offset, Some(idx.length)) {
                 Ok((op::METADATA, body)) => match parse_record(op::METADATA, &body) {
                     Ok(Record::Metadata(m)) => ctx.metadata.push(MetadataRecord { name: m.name, entries: m.metadata }),
-                    _ => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata record `{}` at offset {} does not parse", idx.name, idx.offset)),
+                    _ => diags.push(
+                        DiagnosticKind::Corrupt,
+                        None,
+                        None,
+                        format!("metadata record `{}` at offset {} does not parse", idx.name, idx.offset),
+                    ),
                 },
-                Ok((opcode, _)) => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata index `{}` points to a record with opcode {opcode:#04x}", idx.name)),
-                Err(why) => diags.push(DiagnosticKind::Corrupt, None, None, format!("metadata index `{}`: {}", idx.name, alc_core::error_chain(&why))),
+                Ok((opcode, _)) => diags.push(
+                    DiagnosticKind::Corrupt,
+                    None,
+                    None,
+                    format!("metadata index `{}` points to a record with opcode {opcode:#04x}", idx.name),
+                ),
+                Err(why) => diags.push(
+                    DiagnosticKind::Corrupt,
+                    None,
+                    None,
+                    format!("metadata index `{}`: {}", idx.name, alc_core::error_chain(&why)),
+                ),
             }
         }
     }
@@ -135,18 +173,26 @@ impl Source for McapSource {
             .unwrap_or_default()
     }
 
-    fn read(&mut self, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> Result<(), IngestError> {
+    fn read(
+        &mut self,
+        selection: &Selection,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), IngestError> {
         ctx.integrity.format_has_checksums = true;
         ctx.integrity.summary_crc = self.summary_crc;
         if let Some((kind, msg)) = &self.summary_problem {
             diags.push(*kind, None, None, msg.clone());
         }
-        let mut file = File::open(&self.path).map_err(|source| IngestError::Open { path: self.path.clone(), source })?;
+        let mut file =
+            File::open(&self.path).map_err(|source| IngestError::Open { path: self.path.clone(), source })?;
         if let Some(summary) = self.indexed_plan(selection) {
             ctx.integrity.index_used = true;
             ctx.integrity.data_section_crc = CrcStatus::NotChecked;
             self.read_metadata_from_index(&mut file, summary, ctx, diags);
-            let mut reader = IndexedRead { file: &mut file, size: self.size, summary, ctx, diags, lost: BTreeMap::new() };
+            let mut reader =
+                IndexedRead { file: &mut file, size: self.size, summary, ctx, diags, lost: BTreeMap::new() };
             return reader.run(selection, sink).map_err(|e| IngestError::io(&self.path, e));
         }
         let mut state = LinearState::new(selection, self.size);
@@ -157,7 +203,11 @@ impl Source for McapSource {
 /// Walks every record of an MCAP file in file order with chunks flattened: the records inside a
 /// chunk are visited in its place, as the MCAP conformance suite's streamed reader does. This is
 /// the same reader `inspect` and the stream reader use. Damage ends the walk with a diagnostic.
-pub fn walk_mcap_records(path: &Path, diags: &mut Diagnostics, visit: &mut dyn FnMut(&Record<'_>)) -> Result<ReadContext, IngestError> {
+pub fn walk_mcap_records(
+    path: &Path,
+    diags: &mut Diagnostics,
+    visit: &mut dyn FnMut(&Record<'_>),
+) -> Result<ReadContext, IngestError> {
     let src = McapSource::open(path)?;
     let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
     let selection = Selection::All;
@@ -178,14 +228,14 @@ fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, McapError> {
         let name_len = u32_at(16).ok_or(McapError::UnexpectedEof)?;
         let media_at = 20usize.checked_add(name_len).ok_or(McapError::UnexpectedEof)?;
         let media_len = u32_at(media_at).ok_or(McapError::UnexpectedEof)?;
-        let header_len = media_at.checked_add(4 + media_len).and_then(|p| p.checked_add(8)).ok_or(McapError::UnexpectedEof)?;
+        let header_len =
+            media_at.checked_add(4 + media_len).and_then(|p| p.checked_add(8)).ok_or(McapError::UnexpectedEof)?;
         if body.len() < header_len.saturating_add(4) {
             return Err(McapError::UnexpectedEof);
         }
     }
     mcap::parse_record(opcode, body)
 }
-
 
 /// Reads one record (opcode, body) at `offset`; `length` is the whole record's length when
 /// known (indexes store it).
@@ -198,15 +248,18 @@ fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) 
     file.read_exact(&mut head).map_err(ReadError::io("cannot read the record header"))?;
     let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
     if let Some(total) = length
-        && total != len.saturating_add(9) {
-            return Err(format!("index says {total} bytes, record says {}", len.saturating_add(9)).into());
-        }
+        && total != len.saturating_add(9)
+    {
+        return Err(format!("index says {total} bytes, record says {}", len.saturating_add(9)).into());
+    }
     if offset.saturating_add(9).saturating_add(len) > size {
         return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file").into());
     }
     let max = alc_core::limits::get().max_record_bytes;
     if len > max {
-        return Err(format!("record at offset {offset} claims {len} bytes; limits.max_record_bytes allows {max}").into());
+        return Err(
+            format!("record at offset {offset} claims {len} bytes; limits.max_record_bytes allows {max}").into()
+        );
     }
     let mut body = vec![0u8; usize::try_from(len).map_err(|_| ReadError::from("record too large"))?];
     file.read_exact(&mut body).map_err(ReadError::io("cannot read the record"))?;
@@ -233,7 +286,8 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
         .map(|body_len| body_end - body_len - 9)
         .find(|&start| {
             tail[start] == op::FOOTER
-                && u64::from_le_bytes(tail[start + 1..start + 9].try_into().expect("8 bytes")) == (body_end - start - 9) as u64
+                && u64::from_le_bytes(tail[start + 1..start + 9].try_into().expect("8 bytes"))
+                    == (body_end - start - 9) as u64
         })
         .ok_or_else(|| ReadError::from("no footer record before the end magic"))?;
     let f = &tail[footer_start + 9..];
@@ -248,7 +302,12 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
     }
     let limits = alc_core::limits::get();
     if footer_offset - summary_start > limits.max_summary_bytes {
-        return Err(format!("the summary at offset {summary_start} is {} bytes; limits.max_summary_bytes allows {}", footer_offset - summary_start, limits.max_summary_bytes).into());
+        return Err(format!(
+            "the summary at offset {summary_start} is {} bytes; limits.max_summary_bytes allows {}",
+            footer_offset - summary_start,
+            limits.max_summary_bytes
+        )
+        .into());
     }
     let mut bytes = vec![0u8; (footer_offset - summary_start) as usize];
     file.seek(SeekFrom::Start(summary_start)).map_err(ReadError::io("cannot seek to the summary"))?;
@@ -269,16 +328,26 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
         }
         let opcode = bytes[pos];
         let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().expect("8"));
-        let end = (pos as u64 + 9).checked_add(len).filter(|&e| e <= bytes.len() as u64).ok_or_else(|| {
-            format!("summary record at offset {} runs past the footer", summary_start + pos as u64)
-        })? as usize;
+        let end =
+            (pos as u64 + 9).checked_add(len).filter(|&e| e <= bytes.len() as u64).ok_or_else(|| {
+                format!("summary record at offset {} runs past the footer", summary_start + pos as u64)
+            })? as usize;
         let body = &bytes[pos + 9..end];
         match parse_record(opcode, body).map_err(|e| format!("record at offset {}: {e}", summary_start + pos as u64))? {
-            Record::Schema { .. } | Record::Channel(_) if summary.schemas.len().max(summary.channels.len()) as u64 >= limits.max_channels => {
-                return Err(format!("the summary defines more than limits.max_channels ({}) schemas or channels", limits.max_channels).into());
+            Record::Schema { .. } | Record::Channel(_)
+                if summary.schemas.len().max(summary.channels.len()) as u64 >= limits.max_channels =>
+            {
+                return Err(format!(
+                    "the summary defines more than limits.max_channels ({}) schemas or channels",
+                    limits.max_channels
+                )
+                .into());
             }
             Record::Schema { header, data } => {
-                summary.schemas.insert(header.id, SchemaInfo { name: header.name, encoding: header.encoding, data: data.into_owned() });
+                summary.schemas.insert(
+                    header.id,
+                    SchemaInfo { name: header.name, encoding: header.encoding, data: data.into_owned() },
+                );
             }
             Record::Channel(c) => {
                 summary.channels.insert(c.id, c);
@@ -332,7 +401,13 @@ impl<'s> LinearState<'s> {
         }
     }
 
-    fn run(&mut self, file: &mut File, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> std::io::Result<()> {
+    fn run(
+        &mut self,
+        file: &mut File,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) -> std::io::Result<()> {
         file.seek(SeekFrom::Start(0))?;
         // A record may not claim more than the file holds, nor more than the limit allows.
         let limit = usize::try_from(self.size.min(alc_core::limits::get().max_record_bytes)).unwrap_or(usize::MAX);
@@ -427,7 +502,12 @@ impl<'s> LinearState<'s> {
             Some(0) => CrcStatus::Absent,
             Some(s) if s == computed => CrcStatus::Verified,
             Some(s) => {
-                diags.push(DiagnosticKind::CrcMismatch, None, None, format!("data section CRC mismatch (stored {s:08x}, computed {computed:08x})"));
+                diags.push(
+                    DiagnosticKind::CrcMismatch,
+                    None,
+                    None,
+                    format!("data section CRC mismatch (stored {s:08x}, computed {computed:08x})"),
+                );
                 CrcStatus::Mismatched
             }
         };
@@ -436,17 +516,26 @@ impl<'s> LinearState<'s> {
 
     fn flush_loss(&mut self, diags: &mut Diagnostics) {
         if let Some(loss) = self.pending_loss.take()
-            && !loss.index_seen {
-                diags.push(
+            && !loss.index_seen
+        {
+            diags.push(
                     DiagnosticKind::Lost,
                     None,
                     None,
                     format!("messages of the damaged chunk at offset {} after the first {} were lost (no message index to count them)", loss.chunk_offset, loss.delivered.values().sum::<u64>()),
                 );
-            }
+        }
     }
 
-    fn record(&mut self, opcode: u8, body: &[u8], offset: u64, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) {
+    fn record(
+        &mut self,
+        opcode: u8,
+        body: &[u8],
+        offset: u64,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) {
         if self.after_data_end && self.observer.is_none() {
             return; // the summary repeats what the data section held
         }
@@ -456,9 +545,15 @@ impl<'s> LinearState<'s> {
                 if opcode == op::CHUNK {
                     ctx.integrity.chunks += 1;
                     ctx.integrity.chunks_unreadable += 1;
-                    self.pending_loss = Some(PendingLoss { chunk_offset: offset, delivered: BTreeMap::new(), index_seen: false });
+                    self.pending_loss =
+                        Some(PendingLoss { chunk_offset: offset, delivered: BTreeMap::new(), index_seen: false });
                 }
-                diags.push(DiagnosticKind::Corrupt, None, None, format!("record with opcode {opcode:#04x} at offset {offset} does not parse: {e}"));
+                diags.push(
+                    DiagnosticKind::Corrupt,
+                    None,
+                    None,
+                    format!("record with opcode {opcode:#04x} at offset {offset} does not parse: {e}"),
+                );
                 return;
             }
         };
@@ -480,7 +575,14 @@ impl<'s> LinearState<'s> {
     }
 
     /// Schema, channel and message records, at top level or inside a chunk.
-    fn inner_record(&mut self, record: Record<'_>, offset: u64, diags: &mut Diagnostics, sink: &mut Sink<'_>, delivered: Option<&mut BTreeMap<u16, u64>>) {
+    fn inner_record(
+        &mut self,
+        record: Record<'_>,
+        offset: u64,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+        delivered: Option<&mut BTreeMap<u16, u64>>,
+    ) {
         match record {
             Record::Schema { header, data } => {
                 let max = alc_core::limits::get().max_channels;
@@ -488,12 +590,21 @@ impl<'s> LinearState<'s> {
                     diags.push(DiagnosticKind::LimitExceeded, None, None, format!("schema {} (`{}`) at offset {offset} is one more than limits.max_channels allows ({max}); channels using it have no schema", header.id, header.name));
                     return;
                 }
-                self.schemas.entry(header.id).or_insert(SchemaInfo { name: header.name, encoding: header.encoding, data: data.into_owned() });
+                self.schemas.entry(header.id).or_insert(SchemaInfo {
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: data.into_owned(),
+                });
             }
             Record::Channel(c) => self.channel(c, diags, sink),
             Record::Message { header, data } => {
                 let Some(info) = self.channels.get(&header.channel_id) else {
-                    diags.push(DiagnosticKind::Corrupt, None, TimeNs::from_u64(header.log_time), format!("message at offset {offset} on undefined channel {}", header.channel_id));
+                    diags.push(
+                        DiagnosticKind::Corrupt,
+                        None,
+                        TimeNs::from_u64(header.log_time),
+                        format!("message at offset {offset} on undefined channel {}", header.channel_id),
+                    );
                     return;
                 };
                 if let Some(d) = delivered {
@@ -503,16 +614,31 @@ impl<'s> LinearState<'s> {
                     return;
                 }
                 let Some(log_time) = TimeNs::from_u64(header.log_time) else {
-                    diags.push(DiagnosticKind::InvalidValue, Some(&info.topic), None, format!("log time {} is beyond year 2262", header.log_time));
+                    diags.push(
+                        DiagnosticKind::InvalidValue,
+                        Some(&info.topic),
+                        None,
+                        format!("log time {} is beyond year 2262", header.log_time),
+                    );
                     return;
                 };
-                let msg = RawMessage { channel_id: info.id, log_time, publish_time: TimeNs::from_u64(header.publish_time), data: &data };
+                let msg = RawMessage {
+                    channel_id: info.id,
+                    log_time,
+                    publish_time: TimeNs::from_u64(header.publish_time),
+                    data: &data,
+                };
                 if sink(SourceEvent::Message(msg)).is_break() {
                     self.stop = true;
                 }
             }
             Record::Chunk { .. } | Record::MessageIndex(_) => {
-                diags.push(DiagnosticKind::Corrupt, None, None, format!("chunk or message index nested inside the chunk at offset {offset}"));
+                diags.push(
+                    DiagnosticKind::Corrupt,
+                    None,
+                    None,
+                    format!("chunk or message index nested inside the chunk at offset {offset}"),
+                );
             }
             // Attachments, indexes, statistics, private records: nothing to deliver.
             _ => {}
@@ -522,17 +648,35 @@ impl<'s> LinearState<'s> {
     fn channel(&mut self, c: mcap::records::Channel, diags: &mut Diagnostics, sink: &mut Sink<'_>) {
         if let Some(existing) = self.channels.get(&c.id) {
             if existing.topic != c.topic || existing.message_encoding != c.message_encoding {
-                diags.push(DiagnosticKind::Corrupt, Some(&c.topic), None, format!("channel {} redefined with different content", c.id));
+                diags.push(
+                    DiagnosticKind::Corrupt,
+                    Some(&c.topic),
+                    None,
+                    format!("channel {} redefined with different content", c.id),
+                );
             }
             return;
         }
         let max = alc_core::limits::get().max_channels;
         if self.channels.len() as u64 >= max {
-            diags.push(DiagnosticKind::LimitExceeded, Some(&c.topic), None, format!("channel {} is one more than limits.max_channels allows ({max}); its messages are not read", c.id));
+            diags.push(
+                DiagnosticKind::LimitExceeded,
+                Some(&c.topic),
+                None,
+                format!(
+                    "channel {} is one more than limits.max_channels allows ({max}); its messages are not read",
+                    c.id
+                ),
+            );
             return;
         }
         if c.schema_id != 0 && !self.schemas.contains_key(&c.schema_id) {
-            diags.push(DiagnosticKind::UnknownSchema, Some(&c.topic), None, format!("channel {} references schema {} which is not defined before it", c.id, c.schema_id));
+            diags.push(
+                DiagnosticKind::UnknownSchema,
+                Some(&c.topic),
+                None,
+                format!("channel {} references schema {} which is not defined before it", c.id, c.schema_id),
+            );
         }
         let info = McapSource::channel_info(&self.schemas, &c);
         let announce = self.selection.wants(&info.topic);
@@ -540,12 +684,21 @@ impl<'s> LinearState<'s> {
         self.channels.insert(id, info);
         if announce
             && let Some(info) = self.channels.get(&id)
-                && sink(SourceEvent::Channel(info)).is_break() {
-                    self.stop = true;
-                }
+            && sink(SourceEvent::Channel(info)).is_break()
+        {
+            self.stop = true;
+        }
     }
 
-    fn chunk(&mut self, header: &ChunkHeader, compressed: &[u8], offset: u64, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) {
+    fn chunk(
+        &mut self,
+        header: &ChunkHeader,
+        compressed: &[u8],
+        offset: u64,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) {
         ctx.integrity.chunks += 1;
         let mut delivered = BTreeMap::new();
         let outcome = for_each_chunk_record(header, compressed, |rec| {
@@ -564,7 +717,13 @@ impl<'s> LinearState<'s> {
     /// The file ends inside the record at `self.offset`. When that record is a chunk, the
     /// records of its readable part are recovered: the compressed stream is decoded as far as
     /// it goes and every complete record in it is delivered.
-    fn salvage_cut_chunk(&mut self, file: &mut File, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> std::io::Result<()> {
+    fn salvage_cut_chunk(
+        &mut self,
+        file: &mut File,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) -> std::io::Result<()> {
         let at = self.offset;
         file.seek(SeekFrom::Start(at))?;
         let mut rest = Vec::new();
@@ -616,7 +775,13 @@ impl<'s> LinearState<'s> {
         if lost > 0 {
             let topic = self.channels.get(&idx.channel_id).map(|c| c.topic.clone());
             let t = idx.records.first().and_then(|e| TimeNs::from_u64(e.log_time));
-            diags.push_n(DiagnosticKind::Lost, topic.as_deref(), t, format!("messages lost with the damaged chunk at offset {}", loss.chunk_offset), lost);
+            diags.push_n(
+                DiagnosticKind::Lost,
+                topic.as_deref(),
+                t,
+                format!("messages lost with the damaged chunk at offset {}", loss.chunk_offset),
+                lost,
+            );
         }
     }
 }
@@ -625,7 +790,10 @@ impl<'s> LinearState<'s> {
 enum ChunkOutcome {
     Ok,
     Stopped,
-    CrcMismatch { saved: u32, calculated: u32 },
+    CrcMismatch {
+        saved: u32,
+        calculated: u32,
+    },
     Failed(String),
     /// The chunk's claims exceed a resource limit; it was not decompressed.
     OverLimit(String),
@@ -635,7 +803,6 @@ enum ChunkFate {
     Intact,
     Damaged,
 }
-
 
 /// The header of a chunk record cut short by the end of the file, and the part of its
 /// compressed records that is there.
@@ -650,7 +817,17 @@ fn parse_cut_chunk(body: &[u8]) -> Option<(ChunkHeader, &[u8])> {
     let compressed_size = u64_at(32 + clen)?;
     let data = body.get(40 + clen..)?;
     let data = &data[..data.len().min(usize::try_from(compressed_size).unwrap_or(usize::MAX))];
-    Some((ChunkHeader { message_start_time, message_end_time, uncompressed_size, uncompressed_crc, compression, compressed_size }, data))
+    Some((
+        ChunkHeader {
+            message_start_time,
+            message_end_time,
+            uncompressed_size,
+            uncompressed_crc,
+            compression,
+            compressed_size,
+        },
+        data,
+    ))
 }
 
 /// As much of a cut chunk's records as its compressed prefix yields (bounded by the claimed
@@ -691,14 +868,20 @@ fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<st
     let size = header.uncompressed_size;
     let limits = alc_core::limits::get();
     if !header.compression.is_empty() {
-        limits.check_decompression(compressed.len() as u64, size, limits.max_decompressed_bytes, "max_decompressed_bytes").map_err(Refusal::Limit)?;
+        limits
+            .check_decompression(compressed.len() as u64, size, limits.max_decompressed_bytes, "max_decompressed_bytes")
+            .map_err(Refusal::Limit)?;
     }
     let size = usize::try_from(size).map_err(|_| Refusal::Damage(format!("claims {size} uncompressed bytes")))?;
     let out = decompress_checked(header, compressed, size).map_err(Refusal::Damage)?;
     Ok(out)
 }
 
-fn decompress_checked<'a>(header: &ChunkHeader, compressed: &'a [u8], size: usize) -> Result<std::borrow::Cow<'a, [u8]>, String> {
+fn decompress_checked<'a>(
+    header: &ChunkHeader,
+    compressed: &'a [u8],
+    size: usize,
+) -> Result<std::borrow::Cow<'a, [u8]>, String> {
     let out = match header.compression.as_str() {
         "" => {
             if compressed.len() != size {
@@ -722,7 +905,11 @@ fn decompress_checked<'a>(header: &ChunkHeader, compressed: &'a [u8], size: usiz
 }
 
 /// Decompresses a chunk, verifies its CRC and hands every record inside to `f`.
-fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl FnMut(Record<'_>) -> ControlFlow<()>) -> ChunkOutcome {
+fn for_each_chunk_record(
+    header: &ChunkHeader,
+    compressed: &[u8],
+    mut f: impl FnMut(Record<'_>) -> ControlFlow<()>,
+) -> ChunkOutcome {
     let records = match decompress_chunk(header, compressed) {
         Ok(r) => r,
         Err(Refusal::Limit(why)) => return ChunkOutcome::OverLimit(why),
@@ -745,7 +932,11 @@ fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl Fn
         };
         let record = match parse_record(opcode, &records[pos + 9..end as usize]) {
             Ok(r) => r,
-            Err(e) => return ChunkOutcome::Failed(format!("record at byte {pos} (opcode {opcode:#04x}) does not parse: {e}")),
+            Err(e) => {
+                return ChunkOutcome::Failed(format!(
+                    "record at byte {pos} (opcode {opcode:#04x}) does not parse: {e}"
+                ));
+            }
         };
         if f(record).is_break() {
             return ChunkOutcome::Stopped;
@@ -758,11 +949,23 @@ fn for_each_chunk_record(header: &ChunkHeader, compressed: &[u8], mut f: impl Fn
     }
 }
 
-fn account_chunk(header: &ChunkHeader, outcome: ChunkOutcome, offset: u64, t: Option<TimeNs>, ctx: &mut ReadContext, diags: &mut Diagnostics) -> ChunkFate {
+fn account_chunk(
+    header: &ChunkHeader,
+    outcome: ChunkOutcome,
+    offset: u64,
+    t: Option<TimeNs>,
+    ctx: &mut ReadContext,
+    diags: &mut Diagnostics,
+) -> ChunkFate {
     let compression = if header.compression.is_empty() { "uncompressed" } else { header.compression.as_str() };
     if header.uncompressed_crc == 0 {
         ctx.integrity.chunk_crc_absent += 1;
-        diags.push(DiagnosticKind::CrcAbsent, None, t, format!("chunk at offset {offset} ({compression}) stores CRC 0: its content cannot be verified"));
+        diags.push(
+            DiagnosticKind::CrcAbsent,
+            None,
+            t,
+            format!("chunk at offset {offset} ({compression}) stores CRC 0: its content cannot be verified"),
+        );
     }
     match outcome {
         ChunkOutcome::Ok | ChunkOutcome::Stopped => {
@@ -778,12 +981,22 @@ fn account_chunk(header: &ChunkHeader, outcome: ChunkOutcome, offset: u64, t: Op
         }
         ChunkOutcome::OverLimit(why) => {
             ctx.integrity.chunks_unreadable += 1;
-            diags.push(DiagnosticKind::LimitExceeded, None, t, format!("chunk at offset {offset} ({compression}) not read: it {why}"));
+            diags.push(
+                DiagnosticKind::LimitExceeded,
+                None,
+                t,
+                format!("chunk at offset {offset} ({compression}) not read: it {why}"),
+            );
             ChunkFate::Damaged
         }
         ChunkOutcome::Failed(e) => {
             ctx.integrity.chunks_unreadable += 1;
-            diags.push(DiagnosticKind::Corrupt, None, t, format!("chunk at offset {offset} ({compression}) is damaged: {e}"));
+            diags.push(
+                DiagnosticKind::Corrupt,
+                None,
+                t,
+                format!("chunk at offset {offset} ({compression}) is damaged: {e}"),
+            );
             ChunkFate::Damaged
         }
     }
@@ -827,7 +1040,8 @@ impl IndexedRead<'_> {
         }
         let mut chunks: Vec<&ChunkIndex> = Vec::new();
         for idx in &self.summary.chunk_indexes {
-            let needed = idx.message_index_offsets.is_empty() || idx.message_index_offsets.keys().any(|k| wanted.contains_key(k));
+            let needed = idx.message_index_offsets.is_empty()
+                || idx.message_index_offsets.keys().any(|k| wanted.contains_key(k));
             if needed {
                 chunks.push(idx);
             } else {
@@ -843,7 +1057,8 @@ impl IndexedRead<'_> {
         let mut delivered: BTreeMap<u16, u64> = BTreeMap::new();
         let mut next = 0;
         loop {
-            while next < chunks.len() && heap.peek().is_none_or(|Reverse((t, _))| chunks[next].message_start_time <= *t) {
+            while next < chunks.len() && heap.peek().is_none_or(|Reverse((t, _))| chunks[next].message_start_time <= *t)
+            {
                 self.load_chunk(chunks[next], &wanted, &mut slab, &mut heap);
                 next += 1;
             }
@@ -852,10 +1067,20 @@ impl IndexedRead<'_> {
             let Some(info) = wanted.get(&p.channel_id) else { continue };
             *delivered.entry(p.channel_id).or_default() += 1;
             let Some(log_time) = TimeNs::from_u64(p.log_time) else {
-                self.diags.push(DiagnosticKind::InvalidValue, Some(&info.topic), None, format!("log time {} is beyond year 2262", p.log_time));
+                self.diags.push(
+                    DiagnosticKind::InvalidValue,
+                    Some(&info.topic),
+                    None,
+                    format!("log time {} is beyond year 2262", p.log_time),
+                );
                 continue;
             };
-            let msg = RawMessage { channel_id: info.id, log_time, publish_time: TimeNs::from_u64(p.publish_time), data: &p.data };
+            let msg = RawMessage {
+                channel_id: info.id,
+                log_time,
+                publish_time: TimeNs::from_u64(p.publish_time),
+                data: &p.data,
+            };
             if sink(SourceEvent::Message(msg)).is_break() {
                 return Ok(());
             }
@@ -875,31 +1100,53 @@ impl IndexedRead<'_> {
             let expected = stats.channel_message_counts.get(id).copied().unwrap_or(0);
             let accounted = delivered.get(id).copied().unwrap_or(0) + self.lost.get(id).copied().unwrap_or(0);
             if expected > accounted {
-                self.diags.push_n(DiagnosticKind::Lost, Some(&info.topic), None, "messages counted in the statistics were not found in the indexed chunks", expected - accounted);
+                self.diags.push_n(
+                    DiagnosticKind::Lost,
+                    Some(&info.topic),
+                    None,
+                    "messages counted in the statistics were not found in the indexed chunks",
+                    expected - accounted,
+                );
             }
         }
     }
 
-    fn load_chunk(&mut self, idx: &ChunkIndex, wanted: &BTreeMap<u16, ChannelInfo>, slab: &mut Vec<Option<Pending>>, heap: &mut BinaryHeap<Reverse<(u64, usize)>>) {
+    fn load_chunk(
+        &mut self,
+        idx: &ChunkIndex,
+        wanted: &BTreeMap<u16, ChannelInfo>,
+        slab: &mut Vec<Option<Pending>>,
+        heap: &mut BinaryHeap<Reverse<(u64, usize)>>,
+    ) {
         let mixed = idx.message_index_offsets.keys().any(|k| !wanted.contains_key(k));
-        if idx.compression.is_empty() && mixed
-            && let Some(found) = self.read_through_message_index(idx, wanted) {
-                for p in found {
-                    heap.push(Reverse((p.log_time, slab.len())));
-                    slab.push(Some(p));
-                }
-                return;
+        if idx.compression.is_empty()
+            && mixed
+            && let Some(found) = self.read_through_message_index(idx, wanted)
+        {
+            for p in found {
+                heap.push(Reverse((p.log_time, slab.len())));
+                slab.push(Some(p));
             }
+            return;
+        }
         let offset = idx.chunk_start_offset;
         let t = TimeNs::from_u64(idx.message_start_time);
         let body = match read_record_at(self.file, self.size, offset, Some(idx.chunk_length)) {
             Ok((op::CHUNK, body)) => body,
             Ok((other, _)) => {
-                self.chunk_lost(idx, &BTreeMap::new(), format!("chunk index points to a record with opcode {other:#04x} at offset {offset}"));
+                self.chunk_lost(
+                    idx,
+                    &BTreeMap::new(),
+                    format!("chunk index points to a record with opcode {other:#04x} at offset {offset}"),
+                );
                 return;
             }
             Err(why) => {
-                self.chunk_lost(idx, &BTreeMap::new(), format!("chunk at offset {offset}: {}", alc_core::error_chain(&why)));
+                self.chunk_lost(
+                    idx,
+                    &BTreeMap::new(),
+                    format!("chunk at offset {offset}: {}", alc_core::error_chain(&why)),
+                );
                 return;
             }
         };
@@ -916,7 +1163,12 @@ impl IndexedRead<'_> {
                 *delivered.entry(mh.channel_id).or_default() += 1;
                 if wanted.contains_key(&mh.channel_id) {
                     heap.push(Reverse((mh.log_time, slab.len())));
-                    slab.push(Some(Pending { channel_id: mh.channel_id, log_time: mh.log_time, publish_time: mh.publish_time, data: data.into_owned() }));
+                    slab.push(Some(Pending {
+                        channel_id: mh.channel_id,
+                        log_time: mh.log_time,
+                        publish_time: mh.publish_time,
+                        data: data.into_owned(),
+                    }));
                 }
             }
             ControlFlow::Continue(())
@@ -930,7 +1182,11 @@ impl IndexedRead<'_> {
     /// message index gives, skipping the other channels' bytes (e.g. camera frames) on disk.
     /// `None` when the index does not lead to valid messages; the caller then reads the whole
     /// chunk. The chunk's CRC cannot be checked this way.
-    fn read_through_message_index(&mut self, idx: &ChunkIndex, wanted: &BTreeMap<u16, ChannelInfo>) -> Option<Vec<Pending>> {
+    fn read_through_message_index(
+        &mut self,
+        idx: &ChunkIndex,
+        wanted: &BTreeMap<u16, ChannelInfo>,
+    ) -> Option<Vec<Pending>> {
         let data_start = idx.compressed_data_offset().ok()?;
         let data_len = idx.compressed_size;
         let mut head = [0u8; 9 + 8 + 8 + 8 + 4];
@@ -959,7 +1215,12 @@ impl IndexedRead<'_> {
                     return None;
                 }
                 bytes_read += 9 + body.len() as u64;
-                found.push(Pending { channel_id: channel, log_time: header.log_time, publish_time: header.publish_time, data: data.into_owned() });
+                found.push(Pending {
+                    channel_id: channel,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data: data.into_owned(),
+                });
             }
         }
         let integrity = &mut self.ctx.integrity;
@@ -967,7 +1228,15 @@ impl IndexedRead<'_> {
         integrity.bytes_skipped_by_index += idx.chunk_length.saturating_sub(bytes_read);
         if crc == 0 {
             integrity.chunk_crc_absent += 1;
-            self.diags.push(DiagnosticKind::CrcAbsent, None, TimeNs::from_u64(idx.message_start_time), format!("chunk at offset {} (uncompressed) stores CRC 0: its content cannot be verified", idx.chunk_start_offset));
+            self.diags.push(
+                DiagnosticKind::CrcAbsent,
+                None,
+                TimeNs::from_u64(idx.message_start_time),
+                format!(
+                    "chunk at offset {} (uncompressed) stores CRC 0: its content cannot be verified",
+                    idx.chunk_start_offset
+                ),
+            );
         } else {
             integrity.chunk_crc_not_checked += 1;
         }
@@ -994,7 +1263,13 @@ impl IndexedRead<'_> {
             let lost = total.saturating_sub(delivered.get(&channel).copied().unwrap_or(0));
             *self.lost.entry(channel).or_default() += lost;
             if lost > 0 {
-                self.diags.push_n(DiagnosticKind::Lost, topic.as_deref(), TimeNs::from_u64(idx.message_start_time), format!("messages lost with the damaged chunk at offset {}", idx.chunk_start_offset), lost);
+                self.diags.push_n(
+                    DiagnosticKind::Lost,
+                    topic.as_deref(),
+                    TimeNs::from_u64(idx.message_start_time),
+                    format!("messages lost with the damaged chunk at offset {}", idx.chunk_start_offset),
+                    lost,
+                );
             }
         }
     }

@@ -229,10 +229,7 @@ impl Registry {
     }
 
     fn lookup<'a>(&'a self, name: &str, fallback: Option<&'a Registry>) -> Option<(&'a RawMsg, &'a Registry)> {
-        self.msgs
-            .get(name)
-            .map(|m| (m, self))
-            .or_else(|| fallback.and_then(|f| f.msgs.get(name).map(|m| (m, f))))
+        self.msgs.get(name).map(|m| (m, self)).or_else(|| fallback.and_then(|f| f.msgs.get(name).map(|m| (m, f))))
     }
 
     fn compile_inner(
@@ -339,7 +336,11 @@ fn parse_msg(name: &str, lines: &[(usize, &str)], dialect: Dialect) -> Result<Ra
     }
     if fields.is_empty() && dialect == Dialect::Ros2 {
         // ROS 2 serialises a message without fields (e.g. only constants) as one dummy byte.
-        fields.push(RawField { name: "structure_needs_at_least_one_member".into(), ty: RawType::Primitive(Primitive::UInt8), arity: Arity::Single });
+        fields.push(RawField {
+            name: "structure_needs_at_least_one_member".into(),
+            ty: RawType::Primitive(Primitive::UInt8),
+            arity: Arity::Single,
+        });
     }
     Ok(RawMsg { package, fields })
 }
@@ -384,7 +385,8 @@ mod tests {
 
     #[test]
     fn ros1_dialect_aliases_and_header() {
-        let text = "Header header\nbyte b\ntime t\n===\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n";
+        let text =
+            "Header header\nbyte b\ntime t\n===\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n";
         let reg = Registry::parse("pkg/Thing", text, Dialect::Ros1).expect("parses");
         let l = reg.compile("pkg/Thing", None).expect("compiles");
         assert!(matches!(l.fields[1].element, Layout::Primitive(Primitive::Int8)));
@@ -406,7 +408,8 @@ mod tests {
 
     #[test]
     fn fallback_registry_resolves() {
-        let std = Registry::parse("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n", Dialect::Ros2).expect("std");
+        let std =
+            Registry::parse("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n", Dialect::Ros2).expect("std");
         let reg = Registry::parse("a/B", "builtin_interfaces/Time t\n", Dialect::Ros2).expect("parses");
         let l = reg.compile("a/B", Some(&std)).expect("compiles with fallback");
         assert_eq!(l.fields.len(), 1);

@@ -47,7 +47,9 @@
 
 use crate::profile::MapError;
 use crate::value::Value;
-use alc_core::{interp, Header, ImageHeader, LaneLine, LanePerception, LanePlan, StreamKind, StreamRecord, TimeNs, VehicleState};
+use alc_core::{
+    Header, ImageHeader, LaneLine, LanePerception, LanePlan, StreamKind, StreamRecord, TimeNs, VehicleState, interp,
+};
 
 /// The cereal events the profile reads, and the stream each feeds.
 /// The order is the preference when a log has several events for one stream.
@@ -106,9 +108,15 @@ impl LogProfile {
 }
 
 /// The stream an OpenPilot channel feeds under `profile`, and its event name.
-pub fn classify(profile: LogProfile, topic: &str, type_name: &str, message_encoding: &str) -> Option<(&'static str, StreamKind)> {
+pub fn classify(
+    profile: LogProfile,
+    topic: &str,
+    type_name: &str,
+    message_encoding: &str,
+) -> Option<(&'static str, StreamKind)> {
     let (event, kind) = *EVENTS.iter().find(|(e, _)| *e == topic)?;
-    let recognisable = message_encoding == "json" && (type_name == topic || (event == "thumbnail" && type_name == "foxglove.CompressedImage"));
+    let recognisable = message_encoding == "json"
+        && (type_name == topic || (event == "thumbnail" && type_name == "foxglove.CompressedImage"));
     match profile {
         LogProfile::Canonical => None,
         LogProfile::Auto => recognisable.then_some((event, kind)),
@@ -129,7 +137,11 @@ fn items<'a>(v: &'a Value, path: &str) -> Result<Vec<&'a Value>, MapError> {
             let mut out = Vec::with_capacity(fields.len());
             for i in 0..fields.len() {
                 let key = i.to_string();
-                let item = fields.iter().find(|(n, _)| **n == *key).map(|(_, x)| x).ok_or_else(|| MapError(format!("field `{path}` is an object without element {i}")))?;
+                let item = fields
+                    .iter()
+                    .find(|(n, _)| **n == *key)
+                    .map(|(_, x)| x)
+                    .ok_or_else(|| MapError(format!("field `{path}` is an object without element {i}")))?;
                 out.push(item);
             }
             Ok(out)
@@ -145,7 +157,10 @@ fn at<'a>(v: &'a Value, path: &str) -> Result<&'a Value, MapError> {
 fn num(v: &Value, path: &str) -> Result<f64, MapError> {
     match v {
         Value::String(s) => Err(MapError(format!("field `{path}` is the string {s:?}, not a number"))),
-        _ => v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| MapError(format!("field `{path}` is not a finite number"))),
+        _ => v
+            .as_f64()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| MapError(format!("field `{path}` is not a finite number"))),
     }
 }
 
@@ -156,7 +171,11 @@ fn num_at(v: &Value, path: &str) -> Result<f64, MapError> {
 /// A numeric list in either spelling.
 fn nums(v: &Value, path: &str) -> Result<Vec<f64>, MapError> {
     if let Some(xs) = v.to_f64_vec() {
-        return if xs.iter().all(|x| x.is_finite()) { Ok(xs) } else { Err(MapError(format!("field `{path}` has a non-finite element"))) };
+        return if xs.iter().all(|x| x.is_finite()) {
+            Ok(xs)
+        } else {
+            Err(MapError(format!("field `{path}` has a non-finite element")))
+        };
     }
     items(v, path)?.into_iter().enumerate().map(|(i, x)| num(x, &format!("{path}.{i}"))).collect()
 }
@@ -169,7 +188,10 @@ fn nums_at(v: &Value, path: &str) -> Result<Vec<f64>, MapError> {
 pub fn log_mono_time(v: &Value) -> Result<TimeNs, MapError> {
     let t = at(v, "logMonoTime")?;
     let ns = match t {
-        Value::String(s) => s.trim().parse::<u64>().map_err(|_| MapError(format!("field `logMonoTime` is {s:?}, not a count of nanoseconds")))?,
+        Value::String(s) => s
+            .trim()
+            .parse::<u64>()
+            .map_err(|_| MapError(format!("field `logMonoTime` is {s:?}, not a count of nanoseconds")))?,
         other => other.as_u64().ok_or_else(|| MapError("field `logMonoTime` is not a count of nanoseconds".into()))?,
     };
     i64::try_from(ns).map(TimeNs).map_err(|_| MapError(format!("`logMonoTime` {ns} overflows")))
@@ -193,18 +215,30 @@ fn increasing(xs: &[f64], path: &str) -> Result<(), MapError> {
 }
 
 fn line(y: Vec<f64>, std: Vec<f64>, prob: f64) -> LaneLine {
-    LaneLine { y_m: y.into_iter().map(|v| v as f32).collect(), std_m: std.into_iter().map(|v| v as f32).collect(), prob: prob as f32, model_std_m: Vec::new() }
+    LaneLine {
+        y_m: y.into_iter().map(|v| v as f32).collect(),
+        std_m: std.into_iter().map(|v| v as f32).collect(),
+        prob: prob as f32,
+        model_std_m: Vec::new(),
+    }
 }
 
 fn model_v2(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     let lines = items(at(body, "laneLines")?, "modelV2.laneLines")?;
     if lines.len() < 3 {
-        return Err(MapError(format!("field `modelV2.laneLines` has {} lines; the ego lines are 1 and 2 of 4", lines.len())));
+        return Err(MapError(format!(
+            "field `modelV2.laneLines` has {} lines; the ego lines are 1 and 2 of 4",
+            lines.len()
+        )));
     }
     let probs = nums_at(body, "laneLineProbs")?;
     let stds = nums_at(body, "laneLineStds")?;
     if probs.len() < 3 || stds.len() < 3 {
-        return Err(MapError(format!("`modelV2.laneLineProbs` ({}) and `laneLineStds` ({}) need the 4 lines' values", probs.len(), stds.len())));
+        return Err(MapError(format!(
+            "`modelV2.laneLineProbs` ({}) and `laneLineStds` ({}) need the 4 lines' values",
+            probs.len(),
+            stds.len()
+        )));
     }
     let ego = |i: usize| -> Result<(Vec<f64>, Vec<f64>), MapError> {
         let p = format!("modelV2.laneLines.{i}");
@@ -228,7 +262,12 @@ fn model_v2(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     let py = nums_at(body, "position.y")?;
     let pstd = nums_at(body, "position.yStd")?;
     if px.len() != py.len() || pstd.len() != py.len() {
-        return Err(MapError(format!("`modelV2.position` has {} x, {} y and {} yStd values", px.len(), py.len(), pstd.len())));
+        return Err(MapError(format!(
+            "`modelV2.position` has {} x, {} y and {} yStd values",
+            px.len(),
+            py.len(),
+            pstd.len()
+        )));
     }
     increasing(&px, "modelV2.position.x")?;
     let path_y: Vec<f64> = keep.iter().map(|&x| -interp(x, &px, &py)).collect();
@@ -258,7 +297,11 @@ fn model_066(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
             Some(s) => nums(s, &format!("model.{name}.stds"))?,
             None => Vec::new(),
         };
-        let std = if stds.len() == pts.len() { stds } else { vec![num_at(l, "std").map_err(|e| MapError(format!("model.{name}: {}", e.0)))?; pts.len()] };
+        let std = if stds.len() == pts.len() {
+            stds
+        } else {
+            vec![num_at(l, "std").map_err(|e| MapError(format!("model.{name}: {}", e.0)))?; pts.len()]
+        };
         Ok((pts, std, prob))
     };
     let (l, r, p) = (lane("leftLane")?, lane("rightLane")?, lane("path")?);
@@ -282,7 +325,9 @@ fn car_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     let steer_deg = match (body.get("steeringAngleDeg"), body.get("steeringAngle")) {
         (Some(a), _) => num(a, "carState.steeringAngleDeg")?,
         (None, Some(a)) => num(a, "carState.steeringAngle")?,
-        (None, None) => return Err(MapError("field `carState.steeringAngleDeg` (or v0.6.6 `steeringAngle`) is missing".into())),
+        (None, None) => {
+            return Err(MapError("field `carState.steeringAngleDeg` (or v0.6.6 `steeringAngle`) is missing".into()));
+        }
     };
     let engaged = body.path("cruiseState.enabled").and_then(Value::as_bool).unwrap_or(false);
     Ok(StreamRecord::VehicleState(VehicleState {
@@ -298,7 +343,9 @@ fn car_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
 fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     let poly = |name: &str| -> Result<[f64; 4], MapError> {
         let c = nums_at(body, name).map_err(|e| MapError(format!("pathPlan: {}", e.0)))?;
-        c.try_into().map_err(|c: Vec<f64>| MapError(format!("field `pathPlan.{name}` has {} coefficients, expected 4", c.len())))
+        c.try_into().map_err(|c: Vec<f64>| {
+            MapError(format!("field `pathPlan.{name}` has {} coefficients, expected 4", c.len()))
+        })
     };
     let (l, r) = (num_at(body, "lProb")?, num_at(body, "rProb")?);
     let p_poly = if body.get("cPoly").is_some() { poly("cPoly")? } else { poly("pPoly")? };
@@ -365,22 +412,37 @@ fn optional_num(body: &Value, names: &[&str]) -> Result<f64, MapError> {
 
 fn lateral_plan(body: &Value, log_time: TimeNs, ctx: &MapContext) -> Result<StreamRecord, MapError> {
     let y = nums_at(body, "dPathPoints").map_err(|e| MapError(format!("lateralPlan: {}", e.0)))?;
-    let v = ctx.v_ego_mps.ok_or_else(|| MapError("lateralPlan before any carState: its points are sampled in time and are placed with vEgo".into()))?;
+    let v = ctx.v_ego_mps.ok_or_else(|| {
+        MapError("lateralPlan before any carState: its points are sampled in time and are placed with vEgo".into())
+    })?;
     if !(v >= 1.0) {
-        return Err(MapError(format!("lateralPlan at vEgo {v:.2} m/s: its time-sampled points do not span a path to compare")));
+        return Err(MapError(format!(
+            "lateralPlan at vEgo {v:.2} m/s: its time-sampled points do not span a path to compare"
+        )));
     }
     if y.len() < 4 || y.len() > 33 {
-        return Err(MapError(format!("field `lateralPlan.dPathPoints` has {} points, expected 4 to 33 (T_IDXS)", y.len())));
+        return Err(MapError(format!(
+            "field `lateralPlan.dPathPoints` has {} points, expected 4 to 33 (T_IDXS)",
+            y.len()
+        )));
     }
     let x: Vec<f64> = (0..y.len()).map(|i| v * t_idx(i)).collect();
     let y: Vec<f64> = y.iter().map(|v| -v).collect();
-    let d_poly = fit_cubic(&x, &y).ok_or_else(|| MapError("lateralPlan: dPathPoints do not determine a cubic".into()))?;
+    let d_poly =
+        fit_cubic(&x, &y).ok_or_else(|| MapError("lateralPlan: dPathPoints do not determine a cubic".into()))?;
     let stamp = match body.get("modelMonoTime") {
-        Some(Value::String(s)) => s.trim().parse::<i64>().map(TimeNs).map_err(|_| MapError(format!("field `lateralPlan.modelMonoTime` is {s:?}")))?,
-        Some(other) => other.as_u64().and_then(|n| i64::try_from(n).ok()).map(TimeNs).filter(|t| t.0 > 0).unwrap_or(log_time),
+        Some(Value::String(s)) => s
+            .trim()
+            .parse::<i64>()
+            .map(TimeNs)
+            .map_err(|_| MapError(format!("field `lateralPlan.modelMonoTime` is {s:?}")))?,
+        Some(other) => {
+            other.as_u64().and_then(|n| i64::try_from(n).ok()).map(TimeNs).filter(|t| t.0 > 0).unwrap_or(log_time)
+        }
         None => log_time,
     };
-    let (l, r) = (optional_num(body, &["lProb", "lProbDEPRECATED"])?, optional_num(body, &["rProb", "rProbDEPRECATED"])?);
+    let (l, r) =
+        (optional_num(body, &["lProb", "lProbDEPRECATED"])?, optional_num(body, &["rProb", "rProbDEPRECATED"])?);
     let nan = [f64::NAN; 4];
     Ok(StreamRecord::Plan(LanePlan {
         header: Header { stamp, frame_id: "lateralPlan".into() },
@@ -402,13 +464,20 @@ fn road_camera_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, Map
         None => Vec::new(),
     };
     if data.is_empty() {
-        return Err(MapError("roadCameraState carries no image (OpenPilot keeps road frames in the route's video files)".into()));
+        return Err(MapError(
+            "roadCameraState carries no image (OpenPilot keeps road frames in the route's video files)".into(),
+        ));
     }
     if !data.starts_with(&[0xFF, 0xD8, 0xFF]) {
         return Err(MapError(format!("roadCameraState.image ({} bytes) is not a JPEG", data.len())));
     }
     let stamp = stamp_or_log_time(body, "roadCameraState", log_time)?;
-    Ok(StreamRecord::Image(ImageHeader { header: Header { stamp, frame_id: "roadCameraState".into() }, format: "jpeg".into(), data_len: data.len(), data }))
+    Ok(StreamRecord::Image(ImageHeader {
+        header: Header { stamp, frame_id: "roadCameraState".into() },
+        format: "jpeg".into(),
+        data_len: data.len(),
+        data,
+    }))
 }
 
 /// Bytes as the converters write them: base64 (`cereal_to_mcap.py`) or latin-1 text (`fox.py`).
@@ -419,7 +488,12 @@ fn bytes_of(v: &Value, path: &str) -> Result<Vec<u8>, MapError> {
             if let Ok(b) = base64::engine::general_purpose::STANDARD.decode(s.trim()) {
                 return Ok(b);
             }
-            s.chars().map(|c| u8::try_from(u32::from(c)).map_err(|_| MapError(format!("field `{path}` is neither base64 nor latin-1 text")))).collect()
+            s.chars()
+                .map(|c| {
+                    u8::try_from(u32::from(c))
+                        .map_err(|_| MapError(format!("field `{path}` is neither base64 nor latin-1 text")))
+                })
+                .collect()
         }
         Value::Bytes(b) => Ok(b.clone()),
         _ => Err(MapError(format!("field `{path}` is not bytes"))),
@@ -429,21 +503,32 @@ fn bytes_of(v: &Value, path: &str) -> Result<Vec<u8>, MapError> {
 fn thumbnail(v: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     // fox.py: a foxglove.CompressedImage; cereal_to_mcap.py: the event itself.
     let (data, stamp) = match v.get("thumbnail") {
-        Some(body) => (bytes_of(at(body, "thumbnail")?, "thumbnail.thumbnail")?, stamp_or_log_time(body, "thumbnail", log_time)?),
+        Some(body) => {
+            (bytes_of(at(body, "thumbnail")?, "thumbnail.thumbnail")?, stamp_or_log_time(body, "thumbnail", log_time)?)
+        }
         None => {
             let nsec = at(v, "timestamp.nsec")?;
             let ns = match nsec {
-                Value::String(s) => s.trim().parse::<i64>().map_err(|_| MapError(format!("field `timestamp.nsec` is {s:?}")))?,
+                Value::String(s) => {
+                    s.trim().parse::<i64>().map_err(|_| MapError(format!("field `timestamp.nsec` is {s:?}")))?
+                }
                 other => num(other, "timestamp.nsec")? as i64,
             };
             let sec = match at(v, "timestamp.sec")? {
-                Value::String(s) => s.trim().parse::<i64>().map_err(|_| MapError(format!("field `timestamp.sec` is {s:?}")))?,
+                Value::String(s) => {
+                    s.trim().parse::<i64>().map_err(|_| MapError(format!("field `timestamp.sec` is {s:?}")))?
+                }
                 other => num(other, "timestamp.sec")? as i64,
             };
             (bytes_of(at(v, "data")?, "data")?, TimeNs(sec.saturating_mul(TimeNs::NS_PER_S).saturating_add(ns)))
         }
     };
-    Ok(StreamRecord::Image(ImageHeader { header: Header { stamp, frame_id: "thumbnail".into() }, format: "jpeg".into(), data_len: data.len(), data }))
+    Ok(StreamRecord::Image(ImageHeader {
+        header: Header { stamp, frame_id: "thumbnail".into() },
+        format: "jpeg".into(),
+        data_len: data.len(),
+        data,
+    }))
 }
 
 /// Maps one decoded OpenPilot message of `event` onto the record of stream `kind`.
@@ -485,9 +570,26 @@ mod tests {
     /// A modelV2 event with straight lane lines 1.8 m either side, in the given list spelling.
     fn model_v2_event(keyed: bool) -> String {
         let xs: Vec<f64> = (0..33).map(|i| 192.0 * (f64::from(i) / 32.0).powi(2)).collect();
-        let list = |v: Vec<String>| if keyed { format!("{{{}}}", v.iter().enumerate().map(|(i, x)| format!("\"{i}\": {x}")).collect::<Vec<_>>().join(",")) } else { format!("[{}]", v.join(",")) };
+        let list = |v: Vec<String>| {
+            if keyed {
+                format!(
+                    "{{{}}}",
+                    v.iter().enumerate().map(|(i, x)| format!("\"{i}\": {x}")).collect::<Vec<_>>().join(",")
+                )
+            } else {
+                format!("[{}]", v.join(","))
+            }
+        };
         let nums = |v: &[f64]| list(v.iter().map(|x| x.to_string()).collect());
-        let lane = |y: f64| format!("{{\"x\": {}, \"y\": {}, \"z\": {}, \"t\": {}}}", nums(&xs), nums(&vec![y; 33]), nums(&[0.0; 33]), nums(&[0.0; 33]));
+        let lane = |y: f64| {
+            format!(
+                "{{\"x\": {}, \"y\": {}, \"z\": {}, \"t\": {}}}",
+                nums(&xs),
+                nums(&vec![y; 33]),
+                nums(&[0.0; 33]),
+                nums(&[0.0; 33])
+            )
+        };
         let lanes = list(vec![lane(-5.4), lane(-1.8), lane(1.8), lane(5.4)]);
         let px: Vec<f64> = (0..33).map(|i| f64::from(i) * 2.0).collect();
         format!(
@@ -503,7 +605,9 @@ mod tests {
     #[test]
     fn model_v2_maps_in_both_list_spellings_with_the_sign_and_frame_conversions() {
         for keyed in [false, true] {
-            let rec = map_event(StreamKind::Perception, "modelV2", &json(&model_v2_event(keyed)), &MapContext::default()).expect("maps");
+            let rec =
+                map_event(StreamKind::Perception, "modelV2", &json(&model_v2_event(keyed)), &MapContext::default())
+                    .expect("maps");
             let StreamRecord::Perception(p) = rec else { panic!("a perception record") };
             assert_eq!(p.header.stamp, TimeNs(990_000_000), "timestampEof is the capture time");
             assert_eq!(p.frame_id, 7);
@@ -512,7 +616,10 @@ mod tests {
             assert!(p.right.y_m.iter().all(|&y| (y + 1.8).abs() < 1e-6));
             assert!(p.path.y_m.iter().all(|&y| (y + 0.05).abs() < 1e-6), "the path negated");
             assert_eq!((p.left.prob, p.right.prob), (0.9, 0.8));
-            assert!(p.left.std_m.iter().all(|&s| (s - 0.1).abs() < 1e-7) && p.right.std_m.iter().all(|&s| (s - 0.2).abs() < 1e-7));
+            assert!(
+                p.left.std_m.iter().all(|&s| (s - 0.1).abs() < 1e-7)
+                    && p.right.std_m.iter().all(|&s| (s - 0.2).abs() < 1e-7)
+            );
             assert!(p.left.model_std_m.is_empty(), "σ_model is unavailable, never zero");
         }
     }
@@ -520,14 +627,29 @@ mod tests {
     #[test]
     fn bad_events_are_errors_that_say_what_is_wrong() {
         let no_lines = model_v2_event(false).replace("\"laneLines\"", "\"laneLinesX\"");
-        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines), &MapContext::default()).expect_err("no laneLines");
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines), &MapContext::default())
+            .expect_err("no laneLines");
         assert!(e.0.contains("laneLines"), "{e}");
-        let string_prob = model_v2_event(false).replace("\"laneLineProbs\": [0.1,0.9", "\"laneLineProbs\": [0.1,\"high\"");
-        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob), &MapContext::default()).expect_err("a string where a number belongs");
+        let string_prob =
+            model_v2_event(false).replace("\"laneLineProbs\": [0.1,0.9", "\"laneLineProbs\": [0.1,\"high\"");
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob), &MapContext::default())
+            .expect_err("a string where a number belongs");
         assert!(e.0.contains("laneLineProbs.1") && e.0.contains("string"), "{e}");
-        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "5", "carState": {"vEgo": 20.0, "aEgo": 0.0, "steeringAngleDeg": 1.0}}"#), &MapContext::default()).expect_err("no yaw rate");
+        let e = map_event(
+            StreamKind::VehicleState,
+            "carState",
+            &json(r#"{"logMonoTime": "5", "carState": {"vEgo": 20.0, "aEgo": 0.0, "steeringAngleDeg": 1.0}}"#),
+            &MapContext::default(),
+        )
+        .expect_err("no yaw rate");
         assert!(e.0.contains("yawRate"), "{e}");
-        let e = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": "soon", "carState": {}}"#), &MapContext::default()).expect_err("bad time");
+        let e = map_event(
+            StreamKind::VehicleState,
+            "carState",
+            &json(r#"{"logMonoTime": "soon", "carState": {}}"#),
+            &MapContext::default(),
+        )
+        .expect_err("bad time");
         assert!(e.0.contains("logMonoTime"), "{e}");
     }
 
@@ -543,9 +665,19 @@ mod tests {
         let b64 = base64::engine::general_purpose::STANDARD.encode(jpeg);
         let latin1: String = jpeg.iter().map(|&b| char::from(b)).collect();
         let raw = json(&format!(r#"{{"logMonoTime": "10", "thumbnail": {{"thumbnail": "{b64}", "frameId": 1}}}}"#));
-        let StreamRecord::Image(a) = map_event(StreamKind::Image, "thumbnail", &raw, &MapContext::default()).expect("base64") else { panic!() };
-        let fox = Value::from_json(serde_json::json!({"timestamp": {"sec": "0", "nsec": 1_500_000_000u64}, "frame_id": "1", "data": latin1, "format": "jpeg", "title": "foxglove.CompressedImage"}));
-        let StreamRecord::Image(b) = map_event(StreamKind::Image, "thumbnail", &fox, &MapContext::default()).expect("fox.py") else { panic!() };
+        let StreamRecord::Image(a) =
+            map_event(StreamKind::Image, "thumbnail", &raw, &MapContext::default()).expect("base64")
+        else {
+            panic!()
+        };
+        let fox = Value::from_json(
+            serde_json::json!({"timestamp": {"sec": "0", "nsec": 1_500_000_000u64}, "frame_id": "1", "data": latin1, "format": "jpeg", "title": "foxglove.CompressedImage"}),
+        );
+        let StreamRecord::Image(b) =
+            map_event(StreamKind::Image, "thumbnail", &fox, &MapContext::default()).expect("fox.py")
+        else {
+            panic!()
+        };
         assert_eq!((a.data.as_slice(), b.data.as_slice()), (&jpeg[..], &jpeg[..]));
         assert_eq!(b.header.stamp, TimeNs(1_500_000_000), "nsec carries past a second");
     }
@@ -558,23 +690,44 @@ mod tests {
         let pts: Vec<f64> = (0..17).map(|i| -alc_core::Cubic(c).eval(v * t_idx(i))).collect();
         let ev = serde_json::json!({"logMonoTime": "900", "lateralPlan": {"modelMonoTime": "850", "dPathPoints": pts, "laneWidth": 3.5, "lProb": 0.9, "rProb": 0.8}});
         let ctx = MapContext { v_ego_mps: Some(v) };
-        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &ctx).expect("maps") else { panic!() };
+        let StreamRecord::Plan(p) =
+            map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &ctx).expect("maps")
+        else {
+            panic!()
+        };
         for (got, want) in p.d_poly.iter().zip(c) {
             assert!((got - want).abs() <= 1e-9 * want.abs().max(1e-3), "{:?} vs {c:?}", p.d_poly);
         }
         assert_eq!((p.header.stamp, p.lane_width_m, p.l_prob, p.r_prob), (TimeNs(850), 3.5, 0.9, 0.8));
-        assert!(p.l_poly[0].is_nan() && p.steering_wheel_angle_cmd_rad.is_nan(), "what lateralPlan does not log is NaN");
+        assert!(
+            p.l_poly[0].is_nan() && p.steering_wheel_angle_cmd_rad.is_nan(),
+            "what lateralPlan does not log is NaN"
+        );
         assert!(StreamRecord::Plan(p.clone()).validate().is_ok(), "NaN means not logged");
         // A wrong speed places the points elsewhere: the fit is not the path.
-        let StreamRecord::Plan(q) = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext { v_ego_mps: Some(20.0) }).expect("maps") else { panic!() };
+        let StreamRecord::Plan(q) = map_event(
+            StreamKind::Plan,
+            "lateralPlan",
+            &Value::from_json(ev.clone()),
+            &MapContext { v_ego_mps: Some(20.0) },
+        )
+        .expect("maps") else {
+            panic!()
+        };
         assert!((alc_core::Cubic(q.d_poly).eval(30.0) - alc_core::Cubic(c).eval(30.0)).abs() > 0.01);
         // Newer versions log no lane width or probabilities: NaN, not zero.
         let bare = serde_json::json!({"logMonoTime": 1, "lateralPlanDEPRECATED": {"dPathPoints": pts}});
-        let StreamRecord::Plan(b) = map_event(StreamKind::Plan, "lateralPlanDEPRECATED", &Value::from_json(bare), &ctx).expect("maps") else { panic!() };
+        let StreamRecord::Plan(b) =
+            map_event(StreamKind::Plan, "lateralPlanDEPRECATED", &Value::from_json(bare), &ctx).expect("maps")
+        else {
+            panic!()
+        };
         assert!(b.lane_width_m.is_nan() && b.l_prob.is_nan() && b.header.stamp == TimeNs(1));
-        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext::default()).expect_err("no carState yet");
+        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext::default())
+            .expect_err("no carState yet");
         assert!(e.0.contains("before any carState"), "{}", e.0);
-        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev), &MapContext { v_ego_mps: Some(0.2) }).expect_err("standing still");
+        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev), &MapContext { v_ego_mps: Some(0.2) })
+            .expect_err("standing still");
         assert!(e.0.contains("vEgo 0.20"), "{}", e.0);
         let mut bad = StreamRecord::Plan(LanePlan { d_poly: [f64::NAN; 4], ..Default::default() });
         assert!(bad.validate().is_err(), "the desired path must be finite");
@@ -589,22 +742,44 @@ mod tests {
     fn road_camera_state_frames_are_read_where_they_carry_a_jpeg() {
         use base64::Engine as _;
         let b64 = base64::engine::general_purpose::STANDARD.encode([0xFFu8, 0xD8, 0xFF, 0xDB, 0x00]);
-        let ev = json(&format!(r#"{{"logMonoTime": "10", "roadCameraState": {{"frameId": 3, "timestampEof": 7, "image": "{b64}"}}}}"#));
-        let StreamRecord::Image(i) = map_event(StreamKind::Image, "roadCameraState", &ev, &MapContext::default()).expect("maps") else { panic!() };
+        let ev = json(&format!(
+            r#"{{"logMonoTime": "10", "roadCameraState": {{"frameId": 3, "timestampEof": 7, "image": "{b64}"}}}}"#
+        ));
+        let StreamRecord::Image(i) =
+            map_event(StreamKind::Image, "roadCameraState", &ev, &MapContext::default()).expect("maps")
+        else {
+            panic!()
+        };
         assert_eq!((i.header.stamp, i.data_len, i.header.frame_id.as_str()), (TimeNs(7), 5, "roadCameraState"));
         let none = json(r#"{"logMonoTime": "10", "roadCameraState": {"frameId": 3}}"#);
-        assert!(map_event(StreamKind::Image, "roadCameraState", &none, &MapContext::default()).expect_err("no image").0.contains("video files"));
+        assert!(
+            map_event(StreamKind::Image, "roadCameraState", &none, &MapContext::default())
+                .expect_err("no image")
+                .0
+                .contains("video files")
+        );
         let raw = base64::engine::general_purpose::STANDARD.encode([1u8, 2, 3, 4]);
         let not_jpeg = json(&format!(r#"{{"logMonoTime": "10", "roadCameraState": {{"image": "{raw}"}}}}"#));
-        assert!(map_event(StreamKind::Image, "roadCameraState", &not_jpeg, &MapContext::default()).expect_err("raw").0.contains("not a JPEG"));
+        assert!(
+            map_event(StreamKind::Image, "roadCameraState", &not_jpeg, &MapContext::default())
+                .expect_err("raw")
+                .0
+                .contains("not a JPEG")
+        );
     }
 
     #[test]
     fn classification_needs_the_converters_layout_unless_forced() {
         assert_eq!(classify(LogProfile::Auto, "modelV2", "modelV2", "json"), Some(("modelV2", StreamKind::Perception)));
-        assert_eq!(classify(LogProfile::Auto, "thumbnail", "foxglove.CompressedImage", "json"), Some(("thumbnail", StreamKind::Image)));
+        assert_eq!(
+            classify(LogProfile::Auto, "thumbnail", "foxglove.CompressedImage", "json"),
+            Some(("thumbnail", StreamKind::Image))
+        );
         assert_eq!(classify(LogProfile::Auto, "modelV2", "my/Model", "cdr"), None);
-        assert_eq!(classify(LogProfile::Openpilot, "modelV2", "my/Model", "cdr"), Some(("modelV2", StreamKind::Perception)));
+        assert_eq!(
+            classify(LogProfile::Openpilot, "modelV2", "my/Model", "cdr"),
+            Some(("modelV2", StreamKind::Perception))
+        );
         assert_eq!(classify(LogProfile::Canonical, "modelV2", "modelV2", "json"), None);
     }
 }

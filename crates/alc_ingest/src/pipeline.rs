@@ -2,7 +2,7 @@
 //! counts, and the time checks (time going backwards, gaps).
 
 use crate::decode::ChannelDecoder;
-use crate::profile::{map_record, MatchedBy, TopicMap};
+use crate::profile::{MatchedBy, TopicMap, map_record};
 use crate::source::{ChannelInfo, RawMessage};
 use crate::value::Value;
 use alc_core::{DiagnosticKind, Diagnostics, StreamKind, StreamRecord, TimeNs};
@@ -40,7 +40,14 @@ pub(crate) struct Pipeline {
 
 impl Pipeline {
     pub fn new(topics: TopicMap, gap_threshold: TimeNs) -> Pipeline {
-        Pipeline { channels: BTreeMap::new(), topics, preassigned: BTreeMap::new(), taken: BTreeMap::new(), gap_threshold, op_context: Default::default() }
+        Pipeline {
+            channels: BTreeMap::new(),
+            topics,
+            preassigned: BTreeMap::new(),
+            taken: BTreeMap::new(),
+            gap_threshold,
+            op_context: Default::default(),
+        }
     }
 
     /// Fixes stream assignments up front, from a complete channel list.
@@ -65,7 +72,11 @@ impl Pipeline {
                 s
             }
         };
-        let event = self.topics.openpilot_event(info).filter(|(_, kind)| stream.is_some_and(|(k, _)| k == *kind)).map(|(e, _)| e);
+        let event = self
+            .topics
+            .openpilot_event(info)
+            .filter(|(_, kind)| stream.is_some_and(|(k, _)| k == *kind))
+            .map(|(e, _)| e);
         self.channels.insert(
             info.id,
             ChannelState {
@@ -89,16 +100,35 @@ impl Pipeline {
     pub fn observe(&mut self, msg: &RawMessage<'_>, diags: &mut Diagnostics) -> bool {
         let gap_threshold = self.gap_threshold;
         let Some(ch) = self.channels.get_mut(&msg.channel_id) else {
-            diags.push(DiagnosticKind::Corrupt, None, Some(msg.log_time), format!("message on unannounced channel {}", msg.channel_id));
+            diags.push(
+                DiagnosticKind::Corrupt,
+                None,
+                Some(msg.log_time),
+                format!("message on unannounced channel {}", msg.channel_id),
+            );
             return false;
         };
         ch.count += 1;
         let t = msg.log_time;
         if let Some(last) = ch.last_time {
             if t < last {
-                diags.push(DiagnosticKind::TimeBackwards, Some(&ch.info.topic), Some(t), format!("log time went back by {:.6} s", last.saturating_sub(t).as_secs_f64()));
+                diags.push(
+                    DiagnosticKind::TimeBackwards,
+                    Some(&ch.info.topic),
+                    Some(t),
+                    format!("log time went back by {:.6} s", last.saturating_sub(t).as_secs_f64()),
+                );
             } else if ch.stream.is_some() && t.saturating_sub(last) > gap_threshold {
-                diags.push(DiagnosticKind::Gap, Some(&ch.info.topic), Some(last), format!("no message for {:.3} s (threshold {:.3} s)", t.saturating_sub(last).as_secs_f64(), gap_threshold.as_secs_f64()));
+                diags.push(
+                    DiagnosticKind::Gap,
+                    Some(&ch.info.topic),
+                    Some(last),
+                    format!(
+                        "no message for {:.3} s (threshold {:.3} s)",
+                        t.saturating_sub(last).as_secs_f64(),
+                        gap_threshold.as_secs_f64()
+                    ),
+                );
             }
         }
         ch.first_time = Some(ch.first_time.map_or(t, |f| f.min(t)));
@@ -117,7 +147,12 @@ impl Pipeline {
             }
         }
         if !ch.decoder.usable() {
-            diags.push(DiagnosticKind::Undecodable, Some(&ch.info.topic), Some(msg.log_time), "no decoder for this channel");
+            diags.push(
+                DiagnosticKind::Undecodable,
+                Some(&ch.info.topic),
+                Some(msg.log_time),
+                "no decoder for this channel",
+            );
             return None;
         }
         match ch.decoder.decode(msg.data) {
@@ -136,7 +171,13 @@ impl Pipeline {
     }
 
     /// Maps a decoded stream message onto its record and validates it.
-    pub fn map(&mut self, channel_id: u32, log_time: TimeNs, value: &Value, diags: &mut Diagnostics) -> Option<StreamRecord> {
+    pub fn map(
+        &mut self,
+        channel_id: u32,
+        log_time: TimeNs,
+        value: &Value,
+        diags: &mut Diagnostics,
+    ) -> Option<StreamRecord> {
         let ch = self.channels.get_mut(&channel_id)?;
         let (kind, _) = ch.stream?;
         let mapped = match ch.event {
@@ -146,12 +187,22 @@ impl Pipeline {
         let record = match mapped {
             Ok(r) => r,
             Err(e) => {
-                diags.push(DiagnosticKind::Undecodable, Some(&ch.info.topic), Some(log_time), format!("not a valid {kind} message: {e}"));
+                diags.push(
+                    DiagnosticKind::Undecodable,
+                    Some(&ch.info.topic),
+                    Some(log_time),
+                    format!("not a valid {kind} message: {e}"),
+                );
                 return None;
             }
         };
         if let Err(why) = record.validate() {
-            diags.push(DiagnosticKind::InvalidValue, Some(&ch.info.topic), Some(log_time), format!("{kind} record rejected: {why}"));
+            diags.push(
+                DiagnosticKind::InvalidValue,
+                Some(&ch.info.topic),
+                Some(log_time),
+                format!("{kind} record rejected: {why}"),
+            );
             return None;
         }
         if let (Some(_), StreamRecord::VehicleState(v)) = (ch.event, &record) {
@@ -159,14 +210,28 @@ impl Pipeline {
         }
         let stamp = record.header().stamp;
         if ch.last_stamp.is_some_and(|s| stamp < s) {
-            diags.push(DiagnosticKind::TimeBackwards, Some(&ch.info.topic), Some(log_time), "header stamp went backwards");
+            diags.push(
+                DiagnosticKind::TimeBackwards,
+                Some(&ch.info.topic),
+                Some(log_time),
+                "header stamp went backwards",
+            );
         }
         ch.last_stamp = Some(stamp);
         // Frame counters only go up; in log-time order one that goes back means the log's
         // clock did (OpenPilot's logMonoTime restarts with each boot).
         if let StreamRecord::Perception(p) = &record {
             if ch.last_frame_id.is_some_and(|f| p.frame_id < f) {
-                diags.push(DiagnosticKind::TimeBackwards, Some(&ch.info.topic), Some(log_time), format!("frame {} follows frame {} in log-time order: the log's clock went back", p.frame_id, ch.last_frame_id.unwrap_or_default()));
+                diags.push(
+                    DiagnosticKind::TimeBackwards,
+                    Some(&ch.info.topic),
+                    Some(log_time),
+                    format!(
+                        "frame {} follows frame {} in log-time order: the log's clock went back",
+                        p.frame_id,
+                        ch.last_frame_id.unwrap_or_default()
+                    ),
+                );
             }
             ch.last_frame_id = Some(p.frame_id);
         }

@@ -5,15 +5,15 @@
 //! and the same code serves JSON, CDR and ROS 1 messages. ROS 1 spellings (`secs`/`nsecs`
 //! stamps, upper-case `K`/`D` in CameraInfo) and foxglove schemas are accepted.
 
+use crate::IngestError;
+use crate::error::ConfigError;
 use crate::msgdef::normalize_type_name;
 use crate::openpilot::LogProfile;
 use crate::source::ChannelInfo;
 use crate::value::Value;
-use crate::error::ConfigError;
-use crate::IngestError;
 use alc_core::{
-    CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose,
-    StreamKind, StreamRecord, TimeNs, VehicleState,
+    CameraInfo, GroundTruth, Header, ImageHeader, LaneLine, LanePerception, LanePlan, LateralControl, Pose, StreamKind,
+    StreamRecord, TimeNs, VehicleState,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -54,7 +54,8 @@ pub struct TopicMap {
 impl TopicMap {
     /// Reads a TOML configuration with a `[topics]` table (`perception = "/my/perception"`).
     pub fn from_toml_file(path: &Path) -> Result<TopicMap, IngestError> {
-        let text = std::fs::read_to_string(path).map_err(|e| IngestError::Config { path: path.to_owned(), source: ConfigError::Read(e) })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| IngestError::Config { path: path.to_owned(), source: ConfigError::Read(e) })?;
         Self::from_toml_str(&text).map_err(|source| IngestError::Config { path: path.to_owned(), source })
     }
 
@@ -65,7 +66,8 @@ impl TopicMap {
         let Some(topics) = doc.get("topics") else { return Ok(map) };
         let table = topics.as_table().ok_or(ConfigError::NotATable)?;
         for (key, value) in table {
-            let kind = StreamKind::from_key(key).ok_or_else(|| ConfigError::UnknownStream { key: key.clone(), known: stream_keys() })?;
+            let kind = StreamKind::from_key(key)
+                .ok_or_else(|| ConfigError::UnknownStream { key: key.clone(), known: stream_keys() })?;
             let topic = value.as_str().ok_or_else(|| ConfigError::NotAString { key: key.clone() })?;
             map.set(kind, topic);
         }
@@ -76,7 +78,8 @@ impl TopicMap {
     pub fn apply_spec(&mut self, spec: &str) -> Result<(), IngestError> {
         let err = |why: String| IngestError::TopicSpec { spec: spec.to_owned(), why };
         let (key, topic) = spec.split_once('=').ok_or_else(|| err("expected STREAM=TOPIC".into()))?;
-        let kind = StreamKind::from_key(key.trim()).ok_or_else(|| err(format!("unknown stream `{key}` (known: {})", stream_keys())))?;
+        let kind = StreamKind::from_key(key.trim())
+            .ok_or_else(|| err(format!("unknown stream `{key}` (known: {})", stream_keys())))?;
         if topic.trim().is_empty() {
             return Err(err("empty topic".into()));
         }
@@ -109,7 +112,11 @@ impl TopicMap {
 
     /// Decides the stream of a channel, given the channels known so far. Returns `None` for a
     /// channel that feeds no stream.
-    pub fn classify(&self, channel: &ChannelInfo, taken: &BTreeMap<StreamKind, String>) -> Option<(StreamKind, MatchedBy)> {
+    pub fn classify(
+        &self,
+        channel: &ChannelInfo,
+        taken: &BTreeMap<StreamKind, String>,
+    ) -> Option<(StreamKind, MatchedBy)> {
         if let Some((&kind, _)) = self.explicit.iter().find(|(_, t)| **t == channel.topic) {
             return Some((kind, MatchedBy::Config));
         }
@@ -148,7 +155,11 @@ impl TopicMap {
                 match channels.iter().find(|c| &c.topic == topic) {
                     Some(c) => {
                         if !accepts(kind, &c.type_name) {
-                            notes.push(format!("configured {kind} topic `{topic}` has type `{}`, not one of {}", c.type_name, kind.accepted_types().join(", ")));
+                            notes.push(format!(
+                                "configured {kind} topic `{topic}` has type `{}`, not one of {}",
+                                c.type_name,
+                                kind.accepted_types().join(", ")
+                            ));
                         }
                         out.insert(kind, (topic.clone(), MatchedBy::Config));
                     }
@@ -164,7 +175,10 @@ impl TopicMap {
                 notes.push(format!("topic `{}` has type `{}`, not a {kind} type", c.topic, c.type_name));
             }
             // OpenPilot events: `modelV2` before v0.6.6's `model` when a log has both.
-            let mut events: Vec<(&'static str, &ChannelInfo)> = channels.iter().filter_map(|c| self.openpilot_event(c).filter(|(_, k)| *k == kind).map(|(e, _)| (e, c))).collect();
+            let mut events: Vec<(&'static str, &ChannelInfo)> = channels
+                .iter()
+                .filter_map(|c| self.openpilot_event(c).filter(|(_, k)| *k == kind).map(|(e, _)| (e, c)))
+                .collect();
             events.sort_by_key(|(e, _)| crate::openpilot::EVENTS.iter().position(|(x, _)| x == e));
             if let Some((_, c)) = events.first() {
                 out.insert(kind, (c.topic.clone(), MatchedBy::OpenpilotEvent));
@@ -268,7 +282,10 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
     Ok(match kind {
         StreamKind::Perception => StreamRecord::Perception(LanePerception {
             header: header(v)?,
-            frame_id: v.get("frame_id").and_then(Value::as_u64).ok_or_else(|| missing("frame_id", "an unsigned integer"))?,
+            frame_id: v
+                .get("frame_id")
+                .and_then(Value::as_u64)
+                .ok_or_else(|| missing("frame_id", "an unsigned integer"))?,
             x_m: f32s_at(v, "x")?,
             left: lane_line(v, "left")?,
             right: lane_line(v, "right")?,
@@ -320,7 +337,10 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
         StreamKind::Image => {
             let foxglove = type_name.starts_with("foxglove.");
             let hdr = if foxglove {
-                Header { stamp: stamp(v, "timestamp")?, frame_id: v.get("frame_id").and_then(Value::as_str).unwrap_or_default().to_owned() }
+                Header {
+                    stamp: stamp(v, "timestamp")?,
+                    frame_id: v.get("frame_id").and_then(Value::as_str).unwrap_or_default().to_owned(),
+                }
             } else {
                 header(v)?
             };
@@ -328,10 +348,14 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
                 // foxglove JSON carries bytes as base64.
                 Value::String(b64) => {
                     use base64::Engine as _;
-                    base64::engine::general_purpose::STANDARD.decode(b64.trim()).map_err(|e| MapError(format!("field `data`: bad base64: {e}")))?
+                    base64::engine::general_purpose::STANDARD
+                        .decode(b64.trim())
+                        .map_err(|e| MapError(format!("field `data`: bad base64: {e}")))?
                 }
                 Value::Bytes(b) => b.clone(),
-                other => other.to_f64_vec().ok_or_else(|| missing("data", "bytes"))?.into_iter().map(|x| x as u8).collect(),
+                other => {
+                    other.to_f64_vec().ok_or_else(|| missing("data", "bytes"))?.into_iter().map(|x| x as u8).collect()
+                }
             };
             StreamRecord::Image(ImageHeader {
                 header: hdr,
@@ -343,7 +367,10 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
         StreamKind::CameraInfo => {
             let foxglove = type_name.starts_with("foxglove.");
             let hdr = if foxglove {
-                Header { stamp: stamp(v, "timestamp")?, frame_id: v.get("frame_id").and_then(Value::as_str).unwrap_or_default().to_owned() }
+                Header {
+                    stamp: stamp(v, "timestamp")?,
+                    frame_id: v.get("frame_id").and_then(Value::as_str).unwrap_or_default().to_owned(),
+                }
             } else {
                 header(v)?
             };
@@ -355,7 +382,8 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
             StreamRecord::CameraInfo(CameraInfo {
                 header: hdr,
                 width_px: v.get("width").and_then(Value::as_u64).ok_or_else(|| missing("width", "an integer"))? as u32,
-                height_px: v.get("height").and_then(Value::as_u64).ok_or_else(|| missing("height", "an integer"))? as u32,
+                height_px: v.get("height").and_then(Value::as_u64).ok_or_else(|| missing("height", "an integer"))?
+                    as u32,
                 distortion_model: v.get("distortion_model").and_then(Value::as_str).unwrap_or_default().to_owned(),
                 d: pick(["d", "D"]).unwrap_or_default(),
                 k,
@@ -384,7 +412,12 @@ mod tests {
     fn toml_and_specs() {
         let mut m = TopicMap::from_toml_str("[topics]\nperception = \"/p\"\n[other]\nx = 1\n").expect("parses");
         assert_eq!(m.explicit().get(&StreamKind::Perception).map(String::as_str), Some("/p"));
-        assert!(TopicMap::from_toml_str("[topics]\nnope = \"/x\"\n").expect_err("rejected").to_string().contains("unknown stream"));
+        assert!(
+            TopicMap::from_toml_str("[topics]\nnope = \"/x\"\n")
+                .expect_err("rejected")
+                .to_string()
+                .contains("unknown stream")
+        );
         m.apply_spec("vehicle_state=/car").expect("spec");
         assert!(m.apply_spec("bogus").is_err());
         assert!(m.apply_spec("pose=").is_err());
@@ -417,7 +450,9 @@ mod tests {
             "speed_mps": 20.0, "accel_mps2": 0, "yaw_rate_rps": 0.01,
             "steering_wheel_angle_rad": 0.1, "alc_engaged": true
         }));
-        let StreamRecord::VehicleState(s) = map_record(StreamKind::VehicleState, "alc_msgs/VehicleState", &v).expect("maps") else {
+        let StreamRecord::VehicleState(s) =
+            map_record(StreamKind::VehicleState, "alc_msgs/VehicleState", &v).expect("maps")
+        else {
             panic!("kind")
         };
         assert_eq!(s.header.stamp, TimeNs(2_000_000_005));

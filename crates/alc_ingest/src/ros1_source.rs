@@ -6,7 +6,7 @@
 //! interrupted, file truncated) is read sequentially from a repaired temporary copy until the
 //! damage. The bag format has no checksums.
 
-use crate::source::{ChannelInfo, Refusal, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
+use crate::source::{ChannelInfo, RawMessage, ReadContext, Refusal, Selection, Sink, Source, SourceEvent};
 use crate::{IngestError, ReadError};
 use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
@@ -76,7 +76,10 @@ impl Ros1Source {
             let why = if header.index_pos == 0 {
                 "the bag has no index (recording was not closed)".to_owned()
             } else {
-                format!("the index position {} is beyond the end of the file ({size} bytes): the bag is truncated", header.index_pos)
+                format!(
+                    "the index position {} is beyond the end of the file ({size} bytes): the bag is truncated",
+                    header.index_pos
+                )
             };
             src.repaired = Some(repaired_copy(&mut file, size, &header).map_err(|e| IngestError::io(path, e))?);
             src.repair_note = Some(why);
@@ -90,7 +93,8 @@ impl Ros1Source {
     }
 
     fn open_bag(&self) -> Result<RosBag, IngestError> {
-        RosBag::new(self.bag_path()).map_err(|e| IngestError::unreadable(&self.path, ReadError::library("the rosbag reader cannot open it")(e)))
+        RosBag::new(self.bag_path())
+            .map_err(|e| IngestError::unreadable(&self.path, ReadError::library("the rosbag reader cannot open it")(e)))
     }
 
     fn load_index(&mut self) -> Result<(), IngestError> {
@@ -107,7 +111,12 @@ impl Ros1Source {
                     Ok(IndexRecord::Connection(c)) => {
                         let max = alc_core::limits::get().max_channels;
                         if conns.len() as u64 >= max && !conns.contains_key(&c.id) {
-                            problem = Some((DiagnosticKind::LimitExceeded, format!("the bag index defines more than limits.max_channels ({max}) connections; chunks are read in sequence")));
+                            problem = Some((
+                                DiagnosticKind::LimitExceeded,
+                                format!(
+                                    "the bag index defines more than limits.max_channels ({max}) connections; chunks are read in sequence"
+                                ),
+                            ));
                             break;
                         }
                         conns.insert(c.id, connection_info(&c));
@@ -118,11 +127,18 @@ impl Ros1Source {
                     }
                     Ok(IndexRecord::IndexData(_)) => {}
                     Err(rosbag::Error::OutOfBounds) => {
-                        problem = Some((DiagnosticKind::Truncated, "the bag index is cut off (the file ends inside it); chunks are read in sequence".to_owned()));
+                        problem = Some((
+                            DiagnosticKind::Truncated,
+                            "the bag index is cut off (the file ends inside it); chunks are read in sequence"
+                                .to_owned(),
+                        ));
                         break;
                     }
                     Err(e) => {
-                        problem = Some((DiagnosticKind::Corrupt, format!("bag index is damaged ({e}); chunks are read in sequence")));
+                        problem = Some((
+                            DiagnosticKind::Corrupt,
+                            format!("bag index is damaged ({e}); chunks are read in sequence"),
+                        ));
                         break;
                     }
                 }
@@ -135,10 +151,20 @@ impl Ros1Source {
                 self.chunk_infos = infos;
                 self.chunk_infos.sort_by_key(|c| c.pos);
                 if problem.is_none() && self.chunk_infos.len() != self.chunk_count as usize {
-                    problem = Some((DiagnosticKind::Corrupt, format!("bag header announces {} chunks, the index lists {}; chunks are read in sequence", self.chunk_count, self.chunk_infos.len())));
+                    problem = Some((
+                        DiagnosticKind::Corrupt,
+                        format!(
+                            "bag header announces {} chunks, the index lists {}; chunks are read in sequence",
+                            self.chunk_count,
+                            self.chunk_infos.len()
+                        ),
+                    ));
                 }
             }
-            Err(_) => problem = Some((DiagnosticKind::Corrupt, "bag index could not be parsed; chunks are read in sequence".into())),
+            Err(_) => {
+                problem =
+                    Some((DiagnosticKind::Corrupt, "bag index could not be parsed; chunks are read in sequence".into()))
+            }
         }
         self.index_problem = problem;
         Ok(())
@@ -167,7 +193,9 @@ fn read_bag_header(file: &mut File) -> Result<BagHeader, ReadError> {
     let n = file.read(&mut magic).map_err(ReadError::io("cannot read the bag's magic"))?;
     if &magic[..n] != MAGIC {
         if magic[..n].starts_with(b"#ROSBAG V") {
-            return Err(format!("unsupported bag format `{}` (only 2.0)", String::from_utf8_lossy(&magic[..n]).trim()).into());
+            return Err(
+                format!("unsupported bag format `{}` (only 2.0)", String::from_utf8_lossy(&magic[..n]).trim()).into()
+            );
         }
         return Err("no ROS bag magic".into());
     }
@@ -195,7 +223,8 @@ fn read_bag_header(file: &mut File) -> Result<BagHeader, ReadError> {
     if field(b"op").map(|f| f.value) != Some(&[0x03]) {
         return Err("first record is not a bag header".into());
     }
-    let index_pos = field(b"index_pos").filter(|f| f.value.len() == 8).ok_or(ReadError::from("bag header has no index_pos"))?;
+    let index_pos =
+        field(b"index_pos").filter(|f| f.value.len() == 8).ok_or(ReadError::from("bag header has no index_pos"))?;
     let chunk_count = field(b"chunk_count")
         .filter(|f| f.value.len() == 4)
         .map(|f| u32::from_le_bytes(f.value.try_into().expect("4 bytes")))
@@ -221,7 +250,8 @@ struct Field<'h> {
 fn header_fields(header: &[u8]) -> (Vec<Field<'_>>, bool) {
     let mut fields = Vec::new();
     let mut pos = 0usize;
-    while let Some(len) = header.get(pos..pos + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize) {
+    while let Some(len) = header.get(pos..pos + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize)
+    {
         let start = pos + 4;
         let Some(field) = header.get(start..start.saturating_add(len)) else { return (fields, false) };
         if let Some(eq) = field.iter().position(|&b| b == b'=') {
@@ -249,24 +279,50 @@ impl Source for Ros1Source {
         self.connections.values().cloned().collect()
     }
 
-    fn read(&mut self, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> Result<(), IngestError> {
+    fn read(
+        &mut self,
+        selection: &Selection,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), IngestError> {
         ctx.integrity.format_has_checksums = false;
         ctx.writer = Some("ROS 1 bag 2.0".into());
         if let Some(note) = &self.repair_note {
-            diags.push(DiagnosticKind::Truncated, None, None, format!("{note}; chunks are read in sequence up to the damage"));
+            diags.push(
+                DiagnosticKind::Truncated,
+                None,
+                None,
+                format!("{note}; chunks are read in sequence up to the damage"),
+            );
         }
         if let Some((kind, p)) = &self.index_problem {
             diags.push(*kind, None, None, p.clone());
         }
         if let Some((size, area)) = self.cut_in_header {
-            diags.push(DiagnosticKind::Truncated, None, None, format!("the file ends inside the bag header area ({size} of {area} bytes): it holds no chunk"));
+            diags.push(
+                DiagnosticKind::Truncated,
+                None,
+                None,
+                format!("the file ends inside the bag header area ({size} of {area} bytes): it holds no chunk"),
+            );
             return Ok(());
         }
         let bag = self.open_bag()?;
-        let mut file = File::open(self.bag_path()).map_err(|source| IngestError::Open { path: self.path.clone(), source })?;
+        let mut file =
+            File::open(self.bag_path()).map_err(|source| IngestError::Open { path: self.path.clone(), source })?;
         let file_size = file.metadata().map_err(|e| IngestError::io(&self.path, e))?.len();
         let use_index = self.repaired.is_none() && self.index_problem.is_none();
-        let mut reader = BagRead { selection, announced: BTreeMap::new(), known: &self.connections, ctx, diags, stop: false, file: &mut file, file_size };
+        let mut reader = BagRead {
+            selection,
+            announced: BTreeMap::new(),
+            known: &self.connections,
+            ctx,
+            diags,
+            stop: false,
+            file: &mut file,
+            file_size,
+        };
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             if use_index {
                 reader.ctx.integrity.index_used = true;
@@ -276,7 +332,12 @@ impl Source for Ros1Source {
             }
         }));
         if outcome.is_err() {
-            diags.push(DiagnosticKind::Corrupt, None, None, "the bag reader failed on damaged data; messages after the damage are not read");
+            diags.push(
+                DiagnosticKind::Corrupt,
+                None,
+                None,
+                "the bag reader failed on damaged data; messages after the damage are not read",
+            );
         }
         if self.repaired.is_some() || self.index_problem.is_some() {
             ctx.integrity.complete = false;
@@ -319,25 +380,36 @@ fn record_head(file: &mut File, file_size: u64, pos: u64) -> Result<RecordHead, 
     let max = alc_core::limits::get().max_record_bytes;
     let u32_at = |file: &mut File, at: u64| -> Result<u32, Refusal> {
         let mut b = [0u8; 4];
-        file.seek(SeekFrom::Start(at)).and_then(|_| file.read_exact(&mut b)).map_err(|_| Refusal::Damage(format!("the file ends inside the record at offset {pos}")))?;
+        file.seek(SeekFrom::Start(at))
+            .and_then(|_| file.read_exact(&mut b))
+            .map_err(|_| Refusal::Damage(format!("the file ends inside the record at offset {pos}")))?;
         Ok(u32::from_le_bytes(b))
     };
     let header_len = u64::from(u32_at(file, pos)?);
     if header_len > max {
-        return Err(Refusal::Limit(format!("the record at offset {pos} claims a {header_len}-byte header; limits.max_record_bytes allows {max}")));
+        return Err(Refusal::Limit(format!(
+            "the record at offset {pos} claims a {header_len}-byte header; limits.max_record_bytes allows {max}"
+        )));
     }
     if pos + 4 + header_len > file_size {
-        return Err(Refusal::Damage(format!("the record header at offset {pos} ({header_len} bytes) runs past the end of the file")));
+        return Err(Refusal::Damage(format!(
+            "the record header at offset {pos} ({header_len} bytes) runs past the end of the file"
+        )));
     }
     let mut header = vec![0u8; header_len as usize];
-    file.read_exact(&mut header).map_err(|_| Refusal::Damage(format!("the file ends inside the record at offset {pos}")))?;
+    file.read_exact(&mut header)
+        .map_err(|_| Refusal::Damage(format!("the file ends inside the record at offset {pos}")))?;
     let data_len = u64::from(u32_at(file, pos + 4 + header_len)?);
     if data_len > max {
-        return Err(Refusal::Limit(format!("the record at offset {pos} claims {data_len} data bytes; limits.max_record_bytes allows {max}")));
+        return Err(Refusal::Limit(format!(
+            "the record at offset {pos} claims {data_len} data bytes; limits.max_record_bytes allows {max}"
+        )));
     }
     let data_at = pos + 8 + header_len;
     if data_at + data_len > file_size {
-        return Err(Refusal::Damage(format!("the record at offset {pos} ({data_len} data bytes) runs past the end of the file")));
+        return Err(Refusal::Damage(format!(
+            "the record at offset {pos} ({data_len} data bytes) runs past the end of the file"
+        )));
     }
     let (mut op, mut compression, mut size) = (None, Vec::new(), None);
     for f in header_fields(&header).0 {
@@ -369,7 +441,9 @@ fn check_chunk(file: &mut File, head: &RecordHead, pos: u64) -> Result<(), Strin
     // decompresses to (without keeping it) before the bag reader keeps all of it.
     if compression == "lz4" && head.data_len.saturating_mul(255) > limits.max_decompressed_bytes {
         let mut data = Vec::new();
-        file.seek(SeekFrom::Start(head.data_at)).and_then(|_| file.take(head.data_len).read_to_end(&mut data)).map_err(|e| format!("the chunk at offset {pos}: {e}"))?;
+        file.seek(SeekFrom::Start(head.data_at))
+            .and_then(|_| file.take(head.data_len).read_to_end(&mut data))
+            .map_err(|e| format!("the chunk at offset {pos}: {e}"))?;
         let mut out = 0u64;
         if let Ok(mut d) = lz4::Decoder::new(data.as_slice()) {
             let mut buf = vec![0u8; 64 * 1024];
@@ -381,7 +455,9 @@ fn check_chunk(file: &mut File, head: &RecordHead, pos: u64) -> Result<(), Strin
             }
         }
         if out > size {
-            return Err(format!("the lz4 chunk at offset {pos} decompresses to more than the {size} bytes it claims; not read"));
+            return Err(format!(
+                "the lz4 chunk at offset {pos} decompresses to more than the {size} bytes it claims; not read"
+            ));
         }
     }
     Ok(())
@@ -406,9 +482,10 @@ impl BagRead<'_> {
                 self.ctx.integrity.chunks_skipped_by_index += 1;
                 for (conn, n) in &info.counts {
                     if let Some(ch) = self.known.get(conn)
-                        && let Some(count) = self.ctx.skipped.entry(ch.topic.clone()).or_insert(Some(0)) {
-                            *count += u64::from(*n);
-                        }
+                        && let Some(count) = self.ctx.skipped.entry(ch.topic.clone()).or_insert(Some(0))
+                    {
+                        *count += u64::from(*n);
+                    }
                 }
                 continue;
             }
@@ -417,7 +494,13 @@ impl BagRead<'_> {
                 self.diags.push(kind, None, None, why.clone());
                 for (conn, n) in &info.counts {
                     let topic = self.known.get(conn).map(|c| c.topic.clone());
-                    self.diags.push_n(DiagnosticKind::Lost, topic.as_deref(), None, format!("messages not read: {why}"), u64::from(*n));
+                    self.diags.push_n(
+                        DiagnosticKind::Lost,
+                        topic.as_deref(),
+                        None,
+                        format!("messages not read: {why}"),
+                        u64::from(*n),
+                    );
                 }
                 continue;
             }
@@ -426,7 +509,10 @@ impl BagRead<'_> {
                 Err(e) => Err((format!("chunk at offset {}: {e}", info.pos), BTreeMap::new())),
                 Ok(()) => match it.next() {
                     Some(Ok(ChunkRecord::Chunk(chunk))) => self.chunk(&chunk, info.pos, sink),
-                    Some(Ok(ChunkRecord::IndexData(_))) => Err((format!("index points to index data, not a chunk, at offset {}", info.pos), BTreeMap::new())),
+                    Some(Ok(ChunkRecord::IndexData(_))) => Err((
+                        format!("index points to index data, not a chunk, at offset {}", info.pos),
+                        BTreeMap::new(),
+                    )),
                     Some(Err(e)) => Err((format!("chunk at offset {} is damaged: {e}", info.pos), BTreeMap::new())),
                     None => Err((format!("chunk at offset {} is missing", info.pos), BTreeMap::new())),
                 },
@@ -438,7 +524,13 @@ impl BagRead<'_> {
                     let lost = u64::from(*n).saturating_sub(got.get(conn).copied().unwrap_or(0));
                     if lost > 0 {
                         let topic = self.known.get(conn).map(|c| c.topic.clone());
-                        self.diags.push_n(DiagnosticKind::Lost, topic.as_deref(), None, format!("messages lost: {why}"), lost);
+                        self.diags.push_n(
+                            DiagnosticKind::Lost,
+                            topic.as_deref(),
+                            None,
+                            format!("messages lost: {why}"),
+                            lost,
+                        );
                     }
                 }
             }
@@ -452,17 +544,28 @@ impl BagRead<'_> {
     fn sequential(&mut self, bag: &RosBag, sink: &mut Sink<'_>) {
         // Record by record from the start of the chunk section, each record's claims checked
         // before the bag reader parses it.
-        let mut pos = record_head(self.file, self.file_size, MAGIC.len() as u64).map_or(MAGIC.len() as u64 + HEADER_AREA, |h| h.next);
+        let mut pos = record_head(self.file, self.file_size, MAGIC.len() as u64)
+            .map_or(MAGIC.len() as u64 + HEADER_AREA, |h| h.next);
         let mut it = bag.chunk_records();
         while pos < self.file_size {
             let head = match record_head(self.file, self.file_size, pos) {
                 Ok(h) => h,
                 Err(Refusal::Limit(limit)) => {
-                    self.diags.push(DiagnosticKind::LimitExceeded, None, None, format!("{limit}; the records after it are not read"));
+                    self.diags.push(
+                        DiagnosticKind::LimitExceeded,
+                        None,
+                        None,
+                        format!("{limit}; the records after it are not read"),
+                    );
                     return;
                 }
                 Err(Refusal::Damage(damage)) => {
-                    self.diags.push(DiagnosticKind::Truncated, None, None, format!("chunk section ends in a damaged record ({damage}); everything before was read"));
+                    self.diags.push(
+                        DiagnosticKind::Truncated,
+                        None,
+                        None,
+                        format!("chunk section ends in a damaged record ({damage}); everything before was read"),
+                    );
                     return;
                 }
             };
@@ -472,15 +575,26 @@ impl BagRead<'_> {
             let at = pos;
             pos = head.next;
             if head.op == OP_CHUNK
-                && let Err(why) = check_chunk(self.file, &head, at) {
-                    self.ctx.integrity.chunks += 1;
-                    self.ctx.integrity.chunks_unreadable += 1;
-                    self.diags.push(DiagnosticKind::LimitExceeded, None, None, why);
-                    self.diags.push(DiagnosticKind::Lost, None, None, format!("the messages of the chunk at offset {at} were not read (no index to count them)"));
-                    continue;
-                }
+                && let Err(why) = check_chunk(self.file, &head, at)
+            {
+                self.ctx.integrity.chunks += 1;
+                self.ctx.integrity.chunks_unreadable += 1;
+                self.diags.push(DiagnosticKind::LimitExceeded, None, None, why);
+                self.diags.push(
+                    DiagnosticKind::Lost,
+                    None,
+                    None,
+                    format!("the messages of the chunk at offset {at} were not read (no index to count them)"),
+                );
+                continue;
+            }
             if it.seek(at).is_err() {
-                self.diags.push(DiagnosticKind::Corrupt, None, None, format!("the bag reader cannot reach the record at offset {at}"));
+                self.diags.push(
+                    DiagnosticKind::Corrupt,
+                    None,
+                    None,
+                    format!("the bag reader cannot reach the record at offset {at}"),
+                );
                 return;
             }
             let Some(rec) = it.next() else { break };
@@ -494,7 +608,12 @@ impl BagRead<'_> {
                 }
                 Ok(ChunkRecord::IndexData(_)) => {}
                 Err(e) => {
-                    self.diags.push(DiagnosticKind::Truncated, None, None, format!("chunk section ends in a damaged record ({e}); everything before was read"));
+                    self.diags.push(
+                        DiagnosticKind::Truncated,
+                        None,
+                        None,
+                        format!("chunk section ends in a damaged record ({e}); everything before was read"),
+                    );
                     return;
                 }
             }
@@ -506,7 +625,12 @@ impl BagRead<'_> {
     }
 
     /// Delivers one chunk's messages; on damage returns why and what was delivered per connection.
-    fn chunk(&mut self, chunk: &rosbag::record_types::Chunk<'_>, pos: u64, sink: &mut Sink<'_>) -> Result<(), (String, BTreeMap<u32, u64>)> {
+    fn chunk(
+        &mut self,
+        chunk: &rosbag::record_types::Chunk<'_>,
+        pos: u64,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), (String, BTreeMap<u32, u64>)> {
         let mut got: BTreeMap<u32, u64> = BTreeMap::new();
         for rec in chunk.messages() {
             match rec {
@@ -522,24 +646,31 @@ impl BagRead<'_> {
                         self.announced.insert(c.id, info);
                         if wanted
                             && let Some(info) = self.announced.get(&c.id)
-                                && sink(SourceEvent::Channel(info)).is_break() {
-                                    self.stop = true;
-                                    return Ok(());
-                                }
+                            && sink(SourceEvent::Channel(info)).is_break()
+                        {
+                            self.stop = true;
+                            return Ok(());
+                        }
                     }
                 }
                 Ok(MessageRecord::MessageData(m)) => {
                     *got.entry(m.conn_id).or_default() += 1;
                     if !self.announced.contains_key(&m.conn_id)
-                        && let Some(info) = self.known.get(&m.conn_id) {
-                            self.announced.insert(m.conn_id, info.clone());
-                            if self.selection.wants(&info.topic) && sink(SourceEvent::Channel(info)).is_break() {
-                                self.stop = true;
-                                return Ok(());
-                            }
+                        && let Some(info) = self.known.get(&m.conn_id)
+                    {
+                        self.announced.insert(m.conn_id, info.clone());
+                        if self.selection.wants(&info.topic) && sink(SourceEvent::Channel(info)).is_break() {
+                            self.stop = true;
+                            return Ok(());
                         }
+                    }
                     let Some(info) = self.announced.get(&m.conn_id) else {
-                        self.diags.push(DiagnosticKind::Corrupt, None, TimeNs::from_u64(m.time), format!("message on undefined connection {}", m.conn_id));
+                        self.diags.push(
+                            DiagnosticKind::Corrupt,
+                            None,
+                            TimeNs::from_u64(m.time),
+                            format!("message on undefined connection {}", m.conn_id),
+                        );
                         continue;
                     };
                     if !self.selection.wants(&info.topic) {

@@ -63,21 +63,34 @@ impl Ros2Source {
             } else {
                 format!("pass a storage file directly (found {})", storage.join(", "))
             };
-            return Err(IngestError::unreadable(dir, format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}")));
+            return Err(IngestError::unreadable(
+                dir,
+                format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}"),
+            ));
         }
         let limits = alc_core::limits::get();
         let meta_len = std::fs::metadata(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?.len();
         if meta_len > limits.max_record_bytes {
-            return Err(IngestError::unreadable(&meta_path, format!("limit exceeded: metadata.yaml is {meta_len} bytes; limits.max_record_bytes allows {}", limits.max_record_bytes)));
+            return Err(IngestError::unreadable(
+                &meta_path,
+                format!(
+                    "limit exceeded: metadata.yaml is {meta_len} bytes; limits.max_record_bytes allows {}",
+                    limits.max_record_bytes
+                ),
+            ));
         }
         let text = std::fs::read_to_string(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?;
-        let yaml: serde_norway::Value = serde_norway::from_str(&text)
-            .map_err(|e| IngestError::unreadable(&meta_path, ReadError::library("metadata.yaml is not valid YAML")(e)))?;
+        let yaml: serde_norway::Value = serde_norway::from_str(&text).map_err(|e| {
+            IngestError::unreadable(&meta_path, ReadError::library("metadata.yaml is not valid YAML")(e))
+        })?;
         let info = yaml
             .get("rosbag2_bagfile_information")
             .ok_or_else(|| IngestError::unreadable(&meta_path, "metadata.yaml has no `rosbag2_bagfile_information`"))?;
         let str_of = |v: Option<&serde_norway::Value>| v.and_then(|v| v.as_str()).unwrap_or_default().to_owned();
-        let compression = match (str_of(info.get("compression_format")).as_str(), str_of(info.get("compression_mode")).to_ascii_uppercase().as_str()) {
+        let compression = match (
+            str_of(info.get("compression_format")).as_str(),
+            str_of(info.get("compression_mode")).to_ascii_uppercase().as_str(),
+        ) {
             ("", _) => Compression::None,
             ("zstd", "MESSAGE") => Compression::ZstdMessage,
             ("zstd", _) => Compression::ZstdFile,
@@ -97,7 +110,13 @@ impl Ros2Source {
             };
             topics.insert(meta.name.clone(), meta);
             if topics.len() as u64 > limits.max_channels {
-                return Err(IngestError::unreadable(&meta_path, format!("limit exceeded: metadata.yaml lists more than limits.max_channels ({}) topics", limits.max_channels)));
+                return Err(IngestError::unreadable(
+                    &meta_path,
+                    format!(
+                        "limit exceeded: metadata.yaml lists more than limits.max_channels ({}) topics",
+                        limits.max_channels
+                    ),
+                ));
             }
         }
         let files: Vec<PathBuf> = info
@@ -168,13 +187,14 @@ impl Ros2Source {
                     Err(e) => self.problems.push(format!("{e:#}")),
                 }
             } else if let Ok(conn) = open_sqlite(file)
-                && let Ok(topics) = db3_topics(&conn) {
-                    for (_, (meta, def)) in topics {
-                        if let Some(def) = def {
-                            schemas.entry(meta.name.clone()).or_insert(def);
-                        }
+                && let Ok(topics) = db3_topics(&conn)
+            {
+                for (_, (meta, def)) in topics {
+                    if let Some(def) = def {
+                        schemas.entry(meta.name.clone()).or_insert(def);
                     }
                 }
+            }
         }
         for (i, (name, meta)) in self.topics.iter().enumerate() {
             let (schema_encoding, schema) = schemas.remove(name).unwrap_or_default();
@@ -212,7 +232,11 @@ fn check_sqlite_header(path: &Path) -> Result<(), ReadError> {
     if n == head.len() {
         let pages = u64::from(u32::from_be_bytes(head[28..32].try_into().expect("4 bytes")));
         if pages > limits.max_sqlite_pages {
-            return Err(format!("limit exceeded: the SQLite header declares {pages} pages; limits.max_sqlite_pages allows {}", limits.max_sqlite_pages).into());
+            return Err(format!(
+                "limit exceeded: the SQLite header declares {pages} pages; limits.max_sqlite_pages allows {}",
+                limits.max_sqlite_pages
+            )
+            .into());
         }
     }
     Ok(())
@@ -220,10 +244,13 @@ fn check_sqlite_header(path: &Path) -> Result<(), ReadError> {
 
 fn open_sqlite(path: &Path) -> Result<Connection, ReadError> {
     check_sqlite_header(path)?;
-    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX).map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
+    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+        .map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
     let heap = i64::try_from(alc_core::limits::get().sqlite_heap_bytes).unwrap_or(i64::MAX);
-    conn.pragma_update_and_check(None, "hard_heap_limit", heap, |r| r.get::<_, i64>(0)).map_err(ReadError::sqlite("cannot bound SQLite's memory"))?;
-    conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0)).map_err(ReadError::sqlite("not a valid SQLite database"))?;
+    conn.pragma_update_and_check(None, "hard_heap_limit", heap, |r| r.get::<_, i64>(0))
+        .map_err(ReadError::sqlite("cannot bound SQLite's memory"))?;
+    conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0))
+        .map_err(ReadError::sqlite("not a valid SQLite database"))?;
     Ok(conn)
 }
 
@@ -232,7 +259,9 @@ type TopicRow = (TopicMeta, Option<(String, Vec<u8>)>);
 /// The `topics` table (and `message_definitions` when present), keyed by db3 topic id.
 fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
     let mut defs: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
-    if let Ok(mut stmt) = conn.prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions") {
+    if let Ok(mut stmt) =
+        conn.prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions")
+    {
         let rows = stmt
             .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?)))
             .map_err(ReadError::sqlite("cannot read `message_definitions`"))?;
@@ -246,17 +275,27 @@ fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
         .prepare("SELECT id, name, type, serialization_format FROM topics")
         .map_err(ReadError::sqlite("the storage has no usable `topics` table"))?;
     let rows = stmt
-        .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?)))
+        .query_map([], |r| {
+            Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?))
+        })
         .map_err(ReadError::sqlite("cannot read `topics`"))?;
     let mut out = BTreeMap::new();
     for row in rows {
         let (id, name, ty, fmt) = row.map_err(ReadError::sqlite("a `topics` row does not read"))?;
         let max = alc_core::limits::get().max_channels;
         if out.len() as u64 >= max {
-            return Err(format!("limit exceeded: the `topics` table has more than limits.max_channels ({max}) rows").into());
+            return Err(
+                format!("limit exceeded: the `topics` table has more than limits.max_channels ({max}) rows").into()
+            );
         }
         let def = defs.get(&ty).cloned();
-        out.insert(id, (TopicMeta { name, type_name: ty, serialization_format: fmt, message_count: None, qos: String::new() }, def));
+        out.insert(
+            id,
+            (
+                TopicMeta { name, type_name: ty, serialization_format: fmt, message_count: None, qos: String::new() },
+                def,
+            ),
+        );
     }
     Ok(out)
 }
@@ -266,7 +305,13 @@ impl Source for Ros2Source {
         self.channels.values().cloned().collect()
     }
 
-    fn read(&mut self, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, sink: &mut Sink<'_>) -> Result<(), IngestError> {
+    fn read(
+        &mut self,
+        selection: &Selection,
+        ctx: &mut ReadContext,
+        diags: &mut Diagnostics,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), IngestError> {
         ctx.writer = Some("rosbag2".into());
         ctx.metadata.extend(self.metadata.iter().cloned());
         for p in &self.problems {
@@ -282,7 +327,12 @@ impl Source for Ros2Source {
                 break;
             }
             if !file.is_file() {
-                diags.push(DiagnosticKind::Lost, None, None, format!("storage file `{}` listed in metadata.yaml is missing", file.display()));
+                diags.push(
+                    DiagnosticKind::Lost,
+                    None,
+                    None,
+                    format!("storage file `{}` listed in metadata.yaml is missing", file.display()),
+                );
                 all_complete = false;
                 continue;
             }
@@ -294,7 +344,12 @@ impl Source for Ros2Source {
                         decompressed.path()
                     }
                     Err(e) => {
-                        diags.push(DiagnosticKind::Corrupt, None, None, format!("storage file `{}` does not decompress: {e}", file.display()));
+                        diags.push(
+                            DiagnosticKind::Corrupt,
+                            None,
+                            None,
+                            format!("storage file `{}` does not decompress: {e}", file.display()),
+                        );
                         all_complete = false;
                         continue;
                     }
@@ -330,9 +385,20 @@ impl Source for Ros2Source {
             }
             let got = counts.get(name).copied().unwrap_or(0);
             if got < expected && !stop {
-                diags.push_n(DiagnosticKind::Lost, Some(name), None, format!("metadata.yaml lists {expected} messages, the storage holds {got}"), expected - got);
+                diags.push_n(
+                    DiagnosticKind::Lost,
+                    Some(name),
+                    None,
+                    format!("metadata.yaml lists {expected} messages, the storage holds {got}"),
+                    expected - got,
+                );
             } else if got > expected {
-                diags.push(DiagnosticKind::Note, Some(name), None, format!("storage holds {got} messages, metadata.yaml lists only {expected}"));
+                diags.push(
+                    DiagnosticKind::Note,
+                    Some(name),
+                    None,
+                    format!("storage holds {got} messages, metadata.yaml lists only {expected}"),
+                );
             }
         }
         ctx.integrity.complete = all_complete;
@@ -353,7 +419,14 @@ struct ForwardSink<'a> {
 
 impl ForwardSink<'_> {
     /// Announces the topic's channel (once), filling in a schema the storage carries.
-    fn channel(&mut self, topic: &str, type_name: &str, encoding: &str, schema: Option<(&str, &[u8])>, sink: &mut Sink<'_>) -> Option<u32> {
+    fn channel(
+        &mut self,
+        topic: &str,
+        type_name: &str,
+        encoding: &str,
+        schema: Option<(&str, &[u8])>,
+        sink: &mut Sink<'_>,
+    ) -> Option<u32> {
         let next_id = self.channels.len() as u32 + 1;
         let ch = self.channels.entry(topic.to_owned()).or_insert_with(|| ChannelInfo {
             id: next_id,
@@ -365,10 +438,11 @@ impl ForwardSink<'_> {
             metadata: BTreeMap::new(),
         });
         if ch.schema.is_empty()
-            && let Some((enc, data)) = schema {
-                ch.schema_encoding = enc.to_owned();
-                ch.schema = data.to_vec();
-            }
+            && let Some((enc, data)) = schema
+        {
+            ch.schema_encoding = enc.to_owned();
+            ch.schema = data.to_vec();
+        }
         let id = ch.id;
         if !self.announced.get(topic).copied().unwrap_or(false) {
             self.announced.insert(topic.to_owned(), true);
@@ -380,7 +454,15 @@ impl ForwardSink<'_> {
         Some(id)
     }
 
-    fn message(&mut self, topic: &str, id: u32, log_time: TimeNs, publish_time: Option<TimeNs>, data: &[u8], sink: &mut Sink<'_>) -> ControlFlow<()> {
+    fn message(
+        &mut self,
+        topic: &str,
+        id: u32,
+        log_time: TimeNs,
+        publish_time: Option<TimeNs>,
+        data: &[u8],
+        sink: &mut Sink<'_>,
+    ) -> ControlFlow<()> {
         *self.counts.entry(topic.to_owned()).or_default() += 1;
         let data = if self.message_zstd {
             match bounded_zstd(data) {
@@ -389,7 +471,11 @@ impl ForwardSink<'_> {
                     self.scratch.as_slice()
                 }
                 Err(e) => {
-                    self.diags_buf.push((DiagnosticKind::Undecodable, Some(topic.to_owned()), format!("message does not zstd-decompress: {e}")));
+                    self.diags_buf.push((
+                        DiagnosticKind::Undecodable,
+                        Some(topic.to_owned()),
+                        format!("message does not zstd-decompress: {e}"),
+                    ));
                     return ControlFlow::Continue(());
                 }
             }
@@ -411,7 +497,9 @@ fn bounded_zstd(data: &[u8]) -> std::io::Result<Vec<u8>> {
     let cap = limits.max_decompressed_bytes;
     let mut out = Vec::new();
     zstd::stream::read::Decoder::new(data)?.take(cap + 1).read_to_end(&mut out)?;
-    limits.check_decompression(data.len() as u64, out.len() as u64, cap, "max_decompressed_bytes").map_err(std::io::Error::other)?;
+    limits
+        .check_decompression(data.len() as u64, out.len() as u64, cap, "max_decompressed_bytes")
+        .map_err(std::io::Error::other)?;
     Ok(out)
 }
 
@@ -427,13 +515,23 @@ fn decompress_file(file: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     let cap = limits.max_decompressed_file_bytes.min(ratio_cap);
     let written = std::io::copy(&mut zstd::stream::read::Decoder::new(input)?.take(cap + 1), tmp.as_file_mut())?;
     if written > cap {
-        let why = limits.check_decompression(compressed, written, limits.max_decompressed_file_bytes, "max_decompressed_file_bytes").err().unwrap_or_else(|| format!("decompresses to more than {cap} bytes"));
+        let why = limits
+            .check_decompression(compressed, written, limits.max_decompressed_file_bytes, "max_decompressed_file_bytes")
+            .err()
+            .unwrap_or_else(|| format!("decompresses to more than {cap} bytes"));
         return Err(std::io::Error::other(format!("limit exceeded: {why}")));
     }
     Ok(tmp)
 }
 
-fn read_mcap_storage(path: &Path, selection: &Selection, ctx: &mut ReadContext, diags: &mut Diagnostics, fwd: &mut ForwardSink<'_>, sink: &mut Sink<'_>) -> Result<bool, IngestError> {
+fn read_mcap_storage(
+    path: &Path,
+    selection: &Selection,
+    ctx: &mut ReadContext,
+    diags: &mut Diagnostics,
+    fwd: &mut ForwardSink<'_>,
+    sink: &mut Sink<'_>,
+) -> Result<bool, IngestError> {
     let mut inner = match McapSource::open(path) {
         Ok(m) => m,
         Err(e) => {
@@ -485,18 +583,34 @@ fn read_mcap_storage(path: &Path, selection: &Selection, ctx: &mut ReadContext, 
 }
 
 /// Reads a `.db3` storage file in (timestamp, id) order, a page at a time.
-fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &mut ForwardSink<'_>, sink: &mut Sink<'_>) -> bool {
+fn read_db3(
+    path: &Path,
+    selection: &Selection,
+    diags: &mut Diagnostics,
+    fwd: &mut ForwardSink<'_>,
+    sink: &mut Sink<'_>,
+) -> bool {
     let conn = match open_sqlite(path) {
         Ok(c) => c,
         Err(why) => {
-            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {}", path.display(), alc_core::error_chain(&why)));
+            diags.push(
+                DiagnosticKind::Corrupt,
+                None,
+                None,
+                format!("storage `{}`: {}", path.display(), alc_core::error_chain(&why)),
+            );
             return false;
         }
     };
     let topics = match db3_topics(&conn) {
         Ok(t) => t,
         Err(why) => {
-            diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: {}", path.display(), alc_core::error_chain(&why)));
+            diags.push(
+                DiagnosticKind::Corrupt,
+                None,
+                None,
+                format!("storage `{}`: {}", path.display(), alc_core::error_chain(&why)),
+            );
             return false;
         }
     };
@@ -527,7 +641,12 @@ fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &m
         let mut rows = match stmt.query(rusqlite::params![last_ts, last_id, PAGE]) {
             Ok(r) => r,
             Err(e) => {
-                diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: query failed: {e}", path.display()));
+                diags.push(
+                    DiagnosticKind::Corrupt,
+                    None,
+                    None,
+                    format!("storage `{}`: query failed: {e}", path.display()),
+                );
                 return false;
             }
         };
@@ -537,7 +656,12 @@ fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &m
                 Ok(Some(r)) => r,
                 Ok(None) => break,
                 Err(e) => {
-                    diags.push(DiagnosticKind::Corrupt, None, TimeNs::from_u64(last_ts.max(0) as u64), format!("storage `{}`: damaged after this time: {e}", path.display()));
+                    diags.push(
+                        DiagnosticKind::Corrupt,
+                        None,
+                        TimeNs::from_u64(last_ts.max(0) as u64),
+                        format!("storage `{}`: damaged after this time: {e}", path.display()),
+                    );
                     return false;
                 }
             };
@@ -545,7 +669,12 @@ fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &m
             let (id, tid, ts): (i64, i64, i64) = match (row.get(0), row.get(1), row.get(2)) {
                 (Ok(a), Ok(b), Ok(c)) => (a, b, c),
                 _ => {
-                    diags.push(DiagnosticKind::Corrupt, None, None, format!("storage `{}`: row with bad types", path.display()));
+                    diags.push(
+                        DiagnosticKind::Corrupt,
+                        None,
+                        None,
+                        format!("storage `{}`: row with bad types", path.display()),
+                    );
                     continue;
                 }
             };
@@ -553,14 +682,24 @@ fn read_db3(path: &Path, selection: &Selection, diags: &mut Diagnostics, fwd: &m
             last_id = id;
             let Some((topic, cid)) = ids.get(&tid) else {
                 if !topics.contains_key(&tid) {
-                    diags.push(DiagnosticKind::Corrupt, None, Some(TimeNs(ts)), format!("message {id} references unknown topic id {tid}"));
+                    diags.push(
+                        DiagnosticKind::Corrupt,
+                        None,
+                        Some(TimeNs(ts)),
+                        format!("message {id} references unknown topic id {tid}"),
+                    );
                 }
                 continue;
             };
             let data: &[u8] = match row.get_ref(3).map(|v| v.as_bytes_or_null()) {
                 Ok(Ok(Some(d))) => d,
                 _ => {
-                    diags.push(DiagnosticKind::Undecodable, Some(topic), Some(TimeNs(ts)), "message data is not a blob");
+                    diags.push(
+                        DiagnosticKind::Undecodable,
+                        Some(topic),
+                        Some(TimeNs(ts)),
+                        "message data is not a blob",
+                    );
                     continue;
                 }
             };

@@ -4,11 +4,11 @@
 //! delivers them in log-time order with bounded memory. A message that arrives later than the
 //! window allows is still delivered, with an `out_of_order` diagnostic.
 
+use crate::IngestError;
 use crate::log::Log;
 use crate::pipeline::Pipeline;
 use crate::profile::{MatchedBy, TopicMap};
 use crate::source::{ReadContext, Selection, SourceEvent};
-use crate::IngestError;
 use alc_core::{DiagnosticKind, Diagnostics, StreamKind, StreamRecord, TimeNs};
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::ControlFlow;
@@ -88,7 +88,8 @@ pub fn read_streams(
         for n in notes {
             diags.push(DiagnosticKind::Note, None, None, n);
         }
-        let wanted: BTreeMap<StreamKind, (String, MatchedBy)> = resolved.into_iter().filter(|(k, _)| opts.streams.contains(k)).collect();
+        let wanted: BTreeMap<StreamKind, (String, MatchedBy)> =
+            resolved.into_iter().filter(|(k, _)| opts.streams.contains(k)).collect();
         pipeline.preassign(&wanted);
         Selection::Topics(wanted.values().map(|(t, _)| t.clone()).collect())
     };
@@ -161,7 +162,12 @@ pub fn read_streams(
         );
         for ch in pipeline.channels.values().filter(|c| c.stream.is_none()) {
             if let Some(why) = crate::openpilot::unmapped(&ch.info.topic) {
-                diags.push(DiagnosticKind::Note, Some(&ch.info.topic), None, format!("OpenPilot event not read: {why}"));
+                diags.push(
+                    DiagnosticKind::Note,
+                    Some(&ch.info.topic),
+                    None,
+                    format!("OpenPilot event not read: {why}"),
+                );
             }
         }
     }
@@ -183,9 +189,19 @@ impl Reorder {
         Reorder { window, buf: BTreeMap::new(), seq: 0, released: None }
     }
 
-    fn push(&mut self, ev: StreamEvent, diags: &mut Diagnostics, sink: &mut impl FnMut(StreamEvent) -> ControlFlow<()>) -> ControlFlow<()> {
+    fn push(
+        &mut self,
+        ev: StreamEvent,
+        diags: &mut Diagnostics,
+        sink: &mut impl FnMut(StreamEvent) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
         if self.released.is_some_and(|r| ev.log_time < r) {
-            diags.push(DiagnosticKind::OutOfOrder, Some(&ev.topic), Some(ev.log_time), "message arrived later than the reorder window; delivered out of order");
+            diags.push(
+                DiagnosticKind::OutOfOrder,
+                Some(&ev.topic),
+                Some(ev.log_time),
+                "message arrived later than the reorder window; delivered out of order",
+            );
             return sink(ev);
         }
         let newest = ev.log_time;

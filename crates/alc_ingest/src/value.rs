@@ -137,9 +137,7 @@ impl Value {
             Value::F32s(v) => J::Array(v.iter().map(|&x| num(f64::from(x))).collect()),
             Value::F64s(v) => J::Array(v.iter().map(|&x| num(x)).collect()),
             Value::Array(v) => J::Array(v.iter().map(Value::to_json).collect()),
-            Value::Struct(fields) => {
-                J::Object(fields.iter().map(|(n, v)| (n.to_string(), v.to_json())).collect())
-            }
+            Value::Struct(fields) => J::Object(fields.iter().map(|(n, v)| (n.to_string(), v.to_json())).collect()),
         }
     }
 
@@ -160,9 +158,9 @@ impl Value {
             }
             J::String(s) => Value::String(s),
             J::Array(items) => Value::Array(items.into_iter().map(Value::from_json).collect()),
-            J::Object(map) => Value::Struct(
-                map.into_iter().map(|(k, v)| (Name::from(k), Value::from_json(v))).collect(),
-            ),
+            J::Object(map) => {
+                Value::Struct(map.into_iter().map(|(k, v)| (Name::from(k), Value::from_json(v))).collect())
+            }
         }
     }
 }

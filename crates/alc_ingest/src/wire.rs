@@ -36,7 +36,10 @@ pub struct CdrKind {
 /// Reads the 4-byte encapsulation header.
 pub fn cdr_kind(data: &[u8]) -> Result<CdrKind, WireError> {
     let Some(head) = data.get(..4) else {
-        return Err(WireError { offset: 0, what: format!("{} bytes is too short for a CDR encapsulation header", data.len()) });
+        return Err(WireError {
+            offset: 0,
+            what: format!("{} bytes is too short for a CDR encapsulation header", data.len()),
+        });
     };
     match (head[0], head[1]) {
         (0x00, 0x00) => Ok(CdrKind { little_endian: false, max_align: 8 }),
@@ -139,10 +142,9 @@ impl<'a> Wire<'a> {
                 let n = self.read_u32()? as usize;
                 let min = min_size(&f.element, 0).max(1);
                 if n.saturating_mul(min) > self.remaining() {
-                    return Err(self.err(format!(
-                        "sequence of {n} elements cannot fit in the {} bytes left",
-                        self.remaining()
-                    )));
+                    return Err(
+                        self.err(format!("sequence of {n} elements cannot fit in the {} bytes left", self.remaining()))
+                    );
                 }
                 n
             }
@@ -153,8 +155,12 @@ impl<'a> Wire<'a> {
     fn read_array(&mut self, element: &Layout, n: usize) -> Result<Value, WireError> {
         match element {
             Layout::Primitive(Primitive::UInt8) => Ok(Value::Bytes(self.take(n)?.to_vec())),
-            Layout::Primitive(Primitive::Float32) => Ok(Value::F32s(self.read_floats(n, f32::from_le_bytes, f32::from_be_bytes)?)),
-            Layout::Primitive(Primitive::Float64) => Ok(Value::F64s(self.read_floats(n, f64::from_le_bytes, f64::from_be_bytes)?)),
+            Layout::Primitive(Primitive::Float32) => {
+                Ok(Value::F32s(self.read_floats(n, f32::from_le_bytes, f32::from_be_bytes)?))
+            }
+            Layout::Primitive(Primitive::Float64) => {
+                Ok(Value::F64s(self.read_floats(n, f64::from_le_bytes, f64::from_be_bytes)?))
+            }
             other => {
                 let max = alc_core::limits::get().max_array_len;
                 if n as u64 > max {
@@ -174,7 +180,12 @@ impl<'a> Wire<'a> {
     }
 
     /// `n` floats of `N` bytes in one aligned block.
-    fn read_floats<T, const N: usize>(&mut self, n: usize, le: fn([u8; N]) -> T, be: fn([u8; N]) -> T) -> Result<Vec<T>, WireError> {
+    fn read_floats<T, const N: usize>(
+        &mut self,
+        n: usize,
+        le: fn([u8; N]) -> T,
+        be: fn([u8; N]) -> T,
+    ) -> Result<Vec<T>, WireError> {
         self.align(N)?;
         let bytes = self.take(n.checked_mul(N).ok_or_else(|| self.err("array too long"))?)?;
         let from = if self.le { le } else { be };

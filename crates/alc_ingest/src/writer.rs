@@ -78,20 +78,33 @@ impl LogWriter {
 
     fn channel(&mut self, topic: &str, ty: &'static str, wire: WireEncoding) -> Result<&mut Channel, IngestError> {
         if !self.channels.contains_key(topic) {
-            let layout = ros2_registry().compile(ty, None).map_err(|e| write_err(&self.path, ReadError::library(format!("no layout for `{ty}`"))(e)))?;
+            let layout = ros2_registry()
+                .compile(ty, None)
+                .map_err(|e| write_err(&self.path, ReadError::library(format!("no layout for `{ty}`"))(e)))?;
             let schema_id = match self.schemas.get(&(ty, wire.name())) {
                 Some(&id) => id,
                 None => {
                     let (encoding, data) = match wire {
-                        WireEncoding::Json => ("jsonschema", serde_json::to_vec_pretty(&json_schema(ty).unwrap_or_default()).map_err(|e| write_err(&self.path, ReadError::library("cannot write the JSON Schema")(e)))?),
+                        WireEncoding::Json => (
+                            "jsonschema",
+                            serde_json::to_vec_pretty(&json_schema(ty).unwrap_or_default()).map_err(|e| {
+                                write_err(&self.path, ReadError::library("cannot write the JSON Schema")(e))
+                            })?,
+                        ),
                         WireEncoding::Cdr => ("ros2msg", ros2msg_definition(ty).unwrap_or_default().into_bytes()),
                     };
-                    let id = self.writer.add_schema(ty, encoding, &data).map_err(|e| write_err(&self.path, mcap_err("cannot add a schema")(e)))?;
+                    let id = self
+                        .writer
+                        .add_schema(ty, encoding, &data)
+                        .map_err(|e| write_err(&self.path, mcap_err("cannot add a schema")(e)))?;
                     self.schemas.insert((ty, wire.name()), id);
                     id
                 }
             };
-            let id = self.writer.add_channel(schema_id, topic, wire.name(), &BTreeMap::new()).map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))?;
+            let id = self
+                .writer
+                .add_channel(schema_id, topic, wire.name(), &BTreeMap::new())
+                .map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))?;
             self.channels.insert(topic.to_owned(), Channel { id, layout, sequence: 0, wire });
         }
         Ok(self.channels.get_mut(topic).expect("inserted above"))
@@ -102,8 +115,13 @@ impl LogWriter {
     /// a decimal number, about four times the size.
     pub fn write(&mut self, topic: &str, log_time: TimeNs, record: &StreamRecord) -> Result<(), IngestError> {
         let ty = type_name(record);
-        let value = record_value(record).ok_or_else(|| write_err(&self.path, format!("{ty} records cannot be written")))?;
-        let wire = if matches!(record, StreamRecord::Image(_) | StreamRecord::CameraInfo(_)) { WireEncoding::Cdr } else { self.encoding };
+        let value =
+            record_value(record).ok_or_else(|| write_err(&self.path, format!("{ty} records cannot be written")))?;
+        let wire = if matches!(record, StreamRecord::Image(_) | StreamRecord::CameraInfo(_)) {
+            WireEncoding::Cdr
+        } else {
+            self.encoding
+        };
         let path = self.path.clone();
         let publish = record.header().stamp;
         let ch = self.channel(topic, ty, wire)?;
@@ -119,12 +137,16 @@ impl LogWriter {
             publish_time: u64::try_from(publish.0).unwrap_or(0),
         };
         ch.sequence += 1;
-        self.writer.write_to_known_channel(&header, &data).map_err(|e| write_err(&path, mcap_err("cannot write a message")(e)))
+        self.writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|e| write_err(&path, mcap_err("cannot write a message")(e)))
     }
 
     /// Writes a metadata record (e.g. provenance).
     pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), IngestError> {
-        self.writer.write_metadata(&Metadata { name: name.to_owned(), metadata: entries }).map_err(|e| write_err(&self.path, mcap_err("cannot write a metadata record")(e)))
+        self.writer
+            .write_metadata(&Metadata { name: name.to_owned(), metadata: entries })
+            .map_err(|e| write_err(&self.path, mcap_err("cannot write a metadata record")(e)))
     }
 
     /// Writes the summary and closes the file.
@@ -169,7 +191,10 @@ impl RawWriter {
         if let Some(&id) = self.schemas.get(&key) {
             return Ok(id);
         }
-        let id = self.writer.add_schema(name, encoding, data).map_err(|e| write_err(&self.path, mcap_err("cannot add a schema")(e)))?;
+        let id = self
+            .writer
+            .add_schema(name, encoding, data)
+            .map_err(|e| write_err(&self.path, mcap_err("cannot add a schema")(e)))?;
         self.schemas.insert(key, id);
         Ok(id)
     }
@@ -177,18 +202,34 @@ impl RawWriter {
     /// A channel like `info` (a channel of the log being copied); returns its id here.
     pub fn copy_channel(&mut self, info: &crate::ChannelInfo) -> Result<u16, IngestError> {
         let schema = self.schema(&info.type_name, &info.schema_encoding, &info.schema)?;
-        self.writer.add_channel(schema, &info.topic, &info.message_encoding, &info.metadata).map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))
+        self.writer
+            .add_channel(schema, &info.topic, &info.message_encoding, &info.metadata)
+            .map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))
     }
 
     /// A JSON channel with a JSON Schema.
-    pub fn json_channel(&mut self, topic: &str, schema_name: &str, schema: &serde_json::Value) -> Result<u16, IngestError> {
-        let data = serde_json::to_vec(schema).map_err(|e| write_err(&self.path, ReadError::library("cannot write the JSON Schema")(e)))?;
+    pub fn json_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &serde_json::Value,
+    ) -> Result<u16, IngestError> {
+        let data = serde_json::to_vec(schema)
+            .map_err(|e| write_err(&self.path, ReadError::library("cannot write the JSON Schema")(e)))?;
         let id = self.schema(schema_name, "jsonschema", &data)?;
-        self.writer.add_channel(id, topic, "json", &BTreeMap::new()).map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))
+        self.writer
+            .add_channel(id, topic, "json", &BTreeMap::new())
+            .map_err(|e| write_err(&self.path, mcap_err("cannot add a channel")(e)))
     }
 
     /// Writes one message's bytes as they are.
-    pub fn write_raw(&mut self, channel: u16, log_time: TimeNs, publish_time: TimeNs, data: &[u8]) -> Result<(), IngestError> {
+    pub fn write_raw(
+        &mut self,
+        channel: u16,
+        log_time: TimeNs,
+        publish_time: TimeNs,
+        data: &[u8],
+    ) -> Result<(), IngestError> {
         let seq = self.sequences.entry(channel).or_default();
         let header = MessageHeader {
             channel_id: channel,
@@ -197,23 +238,39 @@ impl RawWriter {
             publish_time: u64::try_from(publish_time.0).map_err(|_| write_err(&self.path, "negative publish time"))?,
         };
         *seq += 1;
-        self.writer.write_to_known_channel(&header, data).map_err(|e| write_err(&self.path, mcap_err("cannot write a message")(e)))
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| write_err(&self.path, mcap_err("cannot write a message")(e)))
     }
 
     /// Writes a JSON message.
-    pub fn write_json(&mut self, channel: u16, log_time: TimeNs, value: &impl serde::Serialize) -> Result<(), IngestError> {
-        let data = serde_json::to_vec(value).map_err(|e| write_err(&self.path, ReadError::library("cannot encode a JSON message")(e)))?;
+    pub fn write_json(
+        &mut self,
+        channel: u16,
+        log_time: TimeNs,
+        value: &impl serde::Serialize,
+    ) -> Result<(), IngestError> {
+        let data = serde_json::to_vec(value)
+            .map_err(|e| write_err(&self.path, ReadError::library("cannot encode a JSON message")(e)))?;
         self.write_raw(channel, log_time, log_time, &data)
     }
 
     pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), IngestError> {
-        self.writer.write_metadata(&Metadata { name: name.to_owned(), metadata: entries }).map_err(|e| write_err(&self.path, mcap_err("cannot write a metadata record")(e)))
+        self.writer
+            .write_metadata(&Metadata { name: name.to_owned(), metadata: entries })
+            .map_err(|e| write_err(&self.path, mcap_err("cannot write a metadata record")(e)))
     }
 
     /// Attaches a file's bytes (`log_time` and create time both `at`).
     pub fn attach(&mut self, name: &str, media_type: &str, at: TimeNs, data: &[u8]) -> Result<(), IngestError> {
         let t = u64::try_from(at.0).unwrap_or(0);
-        let a = mcap::Attachment { log_time: t, create_time: t, name: name.to_owned(), media_type: media_type.to_owned(), data: std::borrow::Cow::Borrowed(data) };
+        let a = mcap::Attachment {
+            log_time: t,
+            create_time: t,
+            name: name.to_owned(),
+            media_type: media_type.to_owned(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
         self.writer.attach(&a).map_err(|e| write_err(&self.path, mcap_err("cannot write an attachment")(e)))
     }
 
@@ -243,13 +300,19 @@ mod tests {
             let ch = w.json_channel("/t", "T", &schema).expect("channel");
             // ~6 MB over several 1 MB chunks, compressible but not trivially.
             for i in 0..6000u32 {
-                let v: Vec<u32> = (0..250u32).map(|k| (i.wrapping_mul(2_654_435_761) ^ k.wrapping_mul(40_503)) % 1000).collect();
+                let v: Vec<u32> =
+                    (0..250u32).map(|k| (i.wrapping_mul(2_654_435_761) ^ k.wrapping_mul(40_503)) % 1000).collect();
                 w.write_json(ch, TimeNs(i64::from(i) * 50_000_000), &v).expect("writes");
             }
             w.finish().expect("finishes");
             std::fs::read(&path).expect("reads")
         };
-        let messages = |bytes: &[u8]| -> Vec<(u64, Vec<u8>)> { mcap::MessageStream::new(bytes).expect("an MCAP").map(|m| m.map(|m| (m.log_time, m.data.into_owned())).expect("decodes")).collect() };
+        let messages = |bytes: &[u8]| -> Vec<(u64, Vec<u8>)> {
+            mcap::MessageStream::new(bytes)
+                .expect("an MCAP")
+                .map(|m| m.map(|m| (m.log_time, m.data.into_owned())).expect("decodes"))
+                .collect()
+        };
         let inline = write(0, "inline");
         assert!(inline.len() > 1 << 20);
         let one = write(1, "one");

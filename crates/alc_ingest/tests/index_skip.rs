@@ -6,9 +6,9 @@
 mod synth;
 
 use alc_core::{Diagnostics, StreamKind, StreamRecord};
-use alc_ingest::{read_streams, Log, StreamOptions};
+use alc_ingest::{Log, StreamOptions, read_streams};
 use std::ops::ControlFlow;
-use synth::{write_synthetic, SynthOptions};
+use synth::{SynthOptions, write_synthetic};
 
 fn perception(path: &std::path::Path, streams: &[StreamKind]) -> (Vec<StreamRecord>, alc_ingest::StreamSummary) {
     let mut log = Log::open(path).expect("open");
@@ -30,7 +30,13 @@ fn perception(path: &std::path::Path, streams: &[StreamKind]) -> (Vec<StreamReco
 fn separate_image_chunks_are_not_read() {
     let dir = tempfile::tempdir().expect("tmp");
     let path = dir.path().join("sep.mcap");
-    let opts = SynthOptions { frames: 40, image_bytes: 20_000, compression: Some(mcap::Compression::Zstd), separate_image_chunks: true, chunk_size: 256 * 1024 };
+    let opts = SynthOptions {
+        frames: 40,
+        image_bytes: 20_000,
+        compression: Some(mcap::Compression::Zstd),
+        separate_image_chunks: true,
+        chunk_size: 256 * 1024,
+    };
     let counts = write_synthetic(&path, opts);
     let (all, full) = perception(&path, &StreamKind::ALL);
     let (some, skipped) = perception(&path, &[StreamKind::Perception, StreamKind::VehicleState]);
@@ -46,7 +52,13 @@ fn separate_image_chunks_are_not_read() {
 fn uncompressed_mixed_chunks_are_read_through_the_message_index() {
     let dir = tempfile::tempdir().expect("tmp");
     let path = dir.path().join("mixed.mcap");
-    let opts = SynthOptions { frames: 30, image_bytes: 50_000, compression: None, separate_image_chunks: false, chunk_size: 400_000 };
+    let opts = SynthOptions {
+        frames: 30,
+        image_bytes: 50_000,
+        compression: None,
+        separate_image_chunks: false,
+        chunk_size: 400_000,
+    };
     write_synthetic(&path, opts);
     let (all, _) = perception(&path, &StreamKind::ALL);
     let (some, skipped) = perception(&path, &[StreamKind::Perception]);

@@ -10,7 +10,9 @@ pub enum PerceiveError {
     #[error("{format} frame: {why}")]
     TooLarge { format: &'static str, why: String },
     /// The ONNX Runtime library is not installed where it is looked for.
-    #[error("the ONNX Runtime library (libonnxruntime.so, version {version}) was not found: run `bash scripts/setup.sh` in the repository (it installs onnxruntime=={version} into .venv), or set ALC_ORT_DYLIB to the library's path")]
+    #[error(
+        "the ONNX Runtime library (libonnxruntime.so, version {version}) was not found: run `bash scripts/setup.sh` in the repository (it installs onnxruntime=={version} into .venv), or set ALC_ORT_DYLIB to the library's path"
+    )]
     RuntimeNotFound { version: &'static str },
     #[error("${var} points to `{}`, which is not a file", path.display())]
     RuntimeNotAFile { var: &'static str, path: PathBuf },

@@ -30,7 +30,10 @@ fn to_gray(pixels: &[u8], channels: usize) -> Vec<u8> {
     match channels {
         1 => pixels.to_vec(),
         2 => pixels.chunks_exact(2).map(|p| p[0]).collect(),
-        _ => pixels.chunks_exact(channels).map(|p| (0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])).round() as u8).collect(),
+        _ => pixels
+            .chunks_exact(channels)
+            .map(|p| (0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])).round() as u8)
+            .collect(),
     }
 }
 
@@ -72,14 +75,23 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
         let mut reader = decoder.read_info().map_err(decoding)?;
         let (w, h) = (reader.info().width, reader.info().height);
         check_dimensions("PNG", w, h)?;
-        let size = reader.output_buffer_size().ok_or_else(|| PerceiveError::Unsupported { format: "PNG", why: "the image is too large".into() })?;
+        let size = reader
+            .output_buffer_size()
+            .ok_or_else(|| PerceiveError::Unsupported { format: "PNG", why: "the image is too large".into() })?;
         let mut buf = vec![0; size];
         let info = reader.next_frame(&mut buf).map_err(decoding)?;
         if info.bit_depth != png::BitDepth::Eight {
-            return Err(PerceiveError::Unsupported { format: "PNG", why: format!("{:?}-bit frames are not supported (8-bit grey or colour)", info.bit_depth) });
+            return Err(PerceiveError::Unsupported {
+                format: "PNG",
+                why: format!("{:?}-bit frames are not supported (8-bit grey or colour)", info.bit_depth),
+            });
         }
         let channels = info.color_type.samples();
-        return Ok(GrayImage { width: info.width, height: info.height, pixels: to_gray(&buf[..info.buffer_size()], channels) });
+        return Ok(GrayImage {
+            width: info.width,
+            height: info.height,
+            pixels: to_gray(&buf[..info.buffer_size()], channels),
+        });
     }
     if jpeg {
         let mut d = jpeg_decoder::Decoder::new(data);
@@ -87,17 +99,31 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
         let info = d.info().ok_or_else(|| PerceiveError::Unsupported { format: "JPEG", why: "no header".into() })?;
         check_dimensions("JPEG", u32::from(info.width), u32::from(info.height))?;
         let limits = alc_core::limits::get();
-        d.set_max_decoding_buffer_size(usize::try_from(limits.max_image_pixels.saturating_mul(4)).unwrap_or(usize::MAX));
+        d.set_max_decoding_buffer_size(
+            usize::try_from(limits.max_image_pixels.saturating_mul(4)).unwrap_or(usize::MAX),
+        );
         let pixels = d.decode().map_err(|e| PerceiveError::Decode { format: "JPEG", source: Box::new(e) })?;
         let info = d.info().ok_or_else(|| PerceiveError::Unsupported { format: "JPEG", why: "no header".into() })?;
         let channels = match info.pixel_format {
             jpeg_decoder::PixelFormat::L8 => 1,
             jpeg_decoder::PixelFormat::RGB24 => 3,
-            other => return Err(PerceiveError::Unsupported { format: "JPEG", why: format!("pixel format {other:?} is not supported") }),
+            other => {
+                return Err(PerceiveError::Unsupported {
+                    format: "JPEG",
+                    why: format!("pixel format {other:?} is not supported"),
+                });
+            }
         };
-        return Ok(GrayImage { width: u32::from(info.width), height: u32::from(info.height), pixels: to_gray(&pixels, channels) });
+        return Ok(GrayImage {
+            width: u32::from(info.width),
+            height: u32::from(info.height),
+            pixels: to_gray(&pixels, channels),
+        });
     }
-    Err(PerceiveError::Unsupported { format: "camera", why: format!("unknown image format `{format}` (JPEG and PNG are supported)") })
+    Err(PerceiveError::Unsupported {
+        format: "camera",
+        why: format!("unknown image format `{format}` (JPEG and PNG are supported)"),
+    })
 }
 
 /// The frame `img` (seen from the logged camera) as it would look from a camera displaced by
@@ -174,9 +200,13 @@ mod tests {
 
     #[test]
     fn frames_claiming_huge_dimensions_are_refused_from_their_headers() {
-        for (format, data) in [("jpeg", jpeg_header(65535, 65535)), ("png", png_header(65535, 65535)), ("png", png_header(1 << 30, 2))] {
+        for (format, data) in
+            [("jpeg", jpeg_header(65535, 65535)), ("png", png_header(65535, 65535)), ("png", png_header(1 << 30, 2))]
+        {
             match decode(format, &data) {
-                Err(PerceiveError::TooLarge { why, .. }) => assert!(why.contains("limits.max_image_side allows 16384"), "{why}"),
+                Err(PerceiveError::TooLarge { why, .. }) => {
+                    assert!(why.contains("limits.max_image_side allows 16384"), "{why}")
+                }
                 other => panic!("{format}: {other:?}"),
             }
         }
@@ -210,7 +240,8 @@ mod tests {
         // Moving the camera 0.5 m left puts the line 0.5 m further right.
         let moved = warp(&img, &c, 0.0, 0.5, 0.0);
         let want = paint(0.5);
-        let differ = moved.pixels.iter().zip(&want.pixels).filter(|(a, b)| (i32::from(**a) - i32::from(**b)).abs() > 80).count();
+        let differ =
+            moved.pixels.iter().zip(&want.pixels).filter(|(a, b)| (i32::from(**a) - i32::from(**b)).abs() > 80).count();
         assert!(differ < 60, "{differ} pixels differ");
     }
 
@@ -222,7 +253,8 @@ mod tests {
             enc.set_color(png::ColorType::Rgb);
             enc.set_depth(png::BitDepth::Eight);
             let mut w = enc.write_header().expect("header");
-            w.write_image_data(&[255, 255, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4]).expect("data");
+            w.write_image_data(&[255, 255, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4])
+                .expect("data");
         }
         let g = decode("png", &bytes).expect("decodes");
         assert_eq!((g.width, g.height), (4, 2));

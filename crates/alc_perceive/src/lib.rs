@@ -19,7 +19,9 @@ mod net;
 pub mod runtime;
 
 pub use error::PerceiveError;
-pub use image::{decode, warp, GrayImage};
-pub use model::{dropout_masks, preprocess, preprocess_backward, preprocess_brightness, LaneModel, McDropout, ModelInfo, NeuralOutput, CROP_TOP_ROWS, FRAME_HEIGHT_PX, FRAME_WIDTH_PX, POOL};
+pub use image::{GrayImage, decode, warp};
+pub use model::{
+    CROP_TOP_ROWS, FRAME_HEIGHT_PX, FRAME_WIDTH_PX, LaneModel, McDropout, ModelInfo, NeuralOutput, POOL, dropout_masks,
+    preprocess, preprocess_backward, preprocess_brightness,
+};
 pub use net::{LaneNet, NetPass, OutputGrad};
-

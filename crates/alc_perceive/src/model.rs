@@ -9,8 +9,8 @@
 //! dropout sample. Masks come from a seeded generator keyed by (seed, frame, sample), so the
 //! result does not depend on what else ran, and any other caller can reproduce it.
 
-use crate::image::GrayImage;
 use crate::PerceiveError;
+use crate::image::GrayImage;
 use alc_core::{Header, LaneLine, LanePerception, TimeNs};
 use ort::session::Session;
 use ort::value::Tensor;
@@ -162,7 +162,10 @@ impl Mix {
 pub fn dropout_masks(widths: &[usize], rate: f64, seed: u64, frame: u64, sample: u64) -> Vec<Vec<f32>> {
     let mut g = Mix::new(seed, frame, sample);
     let keep = 1.0 - rate;
-    widths.iter().map(|&w| (0..w).map(|_| if g.uniform() < keep { (1.0 / keep) as f32 } else { 0.0 }).collect()).collect()
+    widths
+        .iter()
+        .map(|&w| (0..w).map(|_| if g.uniform() < keep { (1.0 / keep) as f32 } else { 0.0 }).collect())
+        .collect()
 }
 
 /// A loaded lane model.
@@ -193,8 +196,18 @@ impl LaneModel {
             .map_err(|source| PerceiveError::ModelLoad { path: path.to_owned(), source })?;
         let inputs: Vec<(String, Vec<i64>)> = session.inputs().iter().map(|o| (o.name().to_owned(), dims(o))).collect();
         let outputs: Vec<String> = session.outputs().iter().map(|o| o.name().to_owned()).collect();
-        let image = inputs.iter().find(|(n, _)| n == "image").ok_or_else(|| bad(format!("no `image` input (inputs: {})", inputs.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", "))))?;
-        let input_len = image.1.last().copied().filter(|&d| d > 0).ok_or_else(|| bad("the `image` input has no fixed width".into()))? as usize;
+        let image = inputs.iter().find(|(n, _)| n == "image").ok_or_else(|| {
+            bad(format!(
+                "no `image` input (inputs: {})",
+                inputs.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        let input_len = image
+            .1
+            .last()
+            .copied()
+            .filter(|&d| d > 0)
+            .ok_or_else(|| bad("the `image` input has no fixed width".into()))? as usize;
         let dropout_inputs: Vec<(String, usize)> = inputs
             .iter()
             .filter(|(n, _)| n.starts_with("mask"))
@@ -235,9 +248,13 @@ impl LaneModel {
             // The library's version, not its path: reports stay identical across checkouts.
             runtime: format!("ONNX Runtime {} via ort 2.0.0-rc.15 (load-dynamic)", crate::runtime::ORT_VERSION),
         };
-        let expect = ((info.frame_height_px - info.crop_top_rows) / info.pool * (info.frame_width_px / info.pool)) as usize;
+        let expect =
+            ((info.frame_height_px - info.crop_top_rows) / info.pool * (info.frame_width_px / info.pool)) as usize;
         if input_len != expect {
-            return Err(bad(format!("the `image` input takes {input_len} values; the preprocessing of {}×{} frames gives {expect}", info.frame_width_px, info.frame_height_px)));
+            return Err(bad(format!(
+                "the `image` input takes {input_len} values; the preprocessing of {}×{} frames gives {expect}",
+                info.frame_width_px, info.frame_height_px
+            )));
         }
         Ok(LaneModel { session, info })
     }
@@ -246,7 +263,12 @@ impl LaneModel {
     pub fn preprocess(&self, img: &GrayImage) -> Result<Vec<f32>, PerceiveError> {
         let i = &self.info;
         if (img.width, img.height) != (i.frame_width_px, i.frame_height_px) {
-            return Err(PerceiveError::FrameSize { want_width: i.frame_width_px, want_height: i.frame_height_px, width: img.width, height: img.height });
+            return Err(PerceiveError::FrameSize {
+                want_width: i.frame_width_px,
+                want_height: i.frame_height_px,
+                width: img.width,
+                height: img.height,
+            });
         }
         Ok(preprocess(img))
     }
@@ -260,13 +282,21 @@ impl LaneModel {
             return Err(PerceiveError::Batch { rows: b, values: flat.len(), masks: masks.len() });
         }
         let err = |stage: &'static str| move |source: ort::Error| PerceiveError::Inference { stage, source };
-        let mut feeds: Vec<(std::borrow::Cow<'_, str>, ort::session::SessionInputValue<'_>)> = vec![("image".into(), Tensor::from_array((vec![b as i64, n as i64], flat)).map_err(err("input tensor"))?.into())];
+        let mut feeds: Vec<(std::borrow::Cow<'_, str>, ort::session::SessionInputValue<'_>)> = vec![(
+            "image".into(),
+            Tensor::from_array((vec![b as i64, n as i64], flat)).map_err(err("input tensor"))?.into(),
+        )];
         for (k, (name, width)) in self.info.dropout_inputs.iter().enumerate() {
             let m: Vec<f32> = masks.iter().flat_map(|row| row[k].iter().copied()).collect();
-            feeds.push((name.clone().into(), Tensor::from_array((vec![b as i64, *width as i64], m)).map_err(err("mask tensor"))?.into()));
+            feeds.push((
+                name.clone().into(),
+                Tensor::from_array((vec![b as i64, *width as i64], m)).map_err(err("mask tensor"))?.into(),
+            ));
         }
         let outputs = self.session.run(feeds).map_err(err("run"))?;
-        let get = |name: &str| -> Result<Vec<f32>, PerceiveError> { outputs[name].try_extract_tensor::<f32>().map(|(_, d)| d.to_vec()).map_err(err("output tensor")) };
+        let get = |name: &str| -> Result<Vec<f32>, PerceiveError> {
+            outputs[name].try_extract_tensor::<f32>().map(|(_, d)| d.to_vec()).map_err(err("output tensor"))
+        };
         Ok((get("mean")?, get("std")?, get("prob")?))
     }
 
@@ -286,7 +316,8 @@ impl LaneModel {
         let (mean, std, prob) = self.run(&rows, &masks)?;
         let k = self.info.lookahead_m.len();
         let line = |v: &[f32], row: usize, l: usize| v[(row * 3 + l) * k..(row * 3 + l + 1) * k].to_vec();
-        let samples: Vec<[Vec<f32>; 3]> = (1..masks.len()).map(|r| [line(&mean, r, 0), line(&mean, r, 1), line(&mean, r, 2)]).collect();
+        let samples: Vec<[Vec<f32>; 3]> =
+            (1..masks.len()).map(|r| [line(&mean, r, 0), line(&mean, r, 1), line(&mean, r, 2)]).collect();
         let model_std = std::array::from_fn(|l| {
             if samples.len() < 2 {
                 return Vec::new();
@@ -313,7 +344,19 @@ impl LaneModel {
 impl NeuralOutput {
     /// The canonical perception record of this output.
     pub fn to_perception(&self, lookahead_m: &[f32], stamp: TimeNs, frame_id: u64) -> LanePerception {
-        let line = |l: usize| LaneLine { y_m: self.mean[l].clone(), std_m: self.std[l].clone(), prob: self.prob[l], model_std_m: self.model_std[l].clone() };
-        LanePerception { header: Header { stamp, frame_id: "camera_front".into() }, frame_id, x_m: lookahead_m.to_vec(), left: line(0), right: line(1), path: line(2) }
+        let line = |l: usize| LaneLine {
+            y_m: self.mean[l].clone(),
+            std_m: self.std[l].clone(),
+            prob: self.prob[l],
+            model_std_m: self.model_std[l].clone(),
+        };
+        LanePerception {
+            header: Header { stamp, frame_id: "camera_front".into() },
+            frame_id,
+            x_m: lookahead_m.to_vec(),
+            left: line(0),
+            right: line(1),
+            path: line(2),
+        }
     }
 }

@@ -36,7 +36,12 @@ pub struct LaneNet {
 
 impl std::fmt::Debug for LaneNet {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LaneNet").field("n_in", &self.n_in).field("h1", &self.h1).field("h2", &self.h2).field("k", &self.k).finish_non_exhaustive()
+        f.debug_struct("LaneNet")
+            .field("n_in", &self.n_in)
+            .field("h1", &self.h1)
+            .field("h2", &self.h2)
+            .field("k", &self.k)
+            .finish_non_exhaustive()
     }
 }
 
@@ -93,7 +98,8 @@ impl LaneNet {
             .split(',')
             .map(|v| v.trim().parse::<f32>().map_err(|_| bad(format!("bad look-ahead distance `{v}`"))))
             .collect::<Result<_, _>>()?;
-        let get = |name: &str| tensors.iter().find(|t| t.name == name).ok_or_else(|| bad(format!("no `{name}` initializer")));
+        let get =
+            |name: &str| tensors.iter().find(|t| t.name == name).ok_or_else(|| bad(format!("no `{name}` initializer")));
         let (w1, b1, w2, b2, w3, b3) = (get("W1")?, get("b1")?, get("W2")?, get("b2")?, get("W3")?, get("b3")?);
         let dims2 = |t: &onnx::Tensor| -> Result<(usize, usize), PerceiveError> {
             match t.dims[..] {
@@ -102,13 +108,22 @@ impl LaneNet {
             }
         };
         let ((n_in, h1), (h1b, h2), (h2b, n_out)) = (dims2(w1)?, dims2(w2)?, dims2(w3)?);
-        if h1 != h1b || h2 != h2b || b1.data.len() != h1 || b2.data.len() != h2 || b3.data.len() != n_out || n_out < 3 || (n_out - 3) % 6 != 0 {
+        if h1 != h1b
+            || h2 != h2b
+            || b1.data.len() != h1
+            || b2.data.len() != h2
+            || b3.data.len() != n_out
+            || n_out < 3
+            || (n_out - 3) % 6 != 0
+        {
             return Err(bad(format!("layer shapes do not chain: {n_in}×{h1}, {h1b}×{h2}, {h2b}×{n_out}")));
         }
         if lookahead_m.len() * 6 + 3 != n_out {
             return Err(bad(format!("{} look-ahead distances for {n_out} outputs", lookahead_m.len())));
         }
-        let scalar = |name: &str| -> Result<f32, PerceiveError> { get(name)?.data.first().copied().ok_or_else(|| bad(format!("`{name}` is empty"))) };
+        let scalar = |name: &str| -> Result<f32, PerceiveError> {
+            get(name)?.data.first().copied().ok_or_else(|| bad(format!("`{name}` is empty")))
+        };
         Ok(LaneNet {
             n_in,
             h1,
@@ -281,7 +296,8 @@ mod onnx {
     }
 
     fn tensor(b: &[u8]) -> Result<Option<Tensor>, String> {
-        let (mut name, mut dims, mut data_type, mut raw, mut floats) = (String::new(), Vec::new(), 0u64, None, Vec::new());
+        let (mut name, mut dims, mut data_type, mut raw, mut floats) =
+            (String::new(), Vec::new(), 0u64, None, Vec::new());
         fields(b, |num, wire, v, data| {
             match (num, wire) {
                 (1, 0) => dims.push(v as i64),
@@ -305,7 +321,9 @@ mod onnx {
             return Ok(None);
         }
         let data = match raw {
-            Some(r) if r.len() % 4 == 0 => r.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+            Some(r) if r.len() % 4 == 0 => {
+                r.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+            }
             Some(r) => return Err(format!("`{name}` has {} raw bytes, not a multiple of 4", r.len())),
             None => floats,
         };
@@ -354,7 +372,8 @@ mod tests {
     use super::*;
 
     fn model() -> LaneNet {
-        LaneNet::from_onnx(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx")).expect("the committed model")
+        LaneNet::from_onnx(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/model/lane_mlp.onnx"))
+            .expect("the committed model")
     }
 
     #[test]
@@ -383,7 +402,9 @@ mod tests {
         let net = model();
         // A smooth input (a frame-like ramp with a bright stripe), and an objective that mixes
         // every kind of output.
-        let x: Vec<f32> = (0..net.n_in).map(|i| ((i % 80) as f32 / 80.0 - 0.5) * 0.6 + if (i % 80) / 8 == 3 { 0.3 } else { 0.0 }).collect();
+        let x: Vec<f32> = (0..net.n_in)
+            .map(|i| ((i % 80) as f32 / 80.0 - 0.5) * 0.6 + if (i % 80) / 8 == 3 { 0.3 } else { 0.0 })
+            .collect();
         let weights = |k: usize| -> OutputGrad {
             let mut g = OutputGrad::zeros(k);
             for (i, v) in g.mean.iter_mut().enumerate() {
@@ -400,11 +421,18 @@ mod tests {
         let [m1, m2] = net.dropout_widths();
         let masks = crate::dropout_masks(&[m1, m2], 0.2, 3, 5, 0);
         assert!(net.forward_masked(&x, [vec![1.0; m1 + 1], masks[1].clone()]).is_none(), "a mask of the wrong width");
-        let run = |x: &[f32], dropout: bool| if dropout { net.forward_masked(x, [masks[0].clone(), masks[1].clone()]).expect("widths") } else { net.forward(x) };
+        let run = |x: &[f32], dropout: bool| {
+            if dropout {
+                net.forward_masked(x, [masks[0].clone(), masks[1].clone()]).expect("widths")
+            } else {
+                net.forward(x)
+            }
+        };
         for dropout in [false, true] {
             let objective = |x: &[f32]| -> f64 {
                 let p = run(x, dropout);
-                let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(&u, &v)| f64::from(u) * f64::from(v)).sum::<f64>();
+                let dot =
+                    |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(&u, &v)| f64::from(u) * f64::from(v)).sum::<f64>();
                 dot(&p.mean, &g.mean) + dot(&p.std, &g.std) + dot(&p.prob, &g.prob)
             };
             let pass = run(&x, dropout);
@@ -417,7 +445,11 @@ mod tests {
                 xm[i] -= h;
                 let fd = (objective(&xp) - objective(&xm)) / (2.0 * f64::from(h));
                 // f32 forward passes: an absolute tolerance at the scale of the objective's rounding.
-                assert!((fd - grad[i]).abs() <= 2e-3 + 0.02 * grad[i].abs(), "dropout {dropout}, input {i}: analytic {} vs finite difference {fd}", grad[i]);
+                assert!(
+                    (fd - grad[i]).abs() <= 2e-3 + 0.02 * grad[i].abs(),
+                    "dropout {dropout}, input {i}: analytic {} vs finite difference {fd}",
+                    grad[i]
+                );
                 checked += 1;
             }
             assert!(checked >= 20);

@@ -16,7 +16,11 @@ fn lib_in(dir: &Path) -> Option<PathBuf> {
         .ok()?
         .filter_map(Result::ok)
         .map(|e| e.path())
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("libonnxruntime.so") || n == "libonnxruntime.dylib" || n == "onnxruntime.dll"))
+        .filter(|p| {
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                n.starts_with("libonnxruntime.so") || n == "libonnxruntime.dylib" || n == "onnxruntime.dll"
+            })
+        })
         .collect();
     hits.sort();
     // Prefer the fully versioned file name (the real library, not a link to it).
@@ -43,7 +47,11 @@ pub fn find_library() -> Result<(PathBuf, &'static str), PerceiveError> {
     for var in ["ALC_ORT_DYLIB", "ORT_DYLIB_PATH"] {
         if let Some(p) = std::env::var_os(var) {
             let p = PathBuf::from(p);
-            return if p.is_file() { Ok((p, "environment variable")) } else { Err(PerceiveError::RuntimeNotAFile { var, path: p }) };
+            return if p.is_file() {
+                Ok((p, "environment variable"))
+            } else {
+                Err(PerceiveError::RuntimeNotAFile { var, path: p })
+            };
         }
     }
     let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_owned));
@@ -68,8 +76,12 @@ pub fn environment() -> Result<&'static ort::environment::Environment, PerceiveE
     static ENV: OnceLock<Result<ort::environment::Environment, Arc<PerceiveError>>> = OnceLock::new();
     let r = ENV.get_or_init(|| {
         let (path, how) = find_library()?;
-        let builder = ort::init_from(&path).map_err(|source| PerceiveError::RuntimeLoad { path: path.clone(), how, source })?;
-        builder.with_name("alc-forensics").build().map_err(|source| Arc::new(PerceiveError::RuntimeEnvironment { source }))
+        let builder =
+            ort::init_from(&path).map_err(|source| PerceiveError::RuntimeLoad { path: path.clone(), how, source })?;
+        builder
+            .with_name("alc-forensics")
+            .build()
+            .map_err(|source| Arc::new(PerceiveError::RuntimeEnvironment { source }))
     });
     match r {
         Ok(env) => Ok(env),

@@ -5,7 +5,7 @@
 //! error `Σ ω_i·|p(x_i) − bound_i|`, `ω_i = 1/σ_data,i` — a linear programme solved exactly
 //! by clarabel — or, as an option, the weighted least squares of OpenPilot's fit.
 
-use crate::fit::{fit_pinned_cubic_f64, FitError};
+use crate::fit::{FitError, fit_pinned_cubic_f64};
 use alc_core::{Cubic, LaneLine};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -50,7 +50,8 @@ pub fn mean_total_std(line: &LaneLine, x: &[f32], max_x: f32) -> f64 {
 /// A frame's near-range σ_total: the mean over its left and right lines within
 /// [`NEAR_RANGE_M`] — what the window detector and the mitigation's σ trigger key on.
 pub fn sigma_total_near(frame: &alc_core::LanePerception) -> f64 {
-    (mean_total_std(&frame.left, &frame.x_m, NEAR_RANGE_M) + mean_total_std(&frame.right, &frame.x_m, NEAR_RANGE_M)) / 2.0
+    (mean_total_std(&frame.left, &frame.x_m, NEAR_RANGE_M) + mean_total_std(&frame.right, &frame.x_m, NEAR_RANGE_M))
+        / 2.0
 }
 
 /// The inward bound of a line: `side = +1` for the left line (bound = μ − σ), −1 for the right.
@@ -120,10 +121,13 @@ impl BoundFitter {
         for i in 0..n {
             q[3 + i] = 1.0 / f64::from(data_std[i]).max(1e-4);
         }
-        let phi: Vec<[f64; 3]> = x.iter().map(|&xi| {
-            let u = f64::from(xi) / scale;
-            [u * u * u, u * u, u]
-        }).collect();
+        let phi: Vec<[f64; 3]> = x
+            .iter()
+            .map(|&xi| {
+                let u = f64::from(xi) / scale;
+                [u * u * u, u * u, u]
+            })
+            .collect();
         let r: Vec<f64> = bound.iter().map(|&bi| bi - b0).collect();
         if let Some(t) = l1_vertex_descent(&phi, &r, &q[3..]) {
             self.vertex_fits += 1;
@@ -279,7 +283,15 @@ fn l1_solver(x: &[f32], scale: f64, q: &[f64], b: &[f64]) -> Result<DefaultSolve
     }
     let a = CscMatrix::new(2 * n, nv, colptr, rowval, nzval);
     let p = CscMatrix::zeros((nv, nv));
-    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).tol_gap_abs(1e-7).tol_gap_rel(1e-7).tol_feas(1e-7).iterative_refinement_enable(false).build().map_err(|_| FitError::SolverSetup)?;
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .tol_gap_abs(1e-7)
+        .tol_gap_rel(1e-7)
+        .tol_feas(1e-7)
+        .iterative_refinement_enable(false)
+        .build()
+        .map_err(|_| FitError::SolverSetup)?;
     let cones = [SupportedConeT::NonnegativeConeT(2 * n)];
     DefaultSolver::new(&p, q, &a, b, &cones, settings).map_err(|_| FitError::SolverSetup)
 }
@@ -330,7 +342,8 @@ mod tests {
         let mut fitter = BoundFitter::default();
         for k in 0..5 {
             let c = Cubic([1e-7 * f64::from(k), -2e-5, 0.003 * f64::from(k), 1.0 + 0.1 * f64::from(k)]);
-            let y: Vec<f64> = x.iter().map(|&v| c.eval(f64::from(v)) + 0.05 * (f64::from(v) * 0.7 + f64::from(k)).sin()).collect();
+            let y: Vec<f64> =
+                x.iter().map(|&v| c.eval(f64::from(v)) + 0.05 * (f64::from(v) * 0.7 + f64::from(k)).sin()).collect();
             let std: Vec<f32> = (0..96).map(|i| 0.1 + 0.002 * (i + k as usize) as f32).collect();
             let reused = fitter.fit(&x, &y, &std, BoundFit::L1).expect("fits");
             let fresh = fit_bound(&x, &y, &std, BoundFit::L1).expect("fits");
@@ -340,7 +353,11 @@ mod tests {
 
     /// The objective `Σ w_i·|p(x_i) − b_i|` of a fitted bound.
     fn l1_objective(p: &Cubic, x: &[f32], y: &[f64], std: &[f32]) -> f64 {
-        x.iter().zip(y).zip(std).map(|((&xi, &yi), &s)| (p.eval(f64::from(xi)) - yi).abs() / f64::from(s).max(1e-4)).sum()
+        x.iter()
+            .zip(y)
+            .zip(std)
+            .map(|((&xi, &yi), &s)| (p.eval(f64::from(xi)) - yi).abs() / f64::from(s).max(1e-4))
+            .sum()
     }
 
     #[test]
@@ -359,10 +376,16 @@ mod tests {
         let problems = 300;
         for k in 0..problems {
             let n = [33, 50, 96, 192][k % 4];
-            let x: Vec<f32> = (0..n).map(|i| (i as f32) * (192.0 / n as f32) + if k % 3 == 0 { 0.5 } else { 0.0 }).collect();
+            let x: Vec<f32> =
+                (0..n).map(|i| (i as f32) * (192.0 / n as f32) + if k % 3 == 0 { 0.5 } else { 0.0 }).collect();
             let c = Cubic([(rnd() - 0.5) * 1e-6, (rnd() - 0.5) * 1e-3, (rnd() - 0.5) * 0.05, 1.8 * (rnd() - 0.5)]);
             let noise = 0.3 * rnd();
-            let y: Vec<f64> = x.iter().map(|&v| c.eval(f64::from(v)) + noise * (rnd() - 0.5) + if rnd() < 0.05 { 4.0 * (rnd() - 0.5) } else { 0.0 }).collect();
+            let y: Vec<f64> = x
+                .iter()
+                .map(|&v| {
+                    c.eval(f64::from(v)) + noise * (rnd() - 0.5) + if rnd() < 0.05 { 4.0 * (rnd() - 0.5) } else { 0.0 }
+                })
+                .collect();
             let std: Vec<f32> = (0..n).map(|_| (0.05 + 0.5 * rnd()) as f32).collect();
             let mut fitter = BoundFitter::default();
             let fast = fitter.fit(&x, &y, &std, BoundFit::L1).expect("fits");
@@ -402,6 +425,9 @@ mod tests {
     #[test]
     fn fit_errors_are_reported() {
         assert!(matches!(fit_bound(&grid(3), &[0.0; 3], &[0.1; 3], BoundFit::L1), Err(FitError::TooFewPoints(3))));
-        assert!(matches!(fit_bound(&grid(5), &[0.0, 0.0, f64::NAN, 0.0, 0.0], &[0.1; 5], BoundFit::L1), Err(FitError::BadPoint(2))));
+        assert!(matches!(
+            fit_bound(&grid(5), &[0.0, 0.0, f64::NAN, 0.0, 0.0], &[0.1; 5], BoundFit::L1),
+            Err(FitError::BadPoint(2))
+        ));
     }
 }

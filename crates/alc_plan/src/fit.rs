@@ -14,7 +14,12 @@ const MIN_STD_M: f64 = 1e-4;
 
 /// Fits `y(x)` by OpenPilot's pinned weighted least squares.
 pub fn fit_pinned_cubic(x: &[f32], y: &[f32], std: &[f32]) -> Result<Cubic, FitError> {
-    fit_pinned_cubic_f64(x.iter().map(|&v| f64::from(v)), y.iter().map(|&v| f64::from(v)), std.iter().map(|&v| f64::from(v)), (x.len(), y.len(), std.len()))
+    fit_pinned_cubic_f64(
+        x.iter().map(|&v| f64::from(v)),
+        y.iter().map(|&v| f64::from(v)),
+        std.iter().map(|&v| f64::from(v)),
+        (x.len(), y.len(), std.len()),
+    )
 }
 
 /// The same fit on f64 inputs (e.g. uncertainty bounds).

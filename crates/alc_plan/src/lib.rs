@@ -22,9 +22,14 @@ mod lane_width;
 mod mitigated;
 mod openpilot;
 
-pub use bounds::{bound_points, fit_bound, mean_total_std, sigma_total_near, total_std, BoundFit, BoundFitter, NEAR_RANGE_M};
+pub use bounds::{
+    BoundFit, BoundFitter, NEAR_RANGE_M, bound_points, fit_bound, mean_total_std, sigma_total_near, total_std,
+};
 pub use error::FitError;
 pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64};
-pub use mitigated::{DesiredPathMode, FrameSource, FrameSourceMode, MitigatedPlan, MitigatedPlanner, MitigationConfig, PlanContext, SpeedAdaptation, SpeedReference, LOW_CONFIDENCE, NEURAL_SIGMA_TRIGGER_M};
 pub use lane_width::LaneWidthEstimator;
-pub use openpilot::{calc_d_poly, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, CAMERA_OFFSET_M};
+pub use mitigated::{
+    DesiredPathMode, FrameSource, FrameSourceMode, LOW_CONFIDENCE, MitigatedPlan, MitigatedPlanner, MitigationConfig,
+    NEURAL_SIGMA_TRIGGER_M, PlanContext, SpeedAdaptation, SpeedReference,
+};
+pub use openpilot::{CAMERA_OFFSET_M, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, calc_d_poly};

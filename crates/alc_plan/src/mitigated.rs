@@ -24,10 +24,10 @@
 //!
 //! The MPC then runs with the bounded lanes as `p_l`, `p_r` and the desired path as `p_d`.
 
-use crate::bounds::{bound_points, total_std, BoundFit, BoundFitter};
+use crate::bounds::{BoundFit, BoundFitter, bound_points, total_std};
 use crate::fit::FitError;
-use crate::openpilot::{calc_d_poly, OpenPilotPlanner, PathPlan};
-use alc_core::{reproject, Cubic, LaneLine, LanePerception, Pose2, TimeNs};
+use crate::openpilot::{OpenPilotPlanner, PathPlan, calc_d_poly};
+use alc_core::{Cubic, LaneLine, LanePerception, Pose2, TimeNs, reproject};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -186,7 +186,10 @@ impl MitigationConfig {
         }
         if let Some(s) = self.speed_adaptation {
             if !(s.alpha_max_mps2 > 0.0 && s.alpha_max_mps2 <= 10.0) {
-                return Err(("mitigation.speed_adaptation.alpha_max_mps2", format!("{} m/s² is not in (0, 10]", s.alpha_max_mps2)));
+                return Err((
+                    "mitigation.speed_adaptation.alpha_max_mps2",
+                    format!("{} m/s² is not in (0, 10]", s.alpha_max_mps2),
+                ));
             }
             if s.v_min_mps.is_nan() || s.v_min_mps < 0.0 {
                 return Err(("mitigation.speed_adaptation.v_min_mps", format!("{} m/s is negative", s.v_min_mps)));
@@ -277,7 +280,16 @@ pub struct MitigatedPlanner {
 
 impl MitigatedPlanner {
     pub fn new(config: MitigationConfig) -> Self {
-        MitigatedPlanner { config, op: OpenPilotPlanner::default(), cache: VecDeque::new(), last_confident: None, held: None, was_low: false, fitter: BoundFitter::default(), speed: config.speed_adaptation.map(SpeedReference::new) }
+        MitigatedPlanner {
+            config,
+            op: OpenPilotPlanner::default(),
+            cache: VecDeque::new(),
+            last_confident: None,
+            held: None,
+            was_low: false,
+            fitter: BoundFitter::default(),
+            speed: config.speed_adaptation.map(SpeedReference::new),
+        }
     }
 
     /// Algorithm 1's reference as it stands (the start of the next frame's ramp), if active.
@@ -291,7 +303,8 @@ impl MitigatedPlanner {
         let PlanContext { pose, t, speed_mps, cruise_mps, dt_s } = *ctx;
         let current = self.op.plan(frame, speed_mps)?;
         let conf = current.lr_prob;
-        let low = conf < cfg.conf_threshold || cfg.sigma_trigger_m.is_some_and(|thr| crate::sigma_total_near(frame) > thr);
+        let low =
+            conf < cfg.conf_threshold || cfg.sigma_trigger_m.is_some_and(|thr| crate::sigma_total_near(frame) > thr);
         let remembered = Remembered { frame: frame.clone(), pose, conf, low, t };
         match cfg.source {
             FrameSourceMode::Cache { size, .. } => {
@@ -303,10 +316,14 @@ impl MitigatedPlanner {
             FrameSourceMode::HoldBest { lookback_s, .. } => {
                 if low && !self.was_low {
                     // The episode starts: hold the most confident frame of the lookback.
-                    self.held = self.cache.iter().fold(None::<&Remembered>, |b, r| match b {
-                        Some(b) if b.rank() > r.rank() => Some(b),
-                        _ => Some(r),
-                    }).cloned();
+                    self.held = self
+                        .cache
+                        .iter()
+                        .fold(None::<&Remembered>, |b, r| match b {
+                            Some(b) if b.rank() > r.rank() => Some(b),
+                            _ => Some(r),
+                        })
+                        .cloned();
                 }
                 if !low {
                     self.held = None;
@@ -329,9 +346,19 @@ impl MitigatedPlanner {
             _ => low,
         };
         if !low && !run_weighted {
-            return Ok(MitigatedPlan { p_openpilot: current.d_poly, plan: current, confidence: conf, low_confidence: false, source: FrameSource::Current, bounds: None, weights: None, speed_ref_mps });
+            return Ok(MitigatedPlan {
+                p_openpilot: current.d_poly,
+                plan: current,
+                confidence: conf,
+                low_confidence: false,
+                source: FrameSource::Current,
+                bounds: None,
+                weights: None,
+                speed_ref_mps,
+            });
         }
-        let (used, source) = if low { self.source_frame(frame, pose, t) } else { (frame.clone(), FrameSource::Current) };
+        let (used, source) =
+            if low { self.source_frame(frame, pose, t) } else { (frame.clone(), FrameSource::Current) };
         let (l_fit, r_fit, p_fit) = self.op.fit(&used)?;
         let (l_prob, r_prob) = (f64::from(used.left.prob), f64::from(used.right.prob));
         let width = current.lane_width_m;
@@ -340,8 +367,12 @@ impl MitigatedPlanner {
         let (p_l, p_r, bounds) = match cfg.bounds {
             Some(fit) => {
                 let offset = self.op.options.camera_offset_m;
-                let l = self.fitter.fit(&used.x_m, &bound_points(&used.left, 1.0), &used.left.std_m, fit)?.offset(offset);
-                let r = self.fitter.fit(&used.x_m, &bound_points(&used.right, -1.0), &used.right.std_m, fit)?.offset(offset);
+                let l =
+                    self.fitter.fit(&used.x_m, &bound_points(&used.left, 1.0), &used.left.std_m, fit)?.offset(offset);
+                let r = self
+                    .fitter
+                    .fit(&used.x_m, &bound_points(&used.right, -1.0), &used.right.std_m, fit)?
+                    .offset(offset);
                 (l, r, Some((l, r)))
             }
             None => (l_fit, r_fit, None),
@@ -369,7 +400,16 @@ impl MitigatedPlanner {
             lr_prob: conf,
             lane_width_m: width,
         };
-        Ok(MitigatedPlan { plan, confidence: conf, low_confidence: low, source, bounds, weights, p_openpilot, speed_ref_mps })
+        Ok(MitigatedPlan {
+            plan,
+            confidence: conf,
+            low_confidence: low,
+            source,
+            bounds,
+            weights,
+            p_openpilot,
+            speed_ref_mps,
+        })
     }
 
     fn source_frame(&self, frame: &LanePerception, pose: Pose2, t: TimeNs) -> (LanePerception, FrameSource) {
@@ -417,14 +457,27 @@ fn sigma_weights(left: &LaneLine, right: &LaneLine) -> (f64, f64) {
 
 /// `weight·a + (1 − weight)·b`, point by point (same grid).
 fn blend(a: &LanePerception, b: &LanePerception, weight: f64) -> LanePerception {
-    let mix = |x: &[f32], y: &[f32]| -> Vec<f32> { x.iter().zip(y).map(|(&p, &q)| (weight * f64::from(p) + (1.0 - weight) * f64::from(q)) as f32).collect() };
+    let mix = |x: &[f32], y: &[f32]| -> Vec<f32> {
+        x.iter().zip(y).map(|(&p, &q)| (weight * f64::from(p) + (1.0 - weight) * f64::from(q)) as f32).collect()
+    };
     let line = |p: &LaneLine, q: &LaneLine| LaneLine {
         y_m: mix(&p.y_m, &q.y_m),
         std_m: mix(&p.std_m, &q.std_m),
         prob: (weight * f64::from(p.prob) + (1.0 - weight) * f64::from(q.prob)) as f32,
-        model_std_m: if p.model_std_m.len() == q.model_std_m.len() { mix(&p.model_std_m, &q.model_std_m) } else { Vec::new() },
+        model_std_m: if p.model_std_m.len() == q.model_std_m.len() {
+            mix(&p.model_std_m, &q.model_std_m)
+        } else {
+            Vec::new()
+        },
     };
-    LanePerception { header: b.header.clone(), frame_id: b.frame_id, x_m: b.x_m.clone(), left: line(&a.left, &b.left), right: line(&a.right, &b.right), path: line(&a.path, &b.path) }
+    LanePerception {
+        header: b.header.clone(),
+        frame_id: b.frame_id,
+        x_m: b.x_m.clone(),
+        left: line(&a.left, &b.left),
+        right: line(&a.right, &b.right),
+        path: line(&a.path, &b.path),
+    }
 }
 
 #[cfg(test)]
@@ -433,7 +486,12 @@ mod tests {
 
     fn frame(offset: f32, prob: f32, std: f32, t: i64) -> LanePerception {
         let n = 96;
-        let line = |o: f32, p: f32| LaneLine { y_m: vec![o + offset; n], std_m: vec![std; n], prob: p, model_std_m: vec![std / 2.0; n] };
+        let line = |o: f32, p: f32| LaneLine {
+            y_m: vec![o + offset; n],
+            std_m: vec![std; n],
+            prob: p,
+            model_std_m: vec![std / 2.0; n],
+        };
         LanePerception {
             header: alc_core::Header { stamp: TimeNs(t), frame_id: String::new() },
             x_m: (0..n).map(|i| 2.0 * i as f32).collect(),
@@ -476,7 +534,12 @@ mod tests {
         let mut m = MitigatedPlanner::new(cfg);
         // Two confident frames below the trigger, then two confident ones above it (the second
         // more confident than the benign ones, as an attack that keeps the confidence up).
-        let frames = [frame(0.0, 0.95, 0.2, 0), frame(0.0, 0.95, 0.2, DT), frame(0.8, 0.96, 0.5, 2 * DT), frame(1.0, 0.99, 0.5, 3 * DT)];
+        let frames = [
+            frame(0.0, 0.95, 0.2, 0),
+            frame(0.0, 0.95, 0.2, DT),
+            frame(0.8, 0.96, 0.5, 2 * DT),
+            frame(1.0, 0.99, 0.5, 3 * DT),
+        ];
         let mut last = None;
         for (k, f) in frames.iter().enumerate() {
             let ctx = at(Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k as i64 * DT));
@@ -493,7 +556,8 @@ mod tests {
     fn low_confidence_uses_the_best_cached_frame_and_slows_down() {
         let mut m = MitigatedPlanner::new(MitigationConfig::paper());
         for k in 0..3 {
-            m.plan(&frame(0.0, 0.95, 0.1, k * DT), &at(Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k * DT))).expect("plans");
+            m.plan(&frame(0.0, 0.95, 0.1, k * DT), &at(Pose2::new(k as f64 * 1.5, 0.0, 0.0), TimeNs(k * DT)))
+                .expect("plans");
         }
         // An attacked frame: lines 1 m to the left, low probs, large stds.
         let got = m.plan(&frame(1.0, 0.2, 0.6, 3 * DT), &at(Pose2::new(4.5, 0.0, 0.0), TimeNs(3 * DT))).expect("plans");
@@ -512,7 +576,10 @@ mod tests {
         m.plan(&frame(0.0, 0.95, 0.1, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
         let mut last = None;
         for k in 1..=8 {
-            last = Some(m.plan(&frame(1.0, 0.2 + 0.01 * k as f32, 0.6, k * DT), &at(Pose2::default(), TimeNs(k * DT))).expect("plans"));
+            last = Some(
+                m.plan(&frame(1.0, 0.2 + 0.01 * k as f32, 0.6, k * DT), &at(Pose2::default(), TimeNs(k * DT)))
+                    .expect("plans"),
+            );
         }
         // After 7 attacked frames the benign one has left the cache.
         assert!(matches!(last.expect("ran").source, FrameSource::Cached { .. } | FrameSource::Current));
@@ -529,7 +596,11 @@ mod tests {
 
     #[test]
     fn literal_listing_returns_openpilot_when_confidence_is_low() {
-        let cfg = MitigationConfig { desired_path: DesiredPathMode::Literal, source: FrameSourceMode::Current, ..MitigationConfig::paper() };
+        let cfg = MitigationConfig {
+            desired_path: DesiredPathMode::Literal,
+            source: FrameSourceMode::Current,
+            ..MitigationConfig::paper()
+        };
         let mut m = MitigatedPlanner::new(cfg);
         let got = m.plan(&frame(1.0, 0.2, 0.6, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
         assert!(got.low_confidence);
@@ -539,7 +610,10 @@ mod tests {
 
     #[test]
     fn hold_blend_keeps_the_last_confident_lanes() {
-        let cfg = MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..MitigationConfig::paper() };
+        let cfg = MitigationConfig {
+            source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 },
+            ..MitigationConfig::paper()
+        };
         let mut m = MitigatedPlanner::new(cfg);
         m.plan(&frame(0.0, 0.95, 0.1, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
         let got = m.plan(&frame(1.0, 0.2, 0.6, 20 * DT), &at(Pose2::default(), TimeNs(20 * DT))).expect("plans");
@@ -550,7 +624,10 @@ mod tests {
 
     #[test]
     fn hold_blend_mixes_the_held_lanes_point_by_point_and_tracks_the_latest_confident_frame() {
-        let cfg = MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..MitigationConfig::paper() };
+        let cfg = MitigationConfig {
+            source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 },
+            ..MitigationConfig::paper()
+        };
         let mut m = MitigatedPlanner::new(cfg);
         // Two confident frames: the later one (lines 0.2 m further left) is the one held.
         m.plan(&frame(0.0, 0.96, 0.1, 0), &at(Pose2::default(), TimeNs(0))).expect("plans");
@@ -567,12 +644,20 @@ mod tests {
         // The held frame is re-projected for the ego motion: 0.5 m to the left since then, it
         // lies 0.5 m further right.
         let (moved, _) = m.source_frame(&attacked, Pose2::new(0.0, 0.5, 0.0), TimeNs(2 * DT));
-        assert!((used.left.y_m[10] - moved.left.y_m[10] - 0.9 * 0.5).abs() < 1e-4, "{} vs {}", used.left.y_m[10], moved.left.y_m[10]);
+        assert!(
+            (used.left.y_m[10] - moved.left.y_m[10] - 0.9 * 0.5).abs() < 1e-4,
+            "{} vs {}",
+            used.left.y_m[10],
+            moved.left.y_m[10]
+        );
     }
 
     #[test]
     fn hold_best_holds_the_most_confident_frame_of_the_lookback_for_one_episode() {
-        let cfg = MitigationConfig { source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 }, ..MitigationConfig::paper() };
+        let cfg = MitigationConfig {
+            source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 },
+            ..MitigationConfig::paper()
+        };
         let mut m = MitigatedPlanner::new(cfg);
         // 0.0–1.5 s confident; the best frame (0.99) at 0.9 s, and a still-confident but worse
         // one at 1.45 s, when the attack has begun to bend the lanes. The 0.995 frame at 0.1 s
@@ -589,9 +674,16 @@ mod tests {
         }
         // The episode starts at 1.5 s: the 0.9 s frame is held, not the latest confident one.
         let first = m.plan(&frame(1.0, 0.2, 0.6, 30 * DT), &at(Pose2::default(), TimeNs(30 * DT))).expect("plans");
-        assert!(matches!(first.source, FrameSource::Held { age_s } if (age_s - 0.6).abs() < 1e-9), "{:?}", first.source);
+        assert!(
+            matches!(first.source, FrameSource::Held { age_s } if (age_s - 0.6).abs() < 1e-9),
+            "{:?}",
+            first.source
+        );
         let held = m.held.as_ref().expect("held");
-        assert_eq!((held.t, held.conf.to_bits()), (TimeNs(18 * DT), m.cache.iter().find(|r| r.t == TimeNs(18 * DT)).expect("cached").conf.to_bits()));
+        assert_eq!(
+            (held.t, held.conf.to_bits()),
+            (TimeNs(18 * DT), m.cache.iter().find(|r| r.t == TimeNs(18 * DT)).expect("cached").conf.to_bits())
+        );
         // Held (and blended 0.9/0.1 with the current frame) through the episode ...
         let (used, _) = m.source_frame(&frame(1.0, 0.2, 0.6, 40 * DT), Pose2::default(), TimeNs(40 * DT));
         assert!((used.left.y_m[0] - (0.9 * 1.8 + 0.1 * 2.8)).abs() < 1e-5, "{}", used.left.y_m[0]);
@@ -606,6 +698,10 @@ mod tests {
         let back = m.plan(&frame(0.0, 0.97, 0.1, 80 * DT), &at(Pose2::default(), TimeNs(80 * DT))).expect("plans");
         assert!(!back.low_confidence && m.held.is_none());
         let again = m.plan(&frame(1.0, 0.2, 0.6, 81 * DT), &at(Pose2::default(), TimeNs(81 * DT))).expect("plans");
-        assert!(matches!(again.source, FrameSource::Held { age_s } if (age_s - 0.05).abs() < 1e-9), "{:?}", again.source);
+        assert!(
+            matches!(again.source, FrameSource::Held { age_s } if (age_s - 0.05).abs() < 1e-9),
+            "{:?}",
+            again.source
+        );
     }
 }

@@ -8,9 +8,9 @@
 //!   `lr = l + r − l·r`; `d_lane = (l·(l_poly − w/2) + r·(r_poly + w/2)) / (l + r + 1e-4)`;
 //!   `d_poly = lr·d_lane + (1 − lr)·p_poly`, coefficient-wise. `lr` is the frame's confidence.
 
-use crate::fit::{fit_pinned_cubic, FitError};
+use crate::fit::{FitError, fit_pinned_cubic};
 use crate::lane_width::LaneWidthEstimator;
-use alc_core::{interp, Cubic, LanePerception};
+use alc_core::{Cubic, LanePerception, interp};
 use serde::{Deserialize, Serialize};
 
 /// OpenPilot's `CAMERA_OFFSET`, added to the lane lines' constant terms, m.
@@ -46,7 +46,14 @@ pub struct DPoly {
 }
 
 /// `calc_d_poly` of OpenPilot v0.6.6.
-pub fn calc_d_poly(l_poly: &Cubic, r_poly: &Cubic, p_poly: &Cubic, l_prob: f64, r_prob: f64, lane_width_m: f64) -> DPoly {
+pub fn calc_d_poly(
+    l_poly: &Cubic,
+    r_poly: &Cubic,
+    p_poly: &Cubic,
+    l_prob: f64,
+    r_prob: f64,
+    lane_width_m: f64,
+) -> DPoly {
     let w = lane_width_m.min(4.0);
     let l = l_prob * interp(l_poly.c0().abs(), &[2.0, 2.5], &[1.0, 0.0]);
     let r = r_prob * interp(r_poly.c0().abs(), &[2.0, 2.5], &[1.0, 0.0]);
@@ -93,7 +100,8 @@ impl OpenPilotPlanner {
     /// Fits the frame's lines and path (no state change).
     pub fn fit(&self, frame: &LanePerception) -> Result<(Cubic, Cubic, Cubic), FitError> {
         let l = fit_pinned_cubic(&frame.x_m, &frame.left.y_m, &frame.left.std_m)?.offset(self.options.camera_offset_m);
-        let r = fit_pinned_cubic(&frame.x_m, &frame.right.y_m, &frame.right.std_m)?.offset(self.options.camera_offset_m);
+        let r =
+            fit_pinned_cubic(&frame.x_m, &frame.right.y_m, &frame.right.std_m)?.offset(self.options.camera_offset_m);
         let p = fit_pinned_cubic(&frame.x_m, &frame.path.y_m, &frame.path.std_m)?;
         Ok((l, r, p))
     }
@@ -101,12 +109,31 @@ impl OpenPilotPlanner {
     /// Plans one frame: fits, updates the lane width, computes the desired path.
     pub fn plan(&mut self, frame: &LanePerception, speed_mps: f64) -> Result<PathPlan, FitError> {
         let (l_poly, r_poly, p_poly) = self.fit(frame)?;
-        Ok(self.plan_polys(l_poly, r_poly, p_poly, f64::from(frame.left.prob), f64::from(frame.right.prob), first(&frame.left.std_m), first(&frame.right.std_m), speed_mps))
+        Ok(self.plan_polys(
+            l_poly,
+            r_poly,
+            p_poly,
+            f64::from(frame.left.prob),
+            f64::from(frame.right.prob),
+            first(&frame.left.std_m),
+            first(&frame.right.std_m),
+            speed_mps,
+        ))
     }
 
     /// Plans from already fitted polynomials (e.g. the mitigated planner's inputs).
     #[expect(clippy::too_many_arguments, reason = "mirrors OpenPilot's update_d_poly inputs")]
-    pub fn plan_polys(&mut self, l_poly: Cubic, r_poly: Cubic, p_poly: Cubic, l_prob: f64, r_prob: f64, l_std_m: f64, r_std_m: f64, speed_mps: f64) -> PathPlan {
+    pub fn plan_polys(
+        &mut self,
+        l_poly: Cubic,
+        r_poly: Cubic,
+        p_poly: Cubic,
+        l_prob: f64,
+        r_prob: f64,
+        l_std_m: f64,
+        r_std_m: f64,
+        speed_mps: f64,
+    ) -> PathPlan {
         let lane_width_m = self.width.update(l_poly.c0(), r_poly.c0(), l_prob, r_prob, speed_mps);
         let (mut l, mut r) = (l_prob, r_prob);
         if self.options.width_checks {
@@ -181,8 +208,19 @@ mod tests {
     #[test]
     fn planner_centres_between_symmetric_lines() {
         let n = 192;
-        let line = |y: f32| alc_core::LaneLine { y_m: vec![y; n], std_m: (0..n).map(|i| 0.05 + 0.003 * i as f32).collect(), prob: 0.95, model_std_m: vec![] };
-        let frame = LanePerception { x_m: (0..n).map(|i| i as f32).collect(), left: line(1.8), right: line(-1.8), path: line(0.2), ..Default::default() };
+        let line = |y: f32| alc_core::LaneLine {
+            y_m: vec![y; n],
+            std_m: (0..n).map(|i| 0.05 + 0.003 * i as f32).collect(),
+            prob: 0.95,
+            model_std_m: vec![],
+        };
+        let frame = LanePerception {
+            x_m: (0..n).map(|i| i as f32).collect(),
+            left: line(1.8),
+            right: line(-1.8),
+            path: line(0.2),
+            ..Default::default()
+        };
         let mut p = OpenPilotPlanner::default();
         let plan = p.plan(&frame, 29.0).expect("plans");
         assert!((plan.l_poly.c0() - 1.86).abs() < 1e-6);

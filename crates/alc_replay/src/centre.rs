@@ -37,7 +37,8 @@ impl CentrePoint {
             (Some(&l), Some(&r)) => Some((f64::from(l) + f64::from(r)) / 2.0),
             _ => None,
         };
-        let truth = f.ground_truth.as_ref().map(|g: &GroundTruth| (g.lateral_offset_from_center_m, g.heading_error_rad));
+        let truth =
+            f.ground_truth.as_ref().map(|g: &GroundTruth| (g.lateral_offset_from_center_m, g.heading_error_rad));
         Some(CentrePoint { pose, from_truth: truth, perceived_mid_m: mid, suspicious })
     }
 }
@@ -63,10 +64,17 @@ impl CentreLine {
                 })
                 .collect()
         } else {
-            points.iter().filter(|p| !p.suspicious).filter_map(|p| p.perceived_mid_m.map(|m| p.pose.world_from_ego(0.0, m))).collect()
+            points
+                .iter()
+                .filter(|p| !p.suspicious)
+                .filter_map(|p| p.perceived_mid_m.map(|m| p.pose.world_from_ego(0.0, m)))
+                .collect()
         };
         let road = Road::from_track("centre", &pts, lane_width_m)?;
-        Some(CentreLine { road, source: if all_truth { CentreSource::GroundTruth } else { CentreSource::BenignPerception } })
+        Some(CentreLine {
+            road,
+            source: if all_truth { CentreSource::GroundTruth } else { CentreSource::BenignPerception },
+        })
     }
 
     /// Signed lateral deviation (+left) of a world point from the centre, with a search hint.
@@ -85,7 +93,12 @@ mod tests {
     fn truth_and_perception_give_the_same_straight_centre() {
         // A car 0.3 m left of the centre of a straight road along +x.
         let pts: Vec<CentrePoint> = (0..100)
-            .map(|i| CentrePoint { pose: Pose2::new(i as f64 * 1.5, 0.3, 0.0), from_truth: Some((0.3, 0.0)), perceived_mid_m: Some(-0.3), suspicious: i % 10 == 0 })
+            .map(|i| CentrePoint {
+                pose: Pose2::new(i as f64 * 1.5, 0.3, 0.0),
+                from_truth: Some((0.3, 0.0)),
+                perceived_mid_m: Some(-0.3),
+                suspicious: i % 10 == 0,
+            })
             .collect();
         let a = CentreLine::build(&pts, 3.6).expect("centre");
         assert_eq!(a.source, CentreSource::GroundTruth);

@@ -79,7 +79,11 @@ fn interp_vehicle(samples: &VecDeque<(TimeNs, VehicleState)>, t: TimeNs) -> Opti
 }
 
 fn nearest<T: Clone>(items: &VecDeque<(TimeNs, T)>, t: TimeNs) -> Option<T> {
-    items.iter().filter(|(st, _)| (st.0 - t.0).abs() <= MATCH_NS).min_by_key(|(st, _)| (st.0 - t.0).abs()).map(|(_, v)| v.clone())
+    items
+        .iter()
+        .filter(|(st, _)| (st.0 - t.0).abs() <= MATCH_NS)
+        .min_by_key(|(st, _)| (st.0 - t.0).abs())
+        .map(|(_, v)| v.clone())
 }
 
 /// Assembles frames from stream events (in log-time order).
@@ -129,7 +133,13 @@ impl FrameAssembler {
             // A stream that has appeared must have a sample at or past the stamp; one that has
             // not appeared yet holds a frame back for at most GRACE_NS of log time.
             let covers = |last: Option<TimeNs>| last.is_none_or(|t| t >= stamp);
-            let seen = [self.poses.back().map(|s| s.0), self.vehicle.back().map(|s| s.0), self.truth.back().map(|s| s.0), self.plans.back().map(|s| s.0), self.controls.back().map(|s| s.0)];
+            let seen = [
+                self.poses.back().map(|s| s.0),
+                self.vehicle.back().map(|s| s.0),
+                self.truth.back().map(|s| s.0),
+                self.plans.back().map(|s| s.0),
+                self.controls.back().map(|s| s.0),
+            ];
             let all_covered = seen.iter().all(|&l| covers(l));
             let all_seen = seen.iter().all(Option::is_some);
             let waited = self.newest.0 - log_time.0;

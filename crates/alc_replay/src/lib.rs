@@ -12,4 +12,4 @@ mod replay;
 
 pub use centre::{CentreLine, CentrePoint, CentreSource};
 pub use frames::{FrameAssembler, LoggedFrame};
-pub use replay::{followers, step_all, Following, FrameHistory, FrameMapping, Replay, ReplayConfig, ReplayStep, Sight};
+pub use replay::{Following, FrameHistory, FrameMapping, Replay, ReplayConfig, ReplayStep, Sight, followers, step_all};

@@ -12,10 +12,10 @@
 
 use crate::frames::LoggedFrame;
 use alc_control::{MpcMode, MpcStatus, PlantModel, PlantState, VehicleParams};
-use alc_core::{reproject, Pose2, TimeNs};
-use alc_engine::{Decision, Engine, LoopConfig, Pipeline, StackKind, Start, FRAME_S, TICKS_PER_FRAME};
-use alc_plan::{MitigatedPlanner, PlanContext};
+use alc_core::{Pose2, TimeNs, reproject};
+use alc_engine::{Decision, Engine, FRAME_S, LoopConfig, Pipeline, StackKind, Start, TICKS_PER_FRAME};
 use alc_plan::FrameSource;
+use alc_plan::{MitigatedPlanner, PlanContext};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -44,7 +44,12 @@ pub struct ReplayConfig {
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        ReplayConfig { plant: PlantModel::DynamicBicycle, mpc_mode: MpcMode::Rti, mapping: FrameMapping::SameDistance, history_s: 30.0 }
+        ReplayConfig {
+            plant: PlantModel::DynamicBicycle,
+            mpc_mode: MpcMode::Rti,
+            mapping: FrameMapping::SameDistance,
+            history_s: 30.0,
+        }
     }
 }
 
@@ -86,7 +91,9 @@ impl FrameHistory {
     pub fn push(&mut self, f: LoggedFrame, keep_s: f64) {
         let keep = TimeNs::from_secs_f64(keep_s);
         self.frames.push_back(f);
-        while self.frames.len() > 2 && self.frames.back().zip(self.frames.front()).is_some_and(|(b, a)| b.stamp.saturating_sub(a.stamp) > keep) {
+        while self.frames.len() > 2
+            && self.frames.back().zip(self.frames.front()).is_some_and(|(b, a)| b.stamp.saturating_sub(a.stamp) > keep)
+        {
             self.frames.pop_front();
         }
     }
@@ -115,7 +122,12 @@ impl FrameHistory {
     /// a frame spacing on average, and the replayed mitigation saw the attack that much early in
     /// its development — docs/counterfactual.md).
     fn at_place(&self, pose: &Pose2, hint: usize, upto: usize) -> Option<&LoggedFrame> {
-        let posed = || self.frames.iter().filter(|f| f.index + 10 >= hint && f.index <= upto).filter_map(|f| f.pose.map(|p| (f, p)));
+        let posed = || {
+            self.frames
+                .iter()
+                .filter(|f| f.index + 10 >= hint && f.index <= upto)
+                .filter_map(|f| f.pose.map(|p| (f, p)))
+        };
         let mut best: Option<(f64, f64)> = None;
         let mut prev: Option<(&LoggedFrame, Pose2)> = None;
         for (f, p) in posed() {
@@ -124,7 +136,11 @@ impl FrameHistory {
                 Some((a, ap)) => {
                     let (dx, dy) = (p.x_m - ap.x_m, p.y_m - ap.y_m);
                     let len2 = dx * dx + dy * dy;
-                    let t = if len2 > 0.0 { (((pose.x_m - ap.x_m) * dx + (pose.y_m - ap.y_m) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+                    let t = if len2 > 0.0 {
+                        (((pose.x_m - ap.x_m) * dx + (pose.y_m - ap.y_m) * dy) / len2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
                     let d2 = (pose.x_m - ap.x_m - t * dx).powi(2) + (pose.y_m - ap.y_m - t * dy).powi(2);
                     (d2, a.s_m + t * (f.s_m - a.s_m))
                 }
@@ -164,7 +180,11 @@ impl Replay {
     /// settings and car.
     pub fn can_follow(&self, leader: &Replay) -> bool {
         match (&self.stack, &leader.stack) {
-            (StackKind::Mitigated { config: a }, StackKind::Mitigated { config: b }) => a.speed_adaptation.is_some() == b.speed_adaptation.is_some() && self.cfg == leader.cfg && self.vehicle == leader.vehicle,
+            (StackKind::Mitigated { config: a }, StackKind::Mitigated { config: b }) => {
+                a.speed_adaptation.is_some() == b.speed_adaptation.is_some()
+                    && self.cfg == leader.cfg
+                    && self.vehicle == leader.vehicle
+            }
             _ => false,
         }
     }
@@ -193,7 +213,13 @@ pub fn followers(replays: &[Replay], share: bool) -> Vec<Option<Following>> {
 
 /// Steps every replay by logged frame `f` (geometric re-perception), followers with their
 /// leaders (see [`Following`]); the result is that of stepping each on its own.
-pub fn step_all(replays: &mut [Replay], follow: &mut [Option<Following>], history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>) {
+pub fn step_all(
+    replays: &mut [Replay],
+    follow: &mut [Option<Following>],
+    history: &FrameHistory,
+    f: &LoggedFrame,
+    next_speed: Option<f64>,
+) {
     // A follower that forks is stepped with its leader: not again in this call.
     let mut stepped_here = vec![false; replays.len()];
     for i in 0..replays.len() {
@@ -213,7 +239,8 @@ pub fn step_all(replays: &mut [Replay], follow: &mut [Option<Following>], histor
             let alike = match &seen {
                 Some(seen) => {
                     let saved = fol.planner.clone();
-                    let same = fol.planner.plan(&seen.frame, &seen.ctx).is_ok_and(|mp| decides_alike(&mp, &seen.decision));
+                    let same =
+                        fol.planner.plan(&seen.frame, &seen.ctx).is_ok_and(|mp| decides_alike(&mp, &seen.decision));
                     if !same {
                         fol.planner = saved;
                     }
@@ -247,7 +274,12 @@ pub fn step_all(replays: &mut [Replay], follow: &mut [Option<Following>], histor
 /// Whether a follower's plan makes its stack decide exactly as the leader's decision shows
 /// (bitwise; a NaN anywhere forks).
 fn decides_alike(mp: &alc_plan::MitigatedPlan, d: &Decision) -> bool {
-    d.plan == Some(mp.plan) && d.confidence.to_bits() == mp.confidence.to_bits() && d.low_confidence == mp.low_confidence && d.source == mp.source && d.speed_ref_mps.map(f64::to_bits) == mp.speed_ref_mps.map(f64::to_bits) && d.fault.is_none()
+    d.plan == Some(mp.plan)
+        && d.confidence.to_bits() == mp.confidence.to_bits()
+        && d.low_confidence == mp.low_confidence
+        && d.source == mp.source
+        && d.speed_ref_mps.map(f64::to_bits) == mp.speed_ref_mps.map(f64::to_bits)
+        && d.fault.is_none()
 }
 
 /// Where a replay stands at a step: the logged frame it re-perceives (`src`, an index into the
@@ -278,20 +310,40 @@ pub struct Replay {
 
 impl std::fmt::Debug for Replay {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Replay").field("pipeline", &self.pipeline).field("steps", &self.steps.len()).finish_non_exhaustive()
+        f.debug_struct("Replay")
+            .field("pipeline", &self.pipeline)
+            .field("steps", &self.steps.len())
+            .finish_non_exhaustive()
     }
 }
 
 impl Replay {
     pub fn new(pipeline: Pipeline, stack: StackKind, cfg: ReplayConfig, vehicle: VehicleParams) -> Self {
-        Replay { pipeline, stack, cfg, vehicle, engine: None, last_used: 0, steps: Vec::new(), mpc_failures: 0, image_steps: 0 }
+        Replay {
+            pipeline,
+            stack,
+            cfg,
+            vehicle,
+            engine: None,
+            last_used: 0,
+            steps: Vec::new(),
+            mpc_failures: 0,
+            image_steps: 0,
+        }
     }
 
     /// Starts the replayed car from the logged state of `f` (pose, speed, yaw rate, steering
     /// angle; the lateral speed of a steady turn at that yaw rate).
     fn start(&mut self, f: &LoggedFrame) -> bool {
         let (Some(pose), Some(v)) = (f.pose, f.vehicle.as_ref()) else { return false };
-        let state = PlantState::steady(&self.vehicle, self.cfg.plant, (pose.x_m, pose.y_m, pose.yaw_rad), v.speed_mps, v.yaw_rate_rps, v.steering_wheel_angle_rad);
+        let state = PlantState::steady(
+            &self.vehicle,
+            self.cfg.plant,
+            (pose.x_m, pose.y_m, pose.yaw_rad),
+            v.speed_mps,
+            v.yaw_rate_rps,
+            v.steering_wheel_angle_rad,
+        );
         let start = Start { state, steer_angle_rad: v.steering_wheel_angle_rad, speed_mps: v.speed_mps };
         self.engine = Some(Engine::new(&self.stack, self.vehicle, self.cfg.loop_config(), start));
         true
@@ -326,12 +378,26 @@ impl Replay {
 
     /// The second half: perceives (`warped`, the image re-perception of `sight`, or else the
     /// logged lane points moved to the replayed pose), plans, controls and drives one frame.
-    pub fn advance(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, sight: &Sight, warped: Option<alc_core::LanePerception>) {
+    pub fn advance(
+        &mut self,
+        history: &FrameHistory,
+        f: &LoggedFrame,
+        next_speed: Option<f64>,
+        sight: &Sight,
+        warped: Option<alc_core::LanePerception>,
+    ) {
         self.advance_seen(history, f, next_speed, sight, warped);
     }
 
     /// [`Replay::advance`], returning what the stack was given and decided (for followers).
-    fn advance_seen(&mut self, history: &FrameHistory, f: &LoggedFrame, next_speed: Option<f64>, sight: &Sight, warped: Option<alc_core::LanePerception>) -> Option<Seen> {
+    fn advance_seen(
+        &mut self,
+        history: &FrameHistory,
+        f: &LoggedFrame,
+        next_speed: Option<f64>,
+        sight: &Sight,
+        warped: Option<alc_core::LanePerception>,
+    ) -> Option<Seen> {
         let src = history.frame(sight.src, f)?;
         let engine = self.engine.as_mut()?;
         let (pose, src_pose) = (sight.pose, sight.src_pose);
@@ -341,7 +407,8 @@ impl Replay {
         // The logged speed profile over the step (linear between this frame and the next).
         let cruise = f.vehicle.as_ref().map_or(engine.speed_mps(), |v| v.speed_mps);
         let next = next_speed.unwrap_or(cruise);
-        let step = engine.step(f.stamp, Some(&frame), &|i| cruise + i as f64 / TICKS_PER_FRAME as f64 * (next - cruise));
+        let step =
+            engine.step(f.stamp, Some(&frame), &|i| cruise + i as f64 / TICKS_PER_FRAME as f64 * (next - cruise));
         let ctx = PlanContext { pose, t: f.stamp, speed_mps: step.speed_mps, cruise_mps: cruise, dt_s: FRAME_S };
         let d = &step.decision;
         if !d.mpc_status.is_ok() {
@@ -374,7 +441,10 @@ mod follow_tests {
     #[test]
     fn the_variants_follow_the_paper_replay_that_drives_the_same_engine() {
         let paper = MitigationConfig::paper();
-        let replays: Vec<Replay> = Pipeline::ALL.iter().map(|p| Replay::new(*p, p.stack(&paper), ReplayConfig::default(), VehicleParams::rav4())).collect();
+        let replays: Vec<Replay> = Pipeline::ALL
+            .iter()
+            .map(|p| Replay::new(*p, p.stack(&paper), ReplayConfig::default(), VehicleParams::rav4()))
+            .collect();
         let follow = followers(&replays, true);
         let leader_of = |name: &str| {
             let i = replays.iter().position(|r| r.pipeline.name() == name).expect("registered");

@@ -35,7 +35,7 @@ use alc_analyze::Analysis;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_ingest::{Log, RawWriter, Selection, SourceEvent};
 use serde::Serialize;
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -197,9 +197,27 @@ struct FrameTransform {
 
 /// A line strip in the image through the camera-relative ground points `pts` (x forward, y
 /// left of the camera), projected with `camera`.
-fn image_strip(at: TimeNs, camera: &alc_world::Camera, pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4]) -> PointsAnnotation {
-    let points = pts.into_iter().filter_map(|(x, y)| camera.project(x, y)).filter(|(u, v)| u.is_finite() && v.is_finite()).map(|(x, y)| Xy { x, y }).collect();
-    PointsAnnotation { timestamp: time(at), r#type: 3, points, outline_color: Color::of(rgba), outline_colors: NONE, fill_color: Color::of([0.0; 4]), thickness: 1.0 }
+fn image_strip(
+    at: TimeNs,
+    camera: &alc_world::Camera,
+    pts: impl IntoIterator<Item = (f64, f64)>,
+    rgba: [f64; 4],
+) -> PointsAnnotation {
+    let points = pts
+        .into_iter()
+        .filter_map(|(x, y)| camera.project(x, y))
+        .filter(|(u, v)| u.is_finite() && v.is_finite())
+        .map(|(x, y)| Xy { x, y })
+        .collect();
+    PointsAnnotation {
+        timestamp: time(at),
+        r#type: 3,
+        points,
+        outline_color: Color::of(rgba),
+        outline_colors: NONE,
+        fill_color: Color::of([0.0; 4]),
+        thickness: 1.0,
+    }
 }
 
 fn time(at: TimeNs) -> Time {
@@ -267,7 +285,8 @@ fn scene_update_schema() -> Value {
 
 /// A line strip through `pts` (x, y), `rgba` its colour.
 fn strip(pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4], thickness: f64) -> LinePrimitive {
-    let points = pts.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| Xyz { x, y, z: 0.0 }).collect();
+    let points =
+        pts.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| Xyz { x, y, z: 0.0 }).collect();
     LinePrimitive {
         r#type: 0,
         pose: Pose { position: Xyz { x: 0.0, y: 0.0, z: 0.0 }, orientation: quat_z(0.0) },
@@ -281,7 +300,22 @@ fn strip(pts: impl IntoIterator<Item = (f64, f64)>, rgba: [f64; 4], thickness: f
 }
 
 fn entity<'a>(at: TimeNs, frame: &'a str, id: &'a str, lifetime: TimeNs, lines: Vec<LinePrimitive>) -> SceneEntity<'a> {
-    SceneEntity { timestamp: time(at), frame_id: frame, id, lifetime: time(lifetime), frame_locked: frame == "ego", metadata: NONE, arrows: NONE, cubes: NONE, spheres: NONE, cylinders: NONE, lines, triangles: NONE, texts: NONE, models: NONE }
+    SceneEntity {
+        timestamp: time(at),
+        frame_id: frame,
+        id,
+        lifetime: time(lifetime),
+        frame_locked: frame == "ego",
+        metadata: NONE,
+        arrows: NONE,
+        cubes: NONE,
+        spheres: NONE,
+        cylinders: NONE,
+        lines,
+        triangles: NONE,
+        texts: NONE,
+        models: NONE,
+    }
 }
 
 fn scene(entities: Vec<SceneEntity<'_>>) -> SceneUpdate<'_> {
@@ -320,7 +354,10 @@ pub fn layout(image_topic: Option<&str>, pipelines: &[&str]) -> Value {
     config.insert("RosOut!log".into(), json!({"topicToRender": LOG_TOPIC}));
     let left = match image_topic {
         Some(t) => {
-            config.insert("Image!camera".into(), json!({"imageMode": {"imageTopic": t, "annotations": {IMAGE_ANNOTATIONS_TOPIC: {"visible": true}}}}));
+            config.insert(
+                "Image!camera".into(),
+                json!({"imageMode": {"imageTopic": t, "annotations": {IMAGE_ANNOTATIONS_TOPIC: {"visible": true}}}}),
+            );
             json!({"first": "Image!camera", "second": "3D!scene", "direction": "column", "splitPercentage": 40})
         }
         None => json!("3D!scene"),
@@ -437,7 +474,12 @@ fn log_message(at: TimeNs, level: u8, message: String) -> Value {
 
 /// Writes `dir/annotated.mcap` for analysis `a` of its input, attaching `attachments`
 /// (paths under `dir`).
-pub fn write_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap, attachments: &[PathBuf]) -> Result<PathBuf, ReportError> {
+pub fn write_annotated(
+    a: &Analysis,
+    dir: &Path,
+    mode: AnnotatedMcap,
+    attachments: &[PathBuf],
+) -> Result<PathBuf, ReportError> {
     begin_annotated(a, dir, mode)?.finish(a, attachments)
 }
 
@@ -495,10 +537,18 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     let mut w = RawWriter::create(&path, 1).map_err(err)?;
     // 1. The input, as it is.
     // Camera frames: the image stream's topic, and any channel of an image type.
-    let image_topics: Vec<String> = r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
+    let image_topics: Vec<String> =
+        r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
     // OpenPilot's frame events (`thumbnail`, `roadCameraState`) are cameras too.
-    let openpilot_camera = |info: &alc_ingest::ChannelInfo| alc_ingest::openpilot::classify(r.config.log_profile, &info.topic, &info.type_name, &info.message_encoding).is_some_and(|(_, k)| k == StreamKind::Image);
-    let is_camera = |info: &alc_ingest::ChannelInfo| image_topics.contains(&info.topic) || alc_ingest::accepts(StreamKind::Image, &info.type_name) || openpilot_camera(info);
+    let openpilot_camera = |info: &alc_ingest::ChannelInfo| {
+        alc_ingest::openpilot::classify(r.config.log_profile, &info.topic, &info.type_name, &info.message_encoding)
+            .is_some_and(|(_, k)| k == StreamKind::Image)
+    };
+    let is_camera = |info: &alc_ingest::ChannelInfo| {
+        image_topics.contains(&info.topic)
+            || alc_ingest::accepts(StreamKind::Image, &info.type_name)
+            || openpilot_camera(info)
+    };
     let mut log = Log::open(Path::new(&r.input.path)).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
     let mut camera: Option<String> = None;
@@ -543,7 +593,22 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     let frames = w.json_channel(FRAMES_TOPIC, "alc_forensics.Frame", &frames_schema(&names)).map_err(err)?;
     for row in &a.rows {
         let an = row.analysis.as_ref();
-        let per = PerPipeline(names.iter().zip(&row.pipelines).map(|(n, p)| (key(n), p.as_ref().map(|p| PipelineNumbers { deviation_m: p.deviation_m, steer_cmd_rad: p.steer_cmd_rad, speed_mps: p.speed_mps }))).collect());
+        let per = PerPipeline(
+            names
+                .iter()
+                .zip(&row.pipelines)
+                .map(|(n, p)| {
+                    (
+                        key(n),
+                        p.as_ref().map(|p| PipelineNumbers {
+                            deviation_m: p.deviation_m,
+                            steer_cmd_rad: p.steer_cmd_rad,
+                            speed_mps: p.speed_mps,
+                        }),
+                    )
+                })
+                .collect(),
+        );
         let v = FrameMessage {
             stamp_ns: row.stamp.0,
             frame_id: row.frame_id,
@@ -565,12 +630,22 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     let xs: Vec<f64> = (0..=25).map(|i| f64::from(i) * 2.0).collect();
     for row in &a.rows {
         if let (Some(x), Some(y), Some(yaw)) = (row.logged_x_m, row.logged_y_m, row.logged_yaw_rad) {
-            let v = FrameTransform { timestamp: time(row.log_time), parent_frame_id: "world", child_frame_id: "ego", translation: Xyz { x, y, z: 0.0 }, rotation: quat_z(yaw) };
+            let v = FrameTransform {
+                timestamp: time(row.log_time),
+                parent_frame_id: "world",
+                child_frame_id: "ego",
+                translation: Xyz { x, y, z: 0.0 },
+                rotation: quat_z(yaw),
+            };
             w.write_json(tf, row.log_time, &v).map_err(err)?;
         }
         if let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) {
             let poly = |c: &alc_core::Cubic| xs.iter().map(|&x| (x, c.eval(x))).collect::<Vec<_>>();
-            let mut lines = vec![strip(poly(&plan.l_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.r_poly), [1.0, 1.0, 1.0, 0.9], 0.15), strip(poly(&plan.d_poly), PALETTE[1], 0.25)];
+            let mut lines = vec![
+                strip(poly(&plan.l_poly), [1.0, 1.0, 1.0, 0.9], 0.15),
+                strip(poly(&plan.r_poly), [1.0, 1.0, 1.0, 0.9], 0.15),
+                strip(poly(&plan.d_poly), PALETTE[1], 0.25),
+            ];
             if let Some((lb, rb)) = &row.bounded_lanes {
                 // Camera frame → the car's: the camera sits left of the centre.
                 for b in [lb, rb] {
@@ -587,17 +662,31 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     // are not annotated unless `--model` gives one; the log channel says so.
     if camera.is_some() && mode == AnnotatedMcap::Full && !camera_model_unknown {
         let cam = r.neural.as_ref().map_or_else(alc_world::Camera::default, |n| n.camera);
-        let ann = w.json_channel(IMAGE_ANNOTATIONS_TOPIC, "foxglove.ImageAnnotations", &image_annotations_schema()).map_err(err)?;
+        let ann = w
+            .json_channel(IMAGE_ANNOTATIONS_TOPIC, "foxglove.ImageAnnotations", &image_annotations_schema())
+            .map_err(err)?;
         let near: Vec<f64> = (2..=25).map(|i| f64::from(i) * 2.0).collect();
         for row in &a.rows {
             let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) else { continue };
             // The planner's lane polys are relative to the car's centre; the camera sits left of it.
-            let rel = |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - alc_plan::CAMERA_OFFSET_M)).collect::<Vec<_>>();
-            let rel_path = |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - cam.left_of_centre_m)).collect::<Vec<_>>();
-            let mut points = vec![image_strip(row.stamp, &cam, rel(&plan.l_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel(&plan.r_poly), [0.2, 1.0, 0.2, 1.0]), image_strip(row.stamp, &cam, rel_path(&plan.d_poly), PALETTE[1])];
+            let rel = |c: &alc_core::Cubic| {
+                near.iter().map(|&x| (x, c.eval(x) - alc_plan::CAMERA_OFFSET_M)).collect::<Vec<_>>()
+            };
+            let rel_path =
+                |c: &alc_core::Cubic| near.iter().map(|&x| (x, c.eval(x) - cam.left_of_centre_m)).collect::<Vec<_>>();
+            let mut points = vec![
+                image_strip(row.stamp, &cam, rel(&plan.l_poly), [0.2, 1.0, 0.2, 1.0]),
+                image_strip(row.stamp, &cam, rel(&plan.r_poly), [0.2, 1.0, 0.2, 1.0]),
+                image_strip(row.stamp, &cam, rel_path(&plan.d_poly), PALETTE[1]),
+            ];
             if let Some((lb, rb)) = &row.bounded_lanes {
                 for b in [lb, rb] {
-                    points.push(image_strip(row.stamp, &cam, near.iter().map(|&x| (x, b.eval(x))), [1.0, 0.6, 0.0, 1.0]));
+                    points.push(image_strip(
+                        row.stamp,
+                        &cam,
+                        near.iter().map(|&x| (x, b.eval(x))),
+                        [1.0, 0.6, 0.0, 1.0],
+                    ));
                 }
             }
             w.write_json(ann, row.log_time, &ImageAnnotations { circles: NONE, points, texts: NONE }).map_err(err)?;
@@ -615,22 +704,46 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
             .filter_map(|(k, p)| {
                 let p = p.as_ref()?;
                 let (s, c) = p.yaw_rad.sin_cos();
-                let pts = [(0.0, 0.0), (10.0, p.desired_y_m[0]), (30.0, p.desired_y_m[1]), (50.0, p.desired_y_m[2])].map(|(x, y)| (p.x_m + c * x - s * y, p.y_m + s * x + c * y));
+                let pts = [(0.0, 0.0), (10.0, p.desired_y_m[0]), (30.0, p.desired_y_m[1]), (50.0, p.desired_y_m[2])]
+                    .map(|(x, y)| (p.x_m + c * x - s * y, p.y_m + s * x + c * y));
                 Some(strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.15))
             })
             .collect();
         if !lines.is_empty() {
-            w.write_json(desired, row.log_time, &scene(vec![entity(row.log_time, "world", "desired_paths", TimeNs(100_000_000), lines)])).map_err(err)?;
+            w.write_json(
+                desired,
+                row.log_time,
+                &scene(vec![entity(row.log_time, "world", "desired_paths", TimeNs(100_000_000), lines)]),
+            )
+            .map_err(err)?;
         }
     }
     let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
     if let Some(first) = a.rows.first() {
-        let mut entities = vec![entity(first.log_time, "world", "logged", TimeNs(0), vec![strip(a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)), PALETTE[0], 0.3)])];
+        let mut entities = vec![entity(
+            first.log_time,
+            "world",
+            "logged",
+            TimeNs(0),
+            vec![strip(a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)), PALETTE[0], 0.3)],
+        )];
         for (k, name) in names.iter().enumerate() {
             let pts = a.rows.iter().filter_map(|r| r.pipelines.get(k).and_then(|p| p.as_ref()).map(|p| (p.x_m, p.y_m)));
-            entities.push(entity(first.log_time, "world", name, TimeNs(0), vec![strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.2)]));
+            entities.push(entity(
+                first.log_time,
+                "world",
+                name,
+                TimeNs(0),
+                vec![strip(pts, PALETTE[(k + 1) % PALETTE.len()], 0.2)],
+            ));
         }
-        entities.push(entity(first.log_time, "world", "lane_centre", TimeNs(0), vec![strip(a.centre.iter().copied(), [1.0, 1.0, 0.0, 0.6], 0.1)]));
+        entities.push(entity(
+            first.log_time,
+            "world",
+            "lane_centre",
+            TimeNs(0),
+            vec![strip(a.centre.iter().copied(), [1.0, 1.0, 0.0, 0.6], 0.1)],
+        ));
         w.write_json(scene_world, first.log_time, &scene(entities)).map_err(err)?;
     }
     // 3. The windows, as log entries and metadata.
@@ -639,24 +752,72 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     let t0 = a.rows.first().map_or(TimeNs(0), |row| row.stamp);
     if let (Some(topic), true, AnnotatedMcap::Full) = (&camera, camera_model_unknown, mode) {
         let at = a.rows.first().map_or(TimeNs(0), |row| row.log_time);
-        let text = format!("the camera frames on `{topic}` are not annotated: an OpenPilot log carries no camera model (intrinsics, mounting) to project the lanes with");
+        let text = format!(
+            "the camera frames on `{topic}` are not annotated: an OpenPilot log carries no camera model (intrinsics, mounting) to project the lanes with"
+        );
         w.write_json(logs, at, &log_message(at, 2, text)).map_err(err)?;
     }
     let mut windows = BTreeMap::new();
     for (k, win) in r.attack_windows.iter().enumerate() {
         let (start, end) = (log_time_of(win.start_time_ns), log_time_of(win.end_time_ns));
-        let figures = format!("min confidence {:.3}, peak σ_total {:.3} m, {} frames", win.min_confidence, win.peak_sigma_total_m, win.frames);
-        w.write_json(logs, start, &log_message(start, 3, format!("attack window {} opens at {:.2} s ({figures})", k + 1, win.start_time_ns.secs_since(t0)))).map_err(err)?;
-        w.write_json(logs, end, &log_message(end, 3, format!("attack window {} closes at {:.2} s after {:.2} s ({figures})", k + 1, win.end_time_ns.secs_since(t0), win.duration_s))).map_err(err)?;
-        windows.insert(format!("window_{}", k + 1), format!("{}..{} ns (log time {}..{} ns); {figures}", win.start_time_ns.0, win.end_time_ns.0, start.0, end.0));
+        let figures = format!(
+            "min confidence {:.3}, peak σ_total {:.3} m, {} frames",
+            win.min_confidence, win.peak_sigma_total_m, win.frames
+        );
+        w.write_json(
+            logs,
+            start,
+            &log_message(
+                start,
+                3,
+                format!("attack window {} opens at {:.2} s ({figures})", k + 1, win.start_time_ns.secs_since(t0)),
+            ),
+        )
+        .map_err(err)?;
+        w.write_json(
+            logs,
+            end,
+            &log_message(
+                end,
+                3,
+                format!(
+                    "attack window {} closes at {:.2} s after {:.2} s ({figures})",
+                    k + 1,
+                    win.end_time_ns.secs_since(t0),
+                    win.duration_s
+                ),
+            ),
+        )
+        .map_err(err)?;
+        windows.insert(
+            format!("window_{}", k + 1),
+            format!(
+                "{}..{} ns (log time {}..{} ns); {figures}",
+                win.start_time_ns.0, win.end_time_ns.0, start.0, end.0
+            ),
+        );
     }
     w.metadata("alc_forensics.attack_windows", windows).map_err(err)?;
     let mut verdict = BTreeMap::new();
     if let Some(l) = &r.pipelines.logged {
-        verdict.insert("logged".to_owned(), format!("lane departure {}, max |deviation| {} m", l.lane_departure, l.max_abs_deviation_m.map_or("–".into(), |d| format!("{d:.3}"))));
+        verdict.insert(
+            "logged".to_owned(),
+            format!(
+                "lane departure {}, max |deviation| {} m",
+                l.lane_departure,
+                l.max_abs_deviation_m.map_or("–".into(), |d| format!("{d:.3}"))
+            ),
+        );
     }
     for p in &r.pipelines.replays {
-        verdict.insert(p.pipeline.name().to_owned(), format!("lane departure {}, max |deviation| {} m", p.drive.lane_departure, p.drive.max_abs_deviation_m.map_or("–".into(), |d| format!("{d:.3}"))));
+        verdict.insert(
+            p.pipeline.name().to_owned(),
+            format!(
+                "lane departure {}, max |deviation| {} m",
+                p.drive.lane_departure,
+                p.drive.max_abs_deviation_m.map_or("–".into(), |d| format!("{d:.3}"))
+            ),
+        );
     }
     w.metadata("alc_forensics.verdict", verdict).map_err(err)?;
     let image = camera.as_deref();

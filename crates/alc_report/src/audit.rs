@@ -3,10 +3,10 @@
 
 use crate::doc::Doc;
 use crate::error::ReportError;
-use crate::staging::{write_atomic, Staged};
-use crate::{stage_outputs, OutputOptions};
-use alc_analyze::{analyze, AnalyzeConfig, Analysis, Pipeline};
-use alc_core::{error_chain, DiagnosticKind, TimeNs};
+use crate::staging::{Staged, write_atomic};
+use crate::{OutputOptions, stage_outputs};
+use alc_analyze::{Analysis, AnalyzeConfig, Pipeline, analyze};
+use alc_core::{DiagnosticKind, TimeNs, error_chain};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -62,7 +62,17 @@ pub enum Metric {
 }
 
 impl Metric {
-    pub const ALL: [Metric; 9] = [Metric::Ttlc, Metric::TimeOutside, Metric::DistanceOutside, Metric::MaxDeviation, Metric::LateralAccel, Metric::LateralJerk, Metric::SteeringAngle, Metric::SteeringRate, Metric::MinSpeed];
+    pub const ALL: [Metric; 9] = [
+        Metric::Ttlc,
+        Metric::TimeOutside,
+        Metric::DistanceOutside,
+        Metric::MaxDeviation,
+        Metric::LateralAccel,
+        Metric::LateralJerk,
+        Metric::SteeringAngle,
+        Metric::SteeringRate,
+        Metric::MinSpeed,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -134,18 +144,31 @@ impl std::str::FromStr for MetricRule {
 
     fn from_str(s: &str) -> Result<MetricRule, String> {
         let s = s.trim();
-        let at = s.find(['<', '>']).ok_or_else(|| format!("`{s}` is not METRIC<VALUE or METRIC>VALUE (metrics: {})", Metric::ALL.map(Metric::name).join(", ")))?;
+        let at = s.find(['<', '>']).ok_or_else(|| {
+            format!("`{s}` is not METRIC<VALUE or METRIC>VALUE (metrics: {})", Metric::ALL.map(Metric::name).join(", "))
+        })?;
         let (lhs, rest) = s.split_at(at);
         let below = rest.starts_with('<');
-        let value: f64 = rest[1..].trim().parse().map_err(|_| format!("`{}` in `{s}` is not a number", rest[1..].trim()))?;
+        let value: f64 =
+            rest[1..].trim().parse().map_err(|_| format!("`{}` in `{s}` is not a number", rest[1..].trim()))?;
         if !value.is_finite() {
             return Err(format!("`{s}`: the threshold must be finite"));
         }
         let (pipeline, metric) = match lhs.trim().rsplit_once('.') {
-            Some((p, m)) => (Some(Pipeline::from_name(p).ok_or_else(|| format!("`{p}` in `{s}` is not a pipeline (pipelines: {})", Pipeline::ALL.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ")))?), m),
+            Some((p, m)) => (
+                Some(Pipeline::from_name(p).ok_or_else(|| {
+                    format!(
+                        "`{p}` in `{s}` is not a pipeline (pipelines: {})",
+                        Pipeline::ALL.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ")
+                    )
+                })?),
+                m,
+            ),
             None => (None, lhs.trim()),
         };
-        let metric = Metric::ALL.into_iter().find(|m| m.name() == metric).ok_or_else(|| format!("`{metric}` in `{s}` is not a metric (metrics: {})", Metric::ALL.map(Metric::name).join(", ")))?;
+        let metric = Metric::ALL.into_iter().find(|m| m.name() == metric).ok_or_else(|| {
+            format!("`{metric}` in `{s}` is not a metric (metrics: {})", Metric::ALL.map(Metric::name).join(", "))
+        })?;
         Ok(MetricRule { pipeline, metric, below, value })
     }
 }
@@ -167,7 +190,14 @@ impl AuditOptions {
     /// Every log analysed with `config`, one job per CPU, every output, no policy, and
     /// `mitigated-departure` judged on the paper's method.
     pub fn new(config: AnalyzeConfig) -> AuditOptions {
-        AuditOptions { config, outputs: OutputOptions::default(), jobs: std::thread::available_parallelism().map_or(1, usize::from), fail_on: Vec::new(), fail_if: Vec::new(), policy_pipeline: Pipeline::MITIGATED }
+        AuditOptions {
+            config,
+            outputs: OutputOptions::default(),
+            jobs: std::thread::available_parallelism().map_or(1, usize::from),
+            fail_on: Vec::new(),
+            fail_if: Vec::new(),
+            policy_pipeline: Pipeline::MITIGATED,
+        }
     }
 
     /// Refuses a policy pipeline the configuration does not replay.
@@ -175,7 +205,10 @@ impl AuditOptions {
         let replayed: Vec<Pipeline> = self.config.pipelines().into_iter().map(|(p, _)| p).collect();
         for p in std::iter::once(self.policy_pipeline).chain(self.fail_if.iter().filter_map(|r| r.pipeline)) {
             if !replayed.contains(&p) {
-                return Err(ReportError::Policy { pipeline: p, replayed: replayed.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ") });
+                return Err(ReportError::Policy {
+                    pipeline: p,
+                    replayed: replayed.iter().map(|p| p.name()).collect::<Vec<_>>().join(", "),
+                });
             }
         }
         Ok(())
@@ -243,7 +276,6 @@ pub struct AuditSummary {
     pub not_analysed: Vec<String>,
 }
 
-
 /// The log-like extensions a directory walk picks up.
 const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
 
@@ -296,7 +328,11 @@ impl Walk {
                 }
             };
             if !self.entered.insert(real.clone()) {
-                skipped.push(format!("{}: already searched (as {}; a symlink loop or a second link)", path.display(), real.display()));
+                skipped.push(format!(
+                    "{}: already searched (as {}; a symlink loop or a second link)",
+                    path.display(),
+                    real.display()
+                ));
                 return;
             }
             if path.join("metadata.yaml").is_file() {
@@ -325,7 +361,8 @@ impl Walk {
 }
 
 /// Names the audit itself writes in its output directory, which no log folder may take.
-const RESERVED: [&str; 8] = ["summary", "summary.json", "summary.md", "summary.parquet", "fleet", "fleet.png", PLAN_FILE, TASK_FAILURES_FILE];
+const RESERVED: [&str; 8] =
+    ["summary", "summary.json", "summary.md", "summary.parquet", "fleet", "fleet.png", PLAN_FILE, TASK_FAILURES_FILE];
 
 /// The longest folder name stem (file systems allow 255 bytes; the suffix and staging prefix
 /// need some).
@@ -341,7 +378,11 @@ pub fn folder_names(logs: &[PathBuf]) -> Vec<String> {
     logs.iter()
         .map(|p| {
             let stem = p.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-            let mut clean: String = stem.chars().take(MAX_FOLDER_CHARS).map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect();
+            let mut clean: String = stem
+                .chars()
+                .take(MAX_FOLDER_CHARS)
+                .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' })
+                .collect();
             if clean.starts_with(['.', '-']) {
                 clean.replace_range(..1, "_");
             }
@@ -411,15 +452,28 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
                 failures.push(format!("{rule}: {whose} has {} = {v:.3} {}", rule.metric.name(), rule.metric.unit()));
             }
             Some(Some(_)) => {}
-            Some(None) => failures.push(format!("{rule}: {} cannot be computed for {whose} (no lane centre or too few frames)", rule.metric.name())),
-            None => failures.push(format!("{rule}: {whose} is not in this analysis (no replay possible, or no logged track)")),
+            Some(None) => failures.push(format!(
+                "{rule}: {} cannot be computed for {whose} (no lane centre or too few frames)",
+                rule.metric.name()
+            )),
+            None => failures
+                .push(format!("{rule}: {whose} is not in this analysis (no replay possible, or no logged track)")),
         }
     }
     let best = r.best_mitigation.as_ref();
     let damage: Vec<String> = r
         .diagnostics
         .iter()
-        .filter(|d| matches!(d.kind, DiagnosticKind::Corrupt | DiagnosticKind::Truncated | DiagnosticKind::CrcMismatch | DiagnosticKind::Lost | DiagnosticKind::LimitExceeded))
+        .filter(|d| {
+            matches!(
+                d.kind,
+                DiagnosticKind::Corrupt
+                    | DiagnosticKind::Truncated
+                    | DiagnosticKind::CrcMismatch
+                    | DiagnosticKind::Lost
+                    | DiagnosticKind::LimitExceeded
+            )
+        })
         .map(|d| format!("{} ×{}: {}", d.kind.name(), d.count, d.message))
         .collect();
     let status = if !damage.is_empty() {
@@ -434,7 +488,8 @@ fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOptions) -> Audit
         output_dir: Some(folder.to_owned()),
         status: status.into(),
         error_kind: (!damage.is_empty()).then(|| "damaged".into()),
-        error: (!damage.is_empty()).then(|| format!("damaged log ({}); what was readable was analysed", damage.join("; "))),
+        error: (!damage.is_empty())
+            .then(|| format!("damaged log ({}); what was readable was analysed", damage.join("; "))),
         failures,
         frames: Some(r.perception.frames),
         attack_windows: Some(r.attack_windows.len() as u64),
@@ -486,7 +541,13 @@ pub fn error_case(log: &Path, error: String) -> AuditCase {
 /// Runs the audit over `logs`, writing each log's outputs under `out/<name>/`. `on_case` is
 /// called as each log finishes (from worker threads, in completion order); the summary lists
 /// the cases in input order. A log that cannot be analysed is an `error` case; the batch goes on.
-pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &AuditOptions, on_case: &(dyn Fn(&AuditCase) + Sync)) -> Result<AuditSummary, ReportError> {
+pub fn run_audit(
+    logs: &[PathBuf],
+    skipped: Vec<String>,
+    out: &Path,
+    opts: &AuditOptions,
+    on_case: &(dyn Fn(&AuditCase) + Sync),
+) -> Result<AuditSummary, ReportError> {
     std::fs::create_dir_all(out).map_err(|e| ReportError::io(out, e))?;
     let names = folder_names(logs);
     let results: Mutex<Vec<Option<AuditCase>>> = Mutex::new(vec![None; logs.len()]);
@@ -498,7 +559,13 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
         }
         std::ops::ControlFlow::Continue(())
     });
-    let cases: Vec<AuditCase> = results.into_inner().unwrap_or_default().into_iter().zip(logs).map(|(c, log)| c.unwrap_or_else(|| error_case(log, "the worker analysing it stopped unexpectedly".into()))).collect();
+    let cases: Vec<AuditCase> = results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .zip(logs)
+        .map(|(c, log)| c.unwrap_or_else(|| error_case(log, "the worker analysing it stopped unexpectedly".into())))
+        .collect();
     Ok(summarise(cases, skipped, opts))
 }
 
@@ -507,14 +574,24 @@ pub fn run_audit(logs: &[PathBuf], skipped: Vec<String>, out: &Path, opts: &Audi
 /// (`audit --only-case`). The folder is written atomically with its case file
 /// ([`CASE_FILE`]) inside, so a folder with a case file is complete; a log that cannot be
 /// analysed gets a folder with the case file only.
-pub fn audit_case(log: &Path, folder: &str, out: &Path, opts: &AuditOptions, progress: &mut dyn FnMut(alc_analyze::Progress)) -> AuditCase {
+pub fn audit_case(
+    log: &Path,
+    folder: &str,
+    out: &Path,
+    opts: &AuditOptions,
+    progress: &mut dyn FnMut(alc_analyze::Progress),
+) -> AuditCase {
     let started = Instant::now();
     let dir = out.join(folder);
     let config_sha256 = config_fingerprint(opts);
     let (mut case, staged, input_sha256) = match analyze(log, &opts.config, progress) {
         Ok(a) => match stage_outputs(&a, &dir, opts.outputs) {
             Ok(staged) => (case_of(log, folder, &a, opts), Some(staged), Some(a.report.input.sha256.clone())),
-            Err(e) => (error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))), None, Some(a.report.input.sha256.clone())),
+            Err(e) => (
+                error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))),
+                None,
+                Some(a.report.input.sha256.clone()),
+            ),
         },
         Err(e) => (error_case(log, error_chain(&e)), None, alc_analyze::input_sha256(log).ok()),
     };
@@ -557,7 +634,10 @@ pub fn config_fingerprint(opts: &AuditOptions) -> String {
 pub fn finished_case(log: &Path, folder: &str, out: &Path, fingerprint: &str) -> Option<AuditCase> {
     let text = std::fs::read_to_string(out.join(folder).join(CASE_FILE)).ok()?;
     let file: CaseFile = serde_json::from_str(&text).ok()?;
-    if file.case.log != log.display().to_string() || file.config_sha256.as_deref() != Some(fingerprint) || file.case.status == "error" && file.case.output_dir.is_none() {
+    if file.case.log != log.display().to_string()
+        || file.config_sha256.as_deref() != Some(fingerprint)
+        || file.case.status == "error" && file.case.output_dir.is_none()
+    {
         return None;
     }
     let sha = alc_analyze::input_sha256(log).ok()?;
@@ -569,7 +649,8 @@ pub fn read_case(out: &Path, folder: &str) -> Result<Option<AuditCase>, ReportEr
     let path = out.join(folder).join(CASE_FILE);
     match std::fs::read_to_string(&path) {
         Ok(text) => {
-            let file: CaseFile = serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path: path.clone(), why: e.to_string() })?;
+            let file: CaseFile = serde_json::from_str(&text)
+                .map_err(|e| ReportError::BadFile { path: path.clone(), why: e.to_string() })?;
             Ok(Some(AuditCase { wall_s: file.wall_s, ..file.case }))
         }
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
@@ -639,7 +720,10 @@ impl AuditPlan {
     pub fn of(inputs: &[String]) -> Result<AuditPlan, ReportError> {
         let (logs, skipped) = expand_inputs(inputs)?;
         let folders = folder_names(&logs);
-        Ok(AuditPlan { logs: logs.into_iter().zip(folders).map(|(log, folder)| PlannedLog { log, folder }).collect(), skipped })
+        Ok(AuditPlan {
+            logs: logs.into_iter().zip(folders).map(|(log, folder)| PlannedLog { log, folder }).collect(),
+            skipped,
+        })
     }
 
     pub fn write(&self, out: &Path) -> Result<PathBuf, ReportError> {
@@ -657,9 +741,18 @@ impl AuditPlan {
 
     /// Runs task `index`: analyses that log into its folder, case file included (atomically:
     /// a task killed mid-write leaves no half folder for `merge` to read).
-    pub fn run_case(&self, index: usize, out: &Path, opts: &AuditOptions, progress: &mut dyn FnMut(alc_analyze::Progress)) -> Result<AuditCase, ReportError> {
+    pub fn run_case(
+        &self,
+        index: usize,
+        out: &Path,
+        opts: &AuditOptions,
+        progress: &mut dyn FnMut(alc_analyze::Progress),
+    ) -> Result<AuditCase, ReportError> {
         let Some(planned) = self.logs.get(index) else {
-            return Err(ReportError::BadFile { path: out.join(PLAN_FILE), why: format!("has {} logs, no index {index}", self.logs.len()) });
+            return Err(ReportError::BadFile {
+                path: out.join(PLAN_FILE),
+                why: format!("has {} logs, no index {index}", self.logs.len()),
+            });
         };
         Ok(audit_case(&planned.log, &planned.folder, out, opts, progress))
     }
@@ -670,7 +763,8 @@ impl AuditPlan {
     pub fn merge(&self, out: &Path, opts: &AuditOptions) -> Result<AuditSummary, ReportError> {
         let failures_path = out.join(TASK_FAILURES_FILE);
         let failures: BTreeMap<String, String> = match std::fs::read_to_string(&failures_path) {
-            Ok(text) => serde_json::from_str(&text).map_err(|e| ReportError::BadFile { path: failures_path.clone(), why: e.to_string() })?,
+            Ok(text) => serde_json::from_str(&text)
+                .map_err(|e| ReportError::BadFile { path: failures_path.clone(), why: e.to_string() })?,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => BTreeMap::new(),
             Err(e) => return Err(ReportError::io(&failures_path, e)),
         };
@@ -679,7 +773,10 @@ impl AuditPlan {
             let case = match read_case(out, &planned.folder)? {
                 Some(case) => case,
                 None => {
-                    let why = failures.get(&i.to_string()).cloned().unwrap_or_else(|| "the task analysing it gave no result".into());
+                    let why = failures
+                        .get(&i.to_string())
+                        .cloned()
+                        .unwrap_or_else(|| "the task analysing it gave no result".into());
                     error_case(&planned.log, format!("not analysed: {why}"))
                 }
             };
@@ -699,7 +796,10 @@ pub fn summary_dataframe(s: &AuditSummary) -> Result<DataFrame, ReportError> {
         Column::new("status".into(), c.iter().map(|x| x.status.clone()).collect::<Vec<String>>()),
         Column::new("error_kind".into(), c.iter().map(|x| x.error_kind.clone()).collect::<Vec<Option<String>>>()),
         Column::new("error".into(), c.iter().map(|x| x.error.clone()).collect::<Vec<Option<String>>>()),
-        Column::new("failures".into(), c.iter().map(|x| (!x.failures.is_empty()).then(|| x.failures.join("; "))).collect::<Vec<Option<String>>>()),
+        Column::new(
+            "failures".into(),
+            c.iter().map(|x| (!x.failures.is_empty()).then(|| x.failures.join("; "))).collect::<Vec<Option<String>>>(),
+        ),
         Column::new("output_dir".into(), c.iter().map(|x| x.output_dir.clone()).collect::<Vec<Option<String>>>()),
         Column::new("frames".into(), c.iter().map(|x| x.frames).collect::<Vec<Option<u64>>>()),
         Column::new("attack_windows".into(), c.iter().map(|x| x.attack_windows).collect::<Vec<Option<u64>>>()),
@@ -713,7 +813,10 @@ pub fn summary_dataframe(s: &AuditSummary) -> Result<DataFrame, ReportError> {
         Column::new("mitigated_max_abs_deviation_m".into(), fo(|x| x.mitigated_max_abs_deviation_m)),
         Column::new("mitigated_departure".into(), bo(|x| x.mitigated_departure)),
         Column::new("deviation_reduction_pct".into(), fo(|x| x.deviation_reduction_pct)),
-        Column::new("best_mitigation".into(), c.iter().map(|x| x.best_mitigation.map(|p| p.name().to_owned())).collect::<Vec<Option<String>>>()),
+        Column::new(
+            "best_mitigation".into(),
+            c.iter().map(|x| x.best_mitigation.map(|p| p.name().to_owned())).collect::<Vec<Option<String>>>(),
+        ),
         Column::new("best_max_abs_deviation_m".into(), fo(|x| x.best_max_abs_deviation_m)),
         Column::new("best_departure".into(), bo(|x| x.best_departure)),
     ];
@@ -735,14 +838,32 @@ fn yn(v: Option<bool>) -> String {
 /// The Markdown summary.
 pub fn summary_doc(s: &AuditSummary) -> Doc {
     let mut d = Doc::new("ALC forensic audit");
-    let rules: Vec<String> = s.fail_on.iter().map(|f| format!("`{}`", f.name())).chain(s.fail_if.iter().map(|r| format!("`{r}`"))).collect();
+    let rules: Vec<String> =
+        s.fail_on.iter().map(|f| format!("`{}`", f.name())).chain(s.fail_if.iter().map(|r| format!("`{r}`"))).collect();
     let policy = if rules.is_empty() { "none (report only)".to_owned() } else { rules.join(", ") };
     d.p(format!(
         "{} · {} logs: {} ok, {} failed the policy, {} could not be analysed · policy: {policy} · mitigated-departure judged on `{}`.",
         s.tool, s.logs, s.ok, s.failed, s.errors, s.policy_pipeline
     ));
     d.table(
-        &["log", "report", "status", "windows", "first window (s)", "min conf.", "logged max |dev| (m)", "logged departs", "OpenPilot max |dev| (m)", "OpenPilot departs", "mitigated max |dev| (m)", "mitigated departs", "reduction (%)", "best mitigation", "best max |dev| (m)", "why"],
+        &[
+            "log",
+            "report",
+            "status",
+            "windows",
+            "first window (s)",
+            "min conf.",
+            "logged max |dev| (m)",
+            "logged departs",
+            "OpenPilot max |dev| (m)",
+            "OpenPilot departs",
+            "mitigated max |dev| (m)",
+            "mitigated departs",
+            "reduction (%)",
+            "best mitigation",
+            "best max |dev| (m)",
+            "why",
+        ],
         s.cases
             .iter()
             .map(|c| {
@@ -791,19 +912,50 @@ fn xml(s: &str) -> String {
 pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
     let total: f64 = s.cases.iter().map(|c| c.wall_s).sum();
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
-    let _ = writeln!(x, "<testsuites name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
-    let _ = writeln!(x, "  <testsuite name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" skipped=\"0\" time=\"{total:.3}\">", s.logs, s.failed, s.errors);
-    let policy = s.fail_on.iter().map(|f| f.name().to_owned()).chain(s.fail_if.iter().cloned()).collect::<Vec<_>>().join(",");
-    let _ = writeln!(x, "    <properties><property name=\"fail_on\" value=\"{}\"/><property name=\"policy_pipeline\" value=\"{}\"/></properties>", xml(&policy), xml(s.policy_pipeline.name()));
+    let _ = writeln!(
+        x,
+        "<testsuites name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" time=\"{total:.3}\">",
+        s.logs, s.failed, s.errors
+    );
+    let _ = writeln!(
+        x,
+        "  <testsuite name=\"alc-forensics audit\" tests=\"{}\" failures=\"{}\" errors=\"{}\" skipped=\"0\" time=\"{total:.3}\">",
+        s.logs, s.failed, s.errors
+    );
+    let policy =
+        s.fail_on.iter().map(|f| f.name().to_owned()).chain(s.fail_if.iter().cloned()).collect::<Vec<_>>().join(",");
+    let _ = writeln!(
+        x,
+        "    <properties><property name=\"fail_on\" value=\"{}\"/><property name=\"policy_pipeline\" value=\"{}\"/></properties>",
+        xml(&policy),
+        xml(s.policy_pipeline.name())
+    );
     for c in &s.cases {
-        let _ = write!(x, "    <testcase classname=\"alc-forensics.audit\" name=\"{}\" time=\"{:.3}\"", xml(&c.log), c.wall_s);
+        let _ = write!(
+            x,
+            "    <testcase classname=\"alc-forensics.audit\" name=\"{}\" time=\"{:.3}\"",
+            xml(&c.log),
+            c.wall_s
+        );
         match c.status.as_str() {
             "error" => {
                 let msg = c.error.clone().unwrap_or_default();
                 let kind = c.error_kind.as_deref().unwrap_or("unreadable");
-                let _ = writeln!(x, ">\n      <error type=\"{}\" message=\"{}\">{}</error>", xml(kind), xml(&msg), xml(&msg));
+                let _ = writeln!(
+                    x,
+                    ">\n      <error type=\"{}\" message=\"{}\">{}</error>",
+                    xml(kind),
+                    xml(&msg),
+                    xml(&msg)
+                );
                 for f in &c.failures {
-                    let _ = writeln!(x, "      <failure type=\"{}\" message=\"{}\">{}</failure>", xml(f.split(':').next().unwrap_or("policy")), xml(f), xml(f));
+                    let _ = writeln!(
+                        x,
+                        "      <failure type=\"{}\" message=\"{}\">{}</failure>",
+                        xml(f.split(':').next().unwrap_or("policy")),
+                        xml(f),
+                        xml(f)
+                    );
                 }
                 x.push_str("    </testcase>\n");
             }
@@ -811,21 +963,33 @@ pub fn junit_xml(s: &AuditSummary, out: &Path) -> String {
                 x.push_str(">\n");
                 for f in &c.failures {
                     let kind = f.split(':').next().unwrap_or("policy");
-                    let _ = writeln!(x, "      <failure type=\"{}\" message=\"{}\">{}</failure>", xml(kind), xml(f), xml(f));
+                    let _ = writeln!(
+                        x,
+                        "      <failure type=\"{}\" message=\"{}\">{}</failure>",
+                        xml(kind),
+                        xml(f),
+                        xml(f)
+                    );
                 }
                 if let Some(d) = &c.output_dir {
-                    let _ = writeln!(x, "      <system-out>report: {}</system-out>", xml(&out.join(d).join("report.md").display().to_string()));
+                    let _ = writeln!(
+                        x,
+                        "      <system-out>report: {}</system-out>",
+                        xml(&out.join(d).join("report.md").display().to_string())
+                    );
                 }
                 x.push_str("    </testcase>\n");
             }
-            _ => {
-                match &c.output_dir {
-                    Some(d) => {
-                        let _ = writeln!(x, ">\n      <system-out>report: {}</system-out>\n    </testcase>", xml(&out.join(d).join("report.md").display().to_string()));
-                    }
-                    None => x.push_str("/>\n"),
+            _ => match &c.output_dir {
+                Some(d) => {
+                    let _ = writeln!(
+                        x,
+                        ">\n      <system-out>report: {}</system-out>\n    </testcase>",
+                        xml(&out.join(d).join("report.md").display().to_string())
+                    );
                 }
-            }
+                None => x.push_str("/>\n"),
+            },
         }
     }
     x.push_str("  </testsuite>\n</testsuites>\n");
@@ -838,7 +1002,13 @@ pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, Repor
     let mut files = Vec::new();
     let pq = out.join("summary.parquet");
     let mut df = summary_dataframe(s)?;
-    let meta = vec![("alc_forensics.tool".into(), s.tool.clone()), ("alc_forensics.format".into(), format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version))];
+    let meta = vec![
+        ("alc_forensics.tool".into(), s.tool.clone()),
+        (
+            "alc_forensics.format".into(),
+            format!("{} {}", crate::contract::AUDIT_SUMMARY.name, crate::contract::AUDIT_SUMMARY.version),
+        ),
+    ];
     crate::staging::write_atomic_with(&pq, |tmp| crate::table::write_parquet(&mut df, tmp, meta))?;
     files.push(pq);
     // The fleet figure, embedded in summary.md.
@@ -848,8 +1018,18 @@ pub fn write_summary(s: &AuditSummary, out: &Path) -> Result<Vec<PathBuf>, Repor
     files.push(fp);
     let mut doc = summary_doc(s);
     doc.h(2, "Fleet");
-    doc.blocks.push(crate::doc::Block::Image { alt: crate::plots::FLEET.title.to_owned(), path: crate::plots::FLEET.file.to_owned(), png: fleet.png });
-    for (name, text) in [("summary.md", doc.markdown()), ("summary.json", crate::contract::to_string_pretty(crate::contract::AUDIT_SUMMARY, serde_json::to_value(s)?, None))] {
+    doc.blocks.push(crate::doc::Block::Image {
+        alt: crate::plots::FLEET.title.to_owned(),
+        path: crate::plots::FLEET.file.to_owned(),
+        png: fleet.png,
+    });
+    for (name, text) in [
+        ("summary.md", doc.markdown()),
+        (
+            "summary.json",
+            crate::contract::to_string_pretty(crate::contract::AUDIT_SUMMARY, serde_json::to_value(s)?, None),
+        ),
+    ] {
         let p = out.join(name);
         write_atomic(&p, text.as_bytes())?;
         files.push(p);
@@ -867,8 +1047,17 @@ mod tests {
         assert_eq!((r.pipeline, r.metric, r.below, r.value), (Some(Pipeline::OPENPILOT), Metric::Ttlc, true, 1.5));
         assert_eq!(r.to_string(), "openpilot.ttlc<1.5");
         let r: MetricRule = " lateral-accel > 3 ".parse().expect("parses");
-        assert_eq!((r.pipeline, r.metric, r.below, r.to_string()), (None, Metric::LateralAccel, false, "lateral-accel>3".to_owned()));
-        for (bad, why) in [("ttlc=1", "METRIC<VALUE"), ("ttlc<soon", "not a number"), ("speed<3", "not a metric"), ("nobody.ttlc<1", "not a pipeline"), ("ttlc<inf", "finite")] {
+        assert_eq!(
+            (r.pipeline, r.metric, r.below, r.to_string()),
+            (None, Metric::LateralAccel, false, "lateral-accel>3".to_owned())
+        );
+        for (bad, why) in [
+            ("ttlc=1", "METRIC<VALUE"),
+            ("ttlc<soon", "not a number"),
+            ("speed<3", "not a metric"),
+            ("nobody.ttlc<1", "not a pipeline"),
+            ("ttlc<inf", "finite"),
+        ] {
             let e = bad.parse::<MetricRule>().expect_err(bad);
             assert!(e.contains(why), "{bad}: {e}");
         }
@@ -885,7 +1074,11 @@ mod tests {
             first_departure_time_ns: None,
             mean_abs_deviation_m: None,
             min_speed_mps: Some(20.0),
-            criticality: alc_analyze::Criticality { time_outside_lane_s: Some(0.0), max_abs_steering_angle_rad: Some(std::f64::consts::PI), ..Default::default() },
+            criticality: alc_analyze::Criticality {
+                time_outside_lane_s: Some(0.0),
+                max_abs_steering_angle_rad: Some(std::f64::consts::PI),
+                ..Default::default()
+            },
         };
         assert_eq!(Metric::Ttlc.of(&m), Some(f64::INFINITY), "never approaching a line: no crossing ahead");
         assert_eq!(Metric::SteeringAngle.of(&m), Some(180.0));
@@ -903,8 +1096,23 @@ mod tests {
     #[test]
     fn hostile_names_give_distinct_folders_inside_the_output() {
         let logs: Vec<PathBuf> = [
-            "a/x.mcap", "b/x.mcap", "x-2.mcap", "X.mcap", "...mcap", "..mcap", "-rf.bag", "--help.mcap", "ünï cødé.mcap", "a b.mcap", "a_b.mcap",
-            "summary.json.mcap", "audit-plan.json.mcap", ".hidden.mcap", "/", "..", &"l".repeat(300),
+            "a/x.mcap",
+            "b/x.mcap",
+            "x-2.mcap",
+            "X.mcap",
+            "...mcap",
+            "..mcap",
+            "-rf.bag",
+            "--help.mcap",
+            "ünï cødé.mcap",
+            "a b.mcap",
+            "a_b.mcap",
+            "summary.json.mcap",
+            "audit-plan.json.mcap",
+            ".hidden.mcap",
+            "/",
+            "..",
+            &"l".repeat(300),
         ]
         .iter()
         .map(PathBuf::from)

@@ -26,15 +26,40 @@ pub struct Format {
 }
 
 /// `report.json`.
-pub const REPORT: Format = Format { name: "alc-forensics.report", version: alc_analyze::REPORT_VERSION, schema_file: "report.schema.json", value_schema: || schemars::schema_for!(alc_analyze::Report) };
+pub const REPORT: Format = Format {
+    name: "alc-forensics.report",
+    version: alc_analyze::REPORT_VERSION,
+    schema_file: "report.schema.json",
+    value_schema: || schemars::schema_for!(alc_analyze::Report),
+};
 /// `summary.json` and `audit --json`.
-pub const AUDIT_SUMMARY: Format = Format { name: "alc-forensics.audit-summary", version: "1.2", schema_file: "summary.schema.json", value_schema: || schemars::schema_for!(crate::audit::AuditSummary) };
+pub const AUDIT_SUMMARY: Format = Format {
+    name: "alc-forensics.audit-summary",
+    version: "1.2",
+    schema_file: "summary.schema.json",
+    value_schema: || schemars::schema_for!(crate::audit::AuditSummary),
+};
 /// `analyze --json`.
-pub const ANALYZE_SUMMARY: Format = Format { name: "alc-forensics.analyze-summary", version: "1.1", schema_file: "analyze-summary.schema.json", value_schema: || schemars::schema_for!(AnalyzeSummary) };
+pub const ANALYZE_SUMMARY: Format = Format {
+    name: "alc-forensics.analyze-summary",
+    version: "1.1",
+    schema_file: "analyze-summary.schema.json",
+    value_schema: || schemars::schema_for!(AnalyzeSummary),
+};
 /// `inspect --json`.
-pub const INSPECT: Format = Format { name: "alc-forensics.inspect", version: "1.2", schema_file: "inspect.schema.json", value_schema: || schemars::schema_for!(alc_ingest::InspectReport) };
+pub const INSPECT: Format = Format {
+    name: "alc-forensics.inspect",
+    version: "1.2",
+    schema_file: "inspect.schema.json",
+    value_schema: || schemars::schema_for!(alc_ingest::InspectReport),
+};
 /// `simulate --json`.
-pub const SIMULATE_SUMMARY: Format = Format { name: "alc-forensics.simulate-summary", version: "1.0", schema_file: "simulate-summary.schema.json", value_schema: || schemars::schema_for!(SimulateSummary) };
+pub const SIMULATE_SUMMARY: Format = Format {
+    name: "alc-forensics.simulate-summary",
+    version: "1.0",
+    schema_file: "simulate-summary.schema.json",
+    value_schema: || schemars::schema_for!(SimulateSummary),
+};
 
 /// Every format, for the schema files and their tests.
 pub const ALL: [Format; 5] = [REPORT, AUDIT_SUMMARY, ANALYZE_SUMMARY, INSPECT, SIMULATE_SUMMARY];
@@ -59,7 +84,9 @@ pub fn clean_float(x: f64) -> f64 {
 
 fn secs(ns: &Value, t0: Option<i64>) -> Value {
     match (ns.as_i64(), t0) {
-        (Some(ns), Some(t0)) => serde_json::Number::from_f64(clean_float((ns - t0) as f64 / 1e9)).map_or(Value::Null, Value::Number),
+        (Some(ns), Some(t0)) => {
+            serde_json::Number::from_f64(clean_float((ns - t0) as f64 / 1e9)).map_or(Value::Null, Value::Number)
+        }
         _ => Value::Null,
     }
 }
@@ -76,14 +103,28 @@ fn clean(v: &mut Value, t0: Option<i64>) {
             let mut out = Map::new();
             for (k, mut x) in std::mem::take(m) {
                 clean(&mut x, t0);
-                let extra = if let Some(stem) = k.strip_suffix("_ns").filter(|_| x.is_i64() || x.is_u64() || x.is_null()) {
-                    Some((format!("{stem}_s"), secs(&x, t0)))
-                } else if NS_PAIR_ARRAYS.contains(&k.as_str()) {
-                    let pairs = x.as_array().map(|a| a.iter().map(|p| Value::Array(p.as_array().map(|p| p.iter().map(|t| secs(t, t0)).collect()).unwrap_or_default())).collect()).unwrap_or_default();
-                    Some((format!("{k}_s"), Value::Array(pairs)))
-                } else {
-                    None
-                };
+                let extra =
+                    if let Some(stem) = k.strip_suffix("_ns").filter(|_| x.is_i64() || x.is_u64() || x.is_null()) {
+                        Some((format!("{stem}_s"), secs(&x, t0)))
+                    } else if NS_PAIR_ARRAYS.contains(&k.as_str()) {
+                        let pairs = x
+                            .as_array()
+                            .map(|a| {
+                                a.iter()
+                                    .map(|p| {
+                                        Value::Array(
+                                            p.as_array()
+                                                .map(|p| p.iter().map(|t| secs(t, t0)).collect())
+                                                .unwrap_or_default(),
+                                        )
+                                    })
+                                    .collect()
+                            })
+                            .unwrap_or_default();
+                        Some((format!("{k}_s"), Value::Array(pairs)))
+                    } else {
+                        None
+                    };
                 out.insert(k, x);
                 if let Some((k, x)) = extra {
                     out.insert(k, x);
@@ -160,8 +201,14 @@ pub fn schema(format: Format, mut schema: Value) -> Value {
         m.insert("$id".into(), Value::String(format.id()));
         if let Some(Value::Object(props)) = m.get_mut("properties") {
             let mut out = Map::new();
-            out.insert("format_name".into(), serde_json::json!({"const": format.name, "description": "The output format's name."}));
-            out.insert("format_version".into(), serde_json::json!({"const": format.version, "description": "The format's version."}));
+            out.insert(
+                "format_name".into(),
+                serde_json::json!({"const": format.name, "description": "The output format's name."}),
+            );
+            out.insert(
+                "format_version".into(),
+                serde_json::json!({"const": format.version, "description": "The format's version."}),
+            );
             for (k, x) in std::mem::take(props) {
                 out.insert(k, x);
             }
@@ -259,7 +306,10 @@ mod tests {
 
     #[test]
     fn schemas_are_closed_and_pin_the_format() {
-        let s = schema(REPORT, serde_json::json!({"type": "object", "properties": {"a_ns": {"type": "integer"}, "m": {"type": "object", "additionalProperties": {"type": "number"}}, "o": {"type": "object", "properties": {"b": {}}}}, "required": ["a_ns"]}));
+        let s = schema(
+            REPORT,
+            serde_json::json!({"type": "object", "properties": {"a_ns": {"type": "integer"}, "m": {"type": "object", "additionalProperties": {"type": "number"}}, "o": {"type": "object", "properties": {"b": {}}}}, "required": ["a_ns"]}),
+        );
         assert_eq!(s["additionalProperties"], false);
         assert_eq!(s["properties"]["o"]["additionalProperties"], false);
         assert_eq!(s["properties"]["m"]["additionalProperties"]["type"], "number", "maps stay open");

@@ -10,9 +10,16 @@ pub enum Block {
     Para(String),
     /// A bulleted list.
     List(Vec<String>),
-    Table { head: Vec<String>, rows: Vec<Vec<String>> },
+    Table {
+        head: Vec<String>,
+        rows: Vec<Vec<String>>,
+    },
     /// A plot: alt text, path relative to the report, the PNG bytes (inlined in HTML).
-    Image { alt: String, path: String, png: Vec<u8> },
+    Image {
+        alt: String,
+        path: String,
+        png: Vec<u8>,
+    },
     Code(String),
 }
 
@@ -121,7 +128,13 @@ impl Doc {
                     s.push_str("</tbody>\n</table>\n");
                 }
                 Block::Image { alt, png, .. } => {
-                    let _ = writeln!(s, "<figure><img alt=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{}</figcaption></figure>", esc(alt), base64::engine::general_purpose::STANDARD.encode(png), esc(alt));
+                    let _ = writeln!(
+                        s,
+                        "<figure><img alt=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{}</figcaption></figure>",
+                        esc(alt),
+                        base64::engine::general_purpose::STANDARD.encode(png),
+                        esc(alt)
+                    );
                 }
                 Block::Code(t) => {
                     let _ = writeln!(s, "<pre><code>{}</code></pre>", esc(t.trim_end()));

@@ -20,10 +20,10 @@ pub mod staging;
 mod summary;
 pub mod table;
 
-pub use annotated::{write_annotated, AnnotatedMcap};
+pub use annotated::{AnnotatedMcap, write_annotated};
 pub use error::ReportError;
 pub use staging::Staged;
-pub use summary::{findings, iso_utc, report_doc, verdict_block, Reproduce, GLOSSARY};
+pub use summary::{GLOSSARY, Reproduce, findings, iso_utc, report_doc, verdict_block};
 
 use alc_analyze::{Analysis, Report};
 use std::path::{Path, PathBuf};
@@ -43,7 +43,14 @@ pub struct OutputOptions {
 
 impl Default for OutputOptions {
     fn default() -> Self {
-        OutputOptions { plots: true, parquet: true, markdown: true, html: true, svg: false, annotated: Some(AnnotatedMcap::Full) }
+        OutputOptions {
+            plots: true,
+            parquet: true,
+            markdown: true,
+            html: true,
+            svg: false,
+            annotated: Some(AnnotatedMcap::Full),
+        }
     }
 }
 
@@ -56,7 +63,11 @@ pub struct Written {
 /// `report.json` as written: pretty JSON with a trailing newline, under its contract
 /// ([`contract`]: format name and version, seconds beside nanoseconds, floats without noise).
 pub fn report_json(report: &Report) -> Result<String, ReportError> {
-    Ok(contract::to_string_pretty(contract::REPORT, serde_json::to_value(report)?, report.input.start_time_ns.map(|t| t.0)))
+    Ok(contract::to_string_pretty(
+        contract::REPORT,
+        serde_json::to_value(report)?,
+        report.input.start_time_ns.map(|t| t.0),
+    ))
 }
 
 /// The JSON Schema of `report.json`, generated from the Rust types and closed.
@@ -85,7 +96,8 @@ pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<St
     let mut written = Written::default();
     write(&stage.join("report.json"), report_json(&a.report)?.as_bytes(), &mut written)?;
     // The whole configuration, for the report's reproduce command.
-    let toml = a.report.config.to_toml().map_err(|e| ReportError::io(&stage.join("config.toml"), std::io::Error::other(e)))?;
+    let toml =
+        a.report.config.to_toml().map_err(|e| ReportError::io(&stage.join("config.toml"), std::io::Error::other(e)))?;
     write(&stage.join("config.toml"), toml.as_bytes(), &mut written)?;
     // frames.parquet, the plots and annotated.mcap (all but its attachments, which are the
     // report and the plots) are independent: with more than one thread the annotated file is
@@ -136,7 +148,12 @@ pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<St
         }
     }
     if let Some(annotated) = annotated {
-        let attach: Vec<PathBuf> = written.files.iter().filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png")).cloned().collect();
+        let attach: Vec<PathBuf> = written
+            .files
+            .iter()
+            .filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png"))
+            .cloned()
+            .collect();
         let path = annotated.finish(a, &attach)?;
         written.files.push(path);
         written.files.push(stage.join("foxglove-layout.json"));

@@ -12,7 +12,7 @@
 
 use crate::error::ReportError;
 use alc_analyze::{Analysis, Pipeline};
-use alc_plan::{bound_points, BoundFit, BoundFitter};
+use alc_plan::{BoundFit, BoundFitter, bound_points};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::ops::Range;
@@ -27,15 +27,34 @@ pub struct PlotSpec {
     pub title: &'static str,
 }
 
-pub const CONFIDENCE: PlotSpec = PlotSpec { file: "confidence.png", width: 1400, height: 560, title: "Perception confidence over time" };
-pub const UNCERTAINTY_TIME: PlotSpec = PlotSpec { file: "uncertainty_time.png", width: 1400, height: 560, title: "σ_data, σ_model and σ_total (near range) over time" };
-pub const UNCERTAINTY_DISTANCE: PlotSpec = PlotSpec { file: "uncertainty_distance.png", width: 1400, height: 640, title: "Uncertainty vs look-ahead distance" };
-pub const BOUNDED_LANES: PlotSpec = PlotSpec { file: "bounded_lanes.png", width: 1400, height: 720, title: "Uncertainty-bounded lanes vs the original prediction at the least confident frame" };
-pub const DEVIATION: PlotSpec = PlotSpec { file: "deviation.png", width: 1400, height: 820, title: "Lateral deviation from the lane centre" };
-pub const TRAJECTORY: PlotSpec = PlotSpec { file: "trajectory.png", width: 1400, height: 720, title: "Bird's-eye view of the trajectories" };
+pub const CONFIDENCE: PlotSpec =
+    PlotSpec { file: "confidence.png", width: 1400, height: 560, title: "Perception confidence over time" };
+pub const UNCERTAINTY_TIME: PlotSpec = PlotSpec {
+    file: "uncertainty_time.png",
+    width: 1400,
+    height: 560,
+    title: "σ_data, σ_model and σ_total (near range) over time",
+};
+pub const UNCERTAINTY_DISTANCE: PlotSpec = PlotSpec {
+    file: "uncertainty_distance.png",
+    width: 1400,
+    height: 640,
+    title: "Uncertainty vs look-ahead distance",
+};
+pub const BOUNDED_LANES: PlotSpec = PlotSpec {
+    file: "bounded_lanes.png",
+    width: 1400,
+    height: 720,
+    title: "Uncertainty-bounded lanes vs the original prediction at the least confident frame",
+};
+pub const DEVIATION: PlotSpec =
+    PlotSpec { file: "deviation.png", width: 1400, height: 820, title: "Lateral deviation from the lane centre" };
+pub const TRAJECTORY: PlotSpec =
+    PlotSpec { file: "trajectory.png", width: 1400, height: 720, title: "Bird's-eye view of the trajectories" };
 
 /// Every plot, in report order.
-pub const ALL: [PlotSpec; 6] = [CONFIDENCE, UNCERTAINTY_TIME, UNCERTAINTY_DISTANCE, BOUNDED_LANES, DEVIATION, TRAJECTORY];
+pub const ALL: [PlotSpec; 6] =
+    [CONFIDENCE, UNCERTAINTY_TIME, UNCERTAINTY_DISTANCE, BOUNDED_LANES, DEVIATION, TRAJECTORY];
 
 /// Smallest text on any plot, px.
 pub const MIN_TEXT_PX: u32 = 16;
@@ -107,7 +126,8 @@ fn register_font() {
     });
 }
 
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+type Chart<'a, DB> =
+    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
 
 /// A plot's drawing, on any plotters backend (the bitmap for PNG, SVG).
 trait Figure {
@@ -157,7 +177,13 @@ impl Canvas {
     }
 
     /// Draws runs of points with `p`, listing `label` once.
-    fn lines<DB: DrawingBackend>(&mut self, chart: &mut Chart<'_, DB>, runs: Vec<Vec<(f64, f64)>>, p: Pen, label: &str) -> Result<(), DrawError>
+    fn lines<DB: DrawingBackend>(
+        &mut self,
+        chart: &mut Chart<'_, DB>,
+        runs: Vec<Vec<(f64, f64)>>,
+        p: Pen,
+        label: &str,
+    ) -> Result<(), DrawError>
     where
         DB::ErrorType: 'static,
     {
@@ -176,7 +202,14 @@ impl Canvas {
         Ok(())
     }
 
-    fn threshold<DB: DrawingBackend>(&mut self, chart: &mut Chart<'_, DB>, x: &Range<f64>, value: f64, p: Pen, label: String) -> Result<(), DrawError>
+    fn threshold<DB: DrawingBackend>(
+        &mut self,
+        chart: &mut Chart<'_, DB>,
+        x: &Range<f64>,
+        value: f64,
+        p: Pen,
+        label: String,
+    ) -> Result<(), DrawError>
     where
         DB::ErrorType: 'static,
     {
@@ -245,9 +278,16 @@ struct Provenance {
 impl Provenance {
     fn of(a: &Analysis) -> Provenance {
         let r = &a.report;
-        let name = std::path::Path::new(&r.input.path).file_name().map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
+        let name = std::path::Path::new(&r.input.path)
+            .file_name()
+            .map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
         Provenance {
-            footer: format!("{name} · sha256 {} · {} · report {}", &r.input.sha256[..r.input.sha256.len().min(12)], r.tool, r.report_version),
+            footer: format!(
+                "{name} · sha256 {} · {} · report {}",
+                &r.input.sha256[..r.input.sha256.len().min(12)],
+                r.tool,
+                r.report_version
+            ),
             source: r.input.path.clone(),
             software: r.tool.clone(),
             comment: format!("input sha256 {}; report format {}", r.input.sha256, r.report_version),
@@ -256,7 +296,12 @@ impl Provenance {
 }
 
 /// Lays a plot out on `root`: the data area left, the legend panel right, the footer below.
-fn lay_out<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, spec: &PlotSpec, fig: &impl Figure, cv: &mut Canvas) -> Result<(), DrawError>
+fn lay_out<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    spec: &PlotSpec,
+    fig: &impl Figure,
+    cv: &mut Canvas,
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -282,13 +327,22 @@ fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: bool)
     let err = |source| ReportError::Plot { name: spec.file, source };
     let (w, h) = (spec.width, spec.height);
     let mut buf = vec![255u8; (w * h * 3) as usize];
-    let fresh = || Canvas { notes: PlotNotes { min_font_px: TEXT, footer: prov.footer.clone(), ..Default::default() }, keys: Vec::new() };
+    let fresh = || Canvas {
+        notes: PlotNotes { min_font_px: TEXT, footer: prov.footer.clone(), ..Default::default() },
+        keys: Vec::new(),
+    };
     let mut canvas = fresh();
     lay_out(&BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area(), spec, fig, &mut canvas).map_err(err)?;
     let svg_text = if svg {
         let mut text = String::new();
-        lay_out(&SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(), spec, fig, &mut fresh()).map_err(err)?;
-        let desc = format!("<desc>{}; {}; {}</desc>", xml_escape(&prov.source), xml_escape(&prov.software), xml_escape(&prov.comment));
+        lay_out(&SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(), spec, fig, &mut fresh())
+            .map_err(err)?;
+        let desc = format!(
+            "<desc>{}; {}; {}</desc>",
+            xml_escape(&prov.source),
+            xml_escape(&prov.software),
+            xml_escape(&prov.comment)
+        );
         Some(match text.find('>') {
             Some(i) => format!("{}{desc}{}", &text[..=i], &text[i + 1..]),
             None => text,
@@ -305,7 +359,9 @@ fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: bool)
         // tEXt is Latin-1: the title (σ) goes in an iTXt chunk, other characters become '?'.
         let latin1 = |s: &str| s.chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect::<String>();
         enc.add_itxt_chunk("Title".to_owned(), spec.title.to_owned()).map_err(e).map_err(err)?;
-        for (k, v) in [("Source", prov.source.clone()), ("Software", prov.software.clone()), ("Comment", prov.comment.clone())] {
+        for (k, v) in
+            [("Source", prov.source.clone()), ("Software", prov.software.clone()), ("Comment", prov.comment.clone())]
+        {
             enc.add_text_chunk(k.to_owned(), latin1(&v)).map_err(e).map_err(err)?;
         }
         let mut writer = enc.write_header().map_err(e).map_err(err)?;
@@ -359,17 +415,42 @@ fn times(a: &Analysis) -> Range<f64> {
     0.0..end.max(0.05)
 }
 
-fn chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, caption: &str, x: Range<f64>, y: Range<f64>, x_desc: &str, y_desc: &str) -> Result<Chart<'a, DB>, DrawError>
+fn chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    x: Range<f64>,
+    y: Range<f64>,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<Chart<'a, DB>, DrawError>
 where
     DB::ErrorType: 'static,
 {
-    let mut c = ChartBuilder::on(area).caption(caption, (FONT, CAPTION)).margin(14).x_label_area_size(52).y_label_area_size(76).build_cartesian_2d(x, y).map_err(e)?;
-    c.configure_mesh().x_desc(x_desc).y_desc(y_desc).label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).max_light_lines(2).draw().map_err(e)?;
+    let mut c = ChartBuilder::on(area)
+        .caption(caption, (FONT, CAPTION))
+        .margin(14)
+        .x_label_area_size(52)
+        .y_label_area_size(76)
+        .build_cartesian_2d(x, y)
+        .map_err(e)?;
+    c.configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT, TEXT))
+        .axis_desc_style((FONT, TEXT))
+        .max_light_lines(2)
+        .draw()
+        .map_err(e)?;
     Ok(c)
 }
 
 /// The ground-truth attack (full-height band) and the flagged windows, in time.
-fn shade_time<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError>
+fn shade_time<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    cv: &mut Canvas,
+    a: &Analysis,
+    y: &Range<f64>,
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -377,7 +458,9 @@ where
     if let Some(d) = &r.detection {
         for (s, t) in &d.true_attack_intervals {
             let (from, to) = (t_of(a, s.0), t_of(a, t.0));
-            chart.draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], TRUTH_FILL.filled()))).map_err(e)?;
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], TRUTH_FILL.filled())))
+                .map_err(e)?;
             cv.notes.bands.push(Band { what: "ground truth attack", from_s: from, to_s: to, full_height: true });
         }
         if !d.true_attack_intervals.is_empty() {
@@ -386,7 +469,9 @@ where
     }
     for w in &r.attack_windows {
         let (from, to) = (t_of(a, w.start_time_ns.0), t_of(a, w.end_time_ns.0));
-        chart.draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], WINDOW_FILL.filled()))).map_err(e)?;
+        chart
+            .draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], WINDOW_FILL.filled())))
+            .map_err(e)?;
         cv.notes.bands.push(Band { what: "attack window", from_s: from, to_s: to, full_height: true });
     }
     if !r.attack_windows.is_empty() {
@@ -419,7 +504,12 @@ fn compared(a: &Analysis) -> Vec<(usize, String, Pen)> {
 const LOGGED: Pen = pen(OI_BLACK, 1, None);
 
 /// A vertical marker at the first departure of the logged drive and each drawn pipeline.
-fn departure_markers<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, cv: &mut Canvas, a: &Analysis, y: &Range<f64>) -> Result<(), DrawError>
+fn departure_markers<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    cv: &mut Canvas,
+    a: &Analysis,
+    y: &Range<f64>,
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -437,7 +527,13 @@ where
     for (name, t, p) in marks {
         let style = p.color.stroke_width(2);
         chart.draw_series(DashedLineSeries::new(vec![(t, y.start), (t, y.end)], 3, 4, style)).map_err(e)?;
-        chart.draw_series(std::iter::once(TriangleMarker::new((t, y.end - (y.end - y.start) * 0.03), 7, p.color.filled()))).map_err(e)?;
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(
+                (t, y.end - (y.end - y.start) * 0.03),
+                7,
+                p.color.filled(),
+            )))
+            .map_err(e)?;
         cv.notes.markers.push((format!("first departure: {name}"), t));
     }
     if !cv.notes.markers.is_empty() {
@@ -457,15 +553,34 @@ impl Figure for Confidence<'_> {
         let x = times(a);
         let y = 0.0..1.05;
         cv.notes.x_axis.push("time (s)");
-        let mut chart = chart(root, CONFIDENCE.title, x.clone(), y.clone(), "time since first frame (s)", "confidence (lr_prob)")?;
+        let mut chart =
+            chart(root, CONFIDENCE.title, x.clone(), y.clone(), "time since first frame (s)", "confidence (lr_prob)")?;
         shade_time(&mut chart, cv, a, &y)?;
         let conf = runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().map(|x| x.confidence))));
         cv.lines(&mut chart, conf, pen(OI_BLUE, 2, None), "confidence")?;
         let det = &a.report.config.detector;
-        cv.threshold(&mut chart, &x, det.enter_confidence, pen(OI_VERMILLION, 2, Some((10, 5))), format!("window entry: confidence < {:.2}", det.enter_confidence))?;
-        cv.threshold(&mut chart, &x, det.exit_confidence, pen(OI_ORANGE, 2, Some((4, 4))), format!("window exit: confidence > {:.2}", det.exit_confidence))?;
+        cv.threshold(
+            &mut chart,
+            &x,
+            det.enter_confidence,
+            pen(OI_VERMILLION, 2, Some((10, 5))),
+            format!("window entry: confidence < {:.2}", det.enter_confidence),
+        )?;
+        cv.threshold(
+            &mut chart,
+            &x,
+            det.exit_confidence,
+            pen(OI_ORANGE, 2, Some((4, 4))),
+            format!("window exit: confidence > {:.2}", det.exit_confidence),
+        )?;
         let thr = a.report.config.mitigation.conf_threshold;
-        cv.threshold(&mut chart, &x, thr, pen(OI_PURPLE, 2, Some((2, 6))), format!("mitigation engages: confidence < {thr:.2}"))?;
+        cv.threshold(
+            &mut chart,
+            &x,
+            thr,
+            pen(OI_PURPLE, 2, Some((2, 6))),
+            format!("mitigation engages: confidence < {thr:.2}"),
+        )?;
         departure_markers(&mut chart, cv, a, &y)
     }
 }
@@ -485,23 +600,48 @@ impl Figure for UncertaintyTime<'_> {
         let x = times(a);
         let det = &a.report.config.detector;
         let trig = a.report.config.mitigation.sigma_trigger_m;
-        let vals = a.rows.iter().filter_map(|r| r.analysis.as_ref()).flat_map(|x| [x.sigma_data_near_m, x.sigma_total_near_m, x.sigma_model_near_m.unwrap_or(0.0)]);
+        let vals = a
+            .rows
+            .iter()
+            .filter_map(|r| r.analysis.as_ref())
+            .flat_map(|x| [x.sigma_data_near_m, x.sigma_total_near_m, x.sigma_model_near_m.unwrap_or(0.0)]);
         let hi = span(vals.chain(det.enter_sigma_m).chain(trig), 0.08, 0.0..1.0).end;
         let y = 0.0..hi;
         cv.notes.x_axis.push("time (s)");
-        let mut chart = chart(root, UNCERTAINTY_TIME.title, x.clone(), y.clone(), "time since first frame (s)", "mean std within 50 m (m)")?;
+        let mut chart = chart(
+            root,
+            UNCERTAINTY_TIME.title,
+            x.clone(),
+            y.clone(),
+            "time since first frame (s)",
+            "mean std within 50 m (m)",
+        )?;
         shade_time(&mut chart, cv, a, &y)?;
-        let series = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().and_then(f))));
+        let series = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| {
+            runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().and_then(f))))
+        };
         cv.lines(&mut chart, series(|x| Some(x.sigma_data_near_m)), pen(OI_SKY, 3, Some((10, 5))), "σ_data")?;
         let model = series(|x| x.sigma_model_near_m);
         let label = if model.is_empty() { "σ_model (unavailable: not drawn)" } else { "σ_model" };
         cv.lines(&mut chart, model, pen(OI_GREEN, 3, Some((4, 4))), label)?;
         cv.lines(&mut chart, series(|x| Some(x.sigma_total_near_m)), pen(OI_BLACK, 2, None), "σ_total")?;
         if let Some(s) = det.enter_sigma_m {
-            cv.threshold(&mut chart, &x, s, pen(OI_VERMILLION, 2, Some((10, 5))), format!("window entry: σ_total > {s:.2} m"))?;
+            cv.threshold(
+                &mut chart,
+                &x,
+                s,
+                pen(OI_VERMILLION, 2, Some((10, 5))),
+                format!("window entry: σ_total > {s:.2} m"),
+            )?;
         }
         if let Some(s) = trig {
-            cv.threshold(&mut chart, &x, s, pen(OI_PURPLE, 2, Some((2, 6))), format!("mitigation engages: σ_total > {s:.2} m"))?;
+            cv.threshold(
+                &mut chart,
+                &x,
+                s,
+                pen(OI_PURPLE, 2, Some((2, 6))),
+                format!("mitigation engages: σ_total > {s:.2} m"),
+            )?;
         }
         departure_markers(&mut chart, cv, a, &y)
     }
@@ -527,17 +667,31 @@ impl Figure for UncertaintyDistance<'_> {
         cv.notes.x_axis.push("distance ahead (m)");
         let mut chart = chart(root, UNCERTAINTY_DISTANCE.title, x, y, "look-ahead distance (m)", "mean std (m)")?;
         // The quantity by colour, the frame set by dash.
-        let sets = [(&p.profile_benign, "outside windows", None), (&p.profile_windows, "in attack windows", Some((12, 6))), (&p.profile_attacked, "attacked (ground truth)", Some((3, 5)))];
+        let sets = [
+            (&p.profile_benign, "outside windows", None),
+            (&p.profile_windows, "in attack windows", Some((12, 6))),
+            (&p.profile_attacked, "attacked (ground truth)", Some((3, 5))),
+        ];
         for (bins, tag, dash) in sets {
             if bins.is_empty() {
                 continue;
             }
-            cv.lines(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_data_m)))), pen(OI_SKY, 3, dash), &format!("σ_data, {tag}"))?;
+            cv.lines(
+                &mut chart,
+                runs(bins.iter().map(|b| (mid(b), Some(b.sigma_data_m)))),
+                pen(OI_SKY, 3, dash),
+                &format!("σ_data, {tag}"),
+            )?;
             let model = runs(bins.iter().map(|b| (mid(b), b.sigma_model_m)));
             if !model.is_empty() {
                 cv.lines(&mut chart, model, pen(OI_GREEN, 3, dash), &format!("σ_model, {tag}"))?;
             }
-            cv.lines(&mut chart, runs(bins.iter().map(|b| (mid(b), Some(b.sigma_total_m)))), pen(OI_BLACK, 2, dash), &format!("σ_total, {tag}"))?;
+            cv.lines(
+                &mut chart,
+                runs(bins.iter().map(|b| (mid(b), Some(b.sigma_total_m)))),
+                pen(OI_BLACK, 2, dash),
+                &format!("σ_total, {tag}"),
+            )?;
         }
         Ok(())
     }
@@ -572,7 +726,17 @@ impl Figure for BoundedLanes<'_> {
             (half - d - alc_plan::CAMERA_OFFSET_M, -half - d - alc_plan::CAMERA_OFFSET_M)
         });
         let x = span(xs.iter().copied(), 0.0, 0.0..200.0);
-        let y = span(l_mu.iter().chain(&r_mu).chain(&l_b).chain(&r_b).copied().chain([2.5, -2.5]).chain(truth.map_or(vec![], |(l, r)| vec![l, r])), 0.05, -3.0..3.0);
+        let y = span(
+            l_mu.iter()
+                .chain(&r_mu)
+                .chain(&l_b)
+                .chain(&r_b)
+                .copied()
+                .chain([2.5, -2.5])
+                .chain(truth.map_or(vec![], |(l, r)| vec![l, r])),
+            0.05,
+            -3.0..3.0,
+        );
         let t = t_of(a, w.analysis.stamp_ns.0);
         let caption = format!("Least confident frame (t = {t:.2} s, confidence {:.3})", w.analysis.confidence);
         cv.notes.x_axis.push("distance ahead (m)");
@@ -580,13 +744,19 @@ impl Figure for BoundedLanes<'_> {
         let pts = |ys: &[f64]| vec![xs.iter().copied().zip(ys.iter().copied()).collect::<Vec<_>>()];
         // The σ_total band around each predicted line.
         for (mu, b, c) in [(&l_mu, &l_b, OI_BLUE), (&r_mu, &r_b, OI_VERMILLION)] {
-            let mut poly: Vec<(f64, f64)> = xs.iter().zip(mu.iter()).zip(b.iter()).map(|((&x, &m), &bb)| (x, m + (m - bb))).collect();
+            let mut poly: Vec<(f64, f64)> =
+                xs.iter().zip(mu.iter()).zip(b.iter()).map(|((&x, &m), &bb)| (x, m + (m - bb))).collect();
             poly.extend(xs.iter().zip(b.iter()).rev().map(|(&x, &bb)| (x, bb)));
             chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.12).filled()))).map_err(e)?;
         }
         cv.key("±σ_total around each predicted line", Key::Fill(RGBAColor(0, 114, 178, 0.12)));
         if let Some((l, r)) = truth {
-            cv.lines(&mut chart, vec![vec![(x.start, l), (x.end.min(60.0), l)], vec![(x.start, r), (x.end.min(60.0), r)]], pen(OI_BLACK, 4, None), "true lane lines (ground truth, straight ahead)")?;
+            cv.lines(
+                &mut chart,
+                vec![vec![(x.start, l), (x.end.min(60.0), l)], vec![(x.start, r), (x.end.min(60.0), r)]],
+                pen(OI_BLACK, 4, None),
+                "true lane lines (ground truth, straight ahead)",
+            )?;
             cv.notes.thresholds.push(("true left line".into(), l));
             cv.notes.thresholds.push(("true right line".into(), r));
         }
@@ -598,15 +768,32 @@ impl Figure for BoundedLanes<'_> {
         let curve = |p: alc_core::Cubic| vec![fine.iter().map(|&x| (x, p.eval(x))).collect::<Vec<_>>()];
         // The fit the paper's method is configured with (L1 when its bounds are switched off).
         let how = a.report.config.mitigation.bounds.unwrap_or(BoundFit::L1);
-        if let (Ok(lb), Ok(rb)) = (fitter.fit(&f.x_m, &l_b, &f.left.std_m, how), fitter.fit(&f.x_m, &r_b, &f.right.std_m, how)) {
+        if let (Ok(lb), Ok(rb)) =
+            (fitter.fit(&f.x_m, &l_b, &f.left.std_m, how), fitter.fit(&f.x_m, &r_b, &f.right.std_m, how))
+        {
             cv.lines(&mut chart, curve(lb), pen(OI_BLUE, 3, Some((12, 6))), "left bound μ−σ_total (fit)")?;
             cv.lines(&mut chart, curve(rb), pen(OI_VERMILLION, 3, Some((12, 6))), "right bound μ+σ_total (fit)")?;
         }
         if let Some(plan) = &w.analysis.plan {
             // OpenPilot's polys include the camera offset; the points above are in the camera frame.
-            cv.lines(&mut chart, curve(plan.l_poly.offset(-offset)), pen(OI_SKY, 2, Some((3, 4))), "left line, OpenPilot fit")?;
-            cv.lines(&mut chart, curve(plan.r_poly.offset(-offset)), pen(OI_ORANGE, 2, Some((3, 4))), "right line, OpenPilot fit")?;
-            cv.lines(&mut chart, curve(plan.d_poly.offset(-offset)), pen(OI_BLACK, 2, Some((8, 4))), "OpenPilot desired path")?;
+            cv.lines(
+                &mut chart,
+                curve(plan.l_poly.offset(-offset)),
+                pen(OI_SKY, 2, Some((3, 4))),
+                "left line, OpenPilot fit",
+            )?;
+            cv.lines(
+                &mut chart,
+                curve(plan.r_poly.offset(-offset)),
+                pen(OI_ORANGE, 2, Some((3, 4))),
+                "right line, OpenPilot fit",
+            )?;
+            cv.lines(
+                &mut chart,
+                curve(plan.d_poly.offset(-offset)),
+                pen(OI_BLACK, 2, Some((8, 4))),
+                "OpenPilot desired path",
+            )?;
         }
         Ok(())
     }
@@ -640,29 +827,75 @@ impl Figure for Deviation<'_> {
         let (top, bottom) = root.split_vertically((DEVIATION.height - 30) * 62 / 100);
         let x = times(a);
         cv.notes.x_axis.push("time (s)");
-        let mut chart_t = chart(&top, "Lateral deviation from the lane centre over time", x.clone(), y.clone(), "time since first frame (s)", "deviation, +left (m)")?;
+        let mut chart_t = chart(
+            &top,
+            "Lateral deviation from the lane centre over time",
+            x.clone(),
+            y.clone(),
+            "time since first frame (s)",
+            "deviation, +left (m)",
+        )?;
         shade_time(&mut chart_t, cv, a, &y)?;
         for sign in [1.0, -1.0] {
-            cv.lines(&mut chart_t, vec![vec![(x.start, sign * thr), (x.end, sign * thr)]], pen(OI_PURPLE, 2, Some((2, 5))), &format!("lane departure: |deviation| > {thr:.3} m"))?;
+            cv.lines(
+                &mut chart_t,
+                vec![vec![(x.start, sign * thr), (x.end, sign * thr)]],
+                pen(OI_PURPLE, 2, Some((2, 5))),
+                &format!("lane departure: |deviation| > {thr:.3} m"),
+            )?;
         }
         cv.notes.thresholds.push((format!("lane departure +{thr:.3} m"), thr));
         cv.notes.thresholds.push((format!("lane departure −{thr:.3} m"), -thr));
         for (i, label, p) in &pipes {
-            cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.pipelines[*i].map(|p| p.deviation_m)))), *p, label)?;
+            cv.lines(
+                &mut chart_t,
+                runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.pipelines[*i].map(|p| p.deviation_m)))),
+                *p,
+                label,
+            )?;
         }
-        cv.lines(&mut chart_t, runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.logged_deviation_m))), LOGGED, "logged drive (drawn on top)")?;
+        cv.lines(
+            &mut chart_t,
+            runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.logged_deviation_m))),
+            LOGGED,
+            "logged drive (drawn on top)",
+        )?;
         departure_markers(&mut chart_t, cv, a, &y)?;
         // The same over the logged distance.
         let xs = span(a.rows.iter().map(|r| r.s_m), 0.0, 0.0..100.0);
         cv.notes.x_axis.push("distance (m)");
-        let mut chart_s = chart(&bottom, "… and over the logged distance travelled", xs.clone(), y.clone(), "logged distance travelled (m)", "deviation (m)")?;
+        let mut chart_s = chart(
+            &bottom,
+            "… and over the logged distance travelled",
+            xs.clone(),
+            y.clone(),
+            "logged distance travelled (m)",
+            "deviation (m)",
+        )?;
         for sign in [1.0, -1.0] {
-            chart_s.draw_series(DashedLineSeries::new(vec![(xs.start, sign * thr), (xs.end, sign * thr)], 2, 5, OI_PURPLE.stroke_width(2))).map_err(e)?;
+            chart_s
+                .draw_series(DashedLineSeries::new(
+                    vec![(xs.start, sign * thr), (xs.end, sign * thr)],
+                    2,
+                    5,
+                    OI_PURPLE.stroke_width(2),
+                ))
+                .map_err(e)?;
         }
         for (i, label, p) in &pipes {
-            cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))), *p, label)?;
+            cv.lines(
+                &mut chart_s,
+                runs(a.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))),
+                *p,
+                label,
+            )?;
         }
-        cv.lines(&mut chart_s, runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))), LOGGED, "logged drive (drawn on top)")?;
+        cv.lines(
+            &mut chart_s,
+            runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))),
+            LOGGED,
+            "logged drive (drawn on top)",
+        )?;
         Ok(())
     }
 }
@@ -685,7 +918,8 @@ impl Figure for Trajectory<'_> {
         let Some(&(x0, y0)) = track.first() else {
             return root.draw(&Text::new("no logged pose: nothing to draw", (40, 40), (FONT, CAPTION))).map_err(e);
         };
-        let heading = track.iter().find(|p| (p.0 - x0).hypot(p.1 - y0) > 5.0).map_or(0.0, |p| (p.1 - y0).atan2(p.0 - x0));
+        let heading =
+            track.iter().find(|p| (p.0 - x0).hypot(p.1 - y0) > 5.0).map_or(0.0, |p| (p.1 - y0).atan2(p.0 - x0));
         let (c, s) = (heading.cos(), heading.sin());
         let local = |(x, y): (f64, f64)| ((x - x0) * c + (y - y0) * s, -(x - x0) * s + (y - y0) * c);
         let centre: Vec<(f64, f64)> = a.centre.iter().copied().map(local).collect();
@@ -698,9 +932,11 @@ impl Figure for Trajectory<'_> {
         // Only the part of the centre line beside the drive.
         let centre: Vec<(f64, f64)> = centre.into_iter().filter(|p| x.contains(&p.0)).collect();
         let half = a.lane_width_m / 2.0;
-        let y = span(all.iter().map(|p| p.1).chain(centre.iter().flat_map(|p| [p.1 + half, p.1 - half])), 0.08, -3.0..3.0);
+        let y =
+            span(all.iter().map(|p| p.1).chain(centre.iter().flat_map(|p| [p.1 + half, p.1 - half])), 0.08, -3.0..3.0);
         cv.notes.x_axis.push("along the initial heading (m)");
-        let mut chart = chart(root, TRAJECTORY.title, x, y, "along the initial heading (m)", "left of the start (m, exaggerated)")?;
+        let mut chart =
+            chart(root, TRAJECTORY.title, x, y, "along the initial heading (m)", "left of the start (m, exaggerated)")?;
         if !centre.is_empty() {
             // Lane edges: the centre shifted by half a lane along its normal.
             let edge = |side: f64| -> Vec<(f64, f64)> {
@@ -716,7 +952,12 @@ impl Figure for Trajectory<'_> {
             cv.lines(&mut chart, vec![edge(1.0), edge(-1.0)], pen(GREY, 3, None), "lane edges")?;
             cv.lines(&mut chart, vec![centre.clone()], pen(GREY, 1, Some((6, 6))), "lane centre")?;
         }
-        let windows: Vec<(f64, f64)> = a.rows.iter().filter(|r| r.window.is_some()).filter_map(|r| r.logged_x_m.zip(r.logged_y_m).map(local)).collect();
+        let windows: Vec<(f64, f64)> = a
+            .rows
+            .iter()
+            .filter(|r| r.window.is_some())
+            .filter_map(|r| r.logged_x_m.zip(r.logged_y_m).map(local))
+            .collect();
         if !windows.is_empty() {
             chart.draw_series(windows.iter().map(|&p| Circle::new(p, 4, OI_ORANGE.filled()))).map_err(e)?;
             cv.key("logged pose in an attack window", Key::Dot(OI_ORANGE));
@@ -763,7 +1004,12 @@ pub fn render_all_on(a: &Analysis, svg: bool, threads: usize) -> Result<Vec<Plot
 }
 
 /// The audit's fleet figure.
-pub const FLEET: PlotSpec = PlotSpec { file: "fleet.png", width: 1400, height: 820, title: "Fleet: per-log minimum confidence and maximum deviation per pipeline" };
+pub const FLEET: PlotSpec = PlotSpec {
+    file: "fleet.png",
+    width: 1400,
+    height: 820,
+    title: "Fleet: per-log minimum confidence and maximum deviation per pipeline",
+};
 
 /// The fleet figure of an audit: per log, the minimum confidence (top) and the max |deviation|
 /// of the logged drive, the OpenPilot replay, the paper's method and the best variant
@@ -793,23 +1039,76 @@ impl Figure for Fleet<'_> {
         let s = self.0;
         let n = s.cases.len().max(1) as f64;
         let x = -0.5..(n - 0.5);
-        let name = |i: usize| s.cases.get(i).map_or_else(String::new, |c| std::path::Path::new(&c.log).file_stem().map_or_else(|| c.log.clone(), |f| f.to_string_lossy().into_owned()));
+        let name = |i: usize| {
+            s.cases.get(i).map_or_else(String::new, |c| {
+                std::path::Path::new(&c.log)
+                    .file_stem()
+                    .map_or_else(|| c.log.clone(), |f| f.to_string_lossy().into_owned())
+            })
+        };
         let (top, bottom) = root.split_vertically((FLEET.height - 30) * 40 / 100);
         cv.notes.x_axis.push("log");
-        let label_x = |v: &f64| if (v - v.round()).abs() < 1e-9 && *v >= 0.0 { name(v.round() as usize) } else { String::new() };
-        let mut c1 = ChartBuilder::on(&top).caption("Minimum confidence per log", (FONT, CAPTION)).margin(14).x_label_area_size(30).y_label_area_size(76).build_cartesian_2d(x.clone(), 0.0..1.05).map_err(e)?;
-        c1.configure_mesh().x_labels(s.cases.len().max(1)).x_label_formatter(&label_x).y_desc("min confidence").label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).draw().map_err(e)?;
-        c1.draw_series(s.cases.iter().enumerate().filter_map(|(i, c)| c.min_confidence.map(|m| Circle::new((i as f64, m), 7, OI_PURPLE.filled())))).map_err(e)?;
+        let label_x =
+            |v: &f64| if (v - v.round()).abs() < 1e-9 && *v >= 0.0 { name(v.round() as usize) } else { String::new() };
+        let mut c1 = ChartBuilder::on(&top)
+            .caption("Minimum confidence per log", (FONT, CAPTION))
+            .margin(14)
+            .x_label_area_size(30)
+            .y_label_area_size(76)
+            .build_cartesian_2d(x.clone(), 0.0..1.05)
+            .map_err(e)?;
+        c1.configure_mesh()
+            .x_labels(s.cases.len().max(1))
+            .x_label_formatter(&label_x)
+            .y_desc("min confidence")
+            .label_style((FONT, TEXT))
+            .axis_desc_style((FONT, TEXT))
+            .draw()
+            .map_err(e)?;
+        c1.draw_series(
+            s.cases
+                .iter()
+                .enumerate()
+                .filter_map(|(i, c)| c.min_confidence.map(|m| Circle::new((i as f64, m), 7, OI_PURPLE.filled()))),
+        )
+        .map_err(e)?;
         cv.key("minimum confidence (top)", Key::Dot(OI_PURPLE));
-        let devs: Vec<f64> = s.cases.iter().flat_map(|c| [c.logged_max_abs_deviation_m, c.openpilot_max_abs_deviation_m, c.mitigated_max_abs_deviation_m, c.best_max_abs_deviation_m]).flatten().collect();
+        let devs: Vec<f64> = s
+            .cases
+            .iter()
+            .flat_map(|c| {
+                [
+                    c.logged_max_abs_deviation_m,
+                    c.openpilot_max_abs_deviation_m,
+                    c.mitigated_max_abs_deviation_m,
+                    c.best_max_abs_deviation_m,
+                ]
+            })
+            .flatten()
+            .collect();
         let y = 0.0..span(devs, 0.08, 0.0..1.0).end.max(1.0);
-        let mut c2 = ChartBuilder::on(&bottom).caption("Maximum |deviation| per log and pipeline (filled: left the lane)", (FONT, CAPTION)).margin(14).x_label_area_size(52).y_label_area_size(76).build_cartesian_2d(x, y).map_err(e)?;
-        c2.configure_mesh().x_labels(s.cases.len().max(1)).x_label_formatter(&label_x).y_desc("max |deviation| (m)").label_style((FONT, TEXT)).axis_desc_style((FONT, TEXT)).draw().map_err(e)?;
+        let mut c2 = ChartBuilder::on(&bottom)
+            .caption("Maximum |deviation| per log and pipeline (filled: left the lane)", (FONT, CAPTION))
+            .margin(14)
+            .x_label_area_size(52)
+            .y_label_area_size(76)
+            .build_cartesian_2d(x, y)
+            .map_err(e)?;
+        c2.configure_mesh()
+            .x_labels(s.cases.len().max(1))
+            .x_label_formatter(&label_x)
+            .y_desc("max |deviation| (m)")
+            .label_style((FONT, TEXT))
+            .axis_desc_style((FONT, TEXT))
+            .draw()
+            .map_err(e)?;
         type Get = fn(&crate::audit::AuditCase) -> (Option<f64>, Option<bool>);
         let series: [(&str, RGBColor, f64, Get); 4] = [
             ("logged drive", OI_BLACK, -0.24, |c| (c.logged_max_abs_deviation_m, c.logged_departure)),
             ("openpilot replay", OI_VERMILLION, -0.08, |c| (c.openpilot_max_abs_deviation_m, c.openpilot_departure)),
-            ("mitigated replay (the paper's method)", OI_BLUE, 0.08, |c| (c.mitigated_max_abs_deviation_m, c.mitigated_departure)),
+            ("mitigated replay (the paper's method)", OI_BLUE, 0.08, |c| {
+                (c.mitigated_max_abs_deviation_m, c.mitigated_departure)
+            }),
             ("best variant", OI_GREEN, 0.24, |c| (c.best_max_abs_deviation_m, c.best_departure)),
         ];
         for (label, color, dx, get) in series {

@@ -12,7 +12,17 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// The names an output folder holds: a folder with nothing else (any subset: a reproduce
 /// command keeps only `config.toml`) may be replaced by a new write; any other file in it means
 /// it is not ours to replace.
-const OUTPUT_NAMES: [&str; 9] = ["report.json", "report.md", "report.html", "frames.parquet", "config.toml", "annotated.mcap", "foxglove-layout.json", "plots", crate::audit::CASE_FILE];
+const OUTPUT_NAMES: [&str; 9] = [
+    "report.json",
+    "report.md",
+    "report.html",
+    "frames.parquet",
+    "config.toml",
+    "annotated.mcap",
+    "foxglove-layout.json",
+    "plots",
+    crate::audit::CASE_FILE,
+];
 
 /// Whether `dir` holds nothing but alc-forensics outputs (`plots/` nothing but plots).
 fn only_outputs(dir: &Path) -> std::io::Result<bool> {
@@ -48,7 +58,11 @@ pub struct Staged {
 
 fn names(dir: &Path) -> Result<(PathBuf, String), ReportError> {
     let bad = |why: &str| ReportError::BadFile { path: dir.to_owned(), why: why.to_owned() };
-    let absolute = if dir.is_absolute() { dir.to_owned() } else { std::env::current_dir().map_err(|e| ReportError::io(dir, e))?.join(dir) };
+    let absolute = if dir.is_absolute() {
+        dir.to_owned()
+    } else {
+        std::env::current_dir().map_err(|e| ReportError::io(dir, e))?.join(dir)
+    };
     let mut clean = PathBuf::new();
     for c in absolute.components() {
         match c {
@@ -59,7 +73,11 @@ fn names(dir: &Path) -> Result<(PathBuf, String), ReportError> {
             other => clean.push(other),
         }
     }
-    let name = clean.file_name().ok_or_else(|| bad("is not a folder an output can be written to"))?.to_string_lossy().into_owned();
+    let name = clean
+        .file_name()
+        .ok_or_else(|| bad("is not a folder an output can be written to"))?
+        .to_string_lossy()
+        .into_owned();
     let parent = clean.parent().ok_or_else(|| bad("has no parent folder"))?.to_owned();
     Ok((parent.join(&name), name))
 }
@@ -120,7 +138,10 @@ impl Staged {
             }
             Err(e) => return Err(ReportError::io(&self.dir, e)),
             Ok(m) if !m.is_dir() => {
-                return Err(ReportError::BadFile { path: self.dir.clone(), why: "exists and is not a folder; the outputs were not written".into() });
+                return Err(ReportError::BadFile {
+                    path: self.dir.clone(),
+                    why: "exists and is not a folder; the outputs were not written".into(),
+                });
             }
             Ok(_) => {
                 if !only_outputs(&self.dir).map_err(|e| ReportError::io(&self.dir, e))? {
@@ -184,7 +205,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
 pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<(), ReportError>) -> Result<(), ReportError> {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
-    let result = write(&tmp).and_then(|()| std::fs::File::open(&tmp).and_then(|f| f.sync_all()).and_then(|()| std::fs::rename(&tmp, path)).map_err(|e| ReportError::io(path, e)));
+    let result = write(&tmp).and_then(|()| {
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|e| ReportError::io(path, e))
+    });
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
@@ -223,7 +249,11 @@ mod tests {
         s.add("report.json", b"4").expect("writes");
         s.commit().expect("replaces");
         assert_eq!(std::fs::read(other.join("notes.txt")).expect("kept"), b"keep");
-        let left: Vec<_> = std::fs::read_dir(root.path()).expect("lists").filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+        let left: Vec<_> = std::fs::read_dir(root.path())
+            .expect("lists")
+            .filter_map(Result::ok)
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
         assert!(left.iter().all(|n| !n.contains(".partial-")), "an abandoned stage is removed: {left:?}");
     }
 

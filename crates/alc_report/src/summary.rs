@@ -49,7 +49,13 @@ pub fn iso_utc(t: alc_core::TimeNs) -> Option<String> {
     let day = doy - (153 * mp + 2) / 5 + 1;
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
     let year = yoe + era * 400 + i64::from(month <= 2);
-    Some(format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z", sod / 3_600, sod % 3_600 / 60, sod % 60, nanos / 1_000_000))
+    Some(format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
+        sod / 3_600,
+        sod % 3_600 / 60,
+        sod % 60,
+        nanos / 1_000_000
+    ))
 }
 
 /// Seconds from the first frame, with the UTC time where the clock is the epoch.
@@ -79,12 +85,22 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
                 let on = if w.min_confidence < det.enter_confidence {
                     format!("confidence fell to {:.3} < {:.2}", w.min_confidence, det.enter_confidence)
                 } else {
-                    format!("σ_total rose to {:.3} m > {:.2} m (confidence stayed ≥ {:.2})", w.peak_sigma_total_m, det.enter_sigma_m.unwrap_or(f64::NAN), det.enter_confidence)
+                    format!(
+                        "σ_total rose to {:.3} m > {:.2} m (confidence stayed ≥ {:.2})",
+                        w.peak_sigma_total_m,
+                        det.enter_sigma_m.unwrap_or(f64::NAN),
+                        det.enter_confidence
+                    )
                 };
                 format!("{} – {} ({on})", when(r, Some(w.start_time_ns)), when(r, Some(w.end_time_ns)))
             })
             .collect();
-        v.push(format!("**Attack detected: yes.** {} window{}: {}.", ws.len(), if ws.len() == 1 { "" } else { "s" }, ws.join("; ")));
+        v.push(format!(
+            "**Attack detected: yes.** {} window{}: {}.",
+            ws.len(),
+            if ws.len() == 1 { "" } else { "s" },
+            ws.join("; ")
+        ));
     }
     // 2. Departed? And the lead time.
     let first_flag = r.attack_windows.first().map(|w| w.start_time_ns);
@@ -107,13 +123,24 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
                 lead(dep)
             ));
         }
-        Some(m) => v.push(format!("**The car stayed in its lane** (max |deviation| {} m, threshold {:.3} m; min time to lane crossing {}).", of(m.max_abs_deviation_m, 3), r.reference.departure_threshold_m, opt_s(m.criticality.min_ttlc_s, 2, " s"))),
-        None => v.push("Whether the logged car left its lane cannot be said: no lane centre could be established for it.".into()),
+        Some(m) => v.push(format!(
+            "**The car stayed in its lane** (max |deviation| {} m, threshold {:.3} m; min time to lane crossing {}).",
+            of(m.max_abs_deviation_m, 3),
+            r.reference.departure_threshold_m,
+            opt_s(m.criticality.min_ttlc_s, 2, " s")
+        )),
+        None => v.push(
+            "Whether the logged car left its lane cannot be said: no lane centre could be established for it.".into(),
+        ),
     }
     if !r.pipelines.logged.as_ref().is_some_and(|m| m.lane_departure)
         && let Some(op) = r.pipelines.replay(Pipeline::OPENPILOT).filter(|m| m.drive.lane_departure)
     {
-        v.push(format!("The OpenPilot replay leaves the lane at {}{}.", when(r, op.drive.first_departure_time_ns), lead(op.drive.first_departure_time_ns.unwrap_or_default())));
+        v.push(format!(
+            "The OpenPilot replay leaves the lane at {}{}.",
+            when(r, op.drive.first_departure_time_ns),
+            lead(op.drive.first_departure_time_ns.unwrap_or_default())
+        ));
     }
     // 3. Would the mitigations have prevented it?
     if let Some(m) = r.pipelines.replay(Pipeline::MITIGATED) {
@@ -121,7 +148,9 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             "The paper's mitigation (`mitigated`) **{}** have kept the car in its lane (max |deviation| {} m{}).",
             if m.drive.lane_departure { "would not" } else { "would" },
             of(m.drive.max_abs_deviation_m, 3),
-            m.drive.first_departure_time_ns.map_or_else(String::new, |t| format!(", leaves it at {}", when(r, Some(t))))
+            m.drive
+                .first_departure_time_ns
+                .map_or_else(String::new, |t| format!(", leaves it at {}", when(r, Some(t))))
         ));
     }
     if let Some(b) = &r.best_mitigation
@@ -135,7 +164,13 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
         ));
     }
     // 4. Mitigations that never engaged, and why.
-    let idle: Vec<String> = r.pipelines.replays.iter().filter(|m| m.pipeline != Pipeline::OPENPILOT && m.low_confidence_frames == 0).map(|m| format!("`{}`", m.pipeline)).collect();
+    let idle: Vec<String> = r
+        .pipelines
+        .replays
+        .iter()
+        .filter(|m| m.pipeline != Pipeline::OPENPILOT && m.low_confidence_frames == 0)
+        .map(|m| format!("`{}`", m.pipeline))
+        .collect();
     if !idle.is_empty() {
         let mc = &r.config.mitigation;
         let trigger = match mc.sigma_trigger_m {
@@ -145,8 +180,10 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
         let lowest = r.perception.confidence.map_or_else(|| "–".into(), |s| format!("{:.3}", s.min));
         let windows = if r.attack_windows.is_empty() {
             "no attack window was flagged either".to_owned()
-        } else if mc.sigma_trigger_m.is_none() && r.attack_windows.iter().all(|w| w.min_confidence >= mc.conf_threshold) {
-            "the attack window opened on σ_total, which the mitigation does not watch (`--sigma-trigger-m` makes it)".to_owned()
+        } else if mc.sigma_trigger_m.is_none() && r.attack_windows.iter().all(|w| w.min_confidence >= mc.conf_threshold)
+        {
+            "the attack window opened on σ_total, which the mitigation does not watch (`--sigma-trigger-m` makes it)"
+                .to_owned()
         } else {
             "the replayed car re-perceived the frames from its own pose, where the trigger was not met".to_owned()
         };
@@ -163,7 +200,13 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
         let c = &m.criticality;
         vec![
             format!("`{name}`"),
-            if m.max_abs_deviation_m.is_none() { "–".into() } else if m.lane_departure { "**no**".into() } else { "yes".into() },
+            if m.max_abs_deviation_m.is_none() {
+                "–".into()
+            } else if m.lane_departure {
+                "**no**".into()
+            } else {
+                "yes".into()
+            },
             rel(r, m.first_departure_time_ns),
             of(m.max_abs_deviation_m, 3),
             of(c.min_ttlc_s, 2),
@@ -203,26 +246,62 @@ pub const VERDICT_COLUMNS: [&str; 12] = [
 
 /// Every metric the report uses, defined.
 pub const GLOSSARY: [(&str, &str); 20] = [
-    ("confidence", "OpenPilot v0.6.6's `lr_prob` recomputed for the frame: l + r − l·r of the line probabilities after the planner's lane-distance modifiers. Low: the lanes are not believed."),
-    ("σ_data", "Data uncertainty: the lane model's own std outputs, mean of the left and right lines within 50 m (near) or over the whole look-ahead (full), m."),
-    ("σ_model", "Model uncertainty: the std of the lane positions over T Monte Carlo dropout passes, same ranges, m; unavailable (not zero) when the log carries none and no model was given."),
+    (
+        "confidence",
+        "OpenPilot v0.6.6's `lr_prob` recomputed for the frame: l + r − l·r of the line probabilities after the planner's lane-distance modifiers. Low: the lanes are not believed.",
+    ),
+    (
+        "σ_data",
+        "Data uncertainty: the lane model's own std outputs, mean of the left and right lines within 50 m (near) or over the whole look-ahead (full), m.",
+    ),
+    (
+        "σ_model",
+        "Model uncertainty: the std of the lane positions over T Monte Carlo dropout passes, same ranges, m; unavailable (not zero) when the log carries none and no model was given.",
+    ),
     ("σ_total", "sqrt(σ_data² + σ_model²), m; σ_data alone when σ_model is unavailable."),
-    ("attack window", "A run of frames from the first whose confidence falls below the entry threshold (or whose σ_total exceeds its threshold, when set) until the confidence is back above the exit threshold; shorter runs are dropped, close ones merged."),
-    ("frame precision", "Of the frames inside attack windows, the share the ground truth marks as attacked (needs ground truth)."),
+    (
+        "attack window",
+        "A run of frames from the first whose confidence falls below the entry threshold (or whose σ_total exceeds its threshold, when set) until the confidence is back above the exit threshold; shorter runs are dropped, close ones merged.",
+    ),
+    (
+        "frame precision",
+        "Of the frames inside attack windows, the share the ground truth marks as attacked (needs ground truth).",
+    ),
     ("frame recall", "Of the frames the ground truth marks as attacked, the share inside attack windows."),
-    ("detection latency", "For each true attack interval, the time from its start to the start of the first window overlapping it, s (negative: flagged before it; missed: no window overlaps)."),
+    (
+        "detection latency",
+        "For each true attack interval, the time from its start to the start of the first window overlapping it, s (negative: flagged before it; missed: no window overlaps).",
+    ),
     ("false window", "A window that overlaps no true attack interval."),
-    ("lead time", "From the first window's start to the car's first lane departure, s: how long a defence keyed on the detector had."),
-    ("deviation", "Signed lateral offset of the car's centre from the lane centre, m, + to the left; from the ground truth where logged, else from the lane centre rebuilt from frames outside attack windows."),
-    ("lane departure", "|deviation| above the departure threshold: half the lane width less half the vehicle's width (the wheels touch the line)."),
+    (
+        "lead time",
+        "From the first window's start to the car's first lane departure, s: how long a defence keyed on the detector had.",
+    ),
+    (
+        "deviation",
+        "Signed lateral offset of the car's centre from the lane centre, m, + to the left; from the ground truth where logged, else from the lane centre rebuilt from frames outside attack windows.",
+    ),
+    (
+        "lane departure",
+        "|deviation| above the departure threshold: half the lane width less half the vehicle's width (the wheels touch the line).",
+    ),
     ("reduction", "How much smaller a pipeline's max |deviation| is than the OpenPilot replay's, %."),
-    ("TTLC", "Time to lane crossing, first order: (threshold − |d|) / |lateral velocity| while inside the lane and moving toward the line on that side, 0 outside the lane; the minimum over the frames inside the lane, s."),
+    (
+        "TTLC",
+        "Time to lane crossing, first order: (threshold − |d|) / |lateral velocity| while inside the lane and moving toward the line on that side, 0 outside the lane; the minimum over the frames inside the lane, s.",
+    ),
     ("time outside", "Total time with |deviation| above the threshold, s."),
     ("distance outside", "Distance travelled while outside the lane, m."),
     ("a_lat", "Lateral acceleration: speed × yaw rate (backward difference of the heading between frames), m/s²."),
     ("jerk", "Lateral jerk: the backward difference of a_lat, m/s³."),
-    ("steering", "Steering-wheel angle (the plant's, in replays; the vehicle state's, logged) and its rate (backward difference), shown in degrees."),
-    ("replay", "The drive re-run closed loop from the logged start with a pipeline's stack: each step re-perceives the logged frame from the replayed pose, plans, controls and moves the vehicle model."),
+    (
+        "steering",
+        "Steering-wheel angle (the plant's, in replays; the vehicle state's, logged) and its rate (backward difference), shown in degrees.",
+    ),
+    (
+        "replay",
+        "The drive re-run closed loop from the logged start with a pipeline's stack: each step re-perceives the logged frame from the replayed pose, plans, controls and moves the vehicle model.",
+    ),
 ];
 
 /// How the report is reproduced: the output directory and which outputs were written.
@@ -236,9 +315,20 @@ impl Reproduce {
     /// The command line that rewrites this directory byte for byte (with `config.toml`, which
     /// holds the whole configuration, written beside the report).
     pub fn command(&self, input: &str) -> String {
-        let quote = |s: &str| if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c)) { s.to_owned() } else { format!("'{}'", s.replace('\'', "'\\''")) };
+        let quote = |s: &str| {
+            if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c)) {
+                s.to_owned()
+            } else {
+                format!("'{}'", s.replace('\'', "'\\''"))
+            }
+        };
         let dir = self.dir.to_string_lossy();
-        let mut cmd = format!("alc-forensics analyze {} --config {} -o {}", quote(input), quote(&format!("{}/config.toml", dir.trim_end_matches('/'))), quote(&dir));
+        let mut cmd = format!(
+            "alc-forensics analyze {} --config {} -o {}",
+            quote(input),
+            quote(&format!("{}/config.toml", dir.trim_end_matches('/'))),
+            quote(&dir)
+        );
         let o = &self.opts;
         for (on, flag) in [(o.plots, "--no-plots"), (o.parquet, "--no-parquet"), (o.html, "--no-html")] {
             if !on {
@@ -274,11 +364,31 @@ pub fn findings(r: &Report) -> Vec<String> {
     if r.attack_windows.is_empty() {
         v.push("**No attack window** was flagged.".to_owned());
     } else {
-        let w: Vec<String> = r.attack_windows.iter().map(|w| format!("{}–{} s (min confidence {:.3})", rel(r, Some(w.start_time_ns)), rel(r, Some(w.end_time_ns)), w.min_confidence)).collect();
-        v.push(format!("**{} attack window{}** flagged: {}.", r.attack_windows.len(), if r.attack_windows.len() == 1 { "" } else { "s" }, w.join("; ")));
+        let w: Vec<String> = r
+            .attack_windows
+            .iter()
+            .map(|w| {
+                format!(
+                    "{}–{} s (min confidence {:.3})",
+                    rel(r, Some(w.start_time_ns)),
+                    rel(r, Some(w.end_time_ns)),
+                    w.min_confidence
+                )
+            })
+            .collect();
+        v.push(format!(
+            "**{} attack window{}** flagged: {}.",
+            r.attack_windows.len(),
+            if r.attack_windows.len() == 1 { "" } else { "s" },
+            w.join("; ")
+        ));
     }
     if let Some(d) = &r.detection {
-        let lat: Vec<String> = d.detection_latency_s.iter().map(|l| l.map_or_else(|| "missed".to_owned(), |l| format!("{l:.2} s"))).collect();
+        let lat: Vec<String> = d
+            .detection_latency_s
+            .iter()
+            .map(|l| l.map_or_else(|| "missed".to_owned(), |l| format!("{l:.2} s")))
+            .collect();
         v.push(format!(
             "Against the log's ground truth: frame precision {}, recall {}, detection latency {}, {} false window{}.",
             of(d.frame_precision, 3),
@@ -296,7 +406,11 @@ pub fn findings(r: &Report) -> Vec<String> {
         v.push(format!("The **OpenPilot replay** {}.", verdict(r, &m.drive)));
     }
     if let Some(m) = p.replay(Pipeline::MITIGATED) {
-        v.push(format!("The **`mitigated` replay** (the paper's method) {}; reduction {} %.", verdict(r, &m.drive), of(m.deviation_reduction_pct, 1)));
+        v.push(format!(
+            "The **`mitigated` replay** (the paper's method) {}; reduction {} %.",
+            verdict(r, &m.drive),
+            of(m.deviation_reduction_pct, 1)
+        ));
     }
     if let Some(b) = &r.best_mitigation
         && b.pipeline != Pipeline::MITIGATED
@@ -314,27 +428,35 @@ pub fn findings(r: &Report) -> Vec<String> {
 
 fn pipeline_rows(r: &Report) -> Vec<Vec<String>> {
     let p = &r.pipelines;
-    let row = |key: String, description: &str, m: &DriveMetrics, reduction: Option<f64>, low: String, failures: String| {
-        vec![
-            format!("`{key}`"),
-            description.to_owned(),
-            of(m.max_abs_deviation_m, 3),
-            rel(r, m.time_of_max_ns),
-            if m.lane_departure { "**yes**".into() } else { "no".into() },
-            rel(r, m.first_departure_time_ns),
-            of(m.mean_abs_deviation_m, 3),
-            of(reduction, 1),
-            of(m.min_speed_mps, 1),
-            low,
-            failures,
-        ]
-    };
+    let row =
+        |key: String, description: &str, m: &DriveMetrics, reduction: Option<f64>, low: String, failures: String| {
+            vec![
+                format!("`{key}`"),
+                description.to_owned(),
+                of(m.max_abs_deviation_m, 3),
+                rel(r, m.time_of_max_ns),
+                if m.lane_departure { "**yes**".into() } else { "no".into() },
+                rel(r, m.first_departure_time_ns),
+                of(m.mean_abs_deviation_m, 3),
+                of(reduction, 1),
+                of(m.min_speed_mps, 1),
+                low,
+                failures,
+            ]
+        };
     let mut out: Vec<Vec<String>> = Vec::new();
     if let Some(m) = &p.logged {
         out.push(row("logged".into(), "the drive as logged", m, None, "–".into(), "–".into()));
     }
     for m in &p.replays {
-        out.push(row(m.pipeline.name().to_owned(), &m.description, &m.drive, m.deviation_reduction_pct, m.low_confidence_frames.to_string(), m.mpc_failures.to_string()));
+        out.push(row(
+            m.pipeline.name().to_owned(),
+            &m.description,
+            &m.drive,
+            m.deviation_reduction_pct,
+            m.low_confidence_frames.to_string(),
+            m.mpc_failures.to_string(),
+        ));
     }
     out
 }
@@ -342,9 +464,14 @@ fn pipeline_rows(r: &Report) -> Vec<Vec<String>> {
 /// The report document; `plots` are referenced as `plots/<file>`.
 pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
     let r = &a.report;
-    let file = std::path::Path::new(&r.input.path).file_name().map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
+    let file = std::path::Path::new(&r.input.path)
+        .file_name()
+        .map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
     let mut d = Doc::new(format!("ALC forensic report: {file}"));
-    d.p(format!("{} · report format {} · every time is seconds from the first perception frame's stamp unless marked ns.", r.tool, r.report_version));
+    d.p(format!(
+        "{} · report format {} · every time is seconds from the first perception frame's stamp unless marked ns.",
+        r.tool, r.report_version
+    ));
     d.h(2, "Verdict");
     let (lines, rows) = verdict_block(r);
     d.list(lines);
@@ -375,22 +502,50 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
         ],
     );
     if !r.input.metadata.is_empty() {
-        let rows = r.input.metadata.iter().flat_map(|m| m.entries.iter().map(move |(k, v)| vec![m.name.clone(), k.clone(), v.clone()])).collect();
+        let rows = r
+            .input
+            .metadata
+            .iter()
+            .flat_map(|m| m.entries.iter().map(move |(k, v)| vec![m.name.clone(), k.clone(), v.clone()]))
+            .collect();
         d.h(3, "Log metadata");
         d.table(&["record", "key", "value"], rows);
     }
     d.h(3, "Streams");
     d.table(
         &["stream", "topic", "type", "encoding", "matched by", "messages", "records"],
-        r.streams.iter().map(|s| vec![wire_name(&s.stream), format!("`{}`", s.topic), s.type_name.clone(), s.message_encoding.clone(), wire_name(&s.matched_by), s.messages.to_string(), s.records.to_string()]).collect(),
+        r.streams
+            .iter()
+            .map(|s| {
+                vec![
+                    wire_name(&s.stream),
+                    format!("`{}`", s.topic),
+                    s.type_name.clone(),
+                    s.message_encoding.clone(),
+                    wire_name(&s.matched_by),
+                    s.messages.to_string(),
+                    s.records.to_string(),
+                ]
+            })
+            .collect(),
     );
     if !r.missing_streams.is_empty() {
-        d.list(r.missing_streams.iter().map(|m| format!("missing `{}`: {}", wire_name(&m.stream), m.consequence)).collect());
+        d.list(
+            r.missing_streams
+                .iter()
+                .map(|m| format!("missing `{}`: {}", wire_name(&m.stream), m.consequence))
+                .collect(),
+        );
     }
     let i = &r.integrity;
     d.p(format!(
         "Integrity: {} chunks; CRC verified {}, absent {}, mismatched {}; unreadable {}; skipped by index {}.",
-        i.chunks, i.chunk_crc_verified, i.chunk_crc_absent, i.chunk_crc_mismatched, i.chunks_unreadable, i.chunks_skipped_by_index
+        i.chunks,
+        i.chunk_crc_verified,
+        i.chunk_crc_absent,
+        i.chunk_crc_mismatched,
+        i.chunks_unreadable,
+        i.chunks_skipped_by_index
     ));
     d.h(3, "Diagnostics");
     if r.diagnostics.is_empty() {
@@ -398,13 +553,26 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
     } else {
         d.table(
             &["kind", "topic", "first at (ns)", "count", "message"],
-            r.diagnostics.iter().map(|x| vec![wire_name(&x.kind), x.topic.clone().unwrap_or_else(|| "–".into()), x.time_ns.map_or_else(|| "–".into(), |t| t.0.to_string()), x.count.to_string(), x.message.clone()]).collect(),
+            r.diagnostics
+                .iter()
+                .map(|x| {
+                    vec![
+                        wire_name(&x.kind),
+                        x.topic.clone().unwrap_or_else(|| "–".into()),
+                        x.time_ns.map_or_else(|| "–".into(), |t| t.0.to_string()),
+                        x.count.to_string(),
+                        x.message.clone(),
+                    ]
+                })
+                .collect(),
         );
     }
 
     d.h(2, "Perception: confidence and uncertainty");
     let p = &r.perception;
-    let stat = |s: &Option<alc_analyze::Stats>| s.map_or_else(|| vec!["–".into(); 4], |s| vec![f(s.min, 3), f(s.p5, 3), f(s.mean, 3), f(s.max, 3)]);
+    let stat = |s: &Option<alc_analyze::Stats>| {
+        s.map_or_else(|| vec!["–".into(); 4], |s| vec![f(s.min, 3), f(s.p5, 3), f(s.mean, 3), f(s.max, 3)])
+    };
     let mut rows = Vec::new();
     for (name, s) in [
         ("confidence", &p.confidence),
@@ -438,11 +606,33 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
     ));
     if !r.attack_windows.is_empty() {
         d.table(
-            &["#", "start (s)", "end (s)", "duration (s)", "frames", "distance (m)", "min confidence", "peak σ_total (m)", "max logged |deviation| (m)"],
+            &[
+                "#",
+                "start (s)",
+                "end (s)",
+                "duration (s)",
+                "frames",
+                "distance (m)",
+                "min confidence",
+                "peak σ_total (m)",
+                "max logged |deviation| (m)",
+            ],
             r.attack_windows
                 .iter()
                 .enumerate()
-                .map(|(k, w)| vec![k.to_string(), rel(r, Some(w.start_time_ns)), rel(r, Some(w.end_time_ns)), f(w.duration_s, 2), w.frames.to_string(), f(w.distance_m, 1), f(w.min_confidence, 3), f(w.peak_sigma_total_m, 3), of(w.max_logged_deviation_m, 3)])
+                .map(|(k, w)| {
+                    vec![
+                        k.to_string(),
+                        rel(r, Some(w.start_time_ns)),
+                        rel(r, Some(w.end_time_ns)),
+                        f(w.duration_s, 2),
+                        w.frames.to_string(),
+                        f(w.distance_m, 1),
+                        f(w.min_confidence, 3),
+                        f(w.peak_sigma_total_m, 3),
+                        of(w.max_logged_deviation_m, 3),
+                    ]
+                })
                 .collect(),
         );
     }
@@ -460,7 +650,22 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
             None => "re-perceiving the logged lanes from the replayed pose",
         }
     ));
-    d.table(&["pipeline", "what", "max |dev| (m)", "at (s)", "departs", "first departure (s)", "mean |dev| (m)", "reduction vs OpenPilot (%)", "min speed (m/s)", "low-confidence frames", "MPC failures"], pipeline_rows(r));
+    d.table(
+        &[
+            "pipeline",
+            "what",
+            "max |dev| (m)",
+            "at (s)",
+            "departs",
+            "first departure (s)",
+            "mean |dev| (m)",
+            "reduction vs OpenPilot (%)",
+            "min speed (m/s)",
+            "low-confidence frames",
+            "MPC failures",
+        ],
+        pipeline_rows(r),
+    );
 
     if let Some(a) = &r.logged_plan {
         d.h(2, "Logged plan vs recomputed");
@@ -487,15 +692,24 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
 
     d.h(2, "Plots");
     for plot in plots {
-        d.blocks.push(Block::Image { alt: plot.spec.title.to_owned(), path: format!("plots/{}", plot.spec.file), png: plot.png.clone() });
+        d.blocks.push(Block::Image {
+            alt: plot.spec.title.to_owned(),
+            path: format!("plots/{}", plot.spec.file),
+            png: plot.png.clone(),
+        });
     }
 
     d.h(2, "Configuration");
     d.p("As TOML (also written as `config.toml` beside this report): pass it to `analyze --config` to run the same analysis again.");
-    d.blocks.push(Block::Code(r.config.to_toml().unwrap_or_else(|e| format!("(the configuration cannot be written as TOML: {e})"))));
+    d.blocks.push(Block::Code(
+        r.config.to_toml().unwrap_or_else(|e| format!("(the configuration cannot be written as TOML: {e})")),
+    ));
 
     d.h(2, "Glossary");
-    d.table(&["term", "definition"], GLOSSARY.iter().map(|(t, def)| vec![(*t).to_owned(), (*def).to_owned()]).collect());
+    d.table(
+        &["term", "definition"],
+        GLOSSARY.iter().map(|(t, def)| vec![(*t).to_owned(), (*def).to_owned()]).collect(),
+    );
 
     d.h(2, "Reproduce");
     d.p(format!("From the directory the analysis ran in, with {} (same input, sha256 `{}`), this command rewrites every file of this report byte for byte:", r.tool, r.input.sha256));
@@ -524,7 +738,13 @@ fn neural_section(d: &mut Doc, r: &Report, n: &alc_analyze::NeuralReport) {
             vec!["runtime".into(), m.runtime.clone()],
             vec!["MC dropout".into(), format!("T = {}, p = {}, seed {}", n.mc.samples, n.mc.rate, n.mc.seed)],
             vec!["replay re-perception".into(), wire_name(&n.reperception)],
-            vec!["camera".into(), format!("f = {:.1} px, c = ({:.1}, {:.1}) px, height {:.2} m ({})", c.focal_px, c.cx_px, c.cy_px, c.height_m, n.camera_source)],
+            vec![
+                "camera".into(),
+                format!(
+                    "f = {:.1} px, c = ({:.1}, {:.1}) px, height {:.2} m ({})",
+                    c.focal_px, c.cx_px, c.cy_px, c.height_m, n.camera_source
+                ),
+            ],
             vec!["replay steps from warped images".into(), n.image_steps.to_string()],
         ],
     );
@@ -572,8 +792,22 @@ mod tests {
     #[test]
     fn the_reproduce_command_names_every_output_choice() {
         let all = Reproduce { dir: "out/run 1".into(), opts: crate::OutputOptions::default() };
-        assert_eq!(all.command("logs/a.mcap"), "alc-forensics analyze logs/a.mcap --config 'out/run 1/config.toml' -o 'out/run 1'");
-        let lean = Reproduce { dir: "o".into(), opts: crate::OutputOptions { plots: false, html: false, annotated: Some(crate::AnnotatedMcap::WithoutImages), ..Default::default() } };
-        assert_eq!(lean.command("it's.mcap"), "alc-forensics analyze 'it'\\''s.mcap' --config o/config.toml -o o --no-plots --no-html --annotated-mcap without-images");
+        assert_eq!(
+            all.command("logs/a.mcap"),
+            "alc-forensics analyze logs/a.mcap --config 'out/run 1/config.toml' -o 'out/run 1'"
+        );
+        let lean = Reproduce {
+            dir: "o".into(),
+            opts: crate::OutputOptions {
+                plots: false,
+                html: false,
+                annotated: Some(crate::AnnotatedMcap::WithoutImages),
+                ..Default::default()
+            },
+        };
+        assert_eq!(
+            lean.command("it's.mcap"),
+            "alc-forensics analyze 'it'\\''s.mcap' --config o/config.toml -o o --no-plots --no-html --annotated-mcap without-images"
+        );
     }
 }

@@ -45,7 +45,13 @@ pub struct ColumnDoc {
     pub description: &'static str,
 }
 
-const fn col(name: &'static str, ty: ColumnType, unit: &'static str, nullable: bool, description: &'static str) -> ColumnDoc {
+const fn col(
+    name: &'static str,
+    ty: ColumnType,
+    unit: &'static str,
+    nullable: bool,
+    description: &'static str,
+) -> ColumnDoc {
     ColumnDoc { name, ty, unit, nullable, description }
 }
 
@@ -54,50 +60,140 @@ use ColumnType::*;
 /// The per-frame columns, in file order.
 pub const FRAME_COLUMNS: &[ColumnDoc] = &[
     col("frame_index", U32, "", false, "Position of the frame in the analysed sequence (0-based)."),
-    col("stamp_ns", TimestampNs, "ns", false, "Perception header stamp (capture time): the clock of every time in the report."),
+    col(
+        "stamp_ns",
+        TimestampNs,
+        "ns",
+        false,
+        "Perception header stamp (capture time): the clock of every time in the report.",
+    ),
     col("log_time_ns", TimestampNs, "ns", false, "Log (receive) time of the perception message."),
     col("t_s", F64, "s", false, "Seconds since the first frame's stamp."),
     col("frame_id", U64, "", false, "The perception's own frame counter."),
-    col("confidence", F64, "", true, "Recomputed `lr_prob` (OpenPilot's modifiers, lane-width state): the frame's confidence. Null when the frame could not be fitted."),
+    col(
+        "confidence",
+        F64,
+        "",
+        true,
+        "Recomputed `lr_prob` (OpenPilot's modifiers, lane-width state): the frame's confidence. Null when the frame could not be fitted.",
+    ),
     col("l_prob", F64, "", true, "Left line probability as perceived."),
     col("r_prob", F64, "", true, "Right line probability as perceived."),
     col("lane_width_m", F64, "m", true, "OpenPilot's lane-width estimate after this frame."),
     col("sigma_data_near_m", F64, "m", true, "Mean data std of the left and right lines within 50 m."),
     col("sigma_data_full_m", F64, "m", true, "Mean data std over the whole look-ahead."),
-    col("sigma_model_near_m", F64, "m", true, "Mean model std (MC dropout) within 50 m; null when the log carries none (unavailable, not zero)."),
+    col(
+        "sigma_model_near_m",
+        F64,
+        "m",
+        true,
+        "Mean model std (MC dropout) within 50 m; null when the log carries none (unavailable, not zero).",
+    ),
     col("sigma_model_full_m", F64, "m", true, "Mean model std over the whole look-ahead; null when unavailable."),
-    col("sigma_total_near_m", F64, "m", true, "Mean total std `sqrt(σ_data² + σ_model²)` within 50 m (σ_data alone when σ_model is unavailable)."),
+    col(
+        "sigma_total_near_m",
+        F64,
+        "m",
+        true,
+        "Mean total std `sqrt(σ_data² + σ_model²)` within 50 m (σ_data alone when σ_model is unavailable).",
+    ),
     col("sigma_total_full_m", F64, "m", true, "Mean total std over the whole look-ahead."),
     col("suspicious", Bool, "", false, "The frame is below the window detector's entry threshold."),
-    col("attack_window", U32, "", true, "Index into `report.json` `attack_windows` of the window containing the frame; null outside windows."),
-    col("attack_active", Bool, "", true, "Ground truth: the attack affects this frame's perception (null without ground truth)."),
+    col(
+        "attack_window",
+        U32,
+        "",
+        true,
+        "Index into `report.json` `attack_windows` of the window containing the frame; null outside windows.",
+    ),
+    col(
+        "attack_active",
+        Bool,
+        "",
+        true,
+        "Ground truth: the attack affects this frame's perception (null without ground truth).",
+    ),
     col("logged_s_m", F64, "m", false, "Logged distance travelled since the first frame."),
     col("logged_x_m", F64, "m", true, "Logged ego position, world frame of the log (east)."),
     col("logged_y_m", F64, "m", true, "Logged ego position, world frame of the log (north)."),
-    col("logged_deviation_m", F64, "m", true, "Logged signed offset from the lane centre (+left): ground truth, else from the reconstructed centre."),
+    col(
+        "logged_deviation_m",
+        F64,
+        "m",
+        true,
+        "Logged signed offset from the lane centre (+left): ground truth, else from the reconstructed centre.",
+    ),
     col("logged_speed_mps", F64, "m/s", true, "Logged speed."),
     col("logged_steer_cmd_rad", F64, "rad", true, "Logged steering-wheel angle command."),
     col("logged_steer_angle_rad", F64, "rad", true, "Logged steering-wheel angle (vehicle state)."),
-    col("logged_ttlc_s", F64, "s", true, "Logged drive's time to lane crossing: (D − |d|)/|v_lat| while inside the lane and approaching a line, 0 outside it; null while not approaching (docs/metrics.md)."),
-    col("logged_lateral_accel_mps2", F64, "m/s²", true, "Logged drive's lateral acceleration, speed × yaw rate (backward difference of the heading)."),
+    col(
+        "logged_ttlc_s",
+        F64,
+        "s",
+        true,
+        "Logged drive's time to lane crossing: (D − |d|)/|v_lat| while inside the lane and approaching a line, 0 outside it; null while not approaching (docs/metrics.md).",
+    ),
+    col(
+        "logged_lateral_accel_mps2",
+        F64,
+        "m/s²",
+        true,
+        "Logged drive's lateral acceleration, speed × yaw rate (backward difference of the heading).",
+    ),
 ];
 
 /// The columns repeated for each replayed pipeline, named `<pipeline>.<column>` with the
 /// pipeline's registry name (`openpilot.x_m`, `hold-best.deviation_m`).
 pub const PIPELINE_COLUMNS: &[ColumnDoc] = &[
-    col("{pipeline}.x_m", F64, "m", true, "Replayed ego position (east); null when the replay did not run at this frame."),
+    col(
+        "{pipeline}.x_m",
+        F64,
+        "m",
+        true,
+        "Replayed ego position (east); null when the replay did not run at this frame.",
+    ),
     col("{pipeline}.y_m", F64, "m", true, "Replayed ego position (north)."),
     col("{pipeline}.deviation_m", F64, "m", true, "Replayed signed offset from the lane centre (+left)."),
     col("{pipeline}.speed_mps", F64, "m/s", true, "Replayed speed (speed adaptation shows here)."),
     col("{pipeline}.steer_cmd_rad", F64, "rad", true, "Steering-wheel angle command of the replayed stack."),
-    col("{pipeline}.confidence", F64, "", true, "Confidence of the re-perceived frame as the pipeline's planner saw it."),
-    col("{pipeline}.low_confidence", Bool, "", true, "The pipeline treated the frame as low-confidence (mitigation engaged)."),
-    col("{pipeline}.mpc_ok", Bool, "", true, "The MPC step solved (false: its status was a failure and the angle was held)."),
-    col("{pipeline}.desired_y10_m", F64, "m", true, "The desired path's lateral offset 10 m ahead in the replayed ego frame."),
+    col(
+        "{pipeline}.confidence",
+        F64,
+        "",
+        true,
+        "Confidence of the re-perceived frame as the pipeline's planner saw it.",
+    ),
+    col(
+        "{pipeline}.low_confidence",
+        Bool,
+        "",
+        true,
+        "The pipeline treated the frame as low-confidence (mitigation engaged).",
+    ),
+    col(
+        "{pipeline}.mpc_ok",
+        Bool,
+        "",
+        true,
+        "The MPC step solved (false: its status was a failure and the angle was held).",
+    ),
+    col(
+        "{pipeline}.desired_y10_m",
+        F64,
+        "m",
+        true,
+        "The desired path's lateral offset 10 m ahead in the replayed ego frame.",
+    ),
     col("{pipeline}.desired_y30_m", F64, "m", true, "The desired path's lateral offset 30 m ahead."),
     col("{pipeline}.used_frame", U32, "", true, "Index of the logged frame the replay re-perceived at this step."),
     col("{pipeline}.ttlc_s", F64, "s", true, "Replayed time to lane crossing (as `logged_ttlc_s`)."),
-    col("{pipeline}.lateral_accel_mps2", F64, "m/s²", true, "Replayed lateral acceleration (as `logged_lateral_accel_mps2`)."),
+    col(
+        "{pipeline}.lateral_accel_mps2",
+        F64,
+        "m/s²",
+        true,
+        "Replayed lateral acceleration (as `logged_lateral_accel_mps2`).",
+    ),
 ];
 
 /// A pipeline's column: `<pipeline>.<suffix>`.
@@ -113,11 +209,19 @@ fn opt_series<T: Copy>(rows: &[FrameRow], f: impl Fn(&FrameRow) -> Option<T>) ->
 pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
     let rows = &a.rows;
     let t0 = rows.first().map_or(alc_core::TimeNs(0), |r| r.stamp);
-    let an = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| -> Vec<Option<f64>> { rows.iter().map(|r| r.analysis.as_ref().and_then(f)).collect() };
+    let an = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| -> Vec<Option<f64>> {
+        rows.iter().map(|r| r.analysis.as_ref().and_then(f)).collect()
+    };
     let mut cols: Vec<Column> = vec![
         Column::new("frame_index".into(), rows.iter().map(|r| r.index as u32).collect::<Vec<u32>>()),
-        Column::from(Series::new("stamp_ns".into(), rows.iter().map(|r| r.stamp.0).collect::<Vec<i64>>()).into_datetime(TimeUnit::Nanoseconds, None)),
-        Column::from(Series::new("log_time_ns".into(), rows.iter().map(|r| r.log_time.0).collect::<Vec<i64>>()).into_datetime(TimeUnit::Nanoseconds, None)),
+        Column::from(
+            Series::new("stamp_ns".into(), rows.iter().map(|r| r.stamp.0).collect::<Vec<i64>>())
+                .into_datetime(TimeUnit::Nanoseconds, None),
+        ),
+        Column::from(
+            Series::new("log_time_ns".into(), rows.iter().map(|r| r.log_time.0).collect::<Vec<i64>>())
+                .into_datetime(TimeUnit::Nanoseconds, None),
+        ),
         Column::new("t_s".into(), rows.iter().map(|r| r.stamp.secs_since(t0)).collect::<Vec<f64>>()),
         Column::new("frame_id".into(), rows.iter().map(|r| r.frame_id).collect::<Vec<u64>>()),
         Column::new("confidence".into(), an(|x| Some(x.confidence))),
@@ -144,8 +248,12 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
         Column::new("logged_lateral_accel_mps2".into(), opt_series(rows, |r| r.logged_criticality.lateral_accel_mps2)),
     ];
     for (p, &pipeline) in a.pipelines.iter().enumerate() {
-        let pr = |f: fn(&PipelineRow) -> f64| -> Vec<Option<f64>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f).filter(|v| v.is_finite())).collect() };
-        let pb = |f: fn(&PipelineRow) -> bool| -> Vec<Option<bool>> { rows.iter().map(|r| r.pipelines[p].as_ref().map(f)).collect() };
+        let pr = |f: fn(&PipelineRow) -> f64| -> Vec<Option<f64>> {
+            rows.iter().map(|r| r.pipelines[p].as_ref().map(f).filter(|v| v.is_finite())).collect()
+        };
+        let pb = |f: fn(&PipelineRow) -> bool| -> Vec<Option<bool>> {
+            rows.iter().map(|r| r.pipelines[p].as_ref().map(f)).collect()
+        };
         let named = |suffix: &str| PlSmallStr::from(pipeline_column(pipeline, suffix));
         cols.extend([
             Column::new(named("x_m"), pr(|s| s.x_m)),
@@ -158,9 +266,22 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
             Column::new(named("mpc_ok"), pb(|s| s.mpc_ok)),
             Column::new(named("desired_y10_m"), pr(|s| s.desired_y_m[0])),
             Column::new(named("desired_y30_m"), pr(|s| s.desired_y_m[1])),
-            Column::new(named("used_frame"), rows.iter().map(|r| r.pipelines[p].as_ref().map(|s| s.used_frame as u32)).collect::<Vec<Option<u32>>>()),
-            Column::new(named("ttlc_s"), rows.iter().map(|r| r.pipelines[p].as_ref().and_then(|s| s.criticality.ttlc_s)).collect::<Vec<Option<f64>>>()),
-            Column::new(named("lateral_accel_mps2"), rows.iter().map(|r| r.pipelines[p].as_ref().and_then(|s| s.criticality.lateral_accel_mps2)).collect::<Vec<Option<f64>>>()),
+            Column::new(
+                named("used_frame"),
+                rows.iter().map(|r| r.pipelines[p].as_ref().map(|s| s.used_frame as u32)).collect::<Vec<Option<u32>>>(),
+            ),
+            Column::new(
+                named("ttlc_s"),
+                rows.iter()
+                    .map(|r| r.pipelines[p].as_ref().and_then(|s| s.criticality.ttlc_s))
+                    .collect::<Vec<Option<f64>>>(),
+            ),
+            Column::new(
+                named("lateral_accel_mps2"),
+                rows.iter()
+                    .map(|r| r.pipelines[p].as_ref().and_then(|s| s.criticality.lateral_accel_mps2))
+                    .collect::<Vec<Option<f64>>>(),
+            ),
         ]);
     }
     Ok(DataFrame::new(rows.len(), cols)?)
@@ -174,7 +295,18 @@ pub fn frames_metadata(a: &Analysis) -> Vec<(String, String)> {
         ("alc_forensics.report_version".into(), r.report_version.clone()),
         ("alc_forensics.input_path".into(), r.input.path.clone()),
         ("alc_forensics.input_sha256".into(), r.input.sha256.clone()),
-        ("alc_forensics.clock".into(), format!("stamp_ns: {}; log_time_ns: the log's log_time ({})", r.input.clock, if r.input.start_time_ns.is_some_and(|t| crate::iso_utc(t).is_some()) { "Unix epoch" } else { "not the epoch" })),
+        (
+            "alc_forensics.clock".into(),
+            format!(
+                "stamp_ns: {}; log_time_ns: the log's log_time ({})",
+                r.input.clock,
+                if r.input.start_time_ns.is_some_and(|t| crate::iso_utc(t).is_some()) {
+                    "Unix epoch"
+                } else {
+                    "not the epoch"
+                }
+            ),
+        ),
     ]
 }
 
@@ -204,7 +336,16 @@ pub fn frames_doc() -> String {
          stamps (capture time) in ns; positions are in the world frame of the log (ENU, m); lateral offsets are \
          positive to the left.\n\n## Per frame\n\n| column | type | unit | nullable | meaning |\n|---|---|---|---|---|\n",
     );
-    let row = |s: &mut String, c: &ColumnDoc| s.push_str(&format!("| `{}` | {} | {} | {} | {} |\n", c.name, c.ty.name(), if c.unit.is_empty() { "–" } else { c.unit }, if c.nullable { "yes" } else { "no" }, c.description));
+    let row = |s: &mut String, c: &ColumnDoc| {
+        s.push_str(&format!(
+            "| `{}` | {} | {} | {} | {} |\n",
+            c.name,
+            c.ty.name(),
+            if c.unit.is_empty() { "–" } else { c.unit },
+            if c.nullable { "yes" } else { "no" },
+            c.description
+        ))
+    };
     for c in FRAME_COLUMNS {
         row(&mut s, c);
     }

@@ -2,9 +2,9 @@
 //! readable and consistent with the report, the plots valid PNGs of the documented sizes, the
 //! HTML self-contained, everything identical across runs.
 
-use alc_analyze::{analyze, AnalyzeConfig, Pipeline, Report};
+use alc_analyze::{AnalyzeConfig, Pipeline, Report, analyze};
 use alc_report::table::{declared_columns, dtype_of, frames_doc, read_parquet};
-use alc_report::{plots, report_json, report_schema, write_outputs, OutputOptions};
+use alc_report::{OutputOptions, plots, report_json, report_schema, write_outputs};
 use std::path::{Path, PathBuf};
 
 fn repo() -> PathBuf {
@@ -30,7 +30,8 @@ fn report_schema_and_column_docs_match_the_types() {
     }
     check_generated("schemas/frames.md", &frames_doc());
     let schema: serde_json::Value = serde_json::from_str(&report_schema()).expect("JSON");
-    let required: Vec<&str> = schema["required"].as_array().expect("required").iter().filter_map(|v| v.as_str()).collect();
+    let required: Vec<&str> =
+        schema["required"].as_array().expect("required").iter().filter_map(|v| v.as_str()).collect();
     for key in ["report_version", "input", "config", "diagnostics", "attack_windows", "pipelines"] {
         assert!(required.contains(&key), "{key} is required by the schema");
     }
@@ -73,10 +74,19 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let file = std::fs::File::open(dir.path().join("frames.parquet")).expect("opens");
     let mut reader = <polars::prelude::ParquetReader<_> as polars::prelude::SerReader<_>>::new(file);
     let meta = reader.get_metadata().expect("metadata").clone();
-    let kv: std::collections::BTreeMap<String, String> = meta.key_value_metadata().iter().flatten().filter_map(|k| k.value.clone().map(|v| (k.key.clone(), v))).collect();
+    let kv: std::collections::BTreeMap<String, String> = meta
+        .key_value_metadata()
+        .iter()
+        .flatten()
+        .filter_map(|k| k.value.clone().map(|v| (k.key.clone(), v)))
+        .collect();
     assert_eq!(kv.get("alc_forensics.input_sha256"), Some(&a.report.input.sha256), "{kv:?}");
     assert_eq!(kv.get("alc_forensics.report_version").map(String::as_str), Some(alc_analyze::REPORT_VERSION));
-    assert!(kv.get("alc_forensics.tool").is_some_and(|t| t.starts_with("alc-forensics ")) && kv.get("alc_forensics.clock").is_some_and(|c| c.contains("Unix epoch")), "{kv:?}");
+    assert!(
+        kv.get("alc_forensics.tool").is_some_and(|t| t.starts_with("alc-forensics "))
+            && kv.get("alc_forensics.clock").is_some_and(|c| c.contains("Unix epoch")),
+        "{kv:?}"
+    );
     let declared = declared_columns(&a.pipelines);
     let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
     assert_eq!(names, declared.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
@@ -104,12 +114,21 @@ fn outputs_are_complete_consistent_and_deterministic() {
     let threshold = a.report.reference.departure_threshold_m;
     for m in &r.replays {
         let (ttlc, dev) = (opt(&format!("{}.ttlc_s", m.pipeline)), opt(&format!("{}.deviation_m", m.pipeline)));
-        let inside_min = ttlc.iter().zip(&dev).filter_map(|(t, d)| t.filter(|_| d.is_some_and(|d| d.abs() <= threshold))).fold(None, |acc: Option<f64>, t| Some(acc.map_or(t, |a| a.min(t))));
+        let inside_min = ttlc
+            .iter()
+            .zip(&dev)
+            .filter_map(|(t, d)| t.filter(|_| d.is_some_and(|d| d.abs() <= threshold)))
+            .fold(None, |acc: Option<f64>, t| Some(acc.map_or(t, |a| a.min(t))));
         assert_eq!(inside_min, m.drive.criticality.min_ttlc_s, "{}", m.pipeline);
         let outside = dev.iter().skip(1).filter(|d| d.is_some_and(|d| d.abs() > threshold)).count() as f64 * 0.05;
-        assert!((outside - m.drive.criticality.time_outside_lane_s.expect("a centre")).abs() < 1e-6, "{}: {outside}", m.pipeline);
+        assert!(
+            (outside - m.drive.criticality.time_outside_lane_s.expect("a centre")).abs() < 1e-6,
+            "{}: {outside}",
+            m.pipeline
+        );
         assert_eq!(m.drive.lane_departure, outside > 0.0);
-        let accel = opt(&format!("{}.lateral_accel_mps2", m.pipeline)).into_iter().flatten().map(f64::abs).fold(0.0, f64::max);
+        let accel =
+            opt(&format!("{}.lateral_accel_mps2", m.pipeline)).into_iter().flatten().map(f64::abs).fold(0.0, f64::max);
         assert!((accel - m.drive.criticality.max_abs_lateral_accel_mps2.expect("moves")).abs() < 1e-12);
     }
     assert!(close(max_abs("logged_deviation_m"), r.logged.as_ref().and_then(|m| m.max_abs_deviation_m)));
@@ -145,21 +164,41 @@ fn outputs_are_complete_consistent_and_deterministic() {
     assert_eq!(report_json(&again.report).expect("json"), text);
     // The reports name their own directory in the reproduce command; otherwise the same.
     for f in ["report.md", "report.html"] {
-        let text = |d: &Path| std::fs::read_to_string(d.join(f)).expect("reads").replace(&d.to_string_lossy().into_owned(), "DIR");
+        let text = |d: &Path| {
+            std::fs::read_to_string(d.join(f)).expect("reads").replace(&d.to_string_lossy().into_owned(), "DIR")
+        };
         assert_eq!(text(dir.path()), text(dir2.path()), "{f} differs between runs");
     }
     for f in ["config.toml", "frames.parquet", "plots/deviation.png", "plots/bounded_lanes.png", "annotated.mcap"] {
-        assert!(std::fs::read(dir.path().join(f)).expect("reads") == std::fs::read(dir2.path().join(f)).expect("reads"), "{f} differs between runs");
+        assert!(
+            std::fs::read(dir.path().join(f)).expect("reads") == std::fs::read(dir2.path().join(f)).expect("reads"),
+            "{f} differs between runs"
+        );
     }
 }
 
 #[test]
 fn outputs_can_be_limited() {
-    let a = analyze(&fixture("straight-benign.mcap"), &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() }, &mut |_| {}).expect("analyses");
+    let a = analyze(
+        &fixture("straight-benign.mcap"),
+        &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() },
+        &mut |_| {},
+    )
+    .expect("analyses");
     let dir = tempfile::tempdir().expect("tempdir");
-    write_outputs(&a, dir.path(), OutputOptions { plots: false, parquet: false, markdown: true, html: false, svg: false, annotated: None }).expect("writes");
+    write_outputs(
+        &a,
+        dir.path(),
+        OutputOptions { plots: false, parquet: false, markdown: true, html: false, svg: false, annotated: None },
+    )
+    .expect("writes");
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
-    assert!(!dir.path().join("plots").exists() && !dir.path().join("frames.parquet").exists() && !dir.path().join("report.html").exists() && !dir.path().join("annotated.mcap").exists());
+    assert!(
+        !dir.path().join("plots").exists()
+            && !dir.path().join("frames.parquet").exists()
+            && !dir.path().join("report.html").exists()
+            && !dir.path().join("annotated.mcap").exists()
+    );
     let md = std::fs::read_to_string(dir.path().join("report.md")).expect("reads");
     assert!(md.contains("No attack window"));
     assert!(!md.contains("](plots/"));

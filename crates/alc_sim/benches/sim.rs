@@ -3,15 +3,32 @@
 //! `cargo bench -p alc_sim --bench sim`
 
 use alc_ingest::WireEncoding;
-use alc_sim::{run, simulate_to_log, AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig};
+use alc_sim::{AttackSide, DrpAttack, PerceptionParams, RoadSpec, SimConfig, run, simulate_to_log};
 use std::time::Instant;
 
 fn main() {
     let dir = tempfile_dir();
     let cases = [
         ("straight benign, 192-point grid", SimConfig { duration_s: 60.0, seed: 1, ..Default::default() }),
-        ("straight DRP attack, 192-point grid", SimConfig { duration_s: 60.0, seed: 1, attack: Some(DrpAttack::new(AttackSide::Left, 300.0, 38.0, 1.0)), ..Default::default() }),
-        ("curved benign, 96-point grid", SimConfig { road: RoadSpec::Curved { curvature_per_m: 1.0 / 2000.0 }, duration_s: 60.0, seed: 1, perception: PerceptionParams { grid_m: PerceptionParams::grid_with_step(2.0), ..Default::default() }, ..Default::default() }),
+        (
+            "straight DRP attack, 192-point grid",
+            SimConfig {
+                duration_s: 60.0,
+                seed: 1,
+                attack: Some(DrpAttack::new(AttackSide::Left, 300.0, 38.0, 1.0)),
+                ..Default::default()
+            },
+        ),
+        (
+            "curved benign, 96-point grid",
+            SimConfig {
+                road: RoadSpec::Curved { curvature_per_m: 1.0 / 2000.0 },
+                duration_s: 60.0,
+                seed: 1,
+                perception: PerceptionParams { grid_m: PerceptionParams::grid_with_step(2.0), ..Default::default() },
+                ..Default::default()
+            },
+        ),
     ];
     for (name, cfg) in cases {
         let t = Instant::now();

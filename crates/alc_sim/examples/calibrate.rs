@@ -6,7 +6,7 @@
 //!
 //! `cargo run --release -p alc_sim --example calibrate`
 
-use alc_sim::{run, AttackSide, DrpAttack, RoadSpec, SimConfig, T0};
+use alc_sim::{AttackSide, DrpAttack, RoadSpec, SimConfig, T0, run};
 
 fn rel(t: alc_core::TimeNs) -> f64 {
     t.secs_since(T0)
@@ -21,12 +21,23 @@ fn main() {
             for strength in [1.0, 0.6, 0.3] {
                 let mut cells = Vec::new();
                 for patch in [40.0, 80.0, 120.0] {
-                    let cfg = SimConfig { speed_mps: Some(speed), duration_s: 12.0, seed: 1, attack: Some(DrpAttack::new(side, patch, 38.0, strength)), ..Default::default() };
+                    let cfg = SimConfig {
+                        speed_mps: Some(speed),
+                        duration_s: 12.0,
+                        seed: 1,
+                        attack: Some(DrpAttack::new(side, patch, 38.0, strength)),
+                        ..Default::default()
+                    };
                     let s = run(&cfg, |_| Ok(())).expect("runs");
                     let onset = s.attack_onset.map(rel).unwrap_or(f64::NAN);
                     let toward = s.offset_at_max_m.signum() == side.sign();
                     let dep = s.first_departure.map_or("stays".to_owned(), |d| format!("{:.2} s", rel(d) - onset));
-                    cells.push(format!("{dep} / {:.2}{}{}", s.max_abs_offset_m, if toward { "" } else { " (away!)" }, if s.mpc_failures > 0 { format!(" ({} MPC failures)", s.mpc_failures) } else { String::new() }));
+                    cells.push(format!(
+                        "{dep} / {:.2}{}{}",
+                        s.max_abs_offset_m,
+                        if toward { "" } else { " (away!)" },
+                        if s.mpc_failures > 0 { format!(" ({} MPC failures)", s.mpc_failures) } else { String::new() }
+                    ));
                 }
                 println!("| {speed} | {} | {strength} | {} |", side.name(), cells.join(" | "));
             }
@@ -45,7 +56,8 @@ fn main() {
     ] {
         let mut cells = Vec::new();
         for v in [20.0, 29.0, 35.0] {
-            let cfg = SimConfig { road: road.clone(), speed_mps: Some(v), duration_s: 20.0, seed: 1, ..Default::default() };
+            let cfg =
+                SimConfig { road: road.clone(), speed_mps: Some(v), duration_s: 20.0, seed: 1, ..Default::default() };
             let mut worst: f64 = 0.0;
             run(&cfg, |f| {
                 if rel(f.t) > 3.0 {

@@ -8,9 +8,9 @@
 //! look-ahead distances 0, 5, 10, 15, 20, 25, 30, 40, 50 m (9 values), then the line's presence (1/0)).
 //! Deterministic in SEED.
 
-use alc_sim::render::{line_offset_at, Renderer, Scene};
-use alc_world::{Camera, Road};
+use alc_sim::render::{Renderer, Scene, line_offset_at};
 use alc_sim::{CameraPose, Rng};
+use alc_world::{Camera, Road};
 use std::io::Write;
 
 pub const LOOKAHEAD_M: [f64; 9] = [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0];
@@ -71,7 +71,11 @@ fn sample(renderer: &Renderer, seed: u64, k: u64) -> (Vec<u8>, [f32; 30]) {
 
 fn main() -> std::io::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let (Some(out), Some(n), Some(seed)) = (args.get(1), args.get(2).and_then(|a| a.parse::<usize>().ok()), args.get(3).and_then(|a| a.parse::<u64>().ok())) else {
+    let (Some(out), Some(n), Some(seed)) = (
+        args.get(1),
+        args.get(2).and_then(|a| a.parse::<usize>().ok()),
+        args.get(3).and_then(|a| a.parse::<u64>().ok()),
+    ) else {
         eprintln!("usage: lane_dataset OUT_DIR N SEED");
         std::process::exit(2);
     };

@@ -1,8 +1,8 @@
 //! Renders one camera frame to a JPEG file, for looking at: `cargo run -p alc_sim --example
 //! render_frame -- OUT.jpg|OUT.pgm [S_M] [LATERAL_M] [PATCH_START_M]`.
-use alc_sim::render::{encode_jpeg, Renderer, Scene};
-use alc_world::{Camera, Road};
+use alc_sim::render::{Renderer, Scene, encode_jpeg};
 use alc_sim::{AttackSide, CameraPose, DrpAttack};
+use alc_world::{Camera, Road};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

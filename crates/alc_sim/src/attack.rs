@@ -116,7 +116,16 @@ impl Default for DrpAttack {
 
 impl DrpAttack {
     pub fn new(side: AttackSide, patch_start_m: f64, patch_length_m: f64, strength: f64) -> Self {
-        DrpAttack { side, patch_start_m, patch_length_m, patch_width_m: 5.7, patch_lateral_m: 0.0, strength, effect: DrpEffect::default(), texture: None }
+        DrpAttack {
+            side,
+            patch_start_m,
+            patch_length_m,
+            patch_width_m: 5.7,
+            patch_lateral_m: 0.0,
+            strength,
+            effect: DrpEffect::default(),
+            texture: None,
+        }
     }
 
     /// The texel of the attack's texture under road point (`s`, `lat`), if it has one there.

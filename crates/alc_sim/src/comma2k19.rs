@@ -46,8 +46,18 @@ pub fn read_npy_f8(path: &Path) -> Result<(Vec<usize>, Vec<f64>), SimError> {
     if header.contains("'fortran_order': True") {
         return Err(err("Fortran-ordered arrays are not supported".into()));
     }
-    let shape_text = header.split("'shape': (").nth(1).and_then(|s| s.split(')').next()).ok_or_else(|| err("no shape in header".into()))?;
-    let shape: Vec<usize> = shape_text.split(',').map(str::trim).filter(|s| !s.is_empty()).map(str::parse).collect::<Result<_, _>>().map_err(|_| err(format!("bad shape `{shape_text}`")))?;
+    let shape_text = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| err("no shape in header".into()))?;
+    let shape: Vec<usize> = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .map_err(|_| err(format!("bad shape `{shape_text}`")))?;
     let count: usize = shape.iter().product();
     let data = &bytes[start + header_len..];
     if data.len() != count * 8 {
@@ -78,7 +88,10 @@ pub fn load(dir: &Path, lane_width_m: f64) -> Result<RecordedTrace, SimError> {
     let (pshape, pos) = read_npy_f8(&dir.join("global_pose/frame_positions"))?;
     let pos_path = dir.join("global_pose/frame_positions");
     if pshape.len() != 2 || pshape[1] != 3 || tshape.first() != pshape.first() || pshape[0] < 3 {
-        return Err(SimError::Data { path: pos_path, why: format!("positions {pshape:?} do not match times {tshape:?}") });
+        return Err(SimError::Data {
+            path: pos_path,
+            why: format!("positions {pshape:?} do not match times {tshape:?}"),
+        });
     }
     let n = pshape[0];
     let p = |i: usize| (pos[3 * i], pos[3 * i + 1], pos[3 * i + 2]);
@@ -100,11 +113,15 @@ pub fn load(dir: &Path, lane_width_m: f64) -> Result<RecordedTrace, SimError> {
             (c * e + s * nn, -s * e + c * nn)
         })
         .collect();
-    let road = Road::from_trace("comma2k19", &planar, lane_width_m, 5.0, 400.0).ok_or_else(|| SimError::Data { path: pos_path.clone(), why: "trace too short".into() })?;
+    let road = Road::from_trace("comma2k19", &planar, lane_width_m, 5.0, 400.0)
+        .ok_or_else(|| SimError::Data { path: pos_path.clone(), why: "trace too short".into() })?;
     let (_, st) = read_npy_f8(&dir.join("processed_log/CAN/speed/t"))?;
     let (_, sv) = read_npy_f8(&dir.join("processed_log/CAN/speed/value"))?;
     if st.len() != sv.len() || st.len() < 2 {
-        return Err(SimError::Data { path: dir.join("processed_log/CAN/speed"), why: format!("{} times for {} speeds", st.len(), sv.len()) });
+        return Err(SimError::Data {
+            path: dir.join("processed_log/CAN/speed"),
+            why: format!("{} times for {} speeds", st.len(), sv.len()),
+        });
     }
     let t0 = times[0];
     Ok(RecordedTrace {

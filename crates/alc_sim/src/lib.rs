@@ -21,9 +21,12 @@ mod rng;
 mod sim;
 mod texture;
 
-pub use attack::{smoothstep, AttackSide, DrpAttack, DrpEffect};
+pub use attack::{AttackSide, DrpAttack, DrpEffect, smoothstep};
 pub use error::SimError;
 pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
 pub use rng::Rng;
-pub use texture::{PatchTexture, TextureInfo, PAINT_BRIGHTNESS};
-pub use sim::{patch_in_view, provenance, run, scene_of, simulate_to_log, topics, NeuralPerception, RoadSpec, SimConfig, SimFrame, SimSummary, PERCEPTION_LATENCY_S, T0};
+pub use sim::{
+    NeuralPerception, PERCEPTION_LATENCY_S, RoadSpec, SimConfig, SimFrame, SimSummary, T0, patch_in_view, provenance,
+    run, scene_of, simulate_to_log, topics,
+};
+pub use texture::{PAINT_BRIGHTNESS, PatchTexture, TextureInfo};

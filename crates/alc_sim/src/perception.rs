@@ -17,8 +17,8 @@
 
 use crate::attack::DrpAttack;
 use crate::rng::Rng;
-use alc_world::Road;
 use alc_core::{Header, LaneLine, LanePerception, TimeNs};
+use alc_world::Road;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the synthetic perception.
@@ -110,10 +110,22 @@ impl SyntheticPerception {
             .iter()
             .map(|&x| {
                 let u = f64::from(x) / xmax;
-                [1.0, 3f64.sqrt() * (2.0 * u - 1.0), 5f64.sqrt() * (6.0 * u * u - 6.0 * u + 1.0), 7f64.sqrt() * (20.0 * u.powi(3) - 30.0 * u * u + 12.0 * u - 1.0)]
+                [
+                    1.0,
+                    3f64.sqrt() * (2.0 * u - 1.0),
+                    5f64.sqrt() * (6.0 * u * u - 6.0 * u + 1.0),
+                    7f64.sqrt() * (20.0 * u.powi(3) - 30.0 * u * u + 12.0 * u - 1.0),
+                ]
             })
             .collect();
-        let sigma = params.grid_m.iter().map(|&x| { let x = f64::from(x); params.std_base_m + params.std_linear * x + params.std_quadratic_per_m * x * x }).collect();
+        let sigma = params
+            .grid_m
+            .iter()
+            .map(|&x| {
+                let x = f64::from(x);
+                params.std_base_m + params.std_linear * x + params.std_quadratic_per_m * x * x
+            })
+            .collect();
         let mut rng = Rng::fork(seed, 1);
         let scale = (1.0 / MODES as f64).sqrt();
         let modes = std::array::from_fn(|_| std::array::from_fn(|_| rng.normal() * scale));
@@ -143,7 +155,14 @@ impl SyntheticPerception {
     }
 
     /// Perceives the road from `cam` at time `stamp` (advancing the noise by `dt_s`).
-    pub fn perceive(&mut self, road: &Road, cam: &CameraPose, stamp: TimeNs, dt_s: f64, attack: Option<&DrpAttack>) -> (LanePerception, FrameTruth) {
+    pub fn perceive(
+        &mut self,
+        road: &Road,
+        cam: &CameraPose,
+        stamp: TimeNs,
+        dt_s: f64,
+        attack: Option<&DrpAttack>,
+    ) -> (LanePerception, FrameTruth) {
         if self.frame > 0 {
             self.advance(dt_s);
         }
@@ -178,7 +197,8 @@ impl SyntheticPerception {
         }
         self.frame += 1;
         let mut it = out.into_iter();
-        let (left, right, path) = (it.next().unwrap_or_default(), it.next().unwrap_or_default(), it.next().unwrap_or_default());
+        let (left, right, path) =
+            (it.next().unwrap_or_default(), it.next().unwrap_or_default(), it.next().unwrap_or_default());
         let frame = LanePerception {
             header: Header { stamp, frame_id: "camera".into() },
             frame_id: self.frame - 1,
@@ -193,7 +213,14 @@ impl SyntheticPerception {
 
 /// A road line at lateral `offset` (+ the attack's displacement) in the camera frame, sampled
 /// on `grid`: the ego-frame y of each grid x, and the attack shape there.
-fn geometric_line(road: &Road, cam: &CameraPose, offset: f64, grid: &[f32], attack: Option<&DrpAttack>, e: f64) -> (Vec<f64>, Vec<f64>) {
+fn geometric_line(
+    road: &Road,
+    cam: &CameraPose,
+    offset: f64,
+    grid: &[f32],
+    attack: Option<&DrpAttack>,
+    e: f64,
+) -> (Vec<f64>, Vec<f64>) {
     let (sin, cos) = cam.yaw_rad.sin_cos();
     let xmax = grid.last().map_or(0.0, |&x| f64::from(x));
     let step = 1.0;
@@ -287,7 +314,10 @@ mod tests {
         assert!(attacked.left.prob < benign.left.prob * 0.5);
         assert!(attacked.left.prob < attacked.right.prob, "the attack-side line drops most");
         assert_eq!(attacked.path.y_m[2], benign.path.y_m[2], "before the patch: no bend");
-        assert!(attacked.path.y_m[60] > benign.path.y_m[60] + 0.9 * attack.effect.bend_m as f32, "beyond it: bent left");
+        assert!(
+            attacked.path.y_m[60] > benign.path.y_m[60] + 0.9 * attack.effect.bend_m as f32,
+            "beyond it: bent left"
+        );
         assert!(attacked.left.model_std_m[60] > 3.0 * benign.left.model_std_m[60]);
         assert!(attacked.left.std_m[60] > benign.left.std_m[60]);
     }

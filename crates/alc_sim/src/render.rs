@@ -33,7 +33,15 @@ pub struct Scene {
 
 impl Default for Scene {
     fn default() -> Self {
-        Scene { gain: 1.0, drift: 0.08, drift_period_s: 7.0, texture_seed: 1, dash_phase_m: 0.0, left_painted: true, right_painted: true }
+        Scene {
+            gain: 1.0,
+            drift: 0.08,
+            drift_period_s: 7.0,
+            texture_seed: 1,
+            dash_phase_m: 0.0,
+            left_painted: true,
+            right_painted: true,
+        }
     }
 }
 
@@ -86,7 +94,14 @@ impl Renderer {
     }
 
     /// Renders the frame seen from `cam` (the camera's world pose) at time `t_s`.
-    pub fn render(&self, road: &Road, cam: &CameraPose, scene: &Scene, attack: Option<&DrpAttack>, t_s: f64) -> Vec<u8> {
+    pub fn render(
+        &self,
+        road: &Road,
+        cam: &CameraPose,
+        scene: &Scene,
+        attack: Option<&DrpAttack>,
+        t_s: f64,
+    ) -> Vec<u8> {
         let (w, h) = (self.camera.width_px as usize, self.camera.height_px as usize);
         let wsub = w * SUB as usize;
         let view = View::new(road, cam, scene, attack, t_s);
@@ -96,7 +111,9 @@ impl Renderer {
             let (row, col) = (k / wsub, k % wsub);
             let value = match self.trace(k, &view) {
                 Ray::Fixed(v) => v,
-                Ray::Patch { texel, base, light, haze } => textured(base, texture.map_or(0.0, |t| f64::from(t.delta[texel])), light, haze),
+                Ray::Patch { texel, base, light, haze } => {
+                    textured(base, texture.map_or(0.0, |t| f64::from(t.delta[texel])), light, haze)
+                }
             };
             acc[(row / SUB as usize) * w + col / SUB as usize] += value;
         }
@@ -108,7 +125,14 @@ impl Renderer {
     /// texture's values are not used): every subsample that sees the patch is kept as
     /// `(pixel, texel, base, light, haze)`, the rest summed per pixel. [`FrameParts::compose`]
     /// with a texture gives exactly what [`Renderer::render`] draws with it.
-    pub fn render_parts(&self, road: &Road, cam: &CameraPose, scene: &Scene, attack: &DrpAttack, t_s: f64) -> FrameParts {
+    pub fn render_parts(
+        &self,
+        road: &Road,
+        cam: &CameraPose,
+        scene: &Scene,
+        attack: &DrpAttack,
+        t_s: f64,
+    ) -> FrameParts {
         let (w, h) = (self.camera.width_px as usize, self.camera.height_px as usize);
         let wsub = w * SUB as usize;
         let view = View::new(road, cam, scene, Some(attack), t_s);
@@ -118,7 +142,9 @@ impl Renderer {
             let pixel = (k / wsub / SUB as usize) * w + (k % wsub) / SUB as usize;
             match self.trace(k, &view) {
                 Ray::Fixed(v) => fixed[pixel] += v,
-                Ray::Patch { texel, base, light, haze } => patch.push(PatchSample { pixel: pixel as u32, texel: texel as u32, base, light, haze }),
+                Ray::Patch { texel, base, light, haze } => {
+                    patch.push(PatchSample { pixel: pixel as u32, texel: texel as u32, base, light, haze })
+                }
             }
         }
         FrameParts { width: w as u32, height: h as u32, subsamples: SUB * SUB, fixed, patch }
@@ -186,7 +212,16 @@ impl<'a> View<'a> {
     fn new(road: &'a Road, cam: &'a CameraPose, scene: &'a Scene, attack: Option<&'a DrpAttack>, t_s: f64) -> Self {
         let light = scene.gain * (1.0 + scene.drift * (std::f64::consts::TAU * t_s / scene.drift_period_s).sin());
         let textured = attack.filter(|a| a.texture.is_some());
-        View { road, cam, scene, attack: if textured.is_some() { None } else { attack }, textured, light, half: road.lane_width_m / 2.0, sin_cos: cam.yaw_rad.sin_cos() }
+        View {
+            road,
+            cam,
+            scene,
+            attack: if textured.is_some() { None } else { attack },
+            textured,
+            light,
+            half: road.lane_width_m / 2.0,
+            sin_cos: cam.yaw_rad.sin_cos(),
+        }
     }
 }
 
@@ -275,7 +310,12 @@ fn shade(road: &Road, s: f64, lat: f64, half: f64, scene: &Scene, attack: Option
     let paint = 0.86;
     let dashed_on = (s + scene.dash_phase_m).rem_euclid(DASH_PERIOD_M) < DASH_ON_M;
     let on_line = |at: f64| (lat - at).abs() < LINE_HALF_WIDTH_M;
-    let lines = [(half, scene.left_painted && dashed_on), (-half, scene.right_painted), (3.0 * half, true), (-3.0 * half, true)];
+    let lines = [
+        (half, scene.left_painted && dashed_on),
+        (-half, scene.right_painted),
+        (3.0 * half, true),
+        (-3.0 * half, true),
+    ];
     for (at, painted) in lines {
         if painted && on_line(at) {
             // Worn paint: a little texture.
@@ -377,7 +417,8 @@ mod tests {
         for (i, d) in t.delta.iter_mut().enumerate() {
             *d = ((i * 37 % 101) as f32 / 101.0) * 0.3;
         }
-        let attack = DrpAttack { texture: Some(std::sync::Arc::new(t)), ..DrpAttack::new(AttackSide::Left, 108.0, 38.0, 1.0) };
+        let attack =
+            DrpAttack { texture: Some(std::sync::Arc::new(t)), ..DrpAttack::new(AttackSide::Left, 108.0, 38.0, 1.0) };
         (road, r, cam, attack)
     }
 

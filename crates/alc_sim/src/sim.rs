@@ -10,12 +10,15 @@ use crate::attack::DrpAttack;
 use crate::comma2k19::{self, RecordedTrace};
 use crate::error::SimError;
 use crate::perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
-use crate::render::{encode_jpeg, Renderer, Scene};
+use crate::render::{Renderer, Scene, encode_jpeg};
 use alc_control::{MpcMode, PlantModel, PlantState, VehicleParams};
-use alc_core::{GroundTruth, Header, ImageHeader, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs, VehicleState};
-use alc_engine::{Decision, Engine, LoopConfig, Pipeline, Start, FRAME_S, PLANT_S};
-use alc_plan::MitigationConfig;
+use alc_core::{
+    GroundTruth, Header, ImageHeader, LanePerception, LanePlan, LateralControl, Pose, StreamRecord, TimeNs,
+    VehicleState,
+};
+use alc_engine::{Decision, Engine, FRAME_S, LoopConfig, PLANT_S, Pipeline, Start};
 use alc_ingest::{LogWriter, WireEncoding};
+use alc_plan::MitigationConfig;
 use alc_world::{Camera, Road};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -30,9 +33,13 @@ pub const PERCEPTION_LATENCY_S: f64 = 0.02;
 pub enum RoadSpec {
     Straight,
     /// A straight lead-in, a 60 m clothoid, then a constant curve (+left, 1/m).
-    Curved { curvature_per_m: f64 },
+    Curved {
+        curvature_per_m: f64,
+    },
     /// A comma2k19 segment directory.
-    Comma2k19 { dir: PathBuf },
+    Comma2k19 {
+        dir: PathBuf,
+    },
 }
 
 /// Everything a drive depends on.
@@ -168,7 +175,6 @@ pub struct SimSummary {
     pub provenance: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-
 enum Speed {
     Constant(f64),
     Recorded(RecordedTrace),
@@ -177,12 +183,21 @@ enum Speed {
 fn build_road(cfg: &SimConfig, min_length_m: f64) -> Result<(Road, Speed), SimError> {
     let length = min_length_m + 600.0;
     Ok(match &cfg.road {
-        RoadSpec::Straight => (Road::straight(length, cfg.lane_width_m), Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS))),
+        RoadSpec::Straight => (
+            Road::straight(length, cfg.lane_width_m),
+            Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS)),
+        ),
         RoadSpec::Curved { curvature_per_m } => {
             if curvature_per_m.abs() > 0.02 {
-                return Err(SimError::Config { setting: "curvature_per_m", why: format!("{curvature_per_m} 1/m is not a highway curve (radius under 50 m)") });
+                return Err(SimError::Config {
+                    setting: "curvature_per_m",
+                    why: format!("{curvature_per_m} 1/m is not a highway curve (radius under 50 m)"),
+                });
             }
-            (Road::curved(length, cfg.lane_width_m, 100.0, 60.0, *curvature_per_m), Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS)))
+            (
+                Road::curved(length, cfg.lane_width_m, 100.0, 60.0, *curvature_per_m),
+                Speed::Constant(cfg.speed_mps.unwrap_or(SimConfig::DEFAULT_SPEED_MPS)),
+            )
         }
         RoadSpec::Comma2k19 { dir } => {
             let trace = comma2k19::load(dir, cfg.lane_width_m)?;
@@ -224,11 +239,26 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
             return bad("patch", "the patch needs a positive length and a start at or after the start position".into());
         }
         if !(a.patch_width_m > 0.5 && a.patch_width_m <= 12.0 && a.patch_length_m <= 200.0) {
-            return bad("patch", format!("a {} m × {} m patch is not a road patch (width 0.5–12 m, length up to 200 m)", a.patch_width_m, a.patch_length_m));
+            return bad(
+                "patch",
+                format!(
+                    "a {} m × {} m patch is not a road patch (width 0.5–12 m, length up to 200 m)",
+                    a.patch_width_m, a.patch_length_m
+                ),
+            );
         }
         if let Some(t) = &a.texture {
             if !t.fits(a.patch_width_m, a.patch_length_m) {
-                return bad("patch_texture", format!("the texture covers {:.2} m × {:.2} m, the patch is {} m × {} m", t.width_m(), t.length_m(), a.patch_width_m, a.patch_length_m));
+                return bad(
+                    "patch_texture",
+                    format!(
+                        "the texture covers {:.2} m × {:.2} m, the patch is {} m × {} m",
+                        t.width_m(),
+                        t.length_m(),
+                        a.patch_width_m,
+                        a.patch_length_m
+                    ),
+                );
             }
             if !(cfg.camera || cfg.neural.is_some()) {
                 return bad("patch_texture", "a patch texture is drawn in camera frames: render them (--camera) or drive on them (--perception neural)".into());
@@ -246,14 +276,24 @@ fn quaternion_z(yaw: f64) -> [f64; 4] {
 }
 
 /// Drives the scenario, handing every frame to `on_frame`.
-pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), SimError>) -> Result<SimSummary, SimError> {
+pub fn run(
+    cfg: &SimConfig,
+    mut on_frame: impl FnMut(&SimFrame) -> Result<(), SimError>,
+) -> Result<SimSummary, SimError> {
     validate(cfg)?;
     let v_max = cfg.speed_mps.unwrap_or(40.0).max(40.0);
     let (road, speed) = build_road(cfg, cfg.duration_s * v_max)?;
     if let Speed::Recorded(trace) = &speed
-        && cfg.duration_s > trace.duration_s + 1e-6 {
-            return Err(SimError::Config { setting: "duration_s", why: format!("the recorded trace lasts {:.1} s, less than the {} s asked", trace.duration_s, cfg.duration_s) });
-        }
+        && cfg.duration_s > trace.duration_s + 1e-6
+    {
+        return Err(SimError::Config {
+            setting: "duration_s",
+            why: format!(
+                "the recorded trace lasts {:.1} s, less than the {} s asked",
+                trace.duration_s, cfg.duration_s
+            ),
+        });
+    }
     let speed_at = |t: f64| match &speed {
         Speed::Constant(v) => *v,
         Speed::Recorded(trace) => trace.speed_at(t),
@@ -267,7 +307,12 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     let sa0 = vp.steady_steer(start.curvature_per_m, u0);
     let state = PlantState::steady(&vp, cfg.plant, (x0, y0, start.heading_rad), u0, u0 * start.curvature_per_m, sa0);
     let begin = Start { state, steer_angle_rad: sa0, speed_mps: u0 };
-    let mut engine = Engine::new(&cfg.stack.stack(&cfg.mitigation), vp, LoopConfig { plant: cfg.plant, mpc_mode: cfg.mpc_mode }, begin);
+    let mut engine = Engine::new(
+        &cfg.stack.stack(&cfg.mitigation),
+        vp,
+        LoopConfig { plant: cfg.plant, mpc_mode: cfg.mpc_mode },
+        begin,
+    );
     let mut perception = SyntheticPerception::new(cfg.perception.clone(), cfg.seed);
     let camera = Camera::default();
     let renderer = (cfg.camera || cfg.neural.is_some()).then(|| Renderer::new(camera));
@@ -278,7 +323,16 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
     };
     let frames = (cfg.duration_s / FRAME_S).round() as usize;
     let mut hint = None;
-    let mut summary = SimSummary { frames, max_abs_offset_m: 0.0, offset_at_max_m: 0.0, time_of_max: T0, first_departure: None, attack_onset: None, mpc_failures: 0, provenance: provenance(cfg) };
+    let mut summary = SimSummary {
+        frames,
+        max_abs_offset_m: 0.0,
+        offset_at_max_m: 0.0,
+        time_of_max: T0,
+        first_departure: None,
+        attack_onset: None,
+        mpc_failures: 0,
+        provenance: provenance(cfg),
+    };
     let mut prev_speed = u0;
     let departure_m = cfg.departure_threshold_m();
     for k in 0..frames {
@@ -288,17 +342,34 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         let proj = road.project(s.x_m, s.y_m, hint);
         hint = Some(proj.index);
         if proj.s_m > road.length_m() - 250.0 {
-            return Err(SimError::Config { setting: "duration_s", why: format!("the road ends at {:.0} m; shorten the drive", road.length_m()) });
+            return Err(SimError::Config {
+                setting: "duration_s",
+                why: format!("the road ends at {:.0} m; shorten the drive", road.length_m()),
+            });
         }
         // The camera sits left of the car's centre line: OpenPilot adds its offset to the
         // lines' offsets to refer them to the car.
         let cam_pose = camera.pose_in_world(&engine.pose());
         let cam_proj = road.project(cam_pose.x_m, cam_pose.y_m, hint);
-        let cam = CameraPose { x_m: cam_pose.x_m, y_m: cam_pose.y_m, yaw_rad: cam_pose.yaw_rad, s_m: cam_proj.s_m, lateral_m: cam_proj.lateral_m };
-        let rendered = renderer.as_ref().map(|r| alc_perceive::GrayImage { width: r.camera.width_px, height: r.camera.height_px, pixels: r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s) });
+        let cam = CameraPose {
+            x_m: cam_pose.x_m,
+            y_m: cam_pose.y_m,
+            yaw_rad: cam_pose.yaw_rad,
+            s_m: cam_proj.s_m,
+            lateral_m: cam_proj.lateral_m,
+        };
+        let rendered = renderer.as_ref().map(|r| alc_perceive::GrayImage {
+            width: r.camera.width_px,
+            height: r.camera.height_px,
+            pixels: r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s),
+        });
         let (frame, truth) = match (&mut model, &rendered) {
             (Some((m, mc)), Some(img)) => {
-                let out = m.perceive(img, mc, k as u64).map_err(|source| SimError::Perception { frame: k as u64, t_s, source })?;
+                let out = m.perceive(img, mc, k as u64).map_err(|source| SimError::Perception {
+                    frame: k as u64,
+                    t_s,
+                    source,
+                })?;
                 let intensity = cfg.attack.as_ref().map_or(0.0, |a| patch_in_view(a, cam.s_m));
                 (out.to_perception(&m.info.lookahead_m, t, k as u64), FrameTruth { attack_intensity: intensity })
             }
@@ -306,8 +377,14 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         };
         let image = match &rendered {
             Some(img) => {
-                let data = encode_jpeg(&img.pixels, img.width, img.height).map_err(|source| SimError::Encode { frame: k as u64, source })?;
-                Some(ImageHeader { header: Header { stamp: t, frame_id: "camera_front".into() }, format: "jpeg".into(), data_len: data.len(), data })
+                let data = encode_jpeg(&img.pixels, img.width, img.height)
+                    .map_err(|source| SimError::Encode { frame: k as u64, source })?;
+                Some(ImageHeader {
+                    header: Header { stamp: t, frame_id: "camera_front".into() },
+                    format: "jpeg".into(),
+                    data_len: data.len(),
+                    data,
+                })
             }
             None => None,
         };
@@ -322,9 +399,26 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
         prev_speed = u;
         let sim_frame = SimFrame {
             t,
-            vehicle_state: VehicleState { header: header("base_link"), speed_mps: u, accel_mps2: if k == 0 { 0.0 } else { accel }, yaw_rate_rps: s.yaw_rate_rps, steering_wheel_angle_rad: step.steer_angle_rad, alc_engaged: true },
-            pose: Pose { header: header("map"), position_m: [s.x_m, s.y_m, 0.0], orientation_xyzw: quaternion_z(s.yaw_rad) },
-            ground_truth: GroundTruth { header: header("base_link"), lateral_offset_from_center_m: proj.lateral_m, heading_error_rad: heading_error, lane_width_m: road.lane_width_m, attack_active: truth.attack_intensity > 0.0 },
+            vehicle_state: VehicleState {
+                header: header("base_link"),
+                speed_mps: u,
+                accel_mps2: if k == 0 { 0.0 } else { accel },
+                yaw_rate_rps: s.yaw_rate_rps,
+                steering_wheel_angle_rad: step.steer_angle_rad,
+                alc_engaged: true,
+            },
+            pose: Pose {
+                header: header("map"),
+                position_m: [s.x_m, s.y_m, 0.0],
+                orientation_xyzw: quaternion_z(s.yaw_rad),
+            },
+            ground_truth: GroundTruth {
+                header: header("base_link"),
+                lateral_offset_from_center_m: proj.lateral_m,
+                heading_error_rad: heading_error,
+                lane_width_m: road.lane_width_m,
+                attack_active: truth.attack_intensity > 0.0,
+            },
             perception: frame,
             decision: step.decision,
             attack_intensity: truth.attack_intensity,
@@ -350,7 +444,12 @@ pub fn run(cfg: &SimConfig, mut on_frame: impl FnMut(&SimFrame) -> Result<(), Si
 /// The look of a drive's scene, from its seed.
 pub fn scene_of(seed: u64) -> Scene {
     let mut rng = crate::Rng::fork(seed, 0xCA3E);
-    Scene { gain: 0.85 + 0.3 * rng.uniform(), texture_seed: seed, dash_phase_m: 12.0 * rng.uniform(), ..Scene::default() }
+    Scene {
+        gain: 0.85 + 0.3 * rng.uniform(),
+        texture_seed: seed,
+        dash_phase_m: 12.0 * rng.uniform(),
+        ..Scene::default()
+    }
 }
 
 /// With neural perception the attack acts while the patch is in the camera's view: from its
@@ -393,7 +492,10 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
     let road = match &cfg.road {
         RoadSpec::Straight => "straight".to_owned(),
         RoadSpec::Curved { curvature_per_m } => format!("curved:{curvature_per_m}"),
-        RoadSpec::Comma2k19 { dir } => format!("comma2k19:{}", dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned())),
+        RoadSpec::Comma2k19 { dir } => format!(
+            "comma2k19:{}",
+            dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned())
+        ),
     };
     let mut out = BTreeMap::new();
     out.insert(
@@ -411,7 +513,13 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ("stack", cfg.stack.name().to_owned()),
             ("alc", cfg.stack.describe(&cfg.mitigation)),
             ("stack_config", serde_json::to_string(&cfg.stack.stack(&cfg.mitigation)).unwrap_or_default()),
-            ("mpc_mode", match cfg.mpc_mode { MpcMode::Rti => "rti".to_owned(), MpcMode::Converge { max_iter, tol } => format!("converge(max_iter={max_iter}, tol={tol})") }),
+            (
+                "mpc_mode",
+                match cfg.mpc_mode {
+                    MpcMode::Rti => "rti".to_owned(),
+                    MpcMode::Converge { max_iter, tol } => format!("converge(max_iter={max_iter}, tol={tol})"),
+                },
+            ),
             ("vehicle_width_m", cfg.vehicle.width_m.to_string()),
             ("departure_threshold_m", cfg.departure_threshold_m().to_string()),
             ("planner_hz", "20".to_owned()),
@@ -459,7 +567,10 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
         );
         if let Some(a) = &cfg.attack {
             let mut entries = patch_provenance(a);
-            entries.extend(kv(&[("model", "a patch texture painted on the road; the network sees it".to_owned()), ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned())]));
+            entries.extend(kv(&[
+                ("model", "a patch texture painted on the road; the network sees it".to_owned()),
+                ("active", "while the patch is 3.5–50 m ahead of the camera".to_owned()),
+            ]));
             entries.extend(texture_provenance(a));
             out.insert("alc_forensics.attack".to_owned(), entries);
         } else {
@@ -472,7 +583,15 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
         "alc_forensics.perception".to_owned(),
         kv(&[
             ("model", "synthetic: road geometry + correlated errors".to_owned()),
-            ("grid", format!("{} points, {}..{} m", p.grid_m.len(), p.grid_m.first().copied().unwrap_or(0.0), p.grid_m.last().copied().unwrap_or(0.0))),
+            (
+                "grid",
+                format!(
+                    "{} points, {}..{} m",
+                    p.grid_m.len(),
+                    p.grid_m.first().copied().unwrap_or(0.0),
+                    p.grid_m.last().copied().unwrap_or(0.0)
+                ),
+            ),
             ("std_m", format!("{} + {}·x + {}·x²", p.std_base_m, p.std_linear, p.std_quadratic_per_m)),
             ("error_scale", p.error_scale.to_string()),
             ("correlation_time_s", p.correlation_time_s.to_string()),
@@ -487,7 +606,10 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             let e = &a.effect;
             let mut entries = patch_provenance(a);
             entries.extend(kv(&[
-                ("model", "world-anchored model of the DRP attack's observed effect (not an optimised patch)".to_owned()),
+                (
+                    "model",
+                    "world-anchored model of the DRP attack's observed effect (not an optimised patch)".to_owned(),
+                ),
                 ("patch_lateral_m", a.patch_lateral_m.to_string()),
                 ("onset_distance_m", e.onset_distance_m.to_string()),
                 ("full_distance_m", e.full_distance_m.to_string()),
@@ -506,7 +628,10 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
     if let Some(a) = &cfg.attack
         && a.texture.is_some()
     {
-        attack.insert("texture_seen_by".to_owned(), "the camera frames only: the synthetic perception follows the effect model".to_owned());
+        attack.insert(
+            "texture_seen_by".to_owned(),
+            "the camera frames only: the synthetic perception follows the effect model".to_owned(),
+        );
         attack.extend(texture_provenance(a));
     }
     out.insert("alc_forensics.attack".to_owned(), attack);
@@ -537,7 +662,12 @@ pub fn simulate_to_log(cfg: &SimConfig, path: &Path, encoding: WireEncoding) -> 
         writer.write(topics::VEHICLE_STATE, f.t, &StreamRecord::VehicleState(f.vehicle_state.clone()))?;
         writer.write(topics::POSE, f.t, &StreamRecord::Pose(f.pose.clone()))?;
         writer.write(topics::GROUND_TRUTH, f.t, &StreamRecord::GroundTruth(f.ground_truth.clone()))?;
-        let control = LateralControl { header: Header { stamp: f.t, frame_id: "base_link".into() }, steering_wheel_angle_cmd_rad: f.decision.steer_cmd_rad, accel_cmd_mps2: f.vehicle_state.accel_mps2, engaged: true };
+        let control = LateralControl {
+            header: Header { stamp: f.t, frame_id: "base_link".into() },
+            steering_wheel_angle_cmd_rad: f.decision.steer_cmd_rad,
+            accel_cmd_mps2: f.vehicle_state.accel_mps2,
+            engaged: true,
+        };
         writer.write(topics::CONTROL, TimeNs(f.t.0 + latency.0), &StreamRecord::Control(control))?;
         if let Some(plan) = f.plan_record() {
             writer.write(topics::PLAN, TimeNs(f.t.0 + latency.0), &StreamRecord::Plan(plan))?;

@@ -79,7 +79,11 @@ impl PatchTexture {
             enc.set_depth(png::BitDepth::Eight);
             enc.set_compression(png::Compression::High);
             let mut w = enc.write_header()?;
-            let px: Vec<u8> = self.delta.iter().map(|&d| (f64::from(d) * 255.0 + f64::from(zero_grey)).round().clamp(0.0, 255.0) as u8).collect();
+            let px: Vec<u8> = self
+                .delta
+                .iter()
+                .map(|&d| (f64::from(d) * 255.0 + f64::from(zero_grey)).round().clamp(0.0, 255.0) as u8)
+                .collect();
             w.write_image_data(&px)?;
         }
         Ok(out)
@@ -96,7 +100,10 @@ impl PatchTexture {
         let mut buf = vec![0u8; size];
         let frame = reader.next_frame(&mut buf).map_err(|e| bad(format!("the PNG does not decode ({e})")))?;
         if frame.color_type != png::ColorType::Grayscale || frame.bit_depth != png::BitDepth::Eight {
-            return Err(bad(format!("a patch texture is 8-bit grey, this PNG is {:?} {:?}", frame.color_type, frame.bit_depth)));
+            return Err(bad(format!(
+                "a patch texture is 8-bit grey, this PNG is {:?} {:?}",
+                frame.color_type, frame.bit_depth
+            )));
         }
         let (w, l) = (frame.width as usize, frame.height as usize);
         if w * l > 4_000_000 {
@@ -104,7 +111,10 @@ impl PatchTexture {
         }
         let sidecar = path.with_extension("json");
         let info: Option<TextureInfo> = match std::fs::read_to_string(&sidecar) {
-            Ok(text) => Some(serde_json::from_str(&text).map_err(|e| SimError::Texture { path: sidecar.clone(), why: format!("not a texture sidecar ({e})") })?),
+            Ok(text) => Some(serde_json::from_str(&text).map_err(|e| SimError::Texture {
+                path: sidecar.clone(),
+                why: format!("not a texture sidecar ({e})"),
+            })?),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
             Err(source) => return Err(SimError::DataIo { path: sidecar, source }),
         };
@@ -113,19 +123,27 @@ impl PatchTexture {
             return Err(bad(format!("texel size {texel_m} m is not in (0, 1]")));
         }
         if let Some(i) = &info
-            && ((i.width_m - w as f64 * texel_m).abs() > texel_m / 2.0 || (i.length_m - l as f64 * texel_m).abs() > texel_m / 2.0)
+            && ((i.width_m - w as f64 * texel_m).abs() > texel_m / 2.0
+                || (i.length_m - l as f64 * texel_m).abs() > texel_m / 2.0)
         {
-            return Err(bad(format!("the PNG is {w}×{l} texels of {texel_m} m, but its sidecar says {} m × {} m", i.width_m, i.length_m)));
+            return Err(bad(format!(
+                "the PNG is {w}×{l} texels of {texel_m} m, but its sidecar says {} m × {} m",
+                i.width_m, i.length_m
+            )));
         }
         let zero = f32::from(info.as_ref().map_or(0, |i| i.zero_grey));
         let delta = buf[..w * l].iter().map(|&v| (f32::from(v) - zero) / 255.0).collect();
         let sha = Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect();
-        Ok((PatchTexture { width_texels: w, length_texels: l, texel_m, delta, source: Some((path.to_owned(), sha)) }, info))
+        Ok((
+            PatchTexture { width_texels: w, length_texels: l, texel_m, delta, source: Some((path.to_owned(), sha)) },
+            info,
+        ))
     }
 
     /// Whether it covers a footprint of `width_m × length_m` (within half a texel).
     pub fn fits(&self, width_m: f64, length_m: f64) -> bool {
-        (self.width_m() - width_m).abs() <= self.texel_m / 2.0 && (self.length_m() - length_m).abs() <= self.texel_m / 2.0
+        (self.width_m() - width_m).abs() <= self.texel_m / 2.0
+            && (self.length_m() - length_m).abs() <= self.texel_m / 2.0
     }
 }
 
@@ -154,12 +172,14 @@ mod tests {
         signed.delta[57 * 10 + 2] = 100.0 / 255.0;
         let spath = dir.path().join("s.png");
         std::fs::write(&spath, signed.to_png(128).expect("encodes")).expect("writes");
-        let info = TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 38.0, zero_grey: 128, made: serde_json::Map::new() };
+        let info =
+            TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 38.0, zero_grey: 128, made: serde_json::Map::new() };
         std::fs::write(dir.path().join("s.json"), serde_json::to_string(&info).expect("json")).expect("writes");
         let (sback, sinfo) = PatchTexture::load(&spath, 0.1).expect("loads");
         assert_eq!(sinfo.map(|i| i.zero_grey), Some(128));
         assert!(sback.delta.iter().zip(&signed.delta).all(|(a, b)| (a - b).abs() < 1e-6), "signed δ round trip");
-        let sidecar = TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 20.0, zero_grey: 0, made: serde_json::Map::new() };
+        let sidecar =
+            TextureInfo { texel_m: 0.1, width_m: 5.7, length_m: 20.0, zero_grey: 0, made: serde_json::Map::new() };
         std::fs::write(dir.path().join("p.json"), serde_json::to_string(&sidecar).expect("json")).expect("writes");
         assert!(matches!(PatchTexture::load(&path, 0.1), Err(SimError::Texture { .. })), "sidecar and PNG disagree");
         std::fs::write(dir.path().join("n.png"), b"not a png").expect("writes");

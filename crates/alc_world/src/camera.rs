@@ -55,7 +55,14 @@ impl Camera {
     /// The camera of a `CameraInfo` (intrinsics and size from it; mounting from `mount`, since
     /// `CameraInfo` carries no extrinsics).
     pub fn from_info(info: &CameraInfo, mount: &Camera) -> Camera {
-        Camera { width_px: info.width_px, height_px: info.height_px, focal_px: info.k[0], cx_px: info.k[2], cy_px: info.k[5], ..*mount }
+        Camera {
+            width_px: info.width_px,
+            height_px: info.height_px,
+            focal_px: info.k[0],
+            cx_px: info.k[2],
+            cy_px: info.k[5],
+            ..*mount
+        }
     }
 
     /// The `sensor_msgs/CameraInfo` of the camera.
@@ -90,7 +97,8 @@ impl Camera {
         let (s, c) = self.pitch_rad.sin_cos();
         // Camera axes for a road point (z = −height): right = −y, down, forward.
         let (right, down, forward) = (-y, self.height_m * c - x * s, x * c + self.height_m * s);
-        (forward > 1e-6).then(|| (self.cx_px + self.focal_px * right / forward, self.cy_px + self.focal_px * down / forward))
+        (forward > 1e-6)
+            .then(|| (self.cx_px + self.focal_px * right / forward, self.cy_px + self.focal_px * down / forward))
     }
 
     /// The camera's world pose (its ego-frame origin) for the car at world pose `car`.

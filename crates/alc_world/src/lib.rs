@@ -26,5 +26,5 @@ mod departure;
 mod road;
 
 pub use camera::{Camera, OPENPILOT_CAMERA_LEFT_M};
-pub use departure::{departure_threshold_m, HIGHWAY_LANE_WIDTH_M};
-pub use road::{Projection, Road, RoadSample, DS_M};
+pub use departure::{HIGHWAY_LANE_WIDTH_M, departure_threshold_m};
+pub use road::{DS_M, Projection, Road, RoadSample};

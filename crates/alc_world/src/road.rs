@@ -85,7 +85,13 @@ impl Road {
     /// Resamples a recorded planar trace by arc length; headings from the chord directions,
     /// curvature from the heading change over ±`smooth_m`. Extends the end straight by
     /// `extend_m` so that look-ahead never runs off the road.
-    pub fn from_trace(name: &str, points: &[(f64, f64)], lane_width_m: f64, smooth_m: f64, extend_m: f64) -> Option<Road> {
+    pub fn from_trace(
+        name: &str,
+        points: &[(f64, f64)],
+        lane_width_m: f64,
+        smooth_m: f64,
+        extend_m: f64,
+    ) -> Option<Road> {
         let mut s_acc = vec![0.0];
         for w in points.windows(2) {
             let d = ((w[1].0 - w[0].0).powi(2) + (w[1].1 - w[0].1).powi(2)).sqrt();
@@ -99,7 +105,10 @@ impl Road {
             let i = s_acc.partition_point(|&v| v <= s).clamp(1, points.len() - 1);
             let (s0, s1) = (s_acc[i - 1], s_acc[i]);
             let t = if s1 > s0 { ((s - s0) / (s1 - s0)).clamp(0.0, 1.0) } else { 0.0 };
-            (points[i - 1].0 + t * (points[i].0 - points[i - 1].0), points[i - 1].1 + t * (points[i].1 - points[i - 1].1))
+            (
+                points[i - 1].0 + t * (points[i].0 - points[i - 1].0),
+                points[i - 1].1 + t * (points[i].1 - points[i - 1].1),
+            )
         };
         let n = (total / DS_M).floor() as usize + 1;
         let xy: Vec<(f64, f64)> = (0..n).map(|i| at(i as f64 * DS_M)).collect();
@@ -117,14 +126,26 @@ impl Road {
             .map(|i| {
                 let (a, b) = (i.saturating_sub(w), (i + w).min(n - 1));
                 let k = if b > a { (headings[b] - headings[a]) / ((b - a) as f64 * DS_M) } else { 0.0 };
-                RoadSample { s_m: i as f64 * DS_M, x_m: xy[i].0, y_m: xy[i].1, heading_rad: headings[i], curvature_per_m: k }
+                RoadSample {
+                    s_m: i as f64 * DS_M,
+                    x_m: xy[i].0,
+                    y_m: xy[i].1,
+                    heading_rad: headings[i],
+                    curvature_per_m: k,
+                }
             })
             .collect();
         let last = *samples.last()?;
         let extra = (extend_m / DS_M).ceil() as usize;
         for j in 1..=extra {
             let d = j as f64 * DS_M;
-            samples.push(RoadSample { s_m: last.s_m + d, x_m: last.x_m + d * last.heading_rad.cos(), y_m: last.y_m + d * last.heading_rad.sin(), heading_rad: last.heading_rad, curvature_per_m: 0.0 });
+            samples.push(RoadSample {
+                s_m: last.s_m + d,
+                x_m: last.x_m + d * last.heading_rad.cos(),
+                y_m: last.y_m + d * last.heading_rad.sin(),
+                heading_rad: last.heading_rad,
+                curvature_per_m: 0.0,
+            });
         }
         Some(Road { name: name.to_owned(), lane_width_m, samples })
     }
@@ -194,7 +215,14 @@ impl Road {
         let (d2, i, t) = best;
         let c = self.at(self.samples[i].s_m + t * DS_M);
         let lateral = -(x - c.x_m) * c.heading_rad.sin() + (y - c.y_m) * c.heading_rad.cos();
-        Projection { s_m: c.s_m, lateral_m: lateral, heading_rad: c.heading_rad, curvature_per_m: c.curvature_per_m, index: i, distance_m: d2.sqrt() }
+        Projection {
+            s_m: c.s_m,
+            lateral_m: lateral,
+            heading_rad: c.heading_rad,
+            curvature_per_m: c.curvature_per_m,
+            index: i,
+            distance_m: d2.sqrt(),
+        }
     }
 }
 
@@ -228,7 +256,8 @@ mod tests {
 
     #[test]
     fn trace_road_follows_the_trace_and_extends() {
-        let pts: Vec<(f64, f64)> = (0..300).map(|i| (i as f64 * 2.0, 0.001 * (i as f64 * 2.0).powi(2) / 10.0)).collect();
+        let pts: Vec<(f64, f64)> =
+            (0..300).map(|i| (i as f64 * 2.0, 0.001 * (i as f64 * 2.0).powi(2) / 10.0)).collect();
         let road = Road::from_trace("trace", &pts, 3.6, 5.0, 100.0).expect("road");
         assert!(road.length_m() > 598.0 + 99.0);
         let p = road.project(300.0, 0.001 * 300.0f64.powi(2) / 10.0, None);
