@@ -167,7 +167,7 @@ fn bad_texture_files_are_input_errors() {
         (
             "wrong size for the patch",
             vec!["--patch-texture", good.to_str().expect("utf8"), "--patch-length-m", "30"],
-            "--patch-length-m says 30",
+            "patch_length_m says 30",
         ),
     ];
     for (what, args, says) in cases {

@@ -34,8 +34,13 @@ fn analyses() -> &'static [(Expected, Analysis)] {
             .fixtures
             .into_iter()
             .map(|e| {
-                let a = analyze(&repo_root().join(&e.file), &AnalyzeConfig::default(), &mut |_| {})
-                    .unwrap_or_else(|err| panic!("{}: {err}", e.name));
+                let a = analyze(
+                    &repo_root().join(&e.file),
+                    &AnalyzeConfig::default(),
+                    &alc_analyze::RunOptions::default(),
+                    &mut |_| {},
+                )
+                .unwrap_or_else(|err| panic!("{}: {err}", e.name));
                 (e, a)
             })
             .collect()
@@ -201,21 +206,17 @@ fn the_report_agrees_with_its_rows() {
 #[test]
 fn replays_that_follow_their_leader_give_the_outputs_of_replays_on_their_own() {
     // The variants follow `mitigated` while they would decide alike and fork where they first
-    // differ (alc_replay::Following); ALC_NO_REPLAY_SHARING turns that off. Attacked and benign
+    // differ (alc_replay::Following); --no-replay-sharing turns that off. Attacked and benign
     // drives, one and two threads (a leader copied to both): every output the same bytes.
     let root = common::scratch("sharing");
     let run = |log: &str, threads: &str, share: bool| {
         let out = root.join(format!("{}-{threads}-{share}", log.replace('/', "_")));
         let mut cmd = common::bin();
+        cmd.current_dir(common::repo_root()).args(["analyze", log, "--threads", threads, "--quiet", "--no-html"]);
         if !share {
-            cmd.env("ALC_NO_REPLAY_SHARING", "1");
+            cmd.arg("--no-replay-sharing");
         }
-        let o = cmd
-            .current_dir(common::repo_root())
-            .args(["analyze", log, "--threads", threads, "--quiet", "--no-html", "-o"])
-            .arg(&out)
-            .output()
-            .expect("runs");
+        let o = cmd.arg("-o").arg(&out).output().expect("runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         out
     };

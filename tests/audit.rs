@@ -26,7 +26,7 @@ fn stderr(o: &Output) -> String {
 
 /// A copy of a fixture holding only the given streams.
 fn with_only(src: &Path, keep: &[StreamKind], out: &Path) {
-    let mut log = Log::open(src).expect("opens");
+    let mut log = Log::open(src, &alc_core::Limits::DEFAULT).expect("opens");
     let mut w = LogWriter::create(out, WireEncoding::Json).expect("creates");
     let mut diags = Diagnostics::default();
     read_streams(&mut log, &StreamOptions::default(), &mut diags, |ev| {
@@ -384,8 +384,10 @@ fn ground_truth_only_scores_it_never_steers() {
         let keep: Vec<StreamKind> = StreamKind::ALL.into_iter().filter(|k| *k != StreamKind::GroundTruth).collect();
         with_only(&src, &keep, &log);
         let cfg = alc_analyze::AnalyzeConfig::default();
-        let with = alc_analyze::analyze(&src, &cfg, &mut |_| {}).expect("analyses");
-        let without = alc_analyze::analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+        let with =
+            alc_analyze::analyze(&src, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
+        let without =
+            alc_analyze::analyze(&log, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
         assert_eq!(with.pipelines, without.pipelines);
         assert_eq!(with.pipelines.len(), alc_analyze::Pipeline::ALL.len(), "every pipeline");
         assert_eq!(with.rows.len(), without.rows.len());

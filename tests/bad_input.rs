@@ -313,7 +313,9 @@ fn no_cut_or_flip_panics() {
                 bytes[pos] ^= 1 << (x % 8);
             }
             let path = write(&dir, &format!("{i}-{name}"), &bytes);
-            let result = std::panic::catch_unwind(|| alc_ingest::inspect(&path, &topics).map(|r| r.message_count));
+            let result = std::panic::catch_unwind(|| {
+                alc_ingest::inspect(&path, &topics, &alc_core::Limits::DEFAULT).map(|r| r.message_count)
+            });
             assert!(result.is_ok(), "{name}: inspect panicked on variant {i} (pos {pos})");
         }
     }

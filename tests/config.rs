@@ -90,7 +90,7 @@ fn a_reports_configuration_reproduces_the_report_byte_for_byte() {
 
 /// The stack a simulated log says drove it, and its logged plans' desired paths at 10 m.
 fn stack_and_plans(path: &Path) -> (String, Vec<f64>) {
-    let mut log = Log::open(path).expect("opens");
+    let mut log = Log::open(path, &alc_core::Limits::DEFAULT).expect("opens");
     let mut diags = Diagnostics::default();
     let mut plans = Vec::new();
     let summary = read_streams(&mut log, &StreamOptions::default(), &mut diags, |ev| {

@@ -27,8 +27,13 @@ fn every_replayed_pipeline_agrees_with_the_same_stack_driving() {
         if !args.contains(&"drp") {
             continue;
         }
-        let a = analyze(&root.join(format!("fixtures/sim/{name}.mcap")), &AnalyzeConfig::default(), &mut |_| {})
-            .expect("analyses");
+        let a = analyze(
+            &root.join(format!("fixtures/sim/{name}.mcap")),
+            &AnalyzeConfig::default(),
+            &alc_analyze::RunOptions::default(),
+            &mut |_| {},
+        )
+        .expect("analyses");
         let t0 = a.report.input.start_time_ns.expect("start");
         for m in &a.report.pipelines.replays {
             let out = dir.join(format!("{name}-{}.mcap", m.pipeline));

@@ -57,7 +57,7 @@ fn every_decoded_field_equals_what_the_writer_wrote() {
 fn canonical_streams_map_with_the_written_values() {
     let exp = expected();
     for (name, file) in files(&exp) {
-        let mut log = Log::open(&interop_dir().join(&name)).expect("opens");
+        let mut log = Log::open(&interop_dir().join(&name), &alc_core::Limits::DEFAULT).expect("opens");
         let mut diags = Diagnostics::default();
         let mut events = Vec::new();
         let summary = read_streams(

@@ -161,7 +161,7 @@ fn streamed_reader_reproduces_every_record() {
     for (mcap, expected) in &cases {
         let mut diags = Diagnostics::default();
         let mut got = Vec::new();
-        let ctx = walk_mcap_records(mcap, &mut diags, &mut |r| got.extend(record_json(r)))
+        let ctx = walk_mcap_records(mcap, &alc_core::Limits::DEFAULT, &mut diags, &mut |r| got.extend(record_json(r)))
             .unwrap_or_else(|e| panic!("{}: {e}", mcap.display()));
         assert!(!diags.has_damage(), "{}: {:?}", mcap.display(), diags.entries());
         assert!(ctx.integrity.complete, "{}", mcap.display());
@@ -212,7 +212,7 @@ fn indexed_reader_yields_the_messages_in_log_time_order() {
             .filter(|r| r["type"] == "Channel")
             .map(|r| field(r, "topic").as_str().expect("topic").to_owned())
             .collect();
-        let mut log = Log::open(mcap).expect("opens");
+        let mut log = Log::open(mcap, &alc_core::Limits::DEFAULT).expect("opens");
         let mut diags = Diagnostics::default();
         let mut got = Vec::new();
         let ctx = log

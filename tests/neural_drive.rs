@@ -76,7 +76,15 @@ fn neural_cfg(reperception: Reperception, seed: u64) -> AnalyzeConfig {
 
 fn attacked_analysis() -> &'static Analysis {
     static A: OnceLock<Analysis> = OnceLock::new();
-    A.get_or_init(|| analyze(&drives().attacked, &neural_cfg(Reperception::Image, 0), &mut |_| {}).expect("analyses"))
+    A.get_or_init(|| {
+        analyze(
+            &drives().attacked,
+            &neural_cfg(Reperception::Image, 0),
+            &alc_analyze::RunOptions::default(),
+            &mut |_| {},
+        )
+        .expect("analyses")
+    })
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -163,17 +171,18 @@ fn image_counterfactual_agrees_with_geometric_on_benign_frames() {
 fn neural_analysis_is_reproducible_and_seeded() {
     let path = &drives().benign;
     let cfg = neural_cfg(Reperception::Geometric, 7);
-    let a = analyze(path, &cfg, &mut |_| {}).expect("analyses");
-    let b = analyze(path, &cfg, &mut |_| {}).expect("analyses");
+    let a = analyze(path, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
+    let b = analyze(path, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     assert_eq!(serde_json::to_string(&a.report).expect("json"), serde_json::to_string(&b.report).expect("json"));
-    let c = analyze(path, &neural_cfg(Reperception::Geometric, 8), &mut |_| {}).expect("analyses");
+    let c = analyze(path, &neural_cfg(Reperception::Geometric, 8), &alc_analyze::RunOptions::default(), &mut |_| {})
+        .expect("analyses");
     let sm = |x: &Analysis| x.report.perception.sigma_model_near_m.expect("σ_model").mean;
     assert!(sm(&a) > 0.0);
     assert_ne!(sm(&a), sm(&c), "another MC seed gives other dropout masks");
     // T = 0: no model uncertainty, and the report says so.
     let mut none = neural_cfg(Reperception::Geometric, 7);
     none.neural.as_mut().expect("neural").mc.samples = 0;
-    let z = analyze(path, &none, &mut |_| {}).expect("analyses");
+    let z = analyze(path, &none, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     assert!(z.report.perception.sigma_model_near_m.is_none(), "{:?}", z.report.perception.sigma_model_near_m);
 }
 
@@ -183,7 +192,8 @@ fn a_logged_perception_that_disagrees_with_the_frames_is_a_finding() {
     // frames show only a patch texture, which the network does not follow as far.
     let log = drives().dir.join("synthetic-camera.mcap");
     simulate(&log, &["--camera", "--attack", "drp", "--patch-start-m", "60", "--duration-s", "6"]);
-    let a = analyze(&log, &neural_cfg(Reperception::Geometric, 0), &mut |_| {}).expect("analyses");
+    let a = analyze(&log, &neural_cfg(Reperception::Geometric, 0), &alc_analyze::RunOptions::default(), &mut |_| {})
+        .expect("analyses");
     let c = a.report.neural.as_ref().and_then(|n| n.comparison.as_ref()).expect("compared");
     assert!(c.frames_over_threshold > 0, "{c:?}");
     assert!(c.max_abs_diff_m > 0.3);
@@ -223,7 +233,7 @@ fn simulate_camera_logs_frames_and_camera_info_that_inspect_reads() {
 #[test]
 fn analyze_with_a_model_needs_camera_frames() {
     let log = repo_root().join("fixtures/sim/straight-benign.mcap");
-    match analyze(&log, &neural_cfg(Reperception::Image, 0), &mut |_| {}) {
+    match analyze(&log, &neural_cfg(Reperception::Image, 0), &alc_analyze::RunOptions::default(), &mut |_| {}) {
         Err(e @ AnalyzeError::NoImages { .. }) => assert!(e.to_string().contains("straight-benign.mcap"), "{e}"),
         other => panic!("expected NoImages, got {:?}", other.map(|a| a.report.input.path)),
     }
@@ -281,12 +291,14 @@ fn the_calibrated_sigma_threshold_stays_quiet_on_a_benign_drive_and_sigma_rises_
         cfg.detector.enter_sigma_m = Some(alc_plan::NEURAL_SIGMA_TRIGGER_M);
         cfg
     };
-    let b = analyze(&drives().benign, &with_sigma(0), &mut |_| {}).expect("analyses");
+    let b =
+        analyze(&drives().benign, &with_sigma(0), &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     assert!(b.report.attack_windows.is_empty(), "{:?}", b.report.attack_windows);
     let peak = |a: &Analysis| {
         a.rows.iter().filter_map(|r| r.analysis.as_ref()).map(|x| x.sigma_total_near_m).fold(0.0, f64::max)
     };
-    let a = analyze(&drives().attacked, &with_sigma(0), &mut |_| {}).expect("analyses");
+    let a = analyze(&drives().attacked, &with_sigma(0), &alc_analyze::RunOptions::default(), &mut |_| {})
+        .expect("analyses");
     assert!(
         peak(&a) > peak(&b) + 0.02,
         "σ_total peaks at {} m on the patch, {} m on the benign drive",
@@ -323,7 +335,8 @@ fn a_corrupt_camera_frame_is_reported_and_the_rest_analysed() {
     })
     .expect("simulates");
     w.finish().expect("finishes");
-    let a = analyze(&log, &neural_cfg(Reperception::Image, 0), &mut |_| {}).expect("the readable frames are analysed");
+    let a = analyze(&log, &neural_cfg(Reperception::Image, 0), &alc_analyze::RunOptions::default(), &mut |_| {})
+        .expect("the readable frames are analysed");
     let n = a.report.neural.as_ref().expect("neural");
     assert_eq!((n.frames_perceived, n.frames_failed), (79, 1));
     assert_eq!(a.rows.len(), 79);
@@ -343,12 +356,12 @@ fn a_corrupt_camera_frame_is_reported_and_the_rest_analysed() {
 fn the_camera_mounting_height_can_be_given_and_is_checked() {
     let mut cfg = neural_cfg(Reperception::Image, 0);
     cfg.neural.as_mut().expect("neural").camera_height_m = Some(1.30);
-    let a = analyze(&drives().benign, &cfg, &mut |_| {}).expect("analyses");
+    let a = analyze(&drives().benign, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     let n = a.report.neural.as_ref().expect("neural");
     assert_eq!(n.camera.height_m, 1.30);
     assert!(n.camera_source.contains("1.3 m as configured"), "{}", n.camera_source);
     cfg.neural.as_mut().expect("neural").camera_height_m = Some(12.0);
-    match analyze(&drives().benign, &cfg, &mut |_| {}) {
+    match analyze(&drives().benign, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}) {
         Err(e @ AnalyzeError::Config { .. }) => {
             assert!(e.to_string().contains("neural.camera_height_m") && e.to_string().contains("12 m"), "{e}")
         }

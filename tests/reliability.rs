@@ -731,7 +731,7 @@ fn the_reliability_doc_lists_every_limit() {
 /// SOF0 header.
 fn with_huge_frames(src: &Path, out: &Path, side: u16) -> usize {
     use alc_ingest::{Log, RawWriter, Selection, SourceEvent};
-    let mut log = Log::open(src).expect("opens");
+    let mut log = Log::open(src, &alc_core::Limits::DEFAULT).expect("opens");
     let mut w = RawWriter::create(out, 1).expect("creates");
     let mut ids = std::collections::BTreeMap::new();
     let (mut patched, mut images) = (0, 0);

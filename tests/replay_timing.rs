@@ -32,7 +32,7 @@ fn a_replay_of_a_long_drive_re_perceives_its_own_frame_at_every_step() {
     };
     simulate_to_log(&sim, &log, alc_ingest::WireEncoding::Cdr).expect("simulates");
     let cfg = AnalyzeConfig { variants: Vec::new(), ..AnalyzeConfig::default() };
-    let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+    let a = analyze(&log, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     assert_eq!(a.rows.len(), 1200);
     let op = a.pipeline_index(alc_analyze::Pipeline::OPENPILOT).expect("openpilot replayed");
     let mut worst_pose = 0.0f64;

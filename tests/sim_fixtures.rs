@@ -17,7 +17,7 @@ fn json(path: &Path) -> J {
 }
 
 fn records(path: &Path) -> (Vec<(TimeNs, StreamRecord)>, Vec<MetadataRecord>) {
-    let mut log = Log::open(path).expect("open");
+    let mut log = Log::open(path, &alc_core::Limits::DEFAULT).expect("open");
     let mut diags = Diagnostics::default();
     let mut out = Vec::new();
     let summary = read_streams(&mut log, &StreamOptions::default(), &mut diags, |ev| {

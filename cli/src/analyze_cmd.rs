@@ -1,15 +1,11 @@
-//! `alc-forensics analyze` and `alc-forensics audit`.
+//! `alc-forensics analyze` and `alc-forensics config`, and the analysis configuration both use
+//! (and `audit`, `inspect`).
 
-use crate::args::{
-    AnalysisArgs, AnalyzeArgs, AuditArgs, BoundFitArg, ConfigArgs, FailOnArg, FrameMappingArg, MpcArg, PlantArg,
-    ReperceptionArg, VariantArg,
-};
+use crate::args::{AnalysisArgs, AnalyzeArgs, ConfigArgs};
 use crate::exit::{Failure, OK};
-use alc_analyze::{AnalyzeConfig, NeuralConfig, Pipeline, Report, analyze};
-use alc_ingest::TopicMap;
-use alc_plan::{BoundFit, FrameSourceMode};
-use alc_report::audit::{AuditOptions, AuditPlan, FailOn, junit_xml, write_summary};
-use alc_report::{OutputOptions, write_outputs};
+use crate::settings::{self, Given};
+use alc_analyze::{AnalyzeConfig, Report, analyze};
+use alc_report::write_outputs;
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
@@ -17,195 +13,20 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// The analysis configuration: the file's (`--config`) or the library's defaults, then every
-/// flag the user gave.
-pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
-    let mut cfg = match &a.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading the configuration `{}`", path.display()))
-                .map_err(Failure::input)?;
-            AnalyzeConfig::from_toml(&text)
-                .with_context(|| format!("configuration `{}`", path.display()))
-                .map_err(Failure::input)?
-        }
-        None => AnalyzeConfig::default(),
-    };
-    let mut topics = TopicMap::default();
-    for spec in &a.topics {
-        topics.apply_spec(spec).map_err(Failure::input)?;
-    }
-    cfg.topics.extend(topics.explicit().iter().map(|(k, t)| (k.key().to_owned(), t.clone())));
-    set(&mut cfg.log_profile, a.profile);
-    if let Some(list) = &a.variants {
-        cfg.variants = variants(list);
-    }
-    let d = &mut cfg.detector;
-    set(&mut d.enter_confidence, a.enter_confidence);
-    set(&mut d.exit_confidence, a.exit_confidence);
-    if a.enter_sigma_m.is_some() {
-        d.enter_sigma_m = a.enter_sigma_m;
-    }
-    set(&mut d.min_duration_s, a.min_window_s);
-    set(&mut d.merge_gap_s, a.merge_gap_s);
-    let m = &mut cfg.mitigation;
-    set(&mut m.conf_threshold, a.conf_threshold);
-    if let Some(t) = a.sigma_trigger_m {
-        m.sigma_trigger_m = t.0;
-    }
-    if a.alpha_max.is_some() || a.v_min.is_some() {
-        let mut s = m.speed_adaptation.unwrap_or_default();
-        set(&mut s.alpha_max_mps2, a.alpha_max);
-        set(&mut s.v_min_mps, a.v_min);
-        m.speed_adaptation = Some(s);
-    }
-    if a.cache_size.is_some() || a.no_reproject {
-        let FrameSourceMode::Cache { size, reproject } = &mut m.source else {
-            return Err(Failure::input(anyhow!(
-                "--cache-size and --no-reproject set the state cache, but the configured frame source is {:?}",
-                m.source
-            )));
-        };
-        set(size, a.cache_size);
-        if a.no_reproject {
-            *reproject = false;
-        }
-    }
-    if let Some(b) = a.bound_fit {
-        m.bounds = Some(match b {
-            BoundFitArg::L1 => BoundFit::L1,
-            BoundFitArg::Wls => BoundFit::Wls,
-        });
-    }
-    if a.departure_threshold_m.is_some() {
-        cfg.departure_threshold_m = a.departure_threshold_m;
-    }
-    set(&mut cfg.lane_width_m, a.lane_width_m);
-    if let Some(f) = a.frame_mapping {
-        cfg.replay.mapping = match f {
-            FrameMappingArg::SameDistance => alc_replay::FrameMapping::SameDistance,
-            FrameMappingArg::SameTime => alc_replay::FrameMapping::SameTime,
-        };
-    }
-    if let Some(p) = a.plant {
-        cfg.replay.plant = p.model();
-    }
-    if let Some(m) = a.mpc {
-        cfg.replay.mpc_mode = m.mode();
-    }
-    if let Some(model) = &a.neural.model {
-        let model = model.display().to_string();
-        match &mut cfg.neural {
-            Some(n) => n.model = model,
-            None => cfg.neural = Some(NeuralConfig::new(model)),
-        }
-    }
-    let neural_given = a.neural.any_mc()
-        || a.reperception.is_some()
-        || a.mismatch_threshold_m.is_some()
-        || a.camera_height_m.is_some();
-    match &mut cfg.neural {
-        Some(n) => {
-            n.mc = a.neural.apply(n.mc);
-            if let Some(r) = a.reperception {
-                n.reperception = match r {
-                    ReperceptionArg::Image => alc_analyze::Reperception::Image,
-                    ReperceptionArg::Geometric => alc_analyze::Reperception::Geometric,
-                };
-            }
-            set(&mut n.mismatch_threshold_m, a.mismatch_threshold_m);
-            if a.camera_height_m.is_some() {
-                n.camera_height_m = a.camera_height_m;
-            }
-        }
-        None if neural_given => {
-            return Err(Failure::input(anyhow!(
-                "--mc-samples, --dropout-rate, --mc-seed, --reperception, --mismatch-threshold-m and --camera-height-m need --model"
-            )));
-        }
-        None => {}
-    }
+/// flag the user gave; validated.
+pub fn analysis_config(file: Option<&Path>, given: &Given) -> Result<AnalyzeConfig, Failure> {
+    let cfg: AnalyzeConfig =
+        settings::configure(settings::analysis(), file, given, AnalyzeConfig::from_toml).map_err(Failure::input)?;
     cfg.validate().map_err(Failure::input)?;
-    alc_core::limits::set(cfg.limits);
     Ok(cfg)
 }
 
-fn set<T>(field: &mut T, given: Option<T>) {
-    if let Some(v) = given {
-        *field = v;
-    }
+/// The configuration of `analyze` and `audit`.
+pub fn config(a: &AnalysisArgs) -> Result<AnalyzeConfig, Failure> {
+    analysis_config(a.config.config.as_deref(), &a.settings.0)
 }
 
-fn variants(list: &[VariantArg]) -> Vec<Pipeline> {
-    if list.contains(&VariantArg::All) {
-        return Pipeline::variants().collect();
-    }
-    // In registry order, each once.
-    Pipeline::variants().filter(|p| list.contains(&VariantArg::Only(*p))).collect()
-}
-
-/// The library's defaults of the analysis flags, for their help texts.
-pub fn help_defaults() -> Vec<(&'static str, String)> {
-    let d = AnalyzeConfig::default();
-    let m = &d.mitigation;
-    let speed = m.speed_adaptation.unwrap_or_default();
-    let mc = alc_perceive::McDropout::default();
-    let car = alc_control::VehicleParams::rav4();
-    let cache = match m.source {
-        FrameSourceMode::Cache { size, .. } => size.to_string(),
-        other => format!("{other:?}"),
-    };
-    let variants = if d.variants == Pipeline::variants().collect::<Vec<_>>() {
-        "all".to_owned()
-    } else {
-        d.variants.iter().map(|p| p.name()).collect::<Vec<_>>().join(",")
-    };
-    vec![
-        ("variants", variants),
-        ("enter_confidence", d.detector.enter_confidence.to_string()),
-        ("exit_confidence", d.detector.exit_confidence.to_string()),
-        ("enter_sigma_m", d.detector.enter_sigma_m.map_or_else(|| "off: confidence only".to_owned(), |v| v.to_string())),
-        ("min_window_s", d.detector.min_duration_s.to_string()),
-        ("merge_gap_s", d.detector.merge_gap_s.to_string()),
-        ("conf_threshold", m.conf_threshold.to_string()),
-        ("sigma_trigger_m", m.sigma_trigger_m.map_or_else(|| "off: confidence only".to_owned(), |v| v.to_string())),
-        ("alpha_max", speed.alpha_max_mps2.to_string()),
-        ("v_min", speed.v_min_mps.to_string()),
-        ("cache_size", cache),
-        ("bound_fit", m.bounds.map_or_else(|| "off".to_owned(), |b| match b { BoundFit::L1 => "l1".to_owned(), BoundFit::Wls => "wls".to_owned() })),
-        (
-            "departure_threshold_m",
-            d.departure_threshold_m.map_or_else(
-                || format!("(lane width − vehicle width)/2; the lane width from the log's ground truth, else --lane-width-m: {} m for a {} m lane and the {} ({} m)", alc_world::departure_threshold_m(d.lane_width_m, car.width_m), d.lane_width_m, car.name, car.width_m),
-                |t| t.to_string(),
-            ),
-        ),
-        ("lane_width_m", d.lane_width_m.to_string()),
-        ("frame_mapping", match d.replay.mapping { alc_replay::FrameMapping::SameDistance => "same-distance".to_owned(), alc_replay::FrameMapping::SameTime => "same-time".to_owned() }),
-        ("plant", PlantArg::name_of(d.replay.plant).to_owned()),
-        ("mpc", MpcArg::name_of(d.replay.mpc_mode).to_owned()),
-        ("mc_samples", mc.samples.to_string()),
-        ("dropout_rate", mc.rate.to_string()),
-        ("mc_seed", mc.seed.to_string()),
-        ("reperception", match alc_analyze::Reperception::default() { alc_analyze::Reperception::Image => "image".to_owned(), alc_analyze::Reperception::Geometric => "geometric".to_owned() }),
-        ("mismatch_threshold_m", NeuralConfig::default_mismatch_threshold_m().to_string()),
-        ("camera_height_m", alc_world::Camera::default().height_m.to_string()),
-    ]
-}
-
-fn outputs(a: &AnalysisArgs) -> OutputOptions {
-    let annotated = (!a.no_annotated_mcap).then(|| a.annotated_mcap.map(Into::into).unwrap_or_default());
-    let svg = a.plot_format.as_ref().is_some_and(|f| f.contains(&crate::args::PlotFormatArg::Svg));
-    OutputOptions {
-        plots: !a.no_plots,
-        parquet: !a.no_parquet,
-        html: !a.no_html,
-        svg,
-        annotated,
-        ..OutputOptions::default()
-    }
-}
-
-fn show_progress(quiet: bool) -> bool {
+pub fn show_progress(quiet: bool) -> bool {
     !quiet && std::io::stderr().is_terminal()
 }
 
@@ -233,15 +54,18 @@ fn json_summary(r: &Report, out: &std::path::Path, files: &[std::path::PathBuf],
     )
 }
 
-/// `--print-config`: the effective configuration as TOML.
-fn print_config(cfg: &AnalyzeConfig) -> Result<u8, Failure> {
-    let text = cfg.to_toml().context("writing the configuration as TOML")?;
+/// Prints a configuration as TOML (`--print-config`, `config`).
+pub fn print_toml(text: Result<String, toml::ser::Error>) -> Result<u8, Failure> {
+    let text = text.context("writing the configuration as TOML")?;
     std::io::stdout().lock().write_all(text.as_bytes()).context("writing the configuration")?;
     Ok(OK)
 }
 
-/// `alc-forensics config [--from-report REPORT.json]`.
+/// `alc-forensics config [--from-report REPORT.json | --simulate]`.
 pub fn run_config(a: &ConfigArgs) -> Result<u8, Failure> {
+    if a.simulate {
+        return print_toml(alc_sim::SimulateSettings::default().to_toml());
+    }
     let cfg = match &a.from_report {
         None => AnalyzeConfig::default(),
         Some(path) => {
@@ -268,22 +92,20 @@ pub fn run_config(a: &ConfigArgs) -> Result<u8, Failure> {
                 .map_err(Failure::input)?
         }
     };
-    print_config(&cfg)
+    print_toml(cfg.to_toml())
 }
 
 pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     let cfg = config(&a.analysis)?;
     if a.analysis.print_config {
-        return print_config(&cfg);
+        return print_toml(cfg.to_toml());
     }
-    if let Some(n) = a.analysis.threads {
-        alc_analyze::set_threads(n as usize);
-    }
+    let run = a.analysis.run.options(alc_analyze::RunOptions::every_cpu().threads);
     let (Some(log), Some(output)) = (&a.log, &a.output) else {
         return Err(Failure::input(anyhow!("analyze needs LOG and -o DIR")));
     };
     let started = Instant::now();
-    let bar = show_progress(a.analysis.quiet).then(|| {
+    let bar = show_progress(a.analysis.run.quiet).then(|| {
         let b = ProgressBar::new_spinner();
         b.set_style(
             ProgressStyle::with_template("{spinner} analysing {msg} ({elapsed})")
@@ -293,7 +115,7 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
         b
     });
     let mut t0 = None;
-    let analysis = analyze(log, &cfg, &mut |p| {
+    let analysis = analyze(log, &cfg, &run, &mut |p| {
         if let Some(b) = &bar {
             let first = *t0.get_or_insert(p.stamp);
             b.set_message(format!(
@@ -312,7 +134,7 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     for m in &r.missing_streams {
         eprintln!("warning: `{}` has no {} stream: {}", log.display(), m.stream.key(), m.consequence);
     }
-    let written = write_outputs(&analysis, output, outputs(&a.analysis)).map_err(Failure::output)?;
+    let written = write_outputs(&analysis, output, a.analysis.outputs.options(), &run).map_err(Failure::output)?;
     let wall_s = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if a.json {
@@ -337,192 +159,12 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     Ok(OK)
 }
 
-pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
-    let cfg = config(&a.analysis)?;
-    if a.analysis.print_config {
-        return print_config(&cfg);
-    }
-    let Some(output) = &a.output else {
-        return Err(Failure::input(anyhow!("audit needs -o DIR")));
-    };
-    let mut opts = AuditOptions::new(cfg);
-    opts.outputs = outputs(&a.analysis);
-    if let Some(j) = a.jobs {
-        opts.jobs = j.max(1);
-    }
-    if let Some(p) = a.policy_pipeline {
-        opts.policy_pipeline = p.0;
-    }
-    opts.fail_on = a
-        .fail_on
-        .iter()
-        .map(|f| match f {
-            FailOnArg::Attack => FailOn::Attack,
-            FailOnArg::Departure => FailOn::Departure,
-            FailOnArg::MitigatedDeparture => FailOn::MitigatedDeparture,
-        })
-        .collect();
-    opts.fail_on.sort();
-    opts.fail_on.dedup();
-    opts.fail_if = a.fail_if.clone();
-    opts.validate().map_err(Failure::input)?;
-    if a.plan {
-        let plan = plan_of(a)?;
-        plan.write(output).map_err(Failure::output)?;
-        let mut out = std::io::stdout().lock();
-        serde_json::to_writer(&mut out, &plan).context("writing the plan")?;
-        writeln!(out).context("writing the plan")?;
-        return Ok(OK);
-    }
-    if let Some(index) = a.only_case {
-        // One task of a distributed audit: this process is one job.
-        let plan = AuditPlan::read(output).map_err(Failure::input)?;
-        alc_analyze::set_threads(a.analysis.threads.map_or(1, |n| n as usize));
-        // A worker of a local audit reports its progress for the driver's timeout message.
-        let report = std::env::var_os(crate::audit_run::PROGRESS_ENV).is_some();
-        let mut last = Instant::now();
-        let mut t0 = None;
-        let case = plan
-            .run_case(index, output, &opts, &mut |p| {
-                let first = *t0.get_or_insert(p.stamp);
-                if report && last.elapsed() > Duration::from_millis(100) {
-                    last = Instant::now();
-                    eprintln!(
-                        "{}{} frames, {:.1} s of drive",
-                        crate::audit_run::PROGRESS_PREFIX,
-                        p.frames,
-                        p.stamp.secs_since(first)
-                    );
-                }
-            })
-            .map_err(Failure::input)?;
-        if !a.analysis.quiet {
-            println!("{:5}  {}", case.status.to_uppercase(), case.log);
-        }
-        return Ok(OK);
-    }
-    let started = Instant::now();
-    let (summary, jobs, stopped, resumed) = if a.merge {
-        let plan = AuditPlan::read(output).map_err(Failure::input)?;
-        (plan.merge(output, &opts).map_err(Failure::input)?, 0, None, 0)
-    } else {
-        let b = local_audit(a, output, &opts)?;
-        (b.summary, b.jobs, b.stopped, b.resumed)
-    };
-    write_summary(&summary, output).map_err(Failure::output)?;
-    if let Some(j) = &a.junit {
-        alc_report::staging::write_atomic(j, junit_xml(&summary, output).as_bytes())
-            .with_context(|| format!("writing {}", j.display()))
-            .map_err(Failure::output)?;
-    }
-    let wall_s = started.elapsed().as_secs_f64();
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        let v = alc_report::contract::to_contract(
-            alc_report::contract::AUDIT_SUMMARY,
-            serde_json::to_value(&summary).context("writing the summary")?,
-            None,
-        );
-        serde_json::to_writer(&mut out, &v).context("writing the summary")?;
-        writeln!(out).context("writing the summary")?;
-    } else {
-        for c in &summary.cases {
-            let why = c.error.clone().unwrap_or_else(|| c.failures.join("; "));
-            writeln!(
-                out,
-                "{:5}  {}{}",
-                c.status.to_uppercase(),
-                c.log,
-                if why.is_empty() { String::new() } else { format!(": {why}") }
-            )
-            .context("writing the summary")?;
-        }
-        for s in &summary.skipped {
-            writeln!(out, "skip   {s}").context("writing the summary")?;
-        }
-        for s in &summary.not_analysed {
-            writeln!(out, "todo   {s}").context("writing the summary")?;
-        }
-        let how = if a.merge {
-            "merged".to_owned()
-        } else {
-            format!(
-                "in {wall_s:.2} s with {jobs} jobs{}",
-                if resumed > 0 { format!(", {resumed} kept from the previous run (--resume)") } else { String::new() }
-            )
-        };
-        writeln!(
-            out,
-            "{} logs {how}: {} ok, {} failed, {} errors; summary: {}",
-            summary.logs,
-            summary.ok,
-            summary.failed,
-            summary.errors,
-            output.join("summary.md").display()
-        )
-        .context("writing the summary")?;
-    }
-    match stopped {
-        Some(crate::audit_run::Stop::Interrupt) => {
-            eprintln!(
-                "audit interrupted: {} of {} logs not analysed; the summary is marked incomplete (`--resume` goes on)",
-                summary.not_analysed.len(),
-                summary.logs as usize + summary.not_analysed.len()
-            );
-            return Ok(crate::exit::INTERRUPTED);
-        }
-        Some(crate::audit_run::Stop::Terminate) => return Ok(crate::exit::TERMINATED),
-        None => {}
-    }
-    Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK })
-        | (if summary.errors > 0 { crate::exit::UNREADABLE } else { OK }))
-}
-
-/// The inputs expanded into logs and their output folders; refuses inputs that hold no log.
-fn plan_of(a: &AuditArgs) -> Result<AuditPlan, Failure> {
-    let plan = AuditPlan::of(&a.inputs).map_err(Failure::input)?;
-    if plan.logs.is_empty() {
-        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
-    }
-    Ok(plan)
-}
-
-/// The audit on this machine: the logs over `--jobs` worker processes ([`crate::audit_run`]).
-fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<crate::audit_run::Batch, Failure> {
-    let plan = plan_of(a)?;
-    let signals = crate::audit_run::Signals::install()?;
-    let bar = show_progress(a.analysis.quiet).then(|| {
-        let b = ProgressBar::new(plan.logs.len() as u64);
-        b.set_style(
-            ProgressStyle::with_template("{spinner} auditing [{bar:30}] {pos}/{len} logs ({elapsed}) {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        b.enable_steady_tick(Duration::from_millis(120));
-        b
-    });
-    let batch = crate::audit_run::local_audit(
-        a,
-        &plan,
-        output,
-        opts,
-        &|case| {
-            if let Some(b) = &bar {
-                b.inc(1);
-                b.set_message(case.log.clone());
-            }
-        },
-        &signals,
-    );
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
-    batch
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::args::{Cli, Command};
+    use alc_analyze::{NeuralConfig, Pipeline};
+    use alc_plan::{BoundFit, FrameSourceMode};
     use clap::Parser;
 
     fn analysis_args(extra: &[&str]) -> AnalysisArgs {
@@ -574,24 +216,20 @@ mod tests {
             camera_height_m: Some(1.3),
             ..NeuralConfig::new("m.onnx".into())
         });
+        want.limits.max_channels = 50;
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("cfg.toml");
         std::fs::write(&path, want.to_toml().expect("toml")).expect("writes");
-        let got = config(&analysis_args(&["--config", path.to_str().expect("utf8")])).expect("valid");
+        let file = path.to_str().expect("utf8");
+        let got = config(&analysis_args(&["--config", file])).expect("valid");
         assert_eq!(got, want);
         // A flag overrides the file, and only where it is given.
-        let got = config(&analysis_args(&[
-            "--config",
-            path.to_str().expect("utf8"),
-            "--enter-confidence",
-            "0.6",
-            "--mc-samples",
-            "4",
-        ]))
-        .expect("valid");
+        let got = config(&analysis_args(&["--config", file, "--enter-confidence", "0.6", "--mc-samples", "4"]))
+            .expect("valid");
         assert_eq!(got.detector.enter_confidence, 0.6);
         assert_eq!(got.detector.exit_confidence, 0.85);
         assert_eq!(got.neural.as_ref().expect("neural").mc, alc_perceive::McDropout { samples: 4, rate: 0.1, seed: 3 });
+        assert_eq!(got.limits.max_channels, 50);
     }
 
     #[test]
@@ -608,6 +246,10 @@ mod tests {
             "converge",
             "--departure-threshold-m",
             "0.5",
+            "--limit",
+            "max_channels=20",
+            "--topic",
+            "pose=/odom",
         ]))
         .expect("valid");
         assert_eq!(
@@ -619,11 +261,26 @@ mod tests {
         assert_eq!(got.mitigation.bounds, Some(BoundFit::Wls));
         assert_eq!(got.replay.mpc_mode, alc_control::MpcMode::CONVERGE);
         assert_eq!(got.departure_threshold_m, Some(0.5));
+        assert_eq!(got.limits.max_channels, 20);
+        assert_eq!(got.topics.get("pose").map(String::as_str), Some("/odom"));
         assert!(config(&analysis_args(&["--variants", "none"])).expect("valid").variants.is_empty());
-        assert!(config(&analysis_args(&["--mc-samples", "5"])).is_err(), "needs --model");
+        assert_eq!(
+            config(&analysis_args(&["--variants", "all"])).expect("valid").variants,
+            AnalyzeConfig::default().variants
+        );
+        let e = config(&analysis_args(&["--mc-samples", "5"])).expect_err("needs --model");
+        assert!(format!("{:#}", e.error).contains("--model"), "{:#}", e.error);
+        let hold = config(&analysis_args(&["--frame-source", "hold_best", "--max-hold-s", "2"])).expect("valid");
+        assert_eq!(hold.mitigation.source, FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 2.0, weight: 0.9 });
+        let e = config(&analysis_args(&["--frame-source", "current", "--cache-size", "3"])).expect_err("no cache");
+        assert!(format!("{:#}", e.error).contains("--cache-size"), "{:#}", e.error);
         assert_eq!(
             config(&analysis_args(&["--sigma-trigger-m", "0.23"])).expect("valid").mitigation.sigma_trigger_m,
             Some(0.23)
+        );
+        assert_eq!(
+            config(&analysis_args(&["--speed-adaptation", "off"])).expect("valid").mitigation.speed_adaptation,
+            None
         );
         let file_has_one = AnalyzeConfig {
             mitigation: alc_plan::MitigationConfig { sigma_trigger_m: Some(0.3), ..Default::default() },
@@ -641,17 +298,10 @@ mod tests {
             "`off` turns it off"
         );
         assert!(config(&analysis_args(&["--sigma-trigger-m=-1"])).is_err(), "must be positive");
-        assert!(
-            crate::args::Cli::try_parse_from([
-                "alc-forensics",
-                "analyze",
-                "x.mcap",
-                "-o",
-                "d",
-                "--sigma-trigger-m",
-                "high"
-            ])
-            .is_err()
-        );
+        for bad in [&["--sigma-trigger-m", "high"][..], &["--limit", "max_chanels=3"], &["--topic", "nostream"]] {
+            let mut argv = vec!["alc-forensics", "analyze", "x.mcap", "-o", "d"];
+            argv.extend_from_slice(bad);
+            assert!(Cli::try_parse_from(argv).is_err(), "{bad:?}");
+        }
     }
 }

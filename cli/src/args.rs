@@ -1,17 +1,18 @@
 //! Command-line arguments.
 //!
-//! No flag declares a default of its own: a setting the user does not give keeps the value of
-//! the configuration file (`--config`) or, without one, the library's default. Help texts show
-//! the library's defaults ([`command`] adds them from the config types), so they cannot drift.
+//! Two kinds: **settings** (what an analysis or a drive is: every key of `AnalyzeConfig` and
+//! `SimulateSettings`, one flag each, declared in [`crate::settings`]; no flag declares a default
+//! of its own — a setting the user does not give keeps the configuration file's value, or the
+//! library's default, which `--help` shows), and **command options** (what is written and how the
+//! work runs: outputs, threads, audit policy, distribution), declared once here and flattened
+//! into every command that takes them.
 
 use crate::exit::Failure;
-use alc_engine::{DEFS, Pipeline};
-use alc_ingest::TopicMap;
+use crate::settings::{AnalysisSettings, InspectSettings, SimulationSettings};
+use alc_engine::Pipeline;
 use anyhow::Context;
-use clap::builder::PossibleValue;
-use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand};
 use std::path::PathBuf;
-use std::sync::OnceLock;
 
 /// Forensic analysis of automated lane centering (ALC) drive logs under adversarial attack.
 #[derive(Debug, Parser)]
@@ -31,7 +32,7 @@ pub enum Command {
     /// Analyse a drive log: per-frame confidence and uncertainty, attack windows, closed-loop
     /// counterfactual replays (OpenPilot, the paper's mitigation, variants); write the report.
     #[command(
-        after_long_help = "Examples:\n  alc-forensics analyze fixtures/sim/straight-drp-left.mcap -o out/run\n  alc-forensics analyze drive.mcap -o out/run --variants hold-best --no-html --json\n  alc-forensics analyze neural.mcap --model fixtures/model/lane_mlp.onnx --enter-sigma-m 0.23 --sigma-trigger-m 0.23 -o out/neural\n  alc-forensics analyze drive.mcap --config out/run/config.toml -o out/run   # reproduce a report\n\nExit codes: 0 analysed, 2 usage error or unreadable input, 3 internal error."
+        after_long_help = "Examples:\n  alc-forensics analyze fixtures/sim/straight-drp-left.mcap -o out/run\n  alc-forensics analyze drive.mcap -o out/run --variants hold-best --no-html --json\n  alc-forensics analyze neural.mcap --model fixtures/model/lane_mlp.onnx --enter-sigma-m 0.23 --sigma-trigger-m 0.23 -o out/neural\n  alc-forensics analyze drive.mcap --config out/run/config.toml -o out/run   # reproduce a report\n\nEvery setting is a key of the configuration file (docs/settings.md); a flag overrides the file.\n\nExit codes: 0 analysed, 2 usage error or unreadable input, 3 internal error."
     )]
     Analyze(AnalyzeArgs),
     /// Analyse many logs in parallel for CI: per-log reports, a summary, JUnit, a pass/fail policy.
@@ -41,13 +42,13 @@ pub enum Command {
     Audit(AuditArgs),
     /// Simulate a drive with any pipeline's stack in the loop and write it as a log.
     #[command(
-        after_long_help = "Examples:\n  alc-forensics simulate -o benign.mcap\n  alc-forensics simulate --attack drp --attack-side left --patch-start-m 40 -o attacked.mcap\n  alc-forensics simulate --stack hold-best --attack drp -o defended.mcap\n  alc-forensics simulate --perception neural --model fixtures/model/lane_mlp.onnx --attack drp --patch-start-m 150 --duration-s 12 -o neural.mcap"
+        after_long_help = "Examples:\n  alc-forensics simulate -o benign.mcap\n  alc-forensics simulate --attack drp --attack-side left --patch-start-m 40 -o attacked.mcap\n  alc-forensics simulate --stack hold-best --attack drp -o defended.mcap\n  alc-forensics simulate --perception neural --model fixtures/model/lane_mlp.onnx --attack drp --patch-start-m 150 --duration-s 12 -o neural.mcap\n\nEvery setting is a key of the configuration file (docs/settings.md); a flag overrides the file."
     )]
     Simulate(SimulateArgs),
-    /// Print an analysis configuration as TOML (for `analyze --config`): the defaults, or the
-    /// configuration a report was made with.
+    /// Print a configuration as TOML (for `--config`): the defaults, or the configuration a
+    /// report was made with.
     #[command(
-        after_long_help = "Examples:\n  alc-forensics config > analysis.toml\n  alc-forensics config --from-report out/run/report.json > same.toml"
+        after_long_help = "Examples:\n  alc-forensics config > analysis.toml\n  alc-forensics config --from-report out/run/report.json > same.toml\n  alc-forensics config --simulate > drive.toml"
     )]
     Config(ConfigArgs),
     /// Print a shell completion script.
@@ -57,69 +58,19 @@ pub enum Command {
     Completions(CompletionsArgs),
 }
 
-/// The command line with the library's defaults in the help texts.
+/// The command line.
 pub fn command() -> clap::Command {
-    let analysis = crate::analyze_cmd::help_defaults();
-    let simulate = crate::simulate_cmd::help_defaults();
     Cli::command()
-        .mut_subcommand("analyze", |c| with_defaults(c, &analysis))
-        .mut_subcommand("audit", |c| with_defaults(c, &analysis))
-        .mut_subcommand("simulate", |c| with_defaults(c, &simulate))
 }
 
-fn with_defaults(mut cmd: clap::Command, defaults: &[(&'static str, String)]) -> clap::Command {
-    for (id, value) in defaults {
-        cmd = cmd.mut_arg(*id, |a| {
-            let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
-            a.help(format!("{help} [default: {value}]"))
-        });
-    }
-    cmd
-}
-
-/// Topic mapping options of `inspect`.
+/// `--config FILE.toml`.
 #[derive(Debug, Args, Clone, Default)]
-pub struct TopicArgs {
-    /// TOML configuration file; its `[topics]` table maps streams to topics and its `[limits]`
-    /// bound what a read accepts (docs/reliability.md); an `analyze` configuration file works:
-    /// its other tables are not used here.
+pub struct ConfigFile {
+    /// A configuration file (TOML; any subset of the settings, an unknown key refused by name;
+    /// print one with `alc-forensics config`). Flags override it. `inspect` uses an analysis
+    /// configuration's `[topics]`, `log_profile` and `[limits]`.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Map a stream to a topic, e.g. `--topic perception=/cam/lanes` (repeatable). Streams:
-    /// perception, vehicle_state, pose, control, plan, ground_truth, image, camera_info.
-    #[arg(long = "topic", value_name = "STREAM=TOPIC")]
-    pub topics: Vec<String>,
-    /// Which log layouts are read: `auto` (the canonical streams, and OpenPilot's converter
-    /// layouts where recognisable), `canonical`, or `openpilot` (cereal events by topic name).
-    #[arg(long, value_name = "PROFILE", value_parser = parse_profile)]
-    pub profile: Option<alc_ingest::LogProfile>,
-}
-
-/// `--profile`'s values.
-pub fn parse_profile(s: &str) -> Result<alc_ingest::LogProfile, String> {
-    alc_ingest::LogProfile::parse(s).ok_or_else(|| format!("`{s}` is not a profile: auto, canonical or openpilot"))
-}
-
-/// `--fail-if RULE`.
-pub fn parse_metric_rule(s: &str) -> Result<alc_report::audit::MetricRule, String> {
-    s.parse()
-}
-
-impl TopicArgs {
-    /// The topic map: defaults, then the config file, then `--topic` specs.
-    pub fn topic_map(&self) -> Result<TopicMap, Failure> {
-        let mut map = match &self.config {
-            Some(path) => TopicMap::from_toml_file(path).map_err(Failure::input)?,
-            None => TopicMap::default(),
-        };
-        for spec in &self.topics {
-            map.apply_spec(spec).map_err(Failure::input)?;
-        }
-        if let Some(p) = self.profile {
-            map.set_profile(p);
-        }
-        Ok(map)
-    }
 }
 
 #[derive(Debug, Args)]
@@ -130,151 +81,21 @@ pub struct InspectArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub topics: TopicArgs,
+    pub config: ConfigFile,
+    #[command(flatten)]
+    pub settings: InspectSettings,
 }
 
-/// A number, or `off`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OffOrF64(pub Option<f64>);
-
-impl std::str::FromStr for OffOrF64 {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        if s == "off" {
-            return Ok(OffOrF64(None));
-        }
-        s.parse::<f64>().map(|v| OffOrF64(Some(v))).map_err(|_| format!("`{s}` is neither a number nor `off`"))
-    }
-}
-
-/// A pipeline of the registry, by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct PipelineArg(pub Pipeline);
-
-static PIPELINE_ARGS: [PipelineArg; DEFS.len()] = {
-    let mut out = [PipelineArg(Pipeline::OPENPILOT); DEFS.len()];
-    let mut i = 0;
-    while i < DEFS.len() {
-        out[i] = PipelineArg(Pipeline::ALL[i]);
-        i += 1;
-    }
-    out
-};
-
-impl ValueEnum for PipelineArg {
-    fn value_variants<'a>() -> &'a [Self] {
-        &PIPELINE_ARGS
-    }
-
-    fn to_possible_value(&self) -> Option<PossibleValue> {
-        Some(PossibleValue::new(self.0.name()).help(self.0.def().what))
-    }
-}
-
-/// One entry of `--variants`: every variant, none, or one by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum VariantArg {
-    All,
-    None,
-    Only(Pipeline),
-}
-
-impl ValueEnum for VariantArg {
-    fn value_variants<'a>() -> &'a [Self] {
-        static ALL: OnceLock<Vec<VariantArg>> = OnceLock::new();
-        ALL.get_or_init(|| {
-            [VariantArg::All, VariantArg::None].into_iter().chain(Pipeline::variants().map(VariantArg::Only)).collect()
-        })
-    }
-
-    fn to_possible_value(&self) -> Option<PossibleValue> {
-        Some(match self {
-            VariantArg::All => PossibleValue::new("all").help("every variant"),
-            VariantArg::None => PossibleValue::new("none").help("only openpilot and mitigated"),
-            VariantArg::Only(p) => PossibleValue::new(p.name()).help(p.def().what),
-        })
-    }
-}
-
-/// Analysis settings shared by `analyze` and `audit` (the defaults and their reasons:
-/// docs/mitigation.md). Each overrides the configuration file's value.
-#[derive(Debug, Args, Clone)]
-pub struct AnalysisArgs {
-    /// The analysis configuration (TOML: any of `[topics]`, `[detector]`, `[mitigation]`,
-    /// `variants`, `[replay]`, `[neural]`, …; print one with `alc-forensics config`). Flags
-    /// override it.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Map a stream to a topic, e.g. `--topic perception=/cam/lanes` (repeatable). Streams:
-    /// perception, vehicle_state, pose, control, plan, ground_truth, image, camera_info.
-    #[arg(long = "topic", value_name = "STREAM=TOPIC")]
-    pub topics: Vec<String>,
-    /// Which log layouts are read: `auto` (the canonical streams, and OpenPilot's converter
-    /// layouts where recognisable), `canonical`, or `openpilot` (cereal events by topic name).
-    #[arg(long, value_name = "PROFILE", value_parser = parse_profile)]
-    pub profile: Option<alc_ingest::LogProfile>,
-    /// Pipelines to replay besides openpilot and mitigated: `all`, `none`, or a comma-separated list.
-    #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
-    pub variants: Option<Vec<VariantArg>>,
-    /// Attack window: opens below this confidence.
-    #[arg(long, value_name = "CONF")]
-    pub enter_confidence: Option<f64>,
-    /// Attack window: closes above this confidence (hysteresis).
-    #[arg(long, value_name = "CONF")]
-    pub exit_confidence: Option<f64>,
-    /// Attack window: also opens when the near-range total std exceeds this, m.
-    #[arg(long, value_name = "M")]
-    pub enter_sigma_m: Option<f64>,
-    /// Attack window: windows shorter than this are dropped, s.
-    #[arg(long, value_name = "S")]
-    pub min_window_s: Option<f64>,
-    /// Attack window: windows closer than this are merged, s.
-    #[arg(long, value_name = "S")]
-    pub merge_gap_s: Option<f64>,
-    /// Mitigation: confidence below which the mitigation engages (`conf_threshold`).
-    #[arg(long, value_name = "CONF")]
-    pub conf_threshold: Option<f64>,
-    /// Mitigation: also engage when the near-range σ_total exceeds this, m, or `off`
-    /// (`sigma_trigger_m`; 0.23 for the committed lane network, from benign drives).
-    #[arg(long, value_name = "M|off")]
-    pub sigma_trigger_m: Option<OffOrF64>,
-    /// Mitigation: deceleration of the speed adaptation (`α_max`), m/s².
-    #[arg(long, value_name = "MPS2")]
-    pub alpha_max: Option<f64>,
-    /// Mitigation: lowest speed the adaptation slows to (`v_min`), m/s.
-    #[arg(long, value_name = "MPS")]
-    pub v_min: Option<f64>,
-    /// Mitigation: frames in the state cache (k).
-    #[arg(long, value_name = "K")]
-    pub cache_size: Option<usize>,
-    /// Mitigation: use cached frames as they were, without re-projecting them for the ego motion.
-    #[arg(long)]
-    pub no_reproject: bool,
-    /// Mitigation: how the uncertainty bounds are fitted.
-    #[arg(long, value_enum)]
-    pub bound_fit: Option<BoundFitArg>,
-    /// |deviation| from the lane centre beyond which the car has left its lane, m.
-    #[arg(long, value_name = "M")]
-    pub departure_threshold_m: Option<f64>,
-    /// Lane width where the log gives none (the reconstructed centre, the departure threshold), m.
-    #[arg(long, value_name = "M")]
-    pub lane_width_m: Option<f64>,
-    /// Which logged frame a replay step re-perceives.
-    #[arg(long, value_enum)]
-    pub frame_mapping: Option<FrameMappingArg>,
-    /// The vehicle model the replays drive.
-    #[arg(long, value_enum)]
-    pub plant: Option<PlantArg>,
-    /// How the lateral MPC solves each step.
-    #[arg(long, value_enum)]
-    pub mpc: Option<MpcArg>,
+/// What an analysis writes.
+#[derive(Debug, Args, Clone, Default)]
+pub struct OutputArgs {
     /// Do not render the PNG plots (the reports then have none).
     #[arg(long)]
     pub no_plots: bool,
     /// Plot formats: `png` (always written: the HTML embeds them) and `svg` beside them, e.g.
     /// `--plot-format png,svg`.
     #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
-    pub plot_format: Option<Vec<PlotFormatArg>>,
+    pub plot_format: Option<Vec<alc_report::PlotFormat>>,
     /// Do not write frames.parquet.
     #[arg(long)]
     pub no_parquet: bool,
@@ -287,99 +108,65 @@ pub struct AnalysisArgs {
     /// What annotated.mcap holds of the input: `full` (every message; the default) or
     /// `without-images` (every message but the camera frames).
     #[arg(long, value_enum, value_name = "WHAT")]
-    pub annotated_mcap: Option<AnnotatedArg>,
+    pub annotated_mcap: Option<alc_report::AnnotatedMcap>,
+}
+
+impl OutputArgs {
+    /// The outputs asked for.
+    pub fn options(&self) -> alc_report::OutputOptions {
+        let annotated = (!self.no_annotated_mcap).then(|| self.annotated_mcap.unwrap_or_default());
+        let svg = self.plot_format.as_ref().is_some_and(|f| f.contains(&alc_report::PlotFormat::Svg));
+        alc_report::OutputOptions {
+            plots: !self.no_plots,
+            parquet: !self.no_parquet,
+            html: !self.no_html,
+            svg,
+            annotated,
+            ..alc_report::OutputOptions::default()
+        }
+    }
+}
+
+/// How an analysis runs (none of these changes a result).
+#[derive(Debug, Args, Clone, Default)]
+pub struct RunArgs {
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
-    /// Threads one analysis steps its replays on (the outputs are the same for any count)
-    /// [default: every CPU; in `audit`, the CPUs shared among the jobs].
+    /// Threads one analysis uses (the outputs are the same for any count) [default: every CPU;
+    /// in `audit`, the CPUs shared among the jobs].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: Option<u32>,
+    /// Replays that decide alike do not share their work (slower; the outputs are the same —
+    /// for checking exactly that).
+    #[arg(long)]
+    pub no_replay_sharing: bool,
+}
+
+impl RunArgs {
+    /// How one analysis runs: `--threads` (else `default_threads`), `--no-replay-sharing`.
+    pub fn options(&self, default_threads: usize) -> alc_analyze::RunOptions {
+        alc_analyze::RunOptions {
+            threads: self.threads.map_or(default_threads, |n| n as usize).max(1),
+            share_replays: !self.no_replay_sharing,
+        }
+    }
+}
+
+/// Everything `analyze` and `audit` share: the configuration, the settings, the outputs, the run.
+#[derive(Debug, Args, Clone)]
+pub struct AnalysisArgs {
     #[command(flatten)]
-    pub neural: NeuralArgs,
-    /// With `--model`: how replays re-perceive a logged frame from the replayed pose — warp its
-    /// camera image and run the network (`image`), or move the lane points (`geometric`).
-    #[arg(long, value_enum)]
-    pub reperception: Option<ReperceptionArg>,
-    /// With `--model`: a logged-vs-recomputed perception difference above this (m, mean over
-    /// the lines within 30 m) is reported as a finding.
-    #[arg(long, value_name = "M")]
-    pub mismatch_threshold_m: Option<f64>,
-    /// With `--model`: the camera's mounting height above the road, m (CameraInfo does not carry it).
-    #[arg(long, value_name = "M")]
-    pub camera_height_m: Option<f64>,
+    pub config: ConfigFile,
     /// Print the effective configuration as TOML (usable with `--config`) and exit.
     #[arg(long)]
     pub print_config: bool,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ReperceptionArg {
-    Image,
-    Geometric,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum PerceptionArg {
-    /// The synthetic perception with the DRP effect model.
-    Synthetic,
-    /// The lane network on rendered frames (`--model`).
-    Neural,
-}
-
-/// The lane network and its Monte Carlo dropout (`analyze --model`, `simulate --perception neural`).
-#[derive(Debug, Args, Clone)]
-pub struct NeuralArgs {
-    /// The lane network (ONNX with dropout mask inputs, e.g. fixtures/model/lane_mlp.onnx).
-    #[arg(long, value_name = "MODEL.onnx")]
-    pub model: Option<PathBuf>,
-    /// Monte Carlo dropout samples T per frame (batched in one inference; 0: no model uncertainty).
-    #[arg(long, value_name = "T")]
-    pub mc_samples: Option<usize>,
-    /// Dropout rate p of the Monte Carlo samples.
-    #[arg(long, value_name = "P")]
-    pub dropout_rate: Option<f64>,
-    /// Seed of the dropout masks.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
-    pub mc_seed: Option<u64>,
-}
-
-impl NeuralArgs {
-    /// `mc` with the given settings applied.
-    pub fn apply(&self, mut mc: alc_perceive::McDropout) -> alc_perceive::McDropout {
-        if let Some(t) = self.mc_samples {
-            mc.samples = t;
-        }
-        if let Some(p) = self.dropout_rate {
-            mc.rate = p;
-        }
-        if let Some(s) = self.mc_seed {
-            mc.seed = s;
-        }
-        mc
-    }
-
-    /// Whether a Monte Carlo setting was given.
-    pub fn any_mc(&self) -> bool {
-        self.mc_samples.is_some() || self.dropout_rate.is_some() || self.mc_seed.is_some()
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum BoundFitArg {
-    /// Weighted L1 (the paper's), an LP solved by clarabel.
-    L1,
-    /// Weighted least squares.
-    Wls,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FrameMappingArg {
-    /// The logged frame taken where the replayed car is along the logged track (speed
-    /// adaptation then sees the patch later).
-    SameDistance,
-    /// The logged frame at the same time.
-    SameTime,
+    #[command(flatten)]
+    pub outputs: OutputArgs,
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub settings: AnalysisSettings,
 }
 
 #[derive(Debug, Args)]
@@ -397,14 +184,9 @@ pub struct AnalyzeArgs {
     pub analysis: AnalysisArgs,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FailOnArg {
-    /// An attack window was flagged.
-    Attack,
-    /// The logged drive left its lane.
-    Departure,
-    /// Even the mitigated counterfactual (`--policy-pipeline`) leaves the lane.
-    MitigatedDeparture,
+/// `--fail-if RULE`.
+fn parse_metric_rule(s: &str) -> Result<alc_report::audit::MetricRule, String> {
+    s.parse()
 }
 
 #[derive(Debug, Args)]
@@ -424,7 +206,7 @@ pub struct AuditArgs {
     pub junit: Option<PathBuf>,
     /// Fail a log when this happens (repeatable).
     #[arg(long, value_enum, value_name = "RULE")]
-    pub fail_on: Vec<FailOnArg>,
+    pub fail_on: Vec<alc_report::audit::FailOn>,
     /// Fail a log when a criticality metric crosses a threshold (repeatable):
     /// `[PIPELINE.]METRIC<VALUE` or `>VALUE`, the logged drive unless a replayed pipeline is
     /// named. Metrics: ttlc (s), time-outside (s), distance-outside (m), max-deviation (m),
@@ -434,7 +216,7 @@ pub struct AuditArgs {
     pub fail_if: Vec<alc_report::audit::MetricRule>,
     /// The pipeline `--fail-on mitigated-departure` judges [default: mitigated].
     #[arg(long, value_enum, value_name = "PIPELINE")]
-    pub policy_pipeline: Option<PipelineArg>,
+    pub policy_pipeline: Option<Pipeline>,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -459,6 +241,10 @@ pub struct AuditArgs {
     /// read, so that one pathological log cannot stall the batch.
     #[arg(long, value_name = "SECONDS", value_parser = parse_timeout, conflicts_with_all = ["plan", "only_case", "merge"])]
     pub timeout_per_log: Option<f64>,
+    /// A worker of a local audit: report progress lines on stderr for the driver's timeout
+    /// message (the audit passes it to its workers).
+    #[arg(long, hide = true, requires = "only_case")]
+    pub progress_lines: bool,
     #[command(flatten)]
     pub analysis: AnalysisArgs,
 }
@@ -471,10 +257,30 @@ fn parse_timeout(s: &str) -> Result<f64, String> {
 }
 
 #[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Output log (MCAP).
+    #[arg(short = 'o', long = "output", value_name = "LOG.mcap", required_unless_present = "print_config")]
+    pub output: Option<PathBuf>,
+    /// Print the drive's summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub config: ConfigFile,
+    /// Print the effective settings as TOML (usable with `--config`) and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    #[command(flatten)]
+    pub settings: SimulationSettings,
+}
+
+#[derive(Debug, Args)]
 pub struct ConfigArgs {
     /// Print the configuration this `report.json` was made with (otherwise the defaults).
-    #[arg(long, value_name = "REPORT.json")]
+    #[arg(long, value_name = "REPORT.json", conflicts_with = "simulate")]
     pub from_report: Option<PathBuf>,
+    /// Print `simulate`'s settings instead of the analysis configuration.
+    #[arg(long)]
+    pub simulate: bool,
 }
 
 #[derive(Debug, Args)]
@@ -493,196 +299,26 @@ pub fn completions(shell: clap_complete::Shell) -> Result<u8, Failure> {
     Ok(crate::exit::OK)
 }
 
-/// Which road to drive.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RoadArg {
-    Straight,
-    Curved,
-    Comma2k19(PathBuf),
-}
-
-impl std::str::FromStr for RoadArg {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "straight" => Ok(RoadArg::Straight),
-            "curved" => Ok(RoadArg::Curved),
-            _ => match s.strip_prefix("comma2k19:") {
-                Some(p) if !p.is_empty() => Ok(RoadArg::Comma2k19(PathBuf::from(p))),
-                _ => Err("expected straight, curved or comma2k19:PATH".into()),
-            },
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum AttackArg {
-    /// A benign drive.
-    None,
-    /// The Dirty Road Patch.
-    Drp,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum SideArg {
-    Left,
-    Right,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum EncodingArg {
-    Json,
-    Cdr,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum PlantArg {
-    /// OpenPilot's dynamic single-track model (plant and MPC agree).
-    DynamicBicycle,
-    /// The DRP evaluation's kinematic bicycle.
-    KinematicBicycle,
-}
-
-impl PlantArg {
-    pub fn model(self) -> alc_control::PlantModel {
-        match self {
-            PlantArg::DynamicBicycle => alc_control::PlantModel::DynamicBicycle,
-            PlantArg::KinematicBicycle => alc_control::PlantModel::KinematicBicycle,
-        }
-    }
-
-    /// The flag's spelling of a plant.
-    pub fn name_of(m: alc_control::PlantModel) -> &'static str {
-        m.name()
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum MpcArg {
-    /// One Gauss-Newton iteration per step, as OpenPilot.
-    Rti,
-    /// Iterate each step to convergence (at most 10 iterations, tolerance 1e-6 rad/s).
-    Converge,
-}
-
-impl MpcArg {
-    pub fn mode(self) -> alc_control::MpcMode {
-        match self {
-            MpcArg::Rti => alc_control::MpcMode::Rti,
-            MpcArg::Converge => alc_control::MpcMode::CONVERGE,
-        }
-    }
-
-    /// The flag's spelling of a mode.
-    pub fn name_of(m: alc_control::MpcMode) -> &'static str {
-        match m {
-            alc_control::MpcMode::Rti => "rti",
-            alc_control::MpcMode::Converge { .. } => "converge",
-        }
-    }
-}
-
-#[derive(Debug, Args)]
-pub struct SimulateArgs {
-    /// Road: straight, curved, or comma2k19:PATH (a comma2k19 segment directory).
-    #[arg(long, value_name = "ROAD")]
-    pub road: Option<RoadArg>,
-    /// Curvature of the `curved` road, 1/m (+left).
-    #[arg(long, allow_negative_numbers = true, value_name = "PER_M")]
-    pub curvature_per_m: Option<f64>,
-    /// Speed, m/s. On a recorded trace the recorded CAN speed is followed unless this is given.
-    #[arg(long, value_name = "MPS")]
-    pub speed_mps: Option<f64>,
-    /// Length of the drive, s.
-    #[arg(long, value_name = "S")]
-    pub duration_s: Option<f64>,
-    /// Width of the lane, m.
-    #[arg(long, value_name = "M")]
-    pub lane_width_m: Option<f64>,
-    /// Initial offset from the lane centre, m (+left).
-    #[arg(long, allow_negative_numbers = true, value_name = "M")]
-    pub start_offset_m: Option<f64>,
-    /// The attack on the drive.
-    #[arg(long, value_enum)]
-    pub attack: Option<AttackArg>,
-    /// The side the patch pulls the car towards.
-    #[arg(long, value_enum)]
-    pub attack_side: Option<SideArg>,
-    /// Road distance from the start position to the patch's near edge, m.
-    #[arg(long, value_name = "M")]
-    pub patch_start_m: Option<f64>,
-    /// Length of the patch along the road, m.
-    #[arg(long, value_name = "M")]
-    pub patch_length_m: Option<f64>,
-    /// Attack strength 0..1.
-    #[arg(long, value_name = "K")]
-    pub attack_strength: Option<f64>,
-    /// Draw this patch texture (a grey PNG, e.g. fixtures/patches/*.png, with its JSON sidecar)
-    /// over the patch's footprint instead of the hand-made patch; implies `--attack drp`, and
-    /// the footprint is the texture's size.
-    #[arg(long, value_name = "PNG")]
-    pub patch_texture: Option<PathBuf>,
-    /// Seed of everything random in the drive (perception noise, scene).
-    #[arg(long, value_name = "N")]
-    pub seed: Option<u64>,
-    /// Spacing of the perception grid (0..191 m), m; OpenPilot: 1.
-    #[arg(long, value_name = "M")]
-    pub grid_step_m: Option<f32>,
-    /// The vehicle model.
-    #[arg(long, value_enum)]
-    pub plant: Option<PlantArg>,
-    /// How the lateral MPC solves each step.
-    #[arg(long, value_enum)]
-    pub mpc: Option<MpcArg>,
-    /// The stack that drives the car: any pipeline `analyze` replays, by the same name.
-    #[arg(long, value_enum, value_name = "PIPELINE")]
-    pub stack: Option<PipelineArg>,
-    /// A mitigating stack: confidence below which it engages (`conf_threshold`).
-    #[arg(long, value_name = "CONF")]
-    pub conf_threshold: Option<f64>,
-    /// A mitigating stack: also engage when the near-range σ_total exceeds this, m, or `off`
-    /// (`sigma_trigger_m`; 0.23 for the committed lane network, from benign drives).
-    #[arg(long, value_name = "M|off")]
-    pub sigma_trigger_m: Option<OffOrF64>,
-    /// Message encoding of the log (camera frames are always CDR).
-    #[arg(long, value_enum)]
-    pub encoding: Option<EncodingArg>,
-    /// Render the front camera: JPEG frames on /camera/front/image and /camera/front/info.
-    #[arg(long)]
-    pub camera: bool,
-    /// What the car perceives with: the synthetic perception (with the DRP effect model), or a
-    /// lane network on the rendered frames (`--model`; the attack is then the patch in the scene).
-    #[arg(long, value_enum)]
-    pub perception: Option<PerceptionArg>,
-    #[command(flatten)]
-    pub neural: NeuralArgs,
-    /// Output log (MCAP).
-    #[arg(short = 'o', long = "output", value_name = "LOG.mcap")]
-    pub output: PathBuf,
-    /// Print the drive's summary as JSON on stdout.
-    #[arg(long)]
-    pub json: bool,
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::ValueEnum;
+
+    fn long_help(name: &str) -> String {
+        let mut cmd = command();
+        cmd.find_subcommand_mut(name).expect(name).render_long_help().to_string()
+    }
 
     #[test]
-    fn every_default_in_the_help_is_an_argument_and_the_command_is_consistent() {
-        // `mut_arg` on an unknown id panics: building the command checks every id.
+    fn the_help_shows_the_librarys_defaults_and_the_command_is_consistent() {
         command().debug_assert();
-        let mut cmd = command();
-        let help = cmd.find_subcommand_mut("analyze").expect("analyze").render_long_help().to_string();
+        let help = long_help("analyze");
         let d = alc_analyze::AnalyzeConfig::default();
         assert!(help.contains(&format!("[default: {}]", d.detector.enter_confidence)), "{help}");
-        assert!(
-            help.contains(&format!("[default: {}]", d.mitigation.speed_adaptation.expect("on").v_min_mps)),
-            "{help}"
-        );
+        assert!(help.contains(&format!("[default: {:?}]", d.mitigation.speed_adaptation.expect("on").v_min_mps)));
         assert!(help.contains("hold-best") && help.contains("beyond the paper"), "the pipeline names are listed");
-        let help = cmd.find_subcommand_mut("simulate").expect("simulate").render_long_help().to_string();
-        assert!(help.contains(&format!("[default: {}]", alc_sim::SimConfig::default().duration_s)), "{help}");
+        let help = long_help("simulate");
+        assert!(help.contains(&format!("[default: {:?}]", alc_sim::SimConfig::default().duration_s)), "{help}");
     }
 
     /// Every argument of every command, with its command path, and whether it has help text.
@@ -719,39 +355,21 @@ mod tests {
 
     #[test]
     fn pipeline_values_are_the_registry_names() {
-        let names: Vec<String> = PipelineArg::value_variants()
+        let names: Vec<String> = Pipeline::value_variants()
             .iter()
             .filter_map(|v| v.to_possible_value())
             .map(|p| p.get_name().to_owned())
             .collect();
         assert_eq!(names, Pipeline::ALL.map(|p| p.name().to_owned()).to_vec());
-        let parsed =
-            Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold-best", "-o", "x.mcap"]).expect("parses");
-        let Command::Simulate(s) = parsed.command else { panic!("simulate") };
-        assert_eq!(s.stack.map(|p| p.0.name()), Some("hold-best"));
-        assert!(Cli::try_parse_from(["alc-forensics", "simulate", "--stack", "hold_best", "-o", "x.mcap"]).is_err());
-    }
-}
-
-/// `--plot-format`'s values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlotFormatArg {
-    Png,
-    Svg,
-}
-
-/// `--annotated-mcap`'s values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum AnnotatedArg {
-    Full,
-    WithoutImages,
-}
-
-impl From<AnnotatedArg> for alc_report::AnnotatedMcap {
-    fn from(a: AnnotatedArg) -> Self {
-        match a {
-            AnnotatedArg::Full => alc_report::AnnotatedMcap::Full,
-            AnnotatedArg::WithoutImages => alc_report::AnnotatedMcap::WithoutImages,
-        }
+        let reg = crate::settings::simulation();
+        let parse = |argv: &[&str]| Cli::try_parse_from(argv.iter().copied());
+        let Command::Simulate(s) =
+            parse(&["alc-forensics", "simulate", "--stack", "hold-best", "-o", "x.mcap"]).expect("parses").command
+        else {
+            panic!("simulate")
+        };
+        let stack = reg.by_flag("stack").expect("--stack");
+        assert_eq!(s.settings.0.0, [(stack, vec![toml::Value::String("hold-best".into())])]);
+        assert!(parse(&["alc-forensics", "simulate", "--stack", "hold_best", "-o", "x.mcap"]).is_err());
     }
 }

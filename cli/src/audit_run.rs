@@ -23,8 +23,6 @@ use std::time::{Duration, Instant};
 
 /// The configuration every worker reads, in the output directory.
 pub const WORKER_CONFIG: &str = ".audit-config.toml";
-/// Set in a worker's environment: it reports its progress on stderr.
-pub const PROGRESS_ENV: &str = "ALC_AUDIT_PROGRESS";
 /// The prefix of a worker's progress lines.
 pub const PROGRESS_PREFIX: &str = "progress: ";
 
@@ -80,13 +78,14 @@ fn worker_flags(a: &AuditArgs) -> Vec<String> {
     fn name(v: &impl clap::ValueEnum) -> String {
         v.to_possible_value().map(|p| p.get_name().to_owned()).unwrap_or_default()
     }
-    let x = &a.analysis;
+    let x = &a.analysis.outputs;
     let mut f = Vec::new();
     for (on, flag) in [
         (x.no_plots, "--no-plots"),
         (x.no_parquet, "--no-parquet"),
         (x.no_html, "--no-html"),
         (x.no_annotated_mcap, "--no-annotated-mcap"),
+        (a.analysis.run.no_replay_sharing, "--no-replay-sharing"),
     ] {
         if on {
             f.push(flag.to_owned());
@@ -105,7 +104,7 @@ fn worker_flags(a: &AuditArgs) -> Vec<String> {
         f.push(format!("--fail-if={r}"));
     }
     if let Some(p) = a.policy_pipeline {
-        f.push(format!("--policy-pipeline={}", p.0));
+        f.push(format!("--policy-pipeline={p}"));
     }
     f
 }
@@ -140,7 +139,7 @@ impl Worker<'_> {
             .arg("--config")
             .arg(&self.config);
         cmd.args(["--quiet", "--threads", &self.threads.to_string()]).args(&self.flags);
-        cmd.env(PROGRESS_ENV, "1").stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped());
+        cmd.arg("--progress-lines").stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped());
         let mut child = match cmd.spawn() {
             Ok(c) => c,
             Err(e) => {
@@ -265,7 +264,7 @@ pub fn local_audit(
         output,
         config,
         flags: worker_flags(a),
-        threads: a.analysis.threads.map_or((cpus / jobs).max(1), |t| t as usize),
+        threads: a.analysis.run.threads.map_or((cpus / jobs).max(1), |t| t as usize),
         timeout: a.timeout_per_log.map(Duration::from_secs_f64),
         signals,
     };

@@ -7,24 +7,10 @@ use anyhow::Context;
 use std::io::Write;
 
 pub fn run(args: &InspectArgs) -> Result<u8, Failure> {
-    let topics = args.topics.topic_map()?;
-    if let Some(path) = &args.topics.config {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading the configuration `{}`", path.display()))
-            .map_err(Failure::input)?;
-        let table: toml::Table =
-            text.parse().with_context(|| format!("configuration `{}`", path.display())).map_err(Failure::input)?;
-        if let Some(l) = table.get("limits") {
-            let limits: alc_core::Limits = l
-                .clone()
-                .try_into()
-                .with_context(|| format!("the `[limits]` of `{}`", path.display()))
-                .map_err(Failure::input)?;
-            limits.validate().map_err(|why| Failure::input(anyhow::anyhow!("`{}`: {why}", path.display())))?;
-            alc_core::limits::set(limits);
-        }
-    }
-    let report = inspect(&args.log, &topics).map_err(Failure::input)?;
+    // The topics, layouts and limits of an analysis configuration (`--config`, the flags).
+    let cfg = crate::analyze_cmd::analysis_config(args.config.config.as_deref(), &args.settings.0)?;
+    let (topics, limits) = (cfg.topic_map(), cfg.limits);
+    let report = inspect(&args.log, &topics, &limits).map_err(Failure::input)?;
     let mut out = std::io::stdout().lock();
     if args.json {
         let v = serde_json::to_value(&report).context("writing JSON")?;

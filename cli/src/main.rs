@@ -8,9 +8,11 @@
 
 mod analyze_cmd;
 mod args;
+mod audit_cmd;
 mod audit_run;
 mod exit;
 mod inspect_cmd;
+mod settings;
 mod simulate_cmd;
 
 use args::{Cli, Command};
@@ -37,7 +39,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Inspect(a) => inspect_cmd::run(&a),
         Command::Analyze(a) => analyze_cmd::run_analyze(&a),
-        Command::Audit(a) => analyze_cmd::run_audit_cmd(&a),
+        Command::Audit(a) => audit_cmd::run_audit_cmd(&a),
         Command::Simulate(a) => simulate_cmd::run(&a),
         Command::Config(a) => analyze_cmd::run_config(&a),
         Command::Completions(a) => args::completions(a.shell),

@@ -122,7 +122,7 @@ pub type Decoded = (i64, String, serde_json::Value, Option<i64>);
 pub fn decode_all(path: &Path) -> (Vec<Decoded>, alc_core::Diagnostics) {
     use alc_ingest::{ChannelDecoder, ChannelInfo, Log, Selection, SourceEvent};
     use std::collections::BTreeMap;
-    let mut log = Log::open(path).expect("opens");
+    let mut log = Log::open(path, &alc_core::Limits::DEFAULT).expect("opens");
     let mut diags = alc_core::Diagnostics::default();
     let mut notes = alc_core::Diagnostics::default();
     let mut channels: BTreeMap<u32, (ChannelInfo, ChannelDecoder)> = BTreeMap::new();
@@ -130,7 +130,7 @@ pub fn decode_all(path: &Path) -> (Vec<Decoded>, alc_core::Diagnostics) {
     log.read_raw(&Selection::All, &mut diags, &mut |ev| {
         match ev {
             SourceEvent::Channel(c) => {
-                channels.insert(c.id, (c.clone(), ChannelDecoder::new(c)));
+                channels.insert(c.id, (c.clone(), ChannelDecoder::new(c, &alc_core::Limits::DEFAULT)));
             }
             SourceEvent::Message(m) => {
                 let (info, dec) = &channels[&m.channel_id];

@@ -1,6 +1,6 @@
 //! Frames per second through the analysis (perception analysis, windows, the replays) for a
 //! 60 s, 20 Hz attacked drive (1,200 frames), with the replays on 1 and on 2 threads
-//! (`alc_analyze::set_threads`, `--threads`). Target: under 1 s of CPU on one thread.
+//! (`alc_analyze::RunOptions::threads`, `--threads`). Target: under 1 s of CPU on one thread.
 //! `cargo bench -p alc_analyze --bench analyze`
 //!
 //! CPU time is the main thread's from /proc/self/schedstat (all of it with one thread; with
@@ -34,9 +34,9 @@ fn main() {
         let cfg = AnalyzeConfig { variants, ..AnalyzeConfig::default() };
         let mut walls = Vec::new();
         for threads in [1, 2] {
-            alc_analyze::set_threads(threads);
+            let run = alc_analyze::RunOptions::with_threads(threads);
             let (cpu, wall) = common::median_run(5, || {
-                let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+                let a = analyze(&log, &cfg, &run, &mut |_| {}).expect("analyses");
                 assert_eq!(a.rows.len(), 1200);
             });
             println!(

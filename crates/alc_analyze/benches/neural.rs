@@ -61,7 +61,7 @@ fn main() {
     ] {
         let cfg = AnalyzeConfig { variants, neural: neural(reperception), ..AnalyzeConfig::default() };
         let (cpu, wall) = common::median_run(3, || {
-            let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+            let a = analyze(&log, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
             assert_eq!(a.rows.len(), 400);
         });
         println!(

@@ -103,7 +103,7 @@ fn driven(sim: &SimConfig, stack: Pipeline) -> SimSummary {
 fn measure(s: &Scenario, cfg: &AnalyzeConfig, dir: &std::path::Path, out: &mut BTreeMap<Pipeline, Vec<Pair>>) {
     let log = dir.join("op.mcap");
     simulate_to_log(&s.sim, &log, WireEncoding::Cdr).expect("simulates");
-    let a = analyze(&log, cfg, &mut |_| {}).expect("analyses");
+    let a = analyze(&log, cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     let threshold = a.report.reference.departure_threshold_m;
     assert!((threshold - s.sim.departure_threshold_m()).abs() < 1e-12, "replay and drive judge departure alike");
     let mut cells = Vec::new();

@@ -50,7 +50,8 @@ fn main() {
         };
         let log = dir.path().join(format!("cell-{k}.mcap"));
         simulate_to_log(&sim, &log, WireEncoding::Json).expect("simulates");
-        let a = analyze(&log, &AnalyzeConfig::default(), &mut |_| {}).expect("analyses");
+        let a = analyze(&log, &AnalyzeConfig::default(), &alc_analyze::RunOptions::default(), &mut |_| {})
+            .expect("analyses");
         let p = &a.report.pipelines;
         let mut row = Vec::new();
         for (n, m) in names.iter().zip(&p.replays) {

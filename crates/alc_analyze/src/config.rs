@@ -80,6 +80,19 @@ impl AnalyzeConfig {
             .collect()
     }
 
+    /// Which topics and layouts are read: the profile, then the explicit mappings (validated:
+    /// every key is a stream; an unknown one is skipped here and refused by [`Self::validate`]).
+    pub fn topic_map(&self) -> alc_ingest::TopicMap {
+        let mut topics = alc_ingest::TopicMap::default();
+        topics.set_profile(self.log_profile);
+        for (stream, topic) in &self.topics {
+            if let Some(kind) = StreamKind::from_key(stream) {
+                topics.set(kind, topic);
+            }
+        }
+        topics
+    }
+
     /// Reads a configuration file's text: any subset of the settings (the rest keep their
     /// defaults); an unknown key is refused by name.
     pub fn from_toml(text: &str) -> Result<AnalyzeConfig, toml::de::Error> {

@@ -4,9 +4,9 @@
 //! model, and measure every pipeline's deviation from the lane centre.
 //!
 //! ```no_run
-//! use alc_analyze::{analyze, AnalyzeConfig};
+//! use alc_analyze::{analyze, AnalyzeConfig, RunOptions};
 //!
-//! let analysis = analyze("drive.mcap".as_ref(), &AnalyzeConfig::default(), &mut |_| {})?;
+//! let analysis = analyze("drive.mcap".as_ref(), &AnalyzeConfig::default(), &RunOptions::default(), &mut |_| {})?;
 //! let r = &analysis.report;
 //! println!("{} windows, reduction {:?} %", r.attack_windows.len(), r.deviation_reduction_pct);
 //! # Ok::<(), alc_analyze::AnalyzeError>(())
@@ -26,20 +26,4 @@ pub use criticality::{Criticality, FrameCriticality, Sample, criticality};
 pub use error::AnalyzeError;
 pub use neural::{NeuralConfig, NeuralReport, PerceptionComparison, Reperception};
 pub use report::*;
-pub use run::{Progress, analyze, input_sha256};
-
-static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-
-/// Threads one analysis steps its replays on (`--threads`); 0 (the default): every CPU. The
-/// outputs are the same for any count.
-pub fn set_threads(n: usize) {
-    THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// The thread count [`set_threads`] chose, or the CPUs.
-pub fn threads() -> usize {
-    match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => std::thread::available_parallelism().map_or(1, usize::from),
-        n => n,
-    }
-}
+pub use run::{Progress, RunOptions, analyze, input_sha256};

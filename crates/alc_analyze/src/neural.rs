@@ -115,10 +115,12 @@ pub(crate) struct Neural {
     pub logged: BTreeMap<TimeNs, LanePerception>,
     pub diffs: Vec<(TimeNs, f64)>,
     pub next_id: u64,
+    /// What a camera frame may claim (its dimensions).
+    pub limits: alc_core::Limits,
 }
 
 impl Neural {
-    pub fn new(model: LaneModel, cfg: NeuralConfig) -> Self {
+    pub fn new(model: LaneModel, cfg: NeuralConfig, limits: alc_core::Limits) -> Self {
         let mut camera = Camera::default();
         if let Some(h) = cfg.camera_height_m {
             camera.height_m = h;
@@ -134,6 +136,7 @@ impl Neural {
             logged: BTreeMap::new(),
             diffs: Vec::new(),
             next_id: 0,
+            limits,
         }
     }
 
@@ -181,7 +184,7 @@ impl Neural {
             diags.push(kind, Some(topic), Some(stamp), message);
             None
         };
-        let gray = match alc_perceive::decode(&img.format, &img.data) {
+        let gray = match alc_perceive::decode(&img.format, &img.data, &self.limits) {
             Ok(g) => g,
             Err(e @ alc_perceive::PerceiveError::TooLarge { .. }) => {
                 return fail(alc_core::DiagnosticKind::LimitExceeded, alc_core::error_chain(&e));

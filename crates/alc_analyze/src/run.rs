@@ -14,7 +14,7 @@ use crate::report::*;
 use alc_core::{Diagnostics, StreamKind, TimeNs};
 use alc_detect::{DistanceProfile, FrameAnalyzer, WindowDetector, score};
 use alc_engine::{Pipeline, StackKind};
-use alc_ingest::{Log, StreamOptions, TopicMap, read_streams};
+use alc_ingest::{Log, StreamOptions, read_streams};
 use alc_replay::{
     CentreLine, CentrePoint, Following, FrameAssembler, FrameHistory, LoggedFrame, Replay, ReplayStep, Sight,
     followers, step_all,
@@ -281,28 +281,49 @@ fn replay_worker(
     index.into_iter().zip(replays).collect()
 }
 
-/// Whether replays share work while they decide alike (`alc_replay::Following`); the
-/// `ALC_NO_REPLAY_SHARING` environment variable turns it off (the tests compare both).
-fn share_replays() -> bool {
-    std::env::var_os("ALC_NO_REPLAY_SHARING").is_none()
+/// How an analysis runs: none of these change its results (the outputs are byte-identical for
+/// any value), only how the work is spread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunOptions {
+    /// Threads the analysis uses (reading, replays, network sessions); at least 1.
+    pub threads: usize,
+    /// Whether replays that decide alike share their work (`alc_replay::Following`); off only
+    /// to check that sharing changes nothing.
+    pub share_replays: bool,
+}
+
+impl RunOptions {
+    /// Every CPU, replays shared.
+    pub fn every_cpu() -> RunOptions {
+        RunOptions { threads: std::thread::available_parallelism().map_or(1, usize::from), share_replays: true }
+    }
+
+    /// `threads` threads (at least 1), replays shared.
+    pub fn with_threads(threads: usize) -> RunOptions {
+        RunOptions { threads: threads.max(1), share_replays: true }
+    }
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions::every_cpu()
+    }
 }
 
 /// Analyses one log.
-pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progress)) -> Result<Analysis, AnalyzeError> {
+pub fn analyze(
+    path: &Path,
+    cfg: &AnalyzeConfig,
+    run: &RunOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Analysis, AnalyzeError> {
     cfg.validate()?;
-    let mut topics = TopicMap::default();
-    topics.set_profile(cfg.log_profile);
-    for (stream, topic) in &cfg.topics {
-        // Validated: every key is a stream.
-        if let Some(kind) = StreamKind::from_key(stream) {
-            topics.set(kind, topic);
-        }
-    }
-    let mut log = Log::open(path)?;
+    let topics = cfg.topic_map();
+    let mut log = Log::open(path, &cfg.limits)?;
     let sha256 = input_sha256(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
     let diags = Diagnostics::default();
     let neural = match &cfg.neural {
-        Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model))?, n.clone())),
+        Some(n) => Some(Neural::new(alc_perceive::LaneModel::load(Path::new(&n.model))?, n.clone(), cfg.limits)),
         None => None,
     };
     let streams: std::collections::BTreeSet<StreamKind> = StreamKind::ALL
@@ -344,11 +365,11 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     // stay with the network on this thread).
     let all: Vec<Replay> =
         cfg.pipelines().into_iter().map(|(p, stack)| Replay::new(p, stack, cfg.replay, vehicle)).collect();
-    let threads = if st.neural.is_some() { 1 } else { crate::threads().clamp(1, all.len().max(1)) };
+    let threads = if st.neural.is_some() { 1 } else { run.threads.clamp(1, all.len().max(1)) };
     // With the network in the replays, their steps stay on this thread and the network runs
     // of each step spread over one session per thread.
     if let Some(n) = cfg.neural.as_ref().filter(|n| n.reperception == Reperception::Image) {
-        for _ in 1..crate::threads() {
+        for _ in 1..run.threads.max(1) {
             st.network_pool.push(alc_perceive::LaneModel::load(Path::new(&n.model))?);
         }
     }
@@ -358,7 +379,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
     // (ties: the lowest). Loads in half replays: a replay 2, a follower 1 (it follows about half
     // a drive); this thread starts with the per-frame analysis, about two replays. Any
     // assignment gives the same outputs.
-    let share = share_replays() && cfg.neural.as_ref().is_none_or(|n| n.reperception != Reperception::Image);
+    let share = run.share_replays && cfg.neural.as_ref().is_none_or(|n| n.reperception != Reperception::Image);
     let follow = followers(&all, share);
     let mut shares: Vec<Vec<(usize, Replay)>> = (0..threads).map(|_| Vec::new()).collect();
     let mut load: Vec<usize> = (0..threads).map(|t| if t == 0 && threads > 1 { 4 } else { 0 }).collect();
@@ -409,7 +430,7 @@ pub fn analyze(path: &Path, cfg: &AnalyzeConfig, progress: &mut dyn FnMut(Progre
                 scope.spawn(move || replay_worker(replays, rx, history_s, share))
             })
             .collect();
-        let result = stream_log(path, &mut log, &opts, diags, sha256, &mut st, progress);
+        let result = stream_log(path, &mut log, &opts, diags, sha256, &mut st, run.threads, progress);
         st.workers.clear();
         let mut back: Vec<(usize, Replay)> = own_index.iter().copied().zip(std::mem::take(&mut st.replays)).collect();
         for h in handles {
@@ -432,6 +453,7 @@ fn stream_log(
     mut diags: Diagnostics,
     sha256: String,
     st: &mut Streaming<'_>,
+    threads: usize,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Input, AnalyzeError> {
     let mut frame_diags = Diagnostics::default();
@@ -449,7 +471,7 @@ fn stream_log(
             progress(Progress { frames: st.rows.len(), stamp });
         }
     };
-    let summary = if crate::threads() > 1 {
+    let summary = if threads > 1 {
         // Reading and decoding on a thread of their own, feeding this one in order over a
         // bounded channel: the same events in the same order as on one thread.
         std::thread::scope(|s| -> Result<alc_ingest::StreamSummary, AnalyzeError> {

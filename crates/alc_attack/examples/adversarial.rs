@@ -650,7 +650,7 @@ fn mitigation_table(patches: &[(&str, AttackSide)], with_counterfactual: bool) {
                     variants: Pipeline::variants().collect(),
                     ..AnalyzeConfig::default()
                 };
-                let a = analyze(&log, &cfg, &mut |_| {}).expect("analyses");
+                let a = analyze(&log, &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
                 for (k, (_, p, m)) in stacks.iter().enumerate().filter(|(_, s)| s.2.sigma_trigger_m == trigger) {
                     debug_assert_eq!(*m, mitigation);
                     let r = a.report.pipelines.replays.iter().find(|r| r.pipeline == *p).expect("replayed");

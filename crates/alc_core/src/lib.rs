@@ -23,6 +23,7 @@ pub mod off_or;
 pub mod par;
 mod poly;
 mod records;
+pub mod settings;
 mod stream;
 mod time;
 

@@ -1,15 +1,14 @@
 //! Resource limits against crafted inputs: every length, count, ratio or size a log declares is
 //! checked against one of these bounds before anything is allocated for it.
 //!
-//! The limits are process-wide: set once at start-up from the configuration's `[limits]` table
-//! ([`set`]) and read by every reader ([`get`]). A claim over a limit is a `limit_exceeded`
+//! The limits are a value, passed to every reader when it is opened (from the configuration's
+//! `[limits]` table; no process-wide state). A claim over a limit is a `limit_exceeded`
 //! diagnostic (or an error when nothing can be read) naming the file offset, what was claimed
 //! and what is allowed, with the name of the limit to raise; the rest of the log is still read
 //! where the format allows. docs/reliability.md has the table and the tests.
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
-use std::sync::RwLock;
 
 const MIB: u64 = 1 << 20;
 
@@ -136,20 +135,6 @@ impl Limits {
 impl Default for Limits {
     fn default() -> Self {
         Limits::DEFAULT
-    }
-}
-
-static CURRENT: RwLock<Limits> = RwLock::new(Limits::DEFAULT);
-
-/// The limits in force.
-pub fn get() -> Limits {
-    CURRENT.read().map_or(Limits::DEFAULT, |l| *l)
-}
-
-/// Sets the limits for the rest of the process (the CLI does this once, from the configuration).
-pub fn set(limits: Limits) {
-    if let Ok(mut l) = CURRENT.write() {
-        *l = limits;
     }
 }
 

@@ -104,20 +104,13 @@ pub const DEFS: &[PipelineDef] = &[
         name: "hold-blend",
         role: Role::BeyondPaper,
         what: "beyond the paper: holds the last confident lanes",
-        stack: |m| {
-            mitigated(MitigationConfig { source: FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 }, ..*m })
-        },
+        stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HOLD_BLEND, ..*m }),
     },
     PipelineDef {
         name: "hold-best",
         role: Role::BeyondPaper,
         what: "beyond the paper: holds the best frame from before the attack",
-        stack: |m| {
-            mitigated(MitigationConfig {
-                source: FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 },
-                ..*m
-            })
-        },
+        stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HOLD_BEST, ..*m }),
     },
 ];
 
@@ -188,6 +181,18 @@ impl Pipeline {
             Role::Ablation => format!("ablation of the paper's method: {what}"),
             Role::BeyondPaper => format!("beyond the paper: {what}"),
         }
+    }
+}
+
+/// The registry's names as a flag's values (`--stack`, `--policy-pipeline`).
+#[cfg(feature = "clap")]
+impl clap::ValueEnum for Pipeline {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Pipeline::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()).help(self.def().what))
     }
 }
 

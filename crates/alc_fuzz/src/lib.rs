@@ -50,11 +50,6 @@ pub const FUZZ_LIMITS: alc_core::Limits = alc_core::Limits {
     ..alc_core::Limits::DEFAULT
 };
 
-fn init() {
-    static SET: std::sync::Once = std::sync::Once::new();
-    SET.call_once(|| alc_core::limits::set(FUZZ_LIMITS));
-}
-
 /// The per-process scratch directory of the container targets.
 fn scratch() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -70,13 +65,13 @@ fn scratch() -> &'static Path {
 /// the inspect read (every channel decoded and mapped) and the typed stream read of every
 /// stream, camera frames included.
 fn read_log(path: &Path) {
-    let _ = alc_ingest::inspect(path, &TopicMap::default());
-    let Ok(mut log) = Log::open(path) else { return };
+    let _ = alc_ingest::inspect(path, &TopicMap::default(), &FUZZ_LIMITS);
+    let Ok(mut log) = Log::open(path, &FUZZ_LIMITS) else { return };
     let opts = StreamOptions { streams: StreamKind::ALL.into_iter().collect(), ..StreamOptions::default() };
     let mut diags = Diagnostics::default();
     let _ = read_streams(&mut log, &opts, &mut diags, |ev| {
         if let alc_core::StreamRecord::Image(img) = &ev.record {
-            let _ = alc_perceive::decode(&img.format, &img.data);
+            let _ = alc_perceive::decode(&img.format, &img.data, &FUZZ_LIMITS);
         }
         ControlFlow::Continue(())
     });
@@ -94,12 +89,11 @@ fn read_file_as(name: &str, data: &[u8], read: fn(&Path)) {
 /// is opening the container (SQLite; the ROS 1 bag's map and repaired copy): a second read
 /// would halve the campaign.
 fn inspect_only(path: &Path) {
-    let _ = alc_ingest::inspect(path, &TopicMap::default());
+    let _ = alc_ingest::inspect(path, &TopicMap::default(), &FUZZ_LIMITS);
 }
 
 /// The MCAP reader: records, chunks (zstd, lz4), indexes, summary, CRCs; then decoding.
 pub fn mcap(data: &[u8]) {
-    init();
     read_file_as("in.mcap", data, read_log);
 }
 
@@ -107,19 +101,16 @@ pub fn mcap(data: &[u8]) {
 /// sequential read of an unindexed bag (from a repaired copy); `inspect` alone, as the typed
 /// read goes through the same reader.
 pub fn ros1_bag(data: &[u8]) {
-    init();
     read_file_as("in.bag", data, inspect_only);
 }
 
 /// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
 pub fn db3(data: &[u8]) {
-    init();
     read_file_as("in.db3", data, inspect_only);
 }
 
 /// A rosbag2 `metadata.yaml` in front of a small valid `.db3` (`bag_0.db3`) of one topic.
 pub fn rosbag2_metadata(data: &[u8]) {
-    init();
     let dir = scratch().join("bag2");
     let Some(()) = bag2_storage(&dir) else { return };
     if std::fs::write(dir.join("metadata.yaml"), data).is_ok() {
@@ -167,7 +158,6 @@ fn split_schema(data: &[u8]) -> (String, String, &[u8]) {
 
 /// The `.msg` parser and compiler, both dialects: `type name \n definition`.
 pub fn msgdef(data: &[u8]) {
-    init();
     let (type_name, definition, _) = split_schema(data);
     for dialect in [alc_ingest::msgdef::Dialect::Ros2, alc_ingest::msgdef::Dialect::Ros1] {
         if let Ok(reg) = alc_ingest::msgdef::Registry::parse(&type_name, &definition, dialect) {
@@ -192,24 +182,23 @@ fn channel(encoding: &str, schema_encoding: &str, type_name: &str, schema: &str)
 /// \n ros2msg definition \0 message bytes`; the built-in catalogue is the fallback, as in a
 /// read.
 pub fn cdr(data: &[u8]) {
-    init();
     let (type_name, definition, message) = split_schema(data);
-    let _ = ChannelDecoder::new(&channel("cdr", "ros2msg", &type_name, &definition)).decode(message);
+    let _ = ChannelDecoder::new(&channel("cdr", "ros2msg", &type_name, &definition), &FUZZ_LIMITS).decode(message);
 }
 
 /// The ROS 1 wire decoder driven by a fuzzed layout: `type name \n ros1msg definition \0
 /// message bytes`.
 pub fn ros1_wire(data: &[u8]) {
-    init();
     let (type_name, definition, message) = split_schema(data);
-    let _ = ChannelDecoder::new(&channel("ros1", "ros1msg", &type_name, &definition)).decode(message);
+    let _ = ChannelDecoder::new(&channel("ros1", "ros1msg", &type_name, &definition), &FUZZ_LIMITS).decode(message);
 }
 
 /// JSON decoding and the mapping of the decoded value onto every stream's record, under every
 /// profile: each canonical type of each stream, and each OpenPilot event.
 pub fn json_profile(data: &[u8]) {
-    init();
-    let Ok(out) = ChannelDecoder::new(&channel("json", "jsonschema", "fuzz", "")).decode(data) else { return };
+    let Ok(out) = ChannelDecoder::new(&channel("json", "jsonschema", "fuzz", ""), &FUZZ_LIMITS).decode(data) else {
+        return;
+    };
     let v = &out.value;
     for kind in StreamKind::ALL {
         for ty in kind.accepted_types() {
@@ -230,15 +219,13 @@ pub fn json_profile(data: &[u8]) {
 
 /// Camera frame decoding (JPEG, PNG): the first byte picks the `format` string a log gives.
 pub fn image(data: &[u8]) {
-    init();
     let Some((&hint, bytes)) = data.split_first() else { return };
     let format = ["jpeg", "png", "", "rgb8; jpeg compressed bgr8"][usize::from(hint) % 4];
-    let _ = alc_perceive::decode(format, bytes);
+    let _ = alc_perceive::decode(format, bytes, &FUZZ_LIMITS);
 }
 
 /// The TOML configuration: the analysis configuration (parse and validate) and the topic map.
 pub fn config_toml(data: &[u8]) {
-    init();
     let Ok(text) = std::str::from_utf8(data) else { return };
     if let Ok(cfg) = alc_analyze::AnalyzeConfig::from_toml(text) {
         let _ = cfg.validate();

@@ -29,7 +29,7 @@ fn data_dir() -> PathBuf {
 
 fn run(path: &std::path::Path, streams: &[StreamKind]) -> (f64, u64, alc_ingest::Integrity) {
     let start = Instant::now();
-    let mut log = Log::open(path).expect("open");
+    let mut log = Log::open(path, &alc_core::Limits::DEFAULT).expect("open");
     let mut diags = Diagnostics::default();
     let opts = StreamOptions { streams: streams.iter().copied().collect(), ..Default::default() };
     let mut frames = 0u64;

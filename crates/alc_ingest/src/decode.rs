@@ -7,7 +7,7 @@ use crate::msgdef::{Dialect, Registry, StructLayout};
 use crate::source::ChannelInfo;
 use crate::value::Value;
 use crate::wire::{Decoded, WireError, decode_cdr, decode_ros1};
-use alc_core::DiagnosticKind;
+use alc_core::{DiagnosticKind, Limits};
 use std::sync::Arc;
 
 /// CDR serializers pad a message to a multiple of 4 bytes.
@@ -41,13 +41,15 @@ pub struct DecodeError {
 pub struct ChannelDecoder {
     primary: Result<Codec, DecodeError>,
     fallback: Option<Codec>,
+    limits: Limits,
 }
 
 impl ChannelDecoder {
-    pub fn new(channel: &ChannelInfo) -> ChannelDecoder {
+    /// The decoder of `channel`, enforcing `limits` (JSON depth, array lengths).
+    pub fn new(channel: &ChannelInfo, limits: &Limits) -> ChannelDecoder {
         let fallback = builtin_codec(channel);
         let primary = primary_codec(channel);
-        ChannelDecoder { primary, fallback }
+        ChannelDecoder { primary, fallback, limits: *limits }
     }
 
     /// Why the channel's own schema is unusable, if it is (reported once per channel).
@@ -62,12 +64,12 @@ impl ChannelDecoder {
 
     pub fn decode(&self, data: &[u8]) -> Result<DecodeOutcome, DecodeError> {
         let first = match &self.primary {
-            Ok(codec) => run(codec, data),
+            Ok(codec) => run(codec, data, &self.limits),
             Err(e) => Err(e.clone()),
         };
         match (first, &self.fallback) {
             (Ok(value), _) => Ok(DecodeOutcome { value, fallback_note: None }),
-            (Err(e), Some(fb)) => match run(fb, data) {
+            (Err(e), Some(fb)) => match run(fb, data, &self.limits) {
                 Ok(value) => Ok(DecodeOutcome {
                     value,
                     fallback_note: Some(format!("{}; decoded with the built-in definition instead", e.what)),
@@ -79,16 +81,16 @@ impl ChannelDecoder {
     }
 }
 
-fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
+fn run(codec: &Codec, data: &[u8], limits: &Limits) -> Result<Value, DecodeError> {
     let undecodable = |e: WireError| DecodeError { kind: DiagnosticKind::Undecodable, what: e.to_string() };
     let (decoded, max_trailing): (Decoded, usize) = match codec {
         Codec::Json => {
-            check_json_shape(data).map_err(|what| DecodeError { kind: DiagnosticKind::LimitExceeded, what })?;
+            check_json_shape(data, limits).map_err(|what| DecodeError { kind: DiagnosticKind::LimitExceeded, what })?;
             return serde_json::from_slice::<Value>(data)
                 .map_err(|e| DecodeError { kind: DiagnosticKind::Undecodable, what: format!("invalid JSON: {e}") });
         }
-        Codec::Cdr(layout) => (decode_cdr(layout, data).map_err(undecodable)?, CDR_MAX_PADDING),
-        Codec::Ros1(layout) => (decode_ros1(layout, data).map_err(undecodable)?, 0),
+        Codec::Cdr(layout) => (decode_cdr(layout, data, limits).map_err(undecodable)?, CDR_MAX_PADDING),
+        Codec::Ros1(layout) => (decode_ros1(layout, data, limits).map_err(undecodable)?, 0),
     };
     if decoded.trailing > max_trailing {
         return Err(DecodeError {
@@ -105,8 +107,7 @@ fn run(codec: &Codec, data: &[u8]) -> Result<Value, DecodeError> {
 
 /// Checks a JSON document's nesting depth and array lengths against the limits in one pass
 /// over its bytes, before it is parsed (the parser would build every element first).
-fn check_json_shape(data: &[u8]) -> Result<(), String> {
-    let limits = alc_core::limits::get();
+fn check_json_shape(data: &[u8], limits: &Limits) -> Result<(), String> {
     let max_depth = limits.max_json_depth as usize;
     // Per open bracket: whether it is an array, and its elements so far.
     let mut open: Vec<(bool, u64)> = Vec::new();
@@ -222,7 +223,7 @@ mod tests {
     fn wrong_schema_falls_back_to_catalogue() {
         // The talker bag's db3 stores "uint8 level" as the definition of rcl_interfaces/Log.
         let ch = channel("cdr", "ros2msg", "std_msgs/msg/String", "uint8 level");
-        let d = ChannelDecoder::new(&ch);
+        let d = ChannelDecoder::new(&ch, &Limits::DEFAULT);
         let mut data = vec![0, 1, 0, 0];
         data.extend(6u32.to_le_bytes());
         data.extend(b"hello\0");
@@ -234,13 +235,14 @@ mod tests {
     #[test]
     fn mismatch_without_fallback_is_an_error() {
         let ch = channel("cdr", "ros2msg", "x/msg/Y", "uint8 a");
-        let err = ChannelDecoder::new(&ch).decode(&[0, 1, 0, 0, 1, 2, 3, 4, 5, 6]).expect_err("mismatch");
+        let err =
+            ChannelDecoder::new(&ch, &Limits::DEFAULT).decode(&[0, 1, 0, 0, 1, 2, 3, 4, 5, 6]).expect_err("mismatch");
         assert_eq!(err.kind, DiagnosticKind::SchemaMismatch);
     }
 
     #[test]
     fn json_depth_and_array_length_are_bounded_before_parsing() {
-        let json = ChannelDecoder::new(&channel("json", "jsonschema", "x", "{}"));
+        let json = ChannelDecoder::new(&channel("json", "jsonschema", "x", "{}"), &Limits::DEFAULT);
         let deep = format!("{}{}", "[".repeat(65), "]".repeat(65));
         let e = json.decode(deep.as_bytes()).expect_err("too deep");
         assert_eq!(e.kind, DiagnosticKind::LimitExceeded);
@@ -258,12 +260,12 @@ mod tests {
 
     #[test]
     fn unknown_encoding_and_missing_schema() {
-        let d = ChannelDecoder::new(&channel("protobuf", "protobuf", "a.B", ""));
+        let d = ChannelDecoder::new(&channel("protobuf", "protobuf", "a.B", ""), &Limits::DEFAULT);
         assert_eq!(d.schema_problem().map(|e| e.kind), Some(DiagnosticKind::UnknownEncoding));
         assert!(!d.usable());
-        let d = ChannelDecoder::new(&channel("cdr", "", "x/msg/Y", ""));
+        let d = ChannelDecoder::new(&channel("cdr", "", "x/msg/Y", ""), &Limits::DEFAULT);
         assert_eq!(d.schema_problem().map(|e| e.kind), Some(DiagnosticKind::UnknownSchema));
-        let json = ChannelDecoder::new(&channel("json", "jsonschema", "x", "{}"));
+        let json = ChannelDecoder::new(&channel("json", "jsonschema", "x", "{}"), &Limits::DEFAULT);
         assert!(json.decode(b"{\"a\": 1}").is_ok());
         assert!(json.decode(b"{\"a\": ").is_err());
     }

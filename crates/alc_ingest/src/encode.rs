@@ -418,7 +418,7 @@ mod tests {
             assert_eq!(map_record(kind, ty, &back).expect("maps"), rec, "json {ty}");
             let layout = ros2_registry().compile(ty, None).expect("layout");
             let cdr = encode_cdr(&layout, &value).expect("cdr");
-            let decoded = decode_cdr(&layout, &cdr).expect("decodes");
+            let decoded = decode_cdr(&layout, &cdr, &alc_core::Limits::DEFAULT).expect("decodes");
             assert_eq!(decoded.trailing, 0);
             assert_eq!(map_record(kind, ty, &decoded.value).expect("maps"), rec, "cdr {ty}");
         }

@@ -5,7 +5,7 @@ use crate::log::Log;
 use crate::pipeline::Pipeline;
 use crate::profile::{MatchedBy, TopicMap};
 use crate::source::{Integrity, LogFormat, MetadataRecord, Selection, SourceEvent};
-use alc_core::{Diagnostic, Diagnostics, StreamKind, TimeNs};
+use alc_core::{Diagnostic, Diagnostics, Limits, StreamKind, TimeNs};
 use serde::Serialize;
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -56,10 +56,10 @@ pub struct StreamInfo {
 }
 
 /// Reads every message of a log, decoding all of them, and summarises what it holds.
-pub fn inspect(path: &Path, topics: &TopicMap) -> Result<InspectReport, IngestError> {
-    let mut log = Log::open(path)?;
+pub fn inspect(path: &Path, topics: &TopicMap, limits: &Limits) -> Result<InspectReport, IngestError> {
+    let mut log = Log::open(path, limits)?;
     let mut diags = Diagnostics::default();
-    let mut pipeline = Pipeline::new(topics.clone(), TimeNs(TimeNs::NS_PER_S / 2));
+    let mut pipeline = Pipeline::new(topics.clone(), TimeNs(TimeNs::NS_PER_S / 2), *limits);
     let known = log.known_channels();
     if !known.is_empty() {
         let (resolved, notes) = topics.resolve(&known);

@@ -13,7 +13,7 @@
 //! use alc_core::{Diagnostics, StreamRecord};
 //! use std::ops::ControlFlow;
 //!
-//! let mut log = Log::open("drive.mcap".as_ref())?;
+//! let mut log = Log::open("drive.mcap".as_ref(), &alc_core::Limits::DEFAULT)?;
 //! let mut diags = Diagnostics::default();
 //! let mut frames = 0;
 //! read_streams(&mut log, &StreamOptions::default(), &mut diags, |ev| {

@@ -5,7 +5,7 @@ use crate::mcap_source::{self, McapSource};
 use crate::ros1_source::{self, Ros1Source};
 use crate::ros2_source::{Ros2Source, SQLITE_MAGIC};
 use crate::source::{ChannelInfo, LogFormat, ReadContext, Selection, Sink, Source};
-use alc_core::Diagnostics;
+use alc_core::{Diagnostics, Limits};
 use std::path::{Path, PathBuf};
 
 /// An opened log of any supported format.
@@ -13,6 +13,7 @@ pub struct Log {
     path: PathBuf,
     format: LogFormat,
     size_bytes: u64,
+    limits: Limits,
     source: Box<dyn Source>,
 }
 
@@ -29,12 +30,12 @@ impl std::fmt::Debug for Log {
 impl Log {
     /// Opens an MCAP file, a ROS 1 bag, a ROS 2 bag directory (or its `metadata.yaml`), or a
     /// lone rosbag2 `.db3` file, detected by content, not by extension.
-    pub fn open(path: &Path) -> Result<Log, IngestError> {
+    pub fn open(path: &Path, limits: &Limits) -> Result<Log, IngestError> {
         if path.is_dir() {
-            return Self::ros2_dir(path);
+            return Self::ros2_dir(path, limits);
         }
         if path.file_name().is_some_and(|n| n == "metadata.yaml") {
-            return Self::ros2_dir(path.parent().unwrap_or(Path::new(".")));
+            return Self::ros2_dir(path.parent().unwrap_or(Path::new(".")), limits);
         }
         let mut file =
             std::fs::File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
@@ -47,11 +48,11 @@ impl Log {
         }
         let (format, source): (LogFormat, Box<dyn Source>) =
             if head.starts_with(&mcap_source::MAGIC[..head.len().min(8)]) && n >= 8 {
-                (LogFormat::Mcap, Box::new(McapSource::open(path)?))
+                (LogFormat::Mcap, Box::new(McapSource::open(path, limits)?))
             } else if head.starts_with(b"#ROSBAG") {
-                (LogFormat::Ros1Bag, Box::new(Ros1Source::open(path)?))
+                (LogFormat::Ros1Bag, Box::new(Ros1Source::open(path, limits)?))
             } else if head == SQLITE_MAGIC {
-                (LogFormat::Ros2Bag, Box::new(Ros2Source::open_db3(path)?))
+                (LogFormat::Ros2Bag, Box::new(Ros2Source::open_db3(path, limits)?))
             } else {
                 let why = if head.starts_with(&mcap_source::MAGIC[..head.len().min(8)])
                     || ros1_source::MAGIC.starts_with(head)
@@ -62,11 +63,11 @@ impl Log {
                 };
                 return Err(IngestError::NotALog { path: path.to_owned(), why });
             };
-        Ok(Log { path: path.to_owned(), format, size_bytes, source })
+        Ok(Log { path: path.to_owned(), format, size_bytes, limits: *limits, source })
     }
 
-    fn ros2_dir(dir: &Path) -> Result<Log, IngestError> {
-        let source = Ros2Source::open_dir(dir)?;
+    fn ros2_dir(dir: &Path, limits: &Limits) -> Result<Log, IngestError> {
+        let source = Ros2Source::open_dir(dir, limits)?;
         let size_bytes = std::fs::read_dir(dir)
             .map(|rd| {
                 rd.filter_map(Result::ok)
@@ -76,7 +77,18 @@ impl Log {
                     .sum()
             })
             .unwrap_or(0);
-        Ok(Log { path: dir.to_owned(), format: LogFormat::Ros2Bag, size_bytes, source: Box::new(source) })
+        Ok(Log {
+            path: dir.to_owned(),
+            format: LogFormat::Ros2Bag,
+            size_bytes,
+            limits: *limits,
+            source: Box::new(source),
+        })
+    }
+
+    /// The limits this log is read under.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
     }
 
     pub fn path(&self) -> &Path {

@@ -11,7 +11,7 @@ use crate::source::{
     read_up_to,
 };
 use crate::{IngestError, ReadError};
-use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
+use alc_core::{DiagnosticKind, Diagnostics, Limits, TimeNs};
 use mcap::McapError;
 use mcap::records::{ChunkHeader, ChunkIndex, Record, Statistics, op};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -51,10 +51,11 @@ pub(crate) struct McapSource {
     summary_crc: CrcStatus,
     /// Why the summary could not be used, reported at read time.
     summary_problem: Option<(DiagnosticKind, String)>,
+    limits: Limits,
 }
 
 impl McapSource {
-    pub fn open(path: &Path) -> Result<McapSource, IngestError> {
+    pub fn open(path: &Path, limits: &Limits) -> Result<McapSource, IngestError> {
         let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let size = file.metadata().map_err(|e| IngestError::io(path, e))?.len();
         let mut magic = [0u8; 8];
@@ -71,8 +72,9 @@ impl McapSource {
             summary: None,
             summary_crc: CrcStatus::NotPresent,
             summary_problem: None,
+            limits: *limits,
         };
-        match read_summary(&mut file, size) {
+        match read_summary(&mut file, size, limits) {
             Ok(Some((summary, crc))) => {
                 src.summary_crc = crc;
                 if crc == CrcStatus::Mismatched {
@@ -138,7 +140,7 @@ impl McapSource {
         diags: &mut Diagnostics,
     ) {
         for idx in &summary.metadata_indexes {
-            match read_record_at(file, self.size, idx.offset, Some(idx.length)) {
+            match read_record_at(file, self.size, idx.offset, Some(idx.length), &self.limits) {
                 Ok((op::METADATA, body)) => match parse_record(op::METADATA, &body) {
                     Ok(Record::Metadata(m)) => ctx.metadata.push(MetadataRecord { name: m.name, entries: m.metadata }),
                     _ => diags.push(
@@ -191,11 +193,18 @@ impl Source for McapSource {
             ctx.integrity.index_used = true;
             ctx.integrity.data_section_crc = CrcStatus::NotChecked;
             self.read_metadata_from_index(&mut file, summary, ctx, diags);
-            let mut reader =
-                IndexedRead { file: &mut file, size: self.size, summary, ctx, diags, lost: BTreeMap::new() };
+            let mut reader = IndexedRead {
+                file: &mut file,
+                size: self.size,
+                summary,
+                ctx,
+                diags,
+                lost: BTreeMap::new(),
+                limits: self.limits,
+            };
             return reader.run(selection, sink).map_err(|e| IngestError::io(&self.path, e));
         }
-        let mut state = LinearState::new(selection, self.size);
+        let mut state = LinearState::new(selection, self.size, self.limits);
         state.run(&mut file, ctx, diags, sink).map_err(|e| IngestError::io(&self.path, e))
     }
 }
@@ -205,13 +214,14 @@ impl Source for McapSource {
 /// the same reader `inspect` and the stream reader use. Damage ends the walk with a diagnostic.
 pub fn walk_mcap_records(
     path: &Path,
+    limits: &Limits,
     diags: &mut Diagnostics,
     visit: &mut dyn FnMut(&Record<'_>),
 ) -> Result<ReadContext, IngestError> {
-    let src = McapSource::open(path)?;
+    let src = McapSource::open(path, limits)?;
     let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
     let selection = Selection::All;
-    let mut state = LinearState::new(&selection, src.size);
+    let mut state = LinearState::new(&selection, src.size, src.limits);
     state.observer = Some(visit);
     let mut ctx = ReadContext::default();
     state.run(&mut file, &mut ctx, diags, &mut |_| ControlFlow::Continue(())).map_err(|e| IngestError::io(path, e))?;
@@ -239,7 +249,13 @@ fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, McapError> {
 
 /// Reads one record (opcode, body) at `offset`; `length` is the whole record's length when
 /// known (indexes store it).
-fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) -> Result<(u8, Vec<u8>), ReadError> {
+fn read_record_at(
+    file: &mut File,
+    size: u64,
+    offset: u64,
+    length: Option<u64>,
+    limits: &Limits,
+) -> Result<(u8, Vec<u8>), ReadError> {
     if offset.checked_add(9).is_none_or(|end| end > size) {
         return Err(format!("offset {offset} is past the end of the file ({size} bytes)").into());
     }
@@ -255,7 +271,7 @@ fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) 
     if offset.saturating_add(9).saturating_add(len) > size {
         return Err(format!("record at offset {offset} ({len} bytes) runs past the end of the file").into());
     }
-    let max = alc_core::limits::get().max_record_bytes;
+    let max = limits.max_record_bytes;
     if len > max {
         return Err(
             format!("record at offset {offset} claims {len} bytes; limits.max_record_bytes allows {max}").into()
@@ -267,7 +283,7 @@ fn read_record_at(file: &mut File, size: u64, offset: u64, length: Option<u64>) 
 }
 
 /// Locates the footer (allowing padded footer records) and parses the summary section.
-fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus)>, ReadError> {
+fn read_summary(file: &mut File, size: u64, limits: &Limits) -> Result<Option<(Summary, CrcStatus)>, ReadError> {
     const MIN_TAIL: u64 = 9 + 20 + 8;
     if size < 8 + MIN_TAIL {
         return Ok(None);
@@ -300,7 +316,6 @@ fn read_summary(file: &mut File, size: u64) -> Result<Option<(Summary, CrcStatus
     if summary_start < 8 || summary_start > footer_offset {
         return Err(format!("summary start {summary_start} is outside the file's summary area").into());
     }
-    let limits = alc_core::limits::get();
     if footer_offset - summary_start > limits.max_summary_bytes {
         return Err(format!(
             "the summary at offset {summary_start} is {} bytes; limits.max_summary_bytes allows {}",
@@ -381,12 +396,13 @@ struct LinearState<'s> {
     after_data_end: bool,
     pending_loss: Option<PendingLoss>,
     stop: bool,
+    limits: Limits,
     /// Sees every record in file order, chunks flattened (the conformance view).
     observer: Option<&'s mut dyn FnMut(&Record<'_>)>,
 }
 
 impl<'s> LinearState<'s> {
-    fn new(selection: &'s Selection, size: u64) -> Self {
+    fn new(selection: &'s Selection, size: u64, limits: Limits) -> Self {
         LinearState {
             selection,
             size,
@@ -397,6 +413,7 @@ impl<'s> LinearState<'s> {
             after_data_end: false,
             pending_loss: None,
             stop: false,
+            limits,
             observer: None,
         }
     }
@@ -410,7 +427,7 @@ impl<'s> LinearState<'s> {
     ) -> std::io::Result<()> {
         file.seek(SeekFrom::Start(0))?;
         // A record may not claim more than the file holds, nor more than the limit allows.
-        let limit = usize::try_from(self.size.min(alc_core::limits::get().max_record_bytes)).unwrap_or(usize::MAX);
+        let limit = usize::try_from(self.size.min(self.limits.max_record_bytes)).unwrap_or(usize::MAX);
         let mut reader = LinearReader::new_with_options(
             LinearReaderOptions::default().with_emit_chunks(true).with_record_length_limit(limit),
         );
@@ -477,7 +494,7 @@ impl<'s> LinearState<'s> {
                 DiagnosticKind::LimitExceeded,
                 None,
                 None,
-                format!("record with opcode {opcode:#04x} at byte {at} claims {len} bytes; limits.max_record_bytes allows {}; reading stopped there", alc_core::limits::get().max_record_bytes),
+                format!("record with opcode {opcode:#04x} at byte {at} claims {len} bytes; limits.max_record_bytes allows {}; reading stopped there", self.limits.max_record_bytes),
             ),
             McapError::RecordTooLarge { opcode, len } => diags.push(
                 DiagnosticKind::Truncated,
@@ -585,7 +602,7 @@ impl<'s> LinearState<'s> {
     ) {
         match record {
             Record::Schema { header, data } => {
-                let max = alc_core::limits::get().max_channels;
+                let max = self.limits.max_channels;
                 if self.schemas.len() as u64 >= max && !self.schemas.contains_key(&header.id) {
                     diags.push(DiagnosticKind::LimitExceeded, None, None, format!("schema {} (`{}`) at offset {offset} is one more than limits.max_channels allows ({max}); channels using it have no schema", header.id, header.name));
                     return;
@@ -657,7 +674,7 @@ impl<'s> LinearState<'s> {
             }
             return;
         }
-        let max = alc_core::limits::get().max_channels;
+        let max = self.limits.max_channels;
         if self.channels.len() as u64 >= max {
             diags.push(
                 DiagnosticKind::LimitExceeded,
@@ -701,7 +718,8 @@ impl<'s> LinearState<'s> {
     ) {
         ctx.integrity.chunks += 1;
         let mut delivered = BTreeMap::new();
-        let outcome = for_each_chunk_record(header, compressed, |rec| {
+        let limits = self.limits;
+        let outcome = for_each_chunk_record(header, compressed, &limits, |rec| {
             if let Some(observe) = self.observer.as_mut() {
                 observe(&rec);
             }
@@ -727,7 +745,7 @@ impl<'s> LinearState<'s> {
         let at = self.offset;
         file.seek(SeekFrom::Start(at))?;
         let mut rest = Vec::new();
-        file.take(self.size.saturating_sub(at).min(alc_core::limits::get().max_record_bytes)).read_to_end(&mut rest)?;
+        file.take(self.size.saturating_sub(at).min(self.limits.max_record_bytes)).read_to_end(&mut rest)?;
         if rest.first() != Some(&op::CHUNK) {
             return Ok(());
         }
@@ -736,7 +754,7 @@ impl<'s> LinearState<'s> {
         };
         ctx.integrity.chunks += 1;
         ctx.integrity.chunks_unreadable += 1;
-        let records = decompress_prefix(&header, data);
+        let records = decompress_prefix(&header, data, &self.limits);
         let mut delivered = BTreeMap::new();
         let mut pos = 0usize;
         while let Some(head) = records.get(pos..pos + 9) {
@@ -832,8 +850,8 @@ fn parse_cut_chunk(body: &[u8]) -> Option<(ChunkHeader, &[u8])> {
 
 /// As much of a cut chunk's records as its compressed prefix yields (bounded by the claimed
 /// size and `limits.max_decompressed_bytes`).
-fn decompress_prefix(header: &ChunkHeader, data: &[u8]) -> Vec<u8> {
-    let cap = header.uncompressed_size.min(alc_core::limits::get().max_decompressed_bytes);
+fn decompress_prefix(header: &ChunkHeader, data: &[u8], limits: &Limits) -> Vec<u8> {
+    let cap = header.uncompressed_size.min(limits.max_decompressed_bytes);
     let mut out = Vec::new();
     let drain = |r: &mut dyn Read, out: &mut Vec<u8>| {
         let mut buf = [0u8; 16 * 1024];
@@ -864,9 +882,12 @@ fn decompress_prefix(header: &ChunkHeader, data: &[u8]) -> Vec<u8> {
 
 /// Decompresses a chunk's records, checking the claimed size against the limits before
 /// allocating.
-fn decompress_chunk<'a>(header: &ChunkHeader, compressed: &'a [u8]) -> Result<std::borrow::Cow<'a, [u8]>, Refusal> {
+fn decompress_chunk<'a>(
+    header: &ChunkHeader,
+    compressed: &'a [u8],
+    limits: &Limits,
+) -> Result<std::borrow::Cow<'a, [u8]>, Refusal> {
     let size = header.uncompressed_size;
-    let limits = alc_core::limits::get();
     if !header.compression.is_empty() {
         limits
             .check_decompression(compressed.len() as u64, size, limits.max_decompressed_bytes, "max_decompressed_bytes")
@@ -908,9 +929,10 @@ fn decompress_checked<'a>(
 fn for_each_chunk_record(
     header: &ChunkHeader,
     compressed: &[u8],
+    limits: &Limits,
     mut f: impl FnMut(Record<'_>) -> ControlFlow<()>,
 ) -> ChunkOutcome {
-    let records = match decompress_chunk(header, compressed) {
+    let records = match decompress_chunk(header, compressed, limits) {
         Ok(r) => r,
         Err(Refusal::Limit(why)) => return ChunkOutcome::OverLimit(why),
         Err(Refusal::Damage(why)) => return ChunkOutcome::Failed(why),
@@ -1011,6 +1033,7 @@ struct IndexedRead<'a> {
     diags: &'a mut Diagnostics,
     /// Messages per channel already reported lost with damaged chunks.
     lost: BTreeMap<u16, u64>,
+    limits: Limits,
 }
 
 struct Pending {
@@ -1131,7 +1154,7 @@ impl IndexedRead<'_> {
         }
         let offset = idx.chunk_start_offset;
         let t = TimeNs::from_u64(idx.message_start_time);
-        let body = match read_record_at(self.file, self.size, offset, Some(idx.chunk_length)) {
+        let body = match read_record_at(self.file, self.size, offset, Some(idx.chunk_length), &self.limits) {
             Ok((op::CHUNK, body)) => body,
             Ok((other, _)) => {
                 self.chunk_lost(
@@ -1158,7 +1181,8 @@ impl IndexedRead<'_> {
             }
         };
         let mut delivered: BTreeMap<u16, u64> = BTreeMap::new();
-        let outcome = for_each_chunk_record(&header, &compressed, |rec| {
+        let limits = self.limits;
+        let outcome = for_each_chunk_record(&header, &compressed, &limits, |rec| {
             if let Record::Message { header: mh, data } = rec {
                 *delivered.entry(mh.channel_id).or_default() += 1;
                 if wanted.contains_key(&mh.channel_id) {
@@ -1199,14 +1223,14 @@ impl IndexedRead<'_> {
         let mut found = Vec::new();
         let mut bytes_read = 0u64;
         for (&channel, &mi_offset) in idx.message_index_offsets.iter().filter(|(c, _)| wanted.contains_key(c)) {
-            let (opcode, body) = read_record_at(self.file, self.size, mi_offset, None).ok()?;
+            let (opcode, body) = read_record_at(self.file, self.size, mi_offset, None, &self.limits).ok()?;
             let Ok(Record::MessageIndex(mi)) = parse_record(opcode, &body) else { return None };
             if mi.channel_id != channel {
                 return None;
             }
             for entry in &mi.records {
                 let at = data_start.checked_add(entry.offset)?;
-                let (opcode, body) = read_record_at(self.file, self.size, at, None).ok()?;
+                let (opcode, body) = read_record_at(self.file, self.size, at, None, &self.limits).ok()?;
                 if entry.offset.saturating_add(9 + body.len() as u64) > data_len {
                     return None;
                 }
@@ -1253,7 +1277,7 @@ impl IndexedRead<'_> {
     fn count_lost(&mut self, idx: &ChunkIndex, delivered: &BTreeMap<u16, u64>) {
         for (&channel, &mi_offset) in &idx.message_index_offsets {
             let topic = self.summary.channels.get(&channel).map(|c| c.topic.clone());
-            let total = match read_record_at(self.file, self.size, mi_offset, None) {
+            let total = match read_record_at(self.file, self.size, mi_offset, None, &self.limits) {
                 Ok((op::MESSAGE_INDEX, body)) => match parse_record(op::MESSAGE_INDEX, &body) {
                     Ok(Record::MessageIndex(mi)) => mi.records.len() as u64,
                     _ => continue,

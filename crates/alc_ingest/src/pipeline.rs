@@ -5,7 +5,7 @@ use crate::decode::ChannelDecoder;
 use crate::profile::{MatchedBy, TopicMap, map_record};
 use crate::source::{ChannelInfo, RawMessage};
 use crate::value::Value;
-use alc_core::{DiagnosticKind, Diagnostics, StreamKind, StreamRecord, TimeNs};
+use alc_core::{DiagnosticKind, Diagnostics, Limits, StreamKind, StreamRecord, TimeNs};
 use std::collections::BTreeMap;
 
 /// Per-channel bookkeeping.
@@ -36,11 +36,14 @@ pub(crate) struct Pipeline {
     gap_threshold: TimeNs,
     /// What OpenPilot events mapped so far give the ones after them (`lateralPlan` needs vEgo).
     op_context: crate::openpilot::MapContext,
+    /// What a message may claim (JSON depth, array lengths), for the channel decoders.
+    limits: Limits,
 }
 
 impl Pipeline {
-    pub fn new(topics: TopicMap, gap_threshold: TimeNs) -> Pipeline {
+    pub fn new(topics: TopicMap, gap_threshold: TimeNs, limits: Limits) -> Pipeline {
         Pipeline {
+            limits,
             channels: BTreeMap::new(),
             topics,
             preassigned: BTreeMap::new(),
@@ -81,7 +84,7 @@ impl Pipeline {
             info.id,
             ChannelState {
                 info: info.clone(),
-                decoder: ChannelDecoder::new(info),
+                decoder: ChannelDecoder::new(info, &self.limits),
                 stream,
                 event,
                 count: 0,

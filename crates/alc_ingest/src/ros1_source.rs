@@ -8,7 +8,7 @@
 
 use crate::source::{ChannelInfo, RawMessage, ReadContext, Refusal, Selection, Sink, Source, SourceEvent};
 use crate::{IngestError, ReadError};
-use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
+use alc_core::{DiagnosticKind, Diagnostics, Limits, TimeNs};
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -36,6 +36,7 @@ pub(crate) struct Ros1Source {
     /// The file ends inside the 4 KiB bag header area: nothing after the header exists.
     /// (file size, where the chunk section would start).
     cut_in_header: Option<(u64, u64)>,
+    limits: Limits,
 }
 
 /// The bag header record and its padding fill this many bytes after the magic line.
@@ -53,7 +54,7 @@ struct BagHeader {
 }
 
 impl Ros1Source {
-    pub fn open(path: &Path) -> Result<Ros1Source, IngestError> {
+    pub fn open(path: &Path, limits: &Limits) -> Result<Ros1Source, IngestError> {
         let mut file = File::open(path).map_err(|source| IngestError::Open { path: path.to_owned(), source })?;
         let size = file.metadata().map_err(|e| IngestError::io(path, e))?.len();
         let header = read_bag_header(&mut file).map_err(|why| IngestError::unreadable(path, why))?;
@@ -66,6 +67,7 @@ impl Ros1Source {
             chunk_count: header.chunk_count,
             index_problem: None,
             cut_in_header: None,
+            limits: *limits,
         };
         let start = header.records_start;
         if size < start {
@@ -109,7 +111,7 @@ impl Ros1Source {
             for rec in bag.index_records() {
                 match rec {
                     Ok(IndexRecord::Connection(c)) => {
-                        let max = alc_core::limits::get().max_channels;
+                        let max = self.limits.max_channels;
                         if conns.len() as u64 >= max && !conns.contains_key(&c.id) {
                             problem = Some((
                                 DiagnosticKind::LimitExceeded,
@@ -322,6 +324,7 @@ impl Source for Ros1Source {
             stop: false,
             file: &mut file,
             file_size,
+            limits: self.limits,
         };
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             if use_index {
@@ -357,6 +360,7 @@ struct BagRead<'a> {
     /// reader decompresses it.
     file: &'a mut File,
     file_size: u64,
+    limits: Limits,
 }
 
 /// The op codes of the records in a bag's chunk section and index.
@@ -376,8 +380,8 @@ struct RecordHead {
 
 /// Reads the header of the record at `pos` (no data), checking its lengths against the file
 /// and `limits.max_record_bytes`.
-fn record_head(file: &mut File, file_size: u64, pos: u64) -> Result<RecordHead, Refusal> {
-    let max = alc_core::limits::get().max_record_bytes;
+fn record_head(file: &mut File, file_size: u64, pos: u64, limits: &Limits) -> Result<RecordHead, Refusal> {
+    let max = limits.max_record_bytes;
     let u32_at = |file: &mut File, at: u64| -> Result<u32, Refusal> {
         let mut b = [0u8; 4];
         file.seek(SeekFrom::Start(at))
@@ -427,8 +431,7 @@ fn record_head(file: &mut File, file_size: u64, pos: u64) -> Result<RecordHead, 
 /// Checks a chunk's claimed decompressed size against the limits before the bag reader
 /// decompresses it (the bag reader allocates the claimed size up front, and an lz4 chunk may
 /// decompress to more than it claims).
-fn check_chunk(file: &mut File, head: &RecordHead, pos: u64) -> Result<(), String> {
-    let limits = alc_core::limits::get();
+fn check_chunk(file: &mut File, head: &RecordHead, pos: u64, limits: &Limits) -> Result<(), String> {
     let size = u64::from(head.size.unwrap_or(0));
     let compression = String::from_utf8_lossy(&head.compression).into_owned();
     if compression == "none" {
@@ -467,11 +470,11 @@ impl BagRead<'_> {
     /// Whether the chunk at `pos` may be handed to the bag reader: `Err` with the diagnostic
     /// when its header claims more than the limits allow, or is damaged.
     fn admit_chunk(&mut self, pos: u64) -> Result<(), (DiagnosticKind, String)> {
-        let head = record_head(self.file, self.file_size, pos).map_err(Refusal::diagnostic)?;
+        let head = record_head(self.file, self.file_size, pos, &self.limits).map_err(Refusal::diagnostic)?;
         if head.op != OP_CHUNK {
             return Ok(()); // the bag reader reports what it is
         }
-        check_chunk(self.file, &head, pos).map_err(|why| (DiagnosticKind::LimitExceeded, why))
+        check_chunk(self.file, &head, pos, &self.limits).map_err(|why| (DiagnosticKind::LimitExceeded, why))
     }
 
     fn by_index(&mut self, bag: &RosBag, infos: &[ChunkInfo], sink: &mut Sink<'_>) {
@@ -544,11 +547,11 @@ impl BagRead<'_> {
     fn sequential(&mut self, bag: &RosBag, sink: &mut Sink<'_>) {
         // Record by record from the start of the chunk section, each record's claims checked
         // before the bag reader parses it.
-        let mut pos = record_head(self.file, self.file_size, MAGIC.len() as u64)
+        let mut pos = record_head(self.file, self.file_size, MAGIC.len() as u64, &self.limits)
             .map_or(MAGIC.len() as u64 + HEADER_AREA, |h| h.next);
         let mut it = bag.chunk_records();
         while pos < self.file_size {
-            let head = match record_head(self.file, self.file_size, pos) {
+            let head = match record_head(self.file, self.file_size, pos, &self.limits) {
                 Ok(h) => h,
                 Err(Refusal::Limit(limit)) => {
                     self.diags.push(
@@ -575,7 +578,7 @@ impl BagRead<'_> {
             let at = pos;
             pos = head.next;
             if head.op == OP_CHUNK
-                && let Err(why) = check_chunk(self.file, &head, at)
+                && let Err(why) = check_chunk(self.file, &head, at, &self.limits)
             {
                 self.ctx.integrity.chunks += 1;
                 self.ctx.integrity.chunks_unreadable += 1;
@@ -635,7 +638,7 @@ impl BagRead<'_> {
         for rec in chunk.messages() {
             match rec {
                 Ok(MessageRecord::Connection(c)) => {
-                    let max = alc_core::limits::get().max_channels;
+                    let max = self.limits.max_channels;
                     if !self.announced.contains_key(&c.id) && self.announced.len() as u64 >= max {
                         self.diags.push(DiagnosticKind::LimitExceeded, Some(c.topic), None, format!("connection {} is one more than limits.max_channels allows ({max}); its messages are not read", c.id));
                         continue;

@@ -8,7 +8,7 @@
 use crate::mcap_source::McapSource;
 use crate::source::{ChannelInfo, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
 use crate::{IngestError, ReadError};
-use alc_core::{DiagnosticKind, Diagnostics, TimeNs};
+use alc_core::{DiagnosticKind, Diagnostics, Limits, TimeNs};
 use rusqlite::{Connection, OpenFlags};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -43,11 +43,12 @@ pub(crate) struct Ros2Source {
     /// Channel per topic, with the best schema found at open.
     channels: BTreeMap<String, ChannelInfo>,
     problems: Vec<String>,
+    limits: Limits,
 }
 
 impl Ros2Source {
     /// Opens a bag directory (or its `metadata.yaml`).
-    pub fn open_dir(dir: &Path) -> Result<Ros2Source, IngestError> {
+    pub fn open_dir(dir: &Path, limits: &Limits) -> Result<Ros2Source, IngestError> {
         let meta_path = dir.join("metadata.yaml");
         if !meta_path.is_file() {
             let storage: Vec<String> = std::fs::read_dir(dir)
@@ -68,7 +69,6 @@ impl Ros2Source {
                 format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}"),
             ));
         }
-        let limits = alc_core::limits::get();
         let meta_len = std::fs::metadata(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?.len();
         if meta_len > limits.max_record_bytes {
             return Err(IngestError::unreadable(
@@ -147,15 +147,16 @@ impl Ros2Source {
             metadata: vec![MetadataRecord { name: "rosbag2_bagfile_information".into(), entries }],
             channels: BTreeMap::new(),
             problems: Vec::new(),
+            limits: *limits,
         };
         src.build_channels();
         Ok(src)
     }
 
     /// Opens one `.db3` file without a `metadata.yaml`.
-    pub fn open_db3(path: &Path) -> Result<Ros2Source, IngestError> {
-        let conn = open_sqlite(path).map_err(|why| IngestError::unreadable(path, why))?;
-        let topics = db3_topics(&conn).map_err(|why| IngestError::unreadable(path, why))?;
+    pub fn open_db3(path: &Path, limits: &Limits) -> Result<Ros2Source, IngestError> {
+        let conn = open_sqlite(path, limits).map_err(|why| IngestError::unreadable(path, why))?;
+        let topics = db3_topics(&conn, limits).map_err(|why| IngestError::unreadable(path, why))?;
         let mut src = Ros2Source {
             files: vec![path.to_owned()],
             topics: topics.into_values().map(|(meta, _)| (meta.name.clone(), meta)).collect(),
@@ -163,6 +164,7 @@ impl Ros2Source {
             metadata: Vec::new(),
             channels: BTreeMap::new(),
             problems: Vec::new(),
+            limits: *limits,
         };
         src.build_channels();
         Ok(src)
@@ -176,7 +178,7 @@ impl Ros2Source {
                 continue; // schemas come with the decompressed file at read time
             }
             if is_mcap(file) {
-                match McapSource::open(file) {
+                match McapSource::open(file, &self.limits) {
                     Ok(m) => {
                         for c in m.known_channels() {
                             if !c.schema.is_empty() {
@@ -186,8 +188,8 @@ impl Ros2Source {
                     }
                     Err(e) => self.problems.push(format!("{e:#}")),
                 }
-            } else if let Ok(conn) = open_sqlite(file)
-                && let Ok(topics) = db3_topics(&conn)
+            } else if let Ok(conn) = open_sqlite(file, &self.limits)
+                && let Ok(topics) = db3_topics(&conn, &self.limits)
             {
                 for (_, (meta, def)) in topics {
                     if let Some(def) = def {
@@ -224,8 +226,7 @@ fn is_mcap(path: &Path) -> bool {
 
 /// Checks the page count the SQLite header declares against `limits.max_sqlite_pages`, and
 /// bounds SQLite's memory (`limits.sqlite_heap_bytes`), before SQLite reads the file.
-fn check_sqlite_header(path: &Path) -> Result<(), ReadError> {
-    let limits = alc_core::limits::get();
+fn check_sqlite_header(path: &Path, limits: &Limits) -> Result<(), ReadError> {
     let mut head = [0u8; 100];
     let mut file = std::fs::File::open(path).map_err(ReadError::io("cannot open the SQLite storage"))?;
     let n = crate::source::read_up_to(&mut file, &mut head).map_err(ReadError::io("cannot read the SQLite header"))?;
@@ -242,11 +243,11 @@ fn check_sqlite_header(path: &Path) -> Result<(), ReadError> {
     Ok(())
 }
 
-fn open_sqlite(path: &Path) -> Result<Connection, ReadError> {
-    check_sqlite_header(path)?;
+fn open_sqlite(path: &Path, limits: &Limits) -> Result<Connection, ReadError> {
+    check_sqlite_header(path, limits)?;
     let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
         .map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
-    let heap = i64::try_from(alc_core::limits::get().sqlite_heap_bytes).unwrap_or(i64::MAX);
+    let heap = i64::try_from(limits.sqlite_heap_bytes).unwrap_or(i64::MAX);
     conn.pragma_update_and_check(None, "hard_heap_limit", heap, |r| r.get::<_, i64>(0))
         .map_err(ReadError::sqlite("cannot bound SQLite's memory"))?;
     conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0))
@@ -257,7 +258,7 @@ fn open_sqlite(path: &Path) -> Result<Connection, ReadError> {
 type TopicRow = (TopicMeta, Option<(String, Vec<u8>)>);
 
 /// The `topics` table (and `message_definitions` when present), keyed by db3 topic id.
-fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
+fn db3_topics(conn: &Connection, limits: &Limits) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
     let mut defs: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
     if let Ok(mut stmt) =
         conn.prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions")
@@ -282,7 +283,7 @@ fn db3_topics(conn: &Connection) -> Result<BTreeMap<i64, TopicRow>, ReadError> {
     let mut out = BTreeMap::new();
     for row in rows {
         let (id, name, ty, fmt) = row.map_err(ReadError::sqlite("a `topics` row does not read"))?;
-        let max = alc_core::limits::get().max_channels;
+        let max = limits.max_channels;
         if out.len() as u64 >= max {
             return Err(
                 format!("limit exceeded: the `topics` table has more than limits.max_channels ({max}) rows").into()
@@ -338,7 +339,7 @@ impl Source for Ros2Source {
             }
             let decompressed;
             let path: &Path = if self.compression == Compression::ZstdFile {
-                match decompress_file(file) {
+                match decompress_file(file, &self.limits) {
                     Ok(t) => {
                         decompressed = t;
                         decompressed.path()
@@ -366,6 +367,7 @@ impl Source for Ros2Source {
                 diags_buf: Vec::new(),
                 stop: &mut stop,
                 scratch: Vec::new(),
+                limits: self.limits,
             };
             let complete = if storage_is_mcap {
                 read_mcap_storage(path, selection, ctx, diags, &mut forward, sink)?
@@ -415,6 +417,7 @@ struct ForwardSink<'a> {
     diags_buf: Vec<(DiagnosticKind, Option<String>, String)>,
     stop: &'a mut bool,
     scratch: Vec<u8>,
+    limits: Limits,
 }
 
 impl ForwardSink<'_> {
@@ -465,7 +468,7 @@ impl ForwardSink<'_> {
     ) -> ControlFlow<()> {
         *self.counts.entry(topic.to_owned()).or_default() += 1;
         let data = if self.message_zstd {
-            match bounded_zstd(data) {
+            match bounded_zstd(data, &self.limits) {
                 Ok(d) => {
                     self.scratch = d;
                     self.scratch.as_slice()
@@ -492,8 +495,7 @@ impl ForwardSink<'_> {
 
 /// Decompresses one zstd-compressed message, at most `limits.max_decompressed_bytes` (and
 /// the compression ratio limit).
-fn bounded_zstd(data: &[u8]) -> std::io::Result<Vec<u8>> {
-    let limits = alc_core::limits::get();
+fn bounded_zstd(data: &[u8], limits: &Limits) -> std::io::Result<Vec<u8>> {
     let cap = limits.max_decompressed_bytes;
     let mut out = Vec::new();
     zstd::stream::read::Decoder::new(data)?.take(cap + 1).read_to_end(&mut out)?;
@@ -505,12 +507,11 @@ fn bounded_zstd(data: &[u8]) -> std::io::Result<Vec<u8>> {
 
 /// Decompresses a zstd-compressed storage file to a temporary file, at most
 /// `limits.max_decompressed_file_bytes` and within the compression ratio limit.
-fn decompress_file(file: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+fn decompress_file(file: &Path, limits: &Limits) -> std::io::Result<tempfile::NamedTempFile> {
     let ext = if file.to_string_lossy().contains(".mcap") { ".mcap" } else { ".db3" };
     let mut tmp = tempfile::Builder::new().prefix("alc-forensics-").suffix(ext).tempfile()?;
     let input = std::fs::File::open(file)?;
     let compressed = input.metadata()?.len();
-    let limits = alc_core::limits::get();
     let ratio_cap = compressed.saturating_mul(limits.max_compression_ratio).max(alc_core::Limits::RATIO_FLOOR_BYTES);
     let cap = limits.max_decompressed_file_bytes.min(ratio_cap);
     let written = std::io::copy(&mut zstd::stream::read::Decoder::new(input)?.take(cap + 1), tmp.as_file_mut())?;
@@ -532,7 +533,7 @@ fn read_mcap_storage(
     fwd: &mut ForwardSink<'_>,
     sink: &mut Sink<'_>,
 ) -> Result<bool, IngestError> {
-    let mut inner = match McapSource::open(path) {
+    let mut inner = match McapSource::open(path, &fwd.limits) {
         Ok(m) => m,
         Err(e) => {
             diags.push(DiagnosticKind::Corrupt, None, None, format!("{e:#}"));
@@ -590,7 +591,7 @@ fn read_db3(
     fwd: &mut ForwardSink<'_>,
     sink: &mut Sink<'_>,
 ) -> bool {
-    let conn = match open_sqlite(path) {
+    let conn = match open_sqlite(path, &fwd.limits) {
         Ok(c) => c,
         Err(why) => {
             diags.push(
@@ -602,7 +603,7 @@ fn read_db3(
             return false;
         }
     };
-    let topics = match db3_topics(&conn) {
+    let topics = match db3_topics(&conn, &fwd.limits) {
         Ok(t) => t,
         Err(why) => {
             diags.push(

@@ -79,7 +79,7 @@ pub fn read_streams(
     diags: &mut Diagnostics,
     mut sink: impl FnMut(StreamEvent) -> ControlFlow<()>,
 ) -> Result<StreamSummary, IngestError> {
-    let mut pipeline = Pipeline::new(opts.topics.clone(), opts.gap_threshold);
+    let mut pipeline = Pipeline::new(opts.topics.clone(), opts.gap_threshold, *log.limits());
     let known = log.known_channels();
     let selection = if known.is_empty() {
         Selection::All

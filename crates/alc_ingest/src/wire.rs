@@ -9,6 +9,7 @@
 
 use crate::msgdef::{Arity, FieldLayout, Layout, Primitive, StructLayout};
 use crate::value::Value;
+use alc_core::Limits;
 
 /// Why a message could not be decoded.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -54,16 +55,25 @@ pub fn cdr_kind(data: &[u8]) -> Result<CdrKind, WireError> {
 }
 
 /// Decodes a CDR message (with its encapsulation header) against `layout`.
-pub fn decode_cdr(layout: &StructLayout, data: &[u8]) -> Result<Decoded, WireError> {
+pub fn decode_cdr(layout: &StructLayout, data: &[u8], limits: &Limits) -> Result<Decoded, WireError> {
     let kind = cdr_kind(data)?;
-    let mut w = Wire { buf: data, pos: 4, origin: 4, le: kind.little_endian, max_align: kind.max_align, ros1: false };
+    let mut w = Wire {
+        buf: data,
+        pos: 4,
+        origin: 4,
+        le: kind.little_endian,
+        max_align: kind.max_align,
+        ros1: false,
+        max_array_len: limits.max_array_len,
+    };
     let value = w.read_struct(layout)?;
     Ok(Decoded { value, trailing: data.len() - w.pos })
 }
 
 /// Decodes a ROS 1 serialized message against `layout`.
-pub fn decode_ros1(layout: &StructLayout, data: &[u8]) -> Result<Decoded, WireError> {
-    let mut w = Wire { buf: data, pos: 0, origin: 0, le: true, max_align: 0, ros1: true };
+pub fn decode_ros1(layout: &StructLayout, data: &[u8], limits: &Limits) -> Result<Decoded, WireError> {
+    let mut w =
+        Wire { buf: data, pos: 0, origin: 0, le: true, max_align: 0, ros1: true, max_array_len: limits.max_array_len };
     let value = w.read_struct(layout)?;
     Ok(Decoded { value, trailing: data.len() - w.pos })
 }
@@ -75,6 +85,7 @@ struct Wire<'a> {
     le: bool,
     max_align: usize,
     ros1: bool,
+    max_array_len: u64,
 }
 
 macro_rules! read_num {
@@ -162,7 +173,7 @@ impl<'a> Wire<'a> {
                 Ok(Value::F64s(self.read_floats(n, f64::from_le_bytes, f64::from_be_bytes)?))
             }
             other => {
-                let max = alc_core::limits::get().max_array_len;
+                let max = self.max_array_len;
                 if n as u64 > max {
                     return Err(self.err(format!("array of {n} elements; limits.max_array_len allows {max}")));
                 }
@@ -297,7 +308,7 @@ mod tests {
         d.extend(2u32.to_le_bytes()); // rel 4..8
         d.extend(2.0f64.to_le_bytes()); // rel 8..16 (already aligned)
         d.extend((-3.0f64).to_le_bytes());
-        let out = decode_cdr(&l, &d).expect("decodes");
+        let out = decode_cdr(&l, &d, &Limits::DEFAULT).expect("decodes");
         assert_eq!(out.trailing, 0);
         assert_eq!(out.value.get("b"), Some(&Value::F64s(vec![2.0, -3.0])));
 
@@ -306,7 +317,7 @@ mod tests {
         let mut d = vec![0, 1, 0, 0, 7, 0, 0, 0];
         d.extend(1u32.to_le_bytes());
         d.extend(4.25f64.to_le_bytes());
-        let out = decode_cdr(&l, &d).expect("decodes");
+        let out = decode_cdr(&l, &d, &Limits::DEFAULT).expect("decodes");
         assert_eq!(out.value.get("b"), Some(&Value::F64s(vec![4.25])));
     }
 
@@ -318,7 +329,7 @@ mod tests {
         d.extend(b"hi\0");
         d.push(0); // pad to 2
         d.extend((-2i16).to_be_bytes());
-        let out = decode_cdr(&l, &d).expect("decodes");
+        let out = decode_cdr(&l, &d, &Limits::DEFAULT).expect("decodes");
         assert_eq!(out.value.get("s"), Some(&Value::String("hi".into())));
         assert_eq!(out.value.get("v"), Some(&Value::I64(-2)));
     }
@@ -328,7 +339,7 @@ mod tests {
         let l = layout("float64[] b\n", Dialect::Ros2);
         let mut d = vec![0, 1, 0, 0];
         d.extend(u32::MAX.to_le_bytes());
-        let err = decode_cdr(&l, &d).expect_err("must fail");
+        let err = decode_cdr(&l, &d, &Limits::DEFAULT).expect_err("must fail");
         assert!(err.what.contains("cannot fit"), "{err}");
         assert!(cdr_kind(&[0, 3, 0, 0]).is_err());
         assert!(cdr_kind(&[0]).is_err());
@@ -343,7 +354,7 @@ mod tests {
         d.extend(20u32.to_le_bytes());
         d.extend(2u32.to_le_bytes());
         d.extend(b"ok");
-        let out = decode_ros1(&l, &d).expect("decodes");
+        let out = decode_ros1(&l, &d, &Limits::DEFAULT).expect("decodes");
         assert_eq!(out.trailing, 0);
         assert_eq!(out.value.path("t.nsecs"), Some(&Value::I64(20)));
         assert_eq!(out.value.get("s"), Some(&Value::String("ok".into())));
@@ -367,15 +378,15 @@ mod fuzz {
             let layout = ros2_registry().compile(ty, None).expect("catalogue");
             let mut framed = vec![0, 1, 0, 0];
             framed.extend(&data);
-            let _ = decode_cdr(&layout, &framed);
-            let _ = decode_cdr(&layout, &data);
+            let _ = decode_cdr(&layout, &framed, &Limits::DEFAULT);
+            let _ = decode_cdr(&layout, &data, &Limits::DEFAULT);
         }
 
         #[test]
         fn ros1_never_panics(data in proptest::collection::vec(any::<u8>(), 0..400)) {
             let text = "Header header\nstring name\nfloat64[] xs\nuint8[4] b\ntime t\nInner[] inner\n===\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n===\nMSG: p/Inner\nint16 a\nstring[] s\n";
             let layout = Registry::parse("p/T", text, Dialect::Ros1).expect("parse").compile("p/T", None).expect("compile");
-            let _ = decode_ros1(&layout, &data);
+            let _ = decode_ros1(&layout, &data, &Limits::DEFAULT);
         }
 
         #[test]

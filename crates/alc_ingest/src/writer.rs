@@ -16,10 +16,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The message encoding of a written log.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
 pub enum WireEncoding {
+    /// JSON messages with JSON Schemas (what Foxglove reads natively).
     #[default]
     Json,
+    /// CDR messages with ROS 2 `.msg` schemas.
     Cdr,
 }
 

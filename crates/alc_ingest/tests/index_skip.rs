@@ -11,7 +11,7 @@ use std::ops::ControlFlow;
 use synth::{SynthOptions, write_synthetic};
 
 fn perception(path: &std::path::Path, streams: &[StreamKind]) -> (Vec<StreamRecord>, alc_ingest::StreamSummary) {
-    let mut log = Log::open(path).expect("open");
+    let mut log = Log::open(path, &alc_core::Limits::DEFAULT).expect("open");
     let mut diags = Diagnostics::default();
     let opts = StreamOptions { streams: streams.iter().copied().collect(), ..Default::default() };
     let mut out = Vec::new();

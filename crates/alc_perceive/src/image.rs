@@ -4,6 +4,7 @@
 //! sampled there).
 
 use crate::PerceiveError;
+use alc_core::Limits;
 use alc_world::Camera;
 
 /// A grey-scale frame, row-major.
@@ -39,8 +40,7 @@ fn to_gray(pixels: &[u8], channels: usize) -> Vec<u8> {
 
 /// Refuses a frame whose header claims more than `limits.max_image_side` or
 /// `limits.max_image_pixels`, before its pixels are allocated.
-fn check_dimensions(format: &'static str, width: u32, height: u32) -> Result<(), PerceiveError> {
-    let limits = alc_core::limits::get();
+fn check_dimensions(format: &'static str, width: u32, height: u32, limits: &Limits) -> Result<(), PerceiveError> {
     let side = width.max(height);
     let pixels = u64::from(width) * u64::from(height);
     if side > limits.max_image_side || pixels > limits.max_image_pixels {
@@ -56,8 +56,8 @@ fn check_dimensions(format: &'static str, width: u32, height: u32) -> Result<(),
 }
 
 /// Decodes a compressed frame (`format` as in `sensor_msgs/CompressedImage`: contains `jpeg` or
-/// `png`; otherwise the bytes' magic decides).
-pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
+/// `png`; otherwise the bytes' magic decides), refusing frames larger than `limits` allow.
+pub fn decode(format: &str, data: &[u8], limits: &Limits) -> Result<GrayImage, PerceiveError> {
     let f = format.to_ascii_lowercase();
     let png = f.contains("png") || data.starts_with(b"\x89PNG");
     let jpeg = f.contains("jpeg") || f.contains("jpg") || data.starts_with(&[0xFF, 0xD8]);
@@ -66,15 +66,14 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
         // The dimensions from the IHDR chunk (always first) before the decoder sees the frame.
         if data.len() >= 24 && &data[12..16] == b"IHDR" {
             let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
-            check_dimensions("PNG", be(&data[16..20]), be(&data[20..24]))?;
+            check_dimensions("PNG", be(&data[16..20]), be(&data[20..24]), limits)?;
         }
-        let limits = alc_core::limits::get();
         // The png crate's own allocation bound, and the dimensions again after its header read.
         let bytes = usize::try_from(limits.max_image_pixels.saturating_mul(8)).unwrap_or(usize::MAX);
         let decoder = png::Decoder::new_with_limits(std::io::Cursor::new(data), png::Limits { bytes });
         let mut reader = decoder.read_info().map_err(decoding)?;
         let (w, h) = (reader.info().width, reader.info().height);
-        check_dimensions("PNG", w, h)?;
+        check_dimensions("PNG", w, h, limits)?;
         let size = reader
             .output_buffer_size()
             .ok_or_else(|| PerceiveError::Unsupported { format: "PNG", why: "the image is too large".into() })?;
@@ -97,8 +96,7 @@ pub fn decode(format: &str, data: &[u8]) -> Result<GrayImage, PerceiveError> {
         let mut d = jpeg_decoder::Decoder::new(data);
         d.read_info().map_err(|e| PerceiveError::Decode { format: "JPEG", source: Box::new(e) })?;
         let info = d.info().ok_or_else(|| PerceiveError::Unsupported { format: "JPEG", why: "no header".into() })?;
-        check_dimensions("JPEG", u32::from(info.width), u32::from(info.height))?;
-        let limits = alc_core::limits::get();
+        check_dimensions("JPEG", u32::from(info.width), u32::from(info.height), limits)?;
         d.set_max_decoding_buffer_size(
             usize::try_from(limits.max_image_pixels.saturating_mul(4)).unwrap_or(usize::MAX),
         );
@@ -203,7 +201,7 @@ mod tests {
         for (format, data) in
             [("jpeg", jpeg_header(65535, 65535)), ("png", png_header(65535, 65535)), ("png", png_header(1 << 30, 2))]
         {
-            match decode(format, &data) {
+            match decode(format, &data, &Limits::DEFAULT) {
                 Err(PerceiveError::TooLarge { why, .. }) => {
                     assert!(why.contains("limits.max_image_side allows 16384"), "{why}")
                 }
@@ -212,8 +210,8 @@ mod tests {
         }
         // Within the limits the same headers are decoded as far as they go (no scan: an error,
         // not a limit).
-        assert!(!matches!(decode("jpeg", &jpeg_header(64, 48)), Err(PerceiveError::TooLarge { .. })));
-        assert!(!matches!(decode("png", &png_header(64, 48)), Err(PerceiveError::TooLarge { .. })));
+        assert!(!matches!(decode("jpeg", &jpeg_header(64, 48), &Limits::DEFAULT), Err(PerceiveError::TooLarge { .. })));
+        assert!(!matches!(decode("png", &png_header(64, 48), &Limits::DEFAULT), Err(PerceiveError::TooLarge { .. })));
     }
 
     #[test]
@@ -256,11 +254,11 @@ mod tests {
             w.write_image_data(&[255, 255, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4])
                 .expect("data");
         }
-        let g = decode("png", &bytes).expect("decodes");
+        let g = decode("png", &bytes, &Limits::DEFAULT).expect("decodes");
         assert_eq!((g.width, g.height), (4, 2));
         assert_eq!(g.pixels[..3], [255, 0, 76]);
-        assert!(matches!(decode("bmp", b"BM...."), Err(PerceiveError::Unsupported { .. })));
-        let err = decode("jpeg", b"\xFF\xD8garbage").expect_err("not a JPEG");
+        assert!(matches!(decode("bmp", b"BM....", &Limits::DEFAULT), Err(PerceiveError::Unsupported { .. })));
+        let err = decode("jpeg", b"\xFF\xD8garbage", &Limits::DEFAULT).expect_err("not a JPEG");
         assert!(matches!(err, PerceiveError::Decode { format: "JPEG", .. }), "{err:?}");
         assert!(std::error::Error::source(&err).is_some(), "the decoder's error is chained");
     }

@@ -6,7 +6,7 @@
 //! use alc_perceive::{decode, LaneModel, McDropout};
 //!
 //! let mut model = LaneModel::load("fixtures/model/lane_mlp.onnx".as_ref())?;
-//! let frame = decode("jpeg", &std::fs::read("frame.jpg").unwrap())?;
+//! let frame = decode("jpeg", &std::fs::read("frame.jpg").unwrap(), &alc_core::Limits::DEFAULT)?;
 //! let out = model.perceive(&frame, &McDropout::default(), 0)?;
 //! println!("left line 20 m ahead: {} ± {} (model {})", out.mean[0][3], out.std[0][3], out.model_std[0][3]);
 //! # Ok::<(), alc_perceive::PerceiveError>(())

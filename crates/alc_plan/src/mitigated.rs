@@ -61,6 +61,19 @@ pub enum FrameSourceMode {
     HoldBest { lookback_s: f64, max_hold_s: f64, weight: f64 },
 }
 
+impl FrameSourceMode {
+    /// The paper's state cache: 7 frames (0.35 s at 20 Hz), re-projected.
+    pub const CACHE: FrameSourceMode = FrameSourceMode::Cache { size: 7, reproject: true };
+    /// `hold-blend`'s source: held at most 2 s, 0.9 of the weight on the held lanes.
+    pub const HOLD_BLEND: FrameSourceMode = FrameSourceMode::HoldBlend { max_hold_s: 2.0, weight: 0.9 };
+    /// `hold-best`'s source: the best frame of the last 1 s, held at most 3 s, weight 0.9.
+    pub const HOLD_BEST: FrameSourceMode = FrameSourceMode::HoldBest { lookback_s: 1.0, max_hold_s: 3.0, weight: 0.9 };
+
+    /// Each kind with its defaults (what a configuration gets when it names only the kind).
+    pub const KINDS: [FrameSourceMode; 4] =
+        [FrameSourceMode::Current, FrameSourceMode::CACHE, FrameSourceMode::HOLD_BLEND, FrameSourceMode::HOLD_BEST];
+}
+
 /// How the desired path is formed when confidence is low.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -203,7 +216,7 @@ impl MitigationConfig {
         MitigationConfig {
             conf_threshold: LOW_CONFIDENCE,
             sigma_trigger_m: None,
-            source: FrameSourceMode::Cache { size: 7, reproject: true },
+            source: FrameSourceMode::CACHE,
             bounds: Some(BoundFit::L1),
             desired_path: DesiredPathMode::AsIntended,
             speed_adaptation: Some(SpeedAdaptation::default()),

@@ -33,7 +33,8 @@ fn main() {
     let input = std::fs::metadata(&log).expect("log").len();
     let acfg = AnalyzeConfig::default();
     let mut a = None;
-    let analysis = best(|| a = Some(analyze(&log, &acfg, &mut |_| {}).expect("analyses")));
+    let analysis =
+        best(|| a = Some(analyze(&log, &acfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses")));
     let a = a.expect("analysed");
     println!(
         "input: 20 s drive, 400 frames, camera frames, {:.2} MB; analysis (every pipeline): {analysis:.3} s",

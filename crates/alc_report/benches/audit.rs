@@ -29,10 +29,10 @@ fn main() {
     }
     println!("input: 8 drives of 20 s at 20 Hz (400 frames each, 192-point perception), 4 attacked");
     let cfg = AnalyzeConfig::default();
-    let a = analyze(&logs[1], &cfg, &mut |_| {}).expect("analyses");
+    let a = analyze(&logs[1], &cfg, &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     let t = Instant::now();
     let out = dir.path().join("one");
-    write_outputs(&a, &out, OutputOptions::default()).expect("writes");
+    write_outputs(&a, &out, OutputOptions::default(), &alc_analyze::RunOptions::default()).expect("writes");
     println!(
         "outputs of one analysis (report.json, frames.parquet, 6 plots, report.md, report.html): {:.3} s",
         t.elapsed().as_secs_f64()

@@ -42,6 +42,7 @@ use std::path::{Path, PathBuf};
 
 /// What the annotated file holds of the input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum AnnotatedMcap {
     /// Every input message.
     #[default]
@@ -549,7 +550,7 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
             || alc_ingest::accepts(StreamKind::Image, &info.type_name)
             || openpilot_camera(info)
     };
-    let mut log = Log::open(Path::new(&r.input.path)).map_err(err)?;
+    let mut log = Log::open(Path::new(&r.input.path), &r.config.limits).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
     let mut camera: Option<String> = None;
     let mut camera_model_unknown = false;

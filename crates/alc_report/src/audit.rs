@@ -17,6 +17,7 @@ use std::time::Instant;
 
 /// What makes a log fail the audit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, schemars::JsonSchema)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum FailOn {
     /// An attack window was flagged.
@@ -184,6 +185,8 @@ pub struct AuditOptions {
     pub fail_if: Vec<MetricRule>,
     /// The pipeline `mitigated-departure` judges: `mitigated` (the paper's method) or a variant.
     pub policy_pipeline: Pipeline,
+    /// How each log's analysis runs (its threads); the results are the same for any.
+    pub run: alc_analyze::RunOptions,
 }
 
 impl AuditOptions {
@@ -197,6 +200,7 @@ impl AuditOptions {
             fail_on: Vec::new(),
             fail_if: Vec::new(),
             policy_pipeline: Pipeline::MITIGATED,
+            run: alc_analyze::RunOptions::with_threads(1),
         }
     }
 
@@ -584,8 +588,8 @@ pub fn audit_case(
     let started = Instant::now();
     let dir = out.join(folder);
     let config_sha256 = config_fingerprint(opts);
-    let (mut case, staged, input_sha256) = match analyze(log, &opts.config, progress) {
-        Ok(a) => match stage_outputs(&a, &dir, opts.outputs) {
+    let (mut case, staged, input_sha256) = match analyze(log, &opts.config, &opts.run, progress) {
+        Ok(a) => match stage_outputs(&a, &dir, opts.outputs, &opts.run) {
             Ok(staged) => (case_of(log, folder, &a, opts), Some(staged), Some(a.report.input.sha256.clone())),
             Err(e) => (
                 error_case(log, format!("analysed, but the outputs could not be written: {}", error_chain(&e))),

@@ -25,8 +25,17 @@ pub use error::ReportError;
 pub use staging::Staged;
 pub use summary::{GLOSSARY, Reproduce, findings, iso_utc, report_doc, verdict_block};
 
-use alc_analyze::{Analysis, Report};
+use alc_analyze::{Analysis, Report, RunOptions};
 use std::path::{Path, PathBuf};
+
+/// The image formats of the plots (PNG is always written: the HTML embeds it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum PlotFormat {
+    Png,
+    /// SVG beside each PNG.
+    Svg,
+}
 
 /// What to write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -84,13 +93,14 @@ fn write(path: &Path, bytes: &[u8], written: &mut Written) -> Result<(), ReportE
 /// Writes an analysis's outputs into `dir`, atomically ([`staging`]): a process killed at any
 /// point leaves the previous folder or the complete new one, never a partial one under `dir`.
 /// An existing `dir` is replaced only when it is empty or an output folder itself.
-pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Written, ReportError> {
-    Ok(Written { files: stage_outputs(a, dir, opts)?.commit()? })
+pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOptions) -> Result<Written, ReportError> {
+    Ok(Written { files: stage_outputs(a, dir, opts, run)?.commit()? })
 }
 
 /// Writes an analysis's outputs into the staging folder of `dir`, for the caller to add files
 /// to and commit ([`Staged::commit`]).
-pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<Staged, ReportError> {
+/// The files are the same for any `run.threads`.
+pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOptions) -> Result<Staged, ReportError> {
     let mut staged = Staged::begin(dir)?;
     let stage = staged.path().to_owned();
     let mut written = Written::default();
@@ -112,7 +122,7 @@ pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions) -> Result<St
         table::write_parquet(&mut df, &path, table::frames_metadata(a))?;
         Ok(Some(path))
     };
-    let threads = alc_analyze::threads();
+    let threads = run.threads.max(1);
     let render = |threads: usize| if opts.plots { plots::render_all_on(a, opts.svg, threads) } else { Ok(Vec::new()) };
     let annotated = || opts.annotated.map(|mode| annotated::begin_annotated(a, &stage, mode)).transpose();
     let (table, plots, annotated) = if threads > 1 {

@@ -49,9 +49,10 @@ fn config() -> AnalyzeConfig {
 #[test]
 fn outputs_are_complete_consistent_and_deterministic() {
     let log = fixture("straight-drp-left.mcap");
-    let a = analyze(&log, &config(), &mut |_| {}).expect("analyses");
+    let a = analyze(&log, &config(), &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     let dir = tempfile::tempdir().expect("tempdir");
-    let written = write_outputs(&a, dir.path(), OutputOptions::default()).expect("writes");
+    let written =
+        write_outputs(&a, dir.path(), OutputOptions::default(), &alc_analyze::RunOptions::default()).expect("writes");
     for f in ["report.json", "frames.parquet", "report.md", "report.html"] {
         assert!(written.files.contains(&dir.path().join(f)), "{f} written");
     }
@@ -158,9 +159,9 @@ fn outputs_are_complete_consistent_and_deterministic() {
     assert!(md.contains("hold-best") && md.contains("attack window"));
 
     // Determinism: a second run gives byte-identical outputs.
-    let again = analyze(&log, &config(), &mut |_| {}).expect("analyses");
+    let again = analyze(&log, &config(), &alc_analyze::RunOptions::default(), &mut |_| {}).expect("analyses");
     let dir2 = tempfile::tempdir().expect("tempdir");
-    write_outputs(&again, dir2.path(), OutputOptions::default()).expect("writes");
+    write_outputs(&again, dir2.path(), OutputOptions::default(), &alc_analyze::RunOptions::default()).expect("writes");
     assert_eq!(report_json(&again.report).expect("json"), text);
     // The reports name their own directory in the reproduce command; otherwise the same.
     for f in ["report.md", "report.html"] {
@@ -182,6 +183,7 @@ fn outputs_can_be_limited() {
     let a = analyze(
         &fixture("straight-benign.mcap"),
         &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() },
+        &alc_analyze::RunOptions::default(),
         &mut |_| {},
     )
     .expect("analyses");
@@ -190,6 +192,7 @@ fn outputs_can_be_limited() {
         &a,
         dir.path(),
         OutputOptions { plots: false, parquet: false, markdown: true, html: false, svg: false, annotated: None },
+        &alc_analyze::RunOptions::default(),
     )
     .expect("writes");
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());

@@ -22,7 +22,8 @@ fn time_plots_mark_the_truth_the_windows_the_thresholds_and_the_departures() {
     let mut cfg = AnalyzeConfig { variants: vec![named("hold-best")], ..AnalyzeConfig::default() };
     cfg.detector.enter_sigma_m = Some(0.4);
     cfg.mitigation.sigma_trigger_m = Some(0.45);
-    let a = analyze(&fixture("straight-drp-left.mcap"), &cfg, &mut |_| {}).expect("analyses");
+    let a = analyze(&fixture("straight-drp-left.mcap"), &cfg, &alc_analyze::RunOptions::default(), &mut |_| {})
+        .expect("analyses");
     let r = &a.report;
     let all = render_all(&a).expect("renders");
     let t0 = r.input.start_time_ns.expect("start");
@@ -106,6 +107,7 @@ fn pngs_have_the_documented_sizes_and_carry_their_provenance() {
     let a = analyze(
         &fixture("curved-benign.mcap"),
         &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() },
+        &alc_analyze::RunOptions::default(),
         &mut |_| {},
     )
     .expect("analyses");
@@ -166,6 +168,7 @@ fn svgs_are_the_same_figures_at_the_documented_sizes() {
     let a = analyze(
         &fixture("straight-drp-left.mcap"),
         &AnalyzeConfig { variants: vec![], ..AnalyzeConfig::default() },
+        &alc_analyze::RunOptions::default(),
         &mut |_| {},
     )
     .expect("analyses");

@@ -28,10 +28,12 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// Which side the patch pulls the car towards.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum AttackSide {
+    /// Towards the left line (+y).
     Left,
+    /// Towards the right line (−y).
     Right,
 }
 

@@ -18,6 +18,7 @@ mod error;
 mod perception;
 pub mod render;
 mod rng;
+mod settings;
 mod sim;
 mod texture;
 
@@ -25,6 +26,7 @@ pub use attack::{AttackSide, DrpAttack, DrpEffect, smoothstep};
 pub use error::SimError;
 pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
 pub use rng::Rng;
+pub use settings::{AttackKind, PerceptionKind, SimulateSettings};
 pub use sim::{
     NeuralPerception, PERCEPTION_LATENCY_S, RoadSpec, SimConfig, SimFrame, SimSummary, T0, patch_in_view, provenance,
     run, scene_of, simulate_to_log, topics,
