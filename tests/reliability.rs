@@ -486,8 +486,7 @@ fn cases_done(out: &Path) -> usize {
     std::fs::read_dir(out).map_or(0, |rd| {
         rd.filter_map(Result::ok)
             .filter(|e| {
-                !e.file_name().to_string_lossy().starts_with('.')
-                    && e.path().join(alc_report::audit::CASE_FILE).is_file()
+                !e.file_name().to_string_lossy().starts_with('.') && e.path().join(alc_audit::CASE_FILE).is_file()
             })
             .count()
     })
@@ -599,7 +598,7 @@ fn sigint_stops_an_audit_cleanly_with_an_incomplete_summary_and_exit_code_130() 
     // What was not analysed has no folder that looks complete.
     for log in s["not_analysed"].as_array().expect("not_analysed") {
         let stem = Path::new(log.as_str().expect("path")).file_stem().expect("stem").to_string_lossy().into_owned();
-        assert!(!out.join(&stem).join(alc_report::audit::CASE_FILE).exists(), "{stem}");
+        assert!(!out.join(&stem).join(alc_audit::CASE_FILE).exists(), "{stem}");
     }
 }
 
@@ -693,10 +692,9 @@ fn hostile_names_get_their_own_folders_inside_the_output_and_map_back() {
         assert_eq!(Path::new(folder).components().count(), 1, "{folder}");
         assert!(!folder.starts_with(['.', '-']), "{folder}");
         assert!(folders.insert(folder.to_owned()), "{folder} twice");
-        let case: J = serde_json::from_slice(
-            &std::fs::read(out.join(folder).join(alc_report::audit::CASE_FILE)).expect("case file"),
-        )
-        .expect("json");
+        let case: J =
+            serde_json::from_slice(&std::fs::read(out.join(folder).join(alc_audit::CASE_FILE)).expect("case file"))
+                .expect("json");
         assert_eq!(case["case"]["log"], c["log"], "the folder maps back to its input");
         let report: J = serde_json::from_slice(&std::fs::read(out.join(folder).join("report.json")).expect("report"))
             .expect("json");

@@ -35,7 +35,7 @@ fn example_reports_match_their_generator() {
     // The audit's bookkeeping is not part of the examples (as the script removes it).
     for f in files(&out) {
         let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        if [alc_report::audit::CASE_FILE, alc_report::audit::PLAN_FILE, ".audit-config.toml"].contains(&name.as_str()) {
+        if [alc_audit::CASE_FILE, alc_audit::PLAN_FILE, ".audit-config.toml"].contains(&name.as_str()) {
             std::fs::remove_file(out.join(&f)).expect("removes");
         }
     }

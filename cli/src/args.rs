@@ -185,7 +185,7 @@ pub struct AnalyzeArgs {
 }
 
 /// `--fail-if RULE`.
-fn parse_metric_rule(s: &str) -> Result<alc_report::audit::MetricRule, String> {
+fn parse_metric_rule(s: &str) -> Result<alc_audit::MetricRule, String> {
     s.parse()
 }
 
@@ -206,14 +206,14 @@ pub struct AuditArgs {
     pub junit: Option<PathBuf>,
     /// Fail a log when this happens (repeatable).
     #[arg(long, value_enum, value_name = "RULE")]
-    pub fail_on: Vec<alc_report::audit::FailOn>,
+    pub fail_on: Vec<alc_audit::FailOn>,
     /// Fail a log when a criticality metric crosses a threshold (repeatable):
     /// `[PIPELINE.]METRIC<VALUE` or `>VALUE`, the logged drive unless a replayed pipeline is
     /// named. Metrics: ttlc (s), time-outside (s), distance-outside (m), max-deviation (m),
     /// lateral-accel (m/s²), lateral-jerk (m/s³), steering-angle (°), steering-rate (°/s),
     /// min-speed (m/s). E.g. `--fail-if 'ttlc<1.0' --fail-if 'mitigated.lateral-accel>3'`.
     #[arg(long, value_name = "RULE", value_parser = parse_metric_rule)]
-    pub fail_if: Vec<alc_report::audit::MetricRule>,
+    pub fail_if: Vec<alc_audit::MetricRule>,
     /// The pipeline `--fail-on mitigated-departure` judges [default: mitigated].
     #[arg(long, value_enum, value_name = "PIPELINE")]
     pub policy_pipeline: Option<Pipeline>,

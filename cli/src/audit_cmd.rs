@@ -2,7 +2,7 @@
 
 use crate::args::AuditArgs;
 use crate::exit::{Failure, OK};
-use alc_report::audit::{AuditOptions, AuditPlan, junit_xml, write_summary};
+use alc_audit::{AuditOptions, AuditPlan, Batch, Stop, Workers, junit_xml, write_summary};
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::Write;
@@ -53,7 +53,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
                     last = Instant::now();
                     eprintln!(
                         "{}{} frames, {:.1} s of drive",
-                        crate::audit_run::PROGRESS_PREFIX,
+                        alc_audit::PROGRESS_PREFIX,
                         p.frames,
                         p.stamp.secs_since(first)
                     );
@@ -83,7 +83,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     let mut out = std::io::stdout().lock();
     if a.json {
         let v = alc_report::contract::to_contract(
-            alc_report::contract::AUDIT_SUMMARY,
+            alc_audit::AUDIT_SUMMARY,
             serde_json::to_value(&summary).context("writing the summary")?,
             None,
         );
@@ -127,7 +127,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
         .context("writing the summary")?;
     }
     match stopped {
-        Some(crate::audit_run::Stop::Interrupt) => {
+        Some(Stop::Interrupt) => {
             eprintln!(
                 "audit interrupted: {} of {} logs not analysed; the summary is marked incomplete (`--resume` goes on)",
                 summary.not_analysed.len(),
@@ -135,7 +135,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
             );
             return Ok(crate::exit::INTERRUPTED);
         }
-        Some(crate::audit_run::Stop::Terminate) => return Ok(crate::exit::TERMINATED),
+        Some(Stop::Terminate) => return Ok(crate::exit::TERMINATED),
         None => {}
     }
     Ok((if summary.failed > 0 { crate::exit::POLICY } else { OK })
@@ -151,8 +151,9 @@ fn plan_of(a: &AuditArgs) -> Result<AuditPlan, Failure> {
     Ok(plan)
 }
 
-/// The audit on this machine: the logs over `--jobs` worker processes ([`crate::audit_run`]).
-fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<crate::audit_run::Batch, Failure> {
+/// The audit on this machine: the logs over `--jobs` worker processes of this program
+/// (`alc_audit::run_local`), stopped by SIGINT/SIGTERM.
+fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<Batch, Failure> {
     let plan = plan_of(a)?;
     let signals = crate::audit_run::Signals::install()?;
     let bar = crate::analyze_cmd::show_progress(a.analysis.run.quiet).then(|| {
@@ -164,21 +165,22 @@ fn local_audit(a: &AuditArgs, output: &Path, opts: &AuditOptions) -> Result<crat
         b.enable_steady_tick(Duration::from_millis(120));
         b
     });
-    let batch = crate::audit_run::local_audit(
-        a,
-        &plan,
-        output,
-        opts,
-        &|case| {
-            if let Some(b) = &bar {
-                b.inc(1);
-                b.set_message(case.log.clone());
-            }
-        },
-        &signals,
-    );
+    let workers = Workers {
+        exe: std::env::current_exe().context("locating this program for the worker processes")?,
+        flags: crate::audit_run::worker_flags(a),
+        threads: a.analysis.run.threads.map(|t| t as usize),
+        timeout: a.timeout_per_log.map(Duration::from_secs_f64),
+        resume: a.resume,
+    };
+    let on_case = |case: &alc_audit::AuditCase| {
+        if let Some(b) = &bar {
+            b.inc(1);
+            b.set_message(case.log.clone());
+        }
+    };
+    let batch = alc_audit::run_local(&plan, output, opts, &workers, &on_case, &|| signals.stop());
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    batch
+    batch.map_err(Failure::output)
 }

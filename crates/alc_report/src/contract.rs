@@ -32,13 +32,6 @@ pub const REPORT: Format = Format {
     schema_file: "report.schema.json",
     value_schema: || schemars::schema_for!(alc_analyze::Report),
 };
-/// `summary.json` and `audit --json`.
-pub const AUDIT_SUMMARY: Format = Format {
-    name: "alc-forensics.audit-summary",
-    version: "1.2",
-    schema_file: "summary.schema.json",
-    value_schema: || schemars::schema_for!(crate::audit::AuditSummary),
-};
 /// `analyze --json`.
 pub const ANALYZE_SUMMARY: Format = Format {
     name: "alc-forensics.analyze-summary",
@@ -62,7 +55,7 @@ pub const SIMULATE_SUMMARY: Format = Format {
 };
 
 /// Every format, for the schema files and their tests.
-pub const ALL: [Format; 5] = [REPORT, AUDIT_SUMMARY, ANALYZE_SUMMARY, INSPECT, SIMULATE_SUMMARY];
+pub const ALL: [Format; 4] = [REPORT, ANALYZE_SUMMARY, INSPECT, SIMULATE_SUMMARY];
 
 /// Keys of arrays of `[start_ns, end_ns]` pairs.
 const NS_PAIR_ARRAYS: [&str; 1] = ["true_attack_intervals"];

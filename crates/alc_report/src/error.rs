@@ -26,18 +26,8 @@ pub enum ReportError {
         #[source]
         source: Box<alc_ingest::IngestError>,
     },
-    #[error("bad glob `{pattern}`")]
-    Glob {
-        pattern: String,
-        #[source]
-        source: glob::PatternError,
-    },
-    #[error("`{input}` {why}")]
-    NoInput { input: String, why: &'static str },
     #[error("`{}` {why}", path.display())]
     BadFile { path: PathBuf, why: String },
-    #[error("`--policy-pipeline {pipeline}` is not replayed (replayed: {replayed})")]
-    Policy { pipeline: alc_analyze::Pipeline, replayed: String },
 }
 
 impl ReportError {

@@ -5,13 +5,12 @@
 //! | `report.json` | the versioned machine report ([`alc_analyze::Report`]; schema `schemas/report.schema.json`) |
 //! | `frames.parquet` | one row per frame ([`table`]; columns in `schemas/frames.md`) |
 //! | `report.md`, `report.html` | the human report (the HTML is self-contained) |
-//! | `plots/*.png` | the plots ([`plots::ALL`] names them and their sizes) |
+//! | `plots/*.png` | the plots ([`plots::PLOTS`] names them and their sizes) |
 //!
-//! and the batch outputs of `audit` ([`audit`]). This is the only crate that depends on polars
-//! and plotters.
+//! of one analysis, nothing else (the audit's batch outputs are `alc_audit`'s, drawn with this
+//! crate's plotting toolkit, [`plots::draw`]). Outputs are written atomically ([`staging`]).
 
 pub mod annotated;
-pub mod audit;
 pub mod contract;
 pub mod doc;
 mod error;

@@ -9,6 +9,10 @@ use crate::error::ReportError;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// The file an audit keeps one log's judged case in, inside that log's output folder
+/// (`alc_audit` writes it; an output folder may hold it).
+pub const CASE_FILE: &str = "audit-case.json";
+
 /// The names an output folder holds: a folder with nothing else (any subset: a reproduce
 /// command keeps only `config.toml`) may be replaced by a new write; any other file in it means
 /// it is not ours to replace.
@@ -21,7 +25,7 @@ const OUTPUT_NAMES: [&str; 9] = [
     "annotated.mcap",
     "foxglove-layout.json",
     "plots",
-    crate::audit::CASE_FILE,
+    CASE_FILE,
 ];
 
 /// Whether `dir` holds nothing but alc-forensics outputs (`plots/` nothing but plots).

@@ -140,7 +140,7 @@ fn outputs_are_complete_consistent_and_deterministic() {
     assert_eq!(in_window, a.report.attack_windows.iter().map(|w| w.frames).sum::<u64>());
 
     // Plots: valid PNGs of the documented sizes.
-    for spec in plots::ALL {
+    for spec in plots::PLOTS.iter().map(|p| p.spec) {
         let bytes = std::fs::read(dir.path().join("plots").join(spec.file)).expect("plot written");
         let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
         let reader = decoder.read_info().expect("a valid PNG");
@@ -150,10 +150,10 @@ fn outputs_are_complete_consistent_and_deterministic() {
 
     // The HTML is self-contained; the Markdown links the plots.
     let html = std::fs::read_to_string(dir.path().join("report.html")).expect("reads");
-    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), plots::ALL.len());
+    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), plots::PLOTS.len());
     assert!(!html.contains("src=\"plots/") && !html.contains("http://") && !html.contains("https://"));
     let md = std::fs::read_to_string(dir.path().join("report.md")).expect("reads");
-    for spec in plots::ALL {
+    for spec in plots::PLOTS.iter().map(|p| p.spec) {
         assert!(md.contains(&format!("(plots/{})", spec.file)), "{}", spec.file);
     }
     assert!(md.contains("hold-best") && md.contains("attack window"));

@@ -112,7 +112,7 @@ fn pngs_have_the_documented_sizes_and_carry_their_provenance() {
     )
     .expect("analyses");
     let all = render_all(&a).expect("renders");
-    assert_eq!(all.len(), plots::ALL.len());
+    assert_eq!(all.len(), plots::PLOTS.len());
     for p in &all {
         let reader = png::Decoder::new(std::io::Cursor::new(p.png.clone())).read_info().expect("a valid PNG");
         let info = reader.info();
@@ -128,39 +128,6 @@ fn pngs_have_the_documented_sizes_and_carry_their_provenance() {
         // No attack in a benign drive: no band, no departure marker.
         assert!(p.notes.bands.is_empty() && p.notes.markers.is_empty(), "{}: {:?}", p.spec.file, p.notes);
     }
-}
-
-#[test]
-fn the_fleet_figure_marks_every_departure_of_every_log() {
-    let logs = [fixture("straight-benign.mcap"), fixture("straight-drp-left.mcap")];
-    let dir = tempfile::tempdir().expect("tempdir");
-    let mut opts = alc_report::audit::AuditOptions::new(AnalyzeConfig::default());
-    opts.outputs =
-        alc_report::OutputOptions { plots: false, parquet: false, html: false, annotated: None, ..Default::default() };
-    opts.jobs = 1;
-    let s = alc_report::audit::run_audit(&logs, Vec::new(), dir.path(), &opts, &|_| {}).expect("audits");
-    let files = alc_report::audit::write_summary(&s, dir.path()).expect("writes");
-    assert!(files.contains(&dir.path().join("fleet.png")));
-    let p = plots::fleet(&s).expect("renders");
-    let reader = png::Decoder::new(std::io::Cursor::new(p.png.clone())).read_info().expect("a valid PNG");
-    assert_eq!((reader.info().width, reader.info().height), (plots::FLEET.width, plots::FLEET.height));
-    // One marker per drive that left its lane: the attacked log's logged drive, OpenPilot and
-    // mitigated replays; its best variant and the benign log's drives stay in.
-    let departed: usize = s
-        .cases
-        .iter()
-        .map(|c| {
-            [c.logged_departure, c.openpilot_departure, c.mitigated_departure, c.best_departure]
-                .iter()
-                .filter(|d| **d == Some(true))
-                .count()
-        })
-        .sum();
-    assert_eq!(p.notes.markers.len(), departed, "{:?}", p.notes.markers);
-    assert_eq!(departed, 3);
-    assert!(p.notes.markers.iter().all(|(m, x)| m.contains("straight-drp-left") && *x == 1.0), "{:?}", p.notes.markers);
-    let md = std::fs::read_to_string(dir.path().join("summary.md")).expect("summary.md");
-    assert!(md.contains("(fleet.png)"));
 }
 
 #[test]
