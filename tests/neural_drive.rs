@@ -246,8 +246,15 @@ fn analyze_with_a_model_needs_camera_frames() {
 
 #[test]
 fn a_missing_onnx_runtime_says_how_to_install_it() {
-    // From a directory with no .venv above it and no library next to the binary.
+    // From a directory with no .venv above it and no library next to the binary: the binary
+    // itself is linked (or copied) into the scratch folder, outside any checkout, since the
+    // build's own binary may sit inside the clone, under the .venv the set-up made.
     let dir = scratch("no-runtime");
+    let exe = dir.join("alc-forensics");
+    if std::fs::hard_link(env!("CARGO_BIN_EXE_alc-forensics"), &exe).is_err() {
+        std::fs::copy(env!("CARGO_BIN_EXE_alc-forensics"), &exe).expect("copies the binary");
+    }
+    let bin = || std::process::Command::new(&exe);
     let o = bin()
         .current_dir(&dir)
         .env_remove("ALC_ORT_DYLIB")

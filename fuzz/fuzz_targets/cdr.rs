@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::cdr(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::run("cdr", data));

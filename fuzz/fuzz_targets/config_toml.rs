@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::config_toml(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::run("config_toml", data));

@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::json_profile(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::run("json_profile", data));

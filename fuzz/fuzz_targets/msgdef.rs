@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::msgdef(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| alc_fuzz::run("msgdef", data));

@@ -65,7 +65,9 @@ pub fn text_without_dir(dir: &Path, file: &str) -> String {
 
 /// A scratch directory under the target dir, fresh per test binary run.
 pub fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
+    // Outside any checkout (not under the target dir, which may sit inside the clone): what a
+    // test finds above its scratch folder must not depend on where the build is.
+    let dir = std::env::temp_dir().join("alc-forensics-tests").join(format!("{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir

@@ -28,6 +28,8 @@ mod engine;
 mod error;
 mod pipeline;
 mod stack;
+#[cfg(test)]
+mod test_probe;
 
 pub use clock::{FRAME_NS, FRAME_S, PLANT_NS, PLANT_S, TICKS_PER_FRAME, tick_start};
 pub use engine::{Engine, EngineStep, LoopConfig, Start};

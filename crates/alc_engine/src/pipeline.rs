@@ -5,7 +5,7 @@
 //! A pipeline is a name, a role and a rule that turns the configured paper's method
 //! ([`MitigationConfig`]) into its stack; its description is generated from that stack's actual
 //! configuration ([`describe`]). Adding a variant is one entry in [`DEFS`] (plus its planner
-//! code).
+//! code; CONTRIBUTING.md has the recipe, and `test_probe.rs` a test-only pipeline added by it).
 
 use crate::error::UnknownPipeline;
 use alc_plan::{BoundFit, DesiredPathMode, FrameSourceMode, MitigationConfig};
@@ -112,6 +112,8 @@ pub const DEFS: &[PipelineDef] = &[
         what: "beyond the paper: holds the best frame from before the attack",
         stack: |m| mitigated(MitigationConfig { source: FrameSourceMode::HOLD_BEST, ..*m }),
     },
+    #[cfg(test)]
+    crate::test_probe::DEF,
 ];
 
 /// A pipeline of the registry, by index into [`DEFS`]; serialised as its name.
@@ -353,7 +355,9 @@ mod tests {
                 "literal-alg2",
                 "centred-bounds",
                 "hold-blend",
-                "hold-best"
+                "hold-best",
+                #[cfg(test)]
+                "test-probe",
             ]
         );
         assert!(Pipeline::from_name("hold-best").expect("registered").role().mitigates());

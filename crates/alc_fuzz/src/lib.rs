@@ -1,11 +1,12 @@
-//! The fuzz entry points: one function per decoder of untrusted bytes. Each takes arbitrary
-//! bytes, drives the same code a user's log goes through, and must return (whatever the bytes)
-//! without panicking, aborting, hanging or exceeding the documented resource limits.
+//! The fuzz entry points: one per decoder of untrusted bytes. Each takes arbitrary bytes, drives
+//! the same code a user's log goes through, and must return (whatever the bytes) without
+//! panicking, aborting, hanging or exceeding the documented resource limits. The container
+//! targets come from the format registry (`alc_ingest::format`: each format's fuzz entries);
+//! the decoder targets are listed here.
 //!
-//! The cargo-fuzz targets in `fuzz/fuzz_targets/` are one-line wrappers of these functions
-//! (libFuzzer, nightly); `tests/corpus.rs` replays the committed corpora through them on
-//! stable, so a regression is caught by `cargo test` on any toolchain. docs/reliability.md has
-//! the campaign.
+//! The cargo-fuzz targets in `fuzz/fuzz_targets/` are one-line wrappers of [`run`] (libFuzzer,
+//! nightly); `tests/corpus.rs` replays the committed corpora through [`targets`] on stable, so a
+//! regression is caught by `cargo test` on any toolchain. docs/reliability.md has the campaign.
 //!
 //! The container readers take a path (they seek, and the ROS 1 reader maps the file), so the
 //! container targets write the input to a scratch file first: under `$TMPDIR` (point it at a
@@ -20,14 +21,26 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// A fuzz entry point.
-pub type Target = fn(&[u8]);
+#[derive(Debug, Clone, Copy)]
+pub enum Target {
+    /// A container format's reader, fed through a scratch file (a format's fuzz entry).
+    Container(alc_ingest::format::FuzzEntry),
+    /// A decoder of bytes.
+    Decoder(fn(&[u8])),
+}
 
-/// Every target, by the name its corpus folder and its cargo-fuzz binary have.
-pub const TARGETS: [(&str, Target); 10] = [
-    ("mcap", mcap),
-    ("ros1_bag", ros1_bag),
-    ("rosbag2_metadata", rosbag2_metadata),
-    ("db3", db3),
+impl Target {
+    /// Drives the target with `data`.
+    pub fn run(&self, data: &[u8]) {
+        match self {
+            Target::Container(entry) => container(entry, data),
+            Target::Decoder(f) => f(data),
+        }
+    }
+}
+
+/// The decoder targets, by the name their corpus folder and cargo-fuzz binary have.
+const DECODERS: [(&str, fn(&[u8])); 6] = [
     ("msgdef", msgdef),
     ("cdr", cdr),
     ("ros1_wire", ros1_wire),
@@ -35,6 +48,40 @@ pub const TARGETS: [(&str, Target); 10] = [
     ("image", image),
     ("config_toml", config_toml),
 ];
+
+/// Every target, by the name its corpus folder and its cargo-fuzz binary have: every format's
+/// container targets (in registry order), then the decoders.
+pub fn targets() -> Vec<(&'static str, Target)> {
+    alc_ingest::format::fuzz_entries()
+        .into_iter()
+        .map(|(_, e)| (e.target, Target::Container(e)))
+        .chain(DECODERS.into_iter().map(|(n, f)| (n, Target::Decoder(f))))
+        .collect()
+}
+
+/// Runs target `name` on `data` (what each cargo-fuzz binary does); an unknown name does
+/// nothing.
+pub fn run(name: &str, data: &[u8]) {
+    if let Some((_, t)) = targets().into_iter().find(|(n, _)| *n == name) {
+        t.run(data);
+    }
+}
+
+/// A container target: the bytes as the entry's scratch file (or a bag's `metadata.yaml`),
+/// read as a user's log is.
+fn container(entry: &alc_ingest::format::FuzzEntry, data: &[u8]) {
+    let read: fn(&Path) = if entry.full_read { read_log } else { inspect_only };
+    match entry.input {
+        alc_ingest::format::FuzzInput::File(name) => read_file_as(name, data, read),
+        alc_ingest::format::FuzzInput::BagMetadata => {
+            let dir = scratch().join("bag2");
+            let Some(()) = bag2_storage(&dir) else { return };
+            if std::fs::write(dir.join("metadata.yaml"), data).is_ok() {
+                read(&dir);
+            }
+        }
+    }
+}
 
 /// The limits the targets run under: the defaults' checks with smaller bounds, so that an input
 /// cannot spend an execution filling a buffer the defaults legitimately allow (a 256 MiB chunk,
@@ -92,33 +139,7 @@ fn inspect_only(path: &Path) {
     let _ = alc_ingest::inspect(path, &TopicMap::default(), &FUZZ_LIMITS);
 }
 
-/// The MCAP reader: records, chunks (zstd, lz4), indexes, summary, CRCs; then decoding.
-pub fn mcap(data: &[u8]) {
-    read_file_as("in.mcap", data, read_log);
-}
-
-/// The ROS 1 bag reader (`rosbag`): bag header, chunks (bz2, lz4), connections, index, the
-/// sequential read of an unindexed bag (from a repaired copy); `inspect` alone, as the typed
-/// read goes through the same reader.
-pub fn ros1_bag(data: &[u8]) {
-    read_file_as("in.bag", data, inspect_only);
-}
-
-/// A lone rosbag2 SQLite storage file: its `topics`, `message_definitions` and `messages`.
-pub fn db3(data: &[u8]) {
-    read_file_as("in.db3", data, inspect_only);
-}
-
-/// A rosbag2 `metadata.yaml` in front of a small valid `.db3` (`bag_0.db3`) of one topic.
-pub fn rosbag2_metadata(data: &[u8]) {
-    let dir = scratch().join("bag2");
-    let Some(()) = bag2_storage(&dir) else { return };
-    if std::fs::write(dir.join("metadata.yaml"), data).is_ok() {
-        inspect_only(&dir);
-    }
-}
-
-/// Writes the fixed storage file of [`rosbag2_metadata`] once per process.
+/// Writes the fixed storage file beside a fuzzed bag `metadata.yaml`, once per process.
 fn bag2_storage(dir: &Path) -> Option<()> {
     static MADE: OnceLock<bool> = OnceLock::new();
     let ok = *MADE.get_or_init(|| {

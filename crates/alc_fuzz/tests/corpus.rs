@@ -41,17 +41,17 @@ fn survives(name: &str, input: &Path) {
     count_panics();
     let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let (_, target) =
-        alc_fuzz::TARGETS.iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("no target `{name}`"));
+        alc_fuzz::targets().into_iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("no target `{name}`"));
     let data = std::fs::read(input).unwrap_or_else(|e| panic!("{}: {e}", input.display()));
     let before = PANICS.load(Ordering::SeqCst);
-    let outcome = std::panic::catch_unwind(|| target(&data));
+    let outcome = std::panic::catch_unwind(|| target.run(&data));
     let panics = PANICS.load(Ordering::SeqCst) - before;
     assert!(outcome.is_ok() && panics == 0, "{name}: {} panicked ({panics} panics)", input.display());
 }
 
 #[test]
 fn every_target_has_a_seed_corpus_and_survives_it() {
-    for (name, _) in alc_fuzz::TARGETS {
+    for (name, _) in alc_fuzz::targets() {
         let corpus = inputs(&fuzz_dir().join("corpus").join(name));
         assert!(corpus.len() >= 2, "fuzz/corpus/{name}/ has {} seeds", corpus.len());
         for input in corpus.iter().chain(&inputs(&fuzz_dir().join("regressions").join(name))) {
@@ -63,13 +63,13 @@ fn every_target_has_a_seed_corpus_and_survives_it() {
 #[test]
 fn every_target_has_a_cargo_fuzz_binary() {
     let manifest = std::fs::read_to_string(fuzz_dir().join("Cargo.toml")).expect("fuzz/Cargo.toml");
-    for (name, _) in alc_fuzz::TARGETS {
+    for (name, _) in alc_fuzz::targets() {
         assert!(manifest.contains(&format!("name = \"{name}\"")), "fuzz/Cargo.toml has no [[bin]] `{name}`");
         let src =
             std::fs::read_to_string(fuzz_dir().join("fuzz_targets").join(format!("{name}.rs"))).expect("target source");
         assert!(
-            src.contains(&format!("alc_fuzz::{name}(data)")),
-            "fuzz_targets/{name}.rs does not call alc_fuzz::{name}"
+            src.contains(&format!("alc_fuzz::run(\"{name}\", data)")),
+            "fuzz_targets/{name}.rs does not call alc_fuzz::run(\"{name}\", …)"
         );
     }
 }

@@ -29,6 +29,7 @@ mod catalog;
 mod decode;
 pub mod encode;
 mod error;
+pub mod format;
 mod inspect;
 pub mod jsonschema;
 mod log;

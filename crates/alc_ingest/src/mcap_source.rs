@@ -24,6 +24,36 @@ use std::path::{Path, PathBuf};
 
 /// The MCAP magic bytes.
 pub const MAGIC: &[u8] = mcap::MAGIC;
+
+/// MCAP in the format registry: recognised by its magic.
+pub(crate) struct Mcap;
+pub(crate) static MCAP: Mcap = Mcap;
+
+impl crate::format::Format for Mcap {
+    fn name(&self) -> &'static str {
+        "mcap"
+    }
+
+    fn sniff(&self, input: &crate::format::Input<'_>) -> crate::format::Sniff {
+        if input.dir { crate::format::Sniff::No } else { crate::format::magic(input.head, MAGIC) }
+    }
+
+    fn open(&self, path: &Path, limits: &Limits) -> Result<Box<dyn crate::source::Source>, IngestError> {
+        Ok(Box::new(McapSource::open(path, limits)?))
+    }
+
+    fn limits(&self) -> &'static [&'static str] {
+        &["max_record_bytes", "max_decompressed_bytes", "max_compression_ratio", "max_summary_bytes", "max_channels"]
+    }
+
+    fn fuzz(&self) -> &'static [crate::format::FuzzEntry] {
+        &[crate::format::FuzzEntry {
+            target: "mcap",
+            input: crate::format::FuzzInput::File("in.mcap"),
+            full_read: true,
+        }]
+    }
+}
 const READ_SIZE: usize = 1 << 20;
 
 #[derive(Debug, Clone)]

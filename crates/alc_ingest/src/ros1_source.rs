@@ -18,6 +18,37 @@ use std::path::{Path, PathBuf};
 /// The bag format 2.0 magic line.
 pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 
+/// ROS 1 bags in the format registry: recognised by the `#ROSBAG` line.
+pub(crate) struct Ros1Bag;
+pub(crate) static ROS1_BAG: Ros1Bag = Ros1Bag;
+
+impl crate::format::Format for Ros1Bag {
+    fn name(&self) -> &'static str {
+        "ros1-bag"
+    }
+
+    fn sniff(&self, input: &crate::format::Input<'_>) -> crate::format::Sniff {
+        if input.dir { crate::format::Sniff::No } else { crate::format::magic(input.head, b"#ROSBAG") }
+    }
+
+    fn open(&self, path: &Path, limits: &Limits) -> Result<Box<dyn crate::source::Source>, IngestError> {
+        Ok(Box::new(Ros1Source::open(path, limits)?))
+    }
+
+    fn limits(&self) -> &'static [&'static str] {
+        &["max_record_bytes", "max_decompressed_bytes", "max_compression_ratio", "max_channels", "max_array_len"]
+    }
+
+    fn fuzz(&self) -> &'static [crate::format::FuzzEntry] {
+        // `inspect` alone: the bag reader maps the file (and repairs a copy), which is the cost.
+        &[crate::format::FuzzEntry {
+            target: "ros1_bag",
+            input: crate::format::FuzzInput::File("in.bag"),
+            full_read: false,
+        }]
+    }
+}
+
 #[derive(Debug, Clone)]
 struct ChunkInfo {
     pos: u64,

@@ -17,6 +17,52 @@ use std::path::{Path, PathBuf};
 
 /// The SQLite file magic.
 pub const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
+
+/// rosbag2 bags in the format registry: a bag directory (or its `metadata.yaml`), or a lone
+/// `.db3` storage file (the SQLite header).
+pub(crate) struct Ros2Bag;
+pub(crate) static ROS2_BAG: Ros2Bag = Ros2Bag;
+
+impl crate::format::Format for Ros2Bag {
+    fn name(&self) -> &'static str {
+        "ros2-bag"
+    }
+
+    fn sniff(&self, input: &crate::format::Input<'_>) -> crate::format::Sniff {
+        // Every directory: a directory that is not a bag is told why by the bag reader.
+        if input.dir || input.head == SQLITE_MAGIC { crate::format::Sniff::Yes } else { crate::format::Sniff::No }
+    }
+
+    fn open(&self, path: &Path, limits: &Limits) -> Result<Box<dyn crate::source::Source>, IngestError> {
+        Ok(Box::new(if path.is_dir() {
+            Ros2Source::open_dir(path, limits)?
+        } else {
+            Ros2Source::open_db3(path, limits)?
+        }))
+    }
+
+    fn limits(&self) -> &'static [&'static str] {
+        &[
+            "max_record_bytes",
+            "max_decompressed_bytes",
+            "max_decompressed_file_bytes",
+            "max_compression_ratio",
+            "max_summary_bytes",
+            "max_channels",
+            "max_sqlite_pages",
+            "sqlite_heap_bytes",
+        ]
+    }
+
+    fn fuzz(&self) -> &'static [crate::format::FuzzEntry] {
+        use crate::format::{FuzzEntry, FuzzInput};
+        // `inspect` alone: opening SQLite is the cost of an execution.
+        &[
+            FuzzEntry { target: "rosbag2_metadata", input: FuzzInput::BagMetadata, full_read: false },
+            FuzzEntry { target: "db3", input: FuzzInput::File("in.db3"), full_read: false },
+        ]
+    }
+}
 const PAGE: i64 = 4096;
 
 #[derive(Debug, Clone, Default)]

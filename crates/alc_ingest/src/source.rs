@@ -7,24 +7,47 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::ControlFlow;
 
-/// The container format of a log.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-pub enum LogFormat {
-    #[serde(rename = "mcap")]
-    Mcap,
-    #[serde(rename = "ros1-bag")]
-    Ros1Bag,
-    #[serde(rename = "ros2-bag")]
-    Ros2Bag,
-}
+/// The container format of a log: the name of its entry in the format registry
+/// ([`crate::format`]), as reports write it (`mcap`, `ros1-bag`, `ros2-bag`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct LogFormat(&'static str);
 
 impl LogFormat {
+    pub(crate) const fn of(name: &'static str) -> LogFormat {
+        LogFormat(name)
+    }
+
     pub fn name(self) -> &'static str {
-        match self {
-            LogFormat::Mcap => "mcap",
-            LogFormat::Ros1Bag => "ros1-bag",
-            LogFormat::Ros2Bag => "ros2-bag",
-        }
+        self.0
+    }
+}
+
+impl Serialize for LogFormat {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.0)
+    }
+}
+
+impl<'de> Deserialize<'de> for LogFormat {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        crate::format::by_name(&name).map(|f| LogFormat(f.name())).ok_or_else(|| {
+            serde::de::Error::custom(format!("`{name}` is not a log format ({})", crate::format::names().join(", ")))
+        })
+    }
+}
+
+impl JsonSchema for LogFormat {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "LogFormat".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "The container format of a log.",
+            "type": "string",
+            "enum": crate::format::names(),
+        })
     }
 }
 
