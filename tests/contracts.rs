@@ -88,9 +88,9 @@ fn every_json_output_validates_against_its_schema() {
     }
     assert!(reports.len() >= 10, "{reports:?}");
     validate("report.schema.json", &reports, false);
-    validate("analyze-summary.schema.json", &[analyze.clone()], false);
+    validate("analyze-summary.schema.json", std::slice::from_ref(&analyze), false);
     validate("inspect.schema.json", &inspect, false);
-    validate("simulate-summary.schema.json", &[simulate.clone()], false);
+    validate("simulate-summary.schema.json", std::slice::from_ref(&simulate), false);
     validate(
         "summary.schema.json",
         &[audit.clone(), audit_out.join("summary.json"), repo_root().join("reports/summary.json")],

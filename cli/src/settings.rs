@@ -521,7 +521,6 @@ mod tests {
     #[test]
     fn every_analysis_key_has_one_flag_and_every_flag_one_key() {
         for reg in [analysis(), simulation()] {
-            let reg = reg;
             let keys = reg.keys();
             let missing: Vec<&String> = keys.iter().filter(|k| !reg.covered(k)).collect();
             assert!(missing.is_empty(), "configuration keys without a flag: {missing:?}");
@@ -545,9 +544,8 @@ mod tests {
     fn every_setting_has_exactly_one_doc() {
         for reg in [analysis(), simulation()] {
             for (i, s) in reg.settings.iter().enumerate() {
-                let field_doc = reg.node(&s.key).and_then(|n| n.doc());
                 assert!(
-                    !(s.doc.is_some() && field_doc.is_some() && reg.node(&s.key).is_some_and(|n| n.has_own_doc())),
+                    !(s.doc.is_some() && reg.node(&s.key).is_some_and(|n| n.has_own_doc())),
                     "`{}` has a doc in its field and in the settings table",
                     s.key
                 );

@@ -83,7 +83,8 @@ pub fn criticality(samples: &[Sample], threshold_m: f64) -> (Criticality, Vec<Fr
     for i in 1..samples.len() {
         let (a, b) = (&samples[i - 1], &samples[i]);
         let dt = b.t_s - a.t_s;
-        if !(dt > 0.0) {
+        // Not after the previous one (or NaN): no rate between them.
+        if dt.is_nan() || dt <= 0.0 {
             continue;
         }
         // Lane: TTLC, time and distance outside.

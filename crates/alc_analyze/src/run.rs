@@ -76,6 +76,8 @@ fn consequence(kind: StreamKind) -> Option<&'static str> {
 
 struct Streaming<'a> {
     cfg: &'a AnalyzeConfig,
+    /// Threads the read and the replays use ([`RunOptions::threads`]).
+    threads: usize,
     assembler: FrameAssembler,
     analyzer: FrameAnalyzer,
     detector: WindowDetector,
@@ -339,6 +341,7 @@ pub fn analyze(
         .map(|_| Replay::new(Pipeline::OPENPILOT, StackKind::OpenPilot, cfg.replay, vehicle));
     let mut st = Streaming {
         cfg,
+        threads: run.threads.max(1),
         assembler: FrameAssembler::default(),
         analyzer: FrameAnalyzer::default(),
         detector: WindowDetector::new(cfg.detector),
@@ -430,7 +433,7 @@ pub fn analyze(
                 scope.spawn(move || replay_worker(replays, rx, history_s, share))
             })
             .collect();
-        let result = stream_log(path, &mut log, &opts, diags, sha256, &mut st, run.threads, progress);
+        let result = stream_log(path, &mut log, &opts, diags, sha256, &mut st, progress);
         st.workers.clear();
         let mut back: Vec<(usize, Replay)> = own_index.iter().copied().zip(std::mem::take(&mut st.replays)).collect();
         for h in handles {
@@ -453,9 +456,9 @@ fn stream_log(
     mut diags: Diagnostics,
     sha256: String,
     st: &mut Streaming<'_>,
-    threads: usize,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Input, AnalyzeError> {
+    let threads = st.threads;
     let mut frame_diags = Diagnostics::default();
     let mut on_event = |ev: alc_ingest::StreamEvent| {
         let ev = match &mut st.neural {

@@ -26,7 +26,7 @@ pub enum Target {
     /// A container format's reader, fed through a scratch file (a format's fuzz entry).
     Container(alc_ingest::format::FuzzEntry),
     /// A decoder of bytes.
-    Decoder(fn(&[u8])),
+    Decoder(Decoder),
 }
 
 impl Target {
@@ -39,8 +39,11 @@ impl Target {
     }
 }
 
+/// A decoder target: arbitrary bytes in.
+type Decoder = fn(&[u8]);
+
 /// The decoder targets, by the name their corpus folder and cargo-fuzz binary have.
-const DECODERS: [(&str, fn(&[u8])); 6] = [
+const DECODERS: [(&str, Decoder); 6] = [
     ("msgdef", msgdef),
     ("cdr", cdr),
     ("ros1_wire", ros1_wire),

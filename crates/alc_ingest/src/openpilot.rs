@@ -388,11 +388,12 @@ fn fit_cubic(x: &[f64], y: &[f64]) -> Option<[f64; 4]> {
             return None;
         }
         a.swap(col, piv);
-        for r in 0..4 {
+        let pivot_row = a[col];
+        for (r, row) in a.iter_mut().enumerate() {
             if r != col {
-                let f = a[r][col] / a[col][col];
-                for c in col..5 {
-                    a[r][c] -= f * a[col][c];
+                let f = row[col] / pivot_row[col];
+                for (x, p) in row.iter_mut().zip(pivot_row).skip(col) {
+                    *x -= f * p;
                 }
             }
         }
@@ -415,7 +416,8 @@ fn lateral_plan(body: &Value, log_time: TimeNs, ctx: &MapContext) -> Result<Stre
     let v = ctx.v_ego_mps.ok_or_else(|| {
         MapError("lateralPlan before any carState: its points are sampled in time and are placed with vEgo".into())
     })?;
-    if !(v >= 1.0) {
+    // NaN is refused too.
+    if v.is_nan() || v < 1.0 {
         return Err(MapError(format!(
             "lateralPlan at vEgo {v:.2} m/s: its time-sampled points do not span a path to compare"
         )));
