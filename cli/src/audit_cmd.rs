@@ -10,9 +10,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
-    let cfg = crate::analyze_cmd::config(&a.analysis)?;
+    let cfg = crate::config_cmd::config(&a.analysis)?;
     if a.analysis.print_config {
-        return crate::analyze_cmd::print_toml(cfg.to_toml());
+        return crate::config_cmd::print_toml(cfg.to_toml());
     }
     let Some(output) = &a.output else {
         return Err(Failure::input(anyhow!("audit needs -o DIR")));

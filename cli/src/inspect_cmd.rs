@@ -8,7 +8,7 @@ use std::io::Write;
 
 pub fn run(args: &InspectArgs) -> Result<u8, Failure> {
     // The topics, layouts and limits of an analysis configuration (`--config`, the flags).
-    let cfg = crate::analyze_cmd::analysis_config(args.config.config.as_deref(), &args.settings.0)?;
+    let cfg = crate::config_cmd::analysis_config(args.config.config.as_deref(), &args.settings.0)?;
     let (topics, limits) = (cfg.topic_map(), cfg.limits);
     let report = inspect(&args.log, &topics, &limits).map_err(Failure::input)?;
     let mut out = std::io::stdout().lock();

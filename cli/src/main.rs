@@ -10,6 +10,7 @@ mod analyze_cmd;
 mod args;
 mod audit_cmd;
 mod audit_run;
+mod config_cmd;
 mod exit;
 mod inspect_cmd;
 mod settings;
@@ -41,7 +42,7 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze_cmd::run_analyze(&a),
         Command::Audit(a) => audit_cmd::run_audit_cmd(&a),
         Command::Simulate(a) => simulate_cmd::run(&a),
-        Command::Config(a) => analyze_cmd::run_config(&a),
+        Command::Config(a) => config_cmd::run_config(&a),
         Command::Completions(a) => args::completions(a.shell),
     };
     exit::finish(result)

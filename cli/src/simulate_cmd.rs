@@ -23,7 +23,7 @@ fn config(a: &SimulateArgs) -> Result<alc_sim::SimConfig, Failure> {
 pub fn run(a: &SimulateArgs) -> Result<u8, Failure> {
     let settings = settings(a)?;
     if a.print_config {
-        return crate::analyze_cmd::print_toml(settings.to_toml());
+        return crate::config_cmd::print_toml(settings.to_toml());
     }
     let (cfg, encoding) = settings.to_config().map_err(Failure::input)?;
     let Some(output) = &a.output else {

@@ -1,6 +1,7 @@
 //! Control for alc-forensics: OpenPilot's vehicle model (the plant of every closed loop), the
-//! steering actuator (delay and rate limit), the lateral MPC solved with clarabel, and the
-//! original OpenPilot lateral stack built from them.
+//! steering actuator (delay and rate limit), the lateral MPC solved with clarabel, the
+//! longitudinal PID. The stacks built from them (OpenPilot's, the mitigated one) are
+//! `alc_engine`'s.
 //!
 //! ```
 //! use alc_control::{LateralMpc, MpcInput, MpcState, VehicleParams};
@@ -19,7 +20,6 @@
 mod actuator;
 mod mpc;
 mod pid;
-mod stack;
 mod vehicle;
 
 pub use actuator::Actuator;
@@ -28,5 +28,4 @@ pub use mpc::{
     state_after_delay,
 };
 pub use pid::LongitudinalPid;
-pub use stack::{AlcStep, OpenPilotAlc};
 pub use vehicle::{Plant, PlantModel, PlantState, VehicleParams};

@@ -35,4 +35,4 @@ pub use clock::{FRAME_NS, FRAME_S, PLANT_NS, PLANT_S, TICKS_PER_FRAME, tick_star
 pub use engine::{Engine, EngineStep, LoopConfig, Start};
 pub use error::UnknownPipeline;
 pub use pipeline::{DEFS, Pipeline, PipelineDef, Role, StackKind, describe};
-pub use stack::{Decision, Stack};
+pub use stack::{Decision, Lateral, Stack};

@@ -1,8 +1,8 @@
 //! `inspect`: what a log contains, read completely.
 
 use crate::IngestError;
+use crate::channels::Channels;
 use crate::log::Log;
-use crate::pipeline::Pipeline;
 use crate::profile::{MatchedBy, TopicMap};
 use crate::source::{Integrity, LogFormat, MetadataRecord, Selection, SourceEvent};
 use alc_core::{Diagnostic, Diagnostics, Limits, StreamKind, TimeNs};
@@ -59,30 +59,30 @@ pub struct StreamInfo {
 pub fn inspect(path: &Path, topics: &TopicMap, limits: &Limits) -> Result<InspectReport, IngestError> {
     let mut log = Log::open(path, limits)?;
     let mut diags = Diagnostics::default();
-    let mut pipeline = Pipeline::new(topics.clone(), TimeNs(TimeNs::NS_PER_S / 2), *limits);
+    let mut channels = Channels::new(topics.clone(), TimeNs(TimeNs::NS_PER_S / 2), *limits);
     let known = log.known_channels();
     if !known.is_empty() {
         let (resolved, notes) = topics.resolve(&known);
         for n in notes {
             diags.push(alc_core::DiagnosticKind::Note, None, None, n);
         }
-        pipeline.preassign(&resolved);
+        channels.preassign(&resolved);
         for ch in &known {
-            pipeline.on_channel(ch);
+            channels.on_channel(ch);
         }
     }
     let mut total = 0u64;
     let mut decode_diags = Diagnostics::default();
     let ctx = log.read_raw(&Selection::All, &mut diags, &mut |ev| {
         match ev {
-            SourceEvent::Channel(info) => pipeline.on_channel(info),
+            SourceEvent::Channel(info) => channels.on_channel(info),
             SourceEvent::Message(msg) => {
                 total += 1;
-                if pipeline.observe(&msg, &mut decode_diags)
-                    && let Some(value) = pipeline.decode(&msg, &mut decode_diags)
-                    && pipeline.stream_of(msg.channel_id).is_some()
+                if channels.observe(&msg, &mut decode_diags)
+                    && let Some(value) = channels.decode(&msg, &mut decode_diags)
+                    && channels.stream_of(msg.channel_id).is_some()
                 {
-                    pipeline.map(msg.channel_id, msg.log_time, &value, &mut decode_diags);
+                    channels.map(msg.channel_id, msg.log_time, &value, &mut decode_diags);
                 }
             }
         }
@@ -91,7 +91,7 @@ pub fn inspect(path: &Path, topics: &TopicMap, limits: &Limits) -> Result<Inspec
     diags.extend(decode_diags);
     let mut topics_out: Vec<TopicSummary> = Vec::new();
     let mut streams = Vec::new();
-    for ch in pipeline.channels.values() {
+    for ch in channels.channels.values() {
         if let Some(existing) = topics_out.iter_mut().find(|t| t.name == ch.info.topic) {
             // Several connections on one topic (ROS 1): merge.
             existing.count += ch.count;

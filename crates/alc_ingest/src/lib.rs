@@ -26,6 +26,7 @@
 //! ```
 
 mod catalog;
+mod channels;
 mod decode;
 pub mod encode;
 mod error;
@@ -36,7 +37,6 @@ mod log;
 mod mcap_source;
 pub mod msgdef;
 pub mod openpilot;
-mod pipeline;
 mod profile;
 mod ros1_source;
 mod ros2_source;

@@ -5,8 +5,8 @@
 //! window allows is still delivered, with an `out_of_order` diagnostic.
 
 use crate::IngestError;
+use crate::channels::Channels;
 use crate::log::Log;
-use crate::pipeline::Pipeline;
 use crate::profile::{MatchedBy, TopicMap};
 use crate::source::{ReadContext, Selection, SourceEvent};
 use alc_core::{DiagnosticKind, Diagnostics, StreamKind, StreamRecord, TimeNs};
@@ -79,7 +79,7 @@ pub fn read_streams(
     diags: &mut Diagnostics,
     mut sink: impl FnMut(StreamEvent) -> ControlFlow<()>,
 ) -> Result<StreamSummary, IngestError> {
-    let mut pipeline = Pipeline::new(opts.topics.clone(), opts.gap_threshold, *log.limits());
+    let mut channels = Channels::new(opts.topics.clone(), opts.gap_threshold, *log.limits());
     let known = log.known_channels();
     let selection = if known.is_empty() {
         Selection::All
@@ -90,7 +90,7 @@ pub fn read_streams(
         }
         let wanted: BTreeMap<StreamKind, (String, MatchedBy)> =
             resolved.into_iter().filter(|(k, _)| opts.streams.contains(k)).collect();
-        pipeline.preassign(&wanted);
+        channels.preassign(&wanted);
         Selection::Topics(wanted.values().map(|(t, _)| t.clone()).collect())
     };
     let mut reorder = Reorder::new(opts.reorder_window);
@@ -100,18 +100,18 @@ pub fn read_streams(
     let read = log.read_raw(&selection, diags, &mut |ev| {
         match ev {
             SourceEvent::Channel(info) => {
-                pipeline.on_channel(info);
+                channels.on_channel(info);
                 topic_names.insert(info.id, Arc::from(info.topic.as_str()));
             }
             SourceEvent::Message(msg) => {
-                let Some(kind) = pipeline.stream_of(msg.channel_id).filter(|k| opts.streams.contains(k)) else {
+                let Some(kind) = channels.stream_of(msg.channel_id).filter(|k| opts.streams.contains(k)) else {
                     return ControlFlow::Continue(());
                 };
-                if !pipeline.observe(&msg, &mut decode_diags) {
+                if !channels.observe(&msg, &mut decode_diags) {
                     return ControlFlow::Continue(());
                 }
-                let Some(value) = pipeline.decode(&msg, &mut decode_diags) else { return ControlFlow::Continue(()) };
-                let Some(record) = pipeline.map(msg.channel_id, msg.log_time, &value, &mut decode_diags) else {
+                let Some(value) = channels.decode(&msg, &mut decode_diags) else { return ControlFlow::Continue(()) };
+                let Some(record) = channels.map(msg.channel_id, msg.log_time, &value, &mut decode_diags) else {
                     return ControlFlow::Continue(());
                 };
                 let topic = topic_names.get(&msg.channel_id).cloned().unwrap_or_else(|| Arc::from(""));
@@ -130,7 +130,7 @@ pub fn read_streams(
     }
     let mut assignments = Vec::new();
     let mut found = BTreeSet::new();
-    for ch in pipeline.channels.values() {
+    for ch in channels.channels.values() {
         if let Some((kind, matched_by)) = ch.stream {
             if !opts.streams.contains(&kind) {
                 continue;
@@ -147,7 +147,7 @@ pub fn read_streams(
             });
         }
     }
-    let events: Vec<&str> = pipeline.channels.values().filter_map(|c| c.event).collect();
+    let events: Vec<&str> = channels.channels.values().filter_map(|c| c.event).collect();
     if !events.is_empty() {
         diags.push(
             DiagnosticKind::Note,
@@ -160,7 +160,7 @@ pub fn read_streams(
                 if events.contains(&"modelV2") { ", not of the newer stack that drove this log" } else { "" }
             ),
         );
-        for ch in pipeline.channels.values().filter(|c| c.stream.is_none()) {
+        for ch in channels.channels.values().filter(|c| c.stream.is_none()) {
             if let Some(why) = crate::openpilot::unmapped(&ch.info.topic) {
                 diags.push(
                     DiagnosticKind::Note,

@@ -18,18 +18,18 @@
 mod bounds;
 mod error;
 mod fit;
+mod lane_planner;
 mod lane_width;
 mod mitigated;
-mod openpilot;
 
 pub use bounds::{
     BoundFit, BoundFitter, NEAR_RANGE_M, bound_points, fit_bound, mean_total_std, sigma_total_near, total_std,
 };
 pub use error::FitError;
 pub use fit::{fit_pinned_cubic, fit_pinned_cubic_f64};
+pub use lane_planner::{CAMERA_OFFSET_M, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, calc_d_poly};
 pub use lane_width::LaneWidthEstimator;
 pub use mitigated::{
     DesiredPathMode, FrameSource, FrameSourceMode, LOW_CONFIDENCE, MitigatedPlan, MitigatedPlanner, MitigationConfig,
     NEURAL_SIGMA_TRIGGER_M, PlanContext, SpeedAdaptation, SpeedReference,
 };
-pub use openpilot::{CAMERA_OFFSET_M, DPoly, OpenPilotPlanner, PathPlan, PlannerOptions, calc_d_poly};

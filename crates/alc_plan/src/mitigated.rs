@@ -26,7 +26,7 @@
 
 use crate::bounds::{BoundFit, BoundFitter, bound_points, total_std};
 use crate::fit::FitError;
-use crate::openpilot::{OpenPilotPlanner, PathPlan, calc_d_poly};
+use crate::lane_planner::{OpenPilotPlanner, PathPlan, calc_d_poly};
 use alc_core::{Cubic, LaneLine, LanePerception, Pose2, TimeNs, reproject};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};

@@ -473,15 +473,15 @@ fn log_message(at: TimeNs, level: u8, message: String) -> Value {
     json!({"timestamp": time(at), "level": level, "message": message, "name": "alc-forensics", "file": "", "line": 0})
 }
 
-/// Writes `dir/annotated.mcap` for analysis `a` of its input, attaching `attachments`
+/// Writes `dir/annotated.mcap` for the analysis of its input, attaching `attachments`
 /// (paths under `dir`).
 pub fn write_annotated(
-    a: &Analysis,
+    analysis: &Analysis,
     dir: &Path,
     mode: AnnotatedMcap,
     attachments: &[PathBuf],
 ) -> Result<PathBuf, ReportError> {
-    begin_annotated(a, dir, mode)?.finish(a, attachments)
+    begin_annotated(analysis, dir, mode)?.finish(analysis, attachments)
 }
 
 /// An annotated MCAP with everything but its attachments written ([`begin_annotated`]): the
@@ -502,11 +502,11 @@ impl std::fmt::Debug for Annotated {
 impl Annotated {
     /// Attaches `attachments` (paths under the output directory), finishes the file and writes
     /// the Foxglove layout beside it.
-    pub fn finish(mut self, a: &Analysis, attachments: &[PathBuf]) -> Result<PathBuf, ReportError> {
+    pub fn finish(mut self, analysis: &Analysis, attachments: &[PathBuf]) -> Result<PathBuf, ReportError> {
         let path = self.path.clone();
         let err = |e: alc_ingest::IngestError| ReportError::Annotated { path: path.clone(), source: Box::new(e) };
         // 4. The report and the plots.
-        let at = a.rows.first().map_or(TimeNs(0), |row| row.log_time);
+        let at = analysis.rows.first().map_or(TimeNs(0), |row| row.log_time);
         for file in attachments {
             let name = file.strip_prefix(&self.dir).unwrap_or(file).to_string_lossy().replace('\\', "/");
             let media = match file.extension().and_then(|e| e.to_str()) {
@@ -528,10 +528,10 @@ impl Annotated {
 
 /// Writes `dir/annotated.mcap` up to its attachments: the input, the per-frame numbers, the
 /// transforms and scenes, the image annotations, the log and the metadata.
-pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<Annotated, ReportError> {
+pub fn begin_annotated(analysis: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<Annotated, ReportError> {
     let path = dir.join("annotated.mcap");
     let err = |e: alc_ingest::IngestError| ReportError::Annotated { path: path.clone(), source: Box::new(e) };
-    let r = &a.report;
+    let r = &analysis.report;
     // zstd compresses on one helper thread while this one writes: a fixed count, because its
     // multi-threaded frames differ from its inline ones and the bytes must not depend on
     // `--threads`.
@@ -590,9 +590,9 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
         return Err(err(e));
     }
     // 2. The per-frame numbers.
-    let names: Vec<&str> = a.pipelines.iter().map(|p| p.name()).collect();
+    let names: Vec<&str> = analysis.pipelines.iter().map(|p| p.name()).collect();
     let frames = w.json_channel(FRAMES_TOPIC, "alc_forensics.Frame", &frames_schema(&names)).map_err(err)?;
-    for row in &a.rows {
+    for row in &analysis.rows {
         let an = row.analysis.as_ref();
         let per = PerPipeline(
             names
@@ -629,7 +629,7 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     let tf = w.json_channel(TF_TOPIC, "foxglove.FrameTransform", &frame_transform_schema()).map_err(err)?;
     let scene_ego = w.json_channel(SCENE_EGO_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
     let xs: Vec<f64> = (0..=25).map(|i| f64::from(i) * 2.0).collect();
-    for row in &a.rows {
+    for row in &analysis.rows {
         if let (Some(x), Some(y), Some(yaw)) = (row.logged_x_m, row.logged_y_m, row.logged_yaw_rad) {
             let v = FrameTransform {
                 timestamp: time(row.log_time),
@@ -667,7 +667,7 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
             .json_channel(IMAGE_ANNOTATIONS_TOPIC, "foxglove.ImageAnnotations", &image_annotations_schema())
             .map_err(err)?;
         let near: Vec<f64> = (2..=25).map(|i| f64::from(i) * 2.0).collect();
-        for row in &a.rows {
+        for row in &analysis.rows {
             let Some(plan) = row.analysis.as_ref().and_then(|an| an.plan.as_ref()) else { continue };
             // The planner's lane polys are relative to the car's centre; the camera sits left of it.
             let rel = |c: &alc_core::Cubic| {
@@ -696,7 +696,7 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
     // Every replayed pipeline's desired path (at 0, 10, 30 and 50 m ahead of its replayed car),
     // in the world frame: where each stack was steering at that moment.
     let desired = w.json_channel(SCENE_DESIRED_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
-    for row in &a.rows {
+    for row in &analysis.rows {
         // One entity, a line per pipeline in its colour (the order of `pipelines`).
         let lines: Vec<LinePrimitive> = row
             .pipelines
@@ -720,16 +720,19 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
         }
     }
     let scene_world = w.json_channel(SCENE_WORLD_TOPIC, "foxglove.SceneUpdate", &scene_update_schema()).map_err(err)?;
-    if let Some(first) = a.rows.first() {
+    if let Some(first) = analysis.rows.first() {
         let mut entities = vec![entity(
             first.log_time,
             "world",
             "logged",
             TimeNs(0),
-            vec![strip(a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)), PALETTE[0], 0.3)],
+            vec![strip(analysis.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)), PALETTE[0], 0.3)],
         )];
         for (k, name) in names.iter().enumerate() {
-            let pts = a.rows.iter().filter_map(|r| r.pipelines.get(k).and_then(|p| p.as_ref()).map(|p| (p.x_m, p.y_m)));
+            let pts = analysis
+                .rows
+                .iter()
+                .filter_map(|r| r.pipelines.get(k).and_then(|p| p.as_ref()).map(|p| (p.x_m, p.y_m)));
             entities.push(entity(
                 first.log_time,
                 "world",
@@ -743,16 +746,17 @@ pub fn begin_annotated(a: &Analysis, dir: &Path, mode: AnnotatedMcap) -> Result<
             "world",
             "lane_centre",
             TimeNs(0),
-            vec![strip(a.centre.iter().copied(), [1.0, 1.0, 0.0, 0.6], 0.1)],
+            vec![strip(analysis.centre.iter().copied(), [1.0, 1.0, 0.0, 0.6], 0.1)],
         ));
         w.write_json(scene_world, first.log_time, &scene(entities)).map_err(err)?;
     }
     // 3. The windows, as log entries and metadata.
-    let log_time_of = |stamp: TimeNs| a.rows.iter().find(|row| row.stamp >= stamp).map_or(stamp, |row| row.log_time);
+    let log_time_of =
+        |stamp: TimeNs| analysis.rows.iter().find(|row| row.stamp >= stamp).map_or(stamp, |row| row.log_time);
     let logs = w.json_channel(LOG_TOPIC, "foxglove.Log", &log_schema()).map_err(err)?;
-    let t0 = a.rows.first().map_or(TimeNs(0), |row| row.stamp);
+    let t0 = analysis.rows.first().map_or(TimeNs(0), |row| row.stamp);
     if let (Some(topic), true, AnnotatedMcap::Full) = (&camera, camera_model_unknown, mode) {
-        let at = a.rows.first().map_or(TimeNs(0), |row| row.log_time);
+        let at = analysis.rows.first().map_or(TimeNs(0), |row| row.log_time);
         let text = format!(
             "the camera frames on `{topic}` are not annotated: an OpenPilot log carries no camera model (intrinsics, mounting) to project the lanes with"
         );

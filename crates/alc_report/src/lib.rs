@@ -13,16 +13,16 @@
 pub mod annotated;
 pub mod contract;
 pub mod doc;
+mod document;
 mod error;
 pub mod plots;
 pub mod staging;
-mod summary;
 pub mod table;
 
 pub use annotated::{AnnotatedMcap, write_annotated};
+pub use document::{GLOSSARY, Reproduce, findings, iso_utc, report_doc, verdict_block};
 pub use error::ReportError;
 pub use staging::Staged;
-pub use summary::{GLOSSARY, Reproduce, findings, iso_utc, report_doc, verdict_block};
 
 use alc_analyze::{Analysis, Report, RunOptions};
 use std::path::{Path, PathBuf};
@@ -92,21 +92,34 @@ fn write(path: &Path, bytes: &[u8], written: &mut Written) -> Result<(), ReportE
 /// Writes an analysis's outputs into `dir`, atomically ([`staging`]): a process killed at any
 /// point leaves the previous folder or the complete new one, never a partial one under `dir`.
 /// An existing `dir` is replaced only when it is empty or an output folder itself.
-pub fn write_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOptions) -> Result<Written, ReportError> {
-    Ok(Written { files: stage_outputs(a, dir, opts, run)?.commit()? })
+pub fn write_outputs(
+    analysis: &Analysis,
+    dir: &Path,
+    opts: OutputOptions,
+    run: &RunOptions,
+) -> Result<Written, ReportError> {
+    Ok(Written { files: stage_outputs(analysis, dir, opts, run)?.commit()? })
 }
 
 /// Writes an analysis's outputs into the staging folder of `dir`, for the caller to add files
 /// to and commit ([`Staged::commit`]).
 /// The files are the same for any `run.threads`.
-pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOptions) -> Result<Staged, ReportError> {
+pub fn stage_outputs(
+    analysis: &Analysis,
+    dir: &Path,
+    opts: OutputOptions,
+    run: &RunOptions,
+) -> Result<Staged, ReportError> {
     let mut staged = Staged::begin(dir)?;
     let stage = staged.path().to_owned();
     let mut written = Written::default();
-    write(&stage.join("report.json"), report_json(&a.report)?.as_bytes(), &mut written)?;
+    write(&stage.join("report.json"), report_json(&analysis.report)?.as_bytes(), &mut written)?;
     // The whole configuration, for the report's reproduce command.
-    let toml =
-        a.report.config.to_toml().map_err(|e| ReportError::io(&stage.join("config.toml"), std::io::Error::other(e)))?;
+    let toml = analysis
+        .report
+        .config
+        .to_toml()
+        .map_err(|e| ReportError::io(&stage.join("config.toml"), std::io::Error::other(e)))?;
     write(&stage.join("config.toml"), toml.as_bytes(), &mut written)?;
     // frames.parquet, the plots and annotated.mcap (all but its attachments, which are the
     // report and the plots) are independent: with more than one thread the annotated file is
@@ -117,13 +130,14 @@ pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOpt
             return Ok(None);
         }
         let path = stage.join("frames.parquet");
-        let mut df = table::frames_dataframe(a)?;
-        table::write_parquet(&mut df, &path, table::frames_metadata(a))?;
+        let mut df = table::frames_dataframe(analysis)?;
+        table::write_parquet(&mut df, &path, table::frames_metadata(analysis))?;
         Ok(Some(path))
     };
     let threads = run.threads.max(1);
-    let render = |threads: usize| if opts.plots { plots::render_all_on(a, opts.svg, threads) } else { Ok(Vec::new()) };
-    let annotated = || opts.annotated.map(|mode| annotated::begin_annotated(a, &stage, mode)).transpose();
+    let render =
+        |threads: usize| if opts.plots { plots::render_all_on(analysis, opts.svg, threads) } else { Ok(Vec::new()) };
+    let annotated = || opts.annotated.map(|mode| annotated::begin_annotated(analysis, &stage, mode)).transpose();
     let (table, plots, annotated) = if threads > 1 {
         std::thread::scope(|s| {
             let table_and_plots = s.spawn(move || (parquet(), render(threads - 1)));
@@ -148,7 +162,7 @@ pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOpt
         }
     }
     if opts.markdown || opts.html {
-        let doc = report_doc(a, &plots, &Reproduce { dir: dir.to_owned(), opts });
+        let doc = report_doc(analysis, &plots, &Reproduce { dir: dir.to_owned(), opts });
         if opts.markdown {
             write(&stage.join("report.md"), doc.markdown().as_bytes(), &mut written)?;
         }
@@ -163,7 +177,7 @@ pub fn stage_outputs(a: &Analysis, dir: &Path, opts: OutputOptions, run: &RunOpt
             .filter(|f| f.extension().is_some_and(|e| e == "json" || e == "png"))
             .cloned()
             .collect();
-        let path = annotated.finish(a, &attach)?;
+        let path = annotated.finish(analysis, &attach)?;
         written.files.push(path);
         written.files.push(stage.join("foxglove-layout.json"));
     }

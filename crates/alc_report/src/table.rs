@@ -206,8 +206,8 @@ fn opt_series<T: Copy>(rows: &[FrameRow], f: impl Fn(&FrameRow) -> Option<T>) ->
 }
 
 /// The per-frame table.
-pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
-    let rows = &a.rows;
+pub fn frames_dataframe(analysis: &Analysis) -> Result<DataFrame, ReportError> {
+    let rows = &analysis.rows;
     let t0 = rows.first().map_or(alc_core::TimeNs(0), |r| r.stamp);
     let an = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| -> Vec<Option<f64>> {
         rows.iter().map(|r| r.analysis.as_ref().and_then(f)).collect()
@@ -247,7 +247,7 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
         Column::new("logged_ttlc_s".into(), opt_series(rows, |r| r.logged_criticality.ttlc_s)),
         Column::new("logged_lateral_accel_mps2".into(), opt_series(rows, |r| r.logged_criticality.lateral_accel_mps2)),
     ];
-    for (p, &pipeline) in a.pipelines.iter().enumerate() {
+    for (p, &pipeline) in analysis.pipelines.iter().enumerate() {
         let pr = |f: fn(&PipelineRow) -> f64| -> Vec<Option<f64>> {
             rows.iter().map(|r| r.pipelines[p].as_ref().map(f).filter(|v| v.is_finite())).collect()
         };
@@ -288,8 +288,8 @@ pub fn frames_dataframe(a: &Analysis) -> Result<DataFrame, ReportError> {
 }
 
 /// The key-value metadata of `frames.parquet`: what wrote it, from what, on which clock.
-pub fn frames_metadata(a: &Analysis) -> Vec<(String, String)> {
-    let r = &a.report;
+pub fn frames_metadata(analysis: &Analysis) -> Vec<(String, String)> {
+    let r = &analysis.report;
     vec![
         ("alc_forensics.tool".into(), r.tool.clone()),
         ("alc_forensics.report_version".into(), r.report_version.clone()),

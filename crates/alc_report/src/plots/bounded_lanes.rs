@@ -26,8 +26,8 @@ impl Figure for BoundedLanes<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let a = self.0;
-        let Some(w) = &a.worst else {
+        let analysis = self.0;
+        let Some(w) = &analysis.worst else {
             return root.draw(&Text::new("no analysable frame", (40, 40), (FONT, CAPTION))).map_err(e);
         };
         let f = &w.frame;
@@ -38,9 +38,9 @@ impl Figure for BoundedLanes<'_> {
         let r_b = bound_points(&f.right, -1.0);
         // The true lane lines at this frame, where the log has ground truth: the car's offset
         // from the centre and the lane width, projected straight ahead (the camera frame's y).
-        let row = a.rows.iter().find(|r| r.stamp == w.analysis.stamp_ns);
+        let row = analysis.rows.iter().find(|r| r.stamp == w.analysis.stamp_ns);
         let truth = row.filter(|r| r.attack_active.is_some()).and_then(|r| r.logged_deviation_m).map(|d| {
-            let half = a.report.reference.lane_width_m / 2.0;
+            let half = analysis.report.reference.lane_width_m / 2.0;
             (half - d - alc_plan::CAMERA_OFFSET_M, -half - d - alc_plan::CAMERA_OFFSET_M)
         });
         let x = span(xs.iter().copied(), 0.0, 0.0..200.0);
@@ -55,7 +55,7 @@ impl Figure for BoundedLanes<'_> {
             0.05,
             -3.0..3.0,
         );
-        let t = t_of(a, w.analysis.stamp_ns.0);
+        let t = t_of(analysis, w.analysis.stamp_ns.0);
         let caption = format!("Least confident frame (t = {t:.2} s, confidence {:.3})", w.analysis.confidence);
         cv.notes.x_axis.push("distance ahead (m)");
         let mut chart = chart(root, &caption, x.clone(), y, "distance ahead (m)", "lateral offset, +left (m)")?;
@@ -85,7 +85,7 @@ impl Figure for BoundedLanes<'_> {
         let fine: Vec<f64> = (0..=200).map(|i| x.start + (x.end - x.start) * f64::from(i) / 200.0).collect();
         let curve = |p: alc_core::Cubic| vec![fine.iter().map(|&x| (x, p.eval(x))).collect::<Vec<_>>()];
         // The fit the paper's method is configured with (L1 when its bounds are switched off).
-        let how = a.report.config.mitigation.bounds.unwrap_or(BoundFit::L1);
+        let how = analysis.report.config.mitigation.bounds.unwrap_or(BoundFit::L1);
         if let (Ok(lb), Ok(rb)) =
             (fitter.fit(&f.x_m, &l_b, &f.left.std_m, how), fitter.fit(&f.x_m, &r_b, &f.right.std_m, how))
         {
@@ -117,6 +117,6 @@ impl Figure for BoundedLanes<'_> {
     }
 }
 
-fn render(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
-    render_analysis(a, &SPEC, &BoundedLanes(a), svg)
+fn render(analysis: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render_analysis(analysis, &SPEC, &BoundedLanes(analysis), svg)
 }

@@ -21,16 +21,17 @@ impl Figure for Confidence<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let a = self.0;
-        let x = times(a);
+        let analysis = self.0;
+        let x = times(analysis);
         let y = 0.0..1.05;
         cv.notes.x_axis.push("time (s)");
         let mut chart =
             chart(root, SPEC.title, x.clone(), y.clone(), "time since first frame (s)", "confidence (lr_prob)")?;
-        shade_time(&mut chart, cv, a, &y)?;
-        let conf = runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().map(|x| x.confidence))));
+        shade_time(&mut chart, cv, analysis, &y)?;
+        let conf =
+            runs(analysis.rows.iter().map(|r| (t_of(analysis, r.stamp.0), r.analysis.as_ref().map(|x| x.confidence))));
         cv.lines(&mut chart, conf, pen(OI_BLUE, 2, None), "confidence")?;
-        let det = &a.report.config.detector;
+        let det = &analysis.report.config.detector;
         cv.threshold(
             &mut chart,
             &x,
@@ -45,7 +46,7 @@ impl Figure for Confidence<'_> {
             pen(OI_ORANGE, 2, Some((4, 4))),
             format!("window exit: confidence > {:.2}", det.exit_confidence),
         )?;
-        let thr = a.report.config.mitigation.conf_threshold;
+        let thr = analysis.report.config.mitigation.conf_threshold;
         cv.threshold(
             &mut chart,
             &x,
@@ -53,10 +54,10 @@ impl Figure for Confidence<'_> {
             pen(OI_PURPLE, 2, Some((2, 6))),
             format!("mitigation engages: confidence < {thr:.2}"),
         )?;
-        departure_markers(&mut chart, cv, a, &y)
+        departure_markers(&mut chart, cv, analysis, &y)
     }
 }
 
-fn render(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
-    render_analysis(a, &SPEC, &Confidence(a), svg)
+fn render(analysis: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render_analysis(analysis, &SPEC, &Confidence(analysis), svg)
 }

@@ -21,10 +21,10 @@ impl Figure for Deviation<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let a = self.0;
-        let thr = a.report.reference.departure_threshold_m;
-        let pipes = compared(a);
-        let vals: Vec<f64> = a
+        let analysis = self.0;
+        let thr = analysis.report.reference.departure_threshold_m;
+        let pipes = compared(analysis);
+        let vals: Vec<f64> = analysis
             .rows
             .iter()
             .flat_map(|r| {
@@ -36,7 +36,7 @@ impl Figure for Deviation<'_> {
         let y = span(vals.iter().copied().chain([thr * 1.15, -thr * 1.15]), 0.05, -1.0..1.0);
         // Time above (every time in the report is in seconds), distance below.
         let (top, bottom) = root.split_vertically((SPEC.height - 30) * 62 / 100);
-        let x = times(a);
+        let x = times(analysis);
         cv.notes.x_axis.push("time (s)");
         let mut chart_t = chart(
             &top,
@@ -46,7 +46,7 @@ impl Figure for Deviation<'_> {
             "time since first frame (s)",
             "deviation, +left (m)",
         )?;
-        shade_time(&mut chart_t, cv, a, &y)?;
+        shade_time(&mut chart_t, cv, analysis, &y)?;
         for sign in [1.0, -1.0] {
             cv.lines(
                 &mut chart_t,
@@ -60,20 +60,20 @@ impl Figure for Deviation<'_> {
         for (i, label, p) in &pipes {
             cv.lines(
                 &mut chart_t,
-                runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.pipelines[*i].map(|p| p.deviation_m)))),
+                runs(analysis.rows.iter().map(|r| (t_of(analysis, r.stamp.0), r.pipelines[*i].map(|p| p.deviation_m)))),
                 *p,
                 label,
             )?;
         }
         cv.lines(
             &mut chart_t,
-            runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.logged_deviation_m))),
+            runs(analysis.rows.iter().map(|r| (t_of(analysis, r.stamp.0), r.logged_deviation_m))),
             LOGGED,
             "logged drive (drawn on top)",
         )?;
-        departure_markers(&mut chart_t, cv, a, &y)?;
+        departure_markers(&mut chart_t, cv, analysis, &y)?;
         // The same over the logged distance.
-        let xs = span(a.rows.iter().map(|r| r.s_m), 0.0, 0.0..100.0);
+        let xs = span(analysis.rows.iter().map(|r| r.s_m), 0.0, 0.0..100.0);
         cv.notes.x_axis.push("distance (m)");
         let mut chart_s = chart(
             &bottom,
@@ -96,14 +96,14 @@ impl Figure for Deviation<'_> {
         for (i, label, p) in &pipes {
             cv.lines(
                 &mut chart_s,
-                runs(a.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))),
+                runs(analysis.rows.iter().map(|r| (r.s_m, r.pipelines[*i].map(|p| p.deviation_m)))),
                 *p,
                 label,
             )?;
         }
         cv.lines(
             &mut chart_s,
-            runs(a.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))),
+            runs(analysis.rows.iter().map(|r| (r.s_m, r.logged_deviation_m))),
             LOGGED,
             "logged drive (drawn on top)",
         )?;
@@ -111,6 +111,6 @@ impl Figure for Deviation<'_> {
     }
 }
 
-fn render(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
-    render_analysis(a, &SPEC, &Deviation(a), svg)
+fn render(analysis: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render_analysis(analysis, &SPEC, &Deviation(analysis), svg)
 }

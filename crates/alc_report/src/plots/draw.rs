@@ -189,8 +189,8 @@ pub struct Provenance {
 }
 
 impl Provenance {
-    pub fn of(a: &Analysis) -> Provenance {
-        let r = &a.report;
+    pub fn of(analysis: &Analysis) -> Provenance {
+        let r = &analysis.report;
         let name = std::path::Path::new(&r.input.path)
             .file_name()
             .map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
@@ -229,8 +229,13 @@ where
     Ok(())
 }
 
-pub fn render_analysis(a: &Analysis, spec: &PlotSpec, fig: &impl Figure, svg: bool) -> Result<Plot, ReportError> {
-    render_with(&Provenance::of(a), spec, fig, svg)
+pub fn render_analysis(
+    analysis: &Analysis,
+    spec: &PlotSpec,
+    fig: &impl Figure,
+    svg: bool,
+) -> Result<Plot, ReportError> {
+    render_with(&Provenance::of(analysis), spec, fig, svg)
 }
 
 /// Renders into an RGB buffer and encodes it as PNG with the provenance in its text chunks;

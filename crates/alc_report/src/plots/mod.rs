@@ -99,18 +99,18 @@ pub struct Plot {
 }
 
 /// Renders every plot.
-pub fn render_all(a: &Analysis) -> Result<Vec<Plot>, ReportError> {
-    render_all_as(a, false)
+pub fn render_all(analysis: &Analysis) -> Result<Vec<Plot>, ReportError> {
+    render_all_as(analysis, false)
 }
 
 /// Renders every plot, with its SVG when `svg`.
-pub fn render_all_as(a: &Analysis, svg: bool) -> Result<Vec<Plot>, ReportError> {
-    render_all_on(a, svg, 1)
+pub fn render_all_as(analysis: &Analysis, svg: bool) -> Result<Vec<Plot>, ReportError> {
+    render_all_on(analysis, svg, 1)
 }
 
 /// Every plot, rendered on up to `threads` threads (plot k on thread k mod `threads`); the
 /// plots come back in their fixed order whatever the count.
-pub fn render_all_on(a: &Analysis, svg: bool, threads: usize) -> Result<Vec<Plot>, ReportError> {
+pub fn render_all_on(analysis: &Analysis, svg: bool, threads: usize) -> Result<Vec<Plot>, ReportError> {
     let mut workers = vec![(); threads.clamp(1, PLOTS.len())];
-    alc_core::par::map_on_states(&mut workers, PLOTS, |_, p| (p.render)(a, svg)).into_iter().collect()
+    alc_core::par::map_on_states(&mut workers, PLOTS, |_, p| (p.render)(analysis, svg)).into_iter().collect()
 }

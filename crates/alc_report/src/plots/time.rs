@@ -7,13 +7,13 @@ use alc_analyze::{Analysis, Pipeline};
 use plotters::prelude::*;
 use std::ops::Range;
 
-pub(super) fn t_of(a: &Analysis, stamp: i64) -> f64 {
-    let t0 = a.rows.first().map_or(alc_core::TimeNs(0), |r| r.stamp);
+pub(super) fn t_of(analysis: &Analysis, stamp: i64) -> f64 {
+    let t0 = analysis.rows.first().map_or(alc_core::TimeNs(0), |r| r.stamp);
     alc_core::TimeNs(stamp).secs_since(t0)
 }
 
-pub(super) fn times(a: &Analysis) -> Range<f64> {
-    let end = a.rows.last().map_or(1.0, |r| t_of(a, r.stamp.0));
+pub(super) fn times(analysis: &Analysis) -> Range<f64> {
+    let end = analysis.rows.last().map_or(1.0, |r| t_of(analysis, r.stamp.0));
     0.0..end.max(0.05)
 }
 
@@ -21,16 +21,16 @@ pub(super) fn times(a: &Analysis) -> Range<f64> {
 pub(super) fn shade_time<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     cv: &mut Canvas,
-    a: &Analysis,
+    analysis: &Analysis,
     y: &Range<f64>,
 ) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
-    let r = &a.report;
+    let r = &analysis.report;
     if let Some(d) = &r.detection {
         for (s, t) in &d.true_attack_intervals {
-            let (from, to) = (t_of(a, s.0), t_of(a, t.0));
+            let (from, to) = (t_of(analysis, s.0), t_of(analysis, t.0));
             chart
                 .draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], TRUTH_FILL.filled())))
                 .map_err(e)?;
@@ -41,7 +41,7 @@ where
         }
     }
     for w in &r.attack_windows {
-        let (from, to) = (t_of(a, w.start_time_ns.0), t_of(a, w.end_time_ns.0));
+        let (from, to) = (t_of(analysis, w.start_time_ns.0), t_of(analysis, w.end_time_ns.0));
         chart
             .draw_series(std::iter::once(Rectangle::new([(from, y.start), (to, y.end)], WINDOW_FILL.filled())))
             .map_err(e)?;
@@ -55,17 +55,17 @@ where
 
 /// The drawn pipelines: column, label, pen. Logged solid black; OpenPilot vermillion solid;
 /// the paper's method blue, long dashes; the best variant green, short dashes.
-pub(super) fn compared(a: &Analysis) -> Vec<(usize, String, Pen)> {
+pub(super) fn compared(analysis: &Analysis) -> Vec<(usize, String, Pen)> {
     let mut v = Vec::new();
-    if let Some(i) = a.pipeline_index(Pipeline::OPENPILOT) {
+    if let Some(i) = analysis.pipeline_index(Pipeline::OPENPILOT) {
         v.push((i, "openpilot replay".to_owned(), pen(OI_VERMILLION, 3, None)));
     }
-    if let Some(i) = a.pipeline_index(Pipeline::MITIGATED) {
+    if let Some(i) = analysis.pipeline_index(Pipeline::MITIGATED) {
         v.push((i, "mitigated replay (the paper's method)".to_owned(), pen(OI_BLUE, 3, Some((14, 7)))));
     }
-    if let Some(best) = &a.report.best_mitigation
+    if let Some(best) = &analysis.report.best_mitigation
         && best.pipeline != Pipeline::MITIGATED
-        && let Some(i) = a.pipeline_index(best.pipeline)
+        && let Some(i) = analysis.pipeline_index(best.pipeline)
     {
         v.push((i, format!("{} replay (best variant)", best.pipeline), pen(OI_GREEN, 3, Some((5, 5)))));
     }
@@ -80,21 +80,21 @@ pub(super) const LOGGED: Pen = pen(OI_BLACK, 1, None);
 pub(super) fn departure_markers<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     cv: &mut Canvas,
-    a: &Analysis,
+    analysis: &Analysis,
     y: &Range<f64>,
 ) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
-    let r = &a.report;
+    let r = &analysis.report;
     let mut marks: Vec<(String, f64, Pen)> = Vec::new();
     if let Some(t) = r.pipelines.logged.as_ref().and_then(|m| m.first_departure_time_ns) {
-        marks.push(("logged".into(), t_of(a, t.0), LOGGED));
+        marks.push(("logged".into(), t_of(analysis, t.0), LOGGED));
     }
-    for (i, _, p) in compared(a) {
-        let pl = a.pipelines[i];
+    for (i, _, p) in compared(analysis) {
+        let pl = analysis.pipelines[i];
         if let Some(t) = r.pipelines.replay(pl).and_then(|m| m.drive.first_departure_time_ns) {
-            marks.push((pl.name().to_owned(), t_of(a, t.0), p));
+            marks.push((pl.name().to_owned(), t_of(analysis, t.0), p));
         }
     }
     for (name, t, p) in marks {

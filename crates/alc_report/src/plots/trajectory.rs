@@ -21,10 +21,10 @@ impl Figure for Trajectory<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let a = self.0;
+        let analysis = self.0;
         // A local frame: origin at the first logged pose, x along the first heading (from the
         // first two distinct logged points), so the drive runs left to right.
-        let track: Vec<(f64, f64)> = a.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
+        let track: Vec<(f64, f64)> = analysis.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
         let Some(&(x0, y0)) = track.first() else {
             return root.draw(&Text::new("no logged pose: nothing to draw", (40, 40), (FONT, CAPTION))).map_err(e);
         };
@@ -32,16 +32,16 @@ impl Figure for Trajectory<'_> {
             track.iter().find(|p| (p.0 - x0).hypot(p.1 - y0) > 5.0).map_or(0.0, |p| (p.1 - y0).atan2(p.0 - x0));
         let (c, s) = (heading.cos(), heading.sin());
         let local = |(x, y): (f64, f64)| ((x - x0) * c + (y - y0) * s, -(x - x0) * s + (y - y0) * c);
-        let centre: Vec<(f64, f64)> = a.centre.iter().copied().map(local).collect();
-        let pipes = compared(a);
+        let centre: Vec<(f64, f64)> = analysis.centre.iter().copied().map(local).collect();
+        let pipes = compared(analysis);
         let mut all: Vec<(f64, f64)> = track.iter().copied().map(local).collect();
         for (i, _, _) in &pipes {
-            all.extend(a.rows.iter().filter_map(|r| r.pipelines[*i].map(|p| local((p.x_m, p.y_m)))));
+            all.extend(analysis.rows.iter().filter_map(|r| r.pipelines[*i].map(|p| local((p.x_m, p.y_m)))));
         }
         let x = span(all.iter().map(|p| p.0), 0.01, 0.0..100.0);
         // Only the part of the centre line beside the drive.
         let centre: Vec<(f64, f64)> = centre.into_iter().filter(|p| x.contains(&p.0)).collect();
-        let half = a.lane_width_m / 2.0;
+        let half = analysis.lane_width_m / 2.0;
         let y =
             span(all.iter().map(|p| p.1).chain(centre.iter().flat_map(|p| [p.1 + half, p.1 - half])), 0.08, -3.0..3.0);
         cv.notes.x_axis.push("along the initial heading (m)");
@@ -62,7 +62,7 @@ impl Figure for Trajectory<'_> {
             cv.lines(&mut chart, vec![edge(1.0), edge(-1.0)], pen(GREY, 3, None), "lane edges")?;
             cv.lines(&mut chart, vec![centre.clone()], pen(GREY, 1, Some((6, 6))), "lane centre")?;
         }
-        let windows: Vec<(f64, f64)> = a
+        let windows: Vec<(f64, f64)> = analysis
             .rows
             .iter()
             .filter(|r| r.window.is_some())
@@ -73,7 +73,7 @@ impl Figure for Trajectory<'_> {
             cv.key("logged pose in an attack window", Key::Dot(OI_ORANGE));
         }
         for (i, label, p) in &pipes {
-            let pts: Vec<(f64, Option<f64>)> = a
+            let pts: Vec<(f64, Option<f64>)> = analysis
                 .rows
                 .iter()
                 .map(|r| {
@@ -90,6 +90,6 @@ impl Figure for Trajectory<'_> {
     }
 }
 
-fn render(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
-    render_analysis(a, &SPEC, &Trajectory(a), svg)
+fn render(analysis: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render_analysis(analysis, &SPEC, &Trajectory(analysis), svg)
 }

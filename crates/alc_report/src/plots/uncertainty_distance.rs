@@ -24,8 +24,8 @@ impl Figure for UncertaintyDistance<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let a = self.0;
-        let p = &a.report.perception;
+        let analysis = self.0;
+        let p = &analysis.report.perception;
         let mid = |b: &alc_detect::ProfileBin| 0.5 * (b.x_from_m + b.x_to_m);
         let all = p.profile_benign.iter().chain(&p.profile_windows).chain(&p.profile_attacked);
         let x = span(all.clone().flat_map(|b| [b.x_from_m, b.x_to_m]), 0.0, 0.0..200.0);
@@ -63,6 +63,6 @@ impl Figure for UncertaintyDistance<'_> {
     }
 }
 
-fn render(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
-    render_analysis(a, &SPEC, &UncertaintyDistance(a), svg)
+fn render(analysis: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render_analysis(analysis, &SPEC, &UncertaintyDistance(analysis), svg)
 }

@@ -25,11 +25,11 @@ impl Figure for UncertaintyTime<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let a = self.0;
-        let x = times(a);
-        let det = &a.report.config.detector;
-        let trig = a.report.config.mitigation.sigma_trigger_m;
-        let vals = a
+        let analysis = self.0;
+        let x = times(analysis);
+        let det = &analysis.report.config.detector;
+        let trig = analysis.report.config.mitigation.sigma_trigger_m;
+        let vals = analysis
             .rows
             .iter()
             .filter_map(|r| r.analysis.as_ref())
@@ -39,9 +39,9 @@ impl Figure for UncertaintyTime<'_> {
         cv.notes.x_axis.push("time (s)");
         let mut chart =
             chart(root, SPEC.title, x.clone(), y.clone(), "time since first frame (s)", "mean std within 50 m (m)")?;
-        shade_time(&mut chart, cv, a, &y)?;
+        shade_time(&mut chart, cv, analysis, &y)?;
         let series = |f: fn(&alc_detect::FrameAnalysis) -> Option<f64>| {
-            runs(a.rows.iter().map(|r| (t_of(a, r.stamp.0), r.analysis.as_ref().and_then(f))))
+            runs(analysis.rows.iter().map(|r| (t_of(analysis, r.stamp.0), r.analysis.as_ref().and_then(f))))
         };
         cv.lines(&mut chart, series(|x| Some(x.sigma_data_near_m)), pen(OI_SKY, 3, Some((10, 5))), "σ_data")?;
         let model = series(|x| x.sigma_model_near_m);
@@ -66,10 +66,10 @@ impl Figure for UncertaintyTime<'_> {
                 format!("mitigation engages: σ_total > {s:.2} m"),
             )?;
         }
-        departure_markers(&mut chart, cv, a, &y)
+        departure_markers(&mut chart, cv, analysis, &y)
     }
 }
 
-fn render(a: &Analysis, svg: bool) -> Result<Plot, ReportError> {
-    render_analysis(a, &SPEC, &UncertaintyTime(a), svg)
+fn render(analysis: &Analysis, svg: bool) -> Result<Plot, ReportError> {
+    render_analysis(analysis, &SPEC, &UncertaintyTime(analysis), svg)
 }

@@ -462,8 +462,8 @@ fn pipeline_rows(r: &Report) -> Vec<Vec<String>> {
 }
 
 /// The report document; `plots` are referenced as `plots/<file>`.
-pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
-    let r = &a.report;
+pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
+    let r = &analysis.report;
     let file = std::path::Path::new(&r.input.path)
         .file_name()
         .map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
@@ -485,7 +485,7 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
 
     d.h(2, "Input");
     let span = match (r.input.start_time_ns, r.input.end_time_ns) {
-        (Some(a), Some(b)) => format!("{} – {} ns ({:.2} s)", a.0, b.0, b.secs_since(a)),
+        (Some(analysis), Some(b)) => format!("{} – {} ns ({:.2} s)", analysis.0, b.0, b.secs_since(analysis)),
         _ => "–".into(),
     };
     d.table(
@@ -667,14 +667,14 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
         pipeline_rows(r),
     );
 
-    if let Some(a) = &r.logged_plan {
+    if let Some(analysis) = &r.logged_plan {
         d.h(2, "Logged plan vs recomputed");
-        let what = if a.sampled_in_time {
+        let what = if analysis.sampled_in_time {
             "how far the path of the stack that drove (its time-sampled `lateralPlan`, placed at vEgo·t and fitted by a cubic) is from what OpenPilot v0.6.6's planner makes of the same frames: a comparison of two planners, not a fidelity check"
         } else {
             "a fidelity check of the planner on the log's output"
         };
-        d.p(format!("The log's own plan (`{}`) against OpenPilot v0.6.6's lane planner recomputed on the same frames ({} frames paired within 30 ms): {what}.", a.source, a.frames));
+        d.p(format!("The log's own plan (`{}`) against OpenPilot v0.6.6's lane planner recomputed on the same frames ({} frames paired within 30 ms): {what}.", analysis.source, analysis.frames));
         let row = |name: &str, e: Option<&alc_analyze::AbsError>| match e {
             Some(e) => vec![name.to_owned(), e.frames.to_string(), f(e.mean_abs, 4), f(e.max_abs, 4)],
             None => vec![name.to_owned(), "0".into(), "not logged".into(), "not logged".into()],
@@ -682,10 +682,10 @@ pub fn report_doc(a: &Analysis, plots: &[Plot], reproduce: &Reproduce) -> Doc {
         d.table(
             &["quantity", "frames", "mean |Δ|", "max |Δ|"],
             vec![
-                row("desired path at 10 m (m)", Some(&a.d_10m)),
-                row("desired path at 30 m (m)", Some(&a.d_30m)),
-                row("lane width (m)", a.lane_width_m.as_ref()),
-                row("line probabilities (the larger of left, right)", a.line_probs.as_ref()),
+                row("desired path at 10 m (m)", Some(&analysis.d_10m)),
+                row("desired path at 30 m (m)", Some(&analysis.d_30m)),
+                row("lane width (m)", analysis.lane_width_m.as_ref()),
+                row("line probabilities (the larger of left, right)", analysis.line_probs.as_ref()),
             ],
         );
     }

@@ -28,7 +28,7 @@ pub(crate) struct ChannelState {
 
 /// Decoding and checking, message by message.
 #[derive(Debug)]
-pub(crate) struct Pipeline {
+pub(crate) struct Channels {
     pub channels: BTreeMap<u32, ChannelState>,
     topics: TopicMap,
     preassigned: BTreeMap<String, (StreamKind, MatchedBy)>,
@@ -40,9 +40,9 @@ pub(crate) struct Pipeline {
     limits: Limits,
 }
 
-impl Pipeline {
-    pub fn new(topics: TopicMap, gap_threshold: TimeNs, limits: Limits) -> Pipeline {
-        Pipeline {
+impl Channels {
+    pub fn new(topics: TopicMap, gap_threshold: TimeNs, limits: Limits) -> Channels {
+        Channels {
             limits,
             channels: BTreeMap::new(),
             topics,
