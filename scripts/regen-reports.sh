@@ -6,7 +6,7 @@
 # and the neural examples of fixtures/neural-examples.json: drives simulated with neural
 # perception on rendered frames (the hand-made patch texture, an optimised patch; their logs are
 # generated into fixtures/generated/, not committed), analysed with the committed lane model.
-# tests/reports.rs fails when reports/ drifts from this.
+# tests/it/reports.rs fails when reports/ drifts from this.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Trains the lane-perception network from scratch and writes fixtures/model/ (the ONNX model,
 # its training metrics and its preprocessing contract). Offline only: CI does not retrain; it
-# checks the committed model on committed frames (tests/neural.rs).
+# checks the committed model on committed frames (tests/it/neural.rs).
 #   bash scripts/train-lane-model.sh [EPOCHS]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

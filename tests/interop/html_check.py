@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Renders an HTML report in headless Chromium at a given width and reports, as JSON on
-stdout, whether anything overflows the page and whether every image loaded (tests/browser.rs).
+stdout, whether anything overflows the page and whether every image loaded (tests/it/browser.rs).
 
 Usage: html_check.py REPORT.html [WIDTH_PX]
 

@@ -1,6 +1,6 @@
 """Parses a JUnit XML file with the third-party `junitparser` and prints its test cases as
 JSON: [{"suite", "name", "result": "passed"|"failure"|"error", "messages": [...]}].
-Used by tests/audit.rs to check that the audit's JUnit is accepted by a real JUnit parser."""
+Used by tests/it/audit.rs to check that the audit's JUnit is accepted by a real JUnit parser."""
 
 import json
 import sys

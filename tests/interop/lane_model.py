@@ -1,4 +1,4 @@
-"""ONNX Runtime's Python API on the lane model, for the Rust parity tests (tests/neural.rs).
+"""ONNX Runtime's Python API on the lane model, for the Rust parity tests (tests/it/neural.rs).
 
     python lane_model.py run MODEL INPUTS.npy MASK1.npy MASK2.npy OUT.npz
         runs the model on the given preprocessed inputs and dropout masks

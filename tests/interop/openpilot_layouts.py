@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Rewrites a canonical drive log as OpenPilot's own converters lay a route out, with the
-third-party `mcap` writer, for tests/openpilot.rs.
+third-party `mcap` writer, for tests/it/openpilot.rs.
 
 Usage: openpilot_layouts.py CANONICAL.mcap OUTDIR
 

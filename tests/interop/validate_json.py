@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Validates JSON documents against one of the tool's JSON Schemas with the third-party
-`jsonschema` package (pinned in the venv), for tests/contracts.rs.
+`jsonschema` package (pinned in the venv), for tests/it/contracts.rs.
 
 Usage: validate_json.py SCHEMA.json [--invalid] DOC.json...
 

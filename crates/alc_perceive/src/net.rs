@@ -9,7 +9,7 @@
 //! sample, masks from [`crate::dropout_masks`]), `mean = o[0..3K]`, `std = (softplus(o[3K..6K]) + floor)·std_scale`,
 //! `prob = sigmoid(o[6K..6K+3])`, each `[3, K]` (left, right, path) or `[3]`.
 //!
-//! The forward pass agrees with ONNX Runtime's to float rounding (tests/neural.rs); the gradient
+//! The forward pass agrees with ONNX Runtime's to float rounding (tests/it/neural.rs); the gradient
 //! agrees with finite differences of the forward pass (unit test).
 
 use crate::PerceiveError;

@@ -2,12 +2,10 @@
 //! manifest entry is what the log shows, and the logged plan is what OpenPilot's planner
 //! computes from the logged perception.
 
-mod common;
-
+use crate::common::{bin, repo_root, scratch};
 use alc_core::{Diagnostics, StreamRecord, TimeNs};
 use alc_ingest::{Log, MetadataRecord, StreamOptions, read_streams};
 use alc_plan::OpenPilotPlanner;
-use common::{bin, repo_root, scratch};
 use serde_json::Value as J;
 use std::ops::ControlFlow;
 use std::path::Path;

@@ -8,11 +8,9 @@
 //! the frame before; and the actuator applied commands one tick early (see the engine's
 //! step-response test).
 
-mod common;
-
+use crate::common::scratch;
 use alc_analyze::{AnalyzeConfig, analyze};
 use alc_sim::{RoadSpec, SimConfig, simulate_to_log};
-use common::scratch;
 
 #[test]
 fn a_replay_of_a_long_drive_re_perceives_its_own_frame_at_every_step() {

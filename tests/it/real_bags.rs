@@ -2,16 +2,14 @@
 //! (ROS 2: `metadata.yaml`) or as an independent reader sees them (ROS 1: rosbags), and every
 //! message decodes to the same field values as an independent decoder.
 
-mod common;
-
+use crate::common::{bin, json_eq, run_python, scratch, shared_data};
 use alc_core::{DiagnosticKind, Diagnostics};
-use common::{bin, json_eq, run_python, scratch, shared_data};
 use serde_json::Value as J;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 fn decode(path: &Path) -> (Vec<(i64, String, J)>, Diagnostics) {
-    let (out, diags) = common::decode_all(path);
+    let (out, diags) = crate::common::decode_all(path);
     (out.into_iter().map(|(t, topic, v, _)| (t, topic, v)).collect(), diags)
 }
 

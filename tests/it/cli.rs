@@ -1,8 +1,6 @@
 //! The binary at the process boundary: help, completions, topic mapping, exit codes.
 
-mod common;
-
-use common::{bin, interop_dir, repo_root, scratch};
+use crate::common::{bin, interop_dir, repo_root, scratch};
 use serde_json::Value as J;
 
 fn stream_topic(report: &J, stream: &str) -> Option<(String, String)> {

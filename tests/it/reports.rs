@@ -3,9 +3,7 @@
 //! fixtures/neural-examples.json analysed from generated rendered drives). This test makes them again and fails
 //! when any committed file differs, so the examples always show what the tool produces now.
 
-mod common;
-
-use common::{bin, files_under as files, repo_root, scratch};
+use crate::common::{bin, files_under as files, repo_root, scratch};
 
 #[test]
 fn example_reports_match_their_generator() {

@@ -3,9 +3,7 @@
 //! side and speed (and refuses bad files with exit 2), and the PAR ≥ 50 % patches make
 //! OpenPilot driven by the network leave its lane on scenes the optimisation never saw.
 
-mod common;
-
-use common::{bin, repo_root, scratch};
+use crate::common::{bin, repo_root, scratch};
 use std::path::{Path, PathBuf};
 
 fn patches() -> Vec<PathBuf> {

@@ -4,9 +4,7 @@
 //! random points and a full disk; an audit killed and resumed, interrupted by SIGINT, bounded
 //! by `--timeout-per-log`; and hostile log names.
 
-mod common;
-
-use common::{bin, repo_root, scratch};
+use crate::common::{bin, repo_root, scratch};
 use serde_json::Value as J;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -309,7 +307,7 @@ fn a_bag_chunk_claiming_four_gib_is_refused_within_one_gib() {
 #[test]
 fn an_sqlite_header_claiming_too_many_pages_is_refused() {
     let dir = scratch("reliability-db3");
-    let src = common::shared_data().join("ros2/talker-db3/talker.db3");
+    let src = crate::common::shared_data().join("ros2/talker-db3/talker.db3");
     let mut bytes = std::fs::read(&src).expect("reads the talker bag");
     bytes[28..32].copy_from_slice(&u32::MAX.to_be_bytes());
     let log = dir.join("pages.db3");
@@ -667,7 +665,7 @@ fn hostile_names_get_their_own_folders_inside_the_output_and_map_back() {
     std::os::unix::fs::symlink("../in", logs.join("a/up")).expect("symlink to an ancestor");
     let out = dir.join("out");
     let _ = std::fs::remove_dir_all(&out);
-    let before: Vec<PathBuf> = common::files_under(&dir);
+    let before: Vec<PathBuf> = crate::common::files_under(&dir);
     let o = bin()
         .args([
             "audit",
@@ -711,7 +709,7 @@ fn hostile_names_get_their_own_folders_inside_the_output_and_map_back() {
         "the loops are reported: {skipped:?}"
     );
     // Nothing was written outside the output directory.
-    let after: Vec<PathBuf> = common::files_under(&dir).into_iter().filter(|p| !p.starts_with("out")).collect();
+    let after: Vec<PathBuf> = crate::common::files_under(&dir).into_iter().filter(|p| !p.starts_with("out")).collect();
     assert_eq!(after, before.into_iter().filter(|p| !p.starts_with("out")).collect::<Vec<_>>());
 }
 

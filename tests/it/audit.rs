@@ -2,11 +2,9 @@
 //! logs that lack streams, and a batch mixing benign, attacked and corrupt logs whose JUnit is
 //! checked with a third-party JUnit parser.
 
-mod common;
-
+use crate::common::{bin, python, repo_root, scratch};
 use alc_core::{Diagnostics, StreamKind};
 use alc_ingest::{Log, LogWriter, StreamOptions, WireEncoding, read_streams};
-use common::{bin, python, repo_root, scratch};
 use serde_json::Value as J;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -109,7 +107,7 @@ fn analyze_reports_bad_input_with_exit_code_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("/nonexistent/drive.mcap"), "{}", stderr(&o));
     // A real ROS 2 bag without any lane perception: the message says what is there.
-    let talker = common::shared_data().join("ros2/talker-mcap");
+    let talker = crate::common::shared_data().join("ros2/talker-mcap");
     let o = run(&["analyze", talker.to_str().expect("utf8"), "-o", out.to_str().expect("utf8")]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(

@@ -2,12 +2,10 @@
 //! outputs (`../shared/data/mcap-conformance`), from inputs rebuilt byte for byte from them.
 //! Variants with chunk indexes are also read through the index, in log-time order.
 
-mod common;
-
+use crate::common::{run_python, scratch, shared_data};
 use alc_core::Diagnostics;
 use alc_ingest::mcap_records::Record;
 use alc_ingest::{Log, Selection, SourceEvent, walk_mcap_records};
-use common::{run_python, scratch, shared_data};
 use serde_json::{Value as J, json};
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::ControlFlow;

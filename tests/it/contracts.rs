@@ -3,9 +3,7 @@
 //! seconds beside every nanosecond time and no float noise; misspelt fields and out-of-range
 //! values are rejected by the schemas.
 
-mod common;
-
-use common::{bin, python, repo_root, scratch};
+use crate::common::{bin, python, repo_root, scratch};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 

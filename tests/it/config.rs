@@ -2,12 +2,10 @@
 //! records runs the same analysis again, byte for byte; `simulate --stack` drives any pipeline
 //! by the name `analyze` reports it under.
 
-mod common;
-
+use crate::common::{bin, repo_root, scratch};
 use alc_core::{Diagnostics, StreamRecord};
 use alc_engine::Pipeline;
 use alc_ingest::{Log, StreamOptions, read_streams};
-use common::{bin, repo_root, scratch};
 use std::ops::ControlFlow;
 use std::path::Path;
 use std::process::Output;
@@ -66,7 +64,7 @@ fn a_reports_configuration_reproduces_the_report_byte_for_byte() {
     // The reports name their own directory (in their reproduce command); otherwise the same.
     for f in ["report.json", "report.md", "report.html"] {
         assert!(
-            common::text_without_dir(&first, f) == common::text_without_dir(&second, f),
+            crate::common::text_without_dir(&first, f) == crate::common::text_without_dir(&second, f),
             "{f} differs between the flag run and the config-file run"
         );
     }

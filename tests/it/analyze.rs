@@ -3,10 +3,8 @@
 //! within 0.5 s of the patch coming into view, the OpenPilot replay leaves the lane like the
 //! logged drive, and the best mitigation keeps the car in its lane.
 
-mod common;
-
+use crate::common::repo_root;
 use alc_analyze::{Analysis, AnalyzeConfig, DriveMetrics, Pipeline, analyze};
-use common::repo_root;
 use std::sync::OnceLock;
 
 #[derive(serde::Deserialize)]
@@ -123,7 +121,7 @@ fn the_openpilot_replay_reproduces_the_logged_drive() {
         let from_logged = op_m.max_abs_deviation_from_logged_m.expect("distance from the logged track");
         // Measured against the logged track resampled every 0.5 m (its chords cut the corners
         // between the logged poses by up to about a millimetre while the car swerves): 1 mm is
-        // that reference's resolution; the poses themselves match exactly (tests/replay_timing.rs).
+        // that reference's resolution; the poses themselves match exactly (tests/it/replay_timing.rs).
         assert!(from_logged < 1e-3, "{}: the replay strays {from_logged:.3e} m from the logged track", e.name);
         assert_eq!(op_m.drive.lane_departure, e.openpilot_leaves_lane, "{}", e.name);
         assert_eq!(r.pipelines.logged.as_ref().expect("logged").lane_departure, e.openpilot_leaves_lane);
@@ -208,11 +206,18 @@ fn replays_that_follow_their_leader_give_the_outputs_of_replays_on_their_own() {
     // The variants follow `mitigated` while they would decide alike and fork where they first
     // differ (alc_replay::Following); --no-replay-sharing turns that off. Attacked and benign
     // drives, one and two threads (a leader copied to both): every output the same bytes.
-    let root = common::scratch("sharing");
+    let root = crate::common::scratch("sharing");
     let run = |log: &str, threads: &str, share: bool| {
         let out = root.join(format!("{}-{threads}-{share}", log.replace('/', "_")));
-        let mut cmd = common::bin();
-        cmd.current_dir(common::repo_root()).args(["analyze", log, "--threads", threads, "--quiet", "--no-html"]);
+        let mut cmd = crate::common::bin();
+        cmd.current_dir(crate::common::repo_root()).args([
+            "analyze",
+            log,
+            "--threads",
+            threads,
+            "--quiet",
+            "--no-html",
+        ]);
         if !share {
             cmd.arg("--no-replay-sharing");
         }
@@ -235,8 +240,8 @@ fn replays_that_follow_their_leader_give_the_outputs_of_replays_on_their_own() {
                 );
             }
             assert_eq!(
-                common::text_without_dir(&alone, "report.json"),
-                common::text_without_dir(&shared, "report.json"),
+                crate::common::text_without_dir(&alone, "report.json"),
+                crate::common::text_without_dir(&shared, "report.json"),
                 "{log}"
             );
         }
@@ -245,11 +250,11 @@ fn replays_that_follow_their_leader_give_the_outputs_of_replays_on_their_own() {
 
 #[test]
 fn the_outputs_are_byte_identical_for_any_thread_count() {
-    let root = common::scratch("threads");
+    let root = crate::common::scratch("threads");
     let run = |n: &str| {
         let out = root.join(format!("t{n}"));
-        let o = common::bin()
-            .current_dir(common::repo_root())
+        let o = crate::common::bin()
+            .current_dir(crate::common::repo_root())
             .args(["analyze", "fixtures/sim/curved-drp-right.mcap", "--threads", n, "--quiet", "--no-html", "-o"])
             .arg(&out)
             .output()
@@ -267,12 +272,15 @@ fn the_outputs_are_byte_identical_for_any_thread_count() {
             );
         }
         // report.md names its own directory in the reproduce command; otherwise the same.
-        assert_eq!(common::text_without_dir(&one, "report.md"), common::text_without_dir(&other, "report.md"));
+        assert_eq!(
+            crate::common::text_without_dir(&one, "report.md"),
+            crate::common::text_without_dir(&other, "report.md")
+        );
     }
     // Nine replays ran (OpenPilot, the paper's method, seven variants).
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(one.join("report.json")).expect("reads")).expect("JSON");
     assert_eq!(r["pipelines"]["replays"].as_array().map(Vec::len), Some(9));
-    let o = common::bin().args(["analyze", "x.mcap", "-o", "x", "--threads", "0"]).output().expect("runs");
+    let o = crate::common::bin().args(["analyze", "x.mcap", "-o", "x", "--threads", "0"]).output().expect("runs");
     assert_eq!(o.status.code(), Some(2), "0 threads is a usage error");
 }

@@ -3,9 +3,7 @@
 //! (`cereal_to_mcap.py`, `fox.py`, and a v0.6.6-style log) is analysed like the canonical log
 //! of the same drive; faulty events give diagnostics and the rest is analysed.
 
-mod common;
-
-use common::{bin, repo_root, run_python, scratch};
+use crate::common::{bin, repo_root, run_python, scratch};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -43,8 +41,17 @@ fn analyze(name: &str, extra: &[&str]) -> (std::process::Output, Value) {
 }
 
 fn analyze_in(dir: &Path, name: &str, extra: &[&str]) -> (std::process::Output, Value) {
+    let (o, report, _) = analyze_at(dir, name, extra);
+    (o, report)
+}
+
+/// `analyze_in`, with the output folder.
+fn analyze_at(dir: &Path, name: &str, extra: &[&str]) -> (std::process::Output, Value, PathBuf) {
     let input = dir.join(format!("{name}.mcap"));
-    let out = dir.join(format!("out-{name}-{}", extra.join("")));
+    // One folder per call: tests that analyse the same layout run at the same time.
+    static CALL: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let out = dir.join(format!("out-{name}-{}-{n}", extra.join("")));
     let o = bin()
         .arg("analyze")
         .arg(&input)
@@ -56,7 +63,7 @@ fn analyze_in(dir: &Path, name: &str, extra: &[&str]) -> (std::process::Output, 
     let report = std::fs::read_to_string(out.join("report.json"))
         .map(|t| serde_json::from_str(&t).expect("JSON"))
         .unwrap_or(Value::Null);
-    (o, report)
+    (o, report, out)
 }
 
 fn windows(r: &Value) -> Vec<(i64, i64)> {
@@ -289,9 +296,9 @@ fn camera_frames_come_from_road_camera_state_or_thumbnail_and_are_copied_unannot
             "every frame's JPEG is read: {image}"
         );
         // The analysis copies the frames into annotated.mcap and says why they carry no lanes.
-        let (o, _) = analyze_in(dir, layout, &[]);
+        let (o, _, out) = analyze_at(dir, layout, &[]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let annotated = dir.join(format!("out-{layout}-/annotated.mcap"));
+        let annotated = out.join("annotated.mcap");
         let o = bin().args(["inspect", "--json"]).arg(&annotated).output().expect("inspect runs");
         let a: Value = serde_json::from_slice(&o.stdout).expect("JSON");
         let topics: Vec<(String, u64)> = a["topics"]

@@ -8,10 +8,8 @@
 //! pipeline); 0.05 m covers it and is 7 % of the 0.735 m departure threshold. A departure time
 //! may differ by a frame or two (0.05 s measured).
 
-mod common;
-
+use crate::common::{bin, repo_root, scratch};
 use alc_analyze::{AnalyzeConfig, analyze};
-use common::{bin, repo_root, scratch};
 use serde_json::Value as J;
 
 #[test]

@@ -4,9 +4,7 @@
 //! time order, schema validity, attachments and metadata; read back by `inspect`; written by
 //! `audit` too; deterministic; off with `--no-annotated-mcap`.
 
-mod common;
-
-use common::{bin, python, repo_root, scratch};
+use crate::common::{bin, python, repo_root, scratch};
 use std::path::Path;
 use std::process::Output;
 
@@ -174,7 +172,7 @@ fn a_bags_annotated_file_is_mcap_with_its_messages_decodable() {
     // cdr encodings and message definitions, so the annotated MCAP decodes like the bag.
     let dir = scratch("annotated-bags");
     for bag in ["ros1-lz4.bag", "ros2-db3"] {
-        let input = common::interop_dir().join(bag);
+        let input = crate::common::interop_dir().join(bag);
         let out = dir.join(bag);
         let o = run(&[
             "analyze",

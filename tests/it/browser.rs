@@ -2,9 +2,7 @@
 //! scripts/setup.sh) renders it at 1280 px; nothing may overflow the page and every image must
 //! load. The checker is shown to catch an overflowing page.
 
-mod common;
-
-use common::{bin, python, repo_root, scratch};
+use crate::common::{bin, python, repo_root, scratch};
 use serde_json::Value;
 use std::path::Path;
 

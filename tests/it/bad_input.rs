@@ -4,9 +4,7 @@
 //! Exit codes of `inspect`: 0 the log was read (damage is listed in the diagnostics), 2 the
 //! input is not a readable log.
 
-mod common;
-
-use common::{bin, interop_dir, run_python, scratch};
+use crate::common::{bin, interop_dir, run_python, scratch};
 use serde_json::Value as J;
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -154,7 +152,7 @@ fn a_chunk_cut_by_the_end_of_the_file_yields_its_readable_part() {
     // the messages of its first part, growing with the cut, and say what was lost.
     let dir = scratch("cut-chunk");
     for name in ["curved-drp-right.mcap", "straight-benign.mcap"] {
-        let path = common::repo_root().join("fixtures/sim").join(name);
+        let path = crate::common::repo_root().join("fixtures/sim").join(name);
         let full = std::fs::read(&path).expect("read");
         let total = decoded_total(&readable(&path));
         let mut last = 0;

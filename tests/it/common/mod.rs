@@ -1,8 +1,6 @@
 //! Shared helpers of the end-to-end tests: the binary, the Python interop writers, JSON
 //! comparison.
 
-#![allow(dead_code, reason = "each test binary uses a different subset")]
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;

@@ -1,9 +1,7 @@
 //! The report opens with its verdict and ends with the command that reproduces it: the
 //! verdict's figures are the report's own, and the command rewrites every file byte for byte.
 
-mod common;
-
-use common::{bin, files_under, repo_root, scratch};
+use crate::common::{bin, files_under, repo_root, scratch};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;

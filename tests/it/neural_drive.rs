@@ -6,11 +6,9 @@
 //! reproducible, the logged perception is compared with the recomputed one, `simulate --camera`
 //! logs are readable by `inspect`, and a missing library or missing frames give clear errors.
 
-mod common;
-
+use crate::common::{bin, repo_root, scratch};
 use alc_analyze::{Analysis, AnalyzeConfig, AnalyzeError, NeuralConfig, Reperception, analyze};
 use alc_perceive::McDropout;
-use common::{bin, repo_root, scratch};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -292,7 +290,7 @@ fn the_calibrated_sigma_threshold_stays_quiet_on_a_benign_drive_and_sigma_rises_
     // flags nothing on this benign drive (not one of them). The hand-made patch barely moves
     // the confidence (one line stays confident), but σ_total rises on it above anything the
     // benign drive shows. (Whether it crosses the threshold is not asked: the hand-made patch
-    // does not steer the car; the optimised patches of tests/adversarial.rs do.)
+    // does not steer the car; the optimised patches of tests/it/adversarial.rs do.)
     let with_sigma = |seed| {
         let mut cfg = neural_cfg(Reperception::Geometric, seed);
         cfg.detector.enter_sigma_m = Some(alc_plan::NEURAL_SIGMA_TRIGGER_M);

@@ -2,11 +2,9 @@
 //! `rosbags`) decode field by field to exactly what the writer wrote, map onto the canonical
 //! streams, and `inspect --json` reports their counts and times.
 
-mod common;
-
+use crate::common::{bin, interop_dir, json_eq};
 use alc_core::{Diagnostics, StreamKind, StreamRecord, TimeNs};
 use alc_ingest::{Log, StreamOptions, read_streams};
-use common::{bin, interop_dir, json_eq};
 use serde_json::Value as J;
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
@@ -21,7 +19,7 @@ fn files(exp: &J) -> Vec<(String, &J)> {
 }
 
 fn decode_all(name: &str) -> Vec<(i64, String, J, Option<i64>)> {
-    let (out, diags) = common::decode_all(&interop_dir().join(name));
+    let (out, diags) = crate::common::decode_all(&interop_dir().join(name));
     assert!(
         diags.is_empty() || diags.entries().iter().all(|d| d.kind == alc_core::DiagnosticKind::CrcAbsent),
         "{name}: {:?}",

@@ -2,9 +2,7 @@
 //! python/ (`alc-forensics-ray`) on a local Ray cluster it starts (`ray.init(num_cpus=2)`),
 //! against the local `audit` of the same inputs.
 
-mod common;
-
-use common::{bin, python, repo_root, scratch};
+use crate::common::{bin, python, repo_root, scratch};
 use std::path::Path;
 use std::process::Command;
 

@@ -3,10 +3,8 @@
 //! without dropout and positive with it, the same seed gives the same σ_model), and parity with
 //! ONNX Runtime's Python API on the same model, inputs and masks.
 
-mod common;
-
+use crate::common::{python, repo_root, scratch};
 use alc_perceive::{GrayImage, LaneModel, McDropout, dropout_masks};
-use common::{python, repo_root, scratch};
 use std::path::Path;
 
 fn npy(path: &Path) -> (Vec<usize>, Vec<u8>) {
