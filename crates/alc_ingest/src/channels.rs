@@ -14,8 +14,9 @@ pub(crate) struct ChannelState {
     pub info: ChannelInfo,
     pub decoder: ChannelDecoder,
     pub stream: Option<(StreamKind, MatchedBy)>,
-    /// The OpenPilot event the channel carries, when it feeds its stream as one.
-    pub event: Option<&'static str>,
+    /// The profile (its index in the topic map) and layout the channel feeds its stream as,
+    /// when a message profile recognised it.
+    pub layout: Option<(usize, crate::profiles::Layout)>,
     pub count: u64,
     pub decoded: u64,
     pub records: u64,
@@ -34,8 +35,9 @@ pub(crate) struct Channels {
     preassigned: BTreeMap<String, (StreamKind, MatchedBy)>,
     taken: BTreeMap<StreamKind, String>,
     gap_threshold: TimeNs,
-    /// What OpenPilot events mapped so far give the ones after them (`lateralPlan` needs vEgo).
-    op_context: crate::openpilot::MapContext,
+    /// What profile messages mapped so far give the ones after them (OpenPilot's `lateralPlan`
+    /// needs vEgo).
+    op_context: crate::profiles::MapContext,
     /// What a message may claim (JSON depth, array lengths), for the channel decoders.
     limits: Limits,
 }
@@ -75,18 +77,14 @@ impl Channels {
                 s
             }
         };
-        let event = self
-            .topics
-            .openpilot_event(info)
-            .filter(|(_, kind)| stream.is_some_and(|(k, _)| k == *kind))
-            .map(|(e, _)| e);
+        let layout = self.topics.layout(info).filter(|(_, l)| stream.is_some_and(|(k, _)| k == l.stream));
         self.channels.insert(
             info.id,
             ChannelState {
                 info: info.clone(),
                 decoder: ChannelDecoder::new(info, &self.limits),
                 stream,
-                event,
+                layout,
                 count: 0,
                 decoded: 0,
                 records: 0,
@@ -183,8 +181,8 @@ impl Channels {
     ) -> Option<StreamRecord> {
         let ch = self.channels.get_mut(&channel_id)?;
         let (kind, _) = ch.stream?;
-        let mapped = match ch.event {
-            Some(event) => crate::openpilot::map_event(kind, event, value, &self.op_context),
+        let mapped = match &ch.layout {
+            Some((i, layout)) => self.topics.profiles()[*i].map(layout, value, &self.op_context),
             None => map_record(kind, &ch.info.type_name, value),
         };
         let record = match mapped {
@@ -208,7 +206,7 @@ impl Channels {
             );
             return None;
         }
-        if let (Some(_), StreamRecord::VehicleState(v)) = (ch.event, &record) {
+        if let (Some(_), StreamRecord::VehicleState(v)) = (&ch.layout, &record) {
             self.op_context.v_ego_mps = Some(v.speed_mps);
         }
         let stamp = record.header().stamp;

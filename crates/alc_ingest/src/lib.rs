@@ -38,6 +38,7 @@ mod mcap_source;
 pub mod msgdef;
 pub mod openpilot;
 mod profile;
+pub mod profiles;
 mod ros1_source;
 mod ros2_source;
 mod source;

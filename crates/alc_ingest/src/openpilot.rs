@@ -69,11 +69,70 @@ pub fn t_idx(i: usize) -> f64 {
     10.0 * (i as f64 / 32.0).powi(2)
 }
 
-/// What the mapping of one event may need from the events before it.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct MapContext {
-    /// The last `carState.vEgo`, m/s.
-    pub v_ego_mps: Option<f64>,
+/// What the mapping of one event may need from the events before it (the last
+/// `carState.vEgo`).
+pub use crate::profiles::MapContext;
+
+/// OpenPilot's layouts in the profile registry: in `auto` only channels that are recognisably
+/// its events (JSON, topic = schema name), with `--profile openpilot` every channel named after
+/// one.
+#[derive(Debug)]
+pub struct OpenPilot {
+    by_topic: bool,
+}
+
+pub(crate) static OPENPILOT_AUTO: OpenPilot = OpenPilot { by_topic: false };
+pub(crate) static OPENPILOT_BY_TOPIC: OpenPilot = OpenPilot { by_topic: true };
+
+impl crate::profiles::Profile for OpenPilot {
+    fn name(&self) -> &str {
+        "openpilot"
+    }
+
+    fn matched_by(&self) -> crate::MatchedBy {
+        crate::MatchedBy::OpenpilotEvent
+    }
+
+    fn recognise(&self, channel: &crate::ChannelInfo) -> Option<crate::profiles::Layout> {
+        let profile = if self.by_topic { LogProfile::Openpilot } else { LogProfile::Auto };
+        let (event, stream) = classify(profile, &channel.topic, &channel.type_name, &channel.message_encoding)?;
+        let rank = EVENTS.iter().position(|(e, _)| *e == event).unwrap_or(EVENTS.len());
+        Some(crate::profiles::Layout { stream, key: event.to_owned(), rank })
+    }
+
+    fn map(&self, layout: &crate::profiles::Layout, value: &Value, ctx: &MapContext) -> Result<StreamRecord, MapError> {
+        map_event(layout.stream, &layout.key, value, ctx)
+    }
+
+    fn notes(
+        &self,
+        read: &[&crate::profiles::Layout],
+        unread: &[&crate::ChannelInfo],
+        diags: &mut alc_core::Diagnostics,
+    ) {
+        let events: Vec<&str> = read.iter().map(|l| l.key.as_str()).collect();
+        diags.push(
+            alc_core::DiagnosticKind::Note,
+            None,
+            None,
+            format!(
+                "OpenPilot log profile: the streams come from OpenPilot's cereal events ({}); OpenPilot version {}; no ground truth (detection is not scored and the lane centre is rebuilt from benign frames); the `openpilot` replay is a counterfactual of the v0.6.6 planner and MPC{}",
+                events.join(", "),
+                version_of(&events),
+                if events.contains(&"modelV2") { ", not of the newer stack that drove this log" } else { "" }
+            ),
+        );
+        for ch in unread {
+            if let Some(why) = unmapped(&ch.topic) {
+                diags.push(
+                    alc_core::DiagnosticKind::Note,
+                    Some(&ch.topic),
+                    None,
+                    format!("OpenPilot event not read: {why}"),
+                );
+            }
+        }
+    }
 }
 
 /// Cereal events the profile recognises but does not map, and why.

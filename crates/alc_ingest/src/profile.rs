@@ -9,6 +9,7 @@ use crate::IngestError;
 use crate::error::ConfigError;
 use crate::msgdef::normalize_type_name;
 use crate::openpilot::LogProfile;
+use crate::profiles::{Layout, Profile};
 use crate::source::ChannelInfo;
 use crate::value::Value;
 use alc_core::{
@@ -17,6 +18,7 @@ use alc_core::{
 };
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 
 /// How a stream's topic was chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -44,11 +46,31 @@ impl std::fmt::Display for MatchedBy {
 }
 
 /// Which topic feeds which stream. Starts from the defaults; a TOML file and `stream=topic`
-/// command-line specs override them.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+/// command-line specs override them; the message profiles ([`crate::profiles`]) add the
+/// channels of their layouts.
+#[derive(Debug, Clone)]
 pub struct TopicMap {
     explicit: BTreeMap<StreamKind, String>,
     profile: LogProfile,
+    profiles: Vec<Arc<dyn Profile>>,
+}
+
+impl Default for TopicMap {
+    fn default() -> Self {
+        TopicMap {
+            explicit: BTreeMap::new(),
+            profile: LogProfile::Auto,
+            profiles: crate::profiles::of(LogProfile::Auto),
+        }
+    }
+}
+
+impl PartialEq for TopicMap {
+    fn eq(&self, other: &Self) -> bool {
+        self.explicit == other.explicit
+            && self.profile == other.profile
+            && self.profiles.iter().map(|p| p.name()).eq(other.profiles.iter().map(|p| p.name()))
+    }
 }
 
 impl TopicMap {
@@ -99,15 +121,21 @@ impl TopicMap {
     /// Which log profiles are read (`--profile`).
     pub fn set_profile(&mut self, profile: LogProfile) {
         self.profile = profile;
+        self.profiles = crate::profiles::of(profile);
     }
 
     pub fn profile(&self) -> LogProfile {
         self.profile
     }
 
-    /// The OpenPilot event a channel carries, when the profile reads it as one.
-    pub fn openpilot_event(&self, channel: &ChannelInfo) -> Option<(&'static str, StreamKind)> {
-        crate::openpilot::classify(self.profile, &channel.topic, &channel.type_name, &channel.message_encoding)
+    /// The message profiles this read uses, in order.
+    pub fn profiles(&self) -> &[Arc<dyn Profile>] {
+        &self.profiles
+    }
+
+    /// The first profile that recognises a channel, and the layout it recognised.
+    pub fn layout(&self, channel: &ChannelInfo) -> Option<(usize, Layout)> {
+        self.profiles.iter().enumerate().find_map(|(i, p)| p.recognise(channel).map(|l| (i, l)))
     }
 
     /// Decides the stream of a channel, given the channels known so far. Returns `None` for a
@@ -128,11 +156,11 @@ impl TopicMap {
                 return Some((kind, MatchedBy::DefaultTopic));
             }
         }
-        if let Some((_, kind)) = self.openpilot_event(channel)
-            && !self.explicit.contains_key(&kind)
-            && !taken.contains_key(&kind)
+        if let Some((i, layout)) = self.layout(channel)
+            && !self.explicit.contains_key(&layout.stream)
+            && !taken.contains_key(&layout.stream)
         {
-            return Some((kind, MatchedBy::OpenpilotEvent));
+            return Some((layout.stream, self.profiles[i].matched_by()));
         }
         for kind in StreamKind::ALL {
             if self.explicit.contains_key(&kind) || taken.contains_key(&kind) {
@@ -174,14 +202,15 @@ impl TopicMap {
                 }
                 notes.push(format!("topic `{}` has type `{}`, not a {kind} type", c.topic, c.type_name));
             }
-            // OpenPilot events: `modelV2` before v0.6.6's `model` when a log has both.
-            let mut events: Vec<(&'static str, &ChannelInfo)> = channels
+            // The profiles' layouts, in profile order, then by their ranks (OpenPilot: `modelV2`
+            // before v0.6.6's `model` when a log has both).
+            let mut layouts: Vec<((usize, usize), &ChannelInfo)> = channels
                 .iter()
-                .filter_map(|c| self.openpilot_event(c).filter(|(_, k)| *k == kind).map(|(e, _)| (e, c)))
+                .filter_map(|c| self.layout(c).filter(|(_, l)| l.stream == kind).map(|(i, l)| ((i, l.rank), c)))
                 .collect();
-            events.sort_by_key(|(e, _)| crate::openpilot::EVENTS.iter().position(|(x, _)| x == e));
-            if let Some((_, c)) = events.first() {
-                out.insert(kind, (c.topic.clone(), MatchedBy::OpenpilotEvent));
+            layouts.sort_by_key(|(rank, _)| *rank);
+            if let Some(((i, _), c)) = layouts.first() {
+                out.insert(kind, (c.topic.clone(), self.profiles[*i].matched_by()));
                 continue;
             }
             let candidates: Vec<&ChannelInfo> = channels.iter().filter(|c| accepts(kind, &c.type_name)).collect();

@@ -147,28 +147,17 @@ pub fn read_streams(
             });
         }
     }
-    let events: Vec<&str> = channels.channels.values().filter_map(|c| c.event).collect();
-    if !events.is_empty() {
-        diags.push(
-            DiagnosticKind::Note,
-            None,
-            None,
-            format!(
-                "OpenPilot log profile: the streams come from OpenPilot's cereal events ({}); OpenPilot version {}; no ground truth (detection is not scored and the lane centre is rebuilt from benign frames); the `openpilot` replay is a counterfactual of the v0.6.6 planner and MPC{}",
-                events.join(", "),
-                crate::openpilot::version_of(&events),
-                if events.contains(&"modelV2") { ", not of the newer stack that drove this log" } else { "" }
-            ),
-        );
-        for ch in channels.channels.values().filter(|c| c.stream.is_none()) {
-            if let Some(why) = crate::openpilot::unmapped(&ch.info.topic) {
-                diags.push(
-                    DiagnosticKind::Note,
-                    Some(&ch.info.topic),
-                    None,
-                    format!("OpenPilot event not read: {why}"),
-                );
-            }
+    // Each profile's notes on what it read of the log and what it did not.
+    let unread: Vec<&crate::ChannelInfo> =
+        channels.channels.values().filter(|c| c.stream.is_none()).map(|c| &c.info).collect();
+    for (i, p) in opts.topics.profiles().iter().enumerate() {
+        let read: Vec<&crate::profiles::Layout> = channels
+            .channels
+            .values()
+            .filter_map(|c| c.layout.as_ref().filter(|(k, _)| *k == i).map(|(_, l)| l))
+            .collect();
+        if !read.is_empty() {
+            p.notes(&read, &unread, diags);
         }
     }
     assignments.sort_by_key(|a| a.stream);

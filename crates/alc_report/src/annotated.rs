@@ -540,15 +540,14 @@ pub fn begin_annotated(analysis: &Analysis, dir: &Path, mode: AnnotatedMcap) -> 
     // Camera frames: the image stream's topic, and any channel of an image type.
     let image_topics: Vec<String> =
         r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
-    // OpenPilot's frame events (`thumbnail`, `roadCameraState`) are cameras too.
-    let openpilot_camera = |info: &alc_ingest::ChannelInfo| {
-        alc_ingest::openpilot::classify(r.config.log_profile, &info.topic, &info.type_name, &info.message_encoding)
-            .is_some_and(|(_, k)| k == StreamKind::Image)
-    };
+    // A profile's frame layouts (OpenPilot's `thumbnail`, `roadCameraState`) are cameras too.
+    let topics = r.config.topic_map();
+    let profile_camera =
+        |info: &alc_ingest::ChannelInfo| topics.layout(info).is_some_and(|(_, l)| l.stream == StreamKind::Image);
     let is_camera = |info: &alc_ingest::ChannelInfo| {
         image_topics.contains(&info.topic)
             || alc_ingest::accepts(StreamKind::Image, &info.type_name)
-            || openpilot_camera(info)
+            || profile_camera(info)
     };
     let mut log = Log::open(Path::new(&r.input.path), &r.config.limits).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
@@ -562,7 +561,7 @@ pub fn begin_annotated(analysis: &Analysis, dir: &Path, mode: AnnotatedMcap) -> 
                 let image = is_camera(info);
                 if image && camera.is_none() {
                     camera = Some(info.topic.clone());
-                    camera_model_unknown = openpilot_camera(info) && r.neural.is_none();
+                    camera_model_unknown = profile_camera(info) && r.neural.is_none();
                 }
                 if (image && mode == AnnotatedMcap::WithoutImages) || ids.contains_key(&info.id) {
                     Ok(())
