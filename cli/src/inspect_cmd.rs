@@ -9,7 +9,7 @@ use std::io::Write;
 pub fn run(args: &InspectArgs) -> Result<u8, Failure> {
     // The topics, layouts and limits of an analysis configuration (`--config`, the flags).
     let cfg = crate::config_cmd::analysis_config(args.config.config.as_deref(), &args.settings.0)?;
-    let (topics, limits) = (cfg.topic_map(), cfg.limits);
+    let (topics, limits) = (cfg.topic_map().map_err(Failure::input)?, cfg.limits);
     let report = inspect(&args.log, &topics, &limits).map_err(Failure::input)?;
     let mut out = std::io::stdout().lock();
     if args.json {

@@ -19,6 +19,7 @@ mod mcap_conformance;
 mod neural;
 mod neural_drive;
 mod openpilot;
+mod profiles;
 mod ray_audit;
 mod real_bags;
 mod reliability;

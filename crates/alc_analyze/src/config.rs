@@ -20,8 +20,9 @@ pub struct AnalyzeConfig {
     /// Explicit stream → topic mappings (defaults and type matching apply to the rest).
     pub topics: BTreeMap<String, String>,
     /// Which log layouts are read: the canonical streams, OpenPilot's converter layouts, or
-    /// both where recognisable (`auto`).
-    pub log_profile: alc_ingest::LogProfile,
+    /// both where recognisable (`auto`); or a profile file (`FILE.toml`, docs/profiles.md)
+    /// mapping a stack's own messages onto the canonical streams.
+    pub log_profile: alc_ingest::ProfileChoice,
     pub detector: DetectorConfig,
     /// The paper's method (the `mitigated` pipeline); the variants derive from it.
     pub mitigation: MitigationConfig,
@@ -55,7 +56,7 @@ impl Default for AnalyzeConfig {
     fn default() -> Self {
         AnalyzeConfig {
             topics: BTreeMap::new(),
-            log_profile: alc_ingest::LogProfile::Auto,
+            log_profile: alc_ingest::ProfileChoice::default(),
             detector: DetectorConfig::default(),
             mitigation: MitigationConfig::paper(),
             variants: Pipeline::variants().collect(),
@@ -82,15 +83,15 @@ impl AnalyzeConfig {
 
     /// Which topics and layouts are read: the profile, then the explicit mappings (validated:
     /// every key is a stream; an unknown one is skipped here and refused by [`Self::validate`]).
-    pub fn topic_map(&self) -> alc_ingest::TopicMap {
+    pub fn topic_map(&self) -> Result<alc_ingest::TopicMap, alc_ingest::IngestError> {
         let mut topics = alc_ingest::TopicMap::default();
-        topics.set_profile(self.log_profile);
+        self.log_profile.apply(&mut topics)?;
         for (stream, topic) in &self.topics {
             if let Some(kind) = StreamKind::from_key(stream) {
                 topics.set(kind, topic);
             }
         }
-        topics
+        Ok(topics)
     }
 
     /// Reads a configuration file's text: any subset of the settings (the rest keep their

@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 /// 2.0: pipelines by their registry name (`pipelines.replays`, one entry per replayed pipeline
 /// with its role, generated description and stack configuration, MPC outcomes by status), the
 /// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
-pub const REPORT_VERSION: &str = "2.3";
+pub const REPORT_VERSION: &str = "2.4";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]

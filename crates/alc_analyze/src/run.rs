@@ -320,7 +320,7 @@ pub fn analyze(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Analysis, AnalyzeError> {
     cfg.validate()?;
-    let topics = cfg.topic_map();
+    let topics = cfg.topic_map()?;
     let mut log = Log::open(path, &cfg.limits)?;
     let sha256 = input_sha256(path).map_err(|source| AnalyzeError::Io { path: path.to_owned(), source })?;
     let diags = Diagnostics::default();

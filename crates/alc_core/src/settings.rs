@@ -104,6 +104,8 @@ pub enum Shape {
     Text,
     /// One of these names (with their docs).
     Enum(Vec<(String, String)>),
+    /// One of these names, or any other text (which the configuration type then checks).
+    EnumOrText(Vec<(String, String)>),
     /// `"off"` or the inner setting.
     OffOr(Box<Shape>),
     /// May be absent (TOML has no null).
@@ -199,6 +201,11 @@ impl Registry {
         };
         let values = match (&shape, &s.form) {
             (Shape::Enum(v), _) => v.clone(),
+            (Shape::EnumOrText(v), _) => {
+                let mut v = v.clone();
+                v.push(("FILE.toml".to_owned(), "a file (what the type takes besides its names)".to_owned()));
+                v
+            }
             (Shape::OffOr(inner), _) => {
                 let mut v = match inner.as_ref() {
                     Shape::Enum(v) => v.clone(),
@@ -663,6 +670,9 @@ impl<'a> Node<'a> {
             if let Some(k) = off.or(null) {
                 let inner = Box::new(any[1 - k].shape());
                 return if off.is_some() { Shape::OffOr(inner) } else { Shape::Optional(inner) };
+            }
+            if let (Shape::Enum(v), Shape::Text) = (any[0].shape(), any[1].shape()) {
+                return Shape::EnumOrText(v);
             }
         }
         let types = self.types();

@@ -78,11 +78,23 @@ impl Channels {
             }
         };
         let layout = self.topics.layout(info).filter(|(_, l)| stream.is_some_and(|(k, _)| k == l.stream));
+        // A log that carries no definition of a type: a profile's, where it has one.
+        let defined = match (info.schema.is_empty(), info.message_encoding.as_str()) {
+            (true, "cdr") => self.topics.profiles().iter().find_map(|p| {
+                p.definition(&info.type_name).map(|(enc, text)| ChannelInfo {
+                    schema_encoding: enc.to_owned(),
+                    schema: text.to_vec(),
+                    ..info.clone()
+                })
+            }),
+            _ => None,
+        };
+        let decoder = ChannelDecoder::new(defined.as_ref().unwrap_or(info), &self.limits);
         self.channels.insert(
             info.id,
             ChannelState {
                 info: info.clone(),
-                decoder: ChannelDecoder::new(info, &self.limits),
+                decoder,
                 stream,
                 layout,
                 count: 0,

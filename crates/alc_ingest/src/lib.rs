@@ -30,6 +30,7 @@ mod channels;
 mod decode;
 pub mod encode;
 mod error;
+mod file_profile;
 pub mod format;
 mod inspect;
 pub mod jsonschema;
@@ -50,12 +51,14 @@ mod writer;
 pub use catalog::{ROS2_MESSAGES, ros2_message_text, ros2msg_definition};
 pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
 pub use error::{ConfigError, IngestError, ReadError};
+pub use file_profile::FileProfile;
 pub use inspect::{InspectReport, StreamInfo, TopicSummary, inspect};
 pub use log::Log;
 pub use mcap::records as mcap_records;
 pub use mcap_source::walk_mcap_records;
 pub use openpilot::LogProfile;
 pub use profile::{MapError, MatchedBy, TopicMap, accepts, map_record};
+pub use profiles::ProfileChoice;
 pub use source::{
     ChannelInfo, CrcStatus, Integrity, LogFormat, MetadataRecord, RawMessage, ReadContext, Selection, SourceEvent,
 };

@@ -32,6 +32,8 @@ pub enum MatchedBy {
     MessageType,
     /// An OpenPilot event of the converters' layout (`crate::openpilot`).
     OpenpilotEvent,
+    /// A rule of a profile file (`--profile FILE.toml`).
+    Profile,
 }
 
 impl std::fmt::Display for MatchedBy {
@@ -41,6 +43,7 @@ impl std::fmt::Display for MatchedBy {
             MatchedBy::DefaultTopic => "default topic",
             MatchedBy::MessageType => "by message type",
             MatchedBy::OpenpilotEvent => "OpenPilot event",
+            MatchedBy::Profile => "profile file",
         })
     }
 }
@@ -126,6 +129,11 @@ impl TopicMap {
 
     pub fn profile(&self) -> LogProfile {
         self.profile
+    }
+
+    /// Reads with a profile file's layouts as well (after the built-in ones).
+    pub fn add_profile(&mut self, profile: Arc<dyn Profile>) {
+        self.profiles.push(profile);
     }
 
     /// The message profiles this read uses, in order.

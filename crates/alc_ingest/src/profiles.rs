@@ -53,6 +53,75 @@ pub trait Profile: Send + Sync + std::panic::RefUnwindSafe + std::panic::UnwindS
 /// channels that are recognisably its own).
 pub static BUILTIN: &[&dyn Profile] = &[&crate::openpilot::OPENPILOT_AUTO];
 
+/// What `log_profile` names: a built-in choice, or a profile file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ProfileChoice {
+    Builtin(crate::LogProfile),
+    /// A profile file (TOML, docs/profiles.md): its layouts, with the canonical streams.
+    File(String),
+}
+
+impl Default for ProfileChoice {
+    fn default() -> Self {
+        ProfileChoice::Builtin(crate::LogProfile::Auto)
+    }
+}
+
+impl ProfileChoice {
+    /// The topic map's profiles for this choice (a profile file is read here).
+    pub fn apply(&self, topics: &mut crate::TopicMap) -> Result<(), crate::IngestError> {
+        match self {
+            ProfileChoice::Builtin(p) => topics.set_profile(*p),
+            ProfileChoice::File(path) => {
+                topics.set_profile(crate::LogProfile::Canonical);
+                topics.add_profile(Arc::new(crate::FileProfile::load(std::path::Path::new(path))?));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl serde::Serialize for ProfileChoice {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            ProfileChoice::Builtin(p) => p.serialize(s),
+            ProfileChoice::File(path) => s.serialize_str(path),
+        }
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for ProfileChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        if let Some(p) = crate::LogProfile::parse(&s) {
+            return Ok(ProfileChoice::Builtin(p));
+        }
+        if s.ends_with(".toml") {
+            return Ok(ProfileChoice::File(s));
+        }
+        Err(serde::de::Error::custom(format!(
+            "`{s}` is not a profile: auto, canonical, openpilot, or a profile file (FILE.toml)"
+        )))
+    }
+}
+
+impl schemars::JsonSchema for ProfileChoice {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "ProfileChoice".into()
+    }
+
+    fn json_schema(g: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let builtin = g.subschema_for::<crate::LogProfile>();
+        schemars::json_schema!({
+            "description": "Which profiles read a log: a built-in choice, or a profile file.",
+            "anyOf": [
+                builtin,
+                { "description": "A profile file (TOML, docs/profiles.md).", "type": "string", "pattern": "\\.toml$" }
+            ]
+        })
+    }
+}
+
 /// The profiles a `log_profile` reads with: `auto` every built-in one, `canonical` none, a
 /// built-in one's name that one alone (in its by-topic mode).
 pub fn of(profile: crate::LogProfile) -> Vec<Arc<dyn Profile>> {

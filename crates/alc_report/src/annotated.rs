@@ -541,7 +541,7 @@ pub fn begin_annotated(analysis: &Analysis, dir: &Path, mode: AnnotatedMcap) -> 
     let image_topics: Vec<String> =
         r.streams.iter().filter(|s| s.stream == StreamKind::Image).map(|s| s.topic.clone()).collect();
     // A profile's frame layouts (OpenPilot's `thumbnail`, `roadCameraState`) are cameras too.
-    let topics = r.config.topic_map();
+    let topics = r.config.topic_map().map_err(err)?;
     let profile_camera =
         |info: &alc_ingest::ChannelInfo| topics.layout(info).is_some_and(|(_, l)| l.stream == StreamKind::Image);
     let is_camera = |info: &alc_ingest::ChannelInfo| {

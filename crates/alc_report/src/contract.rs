@@ -42,7 +42,7 @@ pub const ANALYZE_SUMMARY: Format = Format {
 /// `inspect --json`.
 pub const INSPECT: Format = Format {
     name: "alc-forensics.inspect",
-    version: "1.2",
+    version: "1.3",
     schema_file: "inspect.schema.json",
     value_schema: || schemars::schema_for!(alc_ingest::InspectReport),
 };

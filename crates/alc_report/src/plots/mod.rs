@@ -21,6 +21,8 @@ mod bounded_lanes;
 mod confidence;
 mod deviation;
 pub mod draw;
+#[cfg(test)]
+mod test_probe;
 mod time;
 mod trajectory;
 mod uncertainty_distance;
@@ -51,6 +53,8 @@ pub const PLOTS: &[PlotDef] = &[
     bounded_lanes::PLOT,
     deviation::PLOT,
     trajectory::PLOT,
+    #[cfg(test)]
+    test_probe::PLOT,
 ];
 
 /// Smallest text on any plot, px.
