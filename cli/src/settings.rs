@@ -301,80 +301,55 @@ impl Given {
     }
 }
 
-/// `analyze`'s and `audit`'s settings as a clap argument group (flattened into both).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct AnalysisSettings(pub Given);
+/// A clap argument group of a registry's settings (those under `$only`, all when empty), which
+/// the commands flatten.
+macro_rules! settings_group {
+    ($(#[$doc:meta])* $name:ident, $reg:expr, $only:expr) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Default, PartialEq)]
+        pub struct $name(pub Given);
 
-impl clap::FromArgMatches for AnalysisSettings {
-    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
-        Ok(AnalysisSettings(Given::from_matches(analysis(), &[], m)))
-    }
+        impl clap::FromArgMatches for $name {
+            fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+                Ok($name(Given::from_matches($reg, $only, m)))
+            }
 
-    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
-        *self = Self::from_arg_matches(m)?;
-        Ok(())
-    }
+            fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+                *self = Self::from_arg_matches(m)?;
+                Ok(())
+            }
+        }
+
+        impl clap::Args for $name {
+            fn augment_args(cmd: clap::Command) -> clap::Command {
+                cmd.args(args($reg, $only))
+            }
+
+            fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+                Self::augment_args(cmd)
+            }
+        }
+    };
 }
 
-impl clap::Args for AnalysisSettings {
-    fn augment_args(cmd: clap::Command) -> clap::Command {
-        cmd.args(args(analysis(), &[]))
-    }
-
-    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
-        Self::augment_args(cmd)
-    }
-}
-
-/// `inspect`'s settings (the topics, layouts and limits of an analysis configuration).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct InspectSettings(pub Given);
-
-impl clap::FromArgMatches for InspectSettings {
-    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
-        Ok(InspectSettings(Given::from_matches(analysis(), &INSPECT_KEYS, m)))
-    }
-
-    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
-        *self = Self::from_arg_matches(m)?;
-        Ok(())
-    }
-}
-
-impl clap::Args for InspectSettings {
-    fn augment_args(cmd: clap::Command) -> clap::Command {
-        cmd.args(args(analysis(), &INSPECT_KEYS))
-    }
-
-    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
-        Self::augment_args(cmd)
-    }
-}
-
-/// `simulate`'s settings as a clap argument group.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct SimulationSettings(pub Given);
-
-impl clap::FromArgMatches for SimulationSettings {
-    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
-        Ok(SimulationSettings(Given::from_matches(simulation(), &[], m)))
-    }
-
-    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
-        *self = Self::from_arg_matches(m)?;
-        Ok(())
-    }
-}
-
-impl clap::Args for SimulationSettings {
-    fn augment_args(cmd: clap::Command) -> clap::Command {
-        cmd.args(args(simulation(), &[]))
-    }
-
-    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
-        Self::augment_args(cmd)
-    }
-}
+settings_group!(
+    /// `analyze`'s and `audit`'s settings (flattened into both).
+    AnalysisSettings,
+    analysis(),
+    &[]
+);
+settings_group!(
+    /// `inspect`'s settings (the topics, layouts and limits of an analysis configuration).
+    InspectSettings,
+    analysis(),
+    &INSPECT_KEYS
+);
+settings_group!(
+    /// `simulate`'s settings.
+    SimulationSettings,
+    simulation(),
+    &[]
+);
 
 /// A configuration: a file's (`--config`), parsed and checked as `T`, then the flags given on
 /// top of it. `parse` reads a file's text into `T` (its errors carry the file's line and
