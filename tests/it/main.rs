@@ -14,6 +14,7 @@ mod cli;
 mod config;
 mod contracts;
 mod counterfactual;
+mod evidence;
 mod interop;
 mod mcap_conformance;
 mod neural;

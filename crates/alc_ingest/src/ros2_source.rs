@@ -289,16 +289,90 @@ fn check_sqlite_header(path: &Path, limits: &Limits) -> Result<(), ReadError> {
     Ok(())
 }
 
-fn open_sqlite(path: &Path, limits: &Limits) -> Result<Connection, ReadError> {
-    check_sqlite_header(path, limits)?;
-    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
-        .map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
+/// An open rosbag2 SQLite storage file, read without writing anything beside it.
+struct Storage {
+    conn: Connection,
+    /// The copy a storage with a write-ahead log is read from (removed with it).
+    _copy: Option<tempfile::TempDir>,
+    /// The write-ahead log beside the storage (a recording that did not close): its size, and
+    /// the message rows the storage file alone holds.
+    wal: Option<(u64, i64)>,
+}
+
+impl std::ops::Deref for Storage {
+    type Target = Connection;
+
+    fn deref(&self) -> &Connection {
+        &self.conn
+    }
+}
+
+/// `path` as an SQLite URI: every byte but the unreserved ones and `/` percent-encoded, so that
+/// a `?`, `#` or `%` in a folder name cannot open another file.
+fn sqlite_uri(path: &Path, query: &str) -> String {
+    use std::os::unix::ffi::OsStrExt;
+    let mut uri = String::from("file:");
+    for &b in path.as_os_str().as_bytes() {
+        if b.is_ascii_alphanumeric() || b"/-._~".contains(&b) {
+            uri.push(char::from(b));
+        } else {
+            uri.push_str(&format!("%{b:02X}"));
+        }
+    }
+    uri.push('?');
+    uri.push_str(query);
+    uri
+}
+
+fn connect(uri: &str, limits: &Limits) -> Result<Connection, ReadError> {
+    let conn = Connection::open_with_flags(
+        uri,
+        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .map_err(ReadError::sqlite("cannot open the SQLite storage"))?;
     let heap = i64::try_from(limits.sqlite_heap_bytes).unwrap_or(i64::MAX);
     conn.pragma_update_and_check(None, "hard_heap_limit", heap, |r| r.get::<_, i64>(0))
         .map_err(ReadError::sqlite("cannot bound SQLite's memory"))?;
     conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0))
         .map_err(ReadError::sqlite("not a valid SQLite database"))?;
     Ok(conn)
+}
+
+/// Opens a storage file read-only and immutable: SQLite creates no `-wal`, `-shm` or journal
+/// beside it, and a read-only mount reads as a writable one. When a write-ahead log lies beside
+/// it (a recording that did not close, whose last rows are only in the log), the storage and its
+/// log are copied to a temporary folder and the copy is read, so those rows count too.
+fn open_sqlite(path: &Path, limits: &Limits) -> Result<Storage, ReadError> {
+    check_sqlite_header(path, limits)?;
+    let mut wal_path = path.as_os_str().to_owned();
+    wal_path.push("-wal");
+    let wal_path = PathBuf::from(wal_path);
+    let immutable = connect(&sqlite_uri(path, "immutable=1"), limits)?;
+    let wal_bytes = std::fs::metadata(&wal_path).map(|m| m.len()).unwrap_or(0);
+    if wal_bytes == 0 {
+        return Ok(Storage { conn: immutable, _copy: None, wal: None });
+    }
+    // The rows the storage file holds on its own, for the note.
+    let own_rows = immutable.query_row("SELECT count(*) FROM messages", [], |r| r.get::<_, i64>(0)).unwrap_or(0);
+    drop(immutable);
+    let dir = tempfile::Builder::new()
+        .prefix("alc-forensics-wal-")
+        .tempdir()
+        .map_err(ReadError::io("cannot make a folder for the copy of a storage with a write-ahead log"))?;
+    let copy = dir.path().join("storage.db3");
+    let mut copy_wal = copy.as_os_str().to_owned();
+    copy_wal.push("-wal");
+    std::fs::copy(path, &copy).map_err(ReadError::io("cannot copy the storage"))?;
+    std::fs::copy(&wal_path, PathBuf::from(copy_wal)).map_err(ReadError::io("cannot copy its write-ahead log"))?;
+    // Read-write on the copy: SQLite replays the log into it (the evidence is not touched).
+    let conn = Connection::open_with_flags(&copy, OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+        .map_err(ReadError::sqlite("cannot open the copy of the storage"))?;
+    let heap = i64::try_from(limits.sqlite_heap_bytes).unwrap_or(i64::MAX);
+    conn.pragma_update_and_check(None, "hard_heap_limit", heap, |r| r.get::<_, i64>(0))
+        .map_err(ReadError::sqlite("cannot bound SQLite's memory"))?;
+    conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get::<_, i64>(0))
+        .map_err(ReadError::sqlite("not a valid SQLite database"))?;
+    Ok(Storage { conn, _copy: Some(dir), wal: Some((wal_bytes, own_rows)) })
 }
 
 type TopicRow = (TopicMeta, Option<(String, Vec<u8>)>);
@@ -649,6 +723,20 @@ fn read_db3(
             return false;
         }
     };
+    if let Some((wal_bytes, own_rows)) = conn.wal {
+        let all = conn.query_row("SELECT count(*) FROM messages", [], |r| r.get::<_, i64>(0)).unwrap_or(own_rows);
+        diags.push(
+            DiagnosticKind::Note,
+            None,
+            None,
+            format!(
+                "storage `{}` has an uncheckpointed write-ahead log (`{}-wal`, {wal_bytes} bytes: a recording that did not close); read from a copy with its log, which holds {} of its {all} message rows (the storage file alone {own_rows})",
+                path.display(),
+                path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+                all - own_rows
+            ),
+        );
+    }
     let topics = match db3_topics(&conn, &fwd.limits) {
         Ok(t) => t,
         Err(why) => {
