@@ -18,6 +18,7 @@ pub fn show_progress(quiet: bool) -> bool {
 fn json_summary(r: &Report, out: &std::path::Path, files: &[std::path::PathBuf], wall_s: f64) -> serde_json::Value {
     let s = alc_report::contract::AnalyzeSummary {
         log: r.input.path.clone(),
+        log_base64: r.input.path_base64.clone(),
         output_dir: out.display().to_string(),
         files: files.iter().map(|f| f.display().to_string()).collect(),
         frames: r.perception.frames,
@@ -36,6 +37,11 @@ fn json_summary(r: &Report, out: &std::path::Path, files: &[std::path::PathBuf],
         serde_json::to_value(s).unwrap_or_default(),
         r.input.start_time_ns.map(|t| t.0),
     )
+}
+
+/// Strings from the log, shown in a terminal (`alc_core::escape::terminal`).
+fn t(s: &str) -> String {
+    alc_core::escape::terminal(s)
 }
 
 pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
@@ -75,7 +81,12 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
     let analysis = analysis.map_err(Failure::input)?;
     let r = &analysis.report;
     for m in &r.missing_streams {
-        eprintln!("warning: `{}` has no {} stream: {}", log.display(), m.stream.key(), m.consequence);
+        eprintln!(
+            "warning: `{}` has no {} stream: {}",
+            t(&log.display().to_string()),
+            m.stream.key(),
+            t(&m.consequence)
+        );
     }
     let written = write_outputs(&analysis, output, a.analysis.outputs.options(), &run).map_err(Failure::output)?;
     let wall_s = started.elapsed().as_secs_f64();
@@ -85,13 +96,13 @@ pub fn run_analyze(a: &AnalyzeArgs) -> Result<u8, Failure> {
             .context("writing the summary")?;
         writeln!(out).context("writing the summary")?;
     } else {
-        writeln!(out, "{}: {} frames analysed in {wall_s:.2} s", log.display(), r.perception.frames)
+        writeln!(out, "{}: {} frames analysed in {wall_s:.2} s", t(&log.display().to_string()), r.perception.frames)
             .context("writing the summary")?;
         for line in alc_report::findings(r) {
-            writeln!(out, "  {}", line.replace("**", "")).context("writing the summary")?;
+            writeln!(out, "  {}", t(&line.replace("**", ""))).context("writing the summary")?;
         }
         for n in &r.notes {
-            writeln!(out, "  note: {n}").context("writing the summary")?;
+            writeln!(out, "  note: {}", t(n)).context("writing the summary")?;
         }
         let diags: u64 = r.diagnostics.iter().map(|d| d.count).sum();
         if diags > 0 {

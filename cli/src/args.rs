@@ -194,7 +194,7 @@ pub struct AuditArgs {
     /// Logs: files, directories (searched for .mcap, .bag, .db3 and ROS 2 bag directories), globs.
     /// (With `--only-case` or `--merge` the plan lists the logs: inputs are not needed.)
     #[arg(required_unless_present_any = ["print_config", "only_case", "merge"], value_name = "PATH")]
-    pub inputs: Vec<String>,
+    pub inputs: Vec<std::ffi::OsString>,
     /// Output directory: one folder per log, summary.parquet, summary.md, summary.json.
     #[arg(short = 'o', long = "output", value_name = "DIR", required_unless_present = "print_config")]
     pub output: Option<PathBuf>,

@@ -9,6 +9,11 @@ use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// Strings from the logs, shown in a terminal (`alc_core::escape::terminal`).
+fn t(s: &str) -> String {
+    alc_core::escape::terminal(s)
+}
+
 pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
     let cfg = crate::config_cmd::config(&a.analysis)?;
     if a.analysis.print_config {
@@ -61,7 +66,7 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
             })
             .map_err(Failure::input)?;
         if !a.analysis.run.quiet {
-            println!("{:5}  {}", case.status.to_uppercase(), case.log);
+            println!("{:5}  {}", case.status.to_uppercase(), t(&case.log));
         }
         return Ok(OK);
     }
@@ -96,16 +101,16 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
                 out,
                 "{:5}  {}{}",
                 c.status.to_uppercase(),
-                c.log,
-                if why.is_empty() { String::new() } else { format!(": {why}") }
+                t(&c.log),
+                if why.is_empty() { String::new() } else { format!(": {}", t(&why)) }
             )
             .context("writing the summary")?;
         }
         for s in &summary.skipped {
-            writeln!(out, "skip   {s}").context("writing the summary")?;
+            writeln!(out, "skip   {}", t(s)).context("writing the summary")?;
         }
         for s in &summary.not_analysed {
-            writeln!(out, "todo   {s}").context("writing the summary")?;
+            writeln!(out, "todo   {}", t(s)).context("writing the summary")?;
         }
         let how = if a.merge {
             "merged".to_owned()
@@ -146,7 +151,10 @@ pub fn run_audit_cmd(a: &AuditArgs) -> Result<u8, Failure> {
 fn plan_of(a: &AuditArgs) -> Result<AuditPlan, Failure> {
     let plan = AuditPlan::of(&a.inputs).map_err(Failure::input)?;
     if plan.logs.is_empty() {
-        return Err(Failure::input(anyhow!("no log found in {}", a.inputs.join(" "))));
+        return Err(Failure::input(anyhow!(
+            "no log found in {}",
+            a.inputs.iter().map(|i| i.to_string_lossy()).collect::<Vec<_>>().join(" ")
+        )));
     }
     Ok(plan)
 }

@@ -54,7 +54,8 @@ pub fn finish(result: Result<u8, Failure>) -> ExitCode {
         Ok(code) => ExitCode::from(code),
         Err(f) if f.code == OK => ExitCode::from(OK),
         Err(f) => {
-            eprintln!("error: {:#}", f.error);
+            // The message may quote the log (names, bytes): shown inert in the terminal.
+            eprintln!("error: {}", alc_core::escape::terminal(&format!("{:#}", f.error)));
             ExitCode::from(f.code)
         }
     }

@@ -44,11 +44,15 @@ fn crc(status: CrcStatus) -> &'static str {
     }
 }
 
+/// The human summary. Every string the log supplies is shown through
+/// `alc_core::escape::terminal`: a topic named with ANSI sequences cannot clear the screen or
+/// forge a line.
 fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
-    writeln!(out, "{}", r.path)?;
+    use alc_core::escape::terminal as t;
+    writeln!(out, "{}", t(&r.path))?;
     writeln!(out, "  format      {} ({})", r.format.name(), human_size(r.size_bytes))?;
     if let Some(w) = &r.writer {
-        writeln!(out, "  writer      {w}")?;
+        writeln!(out, "  writer      {}", t(w))?;
     }
     match (r.start_time_ns, r.end_time_ns) {
         (Some(s), Some(e)) => {
@@ -58,24 +62,29 @@ fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
     }
     writeln!(out, "  messages    {}", r.message_count)?;
     writeln!(out)?;
-    let w = r.topics.iter().map(|t| t.name.len()).max().unwrap_or(5).max(5);
-    let tw = r.topics.iter().map(|t| t.type_name.len()).max().unwrap_or(4).max(4);
+    let w = r.topics.iter().map(|x| t(&x.name).chars().count()).max().unwrap_or(5).max(5);
+    let tw = r.topics.iter().map(|x| t(&x.type_name).chars().count()).max().unwrap_or(4).max(4);
     writeln!(
         out,
         "  {:w$}  {:tw$}  {:8}  {:>8}  {:>8}  {:>9}",
         "topic", "type", "encoding", "count", "decoded", "rate"
     )?;
-    for t in &r.topics {
-        let rate = match (t.first_time_ns, t.last_time_ns) {
-            (Some(a), Some(b)) if t.count > 1 && b > a => {
-                format!("{:.1} Hz", (t.count - 1) as f64 / b.saturating_sub(a).as_secs_f64())
+    for topic in &r.topics {
+        let rate = match (topic.first_time_ns, topic.last_time_ns) {
+            (Some(a), Some(b)) if topic.count > 1 && b > a => {
+                format!("{:.1} Hz", (topic.count - 1) as f64 / b.saturating_sub(a).as_secs_f64())
             }
             _ => "-".into(),
         };
         writeln!(
             out,
             "  {:w$}  {:tw$}  {:8}  {:>8}  {:>8}  {:>9}",
-            t.name, t.type_name, t.message_encoding, t.count, t.decoded, rate
+            t(&topic.name),
+            t(&topic.type_name),
+            t(&topic.message_encoding),
+            topic.count,
+            topic.decoded,
+            rate
         )?;
     }
     writeln!(out)?;
@@ -84,7 +93,15 @@ fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
         writeln!(out, "    none recognised (hint: map topics with --topic STREAM=TOPIC or a [topics] config)")?;
     }
     for s in &r.streams {
-        writeln!(out, "    {:14} {} ({}): {} valid of {}", s.stream.key(), s.topic, s.matched_by, s.valid, s.count)?;
+        writeln!(
+            out,
+            "    {:14} {} ({}): {} valid of {}",
+            s.stream.key(),
+            t(&s.topic),
+            s.matched_by,
+            s.valid,
+            s.count
+        )?;
     }
     let i = &r.integrity;
     writeln!(out)?;
@@ -116,7 +133,7 @@ fn write_human(out: &mut impl Write, r: &InspectReport) -> std::io::Result<()> {
         writeln!(out)?;
         writeln!(out, "  diagnostics ({})", r.diagnostics.len())?;
         for d in &r.diagnostics {
-            writeln!(out, "    {d}")?;
+            writeln!(out, "    {}", t(&d.to_string()))?;
         }
     }
     Ok(())

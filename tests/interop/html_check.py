@@ -2,7 +2,12 @@
 """Renders an HTML report in headless Chromium at a given width and reports, as JSON on
 stdout, whether anything overflows the page and whether every image loaded (tests/it/browser.rs).
 
-Usage: html_check.py REPORT.html [WIDTH_PX]
+Usage: html_check.py REPORT.html [WIDTH_PX] [--as-is]
+
+The page forbids scripts (its Content-Security-Policy); the measuring copy's policy is widened
+by exactly `script-src 'unsafe-inline'` so that the check can run, images and styles staying as
+the page allows them. With `--as-is` the policy is left alone: the check's script must then be
+blocked, and the result is `{"scripts_blocked": true}` when it was.
 
 A copy of the page gets a script that runs after load: it measures the page's scroll width
 against the viewport, lists elements whose right edge passes the viewport (outside a
@@ -40,11 +45,15 @@ window.addEventListener('load', () => {
 
 
 def main():
-    page, width = sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 1280
+    args = [a for a in sys.argv[1:] if a != "--as-is"]
+    as_is = "--as-is" in sys.argv[1:]
+    page, width = args[0], int(args[1]) if len(args) > 1 else 1280
     chromium = os.environ.get("ALC_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
     if not chromium:
         sys.exit("no chromium: install Debian's `chromium` (bash scripts/setup.sh does) or set ALC_CHROMIUM")
     html = open(page, encoding="utf-8").read()
+    if not as_is:
+        html = html.replace("default-src 'none';", "default-src 'none'; script-src 'unsafe-inline';", 1)
     # The copy sits beside the page, so its relative links (plots/…) resolve as the page's.
     copy = os.path.join(os.path.dirname(os.path.abspath(page)), ".alc-check-" + os.path.basename(page))
     with tempfile.TemporaryDirectory() as tmp:
@@ -56,6 +65,9 @@ def main():
         finally:
             os.remove(copy)
     m = re.search(r'<pre id="alc-check">(.*?)</pre>', out.stdout, re.S)
+    if as_is:
+        print(json.dumps({"scripts_blocked": m is None and "</body>" in out.stdout}))
+        return
     if not m:
         sys.exit(f"chromium gave no result (exit {out.returncode}):\n{out.stderr[-2000:]}")
     result = json.loads(m.group(1).replace("&quot;", '"').replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&"))

@@ -17,6 +17,19 @@ fn check(page: &Path) -> Value {
     serde_json::from_slice(&o.stdout).expect("JSON")
 }
 
+/// Whether the page's own Content-Security-Policy blocks a script injected into it.
+fn scripts_blocked(page: &Path) -> bool {
+    let o = std::process::Command::new(python())
+        .arg(repo_root().join("tests/interop/html_check.py"))
+        .arg(page)
+        .args(["1280", "--as-is"])
+        .output()
+        .expect("python runs");
+    assert!(o.status.success(), "the browser check failed to run:\n{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    r["scripts_blocked"].as_bool() == Some(true)
+}
+
 fn assert_fits(r: &Value, images: usize, what: &str) {
     assert_eq!(r["viewport"], 1280, "{what}: {r}");
     assert!(r["scroll_width"].as_i64().is_some_and(|w| w <= 1280), "{what}: the page scrolls sideways: {r}");
@@ -55,6 +68,8 @@ fn the_html_report_fits_1280_px_and_every_image_loads() {
         .count();
     assert!(plots >= 6);
     assert_fits(&check(&out.join("report.html")), plots, "a fresh report");
+    // The page's Content-Security-Policy: a script injected into it does not run.
+    assert!(scripts_blocked(&out.join("report.html")), "a script ran in report.html");
     // The plots as SVG (`--plot-format png,svg`), decoded by the browser at their sizes.
     let svg_out = scratch("browser-svg").join("svg");
     let o = bin()
@@ -116,4 +131,10 @@ fn the_checker_sees_an_overflowing_page_and_a_broken_image() {
     assert!(r["scroll_width"].as_i64().is_some_and(|w| w > 1280), "{r}");
     assert!(r["overflowing"].as_array().is_some_and(|o| !o.is_empty()), "{r}");
     assert_eq!(r["images"][0]["ok"], false, "{r}");
+    // A page without our Content-Security-Policy lets its script run: the check that
+    // report.html blocks scripts can fail.
+    let scripted = dir.join("scripted.html");
+    std::fs::write(&scripted, "<!DOCTYPE html><html><body><p>x</p><script>document.title='ran'</script></body></html>")
+        .expect("writes");
+    assert!(!scripts_blocked(&scripted), "a page without a policy reads as blocking scripts");
 }

@@ -16,12 +16,17 @@ use std::collections::BTreeMap;
 /// 2.0: pipelines by their registry name (`pipelines.replays`, one entry per replayed pipeline
 /// with its role, generated description and stack configuration, MPC outcomes by status), the
 /// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
-pub const REPORT_VERSION: &str = "2.4";
+/// 2.5: `input.path_base64`, the path's bytes where they are not UTF-8.
+pub const REPORT_VERSION: &str = "2.5";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct InputInfo {
+    /// The path as text (a byte sequence that is not UTF-8 as U+FFFD).
     pub path: String,
+    /// The path's bytes in base64, present only when `path` does not hold them exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path_base64: Option<String>,
     pub size_bytes: u64,
     /// SHA-256 of the file (of every file, in name order, for a bag directory), hex.
     pub sha256: String,
@@ -33,6 +38,13 @@ pub struct InputInfo {
     /// The clock of every time in the report.
     pub clock: String,
     pub metadata: Vec<MetadataRecord>,
+}
+
+impl InputInfo {
+    /// The analysed file or bag folder, byte for byte.
+    pub fn source_path(&self) -> std::path::PathBuf {
+        alc_core::lossless::path_from(&self.path, self.path_base64.as_deref())
+    }
 }
 
 /// Mean and largest absolute difference over the frames where both sides have the quantity.

@@ -865,7 +865,8 @@ fn finish(
         report_version: REPORT_VERSION.into(),
         tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),
         input: InputInfo {
-            path: path.display().to_string(),
+            path: alc_core::lossless::display(path),
+            path_base64: alc_core::lossless::path_base64(path),
             size_bytes: input.size_bytes,
             sha256: input.sha256,
             format: input.format,

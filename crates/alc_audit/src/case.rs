@@ -63,6 +63,10 @@ impl AuditOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AuditCase {
     pub log: String,
+    /// The path's bytes in base64, present only when the path is not UTF-8 (then `log` shows
+    /// each invalid sequence as U+FFFD).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_base64: Option<String>,
     /// Its output folder, relative to the audit's output directory (`null` when the log could
     /// not be analysed).
     pub output_dir: Option<String>,
@@ -100,7 +104,8 @@ pub struct AuditCase {
 /// The case of a log that could not be analysed.
 pub fn error_case(log: &Path, error: String) -> AuditCase {
     AuditCase {
-        log: log.display().to_string(),
+        log: alc_core::lossless::display(log),
+        log_base64: alc_core::lossless::path_base64(log),
         output_dir: None,
         status: "error".into(),
         error_kind: Some("unreadable".into()),

@@ -10,18 +10,21 @@ const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
 
 /// Expands files, directories (recursively; a directory with `metadata.yaml` is one ROS 2 bag)
 /// and glob patterns into logs, in a stable order. Returns the logs and the skipped entries.
-pub fn expand_inputs(inputs: &[String]) -> Result<(Vec<PathBuf>, Vec<String>), AuditError> {
+pub fn expand_inputs<S: AsRef<std::ffi::OsStr>>(inputs: &[S]) -> Result<(Vec<PathBuf>, Vec<String>), AuditError> {
     let mut logs = Vec::new();
     let mut skipped = Vec::new();
     let mut walk = Walk::default();
     for input in inputs {
-        let path = Path::new(input);
+        let path = Path::new(input.as_ref());
         if path.exists() {
             walk.collect(path, true, &mut logs, &mut skipped);
             continue;
         }
+        let Some(input) = path.to_str().map(str::to_owned) else {
+            return Err(AuditError::NoInput { input: alc_core::lossless::display(path), why: "does not exist" });
+        };
         if input.contains(['*', '?', '[']) {
-            let paths = glob::glob(input).map_err(|source| AuditError::Glob { pattern: input.clone(), source })?;
+            let paths = glob::glob(&input).map_err(|source| AuditError::Glob { pattern: input.clone(), source })?;
             let mut matched: Vec<PathBuf> = paths.filter_map(Result::ok).collect();
             matched.sort();
             if matched.is_empty() {

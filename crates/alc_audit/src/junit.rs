@@ -4,15 +4,10 @@ use crate::summary::AuditSummary;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// Text or an attribute value of the XML (log names and messages are untrusted: control
+/// characters XML 1.0 cannot hold are shown as escapes, not dropped).
 fn xml(s: &str) -> String {
-    s.chars()
-        .filter(|&c| c == '\t' || c == '\n' || c == '\r' || c >= ' ')
-        .collect::<String>()
-        .replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-        .replace('\'', "&apos;")
+    alc_core::escape::xml(s)
 }
 
 /// JUnit XML: one test case per log; a policy failure is a `<failure>`, an unreadable log an
@@ -110,7 +105,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn xml_escapes_and_drops_control_characters() {
-        assert_eq!(xml("a<b & \"c\" \u{1}"), "a&lt;b &amp; &quot;c&quot; ");
+    fn xml_escapes_and_shows_control_characters() {
+        assert_eq!(xml("a<b & \"c\" \u{1}"), "a&lt;b &amp; &quot;c&quot; \\x01");
     }
 }

@@ -204,7 +204,7 @@ pub fn run_local(
     let kept: Vec<Option<AuditCase>> = plan
         .logs
         .iter()
-        .map(|p| if workers.resume { finished_case(&p.log, &p.folder, output, &fingerprint) } else { None })
+        .map(|p| if workers.resume { finished_case(&p.path(), &p.folder, output, &fingerprint) } else { None })
         .collect();
     for case in kept.iter().flatten() {
         on_case(case);
@@ -228,7 +228,7 @@ pub fn run_local(
             return std::ops::ControlFlow::Break(());
         }
         let (i, p) = (todo[k], &plan.logs[todo[k]]);
-        if let Outcome::Case(case) = worker.run(i, &p.log, &p.folder) {
+        if let Outcome::Case(case) = worker.run(i, &p.path(), &p.folder) {
             on_case(&case);
             if let Ok(mut r) = results.lock() {
                 r[i] = Some(*case);
@@ -244,7 +244,7 @@ pub fn run_local(
         for (p, c) in plan.logs.iter().zip(results) {
             match c {
                 Some(c) => cases.push(c),
-                None => not_analysed.push(p.log.display().to_string()),
+                None => not_analysed.push(p.log.clone()),
             }
         }
         AuditSummary { incomplete: true, not_analysed, ..summarise(cases, plan.skipped.clone(), opts) }
@@ -253,7 +253,7 @@ pub fn run_local(
             .logs
             .iter()
             .zip(results)
-            .map(|(p, c)| c.unwrap_or_else(|| error_case(&p.log, "the worker analysing it gave no result".into())))
+            .map(|(p, c)| c.unwrap_or_else(|| error_case(&p.path(), "the worker analysing it gave no result".into())))
             .collect();
         summarise(cases, plan.skipped.clone(), opts)
     };

@@ -28,17 +28,32 @@ pub struct AuditPlan {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlannedLog {
-    pub log: PathBuf,
+    /// The log's path as text (a byte sequence that is not UTF-8 as U+FFFD).
+    pub log: String,
+    /// The path's bytes in base64, present only when `log` does not hold them exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_base64: Option<String>,
     pub folder: String,
+}
+
+impl PlannedLog {
+    fn new(log: &Path, folder: String) -> PlannedLog {
+        PlannedLog { log: alc_core::lossless::display(log), log_base64: alc_core::lossless::path_base64(log), folder }
+    }
+
+    /// The log, byte for byte.
+    pub fn path(&self) -> PathBuf {
+        alc_core::lossless::path_from(&self.log, self.log_base64.as_deref())
+    }
 }
 
 impl AuditPlan {
     /// Expands `inputs` as a local audit does.
-    pub fn of(inputs: &[String]) -> Result<AuditPlan, AuditError> {
+    pub fn of<S: AsRef<std::ffi::OsStr>>(inputs: &[S]) -> Result<AuditPlan, AuditError> {
         let (logs, skipped) = expand_inputs(inputs)?;
         let folders = folder_names(&logs);
         Ok(AuditPlan {
-            logs: logs.into_iter().zip(folders).map(|(log, folder)| PlannedLog { log, folder }).collect(),
+            logs: logs.into_iter().zip(folders).map(|(log, folder)| PlannedLog::new(&log, folder)).collect(),
             skipped,
         })
     }
@@ -71,7 +86,7 @@ impl AuditPlan {
                 why: format!("has {} logs, no index {index}", self.logs.len()),
             });
         };
-        Ok(audit_case(&planned.log, &planned.folder, out, opts, progress))
+        Ok(audit_case(&planned.path(), &planned.folder, out, opts, progress))
     }
 
     /// Gathers every task's case (in plan order) into the summary a local audit of the same
@@ -94,7 +109,7 @@ impl AuditPlan {
                         .get(&i.to_string())
                         .cloned()
                         .unwrap_or_else(|| "the task analysing it gave no result".into());
-                    error_case(&planned.log, format!("not analysed: {why}"))
+                    error_case(&planned.path(), format!("not analysed: {why}"))
                 }
             };
             cases.push(case);

@@ -250,7 +250,8 @@ pub(crate) fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOption
         "fail"
     };
     AuditCase {
-        log: log.display().to_string(),
+        log: alc_core::lossless::display(log),
+        log_base64: alc_core::lossless::path_base64(log),
         output_dir: Some(folder.to_owned()),
         status: status.into(),
         error_kind: (!damage.is_empty()).then(|| "damaged".into()),

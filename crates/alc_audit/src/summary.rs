@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// The format of `summary.json` (and the metadata of `summary.parquet`).
 pub const AUDIT_SUMMARY: alc_report::contract::Format = alc_report::contract::Format {
     name: "alc-forensics.audit-summary",
-    version: "1.2",
+    version: "1.3",
     schema_file: "summary.schema.json",
     value_schema: || schemars::schema_for!(AuditSummary),
 };
@@ -143,7 +143,7 @@ pub fn summary_doc(s: &AuditSummary) -> Doc {
             .iter()
             .map(|c| {
                 vec![
-                    format!("`{}`", c.log),
+                    alc_core::escape::md_cell_code(&c.log),
                     c.output_dir.as_ref().map_or_else(|| "–".into(), |d| format!("[{d}]({d}/report.md)")),
                     c.status.clone(),
                     c.attack_windows.map_or_else(|| "–".into(), |n| n.to_string()),
@@ -158,14 +158,16 @@ pub fn summary_doc(s: &AuditSummary) -> Doc {
                     opt(c.deviation_reduction_pct, 1),
                     c.best_mitigation.map_or_else(|| "–".into(), |p| p.name().to_owned()),
                     opt(c.best_max_abs_deviation_m, 3),
-                    c.error.iter().chain(&c.failures).cloned().collect::<Vec<_>>().join("; "),
+                    alc_core::escape::md_text(
+                        &c.error.iter().chain(&c.failures).cloned().collect::<Vec<_>>().join("; "),
+                    ),
                 ]
             })
             .collect(),
     );
     if !s.skipped.is_empty() {
         d.h(2, "Skipped inputs");
-        d.list(s.skipped.clone());
+        d.list(s.skipped.iter().map(|x| alc_core::escape::md_text(x)).collect());
     }
     d
 }

@@ -17,8 +17,10 @@
 
 mod diagnostics;
 mod error_chain;
+pub mod escape;
 mod geometry;
 pub mod limits;
+pub mod lossless;
 pub mod off_or;
 pub mod par;
 mod poly;

@@ -43,13 +43,14 @@ impl Target {
 type Decoder = fn(&[u8]);
 
 /// The decoder targets, by the name their corpus folder and cargo-fuzz binary have.
-const DECODERS: [(&str, Decoder); 6] = [
+const DECODERS: [(&str, Decoder); 7] = [
     ("msgdef", msgdef),
     ("cdr", cdr),
     ("ros1_wire", ros1_wire),
     ("json_profile", json_profile),
     ("image", image),
     ("config_toml", config_toml),
+    ("escape", escape),
 ];
 
 /// Every target, by the name its corpus folder and its cargo-fuzz binary have: every format's
@@ -256,4 +257,131 @@ pub fn config_toml(data: &[u8]) {
         let _ = cfg.to_toml();
     }
     let _ = TopicMap::from_toml_str(text);
+}
+
+/// The output escapes (`alc_core::escape`) on any string, each checked against what its context
+/// needs, read back by a parser written here from the context's rules rather than from the
+/// escape: nothing in the terminal's output acts or hides; Markdown text holds no character
+/// that opens markup unless backslash-escaped; a code span is one span holding the text; HTML
+/// and XML hold no markup character and only characters XML 1.0 allows; a shell word reads
+/// back as the input's bytes. A violation panics, which is what the fuzzer reports.
+pub fn escape(data: &[u8]) {
+    use alc_core::escape as e;
+    let s = String::from_utf8_lossy(data);
+    let acts = |c: char| {
+        c.is_control()
+            || matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2064}' | '\u{2066}'..='\u{2069}' | '\u{FEFF}')
+    };
+    let t = e::terminal(&s);
+    assert!(!t.chars().any(acts), "terminal: {t:?}");
+    let md = e::md_text(&s);
+    let mut chars = md.chars().peekable();
+    let mut prev = None;
+    while let Some(c) = chars.next() {
+        // CommonMark opens no emphasis with an `_` inside a word.
+        let intraword = c == '_'
+            && prev.is_some_and(char::is_alphanumeric)
+            && chars.peek().is_some_and(|n: &char| n.is_alphanumeric());
+        prev = Some(c);
+        assert!(!acts(c) && !"<>\n".contains(c), "md_text: {md:?}");
+        if c == '\\' {
+            // An escaped punctuation character, or a visible escape (`\x1b`, `\u{202e}`: a
+            // backslash before a letter is a backslash).
+            let next = chars.next();
+            assert!(next.is_some_and(|n| n.is_ascii_punctuation() || n == 'x' || n == 'u'), "md_text: {md:?}");
+        } else {
+            assert!(intraword || !"`*_[]|~".contains(c), "md_text: an unescaped {c:?} in {md:?}");
+        }
+    }
+    for (cell, span) in [(false, e::md_code(&s)), (true, e::md_cell_code(&s))] {
+        let fence = span.chars().take_while(|&c| c == '`').count();
+        let body = &span[fence..span.len() - fence];
+        assert!(fence > 0 && span.ends_with(&"`".repeat(fence)) && span.len() >= 2 * fence, "code span: {span:?}");
+        assert!(!span[fence..].trim_end_matches('`').starts_with('`') || body.starts_with(' '), "code span: {span:?}");
+        let runs = body.split(|c| c != '`').filter(|r| !r.is_empty());
+        assert!(runs.into_iter().all(|r| r.len() != fence), "code span closes early: {span:?}");
+        assert!(!body.chars().any(|c| acts(c) || c == '\n'), "code span: {span:?}");
+        if cell {
+            // No cell boundary by either table parser: markdown-it's (a `|` right after a
+            // backslash is escaped) and GitHub's (a backslash takes the character after it).
+            let b = body.as_bytes();
+            assert!((0..b.len()).all(|i| b[i] != b'|' || (i > 0 && b[i - 1] == b'\\')), "cell: {span:?}");
+            let mut i = 0;
+            while i < b.len() {
+                assert!(b[i] != b'|', "cell: a boundary in {span:?}");
+                i += if b[i] == b'\\' { 2 } else { 1 };
+            }
+        }
+    }
+    for (xml, out) in [(false, e::html(&s)), (true, e::xml(&s))] {
+        assert!(!out.contains(['<', '>', '"', '\'']), "markup: {out:?}");
+        for (i, _) in out.match_indices('&') {
+            let entity = out[i..].split_once(';').map(|(a, _)| a).unwrap_or_default();
+            assert!(["&amp", "&lt", "&gt", "&quot", "&#39", "&apos"].contains(&entity), "entity: {out:?}");
+        }
+        let allowed =
+            |c: char| matches!(c, '\t' | '\n' | '\r' | '\u{20}'..='\u{D7FF}' | '\u{E000}'..='\u{FFFD}' | '\u{10000}'..);
+        assert!(!xml || out.chars().all(|c| allowed(c) && !acts(c) || matches!(c, '\t' | '\n' | '\r')), "xml: {out:?}");
+    }
+    if !data.contains(&0) {
+        let word = e::shell(os_str(data));
+        assert!(!word.chars().any(acts), "shell: {word:?}");
+        assert_eq!(shell_word(&word).as_deref(), Some(data), "shell: {word:?}");
+    }
+}
+
+#[cfg(unix)]
+fn os_str(b: &[u8]) -> &std::ffi::OsStr {
+    std::os::unix::ffi::OsStrExt::from_bytes(b)
+}
+
+#[cfg(not(unix))]
+fn os_str(b: &[u8]) -> &std::ffi::OsStr {
+    std::ffi::OsStr::new(std::str::from_utf8(b).unwrap_or_default())
+}
+
+/// The bytes one shell word stands for, in the three forms a shell reads (bare, `'…'` with
+/// `'\''` joins, `$'…'` with `\\`, `\'` and `\xHH`); `None` for anything else.
+fn shell_word(w: &str) -> Option<Vec<u8>> {
+    let b = w.as_bytes();
+    let mut out = Vec::new();
+    if let Some(rest) = w.strip_prefix("$'") {
+        let body = rest.strip_suffix('\'')?.as_bytes();
+        let mut i = 0;
+        while i < body.len() {
+            match body[i] {
+                b'\\' => match *body.get(i + 1)? {
+                    b'x' => {
+                        out.push(u8::from_str_radix(std::str::from_utf8(body.get(i + 2..i + 4)?).ok()?, 16).ok()?);
+                        i += 4;
+                    }
+                    c @ (b'\\' | b'\'') => {
+                        out.push(c);
+                        i += 2;
+                    }
+                    _ => return None,
+                },
+                b'\'' => return None,
+                c => {
+                    out.push(c);
+                    i += 1;
+                }
+            }
+        }
+        return Some(out);
+    }
+    if b.first() == Some(&b'\'') {
+        // Quoted pieces joined by escaped quotes: 'a'\''b'.
+        for (k, piece) in w.split("'\\''").enumerate() {
+            let p = if k == 0 { piece.strip_prefix('\'')? } else { piece };
+            if k > 0 {
+                out.push(b'\'');
+            }
+            out.extend_from_slice(p.as_bytes());
+        }
+        out.truncate(out.len().checked_sub(1)?);
+        return (w.ends_with('\'')).then_some(out);
+    }
+    let bare = !w.is_empty() && w.bytes().all(|c| c.is_ascii_alphanumeric() || b"/._-+=:,@%".contains(&c));
+    bare.then(|| b.to_vec())
 }

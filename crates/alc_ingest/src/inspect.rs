@@ -15,6 +15,10 @@ use std::path::Path;
 pub struct InspectReport {
     pub format: LogFormat,
     pub path: String,
+    /// The path's bytes in base64, present only when the path is not UTF-8 (then `path` shows
+    /// each invalid sequence as U+FFFD).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path_base64: Option<String>,
     pub size_bytes: u64,
     /// The clock of every time in this report.
     pub clock: &'static str,
@@ -127,7 +131,8 @@ pub fn inspect(path: &Path, topics: &TopicMap, limits: &Limits) -> Result<Inspec
     let end = topics_out.iter().filter_map(|t| t.last_time_ns).max();
     Ok(InspectReport {
         format: log.format(),
-        path: path.display().to_string(),
+        path: alc_core::lossless::display(path),
+        path_base64: alc_core::lossless::path_base64(path),
         size_bytes: log.size_bytes(),
         clock: "log_time",
         start_time_ns: start,

@@ -549,7 +549,7 @@ pub fn begin_annotated(analysis: &Analysis, dir: &Path, mode: AnnotatedMcap) -> 
             || alc_ingest::accepts(StreamKind::Image, &info.type_name)
             || profile_camera(info)
     };
-    let mut log = Log::open(Path::new(&r.input.path), &r.config.limits).map_err(err)?;
+    let mut log = Log::open(&r.input.source_path(), &r.config.limits).map_err(err)?;
     let mut ids: BTreeMap<u32, u16> = BTreeMap::new();
     let mut camera: Option<String> = None;
     let mut camera_model_unknown = false;

@@ -35,14 +35,14 @@ pub const REPORT: Format = Format {
 /// `analyze --json`.
 pub const ANALYZE_SUMMARY: Format = Format {
     name: "alc-forensics.analyze-summary",
-    version: "1.1",
+    version: "1.2",
     schema_file: "analyze-summary.schema.json",
     value_schema: || schemars::schema_for!(AnalyzeSummary),
 };
 /// `inspect --json`.
 pub const INSPECT: Format = Format {
     name: "alc-forensics.inspect",
-    version: "1.3",
+    version: "1.4",
     schema_file: "inspect.schema.json",
     value_schema: || schemars::schema_for!(alc_ingest::InspectReport),
 };
@@ -230,6 +230,10 @@ pub fn schema_text(format: Format, s: Value) -> String {
 #[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct AnalyzeSummary {
     pub log: String,
+    /// The path's bytes in base64, present only when the path is not UTF-8 (then `log` shows
+    /// each invalid sequence as U+FFFD).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_base64: Option<String>,
     pub output_dir: String,
     pub files: Vec<String>,
     pub frames: u64,

@@ -67,7 +67,20 @@ impl Doc {
                     }
                 }
                 Block::Table { head, rows } => {
-                    let cell = |c: &str| c.replace('|', "\\|").replace('\n', " ");
+                    // A `|` splits cells unless escaped; text made inert by `alc_core::escape`
+                    // already escapes its own.
+                    let cell = |c: &str| {
+                        let mut out = String::with_capacity(c.len());
+                        let mut prev = '\0';
+                        for ch in c.chars() {
+                            if ch == '|' && prev != '\\' {
+                                out.push('\\');
+                            }
+                            out.push(if ch == '\n' { ' ' } else { ch });
+                            prev = ch;
+                        }
+                        out
+                    };
                     let _ = writeln!(s, "| {} |", head.iter().map(|h| cell(h)).collect::<Vec<_>>().join(" | "));
                     let _ = writeln!(s, "|{}", "---|".repeat(head.len()));
                     for r in rows {
@@ -78,7 +91,10 @@ impl Doc {
                     let _ = writeln!(s, "![{alt}]({path})");
                 }
                 Block::Code(t) => {
-                    let _ = writeln!(s, "```\n{}\n```", t.trim_end());
+                    // A fence longer than any run of backticks in the text, so none closes it.
+                    let longest = t.split(|c| c != '`').map(str::len).max().unwrap_or(0);
+                    let fence = "`".repeat(longest.max(2) + 1);
+                    let _ = writeln!(s, "{fence}\n{}\n{fence}", t.trim_end());
                 }
             }
         }
@@ -91,10 +107,10 @@ impl Doc {
         let mut s = String::new();
         let _ = write!(
             s,
-            "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{}</title>\n<style>\n{}\n</style>\n</head>\n<body>\n<h1>{}</h1>\n",
-            esc(&self.title),
+            "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta http-equiv=\"Content-Security-Policy\" content=\"{CSP}\">\n<title>{}</title>\n<style>\n{}\n</style>\n</head>\n<body>\n<h1>{}</h1>\n",
+            plain(&self.title),
             CSS,
-            esc(&self.title)
+            inline(&self.title)
         );
         for b in &self.blocks {
             match b {
@@ -146,6 +162,9 @@ impl Doc {
     }
 }
 
+/// No script of any kind, no fetch: the page's own inline styles and its `data:` images only.
+const CSP: &str = "default-src 'none'; style-src 'unsafe-inline'; img-src data:; base-uri 'none'; form-action 'none'";
+
 const CSS: &str = "body{font-family:system-ui,-apple-system,'DejaVu Sans',sans-serif;max-width:1240px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}\n\
 h1{font-size:1.6em;border-bottom:2px solid #ccc;padding-bottom:.2em}h2{margin-top:1.6em;border-bottom:1px solid #ddd}\n\
 table{border-collapse:collapse;margin:.6em 0;font-size:.92em}th,td{border:1px solid #ccc;padding:.25em .55em;text-align:left;vertical-align:top}\n\
@@ -154,23 +173,98 @@ pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}figure{margi
 figcaption{color:#555;font-size:.9em}";
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    alc_core::escape::html(s)
 }
 
-/// Escapes and turns `code` spans and **bold** into HTML.
+/// The document's inline text (our Markdown subset: backslash escapes, the entities
+/// `alc_core::escape::md_text` writes, code spans with any backtick fence, `**bold**`) as HTML,
+/// every character of the text escaped.
 fn inline(s: &str) -> String {
-    let mut out = String::new();
-    for (i, part) in esc(s).split('`').enumerate() {
-        if i % 2 == 1 {
-            let _ = write!(out, "<code>{part}</code>");
-        } else {
-            for (j, seg) in part.split("**").enumerate() {
-                if j % 2 == 1 {
-                    let _ = write!(out, "<strong>{seg}</strong>");
-                } else {
-                    out.push_str(seg);
+    let chars: Vec<char> = s.chars().collect();
+    let mut out = String::with_capacity(s.len() + 16);
+    let mut bold = false;
+    let mut i = 0;
+    while i < chars.len() {
+        let c = chars[i];
+        match c {
+            '\\' if chars.get(i + 1).is_some_and(char::is_ascii_punctuation) => {
+                out.push_str(&esc(&chars[i + 1].to_string()));
+                i += 2;
+            }
+            '&' => {
+                let rest: String = chars[i..chars.len().min(i + 6)].iter().collect();
+                match ["&lt;", "&gt;", "&amp;", "&quot;"].iter().find(|e| rest.starts_with(**e)) {
+                    Some(e) => {
+                        out.push_str(e);
+                        i += e.len();
+                    }
+                    None => {
+                        out.push_str("&amp;");
+                        i += 1;
+                    }
                 }
             }
+            '`' => {
+                let n = chars[i..].iter().take_while(|c| **c == '`').count();
+                // The closing fence: the next run of exactly n backticks.
+                let mut j = i + n;
+                let close = loop {
+                    if j >= chars.len() {
+                        break None;
+                    }
+                    if chars[j] == '`' {
+                        let m = chars[j..].iter().take_while(|c| **c == '`').count();
+                        if m == n {
+                            break Some(j);
+                        }
+                        j += m;
+                    } else {
+                        j += 1;
+                    }
+                };
+                match close {
+                    Some(j) => {
+                        let mut body: String = chars[i + n..j].iter().collect();
+                        if body.len() > 2 && body.starts_with(' ') && body.ends_with(' ') && body.trim() != "" {
+                            body = body[1..body.len() - 1].to_owned();
+                        }
+                        let _ = write!(out, "<code>{}</code>", esc(&body.replace("\\|", "|")));
+                        i = j + n;
+                    }
+                    None => {
+                        out.push_str(&"`".repeat(n));
+                        i += n;
+                    }
+                }
+            }
+            '*' if chars.get(i + 1) == Some(&'*') => {
+                out.push_str(if bold { "</strong>" } else { "<strong>" });
+                bold = !bold;
+                i += 2;
+            }
+            c => {
+                out.push_str(&esc(&c.to_string()));
+                i += 1;
+            }
+        }
+    }
+    if bold {
+        out.push_str("</strong>");
+    }
+    out
+}
+
+/// The inline text without markup, for the page's `<title>`.
+fn plain(s: &str) -> String {
+    let html = inline(s);
+    let mut out = String::new();
+    let mut tag = false;
+    for c in html.chars() {
+        match c {
+            '<' => tag = true,
+            '>' => tag = false,
+            c if !tag => out.push(c),
+            _ => {}
         }
     }
     out

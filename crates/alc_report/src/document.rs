@@ -314,20 +314,13 @@ pub struct Reproduce {
 impl Reproduce {
     /// The command line that rewrites this directory byte for byte (with `config.toml`, which
     /// holds the whole configuration, written beside the report).
-    pub fn command(&self, input: &str) -> String {
-        let quote = |s: &str| {
-            if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c)) {
-                s.to_owned()
-            } else {
-                format!("'{}'", s.replace('\'', "'\\''"))
-            }
-        };
-        let dir = self.dir.to_string_lossy();
+    pub fn command(&self, input: &std::path::Path) -> String {
+        let quote = |p: &std::path::Path| alc_core::escape::shell(p.as_os_str());
         let mut cmd = format!(
             "alc-forensics analyze {} --config {} -o {}",
             quote(input),
-            quote(&format!("{}/config.toml", dir.trim_end_matches('/'))),
-            quote(&dir)
+            quote(&self.dir.join("config.toml")),
+            quote(&self.dir)
         );
         let o = &self.opts;
         for (on, flag) in [(o.plots, "--no-plots"), (o.parquet, "--no-parquet"), (o.html, "--no-html")] {
@@ -467,7 +460,10 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
     let file = std::path::Path::new(&r.input.path)
         .file_name()
         .map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
-    let mut d = Doc::new(format!("ALC forensic report: {file}"));
+    // Every string the log supplies (its name, metadata, topics, types, diagnostics quoting it)
+    // is made inert for Markdown here; the HTML rendering escapes it again.
+    use alc_core::escape::{md_cell_code, md_text};
+    let mut d = Doc::new(format!("ALC forensic report: {}", md_text(&file)));
     d.p(format!(
         "{} · report format {} · every time is seconds from the first perception frame's stamp unless marked ns.",
         r.tool, r.report_version
@@ -480,22 +476,22 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
     d.h(2, "Findings");
     d.list(findings(r));
     for n in &r.notes {
-        d.p(format!("Note: {n}"));
+        d.p(format!("Note: {}", md_text(n)));
     }
 
     d.h(2, "Input");
     let span = match (r.input.start_time_ns, r.input.end_time_ns) {
-        (Some(analysis), Some(b)) => format!("{} – {} ns ({:.2} s)", analysis.0, b.0, b.secs_since(analysis)),
+        (Some(start), Some(end)) => format!("{} – {} ns ({:.2} s)", start.0, end.0, end.secs_since(start)),
         _ => "–".into(),
     };
     d.table(
         &["field", "value"],
         vec![
-            vec!["path".into(), format!("`{}`", r.input.path)],
+            vec!["path".into(), md_cell_code(&r.input.path)],
             vec!["format".into(), wire_name(&r.input.format)],
             vec!["size".into(), format!("{} bytes", r.input.size_bytes)],
             vec!["sha256".into(), format!("`{}`", r.input.sha256)],
-            vec!["writer".into(), r.input.writer.clone().unwrap_or_else(|| "–".into())],
+            vec!["writer".into(), r.input.writer.as_deref().map_or_else(|| "–".into(), md_text)],
             vec!["time span".into(), span],
             vec!["frames".into(), r.perception.frames.to_string()],
             vec!["clock".into(), r.input.clock.clone()],
@@ -506,7 +502,7 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
             .input
             .metadata
             .iter()
-            .flat_map(|m| m.entries.iter().map(move |(k, v)| vec![m.name.clone(), k.clone(), v.clone()]))
+            .flat_map(|m| m.entries.iter().map(move |(k, v)| vec![md_text(&m.name), md_text(k), md_text(v)]))
             .collect();
         d.h(3, "Log metadata");
         d.table(&["record", "key", "value"], rows);
@@ -519,9 +515,9 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
             .map(|s| {
                 vec![
                     wire_name(&s.stream),
-                    format!("`{}`", s.topic),
-                    s.type_name.clone(),
-                    s.message_encoding.clone(),
+                    md_cell_code(&s.topic),
+                    md_text(&s.type_name),
+                    md_text(&s.message_encoding),
                     wire_name(&s.matched_by),
                     s.messages.to_string(),
                     s.records.to_string(),
@@ -558,10 +554,10 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
                 .map(|x| {
                     vec![
                         wire_name(&x.kind),
-                        x.topic.clone().unwrap_or_else(|| "–".into()),
+                        x.topic.as_deref().map_or_else(|| "–".into(), md_cell_code),
                         x.time_ns.map_or_else(|| "–".into(), |t| t.0.to_string()),
                         x.count.to_string(),
-                        x.message.clone(),
+                        md_text(&x.message),
                     ]
                 })
                 .collect(),
@@ -713,7 +709,7 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
 
     d.h(2, "Reproduce");
     d.p(format!("From the directory the analysis ran in, with {} (same input, sha256 `{}`), this command rewrites every file of this report byte for byte:", r.tool, r.input.sha256));
-    d.blocks.push(Block::Code(reproduce.command(&r.input.path) + "\n"));
+    d.blocks.push(Block::Code(reproduce.command(&r.input.source_path()) + "\n"));
     d
 }
 
@@ -731,9 +727,9 @@ fn neural_section(d: &mut Doc, r: &Report, n: &alc_analyze::NeuralReport) {
     d.table(
         &["field", "value"],
         vec![
-            vec!["model".into(), format!("`{}`", m.path)],
+            vec!["model".into(), alc_core::escape::md_cell_code(&m.path)],
             vec!["sha256".into(), format!("`{}`", m.sha256)],
-            vec!["producer".into(), m.producer.clone().unwrap_or_else(|| "–".into())],
+            vec!["producer".into(), m.producer.as_deref().map_or_else(|| "–".into(), alc_core::escape::md_text)],
             vec!["look-ahead (m)".into(), look.join(", ")],
             vec!["runtime".into(), m.runtime.clone()],
             vec!["MC dropout".into(), format!("T = {}, p = {}, seed {}", n.mc.samples, n.mc.rate, n.mc.seed)],
@@ -742,7 +738,11 @@ fn neural_section(d: &mut Doc, r: &Report, n: &alc_analyze::NeuralReport) {
                 "camera".into(),
                 format!(
                     "f = {:.1} px, c = ({:.1}, {:.1}) px, height {:.2} m ({})",
-                    c.focal_px, c.cx_px, c.cy_px, c.height_m, n.camera_source
+                    c.focal_px,
+                    c.cx_px,
+                    c.cy_px,
+                    c.height_m,
+                    alc_core::escape::md_text(&n.camera_source)
                 ),
             ],
             vec!["replay steps from warped images".into(), n.image_steps.to_string()],
@@ -793,7 +793,7 @@ mod tests {
     fn the_reproduce_command_names_every_output_choice() {
         let all = Reproduce { dir: "out/run 1".into(), opts: crate::OutputOptions::default() };
         assert_eq!(
-            all.command("logs/a.mcap"),
+            all.command("logs/a.mcap".as_ref()),
             "alc-forensics analyze logs/a.mcap --config 'out/run 1/config.toml' -o 'out/run 1'"
         );
         let lean = Reproduce {
@@ -806,8 +806,11 @@ mod tests {
             },
         };
         assert_eq!(
-            lean.command("it's.mcap"),
+            lean.command("it's.mcap".as_ref()),
             "alc-forensics analyze 'it'\\''s.mcap' --config o/config.toml -o o --no-plots --no-html --annotated-mcap without-images"
         );
+        // A name with a line break and an escape sequence stays one shell word, on one line.
+        let cmd = all.command("a\n```\n\u{1b}[2J.mcap".as_ref());
+        assert!(cmd.starts_with("alc-forensics analyze $'a\\x0a```\\x0a\\x1b[2J.mcap' "), "{cmd}");
     }
 }
