@@ -256,6 +256,48 @@ fn markdown_check(what: &str, path: &Path) -> serde_json::Value {
     r
 }
 
+/// Every SVG plot parses as XML (Python's own parser) and holds no control character; every
+/// PNG's text chunks are Latin-1 without controls, as the PNG specification asks.
+fn plots_are_inert(dir: &Path) {
+    let mut svgs = 0;
+    for entry in std::fs::read_dir(dir).expect("plots") {
+        let path = entry.expect("entry").path();
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("svg") => {
+                svgs += 1;
+                let text = std::fs::read_to_string(&path).expect("UTF-8");
+                inert_for_terminals(&path.display().to_string(), &text);
+                let o = std::process::Command::new(crate::common::python())
+                    .args(["-c", "import sys, xml.etree.ElementTree as E; E.parse(sys.argv[1])"])
+                    .arg(&path)
+                    .output()
+                    .expect("python");
+                assert!(o.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&o.stderr));
+            }
+            Some("png") => {
+                let png = std::fs::read(&path).expect("reads");
+                let mut at = 8;
+                while at + 8 <= png.len() {
+                    let len = u32::from_be_bytes(png[at..at + 4].try_into().expect("4")) as usize;
+                    let kind = &png[at + 4..at + 8];
+                    let body = &png[at + 8..at + 8 + len];
+                    if kind == b"tEXt" {
+                        assert!(
+                            body.iter().all(|&b| b == 0 || b == b'\n' || (0x20..0x7f).contains(&b) || b >= 0xa0),
+                            "{}: a control byte in a text chunk: {:?}",
+                            path.display(),
+                            String::from_utf8_lossy(body)
+                        );
+                    }
+                    at += 12 + len;
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(svgs >= 6, "the SVG plots are there");
+}
+
 /// The parser check can fail: the same log's strings written into Markdown raw, as report.md
 /// held them before they were escaped, give raw HTML, a `javascript:` link and a remote image.
 #[test]
@@ -312,9 +354,11 @@ fn strings_from_a_hostile_log_stay_inert_in_every_output() {
     assert_eq!(kept(&j["path"], &j["path_base64"]), log, "inspect --json keeps the name's bytes");
     // analyze: the terminal, the Markdown, the HTML, and report.json keeping every string.
     let out = dir.join("out");
-    let o = bin().arg("analyze").arg(&log).arg("-o").arg(&out).output().expect("runs");
+    let o =
+        bin().arg("analyze").arg(&log).arg("-o").arg(&out).args(["--plot-format", "png,svg"]).output().expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     inert_for_terminals("analyze's output", &String::from_utf8_lossy(&o.stdout));
+    plots_are_inert(&out.join("plots"));
     inert_for_terminals("analyze's messages", &String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     inert_markdown("report.md", &md);

@@ -195,8 +195,10 @@ impl Provenance {
             .file_name()
             .map_or_else(|| r.input.path.clone(), |n| n.to_string_lossy().into_owned());
         Provenance {
+            // Drawn as text: a control character would draw as a box, or act in an SVG reader.
             footer: format!(
-                "{name} · sha256 {} · {} · report {}",
+                "{} · sha256 {} · {} · report {}",
+                alc_core::escape::terminal(&name),
                 &r.input.sha256[..r.input.sha256.len().min(12)],
                 r.tool,
                 r.report_version
@@ -257,9 +259,9 @@ pub fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: b
             .map_err(err)?;
         let desc = format!(
             "<desc>{}; {}; {}</desc>",
-            xml_escape(&prov.source),
-            xml_escape(&prov.software),
-            xml_escape(&prov.comment)
+            alc_core::escape::xml(&prov.source),
+            alc_core::escape::xml(&prov.software),
+            alc_core::escape::xml(&prov.comment)
         );
         Some(match text.find('>') {
             Some(i) => format!("{}{desc}{}", &text[..=i], &text[i + 1..]),
@@ -274,8 +276,11 @@ pub fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: b
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Balanced);
-        // tEXt is Latin-1: the title (σ) goes in an iTXt chunk, other characters become '?'.
-        let latin1 = |s: &str| s.chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect::<String>();
+        // tEXt is Latin-1 without control characters: the title (σ) goes in an iTXt chunk;
+        // controls become visible escapes, other characters '?'.
+        let latin1 = |s: &str| {
+            alc_core::escape::terminal(s).chars().map(|c| if u32::from(c) < 256 { c } else { '?' }).collect::<String>()
+        };
         enc.add_itxt_chunk("Title".to_owned(), spec.title.to_owned()).map_err(e).map_err(err)?;
         for (k, v) in
             [("Source", prov.source.clone()), ("Software", prov.software.clone()), ("Comment", prov.comment.clone())]
@@ -286,10 +291,6 @@ pub fn render_with(prov: &Provenance, spec: &PlotSpec, fig: &impl Figure, svg: b
         writer.write_image_data(&buf).map_err(e).map_err(err)?;
     }
     Ok(Plot { spec: *spec, png: png_bytes, svg: svg_text, notes: canvas.notes })
-}
-
-pub fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
 /// Splits a series into runs of finite points (gaps where a value is missing).
