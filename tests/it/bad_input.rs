@@ -106,7 +106,20 @@ fn not_a_log() {
     let bagdir = dir.join("bag-without-metadata");
     std::fs::create_dir_all(&bagdir).expect("mkdir");
     std::fs::copy(interop_dir().join("ros2-db3").join("ros2-db3.db3"), bagdir.join("ros2-db3.db3")).expect("copy");
-    unreadable(&bagdir, "metadata.yaml");
+    // A bag folder without metadata.yaml is read as one recording (reindexed in memory, with a
+    // note); one with no storage file, or with both kinds, is refused with a reason.
+    let lone = readable(&bagdir.join("ros2-db3.db3"));
+    let reindexed = readable(&bagdir);
+    assert_eq!(reindexed["topics"], lone["topics"], "the folder reads as its storage file");
+    assert!(diag(&reindexed, "note").is_some_and(|d| d["message"].as_str().unwrap_or("").contains("ros2 bag reindex")));
+    let empty = dir.join("empty-bag-folder");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    unreadable(&empty, "no .db3 or .mcap storage file");
+    let mixed = dir.join("mixed-bag-folder");
+    std::fs::create_dir_all(&mixed).expect("mkdir");
+    std::fs::copy(interop_dir().join("ros2-db3").join("ros2-db3.db3"), mixed.join("a_0.db3")).expect("copy");
+    std::fs::copy(interop_dir().join("cdr.mcap"), mixed.join("a_1.mcap")).expect("copy");
+    unreadable(&mixed, "mixes .db3 and .mcap");
     unreadable(&write(&dir, "old.bag", b"#ROSBAG V1.2\nxxxxxxxx"), "unsupported bag format");
 }
 

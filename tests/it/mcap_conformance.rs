@@ -1,8 +1,9 @@
 //! MCAP conformance: the reader reproduces every record of the conformance suite's expected
-//! outputs (`../shared/data/mcap-conformance`), from inputs rebuilt byte for byte from them.
-//! Variants with chunk indexes are also read through the index, in log-time order.
+//! outputs (`../shared/data/mcap-conformance`) from the suite's own input files
+//! (`../shared/data/mcap-conformance-inputs`, byte-identical to upstream). Variants with chunk
+//! indexes are also read through the index, in log-time order.
 
-use crate::common::{run_python, scratch, shared_data};
+use crate::common::shared_data;
 use alc_core::Diagnostics;
 use alc_ingest::mcap_records::Record;
 use alc_ingest::{Log, Selection, SourceEvent, walk_mcap_records};
@@ -132,29 +133,33 @@ fn record_json(r: &Record<'_>) -> Option<J> {
     Some(json!({"type": ty, "fields": fields.into_iter().map(|(k, v)| json!([k, v])).collect::<Vec<_>>()}))
 }
 
-fn cases() -> (PathBuf, Vec<(PathBuf, J)>) {
-    let dir = scratch("conformance");
-    let src = shared_data().join("mcap-conformance");
-    run_python("tests/interop/conformance.py", &[&src, &dir]);
+/// Every case: the official input `<Case>/<name>.mcap` and its expected output
+/// `<Case>/<name>.json`.
+fn cases() -> Vec<(PathBuf, J)> {
+    let expected_dir = shared_data().join("mcap-conformance");
+    let inputs = shared_data().join("mcap-conformance-inputs");
     let mut out = Vec::new();
-    for case in std::fs::read_dir(&src).expect("conformance dir") {
+    for case in std::fs::read_dir(&expected_dir).expect("conformance dir") {
         let case = case.expect("entry").path();
         if !case.is_dir() {
             continue;
         }
+        let name = case.file_name().expect("name").to_owned();
         for f in std::fs::read_dir(&case).expect("case dir") {
             let f = f.expect("entry").path();
             let expected: J = serde_json::from_str(&std::fs::read_to_string(&f).expect("read")).expect("json");
-            out.push((dir.join(f.with_extension("mcap").file_name().expect("name")), expected));
+            let input = inputs.join(&name).join(f.with_extension("mcap").file_name().expect("name"));
+            assert!(input.is_file(), "{} has no input {}", f.display(), input.display());
+            out.push((input, expected));
         }
     }
     out.sort_by(|a, b| a.0.cmp(&b.0));
-    (dir, out)
+    out
 }
 
 #[test]
 fn streamed_reader_reproduces_every_record() {
-    let (_dir, cases) = cases();
+    let cases = cases();
     assert_eq!(cases.len(), 416, "every conformance variant");
     for (mcap, expected) in &cases {
         let mut diags = Diagnostics::default();
@@ -173,7 +178,7 @@ fn streamed_reader_reproduces_every_record() {
 
 #[test]
 fn indexed_reader_yields_the_messages_in_log_time_order() {
-    let (_dir, cases) = cases();
+    let cases = cases();
     let mut indexed = 0;
     for (mcap, expected) in &cases {
         let features: BTreeSet<&str> = expected["meta"]["variant"]["features"]

@@ -125,3 +125,133 @@ fn ros2_bags_match_metadata_and_independent_decoders() {
     assert_eq!(mismatch.topic.as_deref(), Some("/rosout"));
     assert_eq!(mismatch.count, 10);
 }
+
+/// rosbag2's own test bags (`rosbag2_tests/resources`, both storages): every folder's per-topic
+/// counts as its `metadata.yaml` lists them and as independent readers (PyYAML, Python's sqlite3,
+/// the `mcap` package) count its storage files, split recordings included; the split folder
+/// without metadata.yaml is read as one recording, its index rebuilt in memory as
+/// `ros2 bag reindex` would, and a note says so.
+#[test]
+fn rosbag2_test_bags_match_their_metadata() {
+    let root = shared_data().join("ros2/rosbag2-tests");
+    let mut folders = Vec::new();
+    for storage in ["mcap", "sqlite3"] {
+        let mut stack = vec![root.join(storage)];
+        while let Some(dir) = stack.pop() {
+            let mut subdirs: Vec<_> = std::fs::read_dir(&dir)
+                .expect("lists")
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.is_dir())
+                .collect();
+            let has_storage = std::fs::read_dir(&dir)
+                .expect("lists")
+                .filter_map(Result::ok)
+                .any(|e| e.path().extension().is_some_and(|x| x == "db3" || x == "mcap"));
+            if dir.join("metadata.yaml").is_file() || has_storage {
+                folders.push(dir);
+            } else {
+                subdirs.sort();
+                stack.extend(subdirs);
+            }
+        }
+    }
+    folders.sort();
+    let out = scratch("rosbag2-counts").join("counts.json");
+    let args: Vec<&Path> = folders.iter().map(|p| p.as_path()).collect();
+    let py = std::process::Command::new(crate::common::python())
+        .arg(crate::common::repo_root().join("tests/interop/rosbag2_counts.py"))
+        .args(&args)
+        .output()
+        .expect("python runs");
+    assert!(py.status.success(), "rosbag2_counts.py: {}", String::from_utf8_lossy(&py.stderr));
+    std::fs::write(&out, &py.stdout).expect("writes");
+    let reference: J = serde_json::from_slice(&py.stdout).expect("json");
+    let as_counts = |v: &J| -> BTreeMap<String, u64> {
+        v.as_object().expect("object").iter().map(|(k, n)| (k.clone(), n.as_u64().expect("count"))).collect()
+    };
+    let (mut with_metadata, mut reindexed, mut split) = (0, 0, 0);
+    for dir in &folders {
+        let name = dir.strip_prefix(&root).expect("under root").display().to_string();
+        let r = &reference[dir.to_str().expect("utf-8 path")];
+        let storage = as_counts(&r["storage"]);
+        assert!(!storage.is_empty(), "{name}: the reference counts messages");
+        if r["files"].as_array().expect("files").len() > 1 {
+            split += 1;
+        }
+        let report = inspect_json(dir);
+        assert_eq!(report["format"], "ros2-bag", "{name}");
+        let ours = counts(&report);
+        let diags = report["diagnostics"].as_array().expect("diagnostics");
+        assert!(
+            diags.iter().all(|d| d["kind"] != "lost" && d["kind"] != "corrupt"),
+            "{name}: no integrity finding on an intact bag: {diags:?}"
+        );
+        assert_eq!(report["integrity"]["complete"], true, "{name}");
+        if r["metadata"].is_null() {
+            reindexed += 1;
+            assert_eq!(ours, storage, "{name}: a reindexed folder holds what its storage files hold");
+            let note = diags
+                .iter()
+                .find(|d| d["kind"] == "note" && d["message"].as_str().is_some_and(|m| m.contains("no metadata.yaml")))
+                .unwrap_or_else(|| panic!("{name}: the reindexing is said: {diags:?}"));
+            let text = note["message"].as_str().expect("message");
+            assert!(text.contains("ros2 bag reindex") && text.contains("split order"), "{name}: {text}");
+            let files: Vec<&str> = r["files"].as_array().expect("files").iter().filter_map(J::as_str).collect();
+            assert!(text.contains(&files.join(", ")), "{name}: every storage file named in split order: {text}");
+        } else {
+            with_metadata += 1;
+            let metadata = as_counts(&r["metadata"]);
+            assert_eq!(storage, metadata, "{name}: the independent readers agree with metadata.yaml");
+            assert_eq!(ours, metadata, "{name}: topics and counts as metadata.yaml lists them");
+        }
+    }
+    assert_eq!((with_metadata, reindexed), (12, 2), "every rosbag2 test bag was checked: {folders:?}");
+    assert!(split >= 4, "split recordings across both storages were checked ({split})");
+}
+
+/// A ROS 2 service's event topic (`ros2 bag record --services`), written by the third-party
+/// `rosbags` writer with the `.srv` definition rosbag2 stores (`SRV:` section, `---`): both
+/// storages decode every event to the values written, with no unparseable-schema finding.
+#[test]
+fn ros2_service_events_decode_from_their_srv_definition() {
+    let dir = scratch("service-events");
+    let py = std::process::Command::new(crate::common::python())
+        .arg(crate::common::repo_root().join("tests/interop/service_events.py"))
+        .arg(&dir)
+        .output()
+        .expect("python runs");
+    assert!(py.status.success(), "service_events.py: {}", String::from_utf8_lossy(&py.stderr));
+    let written: J = serde_json::from_slice(&py.stdout).expect("json");
+    let want = written["messages"].as_array().expect("messages");
+    assert_eq!(want.len(), 8);
+    for storage in ["services-db3", "services-mcap"] {
+        let bag = dir.join(storage);
+        let (ours, diags) = decode(&bag);
+        // (the mcap writer stores no chunk CRC: a crc_absent finding is expected there)
+        let schema_kinds = [DiagnosticKind::UnknownSchema, DiagnosticKind::SchemaMismatch, DiagnosticKind::Undecodable];
+        assert!(
+            !diags.entries().iter().any(|d| schema_kinds.contains(&d.kind)),
+            "{storage}: the .srv definition parses: {:?}",
+            diags.entries()
+        );
+        assert_eq!(ours.len(), want.len(), "{storage}");
+        for ((_, topic, v), w) in ours.iter().zip(want) {
+            assert_eq!(topic, "/add_two_ints/_service_event", "{storage}");
+            let info = &v["info"];
+            let flat = serde_json::json!({
+                "event_type": info["event_type"],
+                "sequence_number": info["sequence_number"],
+                "client_gid": info["client_gid"],
+                "stamp": info["stamp"],
+                "request": v["request"],
+                "response": v["response"],
+            });
+            json_eq(&flat, w, storage).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let report = inspect_json(&bag);
+        let topic = &report["topics"][0];
+        assert_eq!(topic["type"], "example_interfaces/srv/AddTwoInts_Event", "{storage}");
+        assert_eq!(topic["decoded"], topic["count"], "{storage}");
+    }
+}

@@ -39,3 +39,15 @@ string data
 MSG: builtin_interfaces/Duration
 int32 sec
 uint32 nanosec
+================================================================================
+MSG: service_msgs/ServiceEventInfo
+# The header of a service event (service_msgs, ROS 2 Iron to Kilted: a client_gid of 16
+# bytes; later releases' UUID client_id has the same 16 bytes on the wire).
+uint8 REQUEST_SENT = 0
+uint8 REQUEST_RECEIVED = 1
+uint8 RESPONSE_SENT = 2
+uint8 RESPONSE_RECEIVED = 3
+uint8 event_type
+builtin_interfaces/Time stamp
+char[16] client_gid
+int64 sequence_number

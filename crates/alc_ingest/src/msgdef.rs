@@ -2,8 +2,12 @@
 //! rosbag2, and ROS 1 connection definitions in bags.
 //!
 //! A definition is the top-level message text followed by its dependencies, each introduced by a
-//! line of `=` and a `MSG: pkg/Name` line. Constants are parsed and dropped (they are not on the
-//! wire); ROS 2 default values are ignored. The result is compiled into a [`Layout`] tree that
+//! line of `=` and a `MSG: pkg/Name` line. A service event topic's definition (as rosbag2 writes
+//! it) starts with a separator and an `SRV: pkg/srv/Name` section holding the `.srv` text —
+//! request fields, `---`, response fields: it defines `Name_Request`, `Name_Response` and the
+//! `Name_Event` on the wire (`service_msgs/ServiceEventInfo info`, at most one request and one
+//! response). Constants are parsed and dropped (they are not on the wire); ROS 2 default values
+//! are ignored. The result is compiled into a [`Layout`] tree that
 //! the CDR and ROS 1 decoders walk.
 
 use crate::value::Name;
@@ -167,6 +171,23 @@ pub struct Registry {
 
 const MAX_DEPTH: usize = 32;
 
+/// The header of every service event (package `service_msgs`; its definition is not in the
+/// bag: the built-in fallback has it).
+const SERVICE_EVENT_INFO: &str = "service_msgs/ServiceEventInfo";
+
+/// What a section of a concatenated definition holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum SectionKind {
+    /// A message (`MSG:`, or the top-level text).
+    #[default]
+    Msg,
+    /// A service (`SRV:`): request fields, `---`, response fields.
+    Srv,
+}
+
+/// One section of a concatenated definition: its type and kind, and its numbered lines.
+type Section<'a> = ((String, SectionKind), Vec<(usize, &'a str)>);
+
 impl Registry {
     /// Parses a concatenated definition whose first section is `top_type`.
     pub fn parse(top_type: &str, text: &str, dialect: Dialect) -> Result<Registry, MsgDefError> {
@@ -177,9 +198,9 @@ impl Registry {
 
     /// Adds the types of a concatenated definition. Types already present are kept.
     pub fn add(&mut self, top_type: &str, text: &str, dialect: Dialect) -> Result<(), MsgDefError> {
-        let mut current = normalize_type_name(top_type);
+        let mut current = (normalize_type_name(top_type), SectionKind::Msg);
         let mut body: Vec<(usize, &str)> = Vec::new();
-        let mut sections: Vec<(String, Vec<(usize, &str)>)> = Vec::new();
+        let mut sections: Vec<Section<'_>> = Vec::new();
         let mut expect_msg_line = false;
         for (i, line) in text.lines().enumerate() {
             let t = line.trim();
@@ -192,27 +213,76 @@ impl Registry {
                 if t.is_empty() {
                     continue;
                 }
-                let Some(name) = t.strip_prefix("MSG:") else {
+                let header = [("MSG:", SectionKind::Msg), ("SRV:", SectionKind::Srv)]
+                    .into_iter()
+                    .find_map(|(p, kind)| t.strip_prefix(p).map(|name| (name, kind)));
+                let Some((name, kind)) = header else {
                     return Err(MsgDefError::Syntax {
                         msg: top_type.to_owned(),
                         line: i + 1,
-                        what: format!("expected `MSG: pkg/Name` after a separator, found `{t}`"),
+                        what: format!("expected `MSG: pkg/Name` or `SRV: pkg/srv/Name` after a separator, found `{t}`"),
                     });
                 };
-                current = normalize_type_name(name.trim());
+                current = (normalize_type_name(name.trim()), kind);
                 expect_msg_line = false;
                 continue;
             }
             body.push((i + 1, line));
         }
         sections.push((current, body));
-        for (name, lines) in sections {
+        // A definition that opens with a separator (a service's) has no top-level text.
+        let blank =
+            |lines: &[(usize, &str)]| lines.iter().all(|(_, l)| l.trim().is_empty() || l.trim().starts_with('#'));
+        if sections.len() > 1 && blank(&sections[0].1) {
+            sections.remove(0);
+        }
+        for ((name, kind), lines) in sections {
             if name.is_empty() {
                 continue;
             }
-            let msg = parse_msg(&name, &lines, dialect)?;
-            self.msgs.entry(name).or_insert(msg);
+            // A `.srv` text given as a message section of a service type is a service too.
+            let split = lines.iter().position(|(_, l)| l.trim() == "---");
+            if kind == SectionKind::Srv || (split.is_some() && name.contains("/srv/")) {
+                self.add_service(&name, &lines, split, dialect)?;
+            } else {
+                let msg = parse_msg(&name, &lines, dialect)?;
+                self.msgs.entry(name).or_insert(msg);
+            }
         }
+        Ok(())
+    }
+
+    /// Registers a service's request, response and event types from its `.srv` text (split at
+    /// line `split`, the `---`).
+    fn add_service(
+        &mut self,
+        name: &str,
+        lines: &[(usize, &str)],
+        split: Option<usize>,
+        dialect: Dialect,
+    ) -> Result<(), MsgDefError> {
+        let service = name.strip_suffix("_Event").unwrap_or(name);
+        let (request, response) = match split {
+            Some(k) => (&lines[..k], &lines[k + 1..]),
+            None => (lines, &[][..]),
+        };
+        let request_type = format!("{service}_Request");
+        let response_type = format!("{service}_Response");
+        let req = parse_msg(&request_type, request, dialect)?;
+        let resp = parse_msg(&response_type, response, dialect)?;
+        let package = req.package.clone();
+        self.msgs.entry(request_type.clone()).or_insert(req);
+        self.msgs.entry(response_type.clone()).or_insert(resp);
+        let field = |name: &str, ty: String, arity| RawField { name: name.to_owned(), ty: RawType::Complex(ty), arity };
+        let event = RawMsg {
+            package,
+            fields: vec![
+                field("info", SERVICE_EVENT_INFO.to_owned(), Arity::Single),
+                field("request", request_type, Arity::Sequence),
+                field("response", response_type, Arity::Sequence),
+            ],
+        };
+        self.msgs.entry(format!("{service}_Event")).or_insert(event);
         Ok(())
     }
 
@@ -223,9 +293,16 @@ impl Registry {
 
     /// Compiles `type_name` into a layout, resolving nested types here first, then in
     /// `fallback` (the built-in standard types).
+    /// A service type (`pkg/srv/Name`, as rosbag2 names a service event topic's definition)
+    /// compiles to its event, which is what its topic carries.
     pub fn compile(&self, type_name: &str, fallback: Option<&Registry>) -> Result<Arc<StructLayout>, MsgDefError> {
         let mut cache = BTreeMap::new();
-        self.compile_inner(&normalize_type_name(type_name), fallback, &mut cache, 0)
+        let mut name = normalize_type_name(type_name);
+        let event = format!("{name}_Event");
+        if !self.msgs.contains_key(&name) && self.msgs.contains_key(&event) {
+            name = event;
+        }
+        self.compile_inner(&name, fallback, &mut cache, 0)
     }
 
     fn lookup<'a>(&'a self, name: &str, fallback: Option<&'a Registry>) -> Option<(&'a RawMsg, &'a Registry)> {
@@ -413,5 +490,37 @@ mod tests {
         let reg = Registry::parse("a/B", "builtin_interfaces/Time t\n", Dialect::Ros2).expect("parses");
         let l = reg.compile("a/B", Some(&std)).expect("compiles with fallback");
         assert_eq!(l.fields.len(), 1);
+    }
+
+    /// rosbag2's own expected text for a service event topic (rosbag2_cpp's
+    /// `test_local_message_definition_source`, `can_find_srv_deps_in_msg`).
+    const SRV_EVENT: &str = "================================================================================\nSRV: rosbag2_test_msgdefs/srv/ComplexSrvMsg\nrosbag2_test_msgdefs/BasicMsg req\n---\nrosbag2_test_msgdefs/BasicMsg resp\n\n================================================================================\nMSG: rosbag2_test_msgdefs/BasicMsg\nfloat32 c\n";
+
+    #[test]
+    fn service_event_definitions_compile_to_the_event_on_the_wire() {
+        for top in ["rosbag2_test_msgdefs/srv/ComplexSrvMsg_Event", "rosbag2_test_msgdefs/srv/ComplexSrvMsg"] {
+            let reg = Registry::parse(top, SRV_EVENT, Dialect::Ros2).expect("parses");
+            let l = reg.compile(top, Some(crate::catalog::ros2_registry())).expect("compiles");
+            assert_eq!(l.type_name, "rosbag2_test_msgdefs/srv/ComplexSrvMsg_Event");
+            let names: Vec<&str> = l.fields.iter().map(|f| &*f.name).collect();
+            assert_eq!(names, ["info", "request", "response"]);
+            assert_eq!([l.fields[1].arity, l.fields[2].arity], [Arity::Sequence, Arity::Sequence]);
+            let Layout::Struct(info) = &l.fields[0].element else { panic!("info") };
+            let info: Vec<&str> = info.fields.iter().map(|f| &*f.name).collect();
+            assert_eq!(info, ["event_type", "stamp", "client_gid", "sequence_number"]);
+            let Layout::Struct(req) = &l.fields[1].element else { panic!("request") };
+            assert_eq!(req.type_name, "rosbag2_test_msgdefs/srv/ComplexSrvMsg_Request");
+            let Layout::Struct(basic) = &req.fields[0].element else { panic!("req") };
+            assert_eq!(basic.fields.len(), 1);
+            assert!(matches!(basic.fields[0].element, Layout::Primitive(Primitive::Float32)));
+        }
+        // A service without request or response fields: each side is ROS 2's one dummy byte.
+        let reg = Registry::parse("std_srvs/srv/Empty_Event", "===\nSRV: std_srvs/srv/Empty\n---\n", Dialect::Ros2)
+            .expect("parses");
+        let l = reg.compile("std_srvs/srv/Empty_Event", Some(crate::catalog::ros2_registry())).expect("compiles");
+        let Layout::Struct(req) = &l.fields[1].element else { panic!("request") };
+        assert_eq!(&*req.fields[0].name, "structure_needs_at_least_one_member");
+        // `---` in a message that is not a service is still an error.
+        assert!(Registry::parse("a/msg/B", "int32 a\n---\nint32 b\n", Dialect::Ros2).is_err());
     }
 }

@@ -89,6 +89,8 @@ pub(crate) struct Ros2Source {
     /// Channel per topic, with the best schema found at open.
     channels: BTreeMap<String, ChannelInfo>,
     problems: Vec<String>,
+    /// Notes on how the bag was read (e.g. reindexed without metadata.yaml).
+    notes: Vec<String>,
     limits: Limits,
 }
 
@@ -97,23 +99,7 @@ impl Ros2Source {
     pub fn open_dir(dir: &Path, limits: &Limits) -> Result<Ros2Source, IngestError> {
         let meta_path = dir.join("metadata.yaml");
         if !meta_path.is_file() {
-            let storage: Vec<String> = std::fs::read_dir(dir)
-                .map(|rd| {
-                    rd.filter_map(Result::ok)
-                        .map(|e| e.file_name().to_string_lossy().into_owned())
-                        .filter(|n| n.ends_with(".db3") || n.ends_with(".mcap"))
-                        .collect()
-                })
-                .unwrap_or_default();
-            let hint = if storage.is_empty() {
-                "it holds no .db3 or .mcap storage file either".to_owned()
-            } else {
-                format!("pass a storage file directly (found {})", storage.join(", "))
-            };
-            return Err(IngestError::unreadable(
-                dir,
-                format!("a ROS 2 bag directory needs metadata.yaml, which is missing; {hint}"),
-            ));
+            return Self::open_reindexed(dir, limits);
         }
         let meta_len = std::fs::metadata(&meta_path).map_err(|e| IngestError::io(&meta_path, e))?.len();
         if meta_len > limits.max_record_bytes {
@@ -193,6 +179,120 @@ impl Ros2Source {
             metadata: vec![MetadataRecord { name: "rosbag2_bagfile_information".into(), entries }],
             channels: BTreeMap::new(),
             problems: Vec::new(),
+            notes: Vec::new(),
+            limits: *limits,
+        };
+        src.build_channels();
+        Ok(src)
+    }
+
+    /// Opens a bag directory that has no `metadata.yaml` (a recording that did not close, or
+    /// one whose metadata was lost) as one recording of its storage files, as `ros2 bag
+    /// reindex` would rebuild it: the `.db3` or `.mcap` files in split order (the `_N` before
+    /// the extension), topics and types from the storages themselves. Nothing is written: the
+    /// index is rebuilt in memory and a note says so.
+    fn open_reindexed(dir: &Path, limits: &Limits) -> Result<Ros2Source, IngestError> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .map_err(|e| IngestError::io(dir, e))?
+            .filter_map(Result::ok)
+            .filter(|e| e.path().is_file())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        let db3: Vec<&String> = names.iter().filter(|n| n.ends_with(".db3")).collect();
+        let mcap: Vec<&String> = names.iter().filter(|n| n.ends_with(".mcap")).collect();
+        let compressed: Vec<&String> =
+            names.iter().filter(|n| n.ends_with(".db3.zstd") || n.ends_with(".mcap.zstd")).collect();
+        let missing = "a ROS 2 bag directory needs metadata.yaml, which is missing";
+        let mut storage = match (db3.is_empty(), mcap.is_empty()) {
+            (true, true) if compressed.is_empty() => {
+                return Err(IngestError::unreadable(
+                    dir,
+                    format!("{missing}; it holds no .db3 or .mcap storage file either"),
+                ));
+            }
+            (true, true) => {
+                let list = compressed.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(", ");
+                return Err(IngestError::unreadable(
+                    dir,
+                    format!(
+                        "{missing}, and its storage files are zstd-compressed ({list}): decompress them and pass the folder again"
+                    ),
+                ));
+            }
+            (false, false) => {
+                let list = db3.iter().chain(&mcap).map(|n| n.as_str()).collect::<Vec<_>>().join(", ");
+                return Err(IngestError::unreadable(
+                    dir,
+                    format!(
+                        "{missing}, and it mixes .db3 and .mcap storage files ({list}): pass one storage file directly"
+                    ),
+                ));
+            }
+            (false, true) => db3,
+            (true, false) => mcap,
+        };
+        storage.sort_by_key(|n| (split_index(n).unwrap_or(u64::MAX), (*n).clone()));
+        let files: Vec<PathBuf> = storage.iter().map(|n| dir.join(n)).collect();
+        let mut topics: BTreeMap<String, TopicMeta> = BTreeMap::new();
+        let mut problems = Vec::new();
+        for file in &files {
+            let found: Vec<TopicMeta> = if is_mcap(file) {
+                match McapSource::open(file, limits) {
+                    Ok(m) => m
+                        .known_channels()
+                        .into_iter()
+                        .map(|c| TopicMeta {
+                            name: c.topic,
+                            type_name: c.type_name,
+                            serialization_format: c.message_encoding,
+                            message_count: None,
+                            qos: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+                        })
+                        .collect(),
+                    Err(e) => {
+                        problems.push(format!("{e:#}"));
+                        continue;
+                    }
+                }
+            } else {
+                match open_sqlite(file, limits).and_then(|conn| db3_topics(&conn, limits)) {
+                    Ok(rows) => rows.into_values().map(|(meta, _)| meta).collect(),
+                    Err(why) => {
+                        problems.push(format!("storage `{}`: {why}", file.display()));
+                        continue;
+                    }
+                }
+            };
+            for meta in found {
+                topics.entry(meta.name.clone()).or_insert(meta);
+            }
+            if topics.len() as u64 > limits.max_channels {
+                return Err(IngestError::unreadable(
+                    dir,
+                    format!(
+                        "limit exceeded: the storage files hold more than limits.max_channels ({}) topics",
+                        limits.max_channels
+                    ),
+                ));
+            }
+        }
+        let note = format!(
+            "`{}` has no metadata.yaml: read as one recording of its {} storage files in split order ({}), \
+             its index rebuilt in memory as `ros2 bag reindex` would (nothing written); per-topic counts are \
+             what the storage holds, with no metadata to check them against",
+            dir.display(),
+            storage.len(),
+            storage.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(", ")
+        );
+        let mut src = Ros2Source {
+            files,
+            topics,
+            compression: Compression::None,
+            metadata: Vec::new(),
+            channels: BTreeMap::new(),
+            problems,
+            notes: vec![note],
             limits: *limits,
         };
         src.build_channels();
@@ -210,6 +310,7 @@ impl Ros2Source {
             metadata: Vec::new(),
             channels: BTreeMap::new(),
             problems: Vec::new(),
+            notes: Vec::new(),
             limits: *limits,
         };
         src.build_channels();
@@ -264,6 +365,12 @@ impl Ros2Source {
             );
         }
     }
+}
+
+/// The split index of a rosbag2 storage file name (`NAME_N.ext` → N).
+fn split_index(name: &str) -> Option<u64> {
+    let stem = name.rsplit_once('.')?.0;
+    stem.rsplit_once('_')?.1.parse().ok()
 }
 
 fn is_mcap(path: &Path) -> bool {
@@ -409,7 +516,9 @@ fn db3_topics(conn: &Connection, limits: &Limits) -> Result<BTreeMap<i64, TopicR
                 format!("limit exceeded: the `topics` table has more than limits.max_channels ({max}) rows").into()
             );
         }
-        let def = defs.get(&ty).cloned();
+        // rosbag2 files a service event topic's definition under the service's type
+        // (`pkg/srv/Name` for a `pkg/srv/Name_Event` topic).
+        let def = defs.get(&ty).or_else(|| ty.strip_suffix("_Event").and_then(|service| defs.get(service))).cloned();
         out.insert(
             id,
             (
@@ -437,6 +546,9 @@ impl Source for Ros2Source {
         ctx.metadata.extend(self.metadata.iter().cloned());
         for p in &self.problems {
             diags.push(DiagnosticKind::Corrupt, None, None, p.clone());
+        }
+        for n in &self.notes {
+            diags.push(DiagnosticKind::Note, None, None, n.clone());
         }
         let mut counts: BTreeMap<String, u64> = BTreeMap::new();
         let mut announced: BTreeMap<String, bool> = BTreeMap::new();
