@@ -80,6 +80,29 @@ def png(width, height, color_type, rows):
     return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")
 
 
+def rlog_seeds(tmp):
+    import bz2
+
+    import zstandard
+
+    op = tmp / "op"
+    if not (op / "cereal.mcap").exists():
+        raise SystemExit("rlog seeds need the OpenPilot layouts in " + str(op))
+    subprocess.run([sys.executable, str(ROOT / "tests" / "interop" / "rlog_layouts.py"), str(op / "cereal.mcap"), str(ROOT.parent / "shared" / "data" / "cereal"), str(tmp / "rlog")], check=True)
+    raw = (tmp / "rlog" / "rlog").read_bytes()
+    # The first 8 events: initData, then carState, modelV2 and the lateral plan, in turn.
+    out, at = b"", 0
+    for _ in range(8):
+        segments = struct.unpack_from("<I", raw, at)[0] + 1
+        sizes = struct.unpack_from(f"<{segments}I", raw, at + 4)
+        end = at + ((1 + segments) * 4 + 7) // 8 * 8 + 8 * sum(sizes)
+        out += raw[at:end]
+        at = end
+    put("rlog", "events.rlog", out)
+    put("rlog", "events.rlog.bz2", bz2.compress(out, 9))
+    put("rlog", "events.rlog.zst", zstandard.ZstdCompressor(level=3).compress(out))
+
+
 def main():
     binary = sys.argv[1]
     if CORPUS.exists():
@@ -105,6 +128,10 @@ def main():
     image_msgs = [m for m in canonical if m[1].topic.endswith("image")][:1]
     write_mcap(tmp / "f.mcap", image_msgs, CompressionType.NONE, skip_images=False)
     put("mcap", "camera-frame.mcap", (tmp / "f.mcap").read_bytes())
+
+    # OpenPilot rlogs: the cereal layout as rlog events (pycapnp, tests/interop/rlog_layouts.py),
+    # a few events, uncompressed, bzip2 and zstd.
+    rlog_seeds(tmp)
 
     # JSON messages: every canonical type and every cereal event, once.
     for schema, channel, message in canonical + cereal:

@@ -15,7 +15,7 @@ cd "$root/fuzz"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/alc-forensics/target}/fuzz"
 # Scratch files of the container targets on a tmpfs where there is one.
 if [[ -d /dev/shm && -w /dev/shm ]]; then export TMPDIR=/dev/shm; fi
-targets=(mcap ros1_bag rosbag2_metadata db3 msgdef cdr ros1_wire json_profile image config_toml escape)
+targets=(mcap ros1_bag rosbag2_metadata db3 rlog msgdef cdr ros1_wire json_profile image config_toml escape)
 dict_of() {
   case "$1" in
     mcap) echo dict/mcap.dict ;;

@@ -24,6 +24,14 @@ if ! command -v chromium >/dev/null 2>&1 && [[ -z "${ALC_CHROMIUM:-}" ]]; then
   echo "setup: installing Debian's chromium for the browser test" >&2
   $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq chromium >/dev/null
 fi
+# Debian's Cap'n Proto compiler (0.9.2) for the drift test of the committed cereal readers
+# (crates/alc_cereal); building needs none.
+if ! command -v capnp >/dev/null 2>&1; then
+  sudo=""
+  [[ "$(id -u)" != 0 ]] && sudo="sudo"
+  echo "setup: installing Debian's capnproto for the cereal drift test" >&2
+  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq capnproto >/dev/null
+fi
 if [[ -x "$venv/bin/python" && -f "$stamp" && "$(cat "$stamp")" == "$want" ]]; then
   exit 0
 fi

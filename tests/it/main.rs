@@ -26,5 +26,6 @@ mod real_bags;
 mod reliability;
 mod replay_timing;
 mod reports;
+mod rlog;
 mod sim_fixtures;
 mod verdict;

@@ -157,16 +157,8 @@ fn rosbag2_test_bags_match_their_metadata() {
         }
     }
     folders.sort();
-    let out = scratch("rosbag2-counts").join("counts.json");
     let args: Vec<&Path> = folders.iter().map(|p| p.as_path()).collect();
-    let py = std::process::Command::new(crate::common::python())
-        .arg(crate::common::repo_root().join("tests/interop/rosbag2_counts.py"))
-        .args(&args)
-        .output()
-        .expect("python runs");
-    assert!(py.status.success(), "rosbag2_counts.py: {}", String::from_utf8_lossy(&py.stderr));
-    std::fs::write(&out, &py.stdout).expect("writes");
-    let reference: J = serde_json::from_slice(&py.stdout).expect("json");
+    let reference: J = serde_json::from_slice(&run_python("tests/interop/rosbag2_counts.py", &args)).expect("json");
     let as_counts = |v: &J| -> BTreeMap<String, u64> {
         v.as_object().expect("object").iter().map(|(k, n)| (k.clone(), n.as_u64().expect("count"))).collect()
     };
@@ -216,13 +208,7 @@ fn rosbag2_test_bags_match_their_metadata() {
 #[test]
 fn ros2_service_events_decode_from_their_srv_definition() {
     let dir = scratch("service-events");
-    let py = std::process::Command::new(crate::common::python())
-        .arg(crate::common::repo_root().join("tests/interop/service_events.py"))
-        .arg(&dir)
-        .output()
-        .expect("python runs");
-    assert!(py.status.success(), "service_events.py: {}", String::from_utf8_lossy(&py.stderr));
-    let written: J = serde_json::from_slice(&py.stdout).expect("json");
+    let written: J = serde_json::from_slice(&run_python("tests/interop/service_events.py", &[&dir])).expect("json");
     let want = written["messages"].as_array().expect("messages");
     assert_eq!(want.len(), 8);
     for storage in ["services-db3", "services-mcap"] {

@@ -33,17 +33,10 @@ pub struct Progress {
     pub stamp: TimeNs,
 }
 
-/// The SHA-256 of a log's bytes (a bag directory: its files in name order), hex: what
+/// The SHA-256 of a log's bytes (a directory — a bag, a route — its files in path order), hex: what
 /// `report.json` records and `audit --resume` compares.
 pub fn input_sha256(path: &Path) -> std::io::Result<String> {
-    let mut files: Vec<std::path::PathBuf> = if path.is_dir() {
-        let mut v: Vec<_> =
-            std::fs::read_dir(path)?.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_file()).collect();
-        v.sort();
-        v
-    } else {
-        vec![path.to_owned()]
-    };
+    let mut files = alc_ingest::input_files(path)?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
     for f in files.drain(..) {

@@ -46,6 +46,9 @@ pub struct Limits {
     pub max_sqlite_pages: u64,
     /// Memory SQLite may use per open storage file (its hard heap limit), bytes.
     pub sqlite_heap_bytes: u64,
+    /// Most 8-byte words one Cap'n Proto message (an OpenPilot rlog event) may make the reader
+    /// traverse: bounds amplification through pointers that point at the same data again.
+    pub max_capnp_traversal_words: u64,
 }
 
 impl Limits {
@@ -65,6 +68,7 @@ impl Limits {
         max_image_pixels: 64 * MIB,
         max_sqlite_pages: 256 * MIB,
         sqlite_heap_bytes: 256 * MIB,
+        max_capnp_traversal_words: 8 * MIB,
     };
 
     /// Checks a decompression claim: `out` bytes from `compressed` bytes, against
@@ -85,7 +89,7 @@ impl Limits {
     }
 
     /// Whether the names of the fields are the names a configuration uses (for error texts).
-    pub fn field_names() -> [&'static str; 12] {
+    pub fn field_names() -> [&'static str; 13] {
         [
             "max_record_bytes",
             "max_decompressed_bytes",
@@ -99,6 +103,7 @@ impl Limits {
             "max_image_pixels",
             "max_sqlite_pages",
             "sqlite_heap_bytes",
+            "max_capnp_traversal_words",
         ]
     }
 
@@ -118,6 +123,7 @@ impl Limits {
             self.max_image_pixels,
             self.max_sqlite_pages,
             self.sqlite_heap_bytes,
+            self.max_capnp_traversal_words,
         ];
         if let Some((name, _)) = Self::field_names().into_iter().zip(values).find(|(_, v)| *v == 0) {
             return Err(format!("limits.{name} must be positive"));

@@ -98,6 +98,7 @@ pub const FUZZ_LIMITS: alc_core::Limits = alc_core::Limits {
     max_image_side: 4096,
     max_image_pixels: 4 << 20,
     sqlite_heap_bytes: 64 << 20,
+    max_capnp_traversal_words: 2 << 20,
     ..alc_core::Limits::DEFAULT
 };
 

@@ -16,6 +16,8 @@ const CDR_MAX_PADDING: usize = 3;
 #[derive(Debug, Clone)]
 enum Codec {
     Json,
+    /// A cereal `Event` (OpenPilot rlog/qlog).
+    Cereal,
     Cdr(Arc<StructLayout>),
     Ros1(Arc<StructLayout>),
 }
@@ -89,6 +91,10 @@ fn run(codec: &Codec, data: &[u8], limits: &Limits) -> Result<Value, DecodeError
             return serde_json::from_slice::<Value>(data)
                 .map_err(|e| DecodeError { kind: DiagnosticKind::Undecodable, what: format!("invalid JSON: {e}") });
         }
+        Codec::Cereal => {
+            return crate::cereal::decode_event(data, limits)
+                .map_err(|what| DecodeError { kind: DiagnosticKind::Undecodable, what });
+        }
         Codec::Cdr(layout) => (decode_cdr(layout, data, limits).map_err(undecodable)?, CDR_MAX_PADDING),
         Codec::Ros1(layout) => (decode_ros1(layout, data, limits).map_err(undecodable)?, 0),
     };
@@ -155,6 +161,7 @@ fn primary_codec(channel: &ChannelInfo) -> Result<Codec, DecodeError> {
     let schema_err = |what: String| DecodeError { kind: DiagnosticKind::UnknownSchema, what };
     match channel.message_encoding.as_str() {
         "json" => Ok(Codec::Json),
+        crate::cereal::ENCODING => Ok(Codec::Cereal),
         enc @ ("cdr" | "ros1") => {
             let dialect = if enc == "cdr" { Dialect::Ros2 } else { Dialect::Ros1 };
             let expected = if enc == "cdr" { "ros2msg" } else { "ros1msg" };
@@ -185,7 +192,7 @@ fn primary_codec(channel: &ChannelInfo) -> Result<Codec, DecodeError> {
         }
         other => Err(DecodeError {
             kind: DiagnosticKind::UnknownEncoding,
-            what: format!("message encoding `{other}` is not supported (json, cdr, ros1)"),
+            what: format!("message encoding `{other}` is not supported (json, cdr, ros1, cereal)"),
         }),
     }
 }

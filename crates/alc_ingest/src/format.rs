@@ -18,6 +18,9 @@ pub(crate) struct Input<'a> {
     pub dir: bool,
     /// A file's first bytes (up to 16; empty for a directory).
     pub head: &'a [u8],
+    /// The file or directory, for formats whose signature is not in the first bytes (an
+    /// OpenPilot rlog is recognised by its first event; a route by its segment folders).
+    pub path: &'a Path,
 }
 
 /// Whether an input is one of a format's logs.
@@ -66,6 +69,7 @@ pub(crate) trait Format: Sync {
 pub(crate) static FORMATS: &[&dyn Format] = &[
     &crate::mcap_source::MCAP,
     &crate::ros1_source::ROS1_BAG,
+    &crate::rlog_source::RLOG,
     &crate::ros2_source::ROS2_BAG,
     #[cfg(test)]
     &tests::TEXT_LOG,

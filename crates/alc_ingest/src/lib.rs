@@ -26,6 +26,7 @@
 //! ```
 
 mod catalog;
+pub mod cereal;
 mod channels;
 mod decode;
 pub mod encode;
@@ -40,6 +41,7 @@ pub mod msgdef;
 pub mod openpilot;
 mod profile;
 pub mod profiles;
+mod rlog_source;
 mod ros1_source;
 mod ros2_source;
 mod source;
@@ -53,7 +55,7 @@ pub use decode::{ChannelDecoder, DecodeError, DecodeOutcome};
 pub use error::{ConfigError, IngestError, ReadError};
 pub use file_profile::FileProfile;
 pub use inspect::{InspectReport, StreamInfo, TopicSummary, inspect};
-pub use log::Log;
+pub use log::{Log, input_files};
 pub use mcap::records as mcap_records;
 pub use mcap_source::walk_mcap_records;
 pub use openpilot::LogProfile;

@@ -50,7 +50,7 @@ impl Log {
             }
             (n, size)
         };
-        let input = Input { dir, head: &head[..n] };
+        let input = Input { dir, head: &head[..n], path };
         let (format, name) = recognise(&input).map_err(|why| IngestError::NotALog { path: path.to_owned(), why })?;
         let source = format.open(path, limits)?;
         Ok(Log { path: path.to_owned(), format: name, size_bytes, limits: *limits, source })
@@ -95,9 +95,27 @@ impl Log {
 
 /// The total size of a directory's files (a bag directory's storage and metadata).
 fn dir_size(dir: &Path) -> u64 {
-    std::fs::read_dir(dir)
-        .map(|rd| {
-            rd.filter_map(Result::ok).filter_map(|e| e.metadata().ok()).filter(|m| m.is_file()).map(|m| m.len()).sum()
-        })
-        .unwrap_or(0)
+    input_files(dir).map(|files| files.iter().filter_map(|f| f.metadata().ok()).map(|m| m.len()).sum()).unwrap_or(0)
+}
+
+/// The files of an input: the file itself, or every file under a directory (a bag directory,
+/// a route's segment folders), sorted by path. Links are not followed.
+pub fn input_files(path: &Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_owned()]);
+    }
+    let mut out = Vec::new();
+    let mut stack = vec![path.to_owned()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir)?.filter_map(Result::ok) {
+            let Ok(ty) = e.file_type() else { continue };
+            if ty.is_dir() {
+                stack.push(e.path());
+            } else if ty.is_file() {
+                out.push(e.path());
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
 }

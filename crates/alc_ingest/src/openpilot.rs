@@ -174,7 +174,7 @@ pub fn classify(
     message_encoding: &str,
 ) -> Option<(&'static str, StreamKind)> {
     let (event, kind) = *EVENTS.iter().find(|(e, _)| *e == topic)?;
-    let recognisable = message_encoding == "json"
+    let recognisable = (message_encoding == "json" || message_encoding == crate::cereal::ENCODING)
         && (type_name == topic || (event == "thumbnail" && type_name == "foxglove.CompressedImage"));
     match profile {
         LogProfile::Canonical => None,

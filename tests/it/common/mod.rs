@@ -31,10 +31,12 @@ pub fn python() -> PathBuf {
     venv
 }
 
-/// Runs a Python script of the repository; panics with its stderr on failure.
-pub fn run_python(script: &str, args: &[&Path]) {
+/// Runs a Python script of the repository and returns its standard output; panics with its
+/// stderr on failure.
+pub fn run_python(script: &str, args: &[&Path]) -> Vec<u8> {
     let out = Command::new(python()).arg(repo_root().join(script)).args(args).output().expect("python runs");
     assert!(out.status.success(), "{script} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    out.stdout
 }
 
 /// Every file under `root`, relative to it, sorted.

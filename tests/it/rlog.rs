@@ -1,0 +1,175 @@
+//! OpenPilot's own log files (`alc_ingest::rlog_source`): the bundled attacked drive written as
+//! cereal `Event`s by pycapnp (the C++ Cap'n Proto library; tests/interop/rlog_layouts.py) —
+//! an uncompressed rlog, `.bz2`, `.zst`, a three-segment route — gives the same report as the
+//! same events in `cereal_to_mcap.py`'s MCAP layout (written from the rlog by pycapnp's
+//! `to_dict()`, as the converter does), provenance and container facts aside.
+
+use crate::common::{bin, repo_root, run_python, scratch, shared_data};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+fn files() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("rlog-layouts");
+        let src = repo_root().join("fixtures/sim/straight-drp-left.mcap");
+        run_python("tests/interop/openpilot_layouts.py", &[&src, &dir.join("op")]);
+        run_python(
+            "tests/interop/rlog_layouts.py",
+            &[&dir.join("op/cereal.mcap"), &shared_data().join("cereal"), &dir.join("out")],
+        );
+        dir.join("out")
+    })
+}
+
+fn analyze(input: &Path, out: &Path) -> Value {
+    let o = bin()
+        .arg("analyze")
+        .arg(input)
+        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "-o"])
+        .arg(out)
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}: {}", input.display(), String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("json")
+}
+
+/// The report without what depends on the container: the input's provenance, the container's
+/// integrity facts and the channels' message encoding.
+fn contents(mut r: Value) -> Value {
+    let o = r.as_object_mut().expect("object");
+    o.remove("input");
+    o.remove("integrity");
+    for s in o.get_mut("streams").and_then(Value::as_array_mut).expect("streams") {
+        s.as_object_mut().expect("stream").remove("message_encoding");
+    }
+    r
+}
+
+fn inspect(path: &Path) -> (i32, Value) {
+    let o = bin().args(["inspect", "--json"]).arg(path).output().expect("runs");
+    let code = o.status.code().expect("exit code");
+    (code, if code == 0 { serde_json::from_slice(&o.stdout).expect("json") } else { Value::Null })
+}
+
+#[test]
+fn rlog_bz2_zst_route_and_the_converter_layout_give_the_same_report() {
+    let dir = files();
+    let out = scratch("rlog-reports");
+    let reference = analyze(&dir.join("cereal.mcap"), &out.join("cereal"));
+    assert_eq!(reference["input"]["format"], "mcap");
+    assert!(!reference["attack_windows"].as_array().expect("windows").is_empty(), "the attacked drive is flagged");
+    for name in ["rlog", "rlog.bz2", "rlog.zst", "route"] {
+        let report = analyze(&dir.join(name), &out.join(name.replace('.', "-")));
+        assert_eq!(report["input"]["format"], "openpilot-rlog", "{name}");
+        assert_eq!(report["input"]["writer"], "openpilot 0.9.4", "{name}: the version from initData");
+        let meta = &report["input"]["metadata"][0];
+        assert_eq!(
+            (&meta["name"], &meta["entries"]["version"]),
+            (&Value::from("initData"), &Value::from("0.9.4")),
+            "{name}"
+        );
+        let (got, want) = (contents(report), contents(reference.clone()));
+        if got != want {
+            let mut diffs = Vec::new();
+            for (k, v) in want.as_object().expect("object") {
+                if got.get(k) != Some(v) {
+                    diffs.push(k.clone());
+                }
+            }
+            panic!("{name}: the report differs from the converter layout's in {diffs:?}");
+        }
+    }
+}
+
+#[test]
+fn a_route_is_read_in_segment_order_and_a_missing_segment_is_a_gap() {
+    let dir = files();
+    let (code, whole) = inspect(&dir.join("rlog"));
+    assert_eq!(code, 0);
+    let (code, route) = inspect(&dir.join("route"));
+    assert_eq!(code, 0);
+    assert_eq!(route["format"], "openpilot-rlog");
+    let counts = |r: &Value| -> Vec<(String, u64)> {
+        r["topics"]
+            .as_array()
+            .expect("topics")
+            .iter()
+            .map(|t| (t["name"].as_str().expect("name").to_owned(), t["count"].as_u64().expect("count")))
+            .collect()
+    };
+    // Each segment opens with its own initData: two more than the single file.
+    let mut want = counts(&whole);
+    for (name, n) in &mut want {
+        if name == "initData" {
+            *n += 2;
+        }
+    }
+    assert_eq!(counts(&route), want, "every event of every segment");
+    assert!(
+        route["diagnostics"].as_array().expect("d").iter().all(|d| d["kind"] != "time_backwards"),
+        "segments in order"
+    );
+    // Segments numbered 0, 2, 10: 10 is read last (numeric order; by name it would come before
+    // 2), and 1 and 3–9 are gaps.
+    let gappy = scratch("rlog-gappy-route");
+    for (from, to) in [(0, 0), (1, 2), (2, 10)] {
+        let seg = gappy.join(format!("2024-05-01--10-00-00--{to}"));
+        std::fs::create_dir_all(&seg).expect("mkdir");
+        std::fs::copy(dir.join(format!("route/2024-05-01--10-00-00--{from}/rlog.zst")), seg.join("rlog.zst"))
+            .expect("copy");
+    }
+    let (code, r) = inspect(&gappy);
+    assert_eq!(code, 0);
+    assert_eq!(counts(&r), counts(&route));
+    let gaps: Vec<&str> = r["diagnostics"]
+        .as_array()
+        .expect("d")
+        .iter()
+        .filter(|d| d["kind"] == "gap" && d["topic"].is_null())
+        .filter_map(|d| d["message"].as_str())
+        .collect();
+    assert_eq!(
+        gaps,
+        ["the route has no segment 1, 3–9 (segments 0–10 hold the drive): the drive has a gap there"],
+        "{}",
+        r["diagnostics"]
+    );
+    let gap = r["diagnostics"].as_array().expect("d").iter().find(|d| d["kind"] == "gap").expect("gap");
+    assert_eq!(gap["count"], 8, "eight segments missing");
+    assert!(r["diagnostics"].as_array().expect("d").iter().all(|d| d["kind"] != "time_backwards"), "10 after 2");
+}
+
+#[test]
+fn damaged_and_foreign_files() {
+    let dir = files();
+    // Cut inside an event: everything before it is read, the cut is named.
+    let (code, r) = inspect(&dir.join("truncated.rlog"));
+    assert_eq!(code, 0);
+    assert_eq!(r["integrity"]["complete"], false);
+    let t = r["diagnostics"].as_array().expect("d").iter().find(|d| d["kind"] == "truncated").expect("truncated");
+    assert!(t["message"].as_str().expect("m").contains("truncated.rlog"), "{t}");
+    let (_, whole) = inspect(&dir.join("rlog"));
+    let (n, total) = (r["message_count"].as_u64().expect("n"), whole["message_count"].as_u64().expect("n"));
+    assert!(n > total / 2 && n < total, "{n} of {total} events before the cut");
+    // bzip2 and zstd data that is not an rlog, and a folder of segments without logs.
+    let other = scratch("rlog-foreign");
+    let text = other.join("notes.txt");
+    std::fs::write(&text, "not a log\n".repeat(100)).expect("writes");
+    let bz2 = other.join("notes.bz2");
+    let o = std::process::Command::new("bzip2").arg("-kc").arg(&text).output().expect("bzip2 runs");
+    std::fs::write(&bz2, o.stdout).expect("writes");
+    let zst = other.join("notes.zst");
+    std::fs::write(&zst, zstd::encode_all(&std::fs::read(&text).expect("reads")[..], 3).expect("zstd"))
+        .expect("writes");
+    for f in [&bz2, &zst] {
+        let o = bin().arg("inspect").arg(f).output().expect("runs");
+        assert_eq!(o.status.code(), Some(2), "{}", f.display());
+        assert!(String::from_utf8_lossy(&o.stderr).contains("is not a log file"), "{}", f.display());
+    }
+    let empty_route = other.join("route");
+    std::fs::create_dir_all(empty_route.join("2024-05-01--10-00-00--0")).expect("mkdir");
+    let o = bin().arg("inspect").arg(&empty_route).output().expect("runs");
+    assert_eq!(o.status.code(), Some(2));
+}
