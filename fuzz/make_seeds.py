@@ -88,7 +88,7 @@ def rlog_seeds(tmp):
     op = tmp / "op"
     if not (op / "cereal.mcap").exists():
         raise SystemExit("rlog seeds need the OpenPilot layouts in " + str(op))
-    subprocess.run([sys.executable, str(ROOT / "tests" / "interop" / "rlog_layouts.py"), str(op / "cereal.mcap"), str(ROOT.parent / "shared" / "data" / "cereal"), str(tmp / "rlog")], check=True)
+    subprocess.run([sys.executable, str(ROOT / "tests" / "interop" / "rlog_layouts.py"), str(op), str(ROOT.parent / "shared" / "data" / "cereal"), str(tmp / "rlog")], check=True)
     raw = (tmp / "rlog" / "rlog").read_bytes()
     # The first 8 events: initData, then carState, modelV2 and the lateral plan, in turn.
     out, at = b"", 0

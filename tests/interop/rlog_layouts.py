@@ -2,11 +2,12 @@
 """Writes a drive as OpenPilot's own log files, with the cereal schema and pycapnp (the C++
 Cap'n Proto library), for tests/it/rlog.rs.
 
-Usage: rlog_layouts.py CEREAL.mcap SCHEMA_DIR OUTDIR
+Usage: rlog_layouts.py LAYOUTS_DIR SCHEMA_DIR OUTDIR
 
-CEREAL.mcap is a drive in `cereal_to_mcap.py`'s layout (tests/interop/openpilot_layouts.py
-writes one): each of its events becomes one cereal `Event`, in log-time order, after an
-`initData` naming OpenPilot 0.9.4. Fields are spelt as the June 2024 schema spells them (the
+LAYOUTS_DIR holds a drive in `cereal_to_mcap.py`'s layout (`cereal.mcap`) and in the v0.6.6
+layout (`v066.mcap`), as tests/interop/openpilot_layouts.py writes them: each of their events
+becomes one cereal `Event`, in log-time order, after an `initData` naming OpenPilot 0.9.4 (or
+0.6.6). Fields are spelt as the June 2024 schema spells them (the
 lateral plan as `lateralPlanDEPRECATED`, its `laneWidth`, `lProb`, `rProb` as `…DEPRECATED`); byte fields are decoded from
 base64. Writes:
 - `rlog` (uncompressed), `rlog.bz2`, `rlog.zst`: the same events;
@@ -15,7 +16,12 @@ base64. Writes:
 - `cereal.mcap`: the rlog read back with pycapnp and written as `cereal_to_mcap.py` writes a
   route — `to_dict()` of each event as JSON (`logMonoTime` a string, bytes base64), one channel
   per event, topic = schema name = the event — so that it holds exactly the rlog's values;
-- `truncated.rlog`: `rlog` cut inside its last third.
+- `truncated.rlog`: `rlog` cut inside its last third;
+- `v066/rlog.bz2` and `v066/cereal.mcap`: the v0.6.6 drive as that version logged it — `model`,
+  `carState`, and the plan `pathPlan`, which this schema reads as `lateralPlanDEPRECATED` with
+  its fields under their `…DEPRECATED` names (`dPolyDEPRECATED`, `laneWidthDEPRECATED`,
+  `steeringAngleDegDEPRECATED` for `angleSteers`, …); `carState.steeringAngle` is the schema's
+  `steeringAngleDeg` (the same field).
 """
 
 import base64
@@ -29,9 +35,23 @@ import zstandard
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-# The June 2024 schema keeps OpenPilot 0.8–0.9.4's lateralPlan event as `lateralPlanDEPRECATED`.
-EVENT_NAMES = {"lateralPlan": "lateralPlanDEPRECATED"}
-RENAMES = {"lateralPlan": {"laneWidth": "laneWidthDEPRECATED", "lProb": "lProbDEPRECATED", "rProb": "rProbDEPRECATED"}}
+# The June 2024 schema keeps OpenPilot 0.8–0.9.4's lateralPlan and 0.6's pathPlan (the same
+# event, ordinal 64) as `lateralPlanDEPRECATED`.
+EVENT_NAMES = {"lateralPlan": "lateralPlanDEPRECATED", "pathPlan": "lateralPlanDEPRECATED"}
+RENAMES = {
+    "lateralPlan": {"laneWidth": "laneWidthDEPRECATED", "lProb": "lProbDEPRECATED", "rProb": "rProbDEPRECATED"},
+    "pathPlan": {
+        "laneWidth": "laneWidthDEPRECATED",
+        "dPoly": "dPolyDEPRECATED",
+        "cPoly": "cPolyDEPRECATED",
+        "lPoly": "lPolyDEPRECATED",
+        "rPoly": "rPolyDEPRECATED",
+        "lProb": "lProbDEPRECATED",
+        "rProb": "rProbDEPRECATED",
+        "angleSteers": "steeringAngleDegDEPRECATED",
+    },
+    "carState": {"steeringAngle": "steeringAngleDeg"},
+}
 BYTES = {"roadCameraState": ["image"], "thumbnail": ["thumbnail"]}
 VERSION = "0.9.4"
 BOOT_WALL_NS = 1_714_557_600_000_000_000  # 2024-05-01 10:00:00 UTC
@@ -54,11 +74,11 @@ def read_events(path):
             yield int(d["logMonoTime"]), EVENT_NAMES.get(event, event), body
 
 
-def init_data(log, t, segment):
+def init_data(log, t, segment, version=VERSION):
     return log.Event.new_message(
         logMonoTime=t,
         valid=True,
-        initData={"version": VERSION, "gitBranch": "release3", "deviceType": "tici", "dongleId": "0123456789abcdef", "wallTimeNanos": BOOT_WALL_NS + t, "kernelVersion": f"segment {segment}"},
+        initData={"version": version, "gitBranch": "release3", "deviceType": "tici", "dongleId": "0123456789abcdef", "wallTimeNanos": BOOT_WALL_NS + t, "kernelVersion": f"segment {segment}"},
     )
 
 
@@ -96,11 +116,16 @@ def write_cereal_mcap(log, raw, path):
 
 
 def main():
-    src, schema_dir, out = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
+    layouts, schema_dir, out = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
     out.mkdir(parents=True, exist_ok=True)
     capnp.remove_import_hook()
     log = capnp.load(str(schema_dir / "log.capnp"), imports=[str(schema_dir)])
-    evs = list(read_events(src))
+    old = list(read_events(layouts / "v066.mcap"))
+    raw066 = init_data(log, old[0][0] - 1_000_000, 0, "0.6.6").to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in old)
+    (out / "v066").mkdir(exist_ok=True)
+    (out / "v066" / "rlog.bz2").write_bytes(bz2.compress(raw066, 9))
+    write_cereal_mcap(log, raw066, out / "v066" / "cereal.mcap")
+    evs = list(read_events(layouts / "cereal.mcap"))
     t0, t1 = evs[0][0], evs[-1][0]
     start = t0 - 1_000_000
     raw = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in evs)

@@ -17,7 +17,7 @@ fn files() -> &'static Path {
         run_python("tests/interop/openpilot_layouts.py", &[&src, &dir.join("op")]);
         run_python(
             "tests/interop/rlog_layouts.py",
-            &[&dir.join("op/cereal.mcap"), &shared_data().join("cereal"), &dir.join("out")],
+            &[&dir.join("op"), &shared_data().join("cereal"), &dir.join("out")],
         );
         dir.join("out")
     })
@@ -172,4 +172,52 @@ fn damaged_and_foreign_files() {
     std::fs::create_dir_all(empty_route.join("2024-05-01--10-00-00--0")).expect("mkdir");
     let o = bin().arg("inspect").arg(&empty_route).output().expect("runs");
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// A v0.6.6 rlog: `model`, `carState`, and its plan `pathPlan`, which the current schema reads as
+/// `lateralPlanDEPRECATED` with every field renamed `…DEPRECATED`. The version (`initData`)
+/// picks the v0.6 reading of that event; the plan read must be the one the planner recomputes
+/// from the same frames (the fidelity check), and the windows those of the same drive in the
+/// converter's JSON layout of that time (`pathPlan`, `dPoly`, … as v0.6.6's schema named them).
+#[test]
+fn a_v066_rlog_is_read_with_the_fields_that_version_logged() {
+    let dir = files();
+    let out = scratch("rlog-v066");
+    let r = analyze(&dir.join("v066/rlog.bz2"), &out.join("rlog"));
+    assert_eq!(r["input"]["writer"], "openpilot 0.6.6");
+    let streams = r["streams"].as_array().expect("streams");
+    let plan = streams.iter().find(|s| s["stream"] == "plan").expect("a plan stream");
+    assert_eq!(
+        (&plan["topic"], &plan["records"]),
+        (&Value::from("lateralPlanDEPRECATED"), &plan["messages"]),
+        "{plan}"
+    );
+    assert!(streams.iter().any(|s| s["stream"] == "perception" && s["topic"] == "model"), "{streams:?}");
+    let agreement = &r["logged_plan"];
+    assert_eq!(agreement["sampled_in_time"], false, "read as v0.6's polynomials: {agreement}");
+    assert!(agreement["frames"].as_u64().is_some_and(|n| n >= 190), "{agreement}");
+    // The simulator's v0.6.6 plan, stored as float32: the recomputed plan within 1 cm at 10 m
+    // (the JSON layout's test allows 0.1 m mean; this is the same drive).
+    assert!(agreement["d_10m"]["max_abs"].as_f64().is_some_and(|d| d < 0.01), "{agreement}");
+    assert!(agreement["line_probs"]["max_abs"].as_f64().is_some_and(|d| d < 1e-6), "{agreement}");
+    let old_layout = analyze(&dir.join("../op/v066.mcap"), &out.join("json"));
+    let windows = |r: &Value| -> Vec<(Value, Value, Value)> {
+        r["attack_windows"]
+            .as_array()
+            .expect("windows")
+            .iter()
+            .map(|w| (w["start_time_ns"].clone(), w["end_time_ns"].clone(), w["frames"].clone()))
+            .collect()
+    };
+    assert_eq!(windows(&r), windows(&old_layout), "the same windows as the v0.6.6 JSON layout");
+    assert!(!windows(&r).is_empty());
+    // Its cereal_to_mcap layout (no version on the channels: the v0.6 plan is known by its
+    // stored polynomial) gives the same report; only the profile note names the event as the
+    // log does.
+    let converted = analyze(&dir.join("v066/cereal.mcap"), &out.join("cereal"));
+    let (mut a, mut b) = (contents(r), contents(converted));
+    for x in [&mut a, &mut b] {
+        x.as_object_mut().expect("object").remove("diagnostics");
+    }
+    assert_eq!(a, b);
 }

@@ -64,6 +64,30 @@ pub const EVENTS: [(&str, StreamKind); 8] = [
     ("roadCameraState", StreamKind::Image),
 ];
 
+/// The channel metadata key under which a reader records the OpenPilot version that wrote the
+/// log (`initData.version`).
+pub const VERSION_KEY: &str = "openpilot_version";
+
+/// The generations of OpenPilot's logged plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Generation {
+    /// 0.5–0.7: `pathPlan` (polynomials `dPoly`, `lPoly`, `rPoly`, `cPoly`, `lProb`, `rProb`,
+    /// `laneWidth`, `angleSteers`).
+    PathPlan,
+    /// 0.8 and later: `lateralPlan` (`dPathPoints` sampled in time), later no plan at all.
+    LateralPlan,
+}
+
+/// The plan generation of an OpenPilot version string (`0.6.6`, `0.9.4-release`, …); an
+/// unparsable version is taken as the newer generation.
+pub fn generation(version: &str) -> Generation {
+    let mut parts = version.trim().split(['.', '-']).map(|p| p.parse::<u32>().ok());
+    match (parts.next().flatten(), parts.next().flatten()) {
+        (Some(0), Some(minor)) if minor < 8 => Generation::PathPlan,
+        _ => Generation::LateralPlan,
+    }
+}
+
 /// OpenPilot's model time grid, T_IDXS: t_i = 10·(i/32)² s, i = 0..32.
 pub fn t_idx(i: usize) -> f64 {
     10.0 * (i as f64 / 32.0).powi(2)
@@ -96,6 +120,14 @@ impl crate::profiles::Profile for OpenPilot {
     fn recognise(&self, channel: &crate::ChannelInfo) -> Option<crate::profiles::Layout> {
         let profile = if self.by_topic { LogProfile::Openpilot } else { LogProfile::Auto };
         let (event, stream) = classify(profile, &channel.topic, &channel.type_name, &channel.message_encoding)?;
+        // Event ordinal 64 is v0.6/0.7's `pathPlan` and 0.8–0.9's `lateralPlan`; the schema
+        // calls it `lateralPlanDEPRECATED`. Which one a log holds is the log's version
+        // (`initData.version`, which the rlog reader puts on its channels), not whichever
+        // fields read non-zero: Cap'n Proto reads a field a version did not log as its default.
+        let event = match (event, channel.metadata.get(VERSION_KEY).map(|v| generation(v))) {
+            ("lateralPlanDEPRECATED" | "lateralPlan", Some(Generation::PathPlan)) => "pathPlan",
+            (e, _) => e,
+        };
         let rank = EVENTS.iter().position(|(e, _)| *e == event).unwrap_or(EVENTS.len());
         Some(crate::profiles::Layout { stream, key: event.to_owned(), rank })
     }
@@ -399,15 +431,26 @@ fn car_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     }))
 }
 
+/// A field of v0.6's `pathPlan` under its name then, or under the name the current schema gives
+/// it (`…DEPRECATED`; `angleSteers` is `steeringAngleDegDEPRECATED`).
+fn path_plan_field<'a>(body: &'a Value, name: &str) -> Option<&'a Value> {
+    let renamed =
+        if name == "angleSteers" { "steeringAngleDegDEPRECATED".to_owned() } else { format!("{name}DEPRECATED") };
+    body.get(name).or_else(|| body.get(&renamed))
+}
+
 fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let field =
+        |name: &str| path_plan_field(body, name).ok_or_else(|| MapError(format!("field `pathPlan.{name}` is missing")));
     let poly = |name: &str| -> Result<[f64; 4], MapError> {
-        let c = nums_at(body, name).map_err(|e| MapError(format!("pathPlan: {}", e.0)))?;
+        let c = nums(field(name)?, name).map_err(|e| MapError(format!("pathPlan: {}", e.0)))?;
         c.try_into().map_err(|c: Vec<f64>| {
             MapError(format!("field `pathPlan.{name}` has {} coefficients, expected 4", c.len()))
         })
     };
-    let (l, r) = (num_at(body, "lProb")?, num_at(body, "rProb")?);
-    let p_poly = if body.get("cPoly").is_some() { poly("cPoly")? } else { poly("pPoly")? };
+    let number = |name: &str| num(field(name)?, name);
+    let (l, r) = (number("lProb")?, number("rProb")?);
+    let p_poly = if path_plan_field(body, "cPoly").is_some() { poly("cPoly")? } else { poly("pPoly")? };
     Ok(StreamRecord::Plan(LanePlan {
         header: Header { stamp: log_time, frame_id: "pathPlan".into() },
         d_poly: poly("dPoly")?,
@@ -416,9 +459,9 @@ fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
         p_poly,
         l_prob: l,
         r_prob: r,
-        lane_width_m: num_at(body, "laneWidth")?,
+        lane_width_m: number("laneWidth")?,
         confidence: l + r - l * r,
-        steering_wheel_angle_cmd_rad: num_at(body, "angleSteers")?.to_radians(),
+        steering_wheel_angle_cmd_rad: number("angleSteers")?.to_radians(),
     }))
 }
 
@@ -601,8 +644,21 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> 
         (StreamKind::Perception, "modelV2") => model_v2(body()?, log_time),
         (StreamKind::Perception, "model") => model_066(body()?, log_time),
         (StreamKind::VehicleState, "carState") => car_state(body()?, log_time),
-        (StreamKind::Plan, "pathPlan") => path_plan(body()?, log_time),
-        (StreamKind::Plan, "lateralPlan" | "lateralPlanDEPRECATED") => lateral_plan(body()?, log_time, ctx),
+        // v0.6's plan: `pathPlan` in the converters of that time, `lateralPlanDEPRECATED` in
+        // the current schema.
+        (StreamKind::Plan, "pathPlan") => {
+            path_plan(v.get("pathPlan").map_or_else(|| at(v, "lateralPlanDEPRECATED"), Ok)?, log_time)
+        }
+        (StreamKind::Plan, "lateralPlan" | "lateralPlanDEPRECATED") => {
+            let b = body()?;
+            // Without a version (a converter's MCAP): a v0.6 plan is known by its polynomial,
+            // a pointer field that is either stored or null (not a default-valued number).
+            if b.get("dPathPoints").is_none() && b.get("dPolyDEPRECATED").is_some() {
+                path_plan(b, log_time)
+            } else {
+                lateral_plan(b, log_time, ctx)
+            }
+        }
         (StreamKind::Image, "thumbnail") => thumbnail(v, log_time),
         (StreamKind::Image, "roadCameraState") => road_camera_state(body()?, log_time),
         _ => Err(MapError(format!("the OpenPilot profile does not map `{event}` onto the {kind} stream"))),
@@ -623,6 +679,34 @@ pub fn version_of(events: &[&str]) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn event_64_is_read_as_the_plan_of_the_logs_version() {
+        use crate::profiles::Profile as _;
+        let channel = |version: Option<&str>| crate::ChannelInfo {
+            id: 1,
+            topic: "lateralPlanDEPRECATED".into(),
+            type_name: "lateralPlanDEPRECATED".into(),
+            message_encoding: crate::cereal::ENCODING.into(),
+            schema_encoding: crate::cereal::SCHEMA_ENCODING.into(),
+            schema: Vec::new(),
+            metadata: version.map(|v| [(VERSION_KEY.to_owned(), v.to_owned())].into()).unwrap_or_default(),
+        };
+        let key = |version| OPENPILOT_AUTO.recognise(&channel(version)).map(|l| l.key);
+        assert_eq!(key(Some("0.6.6")).as_deref(), Some("pathPlan"));
+        assert_eq!(key(Some("0.9.4")).as_deref(), Some("lateralPlanDEPRECATED"));
+        assert_eq!(key(None).as_deref(), Some("lateralPlanDEPRECATED"));
+    }
+
+    #[test]
+    fn the_plan_generation_follows_the_version() {
+        for v in ["0.6.6", "0.7.10", "0.5.13-release", " 0.6 "] {
+            assert_eq!(generation(v), Generation::PathPlan, "{v}");
+        }
+        for v in ["0.8.0", "0.9.4", "0.9.7-release3", "1.0", "", "devel"] {
+            assert_eq!(generation(v), Generation::LateralPlan, "{v}");
+        }
+    }
 
     fn json(s: &str) -> Value {
         Value::from_json(serde_json::from_str(s).expect("json"))

@@ -284,8 +284,15 @@ impl RlogSource {
         Ok(RlogSource { files, notes, channels: BTreeMap::new(), limits: *limits })
     }
 
-    /// The channel of an event, announced on first use; `None` when the sink stops.
-    fn channel(&mut self, name: &str, sink: &mut Sink<'_>, diags: &mut Diagnostics) -> Result<Option<u32>, ()> {
+    /// The channel of an event, announced on first use (with the OpenPilot version, once
+    /// `initData` gave it); `Err` when the sink stops.
+    fn channel(
+        &mut self,
+        name: &str,
+        version: Option<&str>,
+        sink: &mut Sink<'_>,
+        diags: &mut Diagnostics,
+    ) -> Result<Option<u32>, ()> {
         if let Some(c) = self.channels.get(name) {
             return Ok(Some(c.id));
         }
@@ -305,7 +312,9 @@ impl RlogSource {
             message_encoding: cereal::ENCODING.to_owned(),
             schema_encoding: cereal::SCHEMA_ENCODING.to_owned(),
             schema: b"cereal log.capnp Event (commaai/cereal, June 2024)".to_vec(),
-            metadata: BTreeMap::new(),
+            metadata: version
+                .map(|v| BTreeMap::from([(crate::openpilot::VERSION_KEY.to_owned(), v.to_owned())]))
+                .unwrap_or_default(),
         };
         let id = info.id;
         let flow = sink(SourceEvent::Channel(&info));
@@ -429,7 +438,8 @@ impl Source for RlogSource {
                 if name == "initData" && init.is_none() {
                     init = init_data(&buf, &self.limits);
                 }
-                let id = match self.channel(name, sink, diags) {
+                let version = init.as_ref().and_then(|r| r.entries.get("version")).map(String::as_str);
+                let id = match self.channel(name, version, sink, diags) {
                     Ok(Some(id)) => id,
                     Ok(None) => continue,
                     Err(()) => break 'files,
