@@ -10,7 +10,9 @@ becomes one cereal `Event`, in log-time order, after an `initData` naming OpenPi
 0.6.6). Fields are spelt as the June 2024 schema spells them (the
 lateral plan as `lateralPlanDEPRECATED`, its `laneWidth`, `lProb`, `rProb` as `…DEPRECATED`); byte fields are decoded from
 base64. Writes:
-- `rlog` (uncompressed), `rlog.bz2`, `rlog.zst`: the same events;
+- `rlog` (uncompressed), `rlog.bz2`, `rlog.zst`: the same events, each `modelV2` logged 40 ms
+  after its frame's capture and the lateral plan naming that event's `logMonoTime` as its
+  `modelMonoTime`, as OpenPilot logs them;
 - `route/2024-05-01--10-00-00--{0,1,2}/rlog.zst`: the same events split by log time into three
   segments (each opens with its own `initData`, as a real route's segments do);
 - `cereal.mcap`: the rlog read back with pycapnp and written as `cereal_to_mcap.py` writes a
@@ -74,6 +76,22 @@ def read_events(path):
             yield int(d["logMonoTime"]), EVENT_NAMES.get(event, event), body
 
 
+def with_model_delay(evs, delay_ns=40_000_000):
+    """As OpenPilot logs them: a modelV2 event is logged about 40 ms after its frame's capture
+    (`timestampEof`), and the lateral plan made on it names that event's `logMonoTime` as its
+    `modelMonoTime`."""
+    out, model_time = [], None
+    for t, name, body in evs:
+        if name == "modelV2":
+            t = body["timestampEof"] + delay_ns
+            model_time = t
+        elif name == "lateralPlanDEPRECATED" and model_time is not None:
+            body["modelMonoTime"] = model_time
+        out.append((t, name, body))
+    out.sort(key=lambda e: e[0])
+    return out
+
+
 def init_data(log, t, segment, version=VERSION):
     return log.Event.new_message(
         logMonoTime=t,
@@ -125,7 +143,7 @@ def main():
     (out / "v066").mkdir(exist_ok=True)
     (out / "v066" / "rlog.bz2").write_bytes(bz2.compress(raw066, 9))
     write_cereal_mcap(log, raw066, out / "v066" / "cereal.mcap")
-    evs = list(read_events(layouts / "cereal.mcap"))
+    evs = with_model_delay(list(read_events(layouts / "cereal.mcap")))
     t0, t1 = evs[0][0], evs[-1][0]
     start = t0 - 1_000_000
     raw = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in evs)

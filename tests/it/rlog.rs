@@ -60,10 +60,24 @@ fn rlog_bz2_zst_route_and_the_converter_layout_give_the_same_report() {
     let reference = analyze(&dir.join("cereal.mcap"), &out.join("cereal"));
     assert_eq!(reference["input"]["format"], "mcap");
     assert!(!reference["attack_windows"].as_array().expect("windows").is_empty(), "the attacked drive is flagged");
+    // The same drive with the plan stamped at its frame's capture (the JSON layout the rlog was
+    // made from): its plan agreement is what a correct pairing gives; pairing by the nearest
+    // stamp would take the previous frame's plan (10 ms from the capture stamp) and double the
+    // disagreement (measured 0.040 m against 0.017 m mean at 10 m).
+    let unambiguous = analyze(&dir.join("../op/cereal.mcap"), &out.join("op-cereal"));
+    let agreement = |r: &Value| (r["logged_plan"]["frames"].as_u64(), r["logged_plan"]["d_10m"]["mean_abs"].as_f64());
+    let (frames, d10) = agreement(&unambiguous);
     for name in ["rlog", "rlog.bz2", "rlog.zst", "route"] {
         let report = analyze(&dir.join(name), &out.join(name.replace('.', "-")));
         assert_eq!(report["input"]["format"], "openpilot-rlog", "{name}");
         assert_eq!(report["input"]["writer"], "openpilot 0.9.4", "{name}: the version from initData");
+        // The plan pairs with its model event through modelMonoTime = the event's logMonoTime
+        // (40 ms after the capture stamp: a match on the stamp alone finds none).
+        assert!(
+            report["logged_plan"]["frames"].as_u64().is_some_and(|n| n >= 190),
+            "{name}: {}",
+            report["logged_plan"]
+        );
         let meta = &report["input"]["metadata"][0];
         assert_eq!(
             (&meta["name"], &meta["entries"]["version"]),

@@ -854,6 +854,15 @@ fn finish(
         notes.push(format!("{} frames could not be fitted and were not analysed", st.fit_failures));
     }
     let summary = input.summary;
+    if let Some(plan) = summary.assignments.iter().find(|a| a.stream == StreamKind::Plan)
+        && plan.records > 0
+        && st.plan_agreement.frames == 0
+    {
+        notes.push(format!(
+            "the logged plan ({} records on `{}`) is not compared: no plan is stamped with a perception frame's log time (OpenPilot's modelMonoTime) or within 30 ms of its capture stamp, or no frame had a recomputed plan",
+            plan.records, plan.topic
+        ));
+    }
     let report = Report {
         report_version: REPORT_VERSION.into(),
         tool: concat!("alc-forensics ", env!("CARGO_PKG_VERSION")).into(),

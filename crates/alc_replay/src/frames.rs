@@ -1,6 +1,9 @@
 //! Logged frames: one per perception message, with the other streams aligned to its header
 //! stamp (pose and vehicle state interpolated between the samples around it; ground truth,
-//! plan and control matched to the nearest stamp within 30 ms).
+//! plan and control matched to the nearest stamp within 30 ms). A plan stamped with exactly the
+//! perception message's log time is its plan: OpenPilot's `lateralPlan.modelMonoTime` is the
+//! `logMonoTime` of the model event it was planned on, about 40 ms after the frame's capture
+//! (the nearest stamp would then be the previous frame's plan).
 //!
 //! Frames are assembled as the stream events arrive, with bounded memory: a frame is released
 //! once pose and vehicle state have a sample past its stamp (or 1 s of log time later).
@@ -76,6 +79,11 @@ fn interp_vehicle(samples: &VecDeque<(TimeNs, VehicleState)>, t: TimeNs) -> Opti
         (None, Some((t1, b))) if t1.0 - t.0 <= MATCH_NS => Some(b.clone()),
         _ => None,
     }
+}
+
+/// The item stamped exactly `t`.
+fn exact<T: Clone>(items: &VecDeque<(TimeNs, T)>, t: TimeNs) -> Option<T> {
+    items.iter().find(|(st, _)| *st == t).map(|(_, v)| v.clone())
 }
 
 fn nearest<T: Clone>(items: &VecDeque<(TimeNs, T)>, t: TimeNs) -> Option<T> {
@@ -197,7 +205,7 @@ impl FrameAssembler {
             pose,
             vehicle,
             ground_truth: nearest(&self.truth, stamp),
-            plan: nearest(&self.plans, stamp),
+            plan: exact(&self.plans, log_time).or_else(|| nearest(&self.plans, stamp)),
             control: nearest(&self.controls, stamp),
             perception,
             s_m: self.s_m,
