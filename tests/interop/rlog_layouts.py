@@ -19,6 +19,7 @@ base64. Writes:
   route — `to_dict()` of each event as JSON (`logMonoTime` a string, bytes base64), one channel
   per event, topic = schema name = the event — so that it holds exactly the rlog's values;
 - `truncated.rlog`: `rlog` cut inside its last third;
+- `qlog.bz2`: the qlog of the same drive (modelV2 1 in 40, lateralPlan 1 in 5, carState at 10 Hz);
 - `v066/rlog.bz2` and `v066/cereal.mcap`: the v0.6.6 drive as that version logged it — `model`,
   `carState`, and the plan `pathPlan`, which this schema reads as `lateralPlanDEPRECATED` with
   its fields under their `…DEPRECATED` names (`dPolyDEPRECATED`, `laneWidthDEPRECATED`,
@@ -160,6 +161,17 @@ def main():
         d.mkdir(parents=True, exist_ok=True)
         (d / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(data))
     write_cereal_mcap(log, raw, out / "cereal.mcap")
+    # A qlog keeps every n-th event of a service (OpenPilot's services.py: modelV2 1 in 40,
+    # lateralPlan 1 in 5, carState 1 in 10 of its 100 Hz, i.e. 10 Hz: 1 in 2 of this drive's 20 Hz).
+    keep = {"modelV2": 40, "lateralPlanDEPRECATED": 5, "carState": 2}
+    seen = {}
+    q = []
+    for t, n, b in evs:
+        seen[n] = seen.get(n, -1) + 1
+        if seen[n] % keep.get(n, 1) == 0:
+            q.append((t, n, b))
+    rawq = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in q)
+    (out / "qlog.bz2").write_bytes(bz2.compress(rawq, 9))
     (out / "truncated.rlog").write_bytes(raw[: len(raw) * 3 // 4 + 5])
 
 

@@ -72,12 +72,10 @@ fn rlog_bz2_zst_route_and_the_converter_layout_give_the_same_report() {
         assert_eq!(report["input"]["format"], "openpilot-rlog", "{name}");
         assert_eq!(report["input"]["writer"], "openpilot 0.9.4", "{name}: the version from initData");
         // The plan pairs with its model event through modelMonoTime = the event's logMonoTime
-        // (40 ms after the capture stamp: a match on the stamp alone finds none).
-        assert!(
-            report["logged_plan"]["frames"].as_u64().is_some_and(|n| n >= 190),
-            "{name}: {}",
-            report["logged_plan"]
-        );
+        // (40 ms after the capture stamp).
+        let (f, d) = agreement(&report);
+        assert_eq!(f, frames, "{name}: every frame's plan");
+        assert!((d.expect("d_10m") - d10.expect("d_10m")).abs() < 1e-6, "{name}: {d:?} vs {d10:?}");
         let meta = &report["input"]["metadata"][0];
         assert_eq!(
             (&meta["name"], &meta["entries"]["version"]),
@@ -234,4 +232,38 @@ fn a_v066_rlog_is_read_with_the_fields_that_version_logged() {
         x.as_object_mut().expect("object").remove("diagnostics");
     }
     assert_eq!(a, b);
+}
+
+/// A qlog keeps every 40th model frame: the perception rate is stated, the replays are not
+/// judged (none is reported, the reason and figures are), and the full-rate rlog of the same
+/// drive is judged.
+#[test]
+fn a_qlog_states_its_perception_rate_and_its_replays_are_not_judged() {
+    let dir = files();
+    let out = scratch("rlog-qlog");
+    let q = analyze(&dir.join("qlog.bz2"), &out.join("q"));
+    let rate = q["perception"]["rate_hz"].as_f64().expect("rate");
+    assert!((rate - 0.5).abs() < 1e-9, "every 40th of 20 Hz: {rate}");
+    let why = q["replays_not_judged"].as_str().expect("a reason");
+    assert!(why.contains("0.50 Hz") && why.contains("20 Hz"), "{why}");
+    assert_eq!(q["pipelines"]["replays"], Value::Array(vec![]), "no replay verdict");
+    assert!(q["best_mitigation"].is_null() && q["deviation_reduction_pct"].is_null());
+    let md = std::fs::read_to_string(out.join("q/report.md")).expect("report.md");
+    assert!(md.contains("**Not judged.**"), "report.md says so");
+    // audit: a rule on the replays cannot pass on a replay that was not judged.
+    let o = bin()
+        .arg("audit")
+        .arg(dir.join("qlog.bz2"))
+        .args(["--fail-on", "mitigated-departure", "--no-plots", "-o"])
+        .arg(out.join("audit"))
+        .output()
+        .expect("runs");
+    let summary = std::fs::read_to_string(out.join("audit/summary.json")).expect("summary");
+    assert!(summary.contains("the replays are not judged"), "{summary}");
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let full = analyze(&dir.join("rlog.zst"), &out.join("full"));
+    assert!(full["replays_not_judged"].is_null());
+    let full_rate = full["perception"]["rate_hz"].as_f64().expect("rate");
+    assert!((full_rate - 20.0).abs() < 0.01, "{full_rate}");
+    assert!(!full["pipelines"]["replays"].as_array().expect("replays").is_empty());
 }

@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 /// with its role, generated description and stack configuration, MPC outcomes by status), the
 /// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
 /// 2.5: `input.path_base64`, the path's bytes where they are not UTF-8.
-pub const REPORT_VERSION: &str = "2.5";
+pub const REPORT_VERSION: &str = "2.6";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -165,6 +165,11 @@ pub struct PerceptionSummary {
     /// The same over the frames the log's ground truth marks as attacked (empty without it).
     #[serde(default)]
     pub profile_attacked: Vec<ProfileBin>,
+    /// Median interval between perception frames, s, and the rate it means, Hz.
+    #[serde(default)]
+    pub median_frame_interval_s: Option<f64>,
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
 }
 
 /// How a car drove: the logged one, or a replayed pipeline's.
@@ -272,6 +277,10 @@ pub struct Report {
     /// The mitigating pipeline (the paper's method or an improved variant; ablations excluded)
     /// with the smallest max |deviation|.
     pub best_mitigation: Option<BestPipeline>,
+    /// Why the counterfactual replays are not judged (and not reported), when they are not:
+    /// perception at a rate the 20 Hz replay cannot step (a qlog).
+    #[serde(default)]
+    pub replays_not_judged: Option<String>,
     /// The logged plan against the recomputed one, when the log has a plan stream.
     pub logged_plan: Option<PlanAgreement>,
     /// Neural perception (`--model`): the model, Monte Carlo dropout, re-perception mode, and

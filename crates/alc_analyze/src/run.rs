@@ -660,6 +660,54 @@ fn replay_metrics(
     metrics
 }
 
+/// The perception's frame rate, from the median interval between frame stamps.
+#[derive(Debug, Clone, Copy)]
+struct PerceptionRate {
+    median_interval_s: f64,
+    rate_hz: f64,
+}
+
+fn perception_rate(rows: &[FrameRow]) -> Option<PerceptionRate> {
+    let mut dts: Vec<f64> =
+        rows.windows(2).map(|w| w[1].stamp.secs_since(w[0].stamp)).filter(|d| *d > 0.0 && d.is_finite()).collect();
+    if dts.is_empty() {
+        return None;
+    }
+    dts.sort_by(f64::total_cmp);
+    let median = dts[dts.len() / 2];
+    Some(PerceptionRate { median_interval_s: median, rate_hz: 1.0 / median })
+}
+
+/// The replay steps the 20 Hz stack once per logged frame; frames this much longer or shorter
+/// than its period give a replay of another drive.
+const REPLAY_RATE_TOLERANCE: f64 = 1.25;
+
+/// Why the replays cannot be judged on this log's perception, if they cannot.
+fn not_judged_why(rate: &PerceptionRate, rows: &[FrameRow], replays: &[alc_replay::Replay]) -> Option<String> {
+    let period = alc_engine::FRAME_S;
+    let ratio = rate.median_interval_s / period;
+    if (1.0 / REPLAY_RATE_TOLERANCE..=REPLAY_RATE_TOLERANCE).contains(&ratio)
+        || replays.iter().all(|r| r.steps.is_empty())
+    {
+        return None;
+    }
+    let span = match (rows.first(), rows.last()) {
+        (Some(a), Some(b)) => b.stamp.secs_since(a.stamp),
+        _ => 0.0,
+    };
+    let simulated = rows.len().saturating_sub(1) as f64 * period;
+    Some(format!(
+        "the perception is at {:.2} Hz (median frame interval {:.3} s; a qlog keeps every 40th model frame), and the replays step OpenPilot's {:.0} Hz stack once per logged frame: they would simulate {:.1} s of driving for the log's {:.1} s. The replays need perception at {:.0}–{:.0} Hz",
+        rate.rate_hz,
+        rate.median_interval_s,
+        1.0 / period,
+        simulated,
+        span,
+        1.0 / period / REPLAY_RATE_TOLERANCE,
+        REPLAY_RATE_TOLERANCE / period,
+    ))
+}
+
 /// The mitigating pipeline (the paper's method or one beyond it) with the smallest max deviation.
 fn best_mitigation(replays: &[ReplayMetrics]) -> Option<BestPipeline> {
     replays
@@ -706,6 +754,8 @@ fn perception_summary(st: &Streaming<'_>, model_available: bool) -> PerceptionSu
         profile_benign: st.profile_benign.bins.clone(),
         profile_windows: st.profile_windows.bins.clone(),
         profile_attacked: st.profile_attacked.bins.clone(),
+        median_frame_interval_s: None,
+        rate_hz: None,
     }
 }
 
@@ -785,8 +835,18 @@ fn finish(
     let threshold = reference.departure_threshold_m;
     let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
+    let rate = perception_rate(&st.rows);
+    let replays_not_judged = rate.as_ref().and_then(|r| not_judged_why(r, &st.rows, &st.replays));
+    if let Some(why) = &replays_not_judged {
+        // No verdict may rest on them: the replays are dropped, and the report says why.
+        for r in st.replays.iter_mut() {
+            r.steps.clear();
+            r.mpc_failures = 0;
+        }
+        notes.push(format!("the replays are not judged: {why}"));
+    }
     let replays = replay_metrics(&st.replays, &mut st.rows, centre.as_ref(), logged_road.as_ref(), cfg, threshold);
-    if st.replays.iter().all(|r| r.steps.is_empty()) {
+    if replays_not_judged.is_none() && st.replays.iter().all(|r| r.steps.is_empty()) {
         notes.push(
             "no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from"
                 .into(),
@@ -844,7 +904,9 @@ fn finish(
             c.time_of_max_ns.map_or(f64::NAN, |t| t.secs_since(t0))
         ));
     }
-    let perception = perception_summary(&st, model_available);
+    let mut perception = perception_summary(&st, model_available);
+    perception.median_frame_interval_s = rate.as_ref().map(|r| r.median_interval_s);
+    perception.rate_hz = rate.as_ref().map(|r| r.rate_hz);
     if !model_available {
         notes.push(
             "σ_model is unavailable (the log carries no model_std and no model was given): σ_total = σ_data".into(),
@@ -891,6 +953,7 @@ fn finish(
         pipelines: Pipelines { logged, replays },
         deviation_reduction_pct,
         best_mitigation,
+        replays_not_judged,
         logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
             source: summary
                 .assignments

@@ -203,7 +203,10 @@ pub(crate) fn case_of(log: &Path, folder: &str, a: &Analysis, opts: &AuditOption
                     m.max_abs_deviation_m.unwrap_or(f64::NAN)
                 )),
                 Some(_) => {}
-                None => failures.push(format!("mitigated-departure: the pipeline `{}` did not run (no replay possible for this log)", opts.policy_pipeline)),
+                None => failures.push(match &r.replays_not_judged {
+                    Some(why) => format!("mitigated-departure: the replays are not judged on this log ({why})"),
+                    None => format!("mitigated-departure: the pipeline `{}` did not run (no replay possible for this log)", opts.policy_pipeline),
+                }),
             },
             FailOn::Attack => {}
         }

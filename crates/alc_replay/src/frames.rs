@@ -105,6 +105,10 @@ pub struct FrameAssembler {
     controls: VecDeque<(TimeNs, LateralControl)>,
     newest: TimeNs,
     next_index: usize,
+    /// The track dead-reckoned from every vehicle-state sample (at the vehicle state's own
+    /// rate, not the perception's), for logs without a pose stream.
+    reckoned: VecDeque<(TimeNs, Pose2)>,
+    last_vehicle: Option<(TimeNs, f64, f64)>,
     last_pose: Option<(TimeNs, Pose2)>,
     s_m: f64,
     ready: VecDeque<LoggedFrame>,
@@ -116,13 +120,38 @@ impl FrameAssembler {
         match &ev.record {
             StreamRecord::Perception(p) => self.pending.push_back((ev.log_time, p.clone())),
             StreamRecord::Pose(p) => self.poses.push_back((p.header.stamp, p.pose2())),
-            StreamRecord::VehicleState(v) => self.vehicle.push_back((v.header.stamp, v.clone())),
+            StreamRecord::VehicleState(v) => {
+                self.reckon(v);
+                self.vehicle.push_back((v.header.stamp, v.clone()));
+            }
             StreamRecord::GroundTruth(g) => self.truth.push_back((g.header.stamp, g.clone())),
             StreamRecord::Plan(p) => self.plans.push_back((p.header.stamp, p.clone())),
             StreamRecord::Control(c) => self.controls.push_back((c.header.stamp, c.clone())),
             StreamRecord::Image(_) | StreamRecord::CameraInfo(_) => {}
         }
         self.release(false);
+    }
+
+    /// Advances the dead-reckoned track to a vehicle-state sample: speed and yaw rate averaged
+    /// over the interval since the previous sample, the heading at its middle.
+    fn reckon(&mut self, v: &VehicleState) {
+        let t = v.header.stamp;
+        let (speed, yaw_rate) = (v.speed_mps, v.yaw_rate_rps);
+        if !(speed.is_finite() && yaw_rate.is_finite()) {
+            return;
+        }
+        let next = match (self.last_vehicle, self.reckoned.back()) {
+            (Some((t0, v0, r0)), Some(&(_, p0))) if t > t0 => {
+                let dt = t.saturating_sub(t0).as_secs_f64();
+                let (v_mean, r_mean) = ((v0 + speed) / 2.0, (r0 + yaw_rate) / 2.0);
+                let mid = p0.yaw_rad + r_mean * dt / 2.0;
+                Pose2::new(p0.x_m + v_mean * dt * mid.cos(), p0.y_m + v_mean * dt * mid.sin(), p0.yaw_rad + r_mean * dt)
+            }
+            (Some((t0, ..)), Some(_)) if t <= t0 => return,
+            _ => Pose2::default(),
+        };
+        self.reckoned.push_back((t, next));
+        self.last_vehicle = Some((t, speed, yaw_rate));
     }
 
     /// The next assembled frame, if one is ready.
@@ -171,6 +200,7 @@ impl FrameAssembler {
         }
         trim!(self.poses);
         trim!(self.vehicle);
+        trim!(self.reckoned);
         trim!(self.truth);
         trim!(self.plans);
         trim!(self.controls);
@@ -180,15 +210,8 @@ impl FrameAssembler {
         let stamp = perception.header.stamp;
         let vehicle = interp_vehicle(&self.vehicle, stamp);
         let logged_pose = interp_pose(&self.poses, stamp);
-        let pose = logged_pose.or_else(|| {
-            // Dead reckoning from speed and yaw rate when there is no pose stream.
-            let v = vehicle.as_ref()?;
-            let (t0, p0) = self.last_pose.unwrap_or((stamp, Pose2::default()));
-            let dt = stamp.saturating_sub(t0).as_secs_f64();
-            let yaw = p0.yaw_rad + v.yaw_rate_rps * dt;
-            let mid = p0.yaw_rad + v.yaw_rate_rps * dt / 2.0;
-            Some(Pose2::new(p0.x_m + v.speed_mps * dt * mid.cos(), p0.y_m + v.speed_mps * dt * mid.sin(), yaw))
-        });
+        // Without a pose stream: the track dead-reckoned at the vehicle state's rate.
+        let pose = logged_pose.or_else(|| interp_pose(&self.reckoned, stamp));
         if let (Some(p), Some((_, last))) = (pose, self.last_pose) {
             self.s_m += ((p.x_m - last.x_m).powi(2) + (p.y_m - last.y_m).powi(2)).sqrt();
         }

@@ -646,6 +646,9 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
             None => "re-perceiving the logged lanes from the replayed pose",
         }
     ));
+    if let Some(why) = &r.replays_not_judged {
+        d.p(format!("**Not judged.** No replay is reported for this log: {}.", md_text(why)));
+    }
     d.table(
         &[
             "pipeline",
