@@ -20,8 +20,10 @@ base64. Writes:
   per event, topic = schema name = the event — so that it holds exactly the rlog's values;
 - `truncated.rlog`: `rlog` cut inside its last third;
 - `qlog.bz2`: the qlog of the same drive (modelV2 1 in 40, lateralPlan 1 in 5, carState at 10 Hz);
+- `engaged-late/rlog.zst`, `engaged-early/rlog.zst`: the same drive with a `carControl` beside
+  each `carState`, `latActive` from 5 s (after the attack) or from 1 s (before it) on;
 - `v066/rlog.bz2` and `v066/cereal.mcap`: the v0.6.6 drive as that version logged it — `model`,
-  `carState`, and the plan `pathPlan`, which this schema reads as `lateralPlanDEPRECATED` with
+  `carState`, `carControl` (`active`, the schema's `activeDEPRECATED`), and the plan `pathPlan`, which this schema reads as `lateralPlanDEPRECATED` with
   its fields under their `…DEPRECATED` names (`dPolyDEPRECATED`, `laneWidthDEPRECATED`,
   `steeringAngleDegDEPRECATED` for `angleSteers`, …); `carState.steeringAngle` is the schema's
   `steeringAngleDeg` (the same field).
@@ -140,6 +142,8 @@ def main():
     capnp.remove_import_hook()
     log = capnp.load(str(schema_dir / "log.capnp"), imports=[str(schema_dir)])
     old = list(read_events(layouts / "v066.mcap"))
+    # v0.6.6 logged lateral control as carControl.active (the schema's `activeDEPRECATED`).
+    old = sorted(old + [(t, "carControl", {"enabled": True, "activeDEPRECATED": True}) for t, n, _ in old if n == "carState"], key=lambda e: e[0])
     raw066 = init_data(log, old[0][0] - 1_000_000, 0, "0.6.6").to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in old)
     (out / "v066").mkdir(exist_ok=True)
     (out / "v066" / "rlog.bz2").write_bytes(bz2.compress(raw066, 9))
@@ -172,6 +176,14 @@ def main():
             q.append((t, n, b))
     rawq = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in q)
     (out / "qlog.bz2").write_bytes(bz2.compress(rawq, 9))
+    # Lateral control engaged only from `engage_s` on (carControl.latActive, with each carState).
+    for name, engage_s in (("engaged-late", 5.0), ("engaged-early", 1.0)):
+        on = t0 + int(engage_s * 1e9)
+        cc = [(t, "carControl", {"enabled": True, "latActive": t >= on, "actuators": {"accel": 0.0}}) for t, n, _ in evs if n == "carState"]
+        both = sorted(evs + cc, key=lambda e: e[0])
+        rawe = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in both)
+        (out / name).mkdir(exist_ok=True)
+        (out / name / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(rawe))
     (out / "truncated.rlog").write_bytes(raw[: len(raw) * 3 // 4 + 5])
 
 

@@ -267,3 +267,60 @@ fn a_qlog_states_its_perception_rate_and_its_replays_are_not_judged() {
     assert!((full_rate - 20.0).abs() < 0.01, "{full_rate}");
     assert!(!full["pipelines"]["replays"].as_array().expect("replays").is_empty());
 }
+
+/// Lane centering judged only where it steered (`carControl.latActive`): the attacked drive with
+/// lateral control engaged from 5 s (after the attack) gives no attack window, the drop listed
+/// "while disengaged", no ALC departure, the engaged span, and replays not judged (they would
+/// drive the disengaged part); `audit --fail-on attack --fail-on departure` passes it. Engaged
+/// from 1 s (before the attack), the attack window is found as on the always-engaged drive.
+#[test]
+fn only_the_engaged_spans_are_judged() {
+    let dir = files();
+    let out = scratch("rlog-engagement");
+    let late = analyze(&dir.join("engaged-late"), &out.join("late"));
+    assert_eq!(late["attack_windows"], Value::Array(vec![]), "the drop is the driver's");
+    let dis = late["disengaged_windows"].as_array().expect("disengaged windows");
+    assert_eq!(dis.len(), 1, "{dis:?}");
+    let e = &late["engagement"];
+    assert_eq!((e["engaged_frames"].as_u64(), e["disengaged_frames"].as_u64()), (Some(100), Some(100)), "{e}");
+    let spans = e["spans"].as_array().expect("spans");
+    assert_eq!(spans.len(), 1);
+    assert!((spans[0]["start_time_s"].as_f64().expect("s") - 5.0).abs() < 0.051, "{spans:?}");
+    assert_eq!(late["pipelines"]["logged"]["lane_departure"], false, "the departure was while disengaged");
+    assert!(
+        late["replays_not_judged"].as_str().is_some_and(|w| w.contains("not steering")),
+        "{}",
+        late["replays_not_judged"]
+    );
+    let md = std::fs::read_to_string(out.join("late/report.md")).expect("md");
+    assert!(
+        md.contains("**Lane centering steered** in 1 span") && md.contains("**Confidence drops while disengaged**")
+    );
+    let o = bin()
+        .arg("audit")
+        .arg(dir.join("engaged-late"))
+        .args(["--fail-on", "attack", "--fail-on", "departure", "--no-plots", "-o"])
+        .arg(out.join("audit"))
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let early = analyze(&dir.join("engaged-early"), &out.join("early"));
+    let windows = |r: &Value| -> Vec<(Value, Value)> {
+        r["attack_windows"]
+            .as_array()
+            .expect("w")
+            .iter()
+            .map(|w| (w["start_time_ns"].clone(), w["end_time_ns"].clone()))
+            .collect()
+    };
+    let always = analyze(&dir.join("rlog.zst"), &out.join("always"));
+    assert_eq!(windows(&early), windows(&always), "the attack while engaged is found");
+    assert!(!windows(&early).is_empty());
+    assert_eq!(early["pipelines"]["logged"]["lane_departure"], true);
+    // Without carControl the vehicle state's engagement (carState.cruiseState.enabled) is used.
+    assert!(
+        always["engagement"]["source"].as_str().is_some_and(|s| s.contains("alc_engaged")),
+        "{}",
+        always["engagement"]
+    );
+}

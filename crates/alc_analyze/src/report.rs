@@ -277,6 +277,14 @@ pub struct Report {
     /// The mitigating pipeline (the paper's method or an improved variant; ablations excluded)
     /// with the smallest max |deviation|.
     pub best_mitigation: Option<BestPipeline>,
+    /// Where lane centering was steering (engaged), and where the engagement came from; `null`
+    /// when the log says nothing about it.
+    #[serde(default)]
+    pub engagement: Option<Engagement>,
+    /// Confidence drops while lane centering was not steering: the driver drove, so they are
+    /// neither attack windows nor ALC departures.
+    #[serde(default)]
+    pub disengaged_windows: Vec<AttackWindow>,
     /// Why the counterfactual replays are not judged (and not reported), when they are not:
     /// perception at a rate the 20 Hz replay cannot step (a qlog).
     #[serde(default)]
@@ -287,6 +295,32 @@ pub struct Report {
     /// the comparison of the logged perception with the recomputed one.
     pub neural: Option<crate::neural::NeuralReport>,
     pub notes: Vec<String>,
+}
+
+/// A span of log time (perception stamps).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Span {
+    pub start_time_ns: TimeNs,
+    pub end_time_ns: TimeNs,
+    pub duration_s: f64,
+}
+
+impl Span {
+    pub fn new(start: TimeNs, end: TimeNs) -> Span {
+        Span { start_time_ns: start, end_time_ns: end, duration_s: end.secs_since(start) }
+    }
+}
+
+/// Lane centering's engagement over the drive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Engagement {
+    /// Which signal said it (the control stream's `engaged`, else the vehicle state's
+    /// `alc_engaged`).
+    pub source: String,
+    pub engaged_frames: u64,
+    pub disengaged_frames: u64,
+    /// The engaged spans, in time order.
+    pub spans: Vec<Span>,
 }
 
 /// One pipeline's values at one frame.
@@ -337,6 +371,8 @@ pub struct FrameRow {
     pub logged_deviation_m: Option<f64>,
     pub logged_speed_mps: Option<f64>,
     pub logged_steer_cmd_rad: Option<f64>,
+    /// Whether lane centering was steering at this frame (`None`: the log does not say).
+    pub engaged: Option<bool>,
     /// Logged steering-wheel angle (vehicle state), rad.
     pub logged_steer_angle_rad: Option<f64>,
     /// The logged drive's time to lane crossing and lateral acceleration at this frame.

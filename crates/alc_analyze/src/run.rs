@@ -74,6 +74,11 @@ struct Streaming<'a> {
     assembler: FrameAssembler,
     analyzer: FrameAnalyzer,
     detector: WindowDetector,
+    /// The same detector over the frames where lane centering was not steering: what it finds
+    /// is reported as "while disengaged", never as an attack.
+    detector_disengaged: WindowDetector,
+    /// Where the engagement of each frame came from (the first frame that had one).
+    engagement_source: Option<&'static str>,
     profile_benign: DistanceProfile,
     profile_windows: DistanceProfile,
     profile_attacked: DistanceProfile,
@@ -174,9 +179,30 @@ impl Streaming<'_> {
         if let (Some(logged), Some(ours)) = (&f.plan, analysis.as_ref().and_then(|a| a.plan.as_ref())) {
             self.plan_agreement.push(logged, ours);
         }
-        let suspicious = match &analysis {
-            Some(a) => self.detector.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m),
-            None => false,
+        // Lane centering's engagement at this frame: the logged control's, else the vehicle
+        // state's. A disengaged frame feeds the "while disengaged" detector; the attack
+        // detector sees it as benign (so a window closes where engagement ends).
+        let engaged = match (&f.control, &f.vehicle) {
+            (Some(c), _) => {
+                self.engagement_source.get_or_insert("the control stream's `engaged`");
+                Some(c.engaged)
+            }
+            (None, Some(v)) => {
+                self.engagement_source.get_or_insert("the vehicle state's `alc_engaged`");
+                Some(v.alc_engaged)
+            }
+            (None, None) => None,
+        };
+        let (suspicious, suspicious_disengaged) = match &analysis {
+            Some(a) if engaged == Some(false) => {
+                self.detector.push(f.stamp, 1.0, Some(0.0), f.s_m);
+                (false, self.detector_disengaged.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m))
+            }
+            Some(a) => {
+                self.detector_disengaged.push(f.stamp, 1.0, Some(0.0), f.s_m);
+                (self.detector.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m), false)
+            }
+            None => (false, false),
         };
         if analysis.is_some() {
             if suspicious {
@@ -193,7 +219,8 @@ impl Streaming<'_> {
         {
             self.worst = Some(WorstFrame { frame: f.perception.clone(), analysis: a.clone() });
         }
-        self.centre.extend(CentrePoint::of(&f, suspicious));
+        // Frames whose lanes bend are kept out of the lane centre whoever was steering.
+        self.centre.extend(CentrePoint::of(&f, suspicious || suspicious_disengaged));
         self.rows.push(FrameRow {
             index: f.index,
             stamp: f.stamp,
@@ -210,7 +237,8 @@ impl Streaming<'_> {
             logged_y_m: f.pose.map(|p| p.y_m),
             logged_deviation_m: f.ground_truth.as_ref().map(|g| g.lateral_offset_from_center_m),
             logged_speed_mps: f.vehicle.as_ref().map(|v| v.speed_mps),
-            logged_steer_cmd_rad: f.control.as_ref().map(|c| c.steering_wheel_angle_cmd_rad),
+            logged_steer_cmd_rad: f.control.as_ref().map(|c| c.steering_wheel_angle_cmd_rad).filter(|v| v.is_finite()),
+            engaged,
             logged_steer_angle_rad: f.vehicle.as_ref().map(|v| v.steering_wheel_angle_rad),
             logged_criticality: Default::default(),
             pipelines: Vec::new(),
@@ -338,6 +366,8 @@ pub fn analyze(
         assembler: FrameAssembler::default(),
         analyzer: FrameAnalyzer::default(),
         detector: WindowDetector::new(cfg.detector),
+        detector_disengaged: WindowDetector::new(cfg.detector),
+        engagement_source: None,
         profile_benign: DistanceProfile::new(cfg.profile_bin_m),
         profile_windows: DistanceProfile::new(cfg.profile_bin_m),
         profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
@@ -660,6 +690,34 @@ fn replay_metrics(
     metrics
 }
 
+/// The engaged spans of a drive, from each frame's engagement.
+fn engagement_summary(rows: &[FrameRow], source: Option<&'static str>) -> Option<crate::report::Engagement> {
+    let source = source?;
+    let mut spans: Vec<crate::report::Span> = Vec::new();
+    let mut open: Option<(TimeNs, TimeNs)> = None;
+    let (mut engaged_frames, mut disengaged_frames) = (0, 0);
+    for r in rows {
+        match r.engaged {
+            Some(true) => {
+                engaged_frames += 1;
+                open = Some(open.map_or((r.stamp, r.stamp), |(a, _)| (a, r.stamp)));
+            }
+            other => {
+                if other == Some(false) {
+                    disengaged_frames += 1;
+                }
+                if let Some((a, b)) = open.take() {
+                    spans.push(crate::report::Span::new(a, b));
+                }
+            }
+        }
+    }
+    if let Some((a, b)) = open {
+        spans.push(crate::report::Span::new(a, b));
+    }
+    Some(crate::report::Engagement { source: source.to_owned(), engaged_frames, disengaged_frames, spans })
+}
+
 /// The perception's frame rate, from the median interval between frame stamps.
 #[derive(Debug, Clone, Copy)]
 struct PerceptionRate {
@@ -823,6 +881,19 @@ fn finish(
     st.profile_windows.finish();
     st.profile_attacked.finish();
     let mut windows = st.detector.finish();
+    let disengaged_windows = st.detector_disengaged.finish();
+    let engagement = engagement_summary(&st.rows, st.engagement_source);
+    if let Some(e) = &engagement
+        && e.disengaged_frames > 0
+    {
+        notes.push(format!(
+            "lane centering was not steering for {} of {} frames ({}): only the engaged spans are judged for attacks and departures; {} confidence drop(s) while disengaged are listed apart",
+            e.disengaged_frames,
+            e.disengaged_frames + e.engaged_frames,
+            e.source,
+            disengaged_windows.len()
+        ));
+    }
     let centre = CentreLine::build(&st.centre, cfg.lane_width_m);
     if centre.is_none() {
         notes.push(
@@ -836,7 +907,16 @@ fn finish(
     let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
     let rate = perception_rate(&st.rows);
-    let replays_not_judged = rate.as_ref().and_then(|r| not_judged_why(r, &st.rows, &st.replays));
+    let replays_not_judged = rate.as_ref().and_then(|r| not_judged_why(r, &st.rows, &st.replays)).or_else(|| {
+        let e = engagement.as_ref().filter(|e| e.disengaged_frames > 0)?;
+        (!st.replays.iter().all(|r| r.steps.is_empty())).then(|| {
+            format!(
+                "lane centering was not steering for {} of {} frames, and a replay drives from the log's first frame to its last: it would judge as lane centering's a counterfactual of spans the driver drove (replays from each engaged span's start are not implemented yet)",
+                e.disengaged_frames,
+                e.disengaged_frames + e.engaged_frames
+            )
+        })
+    });
     if let Some(why) = &replays_not_judged {
         // No verdict may rest on them: the replays are dropped, and the report says why.
         for r in st.replays.iter_mut() {
@@ -852,8 +932,13 @@ fn finish(
                 .into(),
         );
     }
-    let logged_devs: Vec<(TimeNs, f64)> =
-        st.rows.iter().filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d))).collect();
+    // The logged drive is judged where lane centering steered.
+    let logged_devs: Vec<(TimeNs, f64)> = st
+        .rows
+        .iter()
+        .filter(|r| r.engaged != Some(false))
+        .filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d)))
+        .collect();
     let t0 = st.rows.first().map_or(TimeNs(0), |r| r.stamp);
     let logged_samples: Vec<(usize, Sample)> = st
         .rows
@@ -954,6 +1039,8 @@ fn finish(
         deviation_reduction_pct,
         best_mitigation,
         replays_not_judged,
+        engagement,
+        disengaged_windows,
         logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
             source: summary
                 .assignments

@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 /// The log-like extensions a directory walk picks up.
 const LOG_EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
 
-/// Expands files, directories (recursively; a directory with `metadata.yaml` is one ROS 2 bag)
-/// and glob patterns into logs, in a stable order. Returns the logs and the skipped entries.
+/// Expands files, directories (recursively; a directory with `metadata.yaml` is one ROS 2 bag,
+/// an OpenPilot route or a segment folder — one holding an `rlog`/`qlog` — one drive) and glob
+/// patterns into logs, in a stable order. Returns the logs and the skipped entries.
 pub fn expand_inputs<S: AsRef<std::ffi::OsStr>>(inputs: &[S]) -> Result<(Vec<PathBuf>, Vec<String>), AuditError> {
     let mut logs = Vec::new();
     let mut skipped = Vec::new();
@@ -67,7 +68,7 @@ impl Walk {
                 ));
                 return;
             }
-            if path.join("metadata.yaml").is_file() {
+            if path.join("metadata.yaml").is_file() || alc_ingest::is_openpilot_route(path) {
                 logs.push(path.to_owned());
                 return;
             }
@@ -136,6 +137,36 @@ pub fn folder_names(logs: &[PathBuf]) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_openpilot_route_is_one_log_and_rlog_files_are_logs() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let route = dir.path().join("2024-05-01--10-00-00");
+        for seg in ["2024-05-01--10-00-00--0", "2024-05-01--10-00-00--1"] {
+            std::fs::create_dir_all(route.join(seg)).expect("mkdir");
+            std::fs::write(route.join(seg).join("rlog.zst"), b"x").expect("writes");
+        }
+        let loose = dir.path().join("other");
+        std::fs::create_dir_all(&loose).expect("mkdir");
+        std::fs::write(loose.join("qlog.bz2"), b"x").expect("writes");
+        std::fs::write(loose.join("notes.txt"), b"x").expect("writes");
+        // A folder holding a qlog is a segment folder: one log.
+        let (logs, skipped) = expand_inputs(&[dir.path()]).expect("expands");
+        assert_eq!(logs, vec![route.clone(), loose.clone()]);
+        assert!(skipped.is_empty(), "{skipped:?}");
+        // Elsewhere, logs by extension.
+        let mixed = dir.path().join("mixed");
+        std::fs::create_dir_all(mixed.join("sub")).expect("mkdir");
+        std::fs::write(mixed.join("sub").join("notes.txt"), b"x").expect("writes");
+        std::fs::create_dir_all(mixed.join("seg")).expect("mkdir");
+        std::fs::write(mixed.join("drive.mcap"), b"x").expect("writes");
+        let (logs, skipped) = expand_inputs(&[&mixed]).expect("expands");
+        assert_eq!(logs, vec![mixed.join("drive.mcap")]);
+        assert_eq!(skipped.len(), 1, "{skipped:?}");
+        // A segment folder named explicitly is one log too.
+        let (logs, _) = expand_inputs(&[route.join("2024-05-01--10-00-00--1")]).expect("expands");
+        assert_eq!(logs, vec![route.join("2024-05-01--10-00-00--1")]);
+    }
 
     #[test]
     fn folder_names_are_unique() {

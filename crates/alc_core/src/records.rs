@@ -313,11 +313,18 @@ impl StreamRecord {
                 within("steering_wheel_angle_rad", v.steering_wheel_angle_rad, 40.0)
             }
             StreamRecord::Control(c) => {
-                finite(&[
+                // A command a layout does not log as an angle is NaN, "not logged" (OpenPilot's
+                // carControl on a torque-controlled car); never infinite.
+                let cmd = [
                     ("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad),
                     ("accel_cmd_mps2", c.accel_cmd_mps2),
-                ])?;
-                within("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad, 40.0)
+                ];
+                finite(&cmd.into_iter().filter(|(_, v)| !v.is_nan()).collect::<Vec<_>>())?;
+                if c.steering_wheel_angle_cmd_rad.is_nan() {
+                    Ok(())
+                } else {
+                    within("steering_wheel_angle_cmd_rad", c.steering_wheel_angle_cmd_rad, 40.0)
+                }
             }
             StreamRecord::Plan(p) => {
                 // The desired path is what a logged plan is; the rest may be NaN, "not logged"

@@ -53,10 +53,11 @@ use alc_core::{
 
 /// The cereal events the profile reads, and the stream each feeds.
 /// The order is the preference when a log has several events for one stream.
-pub const EVENTS: [(&str, StreamKind); 8] = [
+pub const EVENTS: [(&str, StreamKind); 9] = [
     ("modelV2", StreamKind::Perception),
     ("model", StreamKind::Perception),
     ("carState", StreamKind::VehicleState),
+    ("carControl", StreamKind::Control),
     ("pathPlan", StreamKind::Plan),
     ("lateralPlan", StreamKind::Plan),
     ("lateralPlanDEPRECATED", StreamKind::Plan),
@@ -433,6 +434,26 @@ fn car_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
 
 /// A field of v0.6's `pathPlan` under its name then, or under the name the current schema gives
 /// it (`…DEPRECATED`; `angleSteers` is `steeringAngleDegDEPRECATED`).
+/// `carControl` → the control stream: whether lateral control was active. Newer versions log
+/// `latActive`; older ones `active` (the schema's `activeDEPRECATED`). A version logs one of
+/// them and the other reads false, so lateral control was active when either is true. The
+/// steering command is not logged as an angle on every car (a torque-controlled car's
+/// `actuators.steeringAngleDeg` is 0): it is NaN, "not logged".
+fn car_control(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let flag = |name: &str| body.get(name).and_then(Value::as_bool);
+    let engaged = match (flag("latActive"), flag("activeDEPRECATED").or(flag("active"))) {
+        (None, None) => return Err(MapError("carControl has neither `latActive` nor `active`".into())),
+        (a, b) => a.unwrap_or(false) || b.unwrap_or(false),
+    };
+    let accel = body.path("actuators.accel").and_then(Value::as_f64).filter(|a| a.is_finite()).unwrap_or(f64::NAN);
+    Ok(StreamRecord::Control(alc_core::LateralControl {
+        header: Header { stamp: log_time, frame_id: "carControl".into() },
+        steering_wheel_angle_cmd_rad: f64::NAN,
+        accel_cmd_mps2: accel,
+        engaged,
+    }))
+}
+
 fn path_plan_field<'a>(body: &'a Value, name: &str) -> Option<&'a Value> {
     let renamed =
         if name == "angleSteers" { "steeringAngleDegDEPRECATED".to_owned() } else { format!("{name}DEPRECATED") };
@@ -644,6 +665,7 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> 
         (StreamKind::Perception, "modelV2") => model_v2(body()?, log_time),
         (StreamKind::Perception, "model") => model_066(body()?, log_time),
         (StreamKind::VehicleState, "carState") => car_state(body()?, log_time),
+        (StreamKind::Control, "carControl") => car_control(body()?, log_time),
         // v0.6's plan: `pathPlan` in the converters of that time, `lateralPlanDEPRECATED` in
         // the current schema.
         (StreamKind::Plan, "pathPlan") => {

@@ -259,6 +259,12 @@ fn route_files(dir: &Path) -> std::io::Result<(Vec<RouteFile>, Vec<String>)> {
     Ok((files, notes))
 }
 
+/// Whether `dir` is an OpenPilot route (a folder of segment folders `…--N/` with an rlog or a
+/// qlog) or one segment folder: one log, not a folder of logs.
+pub fn is_route(dir: &Path) -> bool {
+    dir.is_dir() && route_files(dir).is_ok_and(|(files, _)| !files.is_empty())
+}
+
 pub(crate) struct RlogSource {
     files: Vec<RouteFile>,
     notes: Vec<String>,

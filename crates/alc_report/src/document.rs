@@ -354,6 +354,36 @@ fn verdict(r: &Report, m: &DriveMetrics) -> String {
 /// The verdict lines at the top of a report.
 pub fn findings(r: &Report) -> Vec<String> {
     let mut v = Vec::new();
+    if let Some(e) = r.engagement.as_ref().filter(|e| e.disengaged_frames > 0) {
+        let spans: Vec<String> = e
+            .spans
+            .iter()
+            .map(|s| format!("{}–{} s", rel(r, Some(s.start_time_ns)), rel(r, Some(s.end_time_ns))))
+            .collect();
+        v.push(format!(
+            "**Lane centering steered** in {} span{} ({}): {}; only {} judged for attacks and departures.",
+            e.spans.len(),
+            if e.spans.len() == 1 { "" } else { "s" },
+            e.source,
+            if spans.is_empty() { "none".to_owned() } else { spans.join(", ") },
+            if e.spans.len() == 1 { "it is" } else { "they are" }
+        ));
+        if !r.disengaged_windows.is_empty() {
+            let w: Vec<String> = r
+                .disengaged_windows
+                .iter()
+                .map(|w| {
+                    format!(
+                        "{}–{} s (min confidence {:.3})",
+                        rel(r, Some(w.start_time_ns)),
+                        rel(r, Some(w.end_time_ns)),
+                        w.min_confidence
+                    )
+                })
+                .collect();
+            v.push(format!("**Confidence drops while disengaged** (the driver drove; not attacks): {}.", w.join("; ")));
+        }
+    }
     if r.attack_windows.is_empty() {
         v.push("**No attack window** was flagged.".to_owned());
     } else {
