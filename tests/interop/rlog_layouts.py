@@ -18,6 +18,7 @@ base64. Writes:
 - `cereal.mcap`: the rlog read back with pycapnp and written as `cereal_to_mcap.py` writes a
   route — `to_dict()` of each event as JSON (`logMonoTime` a string, bytes base64), one channel
   per event, topic = schema name = the event — so that it holds exactly the rlog's values;
+- every file opens with `initData` and the car's `carParams` (a Corolla TSS2's values);
 - `truncated.rlog`: `rlog` cut inside its last third;
 - `qlog.bz2`: the qlog of the same drive (modelV2 1 in 40, lateralPlan 1 in 5, carState at 10 Hz);
 - `engaged-late/rlog.zst`, `engaged-early/rlog.zst`: the same drive with a `carControl` beside
@@ -95,7 +96,17 @@ def with_model_delay(evs, delay_ns=40_000_000):
     return out
 
 
-def init_data(log, t, segment, version=VERSION):
+# The car (carParams, logged after initData at the start of each segment).
+CAR_PARAMS = {"carFingerprint": "TOYOTA COROLLA TSS2 2019", "mass": 1553.0, "wheelbase": 2.67, "centerToFront": 1.1748, "steerRatio": 13.9, "tireStiffnessFactor": 0.444, "steerActuatorDelay": 0.12}
+
+
+def init_data_bytes(log, t, segment, version=VERSION):
+    """initData, then carParams, as the start of a segment."""
+    car = log.Event.new_message(logMonoTime=t + 1, valid=True, carParams=CAR_PARAMS)
+    return _init_data(log, t, segment, version).to_bytes() + car.to_bytes()
+
+
+def _init_data(log, t, segment, version):
     return log.Event.new_message(
         logMonoTime=t,
         valid=True,
@@ -144,14 +155,14 @@ def main():
     old = list(read_events(layouts / "v066.mcap"))
     # v0.6.6 logged lateral control as carControl.active (the schema's `activeDEPRECATED`).
     old = sorted(old + [(t, "carControl", {"enabled": True, "activeDEPRECATED": True}) for t, n, _ in old if n == "carState"], key=lambda e: e[0])
-    raw066 = init_data(log, old[0][0] - 1_000_000, 0, "0.6.6").to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in old)
+    raw066 = init_data_bytes(log, old[0][0] - 1_000_000, 0, "0.6.6") + b"".join(event(log, t, n, b).to_bytes() for t, n, b in old)
     (out / "v066").mkdir(exist_ok=True)
     (out / "v066" / "rlog.bz2").write_bytes(bz2.compress(raw066, 9))
     write_cereal_mcap(log, raw066, out / "v066" / "cereal.mcap")
     evs = with_model_delay(list(read_events(layouts / "cereal.mcap")))
     t0, t1 = evs[0][0], evs[-1][0]
     start = t0 - 1_000_000
-    raw = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in evs)
+    raw = init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in evs)
     (out / "rlog").write_bytes(raw)
     (out / "rlog.bz2").write_bytes(bz2.compress(raw, 9))
     (out / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(raw))
@@ -160,7 +171,7 @@ def main():
         lo = start if seg == 0 else cut[seg - 1]
         hi = cut[seg] if seg < 2 else t1 + 1
         part = [e for e in evs if lo <= e[0] < hi]
-        data = init_data(log, start if seg == 0 else lo, seg).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in part)
+        data = init_data_bytes(log, start if seg == 0 else lo, seg) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in part)
         d = out / "route" / f"2024-05-01--10-00-00--{seg}"
         d.mkdir(parents=True, exist_ok=True)
         (d / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(data))
@@ -174,14 +185,14 @@ def main():
         seen[n] = seen.get(n, -1) + 1
         if seen[n] % keep.get(n, 1) == 0:
             q.append((t, n, b))
-    rawq = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in q)
+    rawq = init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in q)
     (out / "qlog.bz2").write_bytes(bz2.compress(rawq, 9))
     # Lateral control engaged only from `engage_s` on (carControl.latActive, with each carState).
     for name, engage_s in (("engaged-late", 5.0), ("engaged-early", 1.0)):
         on = t0 + int(engage_s * 1e9)
         cc = [(t, "carControl", {"enabled": True, "latActive": t >= on, "actuators": {"accel": 0.0}}) for t, n, _ in evs if n == "carState"]
         both = sorted(evs + cc, key=lambda e: e[0])
-        rawe = init_data(log, start, 0).to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in both)
+        rawe = init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in both)
         (out / name).mkdir(exist_ok=True)
         (out / name / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(rawe))
     (out / "truncated.rlog").write_bytes(raw[: len(raw) * 3 // 4 + 5])

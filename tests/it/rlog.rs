@@ -71,6 +71,11 @@ fn rlog_bz2_zst_route_and_the_converter_layout_give_the_same_report() {
         let report = analyze(&dir.join(name), &out.join(name.replace('.', "-")));
         assert_eq!(report["input"]["format"], "openpilot-rlog", "{name}");
         assert_eq!(report["input"]["writer"], "openpilot 0.9.4", "{name}: the version from initData");
+        let car = report["reference"]["vehicle"].as_str().expect("vehicle");
+        assert!(
+            car.starts_with("TOYOTA COROLLA TSS2 2019 (carParams: mass 1553 kg, wheelbase 2.670 m"),
+            "{name}: the logged car: {car}"
+        );
         // The plan pairs with its model event through modelMonoTime = the event's logMonoTime
         // (40 ms after the capture stamp).
         let (f, d) = agreement(&report);
@@ -111,10 +116,10 @@ fn a_route_is_read_in_segment_order_and_a_missing_segment_is_a_gap() {
             .map(|t| (t["name"].as_str().expect("name").to_owned(), t["count"].as_u64().expect("count")))
             .collect()
     };
-    // Each segment opens with its own initData: two more than the single file.
+    // Each segment opens with its own initData and carParams: two more than the single file.
     let mut want = counts(&whole);
     for (name, n) in &mut want {
-        if name == "initData" {
+        if name == "initData" || name == "carParams" {
             *n += 2;
         }
     }

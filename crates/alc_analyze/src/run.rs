@@ -354,7 +354,8 @@ pub fn analyze(
         .filter(|k| neural.is_some() || !matches!(k, StreamKind::Image | StreamKind::CameraInfo))
         .collect();
     let opts = StreamOptions { topics, streams, ..Default::default() };
-    let vehicle = alc_control::VehicleParams::rav4();
+    // The car the log names (OpenPilot's carParams), else OpenPilot's RAV4.
+    let (vehicle, vehicle_label, vehicle_note) = vehicle_of(&mut log);
     let geometric_check = cfg
         .neural
         .as_ref()
@@ -467,7 +468,7 @@ pub fn analyze(
         back.dedup_by_key(|(i, _)| *i);
         st.replays = back.into_iter().map(|(_, r)| r).collect();
         let input = result?;
-        Ok(finish(path, cfg, input, st, &vehicle))
+        Ok(finish(path, cfg, input, st, &vehicle, &vehicle_label, vehicle_note.clone()))
     })
 }
 
@@ -690,6 +691,51 @@ fn replay_metrics(
     metrics
 }
 
+/// The replays' vehicle: the car an OpenPilot log names in `carParams` (mass, wheelbase, centre
+/// of gravity, steer ratio, tire stiffness factor, actuator delay; the rest — the width the
+/// departure criterion uses, the rate limit, the MPC's steer-rate cost — OpenPilot's RAV4's,
+/// which carParams does not give), else OpenPilot's RAV4; its label for the report, and a note.
+fn vehicle_of(log: &mut Log) -> (alc_control::VehicleParams, String, Option<String>) {
+    let rav4 = alc_control::VehicleParams::rav4();
+    // Only an OpenPilot log has one: an rlog, or a converter MCAP whose index lists the event
+    // (no other log is read twice for it).
+    let openpilot =
+        log.format().name() == "openpilot-rlog" || log.known_channels().iter().any(|c| c.topic == "carParams");
+    let found = if openpilot { alc_ingest::openpilot::CarParams::of_log(log) } else { None };
+    match found {
+        None => (rav4, rav4.name.to_owned(), None),
+        Some(Err(why)) => (
+            rav4,
+            rav4.name.to_owned(),
+            Some(format!("the log's carParams is not used ({why}): the replays drive OpenPilot's RAV4")),
+        ),
+        Some(Ok(c)) => {
+            let v = alc_control::VehicleParams {
+                name: "carParams",
+                mass_kg: c.mass_kg,
+                wheelbase_m: c.wheelbase_m,
+                center_to_front_m: c.center_to_front_m,
+                steer_ratio: c.steer_ratio,
+                tire_stiffness_factor: c.tire_stiffness_factor,
+                actuator_delay_s: c.steer_actuator_delay_s,
+                ..rav4
+            };
+            let name = if c.fingerprint.is_empty() { "the logged car".to_owned() } else { c.fingerprint.clone() };
+            let label = format!(
+                "{name} (carParams: mass {:.0} kg, wheelbase {:.3} m, centre to front {:.3} m, steer ratio {:.2}, tire stiffness factor {:.3}, actuator delay {:.3} s; width {} m, steer rate limit and MPC cost: OpenPilot's RAV4's, which carParams does not give)",
+                c.mass_kg,
+                c.wheelbase_m,
+                c.center_to_front_m,
+                c.steer_ratio,
+                c.tire_stiffness_factor,
+                c.steer_actuator_delay_s,
+                rav4.width_m
+            );
+            (v, label, None)
+        }
+    }
+}
+
 /// The engaged spans of a drive, from each frame's engagement.
 fn engagement_summary(rows: &[FrameRow], source: Option<&'static str>) -> Option<crate::report::Engagement> {
     let source = source?;
@@ -875,8 +921,10 @@ fn finish(
     input: Input,
     mut st: Streaming<'_>,
     vehicle: &alc_control::VehicleParams,
+    vehicle_label: &str,
+    vehicle_note: Option<String>,
 ) -> Analysis {
-    let mut notes = Vec::new();
+    let mut notes: Vec<String> = vehicle_note.into_iter().collect();
     st.profile_benign.finish();
     st.profile_windows.finish();
     st.profile_attacked.finish();
@@ -902,7 +950,8 @@ fn finish(
     }
     fill_logged_deviation(&mut st.rows, centre.as_ref());
     mark_windows(&mut st.rows, &mut windows);
-    let reference = reference(cfg, st.truth_lane_width_m, centre.as_ref(), vehicle);
+    let mut reference = reference(cfg, st.truth_lane_width_m, centre.as_ref(), vehicle);
+    reference.vehicle = vehicle_label.to_owned();
     let threshold = reference.departure_threshold_m;
     let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);

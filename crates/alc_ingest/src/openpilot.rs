@@ -687,6 +687,72 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> 
     }
 }
 
+/// The car OpenPilot says it drove (`carParams`): its fingerprint and the vehicle-model
+/// parameters the replays need. `None` where the log has no `carParams` event.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CarParams {
+    pub fingerprint: String,
+    pub mass_kg: f64,
+    pub wheelbase_m: f64,
+    pub center_to_front_m: f64,
+    pub steer_ratio: f64,
+    pub tire_stiffness_factor: f64,
+    pub steer_actuator_delay_s: f64,
+}
+
+impl CarParams {
+    /// From a `carParams` event's body; the error names what is missing or implausible.
+    pub fn from_event(body: &Value) -> Result<CarParams, String> {
+        let n = |name: &str, lo: f64, hi: f64| -> Result<f64, String> {
+            let v = body.get(name).and_then(Value::as_f64).ok_or_else(|| format!("carParams.{name} is missing"))?;
+            if (lo..=hi).contains(&v) { Ok(v) } else { Err(format!("carParams.{name} = {v} is outside {lo}–{hi}")) }
+        };
+        let wheelbase_m = n("wheelbase", 1.5, 5.0)?;
+        let fingerprint = match body.get("carFingerprint") {
+            Some(Value::String(s)) => s.clone(),
+            _ => String::new(),
+        };
+        Ok(CarParams {
+            fingerprint,
+            mass_kg: n("mass", 300.0, 10_000.0)?,
+            wheelbase_m,
+            center_to_front_m: n("centerToFront", 0.05 * wheelbase_m, 0.95 * wheelbase_m)?,
+            steer_ratio: n("steerRatio", 5.0, 40.0)?,
+            tire_stiffness_factor: n("tireStiffnessFactor", 0.05, 2.0)?,
+            steer_actuator_delay_s: n("steerActuatorDelay", 0.0, 1.0)?,
+        })
+    }
+
+    /// The first `carParams` of a log (a route logs one at the start of each segment); the
+    /// read stops there.
+    pub fn of_log(log: &mut crate::Log) -> Option<Result<CarParams, String>> {
+        let selection = crate::Selection::Topics(["carParams".to_owned()].into());
+        let mut diags = alc_core::Diagnostics::default();
+        let limits = *log.limits();
+        let mut decoder: Option<crate::ChannelDecoder> = None;
+        let mut found = None;
+        let _ = log.read_raw(&selection, &mut diags, &mut |ev| match ev {
+            crate::SourceEvent::Channel(c) if c.topic == "carParams" => {
+                decoder = Some(crate::ChannelDecoder::new(c, &limits));
+                std::ops::ControlFlow::Continue(())
+            }
+            crate::SourceEvent::Message(m) => {
+                let Some(d) = decoder.as_ref() else { return std::ops::ControlFlow::Continue(()) };
+                found = Some(match d.decode(m.data) {
+                    Ok(out) => match out.value.get("carParams") {
+                        Some(body) => CarParams::from_event(body),
+                        None => Err("the carParams event has no body".into()),
+                    },
+                    Err(e) => Err(format!("carParams does not decode: {e}")),
+                });
+                std::ops::ControlFlow::Break(())
+            }
+            _ => std::ops::ControlFlow::Continue(()),
+        });
+        found
+    }
+}
+
 /// The OpenPilot version a log looks like, from its events.
 pub fn version_of(events: &[&str]) -> &'static str {
     if events.contains(&"modelV2") {
@@ -718,6 +784,22 @@ mod tests {
         assert_eq!(key(Some("0.6.6")).as_deref(), Some("pathPlan"));
         assert_eq!(key(Some("0.9.4")).as_deref(), Some("lateralPlanDEPRECATED"));
         assert_eq!(key(None).as_deref(), Some("lateralPlanDEPRECATED"));
+    }
+
+    #[test]
+    fn car_params_are_read_and_checked() {
+        let ok = serde_json::json!({"carFingerprint": "TOYOTA COROLLA TSS2 2019", "mass": 1553.0, "wheelbase": 2.67,
+            "centerToFront": 1.1748, "steerRatio": 13.9, "tireStiffnessFactor": 0.444, "steerActuatorDelay": 0.12});
+        let c = CarParams::from_event(&Value::from_json(ok.clone())).expect("reads");
+        assert_eq!((c.fingerprint.as_str(), c.mass_kg, c.steer_ratio), ("TOYOTA COROLLA TSS2 2019", 1553.0, 13.9));
+        let mut bad = ok.clone();
+        bad["centerToFront"] = serde_json::json!(3.0);
+        assert!(
+            CarParams::from_event(&Value::from_json(bad)).is_err_and(|e| e.contains("carParams.centerToFront = 3"))
+        );
+        let mut missing = ok;
+        missing.as_object_mut().expect("object").remove("steerRatio");
+        assert_eq!(CarParams::from_event(&Value::from_json(missing)), Err("carParams.steerRatio is missing".into()));
     }
 
     #[test]

@@ -669,7 +669,7 @@ pub fn report_doc(analysis: &Analysis, plots: &[Plot], reproduce: &Reproduce) ->
         r.reference.centre_source.as_ref().map_or_else(|| "unavailable".to_owned(), wire_name),
         r.reference.departure_threshold_m,
         r.reference.departure_threshold_source,
-        r.reference.vehicle,
+        md_text(&r.reference.vehicle),
         match r.neural.as_ref().map(|n| n.reperception) {
             Some(alc_analyze::Reperception::Image) => "re-perceiving each frame by warping its camera image to the replayed pose and running the lane model on it",
             Some(alc_analyze::Reperception::Geometric) => "re-perceiving the lane model's lanes geometrically from the replayed pose",
