@@ -329,3 +329,20 @@ fn only_the_engaged_spans_are_judged() {
         always["engagement"]
     );
 }
+
+/// `carState.yawRate` identically 0 (as many cars log it) is not a silent straight line: the
+/// report says the log carries no yaw rate while the car steers, and what that does to the
+/// dead-reckoned track; the same drive with its yaw rate says nothing of the kind.
+#[test]
+fn a_yaw_rate_that_reads_zero_while_steering_is_reported() {
+    let dir = files();
+    let out = scratch("rlog-yaw0");
+    let notes = |r: &Value| -> String {
+        r["notes"].as_array().expect("notes").iter().filter_map(Value::as_str).collect::<Vec<_>>().join("\n")
+    };
+    let zero = analyze(&dir.join("yaw0"), &out.join("zero"));
+    let n = notes(&zero);
+    assert!(n.contains("yaw rate reads exactly 0 in") && n.contains("dead-reckoned track is straight"), "{n}");
+    let with = analyze(&dir.join("rlog.zst"), &out.join("with"));
+    assert!(!notes(&with).contains("yaw rate reads exactly 0"), "{}", notes(&with));
+}

@@ -79,6 +79,10 @@ struct Streaming<'a> {
     detector_disengaged: WindowDetector,
     /// Where the engagement of each frame came from (the first frame that had one).
     engagement_source: Option<&'static str>,
+    /// Vehicle-state samples, and those whose yaw rate reads exactly 0 while the car steers
+    /// (> 1° of steering-wheel angle at > 5 m/s): a yaw rate the log does not really carry.
+    vehicle_samples: u64,
+    yaw_zero_while_steering: u64,
     profile_benign: DistanceProfile,
     profile_windows: DistanceProfile,
     profile_attacked: DistanceProfile,
@@ -369,6 +373,8 @@ pub fn analyze(
         detector: WindowDetector::new(cfg.detector),
         detector_disengaged: WindowDetector::new(cfg.detector),
         engagement_source: None,
+        vehicle_samples: 0,
+        yaw_zero_while_steering: 0,
         profile_benign: DistanceProfile::new(cfg.profile_bin_m),
         profile_windows: DistanceProfile::new(cfg.profile_bin_m),
         profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
@@ -490,6 +496,12 @@ fn stream_log(
             None => Some(ev),
         };
         if let Some(ev) = ev {
+            if let alc_core::StreamRecord::VehicleState(v) = &ev.record {
+                st.vehicle_samples += 1;
+                if v.yaw_rate_rps == 0.0 && v.speed_mps > 5.0 && v.steering_wheel_angle_rad.abs() > 1f64.to_radians() {
+                    st.yaw_zero_while_steering += 1;
+                }
+            }
             st.assembler.push(&ev);
         }
         while let Some(f) = st.assembler.pop() {
@@ -736,6 +748,11 @@ fn vehicle_of(log: &mut Log) -> (alc_control::VehicleParams, String, Option<Stri
     }
 }
 
+/// Whether the log has a pose stream (the track does not come from dead reckoning).
+fn summary_has_pose(input: &Input) -> bool {
+    input.summary.assignments.iter().any(|a| a.stream == StreamKind::Pose && a.records > 0)
+}
+
 /// The engaged spans of a drive, from each frame's engagement.
 fn engagement_summary(rows: &[FrameRow], source: Option<&'static str>) -> Option<crate::report::Engagement> {
     let source = source?;
@@ -928,6 +945,19 @@ fn finish(
     st.profile_benign.finish();
     st.profile_windows.finish();
     st.profile_attacked.finish();
+    if st.yaw_zero_while_steering > 0 {
+        let pose = summary_has_pose(&input);
+        notes.push(format!(
+            "the vehicle state's yaw rate reads exactly 0 in {} of {} samples while the car steers (more than 1° of steering-wheel angle above 5 m/s): the log does not carry a yaw rate (OpenPilot's carState.yawRate is 0 on many cars){}",
+            st.yaw_zero_while_steering,
+            st.vehicle_samples,
+            if pose {
+                "; the track comes from the pose stream, not from it"
+            } else {
+                "; the dead-reckoned track is straight where the car turned, so the logged drive's deviations and departure are not reliable (a better yaw source, e.g. liveLocationKalman, is not read yet)"
+            }
+        ));
+    }
     let mut windows = st.detector.finish();
     let disengaged_windows = st.detector_disengaged.finish();
     let engagement = engagement_summary(&st.rows, st.engagement_source);
