@@ -22,6 +22,7 @@ dict_of() {
     ros1_bag) echo dict/ros1_bag.dict ;;
     rosbag2_metadata) echo dict/yaml.dict ;;
     db3) echo dict/msg.dict ;;
+    rlog) echo dict/rlog.dict ;;
     msgdef|cdr|ros1_wire) echo dict/msg.dict ;;
     json_profile) echo dict/json.dict ;;
     image) echo dict/image.dict ;;

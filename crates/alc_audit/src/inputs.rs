@@ -139,7 +139,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_openpilot_route_is_one_log_and_rlog_files_are_logs() {
+    fn an_openpilot_route_or_segment_folder_is_one_log() {
         let dir = tempfile::tempdir().expect("temp dir");
         let route = dir.path().join("2024-05-01--10-00-00");
         for seg in ["2024-05-01--10-00-00--0", "2024-05-01--10-00-00--1"] {

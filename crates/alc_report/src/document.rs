@@ -352,6 +352,22 @@ fn verdict(r: &Report, m: &DriveMetrics) -> String {
 }
 
 /// The verdict lines at the top of a report.
+/// Windows as `start–end s (min confidence c)`, joined by `; `.
+fn window_list(r: &Report, windows: &[alc_detect::AttackWindow]) -> String {
+    windows
+        .iter()
+        .map(|w| {
+            format!(
+                "{}–{} s (min confidence {:.3})",
+                rel(r, Some(w.start_time_ns)),
+                rel(r, Some(w.end_time_ns)),
+                w.min_confidence
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 pub fn findings(r: &Report) -> Vec<String> {
     let mut v = Vec::new();
     if let Some(e) = r.engagement.as_ref().filter(|e| e.disengaged_frames > 0) {
@@ -369,41 +385,20 @@ pub fn findings(r: &Report) -> Vec<String> {
             if e.spans.len() == 1 { "it is" } else { "they are" }
         ));
         if !r.disengaged_windows.is_empty() {
-            let w: Vec<String> = r
-                .disengaged_windows
-                .iter()
-                .map(|w| {
-                    format!(
-                        "{}–{} s (min confidence {:.3})",
-                        rel(r, Some(w.start_time_ns)),
-                        rel(r, Some(w.end_time_ns)),
-                        w.min_confidence
-                    )
-                })
-                .collect();
-            v.push(format!("**Confidence drops while disengaged** (the driver drove; not attacks): {}.", w.join("; ")));
+            v.push(format!(
+                "**Confidence drops while disengaged** (the driver drove; not attacks): {}.",
+                window_list(r, &r.disengaged_windows)
+            ));
         }
     }
     if r.attack_windows.is_empty() {
         v.push("**No attack window** was flagged.".to_owned());
     } else {
-        let w: Vec<String> = r
-            .attack_windows
-            .iter()
-            .map(|w| {
-                format!(
-                    "{}–{} s (min confidence {:.3})",
-                    rel(r, Some(w.start_time_ns)),
-                    rel(r, Some(w.end_time_ns)),
-                    w.min_confidence
-                )
-            })
-            .collect();
         v.push(format!(
             "**{} attack window{}** flagged: {}.",
             r.attack_windows.len(),
             if r.attack_windows.len() == 1 { "" } else { "s" },
-            w.join("; ")
+            window_list(r, &r.attack_windows)
         ));
     }
     if let Some(d) = &r.detection {
