@@ -18,6 +18,7 @@ base64. Writes:
 - `cereal.mcap`: the rlog read back with pycapnp and written as `cereal_to_mcap.py` writes a
   route — `to_dict()` of each event as JSON (`logMonoTime` a string, bytes base64), one channel
   per event, topic = schema name = the event — so that it holds exactly the rlog's values;
+- `controls-state/rlog.zst`: no carControl; `controlsState.active` from 5 s on;
 - `yaw0/rlog.zst`: the same drive with `carState.yawRate` identically 0;
 - every file opens with `initData` and the car's `carParams` (a Corolla TSS2's values);
 - `truncated.rlog`: `rlog` cut inside its last third;
@@ -192,6 +193,12 @@ def main():
     yaw0 = [(t, n, dict(b, yawRate=0.0) if n == "carState" else b) for t, n, b in evs]
     (out / "yaw0").mkdir(exist_ok=True)
     (out / "yaw0" / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in yaw0)))
+    # No carControl, the engagement in controlsState.active (from 5 s on).
+    on = t0 + int(5.0 * 1e9)
+    cs = [(t, "controlsState", {"enabled": True, "active": t >= on}) for t, n, _ in evs if n == "carState"]
+    both = sorted(evs + cs, key=lambda e: e[0])
+    (out / "controls-state").mkdir(exist_ok=True)
+    (out / "controls-state" / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in both)))
     # Lateral control engaged only from `engage_s` on (carControl.latActive, with each carState).
     for name, engage_s in (("engaged-late", 5.0), ("engaged-early", 1.0)):
         on = t0 + int(engage_s * 1e9)

@@ -322,7 +322,18 @@ fn only_the_engaged_spans_are_judged() {
     assert_eq!(windows(&early), windows(&always), "the attack while engaged is found");
     assert!(!windows(&early).is_empty());
     assert_eq!(early["pipelines"]["logged"]["lane_departure"], true);
-    // Without carControl the vehicle state's engagement (carState.cruiseState.enabled) is used.
+    // Without carControl, controlsState.active says it: the same verdict as engaged-late.
+    let cs = analyze(&dir.join("controls-state"), &out.join("cs"));
+    assert_eq!(
+        cs["streams"].as_array().expect("s").iter().find(|s| s["stream"] == "control").map(|s| s["topic"].clone()),
+        Some(Value::from("controlsState"))
+    );
+    assert_eq!(
+        (&cs["attack_windows"], &cs["engagement"]["spans"]),
+        (&late["attack_windows"], &late["engagement"]["spans"])
+    );
+    assert_eq!(cs["disengaged_windows"].as_array().map(Vec::len), Some(1));
+    // Without either, the vehicle state's engagement (carState.cruiseState.enabled) is used.
     assert!(
         always["engagement"]["source"].as_str().is_some_and(|s| s.contains("alc_engaged")),
         "{}",

@@ -53,11 +53,12 @@ use alc_core::{
 
 /// The cereal events the profile reads, and the stream each feeds.
 /// The order is the preference when a log has several events for one stream.
-pub const EVENTS: [(&str, StreamKind); 9] = [
+pub const EVENTS: [(&str, StreamKind); 10] = [
     ("modelV2", StreamKind::Perception),
     ("model", StreamKind::Perception),
     ("carState", StreamKind::VehicleState),
     ("carControl", StreamKind::Control),
+    ("controlsState", StreamKind::Control),
     ("pathPlan", StreamKind::Plan),
     ("lateralPlan", StreamKind::Plan),
     ("lateralPlanDEPRECATED", StreamKind::Plan),
@@ -454,6 +455,21 @@ fn car_control(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError>
     }))
 }
 
+/// `controlsState` → the control stream where the log has no `carControl` (a qlog keeps fewer
+/// of them): engaged when controls were `active` (applying commands), not merely `enabled`.
+fn controls_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
+    let engaged = body
+        .get("active")
+        .and_then(Value::as_bool)
+        .ok_or_else(|| MapError("field `controlsState.active` is missing".into()))?;
+    Ok(StreamRecord::Control(alc_core::LateralControl {
+        header: Header { stamp: log_time, frame_id: "controlsState".into() },
+        steering_wheel_angle_cmd_rad: f64::NAN,
+        accel_cmd_mps2: f64::NAN,
+        engaged,
+    }))
+}
+
 fn path_plan_field<'a>(body: &'a Value, name: &str) -> Option<&'a Value> {
     let renamed =
         if name == "angleSteers" { "steeringAngleDegDEPRECATED".to_owned() } else { format!("{name}DEPRECATED") };
@@ -666,6 +682,7 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> 
         (StreamKind::Perception, "model") => model_066(body()?, log_time),
         (StreamKind::VehicleState, "carState") => car_state(body()?, log_time),
         (StreamKind::Control, "carControl") => car_control(body()?, log_time),
+        (StreamKind::Control, "controlsState") => controls_state(body()?, log_time),
         // v0.6's plan: `pathPlan` in the converters of that time, `lateralPlanDEPRECATED` in
         // the current schema.
         (StreamKind::Plan, "pathPlan") => {
