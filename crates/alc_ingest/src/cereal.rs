@@ -16,7 +16,6 @@ use alc_core::Limits;
 use capnp::dynamic_value::Reader as Dyn;
 use capnp::introspect::TypeVariant;
 use capnp::message::ReaderOptions;
-use std::sync::Arc;
 
 /// The message encoding of a channel whose messages are cereal `Event`s.
 pub const ENCODING: &str = "cereal";
@@ -39,36 +38,41 @@ pub struct EventHead {
     pub valid: bool,
 }
 
-/// An event's name and time.
-pub fn peek(message: &[u8], limits: &Limits) -> Result<EventHead, String> {
-    let mut slice = message;
-    let reader = capnp::serialize::read_message_from_flat_slice(&mut slice, options(limits))
-        .map_err(|e| format!("not a Cap'n Proto message: {e}"))?;
-    let ev: event::Reader<'_> = reader.get_root().map_err(|e| format!("no Event at the root: {e}"))?;
-    let Dyn::Struct(dynamic) = Dyn::from(ev) else { return Err("the Event is not a struct".into()) };
-    let name = dynamic
-        .which()
-        .map_err(|e| format!("the Event union does not read: {e}"))?
-        .and_then(|f| f.get_proto().get_name().ok())
-        .and_then(|n| n.to_str().ok());
-    Ok(EventHead { name, log_mono_time: ev.get_log_mono_time(), valid: ev.get_valid() })
-}
-
-/// The whole event as a value: `{"logMonoTime": …, "valid": …, "<event>": {…}, …}`.
-pub fn decode_event(message: &[u8], limits: &Limits) -> Result<Value, String> {
+/// Runs `f` on the `Event` one framed message holds (nothing may follow the message).
+fn with_event<T>(
+    message: &[u8],
+    limits: &Limits,
+    f: impl FnOnce(event::Reader<'_>) -> Result<T, String>,
+) -> Result<T, String> {
     let mut slice = message;
     let reader = capnp::serialize::read_message_from_flat_slice(&mut slice, options(limits))
         .map_err(|e| format!("not a Cap'n Proto message: {e}"))?;
     if !slice.is_empty() {
         return Err(format!("{} bytes after the message", slice.len()));
     }
-    let ev: event::Reader<'_> = reader.get_root().map_err(|e| format!("no Event at the root: {e}"))?;
-    let limit = limits.max_array_len;
-    to_value(Dyn::from(ev), limit).map_err(|e| format!("the event does not read: {e}"))
+    f(reader.get_root().map_err(|e| format!("no Event at the root: {e}"))?)
 }
 
-fn name(s: &str) -> Name {
-    Arc::from(s)
+/// A struct field's name (the schema's names are static).
+fn field_name(f: capnp::schema::Field) -> capnp::Result<&'static str> {
+    f.get_proto().get_name()?.to_str().map_err(|e| capnp::Error::failed(e.to_string()))
+}
+
+/// An event's name and time.
+pub fn peek(message: &[u8], limits: &Limits) -> Result<EventHead, String> {
+    with_event(message, limits, |ev| {
+        let Dyn::Struct(dynamic) = Dyn::from(ev) else { return Err("the Event is not a struct".into()) };
+        let member = dynamic.which().map_err(|e| format!("the Event union does not read: {e}"))?;
+        let name = member.and_then(|f| field_name(f).ok());
+        Ok(EventHead { name, log_mono_time: ev.get_log_mono_time(), valid: ev.get_valid() })
+    })
+}
+
+/// The whole event as a value: `{"logMonoTime": …, "valid": …, "<event>": {…}, …}`.
+pub fn decode_event(message: &[u8], limits: &Limits) -> Result<Value, String> {
+    with_event(message, limits, |ev| {
+        to_value(Dyn::from(ev), limits.max_array_len).map_err(|e| format!("the event does not read: {e}"))
+    })
 }
 
 fn is_pointer(ty: &capnp::introspect::Type) -> bool {
@@ -140,40 +144,14 @@ fn to_value(v: Dyn<'_>, max_list: u64) -> capnp::Result<Value> {
                 if is_pointer(&f.get_type()) && !s.has(f)? {
                     continue;
                 }
-                let n = f.get_proto().get_name()?.to_str().map_err(|e| capnp::Error::failed(e.to_string()))?;
-                fields.push((name(n), to_value(s.get(f)?, max_list)?));
+                fields.push((Name::from(field_name(f)?), to_value(s.get(f)?, max_list)?));
             }
             if let Some(f) = s.which()? {
-                let n = f.get_proto().get_name()?.to_str().map_err(|e| capnp::Error::failed(e.to_string()))?;
-                fields.push((name(n), to_value(s.get(f)?, max_list)?));
+                fields.push((Name::from(field_name(f)?), to_value(s.get(f)?, max_list)?));
             }
             Value::Struct(fields)
         }
         // Untyped pointers and interfaces carry nothing a log analysis reads.
         Dyn::AnyPointer(_) | Dyn::Capability(_) => Value::Null,
     })
-}
-
-/// The byte length of the Cap'n Proto message at the start of `bytes` (segment table included),
-/// from its segment table: `Ok(None)` when `bytes` ends before the table or the message does.
-pub fn framed_len(bytes: &[u8], max_bytes: u64) -> Result<Option<usize>, String> {
-    let word = |i: usize| bytes.get(4 * i..4 * i + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-    let Some(first) = word(0) else { return Ok(None) };
-    let segments = u64::from(first) + 1;
-    if segments > 512 {
-        return Err(format!("a segment table of {segments} segments (at most 512)"));
-    }
-    let table_words32 = 1 + segments as usize;
-    let table = (table_words32 * 4).div_ceil(8) * 8;
-    let mut body: u64 = 0;
-    for i in 0..segments as usize {
-        let Some(w) = word(1 + i) else { return Ok(None) };
-        body += u64::from(w) * 8;
-    }
-    let total = table as u64 + body;
-    if total > max_bytes {
-        return Err(format!("a message of {total} bytes is over limits.max_record_bytes ({max_bytes})"));
-    }
-    let total = usize::try_from(total).map_err(|_| "message too large".to_owned())?;
-    Ok((bytes.len() >= total).then_some(total))
 }

@@ -12,7 +12,9 @@
 use crate::IngestError;
 use crate::cereal;
 use crate::format::{FuzzEntry, FuzzInput, Input, Sniff};
-use crate::source::{ChannelInfo, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent};
+use crate::source::{
+    ChannelInfo, MetadataRecord, RawMessage, ReadContext, Selection, Sink, Source, SourceEvent, read_up_to,
+};
 use alc_core::{DiagnosticKind, Diagnostics, Limits, TimeNs};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -35,11 +37,7 @@ impl crate::format::Format for Rlog {
 
     fn sniff(&self, input: &Input<'_>) -> Sniff {
         if input.dir {
-            return if route_files(input.path).is_ok_and(|(files, _)| !files.is_empty()) {
-                Sniff::Yes
-            } else {
-                Sniff::No
-            };
+            return if is_route(input.path) { Sniff::Yes } else { Sniff::No };
         }
         let compressed = input.head.starts_with(ZSTD_MAGIC) || input.head.starts_with(BZ2_MAGIC);
         let plausible_raw = input.head.len() >= 8
@@ -77,7 +75,7 @@ impl crate::format::Format for Rlog {
 
 /// The first event of a file, if it reads as one (sniffing: at most 1 MiB decompressed).
 fn first_event(path: &Path) -> Option<cereal::EventHead> {
-    let mut r = open_stream(path).ok()?.take(1 << 20);
+    let mut r = open_stream(path).ok()?.1.take(1 << 20);
     let mut buf = Vec::new();
     let limits = Limits::DEFAULT;
     match read_message(&mut r, &mut buf, 1 << 20) {
@@ -104,27 +102,25 @@ impl Compression {
     }
 }
 
-fn compression_of(path: &Path) -> std::io::Result<Compression> {
-    let mut head = [0u8; 4];
-    let n = crate::source::read_up_to(&mut std::fs::File::open(path)?, &mut head)?;
-    Ok(if head[..n].starts_with(ZSTD_MAGIC) {
+/// The decompressed byte stream of a file, and its compression (from its first bytes).
+fn open_stream(path: &Path) -> std::io::Result<(Compression, Box<dyn Read>)> {
+    let mut file = std::io::BufReader::with_capacity(1 << 16, std::fs::File::open(path)?);
+    let head = std::io::BufRead::fill_buf(&mut file)?;
+    let compression = if head.starts_with(ZSTD_MAGIC) {
         Compression::Zstd
-    } else if head[..n].starts_with(BZ2_MAGIC) {
+    } else if head.starts_with(BZ2_MAGIC) {
         Compression::Bz2
     } else {
         Compression::None
-    })
-}
-
-/// The decompressed byte stream of a file.
-fn open_stream(path: &Path) -> std::io::Result<Box<dyn Read>> {
-    let compression = compression_of(path)?;
-    let file = std::io::BufReader::with_capacity(1 << 16, std::fs::File::open(path)?);
-    Ok(match compression {
-        Compression::None => Box::new(file),
-        Compression::Bz2 => Box::new(bzip2::read::MultiBzDecoder::new(file)),
-        Compression::Zstd => Box::new(zstd::stream::read::Decoder::with_buffer(file)?),
-    })
+    };
+    Ok((
+        compression,
+        match compression {
+            Compression::None => Box::new(file),
+            Compression::Bz2 => Box::new(bzip2::read::MultiBzDecoder::new(file)),
+            Compression::Zstd => Box::new(zstd::stream::read::Decoder::with_buffer(file)?),
+        },
+    ))
 }
 
 /// Why a message could not be read from the stream.
@@ -137,26 +133,12 @@ enum FrameError {
     Io(std::io::Error),
 }
 
-/// Reads bytes until `buf` is full; the count read (short only at the end of the stream).
-fn fill(r: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut n = 0;
-    while n < buf.len() {
-        match r.read(&mut buf[n..]) {
-            Ok(0) => break,
-            Ok(k) => n += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(n)
-}
-
 /// Reads one framed message into `buf` (segment table included): `Ok(false)` at the end of the
 /// stream.
 fn read_message(r: &mut dyn Read, buf: &mut Vec<u8>, max_bytes: u64) -> Result<bool, FrameError> {
     buf.clear();
     buf.resize(4, 0);
-    let n = fill(r, &mut buf[..4]).map_err(FrameError::Io)?;
+    let n = read_up_to(r, &mut buf[..4]).map_err(FrameError::Io)?;
     if n == 0 {
         return Ok(false);
     }
@@ -169,7 +151,7 @@ fn read_message(r: &mut dyn Read, buf: &mut Vec<u8>, max_bytes: u64) -> Result<b
     }
     let table = ((1 + segments as usize) * 4).div_ceil(8) * 8;
     buf.resize(table, 0);
-    if fill(r, &mut buf[4..table]).map_err(FrameError::Io)? < table - 4 {
+    if read_up_to(r, &mut buf[4..table]).map_err(FrameError::Io)? < table - 4 {
         return Err(FrameError::Truncated("the stream ends inside a segment table".into()));
     }
     let mut body: u64 = 0;
@@ -183,7 +165,7 @@ fn read_message(r: &mut dyn Read, buf: &mut Vec<u8>, max_bytes: u64) -> Result<b
     }
     let total = usize::try_from(total).map_err(|_| FrameError::Bad("message too large".into()))?;
     buf.resize(total, 0);
-    let got = fill(r, &mut buf[table..]).map_err(FrameError::Io)?;
+    let got = read_up_to(r, &mut buf[table..]).map_err(FrameError::Io)?;
     if got < total - table {
         return Err(FrameError::Truncated(format!(
             "the stream ends {got} bytes into a message of {} bytes",
@@ -377,9 +359,8 @@ impl Source for RlogSource {
                 Some(n) if files.len() > 1 => format!("segment {n} (`{}`)", file.path.display()),
                 _ => format!("`{}`", file.path.display()),
             };
-            let compression = compression_of(&file.path).map_err(|e| IngestError::io(&file.path, e))?;
             let compressed_len = std::fs::metadata(&file.path).map_err(|e| IngestError::io(&file.path, e))?.len();
-            let mut stream = open_stream(&file.path).map_err(|e| IngestError::io(&file.path, e))?;
+            let (compression, mut stream) = open_stream(&file.path).map_err(|e| IngestError::io(&file.path, e))?;
             let mut offset: u64 = 0;
             let mut events = 0u64;
             loop {

@@ -236,36 +236,16 @@ impl Ros2Source {
         let files: Vec<PathBuf> = storage.iter().map(|n| dir.join(n)).collect();
         let mut topics: BTreeMap<String, TopicMeta> = BTreeMap::new();
         let mut problems = Vec::new();
+        let mut scans = Vec::new();
         for file in &files {
-            let found: Vec<TopicMeta> = if is_mcap(file) {
-                match McapSource::open(file, limits) {
-                    Ok(m) => m
-                        .known_channels()
-                        .into_iter()
-                        .map(|c| TopicMeta {
-                            name: c.topic,
-                            type_name: c.type_name,
-                            serialization_format: c.message_encoding,
-                            message_count: None,
-                            qos: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
-                        })
-                        .collect(),
-                    Err(e) => {
-                        problems.push(format!("{e:#}"));
-                        continue;
+            match storage_topics(file, limits) {
+                Ok(rows) => {
+                    for (meta, _) in &rows {
+                        topics.entry(meta.name.clone()).or_insert_with(|| meta.clone());
                     }
+                    scans.push(rows);
                 }
-            } else {
-                match open_sqlite(file, limits).and_then(|conn| db3_topics(&conn, limits)) {
-                    Ok(rows) => rows.into_values().map(|(meta, _)| meta).collect(),
-                    Err(why) => {
-                        problems.push(format!("storage `{}`: {why}", file.display()));
-                        continue;
-                    }
-                }
-            };
-            for meta in found {
-                topics.entry(meta.name.clone()).or_insert(meta);
+                Err(why) => problems.push(why),
             }
             if topics.len() as u64 > limits.max_channels {
                 return Err(IngestError::unreadable(
@@ -295,17 +275,18 @@ impl Ros2Source {
             notes: vec![note],
             limits: *limits,
         };
-        src.build_channels();
+        src.assign_channels(&scans);
         Ok(src)
     }
 
     /// Opens one `.db3` file without a `metadata.yaml`.
     pub fn open_db3(path: &Path, limits: &Limits) -> Result<Ros2Source, IngestError> {
         let conn = open_sqlite(path, limits).map_err(|why| IngestError::unreadable(path, why))?;
-        let topics = db3_topics(&conn, limits).map_err(|why| IngestError::unreadable(path, why))?;
+        let rows: Vec<TopicRow> =
+            db3_topics(&conn, limits).map_err(|why| IngestError::unreadable(path, why))?.into_values().collect();
         let mut src = Ros2Source {
             files: vec![path.to_owned()],
-            topics: topics.into_values().map(|(meta, _)| (meta.name.clone(), meta)).collect(),
+            topics: rows.iter().map(|(meta, _)| (meta.name.clone(), meta.clone())).collect(),
             compression: Compression::None,
             metadata: Vec::new(),
             channels: BTreeMap::new(),
@@ -313,36 +294,33 @@ impl Ros2Source {
             notes: Vec::new(),
             limits: *limits,
         };
-        src.build_channels();
+        src.assign_channels(&[rows]);
         Ok(src)
     }
 
-    /// Assigns channel ids by topic and picks up schemas from the storage files.
+    /// Assigns channel ids by topic and picks up schemas from the storage files (a db3 that
+    /// does not open is reported by the read).
     fn build_channels(&mut self) {
-        let mut schemas: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
-        for file in &self.files {
-            if self.compression == Compression::ZstdFile {
-                continue; // schemas come with the decompressed file at read time
+        let mut scans = Vec::new();
+        // A zstd-compressed storage's schemas come with the decompressed file at read time.
+        if self.compression != Compression::ZstdFile {
+            for file in &self.files {
+                match storage_topics(file, &self.limits) {
+                    Ok(rows) => scans.push(rows),
+                    Err(why) if is_mcap(file) => self.problems.push(why),
+                    Err(_) => {}
+                }
             }
-            if is_mcap(file) {
-                match McapSource::open(file, &self.limits) {
-                    Ok(m) => {
-                        for c in m.known_channels() {
-                            if !c.schema.is_empty() {
-                                schemas.entry(c.topic.clone()).or_insert((c.schema_encoding.clone(), c.schema.clone()));
-                            }
-                        }
-                    }
-                    Err(e) => self.problems.push(format!("{e:#}")),
-                }
-            } else if let Ok(conn) = open_sqlite(file, &self.limits)
-                && let Ok(topics) = db3_topics(&conn, &self.limits)
-            {
-                for (_, (meta, def)) in topics {
-                    if let Some(def) = def {
-                        schemas.entry(meta.name.clone()).or_insert(def);
-                    }
-                }
+        }
+        self.assign_channels(&scans);
+    }
+
+    /// Assigns channel ids by topic, each with the first schema a storage file has for it.
+    fn assign_channels(&mut self, scans: &[Vec<TopicRow>]) {
+        let mut schemas: BTreeMap<String, (String, Vec<u8>)> = BTreeMap::new();
+        for (meta, def) in scans.iter().flatten() {
+            if let Some(def) = def {
+                schemas.entry(meta.name.clone()).or_insert_with(|| def.clone());
             }
         }
         for (i, (name, meta)) in self.topics.iter().enumerate() {
@@ -364,6 +342,32 @@ impl Ros2Source {
                 },
             );
         }
+    }
+}
+
+/// The topics a storage file declares, each with the schema it stores for it (an MCAP
+/// storage's channels from its summary; a db3's `topics` and `message_definitions`).
+fn storage_topics(file: &Path, limits: &Limits) -> Result<Vec<TopicRow>, String> {
+    if is_mcap(file) {
+        let m = McapSource::open(file, limits).map_err(|e| format!("{e:#}"))?;
+        Ok(m.known_channels()
+            .into_iter()
+            .map(|c| {
+                let schema = (!c.schema.is_empty()).then(|| (c.schema_encoding.clone(), c.schema.clone()));
+                let meta = TopicMeta {
+                    qos: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+                    name: c.topic,
+                    type_name: c.type_name,
+                    serialization_format: c.message_encoding,
+                    message_count: None,
+                };
+                (meta, schema)
+            })
+            .collect())
+    } else {
+        let storage = |why| format!("storage `{}`: {why}", file.display());
+        let conn = open_sqlite(file, limits).map_err(storage)?;
+        Ok(db3_topics(&conn, limits).map_err(storage)?.into_values().collect())
     }
 }
 
