@@ -6,7 +6,11 @@ use alc_audit::{AUDIT_SUMMARY, AuditOptions, audit_case, summarise, write_summar
 use std::path::{Path, PathBuf};
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    // At run time: a binary built in another clone sharing the target dir keeps that clone's
+    // compile-time path (and `ALC_UPDATE_SCHEMAS=1` would write there).
+    let dir =
+        std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from);
+    Path::new(&dir).join("../..")
 }
 
 fn fixture(name: &str) -> PathBuf {

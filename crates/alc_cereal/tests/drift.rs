@@ -6,7 +6,9 @@ use std::path::PathBuf;
 
 #[test]
 fn generated_readers_match_the_schema() {
-    let crate_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    // At run time: a test binary built in another clone sharing the target dir (CI) keeps that
+    // clone's compile-time path.
+    let crate_dir = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("cargo test sets CARGO_MANIFEST_DIR"));
     let schema = crate_dir.join("../../../shared/data/cereal");
     assert!(schema.join("log.capnp").is_file(), "the cereal schema is missing: {}", schema.display());
     let out = std::env::temp_dir().join(format!("alc-cereal-drift-{}", std::process::id()));
