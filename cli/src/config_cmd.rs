@@ -98,6 +98,7 @@ mod tests {
             enter_sigma_m: Some(0.2),
             min_duration_s: 0.3,
             merge_gap_s: 0.2,
+            intent_sigma_factor: 1.5,
         };
         want.mitigation.conf_threshold = 0.7;
         want.mitigation.sigma_trigger_m = Some(0.25);

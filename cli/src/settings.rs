@@ -101,6 +101,7 @@ fn analysis_settings() -> Vec<Setting> {
         v("detector.enter_sigma_m", "enter-sigma-m", "M"),
         v("detector.min_duration_s", "min-window-s", "S"),
         v("detector.merge_gap_s", "merge-gap-s", "S"),
+        v("detector.intent_sigma_factor", "intent-sigma-factor", "K"),
     ];
     s.extend(mitigation().into_iter().map(|x| x.under("mitigation")));
     s.push(Setting::new("variants", "variants", "LIST", Form::List { all: variant_names }).value_doc(pipeline_doc));
@@ -157,6 +158,11 @@ fn simulation_settings() -> Vec<Setting> {
         v("model", "model", "MODEL.onnx"),
     ]);
     s.extend(mc_dropout().into_iter().map(|x| x.under("mc")));
+    s.extend([
+        v("lane_changes", "lane-changes", "AT:SIDE,…"),
+        v("overrides", "overrides", "AT:S:DEG,…"),
+        v("engaged_from_s", "engaged-from-s", "S"),
+    ]);
     s
 }
 

@@ -115,7 +115,8 @@ def make_messages(seed=7):
         out.append(("/alc/vehicle_state", t + 2_000_000, {
             "header": header(t), "speed_mps": 29.0 + rng.uniform(-0.5, 0.5),
             "accel_mps2": rng.uniform(-0.2, 0.2), "yaw_rate_rps": rng.uniform(-0.01, 0.01),
-            "steering_wheel_angle_rad": rng.uniform(-0.05, 0.05), "alc_engaged": k != 5}))
+            "steering_wheel_angle_rad": rng.uniform(-0.05, 0.05), "alc_engaged": k != 5,
+            "driver_override": k == 7}))
         yaw = 0.01 * k
         out.append(("/alc/pose", t + 2_500_000, {
             "header": header(t, "map"),
@@ -130,7 +131,8 @@ def make_messages(seed=7):
             "d_poly": [rng.uniform(-1e-5, 1e-5), rng.uniform(-1e-3, 1e-3), rng.uniform(-0.01, 0.01), rng.uniform(-0.1, 0.1)],
             "l_poly": [0.0, 0.0, 0.0, 1.86], "r_poly": [0.0, 0.0, 0.0, -1.74], "p_poly": [0.0, 0.0, 0.0, 0.0],
             "l_prob": rng.uniform(0.5, 1), "r_prob": rng.uniform(0.5, 1), "lane_width_m": 3.6,
-            "confidence": rng.uniform(0.8, 1), "steering_wheel_angle_cmd_rad": rng.uniform(-0.05, 0.05)}))
+            "confidence": rng.uniform(0.8, 1), "steering_wheel_angle_cmd_rad": rng.uniform(-0.05, 0.05),
+            "lane_change_state": k % 4, "lane_change_direction": k % 3}))
         out.append(("/alc/ground_truth", t + 4_000_000, {
             "header": header(t), "lateral_offset_from_center_m": rng.uniform(-0.1, 0.1),
             "heading_error_rad": rng.uniform(-0.01, 0.01), "lane_width_m": 3.6,

@@ -12,7 +12,9 @@ Writes, from the same drive:
   "<event>": {...}}` with lists kept, bytes base64;
 - `fox.mcap`: `fox.py`'s layout: the same events with every list turned into an object keyed
   by index, a `"title"`, integer `logMonoTime`;
-  both with `lateralPlan`: the logged plan's desired path as OpenPilot ≥ 0.8 logs it,
+  a drive that is not engaged throughout with `carControl` (`latActive`) beside each `carState`;
+  `carState.steeringPressed` from the canonical `driver_override`; both with `lateralPlan`
+  (its `laneChangeState`/`laneChangeDirection` from the canonical plan's lane change): the logged plan's desired path as OpenPilot ≥ 0.8 logs it,
   `dPathPoints` (y to the right) at x = vEgo·T_IDXS[i], i = 0..16, with the last carState's
   vEgo (in fox.mcap without laneWidth/lProb/rProb, as the newest versions log it);
 - where the drive logs a camera (sensor_msgs/CompressedImage JPEG, CDR), `cereal.mcap` carries
@@ -102,7 +104,17 @@ def model_066(p, frame):
 
 
 def car_state(s):
-    return {"vEgo": s["speed_mps"], "aEgo": s["accel_mps2"], "yawRate": s["yaw_rate_rps"], "steeringAngleDeg": s["steering_wheel_angle_rad"] * 57.29577951308232, "cruiseState": {"enabled": s["alc_engaged"]}}
+    return {"vEgo": s["speed_mps"], "aEgo": s["accel_mps2"], "yawRate": s["yaw_rate_rps"], "steeringAngleDeg": s["steering_wheel_angle_rad"] * 57.29577951308232, "steeringPressed": s.get("driver_override", False), "cruiseState": {"enabled": s["alc_engaged"]}}
+
+
+# OpenPilot's lane-change enums (log.capnp LaneChangeState, LaneChangeDirection) by the
+# canonical LanePlan's codes.
+LANE_CHANGE_STATES = ["off", "preLaneChange", "laneChangeStarting", "laneChangeFinishing"]
+LANE_CHANGE_DIRECTIONS = ["none", "left", "right"]
+
+
+def lane_change(pl):
+    return {"laneChangeState": LANE_CHANGE_STATES[pl.get("lane_change_state", 0)], "laneChangeDirection": LANE_CHANGE_DIRECTIONS[pl.get("lane_change_direction", 0)]}
 
 
 def car_state_066(s):
@@ -112,7 +124,7 @@ def car_state_066(s):
 
 
 def path_plan(pl):
-    return {"dPoly": pl["d_poly"], "lPoly": pl["l_poly"], "rPoly": pl["r_poly"], "cPoly": pl["p_poly"], "lProb": pl["l_prob"], "rProb": pl["r_prob"], "laneWidth": pl["lane_width_m"], "angleSteers": pl["steering_wheel_angle_cmd_rad"] * 57.29577951308232}
+    return {"dPoly": pl["d_poly"], "lPoly": pl["l_poly"], "rPoly": pl["r_poly"], "cPoly": pl["p_poly"], "lProb": pl["l_prob"], "rProb": pl["r_prob"], "laneWidth": pl["lane_width_m"], "angleSteers": pl["steering_wheel_angle_cmd_rad"] * 57.29577951308232, **lane_change(pl)}
 
 
 def cubic(c, x):
@@ -120,7 +132,7 @@ def cubic(c, x):
 
 
 def lateral_plan(pl, v_ego, model_time, full):
-    body = {"modelMonoTime": str(model_time), "dPathPoints": [-cubic(pl["d_poly"], v_ego * t) for t in T_IDXS[:17]]}
+    body = {"modelMonoTime": str(model_time), "dPathPoints": [-cubic(pl["d_poly"], v_ego * t) for t in T_IDXS[:17]], **lane_change(pl)}
     if full:
         body.update({"laneWidth": pl["lane_width_m"], "lProb": pl["l_prob"], "rProb": pl["r_prob"]})
     return body
@@ -136,7 +148,10 @@ def keyed(v):
 
 
 def events(msgs, version, full_lateral_plan=True):
-    """(event, log_time, body) of the drive, in log-time order."""
+    """(event, log_time, body) of the drive, in log-time order. A drive that is not engaged
+    throughout also logs lateral control's engagement, as OpenPilot does: `carControl` beside
+    each `carState`, `latActive` (v0.6.6: `active`) from the canonical `alc_engaged`."""
+    engagement = any(not m["alc_engaged"] for topic, _, _, m, _ in msgs if topic == "/alc/vehicle_state")
     frame = 0
     v_ego = None
     model_time = 0
@@ -148,6 +163,9 @@ def events(msgs, version, full_lateral_plan=True):
         elif topic == "/alc/vehicle_state":
             v_ego = m["speed_mps"]
             yield ("carState", t, car_state(m) if version == "v2" else car_state_066(m))
+            if engagement:
+                active = {"latActive": m["alc_engaged"]} if version == "v2" else {"active": m["alc_engaged"]}
+                yield ("carControl", t, {"enabled": True, **active})
         elif topic == "/alc/plan" and version == "066":
             yield ("pathPlan", t, path_plan(m))
         elif topic == "/alc/plan" and version == "v2" and v_ego is not None:

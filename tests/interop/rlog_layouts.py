@@ -59,6 +59,7 @@ RENAMES = {
         "angleSteers": "steeringAngleDegDEPRECATED",
     },
     "carState": {"steeringAngle": "steeringAngleDeg"},
+    "carControl": {"active": "activeDEPRECATED"},
 }
 BYTES = {"roadCameraState": ["image"], "thumbnail": ["thumbnail"]}
 VERSION = "0.9.4"
@@ -156,7 +157,8 @@ def main():
     log = capnp.load(str(schema_dir / "log.capnp"), imports=[str(schema_dir)])
     old = list(read_events(layouts / "v066.mcap"))
     # v0.6.6 logged lateral control as carControl.active (the schema's `activeDEPRECATED`).
-    old = sorted(old + [(t, "carControl", {"enabled": True, "activeDEPRECATED": True}) for t, n, _ in old if n == "carState"], key=lambda e: e[0])
+    if not any(n == "carControl" for _, n, _ in old):
+        old = sorted(old + [(t, "carControl", {"enabled": True, "activeDEPRECATED": True}) for t, n, _ in old if n == "carState"], key=lambda e: e[0])
     raw066 = init_data_bytes(log, old[0][0] - 1_000_000, 0, "0.6.6") + b"".join(event(log, t, n, b).to_bytes() for t, n, b in old)
     (out / "v066").mkdir(exist_ok=True)
     (out / "v066" / "rlog.bz2").write_bytes(bz2.compress(raw066, 9))
@@ -203,7 +205,7 @@ def main():
     for name, engage_s in (("engaged-late", 5.0), ("engaged-early", 1.0)):
         on = t0 + int(engage_s * 1e9)
         cc = [(t, "carControl", {"enabled": True, "latActive": t >= on, "actuators": {"accel": 0.0}}) for t, n, _ in evs if n == "carState"]
-        both = sorted(evs + cc, key=lambda e: e[0])
+        both = sorted([e for e in evs if e[1] != "carControl"] + cc, key=lambda e: e[0])
         rawe = init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in both)
         (out / name).mkdir(exist_ok=True)
         (out / name / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(rawe))

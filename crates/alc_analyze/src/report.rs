@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 /// with its role, generated description and stack configuration, MPC outcomes by status), the
 /// departure threshold derived and its source recorded, the configuration a TOML-readable tree.
 /// 2.5: `input.path_base64`, the path's bytes where they are not UTF-8.
-pub const REPORT_VERSION: &str = "2.6";
+pub const REPORT_VERSION: &str = "2.7";
 
 /// Where the analysed log came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -281,6 +281,10 @@ pub struct Report {
     /// when the log says nothing about it.
     #[serde(default)]
     pub engagement: Option<Engagement>,
+    /// The driver's lane changes and overrides; `null` when the log shows none and does not
+    /// say (no lane-change state, no override flag set).
+    #[serde(default)]
+    pub driver_intent: Option<DriverIntent>,
     /// Confidence drops while lane centering was not steering: the driver drove, so they are
     /// neither attack windows nor ALC departures.
     #[serde(default)]
@@ -309,6 +313,25 @@ impl Span {
     pub fn new(start: TimeNs, end: TimeNs) -> Span {
         Span { start_time_ns: start, end_time_ns: end, duration_s: end.secs_since(start) }
     }
+}
+
+/// What the driver did: lane changes (OpenPilot's lane-change assist) and steering overrides.
+/// Confidence drops and deviations during them (and while the car settles after them) are the
+/// driver's, not attacks or lane centering's departures; frames there open an attack window
+/// only on σ_total (`detector.intent_sigma_factor`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct DriverIntent {
+    /// Where the lane-change state and the overrides came from.
+    pub lane_change_source: Option<String>,
+    pub override_source: Option<String>,
+    pub lane_changes: Vec<alc_detect::LaneChangeEvent>,
+    pub overrides: Vec<alc_detect::OverrideEvent>,
+    /// Frames during a driver action or its settling.
+    pub frames: u64,
+    /// The σ_total (m) above which such a frame was suspicious at the end of the drive (the
+    /// drive's clean maximum × `detector.intent_sigma_factor`); `null` before enough clean
+    /// frames.
+    pub sigma_threshold_m: Option<f64>,
 }
 
 /// Lane centering's engagement over the drive.
@@ -373,6 +396,9 @@ pub struct FrameRow {
     pub logged_steer_cmd_rad: Option<f64>,
     /// Whether lane centering was steering at this frame (`None`: the log does not say).
     pub engaged: Option<bool>,
+    /// What the driver was doing at this frame (a lane change, an override, or settling after
+    /// one).
+    pub intent: Option<alc_detect::Intent>,
     /// Logged steering-wheel angle (vehicle state), rad.
     pub logged_steer_angle_rad: Option<f64>,
     /// The logged drive's time to lane crossing and lateral acceleration at this frame.

@@ -79,6 +79,9 @@ struct Streaming<'a> {
     detector_disengaged: WindowDetector,
     /// Where the engagement of each frame came from (the first frame that had one).
     engagement_source: Option<&'static str>,
+    /// The driver's lane changes and overrides.
+    intent: alc_detect::IntentTracker,
+    intent_frames: u64,
     /// Vehicle-state samples, and those whose yaw rate reads exactly 0 while the car steers
     /// (> 1° of steering-wheel angle at > 5 m/s): a yaw rate the log does not really carry.
     vehicle_samples: u64,
@@ -197,14 +200,27 @@ impl Streaming<'_> {
             }
             (None, None) => None,
         };
+        // What the driver was doing: a lane change (the logged plan's state), an override (the
+        // vehicle state's flag, any sample since the last frame).
+        let lane_change = f.plan.as_ref().map(|p| p.lane_change).unwrap_or_default();
+        let pressed = f.vehicle.as_ref().is_some_and(|v| v.driver_override);
+        let intent = self.intent.push(f.stamp, lane_change, pressed, analysis.as_ref().map(|a| a.confidence));
+        if intent.is_some() {
+            self.intent_frames += 1;
+        }
         let (suspicious, suspicious_disengaged) = match &analysis {
             Some(a) if engaged == Some(false) => {
-                self.detector.push(f.stamp, 1.0, Some(0.0), f.s_m);
+                self.detector.push(f.stamp, 1.0, None, f.s_m);
                 (false, self.detector_disengaged.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m))
             }
             Some(a) => {
-                self.detector_disengaged.push(f.stamp, 1.0, Some(0.0), f.s_m);
-                (self.detector.push(f.stamp, a.confidence, Some(a.sigma_total_near_m), f.s_m), false)
+                self.detector_disengaged.push(f.stamp, 1.0, None, f.s_m);
+                let sigma = Some(a.sigma_total_near_m);
+                let inside = match intent {
+                    Some(_) => self.detector.push_during_intent(f.stamp, a.confidence, sigma, f.s_m),
+                    None => self.detector.push(f.stamp, a.confidence, sigma, f.s_m),
+                };
+                (inside, false)
             }
             None => (false, false),
         };
@@ -224,7 +240,14 @@ impl Streaming<'_> {
             self.worst = Some(WorstFrame { frame: f.perception.clone(), analysis: a.clone() });
         }
         // Frames whose lanes bend are kept out of the lane centre whoever was steering.
-        self.centre.extend(CentrePoint::of(&f, suspicious || suspicious_disengaged));
+        // The driver's manoeuvres too; after a completed lane change the new lane is the
+        // reference (a centre line of its own).
+        self.centre.extend(CentrePoint::of(
+            &f,
+            suspicious || suspicious_disengaged,
+            intent.is_some(),
+            self.intent.completed(),
+        ));
         self.rows.push(FrameRow {
             index: f.index,
             stamp: f.stamp,
@@ -243,6 +266,7 @@ impl Streaming<'_> {
             logged_speed_mps: f.vehicle.as_ref().map(|v| v.speed_mps),
             logged_steer_cmd_rad: f.control.as_ref().map(|c| c.steering_wheel_angle_cmd_rad).filter(|v| v.is_finite()),
             engaged,
+            intent,
             logged_steer_angle_rad: f.vehicle.as_ref().map(|v| v.steering_wheel_angle_rad),
             logged_criticality: Default::default(),
             pipelines: Vec::new(),
@@ -373,6 +397,8 @@ pub fn analyze(
         detector: WindowDetector::new(cfg.detector),
         detector_disengaged: WindowDetector::new(cfg.detector),
         engagement_source: None,
+        intent: alc_detect::IntentTracker::new(cfg.detector.enter_confidence),
+        intent_frames: 0,
         vehicle_samples: 0,
         yaw_zero_while_steering: 0,
         profile_benign: DistanceProfile::new(cfg.profile_bin_m),
@@ -619,7 +645,7 @@ fn fill_logged_deviation(rows: &mut [FrameRow], centre: Option<&CentreLine>) {
         if row.logged_deviation_m.is_none()
             && let (Some(x), Some(y)) = (row.logged_x_m, row.logged_y_m)
         {
-            row.logged_deviation_m = Some(c.deviation(x, y, &mut hint));
+            row.logged_deviation_m = Some(c.deviation(row.stamp, x, y, &mut hint));
         }
     }
 }
@@ -649,7 +675,7 @@ fn replay_metrics(
             let mut from_logged: Option<f64> = None;
             for step in &replay.steps {
                 let Some(&i) = index_of.get(&step.t) else { continue };
-                let dev = centre.map_or(f64::NAN, |c| c.deviation(step.pose.x_m, step.pose.y_m, &mut hint));
+                let dev = centre.map_or(f64::NAN, |c| c.deviation(step.t, step.pose.x_m, step.pose.y_m, &mut hint));
                 if let Some(road) = logged_road {
                     let proj = road.project(step.pose.x_m, step.pose.y_m, hint_logged);
                     hint_logged = Some(proj.index);
@@ -781,6 +807,29 @@ fn engagement_summary(rows: &[FrameRow], source: Option<&'static str>) -> Option
     Some(crate::report::Engagement { source: source.to_owned(), engaged_frames, disengaged_frames, spans })
 }
 
+/// The driver's lane changes and overrides, where the drive has any.
+fn driver_intent(
+    st: &Streaming<'_>,
+    summary: &alc_ingest::StreamSummary,
+    sigma_threshold_m: Option<f64>,
+) -> Option<crate::report::DriverIntent> {
+    let (changes, overrides) = (&st.intent.lane_changes, &st.intent.overrides);
+    if changes.is_empty() && overrides.is_empty() {
+        return None;
+    }
+    let topic = |kind: StreamKind, field: &str| {
+        summary.assignments.iter().find(|a| a.stream == kind).map(|a| format!("`{}` ({field})", a.topic))
+    };
+    Some(crate::report::DriverIntent {
+        lane_change_source: (!changes.is_empty()).then(|| topic(StreamKind::Plan, "lane-change state")).flatten(),
+        override_source: (!overrides.is_empty()).then(|| topic(StreamKind::VehicleState, "driver override")).flatten(),
+        lane_changes: changes.clone(),
+        overrides: overrides.clone(),
+        frames: st.intent_frames,
+        sigma_threshold_m,
+    })
+}
+
 /// The perception's frame rate, from the median interval between frame stamps.
 #[derive(Debug, Clone, Copy)]
 struct PerceptionRate {
@@ -892,7 +941,7 @@ fn neural_report(n: &Neural, st: &Streaming<'_>, centre: Option<&CentreLine>, op
             let devs: Vec<(TimeNs, f64)> = g
                 .steps
                 .iter()
-                .map(|s| (s.t, centre.map_or(f64::NAN, |c| c.deviation(s.pose.x_m, s.pose.y_m, &mut hint))))
+                .map(|s| (s.t, centre.map_or(f64::NAN, |c| c.deviation(s.t, s.pose.x_m, s.pose.y_m, &mut hint))))
                 .collect();
             let max = devs.iter().map(|d| d.1.abs()).filter(|d| d.is_finite()).reduce(f64::max);
             // |image − geometric| per frame, and whether the frame is benign: outside every
@@ -958,6 +1007,8 @@ fn finish(
             }
         ));
     }
+    st.intent.finish();
+    let sigma_threshold_m = st.detector.intent_sigma_threshold();
     let mut windows = st.detector.finish();
     let disengaged_windows = st.detector_disengaged.finish();
     let engagement = engagement_summary(&st.rows, st.engagement_source);
@@ -986,6 +1037,16 @@ fn finish(
     let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
     let rate = perception_rate(&st.rows);
+    let driver_intent = driver_intent(&st, &input.summary, sigma_threshold_m);
+    if let Some(d) = &driver_intent {
+        notes.push(format!(
+            "the driver changed lanes {} time(s) and overrode the steering {} time(s): deviations during them are the driver's, never departures; confidence drops during them and for {:.0} s / {:.0} s after (while the car settles) are attributed to them and judged for attacks by σ_total alone; after a completed lane change the new lane is the reference",
+            d.lane_changes.len(),
+            d.overrides.len(),
+            alc_detect::intent::CHANGE_SETTLE_S,
+            alc_detect::intent::OVERRIDE_SETTLE_S
+        ));
+    }
     let replays_not_judged = rate.as_ref().and_then(|r| not_judged_why(r, &st.rows, &st.replays)).or_else(|| {
         let e = engagement.as_ref().filter(|e| e.disengaged_frames > 0)?;
         (!st.replays.iter().all(|r| r.steps.is_empty())).then(|| {
@@ -993,6 +1054,15 @@ fn finish(
                 "lane centering was not steering for {} of {} frames, and a replay drives from the log's first frame to its last: it would judge as lane centering's a counterfactual of spans the driver drove (replays from each engaged span's start are not implemented yet)",
                 e.disengaged_frames,
                 e.disengaged_frames + e.engaged_frames
+            )
+        })
+    }).or_else(|| {
+        let d = driver_intent.as_ref()?;
+        (!st.replays.iter().all(|r| r.steps.is_empty())).then(|| {
+            format!(
+                "the driver acted ({} lane change(s), {} override(s)) and a replay drives on as if they had not: its stack stays in the first lane and ignores the driver's steering, so its deviations from the logged reference are not lane centering's (replays between the driver's actions are not implemented yet)",
+                d.lane_changes.len(),
+                d.overrides.len()
             )
         })
     });
@@ -1011,11 +1081,11 @@ fn finish(
                 .into(),
         );
     }
-    // The logged drive is judged where lane centering steered.
+    // The logged drive is judged where lane centering steered, and the driver did not.
     let logged_devs: Vec<(TimeNs, f64)> = st
         .rows
         .iter()
-        .filter(|r| r.engaged != Some(false))
+        .filter(|r| r.engaged != Some(false) && !r.intent.is_some_and(alc_detect::Intent::acting))
         .filter_map(|r| r.logged_deviation_m.map(|d| (r.stamp, d)))
         .collect();
     let t0 = st.rows.first().map_or(TimeNs(0), |r| r.stamp);
@@ -1029,7 +1099,9 @@ fn finish(
                 i,
                 Sample {
                     t_s: r.stamp.secs_since(t0),
-                    deviation_m: d,
+                    // The lane metrics (TTLC, time outside) are not lane centering's while the
+                    // driver changes lanes or steers.
+                    deviation_m: if r.intent.is_some_and(alc_detect::Intent::acting) { f64::NAN } else { d },
                     speed_mps: v,
                     yaw_rad: yaw,
                     steer_rad: r.logged_steer_angle_rad.unwrap_or(f64::NAN),
@@ -1119,6 +1191,7 @@ fn finish(
         best_mitigation,
         replays_not_judged,
         engagement,
+        driver_intent,
         disengaged_windows,
         logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
             source: summary
@@ -1132,10 +1205,8 @@ fn finish(
         neural,
         notes,
     };
-    let centre_pts = centre
-        .as_ref()
-        .map(|c| c.road.samples().iter().step_by(4).map(|s| (s.x_m, s.y_m)).collect())
-        .unwrap_or_default();
+    let centre_pts =
+        centre.as_ref().map(|c| c.samples().step_by(4).map(|s| (s.x_m, s.y_m)).collect()).unwrap_or_default();
     Analysis { report, pipelines, rows: st.rows, centre: centre_pts, lane_width_m: cfg.lane_width_m, worst: st.worst }
 }
 

@@ -95,6 +95,11 @@ pub struct VehicleState {
     pub yaw_rate_rps: f64,
     pub steering_wheel_angle_rad: f64,
     pub alc_engaged: bool,
+    /// The driver is steering (OpenPilot's `carState.steeringPressed`): an override of the
+    /// lateral control, or the nudge that confirms a lane change. False where a log does not
+    /// say.
+    #[serde(default)]
+    pub driver_override: bool,
 }
 
 /// `alc_msgs/msg/LateralControl`: the command the ALC sent.
@@ -121,6 +126,118 @@ pub struct LanePlan {
     /// `lr_prob`, the frame's perception confidence.
     pub confidence: f64,
     pub steering_wheel_angle_cmd_rad: f64,
+    /// The planner's lane-change state (OpenPilot's `laneChangeState`/`laneChangeDirection`);
+    /// `off` where a log does not say.
+    #[serde(default)]
+    pub lane_change: LaneChange,
+}
+
+/// A lane-change state as OpenPilot's lane-change assist runs it: `pre_lane_change` is only the
+/// blinker (waiting for the driver's nudge); the change itself runs from `starting` to the end
+/// of `finishing`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LaneChangeState {
+    #[default]
+    Off,
+    PreLaneChange,
+    Starting,
+    Finishing,
+}
+
+/// The side of a lane change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LaneChangeDirection {
+    #[default]
+    None,
+    Left,
+    Right,
+}
+
+/// The lane-change state and side at one plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LaneChange {
+    pub state: LaneChangeState,
+    pub direction: LaneChangeDirection,
+}
+
+impl LaneChangeState {
+    /// The wire value (`alc_msgs/msg/LanePlan.lane_change_state`, OpenPilot's enum ordinal).
+    pub fn code(self) -> u8 {
+        match self {
+            LaneChangeState::Off => 0,
+            LaneChangeState::PreLaneChange => 1,
+            LaneChangeState::Starting => 2,
+            LaneChangeState::Finishing => 3,
+        }
+    }
+
+    pub fn from_code(code: u64) -> Option<LaneChangeState> {
+        [LaneChangeState::Off, LaneChangeState::PreLaneChange, LaneChangeState::Starting, LaneChangeState::Finishing]
+            .get(usize::try_from(code).ok()?)
+            .copied()
+    }
+
+    /// OpenPilot's name (`off`, `preLaneChange`, `laneChangeStarting`, `laneChangeFinishing`).
+    pub fn from_openpilot(name: &str) -> Option<LaneChangeState> {
+        Some(match name {
+            "off" => LaneChangeState::Off,
+            "preLaneChange" => LaneChangeState::PreLaneChange,
+            "laneChangeStarting" => LaneChangeState::Starting,
+            "laneChangeFinishing" => LaneChangeState::Finishing,
+            _ => return None,
+        })
+    }
+
+    /// Whether the car is changing lanes (`starting` or `finishing`; not the blinker alone).
+    pub fn changing(self) -> bool {
+        matches!(self, LaneChangeState::Starting | LaneChangeState::Finishing)
+    }
+}
+
+impl LaneChangeDirection {
+    /// The wire value (`alc_msgs/msg/LanePlan.lane_change_direction`, OpenPilot's ordinal).
+    pub fn code(self) -> u8 {
+        match self {
+            LaneChangeDirection::None => 0,
+            LaneChangeDirection::Left => 1,
+            LaneChangeDirection::Right => 2,
+        }
+    }
+
+    pub fn from_code(code: u64) -> Option<LaneChangeDirection> {
+        [LaneChangeDirection::None, LaneChangeDirection::Left, LaneChangeDirection::Right]
+            .get(usize::try_from(code).ok()?)
+            .copied()
+    }
+
+    /// OpenPilot's name (`none`, `left`, `right`).
+    pub fn from_openpilot(name: &str) -> Option<LaneChangeDirection> {
+        Some(match name {
+            "none" => LaneChangeDirection::None,
+            "left" => LaneChangeDirection::Left,
+            "right" => LaneChangeDirection::Right,
+            _ => return None,
+        })
+    }
+
+    /// +1 left, −1 right, 0 none (the sign of y).
+    pub fn sign(self) -> f64 {
+        match self {
+            LaneChangeDirection::None => 0.0,
+            LaneChangeDirection::Left => 1.0,
+            LaneChangeDirection::Right => -1.0,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LaneChangeDirection::None => "none",
+            LaneChangeDirection::Left => "left",
+            LaneChangeDirection::Right => "right",
+        }
+    }
 }
 
 /// `alc_msgs/msg/GroundTruth` (simulators).

@@ -23,9 +23,11 @@
 //! ```
 
 mod frame;
+pub mod intent;
 mod metrics;
 mod windows;
 
 pub use frame::{DistanceProfile, FrameAnalysis, FrameAnalyzer, NEAR_RANGE_M, ProfileBin};
+pub use intent::{Action, Intent, IntentTracker, LaneChangeEvent, OverrideEvent};
 pub use metrics::{DetectionMetrics, score};
 pub use windows::{AttackWindow, DetectorConfig, WindowDetector};

@@ -81,6 +81,7 @@ mod tests {
             min_confidence: 0.0,
             peak_sigma_total_m: 0.0,
             max_logged_deviation_m: None,
+            during_driver_action: false,
         }
     }
 

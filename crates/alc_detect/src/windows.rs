@@ -25,7 +25,17 @@ pub struct DetectorConfig {
     pub min_duration_s: f64,
     /// Windows closer than this are merged, s.
     pub merge_gap_s: f64,
+    /// While the driver acts (a lane change, an override), confidence is not evidence: the
+    /// lines sweep across the car, or the driver steers. A frame then opens or holds a window
+    /// only when its near-range σ_total exceeds this factor times the largest on the drive's
+    /// own clean frames so far (engaged, no driver action, outside windows; at least
+    /// [`INTENT_BASELINE_FRAMES`] of them) — the rule that set the lane network's σ trigger
+    /// (the benign maximum plus 25 %).
+    pub intent_sigma_factor: f64,
 }
+
+/// Clean frames the σ baseline needs before frames during driver actions are judged by it.
+pub const INTENT_BASELINE_FRAMES: u64 = 20;
 
 impl Default for DetectorConfig {
     /// Opens where the mitigation engages ([`alc_plan::LOW_CONFIDENCE`], from the benign
@@ -37,6 +47,7 @@ impl Default for DetectorConfig {
             enter_sigma_m: None,
             min_duration_s: 0.1,
             merge_gap_s: 0.5,
+            intent_sigma_factor: 1.25,
         }
     }
 }
@@ -56,6 +67,10 @@ pub struct AttackWindow {
     pub peak_sigma_total_m: f64,
     /// Largest |logged deviation| from the lane centre in the window, m (filled by the caller).
     pub max_logged_deviation_m: Option<f64>,
+    /// The window opened during a driver action (a lane change, an override), on σ_total
+    /// above the drive's clean frames' ([`DetectorConfig::intent_sigma_factor`]).
+    #[serde(default)]
+    pub during_driver_action: bool,
 }
 
 impl AttackWindow {
@@ -72,6 +87,9 @@ pub struct WindowDetector {
     closed: Vec<AttackWindow>,
     /// Windows dropped for being shorter than the minimum duration.
     pub dropped: u64,
+    /// The largest near-range σ_total on clean frames so far, and their count.
+    clean_sigma_max: f64,
+    clean_frames: u64,
 }
 
 #[derive(Debug)]
@@ -86,11 +104,37 @@ struct OpenInner {
     s_end: f64,
     min_conf: f64,
     peak_sigma: f64,
+    during_driver_action: bool,
 }
 
 impl WindowDetector {
     pub fn new(config: DetectorConfig) -> Self {
-        WindowDetector { config, open: None, closed: Vec::new(), dropped: 0 }
+        WindowDetector { config, open: None, closed: Vec::new(), dropped: 0, clean_sigma_max: 0.0, clean_frames: 0 }
+    }
+
+    /// The σ_total above which a frame during a driver action is suspicious, once the drive has
+    /// enough clean frames.
+    pub fn intent_sigma_threshold(&self) -> Option<f64> {
+        (self.clean_frames >= INTENT_BASELINE_FRAMES && self.clean_sigma_max > 0.0)
+            .then_some(self.clean_sigma_max * self.config.intent_sigma_factor)
+    }
+
+    /// Adds a frame during a driver action (see [`DetectorConfig::intent_sigma_factor`]).
+    /// Returns whether the frame is in a window.
+    pub fn push_during_intent(
+        &mut self,
+        t: TimeNs,
+        confidence: f64,
+        sigma_total_near_m: Option<f64>,
+        s_m: f64,
+    ) -> bool {
+        let over = self.intent_sigma_threshold().zip(sigma_total_near_m).is_some_and(|(thr, s)| s > thr);
+        let opens = over && self.open.is_none();
+        let inside = self.step(t, confidence, sigma_total_near_m, s_m, over, over);
+        if opens && let Some(OpenWindow(w)) = self.open.as_mut() {
+            w.during_driver_action = true;
+        }
+        inside
     }
 
     /// Whether a frame with these values is suspicious on its own.
@@ -103,10 +147,27 @@ impl WindowDetector {
     /// window.
     pub fn push(&mut self, t: TimeNs, confidence: f64, sigma_total_near_m: Option<f64>, s_m: f64) -> bool {
         let suspicious = self.suspicious(confidence, sigma_total_near_m);
+        let stays = suspicious || confidence < self.config.exit_confidence;
+        let in_window = self.step(t, confidence, sigma_total_near_m, s_m, suspicious, stays);
+        if !in_window && let Some(sigma) = sigma_total_near_m.filter(|s| s.is_finite()) {
+            self.clean_sigma_max = self.clean_sigma_max.max(sigma);
+            self.clean_frames += 1;
+        }
+        in_window
+    }
+
+    fn step(
+        &mut self,
+        t: TimeNs,
+        confidence: f64,
+        sigma_total_near_m: Option<f64>,
+        s_m: f64,
+        suspicious: bool,
+        stays: bool,
+    ) -> bool {
         let sigma = sigma_total_near_m.unwrap_or(f64::NAN);
         match self.open.as_mut() {
             Some(OpenWindow(w)) => {
-                let stays = suspicious || confidence < self.config.exit_confidence;
                 if stays {
                     w.end = t;
                     w.s_end = s_m;
@@ -128,6 +189,7 @@ impl WindowDetector {
                     s_end: s_m,
                     min_conf: confidence,
                     peak_sigma: sigma,
+                    during_driver_action: false,
                 })));
                 true
             }
@@ -146,6 +208,7 @@ impl WindowDetector {
                 min_confidence: w.min_conf,
                 peak_sigma_total_m: w.peak_sigma,
                 max_logged_deviation_m: None,
+                during_driver_action: w.during_driver_action,
             });
         }
     }
@@ -164,6 +227,7 @@ impl WindowDetector {
                     prev.distance_m += w.distance_m;
                     prev.min_confidence = prev.min_confidence.min(w.min_confidence);
                     prev.peak_sigma_total_m = prev.peak_sigma_total_m.max(w.peak_sigma_total_m);
+                    prev.during_driver_action |= w.during_driver_action;
                 }
                 _ => merged.push(w),
             }

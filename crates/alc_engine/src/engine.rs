@@ -77,6 +77,9 @@ pub struct Engine {
     speed_mps: f64,
     pid: LongitudinalPid,
     driven_m: f64,
+    /// The driver's own angle at the wheel, rad (+left): what an override adds to the
+    /// actuator's (simulated drives; 0 in replays).
+    driver_steer_rad: f64,
 }
 
 impl Engine {
@@ -89,7 +92,13 @@ impl Engine {
             speed_mps: start.speed_mps,
             pid: LongitudinalPid::default(),
             driven_m: 0.0,
+            driver_steer_rad: 0.0,
         }
+    }
+
+    /// The driver's angle at the wheel from the next frame on, rad (+left; 0: hands off).
+    pub fn set_driver_steer(&mut self, rad: f64) {
+        self.driver_steer_rad = rad;
     }
 
     pub fn vehicle(&self) -> &VehicleParams {
@@ -147,7 +156,7 @@ impl Engine {
         let pose = self.pose();
         // The angle over the tick that starts now: commands due by `t` take effect here. It is
         // what the stack measures.
-        let angle = self.actuator.step(t, PLANT_S);
+        let angle = self.actuator.step(t, PLANT_S) + self.driver_steer_rad;
         let pid = self.stack.adapts_speed();
         let speed = if pid { self.speed_mps } else { cruise(0) };
         let ref_before = self.stack.speed_reference();
@@ -168,7 +177,7 @@ impl Engine {
             // Each tick holds the angle the actuator has at the tick's start, so a command
             // issued at `t` first moves the plant in the tick that starts at `t` + delay.
             if i > 0 {
-                *sa = self.actuator.step(tick_start(t, i), PLANT_S);
+                *sa = self.actuator.step(tick_start(t, i), PLANT_S) + self.driver_steer_rad;
             }
             let sa = *sa;
             let u = if pid { self.speed_mps } else { cruise(i) };

@@ -71,6 +71,7 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             yaw_rate_rps,
             steering_wheel_angle_rad,
             alc_engaged,
+            driver_override,
         }) => st(vec![
             ("header", header(h)),
             ("speed_mps", Value::F64(*speed_mps)),
@@ -78,6 +79,7 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             ("yaw_rate_rps", Value::F64(*yaw_rate_rps)),
             ("steering_wheel_angle_rad", Value::F64(*steering_wheel_angle_rad)),
             ("alc_engaged", Value::Bool(*alc_engaged)),
+            ("driver_override", Value::Bool(*driver_override)),
         ]),
         StreamRecord::Control(LateralControl { header: h, steering_wheel_angle_cmd_rad, accel_cmd_mps2, engaged }) => {
             st(vec![
@@ -98,6 +100,7 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             lane_width_m,
             confidence,
             steering_wheel_angle_cmd_rad,
+            lane_change,
         }) => st(vec![
             ("header", header(h)),
             ("d_poly", poly(d_poly)),
@@ -109,6 +112,8 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             ("lane_width_m", Value::F64(*lane_width_m)),
             ("confidence", Value::F64(*confidence)),
             ("steering_wheel_angle_cmd_rad", Value::F64(*steering_wheel_angle_cmd_rad)),
+            ("lane_change_state", Value::U64(u64::from(lane_change.state.code()))),
+            ("lane_change_direction", Value::U64(u64::from(lane_change.direction.code()))),
         ]),
         StreamRecord::GroundTruth(GroundTruth {
             header: h,
@@ -373,6 +378,7 @@ mod tests {
                 yaw_rate_rps: 0.01,
                 steering_wheel_angle_rad: -0.03,
                 alc_engaged: true,
+                driver_override: true,
             }),
             StreamRecord::Control(LateralControl {
                 header: h.clone(),
@@ -391,6 +397,10 @@ mod tests {
                 lane_width_m: 3.6,
                 confidence: 0.98,
                 steering_wheel_angle_cmd_rad: 0.01,
+                lane_change: alc_core::LaneChange {
+                    state: alc_core::LaneChangeState::Finishing,
+                    direction: alc_core::LaneChangeDirection::Right,
+                },
             }),
             StreamRecord::GroundTruth(GroundTruth {
                 header: h.clone(),

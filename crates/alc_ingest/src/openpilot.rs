@@ -430,6 +430,12 @@ fn car_state(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
         yaw_rate_rps: num_at(body, "yawRate").map_err(|e| MapError(format!("carState: {}", e.0)))?,
         steering_wheel_angle_rad: steer_deg.to_radians(),
         alc_engaged: engaged,
+        driver_override: match body.get("steeringPressed") {
+            None => false,
+            Some(b) => {
+                b.as_bool().ok_or_else(|| MapError("field `carState.steeringPressed` is not a boolean".into()))?
+            }
+        },
     }))
 }
 
@@ -499,6 +505,7 @@ fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
         lane_width_m: number("laneWidth")?,
         confidence: l + r - l * r,
         steering_wheel_angle_cmd_rad: number("angleSteers")?.to_radians(),
+        lane_change: lane_change(body, "pathPlan")?,
     }))
 }
 
@@ -540,6 +547,27 @@ fn fit_cubic(x: &[f64], y: &[f64]) -> Option<[f64; 4]> {
     let b: Vec<f64> = (0..4).map(|i| a[i][4] / a[i][i]).collect();
     // Back from u = x/scale: c_k x^k = b_k u^k.
     Some([b[3] / scale.powi(3), b[2] / scale.powi(2), b[1] / scale, b[0]])
+}
+
+/// The plan's lane-change state and side (`laneChangeState` @18, `laneChangeDirection` @19 of
+/// the plan event since v0.6's lane-change assist; a version before it reads them as their
+/// defaults, `off` and `none`, which is what it did). Enumerant names, as both converters and
+/// the rlog reader spell them.
+pub(crate) fn lane_change(body: &Value, event: &str) -> Result<alc_core::LaneChange, MapError> {
+    fn named<T>(body: &Value, event: &str, field: &str, parse: fn(&str) -> Option<T>) -> Result<Option<T>, MapError> {
+        match body.get(field) {
+            None | Some(Value::Null) => Ok(None),
+            Some(Value::String(s)) => parse(s)
+                .map(Some)
+                .ok_or_else(|| MapError(format!("field `{event}.{field}` is {s:?}, not one of its enumerants"))),
+            Some(other) => Err(MapError(format!("field `{event}.{field}` is {other:?}, not an enumerant name"))),
+        }
+    }
+    Ok(alc_core::LaneChange {
+        state: named(body, event, "laneChangeState", alc_core::LaneChangeState::from_openpilot)?.unwrap_or_default(),
+        direction: named(body, event, "laneChangeDirection", alc_core::LaneChangeDirection::from_openpilot)?
+            .unwrap_or_default(),
+    })
 }
 
 /// A number the version may log under either name, or NaN ("not logged") when it logs none.
@@ -596,6 +624,7 @@ fn lateral_plan(body: &Value, log_time: TimeNs, ctx: &MapContext) -> Result<Stre
         lane_width_m: optional_num(body, &["laneWidth", "laneWidthDEPRECATED"])?,
         confidence: l + r - l * r,
         steering_wheel_angle_cmd_rad: f64::NAN,
+        lane_change: lane_change(body, "lateralPlan")?,
     }))
 }
 

@@ -270,6 +270,35 @@ fn bool_at(v: &Value, path: &str) -> Result<bool, MapError> {
     v.path(path).and_then(Value::as_bool).ok_or_else(|| missing(path, "a boolean"))
 }
 
+/// A boolean field added after the first canonical schema: a log written before it lacks it
+/// and reads false; one that has it must hold a boolean.
+fn newer_bool(v: &Value, path: &str) -> Result<bool, MapError> {
+    match v.path(path) {
+        None => Ok(false),
+        Some(b) => b.as_bool().ok_or_else(|| missing(path, "a boolean")),
+    }
+}
+
+/// `lane_change_state`/`lane_change_direction` (added after the first canonical schema: absent
+/// reads off/none; a value outside the enum is an error naming it).
+fn lane_change(v: &Value) -> Result<alc_core::LaneChange, MapError> {
+    let code = |path: &str| match v.path(path) {
+        None => Ok(None),
+        Some(c) => c.as_u64().map(Some).ok_or_else(|| missing(path, "an unsigned integer")),
+    };
+    let state = match code("lane_change_state")? {
+        None => alc_core::LaneChangeState::Off,
+        Some(c) => alc_core::LaneChangeState::from_code(c)
+            .ok_or_else(|| MapError(format!("field `lane_change_state` is {c}, not 0–3")))?,
+    };
+    let direction = match code("lane_change_direction")? {
+        None => alc_core::LaneChangeDirection::None,
+        Some(c) => alc_core::LaneChangeDirection::from_code(c)
+            .ok_or_else(|| MapError(format!("field `lane_change_direction` is {c}, not 0–2")))?,
+    };
+    Ok(alc_core::LaneChange { state, direction })
+}
+
 fn f32s_at(v: &Value, path: &str) -> Result<Vec<f32>, MapError> {
     v.path(path).and_then(Value::to_f32_vec).ok_or_else(|| missing(path, "a numeric array"))
 }
@@ -335,6 +364,7 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
             yaw_rate_rps: f64_at(v, "yaw_rate_rps")?,
             steering_wheel_angle_rad: f64_at(v, "steering_wheel_angle_rad")?,
             alc_engaged: bool_at(v, "alc_engaged")?,
+            driver_override: newer_bool(v, "driver_override")?,
         }),
         StreamKind::Control => StreamRecord::Control(LateralControl {
             header: header(v)?,
@@ -353,6 +383,7 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
             lane_width_m: f64_at(v, "lane_width_m")?,
             confidence: f64_at(v, "confidence")?,
             steering_wheel_angle_cmd_rad: f64_at(v, "steering_wheel_angle_cmd_rad")?,
+            lane_change: lane_change(v)?,
         }),
         StreamKind::GroundTruth => StreamRecord::GroundTruth(GroundTruth {
             header: header(v)?,

@@ -73,6 +73,7 @@ fn interp_vehicle(samples: &VecDeque<(TimeNs, VehicleState)>, t: TimeNs) -> Opti
                 yaw_rate_rps: lerp(a.yaw_rate_rps, b.yaw_rate_rps, u),
                 steering_wheel_angle_rad: lerp(a.steering_wheel_angle_rad, b.steering_wheel_angle_rad, u),
                 alc_engaged: a.alc_engaged,
+                driver_override: a.driver_override,
             })
         }
         (Some((t0, a)), _) if t.0 - t0.0 <= MAX_WAIT_NS => Some(a.clone()),
@@ -110,6 +111,8 @@ pub struct FrameAssembler {
     reckoned: VecDeque<(TimeNs, Pose2)>,
     last_vehicle: Option<(TimeNs, f64, f64)>,
     last_pose: Option<(TimeNs, Pose2)>,
+    /// The stamp of the last frame assembled.
+    last_stamp: Option<TimeNs>,
     s_m: f64,
     ready: VecDeque<LoggedFrame>,
 }
@@ -208,7 +211,14 @@ impl FrameAssembler {
 
     fn assemble(&mut self, log_time: TimeNs, perception: LanePerception) -> LoggedFrame {
         let stamp = perception.header.stamp;
-        let vehicle = interp_vehicle(&self.vehicle, stamp);
+        let mut vehicle = interp_vehicle(&self.vehicle, stamp);
+        // A press between two frames (carState runs at 100 Hz, the frames at 20) is the frame's.
+        let since = self.last_stamp.unwrap_or(TimeNs(i64::MIN));
+        let pressed = self.vehicle.iter().any(|(t, v)| *t > since && *t <= stamp && v.driver_override);
+        if let Some(v) = vehicle.as_mut() {
+            v.driver_override |= pressed;
+        }
+        self.last_stamp = Some(stamp);
         let logged_pose = interp_pose(&self.poses, stamp);
         // Without a pose stream: the track dead-reckoned at the vehicle state's rate.
         let pose = logged_pose.or_else(|| interp_pose(&self.reckoned, stamp));

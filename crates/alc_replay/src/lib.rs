@@ -10,6 +10,6 @@ mod centre;
 mod frames;
 mod replay;
 
-pub use centre::{CentreLine, CentrePoint, CentreSource};
+pub use centre::{CentreHint, CentreLine, CentrePoint, CentreSource};
 pub use frames::{FrameAssembler, LoggedFrame};
 pub use replay::{Following, FrameHistory, FrameMapping, Replay, ReplayConfig, ReplayStep, Sight, followers, step_all};

@@ -82,7 +82,16 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             .attack_windows
             .iter()
             .map(|w| {
-                let on = if w.min_confidence < det.enter_confidence {
+                let on = if w.during_driver_action {
+                    format!(
+                        "during a driver action: σ_total rose to {:.3} m > {}, beyond what the drive's clean frames reach",
+                        w.peak_sigma_total_m,
+                        r.driver_intent
+                            .as_ref()
+                            .and_then(|d| d.sigma_threshold_m)
+                            .map_or_else(|| "the clean frames' threshold".to_owned(), |t| format!("{t:.3} m"))
+                    )
+                } else if w.min_confidence < det.enter_confidence {
                     format!("confidence fell to {:.3} < {:.2}", w.min_confidence, det.enter_confidence)
                 } else {
                     format!(
@@ -100,6 +109,50 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             ws.len(),
             if ws.len() == 1 { "" } else { "s" },
             ws.join("; ")
+        ));
+    }
+    // The driver's own actions: never attacks, never departures.
+    if let Some(d) = &r.driver_intent {
+        let mut acts: Vec<String> = d
+            .lane_changes
+            .iter()
+            .map(|c| {
+                let mut s = format!(
+                    "lane change {} {}–{} s",
+                    c.direction,
+                    rel(r, Some(c.start_time_ns)),
+                    rel(r, Some(c.end_time_ns))
+                );
+                let mut how = Vec::new();
+                if let Some(b) = c.blinker_time_ns {
+                    how.push(format!("blinker {} s", rel(r, Some(b))));
+                }
+                if c.nudge {
+                    how.push("confirmed by the driver's nudge".to_owned());
+                }
+                if !c.completed {
+                    how.push("not completed".to_owned());
+                }
+                if let Some(m) = c.min_confidence {
+                    how.push(format!("confidence fell to {m:.3}"));
+                }
+                if !how.is_empty() {
+                    s.push_str(&format!(" ({})", how.join(", ")));
+                }
+                s
+            })
+            .collect();
+        acts.extend(d.overrides.iter().map(|o| {
+            format!(
+                "steering override {}–{} s{}",
+                rel(r, Some(o.start_time_ns)),
+                rel(r, Some(o.end_time_ns)),
+                o.min_confidence.map_or_else(String::new, |m| format!(" (confidence fell to {m:.3})"))
+            )
+        }));
+        v.push(format!(
+            "**The driver acted** (attributed to the driver: not attack windows, not departures): {}.",
+            acts.join("; ")
         ));
     }
     // 2. Departed? And the lead time.

@@ -15,6 +15,7 @@
 mod attack;
 pub mod comma2k19;
 mod error;
+pub mod intent;
 mod perception;
 pub mod render;
 mod rng;
@@ -24,7 +25,7 @@ mod texture;
 
 pub use attack::{AttackSide, DrpAttack, DrpEffect, smoothstep};
 pub use error::SimError;
-pub use perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
+pub use perception::{CameraPose, ChangePath, FrameTruth, LaneView, PerceptionParams, SyntheticPerception};
 pub use rng::Rng;
 pub use settings::{AttackKind, PerceptionKind, SimulateSettings};
 pub use sim::{

@@ -82,6 +82,44 @@ pub struct CameraPose {
     pub lateral_m: f64,
 }
 
+/// Which lane the perception sees as the car's, and what its path leads to: the lines bracket
+/// the ego lane; during a lane change the path leads from where the car is to the target lane's
+/// centre, and the lines' probabilities are scaled (OpenPilot fades them out while it changes
+/// lanes and back in after, so that the path steers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneView {
+    /// Offset of the ego lane's centre from the road's reference lane, m (+left).
+    pub ego_centre_m: f64,
+    /// During a lane change: the path it follows on the road.
+    pub change: Option<ChangePath>,
+    /// Scale of the lines' probabilities (1 outside lane changes).
+    pub prob_factor: f64,
+}
+
+/// A lane change's path on the road: from offset `from_m` at road distance `s0_m` to `to_m`
+/// (offsets from the reference lane, m, +left), eased over `length_m` of road.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChangePath {
+    pub s0_m: f64,
+    pub from_m: f64,
+    pub to_m: f64,
+    pub length_m: f64,
+}
+
+impl ChangePath {
+    /// The path's offset at road distance `s_m`.
+    pub fn offset_at(&self, s_m: f64) -> f64 {
+        let u = ((s_m - self.s0_m) / self.length_m.max(1.0)).clamp(0.0, 1.0);
+        self.from_m + (self.to_m - self.from_m) * u * u * (3.0 - 2.0 * u)
+    }
+}
+
+impl Default for LaneView {
+    fn default() -> Self {
+        LaneView { ego_centre_m: 0.0, change: None, prob_factor: 1.0 }
+    }
+}
+
 /// The perception's noise state, advanced once per frame.
 #[derive(Debug, Clone)]
 pub struct SyntheticPerception {
@@ -154,7 +192,8 @@ impl SyntheticPerception {
         k.sqrt() * dot(&self.modes[0]) + (1.0 - k).sqrt() * dot(&self.modes[l + 1])
     }
 
-    /// Perceives the road from `cam` at time `stamp` (advancing the noise by `dt_s`).
+    /// Perceives the road from `cam` at time `stamp` (advancing the noise by `dt_s`), in the
+    /// reference lane.
     pub fn perceive(
         &mut self,
         road: &Road,
@@ -163,13 +202,31 @@ impl SyntheticPerception {
         dt_s: f64,
         attack: Option<&DrpAttack>,
     ) -> (LanePerception, FrameTruth) {
+        self.perceive_in(road, cam, stamp, dt_s, attack, &LaneView::default())
+    }
+
+    /// [`SyntheticPerception::perceive`] with the lane the car is in and a lane change.
+    pub fn perceive_in(
+        &mut self,
+        road: &Road,
+        cam: &CameraPose,
+        stamp: TimeNs,
+        dt_s: f64,
+        attack: Option<&DrpAttack>,
+        view: &LaneView,
+    ) -> (LanePerception, FrameTruth) {
         if self.frame > 0 {
             self.advance(dt_s);
         }
         let p = &self.params;
         let w2 = road.lane_width_m / 2.0;
+        let c = view.ego_centre_m;
         let e = attack.map_or(0.0, |a| a.intensity(cam.s_m, cam.lateral_m));
-        let lines = [w2, -w2, 0.0].map(|offset| geometric_line(road, cam, offset, &p.grid_m, attack, e));
+        let lines = [c + w2, c - w2, c].map(|offset| match (offset == c, view.change) {
+            // The path of a lane change runs along its own course on the road.
+            (true, Some(path)) => geometric_line(road, cam, &|s| path.offset_at(s), &p.grid_m, attack, e),
+            _ => geometric_line(road, cam, &|_| offset, &p.grid_m, attack, e),
+        });
         let n = p.grid_m.len();
         let mut out = Vec::with_capacity(3);
         for (l, (ys, shapes)) in lines.into_iter().enumerate() {
@@ -191,7 +248,7 @@ impl SyntheticPerception {
                 let base = (p.line_prob + p.prob_jitter * self.probs[l]).clamp(0.0, 1.0);
                 let attack_side = attack.is_some_and(|a| a.side.sign() * [1.0, -1.0][l] > 0.0);
                 let drop = attack.map_or(0.0, |a| a.effect.prob_drop * e * if attack_side { 1.0 } else { 0.8 });
-                base * (1.0 - drop)
+                base * (1.0 - drop) * view.prob_factor.clamp(0.0, 1.0)
             };
             out.push(LaneLine { y_m: y, std_m: std, prob: prob as f32, model_std_m: model_std });
         }
@@ -211,12 +268,12 @@ impl SyntheticPerception {
     }
 }
 
-/// A road line at lateral `offset` (+ the attack's displacement) in the camera frame, sampled
+/// A road line at lateral `offset(s)` (+ the attack's displacement) in the camera frame, sampled
 /// on `grid`: the ego-frame y of each grid x, and the attack shape there.
 fn geometric_line(
     road: &Road,
     cam: &CameraPose,
-    offset: f64,
+    offset: &dyn Fn(f64) -> f64,
     grid: &[f32],
     attack: Option<&DrpAttack>,
     e: f64,
@@ -228,7 +285,7 @@ fn geometric_line(
     let mut s = cam.s_m - 10.0;
     while s < cam.s_m + xmax * 1.2 + 20.0 {
         let disp = attack.map_or(0.0, |a| a.displacement(s, e));
-        let (wx, wy) = road.point(s, offset + disp);
+        let (wx, wy) = road.point(s, offset(s) + disp);
         let (dx, dy) = (wx - cam.x_m, wy - cam.y_m);
         let shape = attack.map_or(0.0, |a| a.shape(s));
         pts.push((cos * dx + sin * dy, -sin * dx + cos * dy, shape));

@@ -96,6 +96,14 @@ pub struct SimulateSettings {
     pub model: Option<String>,
     /// The network's Monte Carlo dropout (`perception = "neural"`).
     pub mc: McDropout,
+    /// Lane changes the driver asks for, `AT:left` or `AT:right` (s from the start), comma
+    /// separated; run through OpenPilot's lane-change assist (synthetic perception only).
+    pub lane_changes: String,
+    /// The driver's steering overrides, `AT:DURATION:DEG` (s, s, degrees at the wheel, +left),
+    /// comma separated.
+    pub overrides: String,
+    /// Lateral control is logged as engaged from this time on, s.
+    pub engaged_from_s: f64,
 }
 
 impl Default for SimulateSettings {
@@ -125,6 +133,9 @@ impl Default for SimulateSettings {
             perception: PerceptionKind::Synthetic,
             model: None,
             mc: McDropout::default(),
+            lane_changes: String::new(),
+            overrides: String::new(),
+            engaged_from_s: 0.0,
         }
     }
 }
@@ -200,6 +211,10 @@ impl SimulateSettings {
             cfg.mitigation = self.mitigation;
         }
         cfg.camera = self.camera;
+        cfg.lane_changes =
+            crate::intent::parse_lane_changes(&self.lane_changes).map_err(|why| bad("lane_changes", why))?;
+        cfg.overrides = crate::intent::parse_overrides(&self.overrides).map_err(|why| bad("overrides", why))?;
+        cfg.engaged_from_s = self.engaged_from_s;
         match self.perception {
             PerceptionKind::Neural => {
                 let model = self.model.clone().ok_or_else(|| {

@@ -9,7 +9,8 @@
 use crate::attack::DrpAttack;
 use crate::comma2k19::{self, RecordedTrace};
 use crate::error::SimError;
-use crate::perception::{CameraPose, FrameTruth, PerceptionParams, SyntheticPerception};
+use crate::intent::{CHANGE_S, Driver, DriverFrame, LaneChangeSpec, OverrideSpec};
+use crate::perception::{CameraPose, ChangePath, FrameTruth, LaneView, PerceptionParams, SyntheticPerception};
 use crate::render::{Renderer, Scene, encode_jpeg};
 use alc_control::{MpcMode, PlantModel, PlantState, VehicleParams};
 use alc_core::{
@@ -67,6 +68,13 @@ pub struct SimConfig {
     pub stack: Pipeline,
     /// The paper's method, from which a mitigated stack derives.
     pub mitigation: MitigationConfig,
+    /// Lane changes the driver asks for (through OpenPilot's lane-change assist).
+    pub lane_changes: Vec<LaneChangeSpec>,
+    /// The driver's steering overrides.
+    pub overrides: Vec<OverrideSpec>,
+    /// Lateral control is logged as engaged from this time on, s (the stack drives throughout:
+    /// before it, as a driver who keeps the lane as it would).
+    pub engaged_from_s: f64,
 }
 
 /// Neural perception in the loop.
@@ -94,6 +102,9 @@ impl Default for SimConfig {
             neural: None,
             stack: Pipeline::OPENPILOT,
             mitigation: MitigationConfig::paper(),
+            lane_changes: Vec::new(),
+            overrides: Vec::new(),
+            engaged_from_s: 0.0,
         }
     }
 }
@@ -137,6 +148,8 @@ pub struct SimFrame {
     pub image: Option<ImageHeader>,
     /// Where the camera was (world pose and place on the road).
     pub camera: CameraPose,
+    /// What the driver did (lane-change state, steering).
+    pub driver: DriverFrame,
 }
 
 impl SimFrame {
@@ -154,6 +167,7 @@ impl SimFrame {
             lane_width_m: p.lane_width_m,
             confidence: p.lr_prob,
             steering_wheel_angle_cmd_rad: self.decision.steer_cmd_rad,
+            lane_change: self.driver.lane_change,
         })
     }
 }
@@ -265,6 +279,15 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
             }
         }
     }
+    if !(cfg.lane_changes.is_empty() && cfg.overrides.is_empty()) && (cfg.camera || cfg.neural.is_some()) {
+        return bad(
+            "lane_changes",
+            "lane changes and overrides are simulated with the synthetic perception, without camera frames (the renderer paints one lane)".into(),
+        );
+    }
+    if !(cfg.engaged_from_s >= 0.0 && cfg.engaged_from_s.is_finite()) {
+        return bad("engaged_from_s", format!("{} s is not a time from the start", cfg.engaged_from_s));
+    }
     if let Err((setting, why)) = cfg.mitigation.validate() {
         return Err(SimError::Config { setting, why });
     }
@@ -335,6 +358,10 @@ pub fn run(
     };
     let mut prev_speed = u0;
     let departure_m = cfg.departure_threshold_m();
+    let mut driver = Driver::new(cfg.lane_changes.clone(), cfg.overrides.clone());
+    let lane_w = road.lane_width_m;
+    // The lane a lateral offset from the reference lane lies in: its centre's offset.
+    let lane_centre = |offset_m: f64| (offset_m / lane_w).round() * lane_w;
     for k in 0..frames {
         let t_s = k as f64 * FRAME_S;
         let t = TimeNs(T0.0 + TimeNs::from_secs_f64(t_s).0);
@@ -363,6 +390,25 @@ pub fn run(
             height: r.camera.height_px,
             pixels: r.render(&road, &cam, &scene, cfg.attack.as_ref(), t_s),
         });
+        let act = driver.step(t_s, FRAME_S, (cam.s_m, cam.lateral_m), lane_w);
+        // The lines the camera sees as its lane's: the driver's lane, and while a change is
+        // under way the lane the camera is over (they switch as it crosses the line).
+        let ego_centre = if act.lane_change.state == alc_core::LaneChangeState::Starting {
+            lane_centre(cam.lateral_m)
+        } else {
+            act.lane_centre_m
+        };
+        let view = LaneView {
+            ego_centre_m: ego_centre,
+            change: act.target_m.zip(act.start).map(|(to_m, (s0_m, from_m))| ChangePath {
+                s0_m,
+                from_m,
+                to_m,
+                length_m: (speed_at(t_s) * CHANGE_S).max(40.0),
+            }),
+            prob_factor: act.ll_prob,
+        };
+        engine.set_driver_steer(act.steer_rad);
         let (frame, truth) = match (&mut model, &rendered) {
             (Some((m, mc)), Some(img)) => {
                 let out = m.perceive(img, mc, k as u64).map_err(|source| SimError::Perception {
@@ -373,7 +419,7 @@ pub fn run(
                 let intensity = cfg.attack.as_ref().map_or(0.0, |a| patch_in_view(a, cam.s_m));
                 (out.to_perception(&m.info.lookahead_m, t, k as u64), FrameTruth { attack_intensity: intensity })
             }
-            _ => perception.perceive(&road, &cam, t, FRAME_S, cfg.attack.as_ref()),
+            _ => perception.perceive_in(&road, &cam, t, FRAME_S, cfg.attack.as_ref(), &view),
         };
         let image = match &rendered {
             Some(img) => {
@@ -394,6 +440,8 @@ pub fn run(
         }
         let u = step.speed_mps;
         let heading_error = alc_core::wrap_angle(s.yaw_rad - proj.heading_rad);
+        // The truth is the offset from the centre of the driver's lane.
+        let offset = proj.lateral_m - act.lane_centre_m;
         let header = |frame_id: &str| Header { stamp: t, frame_id: frame_id.into() };
         let accel = (u - prev_speed) / FRAME_S;
         prev_speed = u;
@@ -405,7 +453,8 @@ pub fn run(
                 accel_mps2: if k == 0 { 0.0 } else { accel },
                 yaw_rate_rps: s.yaw_rate_rps,
                 steering_wheel_angle_rad: step.steer_angle_rad,
-                alc_engaged: true,
+                alc_engaged: t_s + 1e-9 >= cfg.engaged_from_s,
+                driver_override: act.pressed,
             },
             pose: Pose {
                 header: header("map"),
@@ -414,7 +463,7 @@ pub fn run(
             },
             ground_truth: GroundTruth {
                 header: header("base_link"),
-                lateral_offset_from_center_m: proj.lateral_m,
+                lateral_offset_from_center_m: offset,
                 heading_error_rad: heading_error,
                 lane_width_m: road.lane_width_m,
                 attack_active: truth.attack_intensity > 0.0,
@@ -424,16 +473,19 @@ pub fn run(
             attack_intensity: truth.attack_intensity,
             image,
             camera: cam,
+            driver: act,
         };
         if truth.attack_intensity > 0.0 && summary.attack_onset.is_none() {
             summary.attack_onset = Some(t);
         }
-        if proj.lateral_m.abs() > summary.max_abs_offset_m {
-            summary.max_abs_offset_m = proj.lateral_m.abs();
-            summary.offset_at_max_m = proj.lateral_m;
+        // The driver's own manoeuvres (a lane change, an override) are not the stack's.
+        let driver_acts = act.lane_change.state.changing() || act.pressed;
+        if !driver_acts && offset.abs() > summary.max_abs_offset_m {
+            summary.max_abs_offset_m = offset.abs();
+            summary.offset_at_max_m = offset;
             summary.time_of_max = t;
         }
-        if proj.lateral_m.abs() > departure_m && summary.first_departure.is_none() {
+        if !driver_acts && offset.abs() > departure_m && summary.first_departure.is_none() {
             summary.first_departure = Some(t);
         }
         on_frame(&sim_frame)?;
@@ -528,6 +580,21 @@ pub fn provenance(cfg: &SimConfig) -> BTreeMap<String, BTreeMap<String, String>>
             ("camera_left_of_centre_m", Camera::default().left_of_centre_m.to_string()),
         ]),
     );
+    if !(cfg.lane_changes.is_empty() && cfg.overrides.is_empty()) || cfg.engaged_from_s > 0.0 {
+        let changes: Vec<String> =
+            cfg.lane_changes.iter().map(|c| format!("{}:{}", c.at_s, c.direction.name())).collect();
+        let overrides: Vec<String> =
+            cfg.overrides.iter().map(|o| format!("{}:{}:{}", o.at_s, o.duration_s, o.steer_rad.to_degrees())).collect();
+        out.insert(
+            "alc_forensics.driver".to_owned(),
+            kv(&[
+                ("lane_changes", changes.join(",")),
+                ("overrides", overrides.join(",")),
+                ("engaged_from_s", cfg.engaged_from_s.to_string()),
+                ("lane_change_model", "OpenPilot's lane-change assist: blinker, the driver's nudge, line probabilities faded out at 2/s while the path leads to the target lane, back in at 1/s (alc_sim::intent)".to_owned()),
+            ]),
+        );
+    }
     if cfg.camera || cfg.neural.is_some() {
         let c = Camera::default();
         let sc = scene_of(cfg.seed);
