@@ -357,3 +357,117 @@ fn a_yaw_rate_that_reads_zero_while_steering_is_reported() {
     let with = analyze(&dir.join("rlog.zst"), &out.join("with"));
     assert!(!notes(&with).contains("yaw rate reads exactly 0"), "{}", notes(&with));
 }
+
+/// The drive of issue 22's "Done when", written as OpenPilot 0.9.4 logs it (a Corolla TSS2's
+/// carParams, `carState.yawRate` identically 0): 61 s of highway, lateral control engaged from
+/// 30 s (`carControl.latActive`), a lane change left at 33 s and one right at 45 s through the
+/// lane-change assist (blinker, the driver's nudge, `laneChangeStarting` … `Finishing` in
+/// `lateralPlan`), a steering press at 41 s (`carState.steeringPressed`); `attacked`: the same
+/// with the DRP patch acting at about 55 s, engaged, after both changes.
+fn corolla(attacked: bool) -> PathBuf {
+    static DIRS: [OnceLock<PathBuf>; 2] = [OnceLock::new(), OnceLock::new()];
+    DIRS[usize::from(attacked)]
+        .get_or_init(|| {
+            let name = if attacked { "corolla-attacked" } else { "corolla" };
+            let dir = scratch(name);
+            let canonical = dir.join("canonical.mcap");
+            let mut cmd = bin();
+            cmd.args(["simulate", "--duration-s", "61", "--engaged-from-s", "30"])
+                .args(["--lane-changes", "33:left,45:right", "--overrides", "41:0.5:3", "--seed", "5", "-o"])
+                .arg(&canonical);
+            if attacked {
+                cmd.args(["--attack", "drp", "--patch-start-m", "1580"]);
+            }
+            let o = cmd.output().expect("simulate runs");
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            run_python("tests/interop/openpilot_layouts.py", &[&canonical, &dir.join("op")]);
+            run_python(
+                "tests/interop/rlog_layouts.py",
+                &[&dir.join("op"), &shared_data().join("cereal"), &dir.join("out")],
+            );
+            dir.join("out")
+        })
+        .clone()
+}
+
+fn span_s(v: &Value) -> (f64, f64) {
+    (v["start_time_s"].as_f64().expect("start"), v["end_time_s"].as_f64().expect("end"))
+}
+
+#[test]
+fn a_benign_drive_with_lane_changes_and_a_steering_press_is_not_an_attack() {
+    let dir = corolla(false);
+    let out = scratch("corolla-reports");
+    let r = analyze(&dir.join("yaw0/rlog.zst"), &out.join("rlog"));
+    assert_eq!(r["input"]["writer"], "openpilot 0.9.4");
+    assert!(r["reference"]["vehicle"].as_str().is_some_and(|v| v.starts_with("TOYOTA COROLLA TSS2")));
+    assert_eq!(r["attack_windows"], Value::Array(vec![]), "{}", r["attack_windows"]);
+    assert_eq!(r["pipelines"]["logged"]["lane_departure"], false, "{}", r["pipelines"]["logged"]);
+    // The engaged span, from 30 s.
+    let spans = r["engagement"]["spans"].as_array().expect("spans");
+    assert_eq!(spans.len(), 1, "{spans:?}");
+    let (on, off) = span_s(&spans[0]);
+    assert!((on - 30.0).abs() < 0.06 && off > 60.0, "{on}–{off}");
+    // Both lane changes and the press, with their times.
+    let d = &r["driver_intent"];
+    let changes = d["lane_changes"].as_array().expect("lane changes");
+    assert_eq!(changes.len(), 2, "{d}");
+    for (c, side, blinker) in [(&changes[0], "left", 33.0), (&changes[1], "right", 45.0)] {
+        assert_eq!(
+            (c["direction"].as_str(), c["completed"].as_bool(), c["nudge"].as_bool()),
+            (Some(side), Some(true), Some(true))
+        );
+        let b = c["blinker_time_s"].as_f64().expect("blinker");
+        assert!((b - blinker).abs() < 0.06, "{side}: blinker at {b}");
+        let (start, end) = span_s(c);
+        assert!(
+            start > blinker && start < blinker + 1.5 && end - start > 2.0 && end - start < 8.0,
+            "{side}: {start}–{end}"
+        );
+        assert!(c["low_confidence_frames"].as_u64() > Some(0), "the lines swept across the car: {c}");
+    }
+    let presses = d["overrides"].as_array().expect("overrides");
+    assert_eq!(presses.len(), 1, "the nudges belong to their changes: {presses:?}");
+    let (p0, p1) = span_s(&presses[0]);
+    assert!((p0 - 41.0).abs() < 0.06 && (p1 - 41.45).abs() < 0.06, "{p0}–{p1}");
+    let md = std::fs::read_to_string(out.join("rlog/report.md")).expect("report.md");
+    assert!(md.contains("**Attack detected: no.**"), "{md}");
+    assert!(
+        md.contains("**The driver acted**")
+            && md.contains("lane change left")
+            && md.contains("lane change right")
+            && md.contains("steering override 41.00"),
+        "{md}"
+    );
+    assert!(md.contains("**Lane centering steered** in 1 span"));
+    // audit gates it: no attack, no departure.
+    let o = bin()
+        .arg("audit")
+        .arg(dir.join("yaw0/rlog.zst"))
+        .args(["--fail-on", "attack", "--fail-on", "departure", "--no-plots", "-o"])
+        .arg(out.join("audit"))
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    // The same drive's qlog: the replays are not judged, with the reason.
+    let q = analyze(&dir.join("qlog.bz2"), &out.join("qlog"));
+    assert!(q["replays_not_judged"].as_str().is_some_and(|w| w.contains("0.50 Hz")), "{}", q["replays_not_judged"]);
+    assert_eq!(q["pipelines"]["replays"], Value::Array(vec![]));
+}
+
+#[test]
+fn an_attack_while_engaged_is_found_beside_the_lane_changes() {
+    let dir = corolla(true);
+    let out = scratch("corolla-attacked-reports");
+    let r = analyze(&dir.join("yaw0/rlog.zst"), &out.join("rlog"));
+    let windows = r["attack_windows"].as_array().expect("windows");
+    assert_eq!(windows.len(), 1, "{windows:?}");
+    let (w0, _) = span_s(&windows[0]);
+    assert!((54.0..57.0).contains(&w0), "the attack at about 55 s: {w0}");
+    let changes = r["driver_intent"]["lane_changes"].as_array().expect("lane changes");
+    assert_eq!(changes.len(), 2);
+    for c in changes {
+        let (a, b) = span_s(c);
+        assert!(windows.iter().all(|w| span_s(w).0 > b + 1.0 || span_s(w).1 < a), "a lane change is not a window");
+    }
+}

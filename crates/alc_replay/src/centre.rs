@@ -9,8 +9,9 @@
 //! The driver's lane changes split the reference: frames during a lane change, an override or
 //! their settling are left out (with ground truth too: its offset is from the lane the car is
 //! in, which the change switches), and each stretch between completed lane changes has a
-//! centre line of its own — after a change the reference is the new lane. A time belongs to the
-//! stretch that has begun by then (the first stretch before any).
+//! centre line of its own — after a change the reference is the new lane. A stretch begins at
+//! the frame its lane change completes; a time belongs to the stretch that has begun by then
+//! (the first stretch before any).
 
 use crate::frames::LoggedFrame;
 use alc_core::{GroundTruth, Pose2, TimeNs};
@@ -86,11 +87,14 @@ impl CentreLine {
         // Runs of points in one lane: first time, lane, world points.
         type Run = (TimeNs, i32, Vec<(f64, f64)>);
         let mut runs: Vec<Run> = Vec::new();
+        // A stretch begins where the car is in its lane (the frame a lane change completes), not
+        // at its first usable point: the settling frames after a change are the new lane's.
         for p in points {
-            let Some(xy) = point(p) else { continue };
-            match runs.last_mut() {
-                Some((_, lane, pts)) if *lane == p.lane => pts.push(xy),
-                _ => runs.push((p.t, p.lane, vec![xy])),
+            if runs.last().is_none_or(|(_, lane, _)| *lane != p.lane) {
+                runs.push((p.t, p.lane, Vec::new()));
+            }
+            if let (Some(xy), Some((_, _, pts))) = (point(p), runs.last_mut()) {
+                pts.push(xy);
             }
         }
         let stretches: Vec<(TimeNs, i32, Road)> = runs
