@@ -14,7 +14,8 @@ Writes, from the same drive:
   by index, a `"title"`, integer `logMonoTime`;
   a drive that is not engaged throughout with `carControl` (`latActive`) beside each `carState`;
   `carState.steeringPressed` from the canonical `driver_override`; both with `lateralPlan`
-  (its `laneChangeState`/`laneChangeDirection` from the canonical plan's lane change): the logged plan's desired path as OpenPilot ≥ 0.8 logs it,
+  (its `laneChangeState`/`laneChangeDirection` from the canonical plan's lane change, and
+  `useLaneLines` true: the drive steered on the lines): the logged plan's desired path as OpenPilot ≥ 0.8 logs it,
   `dPathPoints` (y to the right) at x = vEgo·T_IDXS[i], i = 0..16, with the last carState's
   vEgo (in fox.mcap without laneWidth/lProb/rProb, as the newest versions log it);
 - where the drive logs a camera (sensor_msgs/CompressedImage JPEG, CDR), `cereal.mcap` carries
@@ -132,7 +133,7 @@ def cubic(c, x):
 
 
 def lateral_plan(pl, v_ego, model_time, full):
-    body = {"modelMonoTime": str(model_time), "dPathPoints": [-cubic(pl["d_poly"], v_ego * t) for t in T_IDXS[:17]], **lane_change(pl)}
+    body = {"modelMonoTime": str(model_time), "dPathPoints": [-cubic(pl["d_poly"], v_ego * t) for t in T_IDXS[:17]], "useLaneLines": True, **lane_change(pl)}
     if full:
         body.update({"laneWidth": pl["lane_width_m"], "lProb": pl["l_prob"], "rProb": pl["r_prob"]})
     return body

@@ -25,6 +25,9 @@ base64. Writes:
 - `qlog.bz2`: the qlog of the same drive (modelV2 1 in 40, lateralPlan 1 in 5, carState at 10 Hz);
 - `engaged-late/rlog.zst`, `engaged-early/rlog.zst`: the same drive with a `carControl` beside
   each `carState`, `latActive` from 5 s (after the attack) or from 1 s (before it) on;
+- `noplan/rlog.zst`: the drive as OpenPilot ≥ 0.9.6 logs it (initData 0.9.7): no lateral plan, the
+  lane-change state in `modelV2.meta.laneChangeState`/`laneChangeDirection`;
+- `laneless/rlog.zst`: the 0.9.4 drive with `lateralPlan.useLaneLines` false (laneless);
 - `v066/rlog.bz2` and `v066/cereal.mcap`: the v0.6.6 drive as that version logged it — `model`,
   `carState`, `carControl` (`active`, the schema's `activeDEPRECATED`), and the plan `pathPlan`, which this schema reads as `lateralPlanDEPRECATED` with
   its fields under their `…DEPRECATED` names (`dPolyDEPRECATED`, `laneWidthDEPRECATED`,
@@ -210,6 +213,23 @@ def main():
         (out / name).mkdir(exist_ok=True)
         (out / name / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(rawe))
     (out / "truncated.rlog").write_bytes(raw[: len(raw) * 3 // 4 + 5])
+    # After lateralPlan was retired (0.9.6 on): no plan event; the lane-change state in
+    # modelV2.meta (from the plan made on that model frame).
+    plan_of = {b["modelMonoTime"]: b for t, n, b in evs if n == "lateralPlanDEPRECATED"}
+    noplan = []
+    for t, n, b in evs:
+        if n == "lateralPlanDEPRECATED":
+            continue
+        if n == "modelV2" and t in plan_of:
+            p = plan_of[t]
+            b = dict(b, meta={"laneChangeState": p["laneChangeState"], "laneChangeDirection": p["laneChangeDirection"]})
+        noplan.append((t, n, b))
+    (out / "noplan").mkdir(exist_ok=True)
+    (out / "noplan" / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(init_data_bytes(log, start, 0, "0.9.7") + b"".join(event(log, t, n, b).to_bytes() for t, n, b in noplan)))
+    # A laneless drive: the plan steered on the model's path (lateralPlan.useLaneLines false).
+    laneless = [(t, n, dict(b, useLaneLines=False) if n == "lateralPlanDEPRECATED" else b) for t, n, b in evs]
+    (out / "laneless").mkdir(exist_ok=True)
+    (out / "laneless" / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in laneless)))
 
 
 if __name__ == "__main__":

@@ -353,30 +353,50 @@ fn a_yaw_rate_that_reads_zero_while_steering_is_reported() {
     };
     let zero = analyze(&dir.join("yaw0"), &out.join("zero"));
     let n = notes(&zero);
-    assert!(n.contains("yaw rate reads exactly 0 in") && n.contains("dead-reckoned track is straight"), "{n}");
+    assert!(n.contains("yaw rate reads exactly 0 in") && n.contains("through the vehicle model"), "{n}");
+    let source = zero["reference"]["yaw_rate_source"].as_str().expect("named");
+    assert!(source.starts_with("the steering-wheel angle through the vehicle model"), "{source}");
     let with = analyze(&dir.join("rlog.zst"), &out.join("with"));
     assert!(!notes(&with).contains("yaw rate reads exactly 0"), "{}", notes(&with));
+    assert_eq!(with["reference"]["yaw_rate_source"], "the vehicle state's yaw rate");
+    // Not a straight line: the lateral acceleration from the steering is the logged yaw rate's
+    // (the attacked drive steers up to 1.3 m/s²), within the vehicle model's 25 %.
+    let a_lat = |r: &Value| r["pipelines"]["logged"]["criticality"]["max_abs_lateral_accel_mps2"].as_f64().expect("a");
+    let (a0, a1) = (a_lat(&zero), a_lat(&with));
+    assert!(a1 > 0.5 && (a0 - a1).abs() < 0.25 * a1, "steering {a0} m/s² against yaw rate {a1} m/s²");
 }
 
 /// The drive of issue 22's "Done when", written as OpenPilot 0.9.4 logs it (a Corolla TSS2's
 /// carParams, `carState.yawRate` identically 0): 61 s of highway, lateral control engaged from
 /// 30 s (`carControl.latActive`), a lane change left at 33 s and one right at 45 s through the
 /// lane-change assist (blinker, the driver's nudge, `laneChangeStarting` … `Finishing` in
-/// `lateralPlan`), a steering press at 41 s (`carState.steeringPressed`); `attacked`: the same
-/// with the DRP patch acting at about 55 s, engaged, after both changes.
-fn corolla(attacked: bool) -> PathBuf {
-    static DIRS: [OnceLock<PathBuf>; 2] = [OnceLock::new(), OnceLock::new()];
-    DIRS[usize::from(attacked)]
+/// `lateralPlan`), a steering press at 41 s (`carState.steeringPressed`). `Attacked`: the same
+/// with the DRP patch acting at about 55 s, engaged, after both changes; `AttackedInChange`:
+/// acting at about 35.6 s, during the left change.
+#[derive(Clone, Copy)]
+enum Corolla {
+    Benign,
+    Attacked,
+    AttackedInChange,
+}
+
+fn corolla(variant: Corolla) -> PathBuf {
+    static DIRS: [OnceLock<PathBuf>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    DIRS[variant as usize]
         .get_or_init(|| {
-            let name = if attacked { "corolla-attacked" } else { "corolla" };
+            let (name, patch) = match variant {
+                Corolla::Benign => ("corolla", None),
+                Corolla::Attacked => ("corolla-attacked", Some("1580")),
+                Corolla::AttackedInChange => ("corolla-attacked-in-change", Some("1050")),
+            };
             let dir = scratch(name);
             let canonical = dir.join("canonical.mcap");
             let mut cmd = bin();
             cmd.args(["simulate", "--duration-s", "61", "--engaged-from-s", "30"])
                 .args(["--lane-changes", "33:left,45:right", "--overrides", "41:0.5:3", "--seed", "5", "-o"])
                 .arg(&canonical);
-            if attacked {
-                cmd.args(["--attack", "drp", "--patch-start-m", "1580"]);
+            if let Some(at) = patch {
+                cmd.args(["--attack", "drp", "--patch-start-m", at]);
             }
             let o = cmd.output().expect("simulate runs");
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -396,7 +416,7 @@ fn span_s(v: &Value) -> (f64, f64) {
 
 #[test]
 fn a_benign_drive_with_lane_changes_and_a_steering_press_is_not_an_attack() {
-    let dir = corolla(false);
+    let dir = corolla(Corolla::Benign);
     let out = scratch("corolla-reports");
     let r = analyze(&dir.join("yaw0/rlog.zst"), &out.join("rlog"));
     assert_eq!(r["input"]["writer"], "openpilot 0.9.4");
@@ -457,7 +477,7 @@ fn a_benign_drive_with_lane_changes_and_a_steering_press_is_not_an_attack() {
 
 #[test]
 fn an_attack_while_engaged_is_found_beside_the_lane_changes() {
-    let dir = corolla(true);
+    let dir = corolla(Corolla::Attacked);
     let out = scratch("corolla-attacked-reports");
     let r = analyze(&dir.join("yaw0/rlog.zst"), &out.join("rlog"));
     let windows = r["attack_windows"].as_array().expect("windows");
@@ -470,4 +490,37 @@ fn an_attack_while_engaged_is_found_beside_the_lane_changes() {
         let (a, b) = span_s(c);
         assert!(windows.iter().all(|w| span_s(w).0 > b + 1.0 || span_s(w).1 < a), "a lane change is not a window");
     }
+}
+
+/// After lateralPlan was retired (0.9.6 on) a log carries no plan: the lane changes come from
+/// `modelV2.meta`, the report says there is no plan; the lane changes alone are not windows, and
+/// an attack during one is. A laneless drive (`useLaneLines` false) says what steered.
+#[test]
+fn a_log_without_a_plan_and_a_laneless_drive() {
+    let out = scratch("corolla-noplan");
+    let benign = analyze(&corolla(Corolla::Benign).join("noplan/rlog.zst"), &out.join("benign"));
+    assert_eq!(benign["input"]["writer"], "openpilot 0.9.7");
+    assert!(benign["streams"].as_array().expect("s").iter().all(|s| s["stream"] != "plan"));
+    assert_eq!(benign["attack_windows"], Value::Array(vec![]), "{}", benign["attack_windows"]);
+    let d = &benign["driver_intent"];
+    assert_eq!(d["lane_changes"].as_array().map(Vec::len), Some(2), "{d}");
+    assert!(d["lane_change_source"].as_str().is_some_and(|s| s.contains("modelV2.meta")), "{d}");
+    let notes =
+        benign["notes"].as_array().expect("notes").iter().filter_map(Value::as_str).collect::<Vec<_>>().join("\n");
+    assert!(notes.contains("carries no plan"), "{notes}");
+    let attacked = analyze(&corolla(Corolla::AttackedInChange).join("noplan/rlog.zst"), &out.join("attacked"));
+    let windows = attacked["attack_windows"].as_array().expect("windows");
+    assert_eq!(windows.len(), 1, "{windows:?}");
+    let change = &attacked["driver_intent"]["lane_changes"][0];
+    let ((w0, _), (c0, c1)) = (span_s(&windows[0]), span_s(change));
+    assert!(w0 > c0 && w0 < c1, "the window opens during the change ({c0}–{c1}): {w0}");
+    assert_eq!(windows[0]["during_driver_action"], true);
+    // Laneless: said in the verdict.
+    let laneless = analyze(&corolla(Corolla::Benign).join("laneless/rlog.zst"), &out.join("laneless"));
+    let sig = &laneless["steering_signal"];
+    assert!(sig["laneless_frames"].as_u64() > Some(1000) && sig["lane_lines_frames"] == 0, "{sig}");
+    let md = std::fs::read_to_string(out.join("laneless/report.md")).expect("md");
+    assert!(md.contains("**OpenPilot steered laneless**"), "{md}");
+    let lines = analyze(&corolla(Corolla::Benign).join("yaw0/rlog.zst"), &out.join("lines"));
+    assert_eq!(lines["steering_signal"]["laneless_frames"], 0, "0.9.4 with useLaneLines true");
 }

@@ -244,8 +244,15 @@ pub struct ReferenceInfo {
     pub departure_threshold_m: f64,
     /// How the threshold was set: configured, or derived from the lane and the vehicle widths.
     pub departure_threshold_source: String,
-    /// The lane width the reference used (ground truth's when logged), m.
+    /// The lane width the reference used (ground truth's when logged, else the perceived
+    /// lines' median, else the configured one), m.
     pub lane_width_m: f64,
+    /// Where the lane width came from.
+    #[serde(default)]
+    pub lane_width_source: String,
+    /// Where the yaw rate of the dead-reckoned track came from; `null` without a vehicle state.
+    #[serde(default)]
+    pub yaw_rate_source: Option<String>,
     /// The replayed vehicle and its width, m.
     pub vehicle: String,
     pub vehicle_width_m: f64,
@@ -281,6 +288,15 @@ pub struct Report {
     /// when the log says nothing about it.
     #[serde(default)]
     pub engagement: Option<Engagement>,
+    /// What the logged drive's metrics (`pipelines.logged`) were computed from: the vehicle
+    /// state at its own rate where the track is dead-reckoned from it, else the perception
+    /// frames; `null` without logged metrics.
+    #[serde(default)]
+    pub logged_metrics_source: Option<String>,
+    /// Which signal steered the car where the logged plan says (OpenPilot 0.8.4+ steers
+    /// "laneless" on the model's path when `useLaneLines` is false); `null` where it does not.
+    #[serde(default)]
+    pub steering_signal: Option<SteeringSignal>,
     /// The driver's lane changes and overrides; `null` when the log shows none and does not
     /// say (no lane-change state, no override flag set).
     #[serde(default)]
@@ -332,6 +348,16 @@ pub struct DriverIntent {
     /// drive's clean maximum × `detector.intent_sigma_factor`); `null` before enough clean
     /// frames.
     pub sigma_threshold_m: Option<f64>,
+}
+
+/// What the logged plan steered on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SteeringSignal {
+    pub source: String,
+    /// Frames whose plan steered on the lane lines.
+    pub lane_lines_frames: u64,
+    /// Frames whose plan steered laneless, on the model's own path.
+    pub laneless_frames: u64,
 }
 
 /// Lane centering's engagement over the drive.

@@ -82,9 +82,18 @@ struct Streaming<'a> {
     /// The driver's lane changes and overrides.
     intent: alc_detect::IntentTracker,
     intent_frames: u64,
+    /// A frame had a logged plan (its lane-change state is the one read from then on).
+    plan_seen: bool,
+    /// Frames whose logged plan steered on the lane lines, and laneless.
+    steered_by: [u64; 2],
     /// Vehicle-state samples, and those whose yaw rate reads exactly 0 while the car steers
-    /// (> 1° of steering-wheel angle at > 5 m/s): a yaw rate the log does not really carry.
+    /// (> 1° of steering-wheel angle at > 5 m/s): a yaw rate the log does not really carry,
+    /// replaced by the steering angle through `vehicle`'s model.
     vehicle_samples: u64,
+    vehicle: alc_control::VehicleParams,
+    /// Perceived lane widths (left − right line at x = 0) of clean engaged frames, in 1 cm
+    /// bins from 2 m: the lane width where the log has no ground truth.
+    width_bins: Vec<u64>,
     yaw_zero_while_steering: u64,
     profile_benign: DistanceProfile,
     profile_windows: DistanceProfile,
@@ -202,7 +211,18 @@ impl Streaming<'_> {
         };
         // What the driver was doing: a lane change (the logged plan's state), an override (the
         // vehicle state's flag, any sample since the last frame).
-        let lane_change = f.plan.as_ref().map(|p| p.lane_change).unwrap_or_default();
+        // The plan's state; where the log has no plan (OpenPilot ≥ 0.9.6), the model frame's.
+        self.plan_seen |= f.plan.is_some();
+        let lane_change = match (&f.plan, self.plan_seen) {
+            (Some(p), _) => p.lane_change,
+            (None, false) => f.perception.lane_change.unwrap_or_default(),
+            (None, true) => alc_core::LaneChange::default(),
+        };
+        match f.plan.as_ref().and_then(|p| p.use_lane_lines) {
+            Some(true) => self.steered_by[0] += 1,
+            Some(false) => self.steered_by[1] += 1,
+            None => {}
+        }
         let pressed = f.vehicle.as_ref().is_some_and(|v| v.driver_override);
         let intent = self.intent.push(f.stamp, lane_change, pressed, analysis.as_ref().map(|a| a.confidence));
         if intent.is_some() {
@@ -224,6 +244,15 @@ impl Streaming<'_> {
             }
             None => (false, false),
         };
+        if !suspicious && engaged != Some(false) && intent.is_none() {
+            let p = &f.perception;
+            if let (Some(&l), Some(&r)) = (p.left.y_m.first(), p.right.y_m.first()) {
+                let bin = ((f64::from(l - r) - WIDTH_MIN_M) / WIDTH_BIN_M).floor();
+                if (0.0..WIDTH_BINS as f64).contains(&bin) {
+                    self.width_bins[bin as usize] += 1;
+                }
+            }
+        }
         if analysis.is_some() {
             if suspicious {
                 self.profile_windows.add(&f.perception);
@@ -293,6 +322,78 @@ impl Streaming<'_> {
             self.step_replays(&prev, None);
         }
     }
+}
+
+/// The logged drive's metrics from the dead-reckoned track, one sample per vehicle state; each
+/// sample judged as the frame at or before it is (engaged, the driver not acting). `None`
+/// before the first frame or without a centre; with the track's median rate, Hz.
+fn logged_by_track(
+    track: &[alc_replay::TrackSample],
+    rows: &[FrameRow],
+    centre: Option<&CentreLine>,
+    threshold: f64,
+) -> Option<(DriveMetrics, f64)> {
+    let centre = centre?;
+    let t0 = rows.first()?.stamp;
+    let mut hint = None;
+    let (mut devs, mut samples) = (Vec::new(), Vec::new());
+    for s in track {
+        let i = rows.partition_point(|r| r.stamp <= s.t);
+        let Some(row) = i.checked_sub(1).map(|i| &rows[i]) else { continue };
+        let dev = centre.deviation(s.t, s.pose.x_m, s.pose.y_m, &mut hint);
+        let acting = row.intent.is_some_and(alc_detect::Intent::acting);
+        if row.engaged != Some(false) && !acting {
+            devs.push((s.t, dev));
+        }
+        samples.push(Sample {
+            t_s: s.t.secs_since(t0),
+            deviation_m: if acting { f64::NAN } else { dev },
+            speed_mps: s.speed_mps,
+            yaw_rad: s.pose.yaw_rad,
+            steer_rad: s.steer_rad,
+        });
+    }
+    if devs.is_empty() {
+        return None;
+    }
+    let mut dts: Vec<f64> = samples.windows(2).map(|w| w[1].t_s - w[0].t_s).filter(|d| *d > 0.0).collect();
+    dts.sort_by(f64::total_cmp);
+    let rate = dts.get(dts.len() / 2).map_or(f64::NAN, |d| 1.0 / d);
+    let (criticality, _) = crate::criticality(&samples, threshold);
+    Some((
+        DriveMetrics {
+            min_speed_mps: samples.iter().map(|s| s.speed_mps).reduce(f64::min),
+            criticality,
+            ..drive_metrics(&devs, threshold)
+        },
+        rate,
+    ))
+}
+
+/// The yaw rate a steering-wheel angle holds at the vehicle state's speed (rad/s, +left, as the
+/// angle): v·κ with the steady-state curvature of the vehicle model, κ = cf(v)·angle/steer
+/// ratio (OpenPilot's `VehicleModel.calc_curvature` without the angle offset).
+fn yaw_rate_from_steering(vehicle: &alc_control::VehicleParams, v: &alc_core::VehicleState) -> f64 {
+    v.speed_mps * vehicle.steady_curvature(v.steering_wheel_angle_rad, v.speed_mps)
+}
+
+/// The perceived lane widths' histogram: 1 cm bins from 2 m to 6 m.
+const WIDTH_MIN_M: f64 = 2.0;
+const WIDTH_BIN_M: f64 = 0.01;
+const WIDTH_BINS: usize = 400;
+
+/// The median perceived lane width (to the bin's centre) and the frames it rests on.
+fn perceived_lane_width(bins: &[u64]) -> Option<(f64, u64)> {
+    let n: u64 = bins.iter().sum();
+    if n == 0 {
+        return None;
+    }
+    let mut seen = 0;
+    let i = bins.iter().position(|&c| {
+        seen += c;
+        2 * seen >= n
+    })?;
+    Some((WIDTH_MIN_M + (i as f64 + 0.5) * WIDTH_BIN_M, n))
 }
 
 /// What the analysed file is.
@@ -399,8 +500,12 @@ pub fn analyze(
         engagement_source: None,
         intent: alc_detect::IntentTracker::new(cfg.detector.enter_confidence),
         intent_frames: 0,
+        plan_seen: false,
+        steered_by: [0; 2],
         vehicle_samples: 0,
         yaw_zero_while_steering: 0,
+        vehicle,
+        width_bins: vec![0; WIDTH_BINS],
         profile_benign: DistanceProfile::new(cfg.profile_bin_m),
         profile_windows: DistanceProfile::new(cfg.profile_bin_m),
         profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
@@ -522,10 +627,14 @@ fn stream_log(
             None => Some(ev),
         };
         if let Some(ev) = ev {
-            if let alc_core::StreamRecord::VehicleState(v) = &ev.record {
+            let mut ev = ev;
+            if let alc_core::StreamRecord::VehicleState(v) = &mut ev.record {
                 st.vehicle_samples += 1;
                 if v.yaw_rate_rps == 0.0 && v.speed_mps > 5.0 && v.steering_wheel_angle_rad.abs() > 1f64.to_radians() {
+                    // No yaw rate in the log (a real gyro never reads exactly 0 while the car
+                    // steers): the steering-wheel angle through the vehicle model instead.
                     st.yaw_zero_while_steering += 1;
+                    v.yaw_rate_rps = yaw_rate_from_steering(&st.vehicle, v);
                 }
             }
             st.assembler.push(&ev);
@@ -602,12 +711,18 @@ fn missing_streams(summary: &alc_ingest::StreamSummary, neural: bool) -> Vec<Mis
 fn reference(
     cfg: &AnalyzeConfig,
     truth_lane_width_m: Option<f64>,
+    perceived: Option<(f64, u64)>,
     centre: Option<&CentreLine>,
     vehicle: &alc_control::VehicleParams,
 ) -> ReferenceInfo {
-    let (lane_width_m, lane_from) = match truth_lane_width_m {
-        Some(w) => (w, "ground truth"),
-        None => (cfg.lane_width_m, "configured"),
+    // Ground truth's, else the median of the perceived lines' (clean engaged frames), else the
+    // configured width.
+    let (lane_width_m, lane_from) = match (truth_lane_width_m, perceived) {
+        (Some(w), _) => (w, "ground truth".to_owned()),
+        (None, Some((w, n))) => {
+            ((w * 100.0).round() / 100.0, format!("the perceived lines' median over {n} clean engaged frames"))
+        }
+        (None, None) => (cfg.lane_width_m, "configured".to_owned()),
     };
     let (departure_threshold_m, departure_threshold_source) = match cfg.departure_threshold_m {
         Some(t) => (t, "configured".to_owned()),
@@ -621,6 +736,8 @@ fn reference(
         departure_threshold_m,
         departure_threshold_source,
         lane_width_m,
+        lane_width_source: lane_from,
+        yaw_rate_source: None,
         vehicle: vehicle.name.to_owned(),
         vehicle_width_m: vehicle.width_m,
     }
@@ -821,7 +938,12 @@ fn driver_intent(
         summary.assignments.iter().find(|a| a.stream == kind).map(|a| format!("`{}` ({field})", a.topic))
     };
     Some(crate::report::DriverIntent {
-        lane_change_source: (!changes.is_empty()).then(|| topic(StreamKind::Plan, "lane-change state")).flatten(),
+        lane_change_source: (!changes.is_empty())
+            .then(|| match st.plan_seen {
+                true => topic(StreamKind::Plan, "lane-change state"),
+                false => topic(StreamKind::Perception, "the model frame's lane-change state, modelV2.meta"),
+            })
+            .flatten(),
         override_source: (!overrides.is_empty()).then(|| topic(StreamKind::VehicleState, "driver override")).flatten(),
         lane_changes: changes.clone(),
         overrides: overrides.clone(),
@@ -1003,7 +1125,7 @@ fn finish(
             if pose {
                 "; the track comes from the pose stream, not from it"
             } else {
-                "; the dead-reckoned track is straight where the car turned, so the logged drive's deviations and departure are not reliable (a better yaw source, e.g. liveLocationKalman, is not read yet)"
+                "; the dead-reckoned track takes the yaw rate from the steering-wheel angle through the vehicle model there (steering-angle offset and learned steer ratio from liveParameters are not read yet; liveLocationKalman's yaw rate is not read)"
             }
         ));
     }
@@ -1031,13 +1153,39 @@ fn finish(
     }
     fill_logged_deviation(&mut st.rows, centre.as_ref());
     mark_windows(&mut st.rows, &mut windows);
-    let mut reference = reference(cfg, st.truth_lane_width_m, centre.as_ref(), vehicle);
+    let perceived_width = perceived_lane_width(&st.width_bins);
+    let mut reference = reference(cfg, st.truth_lane_width_m, perceived_width, centre.as_ref(), vehicle);
     reference.vehicle = vehicle_label.to_owned();
+    reference.yaw_rate_source = (st.vehicle_samples > 0).then(|| match st.yaw_zero_while_steering {
+        _ if summary_has_pose(&input) => "none: the track is the pose stream's".to_owned(),
+        0 => "the vehicle state's yaw rate".to_owned(),
+        n => format!(
+            "the steering-wheel angle through the vehicle model (yaw rate = v·κ, κ = cf(v)·angle/steer ratio, {}) in the {n} of {} vehicle-state samples whose yaw rate reads exactly 0 while the car steers; the vehicle state's yaw rate elsewhere",
+            vehicle.name, st.vehicle_samples
+        ),
+    });
     let threshold = reference.departure_threshold_m;
     let logged_track: Vec<(f64, f64)> = st.rows.iter().filter_map(|r| r.logged_x_m.zip(r.logged_y_m)).collect();
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
     let rate = perception_rate(&st.rows);
     let driver_intent = driver_intent(&st, &input.summary, sigma_threshold_m);
+    let [lines_frames, laneless_frames] = st.steered_by;
+    let steering_signal = (lines_frames + laneless_frames > 0).then(|| crate::report::SteeringSignal {
+        source: "the logged plan's `useLaneLines` (OpenPilot lateralPlan)".to_owned(),
+        lane_lines_frames: lines_frames,
+        laneless_frames,
+    });
+    if laneless_frames > 0 {
+        notes.push(format!(
+            "OpenPilot steered laneless (on the model's own path, not the lane lines) in {laneless_frames} of {} frames with a plan (`useLaneLines` false): the lane lines' confidence did not steer the car there, so a drop of it there is evidence about the perception, not about what drove; the replays' OpenPilot (v0.6.6) steers on the lines",
+            lines_frames + laneless_frames
+        ));
+    }
+    if !st.plan_seen
+        && input.summary.assignments.iter().any(|a| a.stream == StreamKind::Perception && a.topic == "modelV2")
+    {
+        notes.push("the log carries no plan (OpenPilot ≥ 0.9.6 retired lateralPlan; its commanded curvature, controlsState.desiredCurvature, is not read): the logged plan is not compared, and the lane-change state comes from the model frames (modelV2.meta)".to_owned());
+    }
     if let Some(d) = &driver_intent {
         notes.push(format!(
             "the driver changed lanes {} time(s) and overrode the steering {} time(s): deviations during them are the driver's, never departures; confidence drops during them and for {:.0} s / {:.0} s after (while the car settles) are attributed to them and judged for attacks by σ_total alone; after a completed lane change the new lane is the reference",
@@ -1113,11 +1261,30 @@ fn finish(
     for ((i, _), c) in logged_samples.iter().zip(per) {
         st.rows[*i].logged_criticality = c;
     }
-    let logged = (!logged_devs.is_empty()).then(|| DriveMetrics {
+    let by_frames = (!logged_devs.is_empty()).then(|| DriveMetrics {
         min_speed_mps: st.rows.iter().filter_map(|r| r.logged_speed_mps).reduce(f64::min),
         criticality: logged_crit,
         ..drive_metrics(&logged_devs, threshold)
     });
+    // Without a pose stream the track is dead-reckoned from every vehicle-state sample: the
+    // logged drive's metrics come from those, at the vehicle state's own rate (carState's 100 Hz
+    // in an rlog, 10 Hz in a qlog), not from the perception frames.
+    let by_track = if summary_has_pose(&input) {
+        None
+    } else {
+        logged_by_track(&st.assembler.track, &st.rows, centre.as_ref(), threshold)
+    };
+    let (logged, logged_metrics_source) = match by_track {
+        Some((m, rate)) => (
+            Some(m),
+            format!(
+                "the vehicle state at {rate:.1} Hz ({} samples), on the track dead-reckoned from it",
+                st.assembler.track.len()
+            ),
+        ),
+        None => (by_frames, "the perception frames (the logged pose at each)".to_owned()),
+    };
+    let logged_metrics_source = logged.as_ref().map(|_| logged_metrics_source);
     let deviation_reduction_pct =
         replays.iter().find(|m| m.pipeline == Pipeline::MITIGATED).and_then(|m| m.deviation_reduction_pct);
     let best_mitigation = best_mitigation(&replays);
@@ -1192,6 +1359,8 @@ fn finish(
         replays_not_judged,
         engagement,
         driver_intent,
+        logged_metrics_source,
+        steering_signal,
         disengaged_windows,
         logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
             source: summary
@@ -1255,4 +1424,35 @@ struct DiffStats {
     benign_max: Option<f64>,
     benign_mean: Option<f64>,
     benign_frames: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_steering_yaw_rate_turns_the_way_the_car_steers_and_holds_its_curve() {
+        // A steady left curve of R = 500 m at 29 m/s on the Corolla: the angle that holds it
+        // gives the curve's yaw rate, +left; the opposite angle the opposite.
+        let car = alc_control::VehicleParams::rav4();
+        let (kappa, u) = (1.0 / 500.0, 29.0);
+        let sa = car.steady_steer(kappa, u);
+        assert!(sa > 0.0, "a left curve needs a left (+) angle");
+        let v = alc_core::VehicleState { speed_mps: u, steering_wheel_angle_rad: sa, ..Default::default() };
+        let r = yaw_rate_from_steering(&car, &v);
+        assert!((r - u * kappa).abs() < 1e-12, "{r}");
+        let right = alc_core::VehicleState { steering_wheel_angle_rad: -sa, ..v };
+        assert!((yaw_rate_from_steering(&car, &right) + u * kappa).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_perceived_lane_width_is_the_median_bin() {
+        let mut bins = vec![0; WIDTH_BINS];
+        bins[140] = 10; // 3.405 m
+        bins[141] = 3;
+        bins[200] = 4; // an outlier at 4.0 m does not pull the median
+        let (w, n) = perceived_lane_width(&bins).expect("width");
+        assert!((w - 3.405).abs() < 1e-9 && n == 17, "{w} {n}");
+        assert_eq!(perceived_lane_width(&[0; WIDTH_BINS]), None);
+    }
 }

@@ -92,6 +92,7 @@ pub fn reproject(frame: &LanePerception, from: &Pose2, to: &Pose2) -> LanePercep
         left: line(&frame.left),
         right: line(&frame.right),
         path: line(&frame.path),
+        lane_change: frame.lane_change,
     }
 }
 

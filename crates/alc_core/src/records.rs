@@ -39,6 +39,12 @@ pub struct LanePerception {
     pub left: LaneLine,
     pub right: LaneLine,
     pub path: LaneLine,
+    /// The lane-change state the frame was made under, where the perception carries it and the
+    /// plan does not (OpenPilot ≥ 0.9.6's `modelV2.meta`, after `lateralPlan` was retired);
+    /// `None` where it does not say. Not on the canonical wire (the canonical schema carries it
+    /// in `LanePlan`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lane_change: Option<LaneChange>,
 }
 
 impl LanePerception {
@@ -130,6 +136,11 @@ pub struct LanePlan {
     /// `off` where a log does not say.
     #[serde(default)]
     pub lane_change: LaneChange,
+    /// Whether the plan steered on the lane lines (OpenPilot's `lateralPlan.useLaneLines`;
+    /// false: laneless, on the model's own path); `None` where the plan does not say. Not on the
+    /// canonical wire.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub use_lane_lines: Option<bool>,
 }
 
 /// A lane-change state as OpenPilot's lane-change assist runs it: `pre_lane_change` is only the

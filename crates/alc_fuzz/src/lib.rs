@@ -233,12 +233,16 @@ pub fn json_profile(data: &[u8]) {
     }
     for (event, kind) in alc_ingest::openpilot::EVENTS {
         for v_ego in [None, Some(20.0)] {
-            let _ = alc_ingest::openpilot::map_event(
-                kind,
-                event,
-                v,
-                &alc_ingest::openpilot::MapContext { v_ego_mps: v_ego },
-            );
+            // Without a version (a converter's MCAP) and with one that predates laneless mode.
+            for version in [None, Some("0.8.3")] {
+                let _ = alc_ingest::openpilot::map_event(
+                    kind,
+                    event,
+                    v,
+                    &alc_ingest::openpilot::MapContext { v_ego_mps: v_ego },
+                    version,
+                );
+            }
         }
     }
 }

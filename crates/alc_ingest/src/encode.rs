@@ -56,14 +56,16 @@ pub fn type_name(record: &StreamRecord) -> &'static str {
 /// The ROS 2 field tree of a record (`None` for a camera frame without its payload).
 pub fn record_value(record: &StreamRecord) -> Option<Value> {
     Some(match record {
-        StreamRecord::Perception(LanePerception { header: h, frame_id, x_m, left, right, path }) => st(vec![
-            ("header", header(h)),
-            ("frame_id", Value::U64(*frame_id)),
-            ("x", Value::F32s(x_m.clone())),
-            ("left", line(left)),
-            ("right", line(right)),
-            ("path", line(path)),
-        ]),
+        StreamRecord::Perception(LanePerception { header: h, frame_id, x_m, left, right, path, lane_change: _ }) => {
+            st(vec![
+                ("header", header(h)),
+                ("frame_id", Value::U64(*frame_id)),
+                ("x", Value::F32s(x_m.clone())),
+                ("left", line(left)),
+                ("right", line(right)),
+                ("path", line(path)),
+            ])
+        }
         StreamRecord::VehicleState(VehicleState {
             header: h,
             speed_mps,
@@ -101,6 +103,7 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
             confidence,
             steering_wheel_angle_cmd_rad,
             lane_change,
+            use_lane_lines: _,
         }) => st(vec![
             ("header", header(h)),
             ("d_poly", poly(d_poly)),
@@ -370,6 +373,7 @@ mod tests {
                 left: line(1.8),
                 right: line(-1.8),
                 path: LaneLine { model_std_m: vec![], ..line(0.0) },
+                lane_change: None,
             }),
             StreamRecord::VehicleState(VehicleState {
                 header: h.clone(),
@@ -401,6 +405,7 @@ mod tests {
                     state: alc_core::LaneChangeState::Finishing,
                     direction: alc_core::LaneChangeDirection::Right,
                 },
+                use_lane_lines: None,
             }),
             StreamRecord::GroundTruth(GroundTruth {
                 header: h.clone(),

@@ -283,7 +283,7 @@ impl Profile for FileProfile {
         self.rules.iter().enumerate().find_map(|(i, r)| {
             let topic = r.topic.as_ref().is_none_or(|t| *t == channel.topic);
             let ty = r.type_name.as_ref().is_none_or(|t| normalize_type_name(t) == norm);
-            (topic && ty).then(|| Layout { stream: r.stream, key: i.to_string(), rank: i })
+            (topic && ty).then(|| Layout { stream: r.stream, key: i.to_string(), rank: i, version: None })
         })
     }
 

@@ -131,11 +131,12 @@ impl crate::profiles::Profile for OpenPilot {
             (e, _) => e,
         };
         let rank = EVENTS.iter().position(|(e, _)| *e == event).unwrap_or(EVENTS.len());
-        Some(crate::profiles::Layout { stream, key: event.to_owned(), rank })
+        let version = channel.metadata.get(VERSION_KEY).cloned();
+        Some(crate::profiles::Layout { stream, key: event.to_owned(), rank, version })
     }
 
     fn map(&self, layout: &crate::profiles::Layout, value: &Value, ctx: &MapContext) -> Result<StreamRecord, MapError> {
-        map_event(layout.stream, &layout.key, value, ctx)
+        map_event(layout.stream, &layout.key, value, ctx, layout.version.as_deref())
     }
 
     fn notes(
@@ -367,6 +368,14 @@ fn model_v2(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
     let path_std: Vec<f64> = keep.iter().map(|&x| interp(x, &px, &pstd)).collect();
     let n = keep.len();
     let frame_id = body.get("frameId").map(|f| num(f, "modelV2.frameId")).transpose()?.unwrap_or(0.0);
+    // After lateralPlan was retired (0.9.6 on) the lane-change state rides on the model frame;
+    // the analysis reads it only where the log has no plan.
+    let lane_change = match body.get("meta") {
+        Some(meta @ Value::Struct(_)) if meta.get("laneChangeState").is_some() => {
+            Some(lane_change(meta, "modelV2.meta")?)
+        }
+        _ => None,
+    };
     Ok(StreamRecord::Perception(LanePerception {
         header: Header { stamp: stamp_or_log_time(body, "modelV2", log_time)?, frame_id: "modelV2".into() },
         frame_id: frame_id.max(0.0) as u64,
@@ -374,6 +383,7 @@ fn model_v2(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
         left: line(left, vec![stds[1]; n], probs[1]),
         right: line(right, vec![stds[2]; n], probs[2]),
         path: line(path_y, path_std, 1.0),
+        lane_change,
     }))
 }
 
@@ -411,6 +421,7 @@ fn model_066(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
         left: cut(l),
         right: cut(r),
         path: cut(p),
+        lane_change: None,
     }))
 }
 
@@ -506,6 +517,7 @@ fn path_plan(body: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
         confidence: l + r - l * r,
         steering_wheel_angle_cmd_rad: number("angleSteers")?.to_radians(),
         lane_change: lane_change(body, "pathPlan")?,
+        use_lane_lines: Some(true),
     }))
 }
 
@@ -578,7 +590,24 @@ fn optional_num(body: &Value, names: &[&str]) -> Result<f64, MapError> {
     }
 }
 
-fn lateral_plan(body: &Value, log_time: TimeNs, ctx: &MapContext) -> Result<StreamRecord, MapError> {
+/// The first version whose lateralPlan logs `useLaneLines` (laneless mode, 0.8.4).
+const USE_LANE_LINES_SINCE: (u32, u32, u32) = (0, 8, 4);
+
+/// Whether `version` (`0.9.4`, `0.8.13-release`) is at least `min`; `None` when it does not
+/// parse.
+pub fn at_least(version: &str, min: (u32, u32, u32)) -> Option<bool> {
+    let mut parts = version.trim().split(['.', '-']).map(|p| p.parse::<u32>().ok());
+    let (a, b) = (parts.next().flatten()?, parts.next().flatten()?);
+    let c = parts.next().flatten().unwrap_or(0);
+    Some((a, b, c) >= min)
+}
+
+fn lateral_plan(
+    body: &Value,
+    log_time: TimeNs,
+    ctx: &MapContext,
+    version: Option<&str>,
+) -> Result<StreamRecord, MapError> {
     let y = nums_at(body, "dPathPoints").map_err(|e| MapError(format!("lateralPlan: {}", e.0)))?;
     let v = ctx.v_ego_mps.ok_or_else(|| {
         MapError("lateralPlan before any carState: its points are sampled in time and are placed with vEgo".into())
@@ -625,6 +654,14 @@ fn lateral_plan(body: &Value, log_time: TimeNs, ctx: &MapContext) -> Result<Stre
         confidence: l + r - l * r,
         steering_wheel_angle_cmd_rad: f64::NAN,
         lane_change: lane_change(body, "lateralPlan")?,
+        // A version before laneless mode read `useLaneLines` as false: it steered on the lines.
+        use_lane_lines: match (version.and_then(|v| at_least(v, USE_LANE_LINES_SINCE)), body.get("useLaneLines")) {
+            (Some(false), _) => Some(true),
+            (_, Some(b)) => {
+                Some(b.as_bool().ok_or_else(|| MapError("field `lateralPlan.useLaneLines` is not a boolean".into()))?)
+            }
+            (_, None) => None,
+        },
     }))
 }
 
@@ -702,7 +739,15 @@ fn thumbnail(v: &Value, log_time: TimeNs) -> Result<StreamRecord, MapError> {
 }
 
 /// Maps one decoded OpenPilot message of `event` onto the record of stream `kind`.
-pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> Result<StreamRecord, MapError> {
+/// `version`: OpenPilot's, where the log names it (a field a version did not log reads as its
+/// default in an rlog: it is not read).
+pub fn map_event(
+    kind: StreamKind,
+    event: &str,
+    v: &Value,
+    ctx: &MapContext,
+    version: Option<&str>,
+) -> Result<StreamRecord, MapError> {
     // fox.py's thumbnail carries its time in `timestamp`, every event in `logMonoTime`.
     let log_time = if event == "thumbnail" && v.get("thumbnail").is_none() { TimeNs(0) } else { log_mono_time(v)? };
     let body = || at(v, event);
@@ -724,7 +769,7 @@ pub fn map_event(kind: StreamKind, event: &str, v: &Value, ctx: &MapContext) -> 
             if b.get("dPathPoints").is_none() && b.get("dPolyDEPRECATED").is_some() {
                 path_plan(b, log_time)
             } else {
-                lateral_plan(b, log_time, ctx)
+                lateral_plan(b, log_time, ctx, version)
             }
         }
         (StreamKind::Image, "thumbnail") => thumbnail(v, log_time),
@@ -900,9 +945,14 @@ mod tests {
     #[test]
     fn model_v2_maps_in_both_list_spellings_with_the_sign_and_frame_conversions() {
         for keyed in [false, true] {
-            let rec =
-                map_event(StreamKind::Perception, "modelV2", &json(&model_v2_event(keyed)), &MapContext::default())
-                    .expect("maps");
+            let rec = map_event(
+                StreamKind::Perception,
+                "modelV2",
+                &json(&model_v2_event(keyed)),
+                &MapContext::default(),
+                None,
+            )
+            .expect("maps");
             let StreamRecord::Perception(p) = rec else { panic!("a perception record") };
             assert_eq!(p.header.stamp, TimeNs(990_000_000), "timestampEof is the capture time");
             assert_eq!(p.frame_id, 7);
@@ -922,12 +972,12 @@ mod tests {
     #[test]
     fn bad_events_are_errors_that_say_what_is_wrong() {
         let no_lines = model_v2_event(false).replace("\"laneLines\"", "\"laneLinesX\"");
-        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines), &MapContext::default())
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&no_lines), &MapContext::default(), None)
             .expect_err("no laneLines");
         assert!(e.0.contains("laneLines"), "{e}");
         let string_prob =
             model_v2_event(false).replace("\"laneLineProbs\": [0.1,0.9", "\"laneLineProbs\": [0.1,\"high\"");
-        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob), &MapContext::default())
+        let e = map_event(StreamKind::Perception, "modelV2", &json(&string_prob), &MapContext::default(), None)
             .expect_err("a string where a number belongs");
         assert!(e.0.contains("laneLineProbs.1") && e.0.contains("string"), "{e}");
         let e = map_event(
@@ -935,6 +985,7 @@ mod tests {
             "carState",
             &json(r#"{"logMonoTime": "5", "carState": {"vEgo": 20.0, "aEgo": 0.0, "steeringAngleDeg": 1.0}}"#),
             &MapContext::default(),
+            None,
         )
         .expect_err("no yaw rate");
         assert!(e.0.contains("yawRate"), "{e}");
@@ -943,6 +994,7 @@ mod tests {
             "carState",
             &json(r#"{"logMonoTime": "soon", "carState": {}}"#),
             &MapContext::default(),
+            None,
         )
         .expect_err("bad time");
         assert!(e.0.contains("logMonoTime"), "{e}");
@@ -950,10 +1002,10 @@ mod tests {
 
     #[test]
     fn car_state_path_plan_and_thumbnails_map() {
-        let StreamRecord::VehicleState(s) = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": 2000, "carState": {"vEgo": 20.0, "aEgo": 0.5, "yawRate": 0.01, "steeringAngle": 90.0, "cruiseState": {"enabled": true}}}"#), &MapContext::default()).expect("maps") else { panic!() };
+        let StreamRecord::VehicleState(s) = map_event(StreamKind::VehicleState, "carState", &json(r#"{"logMonoTime": 2000, "carState": {"vEgo": 20.0, "aEgo": 0.5, "yawRate": 0.01, "steeringAngle": 90.0, "cruiseState": {"enabled": true}}}"#), &MapContext::default(), None).expect("maps") else { panic!() };
         assert_eq!((s.header.stamp, s.speed_mps, s.alc_engaged), (TimeNs(2000), 20.0, true));
         assert!((s.steering_wheel_angle_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "degrees to radians");
-        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "pathPlan", &json(r#"{"logMonoTime": "3", "pathPlan": {"dPoly": [0,0,0,0.1], "lPoly": [0,0,0,1.8], "rPoly": [0,0,0,-1.8], "cPoly": [0,0,0,0.05], "lProb": 0.5, "rProb": 0.5, "laneWidth": 3.6, "angleSteers": 1.0}}"#), &MapContext::default()).expect("maps") else { panic!() };
+        let StreamRecord::Plan(p) = map_event(StreamKind::Plan, "pathPlan", &json(r#"{"logMonoTime": "3", "pathPlan": {"dPoly": [0,0,0,0.1], "lPoly": [0,0,0,1.8], "rPoly": [0,0,0,-1.8], "cPoly": [0,0,0,0.05], "lProb": 0.5, "rProb": 0.5, "laneWidth": 3.6, "angleSteers": 1.0}}"#), &MapContext::default(), None).expect("maps") else { panic!() };
         assert_eq!((p.d_poly[3], p.confidence), (0.1, 0.75));
         use base64::Engine as _;
         let jpeg = [0xFFu8, 0xD8, 0xFF, 0xE0, 0x80, 0x00];
@@ -961,7 +1013,7 @@ mod tests {
         let latin1: String = jpeg.iter().map(|&b| char::from(b)).collect();
         let raw = json(&format!(r#"{{"logMonoTime": "10", "thumbnail": {{"thumbnail": "{b64}", "frameId": 1}}}}"#));
         let StreamRecord::Image(a) =
-            map_event(StreamKind::Image, "thumbnail", &raw, &MapContext::default()).expect("base64")
+            map_event(StreamKind::Image, "thumbnail", &raw, &MapContext::default(), None).expect("base64")
         else {
             panic!()
         };
@@ -969,7 +1021,7 @@ mod tests {
             serde_json::json!({"timestamp": {"sec": "0", "nsec": 1_500_000_000u64}, "frame_id": "1", "data": latin1, "format": "jpeg", "title": "foxglove.CompressedImage"}),
         );
         let StreamRecord::Image(b) =
-            map_event(StreamKind::Image, "thumbnail", &fox, &MapContext::default()).expect("fox.py")
+            map_event(StreamKind::Image, "thumbnail", &fox, &MapContext::default(), None).expect("fox.py")
         else {
             panic!()
         };
@@ -986,7 +1038,7 @@ mod tests {
         let ev = serde_json::json!({"logMonoTime": "900", "lateralPlan": {"modelMonoTime": "850", "dPathPoints": pts, "laneWidth": 3.5, "lProb": 0.9, "rProb": 0.8}});
         let ctx = MapContext { v_ego_mps: Some(v) };
         let StreamRecord::Plan(p) =
-            map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &ctx).expect("maps")
+            map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &ctx, None).expect("maps")
         else {
             panic!()
         };
@@ -1005,6 +1057,7 @@ mod tests {
             "lateralPlan",
             &Value::from_json(ev.clone()),
             &MapContext { v_ego_mps: Some(20.0) },
+            None,
         )
         .expect("maps") else {
             panic!()
@@ -1013,16 +1066,22 @@ mod tests {
         // Newer versions log no lane width or probabilities: NaN, not zero.
         let bare = serde_json::json!({"logMonoTime": 1, "lateralPlanDEPRECATED": {"dPathPoints": pts}});
         let StreamRecord::Plan(b) =
-            map_event(StreamKind::Plan, "lateralPlanDEPRECATED", &Value::from_json(bare), &ctx).expect("maps")
+            map_event(StreamKind::Plan, "lateralPlanDEPRECATED", &Value::from_json(bare), &ctx, None).expect("maps")
         else {
             panic!()
         };
         assert!(b.lane_width_m.is_nan() && b.l_prob.is_nan() && b.header.stamp == TimeNs(1));
-        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext::default())
+        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev.clone()), &MapContext::default(), None)
             .expect_err("no carState yet");
         assert!(e.0.contains("before any carState"), "{}", e.0);
-        let e = map_event(StreamKind::Plan, "lateralPlan", &Value::from_json(ev), &MapContext { v_ego_mps: Some(0.2) })
-            .expect_err("standing still");
+        let e = map_event(
+            StreamKind::Plan,
+            "lateralPlan",
+            &Value::from_json(ev),
+            &MapContext { v_ego_mps: Some(0.2) },
+            None,
+        )
+        .expect_err("standing still");
         assert!(e.0.contains("vEgo 0.20"), "{}", e.0);
         let mut bad = StreamRecord::Plan(LanePlan { d_poly: [f64::NAN; 4], ..Default::default() });
         assert!(bad.validate().is_err(), "the desired path must be finite");
@@ -1041,14 +1100,14 @@ mod tests {
             r#"{{"logMonoTime": "10", "roadCameraState": {{"frameId": 3, "timestampEof": 7, "image": "{b64}"}}}}"#
         ));
         let StreamRecord::Image(i) =
-            map_event(StreamKind::Image, "roadCameraState", &ev, &MapContext::default()).expect("maps")
+            map_event(StreamKind::Image, "roadCameraState", &ev, &MapContext::default(), None).expect("maps")
         else {
             panic!()
         };
         assert_eq!((i.header.stamp, i.data_len, i.header.frame_id.as_str()), (TimeNs(7), 5, "roadCameraState"));
         let none = json(r#"{"logMonoTime": "10", "roadCameraState": {"frameId": 3}}"#);
         assert!(
-            map_event(StreamKind::Image, "roadCameraState", &none, &MapContext::default())
+            map_event(StreamKind::Image, "roadCameraState", &none, &MapContext::default(), None)
                 .expect_err("no image")
                 .0
                 .contains("video files")
@@ -1056,7 +1115,7 @@ mod tests {
         let raw = base64::engine::general_purpose::STANDARD.encode([1u8, 2, 3, 4]);
         let not_jpeg = json(&format!(r#"{{"logMonoTime": "10", "roadCameraState": {{"image": "{raw}"}}}}"#));
         assert!(
-            map_event(StreamKind::Image, "roadCameraState", &not_jpeg, &MapContext::default())
+            map_event(StreamKind::Image, "roadCameraState", &not_jpeg, &MapContext::default(), None)
                 .expect_err("raw")
                 .0
                 .contains("not a JPEG")

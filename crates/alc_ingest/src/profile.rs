@@ -356,6 +356,7 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
             left: lane_line(v, "left")?,
             right: lane_line(v, "right")?,
             path: lane_line(v, "path")?,
+            lane_change: None,
         }),
         StreamKind::VehicleState => StreamRecord::VehicleState(VehicleState {
             header: header(v)?,
@@ -384,6 +385,7 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
             confidence: f64_at(v, "confidence")?,
             steering_wheel_angle_cmd_rad: f64_at(v, "steering_wheel_angle_cmd_rad")?,
             lane_change: lane_change(v)?,
+            use_lane_lines: None,
         }),
         StreamKind::GroundTruth => StreamRecord::GroundTruth(GroundTruth {
             header: header(v)?,

@@ -21,6 +21,9 @@ pub struct Layout {
     pub key: String,
     /// Among the profile's candidates for one stream, lower is preferred.
     pub rank: usize,
+    /// The producer's version where the channel names it (OpenPilot's `initData.version`):
+    /// which fields that version logged.
+    pub version: Option<String>,
 }
 
 /// What the mapping of one message may need from the messages before it.

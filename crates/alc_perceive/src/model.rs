@@ -357,6 +357,7 @@ impl NeuralOutput {
             left: line(0),
             right: line(1),
             path: line(2),
+            lane_change: None,
         }
     }
 }

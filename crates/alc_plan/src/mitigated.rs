@@ -490,6 +490,7 @@ fn blend(a: &LanePerception, b: &LanePerception, weight: f64) -> LanePerception 
         left: line(&a.left, &b.left),
         right: line(&a.right, &b.right),
         path: line(&a.path, &b.path),
+        lane_change: b.lane_change,
     }
 }
 

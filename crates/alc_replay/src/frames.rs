@@ -95,6 +95,15 @@ fn nearest<T: Clone>(items: &VecDeque<(TimeNs, T)>, t: TimeNs) -> Option<T> {
         .map(|(_, v)| v.clone())
 }
 
+/// One vehicle-state sample on the dead-reckoned track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackSample {
+    pub t: TimeNs,
+    pub pose: Pose2,
+    pub speed_mps: f64,
+    pub steer_rad: f64,
+}
+
 /// Assembles frames from stream events (in log-time order).
 #[derive(Debug, Default)]
 pub struct FrameAssembler {
@@ -113,6 +122,9 @@ pub struct FrameAssembler {
     last_pose: Option<(TimeNs, Pose2)>,
     /// The stamp of the last frame assembled.
     last_stamp: Option<TimeNs>,
+    /// Every vehicle-state sample with the dead-reckoned pose there: the logged drive at the
+    /// vehicle state's own rate (carState's 100 Hz in an rlog), for its metrics.
+    pub track: Vec<TrackSample>,
     s_m: f64,
     ready: VecDeque<LoggedFrame>,
 }
@@ -154,6 +166,7 @@ impl FrameAssembler {
             _ => Pose2::default(),
         };
         self.reckoned.push_back((t, next));
+        self.track.push(TrackSample { t, pose: next, speed_mps: speed, steer_rad: v.steering_wheel_angle_rad });
         self.last_vehicle = Some((t, speed, yaw_rate));
     }
 

@@ -11,5 +11,5 @@ mod frames;
 mod replay;
 
 pub use centre::{CentreHint, CentreLine, CentrePoint, CentreSource};
-pub use frames::{FrameAssembler, LoggedFrame};
+pub use frames::{FrameAssembler, LoggedFrame, TrackSample};
 pub use replay::{Following, FrameHistory, FrameMapping, Replay, ReplayConfig, ReplayStep, Sight, followers, step_all};

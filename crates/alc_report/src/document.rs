@@ -155,6 +155,13 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             acts.join("; ")
         ));
     }
+    if let Some(sig) = r.steering_signal.as_ref().filter(|s| s.laneless_frames > 0) {
+        v.push(format!(
+            "**OpenPilot steered laneless** (on the model's own path, not the lane lines) in {} of {} frames with a plan: the lane lines' confidence did not steer the car there.",
+            sig.laneless_frames,
+            sig.laneless_frames + sig.lane_lines_frames
+        ));
+    }
     // 2. Departed? And the lead time.
     let first_flag = r.attack_windows.first().map(|w| w.start_time_ns);
     let lead = |dep: alc_core::TimeNs| match first_flag {

@@ -263,6 +263,7 @@ impl SyntheticPerception {
             left,
             right,
             path,
+            lane_change: None,
         };
         (frame, FrameTruth { attack_intensity: e })
     }

@@ -168,6 +168,7 @@ impl SimFrame {
             confidence: p.lr_prob,
             steering_wheel_angle_cmd_rad: self.decision.steer_cmd_rad,
             lane_change: self.driver.lane_change,
+            use_lane_lines: None,
         })
     }
 }
