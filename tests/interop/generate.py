@@ -39,12 +39,14 @@ TOPICS = {
     "/alc/control": "alc_msgs/msg/LateralControl",
     "/alc/plan": "alc_msgs/msg/LanePlan",
     "/alc/ground_truth": "alc_msgs/msg/GroundTruth",
+    "/alc/calibration": "alc_msgs/msg/Calibration",
     "/camera/front/image": "sensor_msgs/msg/CompressedImage",
     "/camera/front/info": "sensor_msgs/msg/CameraInfo",
     "/alc/odom": "nav_msgs/msg/Odometry",
 }
 CUSTOM = ["alc_msgs/msg/LaneLine", "alc_msgs/msg/LanePerception", "alc_msgs/msg/VehicleState",
-          "alc_msgs/msg/LateralControl", "alc_msgs/msg/LanePlan", "alc_msgs/msg/GroundTruth"]
+          "alc_msgs/msg/LateralControl", "alc_msgs/msg/LanePlan", "alc_msgs/msg/GroundTruth",
+          "alc_msgs/msg/Calibration"]
 
 
 def f32(x):
@@ -133,6 +135,9 @@ def make_messages(seed=7):
             "l_prob": rng.uniform(0.5, 1), "r_prob": rng.uniform(0.5, 1), "lane_width_m": 3.6,
             "confidence": rng.uniform(0.8, 1), "steering_wheel_angle_cmd_rad": rng.uniform(-0.05, 0.05),
             "lane_change_state": k % 4, "lane_change_direction": k % 3}))
+        if k % 6 == 0:
+            # The calibration state changes rarely: every sixth frame, uncalibrated until frame 12.
+            out.append(("/alc/calibration", t + 4_500_000, {"header": header(t), "status": 0 if k < 12 else 1}))
         out.append(("/alc/ground_truth", t + 4_000_000, {
             "header": header(t), "lateral_offset_from_center_m": rng.uniform(-0.1, 0.1),
             "heading_error_rad": rng.uniform(-0.01, 0.01), "lane_width_m": 3.6,

@@ -20,7 +20,9 @@ base64. Writes:
   per event, topic = schema name = the event — so that it holds exactly the rlog's values;
 - `controls-state/rlog.zst`: no carControl; `controlsState.active` from 5 s on;
 - `yaw0/rlog.zst`: the same drive with `carState.yawRate` identically 0;
-- every file opens with `initData` and the car's `carParams` (a Corolla TSS2's values);
+- every file opens with `initData` and the car's `carParams` (a Corolla TSS2's values), and
+  carries `liveCalibration` at 4 Hz (calibrated; on a drive engaged late, from 2 s before it
+  engages; v0.6.6 as the Int8 `calStatusDEPRECATED`);
 - `truncated.rlog`: `rlog` cut inside its last third;
 - `qlog.bz2`: the qlog of the same drive (modelV2 1 in 40, lateralPlan 1 in 5, carState at 10 Hz);
 - `engaged-late/rlog.zst`, `engaged-early/rlog.zst`: the same drive with a `carControl` beside
@@ -106,6 +108,24 @@ def with_model_delay(evs, delay_ns=40_000_000):
 CAR_PARAMS = {"carFingerprint": "TOYOTA COROLLA TSS2 2019", "mass": 1553.0, "wheelbase": 2.67, "centerToFront": 1.1748, "steerRatio": 13.9, "tireStiffnessFactor": 0.444, "steerActuatorDelay": 0.12}
 
 
+def with_calibration(evs, enum=True):
+    """liveCalibration at 4 Hz, as calibrationd publishes it: calibrated from the start, or, on a
+    drive whose lateral control engages late (carControl.latActive false first), from 2 s before
+    it engages. 0.9.2 on log `calStatus` (an enum), older versions the Int8 `calStatusDEPRECATED`
+    (0 uncalibrated, 1 calibrated)."""
+    t0, t1 = evs[0][0], evs[-1][0]
+    controls = [(t, b.get("latActive", b.get("activeDEPRECATED"))) for t, n, b in evs if n == "carControl"]
+    engage = next((t for t, on in controls if on), t0)
+    since = t0 if not controls or controls[0][1] else engage - 2_000_000_000
+    cal = []
+    t = t0
+    while t <= t1:
+        ok = t >= since
+        cal.append((t + 1, "liveCalibration", {"calStatus": "calibrated" if ok else "uncalibrated"} if enum else {"calStatusDEPRECATED": 1 if ok else 0}))
+        t += 250_000_000
+    return sorted(evs + cal, key=lambda e: e[0])
+
+
 def init_data_bytes(log, t, segment, version=VERSION):
     """initData, then carParams, as the start of a segment."""
     car = log.Event.new_message(logMonoTime=t + 1, valid=True, carParams=CAR_PARAMS)
@@ -162,11 +182,12 @@ def main():
     # v0.6.6 logged lateral control as carControl.active (the schema's `activeDEPRECATED`).
     if not any(n == "carControl" for _, n, _ in old):
         old = sorted(old + [(t, "carControl", {"enabled": True, "activeDEPRECATED": True}) for t, n, _ in old if n == "carState"], key=lambda e: e[0])
+    old = with_calibration(old, enum=False)
     raw066 = init_data_bytes(log, old[0][0] - 1_000_000, 0, "0.6.6") + b"".join(event(log, t, n, b).to_bytes() for t, n, b in old)
     (out / "v066").mkdir(exist_ok=True)
     (out / "v066" / "rlog.bz2").write_bytes(bz2.compress(raw066, 9))
     write_cereal_mcap(log, raw066, out / "v066" / "cereal.mcap")
-    evs = with_model_delay(list(read_events(layouts / "cereal.mcap")))
+    evs = with_calibration(with_model_delay(list(read_events(layouts / "cereal.mcap"))))
     t0, t1 = evs[0][0], evs[-1][0]
     start = t0 - 1_000_000
     raw = init_data_bytes(log, start, 0) + b"".join(event(log, t, n, b).to_bytes() for t, n, b in evs)

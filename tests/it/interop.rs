@@ -112,11 +112,17 @@ fn check_record(name: &str, record: &StreamRecord, v: &J) {
             assert_eq!(s.speed_mps, v["speed_mps"].as_f64().expect("speed"));
             assert_eq!(s.steering_wheel_angle_rad, v["steering_wheel_angle_rad"].as_f64().expect("sa"));
             assert_eq!(s.alc_engaged, v["alc_engaged"].as_bool().expect("engaged"));
+            assert_eq!(s.driver_override, v["driver_override"].as_bool().expect("driver_override"));
         }
         StreamRecord::Plan(p) => {
             let d: Vec<f64> = v["d_poly"].as_array().expect("d").iter().map(|x| x.as_f64().expect("n")).collect();
             assert_eq!(p.d_poly.to_vec(), d);
             assert_eq!(p.confidence, v["confidence"].as_f64().expect("conf"));
+            assert_eq!(u64::from(p.lane_change.state.code()), v["lane_change_state"].as_u64().expect("state"));
+            assert_eq!(u64::from(p.lane_change.direction.code()), v["lane_change_direction"].as_u64().expect("side"));
+        }
+        StreamRecord::Calibration(c) => {
+            assert_eq!(u64::from(c.status.code()), v["status"].as_u64().expect("status"));
         }
         StreamRecord::GroundTruth(g) => {
             assert_eq!(g.lateral_offset_from_center_m, v["lateral_offset_from_center_m"].as_f64().expect("offset"));
@@ -179,7 +185,7 @@ fn inspect_json_counts_and_times_match_the_writer() {
         assert_eq!(report["end_time_ns"].as_i64(), all.iter().max().copied(), "{name}");
         let streams: Vec<&str> =
             report["streams"].as_array().expect("streams").iter().map(|s| s["stream"].as_str().expect("s")).collect();
-        assert_eq!(streams.len(), 8, "{name}: all eight canonical streams recognised: {streams:?}");
+        assert_eq!(streams.len(), StreamKind::ALL.len(), "{name}: every canonical stream recognised: {streams:?}");
         assert!(
             report["diagnostics"]
                 .as_array()

@@ -210,6 +210,9 @@ fn a_v066_rlog_is_read_with_the_fields_that_version_logged() {
         "{plan}"
     );
     assert!(streams.iter().any(|s| s["stream"] == "perception" && s["topic"] == "model"), "{streams:?}");
+    // v0.6.6 logged the calibration as the Int8 calStatusDEPRECATED (1: calibrated); the enum
+    // calStatus it did not log reads `uncalibrated`, and is not read.
+    assert_eq!(r["calibration"]["not_calibrated_frames"], 0, "{}", r["calibration"]);
     let agreement = &r["logged_plan"];
     assert_eq!(agreement["sampled_in_time"], false, "read as v0.6's polynomials: {agreement}");
     assert!(agreement["frames"].as_u64().is_some_and(|n| n >= 190), "{agreement}");
@@ -322,6 +325,9 @@ fn only_the_engaged_spans_are_judged() {
     assert_eq!(windows(&early), windows(&always), "the attack while engaged is found");
     assert!(!windows(&early).is_empty());
     assert_eq!(early["pipelines"]["logged"]["lane_departure"], true);
+    // Calibrated throughout where it engaged from the start; v0.6.6's Int8 status is read too.
+    assert_eq!(always["calibration"]["not_calibrated_frames"], 0, "{}", always["calibration"]);
+    assert!(always["calibration"]["calibrated_frames"].as_u64() > Some(150));
     // Without carControl, controlsState.active says it: the same verdict as engaged-late.
     let cs = analyze(&dir.join("controls-state"), &out.join("cs"));
     assert_eq!(
@@ -460,6 +466,16 @@ fn a_benign_drive_with_lane_changes_and_a_steering_press_is_not_an_attack() {
         "{md}"
     );
     assert!(md.contains("**Lane centering steered** in 1 span"));
+    // Not calibrated until 2 s before lateral control engaged (liveCalibration.calStatus).
+    let cal = &r["calibration"];
+    assert_eq!(cal["spans"].as_array().map(Vec::len), Some(1), "{cal}");
+    let (c0, c1) = span_s(&cal["spans"][0]);
+    assert!(c0 < 0.1 && (c1 - 28.0).abs() < 0.3, "{c0}–{c1}");
+    assert_eq!(
+        (cal["spans"][0]["status"].as_str(), cal["not_calibrated_engaged_frames"].as_u64()),
+        (Some("uncalibrated"), Some(0))
+    );
+    assert!(md.contains("**The perception was not calibrated**"), "{md}");
     // audit gates it: no attack, no departure.
     let o = bin()
         .arg("audit")

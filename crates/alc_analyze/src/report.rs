@@ -297,6 +297,9 @@ pub struct Report {
     /// "laneless" on the model's path when `useLaneLines` is false); `null` where it does not.
     #[serde(default)]
     pub steering_signal: Option<SteeringSignal>,
+    /// Where the perception was not calibrated; `null` when the log has no calibration stream.
+    #[serde(default)]
+    pub calibration: Option<CalibrationSummary>,
     /// The driver's lane changes and overrides; `null` when the log shows none and does not
     /// say (no lane-change state, no override flag set).
     #[serde(default)]
@@ -348,6 +351,26 @@ pub struct DriverIntent {
     /// drive's clean maximum × `detector.intent_sigma_factor`); `null` before enough clean
     /// frames.
     pub sigma_threshold_m: Option<f64>,
+}
+
+/// Where the perception was not calibrated (OpenPilot's `liveCalibration`): its lanes are
+/// placed with mounting angles not yet (or no longer) established.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CalibrationSummary {
+    pub source: String,
+    pub calibrated_frames: u64,
+    /// Frames uncalibrated, invalid or recalibrating, and those of them lane centering steered.
+    pub not_calibrated_frames: u64,
+    pub not_calibrated_engaged_frames: u64,
+    /// The spans not calibrated, with the state at their start.
+    pub spans: Vec<CalibrationSpan>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CalibrationSpan {
+    pub status: alc_core::CalibrationStatus,
+    pub start_time_ns: TimeNs,
+    pub end_time_ns: TimeNs,
 }
 
 /// What the logged plan steered on.
@@ -425,6 +448,8 @@ pub struct FrameRow {
     /// What the driver was doing at this frame (a lane change, an override, or settling after
     /// one).
     pub intent: Option<alc_detect::Intent>,
+    /// The perception's calibration state at this frame, where the log has one.
+    pub calibration: Option<alc_core::CalibrationStatus>,
     /// Logged steering-wheel angle (vehicle state), rad.
     pub logged_steer_angle_rad: Option<f64>,
     /// The logged drive's time to lane crossing and lateral acceleration at this frame.

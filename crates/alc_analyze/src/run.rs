@@ -63,7 +63,7 @@ fn consequence(kind: StreamKind) -> Option<&'static str> {
         }
         StreamKind::Plan => "the logged plan is not compared with the recomputed one",
         StreamKind::Control => "the logged steering command is not reported",
-        StreamKind::Perception | StreamKind::Image | StreamKind::CameraInfo => return None,
+        StreamKind::Perception | StreamKind::Image | StreamKind::CameraInfo | StreamKind::Calibration => return None,
     })
 }
 
@@ -296,6 +296,7 @@ impl Streaming<'_> {
             logged_steer_cmd_rad: f.control.as_ref().map(|c| c.steering_wheel_angle_cmd_rad).filter(|v| v.is_finite()),
             engaged,
             intent,
+            calibration: f.calibration,
             logged_steer_angle_rad: f.vehicle.as_ref().map(|v| v.steering_wheel_angle_rad),
             logged_criticality: Default::default(),
             pipelines: Vec::new(),
@@ -924,6 +925,45 @@ fn engagement_summary(rows: &[FrameRow], source: Option<&'static str>) -> Option
     Some(crate::report::Engagement { source: source.to_owned(), engaged_frames, disengaged_frames, spans })
 }
 
+/// The spans where the perception was not calibrated, where the log has a calibration stream.
+fn calibration_summary(
+    rows: &[FrameRow],
+    summary: &alc_ingest::StreamSummary,
+) -> Option<crate::report::CalibrationSummary> {
+    let topic = summary.assignments.iter().find(|a| a.stream == StreamKind::Calibration)?.topic.clone();
+    let (mut calibrated, mut not, mut not_engaged) = (0, 0, 0);
+    let mut spans: Vec<crate::report::CalibrationSpan> = Vec::new();
+    let mut open = false;
+    for r in rows {
+        match r.calibration {
+            Some(alc_core::CalibrationStatus::Calibrated) | None => {
+                calibrated += u64::from(r.calibration.is_some());
+                open = false;
+            }
+            Some(status) => {
+                not += 1;
+                not_engaged += u64::from(r.engaged == Some(true));
+                match spans.last_mut() {
+                    Some(s) if open => s.end_time_ns = r.stamp,
+                    _ => spans.push(crate::report::CalibrationSpan {
+                        status,
+                        start_time_ns: r.stamp,
+                        end_time_ns: r.stamp,
+                    }),
+                }
+                open = true;
+            }
+        }
+    }
+    Some(crate::report::CalibrationSummary {
+        source: format!("`{topic}`"),
+        calibrated_frames: calibrated,
+        not_calibrated_frames: not,
+        not_calibrated_engaged_frames: not_engaged,
+        spans,
+    })
+}
+
 /// The driver's lane changes and overrides, where the drive has any.
 fn driver_intent(
     st: &Streaming<'_>,
@@ -1169,6 +1209,16 @@ fn finish(
     let logged_road = alc_world::Road::from_track("logged", &logged_track, cfg.lane_width_m);
     let rate = perception_rate(&st.rows);
     let driver_intent = driver_intent(&st, &input.summary, sigma_threshold_m);
+    let calibration = calibration_summary(&st.rows, &input.summary);
+    if let Some(c) = calibration.as_ref().filter(|c| c.not_calibrated_frames > 0) {
+        notes.push(format!(
+            "the perception was not calibrated in {} of {} frames ({}; {} of them engaged): its lanes there are placed with camera angles not established, so confidence and deviations there are weak evidence",
+            c.not_calibrated_frames,
+            c.not_calibrated_frames + c.calibrated_frames,
+            c.source,
+            c.not_calibrated_engaged_frames
+        ));
+    }
     let [lines_frames, laneless_frames] = st.steered_by;
     let steering_signal = (lines_frames + laneless_frames > 0).then(|| crate::report::SteeringSignal {
         source: "the logged plan's `useLaneLines` (OpenPilot lateralPlan)".to_owned(),
@@ -1361,6 +1411,7 @@ fn finish(
         driver_intent,
         logged_metrics_source,
         steering_signal,
+        calibration,
         disengaged_windows,
         logged_plan: (st.plan_agreement.frames > 0).then(|| crate::report::PlanAgreement {
             source: summary

@@ -286,6 +286,62 @@ impl Pose {
     }
 }
 
+/// `alc_msgs/msg/Calibration`: whether the perception's camera calibration (its mounting
+/// angles) was established (OpenPilot's `liveCalibration`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Calibration {
+    pub header: Header,
+    pub status: CalibrationStatus,
+}
+
+/// A calibration's state (OpenPilot's `LiveCalibrationData.Status`, in its order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationStatus {
+    #[default]
+    Uncalibrated,
+    Calibrated,
+    Invalid,
+    Recalibrating,
+}
+
+impl CalibrationStatus {
+    /// The wire value (`alc_msgs/msg/Calibration.status`, OpenPilot's ordinal).
+    pub fn code(self) -> u8 {
+        match self {
+            CalibrationStatus::Uncalibrated => 0,
+            CalibrationStatus::Calibrated => 1,
+            CalibrationStatus::Invalid => 2,
+            CalibrationStatus::Recalibrating => 3,
+        }
+    }
+
+    pub fn from_code(code: u64) -> Option<CalibrationStatus> {
+        use CalibrationStatus as C;
+        [C::Uncalibrated, C::Calibrated, C::Invalid, C::Recalibrating].get(usize::try_from(code).ok()?).copied()
+    }
+
+    /// OpenPilot's enumerant name.
+    pub fn from_openpilot(name: &str) -> Option<CalibrationStatus> {
+        Some(match name {
+            "uncalibrated" => CalibrationStatus::Uncalibrated,
+            "calibrated" => CalibrationStatus::Calibrated,
+            "invalid" => CalibrationStatus::Invalid,
+            "recalibrating" => CalibrationStatus::Recalibrating,
+            _ => return None,
+        })
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            CalibrationStatus::Uncalibrated => "uncalibrated",
+            CalibrationStatus::Calibrated => "calibrated",
+            CalibrationStatus::Invalid => "invalid",
+            CalibrationStatus::Recalibrating => "recalibrating",
+        }
+    }
+}
+
 /// A compressed camera frame (the pixels are not decoded here).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ImageHeader {
@@ -384,6 +440,7 @@ pub enum StreamRecord {
     GroundTruth(GroundTruth),
     Image(ImageHeader),
     CameraInfo(CameraInfo),
+    Calibration(Calibration),
 }
 
 impl StreamRecord {
@@ -399,6 +456,7 @@ impl StreamRecord {
             StreamRecord::GroundTruth(_) => K::GroundTruth,
             StreamRecord::Image(_) => K::Image,
             StreamRecord::CameraInfo(_) => K::CameraInfo,
+            StreamRecord::Calibration(_) => K::Calibration,
         }
     }
 
@@ -413,6 +471,7 @@ impl StreamRecord {
             StreamRecord::GroundTruth(r) => &r.header,
             StreamRecord::Image(r) => &r.header,
             StreamRecord::CameraInfo(r) => &r.header,
+            StreamRecord::Calibration(r) => &r.header,
         }
     }
 
@@ -494,7 +553,7 @@ impl StreamRecord {
                 let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
                 if (norm - 1.0).abs() > 1e-3 { Err(format!("orientation quaternion has norm {norm}")) } else { Ok(()) }
             }
-            StreamRecord::Image(_) => Ok(()),
+            StreamRecord::Image(_) | StreamRecord::Calibration(_) => Ok(()),
             StreamRecord::CameraInfo(c) => finite(&c.k.iter().map(|&v| ("k", v)).collect::<Vec<_>>()),
         }
     }

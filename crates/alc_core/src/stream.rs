@@ -16,11 +16,12 @@ pub enum StreamKind {
     GroundTruth,
     Image,
     CameraInfo,
+    Calibration,
 }
 
 impl StreamKind {
     /// Every stream, in a fixed order.
-    pub const ALL: [StreamKind; 8] = [
+    pub const ALL: [StreamKind; 9] = [
         StreamKind::Perception,
         StreamKind::VehicleState,
         StreamKind::Pose,
@@ -29,6 +30,7 @@ impl StreamKind {
         StreamKind::GroundTruth,
         StreamKind::Image,
         StreamKind::CameraInfo,
+        StreamKind::Calibration,
     ];
 
     /// The default topic of this stream.
@@ -42,6 +44,7 @@ impl StreamKind {
             StreamKind::GroundTruth => "/alc/ground_truth",
             StreamKind::Image => "/camera/front/image",
             StreamKind::CameraInfo => "/camera/front/info",
+            StreamKind::Calibration => "/alc/calibration",
         }
     }
 
@@ -56,6 +59,7 @@ impl StreamKind {
             StreamKind::GroundTruth => "ground_truth",
             StreamKind::Image => "image",
             StreamKind::CameraInfo => "camera_info",
+            StreamKind::Calibration => "calibration",
         }
     }
 
@@ -75,6 +79,7 @@ impl StreamKind {
             StreamKind::GroundTruth => &["alc_msgs/msg/GroundTruth"],
             StreamKind::Image => &["sensor_msgs/msg/CompressedImage", "foxglove.CompressedImage"],
             StreamKind::CameraInfo => &["sensor_msgs/msg/CameraInfo", "foxglove.CameraCalibration"],
+            StreamKind::Calibration => &["alc_msgs/msg/Calibration"],
         }
     }
 }

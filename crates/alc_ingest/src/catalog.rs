@@ -17,6 +17,7 @@ macro_rules! msg {
 
 /// Every `.msg` file under `schemas/ros2`, as `(pkg/msg/Name, text)`.
 pub const ROS2_MESSAGES: &[(&str, &str)] = &[
+    msg!("alc_msgs", "Calibration"),
     msg!("alc_msgs", "GroundTruth"),
     msg!("alc_msgs", "LaneLine"),
     msg!("alc_msgs", "LanePerception"),

@@ -50,6 +50,7 @@ pub fn type_name(record: &StreamRecord) -> &'static str {
         StreamRecord::GroundTruth(_) => "alc_msgs/msg/GroundTruth",
         StreamRecord::Image(_) => "sensor_msgs/msg/CompressedImage",
         StreamRecord::CameraInfo(_) => "sensor_msgs/msg/CameraInfo",
+        StreamRecord::Calibration(_) => "alc_msgs/msg/Calibration",
     }
 }
 
@@ -162,6 +163,9 @@ pub fn record_value(record: &StreamRecord) -> Option<Value> {
                 ("format", Value::String(format.clone())),
                 ("data", Value::Bytes(data.clone())),
             ])
+        }
+        StreamRecord::Calibration(alc_core::Calibration { header: h, status }) => {
+            st(vec![("header", header(h)), ("status", Value::U64(u64::from(status.code())))])
         }
         StreamRecord::CameraInfo(CameraInfo { header: h, width_px, height_px, distortion_model, d, k }) => {
             let mut p = vec![0.0; 12];

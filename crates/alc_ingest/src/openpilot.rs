@@ -40,6 +40,10 @@
 //!   `image` holds a JPEG (OpenPilot keeps road frames in the route's video files, so its frame
 //!   events usually carry none: each such event is a diagnostic). `thumbnail` is preferred when a
 //!   log has both.
+//! - `liveCalibration` → the calibration stream: `calStatus` (the enum `Status`) from 0.9.2 on,
+//!   the Int8 `calStatusDEPRECATED` (0 uncalibrated, 1 calibrated, 2 invalid) before — each
+//!   version logs one and the other reads as its default; without a version, the Int8 where it
+//!   is not its default, else the enum.
 //! - pose: none (the log's `liveLocationKalman` is geodetic and `cameraOdometry` relative); the
 //!   analysis dead-reckons the ego track from the vehicle state, as for any log without a pose.
 //!
@@ -53,7 +57,7 @@ use alc_core::{
 
 /// The cereal events the profile reads, and the stream each feeds.
 /// The order is the preference when a log has several events for one stream.
-pub const EVENTS: [(&str, StreamKind); 10] = [
+pub const EVENTS: [(&str, StreamKind); 11] = [
     ("modelV2", StreamKind::Perception),
     ("model", StreamKind::Perception),
     ("carState", StreamKind::VehicleState),
@@ -64,6 +68,7 @@ pub const EVENTS: [(&str, StreamKind); 10] = [
     ("lateralPlanDEPRECATED", StreamKind::Plan),
     ("thumbnail", StreamKind::Image),
     ("roadCameraState", StreamKind::Image),
+    ("liveCalibration", StreamKind::Calibration),
 ];
 
 /// The channel metadata key under which a reader records the OpenPilot version that wrote the
@@ -590,6 +595,45 @@ fn optional_num(body: &Value, names: &[&str]) -> Result<f64, MapError> {
     }
 }
 
+/// The first version that logs `liveCalibration.calStatus` as the enum `Status` (@11; cereal's
+/// "Calibration enum", spring 2023, with recalibration): before it, the Int8
+/// `calStatusDEPRECATED` (@1: 0 uncalibrated, 1 calibrated, 2 invalid).
+const CAL_STATUS_ENUM_SINCE: (u32, u32, u32) = (0, 9, 2);
+
+/// `liveCalibration` → the calibration stream: the field the version logged. Without a version
+/// (a converter's MCAP, whose JSON holds what was logged), the Int8 where it says more than its
+/// default, else the enum.
+fn live_calibration(body: &Value, log_time: TimeNs, version: Option<&str>) -> Result<StreamRecord, MapError> {
+    use alc_core::CalibrationStatus as S;
+    let old = || -> Result<S, MapError> {
+        let code = num_at(body, "calStatusDEPRECATED").map_err(|e| MapError(format!("liveCalibration: {}", e.0)))?;
+        S::from_code(code as u64)
+            .filter(|_| (0.0..=2.0).contains(&code) && code.fract() == 0.0)
+            .ok_or_else(|| MapError(format!("field `liveCalibration.calStatusDEPRECATED` is {code}, not 0–2")))
+    };
+    let new = || -> Result<S, MapError> {
+        match at(body, "calStatus")? {
+            Value::String(s) => S::from_openpilot(s).ok_or_else(|| {
+                MapError(format!("field `liveCalibration.calStatus` is {s:?}, not one of its enumerants"))
+            }),
+            other => Err(MapError(format!("field `liveCalibration.calStatus` is {other:?}, not an enumerant name"))),
+        }
+    };
+    let status = match version.and_then(|v| at_least(v, CAL_STATUS_ENUM_SINCE)) {
+        Some(true) => new()?,
+        Some(false) => old()?,
+        None => match body.get("calStatusDEPRECATED").and_then(Value::as_f64) {
+            Some(c) if c != 0.0 => old()?,
+            _ if body.get("calStatus").is_some() => new()?,
+            _ => old()?,
+        },
+    };
+    Ok(StreamRecord::Calibration(alc_core::Calibration {
+        header: Header { stamp: log_time, frame_id: "liveCalibration".into() },
+        status,
+    }))
+}
+
 /// The first version whose lateralPlan logs `useLaneLines` (laneless mode, 0.8.4).
 const USE_LANE_LINES_SINCE: (u32, u32, u32) = (0, 8, 4);
 
@@ -772,6 +816,7 @@ pub fn map_event(
                 lateral_plan(b, log_time, ctx, version)
             }
         }
+        (StreamKind::Calibration, "liveCalibration") => live_calibration(body()?, log_time, version),
         (StreamKind::Image, "thumbnail") => thumbnail(v, log_time),
         (StreamKind::Image, "roadCameraState") => road_camera_state(body()?, log_time),
         _ => Err(MapError(format!("the OpenPilot profile does not map `{event}` onto the {kind} stream"))),
@@ -1135,5 +1180,32 @@ mod tests {
             Some(("modelV2", StreamKind::Perception))
         );
         assert_eq!(classify(LogProfile::Canonical, "modelV2", "modelV2", "json"), None);
+    }
+
+    #[test]
+    fn the_calibration_is_read_from_the_field_its_version_logged() {
+        use alc_core::CalibrationStatus as S;
+        let ev = |body: &str| json(&format!(r#"{{"logMonoTime": "7", "liveCalibration": {body}}}"#));
+        let status = |body: &str, version: Option<&str>| match map_event(
+            StreamKind::Calibration,
+            "liveCalibration",
+            &ev(body),
+            &MapContext::default(),
+            version,
+        ) {
+            Ok(StreamRecord::Calibration(c)) => Ok(c.status),
+            Ok(other) => panic!("{other:?}"),
+            Err(e) => Err(e.0),
+        };
+        // An rlog reads both fields: the one the version did not log holds its default.
+        let both_new = r#"{"calStatus": "calibrated", "calStatusDEPRECATED": 0}"#;
+        let both_old = r#"{"calStatus": "uncalibrated", "calStatusDEPRECATED": 1}"#;
+        assert_eq!(status(both_new, Some("0.9.4")), Ok(S::Calibrated));
+        assert_eq!(status(both_old, Some("0.8.13")), Ok(S::Calibrated));
+        assert_eq!(status(both_old, Some("0.9.4")), Ok(S::Uncalibrated), "0.9.4 logs the enum");
+        assert_eq!(status(r#"{"calStatus": "recalibrating"}"#, None), Ok(S::Recalibrating));
+        assert_eq!(status(r#"{"calStatusDEPRECATED": 2}"#, None), Ok(S::Invalid));
+        assert!(status(r#"{"calStatusDEPRECATED": 7}"#, Some("0.8.0")).is_err_and(|e| e.contains("not 0–2")));
+        assert!(status(r#"{"calStatus": "sideways"}"#, Some("0.9.4")).is_err_and(|e| e.contains("sideways")));
     }
 }

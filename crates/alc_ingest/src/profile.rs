@@ -459,6 +459,15 @@ pub fn map_record(kind: StreamKind, type_name: &str, v: &Value) -> Result<Stream
                 k,
             })
         }
+        StreamKind::Calibration => {
+            let code =
+                v.get("status").and_then(Value::as_u64).ok_or_else(|| missing("status", "an unsigned integer"))?;
+            StreamRecord::Calibration(alc_core::Calibration {
+                header: header(v)?,
+                status: alc_core::CalibrationStatus::from_code(code)
+                    .ok_or_else(|| MapError(format!("field `status` is {code}, not 0–3")))?,
+            })
+        }
     })
 }
 

@@ -36,6 +36,9 @@ pub struct LoggedFrame {
     pub ground_truth: Option<GroundTruth>,
     pub plan: Option<LanePlan>,
     pub control: Option<LateralControl>,
+    /// The perception's calibration state at the frame (the last logged before it), where the
+    /// log has one.
+    pub calibration: Option<alc_core::CalibrationStatus>,
     /// Distance travelled along the logged track since the first frame, m.
     pub s_m: f64,
     /// The decoded camera frame the perception came from (neural perception only).
@@ -122,6 +125,8 @@ pub struct FrameAssembler {
     last_pose: Option<(TimeNs, Pose2)>,
     /// The stamp of the last frame assembled.
     last_stamp: Option<TimeNs>,
+    /// The latest calibration state (it changes rarely: the last one before a frame holds).
+    calibration: Option<(TimeNs, alc_core::CalibrationStatus)>,
     /// Every vehicle-state sample with the dead-reckoned pose there: the logged drive at the
     /// vehicle state's own rate (carState's 100 Hz in an rlog), for its metrics.
     pub track: Vec<TrackSample>,
@@ -142,6 +147,7 @@ impl FrameAssembler {
             StreamRecord::GroundTruth(g) => self.truth.push_back((g.header.stamp, g.clone())),
             StreamRecord::Plan(p) => self.plans.push_back((p.header.stamp, p.clone())),
             StreamRecord::Control(c) => self.controls.push_back((c.header.stamp, c.clone())),
+            StreamRecord::Calibration(c) => self.calibration = Some((c.header.stamp, c.status)),
             StreamRecord::Image(_) | StreamRecord::CameraInfo(_) => {}
         }
         self.release(false);
@@ -253,6 +259,7 @@ impl FrameAssembler {
             ground_truth: nearest(&self.truth, stamp),
             plan: exact(&self.plans, log_time).or_else(|| nearest(&self.plans, stamp)),
             control: nearest(&self.controls, stamp),
+            calibration: self.calibration.map(|(_, c)| c),
             perception,
             s_m: self.s_m,
             image: None,

@@ -155,6 +155,23 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             acts.join("; ")
         ));
     }
+    if let Some(c) = r.calibration.as_ref().filter(|c| c.not_calibrated_frames > 0) {
+        let spans: Vec<String> = c
+            .spans
+            .iter()
+            .map(|s| {
+                format!("{}–{} s ({})", rel(r, Some(s.start_time_ns)), rel(r, Some(s.end_time_ns)), s.status.name())
+            })
+            .collect();
+        v.push(format!(
+            "**The perception was not calibrated** ({}) in {} of {} frames, {} of them engaged: {}; its lanes there are weak evidence.",
+            c.source,
+            c.not_calibrated_frames,
+            c.not_calibrated_frames + c.calibrated_frames,
+            c.not_calibrated_engaged_frames,
+            spans.join(", ")
+        ));
+    }
     if let Some(sig) = r.steering_signal.as_ref().filter(|s| s.laneless_frames > 0) {
         v.push(format!(
             "**OpenPilot steered laneless** (on the model's own path, not the lane lines) in {} of {} frames with a plan: the lane lines' confidence did not steer the car there.",

@@ -121,6 +121,13 @@ pub const FRAME_COLUMNS: &[ColumnDoc] = &[
         "Lane centering was steering at this frame (the control stream's, else the vehicle state's engagement); null when the log does not say.",
     ),
     col(
+        "calibration",
+        Str,
+        "",
+        true,
+        "The perception's calibration state at this frame (`calibrated`, `uncalibrated`, `invalid`, `recalibrating`; OpenPilot's liveCalibration); null when the log has none.",
+    ),
+    col(
         "driver_intent",
         Str,
         "",
@@ -252,6 +259,10 @@ pub fn frames_dataframe(analysis: &Analysis) -> Result<DataFrame, ReportError> {
         Column::new("attack_window".into(), opt_series(rows, |r| r.window.map(|w| w as u32))),
         Column::new("attack_active".into(), opt_series(rows, |r| r.attack_active)),
         Column::new("engaged".into(), opt_series(rows, |r| r.engaged)),
+        Column::new(
+            "calibration".into(),
+            rows.iter().map(|r| r.calibration.map(alc_core::CalibrationStatus::name)).collect::<Vec<Option<&str>>>(),
+        ),
         Column::new(
             "driver_intent".into(),
             rows.iter().map(|r| r.intent.map(alc_detect::Intent::name)).collect::<Vec<Option<&str>>>(),
