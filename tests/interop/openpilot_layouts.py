@@ -22,6 +22,8 @@ Writes, from the same drive:
   its frames as `roadCameraState` events whose `image` is the JPEG (base64), `fox.mcap` as
   `thumbnail` events (latin-1 text);
 - `v066.mcap`: the v0.6.6 events (`model`, `pathPlan`, `carState`) in the cereal layout;
+- `unordered.mcap`: the cereal layout written topic by topic without an index or summary (file
+  order is not time order);
 - `bad.mcap`: the cereal layout with faults: a `modelV2` without `laneLines`, a string where a
   lane probability belongs, and the clock jumping back 3 s for the last 30 frames.
 
@@ -36,7 +38,7 @@ import sys
 from pathlib import Path
 
 from mcap.reader import make_reader
-from mcap.writer import Writer
+from mcap.writer import IndexType, Writer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
 from resample_perception import interp  # noqa: E402  (the same linear interpolation)
@@ -203,6 +205,23 @@ def write(path, evs, layout):
         w.finish()
 
 
+def write_unordered(path, evs):
+    """The cereal layout written topic by topic (all of one event, then the next) with no index
+    and no summary: file order is not time order, and nothing says how to read it in time."""
+    with open(path, "wb") as f:
+        w = Writer(f, index_types=IndexType.NONE, use_statistics=False, use_summary_offsets=False, repeat_channels=False, repeat_schemas=False)
+        w.start(profile="", library="openpilot_layouts.py (tests, unordered)")
+        channels = {}
+        for name in dict.fromkeys(e for e, _, _ in evs):
+            sid = w.register_schema(name=name, encoding="jsonschema", data=json.dumps({"type": "object", "title": name}).encode())
+            channels[name] = w.register_channel(topic=name, message_encoding="json", schema_id=sid)
+            for event, t, body in evs:
+                if event == name:
+                    msg = {"logMonoTime": str(t), "valid": True, event: body}
+                    w.add_message(channels[name], log_time=t, data=json.dumps(msg).encode(), publish_time=t)
+        w.finish()
+
+
 def write_canonical_without_gt(path, src):
     with open(src, "rb") as f, open(path, "wb") as out:
         r = make_reader(f)
@@ -252,6 +271,7 @@ def main():
     write(outdir / "fox.mcap", with_camera(list(events(msgs, "v2", full_lateral_plan=False)), camera, "thumbnail"), "fox")
     write(outdir / "v066.mcap", list(events(msgs, "066")), "cereal")
     write(outdir / "bad.mcap", bad(v2), "cereal")
+    write_unordered(outdir / "unordered.mcap", v2)
 
 
 if __name__ == "__main__":

@@ -256,6 +256,30 @@ fn faulty_events_are_diagnosed_and_the_rest_is_analysed() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("no lane perception stream"));
 }
 
+/// A log whose file order is not time order and that has no index (written topic by topic):
+/// what arrives late is diagnosed, and the report says the verdict is not reliable; the same
+/// events in time order say nothing of the kind.
+#[test]
+fn a_log_out_of_time_order_without_an_index_is_said_to_be_unreliable() {
+    let (o, r) = analyze("unordered", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let late: u64 = r["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .filter(|d| d["kind"] == "out_of_order")
+        .filter_map(|d| d["count"].as_u64())
+        .sum();
+    assert!(late > 100, "{late}");
+    let report_notes = |r: &Value| {
+        r["notes"].as_array().expect("notes").iter().filter_map(Value::as_str).collect::<Vec<_>>().join("\n")
+    };
+    let n = report_notes(&r);
+    assert!(n.contains("out of log-time order") && n.contains("the verdict is not reliable"), "{n}");
+    let (_, ordered) = analyze("cereal", &[]);
+    assert!(!report_notes(&ordered).contains("out of log-time order"));
+}
+
 #[test]
 fn the_recomputed_plan_is_the_simulators_logged_plan() {
     // The simulator logs the plan OpenPilot's planner made while driving; the analysis

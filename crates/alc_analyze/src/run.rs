@@ -1368,6 +1368,13 @@ fn finish(
     if st.fit_failures > 0 {
         notes.push(format!("{} frames could not be fitted and were not analysed", st.fit_failures));
     }
+    let late: u64 =
+        input.diags.entries().iter().filter(|d| d.kind == alc_core::DiagnosticKind::OutOfOrder).map(|d| d.count).sum();
+    if late > 0 {
+        notes.push(format!(
+            "{late} message(s) arrived out of log-time order beyond the reorder window (a log whose file order is not time order and that has no index to read it in time order by, e.g. an MCAP written topic by topic without a summary): frames were assembled from what had arrived, some without their vehicle state or plan, so the verdict is not reliable; rewrite the log in time order, or with an index"
+        ));
+    }
     let summary = input.summary;
     if let Some(plan) = summary.assignments.iter().find(|a| a.stream == StreamKind::Plan)
         && plan.records > 0
