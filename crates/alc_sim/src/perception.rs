@@ -192,21 +192,9 @@ impl SyntheticPerception {
         k.sqrt() * dot(&self.modes[0]) + (1.0 - k).sqrt() * dot(&self.modes[l + 1])
     }
 
-    /// Perceives the road from `cam` at time `stamp` (advancing the noise by `dt_s`), in the
-    /// reference lane.
+    /// Perceives the road from `cam` at time `stamp` (advancing the noise by `dt_s`), from the
+    /// lane `view` says the car is in (`LaneView::default()`: the reference lane).
     pub fn perceive(
-        &mut self,
-        road: &Road,
-        cam: &CameraPose,
-        stamp: TimeNs,
-        dt_s: f64,
-        attack: Option<&DrpAttack>,
-    ) -> (LanePerception, FrameTruth) {
-        self.perceive_in(road, cam, stamp, dt_s, attack, &LaneView::default())
-    }
-
-    /// [`SyntheticPerception::perceive`] with the lane the car is in and a lane change.
-    pub fn perceive_in(
         &mut self,
         road: &Road,
         cam: &CameraPose,
@@ -324,7 +312,7 @@ mod tests {
         let params = PerceptionParams { error_scale: 0.0, ..Default::default() };
         let mut p = SyntheticPerception::new(params, 1);
         let cam = cam_on(&road, 200.0, 0.4, 0.0);
-        let (f, t) = p.perceive(&road, &cam, TimeNs(0), 0.05, None);
+        let (f, t) = p.perceive(&road, &cam, TimeNs(0), 0.05, None, &LaneView::default());
         assert_eq!(t.attack_intensity, 0.0);
         // At x = 0 the lines sit at ±1.8 relative to a camera 0.4 m left of the centre.
         assert!((f64::from(f.left.y_m[0]) - 1.4).abs() < 1e-3 && (f64::from(f.right.y_m[0]) + 2.2).abs() < 1e-3);
@@ -344,7 +332,7 @@ mod tests {
         let mut steps = Vec::new();
         for k in 0..400 {
             let cam = cam_on(&road, 10.0 + k as f64 * 1.5, 0.0, 0.0);
-            let (f, _) = p.perceive(&road, &cam, TimeNs(k * 50_000_000), 0.05, None);
+            let (f, _) = p.perceive(&road, &cam, TimeNs(k * 50_000_000), 0.05, None, &LaneView::default());
             let e0 = f64::from(f.left.y_m[0]) - 1.8;
             near.push(e0.abs());
             far.push((f64::from(f.left.y_m[150]) - 1.8).abs());
@@ -365,9 +353,11 @@ mod tests {
         let params = PerceptionParams { error_scale: 0.0, prob_jitter: 0.0, ..Default::default() };
         let attack = DrpAttack::new(AttackSide::Left, 100.0, 38.0, 1.0);
         let mut p = SyntheticPerception::new(params.clone(), 1);
-        let (benign, _) = p.perceive(&road, &cam_on(&road, 95.0, 0.0, 0.0), TimeNs(0), 0.05, None);
+        let (benign, _) =
+            p.perceive(&road, &cam_on(&road, 95.0, 0.0, 0.0), TimeNs(0), 0.05, None, &LaneView::default());
         let mut q = SyntheticPerception::new(params, 1);
-        let (attacked, truth) = q.perceive(&road, &cam_on(&road, 95.0, 0.0, 0.0), TimeNs(0), 0.05, Some(&attack));
+        let (attacked, truth) =
+            q.perceive(&road, &cam_on(&road, 95.0, 0.0, 0.0), TimeNs(0), 0.05, Some(&attack), &LaneView::default());
         assert_eq!(truth.attack_intensity, 1.0);
         assert!(attacked.left.prob < benign.left.prob * 0.5);
         assert!(attacked.left.prob < attacked.right.prob, "the attack-side line drops most");

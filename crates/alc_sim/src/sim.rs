@@ -420,7 +420,7 @@ pub fn run(
                 let intensity = cfg.attack.as_ref().map_or(0.0, |a| patch_in_view(a, cam.s_m));
                 (out.to_perception(&m.info.lookahead_m, t, k as u64), FrameTruth { attack_intensity: intensity })
             }
-            _ => perception.perceive_in(&road, &cam, t, FRAME_S, cfg.attack.as_ref(), &view),
+            _ => perception.perceive(&road, &cam, t, FRAME_S, cfg.attack.as_ref(), &view),
         };
         let image = match &rendered {
             Some(img) => {
