@@ -30,6 +30,8 @@ base64. Writes:
 - `noplan/rlog.zst`: the drive as OpenPilot ≥ 0.9.6 logs it (initData 0.9.7): no lateral plan, the
   lane-change state in `modelV2.meta.laneChangeState`/`laneChangeDirection`;
 - `laneless/rlog.zst`: the 0.9.4 drive with `lateralPlan.useLaneLines` false (laneless);
+- `boot/rlog.zst`: the drive on the device's clock (logMonoTime from boot, the drive 30 s after
+  it; the boot at 2024-05-01 10:00:00 UTC by `initData.wallTimeNanos`);
 - `v066/rlog.bz2` and `v066/cereal.mcap`: the v0.6.6 drive as that version logged it — `model`,
   `carState`, `carControl` (`active`, the schema's `activeDEPRECATED`), and the plan `pathPlan`, which this schema reads as `lateralPlanDEPRECATED` with
   its fields under their `…DEPRECATED` names (`dPolyDEPRECATED`, `laneWidthDEPRECATED`,
@@ -247,6 +249,20 @@ def main():
         noplan.append((t, n, b))
     (out / "noplan").mkdir(exist_ok=True)
     (out / "noplan" / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(init_data_bytes(log, start, 0, "0.9.7") + b"".join(event(log, t, n, b).to_bytes() for t, n, b in noplan)))
+    # On the device's clock: logMonoTime counts from boot (here the drive starts 30 s after it),
+    # and initData's wallTimeNanos says when that was.
+    shift = start - 30_000_000_000
+    def boot(body):
+        body = dict(body)
+        for k in ("timestampEof", "modelMonoTime"):
+            if isinstance(body.get(k), int) and body[k] > 0:
+                body[k] -= shift
+        return body
+    booted = [(t - shift, n, boot(b)) for t, n, b in evs]
+    init = _init_data(log, start - shift, 0, VERSION)
+    car = log.Event.new_message(logMonoTime=start - shift + 1, valid=True, carParams=CAR_PARAMS)
+    (out / "boot").mkdir(exist_ok=True)
+    (out / "boot" / "rlog.zst").write_bytes(zstandard.ZstdCompressor(level=3).compress(init.to_bytes() + car.to_bytes() + b"".join(event(log, t, n, b).to_bytes() for t, n, b in booted)))
     # A laneless drive: the plan steered on the model's path (lateralPlan.useLaneLines false).
     laneless = [(t, n, dict(b, useLaneLines=False) if n == "lateralPlanDEPRECATED" else b) for t, n, b in evs]
     (out / "laneless").mkdir(exist_ok=True)

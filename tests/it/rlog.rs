@@ -347,6 +347,25 @@ fn only_the_engaged_spans_are_judged() {
     );
 }
 
+/// On the device's clock (logMonoTime counts from boot) the report gives wall time from
+/// `initData` (wallTimeNanos at its logMonoTime), and the same windows, in seconds from the
+/// first frame, as on the epoch clock.
+#[test]
+fn times_on_the_boot_clock_are_given_in_wall_time_from_init_data() {
+    let dir = files();
+    let out = scratch("rlog-boot");
+    let boot = analyze(&dir.join("boot/rlog.zst"), &out.join("boot"));
+    let epoch = analyze(&dir.join("rlog.zst"), &out.join("epoch"));
+    let starts = |r: &Value| -> Vec<f64> {
+        r["attack_windows"].as_array().expect("w").iter().map(|w| w["start_time_s"].as_f64().expect("s")).collect()
+    };
+    assert!(!starts(&boot).is_empty());
+    assert_eq!(starts(&boot), starts(&epoch));
+    let md = std::fs::read_to_string(out.join("boot/report.md")).expect("md");
+    // The drive starts 30 s after boot, 2024-05-01 10:00:00 UTC.
+    assert!(md.contains("(2024-05-01T10:00:3") && md.contains("wall time, from initData"), "{md}");
+}
+
 /// `carState.yawRate` identically 0 (as many cars log it) is not a silent straight line: the
 /// report says the log carries no yaw rate while the car steers, and what that does to the
 /// dead-reckoned track; the same drive with its yaw rate says nothing of the kind.

@@ -485,6 +485,11 @@ fn init_data(message: &[u8], limits: &Limits) -> Option<MetadataRecord> {
             entries.insert(key.to_owned(), text);
         }
     }
+    // The monotonic time the wall time was taken at: wall = log time + (wallTimeNanos −
+    // logMonoTime).
+    if let Some(t) = v.get("logMonoTime").and_then(crate::value::Value::as_u64) {
+        entries.insert("logMonoTime".to_owned(), t.to_string());
+    }
     Some(MetadataRecord { name: "initData".into(), entries })
 }
 

@@ -58,12 +58,26 @@ pub fn iso_utc(t: alc_core::TimeNs) -> Option<String> {
     ))
 }
 
-/// Seconds from the first frame, with the UTC time where the clock is the epoch.
+/// Seconds from the first frame, with the UTC time where the clock is the epoch, or where the
+/// log says how its monotonic clock maps onto wall time (OpenPilot's `initData`: `wallTimeNanos`
+/// taken at `logMonoTime`).
 fn when(r: &Report, t: Option<alc_core::TimeNs>) -> String {
-    match t.and_then(iso_utc) {
-        Some(iso) => format!("{} s ({iso})", rel(r, t)),
-        None => format!("{} s", rel(r, t)),
+    match (t.and_then(iso_utc), t.zip(wall_offset_ns(r))) {
+        (Some(iso), _) => format!("{} s ({iso})", rel(r, t)),
+        (None, Some((t, off))) => match iso_utc(alc_core::TimeNs(t.0.saturating_add(off))) {
+            Some(iso) => format!("{} s ({iso} wall time, from initData)", rel(r, Some(t))),
+            None => format!("{} s", rel(r, Some(t))),
+        },
+        (None, None) => format!("{} s", rel(r, t)),
     }
+}
+
+/// Wall time minus log time, ns, from the log's first `initData` record.
+fn wall_offset_ns(r: &Report) -> Option<i64> {
+    let init = r.input.metadata.iter().find(|m| m.name == "initData")?;
+    let num = |k: &str| init.entries.get(k)?.trim().parse::<i64>().ok();
+    let (wall, mono) = (num("wallTimeNanos")?, num("logMonoTime")?);
+    (wall > 0 && mono > 0).then(|| wall - mono)
 }
 
 fn opt_s(v: Option<f64>, digits: usize, unit: &str) -> String {
