@@ -295,11 +295,17 @@ fn only_the_engaged_spans_are_judged() {
     assert_eq!(spans.len(), 1);
     assert!((spans[0]["start_time_s"].as_f64().expect("s") - 5.0).abs() < 0.051, "{spans:?}");
     assert_eq!(late["pipelines"]["logged"]["lane_departure"], false, "the departure was while disengaged");
-    assert!(
-        late["replays_not_judged"].as_str().is_some_and(|w| w.contains("not steering")),
-        "{}",
-        late["replays_not_judged"]
-    );
+    // The replays drive the engaged span only, from the logged state at its start.
+    assert!(late["replays_not_judged"].is_null(), "{}", late["replays_not_judged"]);
+    let replays = late["pipelines"]["replays"].as_array().expect("replays");
+    assert!(!replays.is_empty());
+    for r in replays {
+        assert_eq!(r["frames"].as_u64(), Some(100), "{}: the 100 engaged frames", r["pipeline"]);
+        assert!(r["time_of_max_s"].as_f64().is_some_and(|t| t >= 4.95), "{}", r["pipeline"]);
+    }
+    let late_notes =
+        late["notes"].as_array().expect("notes").iter().filter_map(Value::as_str).collect::<Vec<_>>().join("\n");
+    assert!(late_notes.contains("the replays drove 1 stretch(es) where lane centering steered"), "{late_notes}");
     let md = std::fs::read_to_string(out.join("late/report.md")).expect("md");
     assert!(
         md.contains("**Lane centering steered** in 1 span") && md.contains("**Confidence drops while disengaged**")
@@ -504,6 +510,14 @@ fn a_benign_drive_with_lane_changes_and_a_steering_press_is_not_an_attack() {
         .output()
         .expect("runs");
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    // The replays drive the stretches lane centering steered without the driver acting, each
+    // from the logged state at its start: none leaves the lane on this benign drive.
+    assert!(r["replays_not_judged"].is_null(), "{}", r["replays_not_judged"]);
+    let replays = r["pipelines"]["replays"].as_array().expect("replays");
+    assert!(replays.len() > 1);
+    for p in replays {
+        assert_eq!(p["lane_departure"], false, "{}: {p}", p["pipeline"]);
+    }
     // The same drive's qlog: the replays are not judged, with the reason.
     let q = analyze(&dir.join("qlog.bz2"), &out.join("qlog"));
     assert!(q["replays_not_judged"].as_str().is_some_and(|w| w.contains("0.50 Hz")), "{}", q["replays_not_judged"]);
@@ -519,6 +533,21 @@ fn an_attack_while_engaged_is_found_beside_the_lane_changes() {
     assert_eq!(windows.len(), 1, "{windows:?}");
     let (w0, _) = span_s(&windows[0]);
     assert!((54.0..57.0).contains(&w0), "the attack at about 55 s: {w0}");
+    // OpenPilot replayed from the logged state at the last stretch's start reproduces the
+    // logged departure (the replayed stack is the simulator's; the track is dead-reckoned from
+    // the steering angle, yawRate being 0).
+    let logged = &r["pipelines"]["logged"];
+    let op = r["pipelines"]["replays"]
+        .as_array()
+        .expect("replays")
+        .iter()
+        .find(|p| p["pipeline"] == "openpilot")
+        .expect("op");
+    let (lo, ro) = (logged["max_abs_deviation_m"].as_f64().expect("m"), op["max_abs_deviation_m"].as_f64().expect("m"));
+    assert!(
+        logged["lane_departure"] == true && op["lane_departure"] == true && (lo - ro).abs() < 0.25,
+        "logged {lo} m, replay {ro} m"
+    );
     let changes = r["driver_intent"]["lane_changes"].as_array().expect("lane changes");
     assert_eq!(changes.len(), 2);
     for c in changes {

@@ -83,8 +83,13 @@ pub fn criticality(samples: &[Sample], threshold_m: f64) -> (Criticality, Vec<Fr
     for i in 1..samples.len() {
         let (a, b) = (&samples[i - 1], &samples[i]);
         let dt = b.t_s - a.t_s;
-        // Not after the previous one (or NaN): no rate between them.
-        if dt.is_nan() || dt <= 0.0 {
+        // Not after the previous one: no rate between them; a NaN time is a break (a replay's
+        // restart): nothing is differentiated across it.
+        if dt.is_nan() {
+            prev_accel = None;
+            continue;
+        }
+        if dt <= 0.0 {
             continue;
         }
         // Lane: TTLC, time and distance outside.

@@ -99,7 +99,16 @@ struct Streaming<'a> {
     profile_windows: DistanceProfile,
     profile_attacked: DistanceProfile,
     history: FrameHistory,
-    pending: Option<LoggedFrame>,
+    /// The newest frame, waiting for the next one's speed, and whether it is judged (engaged,
+    /// the driver not acting).
+    pending: Option<(LoggedFrame, bool)>,
+    /// The replays are driving (a judged stretch is under way); the stretches they drove; the
+    /// judged frames.
+    replays_driving: bool,
+    replay_spans: u64,
+    judged_frames: u64,
+    /// Followers share their leader's steps (`RunOptions::share_replays`).
+    share_replays: bool,
     replays: Vec<Replay>,
     /// Which of `replays` follow another while they decide alike (geometric re-perception).
     follow: Vec<Option<Following>>,
@@ -304,10 +313,32 @@ impl Streaming<'_> {
         let next_speed = f.vehicle.as_ref().map(|v| v.speed_mps);
         self.history.push(f.clone(), self.cfg.replay.history_s);
         self.send(|| WorkerMsg::Push(f.clone()));
-        if let Some(prev) = self.pending.take() {
-            self.step_replays(&prev, next_speed);
+        if let Some((prev, judged)) = self.pending.take() {
+            self.replay_frame(&prev, judged, next_speed);
         }
-        self.pending = Some(f);
+        // The replays drive where lane centering steered and the driver did not act; at every
+        // other frame they stop, and start afresh from the logged state where it steers again.
+        let judged = engaged != Some(false) && intent.is_none();
+        self.judged_frames += u64::from(judged);
+        self.pending = Some((f, judged));
+    }
+
+    /// Steps the replays on a judged frame; stops them (once) on one that is not.
+    fn replay_frame(&mut self, prev: &LoggedFrame, judged: bool, next_speed: Option<f64>) {
+        if judged {
+            if !self.replays_driving {
+                self.replay_spans += 1;
+            }
+            self.replays_driving = true;
+            self.step_replays(prev, next_speed);
+        } else if self.replays_driving {
+            self.replays_driving = false;
+            self.send(|| WorkerMsg::Stop);
+            alc_replay::stop_all(&mut self.replays, &mut self.follow, self.share_replays);
+            if let Some(g) = &mut self.geometric_check {
+                g.stop();
+            }
+        }
     }
 
     /// Sends a message to every worker. A worker that stopped (it panicked) is noticed when
@@ -319,8 +350,8 @@ impl Streaming<'_> {
     }
 
     fn flush(&mut self) {
-        if let Some(prev) = self.pending.take() {
-            self.step_replays(&prev, None);
+        if let Some((prev, judged)) = self.pending.take() {
+            self.replay_frame(&prev, judged, None);
         }
     }
 }
@@ -413,6 +444,8 @@ enum WorkerMsg {
     Push(LoggedFrame),
     /// Step every replay on this frame, with the next frame's speed.
     Step(LoggedFrame, Option<f64>),
+    /// Stop every replay: the next step starts them afresh (`stop_all`).
+    Stop,
 }
 
 /// A replay worker: steps `replays` on the frames it receives, returns them at the end.
@@ -429,6 +462,7 @@ fn replay_worker(
         match msg {
             WorkerMsg::Push(f) => history.push(f, history_s),
             WorkerMsg::Step(prev, next_speed) => step_all(&mut replays, &mut follow, &history, &prev, next_speed),
+            WorkerMsg::Stop => alc_replay::stop_all(&mut replays, &mut follow, share),
         }
     }
     index.into_iter().zip(replays).collect()
@@ -512,6 +546,10 @@ pub fn analyze(
         profile_attacked: DistanceProfile::new(cfg.profile_bin_m),
         history: FrameHistory::default(),
         pending: None,
+        replays_driving: false,
+        replay_spans: 0,
+        judged_frames: 0,
+        share_replays: false,
         replays: Vec::new(),
         follow: Vec::new(),
         workers: Vec::new(),
@@ -586,6 +624,7 @@ pub fn analyze(
     let own_index: Vec<usize> = own.iter().map(|(i, _)| *i).collect();
     st.replays = own.into_iter().map(|(_, r)| r).collect();
     st.follow = followers(&st.replays, share);
+    st.share_replays = share;
     std::thread::scope(|scope| -> Result<Analysis, AnalyzeError> {
         let handles: Vec<_> = shares
             .map(|replays| {
@@ -791,8 +830,21 @@ fn replay_metrics(
             let mut samples = Vec::with_capacity(replay.steps.len());
             let mut at = Vec::with_capacity(replay.steps.len());
             let mut from_logged: Option<f64> = None;
+            let mut last_t: Option<TimeNs> = None;
             for step in &replay.steps {
                 let Some(&i) = index_of.get(&step.t) else { continue };
+                // A restart (a new stretch) is no motion: nothing is differentiated across it.
+                if last_t.is_some_and(|l| index_of.get(&l).is_some_and(|&j| i > j + 1)) {
+                    samples.push(Sample {
+                        t_s: f64::NAN,
+                        deviation_m: f64::NAN,
+                        speed_mps: f64::NAN,
+                        yaw_rad: f64::NAN,
+                        steer_rad: f64::NAN,
+                    });
+                    at.push(None);
+                }
+                last_t = Some(step.t);
                 let dev = centre.map_or(f64::NAN, |c| c.deviation(step.t, step.pose.x_m, step.pose.y_m, &mut hint));
                 if let Some(road) = logged_road {
                     let proj = road.project(step.pose.x_m, step.pose.y_m, hint_logged);
@@ -807,12 +859,12 @@ fn replay_metrics(
                     yaw_rad: step.pose.yaw_rad,
                     steer_rad: step.steer_angle_rad,
                 });
-                at.push(i);
+                at.push(Some(i));
                 rows[i].pipelines[p] = Some(pipeline_row(step, dev));
             }
             let (crit, per) = crate::criticality(&samples, threshold_m);
             for (&i, c) in at.iter().zip(per) {
-                if let Some(row) = rows[i].pipelines[p].as_mut() {
+                if let Some(row) = i.and_then(|i| rows[i].pipelines[p].as_mut()) {
                     row.criticality = c;
                 }
             }
@@ -1245,25 +1297,15 @@ fn finish(
             alc_detect::intent::OVERRIDE_SETTLE_S
         ));
     }
-    let replays_not_judged = rate.as_ref().and_then(|r| not_judged_why(r, &st.rows, &st.replays)).or_else(|| {
-        let e = engagement.as_ref().filter(|e| e.disengaged_frames > 0)?;
-        (!st.replays.iter().all(|r| r.steps.is_empty())).then(|| {
-            format!(
-                "lane centering was not steering for {} of {} frames, and a replay drives from the log's first frame to its last: it would judge as lane centering's a counterfactual of spans the driver drove (replays from each engaged span's start are not implemented yet)",
-                e.disengaged_frames,
-                e.disengaged_frames + e.engaged_frames
-            )
-        })
-    }).or_else(|| {
-        let d = driver_intent.as_ref()?;
-        (!st.replays.iter().all(|r| r.steps.is_empty())).then(|| {
-            format!(
-                "the driver acted ({} lane change(s), {} override(s)) and a replay drives on as if they had not: its stack stays in the first lane and ignores the driver's steering, so its deviations from the logged reference are not lane centering's (replays between the driver's actions are not implemented yet)",
-                d.lane_changes.len(),
-                d.overrides.len()
-            )
-        })
-    });
+    let replays_not_judged = rate.as_ref().and_then(|r| not_judged_why(r, &st.rows, &st.replays));
+    if replays_not_judged.is_none() && st.judged_frames < st.rows.len() as u64 && st.replay_spans > 0 {
+        notes.push(format!(
+            "the replays drove {} stretch(es) where lane centering steered and the driver did not act ({} of {} frames); each starts afresh from the logged state at its first frame (a new stack), and its metrics are the stretches' together",
+            st.replay_spans,
+            st.judged_frames,
+            st.rows.len()
+        ));
+    }
     if let Some(why) = &replays_not_judged {
         // No verdict may rest on them: the replays are dropped, and the report says why.
         for r in st.replays.iter_mut() {
@@ -1274,10 +1316,12 @@ fn finish(
     }
     let replays = replay_metrics(&st.replays, &mut st.rows, centre.as_ref(), logged_road.as_ref(), cfg, threshold);
     if replays_not_judged.is_none() && st.replays.iter().all(|r| r.steps.is_empty()) {
-        notes.push(
+        notes.push(if st.judged_frames == 0 {
+            "no replay ran: lane centering never steered without the driver acting".into()
+        } else {
             "no replay ran: the log lacks the vehicle state (speed, steering angle) or the pose the replay starts from"
-                .into(),
-        );
+                .into()
+        });
     }
     // The logged drive is judged where lane centering steered, and the driver did not.
     let logged_devs: Vec<(TimeNs, f64)> = st

@@ -12,4 +12,6 @@ mod replay;
 
 pub use centre::{CentreHint, CentreLine, CentrePoint, CentreSource};
 pub use frames::{FrameAssembler, LoggedFrame, TrackSample};
-pub use replay::{Following, FrameHistory, FrameMapping, Replay, ReplayConfig, ReplayStep, Sight, followers, step_all};
+pub use replay::{
+    Following, FrameHistory, FrameMapping, Replay, ReplayConfig, ReplayStep, Sight, followers, step_all, stop_all,
+};

@@ -271,6 +271,15 @@ pub fn step_all(
     }
 }
 
+/// Stops every replay (see [`Replay::stop`]) and starts the following afresh: after the stop
+/// every replay starts a new stack, so followers follow again with new planners.
+pub fn stop_all(replays: &mut [Replay], follow: &mut Vec<Option<Following>>, share: bool) {
+    for r in replays.iter_mut() {
+        r.stop();
+    }
+    *follow = followers(replays, share);
+}
+
 /// Whether a follower's plan makes its stack decide exactly as the leader's decision shows
 /// (bitwise; a NaN anywhere forks).
 fn decides_alike(mp: &alc_plan::MitigatedPlan, d: &Decision) -> bool {
@@ -330,6 +339,18 @@ impl Replay {
             mpc_failures: 0,
             image_steps: 0,
         }
+    }
+
+    /// Ends the replayed drive here: the next step starts the car afresh from that frame's
+    /// logged state (a new stack: planner state, cache and MPC warm start), as a replay of the
+    /// stretch from there would.
+    pub fn stop(&mut self) {
+        self.engine = None;
+    }
+
+    /// Whether the replayed car is driving (started and not stopped).
+    pub fn driving(&self) -> bool {
+        self.engine.is_some()
     }
 
     /// Starts the replayed car from the logged state of `f` (pose, speed, yaw rate, steering
