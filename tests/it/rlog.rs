@@ -548,6 +548,31 @@ fn an_attack_while_engaged_is_found_beside_the_lane_changes() {
         logged["lane_departure"] == true && op["lane_departure"] == true && (lo - ro).abs() < 0.25,
         "logged {lo} m, replay {ro} m"
     );
+    // Followers that share their leader's steps give what replays on their own give, also
+    // across the stops and restarts.
+    let o = bin()
+        .arg("analyze")
+        .arg(dir.join("yaw0/rlog.zst"))
+        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "--no-replay-sharing", "-o"])
+        .arg(out.join("alone"))
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let alone: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("alone/report.json")).expect("report")).expect("json");
+    assert_eq!(alone["pipelines"]["replays"], r["pipelines"]["replays"]);
+    // And on worker threads, which receive the stops as messages.
+    let o = bin()
+        .arg("analyze")
+        .arg(dir.join("yaw0/rlog.zst"))
+        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "--threads", "3", "-o"])
+        .arg(out.join("threads"))
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let threads: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("threads/report.json")).expect("report")).expect("json");
+    assert_eq!(threads["pipelines"]["replays"], r["pipelines"]["replays"]);
     let changes = r["driver_intent"]["lane_changes"].as_array().expect("lane changes");
     assert_eq!(changes.len(), 2);
     for c in changes {
