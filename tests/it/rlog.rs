@@ -24,10 +24,16 @@ fn files() -> &'static Path {
 }
 
 fn analyze(input: &Path, out: &Path) -> Value {
+    analyze_with(input, out, &[])
+}
+
+fn analyze_with(input: &Path, out: &Path, extra: &[&str]) -> Value {
     let o = bin()
         .arg("analyze")
         .arg(input)
-        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "-o"])
+        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet"])
+        .args(extra)
+        .arg("-o")
         .arg(out)
         .output()
         .expect("runs");
@@ -550,28 +556,10 @@ fn an_attack_while_engaged_is_found_beside_the_lane_changes() {
     );
     // Followers that share their leader's steps give what replays on their own give, also
     // across the stops and restarts.
-    let o = bin()
-        .arg("analyze")
-        .arg(dir.join("yaw0/rlog.zst"))
-        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "--no-replay-sharing", "-o"])
-        .arg(out.join("alone"))
-        .output()
-        .expect("runs");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let alone: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("alone/report.json")).expect("report")).expect("json");
+    let alone = analyze_with(&dir.join("yaw0/rlog.zst"), &out.join("alone"), &["--no-replay-sharing"]);
     assert_eq!(alone["pipelines"]["replays"], r["pipelines"]["replays"]);
     // And on worker threads, which receive the stops as messages.
-    let o = bin()
-        .arg("analyze")
-        .arg(dir.join("yaw0/rlog.zst"))
-        .args(["--no-html", "--no-parquet", "--no-plots", "--quiet", "--threads", "3", "-o"])
-        .arg(out.join("threads"))
-        .output()
-        .expect("runs");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let threads: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("threads/report.json")).expect("report")).expect("json");
+    let threads = analyze_with(&dir.join("yaw0/rlog.zst"), &out.join("threads"), &["--threads", "3"]);
     assert_eq!(threads["pipelines"]["replays"], r["pipelines"]["replays"]);
     let changes = r["driver_intent"]["lane_changes"].as_array().expect("lane changes");
     assert_eq!(changes.len(), 2);
