@@ -134,6 +134,17 @@ fn a_route_is_read_in_segment_order_and_a_missing_segment_is_a_gap() {
         route["diagnostics"].as_array().expect("d").iter().all(|d| d["kind"] != "time_backwards"),
         "segments in order"
     );
+    // The report names the route segment of each time (where each segment begins).
+    let out = scratch("rlog-route-times");
+    let r = analyze(&dir.join("route"), &out.join("route"));
+    let segments: Vec<&Value> =
+        r["input"]["metadata"].as_array().expect("metadata").iter().filter(|m| m["name"] == "route_segment").collect();
+    assert_eq!(segments.len(), 3, "{segments:?}");
+    let starts: Vec<i64> =
+        segments.iter().map(|m| m["entries"]["first_log_time_ns"].as_str().expect("t").parse().expect("ns")).collect();
+    assert!(starts.windows(2).all(|w| w[0] < w[1]), "{starts:?}");
+    let md = std::fs::read_to_string(out.join("route/report.md")).expect("md");
+    assert!(md.contains("; route segment 0 +"), "the attack window's times: {md}");
     // Segments numbered 0, 2, 10: 10 is read last (numeric order; by name it would come before
     // 2), and 1 and 3–9 are gaps.
     let gappy = scratch("rlog-gappy-route");

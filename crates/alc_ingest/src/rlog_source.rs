@@ -354,7 +354,10 @@ impl Source for RlogSource {
         let mut buf = Vec::new();
         let mut init: Option<MetadataRecord> = None;
         let files = self.files.clone();
+        // A route's segments: where each begins on the log's clock (report times name them).
+        let mut segments: Vec<MetadataRecord> = Vec::new();
         'files: for file in &files {
+            let mut first_time: Option<TimeNs> = None;
             let what = match file.segment {
                 Some(n) if files.len() > 1 => format!("segment {n} (`{}`)", file.path.display()),
                 _ => format!("`{}`", file.path.display()),
@@ -422,6 +425,17 @@ impl Source for RlogSource {
                     continue;
                 };
                 let log_time = TimeNs(i64::try_from(head.log_mono_time).unwrap_or(i64::MAX));
+                if first_time.is_none() && files.len() > 1 {
+                    first_time = Some(log_time);
+                    segments.push(MetadataRecord {
+                        name: "route_segment".into(),
+                        entries: BTreeMap::from([
+                            ("segment".to_owned(), file.segment.map_or_else(|| "?".to_owned(), |n| n.to_string())),
+                            ("file".to_owned(), alc_core::lossless::display(&file.path)),
+                            ("first_log_time_ns".to_owned(), log_time.0.to_string()),
+                        ]),
+                    });
+                }
                 if name == "initData" && init.is_none() {
                     init = init_data(&buf, &self.limits);
                 }
@@ -455,6 +469,7 @@ impl Source for RlogSource {
             _ => "openpilot (no initData version)".to_owned(),
         });
         ctx.metadata.extend(init);
+        ctx.metadata.extend(segments);
         ctx.integrity.complete = complete;
         Ok(())
     }

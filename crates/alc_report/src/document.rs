@@ -62,19 +62,48 @@ pub fn iso_utc(t: alc_core::TimeNs) -> Option<String> {
 /// log says how its monotonic clock maps onto wall time (OpenPilot's `initData`: `wallTimeNanos`
 /// taken at `logMonoTime`).
 fn when(r: &Report, t: Option<alc_core::TimeNs>) -> String {
+    let mut at: Vec<String> = Vec::new();
     match (t.and_then(iso_utc), t.zip(wall_offset_ns(r))) {
-        (Some(iso), _) => format!("{} s ({iso})", rel(r, t)),
-        (None, Some((t, off))) => match iso_utc(alc_core::TimeNs(t.0.saturating_add(off))) {
-            Some(iso) => format!("{} s ({iso} wall time, from initData)", rel(r, Some(t))),
-            None => format!("{} s", rel(r, Some(t))),
-        },
-        (None, None) => format!("{} s", rel(r, t)),
+        (Some(iso), _) => at.push(iso),
+        (None, Some((t, off))) => {
+            if let Some(iso) = iso_utc(alc_core::TimeNs(t.0.saturating_add(off))) {
+                at.push(format!("{iso} wall time, from initData"));
+            }
+        }
+        (None, None) => {}
     }
+    if let Some((segment, since)) = t.and_then(|t| route_segment(r, t)) {
+        at.push(format!("route segment {segment} +{since:.2} s"));
+    }
+    match at.is_empty() {
+        true => format!("{} s", rel(r, t)),
+        false => format!("{} s ({})", rel(r, t), at.join("; ")),
+    }
+}
+
+/// The route segment a time falls in (the last to begin by then) and the time since it began,
+/// s, where the log is a route of several segments.
+fn route_segment(r: &Report, t: alc_core::TimeNs) -> Option<(String, f64)> {
+    rlog_records(r)?
+        .filter(|m| m.name == "route_segment")
+        .filter_map(|m| {
+            let start = alc_core::TimeNs(m.entries.get("first_log_time_ns")?.trim().parse().ok()?);
+            Some((m.entries.get("segment")?.clone(), start))
+        })
+        .filter(|(_, start)| *start <= t)
+        .max_by_key(|(_, start)| *start)
+        .map(|(segment, start)| (alc_core::escape::md_text(&segment), t.secs_since(start)))
+}
+
+/// The metadata records the rlog reader made (initData, the route's segments); none from any
+/// other format, whose metadata records are the log's own, under names of its choosing.
+fn rlog_records(r: &Report) -> Option<impl Iterator<Item = &alc_ingest::MetadataRecord>> {
+    (r.input.format.name() == "openpilot-rlog").then(|| r.input.metadata.iter())
 }
 
 /// Wall time minus log time, ns, from the log's first `initData` record.
 fn wall_offset_ns(r: &Report) -> Option<i64> {
-    let init = r.input.metadata.iter().find(|m| m.name == "initData")?;
+    let init = rlog_records(r)?.find(|m| m.name == "initData")?;
     let num = |k: &str| init.entries.get(k)?.trim().parse::<i64>().ok();
     let (wall, mono) = (num("wallTimeNanos")?, num("logMonoTime")?);
     (wall > 0 && mono > 0).then(|| wall - mono)
