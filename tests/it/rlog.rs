@@ -53,6 +53,18 @@ fn contents(mut r: Value) -> Value {
     r
 }
 
+/// `audit --fail-on attack --fail-on departure` passes the log (exit 0).
+fn audit_gates(input: &Path, out: &Path) {
+    let o = bin()
+        .arg("audit")
+        .arg(input)
+        .args(["--fail-on", "attack", "--fail-on", "departure", "--no-plots", "-o"])
+        .arg(out)
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(0), "{}: {}", input.display(), String::from_utf8_lossy(&o.stderr));
+}
+
 fn inspect(path: &Path) -> (i32, Value) {
     let o = bin().args(["inspect", "--json"]).arg(path).output().expect("runs");
     let code = o.status.code().expect("exit code");
@@ -327,14 +339,7 @@ fn only_the_engaged_spans_are_judged() {
     assert!(
         md.contains("**Lane centering steered** in 1 span") && md.contains("**Confidence drops while disengaged**")
     );
-    let o = bin()
-        .arg("audit")
-        .arg(dir.join("engaged-late"))
-        .args(["--fail-on", "attack", "--fail-on", "departure", "--no-plots", "-o"])
-        .arg(out.join("audit"))
-        .output()
-        .expect("runs");
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    audit_gates(&dir.join("engaged-late"), &out.join("audit"));
     let early = analyze(&dir.join("engaged-early"), &out.join("early"));
     let windows = |r: &Value| -> Vec<(Value, Value)> {
         r["attack_windows"]
@@ -519,14 +524,7 @@ fn a_benign_drive_with_lane_changes_and_a_steering_press_is_not_an_attack() {
     );
     assert!(md.contains("**The perception was not calibrated**"), "{md}");
     // audit gates it: no attack, no departure.
-    let o = bin()
-        .arg("audit")
-        .arg(dir.join("yaw0/rlog.zst"))
-        .args(["--fail-on", "attack", "--fail-on", "departure", "--no-plots", "-o"])
-        .arg(out.join("audit"))
-        .output()
-        .expect("runs");
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    audit_gates(&dir.join("yaw0/rlog.zst"), &out.join("audit"));
     // The replays drive the stretches lane centering steered without the driver acting, each
     // from the logged state at its start: none leaves the lane on this benign drive.
     assert!(r["replays_not_judged"].is_null(), "{}", r["replays_not_judged"]);
