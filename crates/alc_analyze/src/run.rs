@@ -388,9 +388,7 @@ fn logged_by_track(
     if devs.is_empty() {
         return None;
     }
-    let mut dts: Vec<f64> = samples.windows(2).map(|w| w[1].t_s - w[0].t_s).filter(|d| *d > 0.0).collect();
-    dts.sort_by(f64::total_cmp);
-    let rate = dts.get(dts.len() / 2).map_or(f64::NAN, |d| 1.0 / d);
+    let rate = median_interval_s(samples.windows(2).map(|w| w[1].t_s - w[0].t_s)).map_or(f64::NAN, |d| 1.0 / d);
     let (criticality, _) = crate::criticality(&samples, threshold);
     Some((
         DriveMetrics {
@@ -907,8 +905,8 @@ fn vehicle_of(log: &mut Log) -> (alc_control::VehicleParams, String, Option<Stri
     let rav4 = alc_control::VehicleParams::rav4();
     // Only an OpenPilot log has one: an rlog, or a converter MCAP whose index lists the event
     // (no other log is read twice for it).
-    let openpilot =
-        log.format().name() == "openpilot-rlog" || log.known_channels().iter().any(|c| c.topic == "carParams");
+    let openpilot = log.format().name() == alc_ingest::OPENPILOT_RLOG_FORMAT
+        || log.known_channels().iter().any(|c| c.topic == "carParams");
     let found = if openpilot { alc_ingest::openpilot::CarParams::of_log(log) } else { None };
     match found {
         None => (rav4, rav4.name.to_owned(), None),
@@ -1052,14 +1050,15 @@ struct PerceptionRate {
 }
 
 fn perception_rate(rows: &[FrameRow]) -> Option<PerceptionRate> {
-    let mut dts: Vec<f64> =
-        rows.windows(2).map(|w| w[1].stamp.secs_since(w[0].stamp)).filter(|d| *d > 0.0 && d.is_finite()).collect();
-    if dts.is_empty() {
-        return None;
-    }
-    dts.sort_by(f64::total_cmp);
-    let median = dts[dts.len() / 2];
+    let median = median_interval_s(rows.windows(2).map(|w| w[1].stamp.secs_since(w[0].stamp)))?;
     Some(PerceptionRate { median_interval_s: median, rate_hz: 1.0 / median })
+}
+
+/// The median of the positive, finite intervals, s.
+fn median_interval_s(intervals_s: impl Iterator<Item = f64>) -> Option<f64> {
+    let mut dts: Vec<f64> = intervals_s.filter(|d| *d > 0.0 && d.is_finite()).collect();
+    dts.sort_by(f64::total_cmp);
+    dts.get(dts.len() / 2).copied()
 }
 
 /// The replay steps the 20 Hz stack once per logged frame; frames this much longer or shorter

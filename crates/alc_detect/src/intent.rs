@@ -92,10 +92,13 @@ pub struct IntentTracker {
     /// Confidence below this is counted as a drop the action explains.
     low_confidence: f64,
     blinker: Option<(TimeNs, bool)>,
-    change: Option<LaneChangeEvent>,
+    /// The change under way, with its side.
+    change: Option<(LaneChangeEvent, LaneChangeDirection)>,
     over: Option<OverrideEvent>,
-    /// Settling after the last closed action: until when, and which list it was in.
-    settle: Option<(TimeNs, bool)>,
+    /// Settling after the last closed action: until when, and what it was.
+    settle: Option<(TimeNs, Action)>,
+    /// Completed changes left minus right.
+    lane: i32,
     pub lane_changes: Vec<LaneChangeEvent>,
     pub overrides: Vec<OverrideEvent>,
 }
@@ -134,22 +137,29 @@ impl IntentTracker {
                 Some((b, n)) => (Some(b), n),
                 None => (None, false),
             };
-            let c = self.change.get_or_insert_with(|| LaneChangeEvent {
-                direction: lc.direction.name().to_owned(),
-                blinker_time_ns: blinker,
-                start_time_ns: t,
-                end_time_ns: t,
-                completed: false,
-                nudge,
-                min_confidence: None,
-                low_confidence_frames: 0,
+            let (c, _) = self.change.get_or_insert_with(|| {
+                let event = LaneChangeEvent {
+                    direction: lc.direction.name().to_owned(),
+                    blinker_time_ns: blinker,
+                    start_time_ns: t,
+                    end_time_ns: t,
+                    completed: false,
+                    nudge,
+                    min_confidence: None,
+                    low_confidence_frames: 0,
+                };
+                (event, lc.direction)
             });
             c.end_time_ns = t;
             c.completed |= lc.state == LaneChangeState::Finishing;
             note_confidence(&mut c.min_confidence, &mut c.low_confidence_frames, confidence, thr);
             intent = Some(Intent { action: Action::LaneChange(lc.direction), settling: false });
-        } else if let Some(c) = self.change.take() {
-            self.settle = Some((TimeNs(c.end_time_ns.0 + TimeNs::from_secs_f64(CHANGE_SETTLE_S).0), true));
+        } else if let Some((c, side)) = self.change.take() {
+            let until = TimeNs(c.end_time_ns.0 + TimeNs::from_secs_f64(CHANGE_SETTLE_S).0);
+            self.settle = Some((until, Action::LaneChange(side)));
+            if c.completed {
+                self.lane += side.sign() as i32;
+            }
             self.lane_changes.push(c);
         }
         // A press outside a change and its blinker is an override.
@@ -167,7 +177,8 @@ impl IntentTracker {
             note_confidence(&mut o.min_confidence, &mut o.low_confidence_frames, confidence, thr);
             intent = Some(Intent { action: Action::Override, settling: false });
         } else if let Some(o) = self.over.take() {
-            self.settle = Some((TimeNs(o.end_time_ns.0 + TimeNs::from_secs_f64(OVERRIDE_SETTLE_S).0), false));
+            self.settle =
+                Some((TimeNs(o.end_time_ns.0 + TimeNs::from_secs_f64(OVERRIDE_SETTLE_S).0), Action::Override));
             self.overrides.push(o);
         }
         if pressed && lc.state == LaneChangeState::PreLaneChange {
@@ -175,27 +186,20 @@ impl IntentTracker {
             intent = Some(Intent { action: Action::LaneChange(lc.direction), settling: false });
         }
         if intent.is_none()
-            && let Some((until, change)) = self.settle
+            && let Some((until, action)) = self.settle
         {
             if t <= until {
-                let last = if change {
-                    self.lane_changes.last_mut().map(|c| (&mut c.min_confidence, &mut c.low_confidence_frames))
-                } else {
-                    self.overrides.last_mut().map(|o| (&mut o.min_confidence, &mut o.low_confidence_frames))
+                let last = match action {
+                    Action::LaneChange(_) => {
+                        self.lane_changes.last_mut().map(|c| (&mut c.min_confidence, &mut c.low_confidence_frames))
+                    }
+                    Action::Override => {
+                        self.overrides.last_mut().map(|o| (&mut o.min_confidence, &mut o.low_confidence_frames))
+                    }
                 };
                 if let Some((min, low)) = last {
                     note_confidence(min, low, confidence, thr);
                 }
-                let action = if change {
-                    Action::LaneChange(
-                        self.lane_changes
-                            .last()
-                            .and_then(|c| LaneChangeDirection::from_openpilot(&c.direction))
-                            .unwrap_or_default(),
-                    )
-                } else {
-                    Action::Override
-                };
                 intent = Some(Intent { action, settling: true });
             } else {
                 self.settle = None;
@@ -206,16 +210,12 @@ impl IntentTracker {
 
     /// The lane the car is in, counted from its first: completed changes left minus right.
     pub fn completed(&self) -> i32 {
-        self.lane_changes
-            .iter()
-            .filter(|c| c.completed)
-            .map(|c| LaneChangeDirection::from_openpilot(&c.direction).map_or(0, |d| d.sign() as i32))
-            .sum()
+        self.lane
     }
 
     /// Closes what is open at the end of the log.
     pub fn finish(&mut self) {
-        if let Some(c) = self.change.take() {
+        if let Some((c, _)) = self.change.take() {
             self.lane_changes.push(c);
         }
         if let Some(o) = self.over.take() {

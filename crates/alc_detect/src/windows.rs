@@ -107,6 +107,15 @@ struct OpenInner {
     during_driver_action: bool,
 }
 
+/// How a frame bears on the window: it opens one, it keeps one open, and whether a window it
+/// opens is one during a driver action.
+#[derive(Debug, Clone, Copy)]
+struct Judged {
+    opens: bool,
+    stays: bool,
+    during_driver_action: bool,
+}
+
 impl WindowDetector {
     pub fn new(config: DetectorConfig) -> Self {
         WindowDetector { config, open: None, closed: Vec::new(), dropped: 0, clean_sigma_max: 0.0, clean_frames: 0 }
@@ -129,12 +138,13 @@ impl WindowDetector {
         s_m: f64,
     ) -> bool {
         let over = self.intent_sigma_threshold().zip(sigma_total_near_m).is_some_and(|(thr, s)| s > thr);
-        let opens = over && self.open.is_none();
-        let inside = self.step(t, confidence, sigma_total_near_m, s_m, over, over);
-        if opens && let Some(OpenWindow(w)) = self.open.as_mut() {
-            w.during_driver_action = true;
-        }
-        inside
+        self.step(
+            t,
+            confidence,
+            sigma_total_near_m,
+            s_m,
+            Judged { opens: over, stays: over, during_driver_action: true },
+        )
     }
 
     /// Whether a frame with these values is suspicious on its own.
@@ -148,7 +158,8 @@ impl WindowDetector {
     pub fn push(&mut self, t: TimeNs, confidence: f64, sigma_total_near_m: Option<f64>, s_m: f64) -> bool {
         let suspicious = self.suspicious(confidence, sigma_total_near_m);
         let stays = suspicious || confidence < self.config.exit_confidence;
-        let in_window = self.step(t, confidence, sigma_total_near_m, s_m, suspicious, stays);
+        let judged = Judged { opens: suspicious, stays, during_driver_action: false };
+        let in_window = self.step(t, confidence, sigma_total_near_m, s_m, judged);
         if !in_window && let Some(sigma) = sigma_total_near_m.filter(|s| s.is_finite()) {
             self.clean_sigma_max = self.clean_sigma_max.max(sigma);
             self.clean_frames += 1;
@@ -156,15 +167,8 @@ impl WindowDetector {
         in_window
     }
 
-    fn step(
-        &mut self,
-        t: TimeNs,
-        confidence: f64,
-        sigma_total_near_m: Option<f64>,
-        s_m: f64,
-        suspicious: bool,
-        stays: bool,
-    ) -> bool {
+    fn step(&mut self, t: TimeNs, confidence: f64, sigma_total_near_m: Option<f64>, s_m: f64, judged: Judged) -> bool {
+        let Judged { opens: suspicious, stays, during_driver_action } = judged;
         let sigma = sigma_total_near_m.unwrap_or(f64::NAN);
         match self.open.as_mut() {
             Some(OpenWindow(w)) => {
@@ -189,7 +193,7 @@ impl WindowDetector {
                     s_end: s_m,
                     min_conf: confidence,
                     peak_sigma: sigma,
-                    during_driver_action: false,
+                    during_driver_action,
                 })));
                 true
             }

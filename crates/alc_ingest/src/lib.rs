@@ -42,7 +42,7 @@ pub mod openpilot;
 mod profile;
 pub mod profiles;
 mod rlog_source;
-pub use rlog_source::is_route as is_openpilot_route;
+pub use rlog_source::{FORMAT_NAME as OPENPILOT_RLOG_FORMAT, is_route as is_openpilot_route};
 mod ros1_source;
 mod ros2_source;
 mod source;

@@ -88,9 +88,8 @@ pub enum Generation {
 /// The plan generation of an OpenPilot version string (`0.6.6`, `0.9.4-release`, …); an
 /// unparsable version is taken as the newer generation.
 pub fn generation(version: &str) -> Generation {
-    let mut parts = version.trim().split(['.', '-']).map(|p| p.parse::<u32>().ok());
-    match (parts.next().flatten(), parts.next().flatten()) {
-        (Some(0), Some(minor)) if minor < 8 => Generation::PathPlan,
+    match at_least(version, (0, 8, 0)) {
+        Some(false) => Generation::PathPlan,
         _ => Generation::LateralPlan,
     }
 }
@@ -566,20 +565,23 @@ fn fit_cubic(x: &[f64], y: &[f64]) -> Option<[f64; 4]> {
     Some([b[3] / scale.powi(3), b[2] / scale.powi(2), b[1] / scale, b[0]])
 }
 
+/// An enum field by its enumerant name (both converters and the rlog reader spell enums so);
+/// `None` where the event does not carry it.
+fn named<T>(body: &Value, event: &str, field: &str, parse: fn(&str) -> Option<T>) -> Result<Option<T>, MapError> {
+    match body.get(field) {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::String(s)) => parse(s)
+            .map(Some)
+            .ok_or_else(|| MapError(format!("field `{event}.{field}` is {s:?}, not one of its enumerants"))),
+        Some(other) => Err(MapError(format!("field `{event}.{field}` is {other:?}, not an enumerant name"))),
+    }
+}
+
 /// The plan's lane-change state and side (`laneChangeState` @18, `laneChangeDirection` @19 of
 /// the plan event since v0.6's lane-change assist; a version before it reads them as their
 /// defaults, `off` and `none`, which is what it did). Enumerant names, as both converters and
 /// the rlog reader spell them.
 pub(crate) fn lane_change(body: &Value, event: &str) -> Result<alc_core::LaneChange, MapError> {
-    fn named<T>(body: &Value, event: &str, field: &str, parse: fn(&str) -> Option<T>) -> Result<Option<T>, MapError> {
-        match body.get(field) {
-            None | Some(Value::Null) => Ok(None),
-            Some(Value::String(s)) => parse(s)
-                .map(Some)
-                .ok_or_else(|| MapError(format!("field `{event}.{field}` is {s:?}, not one of its enumerants"))),
-            Some(other) => Err(MapError(format!("field `{event}.{field}` is {other:?}, not an enumerant name"))),
-        }
-    }
     Ok(alc_core::LaneChange {
         state: named(body, event, "laneChangeState", alc_core::LaneChangeState::from_openpilot)?.unwrap_or_default(),
         direction: named(body, event, "laneChangeDirection", alc_core::LaneChangeDirection::from_openpilot)?
@@ -612,12 +614,8 @@ fn live_calibration(body: &Value, log_time: TimeNs, version: Option<&str>) -> Re
             .ok_or_else(|| MapError(format!("field `liveCalibration.calStatusDEPRECATED` is {code}, not 0–2")))
     };
     let new = || -> Result<S, MapError> {
-        match at(body, "calStatus")? {
-            Value::String(s) => S::from_openpilot(s).ok_or_else(|| {
-                MapError(format!("field `liveCalibration.calStatus` is {s:?}, not one of its enumerants"))
-            }),
-            other => Err(MapError(format!("field `liveCalibration.calStatus` is {other:?}, not an enumerant name"))),
-        }
+        named(body, "liveCalibration", "calStatus", S::from_openpilot)?
+            .ok_or_else(|| MapError("field `liveCalibration.calStatus` is missing".into()))
     };
     let status = match version.and_then(|v| at_least(v, CAL_STATUS_ENUM_SINCE)) {
         Some(true) => new()?,

@@ -26,13 +26,16 @@ const ZSTD_MAGIC: &[u8] = &[0x28, 0xb5, 0x2f, 0xfd];
 /// rlog before the decimated qlog.
 const SEGMENT_FILES: [&str; 6] = ["rlog", "rlog.zst", "rlog.bz2", "qlog", "qlog.zst", "qlog.bz2"];
 
+/// The registry name of OpenPilot's rlog/qlog format (reports' `input.format`).
+pub const FORMAT_NAME: &str = "openpilot-rlog";
+
 /// OpenPilot rlog/qlog files and routes in the format registry.
 pub(crate) struct Rlog;
 pub(crate) static RLOG: Rlog = Rlog;
 
 impl crate::format::Format for Rlog {
     fn name(&self) -> &'static str {
-        "openpilot-rlog"
+        FORMAT_NAME
     }
 
     fn sniff(&self, input: &Input<'_>) -> Sniff {

@@ -126,10 +126,13 @@ pub struct FrameAssembler {
     /// The stamp of the last frame assembled.
     last_stamp: Option<TimeNs>,
     /// The latest calibration state (it changes rarely: the last one before a frame holds).
-    calibration: Option<(TimeNs, alc_core::CalibrationStatus)>,
+    calibration: Option<alc_core::CalibrationStatus>,
     /// Every vehicle-state sample with the dead-reckoned pose there: the logged drive at the
-    /// vehicle state's own rate (carState's 100 Hz in an rlog), for its metrics.
+    /// vehicle state's own rate (carState's 100 Hz in an rlog), for its metrics. Only for a log
+    /// without a pose stream: emptied and no longer kept once a pose arrives.
     pub track: Vec<TrackSample>,
+    /// A pose record arrived: the track is the pose stream's, no dead-reckoned one is kept.
+    pose_seen: bool,
     s_m: f64,
     ready: VecDeque<LoggedFrame>,
 }
@@ -139,7 +142,13 @@ impl FrameAssembler {
         self.newest = self.newest.max(ev.log_time);
         match &ev.record {
             StreamRecord::Perception(p) => self.pending.push_back((ev.log_time, p.clone())),
-            StreamRecord::Pose(p) => self.poses.push_back((p.header.stamp, p.pose2())),
+            StreamRecord::Pose(p) => {
+                self.poses.push_back((p.header.stamp, p.pose2()));
+                if !self.pose_seen {
+                    self.pose_seen = true;
+                    self.track = Vec::new();
+                }
+            }
             StreamRecord::VehicleState(v) => {
                 self.reckon(v);
                 self.vehicle.push_back((v.header.stamp, v.clone()));
@@ -147,7 +156,7 @@ impl FrameAssembler {
             StreamRecord::GroundTruth(g) => self.truth.push_back((g.header.stamp, g.clone())),
             StreamRecord::Plan(p) => self.plans.push_back((p.header.stamp, p.clone())),
             StreamRecord::Control(c) => self.controls.push_back((c.header.stamp, c.clone())),
-            StreamRecord::Calibration(c) => self.calibration = Some((c.header.stamp, c.status)),
+            StreamRecord::Calibration(c) => self.calibration = Some(c.status),
             StreamRecord::Image(_) | StreamRecord::CameraInfo(_) => {}
         }
         self.release(false);
@@ -172,7 +181,9 @@ impl FrameAssembler {
             _ => Pose2::default(),
         };
         self.reckoned.push_back((t, next));
-        self.track.push(TrackSample { t, pose: next, speed_mps: speed, steer_rad: v.steering_wheel_angle_rad });
+        if !self.pose_seen {
+            self.track.push(TrackSample { t, pose: next, speed_mps: speed, steer_rad: v.steering_wheel_angle_rad });
+        }
         self.last_vehicle = Some((t, speed, yaw_rate));
     }
 
@@ -232,8 +243,8 @@ impl FrameAssembler {
         let stamp = perception.header.stamp;
         let mut vehicle = interp_vehicle(&self.vehicle, stamp);
         // A press between two frames (carState runs at 100 Hz, the frames at 20) is the frame's.
-        let since = self.last_stamp.unwrap_or(TimeNs(i64::MIN));
-        let pressed = self.vehicle.iter().any(|(t, v)| *t > since && *t <= stamp && v.driver_override);
+        let since = self.last_stamp.map_or(0, |s| self.vehicle.partition_point(|(t, _)| *t <= s));
+        let pressed = self.vehicle.range(since..).take_while(|(t, _)| *t <= stamp).any(|(_, v)| v.driver_override);
         if let Some(v) = vehicle.as_mut() {
             v.driver_override |= pressed;
         }
@@ -259,7 +270,7 @@ impl FrameAssembler {
             ground_truth: nearest(&self.truth, stamp),
             plan: exact(&self.plans, log_time).or_else(|| nearest(&self.plans, stamp)),
             control: nearest(&self.controls, stamp),
-            calibration: self.calibration.map(|(_, c)| c),
+            calibration: self.calibration,
             perception,
             s_m: self.s_m,
             image: None,

@@ -30,6 +30,11 @@ fn rel(r: &Report, t: Option<alc_core::TimeNs>) -> String {
     }
 }
 
+/// A span as `start–end s`, seconds from the first frame.
+fn span(r: &Report, start: alc_core::TimeNs, end: alc_core::TimeNs) -> String {
+    format!("{}–{} s", rel(r, Some(start)), rel(r, Some(end)))
+}
+
 /// A stamp as ISO-8601 UTC, when it looks like the Unix epoch (after 2000-01-01; OpenPilot's
 /// `logMonoTime` and other boot clocks are far smaller).
 pub fn iso_utc(t: alc_core::TimeNs) -> Option<String> {
@@ -98,7 +103,7 @@ fn route_segment(r: &Report, t: alc_core::TimeNs) -> Option<(String, f64)> {
 /// The metadata records the rlog reader made (initData, the route's segments); none from any
 /// other format, whose metadata records are the log's own, under names of its choosing.
 fn rlog_records(r: &Report) -> Option<impl Iterator<Item = &alc_ingest::MetadataRecord>> {
-    (r.input.format.name() == "openpilot-rlog").then(|| r.input.metadata.iter())
+    (r.input.format.name() == alc_ingest::OPENPILOT_RLOG_FORMAT).then(|| r.input.metadata.iter())
 }
 
 /// Wall time minus log time, ns, from the log's first `initData` record.
@@ -160,12 +165,7 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             .lane_changes
             .iter()
             .map(|c| {
-                let mut s = format!(
-                    "lane change {} {}–{} s",
-                    c.direction,
-                    rel(r, Some(c.start_time_ns)),
-                    rel(r, Some(c.end_time_ns))
-                );
+                let mut s = format!("lane change {} {}", c.direction, span(r, c.start_time_ns, c.end_time_ns));
                 let mut how = Vec::new();
                 if let Some(b) = c.blinker_time_ns {
                     how.push(format!("blinker {} s", rel(r, Some(b))));
@@ -187,9 +187,8 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
             .collect();
         acts.extend(d.overrides.iter().map(|o| {
             format!(
-                "steering override {}–{} s{}",
-                rel(r, Some(o.start_time_ns)),
-                rel(r, Some(o.end_time_ns)),
+                "steering override {}{}",
+                span(r, o.start_time_ns, o.end_time_ns),
                 o.min_confidence.map_or_else(String::new, |m| format!(" (confidence fell to {m:.3})"))
             )
         }));
@@ -202,9 +201,7 @@ pub fn verdict_block(r: &Report) -> (Vec<String>, Vec<Vec<String>>) {
         let spans: Vec<String> = c
             .spans
             .iter()
-            .map(|s| {
-                format!("{}–{} s ({})", rel(r, Some(s.start_time_ns)), rel(r, Some(s.end_time_ns)), s.status.name())
-            })
+            .map(|s| format!("{} ({})", span(r, s.start_time_ns, s.end_time_ns), s.status.name()))
             .collect();
         v.push(format!(
             "**The perception was not calibrated** ({}) in {} of {} frames, {} of them engaged: {}; its lanes there are weak evidence.",
@@ -476,14 +473,7 @@ fn verdict(r: &Report, m: &DriveMetrics) -> String {
 fn window_list(r: &Report, windows: &[alc_detect::AttackWindow]) -> String {
     windows
         .iter()
-        .map(|w| {
-            format!(
-                "{}–{} s (min confidence {:.3})",
-                rel(r, Some(w.start_time_ns)),
-                rel(r, Some(w.end_time_ns)),
-                w.min_confidence
-            )
-        })
+        .map(|w| format!("{} (min confidence {:.3})", span(r, w.start_time_ns, w.end_time_ns), w.min_confidence))
         .collect::<Vec<_>>()
         .join("; ")
 }
@@ -491,11 +481,7 @@ fn window_list(r: &Report, windows: &[alc_detect::AttackWindow]) -> String {
 pub fn findings(r: &Report) -> Vec<String> {
     let mut v = Vec::new();
     if let Some(e) = r.engagement.as_ref().filter(|e| e.disengaged_frames > 0) {
-        let spans: Vec<String> = e
-            .spans
-            .iter()
-            .map(|s| format!("{}–{} s", rel(r, Some(s.start_time_ns)), rel(r, Some(s.end_time_ns))))
-            .collect();
+        let spans: Vec<String> = e.spans.iter().map(|s| span(r, s.start_time_ns, s.end_time_ns)).collect();
         v.push(format!(
             "**Lane centering steered** in {} span{} ({}): {}; only {} judged for attacks and departures.",
             e.spans.len(),
